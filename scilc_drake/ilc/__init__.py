@@ -1,0 +1,43 @@
+"""Pure-NumPy core of period-varying ILC: no Drake import, runs on logged data."""
+
+from scilc_drake.ilc.learning import (
+    DTypeLaw,
+    ImpedanceInverseLaw,
+    LearningState,
+    PeriodVaryingILC,
+    convergence_bound,
+    grid_derivative,
+    iteration_average,
+)
+from scilc_drake.ilc.mapping import (
+    ALIGNMENTS,
+    LearningGrid,
+    StretchCompress,
+    Variation,
+    ZeroFill,
+    make_alignment,
+)
+from scilc_drake.ilc.periods import (
+    TABLE_I_EVEN_PERIODS_S,
+    gaussian_periods,
+    table1_periods,
+)
+
+__all__ = [
+    "ALIGNMENTS",
+    "DTypeLaw",
+    "ImpedanceInverseLaw",
+    "LearningGrid",
+    "LearningState",
+    "PeriodVaryingILC",
+    "StretchCompress",
+    "TABLE_I_EVEN_PERIODS_S",
+    "Variation",
+    "ZeroFill",
+    "convergence_bound",
+    "gaussian_periods",
+    "grid_derivative",
+    "iteration_average",
+    "make_alignment",
+    "table1_periods",
+]

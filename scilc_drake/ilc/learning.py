@@ -1,0 +1,330 @@
+"""The iteration-average operator, the learning laws and the convergence bound.
+
+A period-varying ILC is three values put together (cf. IterativeLearningControl2.jl):
+a :class:`LearningGrid`, an alignment (``StretchCompress`` or ``ZeroFill``) and a
+learning law. :class:`PeriodVaryingILC` combines them; its state is a plain
+:class:`LearningState` of NumPy arrays, so a user drives it by hand on logged
+trials, and the Drake learner keeps the same arrays in its Context.
+
+The law, for either alignment (sigma is s for stretch, t for zero-fill):
+
+    u_{i+1}(sigma) = Phi{u_i}(sigma) + sum_{j=0}^{m} beta_j L_{i-j}(sigma)   eq. (23)
+
+where Phi averages the last m+1 signals (eq. 22) and L_k is trial k's *learning
+term*, which the law computes from trial k's aligned learning signal z_k:
+``DTypeLaw`` gives L = Gamma dz/dsigma (eq. 23 / 27); ``ImpedanceInverseLaw``
+gives the estimate of e' from eq. (13).
+
+Over the first m iterations fewer than m+1 signals exist. Decision: the history
+starts as m+1 copies of the initial signal u_1 and m+1 zero learning terms, i.e.
+u_{1-m} = ... = u_0 = u_1 and L_{1-m} = ... = L_0 = 0. The recursion is then the
+same linear recursion from the first update on, the one bound (24) is about.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import signal as scipy_signal
+
+from scilc_drake.ilc.mapping import Alignment, LearningGrid, _as_2d
+
+
+def iteration_average(signal_history: np.ndarray) -> np.ndarray:
+    """Phi of eq. (22): the mean of the last m+1 signals (axis 0 of the history)."""
+    signal_history = np.asarray(signal_history, dtype=float)
+    if signal_history.ndim < 1 or signal_history.shape[0] < 1:
+        raise ValueError("the history must hold at least one signal")
+    return signal_history.mean(axis=0)
+
+
+def _check_learning_rates(learning_rates) -> tuple[float, ...]:
+    rates = tuple(float(b) for b in np.atleast_1d(learning_rates))
+    if len(rates) < 1:
+        raise ValueError("beta needs at least one learning rate (m + 1 >= 1)")
+    if not all(np.isfinite(b) and b >= 0 for b in rates):
+        raise ValueError(f"learning rates beta_j must be finite and >= 0, got {rates}")
+    return rates
+
+
+def convergence_bound(learning_rates, CB) -> float:
+    """Bound (24): sum_j || I/(m+1) - beta_j C B ||, induced 2-norm.
+
+    Args:
+        learning_rates: beta_0 .. beta_m.
+        CB: the product C B, a scalar or a square matrix (for a law with a learning
+            gain Gamma, pass Gamma C B).
+    Returns:
+        The bound; the paper's condition for convergence is that it is below 1.
+    """
+    rates = _check_learning_rates(learning_rates)
+    CB = np.atleast_2d(np.asarray(CB, dtype=float))
+    if CB.shape[0] != CB.shape[1]:
+        raise ValueError(f"C B must be square, got shape {CB.shape}")
+    identity = np.eye(CB.shape[0])
+    m_plus_1 = len(rates)
+    return float(
+        sum(np.linalg.norm(identity / m_plus_1 - b * CB, ord=2) for b in rates)
+    )
+
+
+def grid_derivative(
+    grid: LearningGrid,
+    values: np.ndarray,
+    valid: np.ndarray,
+    filter_cutoff: float | None = None,
+) -> np.ndarray:
+    """d/dsigma of a grid signal over its valid prefix; zero where there is no data.
+
+    Second-order central differences (one-sided second order at the ends). With
+    ``filter_cutoff`` (in cycles per grid unit, i.e. Hz for a grid in seconds) the
+    signal first goes through a zero-phase 2nd-order Butterworth (a Q-filter), which
+    tames the noise amplification of differentiating measured data.
+    """
+    values, was_1d = _as_2d(values)
+    valid = np.asarray(valid, dtype=bool)
+    count = int(np.argmin(valid)) if not valid.all() else valid.size
+    if valid[count:].any():
+        raise ValueError("the valid grid points must form a prefix of the grid")
+    derivative = np.zeros_like(values)
+    if count >= 3:
+        segment = values[:count]
+        if filter_cutoff is not None:
+            segment = zero_phase_lowpass(segment, grid.step_s, filter_cutoff)
+        derivative[:count] = np.gradient(segment, grid.step_s, axis=0, edge_order=2)
+    return derivative[:, 0] if was_1d else derivative
+
+
+def zero_phase_lowpass(values: np.ndarray, step: float, cutoff: float) -> np.ndarray:
+    """A zero-phase (forward-backward) 2nd-order Butterworth low-pass, per column."""
+    nyquist = 0.5 / step
+    if not 0 < cutoff < nyquist:
+        raise ValueError(f"filter cutoff must be in (0, {nyquist}), got {cutoff}")
+    b, a = scipy_signal.butter(2, cutoff, fs=1.0 / step)
+    padlen = min(3 * max(len(a), len(b)), values.shape[0] - 1)
+    return scipy_signal.filtfilt(b, a, values, axis=0, padlen=padlen)
+
+
+@dataclass(frozen=True)
+class DTypeLaw:
+    """The D-type law of eq. (23) (Simulation I) and eq. (27) (Simulation II).
+
+    Learning term L_k(sigma) = Gamma dz_k/dsigma, with z_k trial k's learning signal
+    on the grid: the output error e* = y_d - y in eq. (23); the filtered force F'_h
+    in eq. (27).
+
+    Args:
+        learning_rates: beta_0 .. beta_m (m = len - 1).
+        gain: Gamma, a (dim x dim) learning gain; identity when None (the paper).
+        derivative_filter_cutoff: optional Q-filter cutoff for the derivative, see
+            :func:`grid_derivative`. None (the paper) differentiates unfiltered.
+    """
+
+    learning_rates: tuple[float, ...]
+    gain: np.ndarray | None = None
+    derivative_filter_cutoff: float | None = None
+    name: str = field(default="d-type")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "learning_rates", _check_learning_rates(self.learning_rates)
+        )
+
+    @property
+    def memory(self) -> int:
+        """m: the law uses the last m + 1 trials."""
+        return len(self.learning_rates) - 1
+
+    def learning_term(
+        self,
+        grid: LearningGrid,
+        aligned_signal: np.ndarray,
+        valid: np.ndarray,
+        grid_rate: float,
+    ) -> np.ndarray:
+        derivative = grid_derivative(
+            grid, aligned_signal, valid, self.derivative_filter_cutoff
+        )
+        if self.gain is None:
+            return derivative
+        return derivative @ np.atleast_2d(self.gain).T
+
+    def bound(self, CB) -> float:
+        """Bound (24) with Gamma C B in place of C B."""
+        CB = np.atleast_2d(np.asarray(CB, dtype=float))
+        gain = np.eye(CB.shape[0]) if self.gain is None else np.atleast_2d(self.gain)
+        return convergence_bound(self.learning_rates, gain @ CB)
+
+
+@dataclass(frozen=True)
+class ImpedanceInverseLaw:
+    """The project's law for Simulation II: learn e' itself, inverted from eq. (13).
+
+    Eq. (13) says Kv dF'_h/dt + (Kp + Kh) F'_h = Kh e', with e' = X_h - X_r. So the
+    trial's measured F'_h gives e' exactly (for a known Kh):
+
+        L_k = Kh^-1 (Kv dF'_h/dt + (Kp + Kh) F'_h),     dF'_h/dt = (dsigma/dt) dF'_h/dsigma
+
+    and X_r(i+1) = Phi{X_r(i)} + sum_j beta_j L_{i-j}. It is eq. (23)'s D-type law
+    with the learning gain Gamma = Kh^-1 Kv (plus a proportional term that cancels
+    the drift A of eq. 14), so bound (24) applies with Gamma C B = Kh_model^-1 Kh,
+    which is I when the model stiffness is right. Equivalently
+    L = Kh^-1 F_h + (X - X_r): the human's target, estimated from the force.
+
+    Args:
+        learning_rates: beta_0 .. beta_m.
+        human_stiffness: Kh as the learner believes it (dim x dim).
+        impedance_stiffness: Kp of the impedance model (7).
+        impedance_damping: Kv of the impedance model (7).
+        derivative_filter_cutoff: optional Q-filter, see :func:`grid_derivative`.
+    """
+
+    learning_rates: tuple[float, ...]
+    human_stiffness: np.ndarray
+    impedance_stiffness: np.ndarray
+    impedance_damping: np.ndarray
+    derivative_filter_cutoff: float | None = None
+    name: str = field(default="impedance-inverse")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "learning_rates", _check_learning_rates(self.learning_rates)
+        )
+        for label in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+            object.__setattr__(
+                self, label, np.atleast_2d(np.asarray(getattr(self, label), float))
+            )
+
+    @property
+    def memory(self) -> int:
+        return len(self.learning_rates) - 1
+
+    def learning_term(self, grid, aligned_signal, valid, grid_rate):
+        values, was_1d = _as_2d(aligned_signal)
+        rate = grid_derivative(grid, values, valid, self.derivative_filter_cutoff)
+        rate = rate * grid_rate  # dF'/dt = (dsigma/dt) dF'/dsigma
+        Kh, Kp, Kv = (
+            self.human_stiffness,
+            self.impedance_stiffness,
+            self.impedance_damping,
+        )
+        # eq. (13) solved for e': e' = Kh^-1 (Kv dF'/dt + (Kp + Kh) F')
+        combined = rate @ Kv.T + values @ (Kp + Kh).T
+        term = np.linalg.solve(Kh, combined.T).T
+        term[~np.asarray(valid, bool)] = 0.0
+        return term[:, 0] if was_1d else term
+
+    def bound(self, CB) -> float:
+        """Bound (24) with Gamma C B, Gamma = Kh_model^-1 Kv."""
+        gain = np.linalg.solve(self.human_stiffness, self.impedance_damping)
+        return convergence_bound(self.learning_rates, gain @ np.atleast_2d(CB))
+
+
+@dataclass(frozen=True)
+class LearningState:
+    """What a period-varying ILC remembers, as plain arrays.
+
+    Attributes:
+        signal_history: (m+1, N, dim); [0] is the signal the next trial plays,
+            [j] the one j trials before it.
+        term_history: (m+1, N, dim); [j] is the learning term of the trial j
+            trials before the next one (zeros before the first trial).
+        iteration: how many trials have been learned from.
+    """
+
+    signal_history: np.ndarray
+    term_history: np.ndarray
+    iteration: int = 0
+
+    @property
+    def next_signal(self) -> np.ndarray:
+        """The grid signal the next trial plays, (N, dim)."""
+        return self.signal_history[0]
+
+
+@dataclass(frozen=True)
+class PeriodVaryingILC:
+    """ILC for trials of varying length: grid + alignment + law.
+
+    Args:
+        grid: the learning grid on [0, Td].
+        alignment: ``StretchCompress()`` (the paper) or ``ZeroFill()``.
+        law: a law with ``learning_rates``, ``memory`` and ``learning_term``.
+    """
+
+    grid: LearningGrid
+    alignment: Alignment
+    law: DTypeLaw | ImpedanceInverseLaw
+
+    def initial_state(self, initial_signal) -> LearningState:
+        """History before the first trial: m+1 copies of u_1, zero learning terms.
+
+        Args:
+            initial_signal: u_1 on the grid, shape (N,) or (N, dim); a scalar or a
+                (dim,) vector means a constant signal.
+        """
+        initial = np.asarray(initial_signal, dtype=float)
+        if initial.ndim <= 1 and initial.shape != (self.grid.num_points,):
+            initial = np.broadcast_to(
+                np.atleast_1d(initial), (self.grid.num_points, initial.size)
+            )
+        initial, _ = _as_2d(initial)
+        if initial.shape[0] != self.grid.num_points:
+            raise ValueError(
+                f"initial signal has {initial.shape[0]} samples, "
+                f"the grid has {self.grid.num_points}"
+            )
+        depth = self.law.memory + 1
+        return LearningState(
+            signal_history=np.repeat(initial[None], depth, axis=0),
+            term_history=np.zeros((depth, *initial.shape)),
+            iteration=0,
+        )
+
+    def learning_term(self, trial_time_s, trial_signal, period_s) -> np.ndarray:
+        """Trial's learning term L on the grid, (N, dim)."""
+        values, _ = _as_2d(trial_signal)
+        aligned, valid = self.alignment.to_grid(
+            self.grid, trial_time_s, values, period_s
+        )
+        rate = self.alignment.grid_rate(self.grid, period_s)
+        return self.law.learning_term(self.grid, aligned, valid, rate)
+
+    def update(
+        self,
+        state: LearningState,
+        trial_time_s: np.ndarray,
+        trial_signal: np.ndarray,
+        period_s: float,
+    ) -> LearningState:
+        """One learning step, eq. (23): trial i's samples -> the signal of trial i+1.
+
+        Args:
+            state: the state before trial i was learned from.
+            trial_time_s: trial i's sample times on [0, Ti], increasing.
+            trial_signal: the learning signal at those times, (n,) or (n, dim).
+            period_s: Ti.
+        """
+        term = self.learning_term(trial_time_s, trial_signal, period_s)
+        if term.shape != state.term_history.shape[1:]:
+            raise ValueError(
+                f"learning signal has dimension {term.shape[1:]}, the history "
+                f"{state.term_history.shape[2:]}"
+            )
+        term_history = np.concatenate([term[None], state.term_history[:-1]])
+        rates = np.asarray(self.law.learning_rates)
+        next_signal = iteration_average(state.signal_history) + np.tensordot(
+            rates, term_history, axes=1
+        )  # eq. (23)
+        signal_history = np.concatenate([next_signal[None], state.signal_history[:-1]])
+        return replace(
+            state,
+            signal_history=signal_history,
+            term_history=term_history,
+            iteration=state.iteration + 1,
+        )
+
+    def signal_at(self, state: LearningState, time_s, period_s: float) -> np.ndarray:
+        """The next trial's signal at trial times ``time_s`` for a trial of length Ti."""
+        return self.alignment.from_grid(self.grid, state.next_signal, time_s, period_s)

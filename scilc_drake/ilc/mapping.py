@@ -1,0 +1,258 @@
+"""Time mapping between a trial of length T_i and the fixed learning grid on [0, Td].
+
+The learning grid is the domain in which iteration-to-iteration learning happens.
+For the paper's method it is the s-domain of eq. (19), s = (Td / Ti) t, so every
+trial, whatever its length, covers the whole grid: a short trial is stretched, a
+long one compressed. For Li, Xu & Huang's zero-fill method the grid is plain time
+t on [0, Td]: where a trial is short the grid is filled with zeros, and samples
+of a long trial past Td are dropped.
+
+Both are *alignments*, objects with the same three methods, so a learning law
+and a Drake learner take either one without knowing which.
+
+Everything here is pure NumPy (no Drake import).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LearningGrid:
+    """The fixed, uniform grid on [0, Td] on which learned signals live.
+
+    Args:
+        desired_period_s: Td, the period of the desired task (s).
+        num_intervals: the grid has ``num_intervals + 1`` points, step
+            ``Td / num_intervals``.
+    """
+
+    desired_period_s: float
+    num_intervals: int
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.desired_period_s) or self.desired_period_s <= 0:
+            raise ValueError(
+                f"desired period Td must be positive, got {self.desired_period_s}"
+            )
+        if int(self.num_intervals) != self.num_intervals or self.num_intervals < 2:
+            raise ValueError(
+                f"num_intervals must be an integer >= 2, got {self.num_intervals}"
+            )
+
+    @classmethod
+    def from_step(cls, desired_period_s: float, step_s: float) -> LearningGrid:
+        """A grid whose step is ``step_s`` (rounded so Td is a whole number of steps)."""
+        if step_s <= 0:
+            raise ValueError(f"grid step must be positive, got {step_s}")
+        return cls(desired_period_s, max(2, round(desired_period_s / step_s)))
+
+    @property
+    def num_points(self) -> int:
+        return self.num_intervals + 1
+
+    @property
+    def step_s(self) -> float:
+        return self.desired_period_s / self.num_intervals
+
+    @property
+    def points(self) -> np.ndarray:
+        """The grid coordinates (s or t), shape (num_points,)."""
+        return np.linspace(0.0, self.desired_period_s, self.num_points)
+
+
+def _as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        return values[:, None], True
+    if values.ndim != 2:
+        raise ValueError(
+            f"signal must be 1-D or 2-D (samples x dim), got {values.shape}"
+        )
+    return values, False
+
+
+def _interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation of each column of ``values`` (samples x dim)."""
+    return np.column_stack(
+        [np.interp(x_new, x, values[:, k]) for k in range(values.shape[1])]
+    )
+
+
+def _check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+    if not np.isfinite(period_s) or period_s <= 0:
+        raise ValueError(f"trial period must be positive, got {period_s}")
+    if trial_time_s.ndim != 1 or trial_time_s.size < 2:
+        raise ValueError("a trial needs at least two samples")
+    if trial_time_s.size != values.shape[0]:
+        raise ValueError(
+            f"{trial_time_s.size} sample times but {values.shape[0]} sample values"
+        )
+    if np.any(np.diff(trial_time_s) <= 0):
+        raise ValueError("trial sample times must increase strictly")
+
+
+class Alignment(Protocol):
+    """How a trial of length T_i is put on the learning grid and played back."""
+
+    name: str
+
+    def to_grid(
+        self,
+        grid: LearningGrid,
+        trial_time_s: np.ndarray,
+        trial_values: np.ndarray,
+        period_s: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Samples of one trial -> (values on the grid, mask of grid points with data)."""
+        ...
+
+    def from_grid(
+        self,
+        grid: LearningGrid,
+        grid_values: np.ndarray,
+        time_s: np.ndarray | float,
+        period_s: float,
+    ) -> np.ndarray:
+        """A grid signal -> its values at trial times ``time_s`` of a trial of length T_i."""
+        ...
+
+    def grid_rate(self, grid: LearningGrid, period_s: float) -> float:
+        """d(grid coordinate)/dt during a trial of length T_i."""
+        ...
+
+
+@dataclass(frozen=True)
+class StretchCompress:
+    """The paper's mapping, eq. (19): s = (Td / Ti) t.
+
+    Trial i's sample at time t lands at s = Td t / Ti, so the trial always covers
+    the whole grid. With Ti = Td this is the identity.
+    """
+
+    name: str = "stretch"
+
+    def to_grid(self, grid, trial_time_s, trial_values, period_s):
+        trial_time_s = np.asarray(trial_time_s, dtype=float)
+        values, was_1d = _as_2d(trial_values)
+        _check_trial(trial_time_s, values, period_s)
+        # Value at s is the trial's value at t = Ti s / Td  (eq. 19 inverted).
+        t_of_s = grid.points * (period_s / grid.desired_period_s)
+        on_grid = _interp_columns(t_of_s, trial_time_s, values)
+        valid = np.ones(grid.num_points, dtype=bool)
+        return (on_grid[:, 0] if was_1d else on_grid), valid
+
+    def from_grid(self, grid, grid_values, time_s, period_s):
+        if not np.isfinite(period_s) or period_s <= 0:
+            raise ValueError(f"trial period must be positive, got {period_s}")
+        s = np.asarray(time_s, dtype=float) * (grid.desired_period_s / period_s)
+        return _from_grid_at(grid, grid_values, s)
+
+    def grid_rate(self, grid, period_s):
+        return grid.desired_period_s / period_s  # ds/dt, eq. (19)
+
+
+@dataclass(frozen=True)
+class ZeroFill:
+    """Li, Xu & Huang's alignment: the grid is time t on [0, Td].
+
+    Grid points past the end of a short trial get zero and are marked invalid;
+    samples of a long trial past Td are dropped. A trial longer than Td plays the
+    grid signal's last value (zero-order hold) for t > Td.
+    """
+
+    name: str = "zero-fill"
+
+    def to_grid(self, grid, trial_time_s, trial_values, period_s):
+        trial_time_s = np.asarray(trial_time_s, dtype=float)
+        values, was_1d = _as_2d(trial_values)
+        _check_trial(trial_time_s, values, period_s)
+        end = min(trial_time_s[-1], grid.desired_period_s)
+        # A tolerance of a millionth of a step keeps a grid point that sits on the
+        # trial's end (up to rounding) inside the trial.
+        valid = grid.points <= end + 1e-6 * grid.step_s
+        on_grid = np.zeros((grid.num_points, values.shape[1]))
+        on_grid[valid] = _interp_columns(grid.points[valid], trial_time_s, values)
+        return (on_grid[:, 0] if was_1d else on_grid), valid
+
+    def from_grid(self, grid, grid_values, time_s, period_s):
+        if not np.isfinite(period_s) or period_s <= 0:
+            raise ValueError(f"trial period must be positive, got {period_s}")
+        return _from_grid_at(grid, grid_values, np.asarray(time_s, dtype=float))
+
+    def grid_rate(self, grid, period_s):
+        return 1.0
+
+
+def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
+    grid_values = np.asarray(grid_values, dtype=float)
+    if grid_values.shape[0] != grid.num_points:
+        raise ValueError(
+            f"grid signal has {grid_values.shape[0]} samples, grid has {grid.num_points}"
+        )
+    scalar = np.ndim(coordinate) == 0
+    coordinate = np.atleast_1d(coordinate)
+    # np.interp holds the end values outside [0, Td].
+    if grid_values.ndim == 1:
+        out = np.interp(coordinate, grid.points, grid_values)
+    else:
+        out = _interp_columns(coordinate, grid.points, grid_values)
+    return out[0] if scalar else out
+
+
+ALIGNMENTS: dict[str, Alignment] = {
+    "stretch": StretchCompress(),
+    "zero-fill": ZeroFill(),
+}
+
+
+def make_alignment(name: str) -> Alignment:
+    """The alignment called ``name`` ('stretch' or 'zero-fill')."""
+    try:
+        return ALIGNMENTS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown method {name!r}; choose one of {', '.join(ALIGNMENTS)}"
+        ) from None
+
+
+class Variation(str, Enum):
+    """How iteration i differs from the desired task of period Td.
+
+    ``speed``: the same task at another pace; trial i's desired signal is
+    y_d(Td t / Ti) on [0, Ti] (the human repeats the motion faster or slower).
+    ``truncation``: the task keeps its pace and the trial is cut short or runs
+    long; trial i's desired signal is y_d(t) on [0, Ti] (Li, Xu & Huang).
+    """
+
+    SPEED = "speed"
+    TRUNCATION = "truncation"
+
+    @classmethod
+    def parse(cls, name: str) -> Variation:
+        try:
+            return cls(name)
+        except ValueError:
+            raise ValueError(
+                f"unknown variation {name!r}; choose one of "
+                + ", ".join(v.value for v in cls)
+            ) from None
+
+    def task_time(
+        self, time_s: np.ndarray | float, period_s: float, desired_period_s: float
+    ) -> np.ndarray | float:
+        """The time of the desired task that trial time ``time_s`` corresponds to."""
+        if self is Variation.SPEED:
+            return np.asarray(time_s) * (desired_period_s / period_s)
+        return time_s
+
+    def task_rate(self, period_s: float, desired_period_s: float) -> float:
+        """d(task time)/dt: multiplies the desired signal's derivatives."""
+        if self is Variation.SPEED:
+            return desired_period_s / period_s
+        return 1.0
