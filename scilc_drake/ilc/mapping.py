@@ -16,7 +16,7 @@ Everything here is pure NumPy (no Drake import).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 from typing import Protocol
 
 import numpy as np
@@ -221,7 +221,7 @@ def make_alignment(name: str) -> Alignment:
         ) from None
 
 
-class Variation(str, Enum):
+class Variation(StrEnum):
     """How iteration i differs from the desired task of period Td.
 
     ``speed``: the same task at another pace; trial i's desired signal is
