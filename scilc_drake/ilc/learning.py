@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import signal as scipy_signal
 
 from scilc_drake.ilc.mapping import Alignment, LearningGrid, _as_2d
 
@@ -98,6 +97,8 @@ def grid_derivative(
 
 def zero_phase_lowpass(values: np.ndarray, step: float, cutoff: float) -> np.ndarray:
     """A zero-phase (forward-backward) 2nd-order Butterworth low-pass, per column."""
+    from scipy import signal as scipy_signal  # lazy: scipy.signal costs ~1 s to import
+
     nyquist = 0.5 / step
     if not 0 < cutoff < nyquist:
         raise ValueError(f"filter cutoff must be in (0, {nyquist}), got {cutoff}")

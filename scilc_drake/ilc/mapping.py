@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -60,10 +61,12 @@ class LearningGrid:
     def step_s(self) -> float:
         return self.desired_period_s / self.num_intervals
 
-    @property
+    @cached_property
     def points(self) -> np.ndarray:
-        """The grid coordinates (s or t), shape (num_points,)."""
-        return np.linspace(0.0, self.desired_period_s, self.num_points)
+        """The grid coordinates (s or t), shape (num_points,); read-only."""
+        points = np.linspace(0.0, self.desired_period_s, self.num_points)
+        points.flags.writeable = False
+        return points
 
 
 def _as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -84,9 +87,13 @@ def _interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.
     )
 
 
-def _check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+def _check_period(period_s: float) -> None:
     if not np.isfinite(period_s) or period_s <= 0:
         raise ValueError(f"trial period must be positive, got {period_s}")
+
+
+def _check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+    _check_period(period_s)
     if trial_time_s.ndim != 1 or trial_time_s.size < 2:
         raise ValueError("a trial needs at least two samples")
     if trial_time_s.size != values.shape[0]:
@@ -122,6 +129,10 @@ class Alignment(Protocol):
         """A grid signal -> its values at trial times ``time_s`` of a trial of length T_i."""
         ...
 
+    def grid_coordinate(self, grid: LearningGrid, time_s, period_s: float):
+        """The grid coordinate (s or t) that trial time ``time_s`` plays."""
+        ...
+
     def grid_rate(self, grid: LearningGrid, period_s: float) -> float:
         """d(grid coordinate)/dt during a trial of length T_i."""
         ...
@@ -148,10 +159,13 @@ class StretchCompress:
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
     def from_grid(self, grid, grid_values, time_s, period_s):
-        if not np.isfinite(period_s) or period_s <= 0:
-            raise ValueError(f"trial period must be positive, got {period_s}")
-        s = np.asarray(time_s, dtype=float) * (grid.desired_period_s / period_s)
-        return _from_grid_at(grid, grid_values, s)
+        _check_period(period_s)
+        return _from_grid_at(
+            grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
+        )
+
+    def grid_coordinate(self, grid, time_s, period_s):
+        return np.asarray(time_s, dtype=float) * (grid.desired_period_s / period_s)
 
     def grid_rate(self, grid, period_s):
         return grid.desired_period_s / period_s  # ds/dt, eq. (19)
@@ -181,9 +195,13 @@ class ZeroFill:
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
     def from_grid(self, grid, grid_values, time_s, period_s):
-        if not np.isfinite(period_s) or period_s <= 0:
-            raise ValueError(f"trial period must be positive, got {period_s}")
-        return _from_grid_at(grid, grid_values, np.asarray(time_s, dtype=float))
+        _check_period(period_s)
+        return _from_grid_at(
+            grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
+        )
+
+    def grid_coordinate(self, grid, time_s, period_s):
+        return np.asarray(time_s, dtype=float)
 
     def grid_rate(self, grid, period_s):
         return 1.0

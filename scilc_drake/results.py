@@ -1,0 +1,59 @@
+"""Error metrics and atomic writing of results (summary.json, trajectories.npz)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def error_metrics(error: np.ndarray) -> dict[str, float]:
+    """max |e| and the RMS of |e| over a trial's samples (e: (n,) or (n, dim))."""
+    error = np.asarray(error, dtype=float)
+    magnitude = np.abs(error) if error.ndim == 1 else np.linalg.norm(error, axis=1)
+    return {
+        "max_error": float(np.max(magnitude)),
+        "rms_error": float(np.sqrt(np.mean(magnitude**2))),
+    }
+
+
+def _atomic_write(path: Path, write) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            write(stream)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write beside, then rename: a reader never sees a half-written file."""
+    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
+    _atomic_write(path, lambda stream: stream.write(text.encode()))
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    _atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
+
+
+def iteration_key(name: str, iteration: int) -> str:
+    """The npz key of one iteration's signal, e.g. ``output_007``."""
+    return f"{name}_{iteration:03d}"
+
+
+def first_iteration_below(values: list[float], fraction: float) -> int | None:
+    """The first iteration (1-based) whose value is <= fraction * the first's."""
+    threshold = fraction * values[0]
+    for index, value in enumerate(values):
+        if value <= threshold:
+            return index + 1
+    return None

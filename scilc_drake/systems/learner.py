@@ -1,0 +1,246 @@
+"""The ILC learner: a discrete LeafSystem whose Context holds what it has learned."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+)
+
+from scilc_drake.ilc import LearningState, PeriodVaryingILC
+
+
+class IterativeLearner(LeafSystem):
+    """Plays the learned signal at the running trial's pace; learns between trials.
+
+    .. pydrake_system::
+
+        name: IterativeLearner
+        input_ports:
+        - learning_signal
+        output_ports:
+        - signal
+        - signal_rate
+        - signal_acceleration
+        - trial_period
+
+    During a trial it samples ``learning_signal`` every ``sample_period_s``
+    (a periodic discrete update, from t = 0) and outputs ``signal`` (u_i(t) in
+    Simulation I, X_r(t) in Simulation II) with its first two time derivatives,
+    mapped from the learning grid by the ILC's alignment at the trial's pace. Its
+    forced discrete update, fired by the trial loop at t = T_i, records the last
+    sample, hands the trial to the core's :meth:`PeriodVaryingILC.update` (eq. 23
+    or 27) and clears the sample buffer. ``trial_period`` outputs T_i for the
+    systems that play the task at the trial's pace.
+
+    Discrete state groups (all the learned state lives in the Context):
+    signal history (m+1, N, dim), learning-term history (m+1, N, dim), sample
+    times, sample values, sample count, trial period, iteration count.
+
+    Args:
+        ilc: the period-varying ILC (grid, alignment, law).
+        initial_signal: the first trial's signal on the grid, (N, dim), or a
+            constant of size dim.
+        sample_period_s: the learning signal's sampling period (s).
+        max_period_s: the longest trial the sample buffer holds (s).
+        initial_period_s: T_1; defaults to Td.
+    """
+
+    def __init__(
+        self,
+        ilc: PeriodVaryingILC,
+        initial_signal,
+        sample_period_s: float = 0.01,
+        max_period_s: float | None = None,
+        initial_period_s: float | None = None,
+    ):
+        super().__init__()
+        self._ilc = ilc
+        grid = ilc.grid
+        initial_state = ilc.initial_state(initial_signal)
+        self._history_shape = initial_state.signal_history.shape
+        self._dim = self._history_shape[2]
+        if sample_period_s <= 0:
+            raise ValueError(f"sample period must be positive, got {sample_period_s}")
+        self._sample_period_s = sample_period_s
+        max_period_s = max_period_s or 2.0 * grid.desired_period_s
+        self._max_period_s = max_period_s
+        self._max_samples = int(np.ceil(max_period_s / sample_period_s)) + 2
+
+        self._signal_history_index = self.DeclareDiscreteState(
+            initial_state.signal_history.ravel()
+        )
+        self._term_history_index = self.DeclareDiscreteState(
+            initial_state.term_history.ravel()
+        )
+        self._sample_times_index = self.DeclareDiscreteState(self._max_samples)
+        self._sample_values_index = self.DeclareDiscreteState(
+            self._max_samples * self._dim
+        )
+        self._sample_count_index = self.DeclareDiscreteState(1)
+        self._period_index = self.DeclareDiscreteState(
+            [initial_period_s or grid.desired_period_s]
+        )
+        self._iteration_index = self.DeclareDiscreteState(1)
+
+        self._learning_signal_port = self.DeclareVectorInputPort(
+            name="learning_signal", size=self._dim
+        )
+        # The running trial's playback table: the next signal and its first two
+        # grid derivatives. Derivable from the history, but computed once per
+        # trial here rather than at every integrator stage (a cache entry would
+        # be invalidated by every sample the periodic update records).
+        self._playback_index = self.DeclareDiscreteState(
+            self._playback_table(initial_state.next_signal).ravel()
+        )
+        period_ticket = {self.discrete_state_ticket(self._period_index)}
+        depends = {
+            self.time_ticket(),
+            self.discrete_state_ticket(self._playback_index),
+            *period_ticket,
+        }
+        self._signal_port = self.DeclareVectorOutputPort(
+            "signal", self._dim, lambda c, o: self._calc_signal(c, o, 0), depends
+        )
+        self._signal_rate_port = self.DeclareVectorOutputPort(
+            "signal_rate", self._dim, lambda c, o: self._calc_signal(c, o, 1), depends
+        )
+        self._signal_acceleration_port = self.DeclareVectorOutputPort(
+            "signal_acceleration",
+            self._dim,
+            lambda c, o: self._calc_signal(c, o, 2),
+            depends,
+        )
+        self._trial_period_port = self.DeclareVectorOutputPort(
+            "trial_period", 1, self._calc_trial_period, period_ticket
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=sample_period_s, offset_sec=0.0, update=self._record_sample
+        )
+        self.DeclareForcedDiscreteUpdateEvent(self._learn_from_trial)
+
+    # ---- the ILC and its state -------------------------------------------------
+    @property
+    def ilc(self) -> PeriodVaryingILC:
+        return self._ilc
+
+    @property
+    def max_period_s(self) -> float:
+        return self._max_period_s
+
+    def learning_state(self, context: Context) -> LearningState:
+        """The core's LearningState, read from this system's context."""
+        return LearningState(
+            signal_history=self._read(context, self._signal_history_index).reshape(
+                self._history_shape
+            ),
+            term_history=self._read(context, self._term_history_index).reshape(
+                self._history_shape
+            ),
+            iteration=int(self._read(context, self._iteration_index)[0]),
+        )
+
+    def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The running trial's samples so far: (times (n,), values (n, dim))."""
+        count = int(self._read(context, self._sample_count_index)[0])
+        times = self._read(context, self._sample_times_index)[:count]
+        values = self._read(context, self._sample_values_index)
+        return times.copy(), values[: count * self._dim].reshape(count, self._dim)
+
+    def trial_period(self, context: Context) -> float:
+        return float(self._read(context, self._period_index)[0])
+
+    def set_trial_period(self, context: Context, period_s: float) -> None:
+        """Set T_i of the trial about to run (the trial loop calls this)."""
+        if not np.isfinite(period_s) or period_s <= 0:
+            raise ValueError(f"trial period must be positive, got {period_s}")
+        if period_s > self._max_period_s:
+            raise ValueError(
+                f"trial period {period_s} s exceeds the learner's maximum "
+                f"{self._max_period_s} s"
+            )
+        context.SetDiscreteState(self._period_index, [period_s])
+
+    def _read(self, context: Context, index: int) -> np.ndarray:
+        return context.get_discrete_state(index).get_value()
+
+    # ---- events ----------------------------------------------------------------
+    def _record_sample(self, context: Context, discrete_state: DiscreteValues):
+        count = int(self._read(context, self._sample_count_index)[0])
+        if count >= self._max_samples:
+            raise RuntimeError(
+                f"the trial outlasted the learner's buffer ({self._max_period_s} s)"
+            )
+        value = self._learning_signal_port.Eval(context)
+        discrete_state.get_mutable_vector(self._sample_times_index).SetAtIndex(
+            count, context.get_time()
+        )
+        values = discrete_state.get_mutable_vector(self._sample_values_index)
+        for k in range(self._dim):
+            values.SetAtIndex(count * self._dim + k, value[k])
+        discrete_state.get_mutable_vector(self._sample_count_index).SetAtIndex(
+            0, count + 1
+        )
+
+    def _learn_from_trial(self, context: Context, discrete_state: DiscreteValues):
+        times, values = self.trial_samples(context)
+        end_time = context.get_time()
+        if times.size == 0 or end_time > times[-1] + 1e-9 * self._sample_period_s:
+            times = np.append(times, end_time)
+            values = np.vstack([values, self._learning_signal_port.Eval(context)])
+        period_s = self.trial_period(context)
+        if abs(end_time - period_s) > 1e-6 * period_s:
+            raise RuntimeError(
+                f"learning at t = {end_time} s but the trial period is {period_s} s"
+            )
+        new_state = self._ilc.update(
+            self.learning_state(context), times, values, period_s
+        )
+        discrete_state.set_value(
+            self._signal_history_index, new_state.signal_history.ravel()
+        )
+        discrete_state.set_value(
+            self._term_history_index, new_state.term_history.ravel()
+        )
+        discrete_state.set_value(self._iteration_index, [new_state.iteration])
+        discrete_state.set_value(
+            self._playback_index,
+            self._playback_table(new_state.next_signal).ravel(),
+        )
+        discrete_state.set_value(self._sample_count_index, [0])
+
+    # ---- outputs ---------------------------------------------------------------
+    def _playback_table(self, signal: np.ndarray) -> np.ndarray:
+        """(3, N, dim): the signal and its first two derivatives along the grid."""
+        step = self._ilc.grid.step_s
+        rate = np.gradient(signal, step, axis=0, edge_order=2)
+        acceleration = np.gradient(rate, step, axis=0, edge_order=2)
+        return np.stack([signal, rate, acceleration])
+
+    def _calc_signal(self, context: Context, output: BasicVector, order: int) -> None:
+        grid = self._ilc.grid
+        alignment = self._ilc.alignment
+        period_s = self.trial_period(context)
+        sigma = float(alignment.grid_coordinate(grid, context.get_time(), period_s))
+        if order > 0 and sigma > grid.desired_period_s * (1 + 1e-12):
+            # Past Td the zero-fill alignment holds the last value: no motion.
+            output.SetFromVector(np.zeros(self._dim))
+            return
+        table = self._read(context, self._playback_index)
+        # Linear interpolation on the uniform grid, held at its ends.
+        position = min(max(sigma / grid.step_s, 0.0), grid.num_intervals)
+        index = min(int(position), grid.num_intervals - 1)
+        weight = position - index
+        row = self._dim * (order * grid.num_points + index)
+        lower = table[row : row + self._dim]
+        upper = table[row + self._dim : row + 2 * self._dim]
+        value = lower + weight * (upper - lower)
+        if order > 0:
+            value = value * alignment.grid_rate(grid, period_s) ** order
+        output.SetFromVector(value)
+
+    def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self.trial_period(context))

@@ -1,0 +1,152 @@
+"""Simulation I's Drake systems, one at a time, against independent values."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Sine
+from scipy.integrate import solve_ivp
+
+from scilc_drake.ilc import (
+    DTypeLaw,
+    LearningGrid,
+    PeriodVaryingILC,
+    StretchCompress,
+    Variation,
+    ZeroFill,
+)
+from scilc_drake.sim1 import Sim1Settings, run_sim1, sim1_desired_output
+from scilc_drake.systems.learner import IterativeLearner
+from scilc_drake.systems.paced_signal import PacedSignal
+from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
+
+
+@pytest.mark.parametrize("x, u", [(0.0, 0.0), (0.7, -0.3), (-2.0, 1.5)])
+def test_plant_derivatives_match_eq15(x, u):
+    plant = ScalarNonlinearPlant()
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState([x])
+    plant.GetInputPort("input").FixValue(context, [u])
+    derivative = plant.EvalTimeDerivatives(context).CopyToVector()[0]
+    assert derivative == pytest.approx(0.5 * np.sin(x) + 0.8 * np.cos(x) + 12 * u)
+    output = plant.GetOutputPort("output").Eval(context)[0]
+    assert output == pytest.approx(0.05 * x)
+
+
+def test_plant_default_state_is_x0():
+    context = ScalarNonlinearPlant(initial_state=0.25).CreateDefaultContext()
+    assert context.get_continuous_state_vector()[0] == 0.25
+
+
+@pytest.mark.parametrize("variation, expected", [("speed", 5.0), ("truncation", 4.0)])
+def test_paced_signal_plays_the_task_at_the_trial_pace(variation, expected):
+    system = PacedSignal(lambda t: np.array([t]), 1, 10.0, Variation.parse(variation))
+    context = system.CreateDefaultContext()
+    system.GetInputPort("trial_period").FixValue(context, [8.0])
+    context.SetTime(4.0)
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(expected)
+
+
+def _learner_with_sine(alignment, period_s):
+    grid = LearningGrid(10.0, 1000)
+    ilc = PeriodVaryingILC(grid, alignment, DTypeLaw((0.2, 0.18, 0.16, 0.14, 0.12)))
+    builder = DiagramBuilder()
+    learner = builder.AddNamedSystem("learner", IterativeLearner(ilc, 0.3))
+    sine = builder.AddSystem(Sine(amplitude=0.7, frequency=1.3, phase=0.2, size=1))
+    builder.Connect(sine.get_output_port(0), learner.GetInputPort("learning_signal"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    learner_context = learner.GetMyMutableContextFromRoot(context)
+    learner.set_trial_period(learner_context, period_s)
+    simulator.Initialize()
+    simulator.AdvanceTo(period_s)
+    return ilc, learner, learner_context
+
+
+@pytest.mark.parametrize("alignment", [StretchCompress(), ZeroFill()])
+@pytest.mark.parametrize("period_s", [9.37, 10.6])
+def test_learner_update_equals_the_core_on_the_same_samples(alignment, period_s):
+    ilc, learner, learner_context = _learner_with_sine(alignment, period_s)
+    times, values = learner.trial_samples(learner_context)
+    # Samples every 10 ms from t = 0, of the sine it was fed.
+    np.testing.assert_allclose(times, np.arange(times.size) * 0.01, atol=1e-9)
+    np.testing.assert_allclose(
+        values[:, 0], 0.7 * np.sin(1.3 * times + 0.2), atol=1e-12
+    )
+    before = learner.learning_state(learner_context)
+    times = np.append(times, period_s)  # the forced update adds the end sample
+    values = np.vstack([values, [[0.7 * np.sin(1.3 * period_s + 0.2)]]])
+    expected = ilc.update(before, times, values, period_s)
+    learner.ExecuteForcedEvents(learner_context, publish=False)
+    after = learner.learning_state(learner_context)
+    np.testing.assert_allclose(
+        after.signal_history, expected.signal_history, atol=1e-12
+    )
+    np.testing.assert_allclose(after.term_history, expected.term_history, atol=1e-12)
+    assert after.iteration == 1
+    assert learner.trial_samples(learner_context)[0].size == 0
+
+
+def test_learner_plays_the_signal_at_the_trial_pace():
+    grid = LearningGrid(10.0, 100)
+    ilc = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw((1.0,)))
+    initial = np.column_stack([grid.points**2])  # u(s) = s^2
+    learner = IterativeLearner(ilc, initial)
+    context = learner.CreateDefaultContext()
+    learner.set_trial_period(context, 8.0)
+    context.SetTime(4.0)  # s = 5
+    assert learner.GetOutputPort("signal").Eval(context)[0] == pytest.approx(25.0)
+    # du/dt = (Td/Ti) 2 s = 12.5; d2u/dt2 = (Td/Ti)^2 2 = 3.125
+    assert learner.GetOutputPort("signal_rate").Eval(context)[0] == pytest.approx(
+        12.5, rel=1e-9
+    )
+    assert learner.GetOutputPort("signal_acceleration").Eval(context)[
+        0
+    ] == pytest.approx(3.125, rel=1e-9)
+    assert learner.GetOutputPort("trial_period").Eval(context)[0] == 8.0
+
+
+def test_learner_rejects_a_period_longer_than_its_buffer():
+    ilc = PeriodVaryingILC(LearningGrid(10.0, 100), StretchCompress(), DTypeLaw((1.0,)))
+    learner = IterativeLearner(ilc, 0.0, max_period_s=12.0)
+    with pytest.raises(ValueError, match="exceeds"):
+        learner.set_trial_period(learner.CreateDefaultContext(), 13.0)
+
+
+def _independent_sim1(settings, periods):
+    """Simulation I's trial loop with SciPy's integrator and the core's law only."""
+    ilc = settings.make_ilc()
+    state = ilc.initial_state(0.0)
+    errors = []
+    for period_s in periods:
+
+        def input_at(t, state=state, period_s=period_s):
+            return ilc.signal_at(state, t, period_s)[0]
+
+        def dynamics(t, x, input_at=input_at):
+            return 0.5 * np.sin(x) + 0.8 * np.cos(x) + 12 * input_at(t)
+
+        times = np.arange(0.0, period_s, settings.grid_step_s)
+        times = np.append(times, period_s)
+        solution = solve_ivp(
+            dynamics, (0, period_s), [0.0], t_eval=times, rtol=1e-10, atol=1e-12,
+            max_step=0.005,
+        )  # fmt: skip
+        output = 0.05 * solution.y[0]
+        desired = sim1_desired_output(times * 10.0 / period_s)  # speed variation
+        error = desired - output
+        errors.append(np.max(np.abs(error)))
+        state = ilc.update(state, times, error, period_s)
+    return np.array(errors)
+
+
+def test_short_sim1_run_learns_and_matches_an_independent_integration():
+    settings = Sim1Settings(method="stretch", variation="speed", iterations=6, seed=1)
+    summary, trajectories = run_sim1(settings)
+    drake_errors = np.array([r["max_error"] for r in summary["iterations"]])
+    reference = _independent_sim1(settings, trajectories["periods"])
+    np.testing.assert_allclose(drake_errors, reference, rtol=2e-3)
+    # The error falls: iteration 6 is well below iteration 1.
+    assert drake_errors[-1] < 0.5 * drake_errors[0]
+    assert np.all(np.diff(drake_errors[1:]) < 0)
