@@ -1,0 +1,46 @@
+"""Simulation I for seeds 0-2 and every method x variation: the convergence table.
+
+Prints, per run, the iteration at which max_error first falls to 5 % of
+iteration 1's and the median of the last 10 iterations' max_error over
+iteration 1's. Runs the four pairs in parallel processes.
+
+    python examples/sim1_seed_table.py [--iterations 60] [--seeds 0 1 2]
+"""
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+from itertools import product
+
+import numpy as np
+
+from scilc_drake.results import first_iteration_below
+from scilc_drake.sim1 import Sim1Settings, run_sim1
+
+
+def one_run(job):
+    method, variation, seed, iterations = job
+    summary, _ = run_sim1(Sim1Settings(method, variation, iterations, seed))
+    errors = [r["max_error"] for r in summary["iterations"]]
+    return job, first_iteration_below(errors, 0.05), np.median(errors[-10:]) / errors[0]
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--iterations", type=int, default=60)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    args = parser.parse_args()
+    jobs = [
+        (method, variation, seed, args.iterations)
+        for method, variation, seed in product(
+            ["stretch", "zero-fill"], ["speed", "truncation"], args.seeds
+        )
+    ]
+    print("| method | variation | seed | first iteration <= 5 % | median last 10 / first |")
+    print("|---|---|---|---|---|")
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        for (method, variation, seed, _), first, ratio in pool.map(one_run, jobs):
+            print(f"| {method} | {variation} | {seed} | {first or 'never'} | {ratio:.4f} |")
+
+
+if __name__ == "__main__":
+    main()

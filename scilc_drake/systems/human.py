@@ -1,0 +1,126 @@
+"""The human partner: a spring towards the path they want, eq. (5)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from scilc_drake.arm import ArmKinematics, plane_to_world
+from scilc_drake.ilc import Variation
+from scilc_drake.trajectories import EllipseTrajectory
+
+
+class HumanPartner(LeafSystem):
+    """F_h = -K_h (X - X_h,i(t)) (eq. 5), applied to the arm at its end effector.
+
+    .. pydrake_system::
+
+        name: HumanPartner
+        input_ports:
+        - estimated_state
+        - trial_period
+        output_ports:
+        - interaction_force
+        - interaction_force_rate
+        - applied_spatial_force
+        - desired_position
+
+    The human's path X_h is played at trial i's pace (``speed``:
+    X_h(Td t / T_i); ``truncation``: X_h(t)). ``applied_spatial_force`` goes to
+    the plant's port of that name, so the human pushes the arm through the
+    physics; ``interaction_force`` is what a force sensor at the end effector
+    reads, and ``interaction_force_rate`` its time derivative
+    -K_h (Xdot - Xdot_h,i).
+
+    Args:
+        plant: the arm's finalized plant (kinematics on a scratch context).
+        end_effector: where the human holds the arm.
+        stiffness: K_h (2 x 2), positive definite.
+        desired_path: X_h as a function of task time.
+        desired_period_s: Td.
+        variation: how trial i's pace relates to Td.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        end_effector: Frame,
+        stiffness: np.ndarray,
+        desired_path: EllipseTrajectory,
+        desired_period_s: float,
+        variation: Variation,
+    ):
+        super().__init__()
+        self._kinematics = ArmKinematics(plant, end_effector)
+        self._plant = plant
+        self._body_index = end_effector.body().index()
+        self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
+        self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
+        self._desired_path = desired_path
+        self._desired_period_s = desired_period_s
+        self._variation = variation
+        self._state_port = self.DeclareVectorInputPort(
+            "estimated_state", plant.num_multibody_states()
+        )
+        self._trial_period_port = self.DeclareVectorInputPort("trial_period", 1)
+        self.DeclareVectorOutputPort("interaction_force", 2, self._calc_force)
+        self.DeclareVectorOutputPort("interaction_force_rate", 2, self._calc_force_rate)
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial_force,
+        )
+        self.DeclareVectorOutputPort(
+            "desired_position",
+            2,
+            self._calc_desired_position,
+            {self.time_ticket(), self._trial_period_port.ticket()},
+        )
+
+    def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """X_h,i(t) and its time derivative at the context's time."""
+        period_s = self._trial_period_port.Eval(context)[0]
+        task_time = self._variation.task_time(
+            context.get_time(), period_s, self._desired_period_s
+        )
+        rate = self._variation.task_rate(period_s, self._desired_period_s)
+        return (
+            self._desired_path.position(task_time),
+            rate * self._desired_path.velocity(task_time),
+        )
+
+    def _arm_motion(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        state = self._state_port.Eval(context)
+        plant_context = self._kinematics.set_state(state)
+        velocities = state[self._plant.num_positions() :]
+        position = self._kinematics.position(plant_context)
+        return position, self._kinematics.jacobian(plant_context) @ velocities
+
+    def _force(self, context: Context) -> np.ndarray:
+        position, _ = self._arm_motion(context)
+        desired_position, _ = self.desired(context)
+        return -self.stiffness @ (position - desired_position)  # eq. (5)
+
+    def _calc_force(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._force(context))
+
+    def _calc_force_rate(self, context: Context, output: BasicVector) -> None:
+        _, velocity = self._arm_motion(context)
+        _, desired_velocity = self.desired(context)
+        output.SetFromVector(-self.stiffness @ (velocity - desired_velocity))
+
+    def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body_index
+        applied.p_BoBq_B = self._p_BoEo_B
+        applied.F_Bq_W = SpatialForce(
+            tau=np.zeros(3), f=plane_to_world(self._force(context))
+        )
+        output.set_value([applied])
+
+    def _calc_desired_position(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self.desired(context)[0])

@@ -1,0 +1,122 @@
+"""The impedance controller of eq. (6), realising the impedance model (7)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from scilc_drake.arm import ArmKinematics
+
+
+class ImpedanceController(LeafSystem):
+    """Joint torques that make the arm obey Kv de/dt + Kp e = F_h (eq. 7), e = X - X_r.
+
+    .. pydrake_system::
+
+        name: ImpedanceController
+        input_ports:
+        - estimated_state
+        - reference
+        - reference_rate
+        - reference_acceleration
+        - interaction_force
+        - interaction_force_rate
+        output_ports:
+        - actuation
+
+    **How (7) is realised.** Eq. (6) as printed,
+    F = He e'' - Kv e' - Kp e + Ce e' + Ge, needs the acceleration e'' that the
+    torque it computes will cause: put into (4) it cancels to the *constraint*
+    Kv e' + Kp e = F_h, not to a torque. A first-order model on a second-order
+    arm fixes e', so it fixes e'' = Kv^-1 (dF_h/dt - Kp e'). This controller
+    commands that acceleration plus a term that pulls the state onto the
+    constraint: with z = Kv e' + Kp e - F_h,
+
+        e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z)     =>   dz/dt = -Lambda z,
+
+    so (7) holds exactly once z = 0 and z decays as exp(-Lambda t) otherwise (at
+    the start of a trial the arm is at rest while (7) asks for e' = Kv^-1 F_h).
+    The task-space command X''_cmd = X_r'' + e''_cmd becomes joint torques through
+    the plant's own model (computed torque, the joint-space form of eq. 6):
+
+        u = M(q) J^-1 (X''_cmd - Jdot v) + C(q, v) v - tau_g(q) - J^T F_h.
+
+    ``interaction_force_rate`` is dF_h/dt: on a robot, a filtered derivative of
+    the force sensor; here the human system's exact rate.
+
+    Args:
+        plant: the arm's finalized plant (used through a scratch context only).
+        end_effector: the frame where the human holds the arm.
+        stiffness: Kp (2 x 2), positive definite.
+        damping: Kv (2 x 2), positive definite.
+        constraint_rate: Lambda (1/s), how fast z decays.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        end_effector: Frame,
+        stiffness: np.ndarray,
+        damping: np.ndarray,
+        constraint_rate: float = 100.0,
+    ):
+        super().__init__()
+        self._kinematics = ArmKinematics(plant, end_effector)
+        self._plant = plant
+        actuation_matrix = plant.MakeActuationMatrix()  # generalized force = B u
+        if actuation_matrix.shape[0] != actuation_matrix.shape[1]:
+            raise ValueError("the impedance controller needs a fully actuated arm")
+        self._actuation_matrix_inverse = np.linalg.inv(actuation_matrix)
+        self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
+        self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
+        self._damping_inverse = np.linalg.inv(self.damping)
+        if constraint_rate <= 0:
+            raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
+        self.constraint_rate = float(constraint_rate)
+        state_size = plant.num_multibody_states()
+        self._state_port = self.DeclareVectorInputPort("estimated_state", state_size)
+        self._reference_port = self.DeclareVectorInputPort("reference", 2)
+        self._reference_rate_port = self.DeclareVectorInputPort("reference_rate", 2)
+        self._reference_acceleration_port = self.DeclareVectorInputPort(
+            "reference_acceleration", 2
+        )
+        self._force_port = self.DeclareVectorInputPort("interaction_force", 2)
+        self._force_rate_port = self.DeclareVectorInputPort("interaction_force_rate", 2)
+        self.DeclareVectorOutputPort(
+            "actuation", plant.num_actuators(), self._calc_actuation
+        )
+
+    def _calc_actuation(self, context: Context, output: BasicVector) -> None:
+        state = self._state_port.Eval(context)
+        plant, kinematics = self._plant, self._kinematics
+        plant_context = kinematics.set_state(state)
+        velocities = state[plant.num_positions() :]
+        J = kinematics.jacobian(plant_context)
+        position_error = kinematics.position(plant_context) - self._reference_port.Eval(
+            context
+        )
+        velocity_error = J @ velocities - self._reference_rate_port.Eval(context)
+        force = self._force_port.Eval(context)
+        Kp = self.stiffness
+        # z = 0 is the impedance model (7)
+        residual = self.damping @ velocity_error + Kp @ position_error - force
+        error_acceleration = self._damping_inverse @ (
+            self._force_rate_port.Eval(context)
+            - Kp @ velocity_error
+            - self.constraint_rate * residual
+        )
+        task_acceleration = (
+            self._reference_acceleration_port.Eval(context) + error_acceleration
+        )
+        joint_acceleration = np.linalg.solve(
+            J, task_acceleration - kinematics.bias_acceleration(plant_context)
+        )
+        torque = (
+            plant.CalcMassMatrix(plant_context) @ joint_acceleration
+            + plant.CalcBiasTerm(plant_context)
+            - plant.CalcGravityGeneralizedForces(plant_context)
+            - J.T @ force
+        )
+        output.SetFromVector(self._actuation_matrix_inverse @ torque)

@@ -1,0 +1,49 @@
+"""Planar task trajectories with closed-form derivatives (no Drake import)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EllipseTrajectory:
+    """X(t) = centre + [a cos(w t), b sin(w t)] (m), the paper's circles.
+
+    Args:
+        center_m: the centre (x, y).
+        semi_axes_m: (a, b); a circle when equal.
+        angular_rate: w (rad/s); the paper's 0.2 pi is one turn in Td = 10 s.
+    """
+
+    center_m: tuple[float, float]
+    semi_axes_m: tuple[float, float]
+    angular_rate: float
+
+    def _phase(self, time_s):
+        return self.angular_rate * np.asarray(time_s, dtype=float)
+
+    def position(self, time_s) -> np.ndarray:
+        """(2,) for a scalar time, (n, 2) for n times."""
+        phase = self._phase(time_s)
+        a, b = self.semi_axes_m
+        return np.stack(
+            [self.center_m[0] + a * np.cos(phase), self.center_m[1] + b * np.sin(phase)],
+            axis=-1,
+        )
+
+    def velocity(self, time_s) -> np.ndarray:
+        phase, w = self._phase(time_s), self.angular_rate
+        a, b = self.semi_axes_m
+        return np.stack([-a * w * np.sin(phase), b * w * np.cos(phase)], axis=-1)
+
+    def acceleration(self, time_s) -> np.ndarray:
+        phase, w = self._phase(time_s), self.angular_rate
+        a, b = self.semi_axes_m
+        return np.stack([-a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase)], axis=-1)
+
+
+# Simulation II of the paper.
+HUMAN_DESIRED = EllipseTrajectory((0.4, 0.0), (0.2, 0.2), 0.2 * np.pi)  # X_h = X_d
+FIRST_REFERENCE = EllipseTrajectory((0.5, 0.0), (0.1, 0.12), 0.2 * np.pi)  # X_r(1)

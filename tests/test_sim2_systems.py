@@ -1,0 +1,290 @@
+"""Simulation II's systems against hand computations and closed-form solutions."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    ExternallyAppliedSpatialForce,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+from scipy.integrate import solve_ivp
+
+from scilc_drake.arm import ArmKinematics, add_arm, plane_to_world
+from scilc_drake.ilc import Variation
+from scilc_drake.sim2 import (
+    Sim2Settings,
+    build_sim2_diagram,
+    make_simulator,
+    run_sim2,
+    start_configuration,
+)
+from scilc_drake.systems.human import HumanPartner
+from scilc_drake.systems.impedance import ImpedanceController
+from scilc_drake.trajectories import EllipseTrajectory
+
+Kh = np.diag([0.12, 0.14])
+Kp = np.diag([20.0, 30.0])
+Kv = np.diag([6.8, 7.5])
+M_LINK, L_LINK, LC_LINK, I_LINK, G = 2.0, 2.0, 1.0, 1.0, 9.81
+
+
+def hand_position(q):
+    q1, q12 = q[0], q[0] + q[1]
+    return np.array(
+        [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.sin(q1) + 2 * np.sin(q12)]
+    )
+
+
+def hand_jacobian(q):
+    q1, q12 = q[0], q[0] + q[1]
+    return np.array(
+        [
+            [-2 * np.sin(q1) - 2 * np.sin(q12), -2 * np.sin(q12)],
+            [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.cos(q12)],
+        ]
+    )
+
+
+def hand_mass_matrix(q):
+    m, l, lc, inertia = M_LINK, L_LINK, LC_LINK, I_LINK
+    c2 = np.cos(q[1])
+    m11 = 2 * inertia + m * lc**2 + m * (l**2 + lc**2 + 2 * l * lc * c2)
+    m12 = inertia + m * (lc**2 + l * lc * c2)
+    return np.array([[m11, m12], [m12, inertia + m * lc**2]])
+
+
+def hand_gravity_torque(q):
+    # tau_g = -dV/dq with V = m g (heights of the two centres of mass).
+    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+    return -np.array(
+        [
+            (M_LINK * LC_LINK + M_LINK * L_LINK) * G * c1 + M_LINK * LC_LINK * G * c12,
+            M_LINK * LC_LINK * G * c12,
+        ]
+    )
+
+
+def make_plant():
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    end_effector = add_arm(plant)
+    plant.Finalize()
+    return builder, plant, end_effector
+
+
+def test_human_force_and_joint_torques_match_a_hand_computation():
+    _, plant, end_effector = make_plant()
+    path = EllipseTrajectory((0.4, 0.0), (0.2, 0.2), 0.2 * np.pi)
+    human = HumanPartner(plant, end_effector, Kh, path, 10.0, Variation.SPEED)
+    q, v = np.array([0.3, 0.5]), np.array([0.1, -0.2])
+    context = human.CreateDefaultContext()
+    context.SetTime(2.5)
+    human.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
+    human.GetInputPort("trial_period").FixValue(context, [8.0])
+    tau = 10.0 * 2.5 / 8.0  # speed variation: X_h(Td t / T_i)
+    X_h = np.array(
+        [0.2 * np.cos(0.2 * np.pi * tau) + 0.4, 0.2 * np.sin(0.2 * np.pi * tau)]
+    )
+    Xdot_h = (
+        (10.0 / 8.0)
+        * 0.2
+        * 0.2
+        * np.pi
+        * np.array([-np.sin(0.2 * np.pi * tau), np.cos(0.2 * np.pi * tau)])
+    )
+    force = -Kh @ (hand_position(q) - X_h)  # eq. (5)
+    force_rate = -Kh @ (hand_jacobian(q) @ v - Xdot_h)
+    np.testing.assert_allclose(
+        human.GetOutputPort("interaction_force").Eval(context), force, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        human.GetOutputPort("interaction_force_rate").Eval(context),
+        force_rate,
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        human.GetOutputPort("desired_position").Eval(context), X_h, atol=1e-12
+    )
+    # Through the physics: with no actuation and v = 0 the plant accelerates by
+    # M^-1 (tau_g + J^T F_h), every term by hand.
+    spatial = human.GetOutputPort("applied_spatial_force").Eval(context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q)
+    plant.get_actuation_input_port().FixValue(plant_context, np.zeros(2))
+    plant.get_applied_spatial_force_input_port().FixValue(plant_context, spatial)
+    accelerations = plant.EvalTimeDerivatives(plant_context).CopyToVector()[2:]
+    joint_torque = hand_jacobian(q).T @ force
+    expected = np.linalg.solve(
+        hand_mass_matrix(q), hand_gravity_torque(q) + joint_torque
+    )
+    np.testing.assert_allclose(accelerations, expected, rtol=1e-10, atol=1e-12)
+    assert np.linalg.norm(joint_torque) > 1e-3  # the force matters in this check
+
+
+class KnownForce(LeafSystem):
+    """F(t) = F0 + F1 sin(w t) at the end effector, with its rate."""
+
+    def __init__(self, body_index, constant, amplitude, angular_rate):
+        super().__init__()
+        self._body_index = body_index
+        self._constant = np.asarray(constant)
+        self._amplitude = np.asarray(amplitude)
+        self._w = angular_rate
+        self.DeclareVectorOutputPort("force", 2, self._calc_force)
+        self.DeclareVectorOutputPort("force_rate", 2, self._calc_rate)
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_spatial,
+        )
+
+    def force(self, t):
+        return self._constant + self._amplitude * np.sin(self._w * t)
+
+    def _calc_force(self, context, output: BasicVector):
+        output.SetFromVector(self.force(context.get_time()))
+
+    def _calc_rate(self, context, output: BasicVector):
+        t = context.get_time()
+        output.SetFromVector(self._amplitude * self._w * np.cos(self._w * t))
+
+    def _calc_spatial(self, context, output):
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body_index
+        applied.p_BoBq_B = np.zeros(3)
+        applied.F_Bq_W = SpatialForce(
+            np.zeros(3), plane_to_world(self.force(context.get_time()))
+        )
+        output.set_value([applied])
+
+
+def closed_loop_with_known_force(constant, amplitude, angular_rate, duration):
+    builder, plant, end_effector = make_plant()
+    kinematics = ArmKinematics(plant, end_effector)
+    q0 = kinematics.solve_positions([0.6, 0.0], [1.4, -2.8])
+    X_r = kinematics.position(kinematics.set_positions(q0))
+    controller = builder.AddSystem(ImpedanceController(plant, end_effector, Kp, Kv))
+    source = builder.AddSystem(
+        KnownForce(end_effector.body().index(), constant, amplitude, angular_rate)
+    )
+    reference = builder.AddSystem(ConstantVectorSource(X_r))
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    builder.Connect(
+        plant.get_state_output_port(), controller.GetInputPort("estimated_state")
+    )
+    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(zero.get_output_port(), controller.GetInputPort("reference_rate"))
+    builder.Connect(
+        zero.get_output_port(), controller.GetInputPort("reference_acceleration")
+    )
+    builder.Connect(
+        source.GetOutputPort("force"), controller.GetInputPort("interaction_force")
+    )
+    builder.Connect(
+        source.GetOutputPort("force_rate"),
+        controller.GetInputPort("interaction_force_rate"),
+    )
+    builder.Connect(
+        source.GetOutputPort("applied_spatial_force"),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    builder.Connect(
+        controller.GetOutputPort("actuation"), plant.get_actuation_input_port()
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-9)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    # Start on the impedance model: e(0) = 0 and Kv e'(0) = F(0).
+    Xdot0 = np.linalg.solve(Kv, source.force(0.0))
+    v0 = np.linalg.solve(kinematics.jacobian(kinematics.set_positions(q0)), Xdot0)
+    plant.SetPositions(plant_context, q0)
+    plant.SetVelocities(plant_context, v0)
+    times = np.linspace(0, duration, 41)
+    errors = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        X = kinematics.position(
+            kinematics.set_positions(plant.GetPositions(plant_context))
+        )
+        errors.append(X - X_r)
+    return times, np.array(errors)
+
+
+def test_controller_realises_eq7_under_a_constant_force():
+    force = np.array([0.4, -0.3])
+    times, errors = closed_loop_with_known_force(force, np.zeros(2), 0.0, 2.0)
+    # Kv e' + Kp e = F, e(0) = 0:  e = Kp^-1 F (1 - exp(-Kp t / Kv)), per axis.
+    rate = np.diag(Kp) / np.diag(Kv)
+    expected = (force / np.diag(Kp)) * (1 - np.exp(-np.outer(times, rate)))
+    np.testing.assert_allclose(errors, expected, atol=1e-4)
+    assert np.abs(expected).max() > 1e-2  # a motion far larger than the tolerance
+
+
+def test_controller_realises_eq7_under_a_sinusoidal_force():
+    amplitude, w = np.array([0.5, 0.8]), 2.0
+    times, errors = closed_loop_with_known_force(np.zeros(2), amplitude, w, 4.0)
+    kp, kv = np.diag(Kp), np.diag(Kv)
+    denominator = kp**2 + (kv * w) ** 2
+    expected = (amplitude / denominator) * (
+        kp * np.sin(w * times[:, None]) - kv * w * np.cos(w * times[:, None])
+    ) + (amplitude * kv * w / denominator) * np.exp(-np.outer(times, kp / kv))
+    np.testing.assert_allclose(errors, expected, atol=1e-4)
+    assert np.abs(expected).max() > 1e-2
+
+
+def test_first_trial_matches_an_independent_integration_of_the_impedance_loop():
+    settings = Sim2Settings(iterations=1)
+    summary, trajectories = run_sim2(settings)
+    t = trajectories["time_001"]
+    X = trajectories["X_001"]
+    X_r, X_h = settings.first_reference, settings.human_path
+    Lam = settings.constraint_rate
+    Kv_inv = np.linalg.inv(Kv)
+
+    # The exact controller cancels the arm: what is left is e = X - X_r with
+    #   Kv e'' = dF/dt - Kp e' - Lambda (Kv e' + Kp e - F),  F = -Kh (X_r + e - X_h).
+    def realised(time, y):
+        e, edot = y[:2], y[2:]
+        force = -Kh @ (X_r.position(time) + e - X_h.position(time))
+        force_rate = -Kh @ (X_r.velocity(time) + edot - X_h.velocity(time))
+        residual = Kv @ edot + Kp @ e - force
+        return np.concatenate(
+            [edot, Kv_inv @ (force_rate - Kp @ edot - Lam * residual)]
+        )
+
+    y0 = np.concatenate([np.zeros(2), -X_r.velocity(0.0)])  # arm at rest at A
+    exact = solve_ivp(realised, (0, 10), y0, t_eval=t, rtol=1e-10, atol=1e-12)
+    X_model = X_r.position(t) + exact.y[:2].T
+    np.testing.assert_allclose(X, X_model, atol=1e-4)
+
+    # And the first-order model (9) itself: Kv e' + (Kp + Kh) e = Kh (X_h - X_r).
+    def first_order(time, e):
+        return Kv_inv @ (Kh @ (X_h.position(time) - X_r.position(time)) - (Kp + Kh) @ e)
+
+    model9 = solve_ivp(
+        first_order, (0, 10), np.zeros(2), t_eval=t, rtol=1e-10, atol=1e-12
+    )
+    np.testing.assert_allclose(X, X_r.position(t) + model9.y.T, atol=1e-3)
+    # The human pulls the arm off X_r(1) but the arm stays near it (Kh << Kp).
+    assert summary["iterations"][0]["max_error"] > 0.1
+
+
+def test_start_configuration_puts_the_end_effector_at_a():
+    settings = Sim2Settings()
+    parts = build_sim2_diagram(settings)
+    q = start_configuration(settings, parts.kinematics)
+    np.testing.assert_allclose(hand_position(q), [0.6, 0.0], atol=1e-12)
+    make_simulator(settings, parts)  # the diagram builds and simulates
+
+
+def test_unreachable_start_is_an_error():
+    settings = Sim2Settings(start_point_m=(5.0, 0.0))
+    parts = build_sim2_diagram(settings)
+    with pytest.raises(ValueError, match="cannot reach"):
+        start_configuration(settings, parts.kinematics)
