@@ -23,7 +23,8 @@ demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/scilc sim1 --out results/sim1
 
 test: $(TEST_STAMP)
-	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=none $(BIN)/python -m pytest -q
+	bash scripts/ensure-chromium.sh
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff format --check . && $(BIN)/ruff check .

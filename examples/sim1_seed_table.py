@@ -35,11 +35,15 @@ def main():
             ["stretch", "zero-fill"], ["speed", "truncation"], args.seeds
         )
     ]
-    print("| method | variation | seed | first iteration <= 5 % | median last 10 / first |")
+    print(
+        "| method | variation | seed | first iteration <= 5 % | median last 10 / first |"
+    )
     print("|---|---|---|---|---|")
     with ProcessPoolExecutor(max_workers=2) as pool:
         for (method, variation, seed, _), first, ratio in pool.map(one_run, jobs):
-            print(f"| {method} | {variation} | {seed} | {first or 'never'} | {ratio:.4f} |")
+            print(
+                f"| {method} | {variation} | {seed} | {first or 'never'} | {ratio:.4f} |"
+            )
 
 
 if __name__ == "__main__":

@@ -74,7 +74,9 @@ class ArmKinematics:
     def position(self, context: Context) -> np.ndarray:
         """X: the end effector's position in the plane (2,)."""
         world = self.plant.world_frame()
-        p_WE = self.plant.CalcPointsPositions(context, self.end_effector, [0, 0, 0], world)
+        p_WE = self.plant.CalcPointsPositions(
+            context, self.end_effector, [0, 0, 0], world
+        )
         return p_WE[self._rows, 0]
 
     def jacobian(self, context: Context) -> np.ndarray:

@@ -80,6 +80,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim1 = commands.add_parser("sim1", help="Simulation I: the scalar nonlinear system")
     _add_common(sim1, "results/sim1", 60)
+    sim2 = commands.add_parser(
+        "sim2", help="Simulation II: the human-robot diagram (arm, human, ILC)"
+    )
+    sim2.add_argument(
+        "--law", choices=["impedance-inverse", "eq27"], default="impedance-inverse",
+        help="learning law (default: impedance-inverse, the project's; eq27 is the paper's)",
+    )  # fmt: skip
+    sim2.add_argument(
+        "--periods", choices=["table1", "gaussian"], default="table1",
+        help="period schedule (default: table1; gaussian draws N(10 s, 0.5 s))",
+    )  # fmt: skip
+    sim2.add_argument("--meshcat", action="store_true", help="draw live in Meshcat")
+    sim2.add_argument(
+        "--record", type=Path, metavar="FILE.html",
+        help="save the run as a self-contained Meshcat HTML recording",
+    )  # fmt: skip
+    _add_common(sim2, "results/sim2", 30)
     return parser
 
 
@@ -134,10 +151,71 @@ def _run_sim1(args) -> int:
     return 0
 
 
+def _start_meshcat():
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    return Meshcat(MeshcatParams(port=0, host="localhost"))
+
+
+def _run_sim2(args) -> int:
+    from scilc_drake.results import write_json, write_npz
+    from scilc_drake.sim2 import Sim2Settings, run_sim2
+
+    settings = Sim2Settings(
+        law=args.law,
+        method=args.method,
+        variation=args.variation,
+        periods=args.periods,
+        iterations=args.iterations,
+        seed=args.seed,
+    )
+    out = _writable_folder(args.out)
+    if args.record is not None:
+        _writable_folder(args.record.parent if str(args.record.parent) else Path("."))
+        if args.record.suffix.lower() != ".html":
+            raise UsageError(f"--record needs an .html file name, got {args.record}")
+    meshcat = _start_meshcat() if args.meshcat else None
+    on_trial = None
+    if meshcat is not None:
+        from scilc_drake.visualization import draw_desired_path, draw_trial_paths
+
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+        draw_desired_path(meshcat, settings.human_path, settings.desired_period_s)
+
+        def on_trial(trial, X, parts):
+            draw_trial_paths(meshcat, "paths/latest", trial.values("reference"), X)
+
+    progress = _Progress(settings.iterations, args.quiet, "sim2")
+    try:
+        summary, trajectories = run_sim2(
+            settings, progress=progress, meshcat=meshcat, on_trial=on_trial
+        )
+    finally:
+        progress.close()
+    write_npz(out / "trajectories.npz", trajectories)
+    write_json(out / "summary.json", summary)
+    if args.record is not None:
+        from scilc_drake.visualization import record_run
+
+        record_run(meshcat or _start_meshcat(), settings, trajectories, args.record)
+    if not args.quiet:
+        last = summary["iterations"][-1]
+        print(
+            f"sim2 {settings.law}/{settings.method}/{settings.variation}: iteration "
+            f"{last['iteration']} max_error {last['max_error']:.4g} m, "
+            f"max_force {last['max_force']:.4g} N -> {out}"
+        )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        handlers = {"sim1": _run_sim1}
+        if getattr(args, "quiet", False):
+            import logging
+
+            logging.getLogger("drake").setLevel(logging.WARNING)  # errors only
+        handlers = {"sim1": _run_sim1, "sim2": _run_sim2}
         return handlers[args.command](args)
     except UsageError as error:
         print(f"scilc: error: {error}", file=sys.stderr)

@@ -29,6 +29,9 @@ def _atomic_write(path: Path, write) -> None:
             write(stream)
             stream.flush()
             os.fsync(stream.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; files read as usual
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
@@ -38,6 +41,10 @@ def _atomic_write(path: Path, write) -> None:
 def write_json(path: Path, data: dict) -> None:
     """Write beside, then rename: a reader never sees a half-written file."""
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"
+    _atomic_write(path, lambda stream: stream.write(text.encode()))
+
+
+def write_text(path: Path, text: str) -> None:
     _atomic_write(path, lambda stream: stream.write(text.encode()))
 
 

@@ -129,7 +129,9 @@ def build_sim2_diagram(
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    end_effector = add_arm(plant, settings.urdf_path, end_effector_frame=settings.end_effector_frame)
+    end_effector = add_arm(
+        plant, settings.urdf_path, end_effector_frame=settings.end_effector_frame
+    )
     plant.Finalize()
     kinematics = ArmKinematics(plant, end_effector)
     Td = settings.desired_period_s
@@ -148,7 +150,9 @@ def build_sim2_diagram(
     )
     human = builder.AddNamedSystem(
         "human",
-        HumanPartner(plant, end_effector, settings.Kh, settings.human_path, Td, variation),
+        HumanPartner(
+            plant, end_effector, settings.Kh, settings.human_path, Td, variation
+        ),
     )
     controller = builder.AddNamedSystem(
         "controller",
@@ -238,9 +242,13 @@ def make_simulator(settings: Sim2Settings, parts: Sim2Diagram) -> Simulator:
     return simulator
 
 
-def start_configuration(settings: Sim2Settings, kinematics: ArmKinematics) -> np.ndarray:
+def start_configuration(
+    settings: Sim2Settings, kinematics: ArmKinematics
+) -> np.ndarray:
     """Joint angles that put the end effector at the start point A."""
-    return kinematics.solve_positions(settings.start_point_m, settings.start_joint_guess)
+    return kinematics.solve_positions(
+        settings.start_point_m, settings.start_joint_guess
+    )
 
 
 def end_effector_positions(kinematics: ArmKinematics, states: np.ndarray) -> np.ndarray:

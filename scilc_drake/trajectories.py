@@ -29,7 +29,10 @@ class EllipseTrajectory:
         phase = self._phase(time_s)
         a, b = self.semi_axes_m
         return np.stack(
-            [self.center_m[0] + a * np.cos(phase), self.center_m[1] + b * np.sin(phase)],
+            [
+                self.center_m[0] + a * np.cos(phase),
+                self.center_m[1] + b * np.sin(phase),
+            ],
             axis=-1,
         )
 

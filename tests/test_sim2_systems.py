@@ -50,10 +50,10 @@ def hand_jacobian(q):
 
 
 def hand_mass_matrix(q):
-    m, l, lc, inertia = M_LINK, L_LINK, LC_LINK, I_LINK
+    m, length, lc, inertia = M_LINK, L_LINK, LC_LINK, I_LINK
     c2 = np.cos(q[1])
-    m11 = 2 * inertia + m * lc**2 + m * (l**2 + lc**2 + 2 * l * lc * c2)
-    m12 = inertia + m * (lc**2 + l * lc * c2)
+    m11 = 2 * inertia + m * lc**2 + m * (length**2 + lc**2 + 2 * length * lc * c2)
+    m12 = inertia + m * (lc**2 + length * lc * c2)
     return np.array([[m11, m12], [m12, inertia + m * lc**2]])
 
 

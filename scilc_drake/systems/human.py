@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import Frame
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from scilc_drake.arm import ArmKinematics, plane_to_world
 from scilc_drake.ilc import Variation
@@ -67,12 +67,41 @@ class HumanPartner(LeafSystem):
             "estimated_state", plant.num_multibody_states()
         )
         self._trial_period_port = self.DeclareVectorInputPort("trial_period", 1)
-        self.DeclareVectorOutputPort("interaction_force", 2, self._calc_force)
-        self.DeclareVectorOutputPort("interaction_force_rate", 2, self._calc_force_rate)
+        # F_h and dF_h/dt together, computed once per (time, state) for all outputs.
+        interaction_tickets = {
+            self.time_ticket(),
+            self._state_port.ticket(),
+            self._trial_period_port.ticket(),
+        }
+        self._interaction = self.DeclareCacheEntry(
+            description="interaction force and its rate",
+            value_producer=ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((2, 2))).Clone,
+                calc=self._calc_interaction,
+            ),
+            prerequisites_of_calc=interaction_tickets,
+        )
+        self.DeclareVectorOutputPort(
+            "interaction_force",
+            2,
+            lambda context, output: output.SetFromVector(
+                self._interaction.Eval(context)[0]
+            ),
+            {self._interaction.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "interaction_force_rate",
+            2,
+            lambda context, output: output.SetFromVector(
+                self._interaction.Eval(context)[1]
+            ),
+            {self._interaction.ticket()},
+        )
         self.DeclareAbstractOutputPort(
             "applied_spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_force,
+            {self._interaction.ticket()},
         )
         self.DeclareVectorOutputPort(
             "desired_position",
@@ -93,32 +122,23 @@ class HumanPartner(LeafSystem):
             rate * self._desired_path.velocity(task_time),
         )
 
-    def _arm_motion(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+    def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
         state = self._state_port.Eval(context)
         plant_context = self._kinematics.set_state(state)
         velocities = state[self._plant.num_positions() :]
         position = self._kinematics.position(plant_context)
-        return position, self._kinematics.jacobian(plant_context) @ velocities
-
-    def _force(self, context: Context) -> np.ndarray:
-        position, _ = self._arm_motion(context)
-        desired_position, _ = self.desired(context)
-        return -self.stiffness @ (position - desired_position)  # eq. (5)
-
-    def _calc_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._force(context))
-
-    def _calc_force_rate(self, context: Context, output: BasicVector) -> None:
-        _, velocity = self._arm_motion(context)
-        _, desired_velocity = self.desired(context)
-        output.SetFromVector(-self.stiffness @ (velocity - desired_velocity))
+        velocity = self._kinematics.jacobian(plant_context) @ velocities
+        desired_position, desired_velocity = self.desired(context)
+        force = -self.stiffness @ (position - desired_position)  # eq. (5)
+        force_rate = -self.stiffness @ (velocity - desired_velocity)
+        value.set_value(np.stack([force, force_rate]))
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body_index
         applied.p_BoBq_B = self._p_BoEo_B
         applied.F_Bq_W = SpatialForce(
-            tau=np.zeros(3), f=plane_to_world(self._force(context))
+            tau=np.zeros(3), f=plane_to_world(self._interaction.Eval(context)[0])
         )
         output.set_value([applied])
 

@@ -1,0 +1,98 @@
+"""The Meshcat recording, opened in headless Chromium as a reader would.
+
+The only test that opens a Meshcat server: the suite runs with
+DRAKE_ALLOW_NETWORK=package_map, which forbids Meshcat (Drake's Parser needs
+'package_map' merely to be constructed; it downloads nothing for our URDF),
+and this test allows 'meshcat' for itself. It needs
+Debian's chromium: `make test` and .ci/run install it when missing; CI sets
+SCILC_REQUIRE_BROWSER=1 so a missing browser fails instead of skipping.
+"""
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib import image as mpimg
+
+from scilc_drake.sim2 import Sim2Settings, run_sim2
+from scilc_drake.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+if CHROMIUM is None and os.environ.get("SCILC_REQUIRE_BROWSER"):
+    raise RuntimeError("SCILC_REQUIRE_BROWSER is set but chromium is not installed")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="Debian's chromium is not installed"
+)
+
+
+def screenshot(html_path: Path, png_path: Path) -> list[str]:
+    """Load the page, let it render, screenshot it; returns the errors it logged."""
+    from playwright.sync_api import sync_playwright
+
+    errors = []
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=CHROMIUM, args=CHROMIUM_ARGS
+        )
+        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page.on(
+            "console", lambda m: errors.append(m.text) if m.type == "error" else None
+        )
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(html_path.as_uri())
+        page.wait_for_timeout(3000)
+        page.screenshot(path=str(png_path))
+        browser.close()
+    return errors
+
+
+def pixels_near(picture: np.ndarray, rgba, tolerance=0.12) -> int:
+    target = np.array([rgba.r(), rgba.g(), rgba.b()])
+    return int(np.sum(np.all(np.abs(picture[..., :3] - target) < tolerance, axis=-1)))
+
+
+def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    settings = Sim2Settings(iterations=2, periods_s=[3.0, 2.5])
+    _, trajectories = run_sim2(settings)
+
+    empty_meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    empty_html = tmp_path / "empty.html"
+    empty_html.write_text(empty_meshcat.StaticHtml())
+
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    html_path = tmp_path / "run.html"
+    html = record_run(meshcat, settings, trajectories, html_path)
+    assert html_path.read_text() == html
+    assert "animation" in html.lower()
+
+    empty_errors = screenshot(empty_html, tmp_path / "empty.png")
+    run_errors = screenshot(html_path, tmp_path / "run.png")
+    assert run_errors == [], run_errors
+    assert empty_errors == [], empty_errors
+
+    empty = mpimg.imread(tmp_path / "empty.png")
+    run = mpimg.imread(tmp_path / "run.png")
+    assert empty.shape == run.shape
+    changed = np.mean(np.any(np.abs(run[..., :3] - empty[..., :3]) > 0.05, axis=-1))
+    assert changed > 0.02, (
+        f"only {changed:.2%} of the pixels differ from an empty scene"
+    )
+    # The human's red circle and the green actual path are drawn; not in the empty scene.
+    assert pixels_near(run, DESIRED_COLOR) > 50
+    assert pixels_near(run, ACTUAL_COLOR) > 20
+    assert pixels_near(empty, DESIRED_COLOR) == 0
