@@ -1,0 +1,60 @@
+"""Simulation II for every law x method (speed variation, Table I periods).
+
+Prints the iteration at which max_error and max_force first fall to 5 % of
+iteration 1's, the final values, the bound (24) and the wall time per trial.
+
+    python examples/sim2_law_table.py [--iterations 30]
+"""
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+from itertools import product
+
+from scilc_drake.results import first_iteration_below
+from scilc_drake.sim2 import Sim2Settings, run_sim2
+
+
+def one_run(job):
+    law, method, iterations = job
+    started = time.perf_counter()
+    summary, _ = run_sim2(Sim2Settings(law=law, method=method, iterations=iterations))
+    wall_per_trial = (time.perf_counter() - started) / iterations
+    records = summary["iterations"]
+    errors = [r["max_error"] for r in records]
+    forces = [r["max_force"] for r in records]
+    return (
+        job,
+        first_iteration_below(errors, 0.05),
+        first_iteration_below(forces, 0.05),
+        errors[-1],
+        forces[-1],
+        summary["bound_24"],
+        wall_per_trial,
+    )
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--iterations", type=int, default=30)
+    args = parser.parse_args()
+    jobs = list(
+        product(
+            ["impedance-inverse", "eq27"], ["stretch", "zero-fill"], [args.iterations]
+        )
+    )
+    print(
+        "| law | method | max_error <= 5 % at | max_force <= 5 % at | final max_error (m) "
+        "| final max_force (N) | bound (24) | wall s / trial |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        for (law, method, _), e5, f5, e, f, bound, wall in pool.map(one_run, jobs):
+            print(
+                f"| {law} | {method} | {e5 or 'never'} | {f5 or 'never'} | {e:.3g} "
+                f"| {f:.3g} | {bound:.4f} | {wall:.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
