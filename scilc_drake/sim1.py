@@ -45,7 +45,9 @@ class Sim1Settings:
     input_gain: float = 12.0  # B
     output_gain: float = 0.05  # C
     initial_state: float = 0.0  # x(0)
-    grid_step_s: float = 0.01  # learning grid and sampling step
+    grid_step_s: float = 0.01  # the learning s-grid
+    sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
+    max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
     integrator_accuracy: float = 1e-7
     max_step_s: float = 0.01
     periods_s: list[float] = field(default_factory=list)  # overrides the draw
@@ -98,7 +100,8 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
         IterativeLearner(
             settings.make_ilc(),
             initial_signal=0.0,  # u_0 = 0
-            sample_period_s=settings.grid_step_s,
+            sample_period_s=settings.sample_period_s,
+            max_samples_per_second=settings.max_samples_per_second,
             max_period_s=max_period_s,
         ),
     )
@@ -122,9 +125,13 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     builder.Connect(negate.get_output_port(), error.get_input_port(1))
     builder.Connect(error.get_output_port(), learner.GetInputPort("learning_signal"))
 
-    triggers = {TriggerType.kPeriodic, TriggerType.kForced}
+    # Loggers record when the learner samples: every period, or every step.
+    sampling = (
+        TriggerType.kPeriodic if settings.sample_period_s > 0 else TriggerType.kPerStep
+    )
+    triggers = {sampling, TriggerType.kForced}
     loggers = {
-        name: LogVectorOutput(port, builder, triggers, settings.grid_step_s)
+        name: LogVectorOutput(port, builder, triggers, settings.sample_period_s)
         for name, port in {
             "output": plant.GetOutputPort("output"),
             "desired": desired.GetOutputPort("desired"),

@@ -54,8 +54,10 @@ class Sim2Settings:
     start_joint_guess: tuple[float, float] = (1.4, -2.8)  # picks the elbow-up branch
     urdf_path: str = str(DEFAULT_URDF)
     end_effector_frame: str = "end_effector"
-    grid_step_s: float = 0.01
-    integrator_accuracy: float = 1e-6
+    grid_step_s: float = 0.01  # the learning s-grid
+    sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
+    max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
+    integrator_accuracy: float = 1e-4
     max_step_s: float = 0.01
     periods_s: list[float] = field(default_factory=list)  # overrides the schedule
 
@@ -144,7 +146,8 @@ def build_sim2_diagram(
         IterativeLearner(
             ilc,
             initial_reference,
-            sample_period_s=settings.grid_step_s,
+            sample_period_s=settings.sample_period_s,
+            max_samples_per_second=settings.max_samples_per_second,
             max_period_s=max_period_s,
         ),
     )
@@ -202,9 +205,13 @@ def build_sim2_diagram(
         force_filter.get_output_port(), learner.GetInputPort("learning_signal")
     )
 
-    triggers = {TriggerType.kPeriodic, TriggerType.kForced}
+    # Loggers record when the learner samples: every period, or every step.
+    sampling = (
+        TriggerType.kPeriodic if settings.sample_period_s > 0 else TriggerType.kPerStep
+    )
+    triggers = {sampling, TriggerType.kForced}
     loggers = {
-        name: LogVectorOutput(port, builder, triggers, settings.grid_step_s)
+        name: LogVectorOutput(port, builder, triggers, settings.sample_period_s)
         for name, port in {
             "state": state,
             "reference": learner.GetOutputPort("signal"),

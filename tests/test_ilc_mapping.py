@@ -29,9 +29,9 @@ def test_identity_when_period_equals_desired():
     t = GRID.points.copy()
     values = np.sin(t) + t**2
     on_grid, _ = StretchCompress().to_grid(GRID, t, values, 10.0)
-    np.testing.assert_array_equal(on_grid, values)
+    np.testing.assert_allclose(on_grid, values, rtol=0, atol=1e-12)
     back = StretchCompress().from_grid(GRID, on_grid, t, 10.0)
-    np.testing.assert_array_equal(back, values)
+    np.testing.assert_allclose(back, values, rtol=0, atol=1e-12)
 
 
 def test_stretch_of_short_trial_and_compress_of_long_trial():

@@ -15,7 +15,9 @@ from scilc_drake.ilc.mapping import (
     StretchCompress,
     Variation,
     ZeroFill,
+    evaluate_spline,
     make_alignment,
+    spline_coefficients,
 )
 from scilc_drake.ilc.periods import (
     TABLE_I_EVEN_PERIODS_S,
@@ -35,9 +37,11 @@ __all__ = [
     "Variation",
     "ZeroFill",
     "convergence_bound",
+    "evaluate_spline",
     "gaussian_periods",
     "grid_derivative",
     "iteration_average",
     "make_alignment",
+    "spline_coefficients",
     "table1_periods",
 ]

@@ -81,10 +81,22 @@ def _as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def _interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column of ``values`` (samples x dim)."""
-    return np.column_stack(
-        [np.interp(x_new, x, values[:, k]) for k in range(values.shape[1])]
-    )
+    """Interpolate each column of ``values`` (samples x dim) at ``x_new``.
+
+    A cubic spline through the samples (not-a-knot; linear for fewer than four
+    samples): trial samples need not be uniform (a learner may sample once per
+    integrator step), and a cubic keeps the D-type derivative smooth where
+    linear interpolation would put a kink at every sample. Affine and cubic
+    signals are reproduced exactly. Outside the samples the end values hold.
+    """
+    x_new = np.clip(x_new, x[0], x[-1])
+    if x.size < 4:
+        return np.column_stack(
+            [np.interp(x_new, x, values[:, k]) for k in range(values.shape[1])]
+        )
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline(x, values, axis=0, bc_type="not-a-knot")(x_new)
 
 
 def _check_period(period_s: float) -> None:
@@ -126,7 +138,10 @@ class Alignment(Protocol):
         time_s: np.ndarray | float,
         period_s: float,
     ) -> np.ndarray:
-        """A grid signal -> its values at trial times ``time_s`` of a trial of length T_i."""
+        """A grid signal -> its values at trial times ``time_s`` of a trial of length T_i.
+
+        The grid signal is played through :func:`spline_coefficients`' spline.
+        """
         ...
 
     def grid_coordinate(self, grid: LearningGrid, time_s, period_s: float):
@@ -207,20 +222,55 @@ class ZeroFill:
         return 1.0
 
 
+def spline_coefficients(grid: LearningGrid, grid_values) -> np.ndarray:
+    """A C2 cubic spline (not-a-knot) through a grid signal: (4, N-1, dim) coefficients.
+
+    On interval k, value = c[0] d^3 + c[1] d^2 + c[2] d + c[3], d = sigma - sigma_k.
+    Playing a learned signal through a spline gives a reference whose first two
+    derivatives are continuous and consistent with it (the impedance controller
+    needs X_r, dX_r/dt and d2X_r/dt2), and reproduces affine and cubic signals.
+    """
+    from scipy.interpolate import CubicSpline
+
+    values, _ = _as_2d(grid_values)
+    if values.shape[0] != grid.num_points:
+        raise ValueError(
+            f"grid signal has {values.shape[0]} samples, grid has {grid.num_points}"
+        )
+    return CubicSpline(grid.points, values, axis=0, bc_type="not-a-knot").c
+
+
+def evaluate_spline(
+    grid: LearningGrid, coefficients: np.ndarray, coordinate: float, order: int = 0
+) -> np.ndarray:
+    """The spline's value (order 0) or derivative d^order/dsigma^order at one point.
+
+    Outside [0, Td] the value is held and the derivatives are zero.
+    """
+    if coordinate > grid.desired_period_s or coordinate < 0.0:
+        if order > 0:
+            return np.zeros(coefficients.shape[2])
+        coordinate = min(max(coordinate, 0.0), grid.desired_period_s)
+    index = min(int(coordinate / grid.step_s), grid.num_intervals - 1)
+    d = coordinate - index * grid.step_s
+    c3, c2, c1, c0 = coefficients[:, index]
+    if order == 0:
+        return ((c3 * d + c2) * d + c1) * d + c0
+    if order == 1:
+        return (3.0 * c3 * d + 2.0 * c2) * d + c1
+    if order == 2:
+        return 6.0 * c3 * d + 2.0 * c2
+    raise ValueError(f"derivative order must be 0, 1 or 2, got {order}")
+
+
 def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
     grid_values = np.asarray(grid_values, dtype=float)
-    if grid_values.shape[0] != grid.num_points:
-        raise ValueError(
-            f"grid signal has {grid_values.shape[0]} samples, grid has {grid.num_points}"
-        )
-    scalar = np.ndim(coordinate) == 0
-    coordinate = np.atleast_1d(coordinate)
-    # np.interp holds the end values outside [0, Td].
+    coefficients = spline_coefficients(grid, grid_values)
+    points = np.atleast_1d(coordinate)
+    out = np.array([evaluate_spline(grid, coefficients, float(x)) for x in points])
     if grid_values.ndim == 1:
-        out = np.interp(coordinate, grid.points, grid_values)
-    else:
-        out = _interp_columns(coordinate, grid.points, grid_values)
-    return out[0] if scalar else out
+        out = out[:, 0]
+    return out[0] if np.ndim(coordinate) == 0 else out
 
 
 ALIGNMENTS: dict[str, Alignment] = {

@@ -10,7 +10,12 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
-from scilc_drake.ilc import LearningState, PeriodVaryingILC
+from scilc_drake.ilc import (
+    LearningState,
+    PeriodVaryingILC,
+    evaluate_spline,
+    spline_coefficients,
+)
 
 
 class IterativeLearner(LeafSystem):
@@ -28,7 +33,11 @@ class IterativeLearner(LeafSystem):
         - trial_period
 
     During a trial it samples ``learning_signal`` every ``sample_period_s``
-    (a periodic discrete update, from t = 0) and outputs ``signal`` (u_i(t) in
+    (a periodic discrete update, from t = 0), or, with ``sample_period_s=0``,
+    at the start of every integrator step (a per-step discrete update: the
+    error-controlled integrator then samples densely where the signal changes
+    fast and takes long steps elsewhere, since no timed event cuts them). It
+    outputs ``signal`` (u_i(t) in
     Simulation I, X_r(t) in Simulation II) with its first two time derivatives,
     mapped from the learning grid by the ILC's alignment at the trial's pace. Its
     forced discrete update, fired by the trial loop at t = T_i, records the last
@@ -44,7 +53,10 @@ class IterativeLearner(LeafSystem):
         ilc: the period-varying ILC (grid, alignment, law).
         initial_signal: the first trial's signal on the grid, (N, dim), or a
             constant of size dim.
-        sample_period_s: the learning signal's sampling period (s).
+        sample_period_s: the learning signal's sampling period (s); 0 samples
+            once per integrator step.
+        max_samples_per_second: the sample buffer's size per second of trial when
+            sampling per step.
         max_period_s: the longest trial the sample buffer holds (s).
         initial_period_s: T_1; defaults to Td.
     """
@@ -56,6 +68,7 @@ class IterativeLearner(LeafSystem):
         sample_period_s: float = 0.01,
         max_period_s: float | None = None,
         initial_period_s: float | None = None,
+        max_samples_per_second: float = 500.0,
     ):
         super().__init__()
         self._ilc = ilc
@@ -63,12 +76,15 @@ class IterativeLearner(LeafSystem):
         initial_state = ilc.initial_state(initial_signal)
         self._history_shape = initial_state.signal_history.shape
         self._dim = self._history_shape[2]
-        if sample_period_s <= 0:
-            raise ValueError(f"sample period must be positive, got {sample_period_s}")
+        if sample_period_s < 0:
+            raise ValueError(f"sample period must be >= 0, got {sample_period_s}")
         self._sample_period_s = sample_period_s
         max_period_s = max_period_s or 2.0 * grid.desired_period_s
         self._max_period_s = max_period_s
-        self._max_samples = int(np.ceil(max_period_s / sample_period_s)) + 2
+        samples_per_second = (
+            1.0 / sample_period_s if sample_period_s > 0 else max_samples_per_second
+        )
+        self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + 2
 
         self._signal_history_index = self.DeclareDiscreteState(
             initial_state.signal_history.ravel()
@@ -89,13 +105,13 @@ class IterativeLearner(LeafSystem):
         self._learning_signal_port = self.DeclareVectorInputPort(
             name="learning_signal", size=self._dim
         )
-        # The running trial's playback table: the next signal and its first two
-        # grid derivatives. Derivable from the history, but computed once per
-        # trial here rather than at every integrator stage (a cache entry would
-        # be invalidated by every sample the periodic update records).
-        self._playback_index = self.DeclareDiscreteState(
-            self._playback_table(initial_state.next_signal).ravel()
-        )
+        # The running trial's playback spline (see ilc.spline_coefficients).
+        # Derivable from the history, but computed once per trial here rather
+        # than at every integrator stage (a cache entry would be invalidated by
+        # every sample the periodic update records).
+        playback = self._playback_table(initial_state.next_signal)
+        self._playback_shape = playback.shape
+        self._playback_index = self.DeclareDiscreteState(playback.ravel())
         period_ticket = {self.discrete_state_ticket(self._period_index)}
         depends = {
             self.time_ticket(),
@@ -117,9 +133,12 @@ class IterativeLearner(LeafSystem):
         self._trial_period_port = self.DeclareVectorOutputPort(
             "trial_period", 1, self._calc_trial_period, period_ticket
         )
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=sample_period_s, offset_sec=0.0, update=self._record_sample
-        )
+        if sample_period_s > 0:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=sample_period_s, offset_sec=0.0, update=self._record_sample
+            )
+        else:
+            self.DeclarePerStepDiscreteUpdateEvent(self._record_sample)
         self.DeclareForcedDiscreteUpdateEvent(self._learn_from_trial)
 
     # ---- the ILC and its state -------------------------------------------------
@@ -170,9 +189,14 @@ class IterativeLearner(LeafSystem):
     # ---- events ----------------------------------------------------------------
     def _record_sample(self, context: Context, discrete_state: DiscreteValues):
         count = int(self._read(context, self._sample_count_index)[0])
+        if count > 0:
+            last_time = self._read(context, self._sample_times_index)[count - 1]
+            if context.get_time() <= last_time:
+                return  # a step of zero length (e.g. after Initialize): no new sample
         if count >= self._max_samples:
             raise RuntimeError(
-                f"the trial outlasted the learner's buffer ({self._max_period_s} s)"
+                f"the learner's sample buffer ({self._max_samples} samples) is full: "
+                "the trial is too long or the integrator's steps too short"
             )
         value = self._learning_signal_port.Eval(context)
         discrete_state.get_mutable_vector(self._sample_times_index).SetAtIndex(
@@ -188,7 +212,7 @@ class IterativeLearner(LeafSystem):
     def _learn_from_trial(self, context: Context, discrete_state: DiscreteValues):
         times, values = self.trial_samples(context)
         end_time = context.get_time()
-        if times.size == 0 or end_time > times[-1] + 1e-9 * self._sample_period_s:
+        if times.size == 0 or end_time > times[-1] + 1e-9:
             times = np.append(times, end_time)
             values = np.vstack([values, self._learning_signal_port.Eval(context)])
         period_s = self.trial_period(context)
@@ -214,32 +238,20 @@ class IterativeLearner(LeafSystem):
 
     # ---- outputs ---------------------------------------------------------------
     def _playback_table(self, signal: np.ndarray) -> np.ndarray:
-        """(3, N, dim): the signal and its first two derivatives along the grid."""
-        step = self._ilc.grid.step_s
-        rate = np.gradient(signal, step, axis=0, edge_order=2)
-        acceleration = np.gradient(rate, step, axis=0, edge_order=2)
-        return np.stack([signal, rate, acceleration])
+        """The next signal's cubic spline on the grid, (4, N-1, dim) coefficients."""
+        return spline_coefficients(self._ilc.grid, signal)
 
     def _calc_signal(self, context: Context, output: BasicVector, order: int) -> None:
         grid = self._ilc.grid
         alignment = self._ilc.alignment
         period_s = self.trial_period(context)
         sigma = float(alignment.grid_coordinate(grid, context.get_time(), period_s))
-        if order > 0 and sigma > grid.desired_period_s * (1 + 1e-12):
-            # Past Td the zero-fill alignment holds the last value: no motion.
-            output.SetFromVector(np.zeros(self._dim))
-            return
-        table = self._read(context, self._playback_index)
-        # Linear interpolation on the uniform grid, held at its ends.
-        position = min(max(sigma / grid.step_s, 0.0), grid.num_intervals)
-        index = min(int(position), grid.num_intervals - 1)
-        weight = position - index
-        row = self._dim * (order * grid.num_points + index)
-        lower = table[row : row + self._dim]
-        upper = table[row + self._dim : row + 2 * self._dim]
-        value = lower + weight * (upper - lower)
+        coefficients = self._read(context, self._playback_index).reshape(
+            self._playback_shape
+        )
+        value = evaluate_spline(grid, coefficients, sigma, order)
         if order > 0:
-            value = value * alignment.grid_rate(grid, period_s) ** order
+            value = value * alignment.grid_rate(grid, period_s) ** order  # chain rule
         output.SetFromVector(value)
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
