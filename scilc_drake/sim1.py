@@ -48,8 +48,8 @@ class Sim1Settings:
     grid_step_s: float = 0.01  # the learning s-grid
     sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
     max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
-    integrator_accuracy: float = 1e-7
-    max_step_s: float = 0.01
+    integrator_accuracy: float = 1e-5
+    max_step_s: float = 0.1  # accuracy, not this cap, sets the steps
     periods_s: list[float] = field(default_factory=list)  # overrides the draw
 
     def trial_periods(self) -> np.ndarray:

@@ -58,7 +58,7 @@ class Sim2Settings:
     sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
     max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
     integrator_accuracy: float = 1e-4
-    max_step_s: float = 0.01
+    max_step_s: float = 0.1  # accuracy, not this cap, sets the steps
     periods_s: list[float] = field(default_factory=list)  # overrides the schedule
 
     @property

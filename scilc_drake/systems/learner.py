@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
     Context,
     DiscreteValues,
     LeafSystem,
+    ValueProducer,
 )
 
 from scilc_drake.ilc import (
@@ -113,21 +115,37 @@ class IterativeLearner(LeafSystem):
         self._playback_shape = playback.shape
         self._playback_index = self.DeclareDiscreteState(playback.ravel())
         period_ticket = {self.discrete_state_ticket(self._period_index)}
-        depends = {
-            self.time_ticket(),
-            self.discrete_state_ticket(self._playback_index),
-            *period_ticket,
-        }
+        # The signal and its two time derivatives, computed together once per
+        # (time, state) for the three output ports.
+        self._playback = self.DeclareCacheEntry(
+            description="signal and its first two time derivatives",
+            value_producer=ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((3, self._dim))).Clone,
+                calc=self._calc_playback,
+            ),
+            prerequisites_of_calc={
+                self.time_ticket(),
+                self.discrete_state_ticket(self._playback_index),
+                *period_ticket,
+            },
+        )
+        depends = {self._playback.ticket()}
         self._signal_port = self.DeclareVectorOutputPort(
-            "signal", self._dim, lambda c, o: self._calc_signal(c, o, 0), depends
+            "signal",
+            self._dim,
+            lambda c, o: o.SetFromVector(self._playback.Eval(c)[0]),
+            depends,
         )
         self._signal_rate_port = self.DeclareVectorOutputPort(
-            "signal_rate", self._dim, lambda c, o: self._calc_signal(c, o, 1), depends
+            "signal_rate",
+            self._dim,
+            lambda c, o: o.SetFromVector(self._playback.Eval(c)[1]),
+            depends,
         )
         self._signal_acceleration_port = self.DeclareVectorOutputPort(
             "signal_acceleration",
             self._dim,
-            lambda c, o: self._calc_signal(c, o, 2),
+            lambda c, o: o.SetFromVector(self._playback.Eval(c)[2]),
             depends,
         )
         self._trial_period_port = self.DeclareVectorOutputPort(
@@ -241,7 +259,7 @@ class IterativeLearner(LeafSystem):
         """The next signal's cubic spline on the grid, (4, N-1, dim) coefficients."""
         return spline_coefficients(self._ilc.grid, signal)
 
-    def _calc_signal(self, context: Context, output: BasicVector, order: int) -> None:
+    def _calc_playback(self, context: Context, value: AbstractValue) -> None:
         grid = self._ilc.grid
         alignment = self._ilc.alignment
         period_s = self.trial_period(context)
@@ -249,10 +267,16 @@ class IterativeLearner(LeafSystem):
         coefficients = self._read(context, self._playback_index).reshape(
             self._playback_shape
         )
-        value = evaluate_spline(grid, coefficients, sigma, order)
-        if order > 0:
-            value = value * alignment.grid_rate(grid, period_s) ** order  # chain rule
-        output.SetFromVector(value)
+        rate = alignment.grid_rate(grid, period_s)  # chain rule: d/dt = rate d/dsigma
+        value.set_value(
+            np.stack(
+                [
+                    evaluate_spline(grid, coefficients, sigma, 0),
+                    rate * evaluate_spline(grid, coefficients, sigma, 1),
+                    rate**2 * evaluate_spline(grid, coefficients, sigma, 2),
+                ]
+            )
+        )
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, self.trial_period(context))
