@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test lint format clean
+.PHONY: demo test lint format clean docs-figures
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,12 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP) $@
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/scilc sim1 --out results/sim1
+	MPLBACKEND=Agg $(BIN)/scilc reproduce --out results
+
+# Refresh the figures the README shows (from a full reproduce run).
+docs-figures: demo
+	mkdir -p docs/figures
+	cp results/fig4_sim2_tracking.png results/fig5_sim2_force.png results/convergence.png docs/figures/
 
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh

@@ -97,6 +97,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="save the run as a self-contained Meshcat HTML recording",
     )  # fmt: skip
     _add_common(sim2, "results/sim2", 30)
+    reproduce = commands.add_parser(
+        "reproduce", help="every run of the paper, its figures, Table I and report.md"
+    )
+    reproduce.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        help="output folder (default: results)",
+    )
+    reproduce.add_argument(
+        "--sim1-iterations", type=_positive_int, default=60,
+        help="iterations of each Simulation I run (default: 60)",
+    )  # fmt: skip
+    reproduce.add_argument(
+        "--sim2-iterations", type=_positive_int, default=30,
+        help="iterations of each Simulation II run (default: 30)",
+    )  # fmt: skip
+    reproduce.add_argument("--quiet", action="store_true", help="no progress output")
     return parser
 
 
@@ -118,6 +136,12 @@ class _Progress:
             postfix["max_force"] = f"{record['max_force']:.3g}"
         self._bar.set_postfix(postfix, refresh=False)
         self._bar.update(1)
+
+    def step(self, label: str) -> None:
+        """One unit of work done, named ``label``."""
+        if self._bar is not None:
+            self._bar.set_postfix_str(label, refresh=False)
+            self._bar.update(1)
 
     def close(self) -> None:
         if self._bar is not None:
@@ -208,6 +232,26 @@ def _run_sim2(args) -> int:
     return 0
 
 
+def _run_reproduce(args) -> int:
+    import time
+
+    from scilc_drake.reproduce import paper_runs, reproduce
+
+    out = _writable_folder(args.out)
+    started = time.perf_counter()
+    progress = _Progress(len(paper_runs()), args.quiet, "reproduce")
+
+    try:
+        reproduce(
+            out, args.sim1_iterations, args.sim2_iterations, progress=progress.step
+        )
+    finally:
+        progress.close()
+    if not args.quiet:
+        print(f"reproduce: {time.perf_counter() - started:.1f} s -> {out}/report.md")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
@@ -215,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
             import logging
 
             logging.getLogger("drake").setLevel(logging.WARNING)  # errors only
-        handlers = {"sim1": _run_sim1, "sim2": _run_sim2}
+        handlers = {"sim1": _run_sim1, "sim2": _run_sim2, "reproduce": _run_reproduce}
         return handlers[args.command](args)
     except UsageError as error:
         print(f"scilc: error: {error}", file=sys.stderr)

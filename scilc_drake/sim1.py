@@ -176,6 +176,7 @@ def run_sim1(settings: Sim1Settings, progress=None) -> tuple[dict, dict]:
         "variation": settings.variation,
         "seed": settings.seed,
         "bound_24": settings.bound(),
+        "C_B": settings.output_gain * settings.input_gain,
         "iterations": [],
     }
     trajectories = {"periods": periods}

@@ -301,6 +301,8 @@ def run_sim2(
         "periods": settings.periods,
         "seed": settings.seed,
         "bound_24": settings.bound(),
+        "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
+        "constraint_rate": settings.constraint_rate,
         "iterations": [],
     }
     trajectories = {"periods": periods}

@@ -1,0 +1,179 @@
+"""The paper's figures, redrawn from the runs' trajectories.npz and summary.json."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; never opens a window
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+
+FIGURE_DPI = 110
+ITERATION_COLORMAP = "viridis"  # dark = early iterations, yellow = late
+
+
+def _iterations(trajectories) -> list[int]:
+    return sorted(
+        int(key.split("_")[-1]) for key in trajectories if key.startswith("time_")
+    )
+
+
+def _shown(iterations: list[int], count: int = 8) -> list[int]:
+    """About ``count`` iterations spread from the first to the last."""
+    if len(iterations) <= count:
+        return iterations
+    picks = np.unique(np.round(np.linspace(0, len(iterations) - 1, count)).astype(int))
+    return [iterations[k] for k in picks]
+
+
+def _iteration_colorbar(figure, axes, norm):
+    mappable = ScalarMappable(norm=norm, cmap=ITERATION_COLORMAP)
+    bar = figure.colorbar(mappable, ax=axes, fraction=0.03, pad=0.02)
+    bar.set_label("iteration")
+    return bar
+
+
+def _save(figure, path: Path) -> None:
+    from scilc_drake.results import _atomic_write
+
+    _atomic_write(
+        path, lambda stream: figure.savefig(stream, format="png", dpi=FIGURE_DPI)
+    )
+    plt.close(figure)
+
+
+def fig3_sim1(existing: dict, proposed: dict, path: Path, variation: str) -> None:
+    """Fig. 3 (a)-(d): outputs with each iteration's end marked, and the errors."""
+    figure, axes = plt.subplots(
+        2, 2, figsize=(11, 7.5), sharex=True, constrained_layout=True
+    )
+    columns = [
+        ("existing: zero-fill (Li, Xu & Huang)", existing),
+        ("proposed: stretch", proposed),
+    ]
+    iterations = _iterations(proposed)
+    norm = Normalize(min(iterations), max(iterations))
+    cmap = plt.get_cmap(ITERATION_COLORMAP)
+    for column, (title, data) in enumerate(columns):
+        tracking, errors = axes[0, column], axes[1, column]
+        for i in _shown(_iterations(data)):
+            key = f"{i:03d}"
+            t, y, y_d = (
+                data[f"time_{key}"],
+                data[f"output_{key}"],
+                data[f"desired_{key}"],
+            )
+            color = cmap(norm(i))
+            tracking.plot(t, y, color=color, lw=1.1)
+            tracking.plot(t[-1], y[-1], "o", color=color, ms=4)
+            errors.plot(t, y_d - y, color=color, lw=1.1)
+            errors.plot(t[-1], (y_d - y)[-1], "o", color=color, ms=4)
+        last = _iterations(data)[-1]
+        key = f"{last:03d}"
+        tracking.plot(
+            data[f"time_{key}"], data[f"desired_{key}"], "r:", lw=1.6,
+            label=f"desired y_d (iteration {last})",
+        )  # fmt: skip
+        tracking.set_title(f"({'ac'[column]}) tracking, {title}")
+        errors.set_title(f"({'bd'[column]}) tracking error, {title}")
+        tracking.set_ylabel("output y")
+        errors.set_ylabel("error y_d - y")
+        errors.set_xlabel("time t (s)")
+        tracking.legend(loc="lower left", fontsize=8)
+        tracking.grid(alpha=0.3)
+        errors.grid(alpha=0.3)
+    _iteration_colorbar(figure, axes, norm)
+    figure.suptitle(
+        f"Simulation I ({variation} variation): dots mark the end of each iteration"
+    )
+    _save(figure, path)
+
+
+def fig4_sim2_tracking(runs: dict[str, dict], desired_path, path: Path) -> None:
+    """Fig. 4: the arm's path in the X-Y plane over the iterations, per law."""
+    figure, axes = plt.subplots(
+        1,
+        len(runs),
+        figsize=(5.5 * len(runs), 5),
+        constrained_layout=True,
+        squeeze=False,
+    )
+    cmap = plt.get_cmap(ITERATION_COLORMAP)
+    circle = desired_path.position(
+        np.linspace(0, 2 * np.pi / desired_path.angular_rate, 300)
+    )
+    norm = None
+    for axis, (title, data) in zip(axes[0], runs.items(), strict=True):
+        iterations = _iterations(data)
+        norm = Normalize(min(iterations), max(iterations))
+        for i in _shown(iterations):
+            X = data[f"X_{i:03d}"]
+            axis.plot(X[:, 0], X[:, 1], color=cmap(norm(i)), lw=1.2)
+        axis.plot(circle[:, 0], circle[:, 1], "r:", lw=2.0, label="human's desired X_d")
+        axis.set_aspect("equal")
+        axis.set_xlabel("X (m)")
+        axis.set_ylabel("Y (m)")
+        axis.set_title(title)
+        axis.grid(alpha=0.3)
+        axis.legend(loc="upper right", fontsize=8)
+    _iteration_colorbar(figure, axes, norm)
+    figure.suptitle("Simulation II: end-effector path X over the iterations")
+    _save(figure, path)
+
+
+def fig5_sim2_force(runs: dict[str, dict], path: Path) -> None:
+    """Fig. 5: |F_h| over time across the iterations, per law."""
+    figure, axes = plt.subplots(
+        1,
+        len(runs),
+        figsize=(5.5 * len(runs), 4.2),
+        constrained_layout=True,
+        squeeze=False,
+    )
+    cmap = plt.get_cmap(ITERATION_COLORMAP)
+    norm = None
+    for axis, (title, data) in zip(axes[0], runs.items(), strict=True):
+        iterations = _iterations(data)
+        norm = Normalize(min(iterations), max(iterations))
+        for i in _shown(iterations):
+            key = f"{i:03d}"
+            force = np.linalg.norm(data[f"F_h_{key}"], axis=1)
+            axis.plot(data[f"time_{key}"], force, color=cmap(norm(i)), lw=1.2)
+        axis.set_xlabel("time t (s)")
+        axis.set_ylabel("interaction force |F_h| (N)")
+        axis.set_title(title)
+        axis.grid(alpha=0.3)
+        axis.set_ylim(bottom=0)
+    _iteration_colorbar(figure, axes, norm)
+    figure.suptitle("Simulation II: interaction force over the iterations")
+    _save(figure, path)
+
+
+def convergence(sim1: dict[str, dict], sim2: dict[str, dict], path: Path) -> None:
+    """max_error per iteration, log axis, for every run."""
+    figure, axes = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    for axis, (runs, title, unit) in zip(
+        axes,
+        [
+            (sim1, "Simulation I", "max |y_d - y|"),
+            (sim2, "Simulation II", "max |X - X_h| (m)"),
+        ],
+        strict=True,
+    ):
+        for label, summary in runs.items():
+            records = summary["iterations"]
+            axis.semilogy(
+                [r["iteration"] for r in records], [r["max_error"] for r in records],
+                marker="o", ms=3, lw=1.2, label=label,
+            )  # fmt: skip
+        axis.set_xlabel("iteration")
+        axis.set_ylabel(unit)
+        axis.set_title(title)
+        axis.grid(alpha=0.3, which="both")
+        axis.legend(fontsize=8)
+    figure.suptitle("Convergence: largest tracking error per iteration")
+    _save(figure, path)
