@@ -1,15 +1,17 @@
-"""The ``scilc`` command line: ``scilc sim1``, ``scilc sim2``, ``scilc reproduce``.
+"""The ``scilc`` command line: sim1, sim2, reproduce, show-scenario.
 
-Bad input gets one line on stderr and exit status 2, never a traceback.
+Bad input gets one line on stderr and exit status 2, never a traceback; a run
+that diverges gets one line and exit status 1, its completed iterations kept.
 """
 
-from __future__ import annotations
-
 import argparse
+import logging
 import os
 import sys
+import time
 from pathlib import Path
 
+EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2
 
 
@@ -52,25 +54,59 @@ def _writable_folder(path: Path) -> Path:
     return path
 
 
-def _add_common(parser: argparse.ArgumentParser, default_out: str, iterations: int):
+# Options that override one scenario field each; None means "keep the scenario's".
+def _add_run_options(parser, simulation: str, default_out: str) -> None:
     parser.add_argument(
-        "--method", choices=["stretch", "zero-fill"], default="stretch",
+        "--scenario", type=Path, metavar="FILE.yaml",
+        help="the scenario to run (default: the paper's); options below override it",
+    )  # fmt: skip
+    parser.add_argument(
+        "--resume", type=Path, metavar="DIR",
+        help="continue the interrupted run in DIR (its scenario.yaml is used)",
+    )  # fmt: skip
+    if simulation == "sim2":
+        parser.add_argument(
+            "--law", choices=["impedance-inverse", "eq27"],
+            help="learning law (default: impedance-inverse; eq27 is the paper's)",
+        )  # fmt: skip
+    parser.add_argument(
+        "--method", choices=["stretch", "zero-fill"],
         help="alignment of trials of varying length (default: stretch, the paper's)",
     )  # fmt: skip
     parser.add_argument(
-        "--variation", choices=["speed", "truncation"], default="speed",
-        help="how an iteration varies: another pace, or cut short / run long",
+        "--variation", choices=["speed", "truncation"],
+        help="how an iteration varies: another pace (default), or cut short / run long",
+    )  # fmt: skip
+    if simulation == "sim2":
+        parser.add_argument(
+            "--periods", choices=["table1", "gaussian"],
+            help="period schedule (default: table1; gaussian draws N(10 s, 0.5 s))",
+        )  # fmt: skip
+    parser.add_argument(
+        "--iterations", type=_positive_int,
+        help=f"number of trials (default: {60 if simulation == 'sim1' else 30})",
     )  # fmt: skip
     parser.add_argument(
-        "--iterations", type=_positive_int, default=iterations,
-        help=f"number of trials (default: {iterations})",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=_integer, default=0, help="seed (default: 0)")
+        "--seed", type=_integer, help="seed of the periods (default: 0)"
+    )
+    if simulation == "sim2":
+        parser.add_argument(
+            "--meshcat", action="store_true", help="draw live in Meshcat"
+        )
+        parser.add_argument(
+            "--record", type=Path, metavar="FILE.html",
+            help="save the run as a self-contained Meshcat HTML recording",
+        )  # fmt: skip
     parser.add_argument(
-        "--out", type=Path, default=Path(default_out),
-        help=f"output folder (default: {default_out})",
+        "--out", type=Path,
+        help=f"output folder (default: {default_out}; with --resume, DIR)",
     )  # fmt: skip
-    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress; only errors on stderr"
+    )
+
+
+OVERRIDES = ("law", "method", "variation", "periods", "iterations", "seed")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,24 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", required=True, parser_class=_Parser
     )
     sim1 = commands.add_parser("sim1", help="Simulation I: the scalar nonlinear system")
-    _add_common(sim1, "results/sim1", 60)
-    sim2 = commands.add_parser(
-        "sim2", help="Simulation II: the human-robot diagram (arm, human, ILC)"
-    )
-    sim2.add_argument(
-        "--law", choices=["impedance-inverse", "eq27"], default="impedance-inverse",
-        help="learning law (default: impedance-inverse, the project's; eq27 is the paper's)",
-    )  # fmt: skip
-    sim2.add_argument(
-        "--periods", choices=["table1", "gaussian"], default="table1",
-        help="period schedule (default: table1; gaussian draws N(10 s, 0.5 s))",
-    )  # fmt: skip
-    sim2.add_argument("--meshcat", action="store_true", help="draw live in Meshcat")
-    sim2.add_argument(
-        "--record", type=Path, metavar="FILE.html",
-        help="save the run as a self-contained Meshcat HTML recording",
-    )  # fmt: skip
-    _add_common(sim2, "results/sim2", 30)
+    _add_run_options(sim1, "sim1", "results/sim1")
+    sim2 = commands.add_parser("sim2", help="Simulation II: the human-robot diagram")
+    _add_run_options(sim2, "sim2", "results/sim2")
     reproduce = commands.add_parser(
         "reproduce", help="every run of the paper, its figures, Table I and report.md"
     )
@@ -115,20 +136,34 @@ def build_parser() -> argparse.ArgumentParser:
         help="iterations of each Simulation II run (default: 30)",
     )  # fmt: skip
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
+    show = commands.add_parser(
+        "show-scenario",
+        help="print the effective scenario as YAML (loads back unchanged)",
+    )
+    show.add_argument("simulation", choices=["sim1", "sim2"])
+    show.add_argument("--scenario", type=Path, metavar="FILE.yaml")
     return parser
 
 
 class _Progress:
     """A tqdm bar over iterations on stderr, with the latest errors."""
 
-    def __init__(self, total: int, quiet: bool, label: str):
+    def __init__(self, total: int, quiet: bool, label: str, initial: int = 0):
         self._bar = None
-        if not quiet:
+        self._options = (
+            None if quiet else dict(total=total, initial=initial, desc=label)
+        )
+
+    def _ensure_bar(self) -> None:
+        # Opened at the first finished unit, so a run refused before its first
+        # trial (bad input) prints nothing but its error line.
+        if self._bar is None and self._options is not None:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=label, unit="it", file=sys.stderr)
+            self._bar = tqdm(unit="it", file=sys.stderr, **self._options)
 
     def __call__(self, record: dict) -> None:
+        self._ensure_bar()
         if self._bar is None:
             return
         postfix = {"max_error": f"{record['max_error']:.3g}"}
@@ -139,6 +174,7 @@ class _Progress:
 
     def step(self, label: str) -> None:
         """One unit of work done, named ``label``."""
+        self._ensure_bar()
         if self._bar is not None:
             self._bar.set_postfix_str(label, refresh=False)
             self._bar.update(1)
@@ -148,30 +184,64 @@ class _Progress:
             self._bar.close()
 
 
-def _run_sim1(args) -> int:
-    from scilc_drake.results import write_json, write_npz
-    from scilc_drake.sim1 import Sim1Settings, run_sim1
+def _scenario_for(args):
+    """(scenario, checkpoint or None, output folder) from the options."""
+    from scilc_drake.experiment import load_checkpoint
+    from scilc_drake.scenarios import load_scenario, parse_scenario
 
-    settings = Sim1Settings(
-        method=args.method,
-        variation=args.variation,
-        iterations=args.iterations,
-        seed=args.seed,
-    )
-    out = _writable_folder(args.out)
-    progress = _Progress(settings.iterations, args.quiet, "sim1")
+    checkpoint = None
+    if args.resume is not None:
+        if args.scenario is not None:
+            raise UsageError("--resume reads the scenario from DIR; drop --scenario")
+        given = [name for name in OVERRIDES if getattr(args, name, None) is not None]
+        if given:
+            raise UsageError(f"--resume continues the run as it was; drop --{given[0]}")
+        scenario_yaml, checkpoint = load_checkpoint(args.resume)
+        scenario = parse_scenario(args.command, scenario_yaml, str(args.resume))
+        if checkpoint.summary.get("simulation") != args.command:
+            raise UsageError(
+                f"{args.resume} holds a {checkpoint.summary.get('simulation')} run"
+            )
+        out = args.out or args.resume
+    else:
+        scenario = load_scenario(args.command, args.scenario)
+        for name in OVERRIDES:
+            value = getattr(args, name, None)
+            if value is not None:
+                setattr(scenario, name, value)
+        out = args.out or Path(f"results/{args.command}")
+    scenario.validate()
+    return scenario, checkpoint, _writable_folder(out)
+
+
+def _run_simulation(args) -> int:
+    from scilc_drake.scenarios import bound_warning
+
+    scenario, checkpoint, out = _scenario_for(args)
+    warning = bound_warning(scenario)
+    if warning and not args.quiet:
+        print(f"scilc: warning: {warning}", file=sys.stderr)
+    done = len(checkpoint.summary["iterations"]) if checkpoint else 0
+    progress = _Progress(scenario.iterations, args.quiet, args.command, initial=done)
     try:
-        summary, trajectories = run_sim1(settings, progress=progress)
+        if args.command == "sim1":
+            from scilc_drake.sim1 import run_sim1
+
+            summary, trajectories = run_sim1(
+                scenario, progress=progress, out=out, resume=checkpoint
+            )
+        else:
+            summary, trajectories = _run_sim2(args, scenario, checkpoint, out, progress)
     finally:
         progress.close()
-    write_npz(out / "trajectories.npz", trajectories)
-    write_json(out / "summary.json", summary)
     if not args.quiet:
-        last = summary["iterations"][-1]
-        print(
-            f"sim1 {settings.method}/{settings.variation}: iteration "
-            f"{last['iteration']} max_error {last['max_error']:.4g} -> {out}"
-        )
+        last = summary["iterations"][-1] if summary["iterations"] else None
+        text = f"{args.command}: {len(summary['iterations'])} iterations -> {out}"
+        if last is not None:
+            text += f"; last max_error {last['max_error']:.4g}"
+            if "max_force" in last:
+                text += f" m, max_force {last['max_force']:.4g} N"
+        print(text)
     return 0
 
 
@@ -181,66 +251,46 @@ def _start_meshcat():
     return Meshcat(MeshcatParams(port=0, host="localhost"))
 
 
-def _run_sim2(args) -> int:
-    from scilc_drake.results import write_json, write_npz
-    from scilc_drake.sim2 import Sim2Settings, run_sim2
+def _run_sim2(args, scenario, checkpoint, out, progress):
+    from scilc_drake.sim2 import run_sim2
 
-    settings = Sim2Settings(
-        law=args.law,
-        method=args.method,
-        variation=args.variation,
-        periods=args.periods,
-        iterations=args.iterations,
-        seed=args.seed,
-    )
-    out = _writable_folder(args.out)
+    if args.record is not None and args.record.suffix.lower() != ".html":
+        raise UsageError(f"--record needs an .html file name, got {args.record}")
     if args.record is not None:
-        _writable_folder(args.record.parent if str(args.record.parent) else Path("."))
-        if args.record.suffix.lower() != ".html":
-            raise UsageError(f"--record needs an .html file name, got {args.record}")
+        _writable_folder(args.record.parent)
     meshcat = _start_meshcat() if args.meshcat else None
     on_trial = None
     if meshcat is not None:
         from scilc_drake.visualization import draw_desired_path, draw_trial_paths
 
-        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
-        draw_desired_path(meshcat, settings.human_path, settings.desired_period_s)
+        if not args.quiet:
+            print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+        draw_desired_path(meshcat, scenario.human_path, scenario.desired_period_s)
 
         def on_trial(trial, X, parts):
             draw_trial_paths(meshcat, "paths/latest", trial.values("reference"), X)
 
-    progress = _Progress(settings.iterations, args.quiet, "sim2")
-    try:
-        summary, trajectories = run_sim2(
-            settings, progress=progress, meshcat=meshcat, on_trial=on_trial
-        )
-    finally:
-        progress.close()
-    write_npz(out / "trajectories.npz", trajectories)
-    write_json(out / "summary.json", summary)
+    summary, trajectories = run_sim2(
+        scenario,
+        progress=progress,
+        meshcat=meshcat,
+        on_trial=on_trial,
+        out=out,
+        resume=checkpoint,
+    )
     if args.record is not None:
         from scilc_drake.visualization import record_run
 
-        record_run(meshcat or _start_meshcat(), settings, trajectories, args.record)
-    if not args.quiet:
-        last = summary["iterations"][-1]
-        print(
-            f"sim2 {settings.law}/{settings.method}/{settings.variation}: iteration "
-            f"{last['iteration']} max_error {last['max_error']:.4g} m, "
-            f"max_force {last['max_force']:.4g} N -> {out}"
-        )
-    return 0
+        record_run(meshcat or _start_meshcat(), scenario, trajectories, args.record)
+    return summary, trajectories
 
 
 def _run_reproduce(args) -> int:
-    import time
-
     from scilc_drake.reproduce import paper_runs, reproduce
 
     out = _writable_folder(args.out)
     started = time.perf_counter()
     progress = _Progress(len(paper_runs()), args.quiet, "reproduce")
-
     try:
         reproduce(
             out, args.sim1_iterations, args.sim2_iterations, progress=progress.step
@@ -252,23 +302,40 @@ def _run_reproduce(args) -> int:
     return 0
 
 
+def _show_scenario(args) -> int:
+    from scilc_drake.scenarios import dump_scenario, load_scenario
+
+    scenario = load_scenario(args.simulation, args.scenario)
+    scenario.validate()
+    sys.stdout.write(dump_scenario(scenario))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    from scilc_drake.experiment import DivergenceError
+
     try:
         args = build_parser().parse_args(argv)
         if getattr(args, "quiet", False):
-            import logging
-
             logging.getLogger("drake").setLevel(logging.WARNING)  # errors only
-        handlers = {"sim1": _run_sim1, "sim2": _run_sim2, "reproduce": _run_reproduce}
+        handlers = {
+            "sim1": _run_simulation,
+            "sim2": _run_simulation,
+            "reproduce": _run_reproduce,
+            "show-scenario": _show_scenario,
+        }
         return handlers[args.command](args)
-    except UsageError as error:
-        print(f"scilc: error: {error}", file=sys.stderr)
+    except (UsageError, ValueError) as error:  # ValueError: invalid scenario values
+        print(f"scilc: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except ValueError as error:  # invalid settings found by the library
-        print(f"scilc: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except DivergenceError as error:
+        print(
+            f"scilc: stopped: {error}; the iterations before it are saved",
+            file=sys.stderr,
+        )
+        return EXIT_DIVERGED
     except KeyboardInterrupt:
-        print("scilc: interrupted", file=sys.stderr)
+        print("scilc: interrupted; resume with --resume DIR", file=sys.stderr)
         return 130
 
 

@@ -12,10 +12,15 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
+    ExtractSimulatorConfig,
+    Simulator,
+)
 from pydrake.systems.framework import Context, Diagram
 from pydrake.systems.primitives import VectorLogSink
 
+from scilc_drake.ilc import LearningState
 from scilc_drake.systems.learner import IterativeLearner
 
 
@@ -66,6 +71,7 @@ def run_trials(
     """
     context = simulator.get_mutable_context()
     learner_context = learner.GetMyMutableContextFromRoot(context)
+    integration_config = ExtractSimulatorConfig(simulator)
     for offset, period_s in enumerate(periods_s):
         period_s = float(period_s)
         learner.set_trial_period(learner_context, period_s)
@@ -73,9 +79,174 @@ def run_trials(
         reset_physical_state(context)
         for logger in loggers.values():
             logger.FindMutableLog(context).Clear()
+        # Forget the step size the last trial ended with, so a trial's numbers do
+        # not depend on the trials before it (a resumed run equals an unbroken one).
+        simulator.get_mutable_integrator().Reset()
+        ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
         simulator.Initialize()
         simulator.AdvanceTo(period_s)
         diagram.ForcedPublish(context)  # loggers record t = T_i
         signals = {name: read_log(lg, context) for name, lg in loggers.items()}
         learner.ExecuteForcedEvents(learner_context, publish=False)  # eq. (23)/(27)
         yield TrialLog(first_iteration + offset, period_s, signals)
+
+
+class DivergenceError(RuntimeError):
+    """A run stopped because iteration ``iteration`` went non-finite or too large."""
+
+    def __init__(self, iteration: int, reason: str):
+        super().__init__(f"iteration {iteration} diverged: {reason}")
+        self.iteration = iteration
+
+
+CHECKPOINT = "checkpoint.npz"
+SCENARIO_FILE = "scenario.yaml"
+
+
+@dataclass
+class Checkpoint:
+    """A run's state after its last completed iteration (what --resume reads)."""
+
+    summary: dict
+    trajectories: dict
+    learning_state: LearningState | None = None
+
+
+class RunWriter:
+    """Writes a run's files after every iteration, each atomically.
+
+    Order: ``checkpoint.npz`` (summary, trajectories and learner state in one
+    file: what --resume reads), then ``trajectories.npz``, then ``summary.json``.
+    A kill at any moment leaves every file either old or new, never torn.
+    """
+
+    def __init__(self, out, scenario_yaml: str):
+        from pathlib import Path
+
+        from scilc_drake.results import write_text
+
+        self.out = Path(out)
+        write_text(self.out / SCENARIO_FILE, scenario_yaml)
+
+    def write(self, checkpoint: Checkpoint) -> None:
+        import json
+
+        from scilc_drake.results import write_json, write_npz
+
+        state = checkpoint.learning_state
+        arrays = {f"trajectory/{k}": v for k, v in checkpoint.trajectories.items()}
+        arrays["summary_json"] = np.array(json.dumps(checkpoint.summary))
+        if state is not None:
+            arrays["learner/signal_history"] = state.signal_history
+            arrays["learner/term_history"] = state.term_history
+            arrays["learner/iteration"] = np.array(state.iteration)
+        write_npz(self.out / CHECKPOINT, arrays)
+        write_npz(self.out / "trajectories.npz", checkpoint.trajectories)
+        write_json(self.out / "summary.json", checkpoint.summary)
+
+
+def load_checkpoint(out) -> tuple[str, Checkpoint]:
+    """(scenario YAML, checkpoint) of an interrupted run in folder ``out``."""
+    import json
+    from pathlib import Path
+
+    out = Path(out)
+    scenario_path, checkpoint_path = out / SCENARIO_FILE, out / CHECKPOINT
+    for path in (scenario_path, checkpoint_path):
+        if not path.is_file():
+            raise ValueError(f"cannot resume: {path} is missing")
+    try:
+        with np.load(checkpoint_path) as data:
+            summary = json.loads(str(data["summary_json"]))
+            trajectories = {
+                k.removeprefix("trajectory/"): data[k]
+                for k in data.files
+                if k.startswith("trajectory/")
+            }
+            state = None
+            if "learner/iteration" in data.files:
+                state = LearningState(
+                    data["learner/signal_history"],
+                    data["learner/term_history"],
+                    int(data["learner/iteration"]),
+                )
+    except (OSError, ValueError, KeyError) as error:
+        raise ValueError(
+            f"cannot resume: {checkpoint_path} is unreadable ({error})"
+        ) from None
+    return scenario_path.read_text(), Checkpoint(summary, trajectories, state)
+
+
+def run_learning(
+    diagram: Diagram,
+    simulator: Simulator,
+    learner: IterativeLearner,
+    loggers: dict[str, VectorLogSink],
+    periods_s: np.ndarray,
+    reset_physical_state: Callable[[Context], None],
+    measure: Callable[[TrialLog], tuple[dict, dict]],
+    checkpoint: Checkpoint,
+    divergence_max_error: float,
+    writer: RunWriter | None = None,
+    progress: Callable[[dict], None] | None = None,
+    on_trial: Callable[[TrialLog], None] | None = None,
+) -> Checkpoint:
+    """The learning run: trials from the checkpoint's next iteration to the last.
+
+    Args:
+        measure: trial log -> (summary record, {npz key: array}) of that trial.
+        checkpoint: where to start (an empty summary list to start afresh); its
+            learner state, if any, is put into the learner's context first.
+        divergence_max_error: stop when a trial's max_error exceeds this.
+        writer: writes the files after every iteration (None: nothing written).
+    Raises:
+        DivergenceError: after writing every iteration before the one that diverged.
+    """
+    context = simulator.get_mutable_context()
+    if checkpoint.learning_state is not None:
+        learner.set_learning_state(
+            learner.GetMyMutableContextFromRoot(context), checkpoint.learning_state
+        )
+    first = len(checkpoint.summary["iterations"]) + 1
+    trials = run_trials(
+        diagram,
+        simulator,
+        learner,
+        loggers,
+        periods_s[first - 1 :],
+        reset_physical_state,
+        first_iteration=first,
+    )
+    iteration = first
+    while True:
+        try:
+            trial = next(trials)
+        except StopIteration:
+            break
+        except RuntimeError as error:  # the integrator gave up: the state blew up
+            reason = " ".join(str(error).split())[:200]
+            raise DivergenceError(
+                iteration, f"the simulation failed ({reason})"
+            ) from None
+        record, arrays = measure(trial)
+        if not np.isfinite(record["max_error"]):
+            raise DivergenceError(trial.iteration, "max_error is not finite")
+        if record["max_error"] > divergence_max_error:
+            raise DivergenceError(
+                trial.iteration,
+                f"max_error {record['max_error']:.4g} exceeds the scenario's "
+                f"divergence_max_error {divergence_max_error:.4g}",
+            )
+        checkpoint.summary["iterations"].append(record)
+        checkpoint.trajectories.update(arrays)
+        checkpoint.learning_state = learner.learning_state(
+            learner.GetMyContextFromRoot(context)
+        )
+        if writer is not None:
+            writer.write(checkpoint)
+        if on_trial is not None:
+            on_trial(trial)
+        if progress is not None:
+            progress(record)
+        iteration = trial.iteration + 1
+    return checkpoint

@@ -1,7 +1,5 @@
 """Simulation I: the scalar nonlinear system, proposed (stretch) vs zero-fill."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,30 +28,68 @@ def sim1_desired_output(task_time_s):
 
 @dataclass
 class Sim1Settings:
-    """Simulation I as printed in the paper, plus the choices it leaves open."""
+    """The Simulation I scenario: the paper's values, plus the choices it leaves open.
 
-    method: str = (
-        "stretch"  # alignment: 'stretch' (paper) or 'zero-fill' (Li, Xu & Huang)
-    )
-    variation: str = "speed"  # 'speed' or 'truncation' (DESIGN.md)
+    Loaded from YAML with ``yaml_load_typed`` (see ``scilc_drake.scenarios``).
+    """
+
+    # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
+    method: str = "stretch"
+    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
+    variation: str = "speed"
+    # number of trials
     iterations: int = 60
-    seed: int = 0  # seeds the Gaussian periods
-    desired_period_s: float = 10.0  # Td
+    # seeds the Gaussian periods
+    seed: int = 0
+    # Td (s), the desired task's period
+    desired_period_s: float = 10.0
+    # T_i ~ N(period_mean_s, period_std_s) (s)
     period_mean_s: float = 10.0
     period_std_s: float = 0.5
-    learning_rates: tuple[float, ...] = (0.2, 0.18, 0.16, 0.14, 0.12)  # beta, m = 4
-    input_gain: float = 12.0  # B
-    output_gain: float = 0.05  # C
-    initial_state: float = 0.0  # x(0)
-    grid_step_s: float = 0.01  # the learning s-grid
-    sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
-    max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
+    # explicit periods (s); when not empty they replace the Gaussian draw
+    periods_s: list[float] = field(default_factory=list)
+    # m: the law averages and learns from the last m + 1 trials
+    memory_m: int = 4
+    # beta_0 .. beta_m
+    learning_rates: list[float] = field(
+        default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
+    )
+    # the plant dx/dt = a sin x + b cos x + B u, y = C x, eq. (15)
+    sin_coefficient: float = 0.5
+    cos_coefficient: float = 0.8
+    input_gain: float = 12.0
+    output_gain: float = 0.05
+    # x(0)
+    initial_state: float = 0.0
+    # the learning s-grid's step (s)
+    grid_step_s: float = 0.01
+    # learner and loggers sampling period (s); 0 samples once per integrator step
+    sample_period_s: float = 0.0
+    # the learner's sample buffer when sampling per step
+    max_samples_per_second: float = 500.0
+    # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-5
-    max_step_s: float = 0.1  # accuracy, not this cap, sets the steps
-    periods_s: list[float] = field(default_factory=list)  # overrides the draw
+    max_step_s: float = 0.1
+    # a run stops when max_error turns non-finite or exceeds this
+    divergence_max_error: float = 1e3
+
+    def validate(self) -> None:
+        """Raises ValueError with a one-line message for the first bad field."""
+        from scilc_drake.scenarios import check_common
+
+        check_common(self, methods=("stretch", "zero-fill"))
+        for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
+                     "initial_state"):  # fmt: skip
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite")
 
     def trial_periods(self) -> np.ndarray:
         if self.periods_s:
+            if len(self.periods_s) < self.iterations:
+                raise ValueError(
+                    f"periods_s lists {len(self.periods_s)} periods for "
+                    f"{self.iterations} iterations"
+                )
             return np.asarray(self.periods_s[: self.iterations], dtype=float)
         return gaussian_periods(
             self.iterations, self.period_mean_s, self.period_std_s, self.seed
@@ -66,7 +102,7 @@ class Sim1Settings:
         )
 
     def bound(self) -> float:
-        """Bound (24) with C B = 0.05 * 12 = 0.6."""
+        """Bound (24) with C B (0.05 * 12 = 0.6 in the paper)."""
         return convergence_bound(
             self.learning_rates, self.output_gain * self.input_gain
         )
@@ -90,6 +126,8 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     plant = builder.AddNamedSystem(
         "plant",
         ScalarNonlinearPlant(
+            sin_coefficient=settings.sin_coefficient,
+            cos_coefficient=settings.cos_coefficient,
             input_gain=settings.input_gain,
             output_gain=settings.output_gain,
             initial_state=settings.initial_state,
@@ -141,18 +179,27 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     return Sim1Diagram(builder.Build(), plant, learner, loggers)
 
 
-def run_sim1(settings: Sim1Settings, progress=None) -> tuple[dict, dict]:
-    """Run Simulation I; returns (summary, trajectories) as written to disk.
+def run_sim1(
+    settings: Sim1Settings, progress=None, out=None, resume=None
+) -> tuple[dict, dict]:
+    """Run Simulation I; returns (summary, trajectories).
 
     Args:
-        settings: the scenario.
+        settings: the scenario (validated here).
         progress: optional callable(iteration_record) called after each trial.
+        out: a folder to write summary.json, trajectories.npz, scenario.yaml and
+            checkpoint.npz into after every iteration; None writes nothing.
+        resume: a Checkpoint to continue from (see experiment.load_checkpoint).
+    Raises:
+        DivergenceError: a trial diverged (the files hold every iteration before).
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
 
-    from scilc_drake.experiment import run_trials
+    from scilc_drake.experiment import Checkpoint, RunWriter, run_learning
     from scilc_drake.results import error_metrics, iteration_key
+    from scilc_drake.scenarios import dump_scenario
 
+    settings.validate()
     periods = settings.trial_periods()
     parts = build_sim1_diagram(settings, max_period_s=max(periods.max() * 1.01, 1.0))
     simulator = Simulator(parts.diagram)
@@ -170,28 +217,42 @@ def run_sim1(settings: Sim1Settings, progress=None) -> tuple[dict, dict]:
         plant_context = parts.plant.GetMyMutableContextFromRoot(context)
         plant_context.SetContinuousState([settings.initial_state])
 
-    summary = {
-        "simulation": "sim1",
-        "method": settings.method,
-        "variation": settings.variation,
-        "seed": settings.seed,
-        "bound_24": settings.bound(),
-        "C_B": settings.output_gain * settings.input_gain,
-        "iterations": [],
-    }
-    trajectories = {"periods": periods}
-    for trial in run_trials(
-        parts.diagram, simulator, parts.learner, parts.loggers, periods, reset_plant
-    ):
+    def measure(trial):
         output, desired = trial.values("output")[:, 0], trial.values("desired")[:, 0]
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(desired - output))
-        summary["iterations"].append(record)
         i = trial.iteration
-        trajectories[iteration_key("time", i)] = trial.times("output")
-        trajectories[iteration_key("output", i)] = output
-        trajectories[iteration_key("desired", i)] = desired
-        trajectories[iteration_key("input", i)] = trial.values("input")[:, 0]
-        if progress is not None:
-            progress(record)
-    return summary, trajectories
+        arrays = {
+            iteration_key("time", i): trial.times("output"),
+            iteration_key("output", i): output,
+            iteration_key("desired", i): desired,
+            iteration_key("input", i): trial.values("input")[:, 0],
+        }
+        return record, arrays
+
+    if resume is None:
+        summary = {
+            "simulation": "sim1",
+            "method": settings.method,
+            "variation": settings.variation,
+            "seed": settings.seed,
+            "bound_24": settings.bound(),
+            "C_B": settings.output_gain * settings.input_gain,
+            "iterations": [],
+        }
+        resume = Checkpoint(summary, {"periods": periods})
+    writer = RunWriter(out, dump_scenario(settings)) if out is not None else None
+    checkpoint = run_learning(
+        parts.diagram,
+        simulator,
+        parts.learner,
+        parts.loggers,
+        periods,
+        reset_plant,
+        measure,
+        resume,
+        settings.divergence_max_error,
+        writer=writer,
+        progress=progress,
+    )
+    return checkpoint.summary, checkpoint.trajectories

@@ -1,8 +1,7 @@
 """Simulation II: a human guides a 2-DOF arm along a circle; the ILC learns X_r."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
@@ -24,7 +23,7 @@ from scilc_drake.ilc import (
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
-from scilc_drake.trajectories import FIRST_REFERENCE, HUMAN_DESIRED, EllipseTrajectory
+from scilc_drake.trajectories import EllipseTrajectory, first_reference, human_desired
 
 LAWS = ("impedance-inverse", "eq27")
 RECOMMENDED_LAW = "impedance-inverse"
@@ -32,34 +31,92 @@ RECOMMENDED_LAW = "impedance-inverse"
 
 @dataclass
 class Sim2Settings:
-    """Simulation II as printed in the paper, plus the choices it leaves open."""
+    """The Simulation II scenario: the paper's values, plus the choices it leaves open.
 
-    law: str = RECOMMENDED_LAW  # 'impedance-inverse' (recommended) or 'eq27'
-    method: str = "stretch"  # 'stretch' (paper) or 'zero-fill'
-    variation: str = "speed"  # 'speed' or 'truncation'
-    periods: str = "table1"  # 'table1' or 'gaussian'
+    Loaded from YAML with ``yaml_load_typed`` (see ``scilc_drake.scenarios``).
+    """
+
+    # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
+    law: str = RECOMMENDED_LAW
+    # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
+    method: str = "stretch"
+    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
+    variation: str = "speed"
+    # period schedule: 'table1' (the paper) or 'gaussian'
+    periods: str = "table1"
+    # number of trials
     iterations: int = 30
-    seed: int = 0  # seeds the 'gaussian' periods
-    desired_period_s: float = 10.0  # Td
+    # seeds the 'gaussian' periods
+    seed: int = 0
+    # Td (s)
+    desired_period_s: float = 10.0
+    # 'gaussian': T_i ~ N(period_mean_s, period_std_s) (s)
     period_mean_s: float = 10.0
     period_std_s: float = 0.5
-    learning_rates: tuple[float, ...] = (0.25, 0.2, 0.18, 0.16, 0.14)  # m = 4
-    human_stiffness: tuple[float, float] = (0.12, 0.14)  # diag K_h (N/m)
-    impedance_stiffness: tuple[float, float] = (20.0, 30.0)  # diag K_p (N/m)
-    impedance_damping: tuple[float, float] = (6.8, 7.5)  # diag K_v (N s/m)
-    constraint_rate: float = 100.0  # Lambda of the controller (1/s)
-    human_path: EllipseTrajectory = HUMAN_DESIRED
-    first_reference: EllipseTrajectory = FIRST_REFERENCE
-    start_point_m: tuple[float, float] = (0.6, 0.0)  # A
-    start_joint_guess: tuple[float, float] = (1.4, -2.8)  # picks the elbow-up branch
-    urdf_path: str = str(DEFAULT_URDF)
+    # explicit periods (s); when not empty they replace the schedule
+    periods_s: list[float] = field(default_factory=list)
+    # m and beta_0 .. beta_m
+    memory_m: int = 4
+    learning_rates: list[float] = field(
+        default_factory=lambda: [0.25, 0.2, 0.18, 0.16, 0.14]
+    )
+    # diagonals of K_h (N/m), K_p (N/m), K_v (N s/m)
+    human_stiffness: list[float] = field(default_factory=lambda: [0.12, 0.14])
+    impedance_stiffness: list[float] = field(default_factory=lambda: [20.0, 30.0])
+    impedance_damping: list[float] = field(default_factory=lambda: [6.8, 7.5])
+    # Lambda (1/s): how fast the controller pulls the arm onto the model (7)
+    constraint_rate: float = 100.0
+    # X_h (the human's desired path) and X_r(1), in task time
+    human_path: EllipseTrajectory = field(default_factory=human_desired)
+    first_reference: EllipseTrajectory = field(default_factory=first_reference)
+    # A: every trial starts here, at rest (m)
+    start_point_m: list[float] = field(default_factory=lambda: [0.6, 0.0])
+    # joint angles (rad) to start the start point's inverse kinematics: the branch
+    start_joint_guess: list[float] = field(default_factory=lambda: [1.4, -2.8])
+    # the arm's URDF; empty means the bundled urdf/two_link_arm.urdf
+    urdf_path: str = ""
     end_effector_frame: str = "end_effector"
-    grid_step_s: float = 0.01  # the learning s-grid
-    sample_period_s: float = 0.0  # learner and loggers: 0 = once per integrator step
-    max_samples_per_second: float = 500.0  # the learner's buffer when sampling per step
+    # the learning s-grid's step (s)
+    grid_step_s: float = 0.01
+    # learner and loggers sampling period (s); 0 samples once per integrator step
+    sample_period_s: float = 0.0
+    max_samples_per_second: float = 500.0
+    # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-4
-    max_step_s: float = 0.1  # accuracy, not this cap, sets the steps
-    periods_s: list[float] = field(default_factory=list)  # overrides the schedule
+    max_step_s: float = 0.1
+    # a run stops when max_error (m) turns non-finite or exceeds this
+    divergence_max_error: float = 10.0
+
+    @property
+    def urdf(self) -> str:
+        return self.urdf_path or str(DEFAULT_URDF)
+
+    def validate(self) -> None:
+        """Raises ValueError with a one-line message for the first bad field."""
+        from scilc_drake.scenarios import check_common, check_positive_diagonal
+
+        check_common(self, methods=("stretch", "zero-fill"))
+        if self.law not in LAWS:
+            raise ValueError(
+                f"unknown law {self.law!r}; choose one of {', '.join(LAWS)}"
+            )
+        if self.periods not in ("table1", "gaussian"):
+            raise ValueError(
+                f"unknown periods {self.periods!r}; choose table1 or gaussian"
+            )
+        for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+            check_positive_diagonal(name, getattr(self, name))
+        if not np.isfinite(self.constraint_rate) or self.constraint_rate <= 0:
+            raise ValueError(
+                f"constraint_rate must be positive, got {self.constraint_rate}"
+            )
+        self.human_path.validate("human_path")
+        self.first_reference.validate("first_reference")
+        for name in ("start_point_m", "start_joint_guess"):
+            if len(getattr(self, name)) != 2:
+                raise ValueError(f"{name} needs two entries")
+        if not Path(self.urdf).is_file():
+            raise ValueError(f"URDF not found: {self.urdf}")
 
     @property
     def Kh(self) -> np.ndarray:
@@ -75,6 +132,11 @@ class Sim2Settings:
 
     def trial_periods(self) -> np.ndarray:
         if self.periods_s:
+            if len(self.periods_s) < self.iterations:
+                raise ValueError(
+                    f"periods_s lists {len(self.periods_s)} periods for "
+                    f"{self.iterations} iterations"
+                )
             return np.asarray(self.periods_s[: self.iterations], dtype=float)
         if self.periods == "table1":
             return table1_periods(self.iterations, self.desired_period_s)
@@ -132,7 +194,7 @@ def build_sim2_diagram(
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     end_effector = add_arm(
-        plant, settings.urdf_path, end_effector_frame=settings.end_effector_frame
+        plant, settings.urdf, end_effector_frame=settings.end_effector_frame
     )
     plant.Finalize()
     kinematics = ArmKinematics(plant, end_effector)
@@ -263,27 +325,60 @@ def end_effector_positions(kinematics: ArmKinematics, states: np.ndarray) -> np.
     return np.array([kinematics.position(kinematics.set_state(x)) for x in states])
 
 
+def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.ndarray:
+    """Joint angles at A; raises ValueError if A or a path point is out of reach."""
+    try:
+        q = start_configuration(settings, kinematics)
+    except ValueError:
+        raise ValueError(
+            f"the arm cannot reach the start point {list(settings.start_point_m)} m"
+        ) from None
+    times = np.linspace(0.0, settings.desired_period_s, 41)
+    for label, path in (("human_path", settings.human_path),
+                        ("first_reference", settings.first_reference)):  # fmt: skip
+        guess = q
+        for point in path.position(times):
+            try:
+                guess = kinematics.solve_positions(point, guess)
+            except ValueError:
+                raise ValueError(
+                    f"the arm cannot reach {label} at {np.round(point, 4).tolist()} m"
+                ) from None
+    return q
+
+
 def run_sim2(
-    settings: Sim2Settings, progress=None, meshcat=None, on_trial=None
+    settings: Sim2Settings,
+    progress=None,
+    meshcat=None,
+    on_trial=None,
+    out=None,
+    resume=None,
 ) -> tuple[dict, dict]:
     """Run Simulation II; returns (summary, trajectories).
 
     Args:
-        settings: the scenario.
+        settings: the scenario (validated here).
         progress: optional callable(iteration_record) after each trial.
         meshcat: optional Meshcat to draw in.
         on_trial: optional callable(trial_log, X, parts) after each trial (drawing).
+        out: a folder to write the run's files into after every iteration.
+        resume: a Checkpoint to continue from.
+    Raises:
+        DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import run_trials
+    from scilc_drake.experiment import Checkpoint, RunWriter, run_learning
     from scilc_drake.results import error_metrics, iteration_key
+    from scilc_drake.scenarios import dump_scenario
 
+    settings.validate()
     periods = settings.trial_periods()
     parts = build_sim2_diagram(
         settings, max_period_s=max(1.01 * periods.max(), 2 * settings.desired_period_s),
         meshcat=meshcat,
     )  # fmt: skip
     simulator = make_simulator(settings, parts)
-    start_positions = start_configuration(settings, parts.kinematics)
+    start_positions = check_reachable(settings, parts.kinematics)
     num_positions = parts.plant.num_positions()
 
     def reset_physical_state(context):
@@ -293,27 +388,9 @@ def run_sim2(
         filter_context = parts.force_filter.GetMyMutableContextFromRoot(context)
         filter_context.SetContinuousState(np.zeros(2))  # F'_h(0) = 0
 
-    summary = {
-        "simulation": "sim2",
-        "law": settings.law,
-        "method": settings.method,
-        "variation": settings.variation,
-        "periods": settings.periods,
-        "seed": settings.seed,
-        "bound_24": settings.bound(),
-        "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
-        "constraint_rate": settings.constraint_rate,
-        "iterations": [],
-    }
-    trajectories = {"periods": periods}
-    for trial in run_trials(
-        parts.diagram,
-        simulator,
-        parts.learner,
-        parts.loggers,
-        periods,
-        reset_physical_state,
-    ):
+    latest_X = {}
+
+    def measure(trial):
         states = trial.values("state")
         X = end_effector_positions(parts.kinematics, states)
         X_h = trial.values("desired")
@@ -321,16 +398,47 @@ def run_sim2(
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(X - X_h))
         record["max_force"] = float(np.max(np.linalg.norm(F_h, axis=1)))
-        summary["iterations"].append(record)
         i = trial.iteration
-        trajectories[iteration_key("time", i)] = trial.times("state")
-        trajectories[iteration_key("X", i)] = X
-        trajectories[iteration_key("X_r", i)] = trial.values("reference")
-        trajectories[iteration_key("X_h", i)] = X_h
-        trajectories[iteration_key("F_h", i)] = F_h
-        trajectories[iteration_key("q", i)] = states[:, :num_positions]
-        if on_trial is not None:
-            on_trial(trial, X, parts)
-        if progress is not None:
-            progress(record)
-    return summary, trajectories
+        latest_X["X"] = X
+        arrays = {
+            iteration_key("time", i): trial.times("state"),
+            iteration_key("X", i): X,
+            iteration_key("X_r", i): trial.values("reference"),
+            iteration_key("X_h", i): X_h,
+            iteration_key("F_h", i): F_h,
+            iteration_key("q", i): states[:, :num_positions],
+        }
+        return record, arrays
+
+    if resume is None:
+        summary = {
+            "simulation": "sim2",
+            "law": settings.law,
+            "method": settings.method,
+            "variation": settings.variation,
+            "periods": settings.periods,
+            "seed": settings.seed,
+            "bound_24": settings.bound(),
+            "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
+            "constraint_rate": settings.constraint_rate,
+            "iterations": [],
+        }
+        resume = Checkpoint(summary, {"periods": periods})
+    writer = RunWriter(out, dump_scenario(settings)) if out is not None else None
+    checkpoint = run_learning(
+        parts.diagram,
+        simulator,
+        parts.learner,
+        parts.loggers,
+        periods,
+        reset_physical_state,
+        measure,
+        resume,
+        settings.divergence_max_error,
+        writer=writer,
+        progress=progress,
+        on_trial=(lambda trial: on_trial(trial, latest_X["X"], parts))
+        if on_trial
+        else None,
+    )
+    return checkpoint.summary, checkpoint.trajectories

@@ -1,13 +1,11 @@
 """Planar task trajectories with closed-form derivatives (no Drake import)."""
 
-from __future__ import annotations
-
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass
 class EllipseTrajectory:
     """X(t) = centre + [a cos(w t), b sin(w t)] (m), the paper's circles.
 
@@ -17,9 +15,9 @@ class EllipseTrajectory:
         angular_rate: w (rad/s); the paper's 0.2 pi is one turn in Td = 10 s.
     """
 
-    center_m: tuple[float, float]
-    semi_axes_m: tuple[float, float]
-    angular_rate: float
+    center_m: list[float] = field(default_factory=lambda: [0.4, 0.0])
+    semi_axes_m: list[float] = field(default_factory=lambda: [0.2, 0.2])
+    angular_rate: float = 0.2 * np.pi
 
     def _phase(self, time_s):
         return self.angular_rate * np.asarray(time_s, dtype=float)
@@ -58,7 +56,24 @@ class EllipseTrajectory:
         a, b = self.semi_axes_m
         return np.stack([-a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase)], axis=-1)
 
+    def validate(self, label: str) -> None:
+        if len(self.center_m) != 2 or len(self.semi_axes_m) != 2:
+            raise ValueError(f"{label}: center_m and semi_axes_m need two entries each")
+        if not np.all(
+            np.isfinite([*self.center_m, *self.semi_axes_m, self.angular_rate])
+        ):
+            raise ValueError(f"{label}: every entry must be finite")
+
 
 # Simulation II of the paper.
-HUMAN_DESIRED = EllipseTrajectory((0.4, 0.0), (0.2, 0.2), 0.2 * np.pi)  # X_h = X_d
-FIRST_REFERENCE = EllipseTrajectory((0.5, 0.0), (0.1, 0.12), 0.2 * np.pi)  # X_r(1)
+def human_desired() -> EllipseTrajectory:
+    """X_h = X_d = [0.2 cos(0.2 pi t) + 0.4, 0.2 sin(0.2 pi t)] m."""
+    return EllipseTrajectory([0.4, 0.0], [0.2, 0.2], 0.2 * np.pi)
+
+
+def first_reference() -> EllipseTrajectory:
+    """X_r(1) = [0.1 cos(0.2 pi t) + 0.5, 0.12 sin(0.2 pi t)] m."""
+    return EllipseTrajectory([0.5, 0.0], [0.1, 0.12], 0.2 * np.pi)
+
+
+HUMAN_DESIRED = human_desired()

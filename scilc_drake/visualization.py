@@ -142,7 +142,7 @@ def record_run(
     meshcat.Delete()
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    add_arm(plant, settings.urdf_path, end_effector_frame=settings.end_effector_frame)
+    add_arm(plant, settings.urdf, end_effector_frame=settings.end_effector_frame)
     plant.Finalize()
     visualizer = add_arm_visualization(
         builder, scene_graph, meshcat, 1.0 / frames_per_second

@@ -180,6 +180,22 @@ class IterativeLearner(LeafSystem):
             iteration=int(self._read(context, self._iteration_index)[0]),
         )
 
+    def set_learning_state(self, context: Context, state: LearningState) -> None:
+        """Put a saved LearningState into this system's context (to resume a run)."""
+        if state.signal_history.shape != self._history_shape:
+            raise ValueError(
+                f"learning state has shape {state.signal_history.shape}, the learner "
+                f"{self._history_shape}"
+            )
+        context.SetDiscreteState(
+            self._signal_history_index, state.signal_history.ravel()
+        )
+        context.SetDiscreteState(self._term_history_index, state.term_history.ravel())
+        context.SetDiscreteState(self._iteration_index, [state.iteration])
+        context.SetDiscreteState(
+            self._playback_index, self._playback_table(state.next_signal).ravel()
+        )
+
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""
         count = int(self._read(context, self._sample_count_index)[0])
