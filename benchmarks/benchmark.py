@@ -95,7 +95,6 @@ def main() -> None:
     parser.add_argument(
         "--reproduce", action="store_true", help="also time scilc reproduce"
     )
-    parser.add_argument("--scipy-rtol", type=float, default=1e-6)
     args = parser.parse_args()
 
     settings = Sim2Settings()
@@ -103,18 +102,27 @@ def main() -> None:
     reference = scipy_arm.run_trial(
         settings, q0, PERIOD_S, rtol=1e-12, atol=1e-14, method="DOP853"
     )
-
     drake_s, (drake_times, drake_X) = median_time(drake_trial, args.repeats)
-    scipy_s, scipy_solution = median_time(
-        lambda: scipy_arm.run_trial(settings, q0, PERIOD_S, rtol=args.scipy_rtol),
-        args.repeats,
-    )
-    scipy_times = scipy_solution.t
-    scipy_X = np.array(
-        [scipy_arm.forward_kinematics(y[:2]) for y in scipy_solution.y.T]
-    )
     drake_error = largest_error(drake_times, drake_X, reference)
-    scipy_error = largest_error(scipy_times, scipy_X, reference)
+
+    def scipy_at(rtol):
+        seconds, solution = median_time(
+            lambda: scipy_arm.run_trial(
+                settings, q0, PERIOD_S, rtol=rtol, atol=rtol * 1e-3
+            ),
+            args.repeats,
+        )
+        X = np.array([scipy_arm.forward_kinematics(y[:2]) for y in solution.y.T])
+        return rtol, seconds, solution, largest_error(solution.t, X, reference)
+
+    # Matched accuracy: the loosest SciPy tolerance whose error is no larger than
+    # the diagram's (a tighter one would only cost SciPy time).
+    candidates = []
+    for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
+        candidates.append(scipy_at(rtol))
+        if candidates[-1][3] <= drake_error:
+            break
+    rtol, scipy_s, scipy_solution, scipy_error = candidates[-1]
     scipy_at_drake = np.array(
         [scipy_arm.forward_kinematics(y[:2]) for y in scipy_solution.sol(drake_times).T]
     )
@@ -134,16 +142,24 @@ def main() -> None:
     )
     print("|---|---|---|---|")
     print(
-        f"| Drake diagram, one trial | {drake_s:.3f} | {PERIOD_S / drake_s:.1f} | {drake_error:.2e} |"
+        f"| Drake diagram, one trial | {drake_s:.3f} | {PERIOD_S / drake_s:.1f} "
+        f"| {drake_error:.2e} |"
     )
+    for other_rtol, seconds, _, error in candidates[:-1]:
+        print(
+            f"| SciPy RK45 rtol {other_rtol:g} (less accurate than the diagram) "
+            f"| {seconds:.3f} | {PERIOD_S / seconds:.1f} | {error:.2e} |"
+        )
     print(
-        f"| SciPy solve_ivp (RK45, rtol {args.scipy_rtol:g}), one trial | {scipy_s:.3f} "
+        f"| SciPy RK45 rtol {rtol:g} (matched accuracy) | {scipy_s:.3f} "
         f"| {PERIOD_S / scipy_s:.1f} | {scipy_error:.2e} |"
     )
-    print(f"\nDrake / SciPy wall-time ratio: {drake_s / scipy_s:.2f}")
+    print(
+        f"\nDrake / SciPy wall-time ratio at matched accuracy: {drake_s / scipy_s:.2f}"
+    )
     print(f"Largest end-effector difference Drake vs SciPy: {difference:.2e} m\n")
     print(
-        "| whole iteration (trial + update), from 10-iteration runs | wall time per iteration (s) |"
+        "| whole iteration (trial + update), 10-iteration runs | wall time per iteration (s) |"
     )
     print("|---|---|")
     print(f"| Simulation II | {sim2_s / iterations:.3f} |")
@@ -152,8 +168,12 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as folder:
             scilc = Path(sys.executable).with_name("scilc")
             started = time.perf_counter()
-            subprocess.run([str(scilc), "reproduce", "--out", folder], check=True)
-            print(f"| scilc reproduce (whole) | {time.perf_counter() - started:.1f} |")
+            subprocess.run(
+                [str(scilc), "reproduce", "--out", folder, "--quiet"], check=True
+            )
+            print(
+                f"| scilc reproduce (whole run, once) | {time.perf_counter() - started:.1f} |"
+            )
 
 
 if __name__ == "__main__":

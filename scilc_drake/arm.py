@@ -62,36 +62,71 @@ class ArmKinematics:
     def __post_init__(self) -> None:
         self.scratch_context = self.plant.CreateDefaultContext()
         self._rows = list(PLANE_ROWS)
+        self._world = self.plant.world_frame()
+        self._origin = np.zeros(3)
+        self._num_positions = self.plant.num_positions()
+        self._motion_key: bytes | None = None
+        self._context_key: bytes | None = None  # the state the scratch context holds
+        self._motion: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def motion(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(X, J, Xdot) at plant state ``state``; leaves the scratch context there.
+
+        Memoised on the state's bytes: the human and the controller share one
+        ArmKinematics and ask for the same state at every integrator stage, so
+        the kinematics is computed once. A pure function of ``state``: nothing
+        that a simulation could see depends on what was asked before.
+        """
+        state = np.asarray(state)
+        key = state.tobytes()
+        if key != self._motion_key:
+            context = self.set_state(state)
+            J = self.jacobian(context)
+            self._motion = (self.position(context), J, J @ state[self._num_positions :])
+            self._motion_key = key
+        elif self._context_key != key:
+            self.set_state(state)  # callers read further quantities at this state
+        return self._motion
 
     def set_state(self, state: np.ndarray) -> Context:
+        state = np.asarray(state)
         self.plant.SetPositionsAndVelocities(self.scratch_context, state)
+        self._context_key = state.tobytes()
         return self.scratch_context
 
     def set_positions(self, positions: np.ndarray) -> Context:
         self.plant.SetPositions(self.scratch_context, positions)
+        self._context_key = None
         return self.scratch_context
 
     def position(self, context: Context) -> np.ndarray:
         """X: the end effector's position in the plane (2,)."""
-        world = self.plant.world_frame()
         p_WE = self.plant.CalcPointsPositions(
-            context, self.end_effector, [0, 0, 0], world
+            context, self.end_effector, self._origin, self._world
         )
         return p_WE[self._rows, 0]
 
     def jacobian(self, context: Context) -> np.ndarray:
         """J with Xdot = J v (2 x nv), from JacobianWrtVariable.kV."""
-        world = self.plant.world_frame()
         J_WE = self.plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, self.end_effector, [0, 0, 0], world, world
+            context,
+            JacobianWrtVariable.kV,
+            self.end_effector,
+            self._origin,
+            self._world,
+            self._world,
         )
         return J_WE[self._rows]
 
     def bias_acceleration(self, context: Context) -> np.ndarray:
         """Jdot v in the plane (2,)."""
-        world = self.plant.world_frame()
         a_WE = self.plant.CalcBiasTranslationalAcceleration(
-            context, JacobianWrtVariable.kV, self.end_effector, [0, 0, 0], world, world
+            context,
+            JacobianWrtVariable.kV,
+            self.end_effector,
+            self._origin,
+            self._world,
+            self._world,
         )
         return a_WE[self._rows, 0]
 

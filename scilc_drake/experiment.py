@@ -72,6 +72,7 @@ def run_trials(
     context = simulator.get_mutable_context()
     learner_context = learner.GetMyMutableContextFromRoot(context)
     integration_config = ExtractSimulatorConfig(simulator)
+    integration_config.start_time = 0.0  # Apply sets the context's time from this
     for offset, period_s in enumerate(periods_s):
         period_s = float(period_s)
         learner.set_trial_period(learner_context, period_s)

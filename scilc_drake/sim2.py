@@ -222,7 +222,12 @@ def build_sim2_diagram(
     controller = builder.AddNamedSystem(
         "controller",
         ImpedanceController(
-            plant, end_effector, settings.Kp, settings.Kv, settings.constraint_rate
+            plant,
+            end_effector,
+            settings.Kp,
+            settings.Kv,
+            settings.constraint_rate,
+            kinematics,
         ),
     )
     # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).

@@ -150,3 +150,32 @@ def test_short_sim1_run_learns_and_matches_an_independent_integration():
     # The error falls: iteration 6 is well below iteration 1.
     assert drake_errors[-1] < 0.5 * drake_errors[0]
     assert np.all(np.diff(drake_errors[1:]) < 0)
+
+
+def test_a_trial_does_not_depend_on_the_trials_before_it():
+    # One Simulator reused: a trial run after another (the learner put back to its
+    # first state) gives the same samples as the first. This is what makes a
+    # resumed run equal an unbroken one; it broke once when a re-applied
+    # integrator config carried the last trial's end time as its start time.
+    from scilc_drake.experiment import run_trials
+    from scilc_drake.sim1 import build_sim1_diagram
+
+    settings = Sim1Settings()
+    parts = build_sim1_diagram(settings, max_period_s=20.0)
+    simulator = Simulator(parts.diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-5)
+    first_state = simulator.get_context().get_discrete_state().Clone()
+
+    def reset(context):
+        parts.plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.0])
+
+    logs = []
+    for _ in range(2):
+        simulator.get_mutable_context().SetDiscreteState(first_state)
+        (trial,) = run_trials(
+            parts.diagram, simulator, parts.learner, parts.loggers, [9.3], reset
+        )
+        logs.append(trial)
+    np.testing.assert_array_equal(logs[0].times("output"), logs[1].times("output"))
+    np.testing.assert_array_equal(logs[0].values("output"), logs[1].values("output"))
+    assert logs[0].times("output")[-1] == pytest.approx(9.3)

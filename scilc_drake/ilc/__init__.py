@@ -16,6 +16,7 @@ from scilc_drake.ilc.mapping import (
     Variation,
     ZeroFill,
     evaluate_spline,
+    evaluate_spline_derivatives,
     make_alignment,
     spline_coefficients,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "ZeroFill",
     "convergence_bound",
     "evaluate_spline",
+    "evaluate_spline_derivatives",
     "gaussian_periods",
     "grid_derivative",
     "iteration_average",

@@ -263,6 +263,28 @@ def evaluate_spline(
     raise ValueError(f"derivative order must be 0, 1 or 2, got {order}")
 
 
+def evaluate_spline_derivatives(
+    grid: LearningGrid, coefficients: np.ndarray, coordinate: float
+) -> np.ndarray:
+    """(3, dim): the spline's value and first two derivatives at one point, at once.
+
+    The same numbers as ``evaluate_spline`` with orders 0, 1 and 2.
+    """
+    if coordinate > grid.desired_period_s or coordinate < 0.0:
+        held = evaluate_spline(grid, coefficients, coordinate, 0)
+        return np.vstack([held, np.zeros((2, held.size))])
+    index = min(int(coordinate / grid.step_s), grid.num_intervals - 1)
+    d = coordinate - index * grid.step_s
+    c3, c2, c1, c0 = coefficients[:, index]
+    return np.array(
+        [
+            ((c3 * d + c2) * d + c1) * d + c0,
+            (3.0 * c3 * d + 2.0 * c2) * d + c1,
+            6.0 * c3 * d + 2.0 * c2,
+        ]
+    )
+
+
 def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
     grid_values = np.asarray(grid_values, dtype=float)
     coefficients = spline_coefficients(grid, grid_values)

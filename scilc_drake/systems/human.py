@@ -43,6 +43,8 @@ class HumanPartner(LeafSystem):
         desired_path: X_h as a function of task time.
         desired_period_s: Td.
         variation: how trial i's pace relates to Td.
+        kinematics: an ArmKinematics to share with the controller (computes the
+            kinematics of each state once); a private one when None.
     """
 
     def __init__(
@@ -53,9 +55,10 @@ class HumanPartner(LeafSystem):
         desired_path: EllipseTrajectory,
         desired_period_s: float,
         variation: Variation,
+        kinematics: ArmKinematics | None = None,
     ):
         super().__init__()
-        self._kinematics = ArmKinematics(plant, end_effector)
+        self._kinematics = kinematics or ArmKinematics(plant, end_effector)
         self._plant = plant
         self._body_index = end_effector.body().index()
         self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
@@ -123,15 +126,11 @@ class HumanPartner(LeafSystem):
         )
 
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
-        state = self._state_port.Eval(context)
-        plant_context = self._kinematics.set_state(state)
-        velocities = state[self._plant.num_positions() :]
-        position = self._kinematics.position(plant_context)
-        velocity = self._kinematics.jacobian(plant_context) @ velocities
+        position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
         desired_position, desired_velocity = self.desired(context)
         force = -self.stiffness @ (position - desired_position)  # eq. (5)
         force_rate = -self.stiffness @ (velocity - desired_velocity)
-        value.set_value(np.stack([force, force_rate]))
+        value.set_value(np.array([force, force_rate]))
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
         applied = ExternallyAppliedSpatialForce()

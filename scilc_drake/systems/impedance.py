@@ -52,6 +52,8 @@ class ImpedanceController(LeafSystem):
         stiffness: Kp (2 x 2), positive definite.
         damping: Kv (2 x 2), positive definite.
         constraint_rate: Lambda (1/s), how fast z decays.
+        kinematics: an ArmKinematics to share with the human system; a private
+            one when None.
     """
 
     def __init__(
@@ -61,9 +63,10 @@ class ImpedanceController(LeafSystem):
         stiffness: np.ndarray,
         damping: np.ndarray,
         constraint_rate: float = 100.0,
+        kinematics: ArmKinematics | None = None,
     ):
         super().__init__()
-        self._kinematics = ArmKinematics(plant, end_effector)
+        self._kinematics = kinematics or ArmKinematics(plant, end_effector)
         self._plant = plant
         actuation_matrix = plant.MakeActuationMatrix()  # generalized force = B u
         if actuation_matrix.shape[0] != actuation_matrix.shape[1]:
@@ -89,15 +92,11 @@ class ImpedanceController(LeafSystem):
         )
 
     def _calc_actuation(self, context: Context, output: BasicVector) -> None:
-        state = self._state_port.Eval(context)
         plant, kinematics = self._plant, self._kinematics
-        plant_context = kinematics.set_state(state)
-        velocities = state[plant.num_positions() :]
-        J = kinematics.jacobian(plant_context)
-        position_error = kinematics.position(plant_context) - self._reference_port.Eval(
-            context
-        )
-        velocity_error = J @ velocities - self._reference_rate_port.Eval(context)
+        position, J, velocity = kinematics.motion(self._state_port.Eval(context))
+        plant_context = kinematics.scratch_context  # now at this state
+        position_error = position - self._reference_port.Eval(context)
+        velocity_error = velocity - self._reference_rate_port.Eval(context)
         force = self._force_port.Eval(context)
         Kp = self.stiffness
         # z = 0 is the impedance model (7)

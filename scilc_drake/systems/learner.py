@@ -15,7 +15,7 @@ from pydrake.systems.framework import (
 from scilc_drake.ilc import (
     LearningState,
     PeriodVaryingILC,
-    evaluate_spline,
+    evaluate_spline_derivatives,
     spline_coefficients,
 )
 
@@ -285,13 +285,8 @@ class IterativeLearner(LeafSystem):
         )
         rate = alignment.grid_rate(grid, period_s)  # chain rule: d/dt = rate d/dsigma
         value.set_value(
-            np.stack(
-                [
-                    evaluate_spline(grid, coefficients, sigma, 0),
-                    rate * evaluate_spline(grid, coefficients, sigma, 1),
-                    rate**2 * evaluate_spline(grid, coefficients, sigma, 2),
-                ]
-            )
+            evaluate_spline_derivatives(grid, coefficients, sigma)
+            * [[1.0], [rate], [rate**2]]
         )
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
