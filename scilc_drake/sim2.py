@@ -287,9 +287,21 @@ def build_sim2_diagram(
         }.items()
     }
     if meshcat is not None:
-        from scilc_drake.visualization import add_arm_visualization
+        from scilc_drake.visualization import (
+            ForceArrowVisualizer,
+            add_arm_visualization,
+        )
 
         add_arm_visualization(builder, scene_graph, meshcat)
+        arrow = builder.AddNamedSystem(
+            "force_arrow",
+            ForceArrowVisualizer(meshcat, ArmKinematics(plant, end_effector)),
+        )
+        builder.Connect(
+            human.GetOutputPort("interaction_force"),
+            arrow.GetInputPort("interaction_force"),
+        )
+        builder.Connect(state, arrow.GetInputPort("estimated_state"))
     return Sim2Diagram(
         builder.Build(),
         plant,

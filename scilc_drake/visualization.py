@@ -1,8 +1,9 @@
 """Meshcat drawing for Simulation II: the arm, the paths, the force, a recording.
 
 Live (``scilc sim2 --meshcat``): a MeshcatVisualizer in the diagram draws the arm
-while it moves; after each trial the human's desired circle, the trial's
-reference X_r and actual path X are drawn as lines.
+while it moves and a ForceArrowVisualizer the force F_h as an arrow; after each
+trial the human's desired circle, the trial's reference X_r and actual path X
+are drawn as lines.
 
 Recording (``--record FILE.html``): after the run, the logged joint angles and
 forces are replayed into one Meshcat animation, trial after trial on one time
@@ -26,7 +27,7 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from scilc_drake.arm import add_arm, plane_to_world
 
@@ -53,6 +54,38 @@ def add_arm_visualization(
         meshcat,
         MeshcatVisualizerParams(publish_period=publish_period_s),
     )
+
+
+class ForceArrowVisualizer(LeafSystem):
+    """Draws F_h as an arrow at the end effector in Meshcat, live.
+
+    .. pydrake_system::
+
+        name: ForceArrowVisualizer
+        input_ports:
+        - interaction_force
+        - estimated_state
+
+    Args:
+        meshcat: where to draw.
+        kinematics: the arm's kinematics (X from the state).
+        publish_period_s: how often the arrow moves.
+    """
+
+    def __init__(self, meshcat: Meshcat, kinematics, publish_period_s: float = 1 / 30):
+        super().__init__()
+        self._meshcat = meshcat
+        self._kinematics = kinematics
+        self._force_port = self.DeclareVectorInputPort("interaction_force", 2)
+        self._state_port = self.DeclareVectorInputPort(
+            "estimated_state", kinematics.plant.num_multibody_states()
+        )
+        _add_force_arrow(meshcat)
+        self.DeclarePeriodicPublishEvent(publish_period_s, 0.0, self._draw)
+
+    def _draw(self, context) -> None:
+        position, _, _ = self._kinematics.motion(self._state_port.Eval(context))
+        set_force_arrow(self._meshcat, position, self._force_port.Eval(context))
 
 
 def _path_vertices(points_2d: np.ndarray, lift_m: float) -> np.ndarray:

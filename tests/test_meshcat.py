@@ -96,3 +96,14 @@ def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypat
     assert pixels_near(run, DESIRED_COLOR) > 50
     assert pixels_near(run, ACTUAL_COLOR) > 20
     assert pixels_near(empty, DESIRED_COLOR) == 0
+
+
+def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    assert not meshcat.HasPath("force/tip")
+    run_sim2(Sim2Settings(iterations=1, periods_s=[1.0]), meshcat=meshcat)
+    assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
+    assert meshcat.HasPath("visualizer/two_link_arm")
