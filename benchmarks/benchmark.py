@@ -55,7 +55,7 @@ def median_time(function, repeats: int) -> tuple[float, object]:
 
 def drake_trial_factory(settings: Sim2Settings):
     """A function that runs one trial of a diagram built once; returns (t, X)."""
-    parts = build_sim2_diagram(settings)
+    parts = build_sim2_diagram(settings, max_period_s=1.01 * PERIOD_S)  # as run_sim2
     simulator = make_simulator(settings, parts)
     q0 = start_configuration(settings, parts.kinematics)
 

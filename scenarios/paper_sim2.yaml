@@ -30,7 +30,7 @@ urdf_path: ''
 end_effector_frame: end_effector
 grid_step_s: 0.01
 sample_period_s: 0.0
-max_samples_per_second: 500.0
+max_samples_per_second: 250.0
 integrator_accuracy: 0.0001
 max_step_s: 0.1
 divergence_max_error: 10.0

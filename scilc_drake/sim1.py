@@ -66,7 +66,7 @@ class Sim1Settings:
     # learner and loggers sampling period (s); 0 samples once per integrator step
     sample_period_s: float = 0.0
     # the learner's sample buffer when sampling per step
-    max_samples_per_second: float = 500.0
+    max_samples_per_second: float = 250.0
     # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-5
     max_step_s: float = 0.1

@@ -80,7 +80,7 @@ class Sim2Settings:
     grid_step_s: float = 0.01
     # learner and loggers sampling period (s); 0 samples once per integrator step
     sample_period_s: float = 0.0
-    max_samples_per_second: float = 500.0
+    max_samples_per_second: float = 250.0
     # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-4
     max_step_s: float = 0.1
@@ -391,7 +391,7 @@ def run_sim2(
     settings.validate()
     periods = settings.trial_periods()
     parts = build_sim2_diagram(
-        settings, max_period_s=max(1.01 * periods.max(), 2 * settings.desired_period_s),
+        settings, max_period_s=1.01 * periods.max(),
         meshcat=meshcat,
     )  # fmt: skip
     simulator = make_simulator(settings, parts)

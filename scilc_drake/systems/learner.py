@@ -86,7 +86,10 @@ class IterativeLearner(LeafSystem):
         samples_per_second = (
             1.0 / sample_period_s if sample_period_s > 0 else max_samples_per_second
         )
-        self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + 2
+        # Per-step sampling is densest in a trial's first moments (the start
+        # transient): a fixed headroom on top of the per-second allowance.
+        headroom = 2 if sample_period_s > 0 else 1000
+        self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + headroom
 
         self._signal_history_index = self.DeclareDiscreteState(
             initial_state.signal_history.ravel()
@@ -230,7 +233,7 @@ class IterativeLearner(LeafSystem):
         if count >= self._max_samples:
             raise RuntimeError(
                 f"the learner's sample buffer ({self._max_samples} samples) is full: "
-                "the trial is too long or the integrator's steps too short"
+                "the integrator's steps are shorter than max_samples_per_second allows"
             )
         value = self._learning_signal_port.Eval(context)
         discrete_state.get_mutable_vector(self._sample_times_index).SetAtIndex(
