@@ -35,7 +35,6 @@ from scilc_drake.sim2 import (  # noqa: E402
     Sim2Settings,
     build_sim2_diagram,
     end_effector_positions,
-    make_simulator,
     run_sim2,
     start_configuration,
 )
@@ -56,7 +55,7 @@ def median_time(function, repeats: int) -> tuple[float, object]:
 def drake_trial_factory(settings: Sim2Settings):
     """A function that runs one trial of a diagram built once; returns (t, X)."""
     parts = build_sim2_diagram(settings, max_period_s=1.01 * PERIOD_S)  # as run_sim2
-    simulator = make_simulator(settings, parts)
+    simulator = settings.make_simulator(parts.diagram)
     q0 = start_configuration(settings, parts.kinematics)
 
     def reset(context):

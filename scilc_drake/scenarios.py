@@ -7,14 +7,13 @@ Loading uses ``pydrake.common.yaml.yaml_load_typed``, as Drake's own examples
 do: an unknown key, a wrong type or YAML that does not parse is an error.
 """
 
-from __future__ import annotations
-
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from scilc_drake.ilc import Variation, convergence_bound
+from scilc_drake.ilc import Variation, convergence_bound, gaussian_periods
 
 
 class ScenarioError(ValueError):
@@ -61,46 +60,121 @@ def dump_scenario(scenario) -> str:
     return yaml_dump_typed(scenario)
 
 
-def check_common(scenario, methods: tuple[str, ...]) -> None:
-    """Checks shared by both simulations; raises ValueError naming the field."""
-    if scenario.method not in methods:
-        raise ValueError(
-            f"unknown method {scenario.method!r}; choose one of {', '.join(methods)}"
+METHODS = ("stretch", "zero-fill")
+
+
+@dataclass
+class CommonScenario:
+    """The fields and checks both simulations share (their scenarios extend it)."""
+
+    # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
+    method: str = "stretch"
+    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
+    variation: str = "speed"
+    # number of trials
+    iterations: int = 30
+    # seeds the Gaussian periods
+    seed: int = 0
+    # Td (s), the desired task's period
+    desired_period_s: float = 10.0
+    # Gaussian periods: T_i ~ N(period_mean_s, period_std_s) (s)
+    period_mean_s: float = 10.0
+    period_std_s: float = 0.5
+    # explicit periods (s); when not empty they replace the schedule
+    periods_s: list[float] = field(default_factory=list)
+    # m: the law averages and learns from the last m + 1 trials
+    memory_m: int = 4
+    # the learning s-grid's step (s)
+    grid_step_s: float = 0.01
+    # learner and loggers sampling period (s); 0 samples once per integrator step
+    sample_period_s: float = 0.0
+    # the learner's sample buffer when sampling per step
+    max_samples_per_second: float = 250.0
+    # the error-controlled RK3 integrator
+    integrator_accuracy: float = 1e-4
+    max_step_s: float = 0.1
+    # a run stops when max_error turns non-finite or exceeds this
+    divergence_max_error: float = 10.0
+
+    def validate_common(self) -> None:
+        """Checks shared by both simulations; raises ValueError naming the field."""
+        if self.method not in METHODS:
+            raise ValueError(
+                f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
+            )
+        Variation.parse(self.variation)
+        if not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ValueError(
+                f"iterations must be an integer >= 1, got {self.iterations}"
+            )
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        for name in ("desired_period_s", "period_mean_s", "grid_step_s", "max_step_s",
+                     "integrator_accuracy", "max_samples_per_second",
+                     "divergence_max_error"):  # fmt: skip
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if not np.isfinite(self.period_std_s) or self.period_std_s < 0:
+            raise ValueError(f"period_std_s must be >= 0, got {self.period_std_s}")
+        if not np.isfinite(self.sample_period_s) or self.sample_period_s < 0:
+            raise ValueError(
+                f"sample_period_s must be >= 0, got {self.sample_period_s}"
+            )
+        if any(not np.isfinite(p) or p <= 0 for p in self.periods_s):
+            raise ValueError(
+                f"every period in periods_s must be positive, got {self.periods_s}"
+            )
+        if self.grid_step_s >= self.desired_period_s / 2:
+            raise ValueError("grid_step_s must be well below desired_period_s")
+        if not isinstance(self.memory_m, int) or self.memory_m < 0:
+            raise ValueError(f"memory_m must be an integer >= 0, got {self.memory_m}")
+        rates = list(self.learning_rates)
+        if len(rates) != self.memory_m + 1:
+            raise ValueError(
+                f"learning_rates (beta) must have m + 1 = {self.memory_m + 1} entries, "
+                f"got {len(rates)}"
+            )
+        if any(not np.isfinite(b) or b < 0 for b in rates):
+            raise ValueError(
+                f"learning_rates (beta) must be finite and >= 0, got {rates}"
+            )
+
+    def listed_periods(self) -> np.ndarray | None:
+        """``periods_s`` for the run's iterations, or None when the list is empty."""
+        if not self.periods_s:
+            return None
+        if len(self.periods_s) < self.iterations:
+            raise ValueError(
+                f"periods_s lists {len(self.periods_s)} periods for "
+                f"{self.iterations} iterations"
+            )
+        return np.asarray(self.periods_s[: self.iterations], dtype=float)
+
+    def gaussian(self) -> np.ndarray:
+        return gaussian_periods(
+            self.iterations, self.period_mean_s, self.period_std_s, self.seed
         )
-    Variation.parse(scenario.variation)
-    if not isinstance(scenario.iterations, int) or scenario.iterations < 1:
-        raise ValueError(
-            f"iterations must be an integer >= 1, got {scenario.iterations}"
+
+    def make_simulator(self, diagram):
+        """A Simulator for ``diagram`` with this scenario's integrator."""
+        from pydrake.systems.analysis import (
+            ApplySimulatorConfig,
+            Simulator,
+            SimulatorConfig,
         )
-    if not isinstance(scenario.seed, int) or isinstance(scenario.seed, bool):
-        raise ValueError(f"seed must be an integer, got {scenario.seed!r}")
-    for name in ("desired_period_s", "period_mean_s", "grid_step_s", "max_step_s",
-                 "integrator_accuracy", "max_samples_per_second", "divergence_max_error"):  # fmt: skip
-        value = getattr(scenario, name)
-        if not np.isfinite(value) or value <= 0:
-            raise ValueError(f"{name} must be positive, got {value}")
-    if not np.isfinite(scenario.period_std_s) or scenario.period_std_s < 0:
-        raise ValueError(f"period_std_s must be >= 0, got {scenario.period_std_s}")
-    if not np.isfinite(scenario.sample_period_s) or scenario.sample_period_s < 0:
-        raise ValueError(
-            f"sample_period_s must be >= 0, got {scenario.sample_period_s}"
+
+        simulator = Simulator(diagram)
+        ApplySimulatorConfig(
+            SimulatorConfig(
+                integration_scheme="runge_kutta3",
+                accuracy=self.integrator_accuracy,
+                max_step_size=self.max_step_s,
+                use_error_control=True,
+            ),
+            simulator,
         )
-    if any(not np.isfinite(p) or p <= 0 for p in scenario.periods_s):
-        raise ValueError(
-            f"every period in periods_s must be positive, got {scenario.periods_s}"
-        )
-    if scenario.grid_step_s >= scenario.desired_period_s / 2:
-        raise ValueError("grid_step_s must be well below desired_period_s")
-    if not isinstance(scenario.memory_m, int) or scenario.memory_m < 0:
-        raise ValueError(f"memory_m must be an integer >= 0, got {scenario.memory_m}")
-    rates = list(scenario.learning_rates)
-    if len(rates) != scenario.memory_m + 1:
-        raise ValueError(
-            f"learning_rates (beta) must have m + 1 = {scenario.memory_m + 1} entries, "
-            f"got {len(rates)}"
-        )
-    if any(not np.isfinite(b) or b < 0 for b in rates):
-        raise ValueError(f"learning_rates (beta) must be finite and >= 0, got {rates}")
+        return simulator
 
 
 def check_positive_diagonal(name: str, diagonal) -> None:
@@ -125,7 +199,7 @@ def bound_warning(scenario) -> str | None:
 __all__ = [
     "ScenarioError",
     "bound_warning",
-    "check_common",
+    "CommonScenario",
     "check_positive_diagonal",
     "convergence_bound",
     "dump_scenario",

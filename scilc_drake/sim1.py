@@ -3,7 +3,6 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
 
@@ -13,9 +12,9 @@ from scilc_drake.ilc import (
     PeriodVaryingILC,
     Variation,
     convergence_bound,
-    gaussian_periods,
     make_alignment,
 )
+from scilc_drake.scenarios import CommonScenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
@@ -27,29 +26,16 @@ def sim1_desired_output(task_time_s):
 
 
 @dataclass
-class Sim1Settings:
+class Sim1Settings(CommonScenario):
     """The Simulation I scenario: the paper's values, plus the choices it leaves open.
 
-    Loaded from YAML with ``yaml_load_typed`` (see ``scilc_drake.scenarios``).
+    The shared fields (method, variation, periods, grid, integrator, ...) are
+    CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
     """
 
-    # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
-    method: str = "stretch"
-    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
-    variation: str = "speed"
-    # number of trials
     iterations: int = 60
-    # seeds the Gaussian periods
-    seed: int = 0
-    # Td (s), the desired task's period
-    desired_period_s: float = 10.0
-    # T_i ~ N(period_mean_s, period_std_s) (s)
-    period_mean_s: float = 10.0
-    period_std_s: float = 0.5
-    # explicit periods (s); when not empty they replace the Gaussian draw
-    periods_s: list[float] = field(default_factory=list)
-    # m: the law averages and learns from the last m + 1 trials
-    memory_m: int = 4
+    integrator_accuracy: float = 1e-5
+    divergence_max_error: float = 1e3
     # beta_0 .. beta_m
     learning_rates: list[float] = field(
         default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
@@ -61,39 +47,18 @@ class Sim1Settings:
     output_gain: float = 0.05
     # x(0)
     initial_state: float = 0.0
-    # the learning s-grid's step (s)
-    grid_step_s: float = 0.01
-    # learner and loggers sampling period (s); 0 samples once per integrator step
-    sample_period_s: float = 0.0
-    # the learner's sample buffer when sampling per step
-    max_samples_per_second: float = 250.0
-    # the error-controlled RK3 integrator
-    integrator_accuracy: float = 1e-5
-    max_step_s: float = 0.1
-    # a run stops when max_error turns non-finite or exceeds this
-    divergence_max_error: float = 1e3
 
     def validate(self) -> None:
         """Raises ValueError with a one-line message for the first bad field."""
-        from scilc_drake.scenarios import check_common
-
-        check_common(self, methods=("stretch", "zero-fill"))
+        self.validate_common()
         for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
                      "initial_state"):  # fmt: skip
             if not np.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite")
 
     def trial_periods(self) -> np.ndarray:
-        if self.periods_s:
-            if len(self.periods_s) < self.iterations:
-                raise ValueError(
-                    f"periods_s lists {len(self.periods_s)} periods for "
-                    f"{self.iterations} iterations"
-                )
-            return np.asarray(self.periods_s[: self.iterations], dtype=float)
-        return gaussian_periods(
-            self.iterations, self.period_mean_s, self.period_std_s, self.seed
-        )
+        listed = self.listed_periods()
+        return self.gaussian() if listed is None else listed
 
     def make_ilc(self) -> PeriodVaryingILC:
         grid = LearningGrid.from_step(self.desired_period_s, self.grid_step_s)
@@ -193,8 +158,6 @@ def run_sim1(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from pydrake.systems.analysis import ApplySimulatorConfig, SimulatorConfig
-
     from scilc_drake.experiment import Checkpoint, RunWriter, run_learning
     from scilc_drake.results import error_metrics, iteration_key
     from scilc_drake.scenarios import dump_scenario
@@ -202,16 +165,7 @@ def run_sim1(
     settings.validate()
     periods = settings.trial_periods()
     parts = build_sim1_diagram(settings, max_period_s=max(periods.max() * 1.01, 1.0))
-    simulator = Simulator(parts.diagram)
-    ApplySimulatorConfig(
-        SimulatorConfig(
-            integration_scheme="runge_kutta3",
-            accuracy=settings.integrator_accuracy,
-            max_step_size=settings.max_step_s,
-            use_error_control=True,
-        ),
-        simulator,
-    )
+    simulator = settings.make_simulator(parts.diagram)
 
     def reset_plant(context):
         plant_context = parts.plant.GetMyMutableContextFromRoot(context)

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LinearSystem, LogVectorOutput
 
@@ -16,10 +15,10 @@ from scilc_drake.ilc import (
     LearningGrid,
     PeriodVaryingILC,
     Variation,
-    gaussian_periods,
     make_alignment,
     table1_periods,
 )
+from scilc_drake.scenarios import CommonScenario
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
@@ -30,33 +29,18 @@ RECOMMENDED_LAW = "impedance-inverse"
 
 
 @dataclass
-class Sim2Settings:
+class Sim2Settings(CommonScenario):
     """The Simulation II scenario: the paper's values, plus the choices it leaves open.
 
-    Loaded from YAML with ``yaml_load_typed`` (see ``scilc_drake.scenarios``).
+    The shared fields (method, variation, periods, grid, integrator, ...) are
+    CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
     """
 
     # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
     law: str = RECOMMENDED_LAW
-    # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
-    method: str = "stretch"
-    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
-    variation: str = "speed"
     # period schedule: 'table1' (the paper) or 'gaussian'
     periods: str = "table1"
-    # number of trials
-    iterations: int = 30
-    # seeds the 'gaussian' periods
-    seed: int = 0
-    # Td (s)
-    desired_period_s: float = 10.0
-    # 'gaussian': T_i ~ N(period_mean_s, period_std_s) (s)
-    period_mean_s: float = 10.0
-    period_std_s: float = 0.5
-    # explicit periods (s); when not empty they replace the schedule
-    periods_s: list[float] = field(default_factory=list)
-    # m and beta_0 .. beta_m
-    memory_m: int = 4
+    # beta_0 .. beta_m
     learning_rates: list[float] = field(
         default_factory=lambda: [0.25, 0.2, 0.18, 0.16, 0.14]
     )
@@ -76,16 +60,6 @@ class Sim2Settings:
     # the arm's URDF; empty means the bundled urdf/two_link_arm.urdf
     urdf_path: str = ""
     end_effector_frame: str = "end_effector"
-    # the learning s-grid's step (s)
-    grid_step_s: float = 0.01
-    # learner and loggers sampling period (s); 0 samples once per integrator step
-    sample_period_s: float = 0.0
-    max_samples_per_second: float = 250.0
-    # the error-controlled RK3 integrator
-    integrator_accuracy: float = 1e-4
-    max_step_s: float = 0.1
-    # a run stops when max_error (m) turns non-finite or exceeds this
-    divergence_max_error: float = 10.0
 
     @property
     def urdf(self) -> str:
@@ -93,9 +67,9 @@ class Sim2Settings:
 
     def validate(self) -> None:
         """Raises ValueError with a one-line message for the first bad field."""
-        from scilc_drake.scenarios import check_common, check_positive_diagonal
+        from scilc_drake.scenarios import check_positive_diagonal
 
-        check_common(self, methods=("stretch", "zero-fill"))
+        self.validate_common()
         if self.law not in LAWS:
             raise ValueError(
                 f"unknown law {self.law!r}; choose one of {', '.join(LAWS)}"
@@ -131,19 +105,13 @@ class Sim2Settings:
         return np.diag(self.impedance_damping)
 
     def trial_periods(self) -> np.ndarray:
-        if self.periods_s:
-            if len(self.periods_s) < self.iterations:
-                raise ValueError(
-                    f"periods_s lists {len(self.periods_s)} periods for "
-                    f"{self.iterations} iterations"
-                )
-            return np.asarray(self.periods_s[: self.iterations], dtype=float)
+        listed = self.listed_periods()
+        if listed is not None:
+            return listed
         if self.periods == "table1":
             return table1_periods(self.iterations, self.desired_period_s)
         if self.periods == "gaussian":
-            return gaussian_periods(
-                self.iterations, self.period_mean_s, self.period_std_s, self.seed
-            )
+            return self.gaussian()
         raise ValueError(f"unknown periods {self.periods!r}; choose table1 or gaussian")
 
     def make_law(self):
@@ -314,20 +282,6 @@ def build_sim2_diagram(
     )
 
 
-def make_simulator(settings: Sim2Settings, parts: Sim2Diagram) -> Simulator:
-    simulator = Simulator(parts.diagram)
-    ApplySimulatorConfig(
-        SimulatorConfig(
-            integration_scheme="runge_kutta3",
-            accuracy=settings.integrator_accuracy,
-            max_step_size=settings.max_step_s,
-            use_error_control=True,
-        ),
-        simulator,
-    )
-    return simulator
-
-
 def start_configuration(
     settings: Sim2Settings, kinematics: ArmKinematics
 ) -> np.ndarray:
@@ -394,7 +348,7 @@ def run_sim2(
         settings, max_period_s=1.01 * periods.max(),
         meshcat=meshcat,
     )  # fmt: skip
-    simulator = make_simulator(settings, parts)
+    simulator = settings.make_simulator(parts.diagram)
     start_positions = check_reachable(settings, parts.kinematics)
     num_positions = parts.plant.num_positions()
 

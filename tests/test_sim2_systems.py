@@ -18,7 +18,6 @@ from scilc_drake.ilc import Variation
 from scilc_drake.sim2 import (
     Sim2Settings,
     build_sim2_diagram,
-    make_simulator,
     run_sim2,
     start_configuration,
 )
@@ -280,7 +279,7 @@ def test_start_configuration_puts_the_end_effector_at_a():
     parts = build_sim2_diagram(settings)
     q = start_configuration(settings, parts.kinematics)
     np.testing.assert_allclose(hand_position(q), [0.6, 0.0], atol=1e-12)
-    make_simulator(settings, parts)  # the diagram builds and simulates
+    settings.make_simulator(parts.diagram)  # the diagram builds and simulates
 
 
 def test_unreachable_start_is_an_error():
