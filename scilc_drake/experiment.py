@@ -186,23 +186,32 @@ def run_learning(
     periods_s: np.ndarray,
     reset_physical_state: Callable[[Context], None],
     measure: Callable[[TrialLog], tuple[dict, dict]],
-    checkpoint: Checkpoint,
-    divergence_max_error: float,
-    writer: RunWriter | None = None,
+    scenario,
+    summary_header: dict,
+    out=None,
+    resume: Checkpoint | None = None,
     progress: Callable[[dict], None] | None = None,
     on_trial: Callable[[TrialLog], None] | None = None,
 ) -> Checkpoint:
-    """The learning run: trials from the checkpoint's next iteration to the last.
+    """The learning run: trials from the next iteration to the last.
 
     Args:
         measure: trial log -> (summary record, {npz key: array}) of that trial.
-        checkpoint: where to start (an empty summary list to start afresh); its
-            learner state, if any, is put into the learner's context first.
-        divergence_max_error: stop when a trial's max_error exceeds this.
-        writer: writes the files after every iteration (None: nothing written).
+        scenario: the run's scenario (its divergence_max_error; saved with the run).
+        summary_header: the summary's fields before "iterations".
+        out: a folder to write the run's files into after every iteration.
+        resume: a Checkpoint to continue from (its learner state is put into the
+            learner's context first); None starts afresh.
     Raises:
         DivergenceError: after writing every iteration before the one that diverged.
     """
+    from scilc_drake.scenarios import dump_scenario
+
+    checkpoint = resume or Checkpoint(
+        {**summary_header, "iterations": []}, {"periods": periods_s}
+    )
+    writer = RunWriter(out, dump_scenario(scenario)) if out is not None else None
+    divergence_max_error = scenario.divergence_max_error
     context = simulator.get_mutable_context()
     if checkpoint.learning_state is not None:
         learner.set_learning_state(

@@ -158,9 +158,8 @@ def run_sim1(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import Checkpoint, RunWriter, run_learning
+    from scilc_drake.experiment import run_learning
     from scilc_drake.results import error_metrics, iteration_key
-    from scilc_drake.scenarios import dump_scenario
 
     settings.validate()
     periods = settings.trial_periods()
@@ -184,18 +183,14 @@ def run_sim1(
         }
         return record, arrays
 
-    if resume is None:
-        summary = {
-            "simulation": "sim1",
-            "method": settings.method,
-            "variation": settings.variation,
-            "seed": settings.seed,
-            "bound_24": settings.bound(),
-            "C_B": settings.output_gain * settings.input_gain,
-            "iterations": [],
-        }
-        resume = Checkpoint(summary, {"periods": periods})
-    writer = RunWriter(out, dump_scenario(settings)) if out is not None else None
+    header = {
+        "simulation": "sim1",
+        "method": settings.method,
+        "variation": settings.variation,
+        "seed": settings.seed,
+        "bound_24": settings.bound(),
+        "C_B": settings.output_gain * settings.input_gain,
+    }
     checkpoint = run_learning(
         parts.diagram,
         simulator,
@@ -204,9 +199,10 @@ def run_sim1(
         periods,
         reset_plant,
         measure,
-        resume,
-        settings.divergence_max_error,
-        writer=writer,
+        settings,
+        header,
+        out=out,
+        resume=resume,
         progress=progress,
     )
     return checkpoint.summary, checkpoint.trajectories

@@ -338,9 +338,8 @@ def run_sim2(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import Checkpoint, RunWriter, run_learning
+    from scilc_drake.experiment import run_learning
     from scilc_drake.results import error_metrics, iteration_key
-    from scilc_drake.scenarios import dump_scenario
 
     settings.validate()
     periods = settings.trial_periods()
@@ -381,21 +380,17 @@ def run_sim2(
         }
         return record, arrays
 
-    if resume is None:
-        summary = {
-            "simulation": "sim2",
-            "law": settings.law,
-            "method": settings.method,
-            "variation": settings.variation,
-            "periods": settings.periods,
-            "seed": settings.seed,
-            "bound_24": settings.bound(),
-            "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
-            "constraint_rate": settings.constraint_rate,
-            "iterations": [],
-        }
-        resume = Checkpoint(summary, {"periods": periods})
-    writer = RunWriter(out, dump_scenario(settings)) if out is not None else None
+    header = {
+        "simulation": "sim2",
+        "law": settings.law,
+        "method": settings.method,
+        "variation": settings.variation,
+        "periods": settings.periods,
+        "seed": settings.seed,
+        "bound_24": settings.bound(),
+        "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
+        "constraint_rate": settings.constraint_rate,
+    }
     checkpoint = run_learning(
         parts.diagram,
         simulator,
@@ -404,9 +399,10 @@ def run_sim2(
         periods,
         reset_physical_state,
         measure,
-        resume,
-        settings.divergence_max_error,
-        writer=writer,
+        settings,
+        header,
+        out=out,
+        resume=resume,
         progress=progress,
         on_trial=(lambda trial: on_trial(trial, latest_X["X"], parts))
         if on_trial
