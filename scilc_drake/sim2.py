@@ -184,7 +184,13 @@ def build_sim2_diagram(
     human = builder.AddNamedSystem(
         "human",
         HumanPartner(
-            plant, end_effector, settings.Kh, settings.human_path, Td, variation
+            plant,
+            end_effector,
+            settings.Kh,
+            settings.human_path,
+            Td,
+            variation,
+            kinematics,
         ),
     )
     controller = builder.AddNamedSystem(

@@ -287,3 +287,25 @@ def test_unreachable_start_is_an_error():
     parts = build_sim2_diagram(settings)
     with pytest.raises(ValueError, match="cannot reach"):
         start_configuration(settings, parts.kinematics)
+
+
+def test_shared_kinematics_memo_never_returns_a_stale_state():
+    # The human and the controller share one ArmKinematics; its memo must follow
+    # the state asked for, also when positions were set in between (IK, logs).
+    _, plant, end_effector = make_plant()
+    kinematics = ArmKinematics(plant, end_effector)
+    states = [np.array([0.3, 0.5, 0.1, -0.2]), np.array([1.1, -2.0, 0.0, 0.4])]
+    for state in [states[0], states[1], states[0], states[0], states[1]]:
+        X, J, Xdot = kinematics.motion(state)
+        np.testing.assert_allclose(X, hand_position(state[:2]), atol=1e-12)
+        np.testing.assert_allclose(J, hand_jacobian(state[:2]), atol=1e-12)
+        np.testing.assert_allclose(
+            Xdot, hand_jacobian(state[:2]) @ state[2:], atol=1e-12
+        )
+        # The scratch context is left at the state (the controller reads M there).
+        np.testing.assert_allclose(
+            plant.CalcMassMatrix(kinematics.scratch_context),
+            hand_mass_matrix(state[:2]),
+            atol=1e-12,
+        )
+        kinematics.set_positions([0.0, 1.0])  # someone else uses the context
