@@ -66,11 +66,14 @@ def drake_trial_factory(settings: Sim2Settings):
             np.zeros(2)
         )
 
-    initial_discrete_state = simulator.get_context().get_discrete_state().Clone()
+    learner_context = parts.learner.GetMyMutableContextFromRoot(
+        simulator.get_mutable_context()
+    )
+    first_learned = parts.learner.learning_state(learner_context)
 
     def one_trial():
         # Every repetition is trial 1: put the learner back to its first state.
-        simulator.get_mutable_context().SetDiscreteState(initial_discrete_state)
+        parts.learner.set_learning_state(learner_context, first_learned)
         (trial,) = run_trials(
             parts.diagram, simulator, parts.learner, parts.loggers, [PERIOD_S], reset
         )

@@ -165,6 +165,10 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     simulator = Simulator(parts.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-5)
     first_state = simulator.get_context().get_discrete_state().Clone()
+    learner_context = parts.learner.GetMyMutableContextFromRoot(
+        simulator.get_mutable_context()
+    )
+    first_learned = parts.learner.learning_state(learner_context)
 
     def reset(context):
         parts.plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.0])
@@ -172,6 +176,7 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     logs = []
     for _ in range(2):
         simulator.get_mutable_context().SetDiscreteState(first_state)
+        parts.learner.set_learning_state(learner_context, first_learned)
         (trial,) = run_trials(
             parts.diagram, simulator, parts.learner, parts.loggers, [9.3], reset
         )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
@@ -9,6 +11,7 @@ from pydrake.systems.framework import (
     Context,
     DiscreteValues,
     LeafSystem,
+    State,
     ValueProducer,
 )
 
@@ -18,6 +21,14 @@ from scilc_drake.ilc import (
     evaluate_spline_derivatives,
     spline_coefficients,
 )
+
+
+@dataclass(frozen=True)
+class _Learned:
+    """The learner's abstract state: what it learned, and the next trial's spline."""
+
+    state: LearningState
+    playback: np.ndarray  # spline_coefficients of state.next_signal
 
 
 class IterativeLearner(LeafSystem):
@@ -47,9 +58,10 @@ class IterativeLearner(LeafSystem):
     or 27) and clears the sample buffer. ``trial_period`` outputs T_i for the
     systems that play the task at the trial's pace.
 
-    Discrete state groups (all the learned state lives in the Context):
-    signal history (m+1, N, dim), learning-term history (m+1, N, dim), sample
-    times, sample values, sample count, trial period, iteration count.
+    All of it lives in the Context: abstract state holds what was learned (the
+    core's LearningState: signal history (m+1, N, dim), learning-term history,
+    iteration count; and the next trial's playback spline), discrete state the
+    running trial's sample times, values and count, and the trial period.
 
     Args:
         ilc: the period-varying ILC (grid, alignment, law).
@@ -91,11 +103,13 @@ class IterativeLearner(LeafSystem):
         headroom = 2 if sample_period_s > 0 else 1000
         self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + headroom
 
-        self._signal_history_index = self.DeclareDiscreteState(
-            initial_state.signal_history.ravel()
-        )
-        self._term_history_index = self.DeclareDiscreteState(
-            initial_state.term_history.ravel()
+        # What is learned (the core's LearningState and the next trial's playback
+        # spline) is abstract state: it changes once per trial, in the forced
+        # unrestricted update. The running trial's samples are discrete state,
+        # written at every step; keeping the two apart means a step copies only
+        # the small sample buffer, and the playback cache survives the samples.
+        self._learned_index = self.DeclareAbstractState(
+            AbstractValue.Make(self._learned(initial_state))
         )
         self._sample_times_index = self.DeclareDiscreteState(self._max_samples)
         self._sample_values_index = self.DeclareDiscreteState(
@@ -105,18 +119,10 @@ class IterativeLearner(LeafSystem):
         self._period_index = self.DeclareDiscreteState(
             [initial_period_s or grid.desired_period_s]
         )
-        self._iteration_index = self.DeclareDiscreteState(1)
 
         self._learning_signal_port = self.DeclareVectorInputPort(
             name="learning_signal", size=self._dim
         )
-        # The running trial's playback spline (see ilc.spline_coefficients).
-        # Derivable from the history, but computed once per trial here rather
-        # than at every integrator stage (a cache entry would be invalidated by
-        # every sample the periodic update records).
-        playback = self._playback_table(initial_state.next_signal)
-        self._playback_shape = playback.shape
-        self._playback_index = self.DeclareDiscreteState(playback.ravel())
         period_ticket = {self.discrete_state_ticket(self._period_index)}
         # The signal and its two time derivatives, computed together once per
         # (time, state) for the three output ports.
@@ -128,7 +134,7 @@ class IterativeLearner(LeafSystem):
             ),
             prerequisites_of_calc={
                 self.time_ticket(),
-                self.discrete_state_ticket(self._playback_index),
+                self.abstract_state_ticket(self._learned_index),
                 *period_ticket,
             },
         )
@@ -160,7 +166,7 @@ class IterativeLearner(LeafSystem):
             )
         else:
             self.DeclarePerStepDiscreteUpdateEvent(self._record_sample)
-        self.DeclareForcedDiscreteUpdateEvent(self._learn_from_trial)
+        self.DeclareForcedUnrestrictedUpdateEvent(self._learn_from_trial)
 
     # ---- the ILC and its state -------------------------------------------------
     @property
@@ -173,15 +179,7 @@ class IterativeLearner(LeafSystem):
 
     def learning_state(self, context: Context) -> LearningState:
         """The core's LearningState, read from this system's context."""
-        return LearningState(
-            signal_history=self._read(context, self._signal_history_index).reshape(
-                self._history_shape
-            ),
-            term_history=self._read(context, self._term_history_index).reshape(
-                self._history_shape
-            ),
-            iteration=int(self._read(context, self._iteration_index)[0]),
-        )
+        return context.get_abstract_state(self._learned_index).get_value().state
 
     def set_learning_state(self, context: Context, state: LearningState) -> None:
         """Put a saved LearningState into this system's context (to resume a run)."""
@@ -190,14 +188,10 @@ class IterativeLearner(LeafSystem):
                 f"learning state has shape {state.signal_history.shape}, the learner "
                 f"{self._history_shape}"
             )
-        context.SetDiscreteState(
-            self._signal_history_index, state.signal_history.ravel()
-        )
-        context.SetDiscreteState(self._term_history_index, state.term_history.ravel())
-        context.SetDiscreteState(self._iteration_index, [state.iteration])
-        context.SetDiscreteState(
-            self._playback_index, self._playback_table(state.next_signal).ravel()
-        )
+        context.SetAbstractState(self._learned_index, self._learned(state))
+
+    def _learned(self, state: LearningState) -> _Learned:
+        return _Learned(state, self._playback_table(state.next_signal))
 
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""
@@ -246,7 +240,7 @@ class IterativeLearner(LeafSystem):
             0, count + 1
         )
 
-    def _learn_from_trial(self, context: Context, discrete_state: DiscreteValues):
+    def _learn_from_trial(self, context: Context, state: State):
         times, values = self.trial_samples(context)
         end_time = context.get_time()
         if times.size == 0 or end_time > times[-1] + 1e-9:
@@ -259,19 +253,13 @@ class IterativeLearner(LeafSystem):
             )
         new_state = self._ilc.update(
             self.learning_state(context), times, values, period_s
+        )  # eq. (23) / (27)
+        state.get_mutable_abstract_state(self._learned_index).set_value(
+            self._learned(new_state)
         )
-        discrete_state.set_value(
-            self._signal_history_index, new_state.signal_history.ravel()
-        )
-        discrete_state.set_value(
-            self._term_history_index, new_state.term_history.ravel()
-        )
-        discrete_state.set_value(self._iteration_index, [new_state.iteration])
-        discrete_state.set_value(
-            self._playback_index,
-            self._playback_table(new_state.next_signal).ravel(),
-        )
-        discrete_state.set_value(self._sample_count_index, [0])
+        state.get_mutable_discrete_state().get_mutable_vector(
+            self._sample_count_index
+        ).SetAtIndex(0, 0.0)
 
     # ---- outputs ---------------------------------------------------------------
     def _playback_table(self, signal: np.ndarray) -> np.ndarray:
@@ -283,8 +271,8 @@ class IterativeLearner(LeafSystem):
         alignment = self._ilc.alignment
         period_s = self.trial_period(context)
         sigma = float(alignment.grid_coordinate(grid, context.get_time(), period_s))
-        coefficients = self._read(context, self._playback_index).reshape(
-            self._playback_shape
+        coefficients = (
+            context.get_abstract_state(self._learned_index).get_value().playback
         )
         rate = alignment.grid_rate(grid, period_s)  # chain rule: d/dt = rate d/dsigma
         value.set_value(
