@@ -256,7 +256,6 @@ def build_sim2_diagram(
         for name, port in {
             "state": state,
             "reference": learner.GetOutputPort("signal"),
-            "desired": human.GetOutputPort("desired_position"),
             "force": human.GetOutputPort("interaction_force"),
         }.items()
     }
@@ -369,7 +368,9 @@ def run_sim2(
     def measure(trial):
         states = trial.values("state")
         X = end_effector_positions(parts.kinematics, states)
-        X_h = trial.values("desired")
+        # X_h,i at the logged times, from the human's own path (not logged: a
+        # logger evaluating it at every step costs a Python call per step).
+        X_h, _ = parts.human.desired_at(trial.times("state"), trial.period_s)
         F_h = trial.values("force")
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(X - X_h))

@@ -113,16 +113,22 @@ class HumanPartner(LeafSystem):
             {self.time_ticket(), self._trial_period_port.ticket()},
         )
 
-    def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        """X_h,i(t) and its time derivative at the context's time."""
-        period_s = self._trial_period_port.Eval(context)[0]
-        task_time = self._variation.task_time(
-            context.get_time(), period_s, self._desired_period_s
-        )
+    def desired_at(self, time_s, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """X_h,i and its time derivative at trial time(s) ``time_s`` of a trial of T_i.
+
+        Vectorised: (n,) times give (n, 2) arrays (used to evaluate logged trials).
+        """
+        task_time = self._variation.task_time(time_s, period_s, self._desired_period_s)
         rate = self._variation.task_rate(period_s, self._desired_period_s)
         return (
             self._desired_path.position(task_time),
             rate * self._desired_path.velocity(task_time),
+        )
+
+    def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """X_h,i(t) and its time derivative at the context's time."""
+        return self.desired_at(
+            context.get_time(), self._trial_period_port.Eval(context)[0]
         )
 
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
