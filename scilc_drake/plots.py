@@ -38,9 +38,9 @@ def _iteration_colorbar(figure, axes, norm):
 
 
 def _save(figure, path: Path) -> None:
-    from scilc_drake.results import _atomic_write
+    from scilc_drake.results import atomic_write
 
-    _atomic_write(
+    atomic_write(
         path, lambda stream: figure.savefig(stream, format="png", dpi=FIGURE_DPI)
     )
     plt.close(figure)

@@ -20,7 +20,8 @@ def error_metrics(error: np.ndarray) -> dict[str, float]:
     }
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
+    """Write ``path`` through ``write(stream)`` beside it, then rename over it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -41,15 +42,15 @@ def _atomic_write(path: Path, write) -> None:
 def write_json(path: Path, data: dict) -> None:
     """Write beside, then rename: a reader never sees a half-written file."""
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"
-    _atomic_write(path, lambda stream: stream.write(text.encode()))
+    atomic_write(path, lambda stream: stream.write(text.encode()))
 
 
 def write_text(path: Path, text: str) -> None:
-    _atomic_write(path, lambda stream: stream.write(text.encode()))
+    atomic_write(path, lambda stream: stream.write(text.encode()))
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    _atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
+    atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
 
 
 def iteration_key(name: str, iteration: int) -> str:
