@@ -53,7 +53,7 @@ class IterativeLearner(LeafSystem):
     outputs ``signal`` (u_i(t) in
     Simulation I, X_r(t) in Simulation II) with its first two time derivatives,
     mapped from the learning grid by the ILC's alignment at the trial's pace. Its
-    forced discrete update, fired by the trial loop at t = T_i, records the last
+    forced unrestricted update, fired by the trial loop at t = T_i, records the last
     sample, hands the trial to the core's :meth:`PeriodVaryingILC.update` (eq. 23
     or 27) and clears the sample buffer. ``trial_period`` outputs T_i for the
     systems that play the task at the trial's pace.
