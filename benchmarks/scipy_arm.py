@@ -3,7 +3,7 @@ trial as one SciPy ``solve_ivp`` call on the 2-link arm's closed-form dynamics.
 
 Same arm (m = 2 kg, l = 2 m, lc = 1 m, I = 1 kg m^2, gravity along the paper's
 -Y), same impedance controller (the computed-torque realisation of eq. 7 with
-Lambda), same human spring (eq. 5) and the first reference X_r(1), all in
+Lambda(t)), same human spring (eq. 5) and the first reference X_r(1), all in
 plain NumPy. Nothing here imports Drake.
 """
 
@@ -65,7 +65,8 @@ def closed_loop(settings, reference, human_path, period_s):
     """The right-hand side d[q, v]/dt of one trial (speed variation)."""
     Kh, Kp, Kv = settings.Kh, settings.Kp, settings.Kv
     Kv_inverse = np.linalg.inv(Kv)
-    Lam = settings.constraint_rate
+    Lam0, Lam1 = settings.constraint_rate, settings.holding_rate
+    settle_s = settings.constraint_settle_s
     pace = settings.desired_period_s / period_s
 
     def rhs(t, y):
@@ -81,6 +82,7 @@ def closed_loop(settings, reference, human_path, period_s):
         force_rate = -Kh @ (Xdot - Xdot_h)
         e, edot = X - X_r, Xdot - Xdot_r
         residual = Kv @ edot + Kp @ e - force
+        Lam = Lam1 + (Lam0 - Lam1) * np.exp(-t / settle_s)  # the controller's Lambda(t)
         task_acceleration = Xddot_r + Kv_inverse @ (
             force_rate - Kp @ edot - Lam * residual
         )

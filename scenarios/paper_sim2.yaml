@@ -22,6 +22,8 @@ human_stiffness: [0.12, 0.14]
 impedance_stiffness: [20.0, 30.0]
 impedance_damping: [6.8, 7.5]
 constraint_rate: 100.0
+holding_rate: 10.0
+constraint_settle_s: 0.1
 human_path:
   center_m: [0.4, 0.0]
   semi_axes_m: [0.2, 0.2]

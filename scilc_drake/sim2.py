@@ -48,8 +48,12 @@ class Sim2Settings(CommonScenario):
     human_stiffness: list[float] = field(default_factory=lambda: [0.12, 0.14])
     impedance_stiffness: list[float] = field(default_factory=lambda: [20.0, 30.0])
     impedance_damping: list[float] = field(default_factory=lambda: [6.8, 7.5])
-    # Lambda (1/s): how fast the controller pulls the arm onto the model (7)
+    # Lambda (1/s): how fast the controller pulls the arm onto the model (7) at a
+    # trial's start; it fades (time constant constraint_settle_s) to
+    # holding_rate, which only has to hold z = 0 once it is reached
     constraint_rate: float = 100.0
+    holding_rate: float = 10.0
+    constraint_settle_s: float = 0.1
     # X_h (the human's desired path) and X_r(1), in task time
     human_path: EllipseTrajectory = field(default_factory=human_desired)
     first_reference: EllipseTrajectory = field(default_factory=first_reference)
@@ -83,6 +87,14 @@ class Sim2Settings(CommonScenario):
         if not np.isfinite(self.constraint_rate) or self.constraint_rate <= 0:
             raise ValueError(
                 f"constraint_rate must be positive, got {self.constraint_rate}"
+            )
+        if not 0 < self.holding_rate <= self.constraint_rate:
+            raise ValueError(
+                f"holding_rate must be in (0, constraint_rate], got {self.holding_rate}"
+            )
+        if not np.isfinite(self.constraint_settle_s) or self.constraint_settle_s <= 0:
+            raise ValueError(
+                f"constraint_settle_s must be positive, got {self.constraint_settle_s}"
             )
         self.human_path.validate("human_path")
         self.first_reference.validate("first_reference")
@@ -202,6 +214,8 @@ def build_sim2_diagram(
             settings.Kv,
             settings.constraint_rate,
             kinematics,
+            holding_rate=settings.holding_rate,
+            settle_time_s=settings.constraint_settle_s,
         ),
     )
     # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).

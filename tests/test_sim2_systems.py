@@ -243,16 +243,19 @@ def test_first_trial_matches_an_independent_integration_of_the_impedance_loop():
     t = trajectories["time_001"]
     X = trajectories["X_001"]
     X_r, X_h = settings.first_reference, settings.human_path
-    Lam = settings.constraint_rate
+    Lam0, Lam1 = settings.constraint_rate, settings.holding_rate
+    settle_s = settings.constraint_settle_s
     Kv_inv = np.linalg.inv(Kv)
 
     # The exact controller cancels the arm: what is left is e = X - X_r with
-    #   Kv e'' = dF/dt - Kp e' - Lambda (Kv e' + Kp e - F),  F = -Kh (X_r + e - X_h).
+    #   Kv e'' = dF/dt - Kp e' - Lambda(t) (Kv e' + Kp e - F),  F = -Kh (X_r + e - X_h),
+    #   Lambda(t) = Lambda_1 + (Lambda_0 - Lambda_1) exp(-t / settle).
     def realised(time, y):
         e, edot = y[:2], y[2:]
         force = -Kh @ (X_r.position(time) + e - X_h.position(time))
         force_rate = -Kh @ (X_r.velocity(time) + edot - X_h.velocity(time))
         residual = Kv @ edot + Kp @ e - force
+        Lam = Lam1 + (Lam0 - Lam1) * np.exp(-time / settle_s)
         return np.concatenate(
             [edot, Kv_inv @ (force_rate - Kp @ edot - Lam * residual)]
         )
@@ -260,7 +263,9 @@ def test_first_trial_matches_an_independent_integration_of_the_impedance_loop():
     y0 = np.concatenate([np.zeros(2), -X_r.velocity(0.0)])  # arm at rest at A
     exact = solve_ivp(realised, (0, 10), y0, t_eval=t, rtol=1e-10, atol=1e-12)
     X_model = X_r.position(t) + exact.y[:2].T
-    np.testing.assert_allclose(X, X_model, atol=1e-4)
+    # Integrator accuracy 1e-4 gives ~2e-6 m here; a controller off the model by
+    # its Lambda schedule alone (constant Lambda = 100) would be 6e-5 m away.
+    np.testing.assert_allclose(X, X_model, atol=2e-5)
 
     # And the first-order model (9) itself: Kv e' + (Kp + Kh) e = Kh (X_h - X_r).
     def first_order(time, e):
@@ -309,3 +314,15 @@ def test_shared_kinematics_memo_never_returns_a_stale_state():
             atol=1e-12,
         )
         kinematics.set_positions([0.0, 1.0])  # someone else uses the context
+
+
+def test_constraint_rate_fades_from_start_to_holding_value():
+    _, plant, end_effector = make_plant()
+    controller = ImpedanceController(
+        plant, end_effector, Kp, Kv, 100.0, holding_rate=10.0, settle_time_s=0.1
+    )
+    assert controller.rate_at(0.0) == pytest.approx(100.0)
+    assert controller.rate_at(0.1) == pytest.approx(10.0 + 90.0 / np.e)
+    assert controller.rate_at(5.0) == pytest.approx(10.0, abs=1e-12)
+    constant = ImpedanceController(plant, end_effector, Kp, Kv, 100.0)
+    assert constant.rate_at(3.0) == 100.0

@@ -36,8 +36,12 @@ class ImpedanceController(LeafSystem):
 
         e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z)     =>   dz/dt = -Lambda z,
 
-    so (7) holds exactly once z = 0 and z decays as exp(-Lambda t) otherwise (at
-    the start of a trial the arm is at rest while (7) asks for e' = Kv^-1 F_h).
+    so (7) holds exactly once z = 0 and z decays otherwise (at the start of a
+    trial the arm is at rest while (7) asks for e' = Kv^-1 F_h). Lambda(t) starts
+    at ``constraint_rate`` and fades to ``holding_rate`` with time constant
+    ``settle_time_s``: a high rate is needed only while z is far from 0, and a
+    rate held high makes the closed loop stiff for the whole trial (an explicit
+    integrator's step is then bounded near 2.5 / Lambda).
     The task-space command X''_cmd = X_r'' + e''_cmd becomes joint torques through
     the plant's own model (computed torque, the joint-space form of eq. 6):
 
@@ -51,7 +55,10 @@ class ImpedanceController(LeafSystem):
         end_effector: the frame where the human holds the arm.
         stiffness: Kp (2 x 2), positive definite.
         damping: Kv (2 x 2), positive definite.
-        constraint_rate: Lambda (1/s), how fast z decays.
+        constraint_rate: Lambda at t = 0 (1/s), how fast z decays at a trial start.
+        holding_rate: Lambda long after t = 0 (1/s); ``constraint_rate`` if None
+            (a constant rate).
+        settle_time_s: the time constant of the fade between the two.
         kinematics: an ArmKinematics to share with the human system; a private
             one when None.
     """
@@ -64,6 +71,8 @@ class ImpedanceController(LeafSystem):
         damping: np.ndarray,
         constraint_rate: float = 100.0,
         kinematics: ArmKinematics | None = None,
+        holding_rate: float | None = None,
+        settle_time_s: float = 0.1,
     ):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
@@ -78,6 +87,14 @@ class ImpedanceController(LeafSystem):
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
+        self.holding_rate = float(
+            constraint_rate if holding_rate is None else holding_rate
+        )
+        if not 0 < self.holding_rate <= self.constraint_rate:
+            raise ValueError("holding_rate must be in (0, constraint_rate]")
+        if settle_time_s <= 0:
+            raise ValueError(f"settle_time_s must be positive, got {settle_time_s}")
+        self.settle_time_s = float(settle_time_s)
         state_size = plant.num_multibody_states()
         self._state_port = self.DeclareVectorInputPort("estimated_state", state_size)
         self._reference_port = self.DeclareVectorInputPort("reference", 2)
@@ -90,6 +107,13 @@ class ImpedanceController(LeafSystem):
         self.DeclareVectorOutputPort(
             "actuation", plant.num_actuators(), self._calc_actuation
         )
+
+    def rate_at(self, time_s: float) -> float:
+        """Lambda(t) = holding + (constraint - holding) exp(-t / settle_time)."""
+        if self.holding_rate == self.constraint_rate:
+            return self.constraint_rate
+        fade = np.exp(-time_s / self.settle_time_s)
+        return self.holding_rate + (self.constraint_rate - self.holding_rate) * fade
 
     def _calc_actuation(self, context: Context, output: BasicVector) -> None:
         plant, kinematics = self._plant, self._kinematics
@@ -104,7 +128,7 @@ class ImpedanceController(LeafSystem):
         error_acceleration = self._damping_inverse @ (
             self._force_rate_port.Eval(context)
             - Kp @ velocity_error
-            - self.constraint_rate * residual
+            - self.rate_at(context.get_time()) * residual
         )
         task_acceleration = (
             self._reference_acceleration_port.Eval(context) + error_acceleration
