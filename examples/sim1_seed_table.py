@@ -19,7 +19,11 @@ from scilc_drake.sim1 import Sim1Settings, run_sim1
 
 def one_run(job):
     method, variation, seed, iterations = job
-    summary, _ = run_sim1(Sim1Settings(method, variation, iterations, seed))
+    summary, _ = run_sim1(
+        Sim1Settings(
+            method=method, variation=variation, iterations=iterations, seed=seed
+        )
+    )
     errors = [r["max_error"] for r in summary["iterations"]]
     return job, first_iteration_below(errors, 0.05), np.median(errors[-10:]) / errors[0]
 

@@ -63,7 +63,12 @@ def _run(spec: RunSpec, out: str) -> tuple[str, dict]:
         from scilc_drake.sim1 import Sim1Settings, run_sim1
 
         summary, trajectories = run_sim1(
-            Sim1Settings(spec.method, spec.variation, spec.iterations, spec.seed)
+            Sim1Settings(
+                method=spec.method,
+                variation=spec.variation,
+                iterations=spec.iterations,
+                seed=spec.seed,
+            )
         )
     else:
         from scilc_drake.sim2 import Sim2Settings, run_sim2
