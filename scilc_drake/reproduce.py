@@ -265,8 +265,8 @@ force gone. What is left
 (final max_error {m("sim2_impedance-inverse_stretch", "final_max_error")} m,
 max_force {m("sim2_impedance-inverse_stretch", "final_max_force")} N) sits at the
 start of each trial: the arm starts at rest at A while the human already moves,
-and the controller's realisation of (7) closes that gap at its constraint
-rate Lambda = {f(summaries["sim2_impedance-inverse_stretch"]["constraint_rate"]) if "sim2_impedance-inverse_stretch" in summaries else "n/a"} 1/s. Zero-fill under the same speed variation does not converge
+and the controller's realisation of (7) closes that gap at its start rate
+Lambda(0) = {f(summaries["sim2_impedance-inverse_stretch"]["constraint_rate"]) if "sim2_impedance-inverse_stretch" in summaries else "n/a"} 1/s. Zero-fill under the same speed variation does not converge
 ({m("sim2_impedance-inverse_zero-fill", "tail_ratio")} of iteration 1), for the
 same reason as in Simulation I.
 
