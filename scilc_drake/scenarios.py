@@ -156,6 +156,18 @@ class CommonScenario:
             self.iterations, self.period_mean_s, self.period_std_s, self.seed
         )
 
+    def make_learner(self, ilc, initial_signal, max_period_s: float):
+        """The IterativeLearner for ``ilc`` with this scenario's sampling."""
+        from scilc_drake.systems.learner import IterativeLearner
+
+        return IterativeLearner(
+            ilc,
+            initial_signal,
+            sample_period_s=self.sample_period_s,
+            max_samples_per_second=self.max_samples_per_second,
+            max_period_s=max_period_s,
+        )
+
     def make_simulator(self, diagram):
         """A Simulator for ``diagram`` with this scenario's integrator."""
         from pydrake.systems.analysis import (

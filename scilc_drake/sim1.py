@@ -100,13 +100,7 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     )
     learner = builder.AddNamedSystem(
         "learner",
-        IterativeLearner(
-            settings.make_ilc(),
-            initial_signal=0.0,  # u_0 = 0
-            sample_period_s=settings.sample_period_s,
-            max_samples_per_second=settings.max_samples_per_second,
-            max_period_s=max_period_s,
-        ),
+        settings.make_learner(settings.make_ilc(), 0.0, max_period_s),  # u_0 = 0
     )
     desired = builder.AddNamedSystem(
         "desired",

@@ -185,13 +185,7 @@ def build_sim2_diagram(
     initial_reference = settings.first_reference.position(ilc.grid.points)  # X_r(1)(s)
     learner = builder.AddNamedSystem(
         "learner",
-        IterativeLearner(
-            ilc,
-            initial_reference,
-            sample_period_s=settings.sample_period_s,
-            max_samples_per_second=settings.max_samples_per_second,
-            max_period_s=max_period_s,
-        ),
+        settings.make_learner(ilc, initial_reference, max_period_s),
     )
     human = builder.AddNamedSystem(
         "human",
