@@ -59,29 +59,20 @@ def paper_runs(sim1_iterations: int = 60, sim2_iterations: int = 30) -> list[Run
 
 
 def _run(spec: RunSpec, out: str) -> tuple[str, dict]:
+    shared = dict(
+        method=spec.method,
+        variation=spec.variation,
+        iterations=spec.iterations,
+        seed=spec.seed,
+    )
     if spec.simulation == "sim1":
         from scilc_drake.sim1 import Sim1Settings, run_sim1
 
-        summary, trajectories = run_sim1(
-            Sim1Settings(
-                method=spec.method,
-                variation=spec.variation,
-                iterations=spec.iterations,
-                seed=spec.seed,
-            )
-        )
+        summary, trajectories = run_sim1(Sim1Settings(**shared))
     else:
         from scilc_drake.sim2 import Sim2Settings, run_sim2
 
-        summary, trajectories = run_sim2(
-            Sim2Settings(
-                law=spec.law,
-                method=spec.method,
-                variation=spec.variation,
-                iterations=spec.iterations,
-                seed=spec.seed,
-            )
-        )
+        summary, trajectories = run_sim2(Sim2Settings(law=spec.law, **shared))
     folder = Path(out) / spec.name
     write_npz(folder / "trajectories.npz", trajectories)
     write_json(folder / "summary.json", summary)

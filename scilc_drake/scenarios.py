@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from scilc_drake.ilc import Variation, convergence_bound, gaussian_periods
+from scilc_drake.ilc import Variation, gaussian_periods
 
 
 class ScenarioError(ValueError):
@@ -168,6 +168,21 @@ class CommonScenario:
             max_period_s=max_period_s,
         )
 
+    def add_loggers(self, builder, ports: dict) -> dict:
+        """Loggers on ``ports`` (name -> output port) that record when the learner
+        samples (every period, or every step) and on forced publish (t = T_i)."""
+        from pydrake.systems.framework import TriggerType
+        from pydrake.systems.primitives import LogVectorOutput
+
+        sampling = (
+            TriggerType.kPeriodic if self.sample_period_s > 0 else TriggerType.kPerStep
+        )
+        triggers = {sampling, TriggerType.kForced}
+        return {
+            name: LogVectorOutput(port, builder, triggers, self.sample_period_s)
+            for name, port in ports.items()
+        }
+
     def make_simulator(self, diagram):
         """A Simulator for ``diagram`` with this scenario's integrator."""
         from pydrake.systems.analysis import (
@@ -213,7 +228,6 @@ __all__ = [
     "bound_warning",
     "CommonScenario",
     "check_positive_diagonal",
-    "convergence_bound",
     "dump_scenario",
     "load_scenario",
     "parse_scenario",

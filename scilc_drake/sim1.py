@@ -3,8 +3,8 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
-from pydrake.systems.primitives import Adder, Gain, LogVectorOutput
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, Gain
 
 from scilc_drake.ilc import (
     DTypeLaw,
@@ -122,19 +122,14 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     builder.Connect(negate.get_output_port(), error.get_input_port(1))
     builder.Connect(error.get_output_port(), learner.GetInputPort("learning_signal"))
 
-    # Loggers record when the learner samples: every period, or every step.
-    sampling = (
-        TriggerType.kPeriodic if settings.sample_period_s > 0 else TriggerType.kPerStep
-    )
-    triggers = {sampling, TriggerType.kForced}
-    loggers = {
-        name: LogVectorOutput(port, builder, triggers, settings.sample_period_s)
-        for name, port in {
+    loggers = settings.add_loggers(
+        builder,
+        {
             "output": plant.GetOutputPort("output"),
             "desired": desired.GetOutputPort("desired"),
             "input": learner.GetOutputPort("signal"),
-        }.items()
-    }
+        },
+    )
     return Sim1Diagram(builder.Build(), plant, learner, loggers)
 
 

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
-from pydrake.systems.primitives import LinearSystem, LogVectorOutput
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LinearSystem
 
 from scilc_drake.arm import DEFAULT_URDF, ArmKinematics, add_arm
 from scilc_drake.ilc import (
@@ -254,19 +254,14 @@ def build_sim2_diagram(
         force_filter.get_output_port(), learner.GetInputPort("learning_signal")
     )
 
-    # Loggers record when the learner samples: every period, or every step.
-    sampling = (
-        TriggerType.kPeriodic if settings.sample_period_s > 0 else TriggerType.kPerStep
-    )
-    triggers = {sampling, TriggerType.kForced}
-    loggers = {
-        name: LogVectorOutput(port, builder, triggers, settings.sample_period_s)
-        for name, port in {
+    loggers = settings.add_loggers(
+        builder,
+        {
             "state": state,
             "reference": learner.GetOutputPort("signal"),
             "force": human.GetOutputPort("interaction_force"),
-        }.items()
-    }
+        },
+    )
     if meshcat is not None:
         from scilc_drake.visualization import (
             ForceArrowVisualizer,

@@ -284,7 +284,7 @@ def test_start_configuration_puts_the_end_effector_at_a():
     parts = build_sim2_diagram(settings)
     q = start_configuration(settings, parts.kinematics)
     np.testing.assert_allclose(hand_position(q), [0.6, 0.0], atol=1e-12)
-    settings.make_simulator(parts.diagram)  # the diagram builds and simulates
+    settings.make_simulator(parts.diagram)  # a Simulator accepts the diagram
 
 
 def test_unreachable_start_is_an_error():

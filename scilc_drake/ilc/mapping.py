@@ -240,38 +240,29 @@ def spline_coefficients(grid: LearningGrid, grid_values) -> np.ndarray:
     return CubicSpline(grid.points, values, axis=0, bc_type="not-a-knot").c
 
 
-def evaluate_spline(
-    grid: LearningGrid, coefficients: np.ndarray, coordinate: float, order: int = 0
+def _spline_values(
+    grid: LearningGrid, coefficients: np.ndarray, coordinates: np.ndarray
 ) -> np.ndarray:
-    """The spline's value (order 0) or derivative d^order/dsigma^order at one point.
-
-    Outside [0, Td] the value is held and the derivatives are zero.
-    """
-    if coordinate > grid.desired_period_s or coordinate < 0.0:
-        if order > 0:
-            return np.zeros(coefficients.shape[2])
-        coordinate = min(max(coordinate, 0.0), grid.desired_period_s)
-    index = min(int(coordinate / grid.step_s), grid.num_intervals - 1)
-    d = coordinate - index * grid.step_s
+    """The spline's values at coordinates (n,), held outside [0, Td]: (n, dim)."""
+    coordinates = np.clip(
+        np.asarray(coordinates, dtype=float), 0.0, grid.desired_period_s
+    )
+    index = np.minimum((coordinates / grid.step_s).astype(int), grid.num_intervals - 1)
+    d = (coordinates - index * grid.step_s)[:, None]
     c3, c2, c1, c0 = coefficients[:, index]
-    if order == 0:
-        return ((c3 * d + c2) * d + c1) * d + c0
-    if order == 1:
-        return (3.0 * c3 * d + 2.0 * c2) * d + c1
-    if order == 2:
-        return 6.0 * c3 * d + 2.0 * c2
-    raise ValueError(f"derivative order must be 0, 1 or 2, got {order}")
+    return ((c3 * d + c2) * d + c1) * d + c0
 
 
 def evaluate_spline_derivatives(
     grid: LearningGrid, coefficients: np.ndarray, coordinate: float
 ) -> np.ndarray:
-    """(3, dim): the spline's value and first two derivatives at one point, at once.
+    """(3, dim): the spline's value and first two derivatives d/dsigma at one point.
 
-    The same numbers as ``evaluate_spline`` with orders 0, 1 and 2.
+    Outside [0, Td] the value is held and the derivatives are zero. Scalar, for
+    the per-step path of a simulation.
     """
     if coordinate > grid.desired_period_s or coordinate < 0.0:
-        held = evaluate_spline(grid, coefficients, coordinate, 0)
+        held = _spline_values(grid, coefficients, np.array([coordinate]))[0]
         return np.vstack([held, np.zeros((2, held.size))])
     index = min(int(coordinate / grid.step_s), grid.num_intervals - 1)
     d = coordinate - index * grid.step_s
@@ -288,8 +279,7 @@ def evaluate_spline_derivatives(
 def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
     grid_values = np.asarray(grid_values, dtype=float)
     coefficients = spline_coefficients(grid, grid_values)
-    points = np.atleast_1d(coordinate)
-    out = np.array([evaluate_spline(grid, coefficients, float(x)) for x in points])
+    out = _spline_values(grid, coefficients, np.atleast_1d(coordinate))
     if grid_values.ndim == 1:
         out = out[:, 0]
     return out[0] if np.ndim(coordinate) == 0 else out
