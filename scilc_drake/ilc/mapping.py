@@ -254,26 +254,30 @@ def _spline_values(
 
 
 def evaluate_spline_derivatives(
-    grid: LearningGrid, coefficients: np.ndarray, coordinate: float
+    grid: LearningGrid, coefficients: np.ndarray, coordinate: float, rate: float = 1.0
 ) -> np.ndarray:
-    """(3, dim): the spline's value and first two derivatives d/dsigma at one point.
+    """(3, dim): the spline's value and first two time derivatives at one point.
 
-    Outside [0, Td] the value is held and the derivatives are zero. Scalar, for
-    the per-step path of a simulation.
+    With sigma = ``coordinate`` and d sigma / dt = ``rate`` (the chain rule), the
+    rows are y, rate dy/dsigma, rate^2 d2y/dsigma2. Outside [0, Td] the value is
+    held and the derivatives are zero. Scalar, for the per-step path of a
+    simulation: one (3, 4) @ (4, dim) product on the interval's coefficients.
     """
     if coordinate > grid.desired_period_s or coordinate < 0.0:
         held = _spline_values(grid, coefficients, np.array([coordinate]))[0]
         return np.vstack([held, np.zeros((2, held.size))])
-    index = min(int(coordinate / grid.step_s), grid.num_intervals - 1)
-    d = coordinate - index * grid.step_s
-    c3, c2, c1, c0 = coefficients[:, index]
-    return np.array(
+    step = grid.step_s
+    index = min(int(coordinate / step), grid.num_intervals - 1)
+    d = coordinate - index * step
+    d2, r2 = d * d, rate * rate
+    powers = np.array(  # rows: d^k, then its first and second derivatives
         [
-            ((c3 * d + c2) * d + c1) * d + c0,
-            (3.0 * c3 * d + 2.0 * c2) * d + c1,
-            6.0 * c3 * d + 2.0 * c2,
+            [d2 * d, d2, d, 1.0],
+            [3.0 * d2 * rate, 2.0 * d * rate, rate, 0.0],
+            [6.0 * d * r2, 2.0 * r2, 0.0, 0.0],
         ]
     )
+    return powers @ coefficients[:, index]
 
 
 def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:

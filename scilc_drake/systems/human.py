@@ -63,6 +63,12 @@ class HumanPartner(LeafSystem):
         self._body_index = end_effector.body().index()
         self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
+        self._stiffness_transpose = self.stiffness.T.copy()
+        self._applied = ExternallyAppliedSpatialForce()
+        self._applied.body_index = self._body_index
+        self._applied.p_BoBq_B = self._p_BoEo_B
+        self._applied_list = [self._applied]
+        self._zero_torque = np.zeros(3)
         self._desired_path = desired_path
         self._desired_period_s = desired_period_s
         self._variation = variation
@@ -132,20 +138,26 @@ class HumanPartner(LeafSystem):
         )
 
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
+        # Runs at every integrator stage: one (2, 2) product for F_h and its rate.
         position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
-        desired_position, desired_velocity = self.desired(context)
-        force = -self.stiffness @ (position - desired_position)  # eq. (5)
-        force_rate = -self.stiffness @ (velocity - desired_velocity)
-        value.set_value(np.array([force, force_rate]))
+        period_s = self._trial_period_port.Eval(context)[0]
+        Td = self._desired_period_s
+        rate = self._variation.task_rate(period_s, Td)
+        desired = self._desired_path.position_and_velocity(
+            float(self._variation.task_time(context.get_time(), period_s, Td)), rate
+        )  # rows X_h,i, dX_h,i/dt
+        # eq. (5), F_h = -K_h (X - X_h,i), and its rate, as rows: (X_h,i - X)^T K_h^T
+        value.set_value(
+            (desired - np.array([position, velocity])) @ self._stiffness_transpose
+        )
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body_index
-        applied.p_BoBq_B = self._p_BoEo_B
-        applied.F_Bq_W = SpatialForce(
-            tau=np.zeros(3), f=plane_to_world(self._interaction.Eval(context)[0])
+        # One ExternallyAppliedSpatialForce, reused: only its force changes.
+        self._applied.F_Bq_W = SpatialForce(
+            tau=self._zero_torque,
+            f=plane_to_world(self._interaction.Eval(context)[0]),
         )
-        output.set_value([applied])
+        output.set_value(self._applied_list)
 
     def _calc_desired_position(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self.desired(context)[0])

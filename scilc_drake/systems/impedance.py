@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import Frame
+from pydrake.multibody.tree import Frame, MultibodyForces
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from scilc_drake.arm import ArmKinematics
@@ -45,7 +47,10 @@ class ImpedanceController(LeafSystem):
     The task-space command X''_cmd = X_r'' + e''_cmd becomes joint torques through
     the plant's own model (computed torque, the joint-space form of eq. 6):
 
-        u = M(q) J^-1 (X''_cmd - Jdot v) + C(q, v) v - tau_g(q) - J^T F_h.
+        u = M(q) J^-1 (X''_cmd - Jdot v) + C(q, v) v - tau_g(q) - J^T F_h,
+
+    where M vdot + C v - tau_g is the plant's inverse dynamics with its force
+    elements (gravity, and any spring a user's URDF adds) as applied forces.
 
     ``interaction_force_rate`` is dF_h/dt: on a robot, a filtered derivative of
     the force sensor; here the human system's exact rate.
@@ -77,13 +82,25 @@ class ImpedanceController(LeafSystem):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
         self._plant = plant
+        self._force_elements = MultibodyForces(plant)  # scratch, refilled per call
         actuation_matrix = plant.MakeActuationMatrix()  # generalized force = B u
         if actuation_matrix.shape[0] != actuation_matrix.shape[1]:
             raise ValueError("the impedance controller needs a fully actuated arm")
-        self._actuation_matrix_inverse = np.linalg.inv(actuation_matrix)
+        if plant.num_velocities() != 2:
+            raise ValueError(
+                "the impedance controller works in the 2-D task plane and needs a "
+                f"2-DOF arm; this plant has {plant.num_velocities()} velocities"
+            )
+        # u = B^-1 tau; skipped when B = I (one actuator per joint, in order).
+        self._actuation_matrix_inverse = (
+            None
+            if np.array_equal(actuation_matrix, np.eye(2))
+            else np.linalg.inv(actuation_matrix)
+        )
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
         self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
         self._damping_inverse = np.linalg.inv(self.damping)
+        self._damping_inverse_stiffness = self._damping_inverse @ self.stiffness
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -112,34 +129,56 @@ class ImpedanceController(LeafSystem):
         """Lambda(t) = holding + (constraint - holding) exp(-t / settle_time)."""
         if self.holding_rate == self.constraint_rate:
             return self.constraint_rate
-        fade = np.exp(-time_s / self.settle_time_s)
+        fade = math.exp(-time_s / self.settle_time_s)
         return self.holding_rate + (self.constraint_rate - self.holding_rate) * fade
 
     def _calc_actuation(self, context: Context, output: BasicVector) -> None:
+        # Runs at every integrator stage: few NumPy calls on 2-vectors (each costs
+        # about a microsecond), the 2 x 2 solve in closed form.
         plant, kinematics = self._plant, self._kinematics
         position, J, velocity = kinematics.motion(self._state_port.Eval(context))
         plant_context = kinematics.scratch_context  # now at this state
         position_error = position - self._reference_port.Eval(context)
         velocity_error = velocity - self._reference_rate_port.Eval(context)
         force = self._force_port.Eval(context)
-        Kp = self.stiffness
-        # z = 0 is the impedance model (7)
-        residual = self.damping @ velocity_error + Kp @ position_error - force
-        error_acceleration = self._damping_inverse @ (
-            self._force_rate_port.Eval(context)
-            - Kp @ velocity_error
-            - self.rate_at(context.get_time()) * residual
+        rate = self.rate_at(context.get_time())
+        # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h, as
+        # Kv^-1 (dF_h/dt + Lambda F_h) - Kv^-1 Kp (e' + Lambda e) - Lambda e'.
+        error_acceleration = (
+            self._damping_inverse @ (self._force_rate_port.Eval(context) + rate * force)
+            - self._damping_inverse_stiffness @ (velocity_error + rate * position_error)
+            - rate * velocity_error
         )
         task_acceleration = (
-            self._reference_acceleration_port.Eval(context) + error_acceleration
+            self._reference_acceleration_port.Eval(context)
+            + error_acceleration
+            - kinematics.bias_acceleration(plant_context)
         )
-        joint_acceleration = np.linalg.solve(
-            J, task_acceleration - kinematics.bias_acceleration(plant_context)
-        )
+        # M(q) vdot + C(q, v) v - tau_g(q) in one call: inverse dynamics with the
+        # plant's force elements (gravity) as the applied forces.
+        plant.CalcForceElementsContribution(plant_context, self._force_elements)
         torque = (
-            plant.CalcMassMatrix(plant_context) @ joint_acceleration
-            + plant.CalcBiasTerm(plant_context)
-            - plant.CalcGravityGeneralizedForces(plant_context)
+            plant.CalcInverseDynamics(
+                plant_context, solve_2x2(J, task_acceleration), self._force_elements
+            )
             - J.T @ force
         )
-        output.SetFromVector(self._actuation_matrix_inverse @ torque)
+        if self._actuation_matrix_inverse is not None:
+            torque = self._actuation_matrix_inverse @ torque
+        output.SetFromVector(torque)
+
+
+def solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b for a 2 x 2 A, by Cramer's rule (np.linalg.solve costs ~6 us).
+
+    Raises:
+        ValueError: A is singular (the arm is at a kinematic singularity).
+    """
+    (a00, a01), (a10, a11) = A.tolist()
+    b0, b1 = b.tolist()
+    determinant = a00 * a11 - a01 * a10
+    if determinant == 0.0:
+        raise ValueError("the arm is at a singular configuration (det J = 0)")
+    return np.array(
+        [(a11 * b0 - a01 * b1) / determinant, (a00 * b1 - a10 * b0) / determinant]
+    )

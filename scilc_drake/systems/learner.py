@@ -11,6 +11,7 @@ from pydrake.systems.framework import (
     Context,
     DiscreteValues,
     LeafSystem,
+    NumericParameterIndex,
     State,
     ValueProducer,
 )
@@ -116,14 +117,19 @@ class IterativeLearner(LeafSystem):
             self._max_samples * self._dim
         )
         self._sample_count_index = self.DeclareDiscreteState(1)
-        self._period_index = self.DeclareDiscreteState(
-            [initial_period_s or grid.desired_period_s]
+        # T_i is a numeric parameter, not state: it is set between trials, and a
+        # parameter is not invalidated by the per-step sample updates, so what
+        # depends on it (the playback, the human's pace) stays cached across them.
+        self._period_index = self.DeclareNumericParameter(
+            BasicVector([initial_period_s or grid.desired_period_s])
         )
 
         self._learning_signal_port = self.DeclareVectorInputPort(
             name="learning_signal", size=self._dim
         )
-        period_ticket = {self.discrete_state_ticket(self._period_index)}
+        period_ticket = {
+            self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
+        }
         # The signal and its two time derivatives, computed together once per
         # (time, state) for the three output ports.
         self._playback = self.DeclareCacheEntry(
@@ -201,7 +207,7 @@ class IterativeLearner(LeafSystem):
         return times.copy(), values[: count * self._dim].reshape(count, self._dim)
 
     def trial_period(self, context: Context) -> float:
-        return float(self._read(context, self._period_index)[0])
+        return float(context.get_numeric_parameter(self._period_index)[0])
 
     def set_trial_period(self, context: Context, period_s: float) -> None:
         """Set T_i of the trial about to run (the trial loop calls this)."""
@@ -212,7 +218,7 @@ class IterativeLearner(LeafSystem):
                 f"trial period {period_s} s exceeds the learner's maximum "
                 f"{self._max_period_s} s"
             )
-        context.SetDiscreteState(self._period_index, [period_s])
+        context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(0, period_s)
 
     def _read(self, context: Context, index: int) -> np.ndarray:
         return context.get_discrete_state(index).get_value()
@@ -267,17 +273,18 @@ class IterativeLearner(LeafSystem):
         return spline_coefficients(self._ilc.grid, signal)
 
     def _calc_playback(self, context: Context, value: AbstractValue) -> None:
-        grid = self._ilc.grid
-        alignment = self._ilc.alignment
+        grid, alignment = self._ilc.grid, self._ilc.alignment
         period_s = self.trial_period(context)
-        sigma = float(alignment.grid_coordinate(grid, context.get_time(), period_s))
         coefficients = (
             context.get_abstract_state(self._learned_index).get_value().playback
         )
-        rate = alignment.grid_rate(grid, period_s)  # chain rule: d/dt = rate d/dsigma
         value.set_value(
-            evaluate_spline_derivatives(grid, coefficients, sigma)
-            * [[1.0], [rate], [rate**2]]
+            evaluate_spline_derivatives(
+                grid,
+                coefficients,
+                float(alignment.grid_coordinate(grid, context.get_time(), period_s)),
+                alignment.grid_rate(grid, period_s),  # d/dt = rate d/dsigma
+            )
         )
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
