@@ -1,16 +1,20 @@
 """Speed of scilc-drake against a plain SciPy model, with accuracy checked.
 
-    .venv/bin/python benchmarks/benchmark.py [--repeats 5] [--reproduce]
+    .venv/bin/python benchmarks/benchmark.py [--repeats 9] [--reproduce]
 
-Times (median of --repeats runs, after one warm-up):
-- one 10 s Simulation II trial of the Drake diagram (simulation only, the
-  diagram built once) and of benchmarks/scipy_arm.py (one solve_ivp call);
-  each one's largest end-effector error against a fine SciPy reference
-  (DOP853, rtol 1e-12), their largest difference, real-time factors, ratio;
-- a whole Simulation II ILC iteration (trial + learning update) and a
-  Simulation I iteration, from 10-iteration runs;
-- with --reproduce, the full `scilc reproduce` (a subprocess).
-Prints a Markdown table.
+One 10 s Simulation II trial, the scenario's defaults:
+- the Drake diagram (built once; the timed part is `simulate_trial`: reset,
+  Initialize, AdvanceTo, read the logs; no learning update) and
+  benchmarks/scipy_arm.py (one solve_ivp call, RK45), each one's largest
+  end-effector error against a fine SciPy reference (DOP853, rtol 1e-12);
+- SciPy at matched accuracy: the loosest rtol on a fine ladder (1, 2, 3 and 5
+  per decade) whose error is no larger than the diagram's;
+- the two timed alternately, --repeats pairs after a warm-up, so a machine
+  whose speed drifts slows both alike; medians of each and the median of the
+  per-pair ratios; steps and derivative evaluations of each.
+Also a whole Simulation II ILC iteration (trial + learning update) and a
+Simulation I iteration from 10-iteration runs, and with --reproduce the full
+`scilc reproduce` (a subprocess). Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import scipy_arm  # noqa: E402
 
-from scilc_drake.experiment import run_trials  # noqa: E402
+from scilc_drake.experiment import simulate_trial  # noqa: E402
 from scilc_drake.sim1 import Sim1Settings, run_sim1  # noqa: E402
 from scilc_drake.sim2 import (  # noqa: E402
     Sim2Settings,
@@ -53,7 +57,10 @@ def median_time(function, repeats: int) -> tuple[float, object]:
 
 
 def drake_trial_factory(settings: Sim2Settings):
-    """A function that runs one trial of a diagram built once; returns (t, X)."""
+    """A function that simulates one trial of a diagram built once.
+
+    Returns (trial function -> (t, plant states), q0, the simulator).
+    """
     parts = build_sim2_diagram(settings, max_period_s=1.01 * PERIOD_S)  # as run_sim2
     simulator = settings.make_simulator(parts.diagram)
     q0 = start_configuration(settings, parts.kinematics)
@@ -66,22 +73,16 @@ def drake_trial_factory(settings: Sim2Settings):
             np.zeros(2)
         )
 
-    learner_context = parts.learner.GetMyMutableContextFromRoot(
-        simulator.get_mutable_context()
-    )
-    first_learned = parts.learner.learning_state(learner_context)
-
     def one_trial():
-        # Every repetition is trial 1: put the learner back to its first state.
-        parts.learner.set_learning_state(learner_context, first_learned)
-        (trial,) = run_trials(
-            parts.diagram, simulator, parts.learner, parts.loggers, [PERIOD_S], reset
+        signals = simulate_trial(
+            parts.diagram, simulator, parts.learner, parts.loggers, PERIOD_S, reset
         )
-        return trial.times("state"), end_effector_positions(
-            parts.kinematics, trial.values("state")
-        )
+        return signals["state"]
 
-    return one_trial, q0
+    def end_effector(states):
+        return end_effector_positions(parts.kinematics, states)
+
+    return one_trial, end_effector, q0, simulator
 
 
 def largest_error(times, X, reference_solution) -> float:
@@ -91,73 +92,99 @@ def largest_error(times, X, reference_solution) -> float:
     return float(np.abs(X - X_reference).max())
 
 
+SCIPY_LADDER = [k * 10.0**-e for e in range(2, 9) for k in (5, 3, 2, 1)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument(
         "--reproduce", action="store_true", help="also time scilc reproduce"
     )
     args = parser.parse_args()
 
     settings = Sim2Settings()
-    drake_trial, q0 = drake_trial_factory(settings)
+    drake_trial, end_effector, q0, simulator = drake_trial_factory(settings)
     reference = scipy_arm.run_trial(
         settings, q0, PERIOD_S, rtol=1e-12, atol=1e-14, method="DOP853"
     )
-    drake_s, (drake_times, drake_X) = median_time(drake_trial, args.repeats)
+    drake_times, drake_states = drake_trial()
+    drake_X = end_effector(drake_states)
     drake_error = largest_error(drake_times, drake_X, reference)
+    integrator = simulator.get_integrator()
+    drake_steps = integrator.get_num_steps_taken()
+    drake_evaluations = integrator.get_num_derivative_evaluations()
 
-    def scipy_at(rtol):
-        seconds, solution = median_time(
-            lambda: scipy_arm.run_trial(
-                settings, q0, PERIOD_S, rtol=rtol, atol=rtol * 1e-3
-            ),
-            args.repeats,
-        )
+    def scipy_trial(rtol):
+        return scipy_arm.run_trial(settings, q0, PERIOD_S, rtol=rtol, atol=rtol * 1e-3)
+
+    def scipy_error(solution):
         X = np.array([scipy_arm.forward_kinematics(y[:2]) for y in solution.y.T])
-        return rtol, seconds, solution, largest_error(solution.t, X, reference)
+        return largest_error(solution.t, X, reference)
 
     # Matched accuracy: the loosest SciPy tolerance whose error is no larger than
     # the diagram's (a tighter one would only cost SciPy time).
-    candidates = []
-    for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
-        candidates.append(scipy_at(rtol))
-        if candidates[-1][3] <= drake_error:
+    looser = []
+    for rtol in SCIPY_LADDER:
+        solution = scipy_trial(rtol)
+        error = scipy_error(solution)
+        if error <= drake_error:
             break
-    rtol, scipy_s, scipy_solution, scipy_error = candidates[-1]
+        looser.append((rtol, error))
     scipy_at_drake = np.array(
-        [scipy_arm.forward_kinematics(y[:2]) for y in scipy_solution.sol(drake_times).T]
+        [scipy_arm.forward_kinematics(y[:2]) for y in solution.sol(drake_times).T]
     )
     difference = float(np.abs(drake_X - scipy_at_drake).max())
 
+    # Alternate the two, so that a drift in the machine's speed slows both alike.
+    drake_trial()
+    scipy_trial(rtol)
+    drake_s, scipy_s = [], []
+    for _ in range(args.repeats):
+        started = time.perf_counter()
+        drake_trial()
+        drake_s.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        scipy_trial(rtol)
+        scipy_s.append(time.perf_counter() - started)
+    ratio = statistics.median(d / c for d, c in zip(drake_s, scipy_s))
+    drake_s, scipy_s = statistics.median(drake_s), statistics.median(scipy_s)
+
     iterations = 10
     sim2_s, _ = median_time(
-        lambda: run_sim2(Sim2Settings(iterations=iterations)), max(1, args.repeats // 2)
+        lambda: run_sim2(Sim2Settings(iterations=iterations)), max(1, args.repeats // 3)
     )
     sim1_s, _ = median_time(
-        lambda: run_sim1(Sim1Settings(iterations=iterations)), max(1, args.repeats // 2)
+        lambda: run_sim1(Sim1Settings(iterations=iterations)), max(1, args.repeats // 3)
     )
 
-    print(f"Simulation II trial: {PERIOD_S:.0f} s, median of {args.repeats} runs\n")
     print(
-        "| what | wall time (s) | real-time factor | largest error vs fine reference (m) |"
+        f"Simulation II trial: {PERIOD_S:.0f} s, medians of {args.repeats} "
+        "alternating runs\n"
     )
-    print("|---|---|---|---|")
     print(
-        f"| Drake diagram, one trial | {drake_s:.3f} | {PERIOD_S / drake_s:.1f} "
-        f"| {drake_error:.2e} |"
+        "| what | wall time (s) | real-time factor | steps | derivative evaluations "
+        "| largest error vs fine reference (m) |"
     )
-    for other_rtol, seconds, _, error in candidates[:-1]:
+    print("|---|---|---|---|---|---|")
+    print(
+        f"| Drake diagram, one trial | {drake_s:.4f} | {PERIOD_S / drake_s:.0f} "
+        f"| {drake_steps} | {drake_evaluations} | {drake_error:.2e} |"
+    )
+    print(
+        f"| SciPy RK45 rtol {rtol:g} (matched accuracy) | {scipy_s:.4f} "
+        f"| {PERIOD_S / scipy_s:.0f} | {len(solution.t) - 1} | {solution.nfev} "
+        f"| {scipy_error(solution):.2e} |"
+    )
+    if looser:
+        other_rtol, other_error = looser[-1]
         print(
-            f"| SciPy RK45 rtol {other_rtol:g} (less accurate than the diagram) "
-            f"| {seconds:.3f} | {PERIOD_S / seconds:.1f} | {error:.2e} |"
+            f"\n(SciPy's next looser rtol, {other_rtol:g}, has error "
+            f"{other_error:.2e} m: less accurate than the diagram.)"
         )
     print(
-        f"| SciPy RK45 rtol {rtol:g} (matched accuracy) | {scipy_s:.3f} "
-        f"| {PERIOD_S / scipy_s:.1f} | {scipy_error:.2e} |"
-    )
-    print(
-        f"\nDrake / SciPy wall-time ratio at matched accuracy: {drake_s / scipy_s:.2f}"
+        f"\nDrake / SciPy wall-time ratio at matched accuracy: {ratio:.2f} "
+        "(median of the per-pair ratios)"
     )
     print(f"Largest end-effector difference Drake vs SciPy: {difference:.2e} m\n")
     print(

@@ -48,6 +48,40 @@ def read_log(logger: VectorLogSink, context: Context) -> tuple[np.ndarray, np.nd
     return times[keep], values[keep]
 
 
+def simulate_trial(
+    diagram: Diagram,
+    simulator: Simulator,
+    learner: IterativeLearner,
+    loggers: dict[str, VectorLogSink],
+    period_s: float,
+    reset_physical_state: Callable[[Context], None],
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
+
+    Starts the learner's trial (its period, an empty sample buffer), sets time 0
+    and the physical start state, clears the loggers, resets the integrator, ``Initialize()``, ``AdvanceTo(T_i)``, logs
+    the end point. Returns what the loggers recorded, by name. The learner's
+    samples of the trial stay in its context for its forced update.
+    """
+    context = simulator.get_mutable_context()
+    period_s = float(period_s)
+    learner.start_trial(learner.GetMyMutableContextFromRoot(context), period_s)
+    context.SetTime(0.0)
+    reset_physical_state(context)
+    for logger in loggers.values():
+        logger.FindMutableLog(context).Clear()
+    # Forget the step size the last trial ended with, so a trial's numbers do
+    # not depend on the trials before it (a resumed run equals an unbroken one).
+    integration_config = ExtractSimulatorConfig(simulator)
+    integration_config.start_time = 0.0  # Apply sets the context's time from this
+    simulator.get_mutable_integrator().Reset()
+    ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
+    simulator.Initialize()
+    simulator.AdvanceTo(period_s)
+    diagram.ForcedPublish(context)  # loggers record t = T_i
+    return {name: read_log(logger, context) for name, logger in loggers.items()}
+
+
 def run_trials(
     diagram: Diagram,
     simulator: Simulator,
@@ -69,27 +103,15 @@ def run_trials(
             in the root context; must not touch the learner.
         first_iteration: the number of the first trial yielded.
     """
-    context = simulator.get_mutable_context()
-    learner_context = learner.GetMyMutableContextFromRoot(context)
-    integration_config = ExtractSimulatorConfig(simulator)
-    integration_config.start_time = 0.0  # Apply sets the context's time from this
+    learner_context = learner.GetMyMutableContextFromRoot(
+        simulator.get_mutable_context()
+    )
     for offset, period_s in enumerate(periods_s):
-        period_s = float(period_s)
-        learner.set_trial_period(learner_context, period_s)
-        context.SetTime(0.0)
-        reset_physical_state(context)
-        for logger in loggers.values():
-            logger.FindMutableLog(context).Clear()
-        # Forget the step size the last trial ended with, so a trial's numbers do
-        # not depend on the trials before it (a resumed run equals an unbroken one).
-        simulator.get_mutable_integrator().Reset()
-        ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
-        simulator.Initialize()
-        simulator.AdvanceTo(period_s)
-        diagram.ForcedPublish(context)  # loggers record t = T_i
-        signals = {name: read_log(lg, context) for name, lg in loggers.items()}
+        signals = simulate_trial(
+            diagram, simulator, learner, loggers, period_s, reset_physical_state
+        )
         learner.ExecuteForcedEvents(learner_context, publish=False)  # eq. (23)/(27)
-        yield TrialLog(first_iteration + offset, period_s, signals)
+        yield TrialLog(first_iteration + offset, float(period_s), signals)
 
 
 class DivergenceError(RuntimeError):

@@ -226,12 +226,10 @@ def build_sim2_diagram(
     builder.Connect(
         learner.GetOutputPort("trial_period"), human.GetInputPort("trial_period")
     )
-    for name, port in (
-        ("reference", "signal"),
-        ("reference_rate", "signal_rate"),
-        ("reference_acceleration", "signal_acceleration"),
-    ):
-        builder.Connect(learner.GetOutputPort(port), controller.GetInputPort(name))
+    builder.Connect(
+        learner.GetOutputPort("signal_with_derivatives"),
+        controller.GetInputPort("reference"),
+    )
     builder.Connect(
         human.GetOutputPort("interaction_force"),
         controller.GetInputPort("interaction_force"),
@@ -259,7 +257,6 @@ def build_sim2_diagram(
         {
             "state": state,
             "reference": learner.GetOutputPort("signal"),
-            "force": human.GetOutputPort("interaction_force"),
         },
     )
     if meshcat is not None:
@@ -371,10 +368,11 @@ def run_sim2(
     def measure(trial):
         states = trial.values("state")
         X = end_effector_positions(parts.kinematics, states)
-        # X_h,i at the logged times, from the human's own path (not logged: a
-        # logger evaluating it at every step costs a Python call per step).
+        # X_h,i and F_h at the logged times, from the human's own path and the
+        # logged state (not logged: a logger evaluating them at the end of every
+        # step costs Python calls at a state no integrator stage asks for).
         X_h, _ = parts.human.desired_at(trial.times("state"), trial.period_s)
-        F_h = trial.values("force")
+        F_h = parts.human.interaction_force_at(trial.times("state"), trial.period_s, X)
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(X - X_h))
         record["max_force"] = float(np.max(np.linalg.norm(F_h, axis=1)))

@@ -97,13 +97,12 @@ def test_learner_plays_the_signal_at_the_trial_pace():
     learner.set_trial_period(context, 8.0)
     context.SetTime(4.0)  # s = 5
     assert learner.GetOutputPort("signal").Eval(context)[0] == pytest.approx(25.0)
-    # du/dt = (Td/Ti) 2 s = 12.5; d2u/dt2 = (Td/Ti)^2 2 = 3.125
-    assert learner.GetOutputPort("signal_rate").Eval(context)[0] == pytest.approx(
-        12.5, rel=1e-9
+    # u = 25, du/dt = (Td/Ti) 2 s = 12.5; d2u/dt2 = (Td/Ti)^2 2 = 3.125
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal_with_derivatives").Eval(context),
+        [25.0, 12.5, 3.125],
+        rtol=1e-9,
     )
-    assert learner.GetOutputPort("signal_acceleration").Eval(context)[
-        0
-    ] == pytest.approx(3.125, rel=1e-9)
     assert learner.GetOutputPort("trial_period").Eval(context)[0] == 8.0
 
 

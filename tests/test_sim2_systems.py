@@ -170,16 +170,12 @@ def closed_loop_with_known_force(constant, amplitude, angular_rate, duration):
     source = builder.AddSystem(
         KnownForce(end_effector.body().index(), constant, amplitude, angular_rate)
     )
-    reference = builder.AddSystem(ConstantVectorSource(X_r))
-    zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    # X_r constant: its rate and acceleration are zero
+    reference = builder.AddSystem(ConstantVectorSource(np.concatenate([X_r, [0.0] * 4])))
     builder.Connect(
         plant.get_state_output_port(), controller.GetInputPort("estimated_state")
     )
     builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
-    builder.Connect(zero.get_output_port(), controller.GetInputPort("reference_rate"))
-    builder.Connect(
-        zero.get_output_port(), controller.GetInputPort("reference_acceleration")
-    )
     builder.Connect(
         source.GetOutputPort("force"), controller.GetInputPort("interaction_force")
     )

@@ -131,6 +131,16 @@ class HumanPartner(LeafSystem):
             rate * self._desired_path.velocity(task_time),
         )
 
+    def interaction_force_at(self, time_s, period_s: float, positions) -> np.ndarray:
+        """F_h (eq. 5) at logged times (n,) and end-effector positions (n, 2).
+
+        The same expression the ``interaction_force`` port computes, vectorised: a
+        run computes the force of a logged trial from its logged state rather
+        than logging the port (a logger evaluates it once more per step).
+        """
+        desired_position, _ = self.desired_at(time_s, period_s)
+        return (desired_position - np.asarray(positions)) @ self._stiffness_transpose
+
     def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """X_h,i(t) and its time derivative at the context's time."""
         return self.desired_at(

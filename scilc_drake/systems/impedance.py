@@ -21,8 +21,6 @@ class ImpedanceController(LeafSystem):
         input_ports:
         - estimated_state
         - reference
-        - reference_rate
-        - reference_acceleration
         - interaction_force
         - interaction_force_rate
         output_ports:
@@ -114,11 +112,9 @@ class ImpedanceController(LeafSystem):
         self.settle_time_s = float(settle_time_s)
         state_size = plant.num_multibody_states()
         self._state_port = self.DeclareVectorInputPort("estimated_state", state_size)
-        self._reference_port = self.DeclareVectorInputPort("reference", 2)
-        self._reference_rate_port = self.DeclareVectorInputPort("reference_rate", 2)
-        self._reference_acceleration_port = self.DeclareVectorInputPort(
-            "reference_acceleration", 2
-        )
+        # [X_r; dX_r/dt; d2X_r/dt2], as a TrajectorySource with
+        # output_derivative_order=2 (or the learner's signal_with_derivatives) gives
+        self._reference_port = self.DeclareVectorInputPort("reference", 6)
         self._force_port = self.DeclareVectorInputPort("interaction_force", 2)
         self._force_rate_port = self.DeclareVectorInputPort("interaction_force_rate", 2)
         self.DeclareVectorOutputPort(
@@ -138,8 +134,9 @@ class ImpedanceController(LeafSystem):
         plant, kinematics = self._plant, self._kinematics
         position, J, velocity = kinematics.motion(self._state_port.Eval(context))
         plant_context = kinematics.scratch_context  # now at this state
-        position_error = position - self._reference_port.Eval(context)
-        velocity_error = velocity - self._reference_rate_port.Eval(context)
+        reference = self._reference_port.Eval(context)
+        position_error = position - reference[0:2]
+        velocity_error = velocity - reference[2:4]
         force = self._force_port.Eval(context)
         rate = self.rate_at(context.get_time())
         # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h, as
@@ -150,7 +147,7 @@ class ImpedanceController(LeafSystem):
             - rate * velocity_error
         )
         task_acceleration = (
-            self._reference_acceleration_port.Eval(context)
+            reference[4:6]
             + error_acceleration
             - kinematics.bias_acceleration(plant_context)
         )

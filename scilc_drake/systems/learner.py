@@ -13,7 +13,6 @@ from pydrake.systems.framework import (
     LeafSystem,
     NumericParameterIndex,
     State,
-    ValueProducer,
 )
 
 from scilc_drake.ilc import (
@@ -42,8 +41,7 @@ class IterativeLearner(LeafSystem):
         - learning_signal
         output_ports:
         - signal
-        - signal_rate
-        - signal_acceleration
+        - signal_with_derivatives
         - trial_period
 
     During a trial it samples ``learning_signal`` every ``sample_period_s``
@@ -51,9 +49,11 @@ class IterativeLearner(LeafSystem):
     at the start of every integrator step (a per-step discrete update: the
     error-controlled integrator then samples densely where the signal changes
     fast and takes long steps elsewhere, since no timed event cuts them). It
-    outputs ``signal`` (u_i(t) in
-    Simulation I, X_r(t) in Simulation II) with its first two time derivatives,
-    mapped from the learning grid by the ILC's alignment at the trial's pace. Its
+    outputs ``signal`` (u_i(t) in Simulation I, X_r(t) in Simulation II), mapped
+    from the learning grid by the ILC's alignment at the trial's pace, and
+    ``signal_with_derivatives``, the signal and its first two time derivatives
+    stacked [y; dy/dt; d2y/dt2] (3 dim; the layout of a TrajectorySource with
+    output_derivative_order=2). Its
     forced unrestricted update, fired by the trial loop at t = T_i, records the last
     sample, hands the trial to the core's :meth:`PeriodVaryingILC.update` (eq. 23
     or 27) and clears the sample buffer. ``trial_period`` outputs T_i for the
@@ -62,7 +62,7 @@ class IterativeLearner(LeafSystem):
     All of it lives in the Context: abstract state holds what was learned (the
     core's LearningState: signal history (m+1, N, dim), learning-term history,
     iteration count; and the next trial's playback spline), discrete state the
-    running trial's sample times, values and count, and the trial period.
+    running trial's sample times, values and count; T_i is a numeric parameter.
 
     Args:
         ilc: the period-varying ILC (grid, alignment, law).
@@ -130,38 +130,24 @@ class IterativeLearner(LeafSystem):
         period_ticket = {
             self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
         }
-        # The signal and its two time derivatives, computed together once per
-        # (time, state) for the three output ports.
-        self._playback = self.DeclareCacheEntry(
-            description="signal and its first two time derivatives",
-            value_producer=ValueProducer(
-                allocate=AbstractValue.Make(np.zeros((3, self._dim))).Clone,
-                calc=self._calc_playback,
-            ),
-            prerequisites_of_calc={
-                self.time_ticket(),
-                self.abstract_state_ticket(self._learned_index),
-                *period_ticket,
-            },
-        )
-        depends = {self._playback.ticket()}
+        playback_tickets = {
+            self.time_ticket(),
+            self.abstract_state_ticket(self._learned_index),
+            *period_ticket,
+        }
+        # Each port computes its value itself (Drake caches it per time): no
+        # cache entry and relay ports, which cost a Python call each per stage.
         self._signal_port = self.DeclareVectorOutputPort(
             "signal",
             self._dim,
-            lambda c, o: o.SetFromVector(self._playback.Eval(c)[0]),
-            depends,
+            lambda c, o: o.SetFromVector(self._playback(c)[0]),
+            playback_tickets,
         )
-        self._signal_rate_port = self.DeclareVectorOutputPort(
-            "signal_rate",
-            self._dim,
-            lambda c, o: o.SetFromVector(self._playback.Eval(c)[1]),
-            depends,
-        )
-        self._signal_acceleration_port = self.DeclareVectorOutputPort(
-            "signal_acceleration",
-            self._dim,
-            lambda c, o: o.SetFromVector(self._playback.Eval(c)[2]),
-            depends,
+        self._signal_with_derivatives_port = self.DeclareVectorOutputPort(
+            "signal_with_derivatives",
+            3 * self._dim,
+            lambda c, o: o.SetFromVector(self._playback(c).ravel()),
+            playback_tickets,
         )
         self._trial_period_port = self.DeclareVectorOutputPort(
             "trial_period", 1, self._calc_trial_period, period_ticket
@@ -220,6 +206,15 @@ class IterativeLearner(LeafSystem):
             )
         context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(0, period_s)
 
+    def start_trial(self, context: Context, period_s: float) -> None:
+        """Set T_i of the trial about to run and empty the sample buffer.
+
+        The forced update empties the buffer too; this makes a trial start clean
+        even when the one before it was simulated without learning from it.
+        """
+        self.set_trial_period(context, period_s)
+        context.get_mutable_discrete_state(self._sample_count_index).SetAtIndex(0, 0.0)
+
     def _read(self, context: Context, index: int) -> np.ndarray:
         return context.get_discrete_state(index).get_value()
 
@@ -272,19 +267,18 @@ class IterativeLearner(LeafSystem):
         """The next signal's cubic spline on the grid, (4, N-1, dim) coefficients."""
         return spline_coefficients(self._ilc.grid, signal)
 
-    def _calc_playback(self, context: Context, value: AbstractValue) -> None:
+    def _playback(self, context: Context) -> np.ndarray:
+        """(3, dim): the signal and its first two time derivatives now."""
         grid, alignment = self._ilc.grid, self._ilc.alignment
         period_s = self.trial_period(context)
         coefficients = (
             context.get_abstract_state(self._learned_index).get_value().playback
         )
-        value.set_value(
-            evaluate_spline_derivatives(
-                grid,
-                coefficients,
-                float(alignment.grid_coordinate(grid, context.get_time(), period_s)),
-                alignment.grid_rate(grid, period_s),  # d/dt = rate d/dsigma
-            )
+        return evaluate_spline_derivatives(
+            grid,
+            coefficients,
+            float(alignment.grid_coordinate(grid, context.get_time(), period_s)),
+            alignment.grid_rate(grid, period_s),  # d/dt = rate d/dsigma
         )
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
