@@ -92,6 +92,42 @@ def largest_error(times, X, reference_solution) -> float:
     return float(np.abs(X - X_reference).max())
 
 
+def learning_accuracy(iterations: int) -> list[tuple[int, float, float]]:
+    """The default run against a fine-step run of the same scenario.
+
+    For each iteration: (i, the largest end-effector difference (m) at the
+    default run's logged times, the fine run interpolated there; the difference
+    of the iteration's max_error). The fine run: accuracy 1e-9, steps <= 1 ms.
+    """
+    default_summary, default = run_sim2(Sim2Settings(iterations=iterations))
+    fine_summary, fine = run_sim2(
+        Sim2Settings(
+            iterations=iterations,
+            integrator_accuracy=1e-9,
+            max_step_s=1e-3,
+            max_samples_per_second=2000.0,
+        )
+    )
+    rows = []
+    for i in range(1, iterations + 1):
+        times, X = default[f"time_{i:03d}"], default[f"X_{i:03d}"]
+        fine_times, fine_X = fine[f"time_{i:03d}"], fine[f"X_{i:03d}"]
+        fine_at = np.column_stack(
+            [np.interp(times, fine_times, fine_X[:, k]) for k in range(2)]
+        )
+        rows.append(
+            (
+                i,
+                float(np.abs(X - fine_at).max()),
+                abs(
+                    default_summary["iterations"][i - 1]["max_error"]
+                    - fine_summary["iterations"][i - 1]["max_error"]
+                ),
+            )
+        )
+    return rows
+
+
 SCIPY_LADDER = [k * 10.0**-e for e in range(2, 9) for k in (5, 3, 2, 1)]
 
 
@@ -100,6 +136,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument(
         "--reproduce", action="store_true", help="also time scilc reproduce"
+    )
+    parser.add_argument(
+        "--accuracy-iterations",
+        type=int,
+        default=0,
+        help="also compare this many learning iterations with a fine-step run",
     )
     args = parser.parse_args()
 
@@ -147,7 +189,7 @@ def main() -> None:
         started = time.perf_counter()
         scipy_trial(rtol)
         scipy_s.append(time.perf_counter() - started)
-    ratio = statistics.median(d / c for d, c in zip(drake_s, scipy_s))
+    ratio = statistics.median(d / c for d, c in zip(drake_s, scipy_s, strict=True))
     drake_s, scipy_s = statistics.median(drake_s), statistics.median(scipy_s)
 
     iterations = 10
@@ -203,6 +245,16 @@ def main() -> None:
             print(
                 f"| scilc reproduce (whole run, once) | {time.perf_counter() - started:.1f} |"
             )
+
+    if args.accuracy_iterations > 0:
+        rows = learning_accuracy(args.accuracy_iterations)
+        print(
+            "\n| iteration | largest X difference to the fine run (m) "
+            "| max_error difference (m) |"
+        )
+        print("|---|---|---|")
+        for i, difference, max_error_difference in rows:
+            print(f"| {i} | {difference:.2e} | {max_error_difference:.2e} |")
 
 
 if __name__ == "__main__":

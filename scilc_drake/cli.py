@@ -261,6 +261,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
     meshcat = _start_meshcat() if args.meshcat else None
     on_trial = None
     if meshcat is not None:
+        from scilc_drake.experiment import PLAYED
         from scilc_drake.visualization import draw_desired_path, draw_trial_paths
 
         if not args.quiet:
@@ -268,7 +269,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         draw_desired_path(meshcat, scenario.human_path, scenario.desired_period_s)
 
         def on_trial(trial, X, parts):
-            draw_trial_paths(meshcat, "paths/latest", trial.values("reference"), X)
+            draw_trial_paths(meshcat, "paths/latest", trial.values(PLAYED), X)
 
     summary, trajectories = run_sim2(
         scenario,

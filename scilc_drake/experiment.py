@@ -26,7 +26,10 @@ from scilc_drake.systems.learner import IterativeLearner
 
 @dataclass
 class TrialLog:
-    """What one trial recorded: logger name -> (times (n,), values (n, dim))."""
+    """What one trial recorded: logger name -> (times (n,), values (n, dim)).
+
+    ``PLAYED`` names the learner's signal of the trial, at the loggers' times.
+    """
 
     iteration: int
     period_s: float
@@ -37,6 +40,9 @@ class TrialLog:
 
     def values(self, name: str) -> np.ndarray:
         return self.signals[name][1]
+
+
+PLAYED = "played_signal"  # TrialLog's name for the signal the learner played
 
 
 def read_log(logger: VectorLogSink, context: Context) -> tuple[np.ndarray, np.ndarray]:
@@ -93,6 +99,10 @@ def run_trials(
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
+    Besides the loggers' signals, each log holds ``PLAYED``: the learner's
+    signal at the loggers' sample times (they all sample at the same steps),
+    read from the learner's state before it learns.
+
     Args:
         diagram: the experiment's diagram.
         simulator: its Simulator (the one and only).
@@ -110,6 +120,8 @@ def run_trials(
         signals = simulate_trial(
             diagram, simulator, learner, loggers, period_s, reset_physical_state
         )
+        times = next(iter(signals.values()))[0]
+        signals[PLAYED] = (times, learner.played_signal(learner_context, times))
         learner.ExecuteForcedEvents(learner_context, publish=False)  # eq. (23)/(27)
         yield TrialLog(first_iteration + offset, float(period_s), signals)
 

@@ -91,7 +91,7 @@ class CommonScenario:
     # the learner's sample buffer when sampling per step
     max_samples_per_second: float = 250.0
     # the error-controlled RK3 integrator
-    integrator_accuracy: float = 1e-4
+    integrator_accuracy: float = 1e-3
     max_step_s: float = 0.1
     # a run stops when max_error turns non-finite or exceeds this
     divergence_max_error: float = 10.0

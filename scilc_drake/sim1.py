@@ -127,7 +127,6 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
         {
             "output": plant.GetOutputPort("output"),
             "desired": desired.GetOutputPort("desired"),
-            "input": learner.GetOutputPort("signal"),
         },
     )
     return Sim1Diagram(builder.Build(), plant, learner, loggers)
@@ -147,7 +146,7 @@ def run_sim1(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import run_learning
+    from scilc_drake.experiment import PLAYED, run_learning
     from scilc_drake.results import error_metrics, iteration_key
 
     settings.validate()
@@ -168,7 +167,7 @@ def run_sim1(
             iteration_key("time", i): trial.times("output"),
             iteration_key("output", i): output,
             iteration_key("desired", i): desired,
-            iteration_key("input", i): trial.values("input")[:, 0],
+            iteration_key("input", i): trial.values(PLAYED)[:, 0],
         }
         return record, arrays
 

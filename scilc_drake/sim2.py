@@ -256,7 +256,6 @@ def build_sim2_diagram(
         builder,
         {
             "state": state,
-            "reference": learner.GetOutputPort("signal"),
         },
     )
     if meshcat is not None:
@@ -343,7 +342,7 @@ def run_sim2(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import run_learning
+    from scilc_drake.experiment import PLAYED, run_learning
     from scilc_drake.results import error_metrics, iteration_key
 
     settings.validate()
@@ -381,7 +380,7 @@ def run_sim2(
         arrays = {
             iteration_key("time", i): trial.times("state"),
             iteration_key("X", i): X,
-            iteration_key("X_r", i): trial.values("reference"),
+            iteration_key("X_r", i): trial.values(PLAYED),
             iteration_key("X_h", i): X_h,
             iteration_key("F_h", i): F_h,
             iteration_key("q", i): states[:, :num_positions],

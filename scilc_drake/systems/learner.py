@@ -185,6 +185,17 @@ class IterativeLearner(LeafSystem):
     def _learned(self, state: LearningState) -> _Learned:
         return _Learned(state, self._playback_table(state.next_signal))
 
+    def played_signal(self, context: Context, time_s) -> np.ndarray:
+        """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
+
+        Vectorised, from the context's learned state (call it before the forced
+        update): the trial loop uses it instead of a logger of ``signal``, which
+        would evaluate the port once more at the end of every step.
+        """
+        return self._ilc.signal_at(
+            self.learning_state(context), time_s, self.trial_period(context)
+        )
+
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""
         count = int(self._read(context, self._sample_count_index)[0])
