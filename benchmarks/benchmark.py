@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import scipy_arm  # noqa: E402
 
-from scilc_drake.experiment import simulate_trial  # noqa: E402
+from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
 from scilc_drake.sim1 import Sim1Settings, run_sim1  # noqa: E402
 from scilc_drake.sim2 import (  # noqa: E402
     Sim2Settings,
@@ -73,9 +73,17 @@ def drake_trial_factory(settings: Sim2Settings):
             np.zeros(2)
         )
 
+    config = trial_configuration(simulator)
+
     def one_trial():
         signals = simulate_trial(
-            parts.diagram, simulator, parts.learner, parts.loggers, PERIOD_S, reset
+            parts.diagram,
+            simulator,
+            parts.learner,
+            parts.loggers,
+            PERIOD_S,
+            reset,
+            config,
         )
         return signals["state"]
 

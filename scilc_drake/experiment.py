@@ -16,12 +16,13 @@ from pydrake.systems.analysis import (
     ApplySimulatorConfig,
     ExtractSimulatorConfig,
     Simulator,
+    SimulatorConfig,
 )
 from pydrake.systems.framework import Context, Diagram
 from pydrake.systems.primitives import VectorLogSink
 
 from scilc_drake.ilc import LearningState
-from scilc_drake.systems.learner import IterativeLearner
+from scilc_drake.systems.learner import IterativeLearner, SampleBufferFullError
 
 
 @dataclass
@@ -54,6 +55,13 @@ def read_log(logger: VectorLogSink, context: Context) -> tuple[np.ndarray, np.nd
     return times[keep], values[keep]
 
 
+def trial_configuration(simulator: Simulator) -> SimulatorConfig:
+    """The simulator's configuration, starting at t = 0 (what every trial applies)."""
+    config = ExtractSimulatorConfig(simulator)
+    config.start_time = 0.0  # Apply sets the context's time from this
+    return config
+
+
 def simulate_trial(
     diagram: Diagram,
     simulator: Simulator,
@@ -61,6 +69,7 @@ def simulate_trial(
     loggers: dict[str, VectorLogSink],
     period_s: float,
     reset_physical_state: Callable[[Context], None],
+    integration_config: SimulatorConfig | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
@@ -68,6 +77,8 @@ def simulate_trial(
     and the physical start state, clears the loggers, resets the integrator, ``Initialize()``, ``AdvanceTo(T_i)``, logs
     the end point. Returns what the loggers recorded, by name. The learner's
     samples of the trial stay in its context for its forced update.
+    ``integration_config``: the simulator's configuration (read from it when
+    None; a trial loop reads it once).
     """
     context = simulator.get_mutable_context()
     period_s = float(period_s)
@@ -78,8 +89,8 @@ def simulate_trial(
         logger.FindMutableLog(context).Clear()
     # Forget the step size the last trial ended with, so a trial's numbers do
     # not depend on the trials before it (a resumed run equals an unbroken one).
-    integration_config = ExtractSimulatorConfig(simulator)
-    integration_config.start_time = 0.0  # Apply sets the context's time from this
+    if integration_config is None:
+        integration_config = trial_configuration(simulator)
     simulator.get_mutable_integrator().Reset()
     ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
     simulator.Initialize()
@@ -116,9 +127,16 @@ def run_trials(
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
     )
+    integration_config = trial_configuration(simulator)
     for offset, period_s in enumerate(periods_s):
         signals = simulate_trial(
-            diagram, simulator, learner, loggers, period_s, reset_physical_state
+            diagram,
+            simulator,
+            learner,
+            loggers,
+            period_s,
+            reset_physical_state,
+            integration_config,
         )
         times = next(iter(signals.values()))[0]
         signals[PLAYED] = (times, learner.played_signal(learner_context, times))
@@ -267,6 +285,8 @@ def run_learning(
             trial = next(trials)
         except StopIteration:
             break
+        except SampleBufferFullError:
+            raise  # a settings problem: the caller reports it, nothing diverged
         except RuntimeError as error:  # the integrator gave up: the state blew up
             reason = " ".join(str(error).split())[:200]
             raise DivergenceError(

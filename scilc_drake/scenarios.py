@@ -88,7 +88,10 @@ class CommonScenario:
     grid_step_s: float = 0.01
     # learner and loggers sampling period (s); 0 samples once per integrator step
     sample_period_s: float = 0.0
-    # the learner's sample buffer when sampling per step
+    # the learner's sample buffer when sampling per step: this many samples per
+    # second of the longest trial, plus 200; every step copies the whole buffer
+    # (a discrete update copies all discrete state), so size it to the steps the
+    # integrator takes (Simulation I: up to ~150/s)
     max_samples_per_second: float = 250.0
     # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-3

@@ -36,6 +36,8 @@ class Sim2Settings(CommonScenario):
     CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
     """
 
+    # ~15 steps/s at the default accuracy (the 0.1 s max step binds)
+    max_samples_per_second: float = 50.0
     # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
     law: str = RECOMMENDED_LAW
     # period schedule: 'table1' (the paper) or 'gaussian'

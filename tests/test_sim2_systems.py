@@ -171,7 +171,9 @@ def closed_loop_with_known_force(constant, amplitude, angular_rate, duration):
         KnownForce(end_effector.body().index(), constant, amplitude, angular_rate)
     )
     # X_r constant: its rate and acceleration are zero
-    reference = builder.AddSystem(ConstantVectorSource(np.concatenate([X_r, [0.0] * 4])))
+    reference = builder.AddSystem(
+        ConstantVectorSource(np.concatenate([X_r, [0.0] * 4]))
+    )
     builder.Connect(
         plant.get_state_output_port(), controller.GetInputPort("estimated_state")
     )

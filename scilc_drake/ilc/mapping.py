@@ -180,7 +180,10 @@ class StretchCompress:
         )
 
     def grid_coordinate(self, grid, time_s, period_s):
-        return np.asarray(time_s, dtype=float) * (grid.desired_period_s / period_s)
+        scale = grid.desired_period_s / period_s
+        if isinstance(time_s, float):
+            return time_s * scale  # the per-step path: no array
+        return np.asarray(time_s, dtype=float) * scale
 
     def grid_rate(self, grid, period_s):
         return grid.desired_period_s / period_s  # ds/dt, eq. (19)
@@ -216,6 +219,8 @@ class ZeroFill:
         )
 
     def grid_coordinate(self, grid, time_s, period_s):
+        if isinstance(time_s, float):
+            return time_s
         return np.asarray(time_s, dtype=float)
 
     def grid_rate(self, grid, period_s):
@@ -332,7 +337,10 @@ class Variation(StrEnum):
     ) -> np.ndarray | float:
         """The time of the desired task that trial time ``time_s`` corresponds to."""
         if self is Variation.SPEED:
-            return np.asarray(time_s) * (desired_period_s / period_s)
+            scale = desired_period_s / period_s
+            if isinstance(time_s, float):
+                return time_s * scale  # the per-step path: no array
+            return np.asarray(time_s) * scale
         return time_s
 
     def task_rate(self, period_s: float, desired_period_s: float) -> float:

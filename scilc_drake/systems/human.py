@@ -154,7 +154,7 @@ class HumanPartner(LeafSystem):
         Td = self._desired_period_s
         rate = self._variation.task_rate(period_s, Td)
         desired = self._desired_path.position_and_velocity(
-            float(self._variation.task_time(context.get_time(), period_s, Td)), rate
+            self._variation.task_time(context.get_time(), period_s, Td), rate
         )  # rows X_h,i, dX_h,i/dt
         # eq. (5), F_h = -K_h (X - X_h,i), and its rate, as rows: (X_h,i - X)^T K_h^T
         value.set_value(

@@ -23,6 +23,13 @@ from scilc_drake.ilc import (
 )
 
 
+class SampleBufferFullError(RuntimeError):
+    """The integrator took more steps than the learner's sample buffer holds.
+
+    A settings problem, not a diverging trial: raise ``max_samples_per_second``.
+    """
+
+
 @dataclass(frozen=True)
 class _Learned:
     """The learner's abstract state: what it learned, and the next trial's spline."""
@@ -100,9 +107,11 @@ class IterativeLearner(LeafSystem):
             1.0 / sample_period_s if sample_period_s > 0 else max_samples_per_second
         )
         # Per-step sampling is densest in a trial's first moments (the start
-        # transient): a fixed headroom on top of the per-second allowance.
-        headroom = 2 if sample_period_s > 0 else 1000
+        # transient): a fixed headroom on top of the per-second allowance. Not
+        # more: every per-step update copies all discrete state, this buffer too.
+        headroom = 2 if sample_period_s > 0 else 200
         self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + headroom
+        self._max_samples_per_second = samples_per_second
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
@@ -204,7 +213,7 @@ class IterativeLearner(LeafSystem):
         return times.copy(), values[: count * self._dim].reshape(count, self._dim)
 
     def trial_period(self, context: Context) -> float:
-        return float(context.get_numeric_parameter(self._period_index)[0])
+        return context.get_numeric_parameter(self._period_index).GetAtIndex(0)
 
     def set_trial_period(self, context: Context, period_s: float) -> None:
         """Set T_i of the trial about to run (the trial loop calls this)."""
@@ -215,7 +224,9 @@ class IterativeLearner(LeafSystem):
                 f"trial period {period_s} s exceeds the learner's maximum "
                 f"{self._max_period_s} s"
             )
-        context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(0, period_s)
+        context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(
+            0, period_s
+        )
 
     def start_trial(self, context: Context, period_s: float) -> None:
         """Set T_i of the trial about to run and empty the sample buffer.
@@ -231,23 +242,27 @@ class IterativeLearner(LeafSystem):
 
     # ---- events ----------------------------------------------------------------
     def _record_sample(self, context: Context, discrete_state: DiscreteValues):
-        count = int(self._read(context, self._sample_count_index)[0])
+        # Runs once per step: scalar reads, one slice write for the value.
+        count = int(context.get_discrete_state(self._sample_count_index).GetAtIndex(0))
+        time_s = context.get_time()
         if count > 0:
-            last_time = self._read(context, self._sample_times_index)[count - 1]
-            if context.get_time() <= last_time:
+            times = context.get_discrete_state(self._sample_times_index)
+            if time_s <= times.GetAtIndex(count - 1):
                 return  # a step of zero length (e.g. after Initialize): no new sample
         if count >= self._max_samples:
-            raise RuntimeError(
-                f"the learner's sample buffer ({self._max_samples} samples) is full: "
-                "the integrator's steps are shorter than max_samples_per_second allows"
+            raise SampleBufferFullError(
+                f"the learner's sample buffer ({self._max_samples} samples) is full "
+                f"at t = {time_s:.4g} s: the integrator takes more steps than "
+                f"max_samples_per_second = {self._max_samples_per_second:g} allows; "
+                "raise it"
             )
-        value = self._learning_signal_port.Eval(context)
         discrete_state.get_mutable_vector(self._sample_times_index).SetAtIndex(
-            count, context.get_time()
+            count, time_s
         )
-        values = discrete_state.get_mutable_vector(self._sample_values_index)
-        for k in range(self._dim):
-            values.SetAtIndex(count * self._dim + k, value[k])
+        dim = self._dim
+        discrete_state.get_mutable_value(self._sample_values_index)[
+            count * dim : (count + 1) * dim
+        ] = self._learning_signal_port.Eval(context)
         discrete_state.get_mutable_vector(self._sample_count_index).SetAtIndex(
             0, count + 1
         )
@@ -288,7 +303,7 @@ class IterativeLearner(LeafSystem):
         return evaluate_spline_derivatives(
             grid,
             coefficients,
-            float(alignment.grid_coordinate(grid, context.get_time(), period_s)),
+            alignment.grid_coordinate(grid, context.get_time(), period_s),
             alignment.grid_rate(grid, period_s),  # d/dt = rate d/dsigma
         )
 
