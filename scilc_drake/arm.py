@@ -17,7 +17,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
 PLANE_ROWS = (0, 2)  # world x and z are the paper's X and Y
-_PLANE = slice(0, 3, 2)  # the same rows as a slice: a view, no copy
+PLANE_SLICE = slice(0, 3, 2)  # the same rows as a slice: a view, no copy
 DEFAULT_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 
 
@@ -104,7 +104,7 @@ class ArmKinematics:
         p_WE = self.plant.CalcPointsPositions(
             context, self.end_effector, self._origin, self._world
         )
-        return p_WE[_PLANE, 0]
+        return p_WE[PLANE_SLICE, 0]
 
     def jacobian(self, context: Context) -> np.ndarray:
         """J with Xdot = J v (2 x nv), from JacobianWrtVariable.kV."""
@@ -116,7 +116,7 @@ class ArmKinematics:
             self._world,
             self._world,
         )
-        return J_WE[_PLANE]
+        return J_WE[PLANE_SLICE]
 
     def bias_acceleration(self, context: Context) -> np.ndarray:
         """Jdot v in the plane (2,)."""
@@ -128,7 +128,7 @@ class ArmKinematics:
             self._world,
             self._world,
         )
-        return a_WE[_PLANE, 0]
+        return a_WE[PLANE_SLICE, 0]
 
     def solve_positions(
         self, target_m, initial_guess, tolerance_m: float = 1e-12, max_steps: int = 100

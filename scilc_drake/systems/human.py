@@ -9,7 +9,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from scilc_drake.arm import ArmKinematics, plane_to_world
+from scilc_drake.arm import PLANE_SLICE, ArmKinematics
 from scilc_drake.ilc import Variation
 from scilc_drake.trajectories import EllipseTrajectory
 
@@ -69,6 +69,7 @@ class HumanPartner(LeafSystem):
         self._applied.p_BoBq_B = self._p_BoEo_B
         self._applied_list = [self._applied]
         self._zero_torque = np.zeros(3)
+        self._force_world = np.zeros(3)
         self._desired_path = desired_path
         self._desired_period_s = desired_period_s
         self._variation = variation
@@ -163,10 +164,8 @@ class HumanPartner(LeafSystem):
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
         # One ExternallyAppliedSpatialForce, reused: only its force changes.
-        self._applied.F_Bq_W = SpatialForce(
-            tau=self._zero_torque,
-            f=plane_to_world(self._interaction.Eval(context)[0]),
-        )
+        self._force_world[PLANE_SLICE] = self._interaction.Eval(context)[0]  # [X, 0, Y]
+        self._applied.F_Bq_W = SpatialForce(tau=self._zero_torque, f=self._force_world)
         output.set_value(self._applied_list)
 
     def _calc_desired_position(self, context: Context, output: BasicVector) -> None:
