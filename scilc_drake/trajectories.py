@@ -52,20 +52,23 @@ class EllipseTrajectory:
         phase = self._phase(time_s)
         return np.stack([-a * w * np.sin(phase), b * w * np.cos(phase)], axis=-1)
 
-    def position_and_velocity(self, time_s: float, rate: float = 1.0) -> np.ndarray:
-        """(2, 2): rows X(time_s) and rate * dX/dt at one time (the per-step path).
+    def position_and_velocity(
+        self, time_s: float, rate: float = 1.0
+    ) -> tuple[float, float, float, float]:
+        """(x, y, dx/dt, dy/dt) at one time, as floats (the per-step path).
 
-        ``rate`` is d(time_s)/dt when the path is played at another pace.
+        The derivatives are multiplied by ``rate``, d(time_s)/dt, when the path is
+        played at another pace.
         """
         a, b = self.semi_axes_m
         w = self.angular_rate
         phase = w * time_s
         cos, sin = math.cos(phase), math.sin(phase)
-        return np.array(
-            [
-                [self.center_m[0] + a * cos, self.center_m[1] + b * sin],
-                [-rate * a * w * sin, rate * b * w * cos],
-            ]
+        return (
+            self.center_m[0] + a * cos,
+            self.center_m[1] + b * sin,
+            -rate * a * w * sin,
+            rate * b * w * cos,
         )
 
     def acceleration(self, time_s) -> np.ndarray:

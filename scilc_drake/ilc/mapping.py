@@ -266,7 +266,7 @@ def evaluate_spline_derivatives(
     With sigma = ``coordinate`` and d sigma / dt = ``rate`` (the chain rule), the
     rows are y, rate dy/dsigma, rate^2 d2y/dsigma2. Outside [0, Td] the value is
     held and the derivatives are zero. Scalar, for the per-step path of a
-    simulation: one (3, 4) @ (4, dim) product on the interval's coefficients.
+    simulation.
     """
     if coordinate > grid.desired_period_s or coordinate < 0.0:
         held = _spline_values(grid, coefficients, np.array([coordinate]))[0]
@@ -274,15 +274,17 @@ def evaluate_spline_derivatives(
     step = grid.step_s
     index = min(int(coordinate / step), grid.num_intervals - 1)
     d = coordinate - index * step
-    d2, r2 = d * d, rate * rate
-    powers = np.array(  # rows: d^k, then its first and second derivatives
+    rate2 = rate * rate
+    columns = coefficients[:, index].T.tolist()  # per dimension: c3, c2, c1, c0
+    # Horner on the interval's coefficients, column by column, in plain floats
+    # (called at every integrator stage: NumPy calls on (4, dim) cost more).
+    return np.array(
         [
-            [d2 * d, d2, d, 1.0],
-            [3.0 * d2 * rate, 2.0 * d * rate, rate, 0.0],
-            [6.0 * d * r2, 2.0 * r2, 0.0, 0.0],
+            [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in columns],
+            [rate * ((3.0 * c3 * d + 2.0 * c2) * d + c1) for c3, c2, c1, c0 in columns],
+            [rate2 * (6.0 * c3 * d + 2.0 * c2) for c3, c2, c1, c0 in columns],
         ]
     )
-    return powers @ coefficients[:, index]
 
 
 def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:

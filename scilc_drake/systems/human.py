@@ -40,7 +40,9 @@ class HumanPartner(LeafSystem):
         plant: the arm's finalized plant (kinematics on a scratch context).
         end_effector: where the human holds the arm.
         stiffness: K_h (2 x 2), positive definite.
-        desired_path: X_h as a function of task time.
+        desired_path: X_h as a function of task time: ``position(t)`` and
+            ``velocity(t)`` vectorised, ``position_and_velocity(t, rate)`` at one
+            time as floats (as EllipseTrajectory has them).
         desired_period_s: Td.
         variation: how trial i's pace relates to Td.
         kinematics: an ArmKinematics to share with the controller (computes the
@@ -64,6 +66,7 @@ class HumanPartner(LeafSystem):
         self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
         self._stiffness_transpose = self.stiffness.T.copy()
+        self._stiffness_list = self.stiffness.tolist()
         self._applied = ExternallyAppliedSpatialForce()
         self._applied.body_index = self._body_index
         self._applied.p_BoBq_B = self._p_BoEo_B
@@ -149,17 +152,25 @@ class HumanPartner(LeafSystem):
         )
 
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
-        # Runs at every integrator stage: one (2, 2) product for F_h and its rate.
+        # Runs at every integrator stage: 2-vector arithmetic in plain floats.
         position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
+        (x, y), (vx, vy) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
-        rate = self._variation.task_rate(period_s, Td)
-        desired = self._desired_path.position_and_velocity(
-            self._variation.task_time(context.get_time(), period_s, Td), rate
-        )  # rows X_h,i, dX_h,i/dt
-        # eq. (5), F_h = -K_h (X - X_h,i), and its rate, as rows: (X_h,i - X)^T K_h^T
+        x_h, y_h, vx_h, vy_h = self._desired_path.position_and_velocity(
+            self._variation.task_time(context.get_time(), period_s, Td),
+            self._variation.task_rate(period_s, Td),
+        )  # X_h,i and dX_h,i/dt
+        dx, dy, dvx, dvy = x_h - x, y_h - y, vx_h - vx, vy_h - vy
+        (k00, k01), (k10, k11) = self._stiffness_list
+        # eq. (5): F_h = -K_h (X - X_h,i); its rate -K_h (Xdot - Xdot_h,i)
         value.set_value(
-            (desired - np.array([position, velocity])) @ self._stiffness_transpose
+            np.array(
+                [
+                    [k00 * dx + k01 * dy, k10 * dx + k11 * dy],
+                    [k00 * dvx + k01 * dvy, k10 * dvx + k11 * dvy],
+                ]
+            )
         )
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:

@@ -99,6 +99,8 @@ class ImpedanceController(LeafSystem):
         self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
         self._damping_inverse = np.linalg.inv(self.damping)
         self._damping_inverse_stiffness = self._damping_inverse @ self.stiffness
+        self._damping_inverse_list = self._damping_inverse.tolist()
+        self._damping_inverse_stiffness_list = self._damping_inverse_stiffness.tolist()
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -129,50 +131,51 @@ class ImpedanceController(LeafSystem):
         return self.holding_rate + (self.constraint_rate - self.holding_rate) * fade
 
     def _calc_actuation(self, context: Context, output: BasicVector) -> None:
-        # Runs at every integrator stage: few NumPy calls on 2-vectors (each costs
-        # about a microsecond), the 2 x 2 solve in closed form.
+        # Runs at every integrator stage. The task-space arithmetic is on
+        # 2-vectors, in plain floats: a NumPy call on a 2-vector costs about a
+        # microsecond, a float operation a few tens of nanoseconds.
         plant, kinematics = self._plant, self._kinematics
         position, J, velocity = kinematics.motion(self._state_port.Eval(context))
         plant_context = kinematics.scratch_context  # now at this state
-        reference = self._reference_port.Eval(context)
-        position_error = position - reference[0:2]
-        velocity_error = velocity - reference[2:4]
-        force = self._force_port.Eval(context)
+        x_r, y_r, vx_r, vy_r, ax_r, ay_r = self._reference_port.Eval(context).tolist()
+        fx, fy = self._force_port.Eval(context).tolist()
+        dfx, dfy = self._force_rate_port.Eval(context).tolist()
+        (x, y), (vx, vy) = position.tolist(), velocity.tolist()
+        ex, ey, dex, dey = x - x_r, y - y_r, vx - vx_r, vy - vy_r  # e, e'
         rate = self.rate_at(context.get_time())
         # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h, as
         # Kv^-1 (dF_h/dt + Lambda F_h) - Kv^-1 Kp (e' + Lambda e) - Lambda e'.
-        error_acceleration = (
-            self._damping_inverse @ (self._force_rate_port.Eval(context) + rate * force)
-            - self._damping_inverse_stiffness @ (velocity_error + rate * position_error)
-            - rate * velocity_error
-        )
-        task_acceleration = (
-            reference[4:6]
-            + error_acceleration
-            - kinematics.bias_acceleration(plant_context)
+        (a00, a01), (a10, a11) = self._damping_inverse_list
+        (b00, b01), (b10, b11) = self._damping_inverse_stiffness_list
+        px, py = dfx + rate * fx, dfy + rate * fy
+        qx, qy = dex + rate * ex, dey + rate * ey
+        bias_x, bias_y = kinematics.bias_acceleration(plant_context).tolist()  # Jdot v
+        task_acceleration = (  # X''_cmd - Jdot v = X_r'' + e''_cmd - Jdot v
+            ax_r + a00 * px + a01 * py - b00 * qx - b01 * qy - rate * dex - bias_x,
+            ay_r + a10 * px + a11 * py - b10 * qx - b11 * qy - rate * dey - bias_y,
         )
         # M(q) vdot + C(q, v) v - tau_g(q) in one call: inverse dynamics with the
-        # plant's force elements (gravity) as the applied forces.
+        # plant's force elements (gravity) as the applied forces; minus J^T F_h.
         plant.CalcForceElementsContribution(plant_context, self._force_elements)
-        torque = (
-            plant.CalcInverseDynamics(
-                plant_context, solve_2x2(J, task_acceleration), self._force_elements
-            )
-            - J.T @ force
+        torque = plant.CalcInverseDynamics(
+            plant_context, solve_2x2(J, task_acceleration), self._force_elements
         )
+        (j00, j01), (j10, j11) = J.tolist()
+        torque[0] -= j00 * fx + j10 * fy
+        torque[1] -= j01 * fx + j11 * fy
         if self._actuation_matrix_inverse is not None:
             torque = self._actuation_matrix_inverse @ torque
         output.SetFromVector(torque)
 
 
-def solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+def solve_2x2(A: np.ndarray, b) -> np.ndarray:
     """x with A x = b for a 2 x 2 A, by Cramer's rule (np.linalg.solve costs ~6 us).
 
     Raises:
         ValueError: A is singular (the arm is at a kinematic singularity).
     """
     (a00, a01), (a10, a11) = A.tolist()
-    b0, b1 = b.tolist()
+    b0, b1 = b.tolist() if isinstance(b, np.ndarray) else b
     determinant = a00 * a11 - a01 * a10
     if determinant == 0.0:
         raise ValueError("the arm is at a singular configuration (det J = 0)")
