@@ -263,6 +263,11 @@ def main() -> None:
         print("|---|---|---|")
         for i, difference, max_error_difference in rows:
             print(f"| {i} | {difference:.2e} | {max_error_difference:.2e} |")
+        print(
+            f"\nOver {len(rows)} iterations: X within "
+            f"{max(row[1] for row in rows):.2e} m of the fine run, max_error within "
+            f"{max(row[2] for row in rows):.2e} m."
+        )
 
 
 if __name__ == "__main__":
