@@ -106,6 +106,26 @@ def test_learner_plays_the_signal_at_the_trial_pace():
     assert learner.GetOutputPort("trial_period").Eval(context)[0] == 8.0
 
 
+def test_played_signal_is_what_the_signal_port_plays():
+    # The trial loop records X_r / u_i with played_signal instead of a logger:
+    # it must equal the port at every time, inside and past the grid's end.
+    grid = LearningGrid(10.0, 100)
+    for alignment in (StretchCompress(), ZeroFill()):
+        ilc = PeriodVaryingILC(grid, alignment, DTypeLaw((1.0,)))
+        learned = np.column_stack([np.sin(grid.points), np.cos(0.3 * grid.points)])
+        learner = IterativeLearner(ilc, learned, max_period_s=12.0)
+        context = learner.CreateDefaultContext()
+        learner.start_trial(context, 11.5)
+        times = np.array([0.0, 0.013, 3.37, 9.999, 10.0, 11.2, 11.5])
+        played = learner.played_signal(context, times)
+        for time_s, expected in zip(times, played, strict=True):
+            context.SetTime(time_s)
+            np.testing.assert_allclose(
+                learner.GetOutputPort("signal").Eval(context), expected, atol=1e-12
+            )
+        assert np.ptp(played[:, 0]) > 0.5  # a signal that varies
+
+
 def test_learner_rejects_a_period_longer_than_its_buffer():
     ilc = PeriodVaryingILC(LearningGrid(10.0, 100), StretchCompress(), DTypeLaw((1.0,)))
     learner = IterativeLearner(ilc, 0.0, max_period_s=12.0)
