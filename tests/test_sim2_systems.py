@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlantSceneGraph,
     ExternallyAppliedSpatialForce,
+    MultibodyPlant,
 )
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
@@ -324,3 +326,29 @@ def test_constraint_rate_fades_from_start_to_holding_value():
     assert controller.rate_at(5.0) == pytest.approx(10.0, abs=1e-12)
     constant = ImpedanceController(plant, end_effector, Kp, Kv, 100.0)
     assert constant.rate_at(3.0) == 100.0
+
+
+ONE_JOINT_URDF = """<?xml version="1.0"?>
+<robot name="pendulum">
+  <link name="base"/>
+  <link name="arm">
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+  </link>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/><child link="arm"/><axis xyz="0 -1 0"/>
+  </joint>
+  <transmission type="SimpleTransmission" name="shoulder_drive">
+    <actuator name="shoulder_motor"/><joint name="shoulder"/>
+    <mechanicalReduction>1</mechanicalReduction>
+  </transmission>
+</robot>
+"""
+
+
+def test_controller_refuses_an_arm_that_is_not_2_dof():
+    plant = MultibodyPlant(0.0)
+    (model,) = Parser(plant).AddModelsFromString(ONE_JOINT_URDF, "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", model))
+    plant.Finalize()
+    with pytest.raises(ValueError, match="needs a 2-DOF arm; this plant has 1"):
+        ImpedanceController(plant, plant.GetFrameByName("arm", model), Kp, Kv)
