@@ -61,7 +61,7 @@ def drake_trial_factory(settings: Sim2Settings):
 
     Returns (trial function -> (t, plant states), q0, the simulator).
     """
-    parts = build_sim2_diagram(settings, max_period_s=1.01 * PERIOD_S)  # as run_sim2
+    parts = build_sim2_diagram(settings)
     simulator = settings.make_simulator(parts.diagram)
     q0 = start_configuration(settings, parts.kinematics)
 
@@ -113,7 +113,6 @@ def learning_accuracy(iterations: int) -> list[tuple[int, float, float]]:
             iterations=iterations,
             integrator_accuracy=1e-9,
             max_step_s=1e-3,
-            max_samples_per_second=2000.0,
         )
     )
     rows = []

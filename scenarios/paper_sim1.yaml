@@ -11,7 +11,6 @@ periods_s: []
 memory_m: 4
 grid_step_s: 0.01
 sample_period_s: 0.0
-max_samples_per_second: 250.0
 integrator_accuracy: 1.0e-05
 max_step_s: 0.1
 divergence_max_error: 1000.0

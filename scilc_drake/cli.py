@@ -314,7 +314,6 @@ def _show_scenario(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from scilc_drake.experiment import DivergenceError
-    from scilc_drake.systems.learner import SampleBufferFullError
 
     try:
         args = build_parser().parse_args(argv)
@@ -329,13 +328,6 @@ def main(argv: list[str] | None = None) -> int:
         return handlers[args.command](args)
     except (UsageError, ValueError) as error:  # ValueError: invalid scenario values
         print(f"scilc: error: {' '.join(str(error).split())}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except SampleBufferFullError as error:  # the scenario's buffer is too small
-        print(
-            f"scilc: error: {' '.join(str(error).split())} in the scenario; the "
-            "iterations before it are saved",
-            file=sys.stderr,
-        )
         return EXIT_BAD_INPUT
     except DivergenceError as error:
         print(

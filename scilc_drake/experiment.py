@@ -22,7 +22,7 @@ from pydrake.systems.framework import Context, Diagram
 from pydrake.systems.primitives import VectorLogSink
 
 from scilc_drake.ilc import LearningState
-from scilc_drake.systems.learner import IterativeLearner, SampleBufferFullError
+from scilc_drake.systems.learner import IterativeLearner
 
 
 @dataclass
@@ -285,8 +285,6 @@ def run_learning(
             trial = next(trials)
         except StopIteration:
             break
-        except SampleBufferFullError:
-            raise  # a settings problem: the caller reports it, nothing diverged
         except RuntimeError as error:  # the integrator gave up: the state blew up
             reason = " ".join(str(error).split())[:200]
             raise DivergenceError(

@@ -88,11 +88,6 @@ class CommonScenario:
     grid_step_s: float = 0.01
     # learner and loggers sampling period (s); 0 samples once per integrator step
     sample_period_s: float = 0.0
-    # the learner's sample buffer when sampling per step: this many samples per
-    # second of the longest trial, plus 200; every step copies the whole buffer
-    # (a discrete update copies all discrete state), so size it to the steps the
-    # integrator takes (Simulation I: up to ~150/s)
-    max_samples_per_second: float = 250.0
     # the error-controlled RK3 integrator
     integrator_accuracy: float = 1e-3
     max_step_s: float = 0.1
@@ -113,7 +108,7 @@ class CommonScenario:
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ValueError(f"seed must be an integer, got {self.seed!r}")
         for name in ("desired_period_s", "period_mean_s", "grid_step_s", "max_step_s",
-                     "integrator_accuracy", "max_samples_per_second",
+                     "integrator_accuracy",
                      "divergence_max_error"):  # fmt: skip
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
@@ -159,7 +154,7 @@ class CommonScenario:
             self.iterations, self.period_mean_s, self.period_std_s, self.seed
         )
 
-    def make_learner(self, ilc, initial_signal, max_period_s: float):
+    def make_learner(self, ilc, initial_signal):
         """The IterativeLearner for ``ilc`` with this scenario's sampling."""
         from scilc_drake.systems.learner import IterativeLearner
 
@@ -167,8 +162,6 @@ class CommonScenario:
             ilc,
             initial_signal,
             sample_period_s=self.sample_period_s,
-            max_samples_per_second=self.max_samples_per_second,
-            max_period_s=max_period_s,
         )
 
     def add_loggers(self, builder, ports: dict) -> dict:

@@ -81,7 +81,7 @@ class Sim1Diagram:
     loggers: dict
 
 
-def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagram:
+def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
     """Plant + learner + paced desired signal + error, with loggers.
 
     ``learning_signal`` of the learner is e* = y_d,i - y (eq. 17/20), its
@@ -100,7 +100,7 @@ def build_sim1_diagram(settings: Sim1Settings, max_period_s: float) -> Sim1Diagr
     )
     learner = builder.AddNamedSystem(
         "learner",
-        settings.make_learner(settings.make_ilc(), 0.0, max_period_s),  # u_0 = 0
+        settings.make_learner(settings.make_ilc(), 0.0),  # u_0 = 0
     )
     desired = builder.AddNamedSystem(
         "desired",
@@ -151,7 +151,7 @@ def run_sim1(
 
     settings.validate()
     periods = settings.trial_periods()
-    parts = build_sim1_diagram(settings, max_period_s=max(periods.max() * 1.01, 1.0))
+    parts = build_sim1_diagram(settings)
     simulator = settings.make_simulator(parts.diagram)
 
     def reset_plant(context):

@@ -36,8 +36,6 @@ class Sim2Settings(CommonScenario):
     CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
     """
 
-    # ~15 steps/s at the default accuracy (the 0.1 s max step binds)
-    max_samples_per_second: float = 50.0
     # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
     law: str = RECOMMENDED_LAW
     # period schedule: 'table1' (the paper) or 'gaussian'
@@ -160,9 +158,7 @@ class Sim2Diagram:
     loggers: dict
 
 
-def build_sim2_diagram(
-    settings: Sim2Settings, max_period_s: float | None = None, meshcat=None
-) -> Sim2Diagram:
+def build_sim2_diagram(settings: Sim2Settings, meshcat=None) -> Sim2Diagram:
     """Arm (MultibodyPlant from the URDF) + human + impedance controller + learner.
 
     The learner's ``learning_signal`` is F'_h = F_h / (Kv s + Kp) (eq. 12), from a
@@ -170,7 +166,6 @@ def build_sim2_diagram(
 
     Args:
         settings: the scenario.
-        max_period_s: the longest trial the learner must hold (default 2 Td).
         meshcat: a Meshcat instance to draw the arm in, or None.
     """
     builder = DiagramBuilder()
@@ -187,7 +182,7 @@ def build_sim2_diagram(
     initial_reference = settings.first_reference.position(ilc.grid.points)  # X_r(1)(s)
     learner = builder.AddNamedSystem(
         "learner",
-        settings.make_learner(ilc, initial_reference, max_period_s),
+        settings.make_learner(ilc, initial_reference),
     )
     human = builder.AddNamedSystem(
         "human",
@@ -349,10 +344,7 @@ def run_sim2(
 
     settings.validate()
     periods = settings.trial_periods()
-    parts = build_sim2_diagram(
-        settings, max_period_s=1.01 * periods.max(),
-        meshcat=meshcat,
-    )  # fmt: skip
+    parts = build_sim2_diagram(settings, meshcat=meshcat)
     simulator = settings.make_simulator(parts.diagram)
     start_positions = check_reachable(settings, parts.kinematics)
     num_positions = parts.plant.num_positions()

@@ -196,20 +196,6 @@ def test_divergence_stops_naming_the_iteration_and_keeps_the_earlier_ones(
     assert stopped_at > 1
 
 
-def test_a_sample_buffer_too_small_for_the_steps_is_bad_input(tmp_path, capsys):
-    # 1 ms steps: ~10000 samples a trial; the buffer holds 10.1 * 1 + 200.
-    path = scenario_file(
-        tmp_path,
-        "sim2",
-        "iterations: 1\nmax_step_s: 0.001\nmax_samples_per_second: 1.0\n",
-    )
-    expect_bad_input(
-        ["sim2", "--scenario", path, "--out", tmp_path / "o", "--quiet"],
-        capsys,
-        "raise it in the scenario",
-    )
-
-
 def test_quiet_writes_nothing_on_stderr(tmp_path, capsys):
     status, out, err = run_cli(
         ["sim1", "--iterations", "2", "--out", tmp_path, "--quiet"], capsys

@@ -75,8 +75,9 @@ def test_learner_update_equals_the_core_on_the_same_samples(alignment, period_s)
         values[:, 0], 0.7 * np.sin(1.3 * times + 0.2), atol=1e-12
     )
     before = learner.learning_state(learner_context)
-    times = np.append(times, period_s)  # the forced update adds the end sample
-    values = np.vstack([values, [[0.7 * np.sin(1.3 * period_s + 0.2)]]])
+    if times[-1] < period_s - 1e-9:  # the forced update adds the end sample
+        times = np.append(times, period_s)
+        values = np.vstack([values, [[0.7 * np.sin(1.3 * period_s + 0.2)]]])
     expected = ilc.update(before, times, values, period_s)
     learner.ExecuteForcedEvents(learner_context, publish=False)
     after = learner.learning_state(learner_context)
@@ -113,7 +114,7 @@ def test_played_signal_is_what_the_signal_port_plays():
     for alignment in (StretchCompress(), ZeroFill()):
         ilc = PeriodVaryingILC(grid, alignment, DTypeLaw((1.0,)))
         learned = np.column_stack([np.sin(grid.points), np.cos(0.3 * grid.points)])
-        learner = IterativeLearner(ilc, learned, max_period_s=12.0)
+        learner = IterativeLearner(ilc, learned)
         context = learner.CreateDefaultContext()
         learner.start_trial(context, 11.5)
         times = np.array([0.0, 0.013, 3.37, 9.999, 10.0, 11.2, 11.5])
@@ -124,13 +125,6 @@ def test_played_signal_is_what_the_signal_port_plays():
                 learner.GetOutputPort("signal").Eval(context), expected, atol=1e-12
             )
         assert np.ptp(played[:, 0]) > 0.5  # a signal that varies
-
-
-def test_learner_rejects_a_period_longer_than_its_buffer():
-    ilc = PeriodVaryingILC(LearningGrid(10.0, 100), StretchCompress(), DTypeLaw((1.0,)))
-    learner = IterativeLearner(ilc, 0.0, max_period_s=12.0)
-    with pytest.raises(ValueError, match="exceeds"):
-        learner.set_trial_period(learner.CreateDefaultContext(), 13.0)
 
 
 def _independent_sim1(settings, periods):
@@ -180,10 +174,9 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     from scilc_drake.sim1 import build_sim1_diagram
 
     settings = Sim1Settings()
-    parts = build_sim1_diagram(settings, max_period_s=20.0)
+    parts = build_sim1_diagram(settings)
     simulator = Simulator(parts.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-5)
-    first_state = simulator.get_context().get_discrete_state().Clone()
     learner_context = parts.learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
     )
@@ -194,7 +187,6 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
 
     logs = []
     for _ in range(2):
-        simulator.get_mutable_context().SetDiscreteState(first_state)
         parts.learner.set_learning_state(learner_context, first_learned)
         (trial,) = run_trials(
             parts.diagram, simulator, parts.learner, parts.loggers, [9.3], reset

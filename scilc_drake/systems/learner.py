@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
     Context,
-    DiscreteValues,
     LeafSystem,
     NumericParameterIndex,
     State,
+    ValueProducer,
 )
 
 from scilc_drake.ilc import (
@@ -23,11 +23,19 @@ from scilc_drake.ilc import (
 )
 
 
-class SampleBufferFullError(RuntimeError):
-    """The integrator took more steps than the learner's sample buffer holds.
+@dataclass
+class _TrialSamples:
+    """The running trial's samples of ``learning_signal``: a log, not state.
 
-    A settings problem, not a diverging trial: raise ``max_samples_per_second``.
+    Kept where a VectorLogSink keeps its log: in a cache entry of the Context
+    that never goes out of date, written by publish events. It grows with the
+    steps the integrator takes (no buffer to size) and costs no discrete
+    update (which would copy all discrete state and invalidate what depends
+    on it) per step.
     """
+
+    times: list[float] = field(default_factory=list)
+    values: list[list[float]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -52,24 +60,25 @@ class IterativeLearner(LeafSystem):
         - trial_period
 
     During a trial it samples ``learning_signal`` every ``sample_period_s``
-    (a periodic discrete update, from t = 0), or, with ``sample_period_s=0``,
-    at the start of every integrator step (a per-step discrete update: the
+    (a periodic publish event, from t = 0), or, with ``sample_period_s=0``, at
+    t = 0 and at the end of every integrator step (a per-step publish event: the
     error-controlled integrator then samples densely where the signal changes
     fast and takes long steps elsewhere, since no timed event cuts them). It
     outputs ``signal`` (u_i(t) in Simulation I, X_r(t) in Simulation II), mapped
     from the learning grid by the ILC's alignment at the trial's pace, and
     ``signal_with_derivatives``, the signal and its first two time derivatives
     stacked [y; dy/dt; d2y/dt2] (3 dim; the layout of a TrajectorySource with
-    output_derivative_order=2). Its
-    forced unrestricted update, fired by the trial loop at t = T_i, records the last
-    sample, hands the trial to the core's :meth:`PeriodVaryingILC.update` (eq. 23
-    or 27) and clears the sample buffer. ``trial_period`` outputs T_i for the
-    systems that play the task at the trial's pace.
+    output_derivative_order=2). Its forced unrestricted update, fired by the
+    trial loop at t = T_i, records the last sample, hands the trial to the
+    core's :meth:`PeriodVaryingILC.update` (eq. 23 or 27) and clears the
+    samples. ``trial_period`` outputs T_i for the systems that play the task at
+    the trial's pace.
 
     All of it lives in the Context: abstract state holds what was learned (the
     core's LearningState: signal history (m+1, N, dim), learning-term history,
-    iteration count; and the next trial's playback spline), discrete state the
-    running trial's sample times, values and count; T_i is a numeric parameter.
+    iteration count; and the next trial's playback spline); T_i is a numeric
+    parameter; the running trial's samples are a log in a cache entry, as a
+    VectorLogSink keeps its log.
 
     Args:
         ilc: the period-varying ILC (grid, alignment, law).
@@ -77,9 +86,6 @@ class IterativeLearner(LeafSystem):
             constant of size dim.
         sample_period_s: the learning signal's sampling period (s); 0 samples
             once per integrator step.
-        max_samples_per_second: the sample buffer's size per second of trial when
-            sampling per step.
-        max_period_s: the longest trial the sample buffer holds (s).
         initial_period_s: T_1; defaults to Td.
     """
 
@@ -88,9 +94,7 @@ class IterativeLearner(LeafSystem):
         ilc: PeriodVaryingILC,
         initial_signal,
         sample_period_s: float = 0.01,
-        max_period_s: float | None = None,
         initial_period_s: float | None = None,
-        max_samples_per_second: float = 500.0,
     ):
         super().__init__()
         self._ilc = ilc
@@ -101,34 +105,23 @@ class IterativeLearner(LeafSystem):
         if sample_period_s < 0:
             raise ValueError(f"sample period must be >= 0, got {sample_period_s}")
         self._sample_period_s = sample_period_s
-        max_period_s = max_period_s or 2.0 * grid.desired_period_s
-        self._max_period_s = max_period_s
-        samples_per_second = (
-            1.0 / sample_period_s if sample_period_s > 0 else max_samples_per_second
-        )
-        # Per-step sampling is densest in a trial's first moments (the start
-        # transient): a fixed headroom on top of the per-second allowance. Not
-        # more: every per-step update copies all discrete state, this buffer too.
-        headroom = 2 if sample_period_s > 0 else 200
-        self._max_samples = int(np.ceil(max_period_s * samples_per_second)) + headroom
-        self._max_samples_per_second = samples_per_second
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
-        # unrestricted update. The running trial's samples are discrete state,
-        # written at every step; keeping the two apart means a step copies only
-        # the small sample buffer, and the playback cache survives the samples.
+        # unrestricted update. The running trial's samples are a log in a cache
+        # entry (see _TrialSamples), appended to by publish events.
         self._learned_index = self.DeclareAbstractState(
             AbstractValue.Make(self._learned(initial_state))
         )
-        self._sample_times_index = self.DeclareDiscreteState(self._max_samples)
-        self._sample_values_index = self.DeclareDiscreteState(
-            self._max_samples * self._dim
+        self._samples = self.DeclareCacheEntry(
+            description="the running trial's samples (a log)",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(_TrialSamples()),
+                calc=lambda context, value: None,  # never computed: only written
+            ),
+            prerequisites_of_calc={self.nothing_ticket()},
         )
-        self._sample_count_index = self.DeclareDiscreteState(1)
-        # T_i is a numeric parameter, not state: it is set between trials, and a
-        # parameter is not invalidated by the per-step sample updates, so what
-        # depends on it (the playback, the human's pace) stays cached across them.
+        # T_i is a numeric parameter, not state: it is set between trials.
         self._period_index = self.DeclareNumericParameter(
             BasicVector([initial_period_s or grid.desired_period_s])
         )
@@ -162,21 +155,17 @@ class IterativeLearner(LeafSystem):
             "trial_period", 1, self._calc_trial_period, period_ticket
         )
         if sample_period_s > 0:
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=sample_period_s, offset_sec=0.0, update=self._record_sample
+            self.DeclarePeriodicPublishEvent(
+                period_sec=sample_period_s, offset_sec=0.0, publish=self._record_sample
             )
-        else:
-            self.DeclarePerStepDiscreteUpdateEvent(self._record_sample)
+        else:  # at Initialize (t = 0) and at the end of every step
+            self.DeclarePerStepPublishEvent(self._record_sample)
         self.DeclareForcedUnrestrictedUpdateEvent(self._learn_from_trial)
 
     # ---- the ILC and its state -------------------------------------------------
     @property
     def ilc(self) -> PeriodVaryingILC:
         return self._ilc
-
-    @property
-    def max_period_s(self) -> float:
-        return self._max_period_s
 
     def learning_state(self, context: Context) -> LearningState:
         """The core's LearningState, read from this system's context."""
@@ -207,10 +196,16 @@ class IterativeLearner(LeafSystem):
 
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""
-        count = int(self._read(context, self._sample_count_index)[0])
-        times = self._read(context, self._sample_times_index)[:count]
-        values = self._read(context, self._sample_values_index)
-        return times.copy(), values[: count * self._dim].reshape(count, self._dim)
+        samples = self._trial_log(context)
+        return (
+            np.array(samples.times, dtype=float),
+            np.array(samples.values, dtype=float).reshape(-1, self._dim),
+        )
+
+    def _trial_log(self, context: Context) -> _TrialSamples:
+        return self._samples.get_mutable_cache_entry_value(
+            context
+        ).GetMutableValueOrThrow()
 
     def trial_period(self, context: Context) -> float:
         return context.get_numeric_parameter(self._period_index).GetAtIndex(0)
@@ -219,53 +214,32 @@ class IterativeLearner(LeafSystem):
         """Set T_i of the trial about to run (the trial loop calls this)."""
         if not np.isfinite(period_s) or period_s <= 0:
             raise ValueError(f"trial period must be positive, got {period_s}")
-        if period_s > self._max_period_s:
-            raise ValueError(
-                f"trial period {period_s} s exceeds the learner's maximum "
-                f"{self._max_period_s} s"
-            )
         context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(
             0, period_s
         )
 
     def start_trial(self, context: Context, period_s: float) -> None:
-        """Set T_i of the trial about to run and empty the sample buffer.
+        """Set T_i of the trial about to run and empty the sample log.
 
-        The forced update empties the buffer too; this makes a trial start clean
+        The forced update empties the log too; this makes a trial start clean
         even when the one before it was simulated without learning from it.
         """
         self.set_trial_period(context, period_s)
-        context.get_mutable_discrete_state(self._sample_count_index).SetAtIndex(0, 0.0)
+        self._clear_samples(context)
 
-    def _read(self, context: Context, index: int) -> np.ndarray:
-        return context.get_discrete_state(index).get_value()
+    def _clear_samples(self, context: Context) -> None:
+        samples = self._trial_log(context)
+        samples.times.clear()
+        samples.values.clear()
 
     # ---- events ----------------------------------------------------------------
-    def _record_sample(self, context: Context, discrete_state: DiscreteValues):
-        # Runs once per step: scalar reads, one slice write for the value.
-        count = int(context.get_discrete_state(self._sample_count_index).GetAtIndex(0))
+    def _record_sample(self, context: Context) -> None:
+        samples = self._trial_log(context)
         time_s = context.get_time()
-        if count > 0:
-            times = context.get_discrete_state(self._sample_times_index)
-            if time_s <= times.GetAtIndex(count - 1):
-                return  # a step of zero length (e.g. after Initialize): no new sample
-        if count >= self._max_samples:
-            raise SampleBufferFullError(
-                f"the learner's sample buffer ({self._max_samples} samples) is full "
-                f"at t = {time_s:.4g} s: the integrator takes more steps than "
-                f"max_samples_per_second = {self._max_samples_per_second:g} allows; "
-                "raise it"
-            )
-        discrete_state.get_mutable_vector(self._sample_times_index).SetAtIndex(
-            count, time_s
-        )
-        dim = self._dim
-        discrete_state.get_mutable_value(self._sample_values_index)[
-            count * dim : (count + 1) * dim
-        ] = self._learning_signal_port.Eval(context)
-        discrete_state.get_mutable_vector(self._sample_count_index).SetAtIndex(
-            0, count + 1
-        )
+        if samples.times and time_s <= samples.times[-1]:
+            return  # a step of zero length: no new sample
+        samples.times.append(time_s)
+        samples.values.append(self._learning_signal_port.Eval(context).tolist())
 
     def _learn_from_trial(self, context: Context, state: State):
         times, values = self.trial_samples(context)
@@ -284,9 +258,7 @@ class IterativeLearner(LeafSystem):
         state.get_mutable_abstract_state(self._learned_index).set_value(
             self._learned(new_state)
         )
-        state.get_mutable_discrete_state().get_mutable_vector(
-            self._sample_count_index
-        ).SetAtIndex(0, 0.0)
+        self._clear_samples(context)
 
     # ---- outputs ---------------------------------------------------------------
     def _playback_table(self, signal: np.ndarray) -> np.ndarray:
