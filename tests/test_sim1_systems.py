@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Sine
+from pydrake.systems.primitives import Integrator, Sine
 from scipy.integrate import solve_ivp
 
 from scilc_drake.ilc import (
@@ -105,6 +105,35 @@ def test_learner_plays_the_signal_at_the_trial_pace():
         rtol=1e-9,
     )
     assert learner.GetOutputPort("trial_period").Eval(context)[0] == 8.0
+
+
+def test_a_restarted_trial_starts_a_new_sample_log():
+    # Simulating again from t = 0 without learning from the first trial must not
+    # mix the two trials' samples: the second log holds the second trial only.
+    grid = LearningGrid(10.0, 100)
+    ilc = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw((1.0,)))
+    builder = DiagramBuilder()
+    learner = builder.AddSystem(IterativeLearner(ilc, 0.0, sample_period_s=0.0))
+    sine = builder.AddSystem(Sine(amplitude=1.0, frequency=2.0, phase=0.0, size=1))
+    integral = builder.AddSystem(Integrator(1))  # continuous state: real steps
+    builder.Connect(sine.get_output_port(0), integral.get_input_port())
+    builder.Connect(integral.get_output_port(), learner.GetInputPort("learning_signal"))
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(0.1)
+    context = simulator.get_mutable_context()
+    learner_context = learner.GetMyContextFromRoot(context)
+    logs = []
+    for end_s in (3.0, 2.0):
+        context.SetTime(0.0)
+        integral.GetMyMutableContextFromRoot(context).SetContinuousState([0.0])
+        simulator.Initialize()
+        simulator.AdvanceTo(end_s)
+        logs.append(learner.trial_samples(learner_context))
+    times, values = logs[1]
+    assert times[0] == 0.0 and times[-1] == pytest.approx(2.0)
+    assert np.all(np.diff(times) > 0)
+    assert times.size > 10 and logs[0][0][-1] == pytest.approx(3.0)
+    np.testing.assert_allclose(values[:, 0], (1 - np.cos(2.0 * times)) / 2, atol=1e-6)
 
 
 def test_played_signal_is_what_the_signal_port_plays():

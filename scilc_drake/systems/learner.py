@@ -236,8 +236,11 @@ class IterativeLearner(LeafSystem):
     def _record_sample(self, context: Context) -> None:
         samples = self._trial_log(context)
         time_s = context.get_time()
-        if samples.times and time_s <= samples.times[-1]:
-            return  # a step of zero length: no new sample
+        if samples.times:
+            if time_s == samples.times[-1]:
+                return  # a step of zero length: no new sample
+            if time_s < samples.times[-1]:  # time went back: a trial restarted
+                self._clear_samples(context)  # without start_trial or learning
         samples.times.append(time_s)
         samples.values.append(self._learning_signal_port.Eval(context).tolist())
 
