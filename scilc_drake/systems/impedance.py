@@ -50,8 +50,11 @@ class ImpedanceController(LeafSystem):
     where M vdot + C v - tau_g is the plant's inverse dynamics with its force
     elements (gravity, and any spring a user's URDF adds) as applied forces.
 
-    ``interaction_force_rate`` is dF_h/dt: on a robot, a filtered derivative of
-    the force sensor; here the human system's exact rate.
+    ``reference`` is [X_r; dX_r/dt; d2X_r/dt2] (6), the layout of the learner's
+    ``signal_with_derivatives`` and of a TrajectorySource with
+    output_derivative_order=2. ``interaction_force_rate`` is dF_h/dt: on a
+    robot, a filtered derivative of the force sensor; here the human system's
+    exact rate. The arm must have 2 DOF (the task plane is 2-D, J is square).
 
     Args:
         plant: the arm's finalized plant (used through a scratch context only).
