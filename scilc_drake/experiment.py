@@ -1,9 +1,11 @@
 """The trial loop shared by both simulations (DESIGN.md, "The trial loop").
 
-One Simulator per experiment. Per iteration i: set the learner's period T_i,
-set time 0, reset the physical state (never the learner's), clear the loggers,
-``Initialize()``, ``AdvanceTo(T_i)``, log the end point, then fire the learner's
-forced update. The learned state never leaves the learner's Context.
+One Simulator per experiment. Per iteration i (``simulate_trial``): start the
+learner's trial (T_i, an empty sample log), set time 0, reset the physical
+state (never what the learner learned), clear the loggers, reset the
+integrator, ``Initialize()``, ``AdvanceTo(T_i)``, log the end point; then read
+the signal the learner played and fire its forced update (``run_trials``). The
+learned state never leaves the learner's Context.
 """
 
 from __future__ import annotations
@@ -73,12 +75,12 @@ def simulate_trial(
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
-    Starts the learner's trial (its period, an empty sample buffer), sets time 0
-    and the physical start state, clears the loggers, resets the integrator, ``Initialize()``, ``AdvanceTo(T_i)``, logs
-    the end point. Returns what the loggers recorded, by name. The learner's
-    samples of the trial stay in its context for its forced update.
-    ``integration_config``: the simulator's configuration (read from it when
-    None; a trial loop reads it once).
+    Starts the learner's trial (its period, an empty sample log), sets time 0
+    and the physical start state, clears the loggers, resets the integrator,
+    ``Initialize()``, ``AdvanceTo(T_i)``, logs the end point. Returns what the
+    loggers recorded, by name. The learner's samples of the trial stay in its
+    context for its forced update. ``integration_config``: the simulator's
+    configuration (read from it when None; a trial loop reads it once).
     """
     context = simulator.get_mutable_context()
     period_s = float(period_s)
@@ -110,9 +112,9 @@ def run_trials(
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
-    Besides the loggers' signals, each log holds ``PLAYED``: the learner's
-    signal at the loggers' sample times (they all sample at the same steps),
-    read from the learner's state before it learns.
+    Besides the loggers' signals, each log holds ``PLAYED`` (when there is a
+    logger): the learner's signal at the loggers' sample times, read from the
+    learner's state before it learns.
 
     Args:
         diagram: the experiment's diagram.
@@ -138,8 +140,9 @@ def run_trials(
             reset_physical_state,
             integration_config,
         )
-        times = next(iter(signals.values()))[0]
-        signals[PLAYED] = (times, learner.played_signal(learner_context, times))
+        if signals:  # the loggers all sample at the same steps
+            times = next(iter(signals.values()))[0]
+            signals[PLAYED] = (times, learner.played_signal(learner_context, times))
         learner.ExecuteForcedEvents(learner_context, publish=False)  # eq. (23)/(27)
         yield TrialLog(first_iteration + offset, float(period_s), signals)
 
