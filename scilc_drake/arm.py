@@ -2,7 +2,7 @@
 
 The paper works in its X-Y plane. Here that plane is Drake's world x-z plane, a
 vertical plane (gravity along -z): a paper vector [X, Y] is the world vector
-[X, 0, Y]. ``PLANE_ROWS`` picks those rows out of a 3-D quantity.
+[X, 0, Y]. ``PLANE_SLICE`` picks those rows out of a 3-D quantity.
 """
 
 from __future__ import annotations
@@ -16,8 +16,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
-PLANE_ROWS = (0, 2)  # world x and z are the paper's X and Y
-PLANE_SLICE = slice(0, 3, 2)  # the same rows as a slice: a view, no copy
+PLANE_SLICE = slice(0, 3, 2)  # rows x and z, the paper's X and Y (a view, no copy)
 DEFAULT_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 
 
@@ -64,6 +63,14 @@ class ArmKinematics:
         self.scratch_context = self.plant.CreateDefaultContext()
         self._world = self.plant.world_frame()
         self._origin = np.zeros(3)
+        # The end-effector point, velocities v, expressed and measured in world.
+        self._point_in_world = (
+            JacobianWrtVariable.kV,
+            self.end_effector,
+            self._origin,
+            self._world,
+            self._world,
+        )
         self._num_positions = self.plant.num_positions()
         self._motion_key: bytes | None = None
         self._context_key: bytes | None = None  # the state the scratch context holds
@@ -109,24 +116,14 @@ class ArmKinematics:
     def jacobian(self, context: Context) -> np.ndarray:
         """J with Xdot = J v (2 x nv), from JacobianWrtVariable.kV."""
         J_WE = self.plant.CalcJacobianTranslationalVelocity(
-            context,
-            JacobianWrtVariable.kV,
-            self.end_effector,
-            self._origin,
-            self._world,
-            self._world,
+            context, *self._point_in_world
         )
         return J_WE[PLANE_SLICE]
 
     def bias_acceleration(self, context: Context) -> np.ndarray:
         """Jdot v in the plane (2,)."""
         a_WE = self.plant.CalcBiasTranslationalAcceleration(
-            context,
-            JacobianWrtVariable.kV,
-            self.end_effector,
-            self._origin,
-            self._world,
-            self._world,
+            context, *self._point_in_world
         )
         return a_WE[PLANE_SLICE, 0]
 

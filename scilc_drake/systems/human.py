@@ -65,7 +65,6 @@ class HumanPartner(LeafSystem):
         self._body_index = end_effector.body().index()
         self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
-        self._stiffness_transpose = self.stiffness.T.copy()
         self._stiffness_list = self.stiffness.tolist()
         self._applied = ExternallyAppliedSpatialForce()
         self._applied.body_index = self._body_index
@@ -143,7 +142,7 @@ class HumanPartner(LeafSystem):
         than logging the port (a logger evaluates it once more per step).
         """
         desired_position, _ = self.desired_at(time_s, period_s)
-        return (desired_position - np.asarray(positions)) @ self._stiffness_transpose
+        return (desired_position - np.asarray(positions)) @ self.stiffness.T
 
     def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """X_h,i(t) and its time derivative at the context's time."""

@@ -100,10 +100,12 @@ class ImpedanceController(LeafSystem):
         )
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
         self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
-        self._damping_inverse = np.linalg.inv(self.damping)
-        self._damping_inverse_stiffness = self._damping_inverse @ self.stiffness
-        self._damping_inverse_list = self._damping_inverse.tolist()
-        self._damping_inverse_stiffness_list = self._damping_inverse_stiffness.tolist()
+        damping_inverse = np.linalg.inv(self.damping)
+        # Kv^-1 and Kv^-1 Kp as nested lists: the per-stage arithmetic is in floats
+        self._damping_inverse_list = damping_inverse.tolist()
+        self._damping_inverse_stiffness_list = (
+            damping_inverse @ self.stiffness
+        ).tolist()
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -160,10 +162,11 @@ class ImpedanceController(LeafSystem):
         # M(q) vdot + C(q, v) v - tau_g(q) in one call: inverse dynamics with the
         # plant's force elements (gravity) as the applied forces; minus J^T F_h.
         plant.CalcForceElementsContribution(plant_context, self._force_elements)
+        J_rows = J.tolist()
         torque = plant.CalcInverseDynamics(
-            plant_context, solve_2x2(J, task_acceleration), self._force_elements
+            plant_context, solve_2x2(J_rows, task_acceleration), self._force_elements
         )
-        (j00, j01), (j10, j11) = J.tolist()
+        (j00, j01), (j10, j11) = J_rows
         torque[0] -= j00 * fx + j10 * fy
         torque[1] -= j01 * fx + j11 * fy
         if self._actuation_matrix_inverse is not None:
@@ -171,14 +174,16 @@ class ImpedanceController(LeafSystem):
         output.SetFromVector(torque)
 
 
-def solve_2x2(A: np.ndarray, b) -> np.ndarray:
-    """x with A x = b for a 2 x 2 A, by Cramer's rule (np.linalg.solve costs ~6 us).
+def solve_2x2(A, b) -> np.ndarray:
+    """x with A x = b for a 2 x 2 A (rows of floats), by Cramer's rule.
+
+    np.linalg.solve costs ~6 us on a 2 x 2; this, on floats, well under one.
 
     Raises:
         ValueError: A is singular (the arm is at a kinematic singularity).
     """
-    (a00, a01), (a10, a11) = A.tolist()
-    b0, b1 = b.tolist() if isinstance(b, np.ndarray) else b
+    (a00, a01), (a10, a11) = A
+    b0, b1 = b
     determinant = a00 * a11 - a01 * a10
     if determinant == 0.0:
         raise ValueError("the arm is at a singular configuration (det J = 0)")

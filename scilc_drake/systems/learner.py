@@ -104,7 +104,6 @@ class IterativeLearner(LeafSystem):
         self._dim = self._history_shape[2]
         if sample_period_s < 0:
             raise ValueError(f"sample period must be >= 0, got {sample_period_s}")
-        self._sample_period_s = sample_period_s
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
@@ -139,19 +138,19 @@ class IterativeLearner(LeafSystem):
         }
         # Each port computes its value itself (Drake caches it per time): no
         # cache entry and relay ports, which cost a Python call each per stage.
-        self._signal_port = self.DeclareVectorOutputPort(
+        self.DeclareVectorOutputPort(
             "signal",
             self._dim,
             lambda c, o: o.SetFromVector(self._playback(c)[0]),
             playback_tickets,
         )
-        self._signal_with_derivatives_port = self.DeclareVectorOutputPort(
+        self.DeclareVectorOutputPort(
             "signal_with_derivatives",
             3 * self._dim,
             lambda c, o: o.SetFromVector(self._playback(c).ravel()),
             playback_tickets,
         )
-        self._trial_period_port = self.DeclareVectorOutputPort(
+        self.DeclareVectorOutputPort(
             "trial_period", 1, self._calc_trial_period, period_ticket
         )
         if sample_period_s > 0:
