@@ -26,6 +26,14 @@ class EllipseTrajectory:
     def position(self, time_s) -> np.ndarray:
         """(2,) for a scalar time, (n, 2) for n times."""
         a, b = self.semi_axes_m
+        if np.ndim(time_s) == 0:  # one time (a closed-form model's RHS): no stacking
+            phase = self.angular_rate * float(time_s)
+            return np.array(
+                [
+                    self.center_m[0] + a * np.cos(phase),
+                    self.center_m[1] + b * np.sin(phase),
+                ]
+            )
         phase = self._phase(time_s)
         return np.stack(
             [
@@ -38,6 +46,9 @@ class EllipseTrajectory:
     def velocity(self, time_s) -> np.ndarray:
         a, b = self.semi_axes_m
         w = self.angular_rate
+        if np.ndim(time_s) == 0:
+            phase = w * float(time_s)
+            return np.array([-a * w * np.sin(phase), b * w * np.cos(phase)])
         phase = self._phase(time_s)
         return np.stack([-a * w * np.sin(phase), b * w * np.cos(phase)], axis=-1)
 
