@@ -36,11 +36,10 @@ import scipy_arm  # noqa: E402
 from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
 from scilc_drake.sim1 import Sim1Settings, run_sim1  # noqa: E402
 from scilc_drake.sim2 import (  # noqa: E402
+    Sim2Experiment,
     Sim2Settings,
-    build_sim2_diagram,
     end_effector_positions,
     run_sim2,
-    start_configuration,
 )
 
 PERIOD_S = 10.0
@@ -61,18 +60,10 @@ def drake_trial_factory(settings: Sim2Settings):
 
     Returns (trial function -> (t, plant states), q0, the simulator).
     """
-    parts = build_sim2_diagram(settings)
-    simulator = settings.make_simulator(parts.diagram)
-    q0 = start_configuration(settings, parts.kinematics)
-
-    def reset(context):
-        plant_context = parts.plant.GetMyMutableContextFromRoot(context)
-        parts.plant.SetPositions(plant_context, q0)
-        parts.plant.SetVelocities(plant_context, np.zeros(2))
-        parts.force_filter.GetMyMutableContextFromRoot(context).SetContinuousState(
-            np.zeros(2)
-        )
-
+    experiment = Sim2Experiment.build(settings)
+    parts, simulator = experiment.parts, experiment.simulator
+    q0 = experiment.start_positions
+    reset = experiment.reset_physical_state
     config = trial_configuration(simulator)
 
     def one_trial():

@@ -1,23 +1,26 @@
-"""The planar arm in a MultibodyPlant: loading, the task plane, a start configuration.
+"""End-effector kinematics in the task space, and the bundled paper arm.
 
 The paper works in its X-Y plane. Here that plane is Drake's world x-z plane, a
 vertical plane (gravity along -z): a paper vector [X, Y] is the world vector
-[X, 0, Y]. ``PLANE_SLICE`` picks those rows out of a 3-D quantity.
+[X, 0, Y] (task space ``"xz"``, see :mod:`scilc_drake.task_space`). Any other
+arm is loaded by :func:`scilc_drake.robot.add_robot`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
-PLANE_SLICE = slice(0, 3, 2)  # rows x and z, the paper's X and Y (a view, no copy)
-DEFAULT_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+from scilc_drake.robot import BUNDLED_ARM, RobotSpec, add_robot
+from scilc_drake.task_space import TaskSpace
+
+PLANE_SLICE = TaskSpace("xz").rows  # rows x and z, the paper's X and Y
+DEFAULT_URDF = BUNDLED_ARM
 
 
 def plane_to_world(vector_2d) -> np.ndarray:
@@ -31,38 +34,43 @@ def add_arm(
     base_frame: str = "base",
     end_effector_frame: str = "end_effector",
 ) -> Frame:
-    """Parse the arm into ``plant``, weld its base to the world; returns the EE frame.
+    """Parse an arm into ``plant``, weld its base to the world; returns the EE frame.
 
     Raises:
         ValueError: the URDF is missing, or lacks the named frames.
     """
-    urdf_path = Path(urdf_path)
-    if not urdf_path.is_file():
-        raise ValueError(f"URDF not found: {urdf_path}")
-    (model,) = Parser(plant).AddModels(str(urdf_path))
-    for name in (base_frame, end_effector_frame):
-        if not plant.HasFrameNamed(name, model):
-            raise ValueError(f"URDF {urdf_path} has no frame named {name!r}")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_frame, model))
-    return plant.GetFrameByName(end_effector_frame, model)
+    spec = RobotSpec(
+        model=str(urdf_path),
+        base_frame=base_frame,
+        end_effector_frame=end_effector_frame,
+    )
+    return add_robot(plant, spec).end_effector
 
 
 @dataclass
 class ArmKinematics:
-    """End-effector kinematics in the task plane, on a scratch plant context.
+    """End-effector kinematics in the task space, on a scratch plant context.
 
     Args:
         plant: the finalized plant (its model; never its simulation context).
         end_effector: the end-effector frame.
+        task_space: the task's world axes (the paper's x-z plane by default).
+        offset_m: the point P the human holds, fixed in the end-effector frame
+            (its origin by default).
     """
 
     plant: MultibodyPlant
     end_effector: Frame
+    task_space: TaskSpace = field(default_factory=TaskSpace)
+    offset_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.scratch_context = self.plant.CreateDefaultContext()
         self._world = self.plant.world_frame()
-        self._origin = np.zeros(3)
+        self._origin = (
+            np.zeros(3) if self.offset_m is None else np.asarray(self.offset_m, float)
+        )
+        self._rows = self.task_space.rows
         # The end-effector point, velocities v, expressed and measured in world.
         self._point_in_world = (
             JacobianWrtVariable.kV,
@@ -107,25 +115,25 @@ class ArmKinematics:
         return self.scratch_context
 
     def position(self, context: Context) -> np.ndarray:
-        """X: the end effector's position in the plane (2,)."""
+        """X: the end effector's (point P's) position in the task space (n,)."""
         p_WE = self.plant.CalcPointsPositions(
             context, self.end_effector, self._origin, self._world
         )
-        return p_WE[PLANE_SLICE, 0]
+        return p_WE[self._rows, 0]
 
     def jacobian(self, context: Context) -> np.ndarray:
-        """J with Xdot = J v (2 x nv), from JacobianWrtVariable.kV."""
+        """J with Xdot = J v (n x nv), from JacobianWrtVariable.kV."""
         J_WE = self.plant.CalcJacobianTranslationalVelocity(
             context, *self._point_in_world
         )
-        return J_WE[PLANE_SLICE]
+        return J_WE[self._rows]
 
     def bias_acceleration(self, context: Context) -> np.ndarray:
-        """Jdot v in the plane (2,)."""
+        """Jdot v in the task space (n,)."""
         a_WE = self.plant.CalcBiasTranslationalAcceleration(
             context, *self._point_in_world
         )
-        return a_WE[PLANE_SLICE, 0]
+        return a_WE[self._rows, 0]
 
     def solve_positions(
         self, target_m, initial_guess, tolerance_m: float = 1e-12, max_steps: int = 100

@@ -262,14 +262,21 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
     on_trial = None
     if meshcat is not None:
         from scilc_drake.experiment import PLAYED
-        from scilc_drake.visualization import draw_desired_path, draw_trial_paths
+        from scilc_drake.results import iteration_key
+        from scilc_drake.visualization import (
+            draw_desired_path,
+            draw_trial_paths,
+            scene_view,
+        )
 
         if not args.quiet:
             print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
-        draw_desired_path(meshcat, scenario.human_path, scenario.desired_period_s)
+        view = scene_view(scenario)
+        draw_desired_path(meshcat, scenario.human_path, scenario.desired_period_s, view)
 
-        def on_trial(trial, X, parts):
-            draw_trial_paths(meshcat, "paths/latest", trial.values(PLAYED), X)
+        def on_trial(trial, arrays):
+            X = arrays[iteration_key("X", trial.iteration)]
+            draw_trial_paths(meshcat, "paths/latest", trial.values(PLAYED), X, view)
 
     summary, trajectories = run_sim2(
         scenario,
@@ -313,7 +320,7 @@ def _show_scenario(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from scilc_drake.experiment import DivergenceError
+    from scilc_drake.experiment import RunStoppedError
 
     try:
         args = build_parser().parse_args(argv)
@@ -329,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError) as error:  # ValueError: invalid scenario values
         print(f"scilc: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except DivergenceError as error:
+    except RunStoppedError as error:  # diverged, or left the joint limits
         print(
             f"scilc: stopped: {error}; the iterations before it are saved",
             file=sys.stderr,

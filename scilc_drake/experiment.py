@@ -10,8 +10,11 @@ learned state never leaves the learner's Context.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from pydrake.systems.analysis import (
@@ -20,10 +23,12 @@ from pydrake.systems.analysis import (
     Simulator,
     SimulatorConfig,
 )
-from pydrake.systems.framework import Context, Diagram
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, TriggerType
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from scilc_drake.ilc import LearningState
+from scilc_drake.ilc import LearningState, PeriodVaryingILC
+from scilc_drake.results import write_json, write_npz, write_text
+from scilc_drake.scenarios import CommonScenario, dump_scenario
 from scilc_drake.systems.learner import IterativeLearner
 
 
@@ -46,6 +51,68 @@ class TrialLog:
 
 
 PLAYED = "played_signal"  # TrialLog's name for the signal the learner played
+
+
+# ---- what every experiment's diagram is built with -----------------------------
+def make_learner(
+    scenario: CommonScenario, ilc: PeriodVaryingILC, initial_signal
+) -> IterativeLearner:
+    """The IterativeLearner for ``ilc`` with the scenario's sampling."""
+    return IterativeLearner(
+        ilc, initial_signal, sample_period_s=scenario.sample_period_s
+    )
+
+
+def add_loggers(scenario: CommonScenario, builder: DiagramBuilder, ports: dict) -> dict:
+    """Loggers on ``ports`` (name -> output port) that record when the learner
+    samples (every period, or every step) and on forced publish (t = T_i)."""
+    sampling = (
+        TriggerType.kPeriodic if scenario.sample_period_s > 0 else TriggerType.kPerStep
+    )
+    triggers = {sampling, TriggerType.kForced}
+    return {
+        name: LogVectorOutput(port, builder, triggers, scenario.sample_period_s)
+        for name, port in ports.items()
+    }
+
+
+def make_simulator(scenario: CommonScenario, diagram: Diagram) -> Simulator:
+    """A Simulator for ``diagram`` with the scenario's integrator (RK3, error control)."""
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme="runge_kutta3",
+            accuracy=scenario.integrator_accuracy,
+            max_step_size=scenario.max_step_s,
+            use_error_control=True,
+        ),
+        simulator,
+    )
+    return simulator
+
+
+class Experiment(Protocol):
+    """What the trial loop needs of an experiment (Simulation I, II, a user's own).
+
+    Attributes:
+        diagram: the experiment's diagram; ``simulator`` its one Simulator.
+        learner: the diagram's learner; ``loggers`` the loggers read per trial.
+    """
+
+    diagram: Diagram
+    simulator: Simulator
+    learner: IterativeLearner
+    loggers: dict[str, VectorLogSink]
+
+    def reset_physical_state(self, context: Context) -> None:
+        """Put the plant (and any filter) at its start state; never the learner."""
+
+    def measure(self, trial: TrialLog) -> tuple[dict, dict]:
+        """A trial's summary record and its arrays {npz key: array}.
+
+        Raises:
+            TrialStoppedError: the trial shows the run cannot go on (joint limits).
+        """
 
 
 def read_log(logger: VectorLogSink, context: Context) -> tuple[np.ndarray, np.ndarray]:
@@ -147,12 +214,25 @@ def run_trials(
         yield TrialLog(first_iteration + offset, float(period_s), signals)
 
 
-class DivergenceError(RuntimeError):
-    """A run stopped because iteration ``iteration`` went non-finite or too large."""
+class RunStoppedError(RuntimeError):
+    """A run stopped at iteration ``iteration`` (the iterations before it are kept)."""
+
+    verb = "stopped"
 
     def __init__(self, iteration: int, reason: str):
-        super().__init__(f"iteration {iteration} diverged: {reason}")
+        super().__init__(f"iteration {iteration} {self.verb}: {reason}")
         self.iteration = iteration
+        self.reason = reason
+
+
+class DivergenceError(RunStoppedError):
+    """Iteration ``iteration`` went non-finite or too large."""
+
+    verb = "diverged"
+
+
+class TrialStoppedError(RuntimeError):
+    """Raised by ``measure``: this trial shows the run cannot go on (one line why)."""
 
 
 CHECKPOINT = "checkpoint.npz"
@@ -177,18 +257,10 @@ class RunWriter:
     """
 
     def __init__(self, out, scenario_yaml: str):
-        from pathlib import Path
-
-        from scilc_drake.results import write_text
-
         self.out = Path(out)
         write_text(self.out / SCENARIO_FILE, scenario_yaml)
 
     def write(self, checkpoint: Checkpoint) -> None:
-        import json
-
-        from scilc_drake.results import write_json, write_npz
-
         state = checkpoint.learning_state
         arrays = {f"trajectory/{k}": v for k, v in checkpoint.trajectories.items()}
         arrays["summary_json"] = np.array(json.dumps(checkpoint.summary))
@@ -203,9 +275,6 @@ class RunWriter:
 
 def load_checkpoint(out) -> tuple[str, Checkpoint]:
     """(scenario YAML, checkpoint) of an interrupted run in folder ``out``."""
-    import json
-    from pathlib import Path
-
     out = Path(out)
     scenario_path, checkpoint_path = out / SCENARIO_FILE, out / CHECKPOINT
     for path in (scenario_path, checkpoint_path):
@@ -234,39 +303,38 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
 
 
 def run_learning(
-    diagram: Diagram,
-    simulator: Simulator,
-    learner: IterativeLearner,
-    loggers: dict[str, VectorLogSink],
+    experiment: Experiment,
     periods_s: np.ndarray,
-    reset_physical_state: Callable[[Context], None],
-    measure: Callable[[TrialLog], tuple[dict, dict]],
-    scenario,
+    scenario: CommonScenario,
     summary_header: dict,
     out=None,
     resume: Checkpoint | None = None,
     progress: Callable[[dict], None] | None = None,
-    on_trial: Callable[[TrialLog], None] | None = None,
+    on_trial: Callable[[TrialLog, dict], None] | None = None,
 ) -> Checkpoint:
     """The learning run: trials from the next iteration to the last.
 
     Args:
-        measure: trial log -> (summary record, {npz key: array}) of that trial.
+        experiment: the diagram, its simulator and learner, how to reset and
+            measure a trial (see :class:`Experiment`).
+        periods_s: T_i of every iteration of the run.
         scenario: the run's scenario (its divergence_max_error; saved with the run).
         summary_header: the summary's fields before "iterations".
         out: a folder to write the run's files into after every iteration.
         resume: a Checkpoint to continue from (its learner state is put into the
             learner's context first); None starts afresh.
+        progress: called with each iteration's summary record.
+        on_trial: called with each trial's log and measured arrays (drawing).
     Raises:
-        DivergenceError: after writing every iteration before the one that diverged.
+        RunStoppedError: after writing every iteration before the one that stopped
+            (DivergenceError when it diverged).
     """
-    from scilc_drake.scenarios import dump_scenario
-
     checkpoint = resume or Checkpoint(
         {**summary_header, "iterations": []}, {"periods": periods_s}
     )
     writer = RunWriter(out, dump_scenario(scenario)) if out is not None else None
     divergence_max_error = scenario.divergence_max_error
+    simulator, learner = experiment.simulator, experiment.learner
     context = simulator.get_mutable_context()
     if checkpoint.learning_state is not None:
         learner.set_learning_state(
@@ -274,12 +342,12 @@ def run_learning(
         )
     first = len(checkpoint.summary["iterations"]) + 1
     trials = run_trials(
-        diagram,
+        experiment.diagram,
         simulator,
         learner,
-        loggers,
+        experiment.loggers,
         periods_s[first - 1 :],
-        reset_physical_state,
+        experiment.reset_physical_state,
         first_iteration=first,
     )
     iteration = first
@@ -289,11 +357,14 @@ def run_learning(
         except StopIteration:
             break
         except RuntimeError as error:  # the integrator gave up: the state blew up
-            reason = " ".join(str(error).split())[:200]
+            reason = " ".join(str(error).split())[:300]
             raise DivergenceError(
                 iteration, f"the simulation failed ({reason})"
             ) from None
-        record, arrays = measure(trial)
+        try:
+            record, arrays = experiment.measure(trial)
+        except TrialStoppedError as error:
+            raise RunStoppedError(trial.iteration, str(error)) from None
         if not np.isfinite(record["max_error"]):
             raise DivergenceError(trial.iteration, "max_error is not finite")
         if record["max_error"] > divergence_max_error:
@@ -310,7 +381,7 @@ def run_learning(
         if writer is not None:
             writer.write(checkpoint)
         if on_trial is not None:
-            on_trial(trial)
+            on_trial(trial, arrays)
         if progress is not None:
             progress(record)
         iteration = trial.iteration + 1

@@ -58,6 +58,16 @@ def iteration_key(name: str, iteration: int) -> str:
     return f"{name}_{iteration:03d}"
 
 
+def iterations_in(trajectories: dict, name: str = "time") -> list[int]:
+    """The iterations a trajectories dict holds (from its ``time_007`` keys), sorted."""
+    prefix = f"{name}_"
+    return sorted(
+        int(key[len(prefix) :])
+        for key in trajectories
+        if key.startswith(prefix) and key[len(prefix) :].isdigit()
+    )
+
+
 def first_iteration_below(values: list[float], fraction: float) -> int | None:
     """The first iteration (1-based) whose value is <= fraction * the first's."""
     threshold = fraction * values[0]

@@ -1,66 +1,49 @@
-"""Scenarios: the dataclasses of sim1/sim2 as YAML, with validation.
+"""Scenarios: every parameter of a run as plain data, loaded from YAML, validated.
 
     scenario = load_scenario("sim2", "scenarios/paper_sim2.yaml")
     print(dump_scenario(scenario))   # loads back unchanged
 
 Loading uses ``pydrake.common.yaml.yaml_load_typed``, as Drake's own examples
 do: an unknown key, a wrong type or YAML that does not parse is an error.
+
+A scenario is data: this module imports the NumPy core (to build the ILC a
+scenario describes) and config entries (:class:`~scilc_drake.robot.RobotSpec`,
+the paths), never a diagram builder or a runner. The simulations
+(:mod:`scilc_drake.sim1`, :mod:`scilc_drake.sim2`) import it, not the reverse.
+The names a scenario may give (methods, laws, period schedules) are read from
+one registry each: :data:`~scilc_drake.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
+:data:`SIM2_PERIOD_SCHEDULES`; the command line reads the same tables.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from scilc_drake.ilc import Variation, gaussian_periods
+from scilc_drake.ilc import (
+    ALIGNMENTS,
+    DTypeLaw,
+    ImpedanceInverseLaw,
+    LearningGrid,
+    PeriodVaryingILC,
+    Variation,
+    convergence_bound,
+    gaussian_periods,
+    make_alignment,
+    table1_periods,
+)
+from scilc_drake.robot import RobotSpec
+from scilc_drake.task_space import TASK_SPACES, TaskSpace
+from scilc_drake.trajectories import TaskPath, first_reference, human_desired
 
 
 class ScenarioError(ValueError):
     """A scenario that cannot be loaded or is invalid (one line, for the user)."""
 
 
-def scenario_class(simulation: str):
-    if simulation == "sim1":
-        from scilc_drake.sim1 import Sim1Settings
-
-        return Sim1Settings
-    if simulation == "sim2":
-        from scilc_drake.sim2 import Sim2Settings
-
-        return Sim2Settings
-    raise ScenarioError(f"unknown simulation {simulation!r}; choose sim1 or sim2")
-
-
-def load_scenario(simulation: str, path: Path | str | None = None):
-    """The scenario of ``simulation`` from a YAML file (defaults when None)."""
-    schema = scenario_class(simulation)
-    if path is None:
-        return schema()
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ScenarioError(f"cannot read scenario {path}: {error.strerror}") from None
-    return parse_scenario(simulation, text, label=str(path))
-
-
-def parse_scenario(simulation: str, text: str, label: str = "scenario"):
-    schema = scenario_class(simulation)
-    try:
-        return yaml_load_typed(schema=schema, data=text, defaults=schema())
-    except Exception as error:  # PyYAML, Drake's schema checks, type conversions
-        message = " ".join(str(error).split())
-        raise ScenarioError(f"{label}: {message}") from None
-
-
-def dump_scenario(scenario) -> str:
-    return yaml_dump_typed(scenario)
-
-
-METHODS = ("stretch", "zero-fill")
+METHODS = tuple(ALIGNMENTS)
 
 
 @dataclass
@@ -154,61 +137,295 @@ class CommonScenario:
             self.iterations, self.period_mean_s, self.period_std_s, self.seed
         )
 
-    def make_learner(self, ilc, initial_signal):
-        """The IterativeLearner for ``ilc`` with this scenario's sampling."""
-        from scilc_drake.systems.learner import IterativeLearner
+    def grid(self) -> LearningGrid:
+        return LearningGrid.from_step(self.desired_period_s, self.grid_step_s)
 
-        return IterativeLearner(
-            ilc,
-            initial_signal,
-            sample_period_s=self.sample_period_s,
+
+# ---- Simulation I ----------------------------------------------------------------
+@dataclass
+class Sim1Settings(CommonScenario):
+    """The Simulation I scenario: the paper's values, plus the choices it leaves open.
+
+    The shared fields (method, variation, periods, grid, integrator, ...) are
+    CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
+    """
+
+    iterations: int = 60
+    integrator_accuracy: float = 1e-5
+    divergence_max_error: float = 1e3
+    # beta_0 .. beta_m
+    learning_rates: list[float] = field(
+        default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
+    )
+    # the plant dx/dt = a sin x + b cos x + B u, y = C x, eq. (15)
+    sin_coefficient: float = 0.5
+    cos_coefficient: float = 0.8
+    input_gain: float = 12.0
+    output_gain: float = 0.05
+    # x(0)
+    initial_state: float = 0.0
+
+    def validate(self) -> None:
+        """Raises ValueError with a one-line message for the first bad field."""
+        self.validate_common()
+        for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
+                     "initial_state"):  # fmt: skip
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite")
+
+    def trial_periods(self) -> np.ndarray:
+        listed = self.listed_periods()
+        return self.gaussian() if listed is None else listed
+
+    def make_ilc(self) -> PeriodVaryingILC:
+        return PeriodVaryingILC(
+            self.grid(), make_alignment(self.method), DTypeLaw(self.learning_rates)
         )
 
-    def add_loggers(self, builder, ports: dict) -> dict:
-        """Loggers on ``ports`` (name -> output port) that record when the learner
-        samples (every period, or every step) and on forced publish (t = T_i)."""
-        from pydrake.systems.framework import TriggerType
-        from pydrake.systems.primitives import LogVectorOutput
+    def system_CB(self) -> float:
+        """C B of the plant (15): 0.05 * 12 = 0.6 in the paper."""
+        return self.output_gain * self.input_gain
 
-        sampling = (
-            TriggerType.kPeriodic if self.sample_period_s > 0 else TriggerType.kPerStep
-        )
-        triggers = {sampling, TriggerType.kForced}
-        return {
-            name: LogVectorOutput(port, builder, triggers, self.sample_period_s)
-            for name, port in ports.items()
-        }
-
-    def make_simulator(self, diagram):
-        """A Simulator for ``diagram`` with this scenario's integrator."""
-        from pydrake.systems.analysis import (
-            ApplySimulatorConfig,
-            Simulator,
-            SimulatorConfig,
-        )
-
-        simulator = Simulator(diagram)
-        ApplySimulatorConfig(
-            SimulatorConfig(
-                integration_scheme="runge_kutta3",
-                accuracy=self.integrator_accuracy,
-                max_step_size=self.max_step_s,
-                use_error_control=True,
-            ),
-            simulator,
-        )
-        return simulator
+    def bound(self) -> float:
+        """Bound (24) with C B."""
+        return convergence_bound(self.learning_rates, self.system_CB())
 
 
-def check_positive_diagonal(name: str, diagonal) -> None:
+# ---- Simulation II ---------------------------------------------------------------
+# Learning laws of Simulation II: name -> the law a scenario describes (a new law
+# is one class in scilc_drake.ilc and one entry here).
+SIM2_LAWS: dict[str, Callable[["Sim2Settings"], object]] = {
+    # the project's: eq. (13) solved for e' (recommended)
+    "impedance-inverse": lambda s: ImpedanceInverseLaw(
+        s.learning_rates, s.Kh, s.Kp, s.Kv
+    ),
+    # eq. (27) as printed: + sum beta_j dF'_h/ds
+    "eq27": lambda s: DTypeLaw(s.learning_rates),
+}
+RECOMMENDED_LAW = "impedance-inverse"
+# Period schedules of Simulation II: name -> T_1 .. T_iterations.
+SIM2_PERIOD_SCHEDULES: dict[str, Callable[["Sim2Settings"], np.ndarray]] = {
+    "table1": lambda s: table1_periods(s.iterations, s.desired_period_s),
+    "gaussian": lambda s: s.gaussian(),
+}
+
+
+def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
     """A diagonal gain matrix is positive definite iff every entry is positive."""
     values = list(diagonal)
-    if len(values) != 2:
-        raise ValueError(f"{name} needs two diagonal entries, got {len(values)}")
+    if len(values) != size:
+        raise ValueError(
+            f"{name} needs {size} diagonal entries (one per task coordinate), "
+            f"got {len(values)}"
+        )
     if any(not np.isfinite(v) or v <= 0 for v in values):
         raise ValueError(
             f"{name} must be positive definite (entries > 0), got {values}"
         )
+
+
+@dataclass
+class Sim2Settings(CommonScenario):
+    """The Simulation II scenario: the paper's values, plus the choices it leaves open.
+
+    The shared fields (method, variation, periods, grid, integrator, ...) are
+    CommonScenario's. Loaded from YAML with ``yaml_load_typed``. The defaults
+    are the paper's 2-DOF arm in the x-z plane; ``robot`` and ``task_space``
+    put any arm in a 2-D or 3-D task (``scenarios/panda_circle.yaml``).
+    """
+
+    # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
+    law: str = RECOMMENDED_LAW
+    # period schedule: 'table1' (the paper) or 'gaussian'
+    periods: str = "table1"
+    # beta_0 .. beta_m
+    learning_rates: list[float] = field(
+        default_factory=lambda: [0.25, 0.2, 0.18, 0.16, 0.14]
+    )
+    # diagonals of K_h (N/m), K_p (N/m), K_v (N s/m), one entry per task coordinate
+    human_stiffness: list[float] = field(default_factory=lambda: [0.12, 0.14])
+    impedance_stiffness: list[float] = field(default_factory=lambda: [20.0, 30.0])
+    impedance_damping: list[float] = field(default_factory=lambda: [6.8, 7.5])
+    # Lambda (1/s): how fast the controller pulls the arm onto the model (7) at a
+    # trial's start; it fades (time constant constraint_settle_s) to
+    # holding_rate, which only has to hold z = 0 once it is reached
+    constraint_rate: float = 100.0
+    holding_rate: float = 10.0
+    constraint_settle_s: float = 0.1
+    # X_h (the human's desired path) and X_r(1), in task time and task
+    # coordinates; untagged: an ellipse, or !LissajousTrajectory {...}
+    human_path: TaskPath = field(default_factory=human_desired)
+    first_reference: TaskPath = field(default_factory=first_reference)
+    # A: every trial starts here, at rest (m, task coordinates)
+    start_point_m: list[float] = field(default_factory=lambda: [0.6, 0.0])
+    # joint angles (rad) that start the start point's inverse kinematics (they
+    # pick the branch), one per task joint in the plant's order
+    start_joint_guess: list[float] = field(default_factory=lambda: [1.4, -2.8])
+    # the paper arm's URDF (empty: the bundled urdf/two_link_arm.urdf) and
+    # end-effector frame; kept for the paper's scenario file, robot.* is the
+    # general form (give one or the other)
+    urdf_path: str = ""
+    end_effector_frame: str = "end_effector"
+    # the arm: model file, packages, base pose, end effector, task joints
+    robot: RobotSpec = field(default_factory=RobotSpec)
+    # task coordinates: world axes 'xz' (the paper's plane), 'xy', 'yz' or 'xyz'
+    task_space: str = "xz"
+    # redundant arms: the null-space posture term's stiffness (1/s^2) and damping
+    # (1/s), pulling towards the start posture without disturbing the task
+    posture_stiffness: float = 25.0
+    posture_damping: float = 10.0
+    # the run stops when the smallest singular value of J (m/rad) falls below this
+    singular_value_min: float = 1e-3
+    # Meshcat: the force arrow's length per newton (m/N)
+    force_arrow_m_per_n: float = 10.0
+
+    def robot_spec(self) -> RobotSpec:
+        """``robot``, with the paper's ``urdf_path``/``end_effector_frame`` applied."""
+        default = RobotSpec()
+        spec = RobotSpec(**{**self.robot.__dict__})
+        if self.urdf_path:
+            if self.robot.model:
+                raise ValueError("give urdf_path or robot.model, not both")
+            spec.model = self.urdf_path
+        if self.end_effector_frame != default.end_effector_frame:
+            if self.robot.end_effector_frame != default.end_effector_frame:
+                raise ValueError(
+                    "give end_effector_frame or robot.end_effector_frame, not both"
+                )
+            spec.end_effector_frame = self.end_effector_frame
+        return spec
+
+    @property
+    def task(self) -> TaskSpace:
+        return TaskSpace(self.task_space)
+
+    def validate(self) -> None:
+        """Raises ValueError with a one-line message for the first bad field."""
+        self.validate_common()
+        if self.law not in SIM2_LAWS:
+            raise ValueError(
+                f"unknown law {self.law!r}; choose one of {', '.join(SIM2_LAWS)}"
+            )
+        if self.periods not in SIM2_PERIOD_SCHEDULES:
+            raise ValueError(
+                f"unknown periods {self.periods!r}; choose one of "
+                + ", ".join(SIM2_PERIOD_SCHEDULES)
+            )
+        if self.task_space not in TASK_SPACES:
+            raise ValueError(
+                f"unknown task_space {self.task_space!r}; choose one of "
+                + ", ".join(TASK_SPACES)
+            )
+        n = self.task.dimension
+        for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+            check_positive_diagonal(name, getattr(self, name), n)
+        for name in ("constraint_rate", "constraint_settle_s"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if not 0 < self.holding_rate <= self.constraint_rate:
+            raise ValueError(
+                f"holding_rate must be in (0, constraint_rate], got {self.holding_rate}"
+            )
+        if not np.isfinite(self.force_arrow_m_per_n) or self.force_arrow_m_per_n <= 0:
+            raise ValueError(
+                f"force_arrow_m_per_n must be positive, got {self.force_arrow_m_per_n}"
+            )
+        for name in ("posture_stiffness", "posture_damping", "singular_value_min"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be >= 0, got {value}")
+        self.human_path.validate("human_path", n)
+        self.first_reference.validate("first_reference", n)
+        if len(self.start_point_m) != n:
+            raise ValueError(
+                f"start_point_m needs {n} entries for the {self.task_space} task, "
+                f"got {len(self.start_point_m)}"
+            )
+        for name in ("start_point_m", "start_joint_guess"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"{name} must be finite")
+        self.robot_spec().validate()
+
+    @property
+    def Kh(self) -> np.ndarray:
+        return np.diag(self.human_stiffness)
+
+    @property
+    def Kp(self) -> np.ndarray:
+        return np.diag(self.impedance_stiffness)
+
+    @property
+    def Kv(self) -> np.ndarray:
+        return np.diag(self.impedance_damping)
+
+    def trial_periods(self) -> np.ndarray:
+        listed = self.listed_periods()
+        if listed is not None:
+            return listed
+        return SIM2_PERIOD_SCHEDULES[self.periods](self)
+
+    def make_law(self):
+        try:
+            return SIM2_LAWS[self.law](self)
+        except KeyError:
+            raise ValueError(
+                f"unknown law {self.law!r}; choose one of {', '.join(SIM2_LAWS)}"
+            ) from None
+
+    def make_ilc(self) -> PeriodVaryingILC:
+        return PeriodVaryingILC(
+            self.grid(), make_alignment(self.method), self.make_law()
+        )
+
+    def system_CB(self) -> np.ndarray:
+        """C B of the learning system (14): B = K_h K_v^-1, C = I."""
+        return self.Kh @ np.linalg.inv(self.Kv)
+
+    def bound(self) -> float:
+        """Bound (24) of the chosen law."""
+        return self.make_law().bound(self.system_CB())
+
+
+# ---- loading ---------------------------------------------------------------------
+SIMULATIONS = {"sim1": Sim1Settings, "sim2": Sim2Settings}
+
+
+def scenario_class(simulation: str):
+    try:
+        return SIMULATIONS[simulation]
+    except KeyError:
+        raise ScenarioError(
+            f"unknown simulation {simulation!r}; choose one of {', '.join(SIMULATIONS)}"
+        ) from None
+
+
+def load_scenario(simulation: str, path: Path | str | None = None):
+    """The scenario of ``simulation`` from a YAML file (defaults when None)."""
+    schema = scenario_class(simulation)
+    if path is None:
+        return schema()
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ScenarioError(f"cannot read scenario {path}: {error.strerror}") from None
+    return parse_scenario(simulation, text, label=str(path))
+
+
+def parse_scenario(simulation: str, text: str, label: str = "scenario"):
+    schema = scenario_class(simulation)
+    try:
+        return yaml_load_typed(schema=schema, data=text, defaults=schema())
+    except Exception as error:  # PyYAML, Drake's schema checks, type conversions
+        message = " ".join(str(error).split())
+        raise ScenarioError(f"{label}: {message}") from None
+
+
+def dump_scenario(scenario) -> str:
+    return yaml_dump_typed(scenario)
 
 
 def bound_warning(scenario) -> str | None:
@@ -220,9 +437,16 @@ def bound_warning(scenario) -> str | None:
 
 
 __all__ = [
-    "ScenarioError",
-    "bound_warning",
+    "METHODS",
+    "RECOMMENDED_LAW",
+    "SIM2_LAWS",
+    "SIM2_PERIOD_SCHEDULES",
+    "SIMULATIONS",
     "CommonScenario",
+    "ScenarioError",
+    "Sim1Settings",
+    "Sim2Settings",
+    "bound_warning",
     "check_positive_diagonal",
     "dump_scenario",
     "load_scenario",

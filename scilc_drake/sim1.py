@@ -1,76 +1,33 @@
 """Simulation I: the scalar nonlinear system, proposed (stretch) vs zero-fill."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, Gain
 
-from scilc_drake.ilc import (
-    DTypeLaw,
-    LearningGrid,
-    PeriodVaryingILC,
-    Variation,
-    convergence_bound,
-    make_alignment,
+from scilc_drake.experiment import (
+    PLAYED,
+    TrialLog,
+    add_loggers,
+    make_learner,
+    make_simulator,
+    run_learning,
 )
-from scilc_drake.scenarios import CommonScenario
+from scilc_drake.ilc import Variation
+from scilc_drake.results import error_metrics, iteration_key
+from scilc_drake.scenarios import Sim1Settings
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
+
+__all__ = ["Sim1Settings", "Sim1Experiment", "build_sim1_diagram", "run_sim1"]
 
 
 def sim1_desired_output(task_time_s):
     """y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7) (Simulation I)."""
     return np.sin(0.5 * np.pi * task_time_s) + np.sin(2 * np.pi * task_time_s / 7)
-
-
-@dataclass
-class Sim1Settings(CommonScenario):
-    """The Simulation I scenario: the paper's values, plus the choices it leaves open.
-
-    The shared fields (method, variation, periods, grid, integrator, ...) are
-    CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
-    """
-
-    iterations: int = 60
-    integrator_accuracy: float = 1e-5
-    divergence_max_error: float = 1e3
-    # beta_0 .. beta_m
-    learning_rates: list[float] = field(
-        default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
-    )
-    # the plant dx/dt = a sin x + b cos x + B u, y = C x, eq. (15)
-    sin_coefficient: float = 0.5
-    cos_coefficient: float = 0.8
-    input_gain: float = 12.0
-    output_gain: float = 0.05
-    # x(0)
-    initial_state: float = 0.0
-
-    def validate(self) -> None:
-        """Raises ValueError with a one-line message for the first bad field."""
-        self.validate_common()
-        for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
-                     "initial_state"):  # fmt: skip
-            if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite")
-
-    def trial_periods(self) -> np.ndarray:
-        listed = self.listed_periods()
-        return self.gaussian() if listed is None else listed
-
-    def make_ilc(self) -> PeriodVaryingILC:
-        grid = LearningGrid.from_step(self.desired_period_s, self.grid_step_s)
-        return PeriodVaryingILC(
-            grid, make_alignment(self.method), DTypeLaw(self.learning_rates)
-        )
-
-    def bound(self) -> float:
-        """Bound (24) with C B (0.05 * 12 = 0.6 in the paper)."""
-        return convergence_bound(
-            self.learning_rates, self.output_gain * self.input_gain
-        )
 
 
 @dataclass
@@ -100,7 +57,7 @@ def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
     )
     learner = builder.AddNamedSystem(
         "learner",
-        settings.make_learner(settings.make_ilc(), 0.0),  # u_0 = 0
+        make_learner(settings, settings.make_ilc(), 0.0),  # u_0 = 0
     )
     desired = builder.AddNamedSystem(
         "desired",
@@ -122,7 +79,8 @@ def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
     builder.Connect(negate.get_output_port(), error.get_input_port(1))
     builder.Connect(error.get_output_port(), learner.GetInputPort("learning_signal"))
 
-    loggers = settings.add_loggers(
+    loggers = add_loggers(
+        settings,
         builder,
         {
             "output": plant.GetOutputPort("output"),
@@ -130,6 +88,55 @@ def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
         },
     )
     return Sim1Diagram(builder.Build(), plant, learner, loggers)
+
+
+@dataclass
+class Sim1Experiment:
+    """Simulation I as the trial loop runs it (see experiment.Experiment)."""
+
+    settings: Sim1Settings
+    parts: Sim1Diagram
+    simulator: Simulator
+
+    @property
+    def diagram(self) -> Diagram:
+        return self.parts.diagram
+
+    @property
+    def learner(self) -> IterativeLearner:
+        return self.parts.learner
+
+    @property
+    def loggers(self) -> dict:
+        return self.parts.loggers
+
+    def reset_physical_state(self, context: Context) -> None:
+        plant_context = self.parts.plant.GetMyMutableContextFromRoot(context)
+        plant_context.SetContinuousState([self.settings.initial_state])
+
+    def measure(self, trial: TrialLog) -> tuple[dict, dict]:
+        output, desired = trial.values("output")[:, 0], trial.values("desired")[:, 0]
+        record = {"iteration": trial.iteration, "period": trial.period_s}
+        record.update(error_metrics(desired - output))
+        i = trial.iteration
+        arrays = {
+            iteration_key("time", i): trial.times("output"),
+            iteration_key("output", i): output,
+            iteration_key("desired", i): desired,
+            iteration_key("input", i): trial.values(PLAYED)[:, 0],
+        }
+        return record, arrays
+
+    def summary_header(self) -> dict:
+        settings = self.settings
+        return {
+            "simulation": "sim1",
+            "method": settings.method,
+            "variation": settings.variation,
+            "seed": settings.seed,
+            "bound_24": settings.bound(),
+            "C_B": settings.system_CB(),
+        }
 
 
 def run_sim1(
@@ -146,49 +153,17 @@ def run_sim1(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    from scilc_drake.experiment import PLAYED, run_learning
-    from scilc_drake.results import error_metrics, iteration_key
-
     settings.validate()
     periods = settings.trial_periods()
     parts = build_sim1_diagram(settings)
-    simulator = settings.make_simulator(parts.diagram)
-
-    def reset_plant(context):
-        plant_context = parts.plant.GetMyMutableContextFromRoot(context)
-        plant_context.SetContinuousState([settings.initial_state])
-
-    def measure(trial):
-        output, desired = trial.values("output")[:, 0], trial.values("desired")[:, 0]
-        record = {"iteration": trial.iteration, "period": trial.period_s}
-        record.update(error_metrics(desired - output))
-        i = trial.iteration
-        arrays = {
-            iteration_key("time", i): trial.times("output"),
-            iteration_key("output", i): output,
-            iteration_key("desired", i): desired,
-            iteration_key("input", i): trial.values(PLAYED)[:, 0],
-        }
-        return record, arrays
-
-    header = {
-        "simulation": "sim1",
-        "method": settings.method,
-        "variation": settings.variation,
-        "seed": settings.seed,
-        "bound_24": settings.bound(),
-        "C_B": settings.output_gain * settings.input_gain,
-    }
+    experiment = Sim1Experiment(
+        settings, parts, make_simulator(settings, parts.diagram)
+    )
     checkpoint = run_learning(
-        parts.diagram,
-        simulator,
-        parts.learner,
-        parts.loggers,
+        experiment,
         periods,
-        reset_plant,
-        measure,
         settings,
-        header,
+        experiment.summary_header(),
         out=out,
         resume=resume,
         progress=progress,

@@ -1,61 +1,152 @@
-"""Planar task trajectories with closed-form derivatives (no Drake import)."""
+"""Task-space paths with closed-form derivatives, in 2-D or 3-D (no Drake import).
+
+A path is X(t) in task coordinates (the task space's n axes, see
+:mod:`scilc_drake.task_space`), played in task time. Every path class has the
+same methods, so the human, the learner's first reference and the plots take
+any of them:
+
+- ``position(t)``, ``velocity(t)``, ``acceleration(t)``: vectorised, (n,) for a
+  scalar time and (k, n) for k times;
+- ``position_and_velocity(t, rate)``: one time, as 2n plain floats (the
+  per-step path of a simulation: positions, then velocities times ``rate``);
+- ``dimension`` and ``validate(label, dimension)``.
+
+A scenario picks one with a YAML tag (``!LissajousTrajectory {...}``); an
+untagged mapping is an :class:`EllipseTrajectory` (the paper's circles).
+"""
 
 import math
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
 
 
+def _plane_axes(
+    first_axis, second_axis, dimension: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two unit vectors spanning a path's plane; the task's first two axes when empty."""
+    first = (
+        np.eye(dimension)[0] if len(first_axis) == 0 else np.asarray(first_axis, float)
+    )
+    second = (
+        np.eye(dimension)[1]
+        if len(second_axis) == 0
+        else np.asarray(second_axis, float)
+    )
+    return first, second
+
+
+def _check_plane(label: str, center, first_axis, second_axis, dimension: int | None):
+    n = len(center)
+    if n not in (2, 3):
+        raise ValueError(f"{label}: center_m needs 2 or 3 entries, got {n}")
+    if dimension is not None and n != dimension:
+        raise ValueError(
+            f"{label}: a {n}-D path for a {dimension}-D task (center_m has {n} entries)"
+        )
+    for name, axis in (("first_axis", first_axis), ("second_axis", second_axis)):
+        if len(axis) not in (0, n):
+            raise ValueError(
+                f"{label}: {name} needs {n} entries (or none), got {len(axis)}"
+            )
+        if len(axis) and not np.all(np.isfinite(axis)):
+            raise ValueError(f"{label}: {name} must be finite")
+    first, second = _plane_axes(first_axis, second_axis, n)
+    for name, axis in (("first_axis", first), ("second_axis", second)):
+        if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+            raise ValueError(
+                f"{label}: {name} must be a unit vector, got {axis.tolist()}"
+            )
+    if abs(float(first @ second)) > 1e-6:
+        raise ValueError(f"{label}: first_axis and second_axis must be orthogonal")
+
+
 @dataclass
 class EllipseTrajectory:
-    """X(t) = centre + [a cos(w t), b sin(w t)] (m), the paper's circles.
+    """X(t) = c + a cos(w t) u1 + b sin(w t) u2 (m): the paper's circles, in any plane.
 
     Args:
-        center_m: the centre (x, y).
+        center_m: the centre c, 2 or 3 entries (the task's dimension).
         semi_axes_m: (a, b); a circle when equal.
         angular_rate: w (rad/s); the paper's 0.2 pi is one turn in Td = 10 s.
+        first_axis, second_axis: the unit vectors u1, u2 (orthogonal) of the
+            ellipse's plane, in task coordinates; empty means the task's first
+            and second axes (the paper's X and Y).
     """
 
     center_m: list[float] = field(default_factory=lambda: [0.4, 0.0])
     semi_axes_m: list[float] = field(default_factory=lambda: [0.2, 0.2])
     angular_rate: float = 0.2 * np.pi
+    first_axis: list[float] = field(default_factory=list)
+    second_axis: list[float] = field(default_factory=list)
 
-    def _phase(self, time_s):
-        return self.angular_rate * np.asarray(time_s, dtype=float)
+    @property
+    def dimension(self) -> int:
+        return len(self.center_m)
+
+    def _planar_default(self) -> bool:
+        return self.dimension == 2 and not self.first_axis and not self.second_axis
+
+    def _combine(self, along_first, along_second, with_center: bool) -> np.ndarray:
+        """c + along_first u1 + along_second u2 (or without c), stacked per time."""
+        u1, u2 = _plane_axes(self.first_axis, self.second_axis, self.dimension)
+        center = np.asarray(self.center_m, float) if with_center else 0.0
+        along_first = np.asarray(along_first, float)[..., None]
+        along_second = np.asarray(along_second, float)[..., None]
+        return center + along_first * u1 + along_second * u2
 
     def position(self, time_s) -> np.ndarray:
-        """(2,) for a scalar time, (n, 2) for n times."""
+        """(n,) for a scalar time, (k, n) for k times."""
         a, b = self.semi_axes_m
-        if np.ndim(time_s) == 0:  # one time (a closed-form model's RHS): no stacking
-            phase = self.angular_rate * float(time_s)
-            return np.array(
+        if self._planar_default():
+            if (
+                np.ndim(time_s) == 0
+            ):  # one time (a closed-form model's RHS): no stacking
+                phase = self.angular_rate * float(time_s)
+                return np.array(
+                    [
+                        self.center_m[0] + a * np.cos(phase),
+                        self.center_m[1] + b * np.sin(phase),
+                    ]
+                )
+            phase = self.angular_rate * np.asarray(time_s, dtype=float)
+            return np.stack(
                 [
                     self.center_m[0] + a * np.cos(phase),
                     self.center_m[1] + b * np.sin(phase),
-                ]
+                ],
+                axis=-1,
             )
-        phase = self._phase(time_s)
-        return np.stack(
-            [
-                self.center_m[0] + a * np.cos(phase),
-                self.center_m[1] + b * np.sin(phase),
-            ],
-            axis=-1,
-        )
+        phase = self.angular_rate * np.asarray(time_s, dtype=float)
+        return self._combine(a * np.cos(phase), b * np.sin(phase), True)
 
     def velocity(self, time_s) -> np.ndarray:
         a, b = self.semi_axes_m
         w = self.angular_rate
-        if np.ndim(time_s) == 0:
-            phase = w * float(time_s)
-            return np.array([-a * w * np.sin(phase), b * w * np.cos(phase)])
-        phase = self._phase(time_s)
-        return np.stack([-a * w * np.sin(phase), b * w * np.cos(phase)], axis=-1)
+        if self._planar_default():
+            if np.ndim(time_s) == 0:
+                phase = w * float(time_s)
+                return np.array([-a * w * np.sin(phase), b * w * np.cos(phase)])
+            phase = w * np.asarray(time_s, dtype=float)
+            return np.stack([-a * w * np.sin(phase), b * w * np.cos(phase)], axis=-1)
+        phase = w * np.asarray(time_s, dtype=float)
+        return self._combine(-a * w * np.sin(phase), b * w * np.cos(phase), False)
 
-    def position_and_velocity(
-        self, time_s: float, rate: float = 1.0
-    ) -> tuple[float, float, float, float]:
-        """(x, y, dx/dt, dy/dt) at one time, as floats (the per-step path).
+    def acceleration(self, time_s) -> np.ndarray:
+        a, b = self.semi_axes_m
+        w = self.angular_rate
+        phase = w * np.asarray(time_s, dtype=float)
+        if self._planar_default():
+            return np.stack(
+                [-a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase)], axis=-1
+            )
+        return self._combine(
+            -a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase), False
+        )
+
+    def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
+        """(x, y[, z], dx/dt, dy/dt[, dz/dt]) at one time, as floats.
 
         The derivatives are multiplied by ``rate``, d(time_s)/dt, when the path is
         played at another pace.
@@ -64,25 +155,112 @@ class EllipseTrajectory:
         w = self.angular_rate
         phase = w * time_s
         cos, sin = math.cos(phase), math.sin(phase)
-        return (
-            self.center_m[0] + a * cos,
-            self.center_m[1] + b * sin,
-            -rate * a * w * sin,
-            rate * b * w * cos,
-        )
+        if self._planar_default():
+            return (
+                self.center_m[0] + a * cos,
+                self.center_m[1] + b * sin,
+                -rate * a * w * sin,
+                rate * b * w * cos,
+            )
+        position = self._combine(a * cos, b * sin, True)
+        velocity = self._combine(-rate * a * w * sin, rate * b * w * cos, False)
+        return (*position.tolist(), *velocity.tolist())
 
-    def acceleration(self, time_s) -> np.ndarray:
-        phase, w = self._phase(time_s), self.angular_rate
-        a, b = self.semi_axes_m
-        return np.stack([-a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase)], axis=-1)
-
-    def validate(self, label: str) -> None:
-        if len(self.center_m) != 2 or len(self.semi_axes_m) != 2:
-            raise ValueError(f"{label}: center_m and semi_axes_m need two entries each")
+    def validate(self, label: str, dimension: int | None = None) -> None:
+        if len(self.semi_axes_m) != 2:
+            raise ValueError(f"{label}: semi_axes_m needs two entries")
         if not np.all(
             np.isfinite([*self.center_m, *self.semi_axes_m, self.angular_rate])
         ):
             raise ValueError(f"{label}: every entry must be finite")
+        _check_plane(label, self.center_m, self.first_axis, self.second_axis, dimension)
+
+
+@dataclass
+class LissajousTrajectory:
+    """X(t) = c + A1 sin(w1 t + phi1) u1 + A2 sin(w2 t + phi2) u2 (m), in any plane.
+
+    With w2 = 2 w1 and phi1 = phi2 = 0 it is a figure-eight through c (the
+    default: one figure-eight in 10 s). Starts at c + A1 sin(phi1) u1 + A2 sin(phi2) u2.
+
+    Args:
+        center_m: c, 2 or 3 entries.
+        amplitudes_m: (A1, A2).
+        angular_rates: (w1, w2) in rad/s.
+        phases_rad: (phi1, phi2).
+        first_axis, second_axis: u1, u2 as for :class:`EllipseTrajectory`.
+    """
+
+    center_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    amplitudes_m: list[float] = field(default_factory=lambda: [0.1, 0.05])
+    angular_rates: list[float] = field(
+        default_factory=lambda: [0.2 * np.pi, 0.4 * np.pi]
+    )
+    phases_rad: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    first_axis: list[float] = field(default_factory=list)
+    second_axis: list[float] = field(default_factory=list)
+
+    @property
+    def dimension(self) -> int:
+        return len(self.center_m)
+
+    def _combine(self, along_first, along_second, with_center: bool) -> np.ndarray:
+        u1, u2 = _plane_axes(self.first_axis, self.second_axis, self.dimension)
+        center = np.asarray(self.center_m, float) if with_center else 0.0
+        return (
+            center
+            + np.asarray(along_first, float)[..., None] * u1
+            + np.asarray(along_second, float)[..., None] * u2
+        )
+
+    def _phases(self, time_s):
+        time_s = np.asarray(time_s, dtype=float)
+        (w1, w2), (p1, p2) = self.angular_rates, self.phases_rad
+        return w1 * time_s + p1, w2 * time_s + p2
+
+    def position(self, time_s) -> np.ndarray:
+        (A1, A2), (phase1, phase2) = self.amplitudes_m, self._phases(time_s)
+        return self._combine(A1 * np.sin(phase1), A2 * np.sin(phase2), True)
+
+    def velocity(self, time_s) -> np.ndarray:
+        (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
+        phase1, phase2 = self._phases(time_s)
+        return self._combine(A1 * w1 * np.cos(phase1), A2 * w2 * np.cos(phase2), False)
+
+    def acceleration(self, time_s) -> np.ndarray:
+        (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
+        phase1, phase2 = self._phases(time_s)
+        return self._combine(
+            -A1 * w1**2 * np.sin(phase1), -A2 * w2**2 * np.sin(phase2), False
+        )
+
+    def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
+        (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
+        (p1, p2) = self.phases_rad
+        phase1, phase2 = w1 * time_s + p1, w2 * time_s + p2
+        position = self._combine(A1 * math.sin(phase1), A2 * math.sin(phase2), True)
+        velocity = self._combine(
+            rate * A1 * w1 * math.cos(phase1), rate * A2 * w2 * math.cos(phase2), False
+        )
+        return (*position.tolist(), *velocity.tolist())
+
+    def validate(self, label: str, dimension: int | None = None) -> None:
+        for name in ("amplitudes_m", "angular_rates", "phases_rad"):
+            if len(getattr(self, name)) != 2:
+                raise ValueError(f"{label}: {name} needs two entries")
+        values = [
+            *self.center_m,
+            *self.amplitudes_m,
+            *self.angular_rates,
+            *self.phases_rad,
+        ]
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"{label}: every entry must be finite")
+        _check_plane(label, self.center_m, self.first_axis, self.second_axis, dimension)
+
+
+# What a scenario's path field may hold (YAML: untagged = the first, an ellipse).
+TaskPath = typing.Union[EllipseTrajectory, LissajousTrajectory]  # noqa: UP007 (Drake's YAML reads typing.Union)
 
 
 # Simulation II of the paper.

@@ -1,9 +1,15 @@
 """Meshcat drawing for Simulation II: the arm, the paths, the force, a recording.
 
 Live (``scilc sim2 --meshcat``): a MeshcatVisualizer in the diagram draws the arm
+(its URDF's visual geometry: the Panda's meshes, the paper arm's cylinders)
 while it moves and a ForceArrowVisualizer the force F_h as an arrow; after each
-trial the human's desired circle, the trial's reference X_r and actual path X
-are drawn as lines.
+trial the human's desired path, the trial's reference X_r and actual path X
+are drawn as lines. Task vectors (2-D or 3-D) become world points through the
+scenario's task space.
+
+The paper's arm in its x-z plane is shown in Meshcat's 2-D mode, looking at the
+plane from -y (lines drawn nearer the viewer so the arm does not hide them);
+any other arm or task in 3-D, the camera looking at the desired path.
 
 Recording (``--record FILE.html``): after the run, the logged joint angles and
 forces are replayed into one Meshcat animation, trial after trial on one time
@@ -13,6 +19,7 @@ visible only during that trial, and saved as a self-contained HTML file.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -29,31 +36,79 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from scilc_drake.arm import add_arm, plane_to_world
+from scilc_drake.results import iteration_key, iterations_in, write_text
+from scilc_drake.robot import add_robot
+from scilc_drake.task_space import TaskSpace
 
 DESIRED_COLOR = Rgba(0.85, 0.1, 0.1, 1.0)  # the paper draws X_d in red
 REFERENCE_COLOR = Rgba(0.2, 0.4, 0.95, 1.0)
 ACTUAL_COLOR = Rgba(0.1, 0.65, 0.2, 1.0)
 FORCE_COLOR = Rgba(0.6, 0.1, 0.7, 1.0)
-FORCE_SCALE_M_PER_N = 10.0  # arrow length per newton
 # The paper's X-Y plane is the world x-z plane; the 2-D view looks at it from -y.
 VIEW_BOUNDS_M = dict(xmin=-1.2, xmax=2.0, ymin=-0.8, ymax=2.4)
+
+
+@dataclass(frozen=True)
+class SceneView:
+    """How task vectors are drawn: the task space, the 2-D mode, the arrow scale.
+
+    Args:
+        task: the task space (task vector -> world point).
+        planar: Meshcat's 2-D mode looking from -y (the paper's x-z plane);
+            lines and the arrow are then moved towards the viewer.
+        force_scale_m_per_n: the force arrow's length per newton.
+        camera_target_m: where a 3-D camera looks (world), or None.
+    """
+
+    task: TaskSpace = field(default_factory=TaskSpace)
+    planar: bool = True
+    force_scale_m_per_n: float = 10.0
+    camera_target_m: tuple[float, float, float] | None = None
+
+    def world_points(self, task_points, lift_m: float = 0.0) -> np.ndarray:
+        """(k, n) task points -> (3, k) world vertices (moved towards -y when planar)."""
+        world = self.task.to_world(np.atleast_2d(task_points))
+        if self.planar:
+            world[:, 1] -= lift_m
+        return world.T
+
+
+def scene_view(settings) -> SceneView:
+    """The view of a Simulation II scenario: 2-D for the paper's arm in x-z."""
+    planar = settings.task_space == "xz" and not settings.robot_spec().model
+    times = np.linspace(0.0, settings.desired_period_s, 50)
+    target = settings.task.to_world(settings.human_path.position(times).mean(axis=0))
+    return SceneView(
+        settings.task, planar, settings.force_arrow_m_per_n, tuple(target.tolist())
+    )
 
 
 def add_arm_visualization(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
     meshcat: Meshcat,
+    view: SceneView | TaskSpace | None = None,
     publish_period_s=1 / 30,
 ) -> MeshcatVisualizer:
-    """A MeshcatVisualizer for the arm, and the 2-D view of the task plane."""
-    meshcat.Set2dRenderMode(**VIEW_BOUNDS_M)
+    """A MeshcatVisualizer for the arm (illustration geometry), and the view."""
+    if view is None or isinstance(view, TaskSpace):
+        view = SceneView(view or TaskSpace())
+    set_view(meshcat, view)
     return MeshcatVisualizer.AddToBuilder(
         builder,
         scene_graph,
         meshcat,
         MeshcatVisualizerParams(publish_period=publish_period_s),
     )
+
+
+def set_view(meshcat: Meshcat, view: SceneView) -> None:
+    if view.planar:
+        meshcat.Set2dRenderMode(**VIEW_BOUNDS_M)
+        return
+    if view.camera_target_m is not None:
+        target = np.asarray(view.camera_target_m)
+        meshcat.SetCameraPose(target + np.array([1.6, -1.2, 0.9]), target)
 
 
 class ForceArrowVisualizer(LeafSystem):
@@ -68,15 +123,25 @@ class ForceArrowVisualizer(LeafSystem):
 
     Args:
         meshcat: where to draw.
-        kinematics: the arm's kinematics (X from the state).
+        kinematics: the arm's kinematics (X from the state; its task space).
         publish_period_s: how often the arrow moves.
+        view: how task vectors are drawn (the kinematics' task space, planar,
+            10 m/N, when None).
     """
 
-    def __init__(self, meshcat: Meshcat, kinematics, publish_period_s: float = 1 / 30):
+    def __init__(
+        self,
+        meshcat: Meshcat,
+        kinematics,
+        publish_period_s: float = 1 / 30,
+        view: SceneView | None = None,
+    ):
         super().__init__()
         self._meshcat = meshcat
         self._kinematics = kinematics
-        self._force_port = self.DeclareVectorInputPort("interaction_force", 2)
+        self._view = view or SceneView(kinematics.task_space)
+        dimension = kinematics.task_space.dimension
+        self._force_port = self.DeclareVectorInputPort("interaction_force", dimension)
         self._state_port = self.DeclareVectorInputPort(
             "estimated_state", kinematics.plant.num_multibody_states()
         )
@@ -85,38 +150,42 @@ class ForceArrowVisualizer(LeafSystem):
 
     def _draw(self, context) -> None:
         position, _, _ = self._kinematics.motion(self._state_port.Eval(context))
-        set_force_arrow(self._meshcat, position, self._force_port.Eval(context))
+        set_force_arrow(
+            self._meshcat, position, self._force_port.Eval(context), view=self._view
+        )
 
 
-def _path_vertices(points_2d: np.ndarray, lift_m: float) -> np.ndarray:
-    """(n, 2) plane points -> (3, n) world vertices, moved toward the viewer (-y).
-
-    The actual path is drawn nearest, then the reference, then the desired path.
-    """
-    points_2d = np.asarray(points_2d)
-    return np.vstack(
-        [points_2d[:, 0], np.full(len(points_2d), -lift_m), points_2d[:, 1]]
-    )
-
-
-def draw_desired_path(meshcat: Meshcat, desired_path, desired_period_s: float) -> None:
+def draw_desired_path(
+    meshcat: Meshcat,
+    desired_path,
+    desired_period_s: float,
+    view: SceneView | None = None,
+) -> None:
+    view = view or SceneView()
     times = np.linspace(0, desired_period_s, 200)
     meshcat.SetLine(
         "paths/desired",
-        _path_vertices(desired_path.position(times), 0.3),
+        view.world_points(desired_path.position(times), 0.3),
         3.0,
         DESIRED_COLOR,
     )
 
 
 def draw_trial_paths(
-    meshcat: Meshcat, prefix: str, reference: np.ndarray, actual: np.ndarray
+    meshcat: Meshcat,
+    prefix: str,
+    reference: np.ndarray,
+    actual: np.ndarray,
+    view: SceneView | None = None,
 ) -> None:
     """Lines of one trial's reference X_r and actual path X."""
+    view = view or SceneView()
     meshcat.SetLine(
-        f"{prefix}/reference", _path_vertices(reference, 0.25), 2.0, REFERENCE_COLOR
+        f"{prefix}/reference", view.world_points(reference, 0.25), 2.0, REFERENCE_COLOR
     )
-    meshcat.SetLine(f"{prefix}/actual", _path_vertices(actual, 0.3), 2.0, ACTUAL_COLOR)
+    meshcat.SetLine(
+        f"{prefix}/actual", view.world_points(actual, 0.3), 2.0, ACTUAL_COLOR
+    )
 
 
 def _add_force_arrow(meshcat: Meshcat) -> None:
@@ -126,24 +195,25 @@ def _add_force_arrow(meshcat: Meshcat) -> None:
     meshcat.SetObject("force/tip", Sphere(0.03), FORCE_COLOR)
 
 
-def _force_arrow_poses(position_2d, force_2d):
+def _force_arrow_poses(position, force, view: SceneView):
     """(pose of /force, length) for an arrow from X along F_h."""
-    force = plane_to_world(force_2d)
-    length = max(FORCE_SCALE_M_PER_N * np.linalg.norm(force), 1e-6)
-    direction = (
-        force / np.linalg.norm(force)
-        if np.linalg.norm(force) > 0
-        else np.array([0, 0, 1.0])
-    )
+    force = view.task.to_world(force)
+    magnitude = np.linalg.norm(force)
+    length = max(view.force_scale_m_per_n * magnitude, 1e-6)
+    direction = force / magnitude if magnitude > 0 else np.array([0, 0, 1.0])
     rotation = RotationMatrix.MakeFromOneVector(direction, 2)
-    origin = plane_to_world(position_2d) + np.array([0.0, -0.35, 0.0])
+    origin = view.world_points(position, 0.35)[:, 0]
     return RigidTransform(rotation, origin), length
 
 
 def set_force_arrow(
-    meshcat: Meshcat, position_2d, force_2d, time_in_recording=None
+    meshcat: Meshcat,
+    position,
+    force,
+    time_in_recording=None,
+    view: SceneView | None = None,
 ) -> None:
-    pose, length = _force_arrow_poses(position_2d, force_2d)
+    pose, length = _force_arrow_poses(position, force, view or SceneView())
     meshcat.SetTransform("force", pose, time_in_recording)
     meshcat.SetTransform(
         "force/offset", RigidTransform([0, 0, length / 2]), time_in_recording
@@ -165,38 +235,37 @@ def record_run(
 
     Args:
         meshcat: the Meshcat to record in (its scene is replaced).
-        settings: the run's Sim2Settings (URDF, desired path, Td).
+        settings: the run's Sim2Settings (robot, task space, desired path, Td).
         trajectories: the run's trajectories (``time_007``, ``q_007``, ...).
         html_path: where to save the self-contained HTML (atomically), or None.
         frames_per_second: the recording's frame rate.
     """
-    from scilc_drake.results import write_text
-
     meshcat.Delete()
+    view = scene_view(settings)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    add_arm(plant, settings.urdf, end_effector_frame=settings.end_effector_frame)
+    add_robot(plant, settings.robot_spec())
     plant.Finalize()
     visualizer = add_arm_visualization(
-        builder, scene_graph, meshcat, 1.0 / frames_per_second
+        builder, scene_graph, meshcat, view, 1.0 / frames_per_second
     )
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    draw_desired_path(meshcat, settings.human_path, settings.desired_period_s)
+    draw_desired_path(meshcat, settings.human_path, settings.desired_period_s, view)
     _add_force_arrow(meshcat)
 
-    iterations = sorted(
-        int(key.split("_")[1]) for key in trajectories if key.startswith("time_")
-    )
+    iterations = iterations_in(trajectories)
     for i in iterations:
+        prefix = f"paths/trial_{i:03d}"
         draw_trial_paths(
             meshcat,
-            f"paths/trial_{i:03d}",
-            trajectories[f"X_r_{i:03d}"],
-            trajectories[f"X_{i:03d}"],
+            prefix,
+            trajectories[iteration_key("X_r", i)],
+            trajectories[iteration_key("X", i)],
+            view,
         )
-        meshcat.SetProperty(f"paths/trial_{i:03d}", "visible", False)
+        meshcat.SetProperty(prefix, "visible", False)
 
     visualizer.StartRecording(set_transforms_while_recording=False)
     # A property track holds its first key before it: every trial's path gets
@@ -205,8 +274,8 @@ def record_run(
         meshcat.SetProperty(f"paths/trial_{i:03d}", "visible", False, 0.0)
     offset_s = 0.0
     for i in iterations:
-        times = trajectories[f"time_{i:03d}"]
-        q, X, F = (trajectories[f"{name}_{i:03d}"] for name in ("q", "X", "F_h"))
+        times = trajectories[iteration_key("time", i)]
+        q, X, F = (trajectories[iteration_key(name, i)] for name in ("q", "X", "F_h"))
         frame_times = np.arange(0.0, times[-1], 1.0 / frames_per_second)
         prefix = f"paths/trial_{i:03d}"
         meshcat.SetProperty(prefix, "visible", True, offset_s)
@@ -215,7 +284,7 @@ def record_run(
             plant.SetPositions(plant_context, q[index])
             context.SetTime(offset_s + t)
             visualizer.ForcedPublish(visualizer.GetMyContextFromRoot(context))
-            set_force_arrow(meshcat, X[index], F[index], offset_s + t)
+            set_force_arrow(meshcat, X[index], F[index], offset_s + t, view)
         offset_s += times[-1]
         if i != iterations[-1]:
             meshcat.SetProperty(prefix, "visible", False, offset_s)

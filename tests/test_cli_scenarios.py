@@ -45,13 +45,18 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
     )
     assert status == 0 and err == ""
     assert parse_scenario(simulation, out) == load_scenario(simulation, path)
-    # The shipped file is exactly what show-scenario prints (below its comments).
+    # The shipped file is what show-scenario prints (below its comments); the
+    # paper's sim2 file predates the fields for other robots and tasks, which
+    # show-scenario prints too (their defaults are the paper's arm and circles).
     body = "".join(
         line
         for line in path.read_text().splitlines(keepends=True)
         if not line.startswith("#")
     )
-    assert body == out
+    printed = iter(out.splitlines())
+    assert all(line in printed for line in body.splitlines())  # in order
+    if simulation == "sim1":
+        assert body == out
     # ...and it is the paper's scenario, the defaults.
     assert load_scenario(simulation, path) == load_scenario(simulation)
     assert dump_scenario(parse_scenario(simulation, out)) == out
@@ -85,7 +90,7 @@ BAD_YAML = [
         "human_stiffness: [0.12, 0.0]\n",
         "human_stiffness must be positive definite",
     ),
-    ("sim2", "urdf_path: /no/such/arm.urdf\n", "urdf not found"),
+    ("sim2", "urdf_path: /no/such/arm.urdf\n", "not found: /no/such/arm.urdf"),
 ]
 
 

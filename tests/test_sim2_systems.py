@@ -16,6 +16,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scipy.integrate import solve_ivp
 
 from scilc_drake.arm import ArmKinematics, add_arm, plane_to_world
+from scilc_drake.experiment import make_simulator
 from scilc_drake.ilc import Variation
 from scilc_drake.sim2 import (
     Sim2Settings,
@@ -192,7 +193,8 @@ def closed_loop_with_known_force(constant, amplitude, angular_rate, duration):
         plant.get_applied_spatial_force_input_port(),
     )
     builder.Connect(
-        controller.GetOutputPort("actuation"), plant.get_actuation_input_port()
+        controller.GetOutputPort("generalized_force"),
+        plant.get_applied_generalized_force_input_port(),
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -284,7 +286,7 @@ def test_start_configuration_puts_the_end_effector_at_a():
     parts = build_sim2_diagram(settings)
     q = start_configuration(settings, parts.kinematics)
     np.testing.assert_allclose(hand_position(q), [0.6, 0.0], atol=1e-12)
-    settings.make_simulator(parts.diagram)  # a Simulator accepts the diagram
+    make_simulator(settings, parts.diagram)  # a Simulator accepts the diagram
 
 
 def test_unreachable_start_is_an_error():
@@ -345,10 +347,10 @@ ONE_JOINT_URDF = """<?xml version="1.0"?>
 """
 
 
-def test_controller_refuses_an_arm_that_is_not_2_dof():
+def test_controller_refuses_an_arm_with_fewer_joints_than_task_coordinates():
     plant = MultibodyPlant(0.0)
     (model,) = Parser(plant).AddModelsFromString(ONE_JOINT_URDF, "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", model))
     plant.Finalize()
-    with pytest.raises(ValueError, match="needs a 2-DOF arm; this plant has 1"):
+    with pytest.raises(ValueError, match="1 task joints, fewer than the task's 2"):
         ImpedanceController(plant, plant.GetFrameByName("arm", model), Kp, Kv)

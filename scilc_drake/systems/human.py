@@ -9,9 +9,9 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from scilc_drake.arm import PLANE_SLICE, ArmKinematics
+from scilc_drake.arm import ArmKinematics
 from scilc_drake.ilc import Variation
-from scilc_drake.trajectories import EllipseTrajectory
+from scilc_drake.trajectories import TaskPath
 
 
 class HumanPartner(LeafSystem):
@@ -34,15 +34,16 @@ class HumanPartner(LeafSystem):
     the plant's port of that name, so the human pushes the arm through the
     physics; ``interaction_force`` is what a force sensor at the end effector
     reads, and ``interaction_force_rate`` its time derivative
-    -K_h (Xdot - Xdot_h,i).
+    -K_h (Xdot - Xdot_h,i). Vectors are in the task space of ``kinematics``
+    (n = 2 or 3 coordinates); the applied force is zero off the task's axes.
 
     Args:
         plant: the arm's finalized plant (kinematics on a scratch context).
         end_effector: where the human holds the arm.
-        stiffness: K_h (2 x 2), positive definite.
-        desired_path: X_h as a function of task time: ``position(t)`` and
-            ``velocity(t)`` vectorised, ``position_and_velocity(t, rate)`` at one
-            time as floats (as EllipseTrajectory has them).
+        stiffness: K_h (n x n), positive definite.
+        desired_path: X_h as a function of task time (a path of
+            :mod:`scilc_drake.trajectories`: ``position(t)`` and ``velocity(t)``
+            vectorised, ``position_and_velocity(t, rate)`` at one time as floats).
         desired_period_s: Td.
         variation: how trial i's pace relates to Td.
         kinematics: an ArmKinematics to share with the controller (computes the
@@ -54,7 +55,7 @@ class HumanPartner(LeafSystem):
         plant: MultibodyPlant,
         end_effector: Frame,
         stiffness: np.ndarray,
-        desired_path: EllipseTrajectory,
+        desired_path: TaskPath,
         desired_period_s: float,
         variation: Variation,
         kinematics: ArmKinematics | None = None,
@@ -62,9 +63,28 @@ class HumanPartner(LeafSystem):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
         self._plant = plant
+        task_space = self._kinematics.task_space
+        dimension = task_space.dimension
+        self._rows = task_space.rows
         self._body_index = end_effector.body().index()
-        self._p_BoEo_B = end_effector.GetFixedPoseInBodyFrame().translation()
+        X_BE = end_effector.GetFixedPoseInBodyFrame()
+        offset = self._kinematics.offset_m
+        self._p_BoEo_B = (
+            X_BE.translation()
+            if offset is None or not np.any(offset)
+            else X_BE.multiply(np.asarray(offset, float))
+        )  # the point the human holds, in the body frame
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
+        if self.stiffness.shape != (dimension, dimension):
+            raise ValueError(
+                f"human stiffness must be {dimension} x {dimension} for the "
+                f"{task_space.axes} task, got {self.stiffness.shape}"
+            )
+        if desired_path.dimension != dimension:
+            raise ValueError(
+                f"a {desired_path.dimension}-D desired path for a {dimension}-D task"
+            )
+        self._dimension = dimension
         self._stiffness_list = self.stiffness.tolist()
         self._applied = ExternallyAppliedSpatialForce()
         self._applied.body_index = self._body_index
@@ -88,14 +108,18 @@ class HumanPartner(LeafSystem):
         self._interaction = self.DeclareCacheEntry(
             description="interaction force and its rate",
             value_producer=ValueProducer(
-                allocate=AbstractValue.Make(np.zeros((2, 2))).Clone,
-                calc=self._calc_interaction,
+                allocate=AbstractValue.Make(np.zeros((2, dimension))).Clone,
+                calc=(
+                    self._calc_interaction
+                    if dimension == 2
+                    else self._calc_interaction_general
+                ),
             ),
             prerequisites_of_calc=interaction_tickets,
         )
         self.DeclareVectorOutputPort(
             "interaction_force",
-            2,
+            dimension,
             lambda context, output: output.SetFromVector(
                 self._interaction.Eval(context)[0]
             ),
@@ -103,7 +127,7 @@ class HumanPartner(LeafSystem):
         )
         self.DeclareVectorOutputPort(
             "interaction_force_rate",
-            2,
+            dimension,
             lambda context, output: output.SetFromVector(
                 self._interaction.Eval(context)[1]
             ),
@@ -117,7 +141,7 @@ class HumanPartner(LeafSystem):
         )
         self.DeclareVectorOutputPort(
             "desired_position",
-            2,
+            dimension,
             self._calc_desired_position,
             {self.time_ticket(), self._trial_period_port.ticket()},
         )
@@ -125,7 +149,7 @@ class HumanPartner(LeafSystem):
     def desired_at(self, time_s, period_s: float) -> tuple[np.ndarray, np.ndarray]:
         """X_h,i and its time derivative at trial time(s) ``time_s`` of a trial of T_i.
 
-        Vectorised: (n,) times give (n, 2) arrays (used to evaluate logged trials).
+        Vectorised: (k,) times give (k, n) arrays (used to evaluate logged trials).
         """
         task_time = self._variation.task_time(time_s, period_s, self._desired_period_s)
         rate = self._variation.task_rate(period_s, self._desired_period_s)
@@ -135,7 +159,7 @@ class HumanPartner(LeafSystem):
         )
 
     def interaction_force_at(self, time_s, period_s: float, positions) -> np.ndarray:
-        """F_h (eq. 5) at logged times (n,) and end-effector positions (n, 2).
+        """F_h (eq. 5) at logged times (k,) and end-effector positions (k, n).
 
         The same expression the ``interaction_force`` port computes, vectorised: a
         run computes the force of a logged trial from its logged state rather
@@ -150,8 +174,24 @@ class HumanPartner(LeafSystem):
             context.get_time(), self._trial_period_port.Eval(context)[0]
         )
 
+    def _calc_interaction_general(self, context: Context, value: AbstractValue) -> None:
+        # Any task dimension, in NumPy.
+        position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
+        period_s = self._trial_period_port.Eval(context)[0]
+        Td = self._desired_period_s
+        path_state = self._desired_path.position_and_velocity(
+            self._variation.task_time(context.get_time(), period_s, Td),
+            self._variation.task_rate(period_s, Td),
+        )  # X_h,i and dX_h,i/dt
+        n = self._dimension
+        desired = np.array(path_state).reshape(2, n)
+        desired[0] -= position
+        desired[1] -= velocity
+        # eq. (5): F_h = -K_h (X - X_h,i); its rate -K_h (Xdot - Xdot_h,i)
+        value.set_value(desired @ self.stiffness.T)
+
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
-        # Runs at every integrator stage: 2-vector arithmetic in plain floats.
+        # A 2-D task, at every integrator stage: 2-vector arithmetic in plain floats.
         position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
         (x, y), (vx, vy) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
@@ -174,7 +214,9 @@ class HumanPartner(LeafSystem):
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
         # One ExternallyAppliedSpatialForce, reused: only its force changes.
-        self._force_world[PLANE_SLICE] = self._interaction.Eval(context)[0]  # [X, 0, Y]
+        self._force_world[self._rows] = self._interaction.Eval(context)[
+            0
+        ]  # e.g. [X, 0, Y]
         self._applied.F_Bq_W = SpatialForce(tau=self._zero_torque, f=self._force_world)
         output.set_value(self._applied_list)
 

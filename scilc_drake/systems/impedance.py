@@ -1,4 +1,9 @@
-"""The impedance controller of eq. (6), realising the impedance model (7)."""
+"""The impedance controller of eq. (6), realising the impedance model (7).
+
+For any serial arm (N joints) and task space (n = 2 or 3 coordinates): the
+2-DOF arm in a 2-D task (the paper's) runs a float-arithmetic fast path, any
+other combination the general NumPy path; both compute the same law.
+"""
 
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ class ImpedanceController(LeafSystem):
         - interaction_force
         - interaction_force_rate
         output_ports:
-        - actuation
+        - generalized_force
 
     **How (7) is realised.** Eq. (6) as printed,
     F = He e'' - Kv e' - Kp e + Ce e' + Ge, needs the acceleration e'' that the
@@ -45,28 +50,48 @@ class ImpedanceController(LeafSystem):
     The task-space command X''_cmd = X_r'' + e''_cmd becomes joint torques through
     the plant's own model (computed torque, the joint-space form of eq. 6):
 
-        u = M(q) J^-1 (X''_cmd - Jdot v) + C(q, v) v - tau_g(q) - J^T F_h,
+        u = M(q) vdot_cmd + C(q, v) v - tau_g(q) + D v - J^T F_h,
+        J vdot_cmd = X''_cmd - Jdot v,
 
     where M vdot + C v - tau_g is the plant's inverse dynamics with its force
-    elements (gravity, and any spring a user's URDF adds) as applied forces.
+    elements (gravity, and any spring a user's URDF adds) as applied forces and
+    D v the URDF's joint damping. ``generalized_force`` goes to the plant's
+    ``applied_generalized_force`` input: no actuators are needed.
+
+    **Redundancy (N > n).** vdot_cmd = J# (X''_cmd - Jdot v) + (I - J# J) a_0
+    with the dynamically consistent inverse J# = M^-1 J^T (J M^-1 J^T)^-1
+    (Khatib 1987): the task acceleration is exact, and the null-space part
+    a_0 = -k_p (q - q_0) - k_d v pulls the posture towards q_0 (the
+    ``nominal_posture``, set in the context) without disturbing the task;
+    the torque it adds is N^T M a_0 with N = I - J# J. Without it the
+    null-space joints drift.
+
+    **Singularities.** When the smallest singular value of J falls below
+    ``singular_value_min`` (m/rad) the controller raises
+    :class:`SingularConfigurationError` (the trial loop then stops the run,
+    naming the iteration): near a singularity J# and the torques grow without
+    bound and the impedance model cannot be realised.
 
     ``reference`` is [X_r; dX_r/dt; d2X_r/dt2] (6), the layout of the learner's
     ``signal_with_derivatives`` and of a TrajectorySource with
     output_derivative_order=2. ``interaction_force_rate`` is dF_h/dt: on a
     robot, a filtered derivative of the force sensor; here the human system's
-    exact rate. The arm must have 2 DOF (the task plane is 2-D, J is square).
+    exact rate. The arm needs at least as many joints as task coordinates.
 
     Args:
         plant: the arm's finalized plant (used through a scratch context only).
         end_effector: the frame where the human holds the arm.
-        stiffness: Kp (2 x 2), positive definite.
-        damping: Kv (2 x 2), positive definite.
+        stiffness: Kp (n x n), positive definite.
+        damping: Kv (n x n), positive definite.
         constraint_rate: Lambda at t = 0 (1/s), how fast z decays at a trial start.
         holding_rate: Lambda long after t = 0 (1/s); ``constraint_rate`` if None
             (a constant rate).
         settle_time_s: the time constant of the fade between the two.
-        kinematics: an ArmKinematics to share with the human system; a private
-            one when None.
+        kinematics: an ArmKinematics to share with the human system (its task
+            space sets n); a private one (the paper's x-z plane) when None.
+        posture_stiffness: k_p of the null-space posture term (1/s^2).
+        posture_damping: k_d of the null-space posture term (1/s).
+        singular_value_min: the smallest singular value of J (m/rad) allowed.
     """
 
     def __init__(
@@ -79,33 +104,52 @@ class ImpedanceController(LeafSystem):
         kinematics: ArmKinematics | None = None,
         holding_rate: float | None = None,
         settle_time_s: float = 0.1,
+        posture_stiffness: float = 25.0,
+        posture_damping: float = 10.0,
+        singular_value_min: float = 1e-3,
     ):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
         self._plant = plant
         self._force_elements = MultibodyForces(plant)  # scratch, refilled per call
-        actuation_matrix = plant.MakeActuationMatrix()  # generalized force = B u
-        if actuation_matrix.shape[0] != actuation_matrix.shape[1]:
-            raise ValueError("the impedance controller needs a fully actuated arm")
-        if plant.num_velocities() != 2:
-            raise ValueError(
-                "the impedance controller works in the 2-D task plane and needs a "
-                f"2-DOF arm; this plant has {plant.num_velocities()} velocities"
-            )
-        # u = B^-1 tau; skipped when B = I (one actuator per joint, in order).
-        self._actuation_matrix_inverse = (
-            None
-            if np.array_equal(actuation_matrix, np.eye(2))
-            else np.linalg.inv(actuation_matrix)
-        )
+        num_joints = plant.num_velocities()
+        dimension = self._kinematics.task_space.dimension
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
         self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
+        for label, matrix in (("stiffness", self.stiffness), ("damping", self.damping)):
+            if matrix.shape != (dimension, dimension):
+                raise ValueError(
+                    f"impedance {label} must be {dimension} x {dimension} for the "
+                    f"{self._kinematics.task_space.axes} task, got {matrix.shape}"
+                )
+            if not np.all(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)) > 0):
+                raise ValueError(f"impedance {label} must be positive definite")
+        if num_joints < dimension:
+            raise ValueError(
+                f"the arm has {num_joints} task joints, fewer than the task's "
+                f"{dimension} coordinates ({self._kinematics.task_space.axes})"
+            )
+        if plant.num_positions() != num_joints:
+            raise ValueError("the impedance controller needs q and v of equal size")
+        self._dimension = dimension
+        self._num_joints = num_joints
+        # The paper's case: 2 joints, a 2-D task: J square, arithmetic in floats.
+        self._fast = num_joints == 2 and dimension == 2
         damping_inverse = np.linalg.inv(self.damping)
+        self._damping_inverse = damping_inverse
+        self._damping_inverse_stiffness = damping_inverse @ self.stiffness
         # Kv^-1 and Kv^-1 Kp as nested lists: the per-stage arithmetic is in floats
         self._damping_inverse_list = damping_inverse.tolist()
-        self._damping_inverse_stiffness_list = (
-            damping_inverse @ self.stiffness
-        ).tolist()
+        self._damping_inverse_stiffness_list = self._damping_inverse_stiffness.tolist()
+        joint_damping = np.zeros(num_joints)
+        for index in plant.GetJointIndices():
+            joint = plant.get_joint(index)
+            if joint.num_velocities() > 0:
+                start = joint.velocity_start()
+                joint_damping[start : start + joint.num_velocities()] = (
+                    joint.default_damping_vector()
+                )
+        self._joint_damping = joint_damping if np.any(joint_damping) else None
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -117,15 +161,47 @@ class ImpedanceController(LeafSystem):
         if settle_time_s <= 0:
             raise ValueError(f"settle_time_s must be positive, got {settle_time_s}")
         self.settle_time_s = float(settle_time_s)
+        for label, value in (("posture_stiffness", posture_stiffness),
+                             ("posture_damping", posture_damping)):  # fmt: skip
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{label} must be >= 0, got {value}")
+        self.posture_stiffness = float(posture_stiffness)
+        self.posture_damping = float(posture_damping)
+        if not np.isfinite(singular_value_min) or singular_value_min < 0:
+            raise ValueError(
+                f"singular_value_min must be >= 0, got {singular_value_min}"
+            )
+        self.singular_value_min = float(singular_value_min)
+        # q_0 of the null-space posture term: a numeric parameter (set per run)
+        self._posture_index = self.DeclareNumericParameter(
+            BasicVector(np.zeros(plant.num_positions()))
+        )
         state_size = plant.num_multibody_states()
         self._state_port = self.DeclareVectorInputPort("estimated_state", state_size)
         # [X_r; dX_r/dt; d2X_r/dt2], as a TrajectorySource with
         # output_derivative_order=2 (or the learner's signal_with_derivatives) gives
-        self._reference_port = self.DeclareVectorInputPort("reference", 6)
-        self._force_port = self.DeclareVectorInputPort("interaction_force", 2)
-        self._force_rate_port = self.DeclareVectorInputPort("interaction_force_rate", 2)
+        self._reference_port = self.DeclareVectorInputPort("reference", 3 * dimension)
+        self._force_port = self.DeclareVectorInputPort("interaction_force", dimension)
+        self._force_rate_port = self.DeclareVectorInputPort(
+            "interaction_force_rate", dimension
+        )
         self.DeclareVectorOutputPort(
-            "actuation", plant.num_actuators(), self._calc_actuation
+            "generalized_force",
+            num_joints,
+            self._calc_fast if self._fast else self._calc_general,
+        )
+
+    def set_nominal_posture(self, context: Context, positions) -> None:
+        """q_0 of the null-space posture term (redundant arms), in ``context``."""
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape != (self._plant.num_positions(),) or not np.all(
+            np.isfinite(positions)
+        ):
+            raise ValueError(
+                f"nominal posture must be {self._plant.num_positions()} finite values"
+            )
+        context.get_mutable_numeric_parameter(self._posture_index).SetFromVector(
+            positions
         )
 
     def rate_at(self, time_s: float) -> float:
@@ -135,12 +211,13 @@ class ImpedanceController(LeafSystem):
         fade = math.exp(-time_s / self.settle_time_s)
         return self.holding_rate + (self.constraint_rate - self.holding_rate) * fade
 
-    def _calc_actuation(self, context: Context, output: BasicVector) -> None:
-        # Runs at every integrator stage. The task-space arithmetic is on
-        # 2-vectors, in plain floats: a NumPy call on a 2-vector costs about a
+    def _calc_fast(self, context: Context, output: BasicVector) -> None:
+        # The paper's 2-DOF arm in a 2-D task, at every integrator stage. The
+        # task-space arithmetic is on 2-vectors, in plain floats: a NumPy call on a 2-vector costs about a
         # microsecond, a float operation a few tens of nanoseconds.
         plant, kinematics = self._plant, self._kinematics
-        position, J, velocity = kinematics.motion(self._state_port.Eval(context))
+        state = self._state_port.Eval(context)
+        position, J, velocity = kinematics.motion(state)
         plant_context = kinematics.scratch_context  # now at this state
         x_r, y_r, vx_r, vy_r, ax_r, ay_r = self._reference_port.Eval(context).tolist()
         fx, fy = self._force_port.Eval(context).tolist()
@@ -169,9 +246,65 @@ class ImpedanceController(LeafSystem):
         (j00, j01), (j10, j11) = J_rows
         torque[0] -= j00 * fx + j10 * fy
         torque[1] -= j01 * fx + j11 * fy
-        if self._actuation_matrix_inverse is not None:
-            torque = self._actuation_matrix_inverse @ torque
+        if self._joint_damping is not None:
+            torque += self._joint_damping * state[2:]
         output.SetFromVector(torque)
+
+    def _calc_general(self, context: Context, output: BasicVector) -> None:
+        # Any arm, any task dimension: the same law in NumPy.
+        plant, kinematics, n = self._plant, self._kinematics, self._dimension
+        state = self._state_port.Eval(context)
+        position, J, velocity = kinematics.motion(state)
+        plant_context = kinematics.scratch_context  # now at this state
+        reference = self._reference_port.Eval(context)
+        force = self._force_port.Eval(context)
+        force_rate = self._force_rate_port.Eval(context)
+        error = position - reference[:n]  # e
+        error_rate = velocity - reference[n : 2 * n]  # e'
+        rate = self.rate_at(context.get_time())
+        # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h
+        task_acceleration = (
+            reference[2 * n :]
+            + self._damping_inverse @ (force_rate + rate * force)
+            - self._damping_inverse_stiffness @ (error_rate + rate * error)
+            - rate * error_rate
+            - kinematics.bias_acceleration(plant_context)
+        )  # X''_cmd - Jdot v
+        if self.singular_value_min > 0:
+            smallest = np.linalg.svd(J, compute_uv=False)[-1]
+            if smallest < self.singular_value_min:
+                raise SingularConfigurationError(
+                    f"the arm is near a singular configuration at t = "
+                    f"{context.get_time():.4g} s (smallest singular value of J "
+                    f"{smallest:.3g} < singular_value_min {self.singular_value_min:.3g})"
+                )
+        num_positions = plant.num_positions()
+        if self._num_joints == n:
+            accelerations = np.linalg.solve(J, task_acceleration)
+        else:  # the dynamically consistent inverse, and the null-space posture
+            mass = plant.CalcMassMatrix(plant_context)
+            mass_inverse_JT = np.linalg.solve(mass, J.T)  # M^-1 J^T
+            J_sharp = mass_inverse_JT @ np.linalg.inv(J @ mass_inverse_JT)
+            posture = context.get_numeric_parameter(self._posture_index).get_value()
+            posture_acceleration = (
+                -self.posture_stiffness * (state[:num_positions] - posture)
+                - self.posture_damping * state[num_positions:]
+            )
+            accelerations = J_sharp @ (task_acceleration - J @ posture_acceleration) + (
+                posture_acceleration
+            )
+        plant.CalcForceElementsContribution(plant_context, self._force_elements)
+        torque = plant.CalcInverseDynamics(
+            plant_context, accelerations, self._force_elements
+        )
+        torque -= J.T @ force
+        if self._joint_damping is not None:
+            torque += self._joint_damping * state[num_positions:]
+        output.SetFromVector(torque)
+
+
+class SingularConfigurationError(RuntimeError):
+    """The arm came too close to a kinematic singularity for the task."""
 
 
 def solve_2x2(A, b) -> np.ndarray:
