@@ -194,6 +194,8 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
             tag = _local_tag(child)
             if drop_collision_geometry and tag == "collision":
                 parent.remove(child)
+            elif tag == "safety_controller":  # ROS's; Drake ignores it with a warning
+                parent.remove(child)
             elif tag == "mesh" and "filename" in child.attrib:  # URDF
                 child.set("filename", _absolute_uri(child.get("filename"), folder))
             elif tag == "uri" and child.text and _local_tag(parent) == "mesh":  # SDF
@@ -328,15 +330,24 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
         plant.RemoveJoint(joint)
         # X_PC = X_PF X_FM (X_CM = I: Drake's joint frames)
         plant.WeldFrames(parent, child, X_FM)
-    try:
-        plant.WeldFrames(
-            plant.world_frame(), base, _pose(spec.base_position_m, spec.base_rpy_deg)
-        )
-    except Exception as error:
-        message = " ".join(str(error).split())
-        raise ValueError(
-            f"cannot weld robot.base_frame {spec.base_frame!r} to the world: {message[:200]}"
-        ) from None
+    welded = {body.index() for body in plant.GetBodiesWeldedTo(plant.world_body())}
+    if base.body().index() in welded:  # the model welds itself (a 'world' link)
+        if any(spec.base_position_m) or any(spec.base_rpy_deg):
+            raise ValueError(
+                f"{path.name} welds {spec.base_frame!r} to the world itself; "
+                "robot.base_position_m and base_rpy_deg must stay 0"
+            )
+    else:
+        try:
+            plant.WeldFrames(
+                plant.world_frame(), base, _pose(spec.base_position_m, spec.base_rpy_deg)
+            )
+        except Exception as error:
+            message = " ".join(str(error).split())
+            raise ValueError(
+                f"cannot weld robot.base_frame {spec.base_frame!r} to the world: "
+                f"{message[:200]}"
+            ) from None
     order = [name for name in moving_names if name in task]
     return Robot(
         model, end_effector, np.asarray(spec.end_effector_offset_m, float), order, path

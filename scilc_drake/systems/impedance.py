@@ -54,8 +54,8 @@ class ImpedanceController(LeafSystem):
         J vdot_cmd = X''_cmd - Jdot v,
 
     where M vdot + C v - tau_g is the plant's inverse dynamics with its force
-    elements (gravity, and any spring a user's URDF adds) as applied forces and
-    D v the URDF's joint damping. ``generalized_force`` goes to the plant's
+    elements as applied forces: gravity, any spring a user's URDF adds and
+    its joint damping D v (``<dynamics damping>``; Drake counts it among them). ``generalized_force`` goes to the plant's
     ``applied_generalized_force`` input: no actuators are needed.
 
     **Redundancy (N > n).** vdot_cmd = J# (X''_cmd - Jdot v) + (I - J# J) a_0
@@ -141,15 +141,6 @@ class ImpedanceController(LeafSystem):
         # Kv^-1 and Kv^-1 Kp as nested lists: the per-stage arithmetic is in floats
         self._damping_inverse_list = damping_inverse.tolist()
         self._damping_inverse_stiffness_list = self._damping_inverse_stiffness.tolist()
-        joint_damping = np.zeros(num_joints)
-        for index in plant.GetJointIndices():
-            joint = plant.get_joint(index)
-            if joint.num_velocities() > 0:
-                start = joint.velocity_start()
-                joint_damping[start : start + joint.num_velocities()] = (
-                    joint.default_damping_vector()
-                )
-        self._joint_damping = joint_damping if np.any(joint_damping) else None
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -246,8 +237,6 @@ class ImpedanceController(LeafSystem):
         (j00, j01), (j10, j11) = J_rows
         torque[0] -= j00 * fx + j10 * fy
         torque[1] -= j01 * fx + j11 * fy
-        if self._joint_damping is not None:
-            torque += self._joint_damping * state[2:]
         output.SetFromVector(torque)
 
     def _calc_general(self, context: Context, output: BasicVector) -> None:
@@ -298,8 +287,6 @@ class ImpedanceController(LeafSystem):
             plant_context, accelerations, self._force_elements
         )
         torque -= J.T @ force
-        if self._joint_damping is not None:
-            torque += self._joint_damping * state[num_positions:]
         output.SetFromVector(torque)
 
 
