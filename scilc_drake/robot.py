@@ -340,7 +340,9 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     else:
         try:
             plant.WeldFrames(
-                plant.world_frame(), base, _pose(spec.base_position_m, spec.base_rpy_deg)
+                plant.world_frame(),
+                base,
+                _pose(spec.base_position_m, spec.base_rpy_deg),
             )
         except Exception as error:
             message = " ".join(str(error).split())

@@ -118,7 +118,6 @@ def build_sim2_diagram(settings: Sim2Settings, meshcat=None) -> Sim2Diagram:
             settle_time_s=settings.constraint_settle_s,
             posture_stiffness=settings.posture_stiffness,
             posture_damping=settings.posture_damping,
-            singular_value_min=settings.singular_value_min,
         ),
     )
     # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).
@@ -219,6 +218,14 @@ def end_effector_positions(kinematics: ArmKinematics, states: np.ndarray) -> np.
     return np.array([kinematics.position(kinematics.set_state(x)) for x in states])
 
 
+def smallest_singular_values(
+    kinematics: ArmKinematics, states: np.ndarray
+) -> np.ndarray:
+    """The smallest singular value of J (m/rad) at each logged plant state, (k,)."""
+    jacobians = np.array([kinematics.jacobian(kinematics.set_state(x)) for x in states])
+    return np.linalg.svd(jacobians, compute_uv=False)[:, -1]
+
+
 def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.ndarray:
     """Joint angles at A; raises ValueError if A or a path point is out of reach."""
     try:
@@ -312,10 +319,19 @@ class Sim2Experiment:
         if violation is not None:
             raise TrialStoppedError(violation)
         X = end_effector_positions(parts.kinematics, states)
+        times = trial.times("state")
+        if self.settings.singular_value_min > 0:
+            smallest = smallest_singular_values(parts.kinematics, states)
+            if smallest.min() < self.settings.singular_value_min:
+                k = int(np.argmin(smallest))
+                raise TrialStoppedError(
+                    f"the arm came near a singular configuration at t = "
+                    f"{times[k]:.4g} s (smallest singular value of J {smallest[k]:.3g}"
+                    f" m/rad < singular_value_min {self.settings.singular_value_min:.3g})"
+                )
         # X_h,i and F_h at the logged times, from the human's own path and the
         # logged state (not logged: a logger evaluating them at the end of every
         # step costs Python calls at a state no integrator stage asks for).
-        times = trial.times("state")
         X_h, _ = parts.human.desired_at(times, trial.period_s)
         F_h = parts.human.interaction_force_at(times, trial.period_s, X)
         record = {"iteration": trial.iteration, "period": trial.period_s}

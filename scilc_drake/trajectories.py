@@ -62,6 +62,26 @@ def _check_plane(label: str, center, first_axis, second_axis, dimension: int | N
         raise ValueError(f"{label}: first_axis and second_axis must be orthogonal")
 
 
+_UNIT_AXES = {2: ([1.0, 0.0], [0.0, 1.0]), 3: ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])}
+
+
+def _in_plane(path, first, second, first_rate, second_rate) -> tuple:
+    """c + first u1 + second u2 and first_rate u1 + second_rate u2, as 2n floats.
+
+    The per-step path of a simulation: plain floats, no NumPy call.
+    """
+    default_first, default_second = _UNIT_AXES[len(path.center_m)]
+    u1 = path.first_axis or default_first
+    u2 = path.second_axis or default_second
+    return (
+        *[
+            c + first * x + second * y
+            for c, x, y in zip(path.center_m, u1, u2, strict=True)
+        ],
+        *[first_rate * x + second_rate * y for x, y in zip(u1, u2, strict=True)],
+    )
+
+
 @dataclass
 class EllipseTrajectory:
     """X(t) = c + a cos(w t) u1 + b sin(w t) u2 (m): the paper's circles, in any plane.
@@ -162,9 +182,9 @@ class EllipseTrajectory:
                 -rate * a * w * sin,
                 rate * b * w * cos,
             )
-        position = self._combine(a * cos, b * sin, True)
-        velocity = self._combine(-rate * a * w * sin, rate * b * w * cos, False)
-        return (*position.tolist(), *velocity.tolist())
+        return _in_plane(
+            self, a * cos, b * sin, -rate * a * w * sin, rate * b * w * cos
+        )
 
     def validate(self, label: str, dimension: int | None = None) -> None:
         if len(self.semi_axes_m) != 2:
@@ -238,11 +258,13 @@ class LissajousTrajectory:
         (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
         (p1, p2) = self.phases_rad
         phase1, phase2 = w1 * time_s + p1, w2 * time_s + p2
-        position = self._combine(A1 * math.sin(phase1), A2 * math.sin(phase2), True)
-        velocity = self._combine(
-            rate * A1 * w1 * math.cos(phase1), rate * A2 * w2 * math.cos(phase2), False
+        return _in_plane(
+            self,
+            A1 * math.sin(phase1),
+            A2 * math.sin(phase2),
+            rate * A1 * w1 * math.cos(phase1),
+            rate * A2 * w2 * math.cos(phase2),
         )
-        return (*position.tolist(), *velocity.tolist())
 
     def validate(self, label: str, dimension: int | None = None) -> None:
         for name in ("amplitudes_m", "angular_rates", "phases_rad"):

@@ -354,3 +354,47 @@ def test_controller_refuses_an_arm_with_fewer_joints_than_task_coordinates():
     plant.Finalize()
     with pytest.raises(ValueError, match="1 task joints, fewer than the task's 2"):
         ImpedanceController(plant, plant.GetFrameByName("arm", model), Kp, Kv)
+
+
+@pytest.mark.parametrize("law", ["impedance-inverse", "eq27"])
+def test_the_diagram_learns_what_the_core_learns_from_the_logged_force(law):
+    # The learner's state after three trials against the NumPy core run on the
+    # logged force, filtered here independently (eq. 12: Kv dF'/dt + Kp F' = F_h,
+    # solved by SciPy): a sign or a gain wrong where the diagram wires the
+    # force, the filter or the learner moves the learned X_r.
+    from scipy.interpolate import CubicSpline
+
+    from scilc_drake.experiment import run_learning
+    from scilc_drake.sim2 import Sim2Experiment
+
+    settings = Sim2Settings(law=law, iterations=3, integrator_accuracy=1e-6)
+    experiment = Sim2Experiment.build(settings)
+    periods = settings.trial_periods()
+    checkpoint = run_learning(experiment, periods, settings, {})
+    trajectories = checkpoint.trajectories
+    ilc = settings.make_ilc()
+    state = ilc.initial_state(settings.first_reference.position(ilc.grid.points))
+    Kv_inv = np.linalg.inv(Kv)
+    for i, period_s in enumerate(periods, start=1):
+        t, F_h = trajectories[f"time_{i:03d}"], trajectories[f"F_h_{i:03d}"]
+        force = CubicSpline(t, F_h, axis=0)
+        filtered = solve_ivp(
+            lambda time, y, force=force: Kv_inv @ (force(time) - Kp @ y),
+            (0.0, period_s),
+            np.zeros(2),
+            dense_output=True,
+            rtol=1e-10,
+            atol=1e-12,
+            max_step=0.01,
+        )
+        state = ilc.update(state, t, filtered.sol(t).T, period_s)
+    learned = checkpoint.learning_state
+    change = state.signal_history[0] - settings.first_reference.position(
+        ilc.grid.points
+    )
+    assert np.abs(change).max() > 1e-4  # three trials did move X_r (eq27: barely)
+    np.testing.assert_allclose(
+        learned.signal_history, state.signal_history, atol=0.01 * np.abs(change).max()
+    )
+    errors = [r["max_error"] for r in checkpoint.summary["iterations"]]
+    assert errors[2] < errors[1] < errors[0]  # and the error falls

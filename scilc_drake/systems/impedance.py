@@ -66,11 +66,14 @@ class ImpedanceController(LeafSystem):
     the torque it adds is N^T M a_0 with N = I - J# J. Without it the
     null-space joints drift.
 
-    **Singularities.** When the smallest singular value of J falls below
-    ``singular_value_min`` (m/rad) the controller raises
-    :class:`SingularConfigurationError` (the trial loop then stops the run,
-    naming the iteration): near a singularity J# and the torques grow without
-    bound and the impedance model cannot be realised.
+    **Singularities.** At a singular configuration (J M^-1 J^T, or a square J,
+    not invertible) the controller raises :class:`SingularConfigurationError`
+    and the trial loop stops the run, naming the iteration. Near one, J# and
+    the torques grow without bound: Simulation II also stops a run whose
+    logged states come closer than its scenario's ``singular_value_min`` (the
+    smallest singular value of J, m/rad) to one, naming the iteration and the
+    time: a check of the logged trial, not of every integrator stage, where an
+    SVD would cost more than the rest of the controller.
 
     ``reference`` is [X_r; dX_r/dt; d2X_r/dt2] (6), the layout of the learner's
     ``signal_with_derivatives`` and of a TrajectorySource with
@@ -91,7 +94,7 @@ class ImpedanceController(LeafSystem):
             space sets n); a private one (the paper's x-z plane) when None.
         posture_stiffness: k_p of the null-space posture term (1/s^2).
         posture_damping: k_d of the null-space posture term (1/s).
-        singular_value_min: the smallest singular value of J (m/rad) allowed.
+
     """
 
     def __init__(
@@ -106,7 +109,6 @@ class ImpedanceController(LeafSystem):
         settle_time_s: float = 0.1,
         posture_stiffness: float = 25.0,
         posture_damping: float = 10.0,
-        singular_value_min: float = 1e-3,
     ):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
@@ -141,6 +143,11 @@ class ImpedanceController(LeafSystem):
         # Kv^-1 and Kv^-1 Kp as nested lists: the per-stage arithmetic is in floats
         self._damping_inverse_list = damping_inverse.tolist()
         self._damping_inverse_stiffness_list = self._damping_inverse_stiffness.tolist()
+        # the general path's [Kv^-1, -Kv^-1 Kp] and its scratch right-hand side
+        self._command_gain = np.hstack(
+            [damping_inverse, -self._damping_inverse_stiffness]
+        )
+        self._stacked = np.zeros(2 * dimension)
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -158,11 +165,6 @@ class ImpedanceController(LeafSystem):
                 raise ValueError(f"{label} must be >= 0, got {value}")
         self.posture_stiffness = float(posture_stiffness)
         self.posture_damping = float(posture_damping)
-        if not np.isfinite(singular_value_min) or singular_value_min < 0:
-            raise ValueError(
-                f"singular_value_min must be >= 0, got {singular_value_min}"
-            )
-        self.singular_value_min = float(singular_value_min)
         # q_0 of the null-space posture term: a numeric parameter (set per run)
         self._posture_index = self.DeclareNumericParameter(
             BasicVector(np.zeros(plant.num_positions()))
@@ -240,48 +242,53 @@ class ImpedanceController(LeafSystem):
         output.SetFromVector(torque)
 
     def _calc_general(self, context: Context, output: BasicVector) -> None:
-        # Any arm, any task dimension: the same law in NumPy.
+        # Any arm, any task dimension: the same law in NumPy, in few calls (a
+        # NumPy call on a small array costs about a microsecond).
         plant, kinematics, n = self._plant, self._kinematics, self._dimension
         state = self._state_port.Eval(context)
         position, J, velocity = kinematics.motion(state)
         plant_context = kinematics.scratch_context  # now at this state
         reference = self._reference_port.Eval(context)
         force = self._force_port.Eval(context)
-        force_rate = self._force_rate_port.Eval(context)
-        error = position - reference[:n]  # e
-        error_rate = velocity - reference[n : 2 * n]  # e'
         rate = self.rate_at(context.get_time())
-        # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h
+        error_rate = velocity - reference[n : 2 * n]  # e'
+        # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h, as
+        # [Kv^-1, -Kv^-1 Kp] [dF_h/dt + Lambda F_h; e' + Lambda e] - Lambda e'
+        self._stacked[:n] = self._force_rate_port.Eval(context) + rate * force
+        self._stacked[n:] = error_rate + rate * (position - reference[:n])
         task_acceleration = (
             reference[2 * n :]
-            + self._damping_inverse @ (force_rate + rate * force)
-            - self._damping_inverse_stiffness @ (error_rate + rate * error)
+            + self._command_gain @ self._stacked
             - rate * error_rate
             - kinematics.bias_acceleration(plant_context)
         )  # X''_cmd - Jdot v
-        if self.singular_value_min > 0:
-            smallest = np.linalg.svd(J, compute_uv=False)[-1]
-            if smallest < self.singular_value_min:
-                raise SingularConfigurationError(
-                    f"the arm is near a singular configuration at t = "
-                    f"{context.get_time():.4g} s (smallest singular value of J "
-                    f"{smallest:.3g} < singular_value_min {self.singular_value_min:.3g})"
+        try:
+            if self._num_joints == n:
+                accelerations = np.linalg.solve(J, task_acceleration)
+            else:  # the dynamically consistent inverse, and the null-space posture
+                num_positions = self._num_joints
+                posture = context.get_numeric_parameter(self._posture_index).get_value()
+                posture_acceleration = (
+                    -self.posture_stiffness * (state[:num_positions] - posture)
+                    - self.posture_damping * state[num_positions:]
+                )  # a_0
+                # vdot = a_0 + M^-1 J^T (J M^-1 J^T)^-1 (X''_cmd - Jdot v - J a_0)
+                mass_inverse_JT = np.linalg.solve(
+                    plant.CalcMassMatrix(plant_context), J.T
                 )
-        num_positions = plant.num_positions()
-        if self._num_joints == n:
-            accelerations = np.linalg.solve(J, task_acceleration)
-        else:  # the dynamically consistent inverse, and the null-space posture
-            mass = plant.CalcMassMatrix(plant_context)
-            mass_inverse_JT = np.linalg.solve(mass, J.T)  # M^-1 J^T
-            J_sharp = mass_inverse_JT @ np.linalg.inv(J @ mass_inverse_JT)
-            posture = context.get_numeric_parameter(self._posture_index).get_value()
-            posture_acceleration = (
-                -self.posture_stiffness * (state[:num_positions] - posture)
-                - self.posture_damping * state[num_positions:]
-            )
-            accelerations = J_sharp @ (task_acceleration - J @ posture_acceleration) + (
-                posture_acceleration
-            )
+                accelerations = (
+                    posture_acceleration
+                    + mass_inverse_JT
+                    @ np.linalg.solve(
+                        J @ mass_inverse_JT,
+                        task_acceleration - J @ posture_acceleration,
+                    )
+                )
+        except np.linalg.LinAlgError:
+            raise SingularConfigurationError(
+                f"the arm is at a singular configuration at t = "
+                f"{context.get_time():.4g} s (J M^-1 J^T cannot be inverted)"
+            ) from None
         plant.CalcForceElementsContribution(plant_context, self._force_elements)
         torque = plant.CalcInverseDynamics(
             plant_context, accelerations, self._force_elements

@@ -1,0 +1,298 @@
+"""Third-party arms (example-robot-data's Panda and UR5) in 3-D tasks.
+
+Kinematics against Franka's published Denavit-Hartenberg table, the N-DOF
+impedance controller against the closed-form solution of eq. (7), the whole
+learning loop on the Panda and the UR5, and bad robot input through the CLI.
+"""
+
+import math
+import os
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlant,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from scilc_drake.arm import ArmKinematics
+from scilc_drake.cli import main
+from scilc_drake.robot import (
+    RobotSpec,
+    _example_robot_data_folder,
+    add_robot,
+    prepared_model_text,
+)
+from scilc_drake.scenarios import load_scenario
+from scilc_drake.sim2 import run_sim2
+from scilc_drake.systems.impedance import ImpedanceController
+from scilc_drake.task_space import TaskSpace
+from tests.test_cli_scenarios import SCENARIOS, expect_bad_input, scenario_file
+
+if _example_robot_data_folder() is None:  # make test installs the 'robots' extra
+    if os.environ.get("SCILC_REQUIRE_ROBOTS"):
+        raise RuntimeError(
+            "SCILC_REQUIRE_ROBOTS is set but example-robot-data is missing"
+        )
+    pytest.skip("the 'robots' extra is not installed", allow_module_level=True)
+
+PANDA_URDF = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+PANDA_JOINTS = [f"panda_joint{k}" for k in range(1, 8)]
+READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+def panda_spec(**changes) -> RobotSpec:
+    spec = RobotSpec(
+        model=PANDA_URDF,
+        base_frame="panda_link0",
+        end_effector_frame="panda_hand_tcp",
+        task_joints=PANDA_JOINTS,
+        fixed_joint_positions={
+            "panda_finger_joint1": 0.02,
+            "panda_finger_joint2": 0.02,
+        },
+    )
+    for name, value in changes.items():
+        setattr(spec, name, value)
+    return spec
+
+
+def modified_dh(a, d, alpha, theta) -> np.ndarray:
+    """Craig's modified DH transform: RotX(alpha) TransX(a) RotZ(theta) TransZ(d)."""
+    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
+    return np.array(
+        [
+            [ct, -st, 0, a],
+            [st * ca, ct * ca, -sa, -d * sa],
+            [st * sa, ct * sa, ca, d * ca],
+            [0, 0, 0, 1],
+        ]
+    )
+
+
+def panda_tcp_position(q) -> np.ndarray:
+    """Franka's published DH table (modified DH), flange 0.107 m, TCP 0.1034 m beyond."""
+    table = [
+        (0, 0.333, 0, q[0]),
+        (0, 0, -math.pi / 2, q[1]),
+        (0, 0.316, math.pi / 2, q[2]),
+        (0.0825, 0, math.pi / 2, q[3]),
+        (-0.0825, 0.384, -math.pi / 2, q[4]),
+        (0, 0, math.pi / 2, q[5]),
+        (0.088, 0, math.pi / 2, q[6]),
+        (0, 0.107 + 0.1034, 0, 0.0),  # flange, then the hand's TCP along its z
+    ]
+    transform = np.eye(4)
+    for row in table:
+        transform = transform @ modified_dh(*row)
+    return transform[:3, 3]
+
+
+def test_panda_loads_without_editing_files_and_matches_franka_dh():
+    plant = MultibodyPlant(0.0)
+    robot = add_robot(plant, panda_spec())
+    plant.Finalize()
+    assert plant.num_positions() == 7 and plant.num_velocities() == 7
+    assert plant.num_actuators() == 0  # the URDF has no <transmission>
+    assert plant.num_constraints() == 0  # the fingers' <mimic> coupler is gone
+    kinematics = ArmKinematics(plant, robot.end_effector, TaskSpace("xyz"))
+    rng = np.random.default_rng(3)
+    for q in [READY, *rng.uniform(-1.0, 1.0, size=(4, 7))]:
+        np.testing.assert_allclose(
+            kinematics.position(kinematics.set_positions(q)),
+            panda_tcp_position(q),
+            atol=1e-9,
+        )
+    # the fingers are welded open at 0.02 m along their axes (the URDF's y)
+    context = plant.CreateDefaultContext()
+    hand = plant.GetFrameByName("panda_hand")
+    left = plant.GetFrameByName("panda_leftfinger")
+    right = plant.GetFrameByName("panda_rightfinger")
+    np.testing.assert_allclose(
+        left.CalcPose(context, hand).translation(), [0, 0.02, 0.0584], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        right.CalcPose(context, hand).translation(), [0, -0.02, 0.0584], atol=1e-12
+    )
+
+
+def test_collision_geometry_is_dropped_and_visuals_kept():
+    path = _example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
+    text, mimics = prepared_model_text(path, drop_collision_geometry=True)
+    assert "<collision" not in text and text.count("<visual") == path.read_text().count(
+        "<visual"
+    )
+    assert mimics == {"panda_finger_joint2": "panda_finger_joint1"}
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_robot(plant, panda_spec())  # with a SceneGraph: parsing the .stl would fail
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    from pydrake.geometry import Role
+
+    assert inspector.NumGeometriesWithRole(Role.kProximity) == 0
+    assert (
+        inspector.NumGeometriesWithRole(Role.kIllustration) >= 10
+    )  # link0-7, hand, fingers
+    builder2 = DiagramBuilder()
+    plant2, _ = AddMultibodyPlantSceneGraph(builder2, 0.0)
+    with pytest.raises(ValueError, match="cannot load robot model.*stl"):
+        add_robot(plant2, panda_spec(drop_collision_geometry=False))
+
+
+class ConstantForce(LeafSystem):
+    """A constant world force F (3-D) at the end-effector body's frame origin E."""
+
+    def __init__(self, plant, end_effector, force):
+        super().__init__()
+        self._force = np.asarray(force, float)
+        body = end_effector.body()
+        self._applied = ExternallyAppliedSpatialForce()
+        self._applied.body_index = body.index()
+        self._applied.p_BoBq_B = end_effector.GetFixedPoseInBodyFrame().translation()
+        self._applied.F_Bq_W = SpatialForce(np.zeros(3), self._force)
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            lambda context, output: output.set_value([self._applied]),
+        )
+        self.DeclareVectorOutputPort(
+            "force", 3, lambda c, o: o.SetFromVector(self._force)
+        )
+        self.DeclareVectorOutputPort(
+            "force_rate", 3, lambda c, o: o.SetFromVector(np.zeros(3))
+        )
+
+
+def test_panda_controller_realises_eq7_in_3d_and_holds_its_posture():
+    Kp, Kv = np.diag([600.0, 500.0, 700.0]), np.diag([120.0, 100.0, 90.0])
+    force = np.array([6.0, -4.0, 5.0])
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    robot = add_robot(plant, panda_spec())
+    plant.Finalize()
+    kinematics = ArmKinematics(plant, robot.end_effector, TaskSpace("xyz"))
+    controller = builder.AddSystem(
+        ImpedanceController(plant, robot.end_effector, Kp, Kv, 100.0, kinematics)
+    )
+    X_r = kinematics.position(kinematics.set_positions(READY))
+    source = builder.AddSystem(ConstantForce(plant, robot.end_effector, force))
+    reference = builder.AddSystem(
+        ConstantVectorSource(np.concatenate([X_r, [0.0] * 6]))
+    )
+    builder.Connect(
+        plant.get_state_output_port(), controller.GetInputPort("estimated_state")
+    )
+    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(
+        source.GetOutputPort("force"), controller.GetInputPort("interaction_force")
+    )
+    builder.Connect(
+        source.GetOutputPort("force_rate"),
+        controller.GetInputPort("interaction_force_rate"),
+    )
+    builder.Connect(
+        source.GetOutputPort("applied_spatial_force"),
+        plant.get_applied_spatial_force_input_port(),
+    )
+    builder.Connect(
+        controller.GetOutputPort("generalized_force"),
+        plant.get_applied_generalized_force_input_port(),
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-8)
+    context = simulator.get_mutable_context()
+    controller.set_nominal_posture(
+        controller.GetMyMutableContextFromRoot(context), READY
+    )
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    # Start on the model: e(0) = 0, Kv e'(0) = F, the null-space velocity zero.
+    J = kinematics.jacobian(kinematics.set_positions(READY))
+    v0 = np.linalg.pinv(J) @ np.linalg.solve(Kv, force)
+    plant.SetPositions(plant_context, READY)
+    plant.SetVelocities(plant_context, v0)
+    times = np.linspace(0.0, 1.5, 16)
+    errors = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        q = plant.GetPositions(plant_context)
+        errors.append(kinematics.position(kinematics.set_positions(q)) - X_r)
+    # Kv e' + Kp e = F per axis: e = Kp^-1 F (1 - exp(-Kp t / Kv))
+    rate = np.diag(Kp) / np.diag(Kv)
+    expected = (force / np.diag(Kp)) * (1 - np.exp(-np.outer(times, rate)))
+    np.testing.assert_allclose(np.array(errors), expected, atol=2e-5)
+    assert np.abs(expected).max() > 5e-3
+    # the null space settles: at rest after 1.5 s (posture term), near the start
+    np.testing.assert_allclose(plant.GetVelocities(plant_context), 0.0, atol=1e-3)
+    assert np.abs(plant.GetPositions(plant_context) - READY).max() < 0.2
+
+
+@pytest.mark.parametrize(
+    "scenario, iterations",
+    [("panda_circle.yaml", 12), ("ur5_figure_eight.yaml", 12)],
+)
+def test_third_party_arm_learns_the_human_path(scenario, iterations):
+    settings = load_scenario("sim2", SCENARIOS / scenario)
+    settings.iterations = iterations
+    summary, trajectories = run_sim2(settings)
+    records = summary["iterations"]
+    errors = [r["max_error"] for r in records]
+    forces = [r["max_force"] for r in records]
+    assert errors[0] > 0.02 and forces[0] > 5.0  # the human pulls hard at first
+    assert errors[-1] < 0.05 * errors[0] and forces[-1] < 0.05 * forces[0]
+    assert all(b < a for a, b in zip(errors[:6], errors[1:6], strict=False))
+    n_joints = len(summary["joints"])
+    assert trajectories["X_012"].shape[1] == 3
+    assert trajectories["q_012"].shape[1] == n_joints >= 6
+    # the human's path is the one the scenario names, in 3-D
+    times = trajectories["time_001"]
+    np.testing.assert_allclose(
+        trajectories["X_h_001"], settings.human_path.position(times), atol=1e-12
+    )
+
+
+BAD_ROBOTS = [
+    ("robot: {model: /no/such/arm.urdf}\n", "not found: /no/such/arm.urdf"),
+    ("robot: {model: NOTXML.urdf}\n", "not valid xml"),
+    ("robot: {model: NOTROBOT.urdf}\n", "neither urdf"),
+    ("robot: {model: 'package://nope/arm.urdf'}\n", "package://nope/ is not known"),
+    ("robot: {packages: {mine: /no/such/folder}}\n", "folder not found"),
+    ("robot: {end_effector_frame: hand}\n", "'hand'"),
+    ("robot: {task_joints: [shoulder, wrist]}\n", "no moving joint named 'wrist'"),
+    (
+        "task_space: xyz\nhuman_stiffness: [1, 1, 1]\nimpedance_stiffness: [1, 1, 1]\n"
+        "impedance_damping: [1, 1, 1]\nstart_point_m: [0.6, 0, 0]\n"
+        "human_path: {center_m: [0.4, 0, 0]}\nfirst_reference: {center_m: [0.5, 0, 0]}\n",
+        "fewer than the task's 3 coordinates",
+    ),  # fmt: skip
+    ("human_path: {center_m: [0.4, 0.0, 0.1]}\n", "3-d path for a 2-d task"),
+    ("human_path: {center_m: [0.4, 0.0], first_axis: [1.0, 1.0]}\n", "unit vector"),
+    ("task_space: xw\n", "unknown task_space"),
+]
+
+
+@pytest.mark.parametrize("text, fragment", BAD_ROBOTS)
+def test_bad_robot_input_is_one_line_and_exit_2(tmp_path, capsys, text, fragment):
+    (tmp_path / "NOTXML.urdf").write_text("<robot name='x'><link name='a'>")
+    (tmp_path / "NOTROBOT.urdf").write_text("<html></html>")
+    text = text.replace("NOTXML.urdf", str(tmp_path / "NOTXML.urdf"))
+    text = text.replace("NOTROBOT.urdf", str(tmp_path / "NOTROBOT.urdf"))
+    path = scenario_file(tmp_path, "sim2", text)
+    out = tmp_path / "out"
+    expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, fragment)
+    assert not any(out.glob("*")) if out.exists() else True  # nothing written
+
+
+def test_a_missing_frame_lists_the_frames_that_exist(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim2", "robot: {base_frame: pedestal}\n")
+    status = main(["sim2", "--scenario", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert status == 2 and "pedestal" in err
+    assert "base" in err and "end_effector" in err and "link1" in err
