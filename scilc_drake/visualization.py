@@ -108,7 +108,7 @@ def set_view(meshcat: Meshcat, view: SceneView) -> None:
         return
     if view.camera_target_m is not None:
         target = np.asarray(view.camera_target_m)
-        meshcat.SetCameraPose(target + np.array([1.6, -1.2, 0.9]), target)
+        meshcat.SetCameraPose(target + np.array([0.9, -0.75, 0.45]), target)
 
 
 class ForceArrowVisualizer(LeafSystem):

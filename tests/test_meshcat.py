@@ -17,6 +17,8 @@ import pytest
 from matplotlib import image as mpimg
 
 from scilc_drake.sim2 import Sim2Settings, run_sim2
+
+REPO = Path(__file__).resolve().parent.parent
 from scilc_drake.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -107,3 +109,40 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
     run_sim2(Sim2Settings(iterations=1, periods_s=[1.0]), meshcat=meshcat)
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
+
+
+def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
+    from scilc_drake.robot import _example_robot_data_folder
+
+    if _example_robot_data_folder() is None and not os.environ.get(
+        "SCILC_REQUIRE_ROBOTS"
+    ):
+        pytest.skip("the 'robots' extra is not installed")
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from scilc_drake.scenarios import load_scenario
+
+    settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
+    settings.iterations, settings.periods_s = 1, [1.0]
+    _, trajectories = run_sim2(settings)
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    html_path = tmp_path / "panda.html"
+    record_run(meshcat, settings, trajectories, html_path)
+    for link in ("panda_link0", "panda_link4", "panda_hand", "panda_leftfinger"):
+        assert meshcat.HasPath(f"visualizer/panda/{link}"), link
+    # The same scene with the robot hidden: what differs is the robot, drawn
+    # with its meshes (an arm of lines would change a few hundred pixels).
+    meshcat.SetProperty("visualizer", "visible", False)
+    hidden_path = tmp_path / "hidden.html"
+    hidden_path.write_text(meshcat.StaticHtml())
+    assert screenshot(html_path, tmp_path / "panda.png") == []
+    assert screenshot(hidden_path, tmp_path / "hidden.png") == []
+    shown = mpimg.imread(tmp_path / "panda.png")[..., :3]
+    hidden = mpimg.imread(tmp_path / "hidden.png")[..., :3]
+    robot = np.any(np.abs(shown - hidden) > 0.05, axis=-1)
+    assert robot.mean() > 0.01, f"the robot covers only {robot.mean():.2%} of the view"
+    # shaded meshes: many grey levels where the robot is, not one line colour
+    levels = np.unique(np.round(shown[robot].mean(axis=1), 2))
+    assert levels.size > 30, levels.size
+    assert pixels_near(shown, DESIRED_COLOR) > 20  # the human's circle is drawn too
