@@ -17,9 +17,9 @@ import pytest
 from matplotlib import image as mpimg
 
 from scilc_drake.sim2 import Sim2Settings, run_sim2
+from scilc_drake.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
 
 REPO = Path(__file__).resolve().parent.parent
-from scilc_drake.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_ARGS = [
