@@ -237,6 +237,9 @@ class TrialStoppedError(RuntimeError):
 
 CHECKPOINT = "checkpoint.npz"
 SCENARIO_FILE = "scenario.yaml"
+SUMMARY_FILE = "summary.json"
+TRAJECTORIES_FILE = "trajectories.npz"
+ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
 
 
 @dataclass
@@ -248,33 +251,49 @@ class Checkpoint:
     learning_state: LearningState | None = None
 
 
-class RunWriter:
-    """Writes a run's files after every iteration, each atomically.
+def iteration_file(out: Path, iteration: int) -> Path:
+    return Path(out) / ITERATIONS_FOLDER / f"{iteration:03d}.npz"
 
-    Order: ``checkpoint.npz`` (summary, trajectories and learner state in one
-    file: what --resume reads), then ``trajectories.npz``, then ``summary.json``.
-    A kill at any moment leaves every file either old or new, never torn.
+
+class RunWriter:
+    """Writes a run's files, each atomically, at a cost that does not grow.
+
+    After every iteration: ``iterations/007.npz`` (that iteration's arrays,
+    uncompressed), then ``checkpoint.npz`` (the summary, the periods and the
+    learner's state: what --resume reads, of constant size), then
+    ``summary.json``. When the run ends (finished, stopped or interrupted),
+    :meth:`finish` writes ``trajectories.npz``, every iteration in one file.
+    A kill at any moment leaves every file old or new, never torn, and
+    ``iterations/`` holds every completed iteration's arrays.
     """
 
     def __init__(self, out, scenario_yaml: str):
         self.out = Path(out)
         write_text(self.out / SCENARIO_FILE, scenario_yaml)
 
-    def write(self, checkpoint: Checkpoint) -> None:
+    def write(self, checkpoint: Checkpoint, iteration: int, arrays: dict) -> None:
+        write_npz(iteration_file(self.out, iteration), arrays, compressed=False)
         state = checkpoint.learning_state
-        arrays = {f"trajectory/{k}": v for k, v in checkpoint.trajectories.items()}
-        arrays["summary_json"] = np.array(json.dumps(checkpoint.summary))
+        header = {"summary_json": np.array(json.dumps(checkpoint.summary))}
+        header["periods"] = np.asarray(checkpoint.trajectories["periods"])
         if state is not None:
-            arrays["learner/signal_history"] = state.signal_history
-            arrays["learner/term_history"] = state.term_history
-            arrays["learner/iteration"] = np.array(state.iteration)
-        write_npz(self.out / CHECKPOINT, arrays)
-        write_npz(self.out / "trajectories.npz", checkpoint.trajectories)
-        write_json(self.out / "summary.json", checkpoint.summary)
+            header["learner/signal_history"] = state.signal_history
+            header["learner/term_history"] = state.term_history
+            header["learner/iteration"] = np.array(state.iteration)
+        write_npz(self.out / CHECKPOINT, header, compressed=False)
+        write_json(self.out / SUMMARY_FILE, checkpoint.summary)
+
+    def finish(self, checkpoint: Checkpoint) -> None:
+        write_npz(self.out / TRAJECTORIES_FILE, checkpoint.trajectories)
 
 
 def load_checkpoint(out) -> tuple[str, Checkpoint]:
-    """(scenario YAML, checkpoint) of an interrupted run in folder ``out``."""
+    """(scenario YAML, checkpoint) of an interrupted run in folder ``out``.
+
+    Reads ``checkpoint.npz`` and the arrays of its completed iterations from
+    ``iterations/`` (or, for a run written before that folder existed, from
+    the checkpoint itself). Every file is checked; a damaged one is named.
+    """
     out = Path(out)
     scenario_path, checkpoint_path = out / SCENARIO_FILE, out / CHECKPOINT
     for path in (scenario_path, checkpoint_path):
@@ -288,6 +307,8 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                 for k in data.files
                 if k.startswith("trajectory/")
             }
+            if "periods" in data.files:
+                trajectories["periods"] = data["periods"]
             state = None
             if "learner/iteration" in data.files:
                 state = LearningState(
@@ -295,10 +316,20 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                     data["learner/term_history"],
                     int(data["learner/iteration"]),
                 )
-    except (OSError, ValueError, KeyError) as error:
+    except Exception as error:  # zipfile.BadZipFile, OSError, ValueError, KeyError
         raise ValueError(
             f"cannot resume: {checkpoint_path} is unreadable ({error})"
         ) from None
+    done = len(summary.get("iterations", []))
+    for iteration in range(1, done + 1):
+        path = iteration_file(out, iteration)
+        if f"time_{iteration:03d}" in trajectories and not path.is_file():
+            continue  # an old-format checkpoint holds the arrays itself
+        try:
+            with np.load(path) as data:
+                trajectories.update({k: data[k] for k in data.files})
+        except Exception as error:
+            raise ValueError(f"cannot resume: {path} is unreadable ({error})") from None
     return scenario_path.read_text(), Checkpoint(summary, trajectories, state)
 
 
@@ -333,7 +364,6 @@ def run_learning(
         {**summary_header, "iterations": []}, {"periods": periods_s}
     )
     writer = RunWriter(out, dump_scenario(scenario)) if out is not None else None
-    divergence_max_error = scenario.divergence_max_error
     simulator, learner = experiment.simulator, experiment.learner
     context = simulator.get_mutable_context()
     if checkpoint.learning_state is not None:
@@ -350,6 +380,20 @@ def run_learning(
         experiment.reset_physical_state,
         first_iteration=first,
     )
+    try:
+        _learn(
+            experiment, trials, first, checkpoint, writer, scenario, progress, on_trial
+        )
+    finally:  # finished, stopped or interrupted: trajectories.npz holds what ran
+        if writer is not None and checkpoint.summary["iterations"]:
+            writer.finish(checkpoint)
+    return checkpoint
+
+
+def _learn(experiment, trials, first, checkpoint, writer, scenario, progress, on_trial):
+    divergence_max_error = scenario.divergence_max_error
+    learner = experiment.learner
+    context = experiment.simulator.get_mutable_context()
     iteration = first
     while True:
         try:
@@ -379,10 +423,9 @@ def run_learning(
             learner.GetMyContextFromRoot(context)
         )
         if writer is not None:
-            writer.write(checkpoint)
+            writer.write(checkpoint, trial.iteration, arrays)
         if on_trial is not None:
             on_trial(trial, arrays)
         if progress is not None:
             progress(record)
         iteration = trial.iteration + 1
-    return checkpoint

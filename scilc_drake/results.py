@@ -49,8 +49,11 @@ def write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda stream: stream.write(text.encode()))
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
+def write_npz(
+    path: Path, arrays: dict[str, np.ndarray], compressed: bool = True
+) -> None:
+    save = np.savez_compressed if compressed else np.savez
+    atomic_write(path, lambda stream: save(stream, **arrays))
 
 
 def iteration_key(name: str, iteration: int) -> str:

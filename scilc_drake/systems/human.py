@@ -112,7 +112,7 @@ class HumanPartner(LeafSystem):
                 calc=(
                     self._calc_interaction
                     if dimension == 2
-                    else self._calc_interaction_general
+                    else self._calc_interaction_3d
                 ),
             ),
             prerequisites_of_calc=interaction_tickets,
@@ -174,21 +174,37 @@ class HumanPartner(LeafSystem):
             context.get_time(), self._trial_period_port.Eval(context)[0]
         )
 
-    def _calc_interaction_general(self, context: Context, value: AbstractValue) -> None:
-        # Any task dimension, in NumPy.
+    def _calc_interaction_3d(self, context: Context, value: AbstractValue) -> None:
+        # A 3-D task, at every integrator stage: 3-vector arithmetic in plain
+        # floats (a third of the time NumPy takes on 3-vectors).
         position, _, velocity = self._kinematics.motion(self._state_port.Eval(context))
+        (x, y, z), (vx, vy, vz) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
-        path_state = self._desired_path.position_and_velocity(
+        x_h, y_h, z_h, vx_h, vy_h, vz_h = self._desired_path.position_and_velocity(
             self._variation.task_time(context.get_time(), period_s, Td),
             self._variation.task_rate(period_s, Td),
         )  # X_h,i and dX_h,i/dt
-        n = self._dimension
-        desired = np.array(path_state).reshape(2, n)
-        desired[0] -= position
-        desired[1] -= velocity
+        dx, dy, dz = x_h - x, y_h - y, z_h - z
+        dvx, dvy, dvz = vx_h - vx, vy_h - vy, vz_h - vz
+        (k00, k01, k02), (k10, k11, k12), (k20, k21, k22) = self._stiffness_list
         # eq. (5): F_h = -K_h (X - X_h,i); its rate -K_h (Xdot - Xdot_h,i)
-        value.set_value(desired @ self.stiffness.T)
+        value.set_value(
+            np.array(
+                [
+                    [
+                        k00 * dx + k01 * dy + k02 * dz,
+                        k10 * dx + k11 * dy + k12 * dz,
+                        k20 * dx + k21 * dy + k22 * dz,
+                    ],
+                    [
+                        k00 * dvx + k01 * dvy + k02 * dvz,
+                        k10 * dvx + k11 * dvy + k12 * dvz,
+                        k20 * dvx + k21 * dvy + k22 * dvz,
+                    ],
+                ]
+            )
+        )
 
     def _calc_interaction(self, context: Context, value: AbstractValue) -> None:
         # A 2-D task, at every integrator stage: 2-vector arithmetic in plain floats.

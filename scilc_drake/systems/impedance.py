@@ -13,6 +13,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, MultibodyForces
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from scipy.linalg import lapack
 
 from scilc_drake.arm import ArmKinematics
 
@@ -147,7 +148,6 @@ class ImpedanceController(LeafSystem):
         self._command_gain = np.hstack(
             [damping_inverse, -self._damping_inverse_stiffness]
         )
-        self._stacked = np.zeros(2 * dimension)
         if constraint_rate <= 0:
             raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
@@ -242,8 +242,9 @@ class ImpedanceController(LeafSystem):
         output.SetFromVector(torque)
 
     def _calc_general(self, context: Context, output: BasicVector) -> None:
-        # Any arm, any task dimension: the same law in NumPy, in few calls (a
-        # NumPy call on a small array costs about a microsecond).
+        # Any arm, any task dimension, at every integrator stage. Few NumPy calls
+        # (each costs about a microsecond on small arrays): a 3-D task's
+        # arithmetic in floats, the solves straight through LAPACK.
         plant, kinematics, n = self._plant, self._kinematics, self._dimension
         state = self._state_port.Eval(context)
         position, J, velocity = kinematics.motion(state)
@@ -251,50 +252,97 @@ class ImpedanceController(LeafSystem):
         reference = self._reference_port.Eval(context)
         force = self._force_port.Eval(context)
         rate = self.rate_at(context.get_time())
-        error_rate = velocity - reference[n : 2 * n]  # e'
-        # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h, as
-        # [Kv^-1, -Kv^-1 Kp] [dF_h/dt + Lambda F_h; e' + Lambda e] - Lambda e'
-        self._stacked[:n] = self._force_rate_port.Eval(context) + rate * force
-        self._stacked[n:] = error_rate + rate * (position - reference[:n])
-        task_acceleration = (
-            reference[2 * n :]
-            + self._command_gain @ self._stacked
-            - rate * error_rate
-            - kinematics.bias_acceleration(plant_context)
-        )  # X''_cmd - Jdot v
-        try:
-            if self._num_joints == n:
-                accelerations = np.linalg.solve(J, task_acceleration)
-            else:  # the dynamically consistent inverse, and the null-space posture
-                num_positions = self._num_joints
-                posture = context.get_numeric_parameter(self._posture_index).get_value()
-                posture_acceleration = (
-                    -self.posture_stiffness * (state[:num_positions] - posture)
-                    - self.posture_damping * state[num_positions:]
-                )  # a_0
-                # vdot = a_0 + M^-1 J^T (J M^-1 J^T)^-1 (X''_cmd - Jdot v - J a_0)
-                mass_inverse_JT = np.linalg.solve(
-                    plant.CalcMassMatrix(plant_context), J.T
+        bias = kinematics.bias_acceleration(plant_context)  # Jdot v
+        if n == 3:
+            task_acceleration = np.array(
+                _task_acceleration_3d(
+                    position.tolist(),
+                    velocity.tolist(),
+                    reference.tolist(),
+                    force.tolist(),
+                    self._force_rate_port.Eval(context).tolist(),
+                    bias.tolist(),
+                    rate,
+                    self._damping_inverse_list,
+                    self._damping_inverse_stiffness_list,
                 )
-                accelerations = (
-                    posture_acceleration
-                    + mass_inverse_JT
-                    @ np.linalg.solve(
-                        J @ mass_inverse_JT,
-                        task_acceleration - J @ posture_acceleration,
-                    )
+            )
+        else:
+            error_rate = velocity - reference[n : 2 * n]  # e'
+            # e''_cmd = Kv^-1 (dF_h/dt - Kp e' - Lambda z), z = Kv e' + Kp e - F_h,
+            # as [Kv^-1, -Kv^-1 Kp] [dF_h/dt + Lambda F_h; e' + Lambda e] - Lambda e'
+            stacked = np.concatenate(
+                [
+                    self._force_rate_port.Eval(context) + rate * force,
+                    error_rate + rate * (position - reference[:n]),
+                ]
+            )
+            task_acceleration = (
+                reference[2 * n :]
+                + self._command_gain @ stacked
+                - rate * error_rate
+                - bias
+            )  # X''_cmd - Jdot v
+        # LAPACK directly: dgesv, dposv cost ~1 us where np.linalg.solve costs ~5
+        if self._num_joints == n:
+            *_, accelerations, info = lapack.dgesv(J, task_acceleration)
+        else:  # the dynamically consistent inverse, and the null-space posture
+            num_positions = self._num_joints
+            posture = context.get_numeric_parameter(self._posture_index).get_value()
+            posture_acceleration = (
+                -self.posture_stiffness * (state[:num_positions] - posture)
+                - self.posture_damping * state[num_positions:]
+            )  # a_0
+            # vdot = a_0 + M^-1 J^T (J M^-1 J^T)^-1 (X''_cmd - Jdot v - J a_0)
+            _, mass_inverse_JT, info = lapack.dposv(
+                plant.CalcMassMatrix(plant_context), J.T
+            )
+            if info == 0:
+                _, task_part, info = lapack.dposv(
+                    J @ mass_inverse_JT, task_acceleration - J @ posture_acceleration
                 )
-        except np.linalg.LinAlgError:
+                accelerations = posture_acceleration + mass_inverse_JT @ task_part
+        if info != 0:
             raise SingularConfigurationError(
                 f"the arm is at a singular configuration at t = "
                 f"{context.get_time():.4g} s (J M^-1 J^T cannot be inverted)"
-            ) from None
+            )
         plant.CalcForceElementsContribution(plant_context, self._force_elements)
         torque = plant.CalcInverseDynamics(
             plant_context, accelerations, self._force_elements
         )
         torque -= J.T @ force
         output.SetFromVector(torque)
+
+
+def _task_acceleration_3d(
+    position, velocity, reference, force, force_rate, bias, rate, Kv_inv, Kv_inv_Kp
+) -> list[float]:
+    """X''_cmd - Jdot v for a 3-D task, in floats (the general path's arithmetic).
+
+    e''_cmd = Kv^-1 (dF_h/dt + Lambda F_h) - Kv^-1 Kp (e' + Lambda e) - Lambda e'.
+    """
+    x, y, z = position
+    vx, vy, vz = velocity
+    x_r, y_r, z_r, vx_r, vy_r, vz_r, ax_r, ay_r, az_r = reference
+    fx, fy, fz = force
+    dfx, dfy, dfz = force_rate
+    dex, dey, dez = vx - vx_r, vy - vy_r, vz - vz_r  # e'
+    px, py, pz = dfx + rate * fx, dfy + rate * fy, dfz + rate * fz
+    qx = dex + rate * (x - x_r)
+    qy = dey + rate * (y - y_r)
+    qz = dez + rate * (z - z_r)
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = Kv_inv
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = Kv_inv_Kp
+    bx, by, bz = bias
+    return [
+        ax_r + a00 * px + a01 * py + a02 * pz - b00 * qx - b01 * qy - b02 * qz
+        - rate * dex - bx,
+        ay_r + a10 * px + a11 * py + a12 * pz - b10 * qx - b11 * qy - b12 * qz
+        - rate * dey - by,
+        az_r + a20 * px + a21 * py + a22 * pz - b20 * qx - b21 * qy - b22 * qz
+        - rate * dez - bz,
+    ]  # fmt: skip
 
 
 class SingularConfigurationError(RuntimeError):
