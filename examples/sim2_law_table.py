@@ -3,7 +3,10 @@
 Prints the iteration at which max_error and max_force first fall to 5 % of
 iteration 1's, the final values, the bound (24) and the wall time per trial.
 
-    python examples/sim2_law_table.py [--iterations 30]
+    python examples/sim2_law_table.py [--iterations 30] [--scenario FILE.yaml]
+
+With --scenario (e.g. scenarios/panda_circle.yaml) the table is of that
+scenario; the paper's Simulation II otherwise.
 """
 
 import argparse
@@ -12,13 +15,16 @@ from concurrent.futures import ProcessPoolExecutor
 from itertools import product
 
 from scilc_drake.results import first_iteration_below
-from scilc_drake.sim2 import Sim2Settings, run_sim2
+from scilc_drake.scenarios import SIM2_LAWS, load_scenario
+from scilc_drake.sim2 import run_sim2
 
 
 def one_run(job):
-    law, method, iterations = job
+    law, method, iterations, scenario = job
+    settings = load_scenario("sim2", scenario)
+    settings.law, settings.method, settings.iterations = law, method, iterations
     started = time.perf_counter()
-    summary, _ = run_sim2(Sim2Settings(law=law, method=method, iterations=iterations))
+    summary, _ = run_sim2(settings)
     wall_per_trial = (time.perf_counter() - started) / iterations
     records = summary["iterations"]
     errors = [r["max_error"] for r in records]
@@ -37,11 +43,10 @@ def one_run(job):
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--iterations", type=int, default=30)
+    parser.add_argument("--scenario", default=None, help="a Simulation II scenario")
     args = parser.parse_args()
     jobs = list(
-        product(
-            ["impedance-inverse", "eq27"], ["stretch", "zero-fill"], [args.iterations]
-        )
+        product(SIM2_LAWS, ["stretch", "zero-fill"], [args.iterations], [args.scenario])
     )
     print(
         "| law | method | max_error <= 5 % at | max_force <= 5 % at | final max_error (m) "
@@ -49,7 +54,7 @@ def main():
     )
     print("|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(max_workers=2) as pool:
-        for (law, method, _), e5, f5, e, f, bound, wall in pool.map(one_run, jobs):
+        for (law, method, *_), e5, f5, e, f, bound, wall in pool.map(one_run, jobs):
             print(
                 f"| {law} | {method} | {e5 or 'never'} | {f5 or 'never'} | {e:.3g} "
                 f"| {f:.3g} | {bound:.4f} | {wall:.2f} |"

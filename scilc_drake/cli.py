@@ -56,6 +56,10 @@ def _writable_folder(path: Path) -> Path:
 
 # Options that override one scenario field each; None means "keep the scenario's".
 def _add_run_options(parser, simulation: str, default_out: str) -> None:
+    # The names come from the registries the scenarios validate against.
+    from scilc_drake.ilc import Variation
+    from scilc_drake.scenarios import METHODS, SIM2_LAWS, SIM2_PERIOD_SCHEDULES
+
     parser.add_argument(
         "--scenario", type=Path, metavar="FILE.yaml",
         help="the scenario to run (default: the paper's); options below override it",
@@ -66,20 +70,20 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )  # fmt: skip
     if simulation == "sim2":
         parser.add_argument(
-            "--law", choices=["impedance-inverse", "eq27"],
+            "--law", choices=list(SIM2_LAWS),
             help="learning law (default: impedance-inverse; eq27 is the paper's)",
         )  # fmt: skip
     parser.add_argument(
-        "--method", choices=["stretch", "zero-fill"],
+        "--method", choices=list(METHODS),
         help="alignment of trials of varying length (default: stretch, the paper's)",
     )  # fmt: skip
     parser.add_argument(
-        "--variation", choices=["speed", "truncation"],
+        "--variation", choices=[variation.value for variation in Variation],
         help="how an iteration varies: another pace (default), or cut short / run long",
     )  # fmt: skip
     if simulation == "sim2":
         parser.add_argument(
-            "--periods", choices=["table1", "gaussian"],
+            "--periods", choices=list(SIM2_PERIOD_SCHEDULES),
             help="period schedule (default: table1; gaussian draws N(10 s, 0.5 s))",
         )  # fmt: skip
     parser.add_argument(
@@ -136,11 +140,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="iterations of each Simulation II run (default: 30)",
     )  # fmt: skip
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
+    from scilc_drake.scenarios import SIMULATIONS
+
     show = commands.add_parser(
         "show-scenario",
         help="print the effective scenario as YAML (loads back unchanged)",
     )
-    show.add_argument("simulation", choices=["sim1", "sim2"])
+    show.add_argument("simulation", choices=list(SIMULATIONS))
     show.add_argument("--scenario", type=Path, metavar="FILE.yaml")
     return parser
 

@@ -12,6 +12,8 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
+from scilc_drake.results import iteration_key  # noqa: E402
+
 FIGURE_DPI = 110
 ITERATION_COLORMAP = "viridis"  # dark = early iterations, yellow = late
 
@@ -61,11 +63,10 @@ def fig3_sim1(existing: dict, proposed: dict, path: Path, variation: str) -> Non
     for column, (title, data) in enumerate(columns):
         tracking, errors = axes[0, column], axes[1, column]
         for i in _shown(_iterations(data)):
-            key = f"{i:03d}"
             t, y, y_d = (
-                data[f"time_{key}"],
-                data[f"output_{key}"],
-                data[f"desired_{key}"],
+                data[iteration_key("time", i)],
+                data[iteration_key("output", i)],
+                data[iteration_key("desired", i)],
             )
             color = cmap(norm(i))
             tracking.plot(t, y, color=color, lw=1.1)
@@ -73,9 +74,9 @@ def fig3_sim1(existing: dict, proposed: dict, path: Path, variation: str) -> Non
             errors.plot(t, y_d - y, color=color, lw=1.1)
             errors.plot(t[-1], (y_d - y)[-1], "o", color=color, ms=4)
         last = _iterations(data)[-1]
-        key = f"{last:03d}"
         tracking.plot(
-            data[f"time_{key}"], data[f"desired_{key}"], "r:", lw=1.6,
+            data[iteration_key("time", last)], data[iteration_key("desired", last)],
+            "r:", lw=1.6,
             label=f"desired y_d (iteration {last})",
         )  # fmt: skip
         tracking.set_title(f"({'ac'[column]}) tracking, {title}")
@@ -111,7 +112,7 @@ def fig4_sim2_tracking(runs: dict[str, dict], desired_path, path: Path) -> None:
         iterations = _iterations(data)
         norm = Normalize(min(iterations), max(iterations))
         for i in _shown(iterations):
-            X = data[f"X_{i:03d}"]
+            X = data[iteration_key("X", i)]
             axis.plot(X[:, 0], X[:, 1], color=cmap(norm(i)), lw=1.2)
         axis.plot(circle[:, 0], circle[:, 1], "r:", lw=2.0, label="human's desired X_d")
         axis.set_aspect("equal")
@@ -140,9 +141,10 @@ def fig5_sim2_force(runs: dict[str, dict], path: Path) -> None:
         iterations = _iterations(data)
         norm = Normalize(min(iterations), max(iterations))
         for i in _shown(iterations):
-            key = f"{i:03d}"
-            force = np.linalg.norm(data[f"F_h_{key}"], axis=1)
-            axis.plot(data[f"time_{key}"], force, color=cmap(norm(i)), lw=1.2)
+            force = np.linalg.norm(data[iteration_key("F_h", i)], axis=1)
+            axis.plot(
+                data[iteration_key("time", i)], force, color=cmap(norm(i)), lw=1.2
+            )
         axis.set_xlabel("time t (s)")
         axis.set_ylabel("interaction force |F_h| (N)")
         axis.set_title(title)
