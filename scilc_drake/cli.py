@@ -254,7 +254,10 @@ def _run_simulation(args) -> int:
 def _start_meshcat():
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    return Meshcat(MeshcatParams(port=0, host="localhost"))
+    try:
+        return Meshcat(MeshcatParams(port=0, host="localhost"))
+    except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK forbids it
+        raise UsageError(f"cannot start Meshcat: {error}") from None
 
 
 def _run_sim2(args, scenario, checkpoint, out, progress):
@@ -264,7 +267,12 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         raise UsageError(f"--record needs an .html file name, got {args.record}")
     if args.record is not None:
         _writable_folder(args.record.parent)
+        if args.record.is_dir():
+            raise UsageError(f"--record {args.record} is a folder, not a file")
     meshcat = _start_meshcat() if args.meshcat else None
+    # The recording's Meshcat is started before the run, so a failure to start
+    # it costs no simulation time.
+    record_meshcat = meshcat or (_start_meshcat() if args.record else None)
     on_trial = None
     if meshcat is not None:
         from scilc_drake.experiment import PLAYED
@@ -295,7 +303,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
     if args.record is not None:
         from scilc_drake.visualization import record_run
 
-        record_run(meshcat or _start_meshcat(), scenario, trajectories, args.record)
+        record_run(record_meshcat, scenario, trajectories, args.record)
     return summary, trajectories
 
 

@@ -296,3 +296,44 @@ def test_a_missing_frame_lists_the_frames_that_exist(tmp_path, capsys):
     err = capsys.readouterr().err
     assert status == 2 and "pedestal" in err
     assert "base" in err and "end_effector" in err and "link1" in err
+
+
+def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monkeypatch):
+    import json
+
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")  # --record
+    from scilc_drake.experiment import load_checkpoint
+    from scilc_drake.scenarios import parse_scenario
+
+    scenario = SCENARIOS / "panda_circle.yaml"
+    out = tmp_path / "run"
+    html = tmp_path / "panda.html"
+    args = ["sim2", "--scenario", scenario, "--iterations", "3", "--out", out]
+    status = main([str(a) for a in [*args, "--record", html, "--quiet"]])
+    assert status == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["iteration"] for r in summary["iterations"]] == [1, 2, 3]
+    assert all(r["max_force"] > 0 for r in summary["iterations"])
+    with np.load(out / "trajectories.npz") as data:
+        for name, columns in (("X", 3), ("X_r", 3), ("X_h", 3), ("F_h", 3), ("q", 7)):
+            assert data[f"{name}_003"].shape[1] == columns, name
+    assert html.stat().st_size > 1_000_000  # the meshes are in the recording
+
+    # Interrupted after iteration 2, resumed: the numbers of an unbroken run.
+    settings = load_scenario("sim2", scenario)
+    settings.iterations = 3
+    broken = tmp_path / "broken"
+
+    def interrupt(record):
+        if record["iteration"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sim2(settings, progress=interrupt, out=broken)
+    scenario_yaml, checkpoint = load_checkpoint(broken)
+    assert len(checkpoint.summary["iterations"]) == 2
+    resumed, _ = run_sim2(
+        parse_scenario("sim2", scenario_yaml), out=broken, resume=checkpoint
+    )
+    assert resumed["iterations"] == summary["iterations"]
+    assert json.loads((broken / "summary.json").read_text()) == summary
