@@ -165,6 +165,35 @@ class EllipseTrajectory:
             -a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase), False
         )
 
+    def float_evaluator(self):
+        """``position_and_velocity`` with the path's constants bound (per-step path).
+
+        The same floats, a third of the time for a path in 3-D.
+        """
+        if self._planar_default() or self.dimension != 3:
+            return self.position_and_velocity
+        (c0, c1, c2) = map(float, self.center_m)
+        (p0, p1, p2), (q0, q1, q2) = _plane_axes(self.first_axis, self.second_axis, 3)
+        p0, p1, p2, q0, q1, q2 = map(float, (p0, p1, p2, q0, q1, q2))
+        a, b = map(float, self.semi_axes_m)
+        w = float(self.angular_rate)
+        cos, sin = math.cos, math.sin
+
+        def position_and_velocity(time_s: float, rate: float = 1.0) -> tuple:
+            phase = w * time_s
+            A, B = a * cos(phase), b * sin(phase)
+            dA, dB = -rate * a * w * sin(phase), rate * b * w * cos(phase)
+            return (
+                c0 + A * p0 + B * q0,
+                c1 + A * p1 + B * q1,
+                c2 + A * p2 + B * q2,
+                dA * p0 + dB * q0,
+                dA * p1 + dB * q1,
+                dA * p2 + dB * q2,
+            )
+
+        return position_and_velocity
+
     def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
         """(x, y[, z], dx/dt, dy/dt[, dz/dt]) at one time, as floats.
 
@@ -253,6 +282,9 @@ class LissajousTrajectory:
         return self._combine(
             -A1 * w1**2 * np.sin(phase1), -A2 * w2**2 * np.sin(phase2), False
         )
+
+    def float_evaluator(self):
+        return self.position_and_velocity
 
     def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
         (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates

@@ -18,6 +18,7 @@ from scilc_drake.ilc.mapping import (
     evaluate_spline_derivatives,
     make_alignment,
     spline_coefficients,
+    spline_rows,
 )
 from scilc_drake.ilc.periods import (
     TABLE_I_EVEN_PERIODS_S,
@@ -43,5 +44,6 @@ __all__ = [
     "iteration_average",
     "make_alignment",
     "spline_coefficients",
+    "spline_rows",
     "table1_periods",
 ]

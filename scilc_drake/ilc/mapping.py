@@ -258,15 +258,28 @@ def _spline_values(
     return ((c3 * d + c2) * d + c1) * d + c0
 
 
+def spline_rows(coefficients: np.ndarray) -> list:
+    """The spline's coefficients as nested lists [interval][dimension][c3, c2, c1, c0].
+
+    For :func:`evaluate_spline_derivatives`' per-step path: indexing a list costs
+    tens of nanoseconds, slicing the (4, N-1, dim) array about a microsecond.
+    """
+    return np.asarray(coefficients).transpose(1, 2, 0).tolist()
+
+
 def evaluate_spline_derivatives(
-    grid: LearningGrid, coefficients: np.ndarray, coordinate: float, rate: float = 1.0
+    grid: LearningGrid,
+    coefficients: np.ndarray,
+    coordinate: float,
+    rate: float = 1.0,
+    rows: list | None = None,
 ) -> np.ndarray:
     """(3, dim): the spline's value and first two time derivatives at one point.
 
     With sigma = ``coordinate`` and d sigma / dt = ``rate`` (the chain rule), the
     rows are y, rate dy/dsigma, rate^2 d2y/dsigma2. Outside [0, Td] the value is
     held and the derivatives are zero. Scalar, for the per-step path of a
-    simulation.
+    simulation; ``rows`` (from :func:`spline_rows`) saves a slice per call.
     """
     if coordinate > grid.desired_period_s or coordinate < 0.0:
         held = _spline_values(grid, coefficients, np.array([coordinate]))[0]
@@ -275,7 +288,8 @@ def evaluate_spline_derivatives(
     index = min(int(coordinate / step), grid.num_intervals - 1)
     d = coordinate - index * step
     rate2 = rate * rate
-    columns = coefficients[:, index].T.tolist()  # per dimension: c3, c2, c1, c0
+    # per dimension: c3, c2, c1, c0
+    columns = rows[index] if rows is not None else coefficients[:, index].T.tolist()
     # Horner on the interval's coefficients, column by column, in plain floats
     # (called at every integrator stage: NumPy calls on (4, dim) cost more).
     return np.array(

@@ -93,6 +93,8 @@ class HumanPartner(LeafSystem):
         self._zero_torque = np.zeros(3)
         self._force_world = np.zeros(3)
         self._desired_path = desired_path
+        # X_h and its rate at one time, in floats (the per-step path)
+        self._path_state = desired_path.float_evaluator()
         self._desired_period_s = desired_period_s
         self._variation = variation
         self._state_port = self.DeclareVectorInputPort(
@@ -181,7 +183,7 @@ class HumanPartner(LeafSystem):
         (x, y, z), (vx, vy, vz) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
-        x_h, y_h, z_h, vx_h, vy_h, vz_h = self._desired_path.position_and_velocity(
+        x_h, y_h, z_h, vx_h, vy_h, vz_h = self._path_state(
             self._variation.task_time(context.get_time(), period_s, Td),
             self._variation.task_rate(period_s, Td),
         )  # X_h,i and dX_h,i/dt

@@ -20,6 +20,7 @@ from scilc_drake.ilc import (
     PeriodVaryingILC,
     evaluate_spline_derivatives,
     spline_coefficients,
+    spline_rows,
 )
 
 
@@ -44,6 +45,7 @@ class _Learned:
 
     state: LearningState
     playback: np.ndarray  # spline_coefficients of state.next_signal
+    playback_rows: list  # the same as nested lists (spline_rows), for playback
 
 
 class IterativeLearner(LeafSystem):
@@ -180,7 +182,8 @@ class IterativeLearner(LeafSystem):
         context.SetAbstractState(self._learned_index, self._learned(state))
 
     def _learned(self, state: LearningState) -> _Learned:
-        return _Learned(state, self._playback_table(state.next_signal))
+        table = self._playback_table(state.next_signal)
+        return _Learned(state, table, spline_rows(table))
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
         """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
@@ -271,14 +274,13 @@ class IterativeLearner(LeafSystem):
         """(3, dim): the signal and its first two time derivatives now."""
         grid, alignment = self._ilc.grid, self._ilc.alignment
         period_s = self.trial_period(context)
-        coefficients = (
-            context.get_abstract_state(self._learned_index).get_value().playback
-        )
+        learned = context.get_abstract_state(self._learned_index).get_value()
         return evaluate_spline_derivatives(
             grid,
-            coefficients,
+            learned.playback,
             alignment.grid_coordinate(grid, context.get_time(), period_s),
             alignment.grid_rate(grid, period_s),  # d/dt = rate d/dsigma
+            learned.playback_rows,
         )
 
     def _calc_trial_period(self, context: Context, output: BasicVector) -> None:
