@@ -337,3 +337,67 @@ def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monke
     )
     assert resumed["iterations"] == summary["iterations"]
     assert json.loads((broken / "summary.json").read_text()) == summary
+
+
+def test_joint_limit_violation_names_the_joint_and_the_sample():
+    from scilc_drake.sim2 import joint_limit_violation
+
+    plant = MultibodyPlant(0.0)
+    add_robot(plant, panda_spec())
+    plant.Finalize()
+    inside = np.tile(READY, (5, 1))
+    assert joint_limit_violation(plant, inside) is None
+    outside = inside.copy()
+    outside[3, 3] = -0.01  # panda_joint4 lives in [-3.0718, -0.0698]
+    message = joint_limit_violation(plant, outside)
+    assert "'panda_joint4'" in message and "sample 3" in message
+    assert "[-3.072, -0.0698]" in message
+
+
+def test_a_singularity_stops_the_run_naming_the_iteration(tmp_path, capsys):
+    # A bound no posture meets: the logged trial is "near a singularity" at once.
+    path = scenario_file(
+        tmp_path,
+        "sim2",
+        "iterations: 2\nperiods_s: [1.0, 1.0]\nsingular_value_min: 100.0\n",
+    )
+    status = main(["sim2", "--scenario", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 1 and len(err) == 1, err
+    assert "iteration 1 stopped" in err[0] and "singular" in err[0], err
+
+
+BROKEN_LINK_URDF = """<robot name="broken">
+  <link name="base"/>
+  <joint name="j" type="revolute"><parent link="base"/><child link="nowhere"/>
+    <axis xyz="0 0 1"/></joint>
+</robot>"""
+PACKAGE_MESH_URDF = """<robot name="meshy">
+  <link name="base"><visual><geometry>
+    <mesh filename="package://nope/meshes/base.obj"/></geometry></visual></link>
+</robot>"""
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        (BROKEN_LINK_URDF, "cannot load robot model"),
+        (PACKAGE_MESH_URDF, "package://nope/ is not known"),
+    ],
+)
+def test_a_urdf_drake_cannot_load_is_one_line(tmp_path, capsys, text, fragment):
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(text)
+    path = scenario_file(tmp_path, "sim2", f"robot: {{model: {urdf}}}\n")
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
+    )
+
+
+def test_a_start_joint_guess_of_the_wrong_size_is_bad_input(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim2", "start_joint_guess: [1.0]\n")
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"],
+        capsys,
+        "start_joint_guess needs 2 entries",
+    )
