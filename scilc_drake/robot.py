@@ -26,6 +26,7 @@ editing files:
 """
 
 import importlib.metadata
+import importlib.resources
 import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
@@ -38,7 +39,12 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
-BUNDLED_ARM = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+# The paper's arm, inside the package (scilc_drake/urdf links to the top-level
+# urdf/ folder in a checkout; a wheel holds a copy): found through the package
+# whether it is installed, editable or run from the source tree.
+BUNDLED_ARM = Path(
+    str(importlib.resources.files("scilc_drake") / "urdf" / "two_link_arm.urdf")
+)
 _PACKAGE_URL = re.compile(r"package://([^/\s\"'<>]+)/")
 
 

@@ -15,6 +15,7 @@ one registry each: :data:`~scilc_drake.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
 :data:`SIM2_PERIOD_SCHEDULES`; the command line reads the same tables.
 """
 
+import importlib.resources
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -400,19 +401,61 @@ def scenario_class(simulation: str):
         ) from None
 
 
+def shipped_scenarios() -> dict[str, Path]:
+    """The scenarios shipped inside the package, by name (``panda_circle``, ...)."""
+    folder = Path(str(importlib.resources.files("scilc_drake") / "shipped_scenarios"))
+    return {path.stem: path for path in sorted(folder.glob("*.yaml"))}
+
+
+def find_scenario_file(path: Path | str) -> Path:
+    """``path`` if it is a file, else the shipped scenario of that name."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    shipped = shipped_scenarios()
+    name = path.name.removesuffix(".yaml")
+    if path.parent == Path(".") and name in shipped:
+        return shipped[name]
+    raise ScenarioError(
+        f"scenario file not found: {path} (shipped scenarios: {', '.join(shipped)})"
+    )
+
+
 def load_scenario(simulation: str, path: Path | str | None = None):
-    """The scenario of ``simulation`` from a YAML file (defaults when None)."""
+    """The scenario of ``simulation`` from a YAML file (defaults when None).
+
+    ``path`` is a file, or the name of a shipped scenario (``panda_circle``).
+    Relative paths inside it (robot model, package folders, ``urdf_path``)
+    are relative to the file's folder, and made absolute here.
+    """
     schema = scenario_class(simulation)
     if path is None:
         return schema()
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
+    path = find_scenario_file(path)
     try:
         text = path.read_text()
-    except OSError as error:
-        raise ScenarioError(f"cannot read scenario {path}: {error.strerror}") from None
-    return parse_scenario(simulation, text, label=str(path))
+    except (OSError, UnicodeDecodeError) as error:
+        reason = getattr(error, "strerror", None) or str(error)
+        raise ScenarioError(f"cannot read scenario {path}: {reason}") from None
+    scenario = parse_scenario(simulation, text, label=str(path))
+    resolve_paths(scenario, path.resolve().parent)
+    return scenario
+
+
+def resolve_paths(scenario, folder: Path) -> None:
+    """Make the scenario's relative file paths absolute, relative to ``folder``."""
+
+    def absolute(text: str) -> str:
+        if not text or "://" in text or Path(text).is_absolute():
+            return text
+        return str(folder / text)
+
+    if isinstance(scenario, Sim2Settings):
+        scenario.urdf_path = absolute(scenario.urdf_path)
+        scenario.robot.model = absolute(scenario.robot.model)
+        scenario.robot.packages = {
+            name: absolute(value) for name, value in scenario.robot.packages.items()
+        }
 
 
 def parse_scenario(simulation: str, text: str, label: str = "scenario"):
