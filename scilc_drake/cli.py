@@ -34,6 +34,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _path(text: str) -> Path:
+    """A path option; an empty one is an error (Path('') would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"needs a name, got {text!r}")
+    return Path(text)
+
+
 def _integer(text: str) -> int:
     try:
         return int(text)
@@ -61,11 +68,11 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     from scilc_drake.scenarios import METHODS, SIM2_LAWS, SIM2_PERIOD_SCHEDULES
 
     parser.add_argument(
-        "--scenario", type=Path, metavar="FILE.yaml",
+        "--scenario", type=_path, metavar="FILE.yaml",
         help="the scenario to run (default: the paper's); options below override it",
     )  # fmt: skip
     parser.add_argument(
-        "--resume", type=Path, metavar="DIR",
+        "--resume", type=_path, metavar="DIR",
         help="continue the interrupted run in DIR (its scenario.yaml is used)",
     )  # fmt: skip
     if simulation == "sim2":
@@ -98,12 +105,16 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
             "--meshcat", action="store_true", help="draw live in Meshcat"
         )
         parser.add_argument(
-            "--record", type=Path, metavar="FILE.html",
+            "--record", type=_path, metavar="FILE.html",
             help="save the run as a self-contained Meshcat HTML recording",
         )  # fmt: skip
     parser.add_argument(
-        "--out", type=Path,
+        "--out", type=_path,
         help=f"output folder (default: {default_out}; with --resume, DIR)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--force", action="store_true",
+        help="write into an output folder that holds another run (deleting it)",
     )  # fmt: skip
     parser.add_argument(
         "--quiet", action="store_true", help="no progress; only errors on stderr"
@@ -127,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument(
         "--out",
-        type=Path,
+        type=_path,
         default=Path("results"),
         help="output folder (default: results)",
     )
@@ -147,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="print the effective scenario as YAML (loads back unchanged)",
     )
     show.add_argument("simulation", choices=list(SIMULATIONS))
-    show.add_argument("--scenario", type=Path, metavar="FILE.yaml")
+    show.add_argument("--scenario", type=_path, metavar="FILE.yaml")
     return parser
 
 
@@ -199,18 +210,33 @@ def _scenario_for(args):
     if args.resume is not None:
         if args.scenario is not None:
             raise UsageError("--resume reads the scenario from DIR; drop --scenario")
-        given = [name for name in OVERRIDES if getattr(args, name, None) is not None]
+        given = [
+            name
+            for name in OVERRIDES
+            if name != "iterations" and getattr(args, name, None) is not None
+        ]
         if given:
             raise UsageError(f"--resume continues the run as it was; drop --{given[0]}")
+        if args.force:
+            raise UsageError("--resume continues the run in DIR; drop --force")
         scenario_yaml, checkpoint = load_checkpoint(args.resume)
         scenario = parse_scenario(args.command, scenario_yaml, str(args.resume))
         if checkpoint.summary.get("simulation") != args.command:
             raise UsageError(
                 f"{args.resume} holds a {checkpoint.summary.get('simulation')} run"
             )
+        done = len(checkpoint.summary["iterations"])
+        if args.iterations is not None:  # extend the run
+            if args.iterations < done:
+                raise UsageError(
+                    f"{args.resume} has run {done} iterations already; "
+                    f"--iterations {args.iterations} would drop some"
+                )
+            scenario.iterations = args.iterations
         out = args.out or args.resume
     else:
         scenario = load_scenario(args.command, args.scenario)
+        _check_schedule_options(args, scenario)
         for name in OVERRIDES:
             value = getattr(args, name, None)
             if value is not None:
@@ -218,6 +244,20 @@ def _scenario_for(args):
         out = args.out or Path(f"results/{args.command}")
     scenario.validate()
     return scenario, checkpoint, _writable_folder(out)
+
+
+def _check_schedule_options(args, scenario) -> None:
+    """Options the scenario's period schedule would silently ignore are errors."""
+    listed = bool(scenario.periods_s)
+    periods = getattr(args, "periods", None) or getattr(scenario, "periods", "gaussian")
+    if listed and getattr(args, "periods", None) is not None:
+        raise UsageError(
+            f"the scenario lists its periods (periods_s); --periods {args.periods} "
+            "would be ignored"
+        )
+    if args.seed is not None and (listed or periods != "gaussian"):
+        schedule = "listed periods (periods_s)" if listed else f"{periods} periods"
+        raise UsageError(f"--seed has no effect with {schedule}: nothing is random")
 
 
 def _run_simulation(args) -> int:
@@ -234,7 +274,11 @@ def _run_simulation(args) -> int:
             from scilc_drake.sim1 import run_sim1
 
             summary, trajectories = run_sim1(
-                scenario, progress=progress, out=out, resume=checkpoint
+                scenario,
+                progress=progress,
+                out=out,
+                resume=checkpoint,
+                force=args.force,
             )
         else:
             summary, trajectories = _run_sim2(args, scenario, checkpoint, out, progress)
@@ -299,6 +343,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         on_trial=on_trial,
         out=out,
         resume=checkpoint,
+        force=args.force,
     )
     if args.record is not None:
         from scilc_drake.visualization import record_run

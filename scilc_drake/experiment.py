@@ -10,7 +10,9 @@ learned state never leaves the learner's Context.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -242,13 +244,70 @@ TRAJECTORIES_FILE = "trajectories.npz"
 ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
 
 
+LOCK_FILE = ".lock"
+RUN_FILES = (CHECKPOINT, SUMMARY_FILE, TRAJECTORIES_FILE, SCENARIO_FILE)
+
+
 @dataclass
 class Checkpoint:
-    """A run's state after its last completed iteration (what --resume reads)."""
+    """A run's state after its last completed iteration (what --resume reads).
+
+    ``scenario_sha256`` is the hash of the scenario.yaml the run was written
+    with (None for runs written before it was kept).
+    """
 
     summary: dict
     trajectories: dict
     learning_state: LearningState | None = None
+    scenario_sha256: str | None = None
+
+
+class RunFolderError(ValueError):
+    """The output folder cannot take this run (busy, or holding another run)."""
+
+
+def scenario_hash(scenario_yaml: str) -> str:
+    return hashlib.sha256(scenario_yaml.encode()).hexdigest()
+
+
+def holds_a_run(out) -> bool:
+    """Whether folder ``out`` holds a run's files (or a started run's iterations)."""
+    out = Path(out)
+    return any((out / name).exists() for name in RUN_FILES) or any(
+        (out / ITERATIONS_FOLDER).glob("*.npz")
+    )
+
+
+class RunFolderLock:
+    """An exclusive lock on a run folder (``.lock``, flock), held while a run writes.
+
+    Raises:
+        RunFolderError: another process holds it (its PID is named).
+    """
+
+    def __init__(self, out):
+        import fcntl
+
+        path = Path(out) / LOCK_FILE
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(path, "a+")  # noqa: SIM115 - held until release()
+        try:
+            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._file.seek(0)
+            owner = self._file.read().strip() or "another process"
+            self._file.close()
+            raise RunFolderError(
+                f"{out} is being written by another run (process {owner})"
+            ) from None
+        self._file.seek(0)
+        self._file.truncate()
+        self._file.write(str(os.getpid()))
+        self._file.flush()
+
+    def release(self) -> None:
+        if not self._file.closed:
+            self._file.close()  # closing releases the flock
 
 
 def iteration_file(out: Path, iteration: int) -> Path:
@@ -267,15 +326,41 @@ class RunWriter:
     ``iterations/`` holds every completed iteration's arrays.
     """
 
-    def __init__(self, out, scenario_yaml: str):
+    def __init__(
+        self, out, scenario_yaml: str, resuming: bool = False, force: bool = False
+    ):
+        """Lock ``out`` and write scenario.yaml.
+
+        Raises:
+            RunFolderError: ``out`` is locked by another run, or holds another
+                run and neither ``resuming`` nor ``force`` is set (``force``
+                deletes that run's files).
+        """
         self.out = Path(out)
-        write_text(self.out / SCENARIO_FILE, scenario_yaml)
+        self.lock = RunFolderLock(self.out)
+        try:
+            if not resuming and holds_a_run(self.out):
+                if not force:
+                    raise RunFolderError(
+                        f"{self.out} holds another run: continue it with --resume "
+                        f"{self.out}, replace it with --force, or choose another --out"
+                    )
+                for name in RUN_FILES:
+                    (self.out / name).unlink(missing_ok=True)
+                for path in (self.out / ITERATIONS_FOLDER).glob("*.npz"):
+                    path.unlink()
+            self.scenario_sha256 = scenario_hash(scenario_yaml)
+            write_text(self.out / SCENARIO_FILE, scenario_yaml)
+        except BaseException:
+            self.lock.release()
+            raise
 
     def write(self, checkpoint: Checkpoint, iteration: int, arrays: dict) -> None:
         write_npz(iteration_file(self.out, iteration), arrays, compressed=False)
         state = checkpoint.learning_state
         header = {"summary_json": np.array(json.dumps(checkpoint.summary))}
         header["periods"] = np.asarray(checkpoint.trajectories["periods"])
+        header["scenario_sha256"] = np.array(self.scenario_sha256)
         if state is not None:
             header["learner/signal_history"] = state.signal_history
             header["learner/term_history"] = state.term_history
@@ -284,7 +369,11 @@ class RunWriter:
         write_json(self.out / SUMMARY_FILE, checkpoint.summary)
 
     def finish(self, checkpoint: Checkpoint) -> None:
-        write_npz(self.out / TRAJECTORIES_FILE, checkpoint.trajectories)
+        try:
+            if checkpoint.summary["iterations"]:
+                write_npz(self.out / TRAJECTORIES_FILE, checkpoint.trajectories)
+        finally:
+            self.lock.release()
 
 
 def load_checkpoint(out) -> tuple[str, Checkpoint]:
@@ -309,6 +398,11 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
             }
             if "periods" in data.files:
                 trajectories["periods"] = data["periods"]
+            stored_hash = (
+                str(data["scenario_sha256"])
+                if "scenario_sha256" in data.files
+                else None
+            )
             state = None
             if "learner/iteration" in data.files:
                 state = LearningState(
@@ -330,7 +424,19 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                 trajectories.update({k: data[k] for k in data.files})
         except Exception as error:
             raise ValueError(f"cannot resume: {path} is unreadable ({error})") from None
-    return scenario_path.read_text(), Checkpoint(summary, trajectories, state)
+    try:
+        scenario_yaml = scenario_path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(
+            f"cannot resume: {scenario_path} is unreadable ({error})"
+        ) from None
+    if stored_hash is not None and scenario_hash(scenario_yaml) != stored_hash:
+        raise ValueError(
+            f"cannot resume: {scenario_path} was changed after the run wrote its "
+            f"checkpoint (the iterations so far ran another scenario); restore it, "
+            "or start a new run"
+        )
+    return scenario_yaml, Checkpoint(summary, trajectories, state, stored_hash)
 
 
 def run_learning(
@@ -342,6 +448,7 @@ def run_learning(
     resume: Checkpoint | None = None,
     progress: Callable[[dict], None] | None = None,
     on_trial: Callable[[TrialLog, dict], None] | None = None,
+    force: bool = False,
 ) -> Checkpoint:
     """The learning run: trials from the next iteration to the last.
 
@@ -356,14 +463,34 @@ def run_learning(
             learner's context first); None starts afresh.
         progress: called with each iteration's summary record.
         on_trial: called with each trial's log and measured arrays (drawing).
+        force: write into ``out`` even if it holds another run (deleting it).
     Raises:
+        RunFolderError: ``out`` is locked by another run, or holds another run
+            (without ``resume`` or ``force``).
         RunStoppedError: after writing every iteration before the one that stopped
             (DivergenceError when it diverged).
     """
     checkpoint = resume or Checkpoint(
         {**summary_header, "iterations": []}, {"periods": periods_s}
     )
-    writer = RunWriter(out, dump_scenario(scenario)) if out is not None else None
+    if resume is not None:  # the run may be extended: its finished part must agree
+        done = len(resume.summary["iterations"])
+        before = np.asarray(resume.trajectories.get("periods", periods_s))[:done]
+        if before.shape != periods_s[:done].shape or not np.array_equal(
+            before, periods_s[:done]
+        ):
+            raise ValueError(
+                "cannot resume: the scenario gives other periods for the "
+                f"{done} iterations already run"
+            )
+        resume.trajectories["periods"] = periods_s
+    writer = (
+        RunWriter(
+            out, dump_scenario(scenario), resuming=resume is not None, force=force
+        )
+        if out is not None
+        else None
+    )
     simulator, learner = experiment.simulator, experiment.learner
     context = simulator.get_mutable_context()
     if checkpoint.learning_state is not None:
@@ -385,7 +512,7 @@ def run_learning(
             experiment, trials, first, checkpoint, writer, scenario, progress, on_trial
         )
     finally:  # finished, stopped or interrupted: trajectories.npz holds what ran
-        if writer is not None and checkpoint.summary["iterations"]:
+        if writer is not None:
             writer.finish(checkpoint)
     return checkpoint
 

@@ -16,6 +16,7 @@ one registry each: :data:`~scilc_drake.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
 """
 
 import importlib.resources
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,18 @@ class ScenarioError(ValueError):
 
 
 METHODS = tuple(ALIGNMENTS)
+# What a run may ask of the machine (checked before anything is allocated).
+MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
+MEMORY_FRACTION = 0.5  # of the machine's physical memory
+MIN_SAMPLES_PER_TRIAL = 20  # a trial must be sampled at least this often
+RK3_STABILITY = 2.5  # an explicit RK3 step is stable up to ~2.5 / (fastest rate)
+
+
+def physical_memory_bytes() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # not POSIX: assume 8 GiB
+        return 8.0 * 2**30
 
 
 @dataclass
@@ -103,6 +116,12 @@ class CommonScenario:
             raise ValueError(
                 f"sample_period_s must be >= 0, got {self.sample_period_s}"
             )
+        if self.sample_period_s > self.desired_period_s / MIN_SAMPLES_PER_TRIAL:
+            raise ValueError(
+                f"sample_period_s {self.sample_period_s} s gives fewer than "
+                f"{MIN_SAMPLES_PER_TRIAL} samples in a trial of Td = "
+                f"{self.desired_period_s} s: the learning signal would not be seen"
+            )
         if any(not np.isfinite(p) or p <= 0 for p in self.periods_s):
             raise ValueError(
                 f"every period in periods_s must be positive, got {self.periods_s}"
@@ -132,6 +151,66 @@ class CommonScenario:
                 f"{self.iterations} iterations"
             )
         return np.asarray(self.periods_s[: self.iterations], dtype=float)
+
+    # ---- what a run costs, estimated before it allocates anything --------------
+    def longest_period_s(self) -> float:
+        """An upper bound of the run's longest trial (s)."""
+        if self.periods_s:
+            return float(max(self.periods_s[: self.iterations]))
+        return self.period_mean_s + 6.0 * self.period_std_s  # Gaussian, 6 sigma
+
+    def fastest_rate(self) -> float:
+        """The closed loop's fastest rate (1/s), which bounds an explicit step."""
+        return 1.0
+
+    def signal_dimension(self) -> int:
+        return 1
+
+    def logged_columns(self) -> int:
+        """Floats kept per logged sample of a trial (all signals of the run files)."""
+        return 4
+
+    def check_resources(self) -> None:
+        """Refuse a scenario whose run cannot fit this machine (one line, the numbers).
+
+        Raises:
+            ValueError: too many integrator steps per trial, or too much memory
+                (the learning grid, the samples of a trial, the run's arrays).
+        """
+        longest = self.longest_period_s()
+        rate = self.fastest_rate()
+        steps = longest * max(1.0 / self.max_step_s, rate / RK3_STABILITY)
+        if steps > MAX_STEPS_PER_TRIAL:
+            raise ValueError(
+                f"a trial of {longest:.4g} s needs ~{steps:.3g} integrator steps "
+                f"(the loop's fastest rate {rate:.3g} 1/s allows steps of "
+                f"{RK3_STABILITY / rate:.3g} s); at most {MAX_STEPS_PER_TRIAL:,} "
+                "are allowed: lower the rate or shorten the trial"
+            )
+        samples = steps + (
+            longest / self.sample_period_s if self.sample_period_s else 0
+        )
+        grid_points = self.desired_period_s / self.grid_step_s + 1
+        dim = self.signal_dimension()
+        depth = self.memory_m + 1
+        # learner: 2 histories (depth), the spline (4) and its nested lists (~128 B
+        # a coefficient); a trial's sample log (~32 B a float); the run's arrays
+        learner = grid_points * dim * (16 * depth + 32 + 128)
+        trial = samples * (dim + 1) * 32
+        run = self.iterations * (8 + samples * self.logged_columns() * 8)
+        needed = learner + trial + run
+        available = MEMORY_FRACTION * physical_memory_bytes()
+        if needed > available:
+            raise ValueError(
+                f"this run needs ~{needed / 1e9:.3g} GB (a grid of {grid_points:.3g} "
+                f"points, ~{samples:.3g} samples a trial, {self.iterations:,} "
+                f"iterations); at most {available / 1e9:.3g} GB (half this machine's "
+                "memory) are allowed"
+            )
+
+    def uses_seed(self) -> bool:
+        """Whether the seed draws anything (Gaussian periods, not listed ones)."""
+        return not self.periods_s and getattr(self, "periods", "gaussian") == "gaussian"
 
     def gaussian(self) -> np.ndarray:
         return gaussian_periods(
@@ -173,6 +252,7 @@ class Sim1Settings(CommonScenario):
                      "initial_state"):  # fmt: skip
             if not np.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite")
+        self.check_resources()
 
     def trial_periods(self) -> np.ndarray:
         listed = self.listed_periods()
@@ -347,6 +427,26 @@ class Sim2Settings(CommonScenario):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"{name} must be finite")
         self.robot_spec().validate()
+        self.check_resources()
+
+    def longest_period_s(self) -> float:
+        if self.periods_s or self.periods == "gaussian":
+            return super().longest_period_s()
+        return max(float(np.max(table1_periods(20, self.desired_period_s))), 0.0)
+
+    def fastest_rate(self) -> float:
+        """Lambda(0), or the impedance model's (Kp + Kh) / Kv, or 1 / max_step."""
+        model = (
+            np.asarray(self.impedance_stiffness) + np.asarray(self.human_stiffness)
+        ) / np.asarray(self.impedance_damping)
+        return float(max(self.constraint_rate, model.max()))
+
+    def signal_dimension(self) -> int:
+        return len(self.task_space)
+
+    def logged_columns(self) -> int:
+        # time, X, X_r, X_h, F_h (n each), q (one per joint: ~the start guess)
+        return 1 + 4 * len(self.task_space) + len(self.start_joint_guess)
 
     @property
     def Kh(self) -> np.ndarray:

@@ -133,14 +133,15 @@ class Sim1Experiment:
             "simulation": "sim1",
             "method": settings.method,
             "variation": settings.variation,
-            "seed": settings.seed,
+            "periods": "listed" if settings.periods_s else "gaussian",
+            "seed": settings.seed if settings.uses_seed() else None,  # only if used
             "bound_24": settings.bound(),
             "C_B": settings.system_CB(),
         }
 
 
 def run_sim1(
-    settings: Sim1Settings, progress=None, out=None, resume=None
+    settings: Sim1Settings, progress=None, out=None, resume=None, force=False
 ) -> tuple[dict, dict]:
     """Run Simulation I; returns (summary, trajectories).
 
@@ -150,6 +151,7 @@ def run_sim1(
         out: a folder to write summary.json, trajectories.npz, scenario.yaml and
             checkpoint.npz into after every iteration; None writes nothing.
         resume: a Checkpoint to continue from (see experiment.load_checkpoint).
+        force: write into ``out`` even if it holds another run (deleting it).
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
@@ -167,5 +169,6 @@ def run_sim1(
         out=out,
         resume=resume,
         progress=progress,
+        force=force,
     )
     return checkpoint.summary, checkpoint.trajectories

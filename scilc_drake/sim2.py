@@ -355,8 +355,8 @@ class Sim2Experiment:
             "law": settings.law,
             "method": settings.method,
             "variation": settings.variation,
-            "periods": settings.periods,
-            "seed": settings.seed,
+            "periods": "listed" if settings.periods_s else settings.periods,
+            "seed": settings.seed if settings.uses_seed() else None,  # only if used
             "bound_24": settings.bound(),
             "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
             "constraint_rate": settings.constraint_rate,
@@ -372,6 +372,7 @@ def run_sim2(
     on_trial=None,
     out=None,
     resume=None,
+    force=False,
 ) -> tuple[dict, dict]:
     """Run Simulation II; returns (summary, trajectories).
 
@@ -383,6 +384,7 @@ def run_sim2(
             ``arrays`` are the trial's measured arrays (``X_007``, ...).
         out: a folder to write the run's files into after every iteration.
         resume: a Checkpoint to continue from.
+        force: write into ``out`` even if it holds another run (deleting it).
     Raises:
         RunStoppedError: a trial diverged or left the joint limits (the files hold
             every iteration before).
@@ -399,5 +401,6 @@ def run_sim2(
         resume=resume,
         progress=progress,
         on_trial=on_trial,
+        force=force,
     )
     return checkpoint.summary, checkpoint.trajectories
