@@ -1,0 +1,203 @@
+"""Issue 11's defects, one test each (each failed before its fix), by class.
+
+Classes: (1) a cost that explodes (steps, memory) is refused before anything
+is allocated; (2) every file read back is validated and named; (3) a run
+folder is owned by one run at a time and never silently replaced; (4) options
+the scenario would ignore are errors, and the summary says what was used;
+(5) outputs are checked before simulating.
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
+
+SCILC = [sys.executable, "-m", "scilc_drake.cli"]
+
+
+# ---- (1) costs that cannot fit: refused at once, with the number ---------------
+@pytest.mark.parametrize(
+    "simulation, text, fragment",
+    [
+        ("sim2", "desired_period_s: 1.0e9\n", "integrator steps"),
+        ("sim2", "desired_period_s: 1.0e6\n", "integrator steps"),
+        ("sim2", "constraint_rate: 1.0e9\n", "fastest rate 1e+09"),
+        ("sim1", "grid_step_s: 1.0e-7\n", "a grid of 1e+08 points"),
+        ("sim1", "sample_period_s: 1.0e-7\n", "samples a trial"),
+        ("sim2", "sample_period_s: 100.0\n", "fewer than 20 samples"),
+        ("sim2", "start_joint_guess: [.nan, 0]\n", "start_joint_guess must be finite"),
+    ],
+)
+def test_a_scenario_that_cannot_run_is_refused_at_once(
+    tmp_path, capsys, simulation, text, fragment
+):
+    path = scenario_file(tmp_path, simulation, text)
+    started = time.monotonic()
+    expect_bad_input(
+        [simulation, "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
+    )
+    assert time.monotonic() - started < 5.0
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_huge_iteration_count_is_refused_with_the_memory_it_needs(tmp_path, capsys):
+    expect_bad_input(
+        ["sim1", "--iterations", "1000000000000", "--out", tmp_path / "o"],
+        capsys,
+        "1,000,000,000,000 iterations",
+    )
+
+
+# ---- (2) files read back: damaged ones are named --------------------------------
+def finished_run(tmp_path, capsys, iterations=2) -> Path:
+    out = tmp_path / "run"
+    args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet"]
+    assert run_cli(args, capsys)[0] == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        ("checkpoint.npz", "checkpoint.npz is unreadable"),
+        ("iterations/001.npz", "001.npz is unreadable"),
+    ],
+)
+def test_a_damaged_file_is_named_on_resume(tmp_path, capsys, damage, fragment):
+    out = finished_run(tmp_path, capsys)
+    path = out / damage
+    path.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])  # truncated
+    expect_bad_input(["sim1", "--resume", out], capsys, fragment)
+
+
+def test_resume_refuses_a_scenario_edited_after_the_checkpoint(tmp_path, capsys):
+    out = finished_run(tmp_path, capsys)
+    scenario = out / "scenario.yaml"
+    scenario.write_text(
+        scenario.read_text().replace("method: stretch", "method: zero-fill")
+    )
+    expect_bad_input(["sim1", "--resume", out], capsys, "was changed after the run")
+
+
+# ---- (3) a run folder belongs to one run ----------------------------------------
+def test_a_folder_holding_a_run_is_not_overwritten_without_force(tmp_path, capsys):
+    out = finished_run(tmp_path, capsys)
+    before = (out / "summary.json").read_bytes()
+    expect_bad_input(
+        ["sim1", "--iterations", "1", "--out", out], capsys, "holds another run"
+    )
+    assert (out / "summary.json").read_bytes() == before  # nothing lost
+    args = ["sim1", "--iterations", "1", "--out", out, "--force", "--quiet"]
+    assert run_cli(args, capsys)[0] == 0
+    assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 1
+    assert sorted(p.name for p in (out / "iterations").iterdir()) == ["001.npz"]
+
+
+def test_two_runs_cannot_write_one_folder_at_once(tmp_path):
+    out = tmp_path / "shared"
+    first = subprocess.Popen(
+        [*SCILC, "sim1", "--iterations", "40", "--out", str(out), "--quiet"]
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "summary.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        second = subprocess.run(
+            [*SCILC, "sim1", "--iterations", "2", "--out", str(out), "--force"],
+            capture_output=True,
+            text=True,
+        )
+        assert first.poll() is None, "the first run ended before the second started"
+        assert second.returncode == 2, second.stderr
+        assert "being written by another run" in second.stderr
+        assert str(first.pid) in second.stderr
+    finally:
+        first.kill()
+        first.wait()
+
+
+def test_an_empty_output_folder_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    expect_bad_input(["sim1", "--iterations", "1", "--out", ""], capsys, "needs a name")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_resume_with_more_iterations_extends_to_the_unbroken_numbers(tmp_path, capsys):
+    short = finished_run(tmp_path, capsys, iterations=2)
+    assert (
+        run_cli(["sim1", "--resume", short, "--iterations", "4", "--quiet"], capsys)[0]
+        == 0
+    )
+    whole = tmp_path / "whole"
+    assert (
+        run_cli(["sim1", "--iterations", "4", "--out", whole, "--quiet"], capsys)[0]
+        == 0
+    )
+    assert (short / "summary.json").read_bytes() == (
+        whole / "summary.json"
+    ).read_bytes()
+    with (
+        np.load(short / "trajectories.npz") as a,
+        np.load(whole / "trajectories.npz") as b,
+    ):
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key])
+    expect_bad_input(
+        ["sim1", "--resume", short, "--iterations", "3"], capsys, "would drop some"
+    )
+
+
+# ---- (4) what the run used is what the summary says -----------------------------
+def test_options_the_schedule_ignores_are_errors(tmp_path, capsys):
+    listed = scenario_file(
+        tmp_path, "sim2", "periods_s: [9.0, 10.0, 11.0]\niterations: 3\n"
+    )
+    expect_bad_input(
+        [
+            "sim2",
+            "--scenario",
+            listed,
+            "--periods",
+            "gaussian",
+            "--out",
+            tmp_path / "a",
+        ],
+        capsys,
+        "would be ignored",
+    )
+    expect_bad_input(
+        ["sim2", "--seed", "3", "--out", tmp_path / "b"], capsys, "--seed has no effect"
+    )
+
+
+def test_the_summary_says_listed_periods_and_no_seed(tmp_path, capsys):
+    listed = scenario_file(tmp_path, "sim1", "periods_s: [9.0, 11.0]\niterations: 2\n")
+    out = tmp_path / "o"
+    assert (
+        run_cli(["sim1", "--scenario", listed, "--out", out, "--quiet"], capsys)[0] == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["periods"] == "listed" and summary["seed"] is None
+    assert [r["period"] for r in summary["iterations"]] == [9.0, 11.0]
+
+
+# ---- (5) outputs checked before simulating --------------------------------------
+def test_a_folder_given_as_the_recording_is_refused_before_the_run(tmp_path, capsys):
+    folder = tmp_path / "run.html"
+    folder.mkdir()
+    out = tmp_path / "o"
+    started = time.monotonic()
+    expect_bad_input(
+        ["sim2", "--iterations", "2", "--record", folder, "--out", out],
+        capsys,
+        "is a folder",
+    )
+    assert time.monotonic() - started < 5.0
+    assert not (out / "summary.json").exists()  # refused before any trial
