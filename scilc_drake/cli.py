@@ -41,6 +41,13 @@ def _path(text: str) -> Path:
     return Path(text)
 
 
+def _port(text: str) -> int:
+    port = _integer(text)
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 1-65535, got {port}")
+    return port
+
+
 def _integer(text: str) -> int:
     try:
         return int(text)
@@ -102,8 +109,21 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )
     if simulation == "sim2":
         parser.add_argument(
-            "--meshcat", action="store_true", help="draw live in Meshcat"
-        )
+            "--meshcat", action="store_true",
+            help="draw in Meshcat: each trial replayed after it ran (the URL is printed)",
+        )  # fmt: skip
+        parser.add_argument(
+            "--meshcat-port", type=_port, metavar="PORT",
+            help="Meshcat's port (default: the first free one from 7000); implies --meshcat",
+        )  # fmt: skip
+        parser.add_argument(
+            "--meshcat-speed", type=float, metavar="FACTOR",
+            help="replay speed, x real time (default: 1; 0 shows each trial's end)",
+        )  # fmt: skip
+        parser.add_argument(
+            "--meshcat-keep", action="store_true",
+            help="keep Meshcat open after the run, until Ctrl-C; implies --meshcat",
+        )  # fmt: skip
         parser.add_argument(
             "--record", type=_path, metavar="FILE.html",
             help="save the run as a self-contained Meshcat HTML recording",
@@ -295,13 +315,23 @@ def _run_simulation(args) -> int:
     return 0
 
 
-def _start_meshcat():
+def _start_meshcat(port: int | None = None):
+    """A Meshcat server on localhost (``port``, or the first free one from 7000)."""
+    import logging
+
     from pydrake.geometry import Meshcat, MeshcatParams
 
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)  # its "listening at" line: we print one URL
     try:
-        return Meshcat(MeshcatParams(port=0, host="localhost"))
-    except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK forbids it
-        raise UsageError(f"cannot start Meshcat: {error}") from None
+        return Meshcat(MeshcatParams(port=port, host="localhost"))
+    except RuntimeError as error:  # a port in use, or DRAKE_ALLOW_NETWORK forbids it
+        raise UsageError(
+            f"cannot start Meshcat: {' '.join(str(error).split())}"
+        ) from None
+    finally:
+        drake_log.setLevel(level)
 
 
 def _run_sim2(args, scenario, checkpoint, out, progress):
@@ -313,43 +343,55 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         _writable_folder(args.record.parent)
         if args.record.is_dir():
             raise UsageError(f"--record {args.record} is a folder, not a file")
-    meshcat = _start_meshcat() if args.meshcat else None
-    # The recording's Meshcat is started before the run, so a failure to start
-    # it costs no simulation time.
+    live = args.meshcat or args.meshcat_keep or args.meshcat_port is not None
+    if not live and args.meshcat_speed is not None:
+        raise UsageError("--meshcat-speed replays trials in Meshcat: add --meshcat")
+    if args.meshcat_speed is not None and args.meshcat_speed < 0:
+        raise UsageError(f"--meshcat-speed must be >= 0, got {args.meshcat_speed}")
+    # Started before the run, so a failure to start costs no simulation time.
+    meshcat = _start_meshcat(args.meshcat_port) if live else None
     record_meshcat = meshcat or (_start_meshcat() if args.record else None)
-    on_trial = None
-    if meshcat is not None:
-        from scilc_drake.experiment import PLAYED
-        from scilc_drake.results import iteration_key
-        from scilc_drake.visualization import (
-            draw_desired_path,
-            draw_trial_paths,
-            scene_view,
-        )
-
-        if not args.quiet:
-            print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
-        view = scene_view(scenario)
-        draw_desired_path(meshcat, scenario.human_path, scenario.desired_period_s, view)
-
-        def on_trial(trial, arrays):
-            X = arrays[iteration_key("X", trial.iteration)]
-            draw_trial_paths(meshcat, "paths/latest", trial.values(PLAYED), X, view)
-
+    if (
+        meshcat is not None
+    ):  # the URL is the point of --meshcat: shown even with --quiet
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
     summary, trajectories = run_sim2(
         scenario,
         progress=progress,
         meshcat=meshcat,
-        on_trial=on_trial,
         out=out,
         resume=checkpoint,
         force=args.force,
+        meshcat_speed=1.0 if args.meshcat_speed is None else args.meshcat_speed,
     )
     if args.record is not None:
         from scilc_drake.visualization import record_run
 
         record_run(record_meshcat, scenario, trajectories, args.record)
+        if meshcat is not None:  # the live scene again, after the recording
+            from scilc_drake.visualization import ArmScene
+
+            ArmScene(meshcat, scenario).replay(
+                trajectories, max(_iterations(trajectories)), speed=0
+            )
+    if args.meshcat_keep:
+        print("Meshcat stays open; Ctrl-C ends it", file=sys.stderr, flush=True)
+        _wait_for_interrupt()
     return summary, trajectories
+
+
+def _iterations(trajectories) -> list[int]:
+    from scilc_drake.results import iterations_in
+
+    return iterations_in(trajectories) or [0]
+
+
+def _wait_for_interrupt() -> None:
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
 
 
 def _run_reproduce(args) -> int:

@@ -59,7 +59,7 @@ class Sim2Diagram:
     robot: Robot
 
 
-def build_sim2_diagram(settings: Sim2Settings, meshcat=None) -> Sim2Diagram:
+def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     """Arm (MultibodyPlant from its URDF/SDF) + human + impedance controller + learner.
 
     The learner's ``learning_signal`` is F'_h = F_h / (Kv s + Kp) (eq. 12), from a
@@ -67,12 +67,13 @@ def build_sim2_diagram(settings: Sim2Settings, meshcat=None) -> Sim2Diagram:
     controller's joint torques go to the plant's ``applied_generalized_force``
     (no actuators needed), the human's force to ``applied_spatial_force``.
 
+    Nothing for drawing is part of it (see :mod:`scilc_drake.visualization`).
+
     Args:
         settings: the scenario.
-        meshcat: a Meshcat instance to draw the arm in, or None.
     """
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     robot = add_robot(plant, settings.robot_spec())
     plant.Finalize()
     robot.joint_names.sort(  # the plant's velocity order
@@ -162,30 +163,6 @@ def build_sim2_diagram(settings: Sim2Settings, meshcat=None) -> Sim2Diagram:
     )
 
     loggers = add_loggers(settings, builder, {"state": state})
-    if meshcat is not None:
-        from scilc_drake.visualization import (
-            ForceArrowVisualizer,
-            add_arm_visualization,
-            scene_view,
-        )
-
-        view = scene_view(settings)
-        add_arm_visualization(builder, scene_graph, meshcat, view)
-        arrow = builder.AddNamedSystem(
-            "force_arrow",
-            ForceArrowVisualizer(
-                meshcat,
-                ArmKinematics(
-                    plant, robot.end_effector, task, robot.end_effector_offset_m
-                ),
-                view=view,
-            ),
-        )
-        builder.Connect(
-            human.GetOutputPort("interaction_force"),
-            arrow.GetInputPort("interaction_force"),
-        )
-        builder.Connect(state, arrow.GetInputPort("estimated_state"))
     return Sim2Diagram(
         builder.Build(),
         plant,
@@ -280,9 +257,9 @@ class Sim2Experiment:
     start_positions: np.ndarray
 
     @classmethod
-    def build(cls, settings: Sim2Settings, meshcat=None) -> Sim2Experiment:
+    def build(cls, settings: Sim2Settings) -> Sim2Experiment:
         """Diagram, simulator and start posture (IK of A; the path checked)."""
-        parts = build_sim2_diagram(settings, meshcat=meshcat)
+        parts = build_sim2_diagram(settings)
         simulator = make_simulator(settings, parts.diagram)
         start_positions = check_reachable(settings, parts.kinematics)
         controller_context = parts.controller.GetMyMutableContextFromRoot(
@@ -373,13 +350,16 @@ def run_sim2(
     out=None,
     resume=None,
     force=False,
+    meshcat_speed: float = 1.0,
 ) -> tuple[dict, dict]:
     """Run Simulation II; returns (summary, trajectories).
 
     Args:
         settings: the scenario (validated here).
         progress: optional callable(iteration_record) after each trial.
-        meshcat: optional Meshcat to draw in.
+        meshcat: optional Meshcat to draw in: after each trial, its motion is
+            replayed there at ``meshcat_speed`` x real time (0: its last frame);
+            the simulation is the same with or without it.
         on_trial: optional callable(trial_log, arrays) after each trial (drawing);
             ``arrays`` are the trial's measured arrays (``X_007``, ...).
         out: a folder to write the run's files into after every iteration.
@@ -391,7 +371,18 @@ def run_sim2(
     """
     settings.validate()
     periods = settings.trial_periods()
-    experiment = Sim2Experiment.build(settings, meshcat=meshcat)
+    experiment = Sim2Experiment.build(settings)
+    if meshcat is not None:
+        from scilc_drake.visualization import ArmScene
+
+        scene = ArmScene(meshcat, settings)
+        user_on_trial = on_trial
+
+        def on_trial(trial, arrays):
+            scene.replay(arrays, trial.iteration, meshcat_speed)
+            if user_on_trial is not None:
+                user_on_trial(trial, arrays)
+
     checkpoint = run_learning(
         experiment,
         periods,

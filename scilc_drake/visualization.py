@@ -1,11 +1,16 @@
 """Meshcat drawing for Simulation II: the arm, the paths, the force, a recording.
 
-Live (``scilc sim2 --meshcat``): a MeshcatVisualizer in the diagram draws the arm
-(its URDF's visual geometry: the Panda's meshes, the paper arm's cylinders)
-while it moves and a ForceArrowVisualizer the force F_h as an arrow; after each
-trial the human's desired path, the trial's reference X_r and actual path X
-are drawn as lines. Task vectors (2-D or 3-D) become world points through the
-scenario's task space.
+Nothing here is part of the simulated diagram: every drawing is made from
+logged trials by an :class:`ArmScene` (its own plant, scene graph and
+MeshcatVisualizer), so visualisation cannot change what is simulated or
+learned (a visualizer's periodic publish events inside the simulated diagram
+would cut the integrator's steps and so move the numbers).
+
+Live (``scilc sim2 --meshcat``): after each trial, the arm (its URDF's visual
+geometry: the Panda's meshes, the paper arm's cylinders), the human's desired
+path, the trial's reference X_r and actual path X and the force F_h as an
+arrow, the motion replayed at ``--meshcat-speed`` x real time. Task vectors
+(2-D or 3-D) become world points through the scenario's task space.
 
 The paper's arm in its x-z plane is shown in Meshcat's 2-D mode, looking at the
 plane from -y (lines drawn nearer the viewer so the arm does not hide them);
@@ -34,7 +39,7 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 
 from scilc_drake.results import iteration_key, iterations_in, write_text
 from scilc_drake.robot import add_robot
@@ -111,50 +116,6 @@ def set_view(meshcat: Meshcat, view: SceneView) -> None:
         meshcat.SetCameraPose(target + np.array([0.9, -0.75, 0.45]), target)
 
 
-class ForceArrowVisualizer(LeafSystem):
-    """Draws F_h as an arrow at the end effector in Meshcat, live.
-
-    .. pydrake_system::
-
-        name: ForceArrowVisualizer
-        input_ports:
-        - interaction_force
-        - estimated_state
-
-    Args:
-        meshcat: where to draw.
-        kinematics: the arm's kinematics (X from the state; its task space).
-        publish_period_s: how often the arrow moves.
-        view: how task vectors are drawn (the kinematics' task space, planar,
-            10 m/N, when None).
-    """
-
-    def __init__(
-        self,
-        meshcat: Meshcat,
-        kinematics,
-        publish_period_s: float = 1 / 30,
-        view: SceneView | None = None,
-    ):
-        super().__init__()
-        self._meshcat = meshcat
-        self._kinematics = kinematics
-        self._view = view or SceneView(kinematics.task_space)
-        dimension = kinematics.task_space.dimension
-        self._force_port = self.DeclareVectorInputPort("interaction_force", dimension)
-        self._state_port = self.DeclareVectorInputPort(
-            "estimated_state", kinematics.plant.num_multibody_states()
-        )
-        _add_force_arrow(meshcat)
-        self.DeclarePeriodicPublishEvent(publish_period_s, 0.0, self._draw)
-
-    def _draw(self, context) -> None:
-        position, _, _ = self._kinematics.motion(self._state_port.Eval(context))
-        set_force_arrow(
-            self._meshcat, position, self._force_port.Eval(context), view=self._view
-        )
-
-
 def draw_desired_path(
     meshcat: Meshcat,
     desired_path,
@@ -224,6 +185,81 @@ def set_force_arrow(
     meshcat.SetTransform("force/tip", RigidTransform([0, 0, length]), time_in_recording)
 
 
+class ArmScene:
+    """The arm, its paths and the force arrow in Meshcat, drawn from logged data.
+
+    A diagram of its own (plant + scene graph + MeshcatVisualizer, from the
+    scenario's robot): nothing here is part of the simulated diagram, so
+    drawing cannot change what is simulated or learned.
+
+    Args:
+        meshcat: where to draw (its scene is replaced).
+        settings: the run's Sim2Settings (robot, task space, desired path, Td).
+        frames_per_second: the frame rate of replays and recordings.
+    """
+
+    def __init__(self, meshcat: Meshcat, settings, frames_per_second: float = 30.0):
+        meshcat.Delete()
+        self.meshcat = meshcat
+        self.view = scene_view(settings)
+        self.frames_per_second = frames_per_second
+        builder = DiagramBuilder()
+        self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        add_robot(self.plant, settings.robot_spec())
+        self.plant.Finalize()
+        self.visualizer = add_arm_visualization(
+            builder, scene_graph, meshcat, self.view, 1.0 / frames_per_second
+        )
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self._plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        self._visualizer_context = self.visualizer.GetMyContextFromRoot(self.context)
+        draw_desired_path(
+            meshcat, settings.human_path, settings.desired_period_s, self.view
+        )
+        _add_force_arrow(meshcat)
+
+    def frame_indices(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(frame times, index of the logged sample shown at each) for one trial."""
+        frame_times = np.arange(0.0, times[-1], 1.0 / self.frames_per_second)
+        indices = np.minimum(np.searchsorted(times, frame_times), len(times) - 1)
+        return frame_times, indices
+
+    def show(self, q, X, F, time_in_recording=None) -> None:
+        """One frame: the arm at joint angles q, the force F_h at X."""
+        self.plant.SetPositions(self._plant_context, q)
+        if time_in_recording is not None:
+            self.context.SetTime(time_in_recording)
+        self.visualizer.ForcedPublish(self._visualizer_context)
+        set_force_arrow(self.meshcat, X, F, time_in_recording, self.view)
+
+    def replay(self, arrays: dict, iteration: int, speed: float = 1.0) -> None:
+        """Draw one logged trial's paths and replay its motion at ``speed`` x real time.
+
+        ``speed`` 0 shows the trial's last frame only.
+        """
+        import time
+
+        times = arrays[iteration_key("time", iteration)]
+        q, X, F = (arrays[iteration_key(name, iteration)] for name in ("q", "X", "F_h"))
+        draw_trial_paths(
+            self.meshcat,
+            "paths/latest",
+            arrays[iteration_key("X_r", iteration)],
+            X,
+            self.view,
+        )
+        if speed <= 0:
+            self.show(q[-1], X[-1], F[-1])
+            return
+        started = time.perf_counter()
+        for frame_time, index in zip(*self.frame_indices(times), strict=True):
+            delay = frame_time / speed - (time.perf_counter() - started)
+            if delay > 0:
+                time.sleep(delay)
+            self.show(q[index], X[index], F[index])
+
+
 def record_run(
     meshcat: Meshcat,
     settings,
@@ -240,21 +276,7 @@ def record_run(
         html_path: where to save the self-contained HTML (atomically), or None.
         frames_per_second: the recording's frame rate.
     """
-    meshcat.Delete()
-    view = scene_view(settings)
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    add_robot(plant, settings.robot_spec())
-    plant.Finalize()
-    visualizer = add_arm_visualization(
-        builder, scene_graph, meshcat, view, 1.0 / frames_per_second
-    )
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    draw_desired_path(meshcat, settings.human_path, settings.desired_period_s, view)
-    _add_force_arrow(meshcat)
-
+    scene = ArmScene(meshcat, settings, frames_per_second)
     iterations = iterations_in(trajectories)
     for i in iterations:
         prefix = f"paths/trial_{i:03d}"
@@ -263,11 +285,11 @@ def record_run(
             prefix,
             trajectories[iteration_key("X_r", i)],
             trajectories[iteration_key("X", i)],
-            view,
+            scene.view,
         )
         meshcat.SetProperty(prefix, "visible", False)
 
-    visualizer.StartRecording(set_transforms_while_recording=False)
+    scene.visualizer.StartRecording(set_transforms_while_recording=False)
     # A property track holds its first key before it: every trial's path gets
     # an explicit 'hidden' key at t = 0 so only the running trial's shows.
     for i in iterations[1:]:
@@ -276,20 +298,15 @@ def record_run(
     for i in iterations:
         times = trajectories[iteration_key("time", i)]
         q, X, F = (trajectories[iteration_key(name, i)] for name in ("q", "X", "F_h"))
-        frame_times = np.arange(0.0, times[-1], 1.0 / frames_per_second)
         prefix = f"paths/trial_{i:03d}"
         meshcat.SetProperty(prefix, "visible", True, offset_s)
-        for t in frame_times:
-            index = min(np.searchsorted(times, t), len(times) - 1)
-            plant.SetPositions(plant_context, q[index])
-            context.SetTime(offset_s + t)
-            visualizer.ForcedPublish(visualizer.GetMyContextFromRoot(context))
-            set_force_arrow(meshcat, X[index], F[index], offset_s + t, view)
+        for t, index in zip(*scene.frame_indices(times), strict=True):
+            scene.show(q[index], X[index], F[index], offset_s + t)
         offset_s += times[-1]
         if i != iterations[-1]:
             meshcat.SetProperty(prefix, "visible", False, offset_s)
-    visualizer.StopRecording()
-    visualizer.PublishRecording()
+    scene.visualizer.StopRecording()
+    scene.visualizer.PublishRecording()
     html = meshcat.StaticHtml()
     if html_path is not None:
         write_text(Path(html_path), html)

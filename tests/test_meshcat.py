@@ -10,6 +10,7 @@ SCILC_REQUIRE_BROWSER=1 so a missing browser fails instead of skipping.
 
 import os
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -106,9 +107,16 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     assert not meshcat.HasPath("force/tip")
-    run_sim2(Sim2Settings(iterations=1, periods_s=[1.0]), meshcat=meshcat)
+    settings = Sim2Settings(iterations=2, periods_s=[1.0, 0.8])
+    started = time.monotonic()
+    drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
+    assert time.monotonic() - started > 0.8  # each trial replayed at 2x real time
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
+    assert meshcat.HasPath("paths/latest/actual") and meshcat.HasPath("paths/desired")
+    # Drawing changes nothing that is simulated or learned (it replays the logs).
+    plain, _ = run_sim2(settings)
+    assert drawn == plain
 
 
 def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
@@ -146,3 +154,34 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     levels = np.unique(np.round(shown[robot].mean(axis=1), 2))
     assert levels.size > 30, levels.size
     assert pixels_near(shown, DESIRED_COLOR) > 20  # the human's circle is drawn too
+
+
+def test_meshcat_keep_serves_one_url_until_ctrl_c(tmp_path):
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+
+    with socket.socket() as probe:  # a free port
+        probe.bind(("localhost", 0))
+        port = probe.getsockname()[1]
+    environment = {**os.environ, "DRAKE_ALLOW_NETWORK": "package_map:meshcat"}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "scilc_drake.cli", "sim2", "--meshcat-keep",
+         "--meshcat-port", str(port), "--meshcat-speed", "0", "--iterations", "1",
+         "--out", str(tmp_path / "o"), "--quiet"],
+        stderr=subprocess.PIPE, text=True, env=environment,
+    )  # fmt: skip
+    try:
+        lines = [process.stderr.readline(), process.stderr.readline()]
+        assert lines[0].strip() == f"Meshcat: http://localhost:{port}", lines
+        assert "stays open" in lines[1], lines
+        with urllib.request.urlopen(f"http://localhost:{port}/", timeout=10) as page:
+            assert page.status == 200  # the run is over, the scene still served
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=20) == 0
+        rest = process.stderr.read()
+        assert "Meshcat" not in rest and "Traceback" not in rest, rest  # one URL
+    finally:
+        process.kill()
