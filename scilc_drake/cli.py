@@ -70,19 +70,25 @@ def _writable_folder(path: Path) -> Path:
 
 # Options that override one scenario field each; None means "keep the scenario's".
 def _add_run_options(parser, simulation: str, default_out: str) -> None:
+    """The options of a run; ``simulation`` 'show' gives show-scenario's subset
+    (--scenario and the overrides of both simulations)."""
     # The names come from the registries the scenarios validate against.
     from scilc_drake.ilc import Variation
     from scilc_drake.scenarios import METHODS, SIM2_LAWS, SIM2_PERIOD_SCHEDULES
+
+    show = simulation == "show"
 
     parser.add_argument(
         "--scenario", type=_path, metavar="FILE.yaml",
         help="the scenario to run (default: the paper's); options below override it",
     )  # fmt: skip
-    parser.add_argument(
-        "--resume", type=_path, metavar="DIR",
-        help="continue the interrupted run in DIR (its scenario.yaml is used)",
-    )  # fmt: skip
-    if simulation == "sim2":
+    if not show:
+        parser.add_argument(
+            "--resume", type=_path, metavar="DIR",
+            help="continue the run in DIR (its scenario.yaml); with --iterations, "
+            "extend it",
+        )  # fmt: skip
+    if simulation in ("sim2", "show"):
         parser.add_argument(
             "--law", choices=list(SIM2_LAWS),
             help="learning law (default: impedance-inverse; eq27 is the paper's)",
@@ -95,18 +101,23 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
         "--variation", choices=[variation.value for variation in Variation],
         help="how an iteration varies: another pace (default), or cut short / run long",
     )  # fmt: skip
-    if simulation == "sim2":
+    if simulation in ("sim2", "show"):
         parser.add_argument(
             "--periods", choices=list(SIM2_PERIOD_SCHEDULES),
-            help="period schedule (default: table1; gaussian draws N(10 s, 0.5 s))",
+            help="period schedule (default: table1; gaussian draws T_i ~ "
+            "N(period_mean_s, period_std_s), 10 s and 0.5 s)",
         )  # fmt: skip
     parser.add_argument(
         "--iterations", type=_positive_int,
-        help=f"number of trials (default: {60 if simulation == 'sim1' else 30})",
+        help="number of trials (count; default: the scenario's, the paper's 60 in "
+        "Simulation I, 30 in Simulation II)",
     )  # fmt: skip
     parser.add_argument(
-        "--seed", type=_integer, help="seed of the periods (default: 0)"
-    )
+        "--seed", type=_integer,
+        help="seed of the Gaussian periods (integer; default: 0)",
+    )  # fmt: skip
+    if show:
+        return
     if simulation == "sim2":
         parser.add_argument(
             "--meshcat", action="store_true",
@@ -126,7 +137,7 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
         )  # fmt: skip
         parser.add_argument(
             "--record", type=_path, metavar="FILE.html",
-            help="save the run as a self-contained Meshcat HTML recording",
+            help="save the run as a self-contained Meshcat HTML recording (file)",
         )  # fmt: skip
     parser.add_argument(
         "--out", type=_path,
@@ -144,18 +155,61 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
 OVERRIDES = ("law", "method", "variation", "periods", "iterations", "seed")
 
 
+SUBCOMMANDS = {
+    "sim1": (
+        "Simulation I: the scalar nonlinear system",
+        "Simulation I of the paper: the scalar nonlinear system of eq. (15) learns "
+        "y_d over trials of varying length (stretch vs zero-fill).",
+    ),
+    "sim2": (
+        "Simulation II: the human-robot diagram",
+        "Simulation II: a human guides an arm (the paper's 2-DOF arm, or any URDF "
+        "in --scenario) through an impedance controller; the ILC learns the "
+        "human's path from the interaction force.",
+    ),
+    "reproduce": (
+        "every run of the paper, its figures, Table I and report.md",
+        "Run all of the paper's runs (two processes at a time) and write their "
+        "folders, the figures, table1_periods.md and report.md.",
+    ),
+    "show-scenario": (
+        "print the effective scenario as YAML (loads back unchanged)",
+        "Print the scenario a run would use, every field with its meaning and "
+        "units as a YAML comment; --scenario and the run options change it as "
+        "they would change a run.",
+    ),
+    "plot": (
+        "draw a run folder's figure (convergence, tracking, force)",
+        "Draw a finished or interrupted run's figure from its files: max_error "
+        "(and max_force) per iteration, the tracking of selected iterations, the "
+        "interaction force.",
+    ),
+}
+
+
+def _version() -> str:
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("scilc-drake")
+    except importlib.metadata.PackageNotFoundError:  # a source tree, not installed
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="scilc", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"scilc {_version()}")
     commands = parser.add_subparsers(
         dest="command", required=True, parser_class=_Parser
     )
-    sim1 = commands.add_parser("sim1", help="Simulation I: the scalar nonlinear system")
-    _add_run_options(sim1, "sim1", "results/sim1")
-    sim2 = commands.add_parser("sim2", help="Simulation II: the human-robot diagram")
-    _add_run_options(sim2, "sim2", "results/sim2")
-    reproduce = commands.add_parser(
-        "reproduce", help="every run of the paper, its figures, Table I and report.md"
-    )
+
+    def command(name):
+        help_text, description = SUBCOMMANDS[name]
+        return commands.add_parser(name, help=help_text, description=description)
+
+    _add_run_options(command("sim1"), "sim1", "results/sim1")
+    _add_run_options(command("sim2"), "sim2", "results/sim2")
+    reproduce = command("reproduce")
     reproduce.add_argument(
         "--out",
         type=_path,
@@ -164,53 +218,76 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument(
         "--sim1-iterations", type=_positive_int, default=60,
-        help="iterations of each Simulation I run (default: 60)",
+        help="trials in each Simulation I run (count; default: 60)",
     )  # fmt: skip
     reproduce.add_argument(
         "--sim2-iterations", type=_positive_int, default=30,
-        help="iterations of each Simulation II run (default: 30)",
+        help="trials in each Simulation II run (count; default: 30)",
+    )  # fmt: skip
+    reproduce.add_argument(
+        "--resume", action="store_true",
+        help="keep the runs already finished in --out (same iterations), run the rest",
     )  # fmt: skip
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
     from scilc_drake.scenarios import SIMULATIONS
 
-    show = commands.add_parser(
-        "show-scenario",
-        help="print the effective scenario as YAML (loads back unchanged)",
-    )
+    show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
-    show.add_argument("--scenario", type=_path, metavar="FILE.yaml")
+    _add_run_options(show, "show", "")
+    plot = command("plot")
+    plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
+    plot.add_argument(
+        "--out", type=_path, metavar="FILE.png",
+        help="where to write the figure (default: DIR/run.png)",
+    )  # fmt: skip
     return parser
 
 
 class _Progress:
-    """A tqdm bar over iterations on stderr, with the latest errors."""
+    """A tqdm bar over iterations on stderr, with the latest errors.
+
+    When stderr is not a terminal (a log file, a pipe), one plain line per
+    unit instead: a bar's carriage-return redraws would flood the log.
+    """
 
     def __init__(self, total: int, quiet: bool, label: str, initial: int = 0):
         self._bar = None
         self._options = (
             None if quiet else dict(total=total, initial=initial, desc=label)
         )
+        self._lines = not quiet and not sys.stderr.isatty()
+        self._label, self._total, self._done = label, total, initial
+
+    def _line(self, text: str) -> None:
+        self._done += 1
+        print(f"{self._label}: {self._done}/{self._total} {text}", file=sys.stderr)
 
     def _ensure_bar(self) -> None:
         # Opened at the first finished unit, so a run refused before its first
         # trial (bad input) prints nothing but its error line.
-        if self._bar is None and self._options is not None:
+        if self._bar is None and self._options is not None and not self._lines:
             from tqdm import tqdm
 
             self._bar = tqdm(unit="it", file=sys.stderr, **self._options)
 
     def __call__(self, record: dict) -> None:
-        self._ensure_bar()
-        if self._bar is None:
-            return
         postfix = {"max_error": f"{record['max_error']:.3g}"}
         if "max_force" in record:
             postfix["max_force"] = f"{record['max_force']:.3g}"
+        if self._lines:
+            self._line(" ".join(f"{k}={v}" for k, v in postfix.items()))
+            return
+        self._ensure_bar()
+        if self._bar is None:
+            return
         self._bar.set_postfix(postfix, refresh=False)
         self._bar.update(1)
 
     def step(self, label: str) -> None:
         """One unit of work done, named ``label``."""
+        if self._lines:
+            self._line(label)
+            return
         self._ensure_bar()
         if self._bar is not None:
             self._bar.set_postfix_str(label, refresh=False)
@@ -281,6 +358,7 @@ def _check_schedule_options(args, scenario) -> None:
 
 
 def _run_simulation(args) -> int:
+    from scilc_drake.experiment import RunStoppedError
     from scilc_drake.scenarios import bound_warning
 
     scenario, checkpoint, out = _scenario_for(args)
@@ -290,20 +368,13 @@ def _run_simulation(args) -> int:
     done = len(checkpoint.summary["iterations"]) if checkpoint else 0
     progress = _Progress(scenario.iterations, args.quiet, args.command, initial=done)
     try:
-        if args.command == "sim1":
-            from scilc_drake.sim1 import run_sim1
-
-            summary, trajectories = run_sim1(
-                scenario,
-                progress=progress,
-                out=out,
-                resume=checkpoint,
-                force=args.force,
-            )
-        else:
-            summary, trajectories = _run_sim2(args, scenario, checkpoint, out, progress)
+        summary, _ = _simulate(args, scenario, checkpoint, out, progress)
+    except RunStoppedError:
+        _draw_run(out)  # the iterations before it, drawn too
+        raise
     finally:
         progress.close()
+    _draw_run(out)
     if not args.quiet:
         last = summary["iterations"][-1] if summary["iterations"] else None
         text = f"{args.command}: {len(summary['iterations'])} iterations -> {out}"
@@ -312,6 +383,37 @@ def _run_simulation(args) -> int:
             if "max_force" in last:
                 text += f" m, max_force {last['max_force']:.4g} N"
         print(text)
+    return 0
+
+
+def _simulate(args, scenario, checkpoint, out, progress):
+    if args.command == "sim1":
+        from scilc_drake.sim1 import run_sim1
+
+        return run_sim1(
+            scenario, progress=progress, out=out, resume=checkpoint, force=args.force
+        )
+    return _run_sim2(args, scenario, checkpoint, out, progress)
+
+
+def _draw_run(out: Path) -> None:
+    """The run folder's figure, run.png (a run without iterations has none)."""
+    from scilc_drake.plots import run_figure
+
+    if (out / "summary.json").is_file():
+        try:
+            run_figure(out)
+        except ValueError:  # no finished iteration to draw
+            pass
+
+
+def _plot(args) -> int:
+    from scilc_drake.plots import run_figure
+
+    if args.out is not None and args.out.suffix.lower() != ".png":
+        raise UsageError(f"--out needs a .png file name, got {args.out}")
+    path = run_figure(args.folder, args.out)
+    print(f"plot: {path}")
     return 0
 
 
@@ -402,7 +504,11 @@ def _run_reproduce(args) -> int:
     progress = _Progress(len(paper_runs()), args.quiet, "reproduce")
     try:
         reproduce(
-            out, args.sim1_iterations, args.sim2_iterations, progress=progress.step
+            out,
+            args.sim1_iterations,
+            args.sim2_iterations,
+            progress=progress.step,
+            resume=args.resume,
         )
     finally:
         progress.close()
@@ -412,11 +518,19 @@ def _run_reproduce(args) -> int:
 
 
 def _show_scenario(args) -> int:
-    from scilc_drake.scenarios import dump_scenario, load_scenario
+    from scilc_drake.scenarios import dump_scenario_with_comments, load_scenario
 
     scenario = load_scenario(args.simulation, args.scenario)
+    _check_schedule_options(args, scenario)
+    for name in OVERRIDES:
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        if not hasattr(scenario, name):
+            raise UsageError(f"--{name} is not an option of {args.simulation}")
+        setattr(scenario, name, value)
     scenario.validate()
-    sys.stdout.write(dump_scenario(scenario))
+    sys.stdout.write(dump_scenario_with_comments(scenario))
     return 0
 
 
@@ -425,13 +539,16 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         args = build_parser().parse_args(argv)
+        # Drake's log follows the tool's verbosity: its warnings are shown,
+        # except with --quiet (errors only).
         if getattr(args, "quiet", False):
-            logging.getLogger("drake").setLevel(logging.WARNING)  # errors only
+            logging.getLogger("drake").setLevel(logging.ERROR)
         handlers = {
             "sim1": _run_simulation,
             "sim2": _run_simulation,
             "reproduce": _run_reproduce,
             "show-scenario": _show_scenario,
+            "plot": _plot,
         }
         return handlers[args.command](args)
     except (UsageError, ValueError) as error:  # ValueError: invalid scenario values
@@ -444,7 +561,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         return EXIT_DIVERGED
     except KeyboardInterrupt:
-        print("scilc: interrupted; resume with --resume DIR", file=sys.stderr)
+        command = getattr(locals().get("args"), "command", None)
+        hint = {
+            "reproduce": "run it again with --resume to keep the runs already finished",
+            "sim1": "resume with --resume DIR",
+            "sim2": "resume with --resume DIR",
+        }.get(command, "nothing was left half-written")
+        print(f"scilc: interrupted; {hint}", file=sys.stderr)
         return 130
 
 

@@ -179,3 +179,107 @@ def convergence(sim1: dict[str, dict], sim2: dict[str, dict], path: Path) -> Non
         axis.legend(fontsize=8)
     figure.suptitle("Convergence: largest tracking error per iteration")
     _save(figure, path)
+
+
+def load_run(folder: Path) -> tuple[dict, dict]:
+    """(summary, trajectories) of a run folder, finished or interrupted.
+
+    Raises:
+        ValueError: the folder holds no run, or a file is unreadable (named).
+    """
+    import json
+
+    folder = Path(folder)
+    summary_path = folder / "summary.json"
+    if not summary_path.is_file():
+        raise ValueError(f"{folder} holds no run ({summary_path} is missing)")
+    try:
+        summary = json.loads(summary_path.read_text())
+        records = summary["iterations"]
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{summary_path} is unreadable ({error})") from None
+    if not records:
+        raise ValueError(f"{folder} holds no finished iteration yet")
+    paths = [folder / "trajectories.npz"]
+    if not paths[0].is_file():  # interrupted: one file per iteration
+        paths = sorted((folder / "iterations").glob("*.npz"))
+    trajectories = {}
+    for path in paths:
+        try:
+            with np.load(path) as data:
+                trajectories.update({key: data[key] for key in data.files})
+        except Exception as error:  # zipfile.BadZipFile, OSError, ValueError
+            raise ValueError(f"{path} is unreadable ({error})") from None
+    return summary, trajectories
+
+
+def run_figure(folder: Path, path: Path | None = None) -> Path:
+    """One run's figure: convergence, tracking of selected iterations, force.
+
+    Written to ``path`` (default ``folder/run.png``); returns the path.
+    """
+    summary, data = load_run(folder)
+    path = Path(path) if path is not None else Path(folder) / "run.png"
+    records = summary["iterations"]
+    sim2 = "max_force" in records[0]
+    iterations = [i for i in _iterations(data) if i <= records[-1]["iteration"]]
+    shown = _shown(iterations, 5)
+    panels = 3 if sim2 else 2
+    figure, axes = plt.subplots(
+        1, panels, figsize=(5.2 * panels, 4.2), constrained_layout=True
+    )
+    numbers = [r["iteration"] for r in records]
+    convergence = axes[0]
+    convergence.semilogy(numbers, [r["max_error"] for r in records], "o-", ms=3,
+                         label="max_error" + (" (m)" if sim2 else ""))  # fmt: skip
+    if sim2:
+        force_axis = convergence.twinx()
+        force_axis.semilogy(numbers, [r["max_force"] for r in records], "s--",
+                            ms=3, color="tab:purple", label="max_force (N)")  # fmt: skip
+        force_axis.set_ylabel("max_force (N)")
+        force_axis.legend(loc="upper right", fontsize=8)
+    convergence.set_xlabel("iteration")
+    convergence.set_ylabel("max_error")
+    convergence.legend(loc="lower left", fontsize=8)
+    convergence.grid(alpha=0.3, which="both")
+    convergence.set_title("convergence per iteration")
+    cmap = plt.get_cmap(ITERATION_COLORMAP)
+    norm = Normalize(min(shown), max(max(shown), min(shown) + 1))
+    tracking = axes[1]
+    for i in shown:
+        time_s = data[iteration_key("time", i)]
+        if sim2:  # the task's first coordinate, the human's in dots
+            tracking.plot(
+                time_s, data[iteration_key("X", i)][:, 0], color=cmap(norm(i))
+            )
+            tracking.plot(time_s, data[iteration_key("X_h", i)][:, 0], ":",
+                          color=cmap(norm(i)))  # fmt: skip
+        else:
+            tracking.plot(time_s, data[iteration_key("output", i)], color=cmap(norm(i)))
+            tracking.plot(time_s, data[iteration_key("desired", i)], ":",
+                          color=cmap(norm(i)))  # fmt: skip
+    tracking.set_xlabel("time t (s)")
+    tracking.set_ylabel("X, first coordinate (m)" if sim2 else "output y")
+    tracking.set_title("tracking (dotted: desired)")
+    tracking.grid(alpha=0.3)
+    if sim2:
+        force = axes[2]
+        for i in shown:
+            force.plot(
+                data[iteration_key("time", i)],
+                np.linalg.norm(data[iteration_key("F_h", i)], axis=1),
+                color=cmap(norm(i)),
+            )
+        force.set_xlabel("time t (s)")
+        force.set_ylabel("|F_h| (N)")
+        force.set_title("interaction force")
+        force.grid(alpha=0.3)
+    _iteration_colorbar(figure, list(axes[1:]), norm)
+    label = summary.get("simulation", "run")
+    figure.suptitle(
+        f"{label}: {summary.get('method', '')}, {summary.get('variation', '')}"
+        + (f", {summary['law']}" if "law" in summary else "")
+        + f", iterations {', '.join(map(str, shown))}"
+    )
+    _save(figure, path)
+    return path

@@ -79,13 +79,54 @@ def _run(spec: RunSpec, out: str) -> tuple[str, dict]:
     return spec.name, summary
 
 
-def run_all(specs: list[RunSpec], out: Path, workers: int | None = None, progress=None):
-    """Run every spec (in parallel processes); returns {name: summary}."""
-    workers = workers or min(len(specs), os.cpu_count() or 1)
+def finished_summary(spec: RunSpec, out: Path) -> dict | None:
+    """The summary of ``spec``'s run in ``out`` if it finished as asked, else None."""
+    folder = Path(out) / spec.name
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        with np.load(folder / "trajectories.npz") as data:
+            complete = f"time_{spec.iterations:03d}" in data.files
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    expected = {"method": spec.method, "variation": spec.variation}
+    if spec.law is not None:
+        expected["law"] = spec.law
+    matches = all(summary.get(key) == value for key, value in expected.items())
+    if matches and complete and len(summary.get("iterations", [])) == spec.iterations:
+        return summary
+    return None
+
+
+def run_all(
+    specs: list[RunSpec],
+    out: Path,
+    workers: int | None = None,
+    progress=None,
+    resume: bool = False,
+):
+    """Run every spec (in parallel processes); returns {name: summary}.
+
+    With ``resume``, a spec whose run already finished in ``out`` (same method,
+    variation, law and number of iterations) is kept, not run again.
+    """
     summaries = {}
+    if resume:
+        for spec in specs:
+            summary = finished_summary(spec, out)
+            if summary is not None:
+                summaries[spec.name] = summary
+                if progress:
+                    progress(spec.name)
+        todo = [spec for spec in specs if spec.name not in summaries]
+        if not todo:
+            return {spec.name: summaries[spec.name] for spec in specs}
+        specs_to_run = todo
+    else:
+        specs_to_run = specs
+    workers = workers or min(len(specs_to_run), os.cpu_count() or 1)
     # Longest runs first, so the two workers finish together.
     order = sorted(
-        specs, key=lambda s: -s.iterations * (5 if s.simulation == "sim2" else 1)
+        specs_to_run, key=lambda s: -s.iterations * (5 if s.simulation == "sim2" else 1)
     )
     if workers <= 1:
         results = (_run(spec, str(out)) for spec in order)
@@ -336,11 +377,18 @@ def make_artifacts(out: Path, summaries: dict[str, dict]) -> None:
 
 
 def reproduce(
-    out: Path, sim1_iterations: int = 60, sim2_iterations: int = 30, progress=None
+    out: Path,
+    sim1_iterations: int = 60,
+    sim2_iterations: int = 30,
+    progress=None,
+    resume: bool = False,
 ) -> dict[str, dict]:
     out = Path(out)
     summaries = run_all(
-        paper_runs(sim1_iterations, sim2_iterations), out, progress=progress
+        paper_runs(sim1_iterations, sim2_iterations),
+        out,
+        progress=progress,
+        resume=resume,
     )
     make_artifacts(out, summaries)
     return summaries

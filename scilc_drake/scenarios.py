@@ -15,6 +15,7 @@ one registry each: :data:`~scilc_drake.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
 :data:`SIM2_PERIOD_SCHEDULES`; the command line reads the same tables.
 """
 
+import dataclasses
 import importlib.resources
 import os
 from collections.abc import Callable
@@ -569,6 +570,54 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
 
 def dump_scenario(scenario) -> str:
     return yaml_dump_typed(scenario)
+
+
+def field_comments(schema) -> dict[str, list[str]]:
+    """The comment lines written above each field of a dataclass (and its bases)."""
+    import inspect
+
+    comments: dict[str, list[str]] = {}
+    for cls in reversed(schema.__mro__):
+        if not dataclasses.is_dataclass(cls):
+            continue
+        lines, _ = inspect.getsourcelines(cls)
+        block: list[str] = []
+        for line in lines[1:]:
+            text = line.strip()
+            if text.startswith("#"):
+                block.append(text)
+                continue
+            name = text.split(":", 1)[0].strip()
+            if block and name.isidentifier() and ":" in text:
+                comments[name] = block
+            block = []
+    return comments
+
+
+def dump_scenario_with_comments(scenario) -> str:
+    """:func:`dump_scenario` with each field's comment (meaning, units) above it.
+
+    Loads back to the same scenario (YAML ignores comments).
+    """
+    top = field_comments(type(scenario))
+    nested = {
+        name: field_comments(type(getattr(scenario, name)))
+        for name in top
+        if dataclasses.is_dataclass(getattr(scenario, name, None))
+        and isinstance(getattr(scenario, name), RobotSpec)
+    }
+    out, section = [], None
+    for line in dump_scenario(scenario).splitlines():
+        stripped = line.lstrip()
+        indent = len(line) - len(stripped)
+        key = stripped.split(":", 1)[0]
+        if indent == 0:
+            section = key
+            out.extend(top.get(key, []))
+        elif indent == 2 and section in nested:
+            out.extend("  " + comment for comment in nested[section].get(key, []))
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def bound_warning(scenario) -> str | None:

@@ -53,13 +53,18 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
         for line in path.read_text().splitlines(keepends=True)
         if not line.startswith("#")
     )
-    printed = iter(out.splitlines())
+    fields = "".join(
+        line
+        for line in out.splitlines(keepends=True)
+        if not line.lstrip().startswith("#")
+    )  # show-scenario writes each field's comment above it
+    printed = iter(fields.splitlines())
     assert all(line in printed for line in body.splitlines())  # in order
     if simulation == "sim1":
-        assert body == out
+        assert body == fields
     # ...and it is the paper's scenario, the defaults.
     assert load_scenario(simulation, path) == load_scenario(simulation)
-    assert dump_scenario(parse_scenario(simulation, out)) == out
+    assert dump_scenario(parse_scenario(simulation, out)) == fields
 
 
 BAD_YAML = [
