@@ -19,6 +19,7 @@ import pytest
 from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
 
 SCILC = [sys.executable, "-m", "scilc_drake.cli"]
+REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 
 
 # ---- (1) costs that cannot fit: refused at once, with the number ---------------
@@ -201,3 +202,109 @@ def test_a_folder_given_as_the_recording_is_refused_before_the_run(tmp_path, cap
     )
     assert time.monotonic() - started < 5.0
     assert not (out / "summary.json").exists()  # refused before any trial
+
+
+# ---- what a newcomer missed ------------------------------------------------------
+def test_every_run_folder_gets_a_figure_and_plot_draws_one(tmp_path, capsys):
+    from matplotlib import image
+
+    out = finished_run(tmp_path, capsys, iterations=3)
+    assert image.imread(out / "run.png").shape[1] > 800
+    target = tmp_path / "again.png"
+    assert run_cli(["plot", out, "--out", target], capsys)[0] == 0
+    assert image.imread(target).shape == image.imread(out / "run.png").shape
+    expect_bad_input(["plot", tmp_path / "nothing"], capsys, "holds no run")
+    (out / "summary.json").write_text("{not json")
+    expect_bad_input(["plot", out], capsys, "summary.json is unreadable")
+
+
+def test_paths_in_a_scenario_are_relative_to_its_file(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "setup"
+    (folder / "arms").mkdir(parents=True)
+    (folder / "arms" / "arm.urdf").write_text(REPO_URDF.read_text())
+    scenario = folder / "mine.yaml"
+    scenario.write_text(
+        "iterations: 1\nperiods_s: [1.0]\nrobot: {model: arms/arm.urdf}\n"
+    )
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    assert (
+        run_cli(["sim2", "--scenario", scenario, "--out", "o", "--quiet"], capsys)[0]
+        == 0
+    )
+    saved = (tmp_path / "o" / "scenario.yaml").read_text()
+    assert str(folder / "arms" / "arm.urdf") in saved  # absolute in the run's copy
+
+
+def test_drake_warnings_follow_quiet(tmp_path):
+    urdf = tmp_path / "arm.urdf"  # a tag Drake warns about
+    urdf.write_text(
+        REPO_URDF.read_text().replace(
+            '<joint name="elbow" type="continuous">',
+            '<joint name="elbow" type="continuous"><calibration rising="0.0"/>',
+        )
+    )
+    scenario = scenario_file(
+        tmp_path, "sim2", f"iterations: 1\nperiods_s: [0.5]\nurdf_path: {urdf}\n"
+    )
+    common = [*SCILC, "sim2", "--scenario", str(scenario), "--force"]
+    loud = subprocess.run(
+        [*common, "--out", str(tmp_path / "a")], capture_output=True, text=True
+    )
+    quiet = subprocess.run(
+        [*common, "--out", str(tmp_path / "b"), "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert loud.returncode == quiet.returncode == 0, loud.stderr + quiet.stderr
+    assert "calibration" in loud.stderr  # Drake's warning, shown without --quiet
+    assert quiet.stderr == ""
+
+
+def test_progress_is_plain_lines_in_a_log(tmp_path):
+    result = subprocess.run(
+        [*SCILC, "sim1", "--iterations", "3", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )  # stderr is a pipe, not a terminal
+    assert result.returncode == 0, result.stderr
+    assert "\r" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert [line.split()[1] for line in lines] == ["1/3", "2/3", "3/3"], lines
+
+
+def test_help_version_and_show_scenario_comments(capsys):
+    import re
+
+    from scilc_drake.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--version"])
+    assert re.match(r"scilc \d+\.\d+", capsys.readouterr().out)
+    parser = build_parser()
+    subcommands = parser._subparsers._group_actions[0].choices
+    for name, sub in subcommands.items():
+        assert sub.description, name
+    sim2_help = subcommands["sim2"].format_help()
+    for fragment in ("count", "integer", "x real time", "(file)"):
+        assert fragment in sim2_help, fragment
+    status, out, _ = run_cli(["show-scenario", "sim2", "--law", "eq27"], capsys)
+    assert status == 0 and "\nlaw: eq27\n" in out
+    assert "# diagonals of K_h (N/m), K_p (N/m), K_v (N s/m)" in out
+    assert "  # the frame welded to the world" in out  # robot's fields too
+    expect_bad_input(
+        ["show-scenario", "sim1", "--law", "eq27"], capsys, "not an option"
+    )
+
+
+def test_reproduce_resume_keeps_finished_runs(tmp_path, capsys):
+    from scilc_drake.reproduce import paper_runs, run_all
+
+    specs = [spec for spec in paper_runs(2, 1) if spec.simulation == "sim1"][:2]
+    first = run_all(specs, tmp_path, workers=1)
+    kept = tmp_path / specs[0].name / "summary.json"
+    before = kept.stat().st_mtime_ns
+    (tmp_path / specs[1].name / "trajectories.npz").unlink()  # an unfinished run
+    again = run_all(specs, tmp_path, workers=1, resume=True)
+    assert again == first
+    assert kept.stat().st_mtime_ns == before  # not run again
+    assert (tmp_path / specs[1].name / "trajectories.npz").is_file()  # run again

@@ -7,6 +7,7 @@ learning loop on the Panda and the UR5, and bad robot input through the CLI.
 
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,6 +43,7 @@ if _example_robot_data_folder() is None:  # make test installs the 'robots' extr
         )
     pytest.skip("the 'robots' extra is not installed", allow_module_level=True)
 
+REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 PANDA_URDF = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
 PANDA_JOINTS = [f"panda_joint{k}" for k in range(1, 8)]
 READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
