@@ -39,7 +39,12 @@ from scilc_drake.ilc import (
 )
 from scilc_drake.robot import RobotSpec
 from scilc_drake.task_space import TASK_SPACES, TaskSpace
-from scilc_drake.trajectories import TaskPath, first_reference, human_desired
+from scilc_drake.trajectories import (
+    TaskPath,
+    desired_from_csv,
+    first_reference,
+    human_desired,
+)
 
 
 class ScenarioError(ValueError):
@@ -245,10 +250,20 @@ class Sim1Settings(CommonScenario):
     output_gain: float = 0.05
     # x(0)
     initial_state: float = 0.0
+    # y_d as data: a CSV (header time_s,y; samples over [0, Td]); empty is the
+    # paper's y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7)
+    desired_output_csv: str = ""
 
     def validate(self) -> None:
         """Raises ValueError with a one-line message for the first bad field."""
         self.validate_common()
+        if self.desired_output_csv:
+            desired = desired_from_csv(self.desired_output_csv)
+            if desired.end_time_s < self.desired_period_s * (1 - 1e-9):
+                raise ValueError(
+                    f"{self.desired_output_csv}: its samples end at "
+                    f"{desired.end_time_s} s, before Td = {self.desired_period_s} s"
+                )
         for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
                      "initial_state"):  # fmt: skip
             if not np.isfinite(getattr(self, name)):
@@ -551,6 +566,8 @@ def resolve_paths(scenario, folder: Path) -> None:
             return text
         return str(folder / text)
 
+    if isinstance(scenario, Sim1Settings):
+        scenario.desired_output_csv = absolute(scenario.desired_output_csv)
     if isinstance(scenario, Sim2Settings):
         scenario.urdf_path = absolute(scenario.urdf_path)
         scenario.robot.model = absolute(scenario.robot.model)

@@ -16,7 +16,9 @@ untagged mapping is an :class:`EllipseTrajectory` (the paper's circles).
 """
 
 import math
+import pathlib
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -315,6 +317,51 @@ class LissajousTrajectory:
 
 # What a scenario's path field may hold (YAML: untagged = the first, an ellipse).
 TaskPath = typing.Union[EllipseTrajectory, LissajousTrajectory]  # noqa: UP007 (Drake's YAML reads typing.Union)
+
+
+def desired_from_csv(path: "pathlib.Path | str") -> Callable[[np.ndarray], np.ndarray]:
+    """y_d(task time) from a CSV of samples: a header row, ``time_s`` first, then
+    one column per output; a cubic spline through them, the last value held
+    after the last time (and the first before 0).
+
+    Raises:
+        ValueError: one line naming the file and what is wrong with it.
+    """
+    from scipy.interpolate import CubicSpline
+
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f"cannot read desired output {path}: {error}") from None
+    rows = [line.split(",") for line in text.splitlines() if line.strip()]
+    if len(rows) < 3:
+        raise ValueError(f"{path}: needs a header row and at least two samples")
+    header = [name.strip() for name in rows[0]]
+    if header[0] != "time_s" or len(header) < 2 or not all(header[1:]):
+        raise ValueError(
+            f"{path}: the header must be time_s,NAME[,NAME...], got {','.join(header)}"
+        )
+    try:
+        values = np.array([[float(cell) for cell in row] for row in rows[1:]])
+    except ValueError:
+        raise ValueError(f"{path}: every sample must be numbers") from None
+    if values.ndim != 2 or values.shape[1] != len(header):
+        raise ValueError(f"{path}: every row needs {len(header)} columns")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{path}: NaN or infinite values")
+    times = values[:, 0]
+    if times[0] != 0.0 or np.any(np.diff(times) <= 0):
+        raise ValueError(f"{path}: time_s must start at 0 and increase strictly")
+    spline = CubicSpline(times, values[:, 1:], axis=0)
+
+    def desired(task_time_s):
+        clipped = np.clip(task_time_s, 0.0, times[-1])
+        out = spline(clipped)
+        return out[..., 0] if out.shape[-1] == 1 else out
+
+    desired.end_time_s = float(times[-1])
+    return desired
 
 
 # Simulation II of the paper.

@@ -46,8 +46,8 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
     assert status == 0 and err == ""
     assert parse_scenario(simulation, out) == load_scenario(simulation, path)
     # The shipped file is what show-scenario prints (below its comments); the
-    # paper's sim2 file predates the fields for other robots and tasks, which
-    # show-scenario prints too (their defaults are the paper's arm and circles).
+    # paper's files predate later fields (other robots and tasks, y_d as data),
+    # which show-scenario prints too (their defaults are the paper's).
     body = "".join(
         line
         for line in path.read_text().splitlines(keepends=True)
@@ -60,8 +60,6 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
     )  # show-scenario writes each field's comment above it
     printed = iter(fields.splitlines())
     assert all(line in printed for line in body.splitlines())  # in order
-    if simulation == "sim1":
-        assert body == fields
     # ...and it is the paper's scenario, the defaults.
     assert load_scenario(simulation, path) == load_scenario(simulation)
     assert dump_scenario(parse_scenario(simulation, out)) == fields

@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "scilc_drake"
 LAYERS = {
     "core": ["ilc", "task_space", "trajectories", "results"],
     "drake": ["robot", "arm", "systems", "visualization"],
-    "experiments": ["scenarios", "experiment", "sim1", "sim2"],
+    "experiments": ["scenarios", "experiment", "tracking", "sim1", "sim2"],
     "app": ["cli", "reproduce", "plots", "__init__"],
 }
 ORDER = list(LAYERS)

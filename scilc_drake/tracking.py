@@ -1,0 +1,276 @@
+"""Output-tracking ILC on any Drake system: your plant, the paper's learning.
+
+Simulation I is one instance (the scalar plant of eq. 15 and its y_d); any
+Drake system with a vector input port u and a vector output port y of the
+same size runs through the same diagram, trial loop, alignments, laws,
+checkpoints and files:
+
+    from scilc_drake.scenarios import Sim1Settings
+    from scilc_drake.tracking import run_tracking
+
+    summary, trajectories = run_tracking(
+        my_plant,                      # e.g. a LinearSystem, a Diagram
+        lambda t: np.sin(0.5 * t),     # y_d(task time), or desired_from_csv(...)
+        Sim1Settings(learning_rates=[0.5], memory_m=0),  # ILC and periods
+        initial_state=[0.0, 0.0],      # the plant's state at every trial start
+        out="results/mine",
+    )
+
+The learner's learning signal is e* = y_d,i - y (eq. 17/20) and its signal
+the plant's input u_i(t); the D-type law (23) learns with the scenario's
+beta_j (identity learning gain: the plant's C B should be positive definite
+for the bound (24) to be below 1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    InputPort,
+    OutputPort,
+    System,
+)
+from pydrake.systems.primitives import Adder, Gain
+
+from scilc_drake.experiment import (
+    PLAYED,
+    TrialLog,
+    add_loggers,
+    make_learner,
+    make_simulator,
+    run_learning,
+)
+from scilc_drake.ilc import Variation
+from scilc_drake.results import error_metrics, iteration_key
+from scilc_drake.scenarios import CommonScenario
+from scilc_drake.systems.learner import IterativeLearner
+from scilc_drake.systems.paced_signal import PacedSignal
+
+
+@dataclass
+class TrackingDiagram:
+    diagram: Diagram
+    plant: System
+    learner: IterativeLearner
+    loggers: dict
+
+
+def _port(system: System, given, kind: str):
+    ports = (
+        [system.get_input_port(k) for k in range(system.num_input_ports())]
+        if kind == "input"
+        else [system.get_output_port(k) for k in range(system.num_output_ports())]
+    )
+    if given is not None:
+        if isinstance(given, InputPort | OutputPort):
+            return given
+        names = [port.get_name() for port in ports]
+        if given not in names:
+            raise ValueError(
+                f"the plant has no {kind} port {given!r}; its {kind} ports: "
+                + ", ".join(names)
+            )
+        return ports[names.index(given)]
+    if len(ports) != 1:
+        raise ValueError(
+            f"the plant has {len(ports)} {kind} ports; name the one to use "
+            f"({kind}_port=...)"
+        )
+    return ports[0]
+
+
+def build_tracking_diagram(
+    plant: System,
+    desired_output: Callable,
+    scenario: CommonScenario,
+    input_port: str | None = None,
+    output_port: str | None = None,
+    initial_input=0.0,
+) -> TrackingDiagram:
+    """Plant + learner + paced desired signal + error, with loggers.
+
+    ``learning_signal`` of the learner is e* = y_d,i - y (eq. 17/20), its
+    ``signal`` the plant's input u_i(t).
+    """
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", plant)
+    plant_input = _port(plant, input_port, "input")
+    plant_output = _port(plant, output_port, "output")
+    size = plant_output.size()
+    if plant_input.size() != size:
+        raise ValueError(
+            f"the plant's input ({plant_input.size()}) and output ({size}) must "
+            "have the same size for the D-type law"
+        )
+    learner = builder.AddNamedSystem(
+        "learner", make_learner(scenario, scenario.make_ilc(), initial_input)
+    )
+    desired = builder.AddNamedSystem(
+        "desired",
+        PacedSignal(
+            desired_output,
+            size,
+            scenario.desired_period_s,
+            Variation.parse(scenario.variation),
+        ),
+    )
+    negate = builder.AddNamedSystem("negate_output", Gain(-1.0, size))
+    error = builder.AddNamedSystem("error", Adder(2, size))
+    builder.Connect(learner.GetOutputPort("signal"), plant_input)
+    builder.Connect(
+        learner.GetOutputPort("trial_period"), desired.GetInputPort("trial_period")
+    )
+    builder.Connect(plant_output, negate.get_input_port())
+    builder.Connect(desired.GetOutputPort("desired"), error.get_input_port(0))
+    builder.Connect(negate.get_output_port(), error.get_input_port(1))
+    builder.Connect(error.get_output_port(), learner.GetInputPort("learning_signal"))
+    loggers = add_loggers(
+        scenario,
+        builder,
+        {"output": plant_output, "desired": desired.GetOutputPort("desired")},
+    )
+    return TrackingDiagram(builder.Build(), plant, learner, loggers)
+
+
+@dataclass
+class TrackingExperiment:
+    """Output tracking as the trial loop runs it (see experiment.Experiment).
+
+    Args:
+        scenario: the ILC, the periods, the integrator (a CommonScenario with
+            ``learning_rates``, ``make_ilc`` and ``bound``, e.g. Sim1Settings).
+        parts: the diagram (:func:`build_tracking_diagram`).
+        simulator: its Simulator.
+        initial_state: the plant's continuous state at every trial's start, or
+            ``reset_state(plant_context)`` for anything else.
+        name: the summary's ``simulation``.
+        system_CB: the plant's C B, for the bound (24) in the summary (left
+            out when None).
+    """
+
+    scenario: CommonScenario
+    parts: TrackingDiagram
+    simulator: Simulator
+    initial_state: Sequence[float] | None = None
+    reset_state: Callable[[Context], None] | None = None
+    name: str = "tracking"
+    system_CB: float | np.ndarray | None = None
+
+    @property
+    def diagram(self) -> Diagram:
+        return self.parts.diagram
+
+    @property
+    def learner(self) -> IterativeLearner:
+        return self.parts.learner
+
+    @property
+    def loggers(self) -> dict:
+        return self.parts.loggers
+
+    def reset_physical_state(self, context: Context) -> None:
+        plant_context = self.parts.plant.GetMyMutableContextFromRoot(context)
+        if self.reset_state is not None:
+            self.reset_state(plant_context)
+        elif self.initial_state is not None:
+            plant_context.SetContinuousState(list(self.initial_state))
+
+    def measure(self, trial: TrialLog) -> tuple[dict, dict]:
+        output, desired = trial.values("output"), trial.values("desired")
+        played = trial.values(PLAYED)
+        if output.shape[1] == 1:  # a scalar plant: (n,) arrays, as Simulation I
+            output, desired, played = output[:, 0], desired[:, 0], played[:, 0]
+        record = {"iteration": trial.iteration, "period": trial.period_s}
+        record.update(error_metrics(desired - output))
+        i = trial.iteration
+        arrays = {
+            iteration_key("time", i): trial.times("output"),
+            iteration_key("output", i): output,
+            iteration_key("desired", i): desired,
+            iteration_key("input", i): played,
+        }
+        return record, arrays
+
+    def summary_header(self) -> dict:
+        scenario = self.scenario
+        header = {
+            "simulation": self.name,
+            "method": scenario.method,
+            "variation": scenario.variation,
+            "periods": "listed" if scenario.periods_s else "gaussian",
+            "seed": scenario.seed if scenario.uses_seed() else None,  # only if used
+        }
+        if self.system_CB is not None:
+            header["bound_24"] = scenario.make_ilc().law.bound(self.system_CB)
+            header["C_B"] = (
+                self.system_CB.tolist()
+                if isinstance(self.system_CB, np.ndarray)
+                else self.system_CB
+            )
+        return header
+
+
+def run_tracking(
+    plant: System,
+    desired_output: Callable,
+    scenario: CommonScenario,
+    *,
+    input_port: str | None = None,
+    output_port: str | None = None,
+    initial_state: Sequence[float] | None = None,
+    reset_state: Callable[[Context], None] | None = None,
+    initial_input=0.0,
+    name: str = "tracking",
+    system_CB=None,
+    progress=None,
+    out=None,
+    resume=None,
+    force: bool = False,
+) -> tuple[dict, dict]:
+    """Learn to track ``desired_output`` with ``plant``; returns (summary, trajectories).
+
+    Args:
+        plant: a Drake system (LeafSystem or Diagram) with the input u and the
+            output y (ports named by ``input_port``/``output_port`` when it has
+            several).
+        desired_output: y_d(task time), vectorised, e.g. :func:`desired_from_csv`.
+        scenario: the ILC, periods and integrator (validated here).
+        initial_state / reset_state: the plant's state at every trial's start.
+        initial_input: u_1, a constant or the grid signal.
+        name: the summary's ``simulation`` field.
+        system_CB: the plant's C B (scalar or matrix): the summary then holds
+            the bound (24) of the scenario's law for it.
+        progress, out, resume, force: as for :func:`scilc_drake.sim1.run_sim1`.
+    """
+    scenario.validate()
+    periods = scenario.trial_periods()
+    parts = build_tracking_diagram(
+        plant, desired_output, scenario, input_port, output_port, initial_input
+    )
+    experiment = TrackingExperiment(
+        scenario,
+        parts,
+        make_simulator(scenario, parts.diagram),
+        initial_state,
+        reset_state,
+        name,
+        system_CB,
+    )
+    checkpoint = run_learning(
+        experiment,
+        periods,
+        scenario,
+        experiment.summary_header(),
+        out=out,
+        resume=resume,
+        progress=progress,
+        force=force,
+    )
+    return checkpoint.summary, checkpoint.trajectories
