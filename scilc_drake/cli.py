@@ -1,4 +1,4 @@
-"""The ``scilc`` command line: sim1, sim2, reproduce, show-scenario.
+"""The ``scilc`` command line: sim1, sim2, reproduce, show-scenario, plot, learn.
 
 Bad input gets one line on stderr and exit status 2, never a traceback; a run
 that diverges gets one line and exit status 1, its completed iterations kept.
@@ -11,17 +11,13 @@ import sys
 import time
 from pathlib import Path
 
-EXIT_DIVERGED = 1
-EXIT_BAD_INPUT = 2
-
-
-class UsageError(Exception):
-    """A mistake in what the user asked for: reported in one line, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, not argparse's usage block
-        raise UsageError(message)
+from scilc_drake.cli_common import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    UsageError,
+    _Parser,
+    _path,
+)
 
 
 def _positive_int(text: str) -> int:
@@ -32,13 +28,6 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
-
-
-def _path(text: str) -> Path:
-    """A path option; an empty one is an error (Path('') would be the current folder)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError(f"needs a name, got {text!r}")
-    return Path(text)
 
 
 def _port(text: str) -> int:
@@ -535,6 +524,11 @@ def _show_scenario(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    if argv[:1] == ["learn"]:  # before anything that imports Drake
+        from scilc_drake.learn import main as learn_main
+
+        return learn_main(argv[1:])
     from scilc_drake.experiment import RunStoppedError
 
     try:

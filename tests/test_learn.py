@@ -1,0 +1,324 @@
+"""`scilc learn`: ILC between a robot's trials, from files, with no simulator.
+
+The robot here is written independently in the test (a two-channel linear
+plant integrated by SciPy, not a project module); the loop runs through the
+real command line and files only, and its state must equal the NumPy core
+run in memory on the same trials.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
+
+from scilc_drake.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, StretchCompress
+from scilc_drake.learn import main as learn
+
+SCILC_LEARN = [sys.executable, "-m", "scilc_drake.cli", "learn"]
+RATES = [0.3, 0.25, 0.2]
+A = np.array([[-0.3, 0.1], [0.0, -0.5]])  # dx/dt = A x + B u, y = x: C B = B
+B = np.diag([1.0, 0.8])
+TD = 4.0
+
+
+def desired(task_time):
+    w = 2 * np.pi / TD
+    t = np.asarray(task_time)
+    return np.stack([0.2 * np.sin(w * t), 0.1 * (1 - np.cos(w * t))], axis=-1)
+
+
+def robot_trial(signal_csv: Path, period_s: float, log_csv: Path) -> tuple:
+    """The plant plays the CSV's signal for a trial of T at another pace; logs e."""
+    table = np.loadtxt(signal_csv, delimiter=",", skiprows=1)
+    assert table[0, 0] == 0.0 and table[-1, 0] == period_s
+    u = CubicSpline(table[:, 0], table[:, 1:], axis=0)
+    times = np.append(np.arange(0.0, period_s, 0.01), period_s)
+    solution = solve_ivp(
+        lambda t, x: A @ x + B @ u(t), (0, period_s), [0.0, 0.0], t_eval=times,
+        rtol=1e-10, atol=1e-12,
+    )  # fmt: skip
+    error = desired(TD * times / period_s) - solution.y.T  # speed variation
+    rows = ["time_s,left,right"] + [
+        ",".join(repr(float(x)) for x in (t, *e))
+        for t, e in zip(times, error, strict=True)
+    ]
+    log_csv.write_text("\n".join(rows) + "\n")
+    return times, error
+
+
+def cli(*args, env=None):
+    return subprocess.run(
+        [*SCILC_LEARN, *map(str, args)], capture_output=True, text=True, env=env
+    )
+
+
+def snapshot(folder: Path) -> dict:
+    return {
+        path.relative_to(folder): path.read_bytes()
+        for path in sorted(folder.rglob("*"))
+        if path.is_file() and not path.name.startswith(".")
+    }
+
+
+def init_folder(folder: Path, *extra) -> None:
+    status = learn(["init", str(folder), "--desired-period-s", str(TD),
+                    "--learning-rates", ",".join(map(str, RATES)),
+                    "--channels", "left,right", "--cb", "1.0,0.8", *extra])  # fmt: skip
+    assert status == 0
+
+
+def test_the_loop_through_files_equals_the_core_in_memory(tmp_path):
+    folder = tmp_path / "learning"
+    assert cli("init", folder, "--desired-period-s", TD, "--learning-rates",
+               ",".join(map(str, RATES)), "--channels", "left,right",
+               "--cb", "1.0,0.8").returncode == 0  # fmt: skip
+    periods = np.random.default_rng(7).normal(TD, 0.3, 8)
+    ilc = PeriodVaryingILC(
+        LearningGrid.from_step(TD, 0.01), StretchCompress(), DTypeLaw(RATES)
+    )
+    state = ilc.initial_state(np.zeros(2))
+    for k, period in enumerate(periods):
+        played = tmp_path / f"signal_{k}.csv"
+        result = cli("play", folder, "--period-s", repr(float(period)), "--out", played)
+        assert result.returncode == 0, result.stderr
+        times, error = robot_trial(played, float(period), tmp_path / f"trial_{k}.csv")
+        result = cli("add", folder, tmp_path / f"trial_{k}.csv")
+        assert result.returncode == 0, result.stderr
+        state = ilc.update(state, times, error, float(times[-1]))  # the core, in memory
+    with np.load(sorted((folder / "states").glob("*.npz"))[-1]) as data:
+        np.testing.assert_array_equal(data["signal_history"], state.signal_history)
+        np.testing.assert_array_equal(data["term_history"], state.term_history)
+    summary = json.loads((folder / "summary.json").read_text())
+    errors = [record["max_error"] for record in summary["iterations"]]
+    assert [r["period"] for r in summary["iterations"]] == pytest.approx(periods)
+    assert errors[-1] < 0.4 * errors[0]  # it learns the plant's input (0.30 after 8)
+    assert summary["bound_24"] == pytest.approx(
+        DTypeLaw(RATES).bound(np.diag([1.0, 0.8]))
+    )
+    shown = cli("show", folder)
+    assert "8 iteration(s)" in shown.stdout and "bound (24)" in shown.stdout
+
+
+def test_learn_does_not_import_drake(tmp_path):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    result = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "scilc_drake.cli", "learn", "show",
+         str(folder)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "pydrake" not in result.stderr and "scilc_drake.learn" in result.stderr
+
+
+def test_play_writes_the_signal_at_the_trials_pace(tmp_path, capsys):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    out = tmp_path / "play.csv"
+    assert learn(["play", str(folder), "--period-s", "3.7", "--out", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "time_s,left,right"
+    assert len(lines) == 1 + 401  # the grid's 400 intervals, scaled to T
+    assert lines[1].startswith("0.0,") and lines[-1].startswith("3.7,")
+    assert learn(["play", str(folder), "--period-s", "3.7", "--rate-hz", "10",
+                  "--out", str(out)]) == 0  # fmt: skip
+    rows = out.read_text().splitlines()[1:]
+    assert len(rows) == 38 and rows[-1].startswith("3.7,")
+
+
+def test_undo_restores_the_folder_exactly(tmp_path):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    before = snapshot(folder)
+    trial = tmp_path / "t.csv"
+    trial.write_text("time_s,left,right\n0,0.1,0.2\n2,0.3,0.1\n4.2,0.0,0.0\n")
+    assert learn(["add", str(folder), str(trial)]) == 0
+    assert snapshot(folder) != before
+    assert learn(["undo", str(folder)]) == 0
+    assert snapshot(folder) == before
+    assert learn(["undo", str(folder)]) == 2  # nothing left to undo
+
+
+def test_an_npz_trial_is_accepted(tmp_path):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    trial = tmp_path / "t.npz"
+    np.savez(trial, time_s=np.linspace(0, 4, 50), left=np.ones(50), right=np.zeros(50))
+    assert learn(["add", str(folder), str(trial)]) == 0
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["iterations"][0]["max_error"] == pytest.approx(1.0)
+
+
+GOOD = "time_s,left,right\n0,0.1,0.2\n2,0.3,0.1\n4,0.0,0.0\n"
+BAD_TRIALS = [
+    ("0,0.1,0.2\n2,0.3,0.1\n", "no header row"),
+    ("time_s,left,up\n0,1,2\n1,1,2\n", "unknown up; missing right"),
+    ("time_s,left\n0,1\n1,1\n", "missing right"),
+    ("time_s,left,right\n0.5,1,2\n1,1,2\n", "must start at 0"),
+    ("time_s,left,right\n0,1,2\n1,1,2\n1,1,2\n", "increase strictly"),
+    ("time_s,left,right\n0,1,nan\n1,1,2\n", "nan or infinite"),
+    ("time_s,left,right\n0,1,inf\n1,1,2\n", "nan or infinite"),
+    ("time_s,left,right\n0,1,2\n", "at least two samples"),
+    ("time_s;left;right\n0;1;2\n1;1;2\n", "separated by commas"),
+    ("time_s,left,right,\n0,1,2,\n1,1,2,\n", "trailing comma"),
+    ("time_s,left,right\n0,1,x\n1,1,2\n", "not a number"),
+]
+
+
+@pytest.mark.parametrize("text, fragment", BAD_TRIALS)
+def test_a_bad_trial_is_one_line_and_leaves_the_folder(
+    tmp_path, capsys, text, fragment
+):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    before = snapshot(folder)
+    trial = tmp_path / "t.csv"
+    trial.write_text(text)
+    capsys.readouterr()
+    assert learn(["add", str(folder), str(trial)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment in err[0].lower(), err
+    assert snapshot(folder) == before
+
+
+def test_other_bad_input_is_one_line_and_leaves_the_folder(tmp_path, capsys):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    trial = tmp_path / "t.csv"
+    trial.write_text(GOOD)
+    assert learn(["add", str(folder), str(trial)]) == 0
+    before = snapshot(folder)
+    cases = [
+        (["add", str(folder), str(trial)], "the trial added last"),
+        (
+            ["play", str(tmp_path / "nowhere"), "--period-s", "1", "--out", "x.csv"],
+            "not a learning folder",
+        ),  # fmt: skip
+        (["show", str(tmp_path)], "settings.yaml is missing"),
+        (
+            ["play", str(folder), "--period-s", "0", "--out", str(tmp_path / "p.csv")],
+            "must be positive",
+        ),  # fmt: skip
+        (
+            [
+                "play",
+                str(folder),
+                "--period-s",
+                "nan",
+                "--out",
+                str(tmp_path / "p.csv"),
+            ],
+            "must be positive",
+        ),  # fmt: skip
+        (
+            [
+                "play",
+                str(folder),
+                "--period-s",
+                "inf",
+                "--out",
+                str(tmp_path / "p.csv"),
+            ],
+            "must be positive",
+        ),  # fmt: skip
+        (
+            [
+                "init",
+                str(tmp_path / "g"),
+                "--desired-period-s",
+                "4",
+                "--learning-rates",
+                "0.2,0.1,0.1,0.1,0.1",
+                "--memory-m",
+                "2",
+            ],
+            "m + 1 = 3 entries",
+        ),  # fmt: skip
+        (
+            ["init", str(folder), "--desired-period-s", "4", "--learning-rates", "0.2"],
+            "is not empty",
+        ),  # fmt: skip
+    ]
+    for args, fragment in cases:
+        capsys.readouterr()
+        assert learn(args) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and fragment in err[0], (args, err)
+        assert snapshot(folder) == before, args
+    assert learn(["add", str(folder), str(trial), "--force"]) == 0  # allowed so
+    settings = folder / "settings.yaml"
+    settings.write_text(
+        settings.read_text().replace("format_version: 1", "format_version: 2")
+    )
+    before = snapshot(folder)
+    capsys.readouterr()
+    assert learn(["show", str(folder)]) == 2
+    assert "format version 2" in capsys.readouterr().err
+    settings.write_text(":\n  - [unbalanced")
+    assert learn(["show", str(folder)]) == 2
+    assert "settings.yaml is unreadable" in capsys.readouterr().err
+
+
+def test_a_kill_during_add_leaves_the_old_or_the_new_state(tmp_path):
+    folder = tmp_path / "f"
+    init_folder(folder)
+    trial = tmp_path / "t.csv"
+    trial.write_text(GOOD)
+    old = snapshot(folder)
+    # killed while the new state is ready but not committed: the old state
+    slow = {**os.environ, "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S": "30"}
+    process = subprocess.Popen([*SCILC_LEARN, "add", str(folder), str(trial)], env=slow)
+    time.sleep(1.5)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert snapshot(folder) == old
+    # killed at moments all through an add: always whole, old or new
+    outcomes = set()
+    for delay in np.linspace(0.05, 0.6, 8):
+        process = subprocess.Popen([*SCILC_LEARN, "add", str(folder), str(trial)])
+        time.sleep(delay)
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        shown = cli("show", folder)
+        assert shown.returncode == 0, shown.stderr
+        summary = json.loads((folder / "summary.json").read_text())
+        count = len(summary["iterations"])
+        assert count in (0, 1)
+        outcomes.add(count)
+        if count == 1:
+            assert cli("undo", folder).returncode == 0
+        assert snapshot(folder) == old
+    assert cli("add", folder, trial).returncode == 0  # and a whole add works
+    assert (
+        json.loads((folder / "summary.json").read_text())["iterations"][0]["iteration"]
+        == 1
+    )
+
+
+def test_the_robot_loop_example_equals_scilc_sim1(tmp_path):
+    example = Path(__file__).resolve().parent.parent / "examples" / "robot_loop.py"
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(example),
+            "--iterations",
+            "3",
+            "--folder",
+            str(tmp_path / "f"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr  # it exits 1 past 1e-9
+    difference = float(
+        result.stdout.split("largest relative difference")[1].split(":")[1].split()[0]
+    )
+    assert difference <= 1e-9
