@@ -308,3 +308,36 @@ def test_reproduce_resume_keeps_finished_runs(tmp_path, capsys):
     assert again == first
     assert kept.stat().st_mtime_ns == before  # not run again
     assert (tmp_path / specs[1].name / "trajectories.npz").is_file()  # run again
+
+
+def test_the_checkpoint_does_not_grow_with_the_run(tmp_path, capsys):
+    # It held every iteration's arrays and was rewritten (compressed) after each
+    # one, so a run slowed with every iteration; now it holds the learner's state.
+    sizes = {}
+    for iterations in (2, 8):
+        out = tmp_path / f"run{iterations}"
+        args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet"]
+        assert run_cli(args, capsys)[0] == 0
+        sizes[iterations] = (out / "checkpoint.npz").stat().st_size
+        assert len(list((out / "iterations").glob("*.npz"))) == iterations
+    assert sizes[8] < 1.1 * sizes[2], sizes
+
+
+def test_the_readme_cites_the_paper_instead_of_a_path_a_clone_lacks():
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    assert "../shared" not in readme
+    assert (
+        "Iterative\nlearning control based on stretch and compression mapping" in readme
+    )
+
+
+def test_an_interrupted_reproduce_says_how_to_go_on(tmp_path, capsys, monkeypatch):
+    import scilc_drake.reproduce as reproduce_module
+    from scilc_drake.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce_module, "reproduce", interrupted)
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--quiet"]) == 130
+    assert "again with --resume" in capsys.readouterr().err
