@@ -109,6 +109,8 @@ class Experiment(Protocol):
     def reset_physical_state(self, context: Context) -> None:
         """Put the plant (and any filter) at its start state; never the learner."""
 
+    # optional: start_trial(context, iteration, period_s), before each trial
+
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         """A trial's summary record and its arrays {npz key: array}.
 
@@ -178,6 +180,7 @@ def run_trials(
     periods_s: Iterable[float],
     reset_physical_state: Callable[[Context], None],
     first_iteration: int = 1,
+    start_trial: Callable[[Context, int, float], None] | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -194,12 +197,18 @@ def run_trials(
         reset_physical_state: puts the plant (and any filter) at its start state
             in the root context; must not touch the learner.
         first_iteration: the number of the first trial yielded.
+        start_trial: called with (root context, iteration, T_i) before each
+            trial (e.g. to set the trial's warp); must not touch the learner.
     """
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
     )
     integration_config = trial_configuration(simulator)
     for offset, period_s in enumerate(periods_s):
+        if start_trial is not None:
+            start_trial(
+                simulator.get_mutable_context(), first_iteration + offset, period_s
+            )
         signals = simulate_trial(
             diagram,
             simulator,
@@ -506,6 +515,7 @@ def run_learning(
         periods_s[first - 1 :],
         experiment.reset_physical_state,
         first_iteration=first,
+        start_trial=getattr(experiment, "start_trial", None),
     )
     try:
         _learn(

@@ -283,3 +283,30 @@ def run_figure(folder: Path, path: Path | None = None) -> Path:
     )
     _save(figure, path)
     return path
+
+
+def warps_figure(path: Path, sizes=(0.3, 0.6, 0.9), harmonics: int = 3, count: int = 5):
+    """A few warps s(t) / Td per size against the uniform pace (variation 'warp')."""
+    from scilc_drake.ilc import TimeWarp, warp_coefficients
+
+    figure, axes = plt.subplots(
+        1,
+        len(sizes),
+        figsize=(4.2 * len(sizes), 3.8),
+        constrained_layout=True,
+        sharey=True,
+    )
+    x = np.linspace(0.0, 1.0, 400)
+    for axis, size in zip(np.atleast_1d(axes), sizes, strict=True):
+        axis.plot(x, x, "k:", lw=1.5, label="speed (uniform)")
+        for iteration in range(1, count + 1):
+            warp = TimeWarp(1.0, 1.0, warp_coefficients(size, harmonics, 0, iteration))
+            axis.plot(x, warp.phase(x), lw=1.2, label=f"iteration {iteration}")
+        axis.set_title(f"warp_size {size}, K = {harmonics}")
+        axis.set_xlabel("t / T_i")
+        axis.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("s / Td")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    figure.suptitle("variation 'warp': s(t) = Td g(t / T_i), seed 0")
+    _save(figure, Path(path))
+    return Path(path)

@@ -31,11 +31,13 @@ from scilc_drake.ilc import (
     ImpedanceInverseLaw,
     LearningGrid,
     PeriodVaryingILC,
+    TimeWarp,
     Variation,
     convergence_bound,
     gaussian_periods,
     make_alignment,
     table1_periods,
+    warp_coefficients,
 )
 from scilc_drake.robot import RobotSpec
 from scilc_drake.task_space import TASK_SPACES, TaskSpace
@@ -72,7 +74,8 @@ class CommonScenario:
 
     # alignment: 'stretch' (the paper) or 'zero-fill' (Li, Xu & Huang)
     method: str = "stretch"
-    # how an iteration varies: 'speed' (another pace) or 'truncation' (cut/long)
+    # how an iteration varies: 'speed' (another pace), 'truncation' (cut short
+    # or run long) or 'warp' (the pace changes within the trial)
     variation: str = "speed"
     # number of trials
     iterations: int = 30
@@ -96,6 +99,23 @@ class CommonScenario:
     max_step_s: float = 0.1
     # a run stops when max_error turns non-finite or exceeds this
     divergence_max_error: float = 10.0
+    # variation 'warp': the size sum |b_k| of each trial's time warp (0: the
+    # uniform pace of 'speed'; below 1) and its number of harmonics K
+    warp_size: float = 0.0
+    warp_harmonics: int = 3
+
+    def trial_warp(self, iteration: int, period_s: float) -> TimeWarp | None:
+        """Iteration ``iteration``'s warp (variation 'warp'), from the seed; or None.
+
+        None also for size 0: the 'speed' variation's own arithmetic, so its
+        numbers are the same to the last bit.
+        """
+        if self.variation != "warp" or self.warp_size == 0.0:
+            return None
+        coefficients = warp_coefficients(
+            self.warp_size, self.warp_harmonics, self.seed, iteration
+        )
+        return TimeWarp(self.desired_period_s, float(period_s), coefficients)
 
     def validate_common(self) -> None:
         """Checks shared by both simulations; raises ValueError naming the field."""
@@ -104,6 +124,15 @@ class CommonScenario:
                 f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
             )
         Variation.parse(self.variation)
+        if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
+            raise ValueError(f"warp_size must be in [0, 1), got {self.warp_size}")
+        if (
+            not isinstance(self.warp_harmonics, int)
+            or not 1 <= self.warp_harmonics <= 20
+        ):
+            raise ValueError(
+                f"warp_harmonics must be an integer in [1, 20], got {self.warp_harmonics}"
+            )
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise ValueError(
                 f"iterations must be an integer >= 1, got {self.iterations}"
@@ -215,7 +244,9 @@ class CommonScenario:
             )
 
     def uses_seed(self) -> bool:
-        """Whether the seed draws anything (Gaussian periods, not listed ones)."""
+        """Whether the seed draws anything (Gaussian periods, or warps)."""
+        if self.variation == "warp" and self.warp_size > 0:
+            return True
         return not self.periods_s and getattr(self, "periods", "gaussian") == "gaussian"
 
     def gaussian(self) -> np.ndarray:

@@ -104,6 +104,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
             Td,
             variation,
             kinematics,
+            settings.warp_harmonics,
         ),
     )
     controller = builder.AddNamedSystem(
@@ -280,6 +281,15 @@ class Sim2Experiment:
     def loggers(self) -> dict:
         return self.parts.loggers
 
+    def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
+        """Set the trial's warp (variation 'warp') in the human."""
+        warp = self.settings.trial_warp(iteration, period_s)
+        if warp is not None:
+            human = self.parts.human
+            human.set_warp(
+                human.GetMyMutableContextFromRoot(context), warp.coefficients
+            )
+
     def reset_physical_state(self, context: Context) -> None:
         plant = self.parts.plant
         plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -309,8 +319,9 @@ class Sim2Experiment:
         # X_h,i and F_h at the logged times, from the human's own path and the
         # logged state (not logged: a logger evaluating them at the end of every
         # step costs Python calls at a state no integrator stage asks for).
-        X_h, _ = parts.human.desired_at(times, trial.period_s)
-        F_h = parts.human.interaction_force_at(times, trial.period_s, X)
+        warp = self.settings.trial_warp(trial.iteration, trial.period_s)
+        X_h, _ = parts.human.desired_at(times, trial.period_s, warp)
+        F_h = parts.human.interaction_force_at(times, trial.period_s, X, warp)
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(X - X_h))
         record["max_force"] = float(np.max(np.linalg.norm(F_h, axis=1)))

@@ -60,6 +60,7 @@ class TrackingDiagram:
     plant: System
     learner: IterativeLearner
     loggers: dict
+    desired: PacedSignal | None = None
 
 
 def _port(system: System, given, kind: str):
@@ -119,6 +120,7 @@ def build_tracking_diagram(
             size,
             scenario.desired_period_s,
             Variation.parse(scenario.variation),
+            scenario.warp_harmonics,
         ),
     )
     negate = builder.AddNamedSystem("negate_output", Gain(-1.0, size))
@@ -136,7 +138,7 @@ def build_tracking_diagram(
         builder,
         {"output": plant_output, "desired": desired.GetOutputPort("desired")},
     )
-    return TrackingDiagram(builder.Build(), plant, learner, loggers)
+    return TrackingDiagram(builder.Build(), plant, learner, loggers, desired)
 
 
 @dataclass
@@ -174,6 +176,15 @@ class TrackingExperiment:
     @property
     def loggers(self) -> dict:
         return self.parts.loggers
+
+    def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
+        """Set the trial's warp (variation 'warp') in the desired signal."""
+        warp = self.scenario.trial_warp(iteration, period_s)
+        if warp is not None and self.parts.desired is not None:
+            desired = self.parts.desired
+            desired.set_warp(
+                desired.GetMyMutableContextFromRoot(context), warp.coefficients
+            )
 
     def reset_physical_state(self, context: Context) -> None:
         plant_context = self.parts.plant.GetMyMutableContextFromRoot(context)

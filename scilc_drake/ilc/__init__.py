@@ -25,6 +25,7 @@ from scilc_drake.ilc.periods import (
     gaussian_periods,
     table1_periods,
 )
+from scilc_drake.ilc.warps import TimeWarp, warp_coefficients
 
 __all__ = [
     "ALIGNMENTS",
@@ -35,6 +36,7 @@ __all__ = [
     "PeriodVaryingILC",
     "StretchCompress",
     "TABLE_I_EVEN_PERIODS_S",
+    "TimeWarp",
     "Variation",
     "ZeroFill",
     "convergence_bound",
@@ -46,4 +48,5 @@ __all__ = [
     "spline_coefficients",
     "spline_rows",
     "table1_periods",
+    "warp_coefficients",
 ]

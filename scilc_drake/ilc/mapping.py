@@ -333,10 +333,14 @@ class Variation(StrEnum):
     y_d(Td t / Ti) on [0, Ti] (the human repeats the motion faster or slower).
     ``truncation``: the task keeps its pace and the trial is cut short or runs
     long; trial i's desired signal is y_d(t) on [0, Ti] (Li, Xu & Huang).
+    ``warp``: the pace changes within the trial; y_d(s_i(t)) with s_i a
+    smooth increasing warp from 0 to Td (:mod:`scilc_drake.ilc.warps`); its
+    task time and rate come from the trial's :class:`TimeWarp` (``warp``).
     """
 
     SPEED = "speed"
     TRUNCATION = "truncation"
+    WARP = "warp"
 
     @classmethod
     def parse(cls, name: str) -> Variation:
@@ -349,9 +353,17 @@ class Variation(StrEnum):
             ) from None
 
     def task_time(
-        self, time_s: np.ndarray | float, period_s: float, desired_period_s: float
+        self,
+        time_s: np.ndarray | float,
+        period_s: float,
+        desired_period_s: float,
+        warp=None,
     ) -> np.ndarray | float:
         """The time of the desired task that trial time ``time_s`` corresponds to."""
+        if self is Variation.WARP:
+            if warp is None:  # no warp drawn: the uniform pace (size 0)
+                return Variation.SPEED.task_time(time_s, period_s, desired_period_s)
+            return warp.phase(time_s)
         if self is Variation.SPEED:
             scale = desired_period_s / period_s
             if isinstance(time_s, float):
@@ -359,8 +371,14 @@ class Variation(StrEnum):
             return np.asarray(time_s) * scale
         return time_s
 
-    def task_rate(self, period_s: float, desired_period_s: float) -> float:
+    def task_rate(
+        self, period_s: float, desired_period_s: float, time_s=None, warp=None
+    ) -> float:
         """d(task time)/dt: multiplies the desired signal's derivatives."""
+        if self is Variation.WARP:
+            if warp is None:
+                return desired_period_s / period_s
+            return warp.rate(time_s)
         if self is Variation.SPEED:
             return desired_period_s / period_s
         return 1.0

@@ -10,7 +10,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from scilc_drake.arm import ArmKinematics
-from scilc_drake.ilc import Variation
+from scilc_drake.ilc import TimeWarp, Variation
 from scilc_drake.trajectories import TaskPath
 
 
@@ -59,6 +59,7 @@ class HumanPartner(LeafSystem):
         desired_period_s: float,
         variation: Variation,
         kinematics: ArmKinematics | None = None,
+        warp_harmonics: int = 3,
     ):
         super().__init__()
         self._kinematics = kinematics or ArmKinematics(plant, end_effector)
@@ -97,6 +98,10 @@ class HumanPartner(LeafSystem):
         self._path_state = desired_path.float_evaluator()
         self._desired_period_s = desired_period_s
         self._variation = variation
+        # the running trial's warp coefficients (variation 'warp'), set per trial
+        self._warp_index = self.DeclareNumericParameter(
+            BasicVector(np.zeros(warp_harmonics))
+        )
         self._state_port = self.DeclareVectorInputPort(
             "estimated_state", plant.num_multibody_states()
         )
@@ -148,32 +153,56 @@ class HumanPartner(LeafSystem):
             {self.time_ticket(), self._trial_period_port.ticket()},
         )
 
-    def desired_at(self, time_s, period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def set_warp(self, context: Context, coefficients) -> None:
+        """The running trial's warp coefficients b_k (variation 'warp')."""
+        values = np.zeros(context.get_numeric_parameter(self._warp_index).size())
+        values[: len(coefficients)] = coefficients
+        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
+
+    def _warp(self, context: Context, period_s: float) -> TimeWarp | None:
+        if self._variation is not Variation.WARP:
+            return None
+        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
+        if not coefficients.any():  # size 0: the uniform pace, 'speed' arithmetic
+            return None
+        return TimeWarp(self._desired_period_s, period_s, tuple(coefficients.tolist()))
+
+    def desired_at(
+        self, time_s, period_s: float, warp: TimeWarp | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """X_h,i and its time derivative at trial time(s) ``time_s`` of a trial of T_i.
 
         Vectorised: (k,) times give (k, n) arrays (used to evaluate logged trials).
+        ``warp``: the trial's warp (variation 'warp').
         """
-        task_time = self._variation.task_time(time_s, period_s, self._desired_period_s)
-        rate = self._variation.task_rate(period_s, self._desired_period_s)
+        task_time = self._variation.task_time(
+            time_s, period_s, self._desired_period_s, warp
+        )
+        rate = self._variation.task_rate(period_s, self._desired_period_s, time_s, warp)
+        if np.ndim(rate) == 1:
+            rate = np.asarray(rate)[:, None]
         return (
             self._desired_path.position(task_time),
             rate * self._desired_path.velocity(task_time),
         )
 
-    def interaction_force_at(self, time_s, period_s: float, positions) -> np.ndarray:
+    def interaction_force_at(
+        self, time_s, period_s: float, positions, warp: TimeWarp | None = None
+    ) -> np.ndarray:
         """F_h (eq. 5) at logged times (k,) and end-effector positions (k, n).
 
         The same expression the ``interaction_force`` port computes, vectorised: a
         run computes the force of a logged trial from its logged state rather
         than logging the port (a logger evaluates it once more per step).
         """
-        desired_position, _ = self.desired_at(time_s, period_s)
+        desired_position, _ = self.desired_at(time_s, period_s, warp)
         return (desired_position - np.asarray(positions)) @ self.stiffness.T
 
     def desired(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """X_h,i(t) and its time derivative at the context's time."""
+        period_s = self._trial_period_port.Eval(context)[0]
         return self.desired_at(
-            context.get_time(), self._trial_period_port.Eval(context)[0]
+            context.get_time(), period_s, self._warp(context, period_s)
         )
 
     def _calc_interaction_3d(self, context: Context, value: AbstractValue) -> None:
@@ -183,9 +212,10 @@ class HumanPartner(LeafSystem):
         (x, y, z), (vx, vy, vz) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
+        time_s, warp = context.get_time(), self._warp(context, period_s)
         x_h, y_h, z_h, vx_h, vy_h, vz_h = self._path_state(
-            self._variation.task_time(context.get_time(), period_s, Td),
-            self._variation.task_rate(period_s, Td),
+            self._variation.task_time(time_s, period_s, Td, warp),
+            self._variation.task_rate(period_s, Td, time_s, warp),
         )  # X_h,i and dX_h,i/dt
         dx, dy, dz = x_h - x, y_h - y, z_h - z
         dvx, dvy, dvz = vx_h - vx, vy_h - vy, vz_h - vz
@@ -214,9 +244,10 @@ class HumanPartner(LeafSystem):
         (x, y), (vx, vy) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
+        time_s, warp = context.get_time(), self._warp(context, period_s)
         x_h, y_h, vx_h, vy_h = self._desired_path.position_and_velocity(
-            self._variation.task_time(context.get_time(), period_s, Td),
-            self._variation.task_rate(period_s, Td),
+            self._variation.task_time(time_s, period_s, Td, warp),
+            self._variation.task_rate(period_s, Td, time_s, warp),
         )  # X_h,i and dX_h,i/dt
         dx, dy, dvx, dvy = x_h - x, y_h - y, vx_h - vx, vy_h - vy
         (k00, k01), (k10, k11) = self._stiffness_list

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from scilc_drake.ilc import Variation
+from scilc_drake.ilc import TimeWarp, Variation
 
 
 class PacedSignal(LeafSystem):
@@ -27,7 +27,9 @@ class PacedSignal(LeafSystem):
         size: the signal's dimension.
         desired_period_s: Td.
         variation: ``Variation.SPEED`` plays the task in T_i seconds;
-            ``Variation.TRUNCATION`` keeps its pace.
+            ``Variation.TRUNCATION`` keeps its pace; ``Variation.WARP`` follows
+            the trial's warp (a numeric parameter, :meth:`set_warp`).
+        warp_harmonics: K, the number of warp coefficients (``WARP`` only).
     """
 
     def __init__(
@@ -36,11 +38,15 @@ class PacedSignal(LeafSystem):
         size: int,
         desired_period_s: float,
         variation: Variation,
+        warp_harmonics: int = 3,
     ):
         super().__init__()
         self._task_signal = task_signal
         self._desired_period_s = desired_period_s
         self._variation = variation
+        self._warp_index = self.DeclareNumericParameter(
+            BasicVector(np.zeros(warp_harmonics))
+        )
         self._trial_period_port = self.DeclareVectorInputPort(
             name="trial_period", size=1
         )
@@ -51,9 +57,26 @@ class PacedSignal(LeafSystem):
             {self.time_ticket(), self._trial_period_port.ticket()},
         )
 
+    def set_warp(self, context: Context, coefficients) -> None:
+        """The running trial's warp coefficients b_k (zeros: the uniform pace)."""
+        values = np.zeros(context.get_numeric_parameter(self._warp_index).size())
+        values[: len(coefficients)] = coefficients
+        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
+
+    def warp(self, context: Context, period_s: float) -> TimeWarp | None:
+        if self._variation is not Variation.WARP:
+            return None
+        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
+        if not coefficients.any():  # size 0: the uniform pace, 'speed' arithmetic
+            return None
+        return TimeWarp(self._desired_period_s, period_s, tuple(coefficients.tolist()))
+
     def _calc_desired(self, context: Context, output: BasicVector) -> None:
         period_s = self._trial_period_port.Eval(context)[0]
         task_time = self._variation.task_time(
-            context.get_time(), period_s, self._desired_period_s
+            context.get_time(),
+            period_s,
+            self._desired_period_s,
+            self.warp(context, period_s),
         )
         output.SetFromVector(np.atleast_1d(self._task_signal(task_time)))

@@ -1,0 +1,87 @@
+"""Pace that changes within a trial (variation 'warp'): the warp model and its runs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from scilc_drake.ilc import TimeWarp, warp_coefficients
+from scilc_drake.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.sim1 import run_sim1, sim1_desired_output
+from scilc_drake.sim2 import run_sim2
+
+
+def g_by_hand(x, b):
+    """g(x) = x + sum_k b_k sin(k pi x) / (k pi), written out again."""
+    return x + sum(
+        bk * math.sin((k + 1) * math.pi * x) / ((k + 1) * math.pi)
+        for k, bk in enumerate(b)
+    )
+
+
+@pytest.mark.parametrize("size", [0.0, 0.3, 0.6, 0.95])
+@pytest.mark.parametrize("seed", [0, 1, 17])
+def test_warps_are_strictly_increasing_from_0_to_td(size, seed):
+    for iteration, period in ((1, 9.3), (2, 10.7), (5, 10.0)):
+        b = warp_coefficients(size, 4, seed, iteration)
+        assert sum(abs(x) for x in b) == pytest.approx(size)
+        warp = TimeWarp(10.0, period, b)
+        t = np.linspace(0.0, period, 4001)
+        s = warp.phase(t)
+        assert s[0] == 0.0 and s[-1] == pytest.approx(10.0, abs=1e-12)
+        assert np.all(np.diff(s) > 0)
+        rate = warp.rate(t)
+        assert rate.min() >= (10.0 / period) * (1 - size) - 1e-12
+        # the rate is the phase's derivative: its integral gives the phase back
+        integral = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))]
+        )
+        np.testing.assert_allclose(integral, s, atol=1e-6)
+        for x in (0.13, 0.5, 0.77):  # and the phase is the formula's
+            assert warp.phase(x * period) == pytest.approx(
+                10.0 * g_by_hand(x, b), abs=1e-12
+            )
+        assert warp.phase(float(0.3 * period)) == pytest.approx(
+            float(warp.phase(np.array([0.3 * period]))[0])
+        )
+
+
+def test_the_same_seed_draws_the_same_warps():
+    assert warp_coefficients(0.5, 3, 4, 7) == warp_coefficients(0.5, 3, 4, 7)
+    assert warp_coefficients(0.5, 3, 4, 7) != warp_coefficients(0.5, 3, 4, 8)
+    assert warp_coefficients(0.5, 3, 4, 7) != warp_coefficients(0.5, 3, 5, 7)
+    assert warp_coefficients(0.0, 3, 4, 7) == ()
+    with pytest.raises(ValueError, match="below 1"):
+        TimeWarp(10.0, 10.0, (0.7, -0.4))
+
+
+def test_warp_of_size_0_is_the_speed_variation():
+    speed, _ = run_sim1(Sim1Settings(iterations=3))
+    warp, _ = run_sim1(Sim1Settings(iterations=3, variation="warp", warp_size=0.0))
+    assert warp["iterations"] == speed["iterations"]
+    speed2, _ = run_sim2(Sim2Settings(iterations=2))
+    warp2, _ = run_sim2(Sim2Settings(iterations=2, variation="warp"))
+    assert warp2["iterations"] == speed2["iterations"]
+
+
+def test_a_warped_trial_plays_the_task_at_the_warped_phase():
+    settings = Sim1Settings(iterations=2, variation="warp", warp_size=0.6, seed=3)
+    summary, data = run_sim1(settings)
+    period = summary["iterations"][1]["period"]
+    b = warp_coefficients(0.6, settings.warp_harmonics, 3, 2)
+    t = data["time_002"]
+    phase = np.array([10.0 * g_by_hand(x, b) for x in t / period])
+    np.testing.assert_allclose(
+        data["desired_002"], sim1_desired_output(phase), atol=1e-12
+    )
+    speed_phase = 10.0 * t / period
+    assert np.abs(data["desired_002"] - sim1_desired_output(speed_phase)).max() > 0.1
+    # Simulation II: the human walks the circle at the warped phase
+    settings2 = Sim2Settings(iterations=1, variation="warp", warp_size=0.6, seed=3)
+    _, data2 = run_sim2(settings2)
+    b1 = warp_coefficients(0.6, settings2.warp_harmonics, 3, 1)
+    t1 = data2["time_001"]
+    phase1 = np.array([10.0 * g_by_hand(x, b1) for x in t1 / 10.0])
+    np.testing.assert_allclose(
+        data2["X_h_001"], settings2.human_path.position(phase1), atol=1e-12
+    )
