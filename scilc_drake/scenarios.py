@@ -103,6 +103,18 @@ class CommonScenario:
     # uniform pace of 'speed'; below 1) and its number of harmonics K
     warp_size: float = 0.0
     warp_harmonics: int = 3
+    # noise: a zero-phase low-pass (Hz on the s-grid) of the learning signal
+    # before the D-type derivative, and the Q-filter on every updated signal;
+    # 0 is off (the paper)
+    derivative_filter_cutoff_hz: float = 0.0
+    q_filter_cutoff_hz: float = 0.0
+
+    def filter_cutoffs(self) -> tuple[float | None, float | None]:
+        """(derivative filter, Q-filter) cutoffs for the core; None when off."""
+        return (
+            self.derivative_filter_cutoff_hz or None,
+            self.q_filter_cutoff_hz or None,
+        )
 
     def trial_warp(self, iteration: int, period_s: float) -> TimeWarp | None:
         """Iteration ``iteration``'s warp (variation 'warp'), from the seed; or None.
@@ -124,6 +136,14 @@ class CommonScenario:
                 f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
             )
         Variation.parse(self.variation)
+        nyquist = 0.5 / self.grid_step_s if self.grid_step_s > 0 else np.inf
+        for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0 or (value and value >= nyquist):
+                raise ValueError(
+                    f"{name} must be 0 (off) or in (0, {nyquist:g}) Hz (the grid's "
+                    f"Nyquist rate), got {value}"
+                )
         if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
             raise ValueError(f"warp_size must be in [0, 1), got {self.warp_size}")
         if (
@@ -306,8 +326,12 @@ class Sim1Settings(CommonScenario):
         return self.gaussian() if listed is None else listed
 
     def make_ilc(self) -> PeriodVaryingILC:
+        derivative, q_filter = self.filter_cutoffs()
         return PeriodVaryingILC(
-            self.grid(), make_alignment(self.method), DTypeLaw(self.learning_rates)
+            self.grid(),
+            make_alignment(self.method),
+            DTypeLaw(self.learning_rates, derivative_filter_cutoff=derivative),
+            q_filter,
         )
 
     def system_CB(self) -> float:
@@ -325,10 +349,16 @@ class Sim1Settings(CommonScenario):
 SIM2_LAWS: dict[str, Callable[["Sim2Settings"], object]] = {
     # the project's: eq. (13) solved for e' (recommended)
     "impedance-inverse": lambda s: ImpedanceInverseLaw(
-        s.learning_rates, s.Kh, s.Kp, s.Kv
+        s.learning_rates,
+        s.Kh,
+        s.Kp,
+        s.Kv,
+        derivative_filter_cutoff=s.filter_cutoffs()[0],
     ),
     # eq. (27) as printed: + sum beta_j dF'_h/ds
-    "eq27": lambda s: DTypeLaw(s.learning_rates),
+    "eq27": lambda s: DTypeLaw(
+        s.learning_rates, derivative_filter_cutoff=s.filter_cutoffs()[0]
+    ),
 }
 RECOMMENDED_LAW = "impedance-inverse"
 # Period schedules of Simulation II: name -> T_1 .. T_iterations.
@@ -523,7 +553,10 @@ class Sim2Settings(CommonScenario):
 
     def make_ilc(self) -> PeriodVaryingILC:
         return PeriodVaryingILC(
-            self.grid(), make_alignment(self.method), self.make_law()
+            self.grid(),
+            make_alignment(self.method),
+            self.make_law(),
+            self.filter_cutoffs()[1],
         )
 
     def system_CB(self) -> np.ndarray:

@@ -161,3 +161,43 @@ def test_learning_term_is_linear_in_the_signal(a, b, period_s):
             t, g, period_s
         )
         np.testing.assert_allclose(combined, separate, atol=1e-9)
+
+
+def test_the_q_filter_halves_a_sinusoid_at_its_cutoff_and_keeps_slow_ones():
+    # filtfilt of a 2nd-order digital Butterworth (bilinear, prewarped at f_c):
+    # gain |H(f)|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi f_c / fs))^4): 1/2 at f_c.
+    from scilc_drake.ilc import (
+        DTypeLaw,
+        LearningGrid,
+        PeriodVaryingILC,
+        StretchCompress,
+    )
+
+    grid = LearningGrid.from_step(100.0, 0.01)
+    cutoff = 2.0
+    filtered = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw([0.0]), cutoff)
+    s = grid.points
+    fs = 1.0 / grid.step_s
+
+    def gain(f):
+        return 1.0 / (1.0 + (np.tan(np.pi * f / fs) / np.tan(np.pi * cutoff / fs)) ** 4)
+
+    for frequency in (cutoff, 0.05, 10.0):
+        signal = np.sin(2 * np.pi * frequency * s)
+        state = filtered.initial_state(signal)
+        # beta = 0: the update is Phi{u} = u, then the Q-filter
+        new = filtered.update(state, np.array([0.0, 100.0]), np.zeros(2), 100.0)
+        middle = slice(grid.num_points // 4, 3 * grid.num_points // 4)  # no edges
+        basis = np.column_stack(
+            [
+                np.sin(2 * np.pi * frequency * s[middle]),
+                np.cos(2 * np.pi * frequency * s[middle]),
+            ]
+        )
+        (a, b), *_ = np.linalg.lstsq(basis, new.next_signal[middle, 0], rcond=None)
+        assert np.hypot(a, b) == pytest.approx(gain(frequency), rel=1e-3), frequency
+        assert abs(b) < 1e-6 * max(abs(a), 1e-3)  # zero phase
+    unfiltered = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw([0.0]))
+    state = unfiltered.initial_state(np.sin(2 * np.pi * cutoff * s))
+    new = unfiltered.update(state, np.array([0.0, 100.0]), np.zeros(2), 100.0)
+    np.testing.assert_array_equal(new.next_signal, state.next_signal)  # off: as before

@@ -252,11 +252,18 @@ class PeriodVaryingILC:
         grid: the learning grid on [0, Td].
         alignment: ``StretchCompress()`` (the paper) or ``ZeroFill()``.
         law: a law with ``learning_rates``, ``memory`` and ``learning_term``.
+        q_filter_cutoff: the standard ILC remedy for noise, a Q-filter: a
+            zero-phase low-pass (2nd-order Butterworth, forward and backward)
+            on every updated signal, u_{i+1} = Q(Phi{u_i} + sum beta_j L_{i-j}),
+            cutoff in cycles per grid unit (Hz on an s-grid in seconds). None
+            (the paper) filters nothing. Its gain at the cutoff is 1/2 (the
+            Butterworth's 1/sqrt(2), twice).
     """
 
     grid: LearningGrid
     alignment: Alignment
     law: DTypeLaw | ImpedanceInverseLaw
+    q_filter_cutoff: float | None = None
 
     def initial_state(self, initial_signal) -> LearningState:
         """History before the first trial: m+1 copies of u_1, zero learning terms.
@@ -318,6 +325,10 @@ class PeriodVaryingILC:
         next_signal = iteration_average(state.signal_history) + np.tensordot(
             rates, term_history, axes=1
         )  # eq. (23)
+        if self.q_filter_cutoff is not None:  # u_{i+1} = Q(...)
+            next_signal = zero_phase_lowpass(
+                next_signal, self.grid.step_s, self.q_filter_cutoff
+            )
         signal_history = np.concatenate([next_signal[None], state.signal_history[:-1]])
         return replace(
             state,
