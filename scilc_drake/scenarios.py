@@ -368,6 +368,41 @@ SIM2_PERIOD_SCHEDULES: dict[str, Callable[["Sim2Settings"], np.ndarray]] = {
 }
 
 
+@dataclass
+class ForceSensorSpec:
+    """The force sensor between the human and what the controller and learner see."""
+
+    # off (the paper): the controller and the learner see the exact force
+    enabled: bool = False
+    # white noise, standard deviation per axis (N), and a constant bias (N);
+    # empty lists are zero
+    noise_std_n: list[float] = field(default_factory=list)
+    bias_n: list[float] = field(default_factory=list)
+    # sample-and-hold rate (Hz), an optional first-order low-pass (Hz, 0 = none),
+    # and the bandwidth of the filtered derivative the controller uses (Hz)
+    rate_hz: float = 200.0
+    lowpass_hz: float = 0.0
+    derivative_hz: float = 20.0
+
+    def validate(self, dimension: int) -> None:
+        for name in ("noise_std_n", "bias_n"):
+            values = getattr(self, name)
+            if len(values) not in (0, dimension) or not np.all(np.isfinite(values)):
+                raise ValueError(
+                    f"force_sensor.{name} needs {dimension} finite entries (or none)"
+                )
+        if any(v < 0 for v in self.noise_std_n):
+            raise ValueError("force_sensor.noise_std_n must be >= 0")
+        for name in ("rate_hz", "derivative_hz"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"force_sensor.{name} must be positive, got {value}")
+        if not np.isfinite(self.lowpass_hz) or self.lowpass_hz < 0:
+            raise ValueError(
+                f"force_sensor.lowpass_hz must be >= 0, got {self.lowpass_hz}"
+            )
+
+
 def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
     """A diagonal gain matrix is positive definite iff every entry is positive."""
     values = list(diagonal)
@@ -436,6 +471,8 @@ class Sim2Settings(CommonScenario):
     singular_value_min: float = 1e-3
     # Meshcat: the force arrow's length per newton (m/N)
     force_arrow_m_per_n: float = 10.0
+    # the force sensor (off by default)
+    force_sensor: ForceSensorSpec = field(default_factory=ForceSensorSpec)
 
     def robot_spec(self) -> RobotSpec:
         """``robot``, with the paper's ``urdf_path``/``end_effector_frame`` applied."""
@@ -504,6 +541,7 @@ class Sim2Settings(CommonScenario):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"{name} must be finite")
         self.robot_spec().validate()
+        self.force_sensor.validate(n)
         self.check_resources()
 
     def longest_period_s(self) -> float:
@@ -512,11 +550,20 @@ class Sim2Settings(CommonScenario):
         return max(float(np.max(table1_periods(20, self.desired_period_s))), 0.0)
 
     def fastest_rate(self) -> float:
-        """Lambda(0), or the impedance model's (Kp + Kh) / Kv, or 1 / max_step."""
+        """Lambda(0), the impedance model's (Kp + Kh) / Kv, the sensor's filters;
+        its sampling counts as a rate too (a step per sample at most)."""
         model = (
             np.asarray(self.impedance_stiffness) + np.asarray(self.human_stiffness)
         ) / np.asarray(self.impedance_damping)
-        return float(max(self.constraint_rate, model.max()))
+        rates = [self.constraint_rate, float(model.max())]
+        sensor = self.force_sensor
+        if sensor.enabled:
+            rates += [
+                RK3_STABILITY * sensor.rate_hz,
+                2 * np.pi * sensor.derivative_hz,
+                2 * np.pi * sensor.lowpass_hz,
+            ]
+        return float(max(rates))
 
     def signal_dimension(self) -> int:
         return len(self.task_space)

@@ -30,6 +30,7 @@ from scilc_drake.ilc import Variation
 from scilc_drake.results import error_metrics, iteration_key
 from scilc_drake.robot import Robot, add_robot
 from scilc_drake.scenarios import Sim2Settings
+from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
@@ -57,6 +58,7 @@ class Sim2Diagram:
     kinematics: ArmKinematics
     loggers: dict
     robot: Robot
+    sensor: ForceSensor | None = None
 
 
 def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
@@ -130,6 +132,27 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
             A=-Kv_inverse @ settings.Kp, B=Kv_inverse, C=np.eye(n), D=np.zeros((n, n))
         ),
     )
+    # What the controller and the learner see of F_h: the human's exact force,
+    # or a force sensor's reading (force_sensor.enabled)
+    sensor = None
+    force = human.GetOutputPort("interaction_force")
+    force_rate = human.GetOutputPort("interaction_force_rate")
+    if settings.force_sensor.enabled:
+        spec = settings.force_sensor
+        sensor = builder.AddNamedSystem(
+            "force_sensor",
+            ForceSensor(
+                n,
+                spec.noise_std_n or 0.0,
+                spec.bias_n or 0.0,
+                spec.rate_hz,
+                spec.lowpass_hz,
+                spec.derivative_hz,
+            ),
+        )
+        builder.Connect(force, sensor.GetInputPort("interaction_force"))
+        force = sensor.GetOutputPort("measured_force")
+        force_rate = sensor.GetOutputPort("measured_force_rate")
     state = plant.get_state_output_port()
     builder.Connect(state, human.GetInputPort("estimated_state"))
     builder.Connect(state, controller.GetInputPort("estimated_state"))
@@ -140,14 +163,8 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         learner.GetOutputPort("signal_with_derivatives"),
         controller.GetInputPort("reference"),
     )
-    builder.Connect(
-        human.GetOutputPort("interaction_force"),
-        controller.GetInputPort("interaction_force"),
-    )
-    builder.Connect(
-        human.GetOutputPort("interaction_force_rate"),
-        controller.GetInputPort("interaction_force_rate"),
-    )
+    builder.Connect(force, controller.GetInputPort("interaction_force"))
+    builder.Connect(force_rate, controller.GetInputPort("interaction_force_rate"))
     builder.Connect(
         human.GetOutputPort("applied_spatial_force"),
         plant.get_applied_spatial_force_input_port(),
@@ -156,14 +173,15 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         controller.GetOutputPort("generalized_force"),
         plant.get_applied_generalized_force_input_port(),
     )
-    builder.Connect(
-        human.GetOutputPort("interaction_force"), force_filter.get_input_port()
-    )
+    builder.Connect(force, force_filter.get_input_port())
     builder.Connect(
         force_filter.get_output_port(), learner.GetInputPort("learning_signal")
     )
 
-    loggers = add_loggers(settings, builder, {"state": state})
+    logged = {"state": state}
+    if sensor is not None:  # the measured force is what is learned: log it
+        logged["measured_force"] = force
+    loggers = add_loggers(settings, builder, logged)
     return Sim2Diagram(
         builder.Build(),
         plant,
@@ -174,6 +192,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         kinematics,
         loggers,
         robot,
+        sensor,
     )
 
 
@@ -282,12 +301,20 @@ class Sim2Experiment:
         return self.parts.loggers
 
     def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
-        """Set the trial's warp (variation 'warp') in the human."""
+        """Set the trial's warp (variation 'warp') and sensor noise."""
         warp = self.settings.trial_warp(iteration, period_s)
         if warp is not None:
             human = self.parts.human
             human.set_warp(
                 human.GetMyMutableContextFromRoot(context), warp.coefficients
+            )
+        sensor = self.parts.sensor
+        if sensor is not None:  # the trial's noise samples, from the seed
+            sensor.start_trial(
+                sensor.GetMyMutableContextFromRoot(context),
+                self.settings.seed,
+                iteration,
+                period_s,
             )
 
     def reset_physical_state(self, context: Context) -> None:
@@ -297,6 +324,10 @@ class Sim2Experiment:
         plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
         filter_context = self.parts.force_filter.GetMyMutableContextFromRoot(context)
         filter_context.SetContinuousState(np.zeros(self.settings.task.dimension))
+        if self.parts.sensor is not None:
+            self.parts.sensor.reset(
+                self.parts.sensor.GetMyMutableContextFromRoot(context)
+            )
 
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         parts = self.parts
@@ -321,7 +352,10 @@ class Sim2Experiment:
         # step costs Python calls at a state no integrator stage asks for).
         warp = self.settings.trial_warp(trial.iteration, trial.period_s)
         X_h, _ = parts.human.desired_at(times, trial.period_s, warp)
-        F_h = parts.human.interaction_force_at(times, trial.period_s, X, warp)
+        if parts.sensor is not None:  # what the sensor measured (and was learned)
+            F_h = trial.values("measured_force")
+        else:
+            F_h = parts.human.interaction_force_at(times, trial.period_s, X, warp)
         record = {"iteration": trial.iteration, "period": trial.period_s}
         record.update(error_metrics(X - X_h))
         record["max_force"] = float(np.max(np.linalg.norm(F_h, axis=1)))
