@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -143,6 +143,7 @@ def simulate_trial(
     period_s: float,
     reset_physical_state: Callable[[Context], None],
     integration_config: SimulatorConfig | None = None,
+    playback_period_s: float | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
@@ -155,7 +156,9 @@ def simulate_trial(
     """
     context = simulator.get_mutable_context()
     period_s = float(period_s)
-    learner.start_trial(learner.GetMyMutableContextFromRoot(context), period_s)
+    learner.start_trial(
+        learner.GetMyMutableContextFromRoot(context), period_s, playback_period_s
+    )
     context.SetTime(0.0)
     reset_physical_state(context)
     for logger in loggers.values():
@@ -181,6 +184,7 @@ def run_trials(
     reset_physical_state: Callable[[Context], None],
     first_iteration: int = 1,
     start_trial: Callable[[Context, int, float], None] | None = None,
+    playback_periods_s: Sequence[float] | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -199,6 +203,8 @@ def run_trials(
         first_iteration: the number of the first trial yielded.
         start_trial: called with (root context, iteration, T_i) before each
             trial (e.g. to set the trial's warp); must not touch the learner.
+        playback_periods_s: the period the learner plays each trial's signal
+            at (the robot's prediction of T_i); T_i itself when None.
     """
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
@@ -217,6 +223,7 @@ def run_trials(
             period_s,
             reset_physical_state,
             integration_config,
+            None if playback_periods_s is None else float(playback_periods_s[offset]),
         )
         if signals:  # the loggers all sample at the same steps
             times = next(iter(signals.values()))[0]
@@ -507,6 +514,7 @@ def run_learning(
             learner.GetMyMutableContextFromRoot(context), checkpoint.learning_state
         )
     first = len(checkpoint.summary["iterations"]) + 1
+    playback = scenario.playback_periods(periods_s)  # None: the robot knows T_i
     trials = run_trials(
         experiment.diagram,
         simulator,
@@ -516,6 +524,7 @@ def run_learning(
         experiment.reset_physical_state,
         first_iteration=first,
         start_trial=getattr(experiment, "start_trial", None),
+        playback_periods_s=None if playback is None else playback[first - 1 :],
     )
     try:
         _learn(
@@ -546,6 +555,9 @@ def _learn(experiment, trials, first, checkpoint, writer, scenario, progress, on
             record, arrays = experiment.measure(trial)
         except TrialStoppedError as error:
             raise RunStoppedError(trial.iteration, str(error)) from None
+        playback = scenario.playback_periods(checkpoint.trajectories["periods"])
+        if playback is not None:  # what the robot played the trial at
+            record["played_period"] = float(playback[trial.iteration - 1])
         if not np.isfinite(record["max_error"]):
             raise DivergenceError(trial.iteration, "max_error is not finite")
         if record["max_error"] > divergence_max_error:

@@ -54,6 +54,8 @@ class ScenarioError(ValueError):
 
 
 METHODS = tuple(ALIGNMENTS)
+PERIOD_KNOWLEDGE = ("oracle", "predicted")
+PERIOD_PREDICTORS = ("last", "mean")
 # What a run may ask of the machine (checked before anything is allocated).
 MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
 MEMORY_FRACTION = 0.5  # of the machine's physical memory
@@ -108,6 +110,30 @@ class CommonScenario:
     # 0 is off (the paper)
     derivative_filter_cutoff_hz: float = 0.0
     q_filter_cutoff_hz: float = 0.0
+    # what the robot knows of T_i while a trial runs: 'oracle' (T_i, given
+    # before the trial: the paper) or 'predicted' (it plays at a period
+    # predicted from the trials before: period_predictor 'last' or 'mean',
+    # Td for the first; the trial ends when the human's motion ends, at T_i,
+    # and T_i is what it learns with)
+    period_knowledge: str = "oracle"
+    period_predictor: str = "last"
+
+    def playback_periods(self, periods_s) -> np.ndarray | None:
+        """The period each trial's signal is played at; None when T_i is known."""
+        if self.period_knowledge == "oracle":
+            return None
+        periods = np.asarray(periods_s, dtype=float)
+        before = np.concatenate([[self.desired_period_s], periods[:-1]])
+        if self.period_predictor == "last":
+            return before
+        counts = np.arange(len(periods))
+        means = np.concatenate(
+            [
+                [self.desired_period_s],
+                np.cumsum(periods)[:-1] / np.maximum(counts[1:], 1),
+            ]
+        )
+        return means
 
     def filter_cutoffs(self) -> tuple[float | None, float | None]:
         """(derivative filter, Q-filter) cutoffs for the core; None when off."""
@@ -136,6 +162,16 @@ class CommonScenario:
                 f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
             )
         Variation.parse(self.variation)
+        if self.period_knowledge not in PERIOD_KNOWLEDGE:
+            raise ValueError(
+                f"unknown period_knowledge {self.period_knowledge!r}; choose one of "
+                + ", ".join(PERIOD_KNOWLEDGE)
+            )
+        if self.period_predictor not in PERIOD_PREDICTORS:
+            raise ValueError(
+                f"unknown period_predictor {self.period_predictor!r}; choose one of "
+                + ", ".join(PERIOD_PREDICTORS)
+            )
         nyquist = 0.5 / self.grid_step_s if self.grid_step_s > 0 else np.inf
         for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
             value = getattr(self, name)

@@ -85,3 +85,40 @@ def test_a_warped_trial_plays_the_task_at_the_warped_phase():
     np.testing.assert_allclose(
         data2["X_h_001"], settings2.human_path.position(phase1), atol=1e-12
     )
+
+
+def test_predicted_periods_by_hand():
+    periods = [10.0, 9.5, 10.4, 9.0]
+    last = Sim1Settings(period_knowledge="predicted", period_predictor="last")
+    mean = Sim1Settings(period_knowledge="predicted", period_predictor="mean")
+    np.testing.assert_allclose(last.playback_periods(periods), [10.0, 10.0, 9.5, 10.4])
+    np.testing.assert_allclose(
+        mean.playback_periods(periods), [10.0, 10.0, 9.75, (10.0 + 9.5 + 10.4) / 3]
+    )
+    assert Sim1Settings().playback_periods(periods) is None  # the oracle
+
+
+def test_a_robot_that_predicts_plays_at_the_prediction_and_learns_with_t_i():
+    from scilc_drake.experiment import run_learning
+    from scilc_drake.sim2 import Sim2Experiment
+
+    first = Sim2Settings(iterations=1)  # T_1 = 10 = Td: the first prediction
+    experiment = Sim2Experiment.build(first)
+    after_one = run_learning(
+        experiment, first.trial_periods(), first, {}
+    ).learning_state
+    predicted = Sim2Settings(iterations=2, period_knowledge="predicted")
+    summary, data = run_sim2(predicted)
+    record = summary["iterations"][1]
+    assert record["period"] == 9.5 and record["played_period"] == 10.0
+    t = data["time_002"]
+    assert t[-1] == 9.5  # the trial lasts the human's T_i
+    ilc = predicted.make_ilc()
+    np.testing.assert_allclose(
+        data["X_r_002"], ilc.signal_at(after_one, t, 10.0), atol=1e-12
+    )
+    oracle, _ = run_sim2(Sim2Settings(iterations=2))
+    assert oracle["iterations"][0] == {
+        k: v for k, v in summary["iterations"][0].items() if k != "played_period"
+    }
+    assert oracle["iterations"][1]["max_error"] != record["max_error"]

@@ -74,7 +74,8 @@ class IterativeLearner(LeafSystem):
     trial loop at t = T_i, records the last sample, hands the trial to the
     core's :meth:`PeriodVaryingILC.update` (eq. 23 or 27) and clears the
     samples. ``trial_period`` outputs T_i for the systems that play the task at
-    the trial's pace.
+    the trial's pace (the simulated human); the signal is played at the
+    *playback period*, T_i or the robot's prediction of it.
 
     All of it lives in the Context: abstract state holds what was learned (the
     core's LearningState: signal history (m+1, N, dim), learning-term history,
@@ -122,9 +123,12 @@ class IterativeLearner(LeafSystem):
             ),
             prerequisites_of_calc={self.nothing_ticket()},
         )
-        # T_i is a numeric parameter, not state: it is set between trials.
+        # [T_i, the period the signal is played at] as a numeric parameter, not
+        # state: set between trials. They differ when the robot does not know
+        # T_i in advance and plays at a predicted period (the learning uses T_i).
+        first_period = initial_period_s or grid.desired_period_s
         self._period_index = self.DeclareNumericParameter(
-            BasicVector([initial_period_s or grid.desired_period_s])
+            BasicVector([first_period, first_period])
         )
 
         self._learning_signal_port = self.DeclareVectorInputPort(
@@ -193,7 +197,7 @@ class IterativeLearner(LeafSystem):
         would evaluate the port once more at the end of every step.
         """
         return self._ilc.signal_at(
-            self.learning_state(context), time_s, self.trial_period(context)
+            self.learning_state(context), time_s, self.playback_period(context)
         )
 
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
@@ -210,23 +214,36 @@ class IterativeLearner(LeafSystem):
         ).GetMutableValueOrThrow()
 
     def trial_period(self, context: Context) -> float:
+        """T_i, the running trial's length (what the learning uses)."""
         return context.get_numeric_parameter(self._period_index).GetAtIndex(0)
 
-    def set_trial_period(self, context: Context, period_s: float) -> None:
-        """Set T_i of the trial about to run (the trial loop calls this)."""
-        if not np.isfinite(period_s) or period_s <= 0:
-            raise ValueError(f"trial period must be positive, got {period_s}")
-        context.get_mutable_numeric_parameter(self._period_index).SetAtIndex(
-            0, period_s
+    def playback_period(self, context: Context) -> float:
+        """The period the signal is played at: T_i, or the robot's prediction of it."""
+        return context.get_numeric_parameter(self._period_index).GetAtIndex(1)
+
+    def set_trial_period(
+        self, context: Context, period_s: float, playback_period_s: float | None = None
+    ) -> None:
+        """Set T_i of the trial about to run (the trial loop calls this), and the
+        period to play the signal at (T_i when None)."""
+        playback_period_s = period_s if playback_period_s is None else playback_period_s
+        for value in (period_s, playback_period_s):
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"trial period must be positive, got {value}")
+        context.get_mutable_numeric_parameter(self._period_index).SetFromVector(
+            [period_s, playback_period_s]
         )
 
-    def start_trial(self, context: Context, period_s: float) -> None:
-        """Set T_i of the trial about to run and empty the sample log.
+    def start_trial(
+        self, context: Context, period_s: float, playback_period_s: float | None = None
+    ) -> None:
+        """Set T_i of the trial about to run (and the playback period) and empty
+        the sample log.
 
         The forced update empties the log too; this makes a trial start clean
         even when the one before it was simulated without learning from it.
         """
-        self.set_trial_period(context, period_s)
+        self.set_trial_period(context, period_s, playback_period_s)
         self._clear_samples(context)
 
     def _clear_samples(self, context: Context) -> None:
@@ -273,7 +290,7 @@ class IterativeLearner(LeafSystem):
     def _playback(self, context: Context) -> np.ndarray:
         """(3, dim): the signal and its first two time derivatives now."""
         grid, alignment = self._ilc.grid, self._ilc.alignment
-        period_s = self.trial_period(context)
+        period_s = self.playback_period(context)
         learned = context.get_abstract_state(self._learned_index).get_value()
         return evaluate_spline_derivatives(
             grid,
