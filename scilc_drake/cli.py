@@ -167,6 +167,12 @@ SUBCOMMANDS = {
         "units as a YAML comment; --scenario and the run options change it as "
         "they would change a run.",
     ),
+    "robustness": (
+        "what breaks the methods: warps, predicted periods, sensor noise",
+        "Run Simulation I, II and the Panda with stretch and zero-fill against a "
+        "pace that changes within the trial, a robot that predicts T_i, a noisy "
+        "force sensor and all together; write robustness.md, the table and figures.",
+    ),
     "plot": (
         "draw a run folder's figure (convergence, tracking, force)",
         "Draw a finished or interrupted run's figure from its files: max_error "
@@ -223,6 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
     _add_run_options(show, "show", "")
+    robust = command("robustness")
+    robust.add_argument(
+        "--out", type=_path, default=Path("results/robustness"),
+        help="output folder (default: results/robustness)",
+    )  # fmt: skip
+    robust.add_argument("--quiet", action="store_true", help="no progress output")
     plot = command("plot")
     plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
     plot.add_argument(
@@ -396,6 +408,23 @@ def _draw_run(out: Path) -> None:
             pass
 
 
+def _run_robustness(args) -> int:
+    from scilc_drake.robustness import cells, robustness
+
+    out = _writable_folder(args.out)
+    started = time.perf_counter()
+    progress = _Progress(len(cells()), args.quiet, "robustness")
+    try:
+        robustness(out, progress=progress.step)
+    finally:
+        progress.close()
+    if not args.quiet:
+        print(
+            f"robustness: {time.perf_counter() - started:.0f} s -> {out}/robustness.md"
+        )
+    return 0
+
+
 def _plot(args) -> int:
     from scilc_drake.plots import run_figure
 
@@ -543,6 +572,7 @@ def main(argv: list[str] | None = None) -> int:
             "reproduce": _run_reproduce,
             "show-scenario": _show_scenario,
             "plot": _plot,
+            "robustness": _run_robustness,
         }
         return handlers[args.command](args)
     except (UsageError, ValueError) as error:  # ValueError: invalid scenario values

@@ -310,3 +310,25 @@ def warps_figure(path: Path, sizes=(0.3, 0.6, 0.9), harmonics: int = 3, count: i
     figure.suptitle("variation 'warp': s(t) = Td g(t / T_i), seed 0")
     _save(figure, Path(path))
     return Path(path)
+
+
+def robustness_figure(runs: dict[str, dict], path: Path, title: str) -> Path:
+    """max_error / iteration 1 per iteration, one line per method and disturbance."""
+    figure, axes = plt.subplots(
+        1, 2, figsize=(12, 4.5), constrained_layout=True, sharey=True
+    )
+    for axis, method in zip(axes, ("stretch", "zero-fill"), strict=True):
+        for label, summary in runs.items():
+            if not label.startswith(method + ","):
+                continue
+            errors = np.array([r["max_error"] for r in summary["iterations"]])
+            axis.semilogy(np.arange(1, len(errors) + 1), errors / errors[0], lw=1.3,
+                          label=label.split(", ", 1)[1])  # fmt: skip
+        axis.axhline(0.05, color="k", ls=":", lw=1)
+        axis.set_title(f"{title}: {method}")
+        axis.set_xlabel("iteration")
+        axis.grid(alpha=0.3, which="both")
+        axis.legend(fontsize=7)
+    axes[0].set_ylabel("max_error / iteration 1")
+    _save(figure, Path(path))
+    return Path(path)

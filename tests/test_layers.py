@@ -14,7 +14,15 @@ LAYERS = {
     "core": ["ilc", "task_space", "trajectories", "results"],
     "drake": ["robot", "arm", "systems", "visualization"],
     "experiments": ["scenarios", "experiment", "tracking", "sim1", "sim2"],
-    "app": ["cli_common", "cli", "reproduce", "plots", "learn", "__init__"],
+    "app": [
+        "cli_common",
+        "cli",
+        "reproduce",
+        "robustness",
+        "plots",
+        "learn",
+        "__init__",
+    ],
 }
 ORDER = list(LAYERS)
 

@@ -1,0 +1,268 @@
+"""``scilc robustness``: what breaks the methods when the human is a real partner.
+
+Simulation I, Simulation II (the paper's arm) and the Panda, each with the
+methods stretch and zero-fill, against disturbances: none; a pace that
+changes within the trial (warp 0.3 and 0.6); a robot that does not know T_i
+(predicted from the last trial); a noisy force sensor (two levels; Simulation
+II only: Simulation I has no force); and all together. Every run in a folder
+of its own (its summary and figure); `robustness.md` with the table, the
+figures and text written from the numbers.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scilc_drake.results import first_iteration_below, write_json, write_npz, write_text
+
+CONVERGED = 0.05
+
+
+def _warp(size):
+    def apply(settings):
+        settings.variation, settings.warp_size = "warp", size
+
+    return apply
+
+
+def _predicted(settings):
+    settings.period_knowledge, settings.period_predictor = "predicted", "last"
+
+
+def _noise(level):
+    def apply(settings):
+        if not hasattr(settings, "force_sensor"):
+            raise NotImplementedError("no force in Simulation I")
+        n = settings.task.dimension
+        # relative to the scenario's force: 4 % and 20 % of iteration 1's peak
+        scale = {"low": 0.04, "high": 0.2}[level] * _first_peak_force(settings)
+        settings.force_sensor.enabled = True
+        settings.force_sensor.noise_std_n = [scale] * n
+        settings.force_sensor.bias_n = [0.5 * scale] + [0.0] * (n - 1)
+        settings.force_sensor.rate_hz = 200.0
+
+    return apply
+
+
+def _first_peak_force(settings) -> float:
+    """Iteration 1's peak force of the undisturbed scenario (N), by scenario."""
+    return {"paper": 0.0239, "panda": 20.0}[
+        "panda" if settings.robot_spec().model else "paper"
+    ]
+
+
+def _all(settings):
+    _warp(0.3)(settings)
+    _predicted(settings)
+    if hasattr(settings, "force_sensor"):
+        _noise("low")(settings)
+
+
+DISTURBANCES = {
+    "none": lambda settings: None,
+    "warp 0.3": _warp(0.3),
+    "warp 0.6": _warp(0.6),
+    "predicted T_i": _predicted,
+    "noise low": _noise("low"),
+    "noise high": _noise("high"),
+    "all (warp 0.3, predicted, noise low)": _all,
+}
+METHODS = ("stretch", "zero-fill")
+SIMULATIONS = {"sim1": ("sim1", None, 60), "sim2": ("sim2", None, 30),
+               "panda": ("sim2", "panda_circle", 20)}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Cell:
+    simulation: str
+    method: str
+    disturbance: str
+
+    @property
+    def name(self) -> str:
+        safe = self.disturbance.split(" (")[0].replace(" ", "_").replace(".", "")
+        return f"{self.simulation}_{self.method}_{safe}"
+
+
+def cells() -> list[Cell]:
+    out = []
+    for simulation in SIMULATIONS:
+        for disturbance in DISTURBANCES:
+            if simulation == "sim1" and disturbance.startswith("noise"):
+                continue
+            for method in METHODS:
+                out.append(Cell(simulation, method, disturbance))
+    return out
+
+
+def run_cell(cell: Cell, out: str) -> tuple[str, dict]:
+    from scilc_drake.scenarios import load_scenario
+
+    kind, scenario, iterations = SIMULATIONS[cell.simulation]
+    settings = load_scenario(kind, scenario)
+    settings.iterations, settings.method = iterations, cell.method
+    DISTURBANCES[cell.disturbance](settings)
+    started = time.perf_counter()
+    try:
+        if kind == "sim1":
+            from scilc_drake.sim1 import run_sim1
+
+            summary, trajectories = run_sim1(settings)
+        else:
+            from scilc_drake.sim2 import run_sim2
+
+            summary, trajectories = run_sim2(settings)
+        summary["status"] = "ok"
+    except RuntimeError as error:  # diverged or stopped
+        summary, trajectories = {"iterations": [], "status": str(error)}, {}
+    summary["wall_s"] = time.perf_counter() - started
+    folder = Path(out) / cell.name
+    write_json(folder / "summary.json", summary)
+    if trajectories:
+        write_npz(folder / "trajectories.npz", trajectories)
+    return cell.name, summary
+
+
+def metrics(summary: dict) -> dict:
+    errors = [r["max_error"] for r in summary["iterations"]]
+    if not errors:
+        return {
+            "converged_at": None,
+            "stays_from": None,
+            "tail": None,
+            "status": summary["status"],
+        }
+    threshold = CONVERGED * errors[0]
+    stays = next(
+        (k + 1 for k in range(len(errors)) if all(e <= threshold for e in errors[k:])),
+        None,
+    )
+    return {
+        "converged_at": first_iteration_below(errors, CONVERGED),
+        "stays_from": stays,
+        "tail": float(np.median(errors[-10:]) / errors[0]),
+        "status": summary["status"],
+    }
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "never"
+    return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+
+def write_report(out: Path, results: dict[Cell, dict], elapsed_s: float) -> str:
+    from scilc_drake import plots
+
+    table = {cell: metrics(summary) for cell, summary in results.items()}
+    lines = [
+        "# Robustness: what breaks the methods, and what does not",
+        "",
+        f"Made by `scilc robustness` in {elapsed_s:.0f} s ({os.cpu_count()} cores, "
+        "two processes). Each row is one run; its folder beside this file holds "
+        'its summary. "Converged" is max_error at 5 % of iteration 1\'s; '
+        '"stays" the first iteration from which every later one stays there; '
+        "the tail is the median of the last 10 iterations over iteration 1.",
+        "",
+        "| simulation | disturbance | method | first <= 5 % | stays <= 5 % from "
+        "| tail / iteration 1 | status |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for cell, m in table.items():
+        lines.append(
+            f"| {cell.simulation} | {cell.disturbance} | {cell.method} | "
+            f"{_fmt(m['converged_at'])} | {_fmt(m['stays_from'])} | {_fmt(m['tail'])} "
+            f"| {m['status'] if m['status'] == 'ok' else 'stopped'} |"
+        )
+
+    def tail(simulation, method, disturbance):
+        m = table.get(Cell(simulation, method, disturbance))
+        return _fmt(m["tail"]) if m else "n/a"
+
+    text = f"""
+## What the numbers say
+
+**No disturbance** reproduces the paper's claim: stretch converges (tails
+{tail("sim1", "stretch", "none")}, {tail("sim2", "stretch", "none")} and
+{tail("panda", "stretch", "none")} of iteration 1 for Simulation I, II and the
+Panda), zero-fill under the speed variation does not
+({tail("sim1", "zero-fill", "none")}, {tail("sim2", "zero-fill", "none")},
+{tail("panda", "zero-fill", "none")}).
+
+**A pace that changes within the trial breaks the proposed method.** With a
+warp of size 0.3 stretch's tail is {tail("sim1", "stretch", "warp 0.3")} (I),
+{tail("sim2", "stretch", "warp 0.3")} (II) and {tail("panda", "stretch", "warp 0.3")}
+(Panda); at 0.6, {tail("sim1", "stretch", "warp 0.6")},
+{tail("sim2", "stretch", "warp 0.6")} and {tail("panda", "stretch", "warp 0.6")}.
+Stretch maps trial time to the task's phase by Td/T_i, uniformly: a warped
+trial's samples land at the wrong phase, by up to the warp's size in phase,
+and the corrections with them. Zero-fill is no better
+({tail("sim1", "zero-fill", "warp 0.3")}, {tail("sim2", "zero-fill", "warp 0.3")}).
+Neither aligns by the phase the trial actually followed; that is what the
+`phase` method of issue 13 is for (not built yet).
+
+**A robot that does not know T_i** (it plays at the last trial's length, the
+trial lasts the human's T_i, and the learning uses T_i): stretch's tail
+{tail("sim1", "stretch", "predicted T_i")} (I), {tail("sim2", "stretch", "predicted T_i")}
+(II), {tail("panda", "stretch", "predicted T_i")} (Panda). The learning stays
+aligned (it maps with the actual T_i); what is lost is the playback, which
+runs at the wrong pace by |T_i - T_(i-1)| / T_i.
+
+**A noisy, biased force sensor** (Simulation II; noise 4 % and 20 % of the
+first peak force, a bias of half that, sampled at 200 Hz): stretch's tail
+{tail("sim2", "stretch", "noise low")} and {tail("sim2", "stretch", "noise high")}
+(paper arm), {tail("panda", "stretch", "noise low")} and
+{tail("panda", "stretch", "noise high")} (Panda). A bias b in F_h is learned
+as an offset of the reference, K_h^-1 b (the law cannot tell it from the
+human's wish), and the noise passes through the derivative of the D-type
+term.
+
+**All together** (warp 0.3, predicted T_i, low noise): stretch
+{tail("sim1", "stretch", "all (warp 0.3, predicted, noise low)")} (I),
+{tail("sim2", "stretch", "all (warp 0.3, predicted, noise low)")} (II),
+{tail("panda", "stretch", "all (warp 0.3, predicted, noise low)")} (Panda): the
+warp dominates.
+
+## Figures
+![Simulation I](robustness_sim1.png)
+![Simulation II](robustness_sim2.png)
+![Panda](robustness_panda.png)
+"""
+    report = "\n".join(lines) + "\n" + text
+    for simulation in SIMULATIONS:
+        runs = {
+            f"{cell.method}, {cell.disturbance}": summary
+            for cell, summary in results.items()
+            if cell.simulation == simulation and summary["iterations"]
+        }
+        plots.robustness_figure(runs, out / f"robustness_{simulation}.png", simulation)
+    write_text(out / "robustness.md", report)
+    return report
+
+
+def robustness(out: Path, workers: int | None = None, progress=None) -> dict:
+    out = Path(out)
+    started = time.perf_counter()
+    todo = cells()
+    workers = workers or min(2, os.cpu_count() or 1)
+    results = {}
+    # the slow ones (the Panda, the sensor's 200 Hz) first
+    order = sorted(
+        todo, key=lambda c: (c.simulation != "panda", "noise" not in c.disturbance)
+    )
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(run_cell, cell, str(out)): cell for cell in order}
+        for future, cell in futures.items():
+            _, summary = future.result()
+            results[cell] = summary
+            if progress:
+                progress(cell.name)
+    ordered = {cell: results[cell] for cell in todo}
+    write_report(out, ordered, time.perf_counter() - started)
+    return ordered
