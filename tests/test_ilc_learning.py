@@ -201,3 +201,30 @@ def test_the_q_filter_halves_a_sinusoid_at_its_cutoff_and_keeps_slow_ones():
     state = unfiltered.initial_state(np.sin(2 * np.pi * cutoff * s))
     new = unfiltered.update(state, np.array([0.0, 100.0]), np.zeros(2), 100.0)
     np.testing.assert_array_equal(new.next_signal, state.next_signal)  # off: as before
+
+
+def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
+    # Played at T^ in a trial of T_i, stretch's phase s = Td t / T_i saw
+    # u(Td t / T^) = u(s T_i / T^) (held at Td): Phi must average that.
+    from scilc_drake.ilc import (
+        DTypeLaw,
+        LearningGrid,
+        PeriodVaryingILC,
+        StretchCompress,
+    )
+
+    grid = LearningGrid.from_step(10.0, 0.01)
+    ilc = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw([0.5]))
+    u = grid.points.copy()  # u(s) = s: a spline reproduces it exactly
+    for period, played in ((9.0, 10.0), (10.0, 9.0)):
+        expected = np.minimum(grid.points * period / played, 10.0)
+        np.testing.assert_allclose(
+            ilc.as_played(u, period, played)[:, 0], expected, atol=1e-9
+        )
+    state = ilc.initial_state(u)
+    times = np.linspace(0.0, 9.0, 50)
+    zero_error = np.zeros(50)
+    meant = ilc.update(state, times, zero_error, 9.0)
+    as_played = ilc.update(state, times, zero_error, 9.0, played_period_s=10.0)
+    np.testing.assert_allclose(meant.next_signal[:, 0], u, atol=1e-12)  # beta e = 0
+    np.testing.assert_allclose(as_played.next_signal[:, 0], 0.9 * u, atol=1e-9)  # m = 0

@@ -305,6 +305,7 @@ class PeriodVaryingILC:
         trial_time_s: np.ndarray,
         trial_signal: np.ndarray,
         period_s: float,
+        played_period_s: float | None = None,
     ) -> LearningState:
         """One learning step, eq. (23): trial i's samples -> the signal of trial i+1.
 
@@ -313,7 +314,24 @@ class PeriodVaryingILC:
             trial_time_s: trial i's sample times on [0, Ti], increasing.
             trial_signal: the learning signal at those times, (n,) or (n, dim).
             period_s: Ti.
+            played_period_s: the period trial i's signal was played at, when the
+                robot did not know Ti (a prediction). Phi then averages the
+                signal *as it was played*, put on the grid by Ti like the
+                learning term, instead of the one that was meant: the learning
+                term measures the error of what was played.
         """
+        if played_period_s is not None and played_period_s != period_s:
+            state = replace(
+                state,
+                signal_history=np.concatenate(
+                    [
+                        self.as_played(state.next_signal, period_s, played_period_s)[
+                            None
+                        ],
+                        state.signal_history[1:],
+                    ]
+                ),
+            )
         term = self.learning_term(trial_time_s, trial_signal, period_s)
         if term.shape != state.term_history.shape[1:]:
             raise ValueError(
@@ -336,6 +354,20 @@ class PeriodVaryingILC:
             term_history=term_history,
             iteration=state.iteration + 1,
         )
+
+    def as_played(
+        self, grid_signal: np.ndarray, period_s: float, played_period_s: float
+    ) -> np.ndarray:
+        """A grid signal played at ``played_period_s`` in a trial of Ti, on the grid
+        as the alignment maps that trial (where the trial has no data, unchanged)."""
+        times = np.linspace(0.0, period_s, self.grid.num_points)
+        played = self.alignment.from_grid(
+            self.grid, grid_signal, times, played_period_s
+        )
+        aligned, valid = self.alignment.to_grid(self.grid, times, played, period_s)
+        aligned = np.array(aligned, dtype=float)
+        aligned[~valid] = np.asarray(grid_signal)[~valid]
+        return aligned
 
     def signal_at(self, state: LearningState, time_s, period_s: float) -> np.ndarray:
         """The next trial's signal at trial times ``time_s`` for a trial of length Ti."""

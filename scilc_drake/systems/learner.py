@@ -275,7 +275,11 @@ class IterativeLearner(LeafSystem):
                 f"learning at t = {end_time} s but the trial period is {period_s} s"
             )
         new_state = self._ilc.update(
-            self.learning_state(context), times, values, period_s
+            self.learning_state(context),
+            times,
+            values,
+            period_s,
+            self.playback_period(context),  # what was played, if not T_i
         )  # eq. (23) / (27)
         state.get_mutable_abstract_state(self._learned_index).set_value(
             self._learned(new_state)
