@@ -219,7 +219,7 @@ def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
     for period, played in ((9.0, 10.0), (10.0, 9.0)):
         expected = np.minimum(grid.points * period / played, 10.0)
         np.testing.assert_allclose(
-            ilc.as_played(u, period, played)[:, 0], expected, atol=1e-9
+            ilc.as_played(u, period, played), expected, atol=1e-9
         )
     state = ilc.initial_state(u)
     times = np.linspace(0.0, 9.0, 50)
