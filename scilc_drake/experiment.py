@@ -232,6 +232,22 @@ def run_trials(
         yield TrialLog(first_iteration + offset, float(period_s), signals)
 
 
+class PartsExperiment:
+    """An Experiment whose diagram, learner and loggers are its ``parts``'."""
+
+    @property
+    def diagram(self) -> Diagram:
+        return self.parts.diagram
+
+    @property
+    def learner(self) -> IterativeLearner:
+        return self.parts.learner
+
+    @property
+    def loggers(self) -> dict:
+        return self.parts.loggers
+
+
 class RunStoppedError(RuntimeError):
     """A run stopped at iteration ``iteration`` (the iterations before it are kept)."""
 

@@ -181,6 +181,11 @@ def write_report(out: Path, results: dict[Cell, dict], elapsed_s: float) -> str:
             f"| {m['status'] if m['status'] == 'ok' else 'stopped'} |"
         )
 
+    def stopped(simulation, disturbance):
+        cell = Cell(simulation, "stretch", disturbance)
+        status = results.get(cell, {}).get("status", "ok")
+        return "" if status == "ok" else f"; the run stopped: {status[:160]}"
+
     def tail(simulation, method, disturbance):
         m = table.get(Cell(simulation, method, disturbance))
         return _fmt(m["tail"]) if m else "n/a"
@@ -207,18 +212,24 @@ and the corrections with them. Zero-fill is no better
 Neither aligns by the phase the trial actually followed; that is what the
 `phase` method of issue 13 is for (not built yet).
 
-**A robot that does not know T_i** (it plays at the last trial's length, the
-trial lasts the human's T_i, and the learning uses T_i): stretch's tail
-{tail("sim1", "stretch", "predicted T_i")} (I), {tail("sim2", "stretch", "predicted T_i")}
-(II), {tail("panda", "stretch", "predicted T_i")} (Panda). The learning stays
-aligned (it maps with the actual T_i); what is lost is the playback, which
-runs at the wrong pace by |T_i - T_(i-1)| / T_i.
+**A robot that does not know T_i breaks stretch; zero-fill does not
+notice.** Playing at the last trial's length (the trial lasts the human's
+T_i, and the learning maps with T_i and averages what was played), stretch's
+tail is {tail("sim1", "stretch", "predicted T_i")} (I),
+{tail("sim2", "stretch", "predicted T_i")} (II) and
+{tail("panda", "stretch", "predicted T_i")} (Panda); zero-fill's equals its
+oracle run's ({tail("sim1", "zero-fill", "predicted T_i")},
+{tail("sim2", "zero-fill", "predicted T_i")}), because it never used T_i to
+play. Stretch plays X_r(Td t / T^): at the wrong pace by |T_i - T^| / T_i,
+which with Table I's alternation of 10 s and the table's value is up to 14 %
+of the phase, an error of the trial itself that no learning removes; an
+online estimate of the phase (issue 13, not built) is what would.
 
 **A noisy, biased force sensor** (Simulation II; noise 4 % and 20 % of the
 first peak force, a bias of half that, sampled at 200 Hz): stretch's tail
 {tail("sim2", "stretch", "noise low")} and {tail("sim2", "stretch", "noise high")}
 (paper arm), {tail("panda", "stretch", "noise low")} and
-{tail("panda", "stretch", "noise high")} (Panda). A bias b in F_h is learned
+{tail("panda", "stretch", "noise high")} (Panda{stopped("panda", "noise high")}). A bias b in F_h is learned
 as an offset of the reference, K_h^-1 b (the law cannot tell it from the
 human's wish), and the noise passes through the derivative of the D-type
 term.

@@ -19,6 +19,7 @@ from pydrake.systems.primitives import LinearSystem
 from scilc_drake.arm import ArmKinematics
 from scilc_drake.experiment import (
     PLAYED,
+    PartsExperiment,
     TrialLog,
     TrialStoppedError,
     add_loggers,
@@ -268,7 +269,7 @@ def joint_limit_violation(plant: MultibodyPlant, positions: np.ndarray) -> str |
 
 
 @dataclass
-class Sim2Experiment:
+class Sim2Experiment(PartsExperiment):
     """Simulation II as the trial loop runs it (see experiment.Experiment)."""
 
     settings: Sim2Settings
@@ -287,18 +288,6 @@ class Sim2Experiment:
         )
         parts.controller.set_nominal_posture(controller_context, start_positions)
         return cls(settings, parts, simulator, start_positions)
-
-    @property
-    def diagram(self) -> Diagram:
-        return self.parts.diagram
-
-    @property
-    def learner(self) -> IterativeLearner:
-        return self.parts.learner
-
-    @property
-    def loggers(self) -> dict:
-        return self.parts.loggers
 
     def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
         """Set the trial's warp (variation 'warp') and sensor noise."""

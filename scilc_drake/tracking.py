@@ -41,6 +41,7 @@ from pydrake.systems.primitives import Adder, Gain
 
 from scilc_drake.experiment import (
     PLAYED,
+    PartsExperiment,
     TrialLog,
     add_loggers,
     make_learner,
@@ -142,7 +143,7 @@ def build_tracking_diagram(
 
 
 @dataclass
-class TrackingExperiment:
+class TrackingExperiment(PartsExperiment):
     """Output tracking as the trial loop runs it (see experiment.Experiment).
 
     Args:
@@ -164,18 +165,6 @@ class TrackingExperiment:
     reset_state: Callable[[Context], None] | None = None
     name: str = "tracking"
     system_CB: float | np.ndarray | None = None
-
-    @property
-    def diagram(self) -> Diagram:
-        return self.parts.diagram
-
-    @property
-    def learner(self) -> IterativeLearner:
-        return self.parts.learner
-
-    @property
-    def loggers(self) -> dict:
-        return self.parts.loggers
 
     def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
         """Set the trial's warp (variation 'warp') in the desired signal."""

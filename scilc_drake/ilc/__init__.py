@@ -25,7 +25,12 @@ from scilc_drake.ilc.periods import (
     gaussian_periods,
     table1_periods,
 )
-from scilc_drake.ilc.warps import TimeWarp, warp_coefficients
+from scilc_drake.ilc.warps import (
+    TimeWarp,
+    padded,
+    warp_coefficients,
+    warp_from_parameter,
+)
 
 __all__ = [
     "ALIGNMENTS",
@@ -48,5 +53,7 @@ __all__ = [
     "spline_coefficients",
     "spline_rows",
     "table1_periods",
+    "padded",
     "warp_coefficients",
+    "warp_from_parameter",
 ]

@@ -101,3 +101,21 @@ def warp_coefficients(size: float, harmonics: int, seed: int, iteration: int) ->
         return ()
     draws = np.random.default_rng([WARP_STREAM, seed, iteration]).normal(size=harmonics)
     return tuple(float(b) for b in draws * (size / np.abs(draws).sum()))
+
+
+def warp_from_parameter(
+    desired_period_s: float, period_s: float, values
+) -> TimeWarp | None:
+    """The trial's warp from a system's coefficient parameter; None when all are
+    zero (the uniform pace: the 'speed' variation's own arithmetic)."""
+    values = np.asarray(values, dtype=float)
+    if not values.any():
+        return None
+    return TimeWarp(desired_period_s, period_s, tuple(values.tolist()))
+
+
+def padded(coefficients, size: int) -> np.ndarray:
+    """b_1 .. b_K in a parameter vector of ``size`` entries (zeros after)."""
+    values = np.zeros(size)
+    values[: len(coefficients)] = coefficients
+    return values

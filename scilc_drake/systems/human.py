@@ -10,7 +10,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from scilc_drake.arm import ArmKinematics
-from scilc_drake.ilc import TimeWarp, Variation
+from scilc_drake.ilc import TimeWarp, Variation, padded, warp_from_parameter
 from scilc_drake.trajectories import TaskPath
 
 
@@ -154,18 +154,18 @@ class HumanPartner(LeafSystem):
         )
 
     def set_warp(self, context: Context, coefficients) -> None:
-        """The running trial's warp coefficients b_k (variation 'warp')."""
-        values = np.zeros(context.get_numeric_parameter(self._warp_index).size())
-        values[: len(coefficients)] = coefficients
-        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
+        """The running trial's warp coefficients b_k (zeros: the uniform pace)."""
+        parameter = context.get_mutable_numeric_parameter(self._warp_index)
+        parameter.SetFromVector(padded(coefficients, parameter.size()))
 
     def _warp(self, context: Context, period_s: float) -> TimeWarp | None:
         if self._variation is not Variation.WARP:
             return None
-        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
-        if not coefficients.any():  # size 0: the uniform pace, 'speed' arithmetic
-            return None
-        return TimeWarp(self._desired_period_s, period_s, tuple(coefficients.tolist()))
+        return warp_from_parameter(
+            self._desired_period_s,
+            period_s,
+            context.get_numeric_parameter(self._warp_index).get_value(),
+        )
 
     def desired_at(
         self, time_s, period_s: float, warp: TimeWarp | None = None

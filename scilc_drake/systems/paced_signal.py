@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from scilc_drake.ilc import TimeWarp, Variation
+from scilc_drake.ilc import TimeWarp, Variation, padded, warp_from_parameter
 
 
 class PacedSignal(LeafSystem):
@@ -59,17 +59,17 @@ class PacedSignal(LeafSystem):
 
     def set_warp(self, context: Context, coefficients) -> None:
         """The running trial's warp coefficients b_k (zeros: the uniform pace)."""
-        values = np.zeros(context.get_numeric_parameter(self._warp_index).size())
-        values[: len(coefficients)] = coefficients
-        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
+        parameter = context.get_mutable_numeric_parameter(self._warp_index)
+        parameter.SetFromVector(padded(coefficients, parameter.size()))
 
     def warp(self, context: Context, period_s: float) -> TimeWarp | None:
         if self._variation is not Variation.WARP:
             return None
-        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
-        if not coefficients.any():  # size 0: the uniform pace, 'speed' arithmetic
-            return None
-        return TimeWarp(self._desired_period_s, period_s, tuple(coefficients.tolist()))
+        return warp_from_parameter(
+            self._desired_period_s,
+            period_s,
+            context.get_numeric_parameter(self._warp_index).get_value(),
+        )
 
     def _calc_desired(self, context: Context, output: BasicVector) -> None:
         period_s = self._trial_period_port.Eval(context)[0]
