@@ -228,3 +228,12 @@ def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
     as_played = ilc.update(state, times, zero_error, 9.0, played_period_s=10.0)
     np.testing.assert_allclose(meant.next_signal[:, 0], u, atol=1e-12)  # beta e = 0
     np.testing.assert_allclose(as_played.next_signal[:, 0], 0.9 * u, atol=1e-9)  # m = 0
+
+
+def test_zero_fill_plays_the_same_whatever_the_period():
+    from scilc_drake.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, ZeroFill
+
+    grid = LearningGrid.from_step(10.0, 0.01)
+    ilc = PeriodVaryingILC(grid, ZeroFill(), DTypeLaw([0.5]))
+    u = np.sin(grid.points)
+    np.testing.assert_array_equal(ilc.as_played(u, 9.0, 10.0), u)
