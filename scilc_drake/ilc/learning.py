@@ -360,10 +360,13 @@ class PeriodVaryingILC:
     ) -> np.ndarray:
         """A grid signal played at ``played_period_s`` in a trial of Ti, on the grid
         as the alignment maps that trial (where the trial has no data, unchanged)."""
-        times = np.linspace(0.0, period_s, self.grid.num_points)
-        played = self.alignment.from_grid(
-            self.grid, grid_signal, times, played_period_s
-        )
+        grid, alignment = self.grid, self.alignment
+        if alignment.grid_rate(grid, period_s) == alignment.grid_rate(
+            grid, played_period_s
+        ):
+            return np.asarray(grid_signal)  # the mapping ignores the period (zero-fill)
+        times = np.linspace(0.0, period_s, grid.num_points)
+        played = alignment.from_grid(grid, grid_signal, times, played_period_s)
         aligned, valid = self.alignment.to_grid(self.grid, times, played, period_s)
         aligned = np.array(aligned, dtype=float)
         aligned[~valid] = np.asarray(grid_signal)[~valid]
