@@ -93,8 +93,10 @@ def test_variation_task_time():
     assert Variation.SPEED.task_time(4.0, 8.0, 10.0) == pytest.approx(5.0)
     assert Variation.TRUNCATION.task_time(4.0, 8.0, 10.0) == 4.0
     assert Variation.parse("speed") is Variation.SPEED
+    assert Variation.parse("warp") is Variation.WARP
+    assert Variation.WARP.task_time(4.0, 8.0, 10.0) == pytest.approx(5.0)  # no warp
     with pytest.raises(ValueError, match="unknown variation"):
-        Variation.parse("warp")
+        Variation.parse("sideways")
 
 
 @pytest.mark.parametrize(
