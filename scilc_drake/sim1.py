@@ -2,17 +2,16 @@
 
 import numpy as np
 
-from scilc_drake.experiment import make_simulator, run_learning
 from scilc_drake.scenarios import Sim1Settings
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
 from scilc_drake.tracking import (
     TrackingDiagram,
-    TrackingExperiment,
     build_tracking_diagram,
+    run_tracking,
 )
 from scilc_drake.trajectories import desired_from_csv
 
-__all__ = ["Sim1Settings", "Sim1Experiment", "build_sim1_diagram", "run_sim1"]
+__all__ = ["Sim1Settings", "build_sim1_diagram", "run_sim1"]
 
 
 def sim1_desired_output(task_time_s):
@@ -30,36 +29,22 @@ def sim1_desired(settings: Sim1Settings):
     return sim1_desired_output
 
 
-def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
-    """The scalar plant of eq. (15) in the output-tracking diagram (see tracking)."""
-    plant = ScalarNonlinearPlant(
+def sim1_plant(settings: Sim1Settings) -> ScalarNonlinearPlant:
+    """The scalar plant of eq. (15) with the scenario's coefficients."""
+    return ScalarNonlinearPlant(
         sin_coefficient=settings.sin_coefficient,
         cos_coefficient=settings.cos_coefficient,
         input_gain=settings.input_gain,
         output_gain=settings.output_gain,
         initial_state=settings.initial_state,
     )
+
+
+def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
+    """The scalar plant of eq. (15) in the output-tracking diagram (see tracking)."""
     return build_tracking_diagram(  # u_0 = 0
-        plant, sim1_desired(settings), settings, "input", "output"
+        sim1_plant(settings), sim1_desired(settings), settings, "input", "output"
     )
-
-
-class Sim1Experiment(TrackingExperiment):
-    """Simulation I as the trial loop runs it (see experiment.Experiment)."""
-
-    def __init__(self, settings: Sim1Settings, parts: Sim1Diagram, simulator):
-        super().__init__(
-            settings,
-            parts,
-            simulator,
-            initial_state=[settings.initial_state],
-            name="sim1",
-            system_CB=settings.system_CB(),  # 0.05 * 12 = 0.6 in the paper
-        )
-
-    @property
-    def settings(self) -> Sim1Settings:
-        return self.scenario
 
 
 def run_sim1(
@@ -77,20 +62,17 @@ def run_sim1(
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
-    settings.validate()
-    periods = settings.trial_periods()
-    parts = build_sim1_diagram(settings)
-    experiment = Sim1Experiment(
-        settings, parts, make_simulator(settings, parts.diagram)
-    )
-    checkpoint = run_learning(
-        experiment,
-        periods,
+    return run_tracking(
+        sim1_plant(settings),
+        sim1_desired(settings),
         settings,
-        experiment.summary_header(),
+        input_port="input",
+        output_port="output",
+        initial_state=[settings.initial_state],
+        name="sim1",
+        system_CB=settings.system_CB(),  # 0.05 * 12 = 0.6 in the paper
+        progress=progress,
         out=out,
         resume=resume,
-        progress=progress,
         force=force,
     )
-    return checkpoint.summary, checkpoint.trajectories

@@ -10,11 +10,12 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from scilc_drake.arm import ArmKinematics
-from scilc_drake.ilc import TimeWarp, Variation, padded, warp_from_parameter
+from scilc_drake.ilc import TimeWarp, Variation
+from scilc_drake.systems.warped_pace import WarpedPace
 from scilc_drake.trajectories import TaskPath
 
 
-class HumanPartner(LeafSystem):
+class HumanPartner(WarpedPace, LeafSystem):
     """F_h = -K_h (X - X_h,i(t)) (eq. 5), applied to the arm at its end effector.
 
     .. pydrake_system::
@@ -98,10 +99,7 @@ class HumanPartner(LeafSystem):
         self._path_state = desired_path.float_evaluator()
         self._desired_period_s = desired_period_s
         self._variation = variation
-        # the running trial's warp coefficients (variation 'warp'), set per trial
-        self._warp_index = self.DeclareNumericParameter(
-            BasicVector(np.zeros(warp_harmonics))
-        )
+        self.declare_warp(warp_harmonics)  # the trial's warp (variation 'warp')
         self._state_port = self.DeclareVectorInputPort(
             "estimated_state", plant.num_multibody_states()
         )
@@ -153,20 +151,6 @@ class HumanPartner(LeafSystem):
             {self.time_ticket(), self._trial_period_port.ticket()},
         )
 
-    def set_warp(self, context: Context, coefficients) -> None:
-        """The running trial's warp coefficients b_k (zeros: the uniform pace)."""
-        parameter = context.get_mutable_numeric_parameter(self._warp_index)
-        parameter.SetFromVector(padded(coefficients, parameter.size()))
-
-    def _warp(self, context: Context, period_s: float) -> TimeWarp | None:
-        if self._variation is not Variation.WARP:
-            return None
-        return warp_from_parameter(
-            self._desired_period_s,
-            period_s,
-            context.get_numeric_parameter(self._warp_index).get_value(),
-        )
-
     def desired_at(
         self, time_s, period_s: float, warp: TimeWarp | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -202,7 +186,7 @@ class HumanPartner(LeafSystem):
         """X_h,i(t) and its time derivative at the context's time."""
         period_s = self._trial_period_port.Eval(context)[0]
         return self.desired_at(
-            context.get_time(), period_s, self._warp(context, period_s)
+            context.get_time(), period_s, self.warp(context, period_s)
         )
 
     def _calc_interaction_3d(self, context: Context, value: AbstractValue) -> None:
@@ -212,7 +196,7 @@ class HumanPartner(LeafSystem):
         (x, y, z), (vx, vy, vz) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
-        time_s, warp = context.get_time(), self._warp(context, period_s)
+        time_s, warp = context.get_time(), self.warp(context, period_s)
         x_h, y_h, z_h, vx_h, vy_h, vz_h = self._path_state(
             self._variation.task_time(time_s, period_s, Td, warp),
             self._variation.task_rate(period_s, Td, time_s, warp),
@@ -244,7 +228,7 @@ class HumanPartner(LeafSystem):
         (x, y), (vx, vy) = position.tolist(), velocity.tolist()
         period_s = self._trial_period_port.Eval(context)[0]
         Td = self._desired_period_s
-        time_s, warp = context.get_time(), self._warp(context, period_s)
+        time_s, warp = context.get_time(), self.warp(context, period_s)
         x_h, y_h, vx_h, vy_h = self._desired_path.position_and_velocity(
             self._variation.task_time(time_s, period_s, Td, warp),
             self._variation.task_rate(period_s, Td, time_s, warp),

@@ -7,10 +7,11 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from scilc_drake.ilc import TimeWarp, Variation, padded, warp_from_parameter
+from scilc_drake.ilc import Variation
+from scilc_drake.systems.warped_pace import WarpedPace
 
 
-class PacedSignal(LeafSystem):
+class PacedSignal(WarpedPace, LeafSystem):
     """Outputs y_d of the task at the trial's pace: y_d(Td t / T_i) or y_d(t).
 
     .. pydrake_system::
@@ -44,9 +45,7 @@ class PacedSignal(LeafSystem):
         self._task_signal = task_signal
         self._desired_period_s = desired_period_s
         self._variation = variation
-        self._warp_index = self.DeclareNumericParameter(
-            BasicVector(np.zeros(warp_harmonics))
-        )
+        self.declare_warp(warp_harmonics)  # the trial's warp
         self._trial_period_port = self.DeclareVectorInputPort(
             name="trial_period", size=1
         )
@@ -55,20 +54,6 @@ class PacedSignal(LeafSystem):
             size,
             self._calc_desired,
             {self.time_ticket(), self._trial_period_port.ticket()},
-        )
-
-    def set_warp(self, context: Context, coefficients) -> None:
-        """The running trial's warp coefficients b_k (zeros: the uniform pace)."""
-        parameter = context.get_mutable_numeric_parameter(self._warp_index)
-        parameter.SetFromVector(padded(coefficients, parameter.size()))
-
-    def warp(self, context: Context, period_s: float) -> TimeWarp | None:
-        if self._variation is not Variation.WARP:
-            return None
-        return warp_from_parameter(
-            self._desired_period_s,
-            period_s,
-            context.get_numeric_parameter(self._warp_index).get_value(),
         )
 
     def _calc_desired(self, context: Context, output: BasicVector) -> None:
