@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import scipy_arm  # noqa: E402
+from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
 from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
 from scilc_drake.sim1 import Sim1Settings, run_sim1  # noqa: E402
@@ -126,9 +127,6 @@ def learning_accuracy(iterations: int) -> list[tuple[int, float, float]]:
     return rows
 
 
-SCIPY_LADDER = [k * 10.0**-e for e in range(2, 9) for k in (5, 3, 2, 1)]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=9)
@@ -177,18 +175,9 @@ def main() -> None:
     difference = float(np.abs(drake_X - scipy_at_drake).max())
 
     # Alternate the two, so that a drift in the machine's speed slows both alike.
-    drake_trial()
-    scipy_trial(rtol)
-    drake_s, scipy_s = [], []
-    for _ in range(args.repeats):
-        started = time.perf_counter()
-        drake_trial()
-        drake_s.append(time.perf_counter() - started)
-        started = time.perf_counter()
-        scipy_trial(rtol)
-        scipy_s.append(time.perf_counter() - started)
-    ratio = statistics.median(d / c for d, c in zip(drake_s, scipy_s, strict=True))
-    drake_s, scipy_s = statistics.median(drake_s), statistics.median(scipy_s)
+    drake_s, scipy_s, ratio = time_alternately(
+        drake_trial, lambda: scipy_trial(rtol), args.repeats
+    )
 
     iterations = 10
     sim2_s, _ = median_time(

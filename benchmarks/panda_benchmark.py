@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import pinocchio_arm  # noqa: E402
+from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
 from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
 from scilc_drake.robot import _example_robot_data_folder  # noqa: E402
@@ -41,7 +42,6 @@ from scilc_drake.sim2 import Sim2Experiment, end_effector_positions, run_sim2  #
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "panda_circle.yaml"
 PERIOD_S = 10.0
-SCIPY_LADDER = [k * 10.0**-e for e in range(2, 9) for k in (5, 3, 2, 1)]
 
 
 def drake_trial_factory(settings):
@@ -112,18 +112,9 @@ def main() -> None:
     )
     difference = float(np.abs(drake_X - scipy_at_drake).max())
 
-    drake_trial()
-    scipy_trial(rtol)
-    drake_s, scipy_s = [], []
-    for _ in range(args.repeats):
-        started = time.perf_counter()
-        drake_trial()
-        drake_s.append(time.perf_counter() - started)
-        started = time.perf_counter()
-        scipy_trial(rtol)
-        scipy_s.append(time.perf_counter() - started)
-    ratio = statistics.median(d / c for d, c in zip(drake_s, scipy_s, strict=True))
-    drake_s, scipy_s = statistics.median(drake_s), statistics.median(scipy_s)
+    drake_s, scipy_s, ratio = time_alternately(
+        drake_trial, lambda: scipy_trial(rtol), args.repeats
+    )
 
     # One command-line iteration: trial + learning update + the run's files.
     iterations = 10

@@ -53,6 +53,14 @@ class ScenarioError(ValueError):
     """A scenario that cannot be loaded or is invalid (one line, for the user)."""
 
 
+def check_choice(field_name: str, value, choices) -> None:
+    """A field naming one of ``choices`` (a registry's keys); ValueError otherwise."""
+    if value not in choices:
+        raise ValueError(
+            f"unknown {field_name} {value!r}; choose one of {', '.join(choices)}"
+        )
+
+
 METHODS = tuple(ALIGNMENTS)
 PERIOD_KNOWLEDGE = ("oracle", "predicted")
 PERIOD_PREDICTORS = ("last", "mean")
@@ -157,21 +165,10 @@ class CommonScenario:
 
     def validate_common(self) -> None:
         """Checks shared by both simulations; raises ValueError naming the field."""
-        if self.method not in METHODS:
-            raise ValueError(
-                f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}"
-            )
+        check_choice("method", self.method, METHODS)
         Variation.parse(self.variation)
-        if self.period_knowledge not in PERIOD_KNOWLEDGE:
-            raise ValueError(
-                f"unknown period_knowledge {self.period_knowledge!r}; choose one of "
-                + ", ".join(PERIOD_KNOWLEDGE)
-            )
-        if self.period_predictor not in PERIOD_PREDICTORS:
-            raise ValueError(
-                f"unknown period_predictor {self.period_predictor!r}; choose one of "
-                + ", ".join(PERIOD_PREDICTORS)
-            )
+        check_choice("period_knowledge", self.period_knowledge, PERIOD_KNOWLEDGE)
+        check_choice("period_predictor", self.period_predictor, PERIOD_PREDICTORS)
         nyquist = 0.5 / self.grid_step_s if self.grid_step_s > 0 else np.inf
         for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
             value = getattr(self, name)
@@ -533,20 +530,9 @@ class Sim2Settings(CommonScenario):
     def validate(self) -> None:
         """Raises ValueError with a one-line message for the first bad field."""
         self.validate_common()
-        if self.law not in SIM2_LAWS:
-            raise ValueError(
-                f"unknown law {self.law!r}; choose one of {', '.join(SIM2_LAWS)}"
-            )
-        if self.periods not in SIM2_PERIOD_SCHEDULES:
-            raise ValueError(
-                f"unknown periods {self.periods!r}; choose one of "
-                + ", ".join(SIM2_PERIOD_SCHEDULES)
-            )
-        if self.task_space not in TASK_SPACES:
-            raise ValueError(
-                f"unknown task_space {self.task_space!r}; choose one of "
-                + ", ".join(TASK_SPACES)
-            )
+        check_choice("law", self.law, SIM2_LAWS)
+        check_choice("periods", self.periods, SIM2_PERIOD_SCHEDULES)
+        check_choice("task_space", self.task_space, TASK_SPACES)
         n = self.task.dimension
         for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
             check_positive_diagonal(name, getattr(self, name), n)
@@ -627,12 +613,8 @@ class Sim2Settings(CommonScenario):
         return SIM2_PERIOD_SCHEDULES[self.periods](self)
 
     def make_law(self):
-        try:
-            return SIM2_LAWS[self.law](self)
-        except KeyError:
-            raise ValueError(
-                f"unknown law {self.law!r}; choose one of {', '.join(SIM2_LAWS)}"
-            ) from None
+        check_choice("law", self.law, SIM2_LAWS)
+        return SIM2_LAWS[self.law](self)
 
     def make_ilc(self) -> PeriodVaryingILC:
         return PeriodVaryingILC(

@@ -281,7 +281,6 @@ def test_a_kill_during_add_leaves_the_old_or_the_new_state(tmp_path):
     process.wait()
     assert snapshot(folder) == old
     # killed at moments all through an add: always whole, old or new
-    outcomes = set()
     for delay in np.linspace(0.05, 0.6, 8):
         process = subprocess.Popen([*SCILC_LEARN, "add", str(folder), str(trial)])
         time.sleep(delay)
@@ -292,7 +291,6 @@ def test_a_kill_during_add_leaves_the_old_or_the_new_state(tmp_path):
         summary = json.loads((folder / "summary.json").read_text())
         count = len(summary["iterations"])
         assert count in (0, 1)
-        outcomes.add(count)
         if count == 1:
             assert cli("undo", folder).returncode == 0
         assert snapshot(folder) == old
