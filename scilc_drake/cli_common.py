@@ -3,11 +3,13 @@
 import argparse
 from pathlib import Path
 
+from scilc_drake.errors import InputError
+
 EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2
 
 
-class UsageError(Exception):
+class UsageError(InputError):
     """A mistake in what the user asked for: reported in one line, exit 2."""
 
 

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scilc_drake.errors import InputError
 from scilc_drake.ilc import (
     ALIGNMENTS,
     DTypeLaw,
@@ -52,7 +53,7 @@ LAWS = ("d-type", "eq27", "impedance-inverse")
 PAUSE_ENV = "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S"  # tests: a window to kill -9 in
 
 
-class LearnError(ValueError):
+class LearnError(InputError):
     """Bad input to `scilc learn`: one line, exit 2, the folder untouched."""
 
 

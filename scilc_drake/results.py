@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scilc_drake.errors import InputError
+
 
 def error_metrics(error: np.ndarray) -> dict[str, float]:
     """max |e| and the RMS of |e| over a trial's samples (e: (n,) or (n, dim))."""
@@ -83,7 +85,7 @@ def first_iteration_below(values: list[float], fraction: float) -> int | None:
 LOCK_FILE = ".lock"
 
 
-class RunFolderError(ValueError):
+class RunFolderError(InputError):
     """The output folder cannot take this run (busy, or holding another run)."""
 
 
