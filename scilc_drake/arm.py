@@ -16,11 +16,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
+from scilc_drake.errors import InputError
 from scilc_drake.robot import BUNDLED_ARM, RobotSpec, add_robot
 from scilc_drake.task_space import TaskSpace
 
 PLANE_SLICE = TaskSpace("xz").rows  # rows x and z, the paper's X and Y
 DEFAULT_URDF = BUNDLED_ARM
+# solve_positions refuses a q whose task Jacobian is worse conditioned than this
+MAX_CONDITION = 1e4
 
 
 def plane_to_world(vector_2d) -> np.ndarray:
@@ -37,7 +40,7 @@ def add_arm(
     """Parse an arm into ``plant``, weld its base to the world; returns the EE frame.
 
     Raises:
-        ValueError: the URDF is missing, or lacks the named frames.
+        InputError: the URDF is missing, or lacks the named frames.
     """
     spec = RobotSpec(
         model=str(urdf_path),
@@ -136,22 +139,42 @@ class ArmKinematics:
         return a_WE[self._rows, 0]
 
     def solve_positions(
-        self, target_m, initial_guess, tolerance_m: float = 1e-12, max_steps: int = 100
+        self,
+        target_m,
+        initial_guess,
+        tolerance_m: float = 1e-12,
+        max_steps: int = 100,
+        max_condition: float = MAX_CONDITION,
     ) -> np.ndarray:
         """q with X(q) = target, by Newton's method from ``initial_guess``.
 
-        The guess picks the branch (elbow up or down).
+        The guess picks the branch (elbow up or down). A q where the task
+        Jacobian loses rank (condition number above ``max_condition``: the
+        target at the arm's base, at full stretch) is refused: the impedance
+        controller cannot move the arm from there.
 
         Raises:
-            ValueError: the target is out of reach (no convergence).
+            InputError: the target is out of reach (no convergence), or only
+                reached at a singular configuration.
         """
         target = np.asarray(target_m, dtype=float)
         q = np.array(initial_guess, dtype=float)
         for _ in range(max_steps):
             context = self.set_positions(q)
             residual = target - self.position(context)
-            if np.linalg.norm(residual) < tolerance_m:
-                return q
             J = self.jacobian(context)
+            if np.linalg.norm(residual) < tolerance_m:
+                singular_values = np.linalg.svd(J, compute_uv=False)
+                rank_needed = min(J.shape)
+                smallest = singular_values[rank_needed - 1]
+                if smallest <= singular_values[0] / max_condition:
+                    condition = singular_values[0] / smallest if smallest else np.inf
+                    raise InputError(
+                        f"the arm reaches {np.round(target, 6).tolist()} m only at a "
+                        f"singular configuration (the task Jacobian's condition "
+                        f"number {condition:.3g} > {max_condition:g}): move the point "
+                        "away from the arm's base and its reach"
+                    )
+                return q
             q = q + np.linalg.lstsq(J, residual, rcond=None)[0]
-        raise ValueError(f"the arm cannot reach {target.tolist()} m")
+        raise InputError(f"the arm cannot reach {target.tolist()} m")

@@ -25,8 +25,10 @@ editing files:
   ``package://example-robot-data/...``, its package.xml another name).
 """
 
+import copy
 import importlib.metadata
 import importlib.resources
+import logging
 import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
@@ -39,12 +41,15 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
+from scilc_drake.errors import InputError
+
 # The paper's arm, inside the package (scilc_drake/urdf links to the top-level
 # urdf/ folder in a checkout; a wheel holds a copy): found through the package
 # whether it is installed, editable or run from the source tree.
 BUNDLED_ARM = Path(
     str(importlib.resources.files("scilc_drake") / "urdf" / "two_link_arm.urdf")
 )
+_LOG = logging.getLogger(__name__)
 _PACKAGE_URL = re.compile(r"package://([^/\s\"'<>]+)/")
 
 
@@ -92,29 +97,29 @@ class RobotSpec:
         for name in ("base_position_m", "base_rpy_deg", "end_effector_offset_m"):
             values = getattr(self, name)
             if len(values) != 3 or not np.all(np.isfinite(values)):
-                raise ValueError(
+                raise InputError(
                     f"robot.{name} needs three finite entries, got {values}"
                 )
         for name, value in self.fixed_joint_positions.items():
             if not np.isfinite(value):
-                raise ValueError(
+                raise InputError(
                     f"robot.fixed_joint_positions[{name!r}] must be finite"
                 )
         if len(set(self.task_joints)) != len(self.task_joints):
-            raise ValueError(
+            raise InputError(
                 f"robot.task_joints lists a joint twice: {self.task_joints}"
             )
         if self.model and not self.model.startswith("package://"):
             path = Path(self.model)
             if not path.is_file():
-                raise ValueError(f"robot model not found: {path}")
+                raise InputError(f"robot model not found: {path}")
         if self.model and Path(self.model).suffix.lower() not in (".urdf", ".sdf"):
-            raise ValueError(
+            raise InputError(
                 f"robot model must be a .urdf or .sdf file, got {self.model}"
             )
         for name, folder in self.packages.items():
             if not Path(folder).is_dir():
-                raise ValueError(
+                raise InputError(
                     f"robot.packages[{name!r}]: folder not found: {folder}"
                 )
 
@@ -145,7 +150,7 @@ def _package_folders(spec: RobotSpec, names: set[str]) -> dict[str, Path]:
         folder = finder() if finder is not None else None
         if folder is None:
             hint = KNOWN_PACKAGE_HINTS.get(name)
-            raise ValueError(
+            raise InputError(
                 f"package://{name}/ is not known: "
                 + (f"{hint}, or " if hint else "")
                 + f"add it to robot.packages ({name}: FOLDER)"
@@ -166,7 +171,7 @@ def _resolve_model(spec: RobotSpec, folders: dict[str, Path]) -> Path:
     else:
         path = Path(spec.model)
     if not path.is_file():
-        raise ValueError(f"robot model not found: {path}")
+        raise InputError(f"robot model not found: {path}")
     return path
 
 
@@ -174,27 +179,55 @@ def _local_tag(element: ElementTree.Element) -> str:
     return element.tag.rsplit("}", 1)[-1]
 
 
+# URDF joint types with one degree of freedom (the ones <mimic> can couple)
+_ONE_DOF_JOINTS = ("revolute", "continuous", "prismatic")
+
+
 def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str, dict]:
-    """The model's XML with collisions dropped and relative mesh paths made absolute.
+    """The model's XML as Drake can parse it, and its ``<mimic>`` couplings.
+
+    Collisions are dropped (``drop_collision_geometry``), ROS's
+    ``<safety_controller>`` too, and relative mesh paths made absolute
+    (``file://`` URIs: Drake parses the text as a string). What Drake would
+    refuse in files robot-description packages ship is repaired, each repair
+    logged as one warning line (logger ``scilc_drake.robot``):
+
+    - a material name defined twice with different colours (Kinova's
+      ``carbon_fiber``): the later colours get new names (``NAME_2``, ...);
+      a material used by name but never defined is dropped (Drake's default
+      colour);
+    - a ``<transmission>`` naming a joint the file does not hold (TALOS's
+      arm): removed (no actuator is needed);
+    - ``<mimic>`` on a joint that does not move (TALOS's gripper: fixed
+      joints) or that names a joint which does not exist or does not move:
+      removed (continuous-time simulation drops the couplers anyway).
 
     Returns (text, mimics): mimics maps a joint name to the joint it mimics.
 
     Raises:
-        ValueError: the file is not readable XML.
+        InputError: the file is not readable XML, or a value in it is wrong:
+            a joint's lower limit above its upper limit, a negative or
+            non-finite mass.
     """
     try:
         root = ElementTree.fromstring(path.read_bytes())
     except ElementTree.ParseError as error:
-        raise ValueError(f"robot model {path} is not valid XML ({error})") from None
+        raise InputError(f"robot model {path} is not valid XML ({error})") from None
     except OSError as error:
-        raise ValueError(f"cannot read robot model {path}: {error.strerror}") from None
+        raise InputError(f"cannot read robot model {path}: {error.strerror}") from None
     if _local_tag(root) not in ("robot", "sdf"):
-        raise ValueError(
+        raise InputError(
             f"robot model {path} is neither URDF (<robot>) nor SDF (<sdf>): "
             f"its root element is <{_local_tag(root)}>"
         )
+    _check_values(root, path)
+    changes: list[str] = []
     folder = path.resolve().parent
     mimics = {}
+    if _local_tag(root) == "robot":
+        _repair_materials(root, changes)
+        mimics = _repair_mimics(root, changes)
+        _repair_transmissions(root, changes)
     for parent in root.iter():
         for child in list(parent):
             tag = _local_tag(child)
@@ -206,15 +239,183 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
                 child.set("filename", _absolute_uri(child.get("filename"), folder))
             elif tag == "uri" and child.text and _local_tag(parent) == "mesh":  # SDF
                 child.text = _absolute_uri(child.text.strip(), folder)
-            elif tag == "mimic" and _local_tag(parent) == "joint":
-                mimics[parent.get("name")] = child.get("joint")
+    for change in changes:
+        _LOG.warning(f"robot model {path.name}: {change}")
     return ElementTree.tostring(root, encoding="unicode"), mimics
 
 
+def _number(text, what: str, path: Path) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"robot model {path.name}: {what} is not a number: {text!r}"
+        ) from None
+
+
+def _check_values(root: ElementTree.Element, path: Path) -> None:
+    """Joint limits in order and masses >= 0, before Drake sees them (it asserts)."""
+    for joint in root.iter():
+        if _local_tag(joint) != "joint":
+            continue
+        name = joint.get("name")
+        for limit in joint.iter():
+            if _local_tag(limit) != "limit":
+                continue
+            if "lower" in limit.attrib or "upper" in limit.attrib:  # URDF
+                lower = limit.get("lower", "0")
+                upper = limit.get("upper", "0")
+            else:  # SDF: <axis><limit><lower>..</lower><upper>..</upper>
+                values = {_local_tag(c): c.text for c in limit}
+                if "lower" not in values or "upper" not in values:
+                    continue
+                lower, upper = values["lower"], values["upper"]
+            lower = _number(lower, f"joint {name!r}'s lower limit", path)
+            upper = _number(upper, f"joint {name!r}'s upper limit", path)
+            if lower > upper:
+                raise InputError(
+                    f"robot model {path.name}: joint {name!r} has its lower limit "
+                    f"{lower:g} above its upper limit {upper:g}"
+                )
+    for link in root.iter():
+        if _local_tag(link) != "link":
+            continue
+        for mass in link.iter():
+            if _local_tag(mass) != "mass":
+                continue
+            text = mass.get("value") if "value" in mass.attrib else mass.text
+            value = _number(text, f"link {link.get('name')!r}'s mass", path)
+            if not np.isfinite(value) or value < 0:
+                raise InputError(
+                    f"robot model {path.name}: link {link.get('name')!r} has mass "
+                    f"{value:g} kg; a mass must be finite and >= 0"
+                )
+
+
+def _material_key(material: ElementTree.Element) -> tuple | None:
+    """What a <material> defines (colour, texture), or None for a reference."""
+    color = material.find("color")
+    texture = material.find("texture")
+    if color is None and texture is None:
+        return None
+    rgba = None
+    if color is not None:
+        try:
+            rgba = tuple(float(x) for x in color.get("rgba", "").split())
+        except ValueError:
+            rgba = color.get("rgba")
+    return (rgba, None if texture is None else texture.get("filename"))
+
+
+def _repair_materials(root: ElementTree.Element, changes: list[str]) -> None:
+    """Unique names for clashing material definitions; drop undefined references.
+
+    Drake reads the robot's top-level materials first, then the visuals' in
+    document order; a later definition of a name with another colour is an
+    error there, as is a reference to a name nothing defines.
+    """
+    top = [m for m in root if m.tag == "material"]
+    visuals = [
+        (visual, m)
+        for visual in root.iter("visual")
+        for m in visual
+        if m.tag == "material"
+    ]
+    ordered = [(root, m) for m in top] + visuals
+    defined: dict[str, tuple] = {}
+    renamed: dict[tuple, str] = {}
+    for _, material in ordered:
+        name, key = material.get("name"), _material_key(material)
+        if name and key is not None:
+            defined.setdefault(name, key)
+    taken = set(defined)
+    seen: dict[str, tuple] = {}
+    for parent, material in ordered:
+        name, key = material.get("name"), _material_key(material)
+        if not name:
+            continue
+        if key is None:
+            if name not in defined:
+                parent.remove(material)
+                changes.append(
+                    f"material {name!r} is used but never defined: dropped "
+                    "(Drake's default colour)"
+                )
+            elif name not in seen:  # used before its definition: make it one
+                first = next(
+                    m
+                    for _, m in ordered
+                    if m.get("name") == name and _material_key(m) == defined[name]
+                )
+                for element in first:
+                    material.append(copy.deepcopy(element))
+                seen[name] = defined[name]
+            continue
+        if name not in seen:
+            seen[name] = key
+            continue
+        if key == seen[name]:
+            continue
+        if (name, key) not in renamed:
+            k = 2
+            while f"{name}_{k}" in taken:
+                k += 1
+            renamed[(name, key)] = f"{name}_{k}"
+            taken.add(f"{name}_{k}")
+            changes.append(
+                f"material {name!r} is defined twice with different colours: "
+                f"the later one is renamed {renamed[(name, key)]!r}"
+            )
+        material.set("name", renamed[(name, key)])
+
+
+def _repair_mimics(root: ElementTree.Element, changes: list[str]) -> dict:
+    """Drop <mimic> that Drake refuses; the remaining couplings, joint -> leader."""
+    kinds = {joint.get("name"): joint.get("type") for joint in root.findall("joint")}
+    mimics = {}
+    for joint in root.findall("joint"):
+        for mimic in joint.findall("mimic"):
+            name, leader = joint.get("name"), mimic.get("joint")
+            if kinds.get(name) not in _ONE_DOF_JOINTS:
+                reason = f"joint {name!r} is {kinds.get(name)}"
+            elif leader not in kinds:
+                reason = f"it names joint {leader!r}, which does not exist"
+            elif kinds[leader] not in _ONE_DOF_JOINTS:
+                reason = f"it names joint {leader!r}, which is {kinds[leader]}"
+            else:
+                mimics[name] = leader
+                continue
+            joint.remove(mimic)
+            changes.append(f"<mimic> of joint {name!r} removed: {reason}")
+    return mimics
+
+
+def _repair_transmissions(root: ElementTree.Element, changes: list[str]) -> None:
+    """Drop a <transmission> naming a joint the file does not hold (TALOS's arm).
+
+    No actuator is needed here (the torques go through the plant's
+    applied_generalized_force input); Drake refuses such a transmission.
+    """
+    joints = {joint.get("name") for joint in root.findall("joint")}
+    for transmission in root.findall("transmission"):
+        missing = [
+            joint.get("name")
+            for joint in transmission.findall("joint")
+            if joint.get("name") not in joints
+        ]
+        if missing:
+            root.remove(transmission)
+            changes.append(
+                f"<transmission> {transmission.get('name')!r} removed: it names "
+                f"joint {missing[0]!r}, which the file does not hold"
+            )
+
+
 def _absolute_uri(uri: str, folder: Path) -> str:
-    if "://" in uri or uri.startswith("/"):
+    """A mesh URI Drake resolves when parsing a string: package://, or file://."""
+    if "://" in uri:
         return uri
-    return str(folder / uri)
+    return "file://" + str(folder / uri)  # folder / "/abs" is "/abs"
 
 
 def _pose(position, rpy_deg) -> RigidTransform:
@@ -230,7 +431,7 @@ def _frame(plant: MultibodyPlant, name: str, model, label: str, path: Path) -> F
             for index in plant.GetFrameIndices(model)
             if plant.get_frame(index).name()
         )
-        raise ValueError(
+        raise InputError(
             f"{path.name} has no frame named {name!r} ({label}); its frames: "
             + ", ".join(names)
         )
@@ -248,15 +449,19 @@ def _joint_pose(joint, position: float) -> RigidTransform:
         return RigidTransform(position * joint.translation_axis())
     if position == 0.0:
         return RigidTransform()
-    raise ValueError(f"joint {joint.name()!r} ({kind}) can only be welded at 0")
+    raise InputError(f"joint {joint.name()!r} ({kind}) can only be welded at 0")
 
 
 def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     """Load ``spec``'s arm into ``plant`` (before Finalize); see the module docstring.
 
+    The arm is also loaded into a scratch plant, finalized there, and its mass
+    matrix checked: a moving link without mass and inertia (the mass matrix
+    singular) is refused here rather than found as a diverged simulation.
+
     Raises:
-        ValueError: with one line naming what is wrong (file, package, frame,
-            joint; the names that exist where a name is missing).
+        InputError: with one line naming what is wrong (file, package, frame,
+            joint, link; the names that exist where a name is missing).
     """
     spec.validate()
     folders = {name: Path(folder) for name, folder in spec.packages.items()}
@@ -265,10 +470,57 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     folders.update(
         _package_folders(spec, set(_PACKAGE_URL.findall(text)) - set(folders))
     )
+    robot = _load(plant, spec, path, text, mimics, folders)
+    scratch = MultibodyPlant(0.0)
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.ERROR)  # its parser's warnings were shown once
+    try:
+        _load(scratch, spec, path, text, mimics, folders)
+    finally:
+        drake_log.setLevel(level)
+    scratch.Finalize()
+    _check_mass_matrix(scratch, path)
+    return robot
+
+
+def _check_mass_matrix(plant: MultibodyPlant, path: Path) -> None:
+    """Refuse a singular mass matrix (at the default posture), naming the joint."""
+    if plant.num_velocities() == 0:
+        return
+    M = plant.CalcMassMatrix(plant.CreateDefaultContext())
+    eigenvalues = np.linalg.eigvalsh(M)
+    if eigenvalues[-1] > 0 and eigenvalues[0] > 1e-10 * eigenvalues[-1]:
+        return
+    joints = {}
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        for k in range(joint.num_velocities()):
+            joints[joint.velocity_start() + k] = joint
+    column = int(np.argmin(np.diag(M) / max(eigenvalues[-1], 1e-300)))
+    joint = joints[column]
+    moved = map(plant.get_body, plant.GetBodiesKinematicallyAffectedBy([joint.index()]))
+    massless = sorted(body.name() for body in moved if body.default_mass() == 0.0)
+    raise InputError(
+        f"robot model {path.name}: the mass matrix is singular: what joint "
+        f"{joint.name()!r} moves has no mass or inertia"
+        + (f" (massless links: {', '.join(massless)})" if massless else "")
+        + "; give the moving links a positive mass and inertia"
+    )
+
+
+def _load(
+    plant: MultibodyPlant,
+    spec: RobotSpec,
+    path: Path,
+    text: str,
+    mimics: dict,
+    folders: dict[str, Path],
+) -> Robot:
     parser = Parser(plant)
     for name, folder in folders.items():
         if not Path(folder).is_dir():
-            raise ValueError(f"package {name!r}: folder not found: {folder}")
+            raise InputError(f"package {name!r}: folder not found: {folder}")
         if not parser.package_map().Contains(name):
             parser.package_map().Add(name, str(folder))
     file_type = "sdf" if path.suffix.lower() == ".sdf" else "urdf"
@@ -276,9 +528,9 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
         models = parser.AddModelsFromString(text, file_type)
     except Exception as error:  # Drake's parser: RuntimeError with its diagnostics
         message = " ".join(str(error).split())
-        raise ValueError(f"cannot load robot model {path}: {message[:300]}") from None
+        raise InputError(f"cannot load robot model {path}: {message[:300]}") from None
     if len(models) != 1:
-        raise ValueError(f"{path} holds {len(models)} models; one arm is needed")
+        raise InputError(f"{path} holds {len(models)} models; one arm is needed")
     (model,) = models
     base = _frame(plant, spec.base_frame, model, "robot.base_frame", path)
     end_effector = _frame(
@@ -293,7 +545,7 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     task = list(spec.task_joints) or moving_names
     for name in [*task, *spec.fixed_joint_positions]:
         if name not in moving_names:
-            raise ValueError(
+            raise InputError(
                 f"{path.name} has no moving joint named {name!r}; its joints: "
                 + ", ".join(moving_names)
             )
@@ -303,19 +555,19 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
                 k for k, v in mimics.items() if v == name
             )
             if partner in task:
-                raise ValueError(
+                raise InputError(
                     f"joints {name!r} and {partner!r} are coupled by <mimic>, which "
                     "continuous-time simulation cannot keep: leave one out of "
                     "robot.task_joints"
                 )
     for name in spec.fixed_joint_positions:
         if name in task:
-            raise ValueError(
+            raise InputError(
                 f"joint {name!r} is in task_joints and fixed_joint_positions"
             )
     for joint in moving:
         if joint.name() in task and joint.num_velocities() != 1:
-            raise ValueError(
+            raise InputError(
                 f"task joint {joint.name()!r} is a {joint.type_name()} joint; "
                 "only 1-DOF (revolute, prismatic) joints can be task joints"
             )
@@ -327,19 +579,19 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
         position = float(spec.fixed_joint_positions.get(joint.name(), 0.0))
         X_FM = _joint_pose(joint, position)
         parent, child = joint.frame_on_parent(), joint.frame_on_child()
-        for actuator_index in plant.GetJointActuatorIndices(model):
-            if (
-                plant.get_joint_actuator(actuator_index).joint().index()
-                == joint.index()
-            ):
-                plant.RemoveJointActuator(plant.get_joint_actuator(actuator_index))
+        # its <transmission>'s actuator first: RemoveJoint refuses a joint that
+        # has one (GetJointActuatorIndices(model) is empty before Finalize)
+        for actuator_index in plant.GetJointActuatorIndices():
+            actuator = plant.get_joint_actuator(actuator_index)
+            if actuator.joint().index() == joint.index():
+                plant.RemoveJointActuator(actuator)
         plant.RemoveJoint(joint)
         # X_PC = X_PF X_FM (X_CM = I: Drake's joint frames)
         plant.WeldFrames(parent, child, X_FM)
     welded = {body.index() for body in plant.GetBodiesWeldedTo(plant.world_body())}
     if base.body().index() in welded:  # the model welds itself (a 'world' link)
         if any(spec.base_position_m) or any(spec.base_rpy_deg):
-            raise ValueError(
+            raise InputError(
                 f"{path.name} welds {spec.base_frame!r} to the world itself; "
                 "robot.base_position_m and base_rpy_deg must stay 0"
             )
@@ -352,7 +604,7 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
             )
         except Exception as error:
             message = " ".join(str(error).split())
-            raise ValueError(
+            raise InputError(
                 f"cannot weld robot.base_frame {spec.base_frame!r} to the world: "
                 f"{message[:200]}"
             ) from None
