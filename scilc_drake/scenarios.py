@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from scilc_drake.errors import InputError
+from scilc_drake.files import describe_path, read_user_file
 from scilc_drake.ilc import (
     ALIGNMENTS,
     DTypeLaw,
@@ -49,16 +51,17 @@ from scilc_drake.trajectories import (
     first_reference,
     human_desired,
 )
+from scilc_drake.yaml_safety import MAX_CHARS, check_yaml, shorten
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario that cannot be loaded or is invalid (one line, for the user)."""
 
 
 def check_choice(field_name: str, value, choices) -> None:
-    """A field naming one of ``choices`` (a registry's keys); ValueError otherwise."""
+    """A field naming one of ``choices`` (a registry's keys); ScenarioError otherwise."""
     if value not in choices:
-        raise ValueError(
+        raise ScenarioError(
             f"unknown {field_name} {value!r}; choose one of {', '.join(choices)}"
         )
 
@@ -71,6 +74,29 @@ MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
 MEMORY_FRACTION = 0.5  # of the machine's physical memory
 MIN_SAMPLES_PER_TRIAL = 20  # a trial must be sampled at least this often
 RK3_STABILITY = 2.5  # an explicit RK3 step is stable up to ~2.5 / (fastest rate)
+# The range of every time a scenario gives (checked before any arithmetic on it:
+# a subnormal period made 1 / T infinite and the run a traceback).
+MIN_PERIOD_S = 1e-3  # a trial, Td, the Gaussian mean
+MIN_TIME_STEP_S = 1e-9  # a step or sample period: the grid, integrator, sampling
+MAX_TIME_S = 1e12  # any time (s); what a run can afford is check_resources' call
+SEED_LIMIT = 2**32  # 0 <= seed < 2**32 (NumPy's default_rng takes any of them)
+INTEGRATOR_ACCURACY_RANGE = (1e-10, 1.0)
+
+
+def check_time(name: str, value, minimum: float, zero_allowed: bool = False) -> None:
+    """A time (s) that is finite and in [minimum, MAX_TIME_S] (or 0 when allowed)."""
+    if zero_allowed and value == 0:
+        return
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not np.isfinite(value)
+        or not minimum <= value <= MAX_TIME_S
+    ):
+        allowed = "0 or " if zero_allowed else ""
+        raise ScenarioError(
+            f"{name} must be {allowed}in [{minimum:g}, {MAX_TIME_S:g}] s, got {value}"
+        )
 
 
 def physical_memory_bytes() -> float:
@@ -107,8 +133,8 @@ class OnlinePhaseSpec:
             OnlinePhaseEstimator(
                 grid, np.zeros(grid.num_points), **dataclasses.asdict(self)
             )
-        except ValueError as error:
-            raise ValueError(f"online_phase: {error}") from None
+        except ValueError as error:  # the core's check is this field's verdict
+            raise ScenarioError(f"online_phase: {error}") from None
 
 
 @dataclass
@@ -216,79 +242,165 @@ class CommonScenario:
         return TimeWarp(self.desired_period_s, float(period_s), coefficients)
 
     def validate_common(self) -> None:
-        """Checks shared by both simulations; raises ValueError naming the field."""
+        """Checks shared by both simulations; raises ScenarioError naming the field."""
         check_choice("method", self.method, METHODS)
-        Variation.parse(self.variation)
+        try:
+            Variation.parse(self.variation)
+        except ValueError as error:  # the core's parse is this field's verdict
+            raise ScenarioError(str(error)) from None
         check_choice("period_knowledge", self.period_knowledge, PERIOD_KNOWLEDGE)
         check_choice("period_predictor", self.period_predictor, PERIOD_PREDICTORS)
         if (
             not isinstance(self.phase_harmonics, int)
             or not 1 <= self.phase_harmonics <= 50
         ):
-            raise ValueError(
+            raise ScenarioError(
                 "phase_harmonics must be an integer in [1, 50], got "
                 f"{self.phase_harmonics}"
             )
-        if np.isfinite(self.grid_step_s) and self.grid_step_s > 0:
-            self.online_phase.validate(self.grid_step_s)
-        nyquist = 0.5 / self.grid_step_s if self.grid_step_s > 0 else np.inf
+        # every time first: the checks below divide by them
+        for name in ("desired_period_s", "period_mean_s"):
+            check_time(name, getattr(self, name), MIN_PERIOD_S)
+        check_time("grid_step_s", self.grid_step_s, MIN_TIME_STEP_S)
+        check_time("max_step_s", self.max_step_s, MIN_TIME_STEP_S)
+        check_time("sample_period_s", self.sample_period_s, MIN_TIME_STEP_S, True)
+        check_time("period_std_s", self.period_std_s, 0.0)
+        for period in self.periods_s:
+            check_time("every period in periods_s", period, MIN_PERIOD_S)
+        check_time(
+            "online_phase.update_period_s",
+            self.online_phase.update_period_s,
+            MIN_TIME_STEP_S,
+        )
+        for name in ("window_s", "prior_std_s"):
+            check_time(f"online_phase.{name}", getattr(self.online_phase, name), 0.0)
+        if self.grid_step_s >= self.desired_period_s / 2:
+            raise ScenarioError("grid_step_s must be well below desired_period_s")
+        self.online_phase.validate(self.grid_step_s)
+        nyquist = 0.5 / self.grid_step_s
         for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0 or (value and value >= nyquist):
-                raise ValueError(
+                raise ScenarioError(
                     f"{name} must be 0 (off) or in (0, {nyquist:g}) Hz (the grid's "
                     f"Nyquist rate), got {value}"
                 )
         if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
-            raise ValueError(f"warp_size must be in [0, 1), got {self.warp_size}")
+            raise ScenarioError(f"warp_size must be in [0, 1), got {self.warp_size}")
         if (
             not isinstance(self.warp_harmonics, int)
             or not 1 <= self.warp_harmonics <= 20
         ):
-            raise ValueError(
+            raise ScenarioError(
                 f"warp_harmonics must be an integer in [1, 20], got {self.warp_harmonics}"
             )
         if not isinstance(self.iterations, int) or self.iterations < 1:
-            raise ValueError(
+            raise ScenarioError(
                 f"iterations must be an integer >= 1, got {self.iterations}"
             )
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
-        for name in ("desired_period_s", "period_mean_s", "grid_step_s", "max_step_s",
-                     "integrator_accuracy",
-                     "divergence_max_error"):  # fmt: skip
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
-        if not np.isfinite(self.period_std_s) or self.period_std_s < 0:
-            raise ValueError(f"period_std_s must be >= 0, got {self.period_std_s}")
-        if not np.isfinite(self.sample_period_s) or self.sample_period_s < 0:
-            raise ValueError(
-                f"sample_period_s must be >= 0, got {self.sample_period_s}"
+        if (
+            not isinstance(self.seed, int)
+            or isinstance(self.seed, bool)
+            or not 0 <= self.seed < SEED_LIMIT
+        ):
+            raise ScenarioError(
+                f"seed must be an integer in [0, 2**32), got {shorten(repr(self.seed))}"
+            )
+        low, high = INTEGRATOR_ACCURACY_RANGE
+        if not np.isfinite(self.integrator_accuracy) or not (
+            low <= self.integrator_accuracy <= high
+        ):
+            raise ScenarioError(
+                f"integrator_accuracy must be in [{low:g}, {high:g}], got "
+                f"{self.integrator_accuracy}"
+            )
+        if not np.isfinite(self.divergence_max_error) or self.divergence_max_error <= 0:
+            raise ScenarioError(
+                f"divergence_max_error must be positive, got {self.divergence_max_error}"
             )
         if self.sample_period_s > self.desired_period_s / MIN_SAMPLES_PER_TRIAL:
-            raise ValueError(
+            raise ScenarioError(
                 f"sample_period_s {self.sample_period_s} s gives fewer than "
                 f"{MIN_SAMPLES_PER_TRIAL} samples in a trial of Td = "
                 f"{self.desired_period_s} s: the learning signal would not be seen"
             )
-        if any(not np.isfinite(p) or p <= 0 for p in self.periods_s):
-            raise ValueError(
-                f"every period in periods_s must be positive, got {self.periods_s}"
-            )
-        if self.grid_step_s >= self.desired_period_s / 2:
-            raise ValueError("grid_step_s must be well below desired_period_s")
         if not isinstance(self.memory_m, int) or self.memory_m < 0:
-            raise ValueError(f"memory_m must be an integer >= 0, got {self.memory_m}")
+            raise ScenarioError(
+                f"memory_m must be an integer >= 0, got {self.memory_m}"
+            )
         rates = list(self.learning_rates)
         if len(rates) != self.memory_m + 1:
-            raise ValueError(
+            raise ScenarioError(
                 f"learning_rates (beta) must have m + 1 = {self.memory_m + 1} entries, "
                 f"got {len(rates)}"
             )
         if any(not np.isfinite(b) or b < 0 for b in rates):
-            raise ValueError(
-                f"learning_rates (beta) must be finite and >= 0, got {rates}"
+            raise ScenarioError(
+                f"learning_rates (beta) must be finite and >= 0, got {shorten(str(rates))}"
+            )
+
+    # ---- options the other settings ignore are errors ---------------------------
+    def gaussian_schedule(self) -> bool:
+        """Whether the periods are drawn from N(period_mean_s, period_std_s)."""
+        return not self.periods_s and getattr(self, "periods", "gaussian") == "gaussian"
+
+    def schedule_name(self) -> str:
+        if self.periods_s:
+            return "listed periods (periods_s)"
+        return f"periods: {getattr(self, 'periods', 'gaussian')}"
+
+    def ignored_settings(self) -> list[tuple[str, str]]:
+        """(field, the setting that ignores it) for every field given a value
+        other than its default that the scenario's other settings ignore."""
+        rules = [
+            (("warp_size", "warp_harmonics"), self.variation != "warp",
+             f"variation is {self.variation!r}, not 'warp'"),
+            (("phase_harmonics",), self.method != "phase",
+             f"method is {self.method!r}, not 'phase'"),
+            (("period_predictor",), self.period_knowledge == "oracle",
+             "period_knowledge is 'oracle' (T_i is known)"),
+            (tuple(f"online_phase.{f.name}" for f in dataclasses.fields(OnlinePhaseSpec)),
+             self.period_knowledge != "online",
+             f"period_knowledge is {self.period_knowledge!r}, not 'online'"),
+            (("period_mean_s", "period_std_s"), not self.gaussian_schedule(),
+             f"the {self.schedule_name()} are not drawn at random"),
+            (("seed",), not self.uses_seed(), "nothing is random (the "
+             f"{self.schedule_name()}, no warp, no sensor noise)"),
+        ]  # fmt: skip
+        return [
+            (name, why)
+            for names, ignored, why in rules
+            if ignored
+            for name in names
+            if self._differs_from_default(name)
+        ]
+
+    def _differs_from_default(self, dotted: str) -> bool:
+        default, value = type(self)(), self
+        for part in dotted.split("."):
+            default, value = getattr(default, part), getattr(value, part)
+        return value != default
+
+    def check_ignored_settings(self) -> None:
+        """Refuse a field the scenario would silently ignore (one line: which, why)."""
+        ignored = self.ignored_settings()
+        if ignored:
+            name, why = ignored[0]
+            raise ScenarioError(
+                f"{name} would be ignored: {why}; remove it or change that setting"
+            )
+
+    def check_trial_periods(self) -> None:
+        """Every trial's period (listed, drawn or the schedule's) in range."""
+        try:
+            periods = self.trial_periods()
+        except ValueError as error:  # the core's draw is the schedule's verdict
+            raise ScenarioError(f"the period schedule: {error}") from None
+        short = periods[~(periods >= MIN_PERIOD_S)]
+        if short.size:
+            raise ScenarioError(
+                f"a trial period of {short[0]:.4g} s ({self.schedule_name()}) is below "
+                f"{MIN_PERIOD_S:g} s; lower period_std_s or raise the periods"
             )
 
     def listed_periods(self) -> np.ndarray | None:
@@ -296,7 +408,7 @@ class CommonScenario:
         if not self.periods_s:
             return None
         if len(self.periods_s) < self.iterations:
-            raise ValueError(
+            raise ScenarioError(
                 f"periods_s lists {len(self.periods_s)} periods for "
                 f"{self.iterations} iterations"
             )
@@ -324,14 +436,14 @@ class CommonScenario:
         """Refuse a scenario whose run cannot fit this machine (one line, the numbers).
 
         Raises:
-            ValueError: too many integrator steps per trial, or too much memory
+            ScenarioError: too many integrator steps per trial, or too much memory
                 (the learning grid, the samples of a trial, the run's arrays).
         """
         longest = self.longest_period_s()
         rate = self.fastest_rate()
         steps = longest * max(1.0 / self.max_step_s, rate / RK3_STABILITY)
         if steps > MAX_STEPS_PER_TRIAL:
-            raise ValueError(
+            raise ScenarioError(
                 f"a trial of {longest:.4g} s needs ~{steps:.3g} integrator steps "
                 f"(the loop's fastest rate {rate:.3g} 1/s allows steps of "
                 f"{RK3_STABILITY / rate:.3g} s); at most {MAX_STEPS_PER_TRIAL:,} "
@@ -351,11 +463,24 @@ class CommonScenario:
         needed = learner + trial + run
         available = MEMORY_FRACTION * physical_memory_bytes()
         if needed > available:
-            raise ValueError(
+            raise ScenarioError(
                 f"this run needs ~{needed / 1e9:.3g} GB (a grid of {grid_points:.3g} "
                 f"points, ~{samples:.3g} samples a trial, {self.iterations:,} "
                 f"iterations); at most {available / 1e9:.3g} GB (half this machine's "
                 "memory) are allowed"
+            )
+        # periodic events end an integrator step each: the learner's samples and
+        # the online phase estimate's updates
+        events = {"sample_period_s": self.sample_period_s}
+        if self.period_knowledge == "online":
+            events["online_phase.update_period_s"] = self.online_phase.update_period_s
+        counts = {name: longest / period for name, period in events.items() if period}
+        if counts and steps + sum(counts.values()) > MAX_STEPS_PER_TRIAL:
+            name = max(counts, key=counts.get)
+            raise ScenarioError(
+                f"{name} {events[name]:g} s makes a trial of {longest:.4g} s take "
+                f"~{steps + sum(counts.values()):.3g} steps (an event each); at "
+                f"most {MAX_STEPS_PER_TRIAL:,} are allowed: raise {name}"
             )
 
     def uses_seed(self) -> bool:
@@ -404,20 +529,22 @@ class Sim1Settings(CommonScenario):
     desired_output_csv: str = ""
 
     def validate(self) -> None:
-        """Raises ValueError with a one-line message for the first bad field."""
+        """Raises ScenarioError (an InputError) in one line for the first bad field."""
         self.validate_common()
         if self.desired_output_csv:
             desired = desired_from_csv(self.desired_output_csv)
             if desired.end_time_s < self.desired_period_s * (1 - 1e-9):
-                raise ValueError(
+                raise ScenarioError(
                     f"{self.desired_output_csv}: its samples end at "
                     f"{desired.end_time_s} s, before Td = {self.desired_period_s} s"
                 )
         for name in ("input_gain", "output_gain", "sin_coefficient", "cos_coefficient",
                      "initial_state"):  # fmt: skip
             if not np.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite")
+                raise ScenarioError(f"{name} must be finite")
+        self.check_ignored_settings()
         self.check_resources()
+        self.check_trial_periods()
 
     def trial_periods(self) -> np.ndarray:
         listed = self.listed_periods()
@@ -486,17 +613,19 @@ class ForceSensorSpec:
         for name in ("noise_std_n", "bias_n"):
             values = getattr(self, name)
             if len(values) not in (0, dimension) or not np.all(np.isfinite(values)):
-                raise ValueError(
+                raise ScenarioError(
                     f"force_sensor.{name} needs {dimension} finite entries (or none)"
                 )
         if any(v < 0 for v in self.noise_std_n):
-            raise ValueError("force_sensor.noise_std_n must be >= 0")
+            raise ScenarioError("force_sensor.noise_std_n must be >= 0")
         for name in ("rate_hz", "derivative_hz"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"force_sensor.{name} must be positive, got {value}")
+                raise ScenarioError(
+                    f"force_sensor.{name} must be positive, got {value}"
+                )
         if not np.isfinite(self.lowpass_hz) or self.lowpass_hz < 0:
-            raise ValueError(
+            raise ScenarioError(
                 f"force_sensor.lowpass_hz must be >= 0, got {self.lowpass_hz}"
             )
 
@@ -505,12 +634,12 @@ def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
     """A diagonal gain matrix is positive definite iff every entry is positive."""
     values = list(diagonal)
     if len(values) != size:
-        raise ValueError(
+        raise ScenarioError(
             f"{name} needs {size} diagonal entries (one per task coordinate), "
             f"got {len(values)}"
         )
     if any(not np.isfinite(v) or v <= 0 for v in values):
-        raise ValueError(
+        raise ScenarioError(
             f"{name} must be positive definite (entries > 0), got {values}"
         )
 
@@ -578,11 +707,11 @@ class Sim2Settings(CommonScenario):
         spec = RobotSpec(**{**self.robot.__dict__})
         if self.urdf_path:
             if self.robot.model:
-                raise ValueError("give urdf_path or robot.model, not both")
+                raise ScenarioError("give urdf_path or robot.model, not both")
             spec.model = self.urdf_path
         if self.end_effector_frame != default.end_effector_frame:
             if self.robot.end_effector_frame != default.end_effector_frame:
-                raise ValueError(
+                raise ScenarioError(
                     "give end_effector_frame or robot.end_effector_frame, not both"
                 )
             spec.end_effector_frame = self.end_effector_frame
@@ -593,7 +722,7 @@ class Sim2Settings(CommonScenario):
         return TaskSpace(self.task_space)
 
     def validate(self) -> None:
-        """Raises ValueError with a one-line message for the first bad field."""
+        """Raises ScenarioError (an InputError) in one line for the first bad field."""
         self.validate_common()
         check_choice("law", self.law, SIM2_LAWS)
         check_choice("periods", self.periods, SIM2_PERIOD_SCHEDULES)
@@ -604,32 +733,47 @@ class Sim2Settings(CommonScenario):
         for name in ("constraint_rate", "constraint_settle_s"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
+                raise ScenarioError(f"{name} must be positive, got {value}")
         if not 0 < self.holding_rate <= self.constraint_rate:
-            raise ValueError(
+            raise ScenarioError(
                 f"holding_rate must be in (0, constraint_rate], got {self.holding_rate}"
             )
         if not np.isfinite(self.force_arrow_m_per_n) or self.force_arrow_m_per_n <= 0:
-            raise ValueError(
+            raise ScenarioError(
                 f"force_arrow_m_per_n must be positive, got {self.force_arrow_m_per_n}"
             )
         for name in ("posture_stiffness", "posture_damping", "singular_value_min"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be >= 0, got {value}")
+                raise ScenarioError(f"{name} must be >= 0, got {value}")
         self.human_path.validate("human_path", n)
         self.first_reference.validate("first_reference", n)
         if len(self.start_point_m) != n:
-            raise ValueError(
+            raise ScenarioError(
                 f"start_point_m needs {n} entries for the {self.task_space} task, "
                 f"got {len(self.start_point_m)}"
             )
         for name in ("start_point_m", "start_joint_guess"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{name} must be finite")
+                raise ScenarioError(f"{name} must be finite")
         self.robot_spec().validate()
         self.force_sensor.validate(n)
+        self.check_ignored_settings()
         self.check_resources()
+        self.check_trial_periods()
+
+    def ignored_settings(self) -> list[tuple[str, str]]:
+        ignored = super().ignored_settings()
+        if self.periods_s and self._differs_from_default("periods"):
+            ignored.append(("periods", "the scenario lists its periods (periods_s)"))
+        if not self.force_sensor.enabled:
+            ignored += [
+                (f"force_sensor.{f.name}", "force_sensor.enabled is false")
+                for f in dataclasses.fields(ForceSensorSpec)
+                if f.name != "enabled"
+                and self._differs_from_default(f"force_sensor.{f.name}")
+            ]
+        return ignored
 
     def longest_period_s(self) -> float:
         if self.periods_s or self.periods == "gaussian":
@@ -718,7 +862,10 @@ def shipped_scenarios() -> dict[str, Path]:
 
 
 def find_scenario_file(path: Path | str) -> Path:
-    """``path`` if it is a file, else the shipped scenario of that name."""
+    """``path`` if it is a regular file, else the shipped scenario of that name.
+
+    A folder, FIFO or device at ``path`` is named as what it is (not "not found").
+    """
     path = Path(path)
     if path.is_file():
         return path
@@ -726,6 +873,9 @@ def find_scenario_file(path: Path | str) -> Path:
     name = path.name.removesuffix(".yaml")
     if path.parent == Path(".") and name in shipped:
         return shipped[name]
+    kind = describe_path(path)
+    if kind is not None:
+        raise ScenarioError(f"scenario file {path} is {kind}, not a file")
     raise ScenarioError(
         f"scenario file not found: {path} (shipped scenarios: {', '.join(shipped)})"
     )
@@ -736,17 +886,17 @@ def load_scenario(simulation: str, path: Path | str | None = None):
 
     ``path`` is a file, or the name of a shipped scenario (``panda_circle``).
     Relative paths inside it (robot model, package folders, ``urdf_path``)
-    are relative to the file's folder, and made absolute here.
+    are relative to the file's folder, and made absolute here. The file must be
+    a regular file of at most :data:`~scilc_drake.yaml_safety.MAX_CHARS` bytes.
     """
     schema = scenario_class(simulation)
     if path is None:
         return schema()
     path = find_scenario_file(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        reason = getattr(error, "strerror", None) or str(error)
-        raise ScenarioError(f"cannot read scenario {path}: {reason}") from None
+        text = read_user_file(path, "scenario file", MAX_CHARS)
+    except InputError as error:
+        raise ScenarioError(str(error)) from None
     scenario = parse_scenario(simulation, text, label=str(path))
     resolve_paths(scenario, path.resolve().parent)
     return scenario
@@ -771,12 +921,22 @@ def resolve_paths(scenario, folder: Path) -> None:
 
 
 def parse_scenario(simulation: str, text: str, label: str = "scenario"):
+    """The scenario of ``simulation`` from YAML ``text``; ScenarioError naming
+    ``label`` when it does not load.
+
+    The text passes :func:`~scilc_drake.yaml_safety.check_yaml` first (bounded
+    size, no duplicate key, no alias bomb: Drake's loader keeps the last of two
+    equal keys, and expanded a bomb into gigabytes); quoted errors are cut.
+    """
     schema = scenario_class(simulation)
+    try:
+        check_yaml(text, label)
+    except InputError as error:
+        raise ScenarioError(str(error)) from None
     try:
         return yaml_load_typed(schema=schema, data=text, defaults=schema())
     except Exception as error:  # PyYAML, Drake's schema checks, type conversions
-        message = " ".join(str(error).split())
-        raise ScenarioError(f"{label}: {message}") from None
+        raise ScenarioError(f"{label}: {shorten(error)}") from None
 
 
 def dump_scenario(scenario) -> str:

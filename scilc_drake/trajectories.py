@@ -23,6 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scilc_drake.errors import InputError
+from scilc_drake.files import read_user_file
+
 
 def _plane_axes(
     first_axis, second_axis, dimension: int
@@ -42,26 +45,26 @@ def _plane_axes(
 def _check_plane(label: str, center, first_axis, second_axis, dimension: int | None):
     n = len(center)
     if n not in (2, 3):
-        raise ValueError(f"{label}: center_m needs 2 or 3 entries, got {n}")
+        raise InputError(f"{label}: center_m needs 2 or 3 entries, got {n}")
     if dimension is not None and n != dimension:
-        raise ValueError(
+        raise InputError(
             f"{label}: a {n}-D path for a {dimension}-D task (center_m has {n} entries)"
         )
     for name, axis in (("first_axis", first_axis), ("second_axis", second_axis)):
         if len(axis) not in (0, n):
-            raise ValueError(
+            raise InputError(
                 f"{label}: {name} needs {n} entries (or none), got {len(axis)}"
             )
         if len(axis) and not np.all(np.isfinite(axis)):
-            raise ValueError(f"{label}: {name} must be finite")
+            raise InputError(f"{label}: {name} must be finite")
     first, second = _plane_axes(first_axis, second_axis, n)
     for name, axis in (("first_axis", first), ("second_axis", second)):
         if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
-            raise ValueError(
+            raise InputError(
                 f"{label}: {name} must be a unit vector, got {axis.tolist()}"
             )
     if abs(float(first @ second)) > 1e-6:
-        raise ValueError(f"{label}: first_axis and second_axis must be orthogonal")
+        raise InputError(f"{label}: first_axis and second_axis must be orthogonal")
 
 
 _UNIT_AXES = {2: ([1.0, 0.0], [0.0, 1.0]), 3: ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])}
@@ -219,11 +222,11 @@ class EllipseTrajectory:
 
     def validate(self, label: str, dimension: int | None = None) -> None:
         if len(self.semi_axes_m) != 2:
-            raise ValueError(f"{label}: semi_axes_m needs two entries")
+            raise InputError(f"{label}: semi_axes_m needs two entries")
         if not np.all(
             np.isfinite([*self.center_m, *self.semi_axes_m, self.angular_rate])
         ):
-            raise ValueError(f"{label}: every entry must be finite")
+            raise InputError(f"{label}: every entry must be finite")
         _check_plane(label, self.center_m, self.first_axis, self.second_axis, dimension)
 
 
@@ -303,7 +306,7 @@ class LissajousTrajectory:
     def validate(self, label: str, dimension: int | None = None) -> None:
         for name in ("amplitudes_m", "angular_rates", "phases_rad"):
             if len(getattr(self, name)) != 2:
-                raise ValueError(f"{label}: {name} needs two entries")
+                raise InputError(f"{label}: {name} needs two entries")
         values = [
             *self.center_m,
             *self.amplitudes_m,
@@ -311,7 +314,7 @@ class LissajousTrajectory:
             *self.phases_rad,
         ]
         if not np.all(np.isfinite(values)):
-            raise ValueError(f"{label}: every entry must be finite")
+            raise InputError(f"{label}: every entry must be finite")
         _check_plane(label, self.center_m, self.first_axis, self.second_axis, dimension)
 
 
@@ -319,40 +322,43 @@ class LissajousTrajectory:
 TaskPath = typing.Union[EllipseTrajectory, LissajousTrajectory]  # noqa: UP007 (Drake's YAML reads typing.Union)
 
 
+MAX_CSV_BYTES = 16_000_000  # a desired output's samples: ~400k rows of two columns
+
+
 def desired_from_csv(path: "pathlib.Path | str") -> Callable[[np.ndarray], np.ndarray]:
     """y_d(task time) from a CSV of samples: a header row, ``time_s`` first, then
     one column per output; a cubic spline through them, the last value held
     after the last time (and the first before 0).
 
+    The file must be a regular file of at most :data:`MAX_CSV_BYTES` (checked
+    before it is read: a FIFO or ``/dev/zero`` is refused at once).
+
     Raises:
-        ValueError: one line naming the file and what is wrong with it.
+        InputError: one line naming the file and what is wrong with it.
     """
     from scipy.interpolate import CubicSpline
 
     path = pathlib.Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        raise ValueError(f"cannot read desired output {path}: {error}") from None
+    text = read_user_file(path, "desired_output_csv", MAX_CSV_BYTES)
     rows = [line.split(",") for line in text.splitlines() if line.strip()]
     if len(rows) < 3:
-        raise ValueError(f"{path}: needs a header row and at least two samples")
+        raise InputError(f"{path}: needs a header row and at least two samples")
     header = [name.strip() for name in rows[0]]
     if header[0] != "time_s" or len(header) < 2 or not all(header[1:]):
-        raise ValueError(
+        raise InputError(
             f"{path}: the header must be time_s,NAME[,NAME...], got {','.join(header)}"
         )
+    if any(len(row) != len(header) for row in rows[1:]):
+        raise InputError(f"{path}: every row needs {len(header)} columns")
     try:
         values = np.array([[float(cell) for cell in row] for row in rows[1:]])
     except ValueError:
-        raise ValueError(f"{path}: every sample must be numbers") from None
-    if values.ndim != 2 or values.shape[1] != len(header):
-        raise ValueError(f"{path}: every row needs {len(header)} columns")
+        raise InputError(f"{path}: every sample must be numbers") from None
     if not np.all(np.isfinite(values)):
-        raise ValueError(f"{path}: NaN or infinite values")
+        raise InputError(f"{path}: NaN or infinite values")
     times = values[:, 0]
     if times[0] != 0.0 or np.any(np.diff(times) <= 0):
-        raise ValueError(f"{path}: time_s must start at 0 and increase strictly")
+        raise InputError(f"{path}: time_s must start at 0 and increase strictly")
     spline = CubicSpline(times, values[:, 1:], axis=0)
 
     def desired(task_time_s):

@@ -69,8 +69,8 @@ BAD_YAML = [
     ("sim1", "bogus_key: 1\n", "bogus_key"),
     ("sim1", "iterations: many\n", "many"),
     ("sim1", "learning_rates: [0.2, 0.18\n", "scenario"),  # does not parse
-    ("sim1", "desired_period_s: 0.0\n", "desired_period_s must be positive"),
-    ("sim1", "periods_s: [10.0, -1.0]\niterations: 2\n", "periods_s must be positive"),
+    ("sim1", "desired_period_s: 0.0\n", "desired_period_s must be in [0.001,"),
+    ("sim1", "periods_s: [10.0, -1.0]\niterations: 2\n", "every period in periods_s must be in"),
     ("sim1", "iterations: 0\n", "iterations must be an integer >= 1"),
     ("sim1", "seed: 1.5\n", "seed"),
     ("sim1", "method: warp\n", "unknown method"),
