@@ -20,7 +20,7 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP) $@
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/scilc reproduce --out results
+	MPLBACKEND=Agg $(BIN)/scilc reproduce --out results --force
 
 # Refresh the figures the README shows (from a full reproduce run).
 docs-figures: demo

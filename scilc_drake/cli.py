@@ -6,18 +6,24 @@ that diverges gets one line and exit status 1, its completed iterations kept.
 
 import argparse
 import logging
+import math
 import os
 import sys
 import time
+import traceback
 from pathlib import Path
 
 from scilc_drake.cli_common import (
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
+    EXIT_INTERNAL,
     UsageError,
     _Parser,
     _path,
+    one_line,
+    plain_text,
 )
+from scilc_drake.errors import InputError
 
 
 def _positive_int(text: str) -> int:
@@ -45,16 +51,29 @@ def _integer(text: str) -> int:
 
 
 def _writable_folder(path: Path) -> Path:
-    path = Path(path)
+    """An output folder the command may write (checked; made only by its lock)."""
+    from scilc_drake.results import check_writable_folder
+
+    return check_writable_folder(path)
+
+
+def _writable_file(path: Path, option: str) -> None:
+    """``path`` can be written (atomically, by rename) as a regular file."""
+    if path.is_dir():
+        raise UsageError(f"{option} {path} is a folder, not a file")
+    if os.path.lexists(path) and not path.is_file():
+        raise UsageError(f"{option} {path} exists and is not a regular file")
+    _writable_folder(path.parent)
+
+
+def _finite_float(text: str) -> float:
     try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise UsageError(
-            f"cannot create output folder {path}: {error.strerror}"
-        ) from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise UsageError(f"output folder {path} is not writable")
-    return path
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 # Options that override one scenario field each; None means "keep the scenario's".
@@ -117,7 +136,7 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
             help="Meshcat's port (default: the first free one from 7000); implies --meshcat",
         )  # fmt: skip
         parser.add_argument(
-            "--meshcat-speed", type=float, metavar="FACTOR",
+            "--meshcat-speed", type=_finite_float, metavar="FACTOR",
             help="replay speed, x real time (default: 1; 0 shows each trial's end)",
         )  # fmt: skip
         parser.add_argument(
@@ -134,7 +153,8 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--force", action="store_true",
-        help="write into an output folder that holds another run (deleting it)",
+        help="write into an output folder that holds another run (deleting that "
+        "run's files, nothing else)",
     )  # fmt: skip
     parser.add_argument(
         "--quiet", action="store_true", help="no progress; only errors on stderr"
@@ -199,7 +219,7 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="scilc", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="scilc", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--version", action="version", version=f"scilc {_version()}")
     commands = parser.add_subparsers(
         dest="command", required=True, parser_class=_Parser
@@ -209,6 +229,15 @@ def build_parser() -> argparse.ArgumentParser:
         help_text, description = SUBCOMMANDS[name]
         return commands.add_parser(name, help=help_text, description=description)
 
+    # dispatched to scilc_drake.learn before parsing (it imports no Drake);
+    # here so that the help and the invalid-choice error list it
+    commands.add_parser(
+        "learn",
+        help="ILC between a real robot's trials, from files (scilc learn --help)",
+        description="ILC between a real robot's trials, from files: init, play, "
+        "add, undo, show (scilc learn --help).",
+        add_help=False,
+    )
     _add_run_options(command("sim1"), "sim1", "results/sim1")
     _add_run_options(command("sim2"), "sim2", "results/sim2")
     reproduce = command("reproduce")
@@ -230,6 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true",
         help="keep the runs already finished in --out (same iterations), run the rest",
     )  # fmt: skip
+    reproduce.add_argument(
+        "--force", action="store_true",
+        help="replace a reproduce study in --out (removes only the files it wrote)",
+    )  # fmt: skip
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
     from scilc_drake.scenarios import SIMULATIONS
 
@@ -240,6 +273,10 @@ def build_parser() -> argparse.ArgumentParser:
     robust.add_argument(
         "--out", type=_path, default=Path("results/robustness"),
         help="output folder (default: results/robustness)",
+    )  # fmt: skip
+    robust.add_argument(
+        "--force", action="store_true",
+        help="replace a robustness study in --out (removes only the files it wrote)",
     )  # fmt: skip
     robust.add_argument("--quiet", action="store_true", help="no progress output")
     sweep = command("sweep")
@@ -444,7 +481,7 @@ def _run_robustness(args) -> int:
     started = time.perf_counter()
     progress = _Progress(len(cells()), args.quiet, "robustness")
     try:
-        robustness(out, progress=progress.step)
+        robustness(out, progress=progress.step, force=args.force)
     finally:
         progress.close()
     if not args.quiet:
@@ -501,6 +538,8 @@ def _plot(args) -> int:
 
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UsageError(f"--out needs a .png file name, got {args.out}")
+    if args.out is not None:
+        _writable_file(args.out, "--out")
     path = run_figure(args.folder, args.out)
     print(f"plot: {path}")
     return 0
@@ -530,10 +569,8 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
 
     if args.record is not None and args.record.suffix.lower() != ".html":
         raise UsageError(f"--record needs an .html file name, got {args.record}")
-    if args.record is not None:
-        _writable_folder(args.record.parent)
-        if args.record.is_dir():
-            raise UsageError(f"--record {args.record} is a folder, not a file")
+    if args.record is not None:  # checked before the run, not after it
+        _writable_file(args.record, "--record")
     live = args.meshcat or args.meshcat_keep or args.meshcat_port is not None
     if not live and args.meshcat_speed is not None:
         raise UsageError("--meshcat-speed replays trials in Meshcat: add --meshcat")
@@ -588,6 +625,9 @@ def _wait_for_interrupt() -> None:
 def _run_reproduce(args) -> int:
     from scilc_drake.reproduce import paper_runs, reproduce
 
+    if args.resume and args.force:
+        raise UsageError("give --resume (keep the finished runs) or --force, not both")
+
     out = _writable_folder(args.out)
     started = time.perf_counter()
     progress = _Progress(len(paper_runs()), args.quiet, "reproduce")
@@ -598,6 +638,7 @@ def _run_reproduce(args) -> int:
             args.sim2_iterations,
             progress=progress.step,
             resume=args.resume,
+            force=args.force,
         )
     finally:
         progress.close()
@@ -647,8 +688,8 @@ def main(argv: list[str] | None = None) -> int:
             "sweep": _run_sweep,
         }
         return handlers[args.command](args)
-    except (UsageError, ValueError) as error:  # ValueError: invalid scenario values
-        print(f"scilc: error: {' '.join(str(error).split())}", file=sys.stderr)
+    except InputError as error:  # bad input: options, scenario values, files
+        print(f"scilc: error: {one_line(error)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except RunStoppedError as error:  # diverged, or left the joint limits
         print(
@@ -666,6 +707,17 @@ def main(argv: list[str] | None = None) -> int:
         }.get(command, "nothing was left half-written")
         print(f"scilc: interrupted; {hint}", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `scilc show-scenario sim1 | head`: the reader left
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except Exception:  # not the user's input: a bug in scilc, reported as one
+        traceback.print_exc()
+        print(
+            "scilc: internal error (a bug in scilc, not in what you gave; the "
+            "traceback above says where)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

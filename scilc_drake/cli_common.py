@@ -7,6 +7,7 @@ from scilc_drake.errors import InputError
 
 EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3  # an exception that is not bad input: a bug, with its traceback
 
 
 class UsageError(InputError):
@@ -23,3 +24,17 @@ def _path(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError(f"needs a name, got {text!r}")
     return Path(text)
+
+
+def one_line(error: BaseException, limit: int = 500) -> str:
+    """An error's message on one line, cut to ``limit`` characters."""
+    text = " ".join(str(error).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def plain_text(text: str) -> str:
+    """Docstring text for a terminal: RST roles and literals as plain words."""
+    import re
+
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", lambda m: m.group(1).split(".")[-1], text)
+    return text.replace("``", "")

@@ -28,10 +28,12 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from scilc_drake.errors import InputError
 from scilc_drake.ilc import LearningState, PeriodVaryingILC, TimeWarp, Variation
 from scilc_drake.results import (
     RunFolderError,
     RunFolderLock,
+    remove_written,
     write_json,
     write_npz,
     write_text,
@@ -399,6 +401,9 @@ ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
 
 
 RUN_FILES = (CHECKPOINT, SUMMARY_FILE, TRAJECTORIES_FILE, SCENARIO_FILE)
+# What a run writes, so what --force may remove (nothing else in the folder)
+WRITTEN_FILES = (*RUN_FILES, "run.png")
+ITERATION_PATTERNS = (f"{ITERATIONS_FOLDER}/[0-9][0-9][0-9]*.npz",)
 
 
 @dataclass
@@ -413,6 +418,7 @@ class Checkpoint:
     trajectories: dict
     learning_state: LearningState | None = None
     scenario_sha256: str | None = None
+    folder: Path | None = None  # where it was read from (None: not from a folder)
 
 
 def scenario_hash(scenario_yaml: str) -> str:
@@ -444,36 +450,65 @@ class RunWriter:
     """
 
     def __init__(
-        self, out, scenario_yaml: str, resuming: bool = False, force: bool = False
+        self,
+        out,
+        scenario_yaml: str,
+        force: bool = False,
+        resume: Checkpoint | None = None,
     ):
         """Lock ``out`` and write scenario.yaml.
 
+        ``resume``: the checkpoint a resumed run continues. In its own folder
+        its summary.json and trajectories.npz are written again from it (a
+        damaged one is repaired); into another folder every finished
+        iteration is copied first, so the new folder is a whole run.
+
         Raises:
-            RunFolderError: ``out`` is locked by another run, or holds another
-                run and neither ``resuming`` nor ``force`` is set (``force``
-                deletes that run's files).
+            RunFolderError: ``out`` is locked by another run, holds another
+                run and is neither resumed in place nor ``force`` given
+                (``force`` deletes only that run's files), or is a folder of
+                another kind (a sweep's, a study's).
         """
         self.out = Path(out)
-        self.lock = RunFolderLock(self.out)
+        in_place = resume is not None and (
+            resume.folder is None or Path(resume.folder).resolve() == self.out.resolve()
+        )
+        self.lock = RunFolderLock(self.out, kind="run")
         try:
-            if not resuming and holds_a_run(self.out):
+            if not in_place and holds_a_run(self.out):
                 if not force:
                     raise RunFolderError(
                         f"{self.out} holds another run: continue it with --resume "
                         f"{self.out}, replace it with --force, or choose another --out"
                     )
-                for name in RUN_FILES:
-                    (self.out / name).unlink(missing_ok=True)
-                for path in (self.out / ITERATIONS_FOLDER).glob("*.npz"):
-                    path.unlink()
+                remove_written(self.out, WRITTEN_FILES, ITERATION_PATTERNS)
             self.scenario_sha256 = scenario_hash(scenario_yaml)
             write_text(self.out / SCENARIO_FILE, scenario_yaml)
+            if resume is not None:
+                self._write_resumed(resume, copy=not in_place)
         except BaseException:
             self.lock.release()
             raise
 
+    def _write_resumed(self, checkpoint: Checkpoint, copy: bool) -> None:
+        done = len(checkpoint.summary["iterations"])
+        if copy:
+            for iteration in range(1, done + 1):
+                suffix = f"_{iteration:03d}"
+                arrays = {
+                    key: value
+                    for key, value in checkpoint.trajectories.items()
+                    if key.endswith(suffix)
+                }
+                write_npz(iteration_file(self.out, iteration), arrays, compressed=False)
+        if done:  # trajectories.npz follows in finish(), as after any run
+            self._write_checkpoint(checkpoint)
+
     def write(self, checkpoint: Checkpoint, iteration: int, arrays: dict) -> None:
         write_npz(iteration_file(self.out, iteration), arrays, compressed=False)
+        self._write_checkpoint(checkpoint)
+
+    def _write_checkpoint(self, checkpoint: Checkpoint) -> None:
         state = checkpoint.learning_state
         header = {"summary_json": np.array(json.dumps(checkpoint.summary))}
         header["periods"] = np.asarray(checkpoint.trajectories["periods"])
@@ -507,7 +542,7 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
     scenario_path, checkpoint_path = out / SCENARIO_FILE, out / CHECKPOINT
     for path in (scenario_path, checkpoint_path):
         if not path.is_file():
-            raise ValueError(f"cannot resume: {path} is missing")
+            raise InputError(f"cannot resume: {path} is missing")
     try:
         with np.load(checkpoint_path) as data:
             summary = json.loads(str(data["summary_json"]))
@@ -537,7 +572,7 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                     else (),
                 )
     except Exception as error:  # zipfile.BadZipFile, OSError, ValueError, KeyError
-        raise ValueError(
+        raise InputError(
             f"cannot resume: {checkpoint_path} is unreadable ({error})"
         ) from None
     done = len(summary.get("iterations", []))
@@ -549,20 +584,20 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
             with np.load(path) as data:
                 trajectories.update({k: data[k] for k in data.files})
         except Exception as error:
-            raise ValueError(f"cannot resume: {path} is unreadable ({error})") from None
+            raise InputError(f"cannot resume: {path} is unreadable ({error})") from None
     try:
         scenario_yaml = scenario_path.read_text()
     except (OSError, UnicodeDecodeError) as error:
-        raise ValueError(
+        raise InputError(
             f"cannot resume: {scenario_path} is unreadable ({error})"
         ) from None
     if stored_hash is not None and scenario_hash(scenario_yaml) != stored_hash:
-        raise ValueError(
+        raise InputError(
             f"cannot resume: {scenario_path} was changed after the run wrote its "
             f"checkpoint (the iterations so far ran another scenario); restore it, "
             "or start a new run"
         )
-    return scenario_yaml, Checkpoint(summary, trajectories, state, stored_hash)
+    return scenario_yaml, Checkpoint(summary, trajectories, state, stored_hash, out)
 
 
 def run_learning(
@@ -605,15 +640,13 @@ def run_learning(
         if before.shape != periods_s[:done].shape or not np.array_equal(
             before, periods_s[:done]
         ):
-            raise ValueError(
+            raise InputError(
                 "cannot resume: the scenario gives other periods for the "
                 f"{done} iterations already run"
             )
         resume.trajectories["periods"] = periods_s
     writer = (
-        RunWriter(
-            out, dump_scenario(scenario), resuming=resume is not None, force=force
-        )
+        RunWriter(out, dump_scenario(scenario), force=force, resume=resume)
         if out is not None
         else None
     )

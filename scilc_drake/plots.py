@@ -12,7 +12,8 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
-from scilc_drake.results import iteration_key  # noqa: E402
+from scilc_drake.errors import InputError
+from scilc_drake.results import iteration_key, iterations_in  # noqa: E402
 
 FIGURE_DPI = 110
 ITERATION_COLORMAP = "viridis"  # dark = early iterations, yellow = late
@@ -192,14 +193,19 @@ def load_run(folder: Path) -> tuple[dict, dict]:
     folder = Path(folder)
     summary_path = folder / "summary.json"
     if not summary_path.is_file():
-        raise ValueError(f"{folder} holds no run ({summary_path} is missing)")
+        raise InputError(f"{folder} holds no run ({summary_path} is missing)")
     try:
         summary = json.loads(summary_path.read_text())
         records = summary["iterations"]
     except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"{summary_path} is unreadable ({error})") from None
-    if not records:
-        raise ValueError(f"{folder} holds no finished iteration yet")
+        raise InputError(f"{summary_path} is unreadable ({error})") from None
+    if not isinstance(records, list) or not records:
+        raise InputError(f"{folder} holds no finished iteration yet")
+    if summary.get("simulation") == "learn":  # no trajectories: the robot's own log
+        raise InputError(
+            f"{folder} is a 'scilc learn' folder, not a run: it holds no "
+            f"trajectories to draw ('scilc learn show {folder}' prints its state)"
+        )
     paths = [folder / "trajectories.npz"]
     if not paths[0].is_file():  # interrupted: one file per iteration
         paths = sorted((folder / "iterations").glob("*.npz"))
@@ -209,7 +215,9 @@ def load_run(folder: Path) -> tuple[dict, dict]:
             with np.load(path) as data:
                 trajectories.update({key: data[key] for key in data.files})
         except Exception as error:  # zipfile.BadZipFile, OSError, ValueError
-            raise ValueError(f"{path} is unreadable ({error})") from None
+            raise InputError(f"{path} is unreadable ({error})") from None
+    if not iterations_in(trajectories):
+        raise InputError(f"{folder} holds no trajectories (trajectories.npz)")
     return summary, trajectories
 
 

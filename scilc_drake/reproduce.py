@@ -18,7 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.results import first_iteration_below, write_json, write_npz, write_text
+from scilc_drake.results import (
+    StudyFolder,
+    first_iteration_below,
+    write_json,
+    write_npz,
+    write_text,
+)
 
 PAPER_CLAIMS = {
     "sim1_proposed_iterations": 28,  # "we only need 28 iterations"
@@ -377,19 +383,57 @@ def make_artifacts(out: Path, summaries: dict[str, dict]) -> None:
     )  # all runs in one file, for readers and tests
 
 
+# What reproduce writes beside its run folders (what --force may replace)
+REPRODUCE_FILES = (
+    "report.md",
+    "summaries.json",
+    "table1_periods.md",
+    "fig3_sim1.png",
+    "fig3_sim1_truncation.png",
+    "fig4_sim2_tracking.png",
+    "fig5_sim2_force.png",
+    "convergence.png",
+)
+
+
+def study_folder(out: Path, force: bool = False, resume: bool = False) -> StudyFolder:
+    """``out`` locked for reproduce (see :class:`~scilc_drake.results.StudyFolder`)."""
+    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
+
+    return StudyFolder(
+        out,
+        "reproduce",
+        REPRODUCE_FILES,
+        [spec.name for spec in paper_runs()],
+        WRITTEN_FILES,
+        ITERATION_PATTERNS,
+        force=force,
+        resume=resume,
+    )
+
+
 def reproduce(
     out: Path,
     sim1_iterations: int = 60,
     sim2_iterations: int = 30,
     progress=None,
     resume: bool = False,
+    force: bool = False,
 ) -> dict[str, dict]:
+    """Every paper run into ``out``, then the figures, tables and report.
+
+    Raises:
+        RunFolderError: ``out`` is busy, or holds a reproduce study (without
+            ``resume`` or ``force``) or another command's run where a paper
+            run goes (without ``force``).
+    """
     out = Path(out)
-    summaries = run_all(
-        paper_runs(sim1_iterations, sim2_iterations),
-        out,
-        progress=progress,
-        resume=resume,
-    )
-    make_artifacts(out, summaries)
+    with study_folder(out, force=force, resume=resume):
+        summaries = run_all(
+            paper_runs(sim1_iterations, sim2_iterations),
+            out,
+            progress=progress,
+            resume=resume,
+        )
+        make_artifacts(out, summaries)
     return summaries

@@ -1,7 +1,9 @@
-"""Error metrics and atomic writing of results (summary.json, trajectories.npz)."""
+"""Error metrics, atomic writing of results (summary.json, trajectories.npz) and
+the rules of every folder a command writes (lock, identity, what --force removes)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
@@ -83,39 +85,278 @@ def first_iteration_below(values: list[float], fraction: float) -> int | None:
 
 
 LOCK_FILE = ".lock"
+FOLDER_ID_FILE = ".scilc.json"  # what kind of folder scilc made of it (its identity)
 
 
 class RunFolderError(InputError):
     """The output folder cannot take this run (busy, or holding another run)."""
 
 
-class RunFolderLock:
-    """An exclusive lock on a run folder (``.lock``, flock), held while a run writes.
+def _nearest_existing(path: Path) -> Path:
+    while not os.path.lexists(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+def check_writable_folder(out) -> Path:
+    """``out`` can be a folder this process writes into, checked without
+    creating anything (a refused command leaves no empty folder behind).
 
     Raises:
-        RunFolderError: another process holds it (its PID is named).
+        RunFolderError: ``out`` or the nearest folder above it that exists is
+            not a folder, or is not writable.
+    """
+    out = Path(out)
+    existing = _nearest_existing(out)
+    if not existing.is_dir():
+        what = "is a file" if existing.is_file() else "is not a folder"
+        raise RunFolderError(f"cannot write into {out}: {existing} {what}")
+    try:  # a real file, not os.access: root passes that, and /proc refuses files
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as error:
+        raise RunFolderError(
+            f"cannot write into {out}: {existing}: {error.strerror or error}"
+        ) from None
+    return out
+
+
+class RunFolderLock:
+    """An exclusive lock on a folder a command writes (``.lock``, flock),
+    held while it writes, and the folder's identity.
+
+    The lock file is opened without following a symbolic link and must be a
+    regular file (a planted ``.lock -> victim`` is refused, never written
+    through). With ``kind`` (``"run"``, ``"sweep"``, ``"learn"``,
+    ``"reproduce"``, ``"robustness"``), ``.scilc.json`` names what the folder
+    is; a folder of another kind is refused. :meth:`release` removes the
+    lock, the identity and the folders the lock created when nothing else
+    was written: a refused or failed command leaves nothing behind.
+
+    Raises:
+        RunFolderError: another process holds it (its PID is named), the
+            folder cannot be made, its ``.lock`` is not a regular file, or it
+            is a folder of another kind.
     """
 
-    def __init__(self, out):
+    def __init__(self, out, kind: str | None = None):
+        import errno
         import fcntl
+        import stat
 
-        path = Path(out) / LOCK_FILE
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(path, "a+")  # noqa: SIM115 - held until release()
+        self.out = out = Path(out)
+        existing = _nearest_existing(out)
+        self._created = None if existing == out else out
+        if self._created is not None:  # the topmost folder this lock makes
+            while self._created.parent != existing:
+                self._created = self._created.parent
         try:
-            fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._file.seek(0)
-            owner = self._file.read().strip() or "another process"
-            self._file.close()
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
             raise RunFolderError(
-                f"{out} is being written by another run (process {owner})"
+                f"cannot create output folder {out}: {error.strerror or error}"
             ) from None
-        self._file.seek(0)
-        self._file.truncate()
-        self._file.write(str(os.getpid()))
-        self._file.flush()
+        path = out / LOCK_FILE
+        flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+        try:
+            self._fd = os.open(path, flags, 0o644)
+        except OSError as error:
+            self._remove_created()
+            if error.errno == errno.ELOOP:
+                raise RunFolderError(
+                    f"{path} is a symbolic link; scilc does not write through it "
+                    "(remove it)"
+                ) from None
+            raise RunFolderError(
+                f"cannot lock {out}: {path}: {error.strerror or error}"
+            ) from None
+        if not stat.S_ISREG(os.fstat(self._fd).st_mode):
+            os.close(self._fd)
+            raise RunFolderError(f"{path} is not a regular file (remove it)")
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(self._fd, 64, 0).decode(errors="replace").strip()
+            os.close(self._fd)
+            raise RunFolderError(
+                f"{out} is being written by another run (process {owner or 'unknown'})"
+            ) from None
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, str(os.getpid()).encode(), 0)
+        if kind is not None:
+            try:
+                self._identify(kind)
+            except BaseException:
+                self.release()
+                raise
+
+    def _identify(self, kind: str) -> None:
+        path = self.out / FOLDER_ID_FILE
+        if os.path.lexists(path):
+            try:
+                if path.is_symlink() or not path.is_file():
+                    raise ValueError("not a regular file")
+                found = json.loads(path.read_text()).get("kind")
+            except (OSError, ValueError, AttributeError) as error:
+                raise RunFolderError(
+                    f"{path} is damaged ({error}); remove it"
+                ) from None
+            if found != kind:
+                raise RunFolderError(
+                    f"{self.out} is a scilc {found} folder, not a {kind} folder; "
+                    "choose another output folder"
+                )
+            return
+        write_json(path, {"tool": "scilc", "kind": kind})
+
+    def _remove_created(self) -> None:
+        if self._created is None:
+            return
+        folder = self.out
+        while True:  # the folders this lock made, innermost first, while empty
+            try:
+                folder.rmdir()
+            except OSError:
+                return
+            if folder == self._created:
+                return
+            folder = folder.parent
 
     def release(self) -> None:
-        if not self._file.closed:
-            self._file.close()  # closing releases the flock
+        if self._fd is None:
+            return
+        ours = {LOCK_FILE, FOLDER_ID_FILE}
+        try:
+            empty = {entry.name for entry in os.scandir(self.out)} <= ours
+        except OSError:
+            empty = False
+        if empty:  # nothing written: leave no trace (unlinked while still held)
+            for name in ours:
+                with contextlib.suppress(OSError):
+                    os.unlink(self.out / name)
+            self._remove_created()
+        os.close(self._fd)  # closing releases the flock
+        self._fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def remove_written(folder, names=(), patterns=()) -> None:
+    """Remove what scilc wrote in ``folder``: the entries named ``names`` and
+    those matching the glob ``patterns`` (e.g. ``iterations/[0-9]*.npz``),
+    files or symbolic links only, never a folder's contents it did not write
+    (a folder left empty by it is removed)."""
+    folder = Path(folder)
+    paths = [folder / name for name in names]
+    for pattern in patterns:
+        paths += sorted(folder.glob(pattern))
+    for path in paths:
+        through_link = any(
+            parent.is_symlink()
+            for parent in path.parents
+            if parent != folder and folder in parent.parents
+        )  # never into a folder a link points to
+        if not through_link and (path.is_symlink() or path.is_file()):
+            path.unlink()
+    for pattern in patterns:  # folders the patterns' files lived in, if empty now
+        parent = (folder / pattern).parent
+        if parent != folder:
+            with contextlib.suppress(OSError):
+                parent.rmdir()
+
+
+class StudyFolder:
+    """The folder of a study command (``reproduce``, ``robustness``): locked and
+    identified as ``kind``, one subfolder per run (``summary.json`` and
+    ``trajectories.npz`` each), report and figures beside them.
+
+    A study's folder may also hold other commands' folders (``results/`` is
+    every command's default): only the study's own names are looked at, and
+    ``force`` removes only those. A run subfolder that holds a run the study
+    did not write (a ``scilc sim1 --out`` there) is refused, and with
+    ``force`` that run's own files are removed under its lock first.
+
+    Args:
+        out: the study's folder.
+        kind: its identity (``.scilc.json``).
+        files: the names the study writes at the top (report, figures, tables).
+        runs: the names of its run subfolders.
+        other_run_files, other_run_patterns: what a single run writes (names
+            and globs), i.e. what ``force`` removes from a run subfolder.
+        force: replace what the study (or a run) wrote there before.
+        resume: keep what a study of this kind wrote there before.
+    Raises:
+        RunFolderError: the folder is busy, of another kind, or holds what
+            the study would overwrite (without ``force`` or ``resume``).
+    """
+
+    RUN_OUTPUTS = ("summary.json", "trajectories.npz")
+
+    def __init__(
+        self,
+        out,
+        kind: str,
+        files,
+        runs,
+        other_run_files=(),
+        other_run_patterns=(),
+        force: bool = False,
+        resume: bool = False,
+    ):
+        self.out = out = Path(out)
+        self.lock = RunFolderLock(out, kind=kind)
+        try:
+            foreign = {}
+            for name in runs:
+                folder = out / name
+                marks = [
+                    mark
+                    for mark in (FOLDER_ID_FILE, *other_run_files, "settings.yaml")
+                    if mark not in self.RUN_OUTPUTS and os.path.lexists(folder / mark)
+                ]
+                if marks:
+                    foreign[name] = marks[0]
+            learn = [name for name, mark in foreign.items() if mark == "settings.yaml"]
+            if (foreign and not force) or learn:
+                name, mark = next(iter(foreign.items()))
+                raise RunFolderError(
+                    f"{out / name} holds a run that {kind} did not write ({mark}); "
+                    "move it, choose another --out, or replace it with --force"
+                )
+            written = [name for name in files if os.path.lexists(out / name)] + [
+                name for name in runs if os.path.lexists(out / name / "summary.json")
+            ]
+            if written and not (force or resume):
+                raise RunFolderError(
+                    f"{out} holds a {kind} study already ({written[0]}): continue it "
+                    f"with --resume, replace it with --force, or choose another --out"
+                    if kind == "reproduce"
+                    else f"{out} holds a {kind} study already ({written[0]}): "
+                    "replace it with --force, or choose another --out"
+                )
+            if force:
+                remove_written(out, files)
+                for name in runs:
+                    folder = out / name
+                    if not folder.is_dir() or folder.is_symlink():
+                        continue
+                    if name in foreign:
+                        with RunFolderLock(folder, kind="run"):
+                            remove_written(folder, other_run_files, other_run_patterns)
+                            remove_written(folder, (FOLDER_ID_FILE,))
+                    remove_written(folder, self.RUN_OUTPUTS)
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def release(self) -> None:
+        self.lock.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-from scilc_drake.results import write_json, write_npz, write_text
+from scilc_drake.results import StudyFolder, write_json, write_npz, write_text
 
 CONVERGED = 0.05
 
@@ -316,8 +316,39 @@ in the sensor brings phase's tail from 0.598 to 0.170, with a slower tracker
     return report
 
 
-def robustness(out: Path, workers: int | None = None, progress=None) -> dict:
+def study_folder(out: Path, force: bool = False) -> StudyFolder:
+    """``out`` locked for the study (see :class:`~scilc_drake.results.StudyFolder`)."""
+    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
+
+    files = ("robustness.md", "timing.json") + tuple(
+        f"robustness_{simulation}.png" for simulation in SIMULATIONS
+    )
+    return StudyFolder(
+        out,
+        "robustness",
+        files,
+        [cell.name for cell in cells()],
+        WRITTEN_FILES,
+        ITERATION_PATTERNS,
+        force=force,
+    )
+
+
+def robustness(
+    out: Path, workers: int | None = None, progress=None, force: bool = False
+) -> dict:
+    """Every cell of the study into ``out``, then its report and figures.
+
+    Raises:
+        RunFolderError: ``out`` is busy, or holds a robustness study or
+            another command's run where a cell goes (without ``force``).
+    """
     out = Path(out)
+    with study_folder(out, force=force):
+        return _robustness(out, workers, progress)
+
+
+def _robustness(out: Path, workers: int | None, progress) -> dict:
     started = time.perf_counter()
     todo = cells()
     workers = workers or min(2, os.cpu_count() or 1)

@@ -17,6 +17,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import LinearSystem
 
 from scilc_drake.arm import ArmKinematics
+from scilc_drake.errors import InputError
 from scilc_drake.experiment import (
     PHASE,
     PLAYED,
@@ -220,7 +221,7 @@ def start_configuration(
     guess = np.asarray(settings.start_joint_guess, dtype=float)
     num_positions = kinematics.plant.num_positions()
     if guess.shape != (num_positions,):
-        raise ValueError(
+        raise InputError(
             f"start_joint_guess needs {num_positions} entries (one per task joint), "
             f"got {guess.size}"
         )
@@ -247,7 +248,7 @@ def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.nda
     except ValueError as error:
         if "start_joint_guess" in str(error):
             raise
-        raise ValueError(
+        raise InputError(
             f"the arm cannot reach the start point {list(settings.start_point_m)} m"
         ) from None
     times = np.linspace(0.0, settings.desired_period_s, 41)
@@ -258,7 +259,7 @@ def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.nda
             try:
                 guess = kinematics.solve_positions(point, guess)
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"the arm cannot reach {label} at t = {time_s:.4g} s, "
                     f"{np.round(point, 4).tolist()} m"
                 ) from None

@@ -39,6 +39,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Adder, Gain
 
+from scilc_drake.errors import InputError
 from scilc_drake.experiment import (
     PHASE,
     PLAYED,
@@ -77,13 +78,13 @@ def _port(system: System, given, kind: str):
             return given
         names = [port.get_name() for port in ports]
         if given not in names:
-            raise ValueError(
+            raise InputError(
                 f"the plant has no {kind} port {given!r}; its {kind} ports: "
                 + ", ".join(names)
             )
         return ports[names.index(given)]
     if len(ports) != 1:
-        raise ValueError(
+        raise InputError(
             f"the plant has {len(ports)} {kind} ports; name the one to use "
             f"({kind}_port=...)"
         )
@@ -109,7 +110,7 @@ def build_tracking_diagram(
     plant_output = _port(plant, output_port, "output")
     size = plant_output.size()
     if plant_input.size() != size:
-        raise ValueError(
+        raise InputError(
             f"the plant's input ({plant_input.size()}) and output ({size}) must "
             "have the same size for the D-type law"
         )

@@ -11,7 +11,15 @@ PACKAGE = Path(__file__).resolve().parent.parent / "scilc_drake"
 
 # The layer of each module (a package's modules share its layer).
 LAYERS = {
-    "core": ["errors", "ilc", "task_space", "trajectories", "results"],
+    "core": [
+        "errors",
+        "files",
+        "ilc",
+        "task_space",
+        "trajectories",
+        "results",
+        "yaml_safety",
+    ],
     "drake": ["robot", "arm", "systems", "visualization"],
     "experiments": ["scenarios", "experiment", "tracking", "sim1", "sim2"],
     "app": [

@@ -1,0 +1,304 @@
+"""Issue 18, the folders a command writes and what the command line reports.
+
+Classes, closed for every command that writes (sim1, sim2, reproduce,
+robustness, sweep, learn): (1) the lock follows no link and is a regular file;
+(2) a folder says what it is (``.scilc.json``) and a command refuses a folder
+of another kind; (3) ``--force`` removes only what scilc wrote; (4) a refused
+or failed command leaves no folder behind; (5) a resumed run leaves a whole
+run folder; (6) only bad input is exit 2, a bug is a bug (exit 3).
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scilc_drake.results import (
+    FOLDER_ID_FILE,
+    LOCK_FILE,
+    RunFolderError,
+    RunFolderLock,
+    StudyFolder,
+)
+from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
+
+
+def sim1_run(out: Path, capsys, iterations: int = 2, *extra) -> None:
+    args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet", *extra]
+    status, _, err = run_cli(args, capsys)
+    assert status == 0, err
+
+
+# ---- (1) the lock ---------------------------------------------------------------
+def test_a_lock_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path, capsys):
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / LOCK_FILE).symlink_to(victim)
+    expect_bad_input(
+        ["sim1", "--iterations", "1", "--out", out], capsys, "symbolic link"
+    )
+    assert victim.read_text() == "precious\n"  # not overwritten with a PID
+    assert not (out / "summary.json").exists()
+
+
+def test_a_lock_that_is_a_fifo_is_refused_without_hanging(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / LOCK_FILE)
+    with pytest.raises(RunFolderError, match="not a regular file"):
+        RunFolderLock(out)
+
+
+def test_a_held_lock_names_its_process(tmp_path):
+    with RunFolderLock(tmp_path / "out", kind="run"):
+        with pytest.raises(RunFolderError, match=f"process {os.getpid()}"):
+            RunFolderLock(tmp_path / "out", kind="run")
+
+
+# ---- (2) identity -----------------------------------------------------------------
+def test_a_folder_of_another_kind_is_refused_even_with_force(tmp_path, capsys):
+    out = tmp_path / "study"
+    with RunFolderLock(out, kind="sweep"):
+        (out / "report.md").write_text("a sweep's report\n")
+    assert json.loads((out / FOLDER_ID_FILE).read_text())["kind"] == "sweep"
+    expect_bad_input(
+        ["sim1", "--iterations", "1", "--out", out, "--force"],
+        capsys,
+        "is a scilc sweep folder",
+    )
+    assert (out / "report.md").read_text() == "a sweep's report\n"
+
+
+def test_a_run_folder_says_it_is_one(tmp_path, capsys):
+    sim1_run(tmp_path / "run", capsys, 1)
+    identity = json.loads((tmp_path / "run" / FOLDER_ID_FILE).read_text())
+    assert identity == {"tool": "scilc", "kind": "run"}
+
+
+# ---- (3) --force removes only what scilc wrote -------------------------------------
+def test_force_keeps_files_scilc_did_not_write(tmp_path, capsys):
+    out = tmp_path / "run"
+    sim1_run(out, capsys, 2)
+    (out / "notes.txt").write_text("mine\n")
+    (out / ".ssh").mkdir()
+    (out / ".ssh" / "id").write_text("key\n")
+    (out / "iterations" / "mine.npz").write_bytes(b"not scilc's")
+    sim1_run(out, capsys, 1, "--force")
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert (out / ".ssh" / "id").read_text() == "key\n"
+    assert (out / "iterations" / "mine.npz").read_bytes() == b"not scilc's"
+    assert sorted(p.name for p in (out / "iterations").glob("[0-9]*.npz")) == [
+        "001.npz"
+    ]
+    assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 1
+
+
+def run_like_folder(folder: Path) -> None:
+    """What `scilc sim1 --out folder` leaves (without running it)."""
+    with RunFolderLock(folder, kind="run"):
+        for name in ("checkpoint.npz", "summary.json", "trajectories.npz"):
+            (folder / name).write_bytes(b"a run's file")
+        (folder / "iterations").mkdir()
+        (folder / "iterations" / "003.npz").write_bytes(b"a run's iteration")
+
+
+def test_reproduce_refuses_a_run_folder_it_did_not_write(tmp_path, capsys):
+    from scilc_drake.reproduce import paper_runs
+
+    name = paper_runs()[0].name
+    run_like_folder(tmp_path / name)
+    expect_bad_input(
+        ["reproduce", "--out", tmp_path, "--sim1-iterations", "1"],
+        capsys,
+        "holds a run that reproduce did not write",
+    )
+    assert (tmp_path / name / "checkpoint.npz").read_bytes() == b"a run's file"
+
+
+def test_study_force_removes_the_foreign_run_and_only_what_scilc_wrote(tmp_path):
+    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
+
+    run_like_folder(tmp_path / "a")
+    (tmp_path / "a" / "mine.txt").write_text("mine\n")
+    (tmp_path / "report.md").write_text("an old report\n")
+    (tmp_path / "sim1").mkdir()  # another command's folder beside the study's
+    (tmp_path / "sim1" / "summary.json").write_text("{}")
+    arguments = ("reproduce", ["report.md"], ["a", "b"], WRITTEN_FILES)
+    with pytest.raises(RunFolderError, match="holds a run"):
+        StudyFolder(tmp_path, *arguments, ITERATION_PATTERNS)
+    with StudyFolder(tmp_path, *arguments, ITERATION_PATTERNS, force=True):
+        left = sorted(p.name for p in (tmp_path / "a").iterdir())
+        assert left == [LOCK_FILE, "mine.txt"], left  # the run's files gone
+        assert not (tmp_path / "report.md").exists()
+        assert (tmp_path / "sim1" / "summary.json").read_text() == "{}"
+
+
+def test_a_second_study_into_one_folder_is_refused(tmp_path):
+    arguments = ("robustness", ["robustness.md"], ["a"])
+    with StudyFolder(tmp_path, *arguments):  # two at once: the lock
+        with pytest.raises(RunFolderError, match="being written by another run"):
+            StudyFolder(tmp_path, *arguments)
+        (tmp_path / "robustness.md").write_text("the first study\n")
+    with pytest.raises(RunFolderError, match="holds a robustness study already"):
+        StudyFolder(tmp_path, *arguments)  # one after the other: no silent mix
+    StudyFolder(tmp_path, *arguments, force=True).release()
+
+
+def test_robustness_is_guarded_like_a_run(tmp_path, capsys):
+    from scilc_drake.robustness import cells
+
+    run_like_folder(tmp_path / cells()[0].name)
+    expect_bad_input(
+        ["robustness", "--out", tmp_path, "--quiet"],
+        capsys,
+        "holds a run that robustness did not write",
+    )
+
+
+# ---- (4) nothing left behind -------------------------------------------------------
+def test_a_refused_run_leaves_no_folder(tmp_path, capsys):
+    # refused after the options were read, where the folder used to be made
+    path = scenario_file(tmp_path, "sim2", "start_point_m: [100.0, 100.0]\n")
+    out = tmp_path / "new" / "deeper"
+    expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, "reach")
+    assert not (tmp_path / "new").exists()
+
+
+def test_a_lock_that_wrote_nothing_leaves_nothing(tmp_path):
+    RunFolderLock(tmp_path / "a" / "b", kind="run").release()
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "kept").mkdir()
+    RunFolderLock(tmp_path / "kept", kind="run").release()
+    assert list((tmp_path / "kept").iterdir()) == []  # no .lock, no identity
+    assert (tmp_path / "kept").is_dir()  # the user's folder stays
+
+
+@pytest.mark.parametrize("option", ["--out", "--record"])
+def test_an_unwritable_figure_or_recording_is_refused_before_the_run(
+    tmp_path, capsys, option
+):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    target = blocker / ("x.png" if option == "--out" else "x.html")
+    if option == "--out":
+        sim1_run(tmp_path / "run", capsys, 1)
+        args = ["plot", tmp_path / "run", "--out", target]
+    else:
+        args = ["sim2", "--iterations", "1", "--out", tmp_path / "o", "--record"]
+        args.append(target)
+    expect_bad_input(args, capsys, "is a file")
+    assert not (tmp_path / "o").exists()  # refused before the run
+
+
+def test_a_recording_into_proc_is_refused_before_the_run(tmp_path, capsys):
+    args = ["sim2", "--iterations", "1", "--out", tmp_path / "o", "--record"]
+    expect_bad_input([*args, "/proc/scilc.html"], capsys, "cannot write into")
+    assert not (tmp_path / "o").exists()
+
+
+# ---- (5) resume ---------------------------------------------------------------------
+def test_resume_into_a_new_folder_makes_a_whole_run(tmp_path, capsys):
+    done = tmp_path / "done"
+    sim1_run(done, capsys, 2)
+    new = tmp_path / "new"
+    status, _, err = run_cli(
+        ["sim1", "--resume", done, "--iterations", "3", "--out", new, "--quiet"],
+        capsys,
+    )
+    assert status == 0, err
+    summary = json.loads((new / "summary.json").read_text())
+    assert [r["iteration"] for r in summary["iterations"]] == [1, 2, 3]
+    before = json.loads((done / "summary.json").read_text())["iterations"]
+    assert summary["iterations"][:2] == before
+    assert sorted(p.name for p in (new / "iterations").iterdir()) == [
+        "001.npz",
+        "002.npz",
+        "003.npz",
+    ]
+    with (
+        np.load(new / "trajectories.npz") as data,
+        np.load(done / "trajectories.npz") as old,
+    ):
+        np.testing.assert_array_equal(data["output_002"], old["output_002"])
+    # and the new folder resumes on its own
+    status, _, err = run_cli(["sim1", "--resume", new, "--quiet"], capsys)
+    assert status == 0, err
+
+
+def test_resume_of_a_finished_run_into_a_new_folder_copies_it(tmp_path, capsys):
+    done, new = tmp_path / "done", tmp_path / "new"
+    sim1_run(done, capsys, 2)
+    status, _, err = run_cli(["sim1", "--resume", done, "--out", new], capsys)
+    assert status == 0, err
+    for name in ("summary.json", "checkpoint.npz", "trajectories.npz"):
+        assert (new / name).is_file(), name
+    assert (new / "summary.json").read_text() == (done / "summary.json").read_text()
+
+
+def test_resume_repairs_a_damaged_summary_of_a_finished_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    sim1_run(out, capsys, 2)
+    good = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").write_text('{"iterations": [')  # torn by hand
+    status, _, err = run_cli(["sim1", "--resume", out, "--quiet"], capsys)
+    assert status == 0, err
+    assert json.loads((out / "summary.json").read_text()) == good
+
+
+# ---- (6) what the command line reports ----------------------------------------------
+def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
+    import scilc_drake.cli as cli
+
+    def broken(args):
+        raise ValueError("an internal mistake")
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", broken)
+    status = cli.main(["show-scenario", "sim1"])
+    err = capsys.readouterr().err
+    assert status == 3, err
+    assert "Traceback" in err and "internal error" in err
+
+
+@pytest.mark.parametrize("speed", ["nan", "inf", "-inf"])
+def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
+    expect_bad_input(
+        ["sim2", "--meshcat", f"--meshcat-speed={speed}", "--out", tmp_path / "o"],
+        capsys,
+        "finite",
+    )
+
+
+def test_plot_of_a_learn_folder_says_what_it_is(tmp_path, capsys):
+    from scilc_drake.learn import main as learn_main
+
+    folder = tmp_path / "learn"
+    assert learn_main(["init", str(folder), "--desired-period-s", "1",
+                       "--learning-rates", "0.5"]) == 0  # fmt: skip
+    trial = tmp_path / "trial.csv"
+    times = np.linspace(0.0, 1.0, 11)
+    trial.write_text(
+        "time_s,u\n" + "".join(f"{t!r},{float(np.sin(t))!r}\n" for t in times.tolist())
+    )
+    assert learn_main(["add", str(folder), str(trial)]) == 0
+    capsys.readouterr()
+    expect_bad_input(["plot", folder], capsys, "is a 'scilc learn' folder")
+
+
+def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
+    from scilc_drake.cli import build_parser
+
+    text = build_parser().format_help()
+    assert "learn" in text and "``" not in text and ":class:" not in text
+    expect_bad_input(["nonsense"], capsys, "'learn'")
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.cli", "learn", "--help"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and "init" in result.stdout
