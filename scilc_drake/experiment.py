@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -539,6 +540,9 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
     the checkpoint itself). Every file is checked; a damaged one is named.
     """
     out = Path(out)
+    if not out.is_dir():
+        what = "does not exist" if not os.path.lexists(out) else "is not a folder"
+        raise InputError(f"cannot resume: {out} {what}")
     scenario_path, checkpoint_path = out / SCENARIO_FILE, out / CHECKPOINT
     for path in (scenario_path, checkpoint_path):
         if not path.is_file():

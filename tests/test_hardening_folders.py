@@ -302,3 +302,9 @@ def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
         text=True,
     )
     assert result.returncode == 0 and "init" in result.stdout
+
+
+def test_resume_of_a_file_says_it_is_not_a_folder(tmp_path, capsys):
+    path = tmp_path / "a_file"
+    path.write_text("")
+    expect_bad_input(["sim1", "--resume", path], capsys, "is not a folder")
