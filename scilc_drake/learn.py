@@ -1,21 +1,29 @@
-"""``scilc learn``: ILC between a real robot's trials, from files; no simulator.
+"""scilc learn: ILC between a real robot's trials, from files; no simulator.
 
 The robot's own controller plays a signal and logs the trial; this tool reads
 the log and writes the next signal. A learning folder holds the learning
-state of :class:`~scilc_drake.ilc.PeriodVaryingILC` on disk:
+state of PeriodVaryingILC (scilc_drake.ilc) on disk:
 
     DIR/settings.yaml      what was given to `init` (format_version, Td, beta, ...)
     DIR/states/000.npz     the state before the first trial; NNN.npz after trial
-                           NNN (signal and learning-term histories, and the
-                           summary records so far): the highest is the current
+                           NNN (three digits or more: 1000.npz follows 999.npz;
+                           signal and learning-term histories, and the summary
+                           records so far): the highest is the current
     DIR/summary.json       the same schema as `scilc sim1`'s (a view of it)
+    DIR/.lock              held by the verb that writes the folder
 
 `add` commits by writing the next states/NNN.npz atomically (a kill at any
 moment leaves the old or the new state, never a mix); `undo` removes the last
-one. This module imports no Drake: a robot PC does not pay for it.
+one. Every verb that writes the folder (init, add, undo, and play/show when
+they repair summary.json) holds the folder's lock for its whole
+read-modify-write: a second writer at the same time is refused in one line
+(exit 2) and changes nothing. Every file read is checked to be a regular file
+of a bounded size before it is opened for reading, and every array is bounded
+(half this machine's memory, like the runs) before it is allocated. This
+module imports no Drake: a robot PC does not pay for it.
 
     scilc learn init DIR --desired-period-s TD --learning-rates B0,B1,...
-    scilc learn play DIR --period-s T [--rate-hz R] --out FILE.csv
+    scilc learn play DIR --period-s T [--rate-hz R] --out FILE.csv [--force]
     scilc learn add  DIR TRIAL.csv
     scilc learn undo DIR
     scilc learn show DIR
@@ -24,11 +32,18 @@ one. This module imports no Drake: a robot PC does not pay for it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
+import io
 import json
+import math
 import os
+import re
+import stat
 import sys
 import time
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -43,18 +58,188 @@ from scilc_drake.ilc import (
     PeriodVaryingILC,
     make_alignment,
 )
-from scilc_drake.results import atomic_write, error_metrics, write_json, write_text
+from scilc_drake.results import (
+    LOCK_FILE,
+    RunFolderError,
+    RunFolderLock,
+    atomic_write,
+    error_metrics,
+)
 
 FORMAT_VERSION = 1
 SETTINGS_FILE = "settings.yaml"
 STATES_FOLDER = "states"
 SUMMARY_FILE = "summary.json"
 LAWS = ("d-type", "eq27", "impedance-inverse")
+METHODS = tuple(  # 'phase' needs each trial's phase signal, which trial files lack
+    name
+    for name, alignment in ALIGNMENTS.items()
+    if not getattr(alignment, "needs_phase_signal", False)
+)
 PAUSE_ENV = "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S"  # tests: a window to kill -9 in
+CHANNEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")  # a CSV/npz-safe name
+CHANNEL_RULE = "a letter or _, then letters, digits, _ . or -, at most 64 characters"
+# Sizes, bounded before anything is allocated. The runs allow half the
+# machine's physical memory (scenarios.MEMORY_FRACTION); re-derived here, as
+# scenarios imports Drake.
+MEMORY_FRACTION = 0.5
+MAX_ROWS = 10_000_000  # of a trial file and of a played signal
+MAX_GRID_POINTS = 1_000_000
+CSV_CELL_BYTES = 32  # a number as text and its comma (repr(float): <= 24 chars)
+CSV_READ_FACTOR = 6  # the file, its text, the table: bytes per byte of a CSV
+WORK_BYTES_PER_CELL = 64  # a trial's or a played signal's float and its copies
+STATE_COPIES = 6  # the two histories (m+1, N, dim), held ~3 times during an add
+SETTINGS_MAX_BYTES = 1 << 20
+NPZ_MEMBER_OVERHEAD = 4096  # a member's zip entry and .npy header
 
 
 class LearnError(InputError):
     """Bad input to `scilc learn`: one line, exit 2, the folder untouched."""
+
+
+# ---- sizes and files -------------------------------------------------------------
+def physical_memory_bytes() -> float:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # not POSIX: assume 8 GiB
+        return 8.0 * 2**30
+
+
+def memory_budget() -> float:
+    return MEMORY_FRACTION * physical_memory_bytes()
+
+
+def _check_memory(needed: float, what: str) -> None:
+    available = memory_budget()
+    if needed > available:
+        raise LearnError(
+            f"{what} needs ~{needed / 1e9:.3g} GB; at most {available / 1e9:.3g} GB "
+            "(half this machine's memory) are allowed"
+        )
+
+
+def _kind(mode: int) -> str:
+    """What a file is (a folder, a FIFO, ...), for a message."""
+    for test, name in (
+        (stat.S_ISREG, "a regular file"),
+        (stat.S_ISDIR, "a folder"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISLNK, "a symbolic link"),
+    ):
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _reason(error: BaseException) -> str:
+    text = getattr(error, "strerror", None) or str(error) or type(error).__name__
+    return " ".join(str(text).split())[:200]
+
+
+def read_regular(path: Path, what: str, max_bytes: float, missing: str = "") -> bytes:
+    """The bytes of ``path``, a regular file of at most ``max_bytes``.
+
+    Checked before reading: a folder, FIFO or device is named as such (a FIFO
+    is never opened, so nothing hangs), a file too big is refused by its size.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise LearnError(missing or f"{what} not found: {path}") from None
+    except OSError as error:
+        raise LearnError(f"{what} {path} is unreadable ({_reason(error)})") from None
+    if not stat.S_ISREG(mode):
+        raise LearnError(f"{what} {path} is {_kind(mode)}, not a regular file")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as error:
+        raise LearnError(f"{what} {path} is unreadable ({_reason(error)})") from None
+    with os.fdopen(fd, "rb") as stream:
+        status = os.fstat(stream.fileno())
+        if not stat.S_ISREG(status.st_mode):  # replaced since the stat above
+            raise LearnError(
+                f"{what} {path} is {_kind(status.st_mode)}, not a regular file"
+            )
+        if status.st_size > max_bytes:
+            raise LearnError(
+                f"{what} {path} is {status.st_size:,} bytes; at most "
+                f"{int(max_bytes):,} are read"
+            )
+        try:
+            data = stream.read(int(max_bytes) + 1)
+        except OSError as error:
+            raise LearnError(
+                f"{what} {path} is unreadable ({_reason(error)})"
+            ) from None
+    if len(data) > max_bytes:  # it grew while read
+        raise LearnError(f"{what} {path} is over {int(max_bytes):,} bytes")
+    return data
+
+
+def npz_members(data: bytes, path: Path) -> dict[str, tuple[tuple, np.dtype]]:
+    """{name: (shape, dtype)} of an npz, from its .npy headers: nothing loaded."""
+    members = {}
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            for info in archive.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise LearnError(f"{path}: {info.filename!r} is not an array")
+                with archive.open(info) as stream:
+                    version = np.lib.format.read_magic(stream)
+                    if version == (1, 0):
+                        header = np.lib.format.read_array_header_1_0(stream)
+                    else:
+                        header = np.lib.format.read_array_header_2_0(stream)
+                shape, _, dtype = header
+                size = math.prod(shape) * dtype.itemsize
+                if info.file_size > size + NPZ_MEMBER_OVERHEAD:
+                    raise LearnError(
+                        f"{path}: {info.filename} holds {info.file_size:,} bytes "
+                        f"for an array of {size:,}"
+                    )
+                members[info.filename[: -len(".npy")]] = (tuple(shape), dtype)
+    except LearnError:
+        raise
+    except Exception as error:  # BadZipFile, ValueError (a bad header), EOFError
+        raise LearnError(f"{path} is unreadable ({_reason(error)})") from None
+    return members
+
+
+def _load_npz(data: bytes, path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+            return {name: arrays[name] for name in arrays.files}
+    except Exception as error:  # zipfile.BadZipFile, OSError, ValueError
+        raise LearnError(f"{path} is unreadable ({_reason(error)})") from None
+
+
+def _write(path: Path, write) -> None:
+    """atomic_write, an OSError (a full disk, a read-only folder) in one line."""
+    try:
+        atomic_write(path, write)
+    except OSError as error:
+        raise LearnError(f"cannot write {path} ({_reason(error)})") from None
+
+
+def _lock(folder: Path) -> RunFolderLock:
+    """The folder's lock, held by the verb that writes it; busy: one line."""
+    path = folder / LOCK_FILE
+    with contextlib.suppress(OSError):
+        mode = os.lstat(path).st_mode
+        if not stat.S_ISREG(mode):  # never opened: a FIFO would hang, a link lead
+            raise LearnError(f"{path} is {_kind(mode)}, not a lock file (remove it)")
+    try:
+        return RunFolderLock(folder)
+    except RunFolderError as error:
+        raise LearnError(
+            f"{error}; scilc learn changes a folder one command at a time: "
+            "try again when it has finished"
+        ) from None
+    except OSError as error:
+        raise LearnError(f"cannot lock {folder} ({_reason(error)})") from None
 
 
 # ---- settings --------------------------------------------------------------------
@@ -68,6 +253,92 @@ def _numbers(text: str, label: str) -> list[float]:
     if not values or not all(np.isfinite(values)):
         raise LearnError(f"{label} must be finite numbers, got {text!r}")
     return values
+
+
+def _is_number(value) -> bool:
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )
+
+
+def check_channels(channels) -> list[str]:
+    if not isinstance(channels, list) or not channels:
+        raise LearnError(f"--channels needs at least one name, got {channels!r}")
+    for name in channels:
+        if not isinstance(name, str) or not CHANNEL_NAME.fullmatch(name):
+            raise LearnError(
+                f"--channels: {name!r} is not a channel name ({CHANNEL_RULE})"
+            )
+    if "time_s" in channels or len(set(channels)) != len(channels):
+        raise LearnError(
+            f"--channels must be distinct names other than time_s, got {channels!r}"
+        )
+    return channels
+
+
+def check_settings(settings: dict) -> PeriodVaryingILC:
+    """Everything a later verb needs of the settings, checked (the same checks
+    for `init`'s options and for a settings.yaml read back), sizes before any
+    allocation; the learner they make."""
+    channels = check_channels(settings.get("channels"))
+    n = len(channels)
+    td, step = settings.get("desired_period_s"), settings.get("grid_step_s")
+    for option, value in (("--desired-period-s", td), ("--grid-step-s", step)):
+        if not _is_number(value) or value <= 0:
+            raise LearnError(f"{option} must be positive, got {value!r}")
+    if step >= td / 2:
+        raise LearnError("--grid-step-s must be well below --desired-period-s")
+    if td / step > MAX_GRID_POINTS:
+        raise LearnError("--grid-step-s gives more than a million grid points")
+    rates = settings.get("learning_rates")
+    if (
+        not isinstance(rates, list)
+        or not rates
+        or not all(_is_number(rate) and rate >= 0 for rate in rates)
+    ):
+        raise LearnError(f"--learning-rates must be numbers >= 0, got {rates!r}")
+    if settings.get("memory_m", len(rates) - 1) != len(rates) - 1:
+        raise LearnError("memory_m is not the number of learning rates - 1")
+    if settings.get("method") not in METHODS:
+        raise LearnError(f"--method must be one of {', '.join(METHODS)}")
+    if settings.get("law") not in LAWS:
+        raise LearnError(f"--law must be one of {', '.join(LAWS)}")
+    grid = LearningGrid.from_step(float(td), float(step))  # no array yet
+    _check_memory(
+        8.0 * grid.num_points * n * len(rates) * STATE_COPIES,
+        f"the learning state ({grid.num_points:,} grid points x {n} channel(s) x "
+        f"{len(rates)} learning rates)",
+    )
+    cutoff = settings.get("filter_cutoff_hz")
+    nyquist = 0.5 / grid.step_s
+    if cutoff is not None and not (_is_number(cutoff) and 0 < cutoff < nyquist):
+        raise LearnError(
+            f"--filter-cutoff-hz must be positive and below the grid's Nyquist "
+            f"frequency 1/(2 grid step) = {nyquist:.6g} Hz, got {cutoff!r}"
+        )
+    gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
+    for name in gains if settings["law"] == "impedance-inverse" else ():
+        values = settings.get(name)
+        option = f"--{name.replace('_', '-')}"
+        if values is None:
+            raise LearnError(f"--law impedance-inverse needs {option}")
+        if (
+            not isinstance(values, list)
+            or len(values) != n
+            or not all(_is_number(v) and v > 0 for v in values)
+        ):
+            raise LearnError(f"{option} needs {n} positive values")
+    cb = settings.get("system_CB")
+    if cb is not None and (
+        not isinstance(cb, list) or len(cb) != n or not all(map(_is_number, cb))
+    ):
+        raise LearnError(f"--cb needs 1 or {n} values")
+    try:
+        return make_ilc(settings)
+    except (ValueError, TypeError, np.linalg.LinAlgError) as error:
+        raise LearnError(_reason(error)) from None
 
 
 def make_ilc(settings: dict) -> PeriodVaryingILC:
@@ -88,20 +359,27 @@ def make_ilc(settings: dict) -> PeriodVaryingILC:
 
 
 def read_settings(folder: Path) -> dict:
-    import yaml
+    from scilc_drake.yaml_safety import load_yaml
 
-    if not folder.is_dir():
-        raise LearnError(f"{folder} is not a learning folder (no such folder)")
-    path = folder / SETTINGS_FILE
     try:
-        settings = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
+        mode = os.stat(folder).st_mode
+    except OSError:
         raise LearnError(
-            f"{folder} is not a learning folder ({path} is missing)"
+            f"{folder} is not a learning folder (no such folder)"
         ) from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        reason = " ".join(str(error).split())[:200]
-        raise LearnError(f"{path} is unreadable ({reason})") from None
+    if not stat.S_ISDIR(mode):
+        raise LearnError(f"{folder} is not a learning folder (it is {_kind(mode)})")
+    path = folder / SETTINGS_FILE
+    data = read_regular(
+        path,
+        "settings",
+        SETTINGS_MAX_BYTES,
+        missing=f"{folder} is not a learning folder ({path} is missing)",
+    )
+    try:
+        settings = load_yaml(data.decode(), label=str(path))
+    except (UnicodeDecodeError, InputError) as error:
+        raise LearnError(f"{path} is unreadable ({_reason(error)})") from None
     if not isinstance(settings, dict):
         raise LearnError(f"{path} is not a settings mapping")
     version = settings.get("format_version")
@@ -111,10 +389,8 @@ def read_settings(folder: Path) -> dict:
             f"up to {FORMAT_VERSION} (a newer scilc wrote it)"
         )
     try:
-        make_ilc(settings)
-        channels = settings["channels"]
-        assert isinstance(channels, list) and channels
-    except (KeyError, TypeError, ValueError, AssertionError) as error:
+        check_settings(settings)
+    except LearnError as error:
         raise LearnError(f"{path} is damaged ({error})") from None
     return settings
 
@@ -124,102 +400,166 @@ def _state_path(folder: Path, index: int) -> Path:
     return folder / STATES_FOLDER / f"{index:03d}.npz"
 
 
-def _state_indices(folder: Path) -> list[int]:
-    names = (folder / STATES_FOLDER).glob("[0-9][0-9][0-9].npz")
-    return sorted(int(path.stem) for path in names)
+def _state_index(name: str) -> int | None:
+    """NNN of a state file's name (three digits or more, as _state_path writes)."""
+    stem, dot, suffix = name.partition(".")
+    if dot and suffix == "npz" and stem.isascii() and stem.isdigit():
+        index = int(stem)
+        if f"{index:03d}" == stem:
+            return index
+    return None
+
+
+def state_indices(folder: Path) -> list[int]:
+    """The indices of the folder's states, sorted numerically (999 < 1000)."""
+    try:
+        with os.scandir(folder / STATES_FOLDER) as entries:
+            found = [_state_index(entry.name) for entry in entries]
+    except FileNotFoundError:
+        return []
+    except OSError as error:
+        raise LearnError(
+            f"{folder / STATES_FOLDER} is unreadable ({_reason(error)})"
+        ) from None
+    return sorted(index for index in found if index is not None)
+
+
+def _summary_text(summary: dict) -> str:
+    """summary.json's text; never NaN or Infinity (JSON has neither)."""
+    try:
+        return json.dumps(summary, indent=2, allow_nan=False) + "\n"
+    except ValueError:
+        raise LearnError(
+            "the learning summary holds a number that is not finite (NaN or "
+            "infinity); 'scilc learn undo' drops the trial that brought it"
+        ) from None
 
 
 def write_state(folder: Path, index: int, state: LearningState, summary: dict) -> None:
+    text = json.dumps(summary, allow_nan=False)
+
     def save(stream):
         np.savez(
             stream,
             signal_history=state.signal_history,
             term_history=state.term_history,
             iteration=np.array(state.iteration),
-            summary_json=np.array(json.dumps(summary)),
+            summary_json=np.array(text),
         )
 
     pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
     if pause > 0:
         time.sleep(pause)
-    atomic_write(_state_path(folder, index), save)
+    _write(_state_path(folder, index), save)
 
 
-def read_state(folder: Path) -> tuple[int, LearningState, dict]:
-    """(index, state, summary) of the folder's current state."""
-    indices = _state_indices(folder)
+def read_state(
+    folder: Path, settings: dict, below: int | None = None
+) -> tuple[int, LearningState, dict]:
+    """(index, state, summary) of the folder's current state (or the last one
+    before index ``below``), its arrays' shapes checked against the settings
+    before they are loaded."""
+    indices = [i for i in state_indices(folder) if below is None or i < below]
     if not indices:
         raise LearnError(f"{folder} has no learning state ({STATES_FOLDER}/ is empty)")
     path = _state_path(folder, indices[-1])
-    try:
-        with np.load(path) as data:
-            state = LearningState(
-                data["signal_history"], data["term_history"], int(data["iteration"])
+    grid = LearningGrid.from_step(settings["desired_period_s"], settings["grid_step_s"])
+    history = (
+        len(settings["learning_rates"]),
+        grid.num_points,
+        len(settings["channels"]),
+    )
+    data = read_regular(path, "state", memory_budget())
+    members = npz_members(data, path)
+    expected = {"signal_history": history, "term_history": history, "iteration": ()}
+    for name, shape in expected.items():
+        if name not in members or members[name][0] != shape:
+            raise LearnError(
+                f"{path} is damaged ({name} is not an array of shape {shape})"
             )
-            summary = json.loads(str(data["summary_json"]))
-    except Exception as error:  # zipfile.BadZipFile, OSError, KeyError, ValueError
-        raise LearnError(f"{path} is unreadable ({error})") from None
+    if members.get("summary_json", ((None,), None))[0] != ():
+        raise LearnError(f"{path} is damaged (no summary)")
+    arrays = _load_npz(data, path)
+    try:
+        state = LearningState(
+            np.asarray(arrays["signal_history"], float),
+            np.asarray(arrays["term_history"], float),
+            int(arrays["iteration"]),
+        )
+        summary = json.loads(str(arrays["summary_json"]))
+        assert isinstance(summary, dict) and isinstance(summary["iterations"], list)
+    except Exception as error:  # ValueError, TypeError, KeyError, AssertionError
+        raise LearnError(f"{path} is damaged ({_reason(error)})") from None
     return indices[-1], state, summary
 
 
 def _sync_summary(folder: Path, summary: dict) -> None:
     """summary.json is a view of the current state (repaired after a kill)."""
     path = folder / SUMMARY_FILE
-    text = json.dumps(summary, indent=2) + "\n"
+    text = _summary_text(summary)
+    if _reads_as(path, text):
+        return
+    _write(path, lambda stream: stream.write(text.encode()))
+
+
+def _reads_as(path: Path, text: str) -> bool:
+    """Whether ``path`` is a regular file holding ``text`` (read only if it may)."""
+    expected = text.encode()
     try:
-        if path.read_text() == text:
-            return
-    except OSError:
-        pass
-    write_json(path, summary)
+        return read_regular(path, "summary", len(expected)) == expected
+    except LearnError:  # missing, not a regular file, another size
+        return False
+
+
+def _repair_summary(folder: Path, settings: dict, summary: dict) -> None:
+    """play/show: rewrite a summary.json a kill left behind, under the lock.
+
+    Skipped while another command holds the lock (it syncs the summary
+    itself) or when the folder cannot be locked (read-only): these verbs read.
+    """
+    if _reads_as(folder / SUMMARY_FILE, _summary_text(summary)):
+        return
+    try:
+        lock = _lock(folder)
+    except LearnError:
+        return
+    try:
+        _, _, summary = read_state(folder, settings)  # the current one, locked
+        _sync_summary(folder, summary)
+    finally:
+        lock.release()
 
 
 # ---- time series files -----------------------------------------------------------
-def read_series(path: Path, channels: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """(times (n,), values (n, channels)) of a CSV or .npz trial log.
+def _trial_limit(path: Path, channels: list[str]) -> float:
+    """The largest trial file read: MAX_ROWS rows of time and every channel."""
+    cells = MAX_ROWS * (len(channels) + 1)
+    if path.suffix.lower() == ".npz":
+        return cells * 8 + (len(channels) + 1) * NPZ_MEMBER_OVERHEAD
+    return cells * CSV_CELL_BYTES + SETTINGS_MAX_BYTES  # and a header row
+
+
+def read_series(
+    path: Path, channels: list[str], what: str = "trial file"
+) -> tuple[np.ndarray, np.ndarray, bytes]:
+    """(times (n,), values (n, channels), the file's bytes) of a CSV or .npz log.
 
     CSV: a header row ``time_s,NAME,...`` (the folder's channels, any order),
-    commas between numbers. npz: arrays ``time_s`` and one per channel.
+    commas between numbers. npz: 1-D arrays ``time_s`` and one per channel, of
+    one length. Sizes are bounded before anything is allocated: the file's
+    bytes, an npz member's shape (read from its header), and the rows.
     """
-    if not path.is_file():
-        raise LearnError(f"trial file not found: {path}")
-    if path.suffix.lower() == ".npz":
-        try:
-            with np.load(path) as data:
-                columns = {name: np.asarray(data[name], float) for name in data.files}
-        except Exception as error:
-            raise LearnError(f"{path} is unreadable ({error})") from None
-        header = list(columns)
-        if "time_s" not in columns:
-            raise LearnError(f"{path}: no time_s array (it has {', '.join(header)})")
-        table = None
-    else:
-        try:
-            lines = [line for line in path.read_text().splitlines() if line.strip()]
-        except (OSError, UnicodeDecodeError) as error:
-            raise LearnError(f"{path} is unreadable ({error})") from None
-        if not lines:
-            raise LearnError(f"{path} is empty")
-        header = [name.strip() for name in lines[0].split(",")]
-        if len(header) == 1 and any(mark in lines[0] for mark in ";\t| "):
-            raise LearnError(f"{path}: the columns must be separated by commas")
-        if header[0] != "time_s":
-            raise LearnError(
-                f"{path}: no header row starting with time_s (got {lines[0][:60]!r})"
-            )
-        if "" in header:
-            raise LearnError(f"{path}: an empty column name (a trailing comma?)")
-        try:
-            table = np.array(
-                [[float(cell) for cell in line.split(",")] for line in lines[1:]]
-            )
-        except ValueError:
-            raise LearnError(f"{path}: a value that is not a number") from None
-        if table.size and (table.ndim != 2 or table.shape[1] != len(header)):
-            raise LearnError(f"{path}: every row needs {len(header)} values")
-        columns = (
-            {name: table[:, k] for k, name in enumerate(header)} if table.size else {}
-        )
+    limit = _trial_limit(path, channels)
+    npz = path.suffix.lower() == ".npz"
+    try:
+        size = os.stat(path).st_size
+    except OSError:
+        size = 0  # read_regular says why
+    if size <= limit:  # (over it: read_regular says so)
+        factor = 2 if npz else CSV_READ_FACTOR  # the bytes, the arrays (the text)
+        _check_memory(factor * size, f"reading {path} ({size:,} bytes)")
+    data = read_regular(path, what, limit)
+    header, columns = (_npz_columns if npz else _csv_columns)(path, data, channels)
     unknown = [name for name in header if name != "time_s" and name not in channels]
     missing = [name for name in channels if name not in header]
     if unknown or missing:
@@ -233,6 +573,12 @@ def read_series(path: Path, channels: list[str]) -> tuple[np.ndarray, np.ndarray
     times = columns.get("time_s", np.array([]))
     if times.size < 2:
         raise LearnError(f"{path}: a trial needs at least two samples")
+    if times.size > MAX_ROWS:
+        raise LearnError(f"{path}: {times.size:,} rows; at most {MAX_ROWS:,}")
+    _check_memory(
+        times.size * (len(channels) + 1) * WORK_BYTES_PER_CELL,
+        f"learning from {path} ({times.size:,} rows x {len(channels)} channel(s))",
+    )
     values = np.column_stack([columns[name] for name in channels])
     if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
         raise LearnError(f"{path}: NaN or infinite values")
@@ -241,16 +587,117 @@ def read_series(path: Path, channels: list[str]) -> tuple[np.ndarray, np.ndarray
     if np.any(np.diff(times) <= 0):
         k = int(np.argmax(np.diff(times) <= 0))
         raise LearnError(f"{path}: time_s must increase strictly (row {k + 2})")
-    return times, values
+    return times, values, data
+
+
+def _npz_columns(path: Path, data: bytes, channels: list[str]):
+    members = npz_members(data, path)
+    header = list(members)
+    if "time_s" not in members:
+        raise LearnError(f"{path}: no time_s array (it has {', '.join(header)})")
+    if any(name != "time_s" and name not in channels for name in header):
+        return header, {}  # read_series names the unknown ones
+    rows = members["time_s"][0]
+    for name, (shape, dtype) in members.items():
+        if len(shape) != 1:
+            raise LearnError(
+                f"{path}: {name} must be a 1-D array, it has shape {shape}"
+            )
+        if dtype.kind not in "iuf":
+            raise LearnError(f"{path}: {name} is not an array of numbers ({dtype})")
+        if shape[0] > MAX_ROWS:
+            raise LearnError(
+                f"{path}: {name} has {shape[0]:,} rows; at most {MAX_ROWS:,}"
+            )
+        if shape != rows:
+            raise LearnError(
+                f"{path}: {name} has {shape[0]} values, time_s has {rows[0]}"
+            )
+    arrays = _load_npz(data, path)
+    return header, {name: np.asarray(a, float) for name, a in arrays.items()}
+
+
+def _csv_columns(path: Path, data: bytes, channels: list[str]):
+    del channels  # the header names them; read_series compares
+    try:
+        text = data.decode()
+    except UnicodeDecodeError as error:
+        raise LearnError(f"{path} is unreadable ({_reason(error)})") from None
+    del data
+    first = next((line for line in io.StringIO(text) if line.strip()), None)
+    if first is None:
+        raise LearnError(f"{path} is empty")
+    first = first.rstrip("\r\n")
+    header = [name.strip() for name in first.split(",")]
+    if len(header) == 1 and any(mark in first for mark in ";\t| "):
+        raise LearnError(f"{path}: the columns must be separated by commas")
+    if header[0] != "time_s":
+        raise LearnError(
+            f"{path}: no header row starting with time_s (got {first[:60]!r})"
+        )
+    if "" in header:
+        raise LearnError(f"{path}: an empty column name (a trailing comma?)")
+
+    def rows():  # the data rows, blank lines skipped
+        lines = (line for line in io.StringIO(text) if line.strip())
+        next(lines)
+        return lines
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            table = np.loadtxt(
+                rows(), delimiter=",", comments=None, ndmin=2, dtype=float
+            )
+    except ValueError as error:
+        raise LearnError(_csv_error(path, rows(), len(header), error)) from None
+    if table.size and table.shape[1] != len(header):
+        raise LearnError(f"{path}: every row needs {len(header)} values (row 2)")
+    columns = {name: table[:, k] for k, name in enumerate(header)} if table.size else {}
+    return header, columns
+
+
+def _csv_error(path: Path, lines, width: int, error: ValueError) -> str:
+    """The first bad row's message (np.loadtxt's is about its own row count)."""
+    for row, line in enumerate(lines, start=2):
+        cells = line.split(",")
+        if len(cells) != width:
+            return (
+                f"{path}: every row needs {width} values (row {row} has {len(cells)})"
+            )
+        for cell in cells:
+            try:
+                float(cell)
+            except ValueError:
+                return f"{path}: a value that is not a number (row {row}: {cell.strip()[:40]!r})"
+    return f"{path}: a value that is not a number ({_reason(error)})"
 
 
 def write_series(path: Path, times, values, channels: list[str]) -> None:
-    rows = ["time_s," + ",".join(channels)]
-    rows += [
-        ",".join(repr(float(x)) for x in (t, *row))
-        for t, row in zip(times, np.atleast_2d(values), strict=True)
-    ]  # repr: a float read back is the float written
-    write_text(path, "\n".join(rows) + "\n")
+    """The CSV play writes, streamed (no text of the whole table in memory)."""
+    values = np.asarray(values, float).reshape(len(times), -1)
+
+    def write(stream):
+        stream.write(("time_s," + ",".join(channels) + "\n").encode())
+        for start in range(0, len(times), 10_000):
+            rows = [
+                ",".join(repr(float(x)) for x in (t, *row))
+                for t, row in zip(
+                    times[start : start + 10_000],
+                    values[start : start + 10_000],
+                    strict=True,
+                )
+            ]  # repr: a float read back is the float written
+            stream.write(("\n".join(rows) + "\n").encode())
+
+    _write(path, write)
+
+
+def _finite_state(state: LearningState) -> bool:
+    return bool(
+        np.all(np.isfinite(state.signal_history))
+        and np.all(np.isfinite(state.term_history))
+    )
 
 
 # ---- the verbs -------------------------------------------------------------------
@@ -269,32 +716,24 @@ def _bound(settings: dict) -> float | None:
     cb = settings.get("system_CB")
     if cb is None:
         return None
-    return float(make_ilc(settings).law.bound(np.diag(cb)))
+    bound = float(make_ilc(settings).law.bound(np.diag(cb)))
+    return bound if math.isfinite(bound) else None
 
 
-def init(args) -> str:
-    folder = args.folder
-    if folder.exists() and any(folder.iterdir()) and not args.force:
-        raise LearnError(f"{folder} is not empty; choose a new folder or add --force")
+def _settings_from(args) -> dict:
+    """init's options as settings (their syntax; check_settings does the rest)."""
     rates = _numbers(args.learning_rates, "--learning-rates")
     if any(rate < 0 for rate in rates):
         raise LearnError(f"--learning-rates must be >= 0, got {args.learning_rates}")
+    if args.memory_m is not None and args.memory_m < 0:
+        raise LearnError(f"--memory-m must be >= 0, got {args.memory_m}")
     if args.memory_m is not None and len(rates) != args.memory_m + 1:
         raise LearnError(
             f"--learning-rates needs m + 1 = {args.memory_m + 1} entries for "
             f"--memory-m {args.memory_m}, got {len(rates)}"
         )
-    for label, value in (("--desired-period-s", args.desired_period_s),
-                         ("--grid-step-s", args.grid_step_s)):  # fmt: skip
-        if not np.isfinite(value) or value <= 0:
-            raise LearnError(f"{label} must be positive, got {value}")
-    if args.grid_step_s >= args.desired_period_s / 2:
-        raise LearnError("--grid-step-s must be well below --desired-period-s")
-    if args.desired_period_s / args.grid_step_s > 1e6:
-        raise LearnError("--grid-step-s gives more than a million grid points")
-    channels = [name.strip() for name in (args.channels or "u").split(",")]
-    if not all(channels) or "time_s" in channels or len(set(channels)) != len(channels):
-        raise LearnError(f"--channels must be distinct names, got {args.channels!r}")
+    text = "u" if args.channels is None else args.channels
+    channels = check_channels([name.strip() for name in text.split(",")])
     settings = {
         "format_version": FORMAT_VERSION,
         "desired_period_s": float(args.desired_period_s),
@@ -310,47 +749,152 @@ def init(args) -> str:
     n = len(channels)
     if args.law == "impedance-inverse":
         for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+            option = f"--{name.replace('_', '-')}"
             text = getattr(args, name)
             if text is None:
-                raise LearnError(
-                    f"--law impedance-inverse needs --{name.replace('_', '-')}"
-                )
-            values = _numbers(text, f"--{name.replace('_', '-')}")
-            if len(values) != n or any(v <= 0 for v in values):
-                raise LearnError(
-                    f"--{name.replace('_', '-')} needs {n} positive values"
-                )
-            settings[name] = values
+                raise LearnError(f"--law impedance-inverse needs {option}")
+            settings[name] = _numbers(text, option)
     if args.cb is not None:
         cb = _numbers(args.cb, "--cb")
         settings["system_CB"] = cb * n if len(cb) == 1 else cb
-        if len(settings["system_CB"]) != n:
-            raise LearnError(f"--cb needs 1 or {n} values")
+    return settings
+
+
+def _check_init_target(folder: Path, force: bool) -> None:
     try:
-        ilc = make_ilc(settings)
-    except ValueError as error:
-        raise LearnError(str(error)) from None
+        mode = os.stat(folder).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as error:
+        raise LearnError(f"cannot use {folder} ({_reason(error)})") from None
+    if not stat.S_ISDIR(mode):
+        raise LearnError(f"{folder} is {_kind(mode)}, not a folder; choose a folder")
+    try:
+        names = {entry.name for entry in os.scandir(folder)} - {LOCK_FILE}
+    except OSError as error:
+        raise LearnError(f"cannot use {folder} ({_reason(error)})") from None
+    if names and not force:
+        raise LearnError(f"{folder} is not empty; choose a new folder or add --force")
+
+
+def _make_folder(folder: Path) -> list[Path]:
+    """Make ``folder`` and its missing parents; the ones made, innermost first."""
+    made, path = [], folder
+    while not os.path.lexists(path) and path != path.parent:
+        made.append(path)
+        path = path.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        _remove_made(folder, made)
+        raise LearnError(f"cannot make {folder} ({_reason(error)})") from None
+    return made
+
+
+def _remove_written(folder: Path) -> None:
+    """What `init` writes and nothing else: settings.yaml, summary.json,
+    states/NNN.npz (files or links, never what a link points to), then
+    states/ if that leaves it empty."""
+    for name in (SETTINGS_FILE, SUMMARY_FILE):
+        path = folder / name
+        if path.is_symlink() or path.is_file():
+            path.unlink()
+    states = folder / STATES_FOLDER
+    if states.is_symlink() or not states.is_dir():
+        return
+    for index in state_indices(folder):
+        path = _state_path(folder, index)
+        if path.is_symlink() or path.is_file():
+            path.unlink()
+    with contextlib.suppress(OSError):
+        states.rmdir()
+
+
+def _remove_made(folder: Path, made: list[Path]) -> None:
+    """A failed init: what it wrote, its lock and the folders it made, if empty."""
+    if not made:
+        return
+    with contextlib.suppress(OSError):
+        _remove_written(folder)
+        (folder / LOCK_FILE).unlink(missing_ok=True)
+    for path in made:  # innermost first
+        try:
+            path.rmdir()
+        except OSError:
+            return
+
+
+def init(args) -> str:
+    folder = args.folder
+    _check_init_target(folder, args.force)  # early: before reading anything
+    settings = _settings_from(args)
+    ilc = check_settings(settings)
+    channels, n = settings["channels"], len(settings["channels"])
     if args.first is not None:
-        times, values = read_series(args.first, channels)
-        first = make_alignment("stretch").to_grid(ilc.grid, times, values, times[-1])[0]
+        times, values, _ = read_series(args.first, channels, "--first file")
+        with np.errstate(all="ignore"):
+            first = make_alignment("stretch").to_grid(
+                ilc.grid, times, values, times[-1]
+            )[0]
+        if not np.all(np.isfinite(first)):
+            raise LearnError(f"{args.first}: its values overflow on the grid")
     else:
         first = np.zeros((ilc.grid.num_points, n))
+    summary = _initial_summary(settings)
     import yaml
 
-    folder.mkdir(parents=True, exist_ok=True)
-    for path in (folder / STATES_FOLDER).glob("*.npz"):  # --force: a new folder
-        path.unlink()
-    write_text(folder / SETTINGS_FILE, yaml.safe_dump(settings, sort_keys=False))
-    summary = _initial_summary(settings)
-    write_state(folder, 0, ilc.initial_state(first), summary)
-    _sync_summary(folder, summary)
+    settings_text = yaml.safe_dump(settings, sort_keys=False)
+    made = _make_folder(folder)
+    try:
+        lock = _lock(folder)
+        try:
+            _check_init_target(folder, args.force)  # again, now that it is ours
+            if args.force:
+                _remove_written(folder)
+            _write(folder / SETTINGS_FILE, lambda s: s.write(settings_text.encode()))
+            write_state(folder, 0, ilc.initial_state(first), summary)
+            _sync_summary(folder, summary)
+        finally:
+            lock.release()
+    except BaseException:
+        _remove_made(folder, made)  # a failed init leaves no folder it made
+        raise
     return f"learn: {folder} ready ({n} channel(s): {', '.join(channels)})"
+
+
+def _play_target(out: Path, folder: Path, force: bool) -> Path:
+    """The file play writes: never in the learning folder, never a folder,
+    device or FIFO (or a link to one), an existing file only with --force
+    (a link to one: the file it points to, replaced atomically)."""
+    try:
+        target, home = out.resolve(), folder.resolve()
+    except (OSError, RuntimeError) as error:  # a loop of links
+        raise LearnError(f"--out {out}: {_reason(error)}") from None
+    if target == home or home in target.parents:
+        raise LearnError(
+            f"--out {out} is inside the learning folder {folder}; write the "
+            "signal elsewhere"
+        )
+    try:
+        mode = os.stat(out).st_mode
+    except FileNotFoundError:
+        if os.path.islink(out):
+            raise LearnError(f"--out {out} is a symbolic link to nothing") from None
+        return out
+    except OSError as error:
+        raise LearnError(f"--out {out}: {_reason(error)}") from None
+    if not stat.S_ISREG(mode):
+        raise LearnError(
+            f"--out {out} is {_kind(mode)}, not a regular file; give a file name"
+        )
+    if not force:
+        raise LearnError(f"--out {out} exists; add --force to replace it")
+    return target
 
 
 def play(args) -> str:
     settings = read_settings(args.folder)
-    _, state, summary = read_state(args.folder)
-    _sync_summary(args.folder, summary)
+    _, state, summary = read_state(args.folder, settings)
     period = args.period_s
     if not np.isfinite(period) or period <= 0:
         raise LearnError(f"--period-s must be positive, got {period}")
@@ -360,21 +904,42 @@ def play(args) -> str:
     else:
         if not np.isfinite(args.rate_hz) or args.rate_hz <= 0:
             raise LearnError(f"--rate-hz must be positive, got {args.rate_hz}")
-        count = int(np.ceil(period * args.rate_hz - 1e-9))
-        if count > 10_000_000:
+        rows = period * args.rate_hz
+        if rows > MAX_ROWS:
             raise LearnError("--rate-hz gives more than ten million rows")
+        count = max(1, int(np.ceil(rows - 1e-9)))
+    n = len(settings["channels"])
+    _check_memory(
+        (count + 1) * (n + 1) * WORK_BYTES_PER_CELL,
+        f"the signal ({count + 1:,} rows x {n} channel(s))",
+    )
+    out = _play_target(args.out, args.folder, args.force)
+    _repair_summary(args.folder, settings, summary)
     times = np.linspace(0.0, period, count + 1)  # the last row at exactly T
-    values = ilc.signal_at(state, times, period)
-    write_series(args.out, times, values, settings["channels"])
+    with np.errstate(all="ignore"):
+        values = ilc.signal_at(state, times, period)
+    if not np.all(np.isfinite(values)):
+        raise LearnError(f"the signal for T = {period} s is not finite")
+    write_series(out, times, values, settings["channels"])
     return f"learn: {args.out} ({count + 1} rows, T = {period} s)"
 
 
 def add(args) -> str:
     folder = args.folder
     settings = read_settings(folder)
-    index, state, summary = read_state(folder)
-    times, values = read_series(args.trial, settings["channels"])
-    digest = hashlib.sha256(args.trial.read_bytes()).hexdigest()
+    lock = _lock(folder)
+    try:
+        return _add(args, settings)
+    finally:
+        lock.release()
+
+
+def _add(args, settings: dict) -> str:
+    folder = args.folder
+    index, state, summary = read_state(folder, settings)
+    times, values, data = read_series(args.trial, settings["channels"])
+    digest = hashlib.sha256(data).hexdigest()
+    del data
     records = summary["iterations"]
     if records and records[-1].get("trial_sha256") == digest and not args.force:
         raise LearnError(
@@ -384,13 +949,20 @@ def add(args) -> str:
     period = float(times[-1])
     ilc = make_ilc(settings)
     try:
-        new_state = ilc.update(state, times, values, period)  # eq. (23)
+        with np.errstate(all="ignore"):  # overflow: refused below, by its result
+            new_state = ilc.update(state, times, values, period)  # eq. (23)
+            metrics = error_metrics(values[:, 0] if values.shape[1] == 1 else values)
     except ValueError as error:
         raise LearnError(f"{args.trial}: {error}") from None
-    record = {"iteration": len(records) + 1, "period": period}
-    record.update(error_metrics(values[:, 0] if values.shape[1] == 1 else values))
+    if not (_finite_state(new_state) and all(map(math.isfinite, metrics.values()))):
+        raise LearnError(
+            f"{args.trial}: its values (largest {np.max(np.abs(values)):.3g}) are too "
+            "large: the next signal or its error metrics would not be finite"
+        )
+    record = {"iteration": len(records) + 1, "period": period, **metrics}
     record["trial_sha256"] = digest
     new_summary = {**summary, "iterations": [*records, record]}
+    _summary_text(new_summary)  # JSON-safe, before anything is written
     write_state(folder, index + 1, new_state, new_summary)  # the commit
     _sync_summary(folder, new_summary)
     return (
@@ -402,20 +974,28 @@ def add(args) -> str:
 
 def undo(args) -> str:
     settings = read_settings(args.folder)
-    del settings
-    index, _, summary = read_state(args.folder)
-    if index == 0:
-        raise LearnError(f"{args.folder} has no trial to undo")
-    _state_path(args.folder, index).unlink()
-    _, _, summary = read_state(args.folder)
-    _sync_summary(args.folder, summary)
+    lock = _lock(args.folder)
+    try:
+        index, _, _ = read_state(args.folder, settings)
+        if index == 0:
+            raise LearnError(f"{args.folder} has no trial to undo")
+        _, _, summary = read_state(args.folder, settings, below=index)
+        try:
+            _state_path(args.folder, index).unlink()
+        except OSError as error:
+            raise LearnError(
+                f"cannot remove {_state_path(args.folder, index)} ({_reason(error)})"
+            ) from None
+        _sync_summary(args.folder, summary)
+    finally:
+        lock.release()
     return f"learn: iteration {index} undone; {len(summary['iterations'])} remain"
 
 
 def show(args) -> str:
     settings = read_settings(args.folder)
-    _, state, summary = read_state(args.folder)
-    _sync_summary(args.folder, summary)
+    _, state, summary = read_state(args.folder, settings)
+    _repair_summary(args.folder, settings, summary)
     records = summary["iterations"]
     lines = [
         f"{args.folder}: {len(records)} iteration(s); method {settings['method']}, "
@@ -439,7 +1019,10 @@ def show(args) -> str:
 def build_parser() -> argparse.ArgumentParser:
     from scilc_drake.cli_common import _Parser, _path
 
-    parser = _Parser(prog="scilc learn", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="scilc learn",
+        description="ILC between a real robot's trials, from files; no simulator.",
+    )
     verbs = parser.add_subparsers(dest="verb", required=True, parser_class=_Parser)
     init_ = verbs.add_parser(
         "init",
@@ -464,12 +1047,7 @@ def build_parser() -> argparse.ArgumentParser:
     init_.add_argument("--memory-m", type=int, help="m, to check --learning-rates")
     init_.add_argument(
         "--method",
-        # 'phase' needs each trial's phase signal, which the trial files do not hold
-        choices=[
-            name
-            for name, alignment in ALIGNMENTS.items()
-            if not getattr(alignment, "needs_phase_signal", False)
-        ],
+        choices=METHODS,
         default="stretch",
         help="alignment of trials of varying length (default: stretch)",
     )
@@ -482,7 +1060,7 @@ def build_parser() -> argparse.ArgumentParser:
     init_.add_argument(
         "--channels",
         metavar="NAME,...",
-        help="the signal's channels (default: one, named u)",
+        help=f"the signal's channels (default: one, named u); a name is {CHANNEL_RULE}",
     )
     init_.add_argument(
         "--first",
@@ -507,14 +1085,20 @@ def build_parser() -> argparse.ArgumentParser:
     init_.add_argument(
         "--filter-cutoff-hz",
         type=float,
-        help="zero-phase low-pass before the derivative (Hz; default none)",
+        help="zero-phase low-pass before the derivative (Hz, above 0 and below "
+        "the grid's Nyquist frequency 1/(2 grid step); default none)",
     )
     init_.add_argument(
         "--cb",
         metavar="C,...",
         help="the plant's C B (diagonal), for the bound (24) in show",
     )
-    init_.add_argument("--force", action="store_true", help="replace a non-empty DIR")
+    init_.add_argument(
+        "--force",
+        action="store_true",
+        help="reuse a non-empty DIR: what scilc learn wrote in it is replaced, "
+        "other files are kept",
+    )
     play_ = verbs.add_parser(
         "play",
         help="write the signal for a trial of period T",
@@ -527,7 +1111,16 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="rows per second (default: the grid step scaled to T)",
     )
-    play_.add_argument("--out", type=_path, required=True, metavar="FILE.csv")
+    play_.add_argument(
+        "--out",
+        type=_path,
+        required=True,
+        metavar="FILE.csv",
+        help="the file to write, outside DIR (an existing one only with --force)",
+    )
+    play_.add_argument(
+        "--force", action="store_true", help="replace an existing --out file"
+    )
     add_ = verbs.add_parser(
         "add",
         help="learn from a logged trial",
@@ -555,14 +1148,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str]) -> int:
-    from scilc_drake.cli_common import EXIT_BAD_INPUT, UsageError
+    from scilc_drake.cli_common import EXIT_BAD_INPUT
 
     try:
         args = build_parser().parse_args(argv)
         handler = {"init": init, "play": play, "add": add, "undo": undo, "show": show}
         print(handler[args.verb](args))
         return 0
-    except (LearnError, UsageError) as error:
+    except InputError as error:  # LearnError, UsageError, RunFolderError, ...
         print(f"scilc learn: error: {' '.join(str(error).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # `scilc learn show DIR | head`: the reader left

@@ -129,7 +129,7 @@ def test_play_writes_the_signal_at_the_trials_pace(tmp_path, capsys):
     assert len(lines) == 1 + 401  # the grid's 400 intervals, scaled to T
     assert lines[1].startswith("0.0,") and lines[-1].startswith("3.7,")
     assert learn(["play", str(folder), "--period-s", "3.7", "--rate-hz", "10",
-                  "--out", str(out)]) == 0  # fmt: skip
+                  "--out", str(out), "--force"]) == 0  # fmt: skip
     rows = out.read_text().splitlines()[1:]
     assert len(rows) == 38 and rows[-1].startswith("3.7,")
 
