@@ -198,6 +198,9 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
       colour);
     - a ``<transmission>`` naming a joint the file does not hold (TALOS's
       arm): removed (no actuator is needed);
+    - a ``<limit>`` of zeros only (an exporter's placeholder: the double
+      pendulum's), and a continuous joint's lower/upper: removed (Drake would
+      hold the joint at 0);
     - ``<mimic>`` on a joint that does not move (TALOS's gripper: fixed
       joints) or that names a joint which does not exist or does not move:
       removed (continuous-time simulation drops the couplers anyway).
@@ -228,6 +231,7 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
         _repair_materials(root, changes)
         mimics = _repair_mimics(root, changes)
         _repair_transmissions(root, changes)
+        _repair_limits(root, changes)
     for parent in root.iter():
         for child in list(parent):
             tag = _local_tag(child)
@@ -409,6 +413,39 @@ def _repair_transmissions(root: ElementTree.Element, changes: list[str]) -> None
                 f"<transmission> {transmission.get('name')!r} removed: it names "
                 f"joint {missing[0]!r}, which the file does not hold"
             )
+
+
+def _repair_limits(root: ElementTree.Element, changes: list[str]) -> None:
+    """Limits Drake reads but the URDF does not mean (it would hold the joint at 0).
+
+    A ``<limit>`` whose every attribute is 0 (lower, upper, effort, velocity:
+    the placeholder CAD exporters write, the double pendulum's) is removed;
+    a continuous joint's lower/upper are dropped (URDF: it has no position
+    limits; Drake reads them).
+    """
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        for limit in joint.findall("limit"):
+            values = [limit.get(key, "0") for key in limit.attrib]
+            try:
+                placeholder = all(float(value) == 0.0 for value in values)
+            except ValueError:
+                continue
+            if placeholder and values:
+                joint.remove(limit)
+                changes.append(
+                    f"joint {name!r}: its <limit> is all zeros (an exporter's "
+                    "placeholder, it would hold the joint at 0): removed, unlimited"
+                )
+            elif joint.get("type") == "continuous" and (
+                "lower" in limit.attrib or "upper" in limit.attrib
+            ):
+                limit.attrib.pop("lower", None)
+                limit.attrib.pop("upper", None)
+                changes.append(
+                    f"continuous joint {name!r}: its lower/upper limits dropped "
+                    "(a continuous joint has none)"
+                )
 
 
 def _absolute_uri(uri: str, folder: Path) -> str:
