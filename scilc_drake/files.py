@@ -84,8 +84,8 @@ def read_user_file(
             )
         if status.st_size > max_bytes:
             raise InputError(
-                f"{what} {path} is {megabytes(status.st_size)}; at most "
-                f"{megabytes(max_bytes)} are read"
+                f"{what} {path} is {status.st_size:,} bytes; at most "
+                f"{max_bytes:,} ({megabytes(max_bytes)}) are read"
             )
         chunks, size = [], 0
         while size <= max_bytes:  # a file growing while it is read stays bounded

@@ -83,6 +83,25 @@ SEED_LIMIT = 2**32  # 0 <= seed < 2**32 (NumPy's default_rng takes any of them)
 INTEGRATOR_ACCURACY_RANGE = (1e-10, 1.0)
 
 
+def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") -> None:
+    """A rate whose period is a time in range: finite, in [1 / MAX_TIME_S,
+    1 / MIN_TIME_STEP_S] (or 0 when allowed); what a run can afford is
+    check_resources' call."""
+    if zero_allowed and value == 0:
+        return
+    low, high = 1.0 / MAX_TIME_S, 1.0 / MIN_TIME_STEP_S
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not np.isfinite(value)
+        or not low <= value <= high
+    ):
+        allowed = "0 or " if zero_allowed else ""
+        raise ScenarioError(
+            f"{name} must be {allowed}in [{low:g}, {high:g}] {unit}, got {value}"
+        )
+
+
 def check_time(name: str, value, minimum: float, zero_allowed: bool = False) -> None:
     """A time (s) that is finite and in [minimum, MAX_TIME_S] (or 0 when allowed)."""
     if zero_allowed and value == 0:
@@ -618,15 +637,9 @@ class ForceSensorSpec:
                 )
         if any(v < 0 for v in self.noise_std_n):
             raise ScenarioError("force_sensor.noise_std_n must be >= 0")
-        for name in ("rate_hz", "derivative_hz"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ScenarioError(
-                    f"force_sensor.{name} must be positive, got {value}"
-                )
-        if not np.isfinite(self.lowpass_hz) or self.lowpass_hz < 0:
-            raise ScenarioError(
-                f"force_sensor.lowpass_hz must be >= 0, got {self.lowpass_hz}"
+        for name in ("rate_hz", "derivative_hz", "lowpass_hz"):
+            check_rate(
+                f"force_sensor.{name}", getattr(self, name), name == "lowpass_hz", "Hz"
             )
 
 
@@ -730,10 +743,9 @@ class Sim2Settings(CommonScenario):
         n = self.task.dimension
         for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
             check_positive_diagonal(name, getattr(self, name), n)
-        for name in ("constraint_rate", "constraint_settle_s"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ScenarioError(f"{name} must be positive, got {value}")
+        check_rate("constraint_rate", self.constraint_rate)
+        check_rate("holding_rate", self.holding_rate)
+        check_time("constraint_settle_s", self.constraint_settle_s, MIN_TIME_STEP_S)
         if not 0 < self.holding_rate <= self.constraint_rate:
             raise ScenarioError(
                 f"holding_rate must be in (0, constraint_rate], got {self.holding_rate}"

@@ -5,12 +5,20 @@ long text, short messages. (1) scenario files go through those checks before
 Drake's loader. Later sections: the fields a scenario is refused for.
 """
 
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from scilc_drake.errors import InputError
-from scilc_drake.yaml_safety import MAX_NODES, check_yaml, load_yaml
+from scilc_drake.files import read_user_file
+from scilc_drake.scenarios import load_scenario, parse_scenario
+from scilc_drake.trajectories import MAX_CSV_BYTES, desired_from_csv
+from scilc_drake.yaml_safety import MAX_CHARS, MAX_NODES, check_yaml, load_yaml
+from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
 
 
 def alias_bomb(levels: int = 9, width: int = 9) -> str:
@@ -102,3 +110,279 @@ def test_plain_yaml_loads_as_safe_load_does():
     assert check_yaml(text, "ok.yaml") is None
     with pytest.raises(InputError, match="python/object"):
         load_yaml("!!python/object:os.system {}\n", "unsafe.yaml")
+
+
+# ---- (1) scenario files: checked before Drake's loader, errors cut --------------
+def show(simulation, text, tmp_path, capsys, fragment):
+    path = scenario_file(tmp_path, simulation, text)
+    started = time.monotonic()
+    expect_bad_input(
+        ["show-scenario", simulation, "--scenario", path], capsys, fragment
+    )
+    assert time.monotonic() - started < 5.0
+
+
+def test_an_alias_bomb_in_a_scenario_is_one_line_at_once(tmp_path, capsys):
+    show(
+        "sim1", alias_bomb(levels=7, width=8), tmp_path, capsys, "expands to more than"
+    )
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ("seed: 1\nmethod: stretch\nseed: 2\n", "duplicate key 'seed' at line 3"),
+        (
+            "period_knowledge: online\nonline_phase:\n  alpha: 0.5\n  alpha: 0.6\n",
+            "duplicate key 'alpha' at line 4 (first given at line 3)",
+        ),
+    ],
+)
+def test_a_duplicate_key_in_a_scenario_is_refused(text, fragment, tmp_path, capsys):
+    # Drake's loader alone keeps the last value silently (seed 2, alpha 0.6).
+    show("sim1", text, tmp_path, capsys, fragment)
+
+
+def test_drakes_error_text_is_cut(tmp_path, capsys):
+    keys = "".join(f"unknown_key_{i}: 1\n" for i in range(2000))
+    path = scenario_file(tmp_path, "sim1", keys)
+    status, _, err = run_cli(["show-scenario", "sim1", "--scenario", path], capsys)
+    assert status == 2
+    assert err.startswith(f"scilc: error: {path}: The fields ['unknown_key_0', ")
+    assert err.endswith("...\n") and len(err) == len(f"scilc: error: {path}: ") + 201
+
+
+# ---- (2) seed --------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [-1, 2**32, 10**30])
+def test_a_seed_out_of_range_is_refused_naming_the_field(seed, tmp_path, capsys):
+    show(
+        "sim1",
+        f"seed: {seed}\n",
+        tmp_path,
+        capsys,
+        "seed must be an integer in [0, 2**32)",
+    )
+
+
+def test_the_largest_seed_is_accepted(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim1", f"seed: {2**32 - 1}\n")
+    status, out, _ = run_cli(["show-scenario", "sim1", "--scenario", path], capsys)
+    assert status == 0 and f"\nseed: {2**32 - 1}\n" in out
+
+
+# ---- (3) a field the other settings ignore is an error ---------------------------
+IGNORED = [
+    ("sim1", "variation: speed\nwarp_size: 0.3\n", "warp_size would be ignored: variation is 'speed'"),
+    ("sim1", "variation: truncation\nwarp_harmonics: 5\n", "warp_harmonics would be ignored: variation is 'truncation'"),
+    ("sim1", "phase_harmonics: 4\n", "phase_harmonics would be ignored: method is 'stretch'"),
+    ("sim1", "period_predictor: mean\n", "period_predictor would be ignored: period_knowledge is 'oracle'"),
+    ("sim1", "period_knowledge: predicted\nonline_phase: {alpha: 0.5}\n", "online_phase.alpha would be ignored"),
+    ("sim1", "periods_s: [9.0, 11.0]\niterations: 2\nperiod_std_s: 1.0\n", "period_std_s would be ignored: the listed periods"),
+    ("sim2", "period_mean_s: 9.0\n", "period_mean_s would be ignored: the periods: table1"),
+    ("sim2", "seed: 3\n", "seed would be ignored: nothing is random"),
+    ("sim1", "periods_s: [9.0, 11.0]\niterations: 2\nseed: 3\n", "seed would be ignored"),
+    ("sim2", "periods_s: [9.0, 11.0]\niterations: 2\nperiods: gaussian\n", "periods would be ignored: the scenario lists its periods"),
+    ("sim2", "force_sensor: {rate_hz: 500.0}\n", "force_sensor.rate_hz would be ignored: force_sensor.enabled is false"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("simulation, text, fragment", IGNORED)
+def test_a_field_the_other_settings_ignore_is_refused(
+    simulation, text, fragment, tmp_path, capsys
+):
+    show(simulation, text, tmp_path, capsys, fragment)
+
+
+@pytest.mark.parametrize(
+    "simulation, text",
+    [
+        ("sim1", "variation: warp\nwarp_size: 0.3\nwarp_harmonics: 5\n"),
+        ("sim1", "method: phase\nphase_harmonics: 4\n"),
+        ("sim1", "period_knowledge: online\nperiod_predictor: mean\nonline_phase: {alpha: 0.5}\n"),
+        ("sim2", "periods: gaussian\nperiod_mean_s: 9.0\nseed: 3\n"),
+        ("sim2", "force_sensor: {enabled: true, rate_hz: 500.0, noise_std_n: [0.01, 0.01]}\nseed: 3\n"),
+        ("sim2", "panda_realistic"),
+    ],
+)  # fmt: skip
+def test_the_same_fields_are_accepted_where_they_are_used(
+    simulation, text, tmp_path, capsys
+):
+    path = (
+        text if text == "panda_realistic" else scenario_file(tmp_path, simulation, text)
+    )
+    status, out, err = run_cli(
+        ["show-scenario", simulation, "--scenario", path], capsys
+    )
+    assert status == 0, err
+    assert parse_scenario(simulation, out) == load_scenario(simulation, path)
+
+
+# ---- (4) every time in range, before any arithmetic -------------------------------
+TIMES = [
+    ("sim1", "periods_s: [5.0e-324]\niterations: 1\n", "every period in periods_s must be in [0.001, 1e+12] s, got 5e-324"),
+    ("sim1", "desired_period_s: 5.0e-324\n", "desired_period_s must be in [0.001"),
+    ("sim1", "period_mean_s: 5.0e-324\n", "period_mean_s must be in [0.001"),
+    ("sim1", "period_std_s: .inf\n", "period_std_s must be in [0, 1e+12] s, got inf"),
+    ("sim1", "grid_step_s: 5.0e-324\n", "grid_step_s must be in [1e-09"),
+    ("sim1", "max_step_s: 5.0e-324\n", "max_step_s must be in [1e-09"),
+    ("sim1", "sample_period_s: 5.0e-324\n", "sample_period_s must be 0 or in [1e-09"),
+    ("sim1", "period_knowledge: online\nonline_phase: {update_period_s: 5.0e-324}\n", "online_phase.update_period_s must be in [1e-09"),
+    ("sim1", "period_knowledge: online\nonline_phase: {prior_std_s: .nan}\n", "online_phase.prior_std_s must be in"),
+    ("sim1", "integrator_accuracy: 5.0e-324\n", "integrator_accuracy must be in [1e-10, 1]"),
+    ("sim1", "period_std_s: 5.0\n", "the period schedule: a drawn period is not positive"),
+    ("sim2", "periods: gaussian\nperiod_mean_s: 0.01\nperiod_std_s: 0.004\n", "a trial period of 0.0006999 s (periods: gaussian) is below 0.001 s"),
+    ("sim2", "force_sensor: {enabled: true, rate_hz: 5.0e-324}\n", "force_sensor.rate_hz must be in [1e-12, 1e+09] Hz, got 5e-324"),
+    ("sim2", "force_sensor: {enabled: true, lowpass_hz: .nan}\n", "force_sensor.lowpass_hz must be 0 or in"),
+    ("sim2", "holding_rate: 5.0e-324\n", "holding_rate must be in [1e-12"),
+    ("sim2", "constraint_settle_s: 5.0e-324\n", "constraint_settle_s must be in [1e-09"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("simulation, text, fragment", TIMES)
+def test_a_time_out_of_range_is_refused_naming_the_field(
+    simulation, text, fragment, tmp_path, capsys
+):
+    show(simulation, text, tmp_path, capsys, fragment)
+
+
+# ---- (5) the online phase's updates count as steps --------------------------------
+def test_a_tiny_online_update_period_is_refused_as_too_many_steps(tmp_path, capsys):
+    show(
+        "sim1",
+        "period_knowledge: online\nonline_phase: {update_period_s: 1.0e-9}\n",
+        tmp_path,
+        capsys,
+        "online_phase.update_period_s 1e-09 s makes a trial of 13 s take ~1.3e+10 "
+        "steps (an event each); at most 200,000 are allowed",
+    )
+
+
+# ---- (6), (8) files a scenario names: regular, bounded, said what they are -------
+def _desired_csv_scenario(tmp_path, target) -> Path:
+    return scenario_file(tmp_path, "sim1", f"desired_output_csv: {target}\n")
+
+
+def test_a_fifo_as_the_desired_output_is_refused_without_waiting(tmp_path):
+    fifo = tmp_path / "yd.csv"
+    os.mkfifo(fifo)  # nobody writes: a blocking open would wait forever
+    path = _desired_csv_scenario(tmp_path, fifo)
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.cli", "show-scenario", "sim1",
+         "--scenario", str(path)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert result.stderr == (
+        f"scilc: error: desired_output_csv {fifo} is a FIFO (named pipe), not a file\n"
+    )
+
+
+@pytest.mark.parametrize(
+    "target, kind", [("/dev/zero", "a character device"), (".", "a directory")]
+)
+def test_a_device_or_folder_as_the_desired_output_says_what_it_is(
+    target, kind, tmp_path, capsys
+):
+    target = tmp_path if target == "." else Path(target)
+    path = _desired_csv_scenario(tmp_path, target)
+    expect_bad_input(
+        ["show-scenario", "sim1", "--scenario", path],
+        capsys,
+        f"desired_output_csv {target} is {kind}, not a file",
+    )
+
+
+def test_a_huge_desired_output_is_refused_before_it_is_read(tmp_path, capsys):
+    big = tmp_path / "yd.csv"
+    with open(big, "wb") as handle:  # sparse: no disk, no time
+        handle.truncate(MAX_CSV_BYTES + 1)
+    path = _desired_csv_scenario(tmp_path, big)
+    expect_bad_input(
+        ["show-scenario", "sim1", "--scenario", path],
+        capsys,
+        f"desired_output_csv {big} is 16,000,001 bytes; at most 16,000,000 (16 MB) are read",
+    )
+    with pytest.raises(InputError, match="desired_output_csv .* is 16,000,001 bytes"):
+        desired_from_csv(big)  # the library call too
+
+
+def test_a_scenario_path_that_is_a_folder_or_fifo_says_what_it_is(tmp_path, capsys):
+    folder = tmp_path / "folder.yaml"
+    folder.mkdir()
+    expect_bad_input(
+        ["sim1", "--scenario", folder],
+        capsys,
+        f"scenario file {folder} is a directory, not a file",
+    )
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    expect_bad_input(
+        ["show-scenario", "sim1", "--scenario", fifo],
+        capsys,
+        f"scenario file {fifo} is a FIFO (named pipe), not a file",
+    )
+
+
+def test_a_huge_scenario_file_is_refused_before_it_is_read(tmp_path, capsys):
+    big = tmp_path / "big.yaml"
+    with open(big, "wb") as handle:
+        handle.truncate(MAX_CHARS + 1)
+    expect_bad_input(
+        ["show-scenario", "sim1", "--scenario", big],
+        capsys,
+        f"scenario file {big} is 1,000,001 bytes; at most 1,000,000 (1 MB) are read",
+    )
+
+
+def test_read_user_file_reads_a_regular_file_and_refuses_the_rest(tmp_path):
+    plain = tmp_path / "a.txt"
+    plain.write_text("héllo\n")
+    assert read_user_file(plain, "the file", 100) == "héllo\n"
+    assert read_user_file(plain, "the file", 100, binary=True) == "héllo\n".encode()
+    with pytest.raises(
+        InputError,
+        match=r"the file .*a.txt is 7 bytes; at most 6 \(6e-06 MB\) are read",
+    ):
+        read_user_file(plain, "the file", 6)
+    with pytest.raises(InputError, match=r"^the file not found: .*nothing$"):
+        read_user_file(tmp_path / "nothing", "the file", 100)
+    (tmp_path / "latin.txt").write_bytes(b"\xe9\n")
+    with pytest.raises(InputError, match="is not UTF-8 text"):
+        read_user_file(tmp_path / "latin.txt", "the file", 100)
+
+
+# ---- (7) every check of a scenario raises InputError -----------------------------
+@pytest.mark.parametrize(
+    "simulation, text, fragment",
+    [
+        ("sim1", "variation: sideways\n", "unknown variation"),  # the core's parse
+        ("sim1", "period_knowledge: online\nonline_phase: {alpha: 2.0}\n",
+         "online_phase: alpha must be in (0, 1]"),  # the core's estimator
+        ("sim1", "method: warp\n", "unknown method"),
+        ("sim1", "iterations: 0\n", "iterations must be"),
+        ("sim1", "periods_s: [9.0]\niterations: 2\n", "lists 1 periods for 2"),
+        ("sim2", "human_path: {center_m: [0.4, 0.0], semi_axes_m: [0.2]}\n",
+         "human_path: semi_axes_m needs two entries"),  # trajectories
+        ("sim2", "impedance_damping: [0.0, 7.5]\n", "positive definite"),
+        ("sim2", "force_sensor: {bias_n: [1.0]}\n", "force_sensor.bias_n needs 2"),
+    ],
+)  # fmt: skip
+def test_every_scenario_check_raises_input_error(simulation, text, fragment):
+    scenario = parse_scenario(simulation, text)
+    with pytest.raises(InputError) as caught:
+        scenario.validate()
+    assert fragment in str(caught.value)
+    with pytest.raises(InputError):
+        parse_scenario(simulation, "bogus_key: 1\n")
+
+
+def test_a_bad_desired_output_csv_raises_input_error(tmp_path):
+    csv = tmp_path / "yd.csv"
+    for text, fragment in [
+        ("t,y\n0,1\n1,2\n", "header must be time_s"),
+        ("time_s,y\n0,1\n1\n", "every row needs 2 columns"),
+        ("time_s,y\n0,1\n1,x\n", "every sample must be numbers"),
+    ]:
+        csv.write_text(text)
+        with pytest.raises(InputError, match=fragment):
+            desired_from_csv(csv)
