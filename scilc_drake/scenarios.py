@@ -79,17 +79,17 @@ RK3_STABILITY = 2.5  # an explicit RK3 step is stable up to ~2.5 / (fastest rate
 MIN_PERIOD_S = 1e-3  # a trial, Td, the Gaussian mean
 MIN_TIME_STEP_S = 1e-9  # a step or sample period: the grid, integrator, sampling
 MAX_TIME_S = 1e12  # any time (s); what a run can afford is check_resources' call
+RATE_RANGE = (1e-12, 1e15)  # 1/s or Hz: no subnormal, no infinite period
 SEED_LIMIT = 2**32  # 0 <= seed < 2**32 (NumPy's default_rng takes any of them)
 INTEGRATOR_ACCURACY_RANGE = (1e-10, 1.0)
 
 
 def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") -> None:
-    """A rate whose period is a time in range: finite, in [1 / MAX_TIME_S,
-    1 / MIN_TIME_STEP_S] (or 0 when allowed); what a run can afford is
-    check_resources' call."""
+    """A rate (1/s or Hz) finite and in :data:`RATE_RANGE` (or 0 when allowed);
+    what a run can afford is check_resources' call (the fastest rate's steps)."""
     if zero_allowed and value == 0:
         return
-    low, high = 1.0 / MAX_TIME_S, 1.0 / MIN_TIME_STEP_S
+    low, high = RATE_RANGE
     if (
         isinstance(value, bool)
         or not isinstance(value, int | float)

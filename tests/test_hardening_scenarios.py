@@ -231,7 +231,7 @@ TIMES = [
     ("sim1", "integrator_accuracy: 5.0e-324\n", "integrator_accuracy must be in [1e-10, 1]"),
     ("sim1", "period_std_s: 5.0\n", "the period schedule: a drawn period is not positive"),
     ("sim2", "periods: gaussian\nperiod_mean_s: 0.01\nperiod_std_s: 0.004\n", "a trial period of 0.0006999 s (periods: gaussian) is below 0.001 s"),
-    ("sim2", "force_sensor: {enabled: true, rate_hz: 5.0e-324}\n", "force_sensor.rate_hz must be in [1e-12, 1e+09] Hz, got 5e-324"),
+    ("sim2", "force_sensor: {enabled: true, rate_hz: 5.0e-324}\n", "force_sensor.rate_hz must be in [1e-12, 1e+15] Hz, got 5e-324"),
     ("sim2", "force_sensor: {enabled: true, lowpass_hz: .nan}\n", "force_sensor.lowpass_hz must be 0 or in"),
     ("sim2", "holding_rate: 5.0e-324\n", "holding_rate must be in [1e-12"),
     ("sim2", "constraint_settle_s: 5.0e-324\n", "constraint_settle_s must be in [1e-09"),
