@@ -3,8 +3,10 @@ URDFs Drake would refuse, assert on or diverge with are repaired or refused
 in one line (InputError, exit 2) before anything is simulated.
 """
 
+import logging
 import os
 import xml.etree.ElementTree as ElementTree
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,14 +14,17 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from scilc_drake.arm import ArmKinematics
+from scilc_drake.errors import InputError
 from scilc_drake.robot import (
     RobotSpec,
     _example_robot_data_folder,
     add_robot,
+    prepared_model_text,
 )
 from scilc_drake.scenarios import parse_scenario
 from scilc_drake.sim2 import run_sim2
 from scilc_drake.task_space import TaskSpace
+from tests.test_cli_scenarios import expect_bad_input, scenario_file
 
 ROBOTS_FOLDER = _example_robot_data_folder()
 REQUIRE_ROBOTS = bool(os.environ.get("SCILC_REQUIRE_ROBOTS"))
@@ -256,3 +261,217 @@ def test_every_arm_the_wheel_ships_loads_and_learns(model):
     # to under 15 % in six (the impedance model's response, whatever the arm)
     assert np.all(np.diff(forces) < 0) and np.all(np.diff(errors) < 0)
     assert forces[-1] < 0.15 * forces[0] and errors[-1] < 0.15 * errors[0]
+
+
+# --- URDFs made in the test: no wheel needed -----------------------------------
+
+PAPER_ARM = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+LINK = (
+    '<inertial><origin xyz="0.5 0 0"/><mass value="1"/>'
+    '<inertia ixx="0.01" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+)
+REPAIRED_URDF = f"""<robot name="repaired">
+  <material name="paint"><color rgba="1 0 0 1"/></material>
+  <link name="base"><visual><geometry><sphere radius="0.1"/></geometry>
+    <material name="paint"><color rgba="1 0 0 1"/></material></visual></link>
+  <link name="link1">{LINK}
+    <visual><geometry><box size="0.1 0.1 0.1"/></geometry>
+      <material name="paint"><color rgba="0 0 1 1"/></material></visual></link>
+  <link name="link2">{LINK}
+    <visual><geometry><box size="0.2 0.2 0.2"/></geometry>
+      <material name="paint"/></visual>
+    <visual><geometry><box size="0.3 0.3 0.3"/></geometry>
+      <material name="nowhere"/></visual></link>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="link1"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="link1"/><child link="link2"/>
+    <origin xyz="1 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="gripper" type="fixed"><parent link="link2"/><child link="tip"/>
+    <origin xyz="1 0 0"/><mimic joint="j2"/></joint>
+  <transmission name="ghost_transmission"><type>SimpleTransmission</type>
+    <joint name="ghost"/><actuator name="ghost_motor"/></transmission>
+</robot>"""
+
+
+def illustration_colours(scene_graph) -> dict:
+    """The colour of each illustration geometry, by its box size (spheres: 0)."""
+    from pydrake.geometry import Role
+
+    inspector = scene_graph.model_inspector()
+    colours = {}
+    for geometry in inspector.GetAllGeometryIds(Role.kIllustration):
+        shape = inspector.GetShape(geometry)
+        size = shape.width() if hasattr(shape, "width") else 0.0
+        properties = inspector.GetIllustrationProperties(geometry)
+        rgba = properties.GetPropertyOrDefault("phong", "diffuse", None)
+        colours[round(size, 3)] = None if rgba is None else list(rgba.rgba)
+    return colours
+
+
+def test_what_drake_refuses_in_a_urdf_is_repaired_and_logged(tmp_path, caplog):
+    # Kinova's material clash, TALOS's <mimic> on a fixed joint and its
+    # transmission of a joint the file lacks, a material used but not defined:
+    # Drake refuses each with a SceneGraph attached; here the arm loads, the
+    # colours are the ones each visual asked for, and each repair is one line.
+    urdf = tmp_path / "repaired.urdf"
+    urdf.write_text(REPAIRED_URDF)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    spec = RobotSpec(model=str(urdf), end_effector_frame="tip")
+    with caplog.at_level(logging.WARNING, logger="scilc_drake.robot"):
+        robot = add_robot(plant, spec)
+    plant.Finalize()
+    assert robot.joint_names == ["j1", "j2"] and plant.num_constraints() == 0
+    assert illustration_colours(scene_graph) == {
+        0.0: [1.0, 0.0, 0.0, 1.0],  # the base: the first 'paint'
+        0.1: [0.0, 0.0, 1.0, 1.0],  # link1: its own 'paint', renamed 'paint_2'
+        0.2: [1.0, 0.0, 0.0, 1.0],  # link2's reference: the first definition
+        0.3: None,  # 'nowhere': dropped, Drake's default colour
+    }
+    lines = [r.getMessage() for r in caplog.records if r.name == "scilc_drake.robot"]
+    assert lines == [
+        "robot model repaired.urdf: material 'paint' is defined twice with different "
+        "colours: the later one is renamed 'paint_2'",
+        "robot model repaired.urdf: material 'nowhere' is used but never defined: "
+        "dropped (Drake's default colour)",
+        "robot model repaired.urdf: <mimic> of joint 'gripper' removed: joint "
+        "'gripper' is fixed",
+        "robot model repaired.urdf: <transmission> 'ghost_transmission' removed: it "
+        "names joint 'ghost', which the file does not hold",
+    ]
+    # a file Drake takes as it is is passed on unchanged, with no warning
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="scilc_drake.robot"):
+        text, mimics = prepared_model_text(PAPER_ARM, drop_collision_geometry=True)
+    assert not caplog.records and mimics == {}
+    assert text.count("<material") == PAPER_ARM.read_text().count("<material")
+
+
+def test_a_relative_mesh_path_loads(tmp_path):
+    # README: relative mesh paths are made absolute. Drake takes only file://
+    # URIs in a string; a bare absolute path was "invalid when parsing a string".
+    folder = tmp_path / "my arm"  # a space in the path, too
+    (folder / "meshes").mkdir(parents=True)
+    (folder / "meshes" / "tet.obj").write_text(
+        "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    )
+    urdf = folder / "arm.urdf"  # the paper arm, its tip drawn as that mesh
+    urdf.write_text(
+        PAPER_ARM.read_text().replace(
+            '<sphere radius="0.05"/>', '<mesh filename="meshes/tet.obj"/>'
+        )
+    )
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_robot(plant, RobotSpec(model=str(urdf)))
+    plant.Finalize()
+    from pydrake.geometry import Mesh, Role
+
+    inspector = scene_graph.model_inspector()
+    meshes = [
+        inspector.GetShape(g)
+        for g in inspector.GetAllGeometryIds(Role.kIllustration)
+        if isinstance(inspector.GetShape(g), Mesh)
+    ]
+    assert [Path(m.source().path()) for m in meshes] == [folder / "meshes" / "tet.obj"]
+    # a relative mesh that is not there: one line naming it
+    urdf.write_text(urdf.read_text().replace("tet.obj", "gone.obj"))
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    with pytest.raises(InputError, match=r"meshes/gone\.obj.* does not exist"):
+        add_robot(plant, RobotSpec(model=str(urdf)))
+
+
+def paper_arm_variant(tmp_path, old: str, new: str) -> Path:
+    text = PAPER_ARM.read_text()
+    assert old in text
+    path = tmp_path / "variant.urdf"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+ELBOW = '<joint name="elbow" type="continuous">'
+LINK2_MASS = '<mass value="2.0"/>\n      <inertia ixx="0.01" ixy="0" ixz="0" iyy="1.0" iyz="0" izz="1.0"/>'
+
+
+@pytest.mark.parametrize(
+    "old, new, fragment",
+    [
+        (  # Drake asserted (joint.h: pos_lower_limits <= pos_upper_limits)
+            ELBOW,
+            '<joint name="elbow" type="revolute">'
+            '<limit lower="1" upper="-1" effort="1" velocity="1"/>',
+            "robot model variant.urdf: joint 'elbow' has its lower limit 1 above "
+            "its upper limit -1",
+        ),
+        (  # ran to the end (exit 0)
+            '<mass value="2.0"/>',
+            '<mass value="-2.0"/>',
+            "link 'link1' has mass -2 kg; a mass must be finite and >= 0",
+        ),
+        (  # a singular mass matrix: "diverged" at iteration 1 (exit 1)
+            '<mass value="2.0"/>\n      <inertia ixx="0.01" ixy="0" ixz="0" '
+            'iyy="1.0" iyz="0" izz="1.0"/>\n    </inertial>\n    <visual>\n      '
+            '<origin xyz="1 0 0" rpy="0 1.5707963267948966 0"/>\n      '
+            '<geometry><cylinder radius="0.04"',
+            '<mass value="0.0"/>\n      <inertia ixx="0" ixy="0" ixz="0" '
+            'iyy="0" iyz="0" izz="0"/>\n    </inertial>\n    <visual>\n      '
+            '<origin xyz="1 0 0" rpy="0 1.5707963267948966 0"/>\n      '
+            '<geometry><cylinder radius="0.04"',
+            "the mass matrix is singular: what joint 'elbow' moves has no mass or "
+            "inertia (massless links: end_effector, link2)",
+        ),
+    ],
+)
+def test_a_urdf_value_drake_would_fail_on_is_one_line(
+    tmp_path, capsys, old, new, fragment
+):
+    urdf = paper_arm_variant(tmp_path, old, new)
+    path = scenario_file(
+        tmp_path, "sim2", f"iterations: 1\nperiods_s: [1.0]\nrobot: {{model: {urdf}}}\n"
+    )
+    out = tmp_path / "out"
+    expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, fragment)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_welded_joint_with_a_transmission_is_welded(tmp_path):
+    # The paper arm has a <transmission> per joint: welding the elbow raised
+    # "RemoveJoint: joint ... has the following dependent model elements".
+    plant = MultibodyPlant(0.0)
+    spec = RobotSpec(task_joints=["shoulder"], fixed_joint_positions={"elbow": 0.5})
+    robot = add_robot(plant, spec)
+    plant.Finalize()
+    assert robot.joint_names == ["shoulder"] and plant.num_positions() == 1
+    (actuator,) = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices()]
+    assert actuator.name() == "shoulder_motor"  # the task joint keeps its own
+    kinematics = ArmKinematics(plant, robot.end_effector, TaskSpace("xz"))
+    np.testing.assert_allclose(
+        kinematics.position(kinematics.set_positions([0.0])),
+        [2 + 2 * np.cos(0.5), 2 * np.sin(0.5)],
+        atol=1e-12,
+    )
+
+
+def test_a_start_point_at_a_singular_configuration_is_refused(tmp_path, capsys):
+    # The paper arm (l1 = l2 = 2 m) reaches its base only folded, q2 = pi, where
+    # J loses rank: the run "diverged" at iteration 1 (exit 1); now it is bad
+    # input before anything is simulated.
+    plant = MultibodyPlant(0.0)
+    robot = add_robot(plant, RobotSpec())
+    plant.Finalize()
+    kinematics = ArmKinematics(plant, robot.end_effector, TaskSpace("xz"))
+    with pytest.raises(InputError, match=r"reaches \[0.0, 0.0\] m only at a singular"):
+        kinematics.solve_positions([0.0, 0.0], [1.4, -2.8])
+    q = kinematics.solve_positions([0.6, 0.0], [1.4, -2.8])  # the paper's A: fine
+    np.testing.assert_allclose(
+        kinematics.position(kinematics.set_positions(q)), [0.6, 0.0], atol=1e-12
+    )
+    path = scenario_file(
+        tmp_path, "sim2", "iterations: 1\nperiods_s: [1.0]\nstart_point_m: [0.0, 0.0]\n"
+    )
+    out = tmp_path / "out"
+    expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, "start point")
+    assert not out.exists() or not any(out.iterdir())
