@@ -811,17 +811,24 @@ def _remove_written(folder: Path) -> None:
 
 
 def _remove_made(folder: Path, made: list[Path]) -> None:
-    """A failed init: what it wrote, its lock and the folders it made, if empty."""
-    if not made:
-        return
-    with contextlib.suppress(OSError):
-        _remove_written(folder)
-        (folder / LOCK_FILE).unlink(missing_ok=True)
-    for path in made:  # innermost first
+    for path in made:  # innermost first, while empty
         try:
             path.rmdir()
         except OSError:
             return
+
+
+def _undo_init(folder: Path, made: list[Path], writing: bool, had_lock: bool) -> None:
+    """A failed init leaves no trace: what it wrote (once the folder was its
+    own: never what a concurrent init wrote), a lock it created that is all
+    the folder holds, and the folders it made."""
+    with contextlib.suppress(OSError):
+        if writing:
+            _remove_written(folder)
+        only_lock = {entry.name for entry in os.scandir(folder)} == {LOCK_FILE}
+        if not had_lock and (writing or only_lock):
+            (folder / LOCK_FILE).unlink()
+    _remove_made(folder, made)
 
 
 def init(args) -> str:
@@ -845,10 +852,12 @@ def init(args) -> str:
 
     settings_text = yaml.safe_dump(settings, sort_keys=False)
     made = _make_folder(folder)
+    had_lock, writing = os.path.lexists(folder / LOCK_FILE), False
     try:
         lock = _lock(folder)
         try:
             _check_init_target(folder, args.force)  # again, now that it is ours
+            writing = True
             if args.force:
                 _remove_written(folder)
             _write(folder / SETTINGS_FILE, lambda s: s.write(settings_text.encode()))
@@ -857,7 +866,7 @@ def init(args) -> str:
         finally:
             lock.release()
     except BaseException:
-        _remove_made(folder, made)  # a failed init leaves no folder it made
+        _undo_init(folder, made, writing, had_lock)
         raise
     return f"learn: {folder} ready ({n} channel(s): {', '.join(channels)})"
 
@@ -925,11 +934,10 @@ def play(args) -> str:
 
 
 def add(args) -> str:
-    folder = args.folder
-    settings = read_settings(folder)
-    lock = _lock(folder)
+    read_settings(args.folder)  # a learning folder, before its lock is taken
+    lock = _lock(args.folder)
     try:
-        return _add(args, settings)
+        return _add(args, read_settings(args.folder))  # the settings, locked
     finally:
         lock.release()
 
@@ -973,9 +981,10 @@ def _add(args, settings: dict) -> str:
 
 
 def undo(args) -> str:
-    settings = read_settings(args.folder)
+    read_settings(args.folder)  # a learning folder, before its lock is taken
     lock = _lock(args.folder)
     try:
+        settings = read_settings(args.folder)
         index, _, _ = read_state(args.folder, settings)
         if index == 0:
             raise LearnError(f"{args.folder} has no trial to undo")

@@ -63,7 +63,9 @@ def summary(folder: Path) -> dict:
 def trial(path: Path, scale: float = 1.0) -> Path:
     path.write_text(
         "time_s,left,right\n"
-        + "".join(f"{t},{float(scale * np.sin(t))!r},{scale * 0.5!r}\n" for t in range(5))
+        + "".join(
+            f"{t},{float(scale * np.sin(t))!r},{scale * 0.5!r}\n" for t in range(5)
+        )
     )
     return path
 
@@ -247,12 +249,18 @@ def test_a_failed_init_leaves_no_folder_behind(tmp_path, capsys, monkeypatch):
     empty.mkdir()
     assert learn(["init", str(empty), "--desired-period-s", "4",
                   "--learning-rates", "0.2"]) == 2  # fmt: skip
-    assert empty.is_dir()
+    assert empty.is_dir() and list(empty.iterdir()) == []  # no .lock left either
+    kept = tmp_path / "kept"  # --force: the user's files stay, scilc's are gone
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    assert learn(["init", str(kept), "--desired-period-s", "4",
+                  "--learning-rates", "0.2", "--force"]) == 2  # fmt: skip
+    assert [p.name for p in kept.iterdir()] == ["notes.txt"]
     # refused options leave nothing either
     monkeypatch.setattr(learn_module, "atomic_write", real)
     assert learn(["init", str(folder), "--desired-period-s", "4",
                   "--learning-rates", "0.2", "--channels", "a b"]) == 2  # fmt: skip
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "kept"]
 
 
 # ---- 5, 6: init values a later verb would refuse ---------------------------------
