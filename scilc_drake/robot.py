@@ -20,6 +20,15 @@ editing files:
 - **No actuators needed**: the controller's joint torques go through the
   plant's ``applied_generalized_force`` input, so a URDF without
   ``<transmission>`` elements works unchanged (and one with them too).
+- **What Drake refuses in shipped files is repaired**, one warning line each
+  (logger ``scilc_drake.robot``): clashing material colours renamed (Kinova),
+  ``<mimic>`` on fixed joints and transmissions of missing joints dropped
+  (TALOS's arm), all-zero placeholder limits dropped (the double pendulum);
+  see :func:`prepared_model_text`.
+- **What Drake asserts on or would simulate into a divergence is refused**
+  (:class:`~scilc_drake.errors.InputError`, one line): a joint's lower limit
+  above its upper, a negative mass, a moving link without mass and inertia
+  (a singular mass matrix, checked on a scratch plant).
 - **Packages**: ``packages`` maps a name to a folder; the PyPI wheel
   ``example-robot-data`` is found by itself when installed (its URLs say
   ``package://example-robot-data/...``, its package.xml another name).
@@ -516,7 +525,11 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
         _load(scratch, spec, path, text, mimics, folders)
     finally:
         drake_log.setLevel(level)
-    scratch.Finalize()
+    try:
+        scratch.Finalize()
+    except Exception as error:  # Drake's checks of the assembled model
+        message = " ".join(str(error).split())
+        raise InputError(f"robot model {path.name}: {message[:300]}") from None
     _check_mass_matrix(scratch, path)
     return robot
 
