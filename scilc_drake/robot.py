@@ -51,6 +51,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
 from scilc_drake.errors import InputError
+from scilc_drake.files import read_user_file
 
 # The paper's arm, inside the package (scilc_drake/urdf links to the top-level
 # urdf/ folder in a checkout; a wheel holds a copy): found through the package
@@ -59,6 +60,8 @@ BUNDLED_ARM = Path(
     str(importlib.resources.files("scilc_drake") / "urdf" / "two_link_arm.urdf")
 )
 _LOG = logging.getLogger(__name__)
+# the largest model file read (the largest URDF example-robot-data ships: 0.21 MB)
+MAX_MODEL_BYTES = 50_000_000
 _PACKAGE_URL = re.compile(r"package://([^/\s\"'<>]+)/")
 
 
@@ -221,12 +224,11 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
             a joint's lower limit above its upper limit, a negative or
             non-finite mass.
     """
+    data = read_user_file(path, "robot model", MAX_MODEL_BYTES, binary=True)
     try:
-        root = ElementTree.fromstring(path.read_bytes())
+        root = ElementTree.fromstring(data)
     except ElementTree.ParseError as error:
         raise InputError(f"robot model {path} is not valid XML ({error})") from None
-    except OSError as error:
-        raise InputError(f"cannot read robot model {path}: {error.strerror}") from None
     if _local_tag(root) not in ("robot", "sdf"):
         raise InputError(
             f"robot model {path} is neither URDF (<robot>) nor SDF (<sdf>): "

@@ -475,3 +475,17 @@ def test_a_start_point_at_a_singular_configuration_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
     expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, "start point")
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_model_that_is_not_a_regular_file_or_too_large_is_refused(
+    tmp_path, monkeypatch
+):
+    import scilc_drake.robot as robot_module
+
+    fifo = tmp_path / "arm.urdf"
+    os.mkfifo(fifo)  # reading it would wait for a writer for ever
+    with pytest.raises(InputError, match="is a FIFO"):
+        prepared_model_text(fifo, drop_collision_geometry=True)
+    monkeypatch.setattr(robot_module, "MAX_MODEL_BYTES", 1000)
+    with pytest.raises(InputError, match=r"bytes; at most 1,000"):
+        prepared_model_text(PAPER_ARM, drop_collision_geometry=True)
