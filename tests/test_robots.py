@@ -24,6 +24,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from scilc_drake.arm import ArmKinematics
 from scilc_drake.cli import main
+from scilc_drake.errors import InputError
 from scilc_drake.robot import (
     RobotSpec,
     _example_robot_data_folder,
@@ -144,7 +145,7 @@ def test_collision_geometry_is_dropped_and_visuals_kept():
     )  # link0-7, hand, fingers
     builder2 = DiagramBuilder()
     plant2, _ = AddMultibodyPlantSceneGraph(builder2, 0.0)
-    with pytest.raises(ValueError, match="cannot load robot model.*stl"):
+    with pytest.raises(InputError, match="cannot load robot model.*stl"):
         add_robot(plant2, panda_spec(drop_collision_geometry=False))
 
 
