@@ -85,6 +85,7 @@ CHANNEL_RULE = "a letter or _, then letters, digits, _ . or -, at most 64 charac
 MEMORY_FRACTION = 0.5
 MAX_ROWS = 10_000_000  # of a trial file and of a played signal
 MAX_GRID_POINTS = 1_000_000
+MIN_PERIOD_S, MAX_PERIOD_S = 1e-6, 1e7  # Td: a microsecond to four months
 CSV_CELL_BYTES = 32  # a number as text and its comma (repr(float): <= 24 chars)
 CSV_READ_FACTOR = 6  # the file, its text, the table: bytes per byte of a CSV
 WORK_BYTES_PER_CELL = 64  # a trial's or a played signal's float and its copies
@@ -288,6 +289,11 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
     for option, value in (("--desired-period-s", td), ("--grid-step-s", step)):
         if not _is_number(value) or value <= 0:
             raise LearnError(f"{option} must be positive, got {value!r}")
+    if not MIN_PERIOD_S <= td <= MAX_PERIOD_S:
+        raise LearnError(
+            f"--desired-period-s must be between {MIN_PERIOD_S:g} and "
+            f"{MAX_PERIOD_S:g} s, got {td!r}"
+        )
     if step >= td / 2:
         raise LearnError("--grid-step-s must be well below --desired-period-s")
     if td / step > MAX_GRID_POINTS:
@@ -334,7 +340,9 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
     if cb is not None and (
         not isinstance(cb, list) or len(cb) != n or not all(map(_is_number, cb))
     ):
-        raise LearnError(f"--cb needs 1 or {n} values")
+        raise LearnError(
+            f"--cb needs 1 or {n} values" if n > 1 else "--cb needs 1 value"
+        )
     try:
         return make_ilc(settings)
     except (ValueError, TypeError, np.linalg.LinAlgError) as error:
@@ -720,6 +728,40 @@ def _bound(settings: dict) -> float | None:
     return bound if math.isfinite(bound) else None
 
 
+def _dry_run(ilc: PeriodVaryingILC, n: int) -> None:
+    """init: what add and play will do, done once on a unit-amplitude trial of
+    Td, so settings every later verb would refuse are refused now (learning
+    rates or gains so large that the update overflows, a grid the spline of
+    play cannot take)."""
+    grid = ilc.grid
+    times = grid.points
+    values = np.repeat(np.sin(2 * np.pi * times / grid.desired_period_s)[:, None], n, 1)
+    overflow = LearnError(
+        "these settings overflow on a trial of amplitude 1 (the learning rates "
+        "or the gains are too large)"
+    )
+    try:
+        with np.errstate(all="ignore"):
+            state = ilc.update(
+                ilc.initial_state(np.zeros(n)), times, values, grid.desired_period_s
+            )
+    except ValueError as error:
+        raise LearnError(f"these settings cannot learn ({_reason(error)})") from None
+    if not _finite_state(state) or _playable(ilc, state, times) is None:
+        raise overflow
+
+
+def _playable(ilc: PeriodVaryingILC, state: LearningState, times) -> np.ndarray | None:
+    """The state's signal at ``times`` (a trial of Td's), None if not finite."""
+    period = times[-1]
+    try:
+        with np.errstate(all="ignore"):
+            values = ilc.signal_at(state, times, period)
+    except ValueError:  # the spline of a signal near the float range's edge
+        return None
+    return values if np.all(np.isfinite(values)) else None
+
+
 def _settings_from(args) -> dict:
     """init's options as settings (their syntax; check_settings does the rest)."""
     rates = _numbers(args.learning_rates, "--learning-rates")
@@ -847,6 +889,7 @@ def init(args) -> str:
             raise LearnError(f"{args.first}: its values overflow on the grid")
     else:
         first = np.zeros((ilc.grid.num_points, n))
+    _dry_run(ilc, n)
     summary = _initial_summary(settings)
     import yaml
 
@@ -925,9 +968,8 @@ def play(args) -> str:
     out = _play_target(args.out, args.folder, args.force)
     _repair_summary(args.folder, settings, summary)
     times = np.linspace(0.0, period, count + 1)  # the last row at exactly T
-    with np.errstate(all="ignore"):
-        values = ilc.signal_at(state, times, period)
-    if not np.all(np.isfinite(values)):
+    values = _playable(ilc, state, times)
+    if values is None:
         raise LearnError(f"the signal for T = {period} s is not finite")
     write_series(out, times, values, settings["channels"])
     return f"learn: {args.out} ({count + 1} rows, T = {period} s)"
@@ -962,7 +1004,11 @@ def _add(args, settings: dict) -> str:
             metrics = error_metrics(values[:, 0] if values.shape[1] == 1 else values)
     except ValueError as error:
         raise LearnError(f"{args.trial}: {error}") from None
-    if not (_finite_state(new_state) and all(map(math.isfinite, metrics.values()))):
+    if not (
+        _finite_state(new_state)
+        and all(map(math.isfinite, metrics.values()))
+        and _playable(ilc, new_state, ilc.grid.points) is not None
+    ):
         raise LearnError(
             f"{args.trial}: its values (largest {np.max(np.abs(values)):.3g}) are too "
             "large: the next signal or its error metrics would not be finite"

@@ -295,6 +295,27 @@ def test_a_filter_cutoff_add_would_refuse_is_refused_at_init(tmp_path, capsys, c
     assert not folder.exists()
 
 
+@pytest.mark.parametrize(
+    "extra, fragment",
+    [
+        (["--learning-rates", "1e308,1e308"], "overflow on a trial of amplitude 1"),
+        (["--learning-rates", "0.2", "--law", "impedance-inverse",
+          "--human-stiffness", "1e-300", "--impedance-stiffness", "1e300",
+          "--impedance-damping", "1e300"], "overflow on a trial of amplitude 1"),
+        (["--learning-rates", "0.2", "--desired-period-s", "1e300",
+          "--grid-step-s", "1e295"], "--desired-period-s must be between"),
+        (["--learning-rates", "0.2", "--cb", "1,2"], "--cb needs 1 value"),
+        (["--learning-rates", "0.2", "--memory-m", "-1"], "--memory-m must be >= 0"),
+    ],
+)  # fmt: skip
+def test_init_refuses_what_every_add_would_refuse(tmp_path, capsys, extra, fragment):
+    folder = tmp_path / "f"
+    capsys.readouterr()
+    assert learn(["init", str(folder), "--desired-period-s", "4", *extra]) == 2
+    one_error(capsys, fragment)
+    assert not folder.exists()
+
+
 def test_a_filter_cutoff_below_nyquist_learns(tmp_path, capsys):
     folder = tmp_path / "f"
     init_folder(folder, "--filter-cutoff-hz", "49")
