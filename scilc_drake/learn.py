@@ -169,8 +169,10 @@ def read_regular(path: Path, what: str, max_bytes: float, missing: str = "") -> 
                 f"{what} {path} is {status.st_size:,} bytes; at most "
                 f"{int(max_bytes):,} are read"
             )
-        try:
-            data = stream.read(int(max_bytes) + 1)
+        try:  # its size (and 1, to see the end), then on if it grows (or /proc)
+            data = stream.read(status.st_size + 1)
+            while len(data) <= max_bytes and (more := stream.read(1 << 20)):
+                data += more
         except OSError as error:
             raise LearnError(
                 f"{what} {path} is unreadable ({_reason(error)})"
@@ -230,7 +232,7 @@ def _lock(folder: Path) -> RunFolderLock:
     path = folder / LOCK_FILE
     with contextlib.suppress(OSError):
         mode = os.lstat(path).st_mode
-        if not stat.S_ISREG(mode):  # never opened: a FIFO would hang, a link lead
+        if not stat.S_ISREG(mode):  # never opened: a FIFO would hang
             raise LearnError(f"{path} is {_kind(mode)}, not a lock file (remove it)")
     try:
         return RunFolderLock(folder)
