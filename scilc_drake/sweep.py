@@ -35,6 +35,8 @@ import hashlib
 import io
 import itertools
 import json
+import math
+import re
 import time
 import typing
 from dataclasses import dataclass, field
@@ -42,7 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scilc_drake.errors import InputError
 from scilc_drake.results import (
+    LOCK_FILE,
     RunFolderError,
     RunFolderLock,
     atomic_write,
@@ -50,10 +54,11 @@ from scilc_drake.results import (
     write_json,
     write_text,
 )
+from scilc_drake.yaml_safety import shorten
 
 CONVERGED = 0.05  # of iteration 1's max_error
 SPEC_KEYS = ("simulation", "scenario", "set", "axes", "keep_trajectories")
-SWEEP_FILE = "sweep.json"  # the folder's identity: simulation and axis names
+SWEEP_FILE = "sweep.json"  # the folder's identity: see SweepSpec.identity
 CELLS_FOLDER = "cells"
 TABLE_REFRESH_S = 5.0
 ITERATION_COLUMNS = ("iteration", "period", "max_error", "rms_error", "max_force")
@@ -68,9 +73,27 @@ RUN_COLUMNS = (
 )
 STAY_WINDOW = 10  # converged: at or below 5 % through at least the last 10
 INVOCATIONS_FILE = "invocations.json"
+MAX_CELLS = 100_000  # cells in one sweep (counted before any is made)
+INT64 = 2**63  # integers in a spec: in [-2**63, 2**63) (the tables' int64)
+STATUSES = ("ok", "diverged", "failed")
+# what a sweep writes in its folder, all that --force may remove (and the
+# temporary files of an interrupted atomic write of them, ".NAME.*")
+OWN_FILES = (
+    SWEEP_FILE,
+    INVOCATIONS_FILE,
+    "report.md",
+    "iterations.parquet",
+    "iterations.csv",
+    "runs.parquet",
+    "runs.csv",
+    "convergence.png",
+    "iterations_to_5pct.png",
+)
+MAX_CELL_BYTES = 64 * 2**20  # a cell file read back (a few kB per iteration)
+CELL_FILE = re.compile(r"\.?[0-9a-f]{20}\.(json|npz)(\..*)?")  # KEY.json|npz (.tmp)
 
 
-class SweepError(ValueError):
+class SweepError(InputError):
     """A spec or an output folder the sweep cannot use (one line, for the user)."""
 
 
@@ -85,6 +108,7 @@ class SweepSpec:
     axes: dict = field(default_factory=dict)  # name -> list of values, in order
     keep_trajectories: bool = False
     source: str = "spec"
+    _base_iterations: int | None = field(default=None, repr=False, compare=False)
 
     def cells(self) -> list[dict]:
         """Every cell's axis values, the axes crossed in the spec's order."""
@@ -109,7 +133,42 @@ class SweepSpec:
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
     def identity(self) -> dict:
-        return {"simulation": self.simulation, "axes": list(self.axes)}
+        """What makes a folder this sweep's (``sweep.json``): the simulation,
+        the axis names in order, and ``study``, a hash of everything that makes
+        a cell's scenario but the axis values (the simulation, the base
+        scenario's content, ``set``, the axis names, keep_trajectories).
+
+        The axis values are not in it: an axis may grow (more seeds) or lose
+        values and the same folder resumes, the cells being keyed by their
+        values and the tables holding only the spec's cells."""
+        study = json.dumps(
+            [
+                self.simulation,
+                self.base_yaml,
+                self.fixed,
+                list(self.axes),
+                self.keep_trajectories,
+            ],
+            sort_keys=True,
+        )
+        return {
+            "simulation": self.simulation,
+            "axes": list(self.axes),
+            "study": hashlib.sha256(study.encode()).hexdigest()[:20],
+        }
+
+    def cell_iterations(self, values: dict) -> int:
+        """The number of iterations the cell's scenario runs."""
+        if "iterations" in values:
+            return values["iterations"]
+        if "iterations" in self.fixed:
+            return self.fixed["iterations"]
+        if self._base_iterations is None:
+            from scilc_drake.scenarios import parse_scenario
+
+            base = parse_scenario(self.simulation, self.base_yaml, self.source)
+            self._base_iterations = base.iterations
+        return self._base_iterations
 
 
 def _field_types(schema) -> dict:
@@ -154,7 +213,7 @@ def normalize_value(name: str, kind, value):
     a float, so 10 and 10.0 are the same cell); SweepError otherwise."""
 
     def wrong(expected):
-        return SweepError(f"{name}: {value!r} is not {expected}")
+        return SweepError(f"{name}: {shorten(repr(value), 60)} is not {expected}")
 
     if kind is bool:
         if not isinstance(value, bool):
@@ -163,11 +222,19 @@ def normalize_value(name: str, kind, value):
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise wrong("an integer")
+        if not -INT64 <= value < INT64:
+            raise SweepError(
+                f"{name}: {shorten(str(value), 40)} is out of range "
+                "(integers are 64-bit: within +-9.2e18)"
+            )
         return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise wrong("a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise wrong("a float (it is too large)") from None
     if kind is str:
         if not isinstance(value, str):
             raise wrong("a string")
@@ -192,12 +259,15 @@ def normalize_value(name: str, kind, value):
     )
 
 
-def _axis_values(name: str, given) -> list:
+def _axis_form(name: str, given):
+    """(the number of values of axis ``name``, a function making them): the
+    count is known before any value is made (``range: [0, 1e12]`` is refused
+    by its count, not by the memory its list would take)."""
     if isinstance(given, dict):
         if len(given) != 1 or next(iter(given)) not in ("range", "linspace"):
             raise SweepError(
                 f"axis {name}: a list of values, {{range: [start, stop(, step)]}} or "
-                f"{{linspace: [start, stop, count]}}, got {given!r}"
+                f"{{linspace: [start, stop, count]}}, got {shorten(repr(given), 80)}"
             )
         ((form, arguments),) = given.items()
         if not isinstance(arguments, list) or not all(
@@ -213,30 +283,47 @@ def _axis_values(name: str, given) -> list:
                 )
             if len(arguments) == 3 and arguments[2] == 0:
                 raise SweepError(f"axis {name}: range's step must not be 0")
-            values = list(range(*arguments))
-        else:
-            if (
-                len(arguments) != 3
-                or not isinstance(arguments[2], int)
-                or arguments[2] < 1
-            ):
-                raise SweepError(
-                    f"axis {name}: linspace needs [start, stop, count], count >= 1"
-                )
-            values = [float(v) for v in np.linspace(*arguments)]
-    elif isinstance(given, list):
-        values = given
-    else:
-        raise SweepError(f"axis {name}: expected a list of values, got {given!r}")
-    if not values:
-        raise SweepError(f"axis {name} is empty: it would give no cells")
-    return values
+            start, stop, step = (*arguments, 1) if len(arguments) == 2 else arguments
+            # len(range(...)) without the range (it overflows past 2**63)
+            count = max(0, -((start - stop) // step))
+            return count, lambda: list(range(start, stop, step))
+        if len(arguments) != 3 or not isinstance(arguments[2], int) or arguments[2] < 1:
+            raise SweepError(
+                f"axis {name}: linspace needs [start, stop, count], count >= 1"
+            )
+        return arguments[2], lambda: [float(v) for v in np.linspace(*arguments)]
+    if isinstance(given, list):
+        return len(given), lambda: given
+    raise SweepError(
+        f"axis {name}: expected a list of values, got {shorten(repr(given), 80)}"
+    )
+
+
+def _read_spec(path: Path):
+    """The spec file's YAML (bounded size, no duplicate key, no alias bomb)."""
+    from scilc_drake.yaml_safety import MAX_CHARS, load_yaml
+
+    try:
+        size = path.stat().st_size
+        if not path.is_file():
+            raise SweepError(f"{path} is not a file")
+        if size > 4 * MAX_CHARS:  # more bytes than load_yaml's characters
+            raise SweepError(
+                f"{path}: {size:,} bytes; a sweep spec has at most {MAX_CHARS:,}"
+            )
+        text = path.read_text()
+    except OSError as error:
+        raise SweepError(f"cannot read {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise SweepError(f"{path}: not YAML (not UTF-8 text)") from None
+    try:
+        return load_yaml(text, label=str(path))
+    except InputError as error:
+        raise SweepError(str(error)) from None
 
 
 def load_spec(path) -> SweepSpec:
     """Read and validate a sweep spec (SweepError naming what is wrong)."""
-    import yaml
-
     from scilc_drake.scenarios import (
         SIMULATIONS,
         ScenarioError,
@@ -245,12 +332,7 @@ def load_spec(path) -> SweepSpec:
     )
 
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise SweepError(f"cannot read {path}: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise SweepError(f"{path}: not YAML ({' '.join(str(error).split())})") from None
+    data = _read_spec(path)
     if not isinstance(data, dict):
         raise SweepError(f"{path}: a sweep spec is a mapping (simulation, axes, ...)")
     unknown = [key for key in data if key not in SPEC_KEYS]
@@ -288,16 +370,28 @@ def load_spec(path) -> SweepSpec:
         return normalize_value(label or name, resolve_field(simulation, name), value)
 
     fixed = {name: normalized(name, value) for name, value in fixed.items()}
-    axes = {}
+    forms = {}
     for name, given in axes_given.items():
         if not isinstance(name, str):
-            raise SweepError(f"axis names are field names, got {name!r}")
+            raise SweepError(
+                f"axis names are field names, got {shorten(repr(name), 60)}"
+            )
         if name in fixed:
             raise SweepError(f"{name} is both in set and in axes")
-        axes[name] = [
-            normalized(name, value, f"axis {name}")
-            for value in _axis_values(name, given)
-        ]
+        resolve_field(simulation, name)
+        forms[name] = _axis_form(name, given)
+        if forms[name][0] == 0:
+            raise SweepError(f"axis {name} is empty: it would give no cells")
+    cells = math.prod(count for count, _ in forms.values())
+    if cells > MAX_CELLS:
+        raise SweepError(
+            f"{path}: the axes give {cells:,} cells ("
+            + " x ".join(f"{name} {count:,}" for name, (count, _) in forms.items())
+            + f"); at most {MAX_CELLS:,} in one sweep"
+        )
+    axes = {}
+    for name, (_, make) in forms.items():
+        axes[name] = [normalized(name, value, f"axis {name}") for value in make()]
         if len({json.dumps(v, sort_keys=True) for v in axes[name]}) != len(axes[name]):
             raise SweepError(f"axis {name} repeats a value")
     spec = SweepSpec(
@@ -426,7 +520,8 @@ class SweepFolder:
             raise
 
     def _check(self, force: bool) -> None:
-        """Refuse a folder holding another sweep (or other files) unless forced."""
+        """Refuse a folder holding another sweep unless forced, and a folder
+        holding anything but a sweep even if forced."""
         identity_path = self.out / SWEEP_FILE
         identity = self.spec.identity()
         if identity_path.is_file():
@@ -435,28 +530,41 @@ class SweepFolder:
             except (OSError, ValueError):
                 held = None
             if held != identity and not force:
-                what = (
-                    f"a {held['simulation']} sweep over {', '.join(held['axes'])}"
-                    if isinstance(held, dict) and "axes" in held
-                    else "an unreadable sweep.json"
-                )
                 raise RunFolderError(
-                    f"{self.out} holds {what}; use another --out, or --force to "
-                    "replace it"
+                    f"{self.out} holds {self._describe(held, identity)}; use "
+                    "another --out, or --force to replace it (only the sweep's "
+                    "own files)"
                 )
             self._replace = held != identity
-        else:
-            others = [
-                p.name
-                for p in self.out.iterdir()
-                if p.name not in (".lock", CELLS_FOLDER) and not p.name.startswith(".")
-            ]
-            if others and not force:
-                raise RunFolderError(
-                    f"{self.out} holds other files ({', '.join(sorted(others)[:3])}); "
-                    "use another --out, or --force to replace them"
-                )
-            self._replace = bool(others)
+            return
+        others = sorted(p.name for p in self.out.iterdir() if p.name != LOCK_FILE)
+        if others:
+            shown = ", ".join(shorten(name, 40) for name in others[:4])
+            more = f" and {len(others) - 4} more" if len(others) > 4 else ""
+            raise RunFolderError(
+                f"{self.out} holds other files ({shown}{more}) and no {SWEEP_FILE}: "
+                "it is not a sweep's folder, and is never cleared (not even with "
+                "--force); use another --out"
+            )
+
+    @staticmethod
+    def _describe(held, identity: dict) -> str:
+        if not (
+            isinstance(held, dict)
+            and isinstance(held.get("simulation"), str)
+            and isinstance(held.get("axes"), list)
+        ):
+            return f"an unreadable or foreign {SWEEP_FILE}"
+        what = (
+            f"a {shorten(held['simulation'], 20)} sweep over "
+            f"{shorten(', '.join(map(str, held['axes'])), 80)}"
+        )
+        if (held["simulation"], held["axes"]) == (
+            identity["simulation"],
+            identity["axes"],
+        ):
+            what += " of another study (its base scenario, set or keep_trajectories)"
+        return what
 
     def claim(self) -> None:
         """Make the folder this sweep's (what --force replaces goes now)."""
@@ -470,29 +578,53 @@ class SweepFolder:
         return self._replace
 
     def _clear(self) -> None:
-        import shutil
+        """Remove what a sweep writes (OWN_FILES, cells/KEY.json|npz, their
+        temporary files) and nothing else: a file of the user's stays, and so
+        does the folder cells/ if it holds one."""
+
+        def own(name: str) -> bool:
+            return name in OWN_FILES or any(
+                name.startswith(f".{own_name}.") for own_name in OWN_FILES
+            )
 
         for path in self.out.iterdir():
-            if path.name == ".lock":
-                continue
-            if path.is_dir():
-                shutil.rmtree(path)
-            else:
+            if own(path.name) and (path.is_symlink() or path.is_file()):
                 path.unlink()
+        cells = self.cells_dir
+        if cells.is_dir() and not cells.is_symlink():
+            for path in cells.iterdir():
+                if CELL_FILE.fullmatch(path.name) and (
+                    path.is_symlink() or path.is_file()
+                ):
+                    path.unlink()
+            with contextlib.suppress(OSError):  # not empty: the user's files stay
+                cells.rmdir()
 
-    def done(self) -> dict[str, dict]:
-        """The finished cells in the folder, by key (damaged ones are re-run)."""
-        found = {}
+    def done(self) -> tuple[dict[str, dict], list[str]]:
+        """(the finished cells in the folder that belong to the spec, by key;
+        the names of cell files that are damaged: they are re-run)."""
+        found: dict[str, dict] = {}
+        damaged: list[str] = []
         if not self.cells_dir.is_dir():
-            return found
+            return found, damaged
+        expected = {self.spec.cell_key(values): values for values in self.spec.cells()}
         for path in self.cells_dir.glob("*.json"):
+            if path.stem not in expected:
+                continue  # another value of an axis, or not a cell
             try:
+                if path.stat().st_size > MAX_CELL_BYTES:
+                    raise ValueError("too large")
                 result = json.loads(path.read_text())
-            except (OSError, ValueError):
-                continue
-            if isinstance(result, dict) and result.get("key") == path.stem:
+                problem = cell_problem(
+                    result, path.stem, expected[path.stem], self.spec
+                )
+            except (OSError, ValueError) as error:
+                problem = " ".join(str(error).split())[:80] or "unreadable"
+            if problem is None:
                 found[path.stem] = result
-        return found
+            else:
+                damaged.append(f"{path.name} ({problem})")
+        return found, damaged
 
     def store(self, result: dict) -> None:
         npz = result.pop("trajectories_npz", None)
@@ -504,6 +636,52 @@ class SweepFolder:
 
     def release(self) -> None:
         self.lock.release()
+
+
+def _number(value, minimum=None) -> bool:
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and (minimum is None or value >= minimum)
+    )
+
+
+def cell_problem(result, key: str, values: dict, spec: SweepSpec) -> str | None:
+    """What is wrong with a cell file read back (None: it is a finished cell of
+    the spec): its fields and their types, its values the key's, its iterations
+    numbered 1, 2, ... with finite errors (and periods, forces), all of the
+    scenario's iterations when it is 'ok' and at most as many otherwise."""
+    if not isinstance(result, dict):
+        return "not a mapping"
+    for name, kind in (("key", str), ("values", dict), ("status", str),
+                       ("message", str), ("iterations", list)):  # fmt: skip
+        if not isinstance(result.get(name), kind):
+            return (
+                f"no {name}"
+                if name not in result
+                else f"{name} is not a {kind.__name__}"
+            )
+    if result["key"] != key or result["values"] != values:
+        return "its values are not its key's"
+    if result["status"] not in STATUSES:
+        return f"status {shorten(result['status'], 20)!r}"
+    records = result["iterations"]
+    wanted = spec.cell_iterations(values)
+    if result["status"] == "ok" and len(records) != wanted:
+        return f"'ok' with {len(records)} of {wanted} iterations"
+    if len(records) > wanted:
+        return f"{len(records)} iterations, more than the scenario's {wanted}"
+    columns = ["period", "max_error", "rms_error"]
+    if spec.simulation == "sim2":
+        columns.append("max_force")
+    for number, record in enumerate(records, start=1):
+        if not isinstance(record, dict) or record.get("iteration") != number:
+            return f"iteration {number} is missing or misnumbered"
+        for column in columns:
+            if not _number(record.get(column), 0):
+                return f"iteration {number}: {column} is not a finite number >= 0"
+    return None
 
 
 def table_rows(spec: SweepSpec, results: dict[str, dict]) -> tuple[list, list]:
@@ -837,26 +1015,41 @@ def run_sweep(
     progress=None,
     force: bool = False,
     on_start=None,
+    security=None,
 ) -> dict:
     """Run the spec's cells not yet in ``out``; returns {done_before, ran, cells,
-    wall_s, where}.
+    wall_s, where, damaged} (damaged: the cell files found damaged, re-run).
 
     Args:
         progress: called with a label after each finished cell.
         on_start: called with (cells done before, cells to run) before running.
+        security: how to reach a tls:// ``scheduler``
+            (:func:`scilc_drake.engine.scheduler_security`).
     Raises:
-        RunFolderError: ``out`` is busy or holds another sweep (without force).
-        EngineError: no cluster (an unreachable scheduler); nothing is written.
+        RunFolderError: ``out`` is busy, holds another sweep (without force) or
+            is not a sweep's folder (even with force).
+        EngineError: no cluster (an unreachable scheduler, a protocol without
+            credentials, too many workers); nothing is written.
     """
-    from scilc_drake.engine import dask_client, run_parallel
+    from scilc_drake.engine import (
+        check_workers,
+        dask_client,
+        run_parallel,
+        scheduler_address,
+    )
 
+    # the engine's options checked before the folder is made
+    if workers is not None:
+        check_workers(workers)
+    if scheduler is not None:
+        scheduler_address(scheduler, security)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     folder = SweepFolder(out, spec, force)
     try:
         tasks = tasks_of(spec)
-        results = {} if folder.replacing else dict(folder.done())
+        results, damaged = ({}, []) if folder.replacing else folder.done()
         todo = [task for task in tasks if task["key"] not in results]
         before = len(tasks) - len(todo)
         if on_start is not None:
@@ -867,7 +1060,9 @@ def run_sweep(
             # connect (or start the cluster) before writing anything: an
             # unreachable scheduler leaves the folder as it was
             client = (
-                stack.enter_context(dask_client(workers, scheduler)) if todo else None
+                stack.enter_context(dask_client(workers, scheduler, security))
+                if todo
+                else None
             )
             folder.claim()
             try:
@@ -899,6 +1094,7 @@ def run_sweep(
             "cells": len(tasks),
             "wall_s": time.perf_counter() - started,
             "where": where,
+            "damaged": damaged,
         }
     finally:
         folder.release()

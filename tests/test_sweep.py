@@ -57,7 +57,7 @@ def test_an_int_for_a_float_field_is_the_same_cell(tmp_path):
 
 def test_linspace_and_dotted_fields(tmp_path):
     text = (
-        "simulation: sim2\nset: {periods: gaussian}\naxes:\n"
+        "simulation: sim2\nset: {periods: gaussian, force_sensor.enabled: true}\naxes:\n"
         "  period_std_s: {linspace: [0, 2, 5]}\n  force_sensor.rate_hz: [100, 200]\n"
     )
     spec = sweep.load_spec(spec_file(tmp_path, text))
@@ -85,10 +85,10 @@ def test_linspace_and_dotted_fields(tmp_path):
         ("simulation: sim1\naxes: {}\n", "axes must name at least one field"),
         ("simulation: sim3\naxes:\n  seed: [1]\n", "simulation must be one of"),
         ("simulation: sim1\nextra: 1\naxes:\n  seed: [1]\n", "unknown key 'extra'"),
-        ("simulation: sim2\naxes:\n  seed: [1, 2]\n", "axis seed has no effect"),
+        ("simulation: sim2\naxes:\n  seed: [1, 2]\n", "seed would be ignored"),
         ("simulation: sim1\naxes:\n  seed: [1, 1]\n", "repeats a value"),
         ("simulation: sim1\naxes:\n  human_path: [1]\n", "field of sim2"),
-        ("simulation: sim1\naxes:\n  seed: [1\n", "not YAML"),
+        ("simulation: sim1\naxes:\n  seed: [1\n", "expected ',' or ']'"),
     ],
 )
 def test_bad_specs_are_one_line_and_exit_2(tmp_path, capsys, text, fragment):
