@@ -678,6 +678,7 @@ def main(argv: list[str] | None = None) -> int:
         # except with --quiet (errors only).
         if getattr(args, "quiet", False):
             logging.getLogger("drake").setLevel(logging.ERROR)
+            logging.getLogger("scilc_drake").setLevel(logging.ERROR)  # repairs
         handlers = {
             "sim1": _run_simulation,
             "sim2": _run_simulation,

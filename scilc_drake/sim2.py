@@ -241,6 +241,12 @@ def smallest_singular_values(
     return np.linalg.svd(jacobians, compute_uv=False)[:, -1]
 
 
+def _why(error: Exception) -> str:
+    """The kinematics' reason, when it says more than 'cannot reach'."""
+    text = " ".join(str(error).split())
+    return "" if "cannot reach" in text else f" ({text})"
+
+
 def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.ndarray:
     """Joint angles at A; raises ValueError if A or a path point is out of reach."""
     try:
@@ -250,6 +256,7 @@ def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.nda
             raise
         raise InputError(
             f"the arm cannot reach the start point {list(settings.start_point_m)} m"
+            + _why(error)
         ) from None
     times = np.linspace(0.0, settings.desired_period_s, 41)
     for label, path in (("human_path", settings.human_path),
@@ -258,10 +265,10 @@ def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.nda
         for time_s, point in zip(times, path.position(times), strict=True):
             try:
                 guess = kinematics.solve_positions(point, guess)
-            except ValueError:
+            except ValueError as error:
                 raise InputError(
                     f"the arm cannot reach {label} at t = {time_s:.4g} s, "
-                    f"{np.round(point, 4).tolist()} m"
+                    f"{np.round(point, 4).tolist()} m" + _why(error)
                 ) from None
     return q
 

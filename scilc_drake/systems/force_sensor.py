@@ -11,6 +11,8 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
+from scilc_drake.errors import InputError
+
 SENSOR_STREAM = 0x5345  # separates the sensor's random stream from the others'
 
 
@@ -59,11 +61,11 @@ class ForceSensor(LeafSystem):
         self.bias_n = np.broadcast_to(np.asarray(bias_n, float), (n,)).copy()
         for label, value in (("rate_hz", rate_hz), ("derivative_hz", derivative_hz)):
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"sensor {label} must be positive, got {value}")
+                raise InputError(f"sensor {label} must be positive, got {value}")
         if not np.isfinite(lowpass_hz) or lowpass_hz < 0:
-            raise ValueError(f"sensor lowpass_hz must be >= 0, got {lowpass_hz}")
+            raise InputError(f"sensor lowpass_hz must be >= 0, got {lowpass_hz}")
         if np.any(self.noise_std_n < 0) or not np.all(np.isfinite(self.noise_std_n)):
-            raise ValueError("sensor noise_std_n must be finite and >= 0")
+            raise InputError("sensor noise_std_n must be finite and >= 0")
         self.rate_hz = float(rate_hz)
         self._lowpass = 2 * np.pi * lowpass_hz
         self._derivative = 2 * np.pi * derivative_hz

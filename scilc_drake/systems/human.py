@@ -10,6 +10,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from scilc_drake.arm import ArmKinematics
+from scilc_drake.errors import InputError
 from scilc_drake.ilc import TimeWarp, Variation
 from scilc_drake.systems.warped_pace import WarpedPace
 from scilc_drake.trajectories import TaskPath
@@ -78,12 +79,12 @@ class HumanPartner(WarpedPace, LeafSystem):
         )  # the point the human holds, in the body frame
         self.stiffness = np.atleast_2d(np.asarray(stiffness, dtype=float))
         if self.stiffness.shape != (dimension, dimension):
-            raise ValueError(
+            raise InputError(
                 f"human stiffness must be {dimension} x {dimension} for the "
                 f"{task_space.axes} task, got {self.stiffness.shape}"
             )
         if desired_path.dimension != dimension:
-            raise ValueError(
+            raise InputError(
                 f"a {desired_path.dimension}-D desired path for a {dimension}-D task"
             )
         self._dimension = dimension

@@ -16,6 +16,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from scipy.linalg import lapack
 
 from scilc_drake.arm import ArmKinematics
+from scilc_drake.errors import InputError
 
 
 class ImpedanceController(LeafSystem):
@@ -121,19 +122,19 @@ class ImpedanceController(LeafSystem):
         self.damping = np.atleast_2d(np.asarray(damping, dtype=float))
         for label, matrix in (("stiffness", self.stiffness), ("damping", self.damping)):
             if matrix.shape != (dimension, dimension):
-                raise ValueError(
+                raise InputError(
                     f"impedance {label} must be {dimension} x {dimension} for the "
                     f"{self._kinematics.task_space.axes} task, got {matrix.shape}"
                 )
             if not np.all(np.linalg.eigvalsh(0.5 * (matrix + matrix.T)) > 0):
-                raise ValueError(f"impedance {label} must be positive definite")
+                raise InputError(f"impedance {label} must be positive definite")
         if num_joints < dimension:
-            raise ValueError(
+            raise InputError(
                 f"the arm has {num_joints} task joints, fewer than the task's "
                 f"{dimension} coordinates ({self._kinematics.task_space.axes})"
             )
         if plant.num_positions() != num_joints:
-            raise ValueError("the impedance controller needs q and v of equal size")
+            raise InputError("the impedance controller needs q and v of equal size")
         self._dimension = dimension
         self._num_joints = num_joints
         # The paper's case: 2 joints, a 2-D task: J square, arithmetic in floats.
@@ -149,20 +150,20 @@ class ImpedanceController(LeafSystem):
             [damping_inverse, -self._damping_inverse_stiffness]
         )
         if constraint_rate <= 0:
-            raise ValueError(f"constraint rate must be positive, got {constraint_rate}")
+            raise InputError(f"constraint rate must be positive, got {constraint_rate}")
         self.constraint_rate = float(constraint_rate)
         self.holding_rate = float(
             constraint_rate if holding_rate is None else holding_rate
         )
         if not 0 < self.holding_rate <= self.constraint_rate:
-            raise ValueError("holding_rate must be in (0, constraint_rate]")
+            raise InputError("holding_rate must be in (0, constraint_rate]")
         if settle_time_s <= 0:
-            raise ValueError(f"settle_time_s must be positive, got {settle_time_s}")
+            raise InputError(f"settle_time_s must be positive, got {settle_time_s}")
         self.settle_time_s = float(settle_time_s)
         for label, value in (("posture_stiffness", posture_stiffness),
                              ("posture_damping", posture_damping)):  # fmt: skip
             if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{label} must be >= 0, got {value}")
+                raise InputError(f"{label} must be >= 0, got {value}")
         self.posture_stiffness = float(posture_stiffness)
         self.posture_damping = float(posture_damping)
         # q_0 of the null-space posture term: a numeric parameter (set per run)
@@ -190,7 +191,7 @@ class ImpedanceController(LeafSystem):
         if positions.shape != (self._plant.num_positions(),) or not np.all(
             np.isfinite(positions)
         ):
-            raise ValueError(
+            raise InputError(
                 f"nominal posture must be {self._plant.num_positions()} finite values"
             )
         context.get_mutable_numeric_parameter(self._posture_index).SetFromVector(

@@ -15,6 +15,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
+from scilc_drake.errors import InputError
 from scilc_drake.ilc import (
     LearningState,
     PeriodVaryingILC,
@@ -132,7 +133,7 @@ class IterativeLearner(LeafSystem):
         grid = ilc.grid
         initial_state = ilc.initial_state(initial_signal, phase_template)
         if ilc.needs_phase_signal and not phase_signal_size:
-            raise ValueError(
+            raise InputError(
                 f"the {ilc.alignment.name!r} method needs a phase_signal input"
             )
         self.phase_estimator = None  # set by the diagram's builder when online
@@ -141,7 +142,7 @@ class IterativeLearner(LeafSystem):
         self._history_shape = initial_state.signal_history.shape
         self._dim = self._history_shape[2]
         if sample_period_s < 0:
-            raise ValueError(f"sample period must be >= 0, got {sample_period_s}")
+            raise InputError(f"sample period must be >= 0, got {sample_period_s}")
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
@@ -226,7 +227,7 @@ class IterativeLearner(LeafSystem):
     def set_learning_state(self, context: Context, state: LearningState) -> None:
         """Put a saved LearningState into this system's context (to resume a run)."""
         if state.signal_history.shape != self._history_shape:
-            raise ValueError(
+            raise InputError(
                 f"learning state has shape {state.signal_history.shape}, the learner "
                 f"{self._history_shape}"
             )
@@ -283,7 +284,7 @@ class IterativeLearner(LeafSystem):
         playback_period_s = period_s if playback_period_s is None else playback_period_s
         for value in (period_s, playback_period_s):
             if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"trial period must be positive, got {value}")
+                raise InputError(f"trial period must be positive, got {value}")
         context.get_mutable_numeric_parameter(self._period_index).SetFromVector(
             [period_s, playback_period_s]
         )
