@@ -1093,7 +1093,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--desired-period-s",
         type=float,
         required=True,
-        help="Td, the desired task's period (s)",
+        help="Td, the desired task's period (s; 1e-6 to 1e7)",
     )
     init_.add_argument(
         "--learning-rates",
