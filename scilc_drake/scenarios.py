@@ -62,7 +62,8 @@ def check_choice(field_name: str, value, choices) -> None:
     """A field naming one of ``choices`` (a registry's keys); ScenarioError otherwise."""
     if value not in choices:
         raise ScenarioError(
-            f"unknown {field_name} {value!r}; choose one of {', '.join(choices)}"
+            f"unknown {field_name} {shorten(repr(value))}; choose one of "
+            f"{', '.join(choices)}"
         )
 
 
@@ -153,7 +154,7 @@ class OnlinePhaseSpec:
                 grid, np.zeros(grid.num_points), **dataclasses.asdict(self)
             )
         except ValueError as error:  # the core's check is this field's verdict
-            raise ScenarioError(f"online_phase: {error}") from None
+            raise ScenarioError(f"online_phase: {shorten(error)}") from None
 
 
 @dataclass
@@ -266,7 +267,7 @@ class CommonScenario:
         try:
             Variation.parse(self.variation)
         except ValueError as error:  # the core's parse is this field's verdict
-            raise ScenarioError(str(error)) from None
+            raise ScenarioError(shorten(error)) from None
         check_choice("period_knowledge", self.period_knowledge, PERIOD_KNOWLEDGE)
         check_choice("period_predictor", self.period_predictor, PERIOD_PREDICTORS)
         if (

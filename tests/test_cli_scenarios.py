@@ -70,7 +70,11 @@ BAD_YAML = [
     ("sim1", "iterations: many\n", "many"),
     ("sim1", "learning_rates: [0.2, 0.18\n", "scenario"),  # does not parse
     ("sim1", "desired_period_s: 0.0\n", "desired_period_s must be in [0.001,"),
-    ("sim1", "periods_s: [10.0, -1.0]\niterations: 2\n", "every period in periods_s must be in"),
+    (
+        "sim1",
+        "periods_s: [10.0, -1.0]\niterations: 2\n",
+        "every period in periods_s must be in",
+    ),
     ("sim1", "iterations: 0\n", "iterations must be an integer >= 1"),
     ("sim1", "seed: 1.5\n", "seed"),
     ("sim1", "method: warp\n", "unknown method"),
@@ -151,7 +155,9 @@ def test_unwritable_output_folder_is_bad_input(tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("keep me")
     expect_bad_input(
-        ["sim1", "--out", blocker / "sub"], capsys, "cannot create output folder"
+        ["sim1", "--out", blocker / "sub"],
+        capsys,
+        f"cannot write into {blocker / 'sub'}: {blocker} is a file",
     )
     assert blocker.read_text() == "keep me"
 

@@ -376,6 +376,15 @@ def test_every_scenario_check_raises_input_error(simulation, text, fragment):
         parse_scenario(simulation, "bogus_key: 1\n")
 
 
+@pytest.mark.parametrize("name", ["method", "variation", "period_knowledge"])
+def test_a_long_unknown_name_is_cut_in_the_message(name):
+    scenario = parse_scenario("sim1", f"{name}: {'x' * 100_000}\n")
+    with pytest.raises(InputError) as caught:
+        scenario.validate()
+    message = str(caught.value)
+    assert message.startswith(f"unknown {name} 'xxx") and len(message) < 400
+
+
 def test_a_bad_desired_output_csv_raises_input_error(tmp_path):
     csv = tmp_path / "yd.csv"
     for text, fragment in [
