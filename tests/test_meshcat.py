@@ -1,16 +1,25 @@
-"""The Meshcat recording, opened in headless Chromium as a reader would.
+"""Meshcat: the recording opened in headless Chromium as a reader would, the live
+drawing, and --meshcat-keep.
 
-The only test that opens a Meshcat server: the suite runs with
+The only tests that open a Meshcat server: the suite runs with
 DRAKE_ALLOW_NETWORK=package_map, which forbids Meshcat (Drake's Parser needs
 'package_map' merely to be constructed; it downloads nothing for our URDF),
-and this test allows 'meshcat' for itself. It needs
+and these tests allow 'meshcat' for themselves. The screenshot tests need
 Debian's chromium: `make test` and .ci/run install it when missing; CI sets
-SCILC_REQUIRE_BROWSER=1 so a missing browser fails instead of skipping.
+SCILC_REQUIRE_BROWSER=1 so a missing browser fails instead of skipping. The
+other tests need no browser and always run.
 """
 
 import os
+import queue
 import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +44,7 @@ CHROMIUM_ARGS = [
 
 if CHROMIUM is None and os.environ.get("SCILC_REQUIRE_BROWSER"):
     raise RuntimeError("SCILC_REQUIRE_BROWSER is set but chromium is not installed")
-pytestmark = pytest.mark.skipif(
+needs_browser = pytest.mark.skipif(
     CHROMIUM is None, reason="Debian's chromium is not installed"
 )
 
@@ -66,6 +75,7 @@ def pixels_near(picture: np.ndarray, rgba, tolerance=0.12) -> int:
     return int(np.sum(np.all(np.abs(picture[..., :3] - target) < tolerance, axis=-1)))
 
 
+@needs_browser
 def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypatch):
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
     from pydrake.geometry import Meshcat, MeshcatParams
@@ -119,6 +129,7 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
     assert drawn == plain
 
 
+@needs_browser
 def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     from scilc_drake.robot import _example_robot_data_folder
 
@@ -156,35 +167,125 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     assert pixels_near(shown, DESIRED_COLOR) > 20  # the human's circle is drawn too
 
 
-def test_meshcat_keep_serves_one_url_until_ctrl_c(tmp_path):
-    import signal
-    import socket
-    import subprocess
-    import sys
-    import urllib.request
+class _Keep:
+    """`scilc sim2 --meshcat-keep` in a child process, its stderr read by a thread
+    (so every wait on it is bounded)."""
 
+    def __init__(self, out: Path, python_args: list[str], options=(), env=None):
+        environment = {
+            **os.environ,
+            "DRAKE_ALLOW_NETWORK": "package_map:meshcat",
+            **(env or {}),
+        }
+        self.process = subprocess.Popen(
+            [sys.executable, *python_args, "sim2", "--meshcat-keep",
+             "--meshcat-speed", "0", "--iterations", "1", "--out", str(out),
+             "--quiet", *options],
+            stderr=subprocess.PIPE, text=True, env=environment,
+            # a runner that started us in the background ignores SIGINT, and a
+            # child inherits that (Python then installs no KeyboardInterrupt)
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )  # fmt: skip
+        self._lines = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.process.stderr:
+            self._lines.put(line)
+        self._lines.put(None)  # end of file
+
+    def line(self, timeout: float = 120) -> str | None:
+        """The next line of stderr, None at its end."""
+        try:
+            return self._lines.get(timeout=timeout)
+        except queue.Empty:
+            raise AssertionError(f"no line on stderr within {timeout} s") from None
+
+    def rest(self, timeout: float = 20) -> str:
+        """The rest of stderr, once the process has ended."""
+        lines = []
+        while (line := self.line(timeout)) is not None:
+            lines.append(line)
+        return "".join(lines)
+
+    def exit_status(self, timeout: float = 20) -> int:
+        try:
+            return self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"still running {timeout} s after Ctrl-C") from None
+
+    def kill(self) -> None:
+        self.process.kill()
+        self.process.wait()
+
+
+def test_meshcat_keep_serves_one_url_until_ctrl_c(tmp_path):
     with socket.socket() as probe:  # a free port
         probe.bind(("localhost", 0))
         port = probe.getsockname()[1]
-    environment = {**os.environ, "DRAKE_ALLOW_NETWORK": "package_map:meshcat"}
-    process = subprocess.Popen(
-        [sys.executable, "-m", "scilc_drake.cli", "sim2", "--meshcat-keep",
-         "--meshcat-port", str(port), "--meshcat-speed", "0", "--iterations", "1",
-         "--out", str(tmp_path / "o"), "--quiet"],
-        stderr=subprocess.PIPE, text=True, env=environment,
-        # a runner that started us in the background ignores SIGINT, and a
-        # child inherits that (Python then installs no KeyboardInterrupt)
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )  # fmt: skip
+    keep = _Keep(
+        tmp_path / "o", ["-m", "scilc_drake.cli"], ["--meshcat-port", str(port)]
+    )
     try:
-        lines = [process.stderr.readline(), process.stderr.readline()]
-        assert lines[0].strip() == f"Meshcat: http://localhost:{port}", lines
-        assert "stays open" in lines[1], lines
+        lines = [keep.line(), keep.line()]
+        assert lines[0] == f"Meshcat: http://localhost:{port}\n", lines
+        assert lines[1] == "Meshcat stays open; Ctrl-C ends it\n", lines
         with urllib.request.urlopen(f"http://localhost:{port}/", timeout=10) as page:
             assert page.status == 200  # the run is over, the scene still served
-        process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=20) == 0
-        rest = process.stderr.read()
+        keep.process.send_signal(signal.SIGINT)
+        assert keep.exit_status() == 0
+        rest = keep.rest()
         assert "Meshcat" not in rest and "Traceback" not in rest, rest  # one URL
+        assert "interrupted" not in rest, rest
     finally:
-        process.kill()
+        keep.kill()
+    assert (tmp_path / "o" / "summary.json").is_file()
+
+
+# The child's stderr, wrapped: the newline that ends the "stays open" line
+# sends the process SIGINT, as a Ctrl-C pressed the moment the line shows.
+# The Python handler runs right there, before print() returns: the earliest a
+# reader of the line can interrupt, deterministically. (A test that reads the
+# line and then sends SIGINT hits the same instant whenever the child's main
+# thread loses the CPU just after writing it, as on a loaded CI runner.)
+_CTRL_C_AS_THE_LINE_SHOWS = """
+import os, signal, sys
+
+class CtrlCAtTheLine:
+    def __init__(self, stream):
+        self._stream, self._armed = stream, False
+
+    def write(self, text):
+        written = self._stream.write(text)
+        if self._armed and "\\n" in text:
+            self._armed = False
+            self._stream.flush()
+            os.kill(os.getpid(), signal.SIGINT)
+        self._armed = self._armed or "stays open" in text
+        return written
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+sys.stderr = CtrlCAtTheLine(sys.stderr)
+from scilc_drake.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_meshcat_keep_ctrl_c_as_soon_as_it_says_so_ends_it_cleanly(tmp_path):
+    # CI=true as on GitHub Actions and GitLab, where issue 18 saw exit 130: the
+    # variable is read by nothing the child runs; the instant of the Ctrl-C was
+    # the cause, pinned here whatever the runner's environment.
+    keep = _Keep(tmp_path / "o", ["-c", _CTRL_C_AS_THE_LINE_SHOWS], env={"CI": "true"})
+    try:
+        assert keep.line().startswith("Meshcat: http://localhost:")
+        assert keep.line() == "Meshcat stays open; Ctrl-C ends it\n"
+        status = keep.exit_status()
+        rest = keep.rest()
+    finally:
+        keep.kill()
+    # The run was over and saved: Ctrl-C ends the wait, not "an interrupted run"
+    # (exit 130, "scilc: interrupted; resume with --resume DIR").
+    assert (status, rest) == (0, "")
+    assert (tmp_path / "o" / "summary.json").is_file()
