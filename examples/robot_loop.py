@@ -143,7 +143,10 @@ def main() -> None:
     add_seconds = []
     for period_s in periods:
         signal_csv, log_csv = folder.parent / "signal.csv", folder.parent / "trial.csv"
-        learn("play", folder, "--period-s", repr(float(period_s)), "--out", signal_csv)
+        learn(
+            "play", folder, "--period-s", repr(float(period_s)),
+            "--out", signal_csv, "--force",  # the next trial's signal replaces the last
+        )  # fmt: skip
         robot.run_trial(signal_csv, float(period_s), log_csv)
         before = time.perf_counter()
         learn("add", folder, log_csv)

@@ -603,8 +603,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
                 trajectories, max(_iterations(trajectories)), speed=0
             )
     if args.meshcat_keep:
-        print("Meshcat stays open; Ctrl-C ends it", file=sys.stderr, flush=True)
-        _wait_for_interrupt()
+        _wait_for_interrupt("Meshcat stays open; Ctrl-C ends it")
     return summary, trajectories
 
 
@@ -614,8 +613,15 @@ def _iterations(trajectories) -> list[int]:
     return iterations_in(trajectories) or [0]
 
 
-def _wait_for_interrupt() -> None:
+def _wait_for_interrupt(announcement: str) -> None:
+    """Say ``announcement`` on stderr, then wait until Ctrl-C.
+
+    Printed inside the ``try``: a Ctrl-C sent as soon as the line shows ends
+    the wait too (printed before it, that Ctrl-C escaped to main as an
+    interrupted run, exit 130, on a loaded machine, as under CI).
+    """
     try:
+        print(announcement, file=sys.stderr, flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

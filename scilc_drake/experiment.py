@@ -488,7 +488,7 @@ class RunWriter:
             if resume is not None:
                 self._write_resumed(resume, copy=not in_place)
         except BaseException:
-            self.lock.release()
+            self.lock.release(discard=not holds_a_run(self.out))
             raise
 
     def _write_resumed(self, checkpoint: Checkpoint, copy: bool) -> None:

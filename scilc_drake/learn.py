@@ -59,6 +59,7 @@ from scilc_drake.ilc import (
     make_alignment,
 )
 from scilc_drake.results import (
+    FOLDER_ID_FILE,
     LOCK_FILE,
     RunFolderError,
     RunFolderLock,
@@ -228,15 +229,15 @@ def _write(path: Path, write) -> None:
 
 
 def _lock(folder: Path) -> RunFolderLock:
-    """The folder's lock, held by the verb that writes it; busy: one line."""
-    path = folder / LOCK_FILE
-    with contextlib.suppress(OSError):
-        mode = os.lstat(path).st_mode
-        if not stat.S_ISREG(mode):  # never opened: a FIFO would hang
-            raise LearnError(f"{path} is {_kind(mode)}, not a lock file (remove it)")
+    """The folder's lock, held by the verb that writes it; busy: one line.
+
+    The lock (which opens no link and no FIFO) also gives the folder its
+    identity: a run's or a sweep's folder is refused."""
     try:
-        return RunFolderLock(folder)
+        return RunFolderLock(folder, kind="learn")
     except RunFolderError as error:
+        if "being written" not in str(error):
+            raise LearnError(str(error)) from None
         raise LearnError(
             f"{error}; scilc learn changes a folder one command at a time: "
             "try again when it has finished"
@@ -814,25 +815,14 @@ def _check_init_target(folder: Path, force: bool) -> None:
     if not stat.S_ISDIR(mode):
         raise LearnError(f"{folder} is {_kind(mode)}, not a folder; choose a folder")
     try:
-        names = {entry.name for entry in os.scandir(folder)} - {LOCK_FILE}
+        names = {entry.name for entry in os.scandir(folder)} - {
+            LOCK_FILE,
+            FOLDER_ID_FILE,
+        }
     except OSError as error:
         raise LearnError(f"cannot use {folder} ({_reason(error)})") from None
     if names and not force:
         raise LearnError(f"{folder} is not empty; choose a new folder or add --force")
-
-
-def _make_folder(folder: Path) -> list[Path]:
-    """Make ``folder`` and its missing parents; the ones made, innermost first."""
-    made, path = [], folder
-    while not os.path.lexists(path) and path != path.parent:
-        made.append(path)
-        path = path.parent
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        _remove_made(folder, made)
-        raise LearnError(f"cannot make {folder} ({_reason(error)})") from None
-    return made
 
 
 def _remove_written(folder: Path) -> None:
@@ -852,27 +842,6 @@ def _remove_written(folder: Path) -> None:
             path.unlink()
     with contextlib.suppress(OSError):
         states.rmdir()
-
-
-def _remove_made(folder: Path, made: list[Path]) -> None:
-    for path in made:  # innermost first, while empty
-        try:
-            path.rmdir()
-        except OSError:
-            return
-
-
-def _undo_init(folder: Path, made: list[Path], writing: bool, had_lock: bool) -> None:
-    """A failed init leaves no trace: what it wrote (once the folder was its
-    own: never what a concurrent init wrote), a lock it created that is all
-    the folder holds, and the folders it made."""
-    with contextlib.suppress(OSError):
-        if writing:
-            _remove_written(folder)
-        only_lock = {entry.name for entry in os.scandir(folder)} == {LOCK_FILE}
-        if not had_lock and (writing or only_lock):
-            (folder / LOCK_FILE).unlink()
-    _remove_made(folder, made)
 
 
 def init(args) -> str:
@@ -896,23 +865,22 @@ def init(args) -> str:
     import yaml
 
     settings_text = yaml.safe_dump(settings, sort_keys=False)
-    made = _make_folder(folder)
-    had_lock, writing = os.path.lexists(folder / LOCK_FILE), False
-    try:
-        lock = _lock(folder)
-        try:
-            _check_init_target(folder, args.force)  # again, now that it is ours
-            writing = True
-            if args.force:
-                _remove_written(folder)
-            _write(folder / SETTINGS_FILE, lambda s: s.write(settings_text.encode()))
-            write_state(folder, 0, ilc.initial_state(first), summary)
-            _sync_summary(folder, summary)
-        finally:
-            lock.release()
+    writing = False
+    lock = _lock(folder)  # makes the folder; on release, removes what it made
+    try:  # if nothing else is left, as after a failed init
+        _check_init_target(folder, args.force)  # again, now that it is ours
+        writing = True
+        if args.force:
+            _remove_written(folder)
+        _write(folder / SETTINGS_FILE, lambda s: s.write(settings_text.encode()))
+        write_state(folder, 0, ilc.initial_state(first), summary)
+        _sync_summary(folder, summary)
     except BaseException:
-        _undo_init(folder, made, writing, had_lock)
+        if writing:  # what this init wrote (the lock keeps any other init out)
+            _remove_written(folder)
+        lock.release(discard=True)
         raise
+    lock.release()
     return f"learn: {folder} ready ({n} channel(s): {', '.join(channels)})"
 
 

@@ -156,6 +156,7 @@ class RunFolderLock:
                 f"cannot create output folder {out}: {error.strerror or error}"
             ) from None
         path = out / LOCK_FILE
+        self._made = set() if os.path.lexists(path) else {LOCK_FILE}
         flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
         try:
             self._fd = os.open(path, flags, 0o644)
@@ -186,7 +187,7 @@ class RunFolderLock:
             try:
                 self._identify(kind)
             except BaseException:
-                self.release()
+                self.release(discard=True)
                 raise
 
     def _identify(self, kind: str) -> None:
@@ -207,6 +208,7 @@ class RunFolderLock:
                 )
             return
         write_json(path, {"tool": "scilc", "kind": kind})
+        self._made.add(FOLDER_ID_FILE)
 
     def _remove_created(self) -> None:
         if self._created is None:
@@ -221,7 +223,11 @@ class RunFolderLock:
                 return
             folder = folder.parent
 
-    def release(self) -> None:
+    def release(self, discard: bool = False) -> None:
+        """Unlock. With ``discard`` (the command failed and removed what it
+        wrote), the lock and identity files this lock made go too, whatever
+        else the folder holds; without it, only when the folder holds nothing
+        else."""
         if self._fd is None:
             return
         ours = {LOCK_FILE, FOLDER_ID_FILE}
@@ -229,8 +235,8 @@ class RunFolderLock:
             empty = {entry.name for entry in os.scandir(self.out)} <= ours
         except OSError:
             empty = False
-        if empty:  # nothing written: leave no trace (unlinked while still held)
-            for name in ours:
+        if empty or discard:  # leave no trace (unlinked while still held)
+            for name in ours if empty else self._made:
                 with contextlib.suppress(OSError):
                     os.unlink(self.out / name)
             self._remove_created()
@@ -349,7 +355,7 @@ class StudyFolder:
                             remove_written(folder, (FOLDER_ID_FILE,))
                     remove_written(folder, self.RUN_OUTPUTS)
         except BaseException:
-            self.lock.release()
+            self.lock.release(discard=True)
             raise
 
     def release(self) -> None:

@@ -221,7 +221,7 @@ def test_init_onto_a_file_or_proc_is_one_line(tmp_path, capsys):
     base = ["--desired-period-s", "4", "--learning-rates", "0.2"]
     for folder, fragment in (
         (a_file, "is a regular file, not a folder"),
-        (Path("/proc/scilc-no-such/learn"), "cannot make /proc/scilc-no-such"),
+        (Path("/proc/scilc-no-such/learn"), "cannot create output folder /proc/scilc-no-such"),
     ):
         for force in ([], ["--force"]):
             capsys.readouterr()
