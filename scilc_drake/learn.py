@@ -56,6 +56,7 @@ from scilc_drake.ilc import (
     LearningGrid,
     LearningState,
     PeriodVaryingILC,
+    check_filter_cutoff,
     make_alignment,
 )
 from scilc_drake.results import (
@@ -321,12 +322,13 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
         f"{len(rates)} learning rates)",
     )
     cutoff = settings.get("filter_cutoff_hz")
-    nyquist = 0.5 / grid.step_s
-    if cutoff is not None and not (_is_number(cutoff) and 0 < cutoff < nyquist):
-        raise LearnError(
-            f"--filter-cutoff-hz must be positive and below the grid's Nyquist "
-            f"frequency 1/(2 grid step) = {nyquist:.6g} Hz, got {cutoff!r}"
-        )
+    if cutoff is not None:
+        try:
+            if not _is_number(cutoff):
+                raise ValueError(f"filter cutoff must be a number, got {cutoff!r}")
+            check_filter_cutoff(cutoff, grid.step_s)
+        except ValueError as error:
+            raise LearnError(f"--filter-cutoff-hz: {error}") from None
     gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
     for name in gains if settings["law"] == "impedance-inverse" else ():
         values = settings.get(name)

@@ -37,6 +37,7 @@ from scilc_drake.ilc import (
     PhaseAlignment,
     TimeWarp,
     Variation,
+    check_filter_cutoff,
     convergence_bound,
     gaussian_periods,
     make_alignment,
@@ -297,14 +298,14 @@ class CommonScenario:
         if self.grid_step_s >= self.desired_period_s / 2:
             raise ScenarioError("grid_step_s must be well below desired_period_s")
         self.online_phase.validate(self.grid_step_s)
-        nyquist = 0.5 / self.grid_step_s
         for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
             value = getattr(self, name)
-            if not np.isfinite(value) or value < 0 or (value and value >= nyquist):
-                raise ScenarioError(
-                    f"{name} must be 0 (off) or in (0, {nyquist:g}) Hz (the grid's "
-                    f"Nyquist rate), got {value}"
-                )
+            if value == 0:  # off
+                continue
+            try:
+                check_filter_cutoff(value, self.grid_step_s)
+            except ValueError as error:
+                raise ScenarioError(f"{name}: {error}, or 0 (off)") from None
         if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
             raise ScenarioError(f"warp_size must be in [0, 1), got {self.warp_size}")
         if (

@@ -308,3 +308,33 @@ def test_resume_of_a_file_says_it_is_not_a_folder(tmp_path, capsys):
     path = tmp_path / "a_file"
     path.write_text("")
     expect_bad_input(["sim1", "--resume", path], capsys, "is not a folder")
+
+
+# ---- a cutoff the filter design cannot take (found by a field-by-field sweep) --------
+def test_the_lowpass_refuses_a_cutoff_its_design_cannot_take():
+    from scilc_drake.ilc.learning import zero_phase_lowpass
+
+    values = np.sin(np.linspace(0.0, 10.0, 1001))[:, None]
+    with pytest.raises(ValueError, match="filter cutoff must be in"):
+        zero_phase_lowpass(values, 0.01, 1e-300)  # butter: a singular matrix
+    smooth = zero_phase_lowpass(values, 0.01, 50.0 * 1e-6)  # the lowest it takes
+    assert np.all(np.isfinite(smooth))
+
+
+@pytest.mark.parametrize("name", ["q_filter_cutoff_hz", "derivative_filter_cutoff_hz"])
+def test_a_tiny_cutoff_in_a_scenario_is_bad_input(tmp_path, capsys, name):
+    path = scenario_file(tmp_path, "sim1", f"{name}: 1.0e-300\n")
+    expect_bad_input(
+        ["sim1", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
+        capsys,
+        f"{name}: filter cutoff must be in",
+    )
+
+
+def test_a_tiny_cutoff_at_learn_init_is_bad_input(tmp_path, capsys):
+    from scilc_drake.learn import main as learn_main
+
+    status = learn_main(["init", str(tmp_path / "l"), "--desired-period-s", "4",
+                         "--learning-rates", "0.3", "--filter-cutoff-hz", "1e-300"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2 and "filter cutoff must be in" in err, err

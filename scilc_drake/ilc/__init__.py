@@ -5,6 +5,7 @@ from scilc_drake.ilc.learning import (
     ImpedanceInverseLaw,
     LearningState,
     PeriodVaryingILC,
+    check_filter_cutoff,
     convergence_bound,
     grid_derivative,
     iteration_average,
@@ -40,6 +41,7 @@ from scilc_drake.ilc.warps import (
 )
 
 __all__ = [
+    "check_filter_cutoff",
     "ALIGNMENTS",
     "DTypeLaw",
     "ImpedanceInverseLaw",

@@ -103,13 +103,34 @@ def grid_derivative(
     return derivative[:, 0] if was_1d else derivative
 
 
+# Below this fraction of the Nyquist rate the filter's design is singular in
+# floating point (butter(2, 1e-10): lfilter_zi's "Singular matrix"; at 1e-8 its
+# output already drifts): such a cutoff is refused, not computed wrongly.
+MIN_CUTOFF_FRACTION_OF_NYQUIST = 1e-6
+
+
+def filter_cutoff_range(step: float) -> tuple[float, float]:
+    """The (lowest, highest) low-pass cutoff a grid of ``step`` takes (both
+    exclusive at the top: the Nyquist rate 1 / (2 step))."""
+    nyquist = 0.5 / step
+    return MIN_CUTOFF_FRACTION_OF_NYQUIST * nyquist, nyquist
+
+
+def check_filter_cutoff(cutoff: float, step: float) -> None:
+    """Raises ValueError unless ``cutoff`` is in :func:`filter_cutoff_range`."""
+    lowest, nyquist = filter_cutoff_range(step)
+    if not (np.isfinite(cutoff) and lowest <= cutoff < nyquist):
+        raise ValueError(
+            f"filter cutoff must be in [{lowest:.3g}, {nyquist:.6g}) Hz (from "
+            f"1e-6 of the grid's Nyquist rate to below it), got {cutoff}"
+        )
+
+
 def zero_phase_lowpass(values: np.ndarray, step: float, cutoff: float) -> np.ndarray:
     """A zero-phase (forward-backward) 2nd-order Butterworth low-pass, per column."""
     from scipy import signal as scipy_signal  # lazy: scipy.signal costs ~1 s to import
 
-    nyquist = 0.5 / step
-    if not 0 < cutoff < nyquist:
-        raise ValueError(f"filter cutoff must be in (0, {nyquist}), got {cutoff}")
+    check_filter_cutoff(cutoff, step)
     b, a = scipy_signal.butter(2, cutoff, fs=1.0 / step)
     padlen = min(3 * max(len(a), len(b)), values.shape[0] - 1)
     return scipy_signal.filtfilt(b, a, values, axis=0, padlen=padlen)
