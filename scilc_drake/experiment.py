@@ -30,6 +30,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, TriggerT
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from scilc_drake.errors import InputError
+from scilc_drake.files import read_user_file
 from scilc_drake.ilc import LearningState, PeriodVaryingILC, TimeWarp, Variation
 from scilc_drake.results import (
     RunFolderError,
@@ -42,6 +43,7 @@ from scilc_drake.results import (
 from scilc_drake.scenarios import CommonScenario, dump_scenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.phase_estimator import PhaseEstimator
+from scilc_drake.yaml_safety import MAX_CHARS
 
 
 @dataclass
@@ -590,7 +592,7 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
         except Exception as error:
             raise InputError(f"cannot resume: {path} is unreadable ({error})") from None
     try:
-        scenario_yaml = scenario_path.read_text()
+        scenario_yaml = read_user_file(scenario_path, "scenario file", MAX_CHARS)
     except (OSError, UnicodeDecodeError) as error:
         raise InputError(
             f"cannot resume: {scenario_path} is unreadable ({error})"

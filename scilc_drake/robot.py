@@ -51,7 +51,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
 from scilc_drake.errors import InputError
-from scilc_drake.files import read_user_file
+from scilc_drake.files import describe_path, read_user_file
 
 # The paper's arm, inside the package (scilc_drake/urdf links to the top-level
 # urdf/ folder in a checkout; a wheel holds a copy): found through the package
@@ -122,18 +122,15 @@ class RobotSpec:
                 f"robot.task_joints lists a joint twice: {self.task_joints}"
             )
         if self.model and not self.model.startswith("package://"):
-            path = Path(self.model)
-            if not path.is_file():
-                raise InputError(f"robot model not found: {path}")
+            _check_model_path(Path(self.model))
         if self.model and Path(self.model).suffix.lower() not in (".urdf", ".sdf"):
             raise InputError(
                 f"robot model must be a .urdf or .sdf file, got {self.model}"
             )
         for name, folder in self.packages.items():
             if not Path(folder).is_dir():
-                raise InputError(
-                    f"robot.packages[{name!r}]: folder not found: {folder}"
-                )
+                what = "not found" if not Path(folder).exists() else "not a folder"
+                raise InputError(f"robot.packages[{name!r}]: {what}: {folder}")
 
 
 @dataclass
@@ -182,9 +179,17 @@ def _resolve_model(spec: RobotSpec, folders: dict[str, Path]) -> Path:
         path = folders[name] / spec.model[match.end() :]
     else:
         path = Path(spec.model)
+    _check_model_path(path)
+    return path
+
+
+def _check_model_path(path: Path) -> None:
+    """A model file that is there and regular; else one line saying what is."""
+    what = describe_path(path)
+    if what is not None:
+        raise InputError(f"robot model {path} is {what}, not a file")
     if not path.is_file():
         raise InputError(f"robot model not found: {path}")
-    return path
 
 
 def _local_tag(element: ElementTree.Element) -> str:

@@ -338,3 +338,15 @@ def test_a_tiny_cutoff_at_learn_init_is_bad_input(tmp_path, capsys):
                          "--learning-rates", "0.3", "--filter-cutoff-hz", "1e-300"])  # fmt: skip
     err = capsys.readouterr().err
     assert status == 2 and "filter cutoff must be in" in err, err
+
+
+def test_a_robot_model_that_is_a_folder_says_so(tmp_path, capsys):
+    folder = tmp_path / "arm.urdf"
+    folder.mkdir()
+    path = scenario_file(
+        tmp_path, "sim2", f"robot: {{model: {folder}, base_frame: a, "
+        "end_effector_frame: b}\n"
+    )  # fmt: skip
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "is a directory"
+    )
