@@ -52,29 +52,48 @@ def test_the_local_cluster_admits_only_its_own_client():
     from distributed import Client
     from distributed.security import Security
 
+    def connects(attempt) -> bool:
+        try:
+            stranger = attempt()
+        except (OSError, TypeError, TimeoutError):
+            return False
+        stranger.close()
+        return True
+
+    # what is seen inside the cluster's block is asserted after it (a failed
+    # assertion inside would be reported while the cluster is still up)
     with engine.dask_client(1) as client:
         address = client.scheduler.address
-        assert address.startswith("tls://127.0.0.1:")
         workers = list(client.scheduler_info()["workers"])
-        assert len(workers) == 1 and workers[0].startswith("tls://127.0.0.1:")
-        # a client without the credentials: no TLS, plain tcp, or its own
-        # certificate (another user's Security.temporary())
-        for attempt in (
-            lambda: Client(address, timeout="3s"),
-            lambda: Client(address.replace("tls://", "tcp://"), timeout="3s"),
-            lambda: Client(address, timeout="3s", security=Security.temporary()),
-        ):
-            with pytest.raises((OSError, TypeError, TimeoutError)):
-                stranger = attempt()
-                stranger.close()  # not reached: it must not connect
-        assert client.submit(operator.mul, 6, 7).result() == 42
+        # a client without the credentials: no TLS, plain tcp, or a
+        # certificate of its own (another user's Security.temporary())
+        strangers = [
+            connects(lambda: Client(address, timeout="3s")),
+            connects(lambda: Client(address.replace("tls://", "tcp://"), timeout="3s")),
+            connects(
+                lambda: Client(address, timeout="3s", security=Security.temporary())
+            ),
+        ]
+        answer = client.submit(operator.mul, 6, 7).result()
         # no dashboard: Dask's HTTP server is on 127.0.0.1 and serves nothing
-        http = client.cluster.scheduler.http_server
-        assert http.address == "127.0.0.1"
+        http_address = client.cluster.scheduler.http_server.address
+        port = client.cluster.scheduler.http_server.port
+        codes = []
         for page in ("/status", "/info/main/workers.html", "/json/counts.json"):
-            with pytest.raises(urllib.error.HTTPError) as error:
-                urllib.request.urlopen(f"http://127.0.0.1:{http.port}{page}", timeout=5)
-            assert error.value.code == 404
+            try:
+                codes.append(
+                    urllib.request.urlopen(
+                        f"http://127.0.0.1:{port}{page}", timeout=5
+                    ).status
+                )
+            except urllib.error.HTTPError as error:
+                codes.append(error.code)
+    assert address.startswith("tls://127.0.0.1:")
+    assert len(workers) == 1 and workers[0].startswith("tls://127.0.0.1:")
+    assert strangers == [False, False, False]
+    assert answer == 42
+    assert http_address == "127.0.0.1"
+    assert codes == [404, 404, 404]
 
 
 def test_strangers_bytes_on_the_cluster_ports_print_nothing(capfd):
