@@ -32,6 +32,7 @@ from contextlib import contextmanager
 from scilc_drake.errors import InputError
 
 CONNECT_TIMEOUT_S = 5.0
+WORKERS_WAIT_S = 30.0  # for a --scheduler's first worker
 WORKERS_PER_CORE = 4  # --workers above this many per core is refused
 # the protocols a --scheduler may use (ucx needs ucx-py and a UCX network;
 # inproc is this process only)
@@ -223,6 +224,13 @@ def dask_client(
                 f"{CONNECT_TIMEOUT_S:g} s ({_one_line(error)})"
             ) from None
         try:
+            try:
+                client.wait_for_workers(1, timeout=WORKERS_WAIT_S)
+            except TimeoutError:
+                raise EngineError(
+                    f"the Dask scheduler at {address} has no workers (none joined "
+                    f"within {WORKERS_WAIT_S:g} s; start 'dask worker {address}')"
+                ) from None
             yield client
         finally:
             client.close()

@@ -180,9 +180,11 @@ def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
         assert fragment in str(error.value)
 
 
-def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path):
-    """A `dask scheduler` with TLS on 127.0.0.1: the engine reaches it with the
-    files, and refuses it in one line without them."""
+def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeypatch):
+    """A `dask scheduler` with TLS on 127.0.0.1 (and no worker): the engine
+    reaches it with the files, and refuses it in one line without them; a
+    scheduler no worker joins is refused in a bounded time, not waited on."""
+    monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
     ca, cert, key = tls_files(tmp_path)
     scheduler_file = tmp_path / "scheduler.json"
     scheduler = subprocess.Popen(
@@ -202,8 +204,15 @@ def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path):
             with engine.dask_client(scheduler=address):
                 pass
         security = engine.scheduler_security(ca, cert, key)
-        with engine.dask_client(scheduler=address, security=security) as client:
-            assert client.scheduler_info()["address"] == address
+        started = time.monotonic()
+        with pytest.raises(engine.EngineError) as error:  # connected: no worker
+            with engine.dask_client(scheduler=address, security=security):
+                pass
+        assert str(error.value) == (
+            f"the Dask scheduler at {address} has no workers (none joined within "
+            f"1 s; start 'dask worker {address}')"
+        )
+        assert time.monotonic() - started < 15
     finally:
         scheduler.terminate()
         scheduler.wait(30)
