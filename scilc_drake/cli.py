@@ -291,12 +291,27 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     sweep.add_argument(
         "--scheduler", metavar="ADDRESS",
-        help="run on the Dask cluster at tcp://HOST:PORT instead (started with "
-        "'dask scheduler' and 'dask worker')",
+        help="run on the Dask cluster at tls://HOST:PORT (certificates from "
+        "--scheduler-ca/-cert/-key or DASK_DISTRIBUTED__COMM__TLS__*) or "
+        "tcp://HOST:PORT (unauthenticated: whoever reaches it runs code as its "
+        "workers); started with 'dask scheduler' and 'dask worker'",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--scheduler-ca", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: the CA that signed its certificate",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--scheduler-cert", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: this client's certificate",
+    )  # fmt: skip
+    sweep.add_argument(
+        "--scheduler-key", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: the certificate's key (if not in its file)",
     )  # fmt: skip
     sweep.add_argument(
         "--force", action="store_true",
-        help="replace what DIR holds if it is another sweep's",
+        help="replace DIR's sweep if it is another study's (only the files a "
+        "sweep writes)",
     )  # fmt: skip
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     plot = command("plot")
@@ -496,6 +511,14 @@ def _run_sweep(args) -> int:
 
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("give --workers or --scheduler, not both")
+    certificates = (args.scheduler_ca, args.scheduler_cert, args.scheduler_key)
+    security = None
+    if any(path is not None for path in certificates):
+        from scilc_drake.engine import scheduler_security
+
+        if args.scheduler is None:
+            raise UsageError("--scheduler-ca/-cert/-key are for a --scheduler")
+        security = scheduler_security(*certificates)
     spec = load_spec(args.spec)
     out = _writable_folder(args.out or Path("results/sweeps") / args.spec.stem)
     progress = None
@@ -521,10 +544,17 @@ def _run_sweep(args) -> int:
             progress=lambda label: progress.step(label),
             force=args.force,
             on_start=on_start,
+            security=security,
         )
     finally:
         if progress is not None:
             progress.close()
+    if not args.quiet and result.get("damaged"):
+        print(
+            f"sweep: ran again {len(result['damaged'])} damaged cell file(s) "
+            f"(first: {result['damaged'][0]})",
+            file=sys.stderr,
+        )
     if not args.quiet:
         print(
             f"sweep: ran {result['ran']} of {result['cells']} cells in "

@@ -46,6 +46,7 @@ import numpy as np
 
 from scilc_drake.errors import InputError
 from scilc_drake.results import (
+    FOLDER_ID_FILE,
     LOCK_FILE,
     RunFolderError,
     RunFolderLock,
@@ -512,11 +513,11 @@ class SweepFolder:
         self.spec = spec
         self.cells_dir = self.out / CELLS_FOLDER
         self._replace = False
-        self.lock = RunFolderLock(self.out)
+        self.lock = RunFolderLock(self.out, kind="sweep")
         try:
             self._check(force)
         except BaseException:
-            self.lock.release()
+            self.lock.release(discard=True)
             raise
 
     def _check(self, force: bool) -> None:
@@ -537,7 +538,11 @@ class SweepFolder:
                 )
             self._replace = held != identity
             return
-        others = sorted(p.name for p in self.out.iterdir() if p.name != LOCK_FILE)
+        others = sorted(
+            p.name
+            for p in self.out.iterdir()
+            if p.name not in (LOCK_FILE, FOLDER_ID_FILE)
+        )
         if others:
             shown = ", ".join(shorten(name, 40) for name in others[:4])
             more = f" and {len(others) - 4} more" if len(others) > 4 else ""
@@ -1044,9 +1049,8 @@ def run_sweep(
     if scheduler is not None:
         scheduler_address(scheduler, security)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    folder = SweepFolder(out, spec, force)
+    folder = SweepFolder(out, spec, force)  # makes it (and removes it if unused)
     try:
         tasks = tasks_of(spec)
         results, damaged = ({}, []) if folder.replacing else folder.done()

@@ -48,17 +48,33 @@ def host_port(address: str) -> tuple[str, int]:
 
 
 # ---- 1, 2: the local cluster admits only its own client --------------------------
-def test_the_local_cluster_admits_only_its_own_client():
-    from distributed import Client
-    from distributed.security import Security
+STRANGER = """
+import sys
+from distributed import Client
+from distributed.security import Security
+address, how = sys.argv[1:]
+if how == "tcp":
+    address = address.replace("tls://", "tcp://")
+security = Security.temporary() if how == "own-certificate" else None
+try:
+    Client(address, timeout="3s", security=security).close()
+except (OSError, TypeError, TimeoutError):
+    sys.exit(3)
+"""
 
-    def connects(attempt) -> bool:
-        try:
-            stranger = attempt()
-        except (OSError, TypeError, TimeoutError):
-            return False
-        stranger.close()
-        return True
+
+def test_the_local_cluster_admits_only_its_own_client():
+    def connects(address: str, how: str) -> bool:
+        # another process, as another user would be (and a failed Client
+        # collected inside a new one's start deadlocks distributed in-process)
+        result = subprocess.run(
+            [sys.executable, "-c", STRANGER, address, how],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode in (0, 3), result.stderr[-2000:]
+        return result.returncode == 0
 
     # what is seen inside the cluster's block is asserted after it (a failed
     # assertion inside would be reported while the cluster is still up)
@@ -68,11 +84,7 @@ def test_the_local_cluster_admits_only_its_own_client():
         # a client without the credentials: no TLS, plain tcp, or a
         # certificate of its own (another user's Security.temporary())
         strangers = [
-            connects(lambda: Client(address, timeout="3s")),
-            connects(lambda: Client(address.replace("tls://", "tcp://"), timeout="3s")),
-            connects(
-                lambda: Client(address, timeout="3s", security=Security.temporary())
-            ),
+            connects(address, how) for how in ("plain", "tcp", "own-certificate")
         ]
         answer = client.submit(operator.mul, 6, 7).result()
         # no dashboard: Dask's HTTP server is on 127.0.0.1 and serves nothing

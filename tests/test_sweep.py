@@ -182,7 +182,7 @@ def test_a_folder_holding_another_sweep_is_refused_and_kept(tmp_path, capsys):
     assert run_cli(["sim1", "--iterations", "1", "--out", run_folder, "--quiet"],
                    capsys)[0] == 0  # fmt: skip
     code, _, err = run_cli(["sweep", other, "--out", run_folder], capsys)
-    assert code == 2 and "holds other files" in err
+    assert code == 2 and "is a scilc run folder, not a sweep folder" in err
     assert (run_folder / "summary.json").is_file()
 
 
