@@ -324,7 +324,7 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
     cutoff = settings.get("filter_cutoff_hz")
     if cutoff is not None:
         try:
-            if not _is_number(cutoff):
+            if not isinstance(cutoff, int | float) or isinstance(cutoff, bool):
                 raise ValueError(f"filter cutoff must be a number, got {cutoff!r}")
             check_filter_cutoff(cutoff, grid.step_s)
         except ValueError as error:

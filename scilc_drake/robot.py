@@ -129,7 +129,9 @@ class RobotSpec:
             )
         for name, folder in self.packages.items():
             if not Path(folder).is_dir():
-                what = "not found" if not Path(folder).exists() else "not a folder"
+                what = (
+                    "folder not found" if not Path(folder).exists() else "not a folder"
+                )
                 raise InputError(f"robot.packages[{name!r}]: {what}: {folder}")
 
 

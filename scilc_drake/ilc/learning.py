@@ -121,8 +121,9 @@ def check_filter_cutoff(cutoff: float, step: float) -> None:
     lowest, nyquist = filter_cutoff_range(step)
     if not (np.isfinite(cutoff) and lowest <= cutoff < nyquist):
         raise ValueError(
-            f"filter cutoff must be in [{lowest:.3g}, {nyquist:.6g}) Hz (from "
-            f"1e-6 of the grid's Nyquist rate to below it), got {cutoff}"
+            f"filter cutoff must be in [{lowest:.3g}, {nyquist:.6g}) Hz (from 1e-6 "
+            f"of the grid's Nyquist frequency 1/(2 grid step) = {nyquist:.6g} Hz "
+            f"to below it), got {cutoff}"
         )
 
 
