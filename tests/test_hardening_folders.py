@@ -358,41 +358,23 @@ def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
     """Against a TLS `dask scheduler` with no worker: without the files the
     sweep is refused for want of certificates, with them it gets as far as
     finding no worker (so the command line handed them to the engine)."""
-    import time
-
     import scilc_drake.engine as engine
-    from tests.test_hardening_sweep import tls_files
+    from tests.test_hardening_sweep import tls_scheduler
 
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
-    ca, cert, key = tls_files(tmp_path)
     spec = tmp_path / "spec.yaml"
     spec.write_text("simulation: sim1\nset: {iterations: 2}\naxes: {seed: [0, 1]}\n")
-    expect_bad_input(
-        ["sweep", spec, "--scheduler-ca", ca, "--out", tmp_path / "o"],
-        capsys,
-        "are for a --scheduler",
-    )
-    scheduler_file = tmp_path / "scheduler.json"
-    scheduler = subprocess.Popen(
-        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
-         "127.0.0.1", "--port", "0", "--no-dashboard", "--protocol", "tls",
-         "--tls-ca-file", str(ca), "--tls-cert", str(cert), "--tls-key", str(key),
-         "--scheduler-file", str(scheduler_file)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        args = ["sweep", spec, "--scheduler", address, "--out", tmp_path / "o"]
-        args.append("--quiet")
+    out = tmp_path / "o"
+    with tls_scheduler(tmp_path) as (address, ca, cert, key):
+        expect_bad_input(
+            ["sweep", spec, "--scheduler-ca", ca, "--out", out],
+            capsys,
+            "are for a --scheduler",
+        )
+        args = ["sweep", spec, "--scheduler", address, "--out", out, "--quiet"]
         expect_bad_input(args, capsys, "needs certificates")
         certificates = ["--scheduler-ca", ca, "--scheduler-cert", cert]
         expect_bad_input(
             [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
         )
-        assert not (tmp_path / "o").exists()  # nothing left behind
-    finally:
-        scheduler.terminate()
-        scheduler.wait(30)
+    assert not out.exists()  # nothing left behind

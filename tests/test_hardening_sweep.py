@@ -7,6 +7,7 @@ removes only what a sweep wrote, a folder holds one study, cell files read
 back are checked, and every size is bounded before anything is made.
 """
 
+import contextlib
 import http.server
 import json
 import math
@@ -192,13 +193,12 @@ def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
         assert fragment in str(error.value)
 
 
-def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeypatch):
-    """A `dask scheduler` with TLS on 127.0.0.1 (and no worker): the engine
-    reaches it with the files, and refuses it in one line without them; a
-    scheduler no worker joins is refused in a bounded time, not waited on."""
-    monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
-    ca, cert, key = tls_files(tmp_path)
-    scheduler_file = tmp_path / "scheduler.json"
+@contextlib.contextmanager
+def tls_scheduler(folder: Path):
+    """A `dask scheduler` with TLS on 127.0.0.1 and no worker:
+    (its address, the CA, certificate and key files that reach it)."""
+    ca, cert, key = tls_files(folder)
+    scheduler_file = folder / "scheduler.json"
     scheduler = subprocess.Popen(
         [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
          "127.0.0.1", "--port", "0", "--no-dashboard", "--protocol", "tls",
@@ -212,6 +212,18 @@ def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeyp
             time.sleep(0.1)
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tls://127.0.0.1:")
+        yield address, ca, cert, key
+    finally:
+        scheduler.terminate()
+        scheduler.wait(30)
+
+
+def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeypatch):
+    """The engine reaches a TLS scheduler with the files, and refuses it in
+    one line without them; a scheduler no worker joins is refused in a
+    bounded time, not waited on."""
+    monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
+    with tls_scheduler(tmp_path) as (address, ca, cert, key):
         with pytest.raises(engine.EngineError, match="needs certificates"):
             with engine.dask_client(scheduler=address):
                 pass
@@ -225,9 +237,6 @@ def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeyp
             f"1 s; start 'dask worker {address}')"
         )
         assert time.monotonic() - started < 15
-    finally:
-        scheduler.terminate()
-        scheduler.wait(30)
 
 
 def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
