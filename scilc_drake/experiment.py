@@ -33,6 +33,14 @@ from scilc_drake.errors import InputError
 from scilc_drake.files import read_user_file
 from scilc_drake.ilc import LearningState, PeriodVaryingILC, TimeWarp, Variation
 from scilc_drake.results import (
+    CHECKPOINT,
+    ITERATION_PATTERNS,
+    ITERATIONS_FOLDER,
+    RUN_FILES,
+    SCENARIO_FILE,
+    SUMMARY_FILE,
+    TRAJECTORIES_FILE,
+    WRITTEN_FILES,
     RunFolderError,
     RunFolderLock,
     remove_written,
@@ -394,19 +402,6 @@ class DivergenceError(RunStoppedError):
 
 class TrialStoppedError(RuntimeError):
     """Raised by ``measure``: this trial shows the run cannot go on (one line why)."""
-
-
-CHECKPOINT = "checkpoint.npz"
-SCENARIO_FILE = "scenario.yaml"
-SUMMARY_FILE = "summary.json"
-TRAJECTORIES_FILE = "trajectories.npz"
-ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
-
-
-RUN_FILES = (CHECKPOINT, SUMMARY_FILE, TRAJECTORIES_FILE, SCENARIO_FILE)
-# What a run writes, so what --force may remove (nothing else in the folder)
-WRITTEN_FILES = (*RUN_FILES, "run.png")
-ITERATION_PATTERNS = (f"{ITERATIONS_FOLDER}/[0-9][0-9][0-9]*.npz",)
 
 
 @dataclass

@@ -398,15 +398,11 @@ REPRODUCE_FILES = (
 
 def study_folder(out: Path, force: bool = False, resume: bool = False) -> StudyFolder:
     """``out`` locked for reproduce (see :class:`~scilc_drake.results.StudyFolder`)."""
-    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
-
     return StudyFolder(
         out,
         "reproduce",
         REPRODUCE_FILES,
         [spec.name for spec in paper_runs()],
-        WRITTEN_FILES,
-        ITERATION_PATTERNS,
         force=force,
         resume=resume,
     )

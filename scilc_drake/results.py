@@ -84,6 +84,17 @@ def first_iteration_below(values: list[float], fraction: float) -> int | None:
     return None
 
 
+# A run's folder (scilc sim1|sim2 --out): its files
+CHECKPOINT = "checkpoint.npz"
+SCENARIO_FILE = "scenario.yaml"
+SUMMARY_FILE = "summary.json"
+TRAJECTORIES_FILE = "trajectories.npz"
+ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
+RUN_FILES = (CHECKPOINT, SUMMARY_FILE, TRAJECTORIES_FILE, SCENARIO_FILE)
+# What a run writes, so what --force may remove (nothing else in the folder)
+WRITTEN_FILES = (*RUN_FILES, "run.png")
+ITERATION_PATTERNS = (f"{ITERATIONS_FOLDER}/[0-9][0-9][0-9]*.npz",)
+
 LOCK_FILE = ".lock"
 FOLDER_ID_FILE = ".scilc.json"  # what kind of folder scilc made of it (its identity)
 
@@ -291,7 +302,8 @@ class StudyFolder:
         files: the names the study writes at the top (report, figures, tables).
         runs: the names of its run subfolders.
         other_run_files, other_run_patterns: what a single run writes (names
-            and globs), i.e. what ``force`` removes from a run subfolder.
+            and globs; a ``scilc sim1|sim2`` run's by default), i.e. what
+            ``force`` removes from a run subfolder.
         force: replace what the study (or a run) wrote there before.
         resume: keep what a study of this kind wrote there before.
     Raises:
@@ -307,8 +319,8 @@ class StudyFolder:
         kind: str,
         files,
         runs,
-        other_run_files=(),
-        other_run_patterns=(),
+        other_run_files=WRITTEN_FILES,
+        other_run_patterns=ITERATION_PATTERNS,
         force: bool = False,
         resume: bool = False,
     ):

@@ -318,8 +318,6 @@ in the sensor brings phase's tail from 0.598 to 0.170, with a slower tracker
 
 def study_folder(out: Path, force: bool = False) -> StudyFolder:
     """``out`` locked for the study (see :class:`~scilc_drake.results.StudyFolder`)."""
-    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
-
     files = ("robustness.md", "timing.json") + tuple(
         f"robustness_{simulation}.png" for simulation in SIMULATIONS
     )
@@ -328,8 +326,6 @@ def study_folder(out: Path, force: bool = False) -> StudyFolder:
         "robustness",
         files,
         [cell.name for cell in cells()],
-        WRITTEN_FILES,
-        ITERATION_PATTERNS,
         force=force,
     )
 

@@ -122,7 +122,7 @@ def test_reproduce_refuses_a_run_folder_it_did_not_write(tmp_path, capsys):
 
 
 def test_study_force_removes_the_foreign_run_and_only_what_scilc_wrote(tmp_path):
-    from scilc_drake.experiment import ITERATION_PATTERNS, WRITTEN_FILES
+    from scilc_drake.results import ITERATION_PATTERNS, WRITTEN_FILES
 
     run_like_folder(tmp_path / "a")
     (tmp_path / "a" / "mine.txt").write_text("mine\n")
