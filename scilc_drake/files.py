@@ -17,16 +17,17 @@ from pathlib import Path
 from scilc_drake.errors import InputError
 
 KINDS = (
-    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISDIR, "a folder"),
     (stat.S_ISFIFO, "a FIFO (named pipe)"),
     (stat.S_ISCHR, "a character device"),
     (stat.S_ISBLK, "a block device"),
     (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISLNK, "a symbolic link"),  # an lstat's mode
 )
 
 
 def file_kind(mode: int) -> str:
-    """What a ``st_mode`` is, in words ('a regular file', 'a directory', ...)."""
+    """What a ``st_mode`` is, in words ('a regular file', 'a folder', ...)."""
     if stat.S_ISREG(mode):
         return "a regular file"
     for test, name in KINDS:
@@ -36,7 +37,7 @@ def file_kind(mode: int) -> str:
 
 
 def describe_path(path: Path | str) -> str | None:
-    """What is at ``path`` when it is not a regular file ('a directory', ...);
+    """What is at ``path`` when it is not a regular file ('a folder', ...);
     None for a regular file or nothing at all (``os.stat``: nothing is opened)."""
     try:
         mode = os.stat(path).st_mode

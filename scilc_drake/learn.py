@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from scilc_drake.errors import InputError
+from scilc_drake.files import file_kind, read_user_file
 from scilc_drake.ilc import (
     ALIGNMENTS,
     DTypeLaw,
@@ -121,67 +122,18 @@ def _check_memory(needed: float, what: str) -> None:
         )
 
 
-def _kind(mode: int) -> str:
-    """What a file is (a folder, a FIFO, ...), for a message."""
-    for test, name in (
-        (stat.S_ISREG, "a regular file"),
-        (stat.S_ISDIR, "a folder"),
-        (stat.S_ISFIFO, "a FIFO"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-        (stat.S_ISLNK, "a symbolic link"),
-    ):
-        if test(mode):
-            return name
-    return "not a regular file"
-
-
 def _reason(error: BaseException) -> str:
     text = getattr(error, "strerror", None) or str(error) or type(error).__name__
     return " ".join(str(text).split())[:200]
 
 
 def read_regular(path: Path, what: str, max_bytes: float, missing: str = "") -> bytes:
-    """The bytes of ``path``, a regular file of at most ``max_bytes``.
-
-    Checked before reading: a folder, FIFO or device is named as such (a FIFO
-    is never opened, so nothing hangs), a file too big is refused by its size.
-    """
-    try:
-        mode = os.stat(path).st_mode
-    except FileNotFoundError:
-        raise LearnError(missing or f"{what} not found: {path}") from None
-    except OSError as error:
-        raise LearnError(f"{what} {path} is unreadable ({_reason(error)})") from None
-    if not stat.S_ISREG(mode):
-        raise LearnError(f"{what} {path} is {_kind(mode)}, not a regular file")
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except OSError as error:
-        raise LearnError(f"{what} {path} is unreadable ({_reason(error)})") from None
-    with os.fdopen(fd, "rb") as stream:
-        status = os.fstat(stream.fileno())
-        if not stat.S_ISREG(status.st_mode):  # replaced since the stat above
-            raise LearnError(
-                f"{what} {path} is {_kind(status.st_mode)}, not a regular file"
-            )
-        if status.st_size > max_bytes:
-            raise LearnError(
-                f"{what} {path} is {status.st_size:,} bytes; at most "
-                f"{int(max_bytes):,} are read"
-            )
-        try:  # its size (and 1, to see the end), then on if it grows (or /proc)
-            data = stream.read(status.st_size + 1)
-            while len(data) <= max_bytes and (more := stream.read(1 << 20)):
-                data += more
-        except OSError as error:
-            raise LearnError(
-                f"{what} {path} is unreadable ({_reason(error)})"
-            ) from None
-    if len(data) > max_bytes:  # it grew while read
-        raise LearnError(f"{what} {path} is over {int(max_bytes):,} bytes")
-    return data
+    """The bytes of ``path``, a regular file of at most ``max_bytes``
+    (:func:`scilc_drake.files.read_user_file`: a folder, FIFO or device is
+    named as such and never read, a file too big is refused by its size)."""
+    if missing and not os.path.lexists(path):
+        raise LearnError(missing)
+    return read_user_file(path, what, int(max_bytes), binary=True)
 
 
 def npz_members(data: bytes, path: Path) -> dict[str, tuple[tuple, np.dtype]]:
@@ -381,7 +333,7 @@ def read_settings(folder: Path) -> dict:
             f"{folder} is not a learning folder (no such folder)"
         ) from None
     if not stat.S_ISDIR(mode):
-        raise LearnError(f"{folder} is not a learning folder (it is {_kind(mode)})")
+        raise LearnError(f"{folder} is not a learning folder (it is {file_kind(mode)})")
     path = folder / SETTINGS_FILE
     data = read_regular(
         path,
@@ -520,7 +472,7 @@ def _reads_as(path: Path, text: str) -> bool:
     expected = text.encode()
     try:
         return read_regular(path, "summary", len(expected)) == expected
-    except LearnError:  # missing, not a regular file, another size
+    except InputError:  # missing, not a regular file, another size
         return False
 
 
@@ -815,7 +767,9 @@ def _check_init_target(folder: Path, force: bool) -> None:
     except OSError as error:
         raise LearnError(f"cannot use {folder} ({_reason(error)})") from None
     if not stat.S_ISDIR(mode):
-        raise LearnError(f"{folder} is {_kind(mode)}, not a folder; choose a folder")
+        raise LearnError(
+            f"{folder} is {file_kind(mode)}, not a folder; choose a folder"
+        )
     try:
         names = {entry.name for entry in os.scandir(folder)} - {
             LOCK_FILE,
@@ -909,7 +863,7 @@ def _play_target(out: Path, folder: Path, force: bool) -> Path:
         raise LearnError(f"--out {out}: {_reason(error)}") from None
     if not stat.S_ISREG(mode):
         raise LearnError(
-            f"--out {out} is {_kind(mode)}, not a regular file; give a file name"
+            f"--out {out} is {file_kind(mode)}, not a file; give a file name"
         )
     if not force:
         raise LearnError(f"--out {out} exists; add --force to replace it")

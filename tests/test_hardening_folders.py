@@ -348,7 +348,7 @@ def test_a_robot_model_that_is_a_folder_says_so(tmp_path, capsys):
         "end_effector_frame: b}\n"
     )  # fmt: skip
     expect_bad_input(
-        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "is a directory"
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "is a folder"
     )
 
 

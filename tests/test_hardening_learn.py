@@ -159,9 +159,9 @@ def test_play_out_never_writes_into_the_folder_or_onto_a_non_file(tmp_path, caps
         (folder / "states" / "000.npz", "inside the learning folder"),
         (folder / "signal.csv", "inside the learning folder"),
         (tmp_path / "to_settings.csv", "inside the learning folder"),
-        (tmp_path, "is a folder, not a regular file"),
-        (fifo, "is a FIFO, not a regular file"),
-        (tmp_path / "to_fifo", "is a FIFO, not a regular file"),
+        (tmp_path, "is a folder, not a file"),
+        (fifo, "is a FIFO (named pipe), not a file"),
+        (tmp_path / "to_fifo", "is a FIFO (named pipe), not a file"),
         (existing, "exists; add --force"),
     ]
     for out, fragment in cases:
@@ -192,7 +192,7 @@ def test_play_out_onto_a_device_leaves_the_device(tmp_path, capsys):
         capsys.readouterr()
         args = ["play", str(folder), "--period-s", "4", "--out", str(device), *force]
         assert learn(args) == 2
-        one_error(capsys, "is a character device, not a regular file")
+        one_error(capsys, "is a character device, not a file")
         assert stat.S_ISCHR(os.lstat(device).st_mode)
 
 
@@ -221,7 +221,10 @@ def test_init_onto_a_file_or_proc_is_one_line(tmp_path, capsys):
     base = ["--desired-period-s", "4", "--learning-rates", "0.2"]
     for folder, fragment in (
         (a_file, "is a regular file, not a folder"),
-        (Path("/proc/scilc-no-such/learn"), "cannot create output folder /proc/scilc-no-such"),
+        (
+            Path("/proc/scilc-no-such/learn"),
+            "cannot create output folder /proc/scilc-no-such",
+        ),
     ):
         for force in ([], ["--force"]):
             capsys.readouterr()
@@ -450,7 +453,7 @@ def test_a_trial_file_is_bounded_by_its_size_before_reading(
         stream.truncate(1000 * 3 * 32 + 2**20 + 1)
     capsys.readouterr()
     assert learn(["add", str(folder), str(big)]) == 2
-    one_error(capsys, "is 1,144,577 bytes; at most 1,144,576 are read")
+    one_error(capsys, "is 1,144,577 bytes; at most 1,144,576 (1.14 MB) are read")
     rows = tmp_path / "rows.csv"  # under the byte limit, over the row limit
     rows.write_text("time_s,left,right\n" + "".join(f"{t},0,0\n" for t in range(1001)))
     assert learn(["add", str(folder), str(rows)]) == 2
@@ -527,7 +530,7 @@ def test_paths_that_are_not_files_are_named_so(tmp_path, capsys):
     (folder / "settings.yaml").unlink()
     (folder / "settings.yaml").mkdir()
     assert learn(["show", str(folder)]) == 2
-    one_error(capsys, "settings.yaml is a folder, not a regular file")
+    one_error(capsys, "settings.yaml is a folder, not a file")
 
 
 # ---- the help texts --------------------------------------------------------------

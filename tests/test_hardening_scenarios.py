@@ -278,7 +278,7 @@ def test_a_fifo_as_the_desired_output_is_refused_without_waiting(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "target, kind", [("/dev/zero", "a character device"), (".", "a directory")]
+    "target, kind", [("/dev/zero", "a character device"), (".", "a folder")]
 )
 def test_a_device_or_folder_as_the_desired_output_says_what_it_is(
     target, kind, tmp_path, capsys
@@ -312,7 +312,7 @@ def test_a_scenario_path_that_is_a_folder_or_fifo_says_what_it_is(tmp_path, caps
     expect_bad_input(
         ["sim1", "--scenario", folder],
         capsys,
-        f"scenario file {folder} is a directory, not a file",
+        f"scenario file {folder} is a folder, not a file",
     )
     fifo = tmp_path / "fifo.yaml"
     os.mkfifo(fifo)
