@@ -474,6 +474,17 @@ class RunWriter:
         self.lock = RunFolderLock(self.out, kind="run")
         try:
             if not in_place and holds_a_run(self.out):
+                legacy = all(  # a run of a scilc from before identities
+                    (self.out / name).is_file()
+                    for name in (SUMMARY_FILE, SCENARIO_FILE)
+                )
+                if not (self.lock.identified_before or legacy):
+                    found = [n for n in RUN_FILES if os.path.lexists(self.out / n)]
+                    raise RunFolderError(
+                        f"{self.out} holds files that are not a scilc run's "
+                        f"({', '.join(found) or ITERATIONS_FOLDER}); scilc does not "
+                        "replace them (not even with --force): choose another --out"
+                    )
                 if not force:
                     raise RunFolderError(
                         f"{self.out} holds another run: continue it with --resume "
@@ -485,7 +496,7 @@ class RunWriter:
             if resume is not None:
                 self._write_resumed(resume, copy=not in_place)
         except BaseException:
-            self.lock.release(discard=not holds_a_run(self.out))
+            self.lock.release(discard=True)  # the lock and identity it made go
             raise
 
     def _write_resumed(self, checkpoint: Checkpoint, copy: bool) -> None:

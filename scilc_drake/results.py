@@ -97,6 +97,13 @@ ITERATION_PATTERNS = (f"{ITERATIONS_FOLDER}/[0-9][0-9][0-9]*.npz",)
 
 LOCK_FILE = ".lock"
 FOLDER_ID_FILE = ".scilc.json"  # what kind of folder scilc made of it (its identity)
+# The subfolders each kind of folder writes into: never a symbolic link (a
+# write or a delete through one would land in a folder the lock does not hold)
+SUBFOLDERS = {
+    "run": (ITERATIONS_FOLDER,),
+    "learn": ("states",),
+    "sweep": ("cells",),
+}
 
 
 class RunFolderError(InputError):
@@ -139,7 +146,8 @@ class RunFolderLock:
     regular file (a planted ``.lock -> victim`` is refused, never written
     through). With ``kind`` (``"run"``, ``"sweep"``, ``"learn"``,
     ``"reproduce"``, ``"robustness"``), ``.scilc.json`` names what the folder
-    is; a folder of another kind is refused. :meth:`release` removes the
+    is; a folder of another kind is refused, and so is one whose subfolders
+    (:data:`SUBFOLDERS` of its kind, and ``subfolders``) are symbolic links. :meth:`release` removes the
     lock, the identity and the folders the lock created when nothing else
     was written: a refused or failed command leaves nothing behind.
 
@@ -149,7 +157,7 @@ class RunFolderLock:
             is a folder of another kind.
     """
 
-    def __init__(self, out, kind: str | None = None):
+    def __init__(self, out, kind: str | None = None, subfolders=()):
         import errno
         import fcntl
         import stat
@@ -194,12 +202,18 @@ class RunFolderLock:
             ) from None
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
-        if kind is not None:
-            try:
+        try:
+            for name in (*SUBFOLDERS.get(kind, ()), *subfolders):
+                if (out / name).is_symlink():
+                    raise RunFolderError(
+                        f"{out / name} is a symbolic link; scilc does not write "
+                        "through it (remove it, or choose another output folder)"
+                    )
+            if kind is not None:
                 self._identify(kind)
-            except BaseException:
-                self.release(discard=True)
-                raise
+        except BaseException:
+            self.release(discard=True)
+            raise
 
     def _identify(self, kind: str) -> None:
         path = self.out / FOLDER_ID_FILE
@@ -220,6 +234,12 @@ class RunFolderLock:
             return
         write_json(path, {"tool": "scilc", "kind": kind})
         self._made.add(FOLDER_ID_FILE)
+
+    @property
+    def identified_before(self) -> bool:
+        """Whether the folder said what it was before this lock (else it is new
+        to scilc, or was written by a scilc from before identities)."""
+        return FOLDER_ID_FILE not in self._made
 
     def _remove_created(self) -> None:
         if self._created is None:
@@ -325,7 +345,7 @@ class StudyFolder:
         resume: bool = False,
     ):
         self.out = out = Path(out)
-        self.lock = RunFolderLock(out, kind=kind)
+        self.lock = RunFolderLock(out, kind=kind, subfolders=runs)
         try:
             foreign = {}
             for name in runs:

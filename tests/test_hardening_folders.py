@@ -378,3 +378,63 @@ def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
             [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
         )
     assert not out.exists()  # nothing left behind
+
+
+# ---- round 3's red-team pass: what slipped through --------------------------------
+def test_a_symlinked_subfolder_is_never_written_through(tmp_path, capsys):
+    from scilc_drake.learn import main as learn_main
+
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "002.npz").write_bytes(b"another folder's file")
+    for command, link in (
+        (["sim1", "--iterations", "1", "--out"], "iterations"),
+        (["sweep", "SPEC", "--workers", "1", "--quiet", "--out"], "cells"),
+    ):
+        out = tmp_path / link
+        out.mkdir()
+        (out / link).symlink_to(victim)
+        if command[0] == "sweep":
+            spec = tmp_path / "spec.yaml"
+            spec.write_text(
+                "simulation: sim1\nset: {iterations: 1}\naxes: {seed: [0]}\n"
+            )
+            command = ["sweep", spec, *command[2:]]
+        expect_bad_input([*command, out], capsys, "is a symbolic link")
+    learn = tmp_path / "learn"
+    assert learn_main(["init", str(learn), "--desired-period-s", "1",
+                       "--learning-rates", "0.5"]) == 0  # fmt: skip
+    for path in (learn / "states").iterdir():
+        path.unlink()
+    (learn / "states").rmdir()
+    (learn / "states").symlink_to(victim)
+    capsys.readouterr()
+    assert learn_main(["undo", str(learn)]) == 2
+    assert "is a symbolic link" in capsys.readouterr().err
+    assert (victim / "002.npz").read_bytes() == b"another folder's file"
+    assert sorted(p.name for p in victim.iterdir()) == ["002.npz"]
+
+
+def test_a_study_refuses_a_run_subfolder_that_is_a_link(tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "summary.json").write_text("mine\n")
+    (tmp_path / "study").mkdir()
+    (tmp_path / "study" / "a").symlink_to(elsewhere)
+    with pytest.raises(RunFolderError, match="is a symbolic link"):
+        StudyFolder(tmp_path / "study", "reproduce", ["report.md"], ["a"], force=True)
+    assert (elsewhere / "summary.json").read_text() == "mine\n"
+
+
+def test_a_folder_with_files_not_scilcs_is_refused_and_left_as_it_was(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "summary.json").write_text("mine\n")
+    for extra in ([], ["--force"]):
+        expect_bad_input(
+            ["sim1", "--iterations", "1", "--out", out, *extra],
+            capsys,
+            "holds files that are not a scilc run's (summary.json)",
+        )
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]  # no lock
+    assert (out / "summary.json").read_text() == "mine\n"
