@@ -746,8 +746,13 @@ def _settings_from(args) -> dict:
         "system_CB": None,
     }
     n = len(channels)
+    gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
+    given = [name for name in gains if getattr(args, name) is not None]
+    if args.law != "impedance-inverse" and given:  # ignored options are errors
+        option = f"--{given[0].replace('_', '-')}"
+        raise LearnError(f"{option} is for --law impedance-inverse; drop it")
     if args.law == "impedance-inverse":
-        for name in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+        for name in gains:
             option = f"--{name.replace('_', '-')}"
             text = getattr(args, name)
             if text is None:
@@ -870,12 +875,21 @@ def _play_target(out: Path, folder: Path, force: bool) -> Path:
     return target
 
 
+def _check_trial_period(period: float, label: str) -> float:
+    """A trial's length T_i in the range Td may have (a subnormal T made the
+    stretch factor Td / T infinite: an index overflow, a traceback)."""
+    if not (np.isfinite(period) and MIN_PERIOD_S <= period <= MAX_PERIOD_S):
+        raise LearnError(
+            f"{label} must be between {MIN_PERIOD_S:g} and {MAX_PERIOD_S:g} s, "
+            f"got {period}"
+        )
+    return period
+
+
 def play(args) -> str:
     settings = read_settings(args.folder)
     _, state, summary = read_state(args.folder, settings)
-    period = args.period_s
-    if not np.isfinite(period) or period <= 0:
-        raise LearnError(f"--period-s must be positive, got {period}")
+    period = _check_trial_period(args.period_s, "--period-s")
     ilc = make_ilc(settings)
     if args.rate_hz is None:  # the grid step scaled to T: the grid's own points
         count = ilc.grid.num_intervals
@@ -922,7 +936,7 @@ def _add(args, settings: dict) -> str:
             f"{args.trial} is the trial added last (the same file); add it again "
             "with --force"
         )
-    period = float(times[-1])
+    period = _check_trial_period(float(times[-1]), f"{args.trial}: its length")
     ilc = make_ilc(settings)
     try:
         with np.errstate(all="ignore"):  # overflow: refused below, by its result
@@ -1142,3 +1156,15 @@ def main(argv: list[str]) -> int:
     except BrokenPipeError:  # `scilc learn show DIR | head`: the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception:  # not the user's input: a bug in scilc, reported as one
+        import traceback
+
+        from scilc_drake.cli_common import EXIT_INTERNAL
+
+        traceback.print_exc()
+        print(
+            "scilc learn: internal error (a bug in scilc, not in what you gave; the "
+            "traceback above says where)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL

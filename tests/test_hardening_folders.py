@@ -438,3 +438,42 @@ def test_a_folder_with_files_not_scilcs_is_refused_and_left_as_it_was(tmp_path, 
         )
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]  # no lock
     assert (out / "summary.json").read_text() == "mine\n"
+
+
+@pytest.mark.parametrize("period", ["5e-324", "1e-300", "1e300"])
+def test_learn_bounds_a_trial_period_it_plays_or_adds(tmp_path, capsys, period):
+    from scilc_drake.learn import main as learn_main
+
+    folder = tmp_path / "l"
+    assert learn_main(["init", str(folder), "--desired-period-s", "1",
+                       "--learning-rates", "0.5,0.3"]) == 0  # fmt: skip
+    capsys.readouterr()
+    args = ["play", str(folder), "--period-s", period, "--out", str(tmp_path / "p.csv")]
+    assert learn_main(args) == 2
+    assert "--period-s must be between" in capsys.readouterr().err
+    trial = tmp_path / "trial.csv"
+    trial.write_text(f"time_s,u\n0.0,0.0\n{float(period)!r},0.0\n")
+    assert learn_main(["add", str(folder), str(trial)]) == 2
+    assert "its length must be between" in capsys.readouterr().err
+
+
+def test_a_bug_in_scilc_learn_is_exit_3(monkeypatch, capsys):
+    import scilc_drake.learn as learn_module
+
+    def broken(args):
+        raise IndexError("an internal mistake")
+
+    monkeypatch.setattr(learn_module, "show", broken)
+    assert learn_module.main(["show", "anything"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err
+
+
+def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
+    from scilc_drake.learn import main as learn_main
+
+    args = ["init", str(tmp_path / "l"), "--desired-period-s", "1",
+            "--learning-rates", "0.5", "--law", "eq27", "--human-stiffness", "1"]  # fmt: skip
+    assert learn_main(args) == 2
+    assert "--human-stiffness is for --law impedance-inverse" in capsys.readouterr().err
+    assert not (tmp_path / "l").exists()

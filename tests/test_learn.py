@@ -205,7 +205,7 @@ def test_other_bad_input_is_one_line_and_leaves_the_folder(tmp_path, capsys):
         (["show", str(tmp_path)], "settings.yaml is missing"),
         (
             ["play", str(folder), "--period-s", "0", "--out", str(tmp_path / "p.csv")],
-            "must be positive",
+            "--period-s must be between",
         ),  # fmt: skip
         (
             [
@@ -216,7 +216,7 @@ def test_other_bad_input_is_one_line_and_leaves_the_folder(tmp_path, capsys):
                 "--out",
                 str(tmp_path / "p.csv"),
             ],
-            "must be positive",
+            "--period-s must be between",
         ),  # fmt: skip
         (
             [
@@ -227,7 +227,7 @@ def test_other_bad_input_is_one_line_and_leaves_the_folder(tmp_path, capsys):
                 "--out",
                 str(tmp_path / "p.csv"),
             ],
-            "must be positive",
+            "--period-s must be between",
         ),  # fmt: skip
         (
             [
