@@ -57,13 +57,12 @@ def _writable_folder(path: Path) -> Path:
     return check_writable_folder(path)
 
 
-def _writable_file(path: Path, option: str) -> None:
-    """``path`` can be written (atomically, by rename) as a regular file."""
-    if path.is_dir():
-        raise UsageError(f"{option} {path} is a folder, not a file")
-    if os.path.lexists(path) and not path.is_file():
-        raise UsageError(f"{option} {path} exists and is not a regular file")
-    _writable_folder(path.parent)
+def _writable_file(path: Path, option: str, force: bool, allowed=None) -> Path:
+    """Where ``option``'s file goes, checked before the run (see
+    :func:`scilc_drake.results.check_output_file`)."""
+    from scilc_drake.results import check_output_file
+
+    return check_output_file(path, option, force, allowed)
 
 
 def _finite_float(text: str) -> float:
@@ -145,7 +144,8 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
         )  # fmt: skip
         parser.add_argument(
             "--record", type=_path, metavar="FILE.html",
-            help="save the run as a self-contained Meshcat HTML recording (file)",
+            help="save the run as a self-contained Meshcat HTML recording (file) "
+            "(an existing one is replaced only with --force)",
         )  # fmt: skip
     parser.add_argument(
         "--out", type=_path,
@@ -318,8 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
     plot.add_argument(
         "--out", type=_path, metavar="FILE.png",
-        help="where to write the figure (default: DIR/run.png)",
+        help="where to write the figure (default: DIR/run.png; an existing file "
+        "only with --force, never in another scilc folder)",
     )  # fmt: skip
+    plot.add_argument(
+        "--force", action="store_true", help="replace an existing --out file"
+    )
     return parser
 
 
@@ -569,7 +573,7 @@ def _plot(args) -> int:
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UsageError(f"--out needs a .png file name, got {args.out}")
     if args.out is not None:
-        _writable_file(args.out, "--out")
+        _writable_file(args.out, "--out", args.force, allowed=args.folder)
     path = run_figure(args.folder, args.out)
     print(f"plot: {path}")
     return 0
@@ -600,7 +604,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
     if args.record is not None and args.record.suffix.lower() != ".html":
         raise UsageError(f"--record needs an .html file name, got {args.record}")
     if args.record is not None:  # checked before the run, not after it
-        _writable_file(args.record, "--record")
+        _writable_file(args.record, "--record", args.force, allowed=out)
     live = args.meshcat or args.meshcat_keep or args.meshcat_port is not None
     if not live and args.meshcat_speed is not None:
         raise UsageError("--meshcat-speed replays trials in Meshcat: add --meshcat")

@@ -66,6 +66,7 @@ from scilc_drake.results import (
     RunFolderError,
     RunFolderLock,
     atomic_write,
+    check_output_file,
     error_metrics,
 )
 
@@ -846,33 +847,20 @@ def init(args) -> str:
 
 
 def _play_target(out: Path, folder: Path, force: bool) -> Path:
-    """The file play writes: never in the learning folder, never a folder,
-    device or FIFO (or a link to one), an existing file only with --force
-    (a link to one: the file it points to, replaced atomically)."""
+    """The file play writes: never in the learning folder (nor in any folder
+    scilc identifies), never a folder, device or FIFO (or a link to one), an
+    existing file only with --force (a link to one: the file it points to,
+    replaced atomically); see :func:`scilc_drake.results.check_output_file`."""
     try:
         target, home = out.resolve(), folder.resolve()
     except (OSError, RuntimeError) as error:  # a loop of links
         raise LearnError(f"--out {out}: {_reason(error)}") from None
-    if target == home or home in target.parents:
+    if target == home or home in target.parents:  # also one from before identities
         raise LearnError(
             f"--out {out} is inside the learning folder {folder}; write the "
             "signal elsewhere"
         )
-    try:
-        mode = os.stat(out).st_mode
-    except FileNotFoundError:
-        if os.path.islink(out):
-            raise LearnError(f"--out {out} is a symbolic link to nothing") from None
-        return out
-    except OSError as error:
-        raise LearnError(f"--out {out}: {_reason(error)}") from None
-    if not stat.S_ISREG(mode):
-        raise LearnError(
-            f"--out {out} is {file_kind(mode)}, not a file; give a file name"
-        )
-    if not force:
-        raise LearnError(f"--out {out} exists; add --force to replace it")
-    return target
+    return check_output_file(out, "--out", force)
 
 
 def _check_trial_period(period: float, label: str) -> float:

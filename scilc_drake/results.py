@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -136,6 +137,74 @@ def check_writable_folder(out) -> Path:
             f"cannot write into {out}: {existing}: {error.strerror or error}"
         ) from None
     return out
+
+
+def folder_kind(folder) -> str | None:
+    """The kind a folder's ``.scilc.json`` names ('run', 'sweep', ...), or None."""
+    path = Path(folder) / FOLDER_ID_FILE
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        kind = json.loads(path.read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return "damaged"
+    return kind if isinstance(kind, str) else "damaged"
+
+
+# Folders whose whole tree is scilc's (a study's folder also holds other
+# commands' folders: only a file right in it is its own)
+WHOLE_TREE_KINDS = ("run", "learn", "sweep")
+
+
+def check_output_file(path, option: str, force: bool = False, allowed=None) -> Path:
+    """The file an option names (``--out FILE``, ``--record FILE``), checked
+    before anything is computed; returns the path to write (a link: the file
+    it points to, replaced atomically).
+
+    Never inside a folder scilc identifies (a run's, a learning folder, a
+    sweep's; ``allowed``: the one folder it may be in), never a folder, FIFO
+    or device (or a link to one), an existing file only with ``force``; the
+    folder it goes in must exist and take files.
+
+    Raises:
+        RunFolderError: one of those, in one line.
+    """
+    path = Path(path)
+    try:
+        target = path.resolve()
+    except (OSError, RuntimeError) as error:  # a loop of links
+        raise RunFolderError(f"{option} {path}: {error}") from None
+    allowed = None if allowed is None else Path(allowed).resolve()
+    for depth, folder in enumerate(target.parents):
+        kind = folder_kind(folder)
+        if kind is None or folder == allowed:
+            continue
+        if depth == 0 or kind in WHOLE_TREE_KINDS:
+            raise RunFolderError(
+                f"{option} {path} is inside scilc's {kind} folder {folder}; "
+                "write it elsewhere"
+            )
+    if not target.parent.is_dir():
+        what = "is a file" if target.parent.exists() else "does not exist"
+        raise RunFolderError(f"{option} {path}: {path.parent} {what}")
+    check_writable_folder(target.parent)
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        if os.path.islink(path):
+            raise RunFolderError(
+                f"{option} {path} is a symbolic link to nothing"
+            ) from None
+        return target
+    except OSError as error:
+        raise RunFolderError(f"{option} {path}: {error.strerror or error}") from None
+    if not stat.S_ISREG(mode):
+        from scilc_drake.files import file_kind
+
+        raise RunFolderError(f"{option} {path} is {file_kind(mode)}, not a file")
+    if not force:
+        raise RunFolderError(f"{option} {path} exists; add --force to replace it")
+    return target
 
 
 class RunFolderLock:

@@ -477,3 +477,48 @@ def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
     assert learn_main(args) == 2
     assert "--human-stiffness is for --law impedance-inverse" in capsys.readouterr().err
     assert not (tmp_path / "l").exists()
+
+
+def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked(
+    tmp_path, capsys
+):
+    from scilc_drake.learn import main as learn_main
+
+    run, other = tmp_path / "run", tmp_path / "other"
+    sim1_run(run, capsys, 1)
+    sim1_run(other, capsys, 1)
+    learn = tmp_path / "learn"
+    assert learn_main(["init", str(learn), "--desired-period-s", "1",
+                       "--learning-rates", "0.5"]) == 0  # fmt: skip
+    capsys.readouterr()
+    keep = tmp_path / "keep.png"
+    keep.write_bytes(b"mine")
+    for target, fragment in (
+        (other / "run.png", "inside scilc's run folder"),
+        (learn / "x.png", "inside scilc's learn folder"),
+        (keep, "exists; add --force"),
+        (tmp_path / "nowhere" / "x.png", "does not exist"),
+    ):
+        expect_bad_input(["plot", run, "--out", target], capsys, fragment)
+    assert keep.read_bytes() == b"mine"
+    assert not (tmp_path / "nowhere").exists()
+    assert run_cli(["plot", run, "--out", keep, "--force"], capsys)[0] == 0
+    assert keep.read_bytes().startswith(b"\x89PNG")
+    assert run_cli(["plot", run, "--out", run / "again.png"], capsys)[0] == 0  # its own
+    # learn play: into another scilc folder, even with --force
+    settings = other / "scenario.yaml"
+    before = settings.read_bytes()
+    capsys.readouterr()
+    args = ["play", str(learn), "--period-s", "1", "--out", str(settings), "--force"]
+    assert learn_main(args) == 2
+    assert "inside scilc's run folder" in capsys.readouterr().err
+    assert settings.read_bytes() == before
+    # sim2 --record onto an existing file: refused before the run
+    html = tmp_path / "keep.html"
+    html.write_text("mine")
+    expect_bad_input(
+        ["sim2", "--iterations", "1", "--out", tmp_path / "s2", "--record", html],
+        capsys,
+        "exists; add --force",
+    )
+    assert html.read_text() == "mine" and not (tmp_path / "s2").exists()
