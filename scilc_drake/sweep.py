@@ -623,7 +623,7 @@ class SweepFolder:
                 problem = cell_problem(
                     result, path.stem, expected[path.stem], self.spec
                 )
-            except (OSError, ValueError) as error:
+            except (OSError, ValueError, RecursionError) as error:  # too deep
                 problem = " ".join(str(error).split())[:80] or "unreadable"
             if problem is None:
                 found[path.stem] = result
@@ -680,12 +680,19 @@ def cell_problem(result, key: str, values: dict, spec: SweepSpec) -> str | None:
     columns = ["period", "max_error", "rms_error"]
     if spec.simulation == "sim2":
         columns.append("max_force")
+    if "wall_s" in result and not _number(result["wall_s"], 0):
+        return "wall_s is not a finite number >= 0"
     for number, record in enumerate(records, start=1):
-        if not isinstance(record, dict) or record.get("iteration") != number:
+        if not isinstance(record, dict) or type(record.get("iteration")) is not int:
+            return f"iteration {number} is missing or misnumbered"
+        if record["iteration"] != number:
             return f"iteration {number} is missing or misnumbered"
         for column in columns:
             if not _number(record.get(column), 0):
                 return f"iteration {number}: {column} is not a finite number >= 0"
+        for name, value in record.items():  # every other measure: a number too
+            if name != "iteration" and value is not None and not _number(value):
+                return f"iteration {number}: {shorten(name, 40)} is not a number"
     return None
 
 
@@ -878,7 +885,8 @@ def write_report(out: Path, spec: SweepSpec, elapsed_s: float, workers: str) -> 
         lines += ["", "Runs that did not finish (first 5):", ""]
         for run in failed[:5]:
             label = ", ".join(f"{n}={run[n]}" for n in spec.axes)
-            lines.append(f"- {label}: {run['status']}: {run['message'][:200]}")
+            message = " ".join(str(run["message"]).split())[:200]  # one line
+            lines.append(f"- {label}: {run['status']}: {message}")
     figures = draw_figures(out, spec, runs)
     if figures:
         lines += ["", *(f"![{p.stem}]({p.name})" for p in figures)]

@@ -482,3 +482,52 @@ def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):
         stream.truncate(5 * 10**6)  # sparse: no disk
     code, _, err = run_cli(["sweep", path, "--out", tmp_path / "out"], capsys)
     one_line_exit_2(code, err, "5,000,000 bytes; a sweep spec has at most")
+
+
+def test_cell_files_damaged_in_subtler_ways_are_rerun(tmp_path):
+    """Round 3's red-team: a bool iteration number, a non-finite wall_s, a
+    measure that is not a number, a JSON nested past the recursion limit."""
+    spec = sweep.load_spec(
+        spec_file(
+            tmp_path,
+            "simulation: sim1\nset: {iterations: 2}\naxes:\n"
+            "  divergence_max_error: [100.0, 200.0, 300.0, 400.0, 500.0]\n",
+        )
+    )
+    tasks = sweep.tasks_of(spec)
+    good = sweep.run_cell(tasks[0])
+    record = good["iterations"][0]
+    out = tmp_path / "out"
+    cells = out / "cells"
+    cells.mkdir(parents=True)
+    (out / "sweep.json").write_text(json.dumps(spec.identity()))
+
+    def damaged(task, **changes):
+        return {**good, "key": task["key"], "values": task["values"], **changes}
+
+    files = {
+        tasks[0]["key"]: json.dumps(good),
+        tasks[1]["key"]: json.dumps(
+            damaged(
+                tasks[1],
+                iterations=[{**record, "iteration": True}, good["iterations"][1]],
+            )  # fmt: skip
+        ),
+        tasks[2]["key"]: json.dumps(damaged(tasks[2], wall_s=math.nan)),
+        tasks[3]["key"]: json.dumps(
+            damaged(
+                tasks[3],
+                iterations=[{**record, "phase_error_s": "x"}, good["iterations"][1]],
+            )  # fmt: skip
+        ),
+        tasks[4]["key"]: "[" * 100_000 + "]" * 100_000,
+    }
+    for key, text in files.items():
+        (cells / f"{key}.json").write_text(text)
+    folder = sweep.SweepFolder(out, spec)
+    try:
+        found, bad = folder.done()
+    finally:
+        folder.release()
+    assert list(found) == [tasks[0]["key"]]
+    assert len(bad) == 4, bad
