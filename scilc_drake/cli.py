@@ -444,6 +444,8 @@ def _check_schedule_options(args, scenario) -> None:
 
 
 def _run_simulation(args) -> int:
+    import numpy as np
+
     from scilc_drake.experiment import RunStoppedError
     from scilc_drake.scenarios import bound_warning
 
@@ -454,7 +456,10 @@ def _run_simulation(args) -> int:
     done = len(checkpoint.summary["iterations"]) if checkpoint else 0
     progress = _Progress(scenario.iterations, args.quiet, args.command, initial=done)
     try:
-        summary, _ = _simulate(args, scenario, checkpoint, out, progress)
+        # overflow and the like end as a divergence stop (non-finite errors or
+        # learned signal), in one line: numpy's warnings on the way say nothing more
+        with np.errstate(all="ignore"):
+            summary, _ = _simulate(args, scenario, checkpoint, out, progress)
     except RunStoppedError:
         _draw_run(out)  # the iterations before it, drawn too
         raise

@@ -522,3 +522,14 @@ def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked
         "exists; add --force",
     )
     assert html.read_text() == "mine" and not (tmp_path / "s2").exists()
+
+
+def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim1", "initial_state: 1.0e+308\n")
+    status, _, err = run_cli(
+        ["sim1", "--scenario", path, "--iterations", "2", "--out", tmp_path / "o"],
+        capsys,
+    )
+    assert status == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "the learned signal is not finite" in lines[0], err

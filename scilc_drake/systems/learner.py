@@ -234,6 +234,11 @@ class IterativeLearner(LeafSystem):
         context.SetAbstractState(self._learned_index, self._learned(state))
 
     def _learned(self, state: LearningState) -> _Learned:
+        if not np.all(np.isfinite(state.next_signal)):  # the update overflowed
+            # a RuntimeError, as the integrator's: the run stops as diverged
+            raise RuntimeError(
+                "the learned signal is not finite (the update overflowed)"
+            )
         table = self._playback_table(state.next_signal)
         return _Learned(state, table, spline_rows(table))
 
