@@ -267,7 +267,8 @@ class RunFolderLock:
             owner = os.pread(self._fd, 64, 0).decode(errors="replace").strip()
             os.close(self._fd)
             raise RunFolderError(
-                f"{out} is being written by another run (process {owner or 'unknown'})"
+                f"{out} is being written by another scilc command "
+                f"(process {owner or 'unknown'})"
             ) from None
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)

@@ -636,6 +636,16 @@ def _load(
         if joint.name() in task:
             continue
         position = float(spec.fixed_joint_positions.get(joint.name(), 0.0))
+        lower, upper = joint.position_lower_limits(), joint.position_upper_limits()
+        if lower.size == 1 and not lower[0] <= position <= upper[0]:
+            where = (
+                f"robot.fixed_joint_positions[{joint.name()!r}] {position:g}"
+                if joint.name() in spec.fixed_joint_positions
+                else f"joint {joint.name()!r}, welded at 0 (not in task_joints),"
+            )
+            raise InputError(
+                f"{where} is outside its limits [{lower[0]:g}, {upper[0]:g}]"
+            )
         X_FM = _joint_pose(joint, position)
         parent, child = joint.frame_on_parent(), joint.frame_on_child()
         # its <transmission>'s actuator first: RemoveJoint refuses a joint that

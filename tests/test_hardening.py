@@ -116,7 +116,7 @@ def test_two_runs_cannot_write_one_folder_at_once(tmp_path):
         )
         assert first.poll() is None, "the first run ended before the second started"
         assert second.returncode == 2, second.stderr
-        assert "being written by another run" in second.stderr
+        assert "being written by another scilc command" in second.stderr
         assert str(first.pid) in second.stderr
     finally:
         first.kill()

@@ -142,7 +142,9 @@ def test_study_force_removes_the_foreign_run_and_only_what_scilc_wrote(tmp_path)
 def test_a_second_study_into_one_folder_is_refused(tmp_path):
     arguments = ("robustness", ["robustness.md"], ["a"])
     with StudyFolder(tmp_path, *arguments):  # two at once: the lock
-        with pytest.raises(RunFolderError, match="being written by another run"):
+        with pytest.raises(
+            RunFolderError, match="being written by another scilc command"
+        ):
             StudyFolder(tmp_path, *arguments)
         (tmp_path / "robustness.md").write_text("the first study\n")
     with pytest.raises(RunFolderError, match="holds a robustness study already"):
@@ -533,3 +535,32 @@ def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
     assert status == 1, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "the learned signal is not finite" in lines[0], err
+
+
+def test_a_joint_welded_outside_its_limits_is_refused(tmp_path):
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from scilc_drake.errors import InputError
+    from scilc_drake.robot import RobotSpec, add_robot
+
+    text = (
+        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+    ).read_text()
+    text = text.replace(
+        '<joint name="elbow" type="continuous">',
+        '<joint name="elbow" type="revolute">\n'
+        '    <limit lower="-1.0" upper="1.0" effort="100" velocity="10"/>',
+    )
+    urdf = tmp_path / "limited.urdf"
+    urdf.write_text(text)
+    for positions, fragment in (
+        ({"elbow": 100.0}, "fixed_joint_positions['elbow'] 100 is outside its limits"),
+        ({"elbow": -1.5}, "is outside its limits [-1, 1]"),
+    ):
+        spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
+                         fixed_joint_positions=positions)  # fmt: skip
+        with pytest.raises(InputError, match=fragment.replace("[", r"\[")):
+            add_robot(MultibodyPlant(0.0), spec)
+    spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
+                     fixed_joint_positions={"elbow": 0.5})  # fmt: skip
+    add_robot(MultibodyPlant(0.0), spec)  # inside: welded
