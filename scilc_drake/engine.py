@@ -30,6 +30,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
 from scilc_drake.errors import InputError
+from scilc_drake.files import describe_path
 
 CONNECT_TIMEOUT_S = 5.0
 WORKERS_WAIT_S = 30.0  # for a --scheduler's first worker
@@ -100,7 +101,11 @@ def scheduler_security(ca_file=None, cert_file=None, key_file=None) -> object | 
         )
     for what, path in given.items():
         if path is not None and not os.path.isfile(path):
-            raise EngineError(f"the scheduler's {what} file {path} does not exist")
+            kind = describe_path(path)
+            raise EngineError(
+                f"the scheduler's {what} file {path} "
+                + (f"is {kind}, not a file" if kind else "does not exist")
+            )
     security = Security(
         tls_ca_file=str(ca_file),
         tls_client_cert=str(cert_file),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -192,6 +193,9 @@ def load_run(folder: Path) -> tuple[dict, dict]:
 
     folder = Path(folder)
     summary_path = folder / "summary.json"
+    if not folder.is_dir():
+        what = "does not exist" if not os.path.lexists(folder) else "is not a folder"
+        raise InputError(f"{folder} {what}: give a run's folder")
     if not summary_path.is_file():
         raise InputError(f"{folder} holds no run ({summary_path} is missing)")
     try:

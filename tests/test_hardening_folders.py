@@ -564,3 +564,20 @@ def test_a_joint_welded_outside_its_limits_is_refused(tmp_path):
     spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
                      fixed_joint_positions={"elbow": 0.5})  # fmt: skip
     add_robot(MultibodyPlant(0.0), spec)  # inside: welded
+
+
+def test_paths_that_exist_are_not_said_to_be_missing(tmp_path, capsys):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for path in (fifo, afile):
+        expect_bad_input(["plot", path], capsys, "is not a folder")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("simulation: sim1\naxes: {seed: [0]}\n")
+    expect_bad_input(
+        ["sweep", spec, "--scheduler", "tls://127.0.0.1:1", "--scheduler-ca", fifo,
+         "--scheduler-cert", afile, "--out", tmp_path / "o"],
+        capsys,
+        "is a FIFO (named pipe), not a file",
+    )  # fmt: skip
