@@ -34,6 +34,7 @@ editing files:
   ``package://example-robot-data/...``, its package.xml another name).
 """
 
+import contextlib
 import copy
 import importlib.metadata
 import importlib.resources
@@ -62,6 +63,7 @@ BUNDLED_ARM = Path(
 _LOG = logging.getLogger(__name__)
 # the largest model file read (the largest URDF example-robot-data ships: 0.21 MB)
 MAX_MODEL_BYTES = 50_000_000
+MAX_COORDINATE = 1e6  # m (or deg): a base, an offset beyond this is a typo
 _PACKAGE_URL = re.compile(r"package://([^/\s\"'<>]+)/")
 
 
@@ -111,6 +113,11 @@ class RobotSpec:
             if len(values) != 3 or not np.all(np.isfinite(values)):
                 raise InputError(
                     f"robot.{name} needs three finite entries, got {values}"
+                )
+            if np.max(np.abs(values)) > MAX_COORDINATE:  # sums of them overflow
+                raise InputError(
+                    f"robot.{name} entries must be within +-{MAX_COORDINATE:g}, "
+                    f"got {values}"
                 )
         for name, value in self.fixed_joint_positions.items():
             if not np.isfinite(value):
@@ -312,6 +319,38 @@ def _check_values(root: ElementTree.Element, path: Path) -> None:
                     f"robot model {path.name}: link {link.get('name')!r} has mass "
                     f"{value:g} kg; a mass must be finite and >= 0"
                 )
+        for inertia in link.iter():
+            if _local_tag(inertia) == "inertia":
+                _check_inertia(inertia, f"link {link.get('name')!r}", path)
+
+
+INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _check_inertia(element: ElementTree.Element, what: str, path: Path) -> None:
+    """An <inertia> a physical body could have (URDF attributes, SDF children):
+    principal moments >= 0, none above the sum of the other two. Drake warns
+    and replaces one that is not (the run would use another body than the
+    file's): here it is refused."""
+    given = dict(element.attrib)
+    given.update({_local_tag(child): child.text for child in element})
+    i = {
+        key: _number(given.get(key, 0.0), f"{what}'s {key}", path)
+        for key in INERTIA_KEYS
+    }
+    matrix = np.array([[i["ixx"], i["ixy"], i["ixz"]],
+                       [i["ixy"], i["iyy"], i["iyz"]],
+                       [i["ixz"], i["iyz"], i["izz"]]])  # fmt: skip
+    if not np.all(np.isfinite(matrix)):
+        raise InputError(f"robot model {path.name}: {what}'s inertia is not finite")
+    moments = np.linalg.eigvalsh(matrix)
+    tolerance = 1e-9 * max(float(np.max(np.abs(moments))), 1e-300)
+    if moments[0] < -tolerance or moments[2] > moments[0] + moments[1] + tolerance:
+        raise InputError(
+            f"robot model {path.name}: {what}'s inertia (principal moments "
+            f"{', '.join(f'{m:.4g}' for m in moments)} kg m^2) is no physical "
+            "body's: each must be >= 0 and at most the sum of the other two"
+        )
 
 
 def _material_key(material: ElementTree.Element) -> tuple | None:
@@ -525,22 +564,39 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     folders.update(
         _package_folders(spec, set(_PACKAGE_URL.findall(text)) - set(folders))
     )
-    robot = _load(plant, spec, path, text, mimics, folders)
-    scratch = MultibodyPlant(0.0)
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    drake_log.setLevel(logging.ERROR)  # its parser's warnings were shown once
-    try:
-        _load(scratch, spec, path, text, mimics, folders)
-    finally:
-        drake_log.setLevel(level)
-    try:
-        scratch.Finalize()
-    except Exception as error:  # Drake's checks of the assembled model
-        message = " ".join(str(error).split())
-        raise InputError(f"robot model {path.name}: {message[:300]}") from None
-    _check_mass_matrix(scratch, path)
+    with _drake_refusals(path):
+        robot = _load(plant, spec, path, text, mimics, folders)
+        scratch = MultibodyPlant(0.0)
+        drake_log = logging.getLogger("drake")
+        level = drake_log.level
+        drake_log.setLevel(logging.ERROR)  # its parser's warnings were shown once
+        try:
+            _load(scratch, spec, path, text, mimics, folders)
+        finally:
+            drake_log.setLevel(level)
+        try:
+            scratch.Finalize()
+        except Exception as error:  # Drake's checks of the assembled model
+            message = " ".join(str(error).split())
+            raise InputError(f"robot model {path.name}: {message[:300]}") from None
+        _check_mass_matrix(scratch, path)
     return robot
+
+
+@contextlib.contextmanager
+def _drake_refusals(path: Path):
+    """Drake's failed assertions on a model (pydrake raises them as SystemExit,
+    "Failure at ...": a box of size 0, a non-finite pose) as one line."""
+    try:
+        yield
+    except SystemExit as error:
+        message = " ".join(str(error).split())
+        if not message.startswith("Failure at"):
+            raise
+        condition = message.split(": condition ", 1)[-1]
+        raise InputError(
+            f"robot model {path.name}: Drake refused it ({condition[:200]})"
+        ) from None
 
 
 def _check_mass_matrix(plant: MultibodyPlant, path: Path) -> None:

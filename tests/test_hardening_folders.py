@@ -581,3 +581,39 @@ def test_paths_that_exist_are_not_said_to_be_missing(tmp_path, capsys):
         capsys,
         "is a FIFO (named pipe), not a file",
     )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "old, new, fragment",
+    [
+        ('iyy="1.0"', 'iyy="-1.0"', "principal moments -1, 0.01, 1"),
+        ('izz="1.0"', 'izz="5.0"', "at most the sum of the other two"),
+        ('<cylinder radius="0.05" length="2.0"/>', '<box size="0 0 0"/>',
+         "Drake refused it ('std::isfinite(width) && width > 0' failed"),
+    ],
+)  # fmt: skip
+def test_a_model_drake_would_repair_or_abort_on_is_one_line(
+    tmp_path, capsys, old, new, fragment
+):
+    text = (
+        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+    ).read_text()
+    assert old in text
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(text.replace(old, new))
+    path = scenario_file(tmp_path, "sim2", f"robot: {{model: {urdf}}}\n")
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
+        capsys,
+        fragment,
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
+    path = scenario_file(
+        tmp_path, "sim2", "robot: {base_position_m: [1.0e+308, 0, 0]}\n"
+    )
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "within +-1e+06"
+    )
