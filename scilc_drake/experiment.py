@@ -48,7 +48,7 @@ from scilc_drake.results import (
     write_npz,
     write_text,
 )
-from scilc_drake.scenarios import CommonScenario, dump_scenario
+from scilc_drake.scenarios import MAX_STEPS_PER_TRIAL, CommonScenario, dump_scenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.phase_estimator import PhaseEstimator
 from scilc_drake.yaml_safety import MAX_CHARS
@@ -207,6 +207,12 @@ def add_loggers(scenario: CommonScenario, builder: DiagramBuilder, ports: dict) 
     }
 
 
+# Steps a trial may take at most: ten times what the scenario's step estimate
+# allows (MAX_STEPS_PER_TRIAL), so only a trial the estimate got badly wrong
+# meets it (about a minute of wall time at ~20 us a step)
+MAX_STEPS_TAKEN_PER_TRIAL = 10 * MAX_STEPS_PER_TRIAL
+
+
 def make_simulator(scenario: CommonScenario, diagram: Diagram) -> Simulator:
     """A Simulator for ``diagram`` with the scenario's integrator (RK3, error control)."""
     simulator = Simulator(diagram)
@@ -304,6 +310,13 @@ def simulate_trial(
         integration_config = trial_configuration(simulator)
     simulator.get_mutable_integrator().Reset()
     ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
+    # A trial that error control would cut into ever smaller steps (a stiff
+    # loop the step estimate did not foresee, a gain of 1e12) stops as failed
+    # once a step would be shorter than the budget allows, instead of running
+    # for hours: the integrator throws, the run stops as diverged.
+    integrator = simulator.get_mutable_integrator()
+    integrator.set_requested_minimum_step_size(period_s / MAX_STEPS_TAKEN_PER_TRIAL)
+    integrator.set_throw_on_minimum_step_size_violation(True)
     simulator.Initialize()
     simulator.AdvanceTo(period_s)
     diagram.ForcedPublish(context)  # loggers record t = T_i

@@ -617,3 +617,20 @@ def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
     expect_bad_input(
         ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "within +-1e+06"
     )
+
+
+def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path, capsys):
+    # input_gain 1e12: the step estimate does not see the plant's gain, error
+    # control cut the steps ever smaller, and iteration 2 ran for hours
+    import time
+
+    path = scenario_file(tmp_path, "sim1", "input_gain: 1.0e+12\n")
+    started = time.monotonic()
+    status, _, err = run_cli(
+        ["sim1", "--scenario", path, "--iterations", "3", "--out", tmp_path / "o",
+         "--quiet"],
+        capsys,
+    )  # fmt: skip
+    assert status == 1, err
+    assert "smaller than minimum allowed" in err and len(err.strip().splitlines()) == 1
+    assert time.monotonic() - started < 60
