@@ -756,6 +756,16 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `scilc show-scenario sim1 | head`: the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except SystemExit as error:  # pydrake raises Drake's failed assertions so
+        if not str(error.code).startswith("Failure at"):
+            raise
+        print(str(error.code), file=sys.stderr)
+        print(
+            "scilc: internal error (Drake's assertion above failed: a check scilc "
+            "should have made first)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
     except Exception:  # not the user's input: a bug in scilc, reported as one
         traceback.print_exc()
         print(

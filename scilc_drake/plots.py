@@ -195,7 +195,7 @@ def load_run(folder: Path) -> tuple[dict, dict]:
     summary_path = folder / "summary.json"
     if not folder.is_dir():
         what = "does not exist" if not os.path.lexists(folder) else "is not a folder"
-        raise InputError(f"{folder} {what}: give a run's folder")
+        raise InputError(f"{folder} holds no run (it {what}): give a run's folder")
     if not summary_path.is_file():
         raise InputError(f"{folder} holds no run ({summary_path} is missing)")
     try:

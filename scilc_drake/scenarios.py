@@ -52,7 +52,7 @@ from scilc_drake.trajectories import (
     first_reference,
     human_desired,
 )
-from scilc_drake.yaml_safety import MAX_CHARS, check_yaml, shorten
+from scilc_drake.yaml_safety import MAX_CHARS, load_yaml, shorten
 
 
 class ScenarioError(InputError):
@@ -938,15 +938,20 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
     """The scenario of ``simulation`` from YAML ``text``; ScenarioError naming
     ``label`` when it does not load.
 
-    The text passes :func:`~scilc_drake.yaml_safety.check_yaml` first (bounded
+    The text passes :func:`~scilc_drake.yaml_safety.load_yaml` first (bounded
     size, no duplicate key, no alias bomb: Drake's loader keeps the last of two
     equal keys, and expanded a bomb into gigabytes); quoted errors are cut.
     """
     schema = scenario_class(simulation)
     try:
-        check_yaml(text, label)
+        data = load_yaml(text, label)  # checked: Drake's loader parses it again
     except InputError as error:
         raise ScenarioError(str(error)) from None
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"{label} is not a mapping of scenario fields (an empty file, a "
+            "list, a single value); leave out --scenario for the defaults"
+        )
     try:
         return yaml_load_typed(schema=schema, data=text, defaults=schema())
     except Exception as error:  # PyYAML, Drake's schema checks, type conversions

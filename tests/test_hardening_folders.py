@@ -634,3 +634,27 @@ def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path, ca
     assert status == 1, err
     assert "smaller than minimum allowed" in err and len(err.strip().splitlines()) == 1
     assert time.monotonic() - started < 60
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "- a list\n", "3\n"])
+def test_a_scenario_that_is_not_a_mapping_says_so(tmp_path, capsys, text):
+    path = scenario_file(tmp_path, "sim1", text)
+    expect_bad_input(
+        ["sim1", "--scenario", path, "--out", tmp_path / "o"],
+        capsys,
+        "is not a mapping of scenario fields",
+    )
+
+
+def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
+    import scilc_drake.cli as cli
+
+    def drake_fails(args):  # what pydrake raises for a DRAKE_DEMAND
+        raise SystemExit(
+            "Failure at geometry/shape.cc:110 in Box(): condition 'x' failed."
+        )
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", drake_fails)
+    assert cli.main(["show-scenario", "sim1"]) == 3
+    err = capsys.readouterr().err
+    assert "Failure at geometry" in err and "internal error" in err
