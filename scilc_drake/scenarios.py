@@ -52,7 +52,7 @@ from scilc_drake.trajectories import (
     first_reference,
     human_desired,
 )
-from scilc_drake.yaml_safety import MAX_CHARS, load_yaml, shorten
+from scilc_drake.yaml_safety import MAX_CHARS, check_yaml, shorten
 
 
 class ScenarioError(InputError):
@@ -938,16 +938,18 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
     """The scenario of ``simulation`` from YAML ``text``; ScenarioError naming
     ``label`` when it does not load.
 
-    The text passes :func:`~scilc_drake.yaml_safety.load_yaml` first (bounded
+    The text passes :func:`~scilc_drake.yaml_safety.check_yaml` first (bounded
     size, no duplicate key, no alias bomb: Drake's loader keeps the last of two
     equal keys, and expanded a bomb into gigabytes); quoted errors are cut.
     """
     schema = scenario_class(simulation)
     try:
-        data = load_yaml(text, label)  # checked: Drake's loader parses it again
+        check_yaml(text, label)
     except InputError as error:
         raise ScenarioError(str(error)) from None
-    if not isinstance(data, dict):
+    import yaml  # composed only (Drake's tags such as !LissajousTrajectory stay)
+
+    if not isinstance(yaml.compose(text, Loader=yaml.SafeLoader), yaml.MappingNode):
         raise ScenarioError(
             f"{label} is not a mapping of scenario fields (an empty file, a "
             "list, a single value); leave out --scenario for the defaults"
