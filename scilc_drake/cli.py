@@ -10,7 +10,6 @@ import math
 import os
 import sys
 import time
-import traceback
 from pathlib import Path
 
 from scilc_drake.cli_common import (
@@ -22,6 +21,7 @@ from scilc_drake.cli_common import (
     _path,
     one_line,
     plain_text,
+    report_internal_error,
 )
 from scilc_drake.errors import InputError
 
@@ -767,13 +767,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         return EXIT_INTERNAL
     except Exception:  # not the user's input: a bug in scilc, reported as one
-        traceback.print_exc()
-        print(
-            "scilc: internal error (a bug in scilc, not in what you gave; the "
-            "traceback above says where)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        return report_internal_error("scilc")
 
 
 if __name__ == "__main__":

@@ -38,3 +38,18 @@ def plain_text(text: str) -> str:
 
     text = re.sub(r":[a-z]+:`~?([^`]+)`", lambda m: m.group(1).split(".")[-1], text)
     return text.replace("``", "")
+
+
+def report_internal_error(prog: str) -> int:
+    """An exception that is not bad input: its traceback, one line saying it is
+    a bug in scilc, and :data:`EXIT_INTERNAL` (call it from an ``except``)."""
+    import sys
+    import traceback
+
+    traceback.print_exc()
+    print(
+        f"{prog}: internal error (a bug in scilc, not in what you gave; the "
+        "traceback above says where)",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL

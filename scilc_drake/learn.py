@@ -1145,14 +1145,6 @@ def main(argv: list[str]) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception:  # not the user's input: a bug in scilc, reported as one
-        import traceback
+        from scilc_drake.cli_common import report_internal_error
 
-        from scilc_drake.cli_common import EXIT_INTERNAL
-
-        traceback.print_exc()
-        print(
-            "scilc learn: internal error (a bug in scilc, not in what you gave; the "
-            "traceback above says where)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        return report_internal_error("scilc learn")
