@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import stat
 import tempfile
 from pathlib import Path
@@ -94,7 +95,9 @@ ITERATIONS_FOLDER = "iterations"  # one npz per iteration while a run writes
 RUN_FILES = (CHECKPOINT, SUMMARY_FILE, TRAJECTORIES_FILE, SCENARIO_FILE)
 # What a run writes, so what --force may remove (nothing else in the folder)
 WRITTEN_FILES = (*RUN_FILES, "run.png")
-ITERATION_PATTERNS = (f"{ITERATIONS_FOLDER}/[0-9][0-9][0-9]*.npz",)
+# (subfolder, file-name pattern): iterations/NNN.npz, digits only (a glob's
+# [0-9][0-9][0-9]* also matched a user's iterations/123notes.npz)
+ITERATION_PATTERNS = ((ITERATIONS_FOLDER, r"[0-9]{3,}\.npz"),)
 
 LOCK_FILE = ".lock"
 FOLDER_ID_FILE = ".scilc.json"  # what kind of folder scilc made of it (its identity)
@@ -352,27 +355,27 @@ class RunFolderLock:
 
 
 def remove_written(folder, names=(), patterns=()) -> None:
-    """Remove what scilc wrote in ``folder``: the entries named ``names`` and
-    those matching the glob ``patterns`` (e.g. ``iterations/[0-9]*.npz``),
-    files or symbolic links only, never a folder's contents it did not write
-    (a folder left empty by it is removed)."""
+    """Remove what scilc wrote in ``folder``: the entries named ``names`` and,
+    for each ``(subfolder, pattern)`` of ``patterns``, the files of that
+    subfolder whose whole name matches the regular expression ``pattern``.
+    Files or symbolic links only, never through a linked subfolder, nothing
+    else; a subfolder left empty is removed."""
     folder = Path(folder)
-    paths = [folder / name for name in names]
-    for pattern in patterns:
-        paths += sorted(folder.glob(pattern))
-    for path in paths:
-        through_link = any(
-            parent.is_symlink()
-            for parent in path.parents
-            if parent != folder and folder in parent.parents
-        )  # never into a folder a link points to
-        if not through_link and (path.is_symlink() or path.is_file()):
+    for name in names:
+        path = folder / name
+        if path.is_symlink() or path.is_file():
             path.unlink()
-    for pattern in patterns:  # folders the patterns' files lived in, if empty now
-        parent = (folder / pattern).parent
-        if parent != folder:
-            with contextlib.suppress(OSError):
-                parent.rmdir()
+    for subfolder, pattern in patterns:
+        inside = folder / subfolder
+        if inside.is_symlink() or not inside.is_dir():
+            continue  # never into a folder a link points to
+        for entry in os.scandir(inside):
+            if re.fullmatch(pattern, entry.name) and not entry.is_dir(
+                follow_symlinks=False
+            ):
+                os.unlink(entry.path)
+        with contextlib.suppress(OSError):  # the user's files there: it stays
+            inside.rmdir()
 
 
 class StudyFolder:
@@ -391,8 +394,9 @@ class StudyFolder:
         kind: its identity (``.scilc.json``).
         files: the names the study writes at the top (report, figures, tables).
         runs: the names of its run subfolders.
-        other_run_files, other_run_patterns: what a single run writes (names
-            and globs; a ``scilc sim1|sim2`` run's by default), i.e. what
+        other_run_files, other_run_patterns: what a single run writes (names,
+            and (subfolder, pattern) pairs as :func:`remove_written` takes
+            them; a ``scilc sim1|sim2`` run's by default), i.e. what
             ``force`` removes from a run subfolder.
         force: replace what the study (or a run) wrote there before.
         resume: keep what a study of this kind wrote there before.

@@ -89,12 +89,15 @@ def test_force_keeps_files_scilc_did_not_write(tmp_path, capsys):
     (out / ".ssh").mkdir()
     (out / ".ssh" / "id").write_text("key\n")
     (out / "iterations" / "mine.npz").write_bytes(b"not scilc's")
+    (out / "iterations" / "123notes.npz").write_bytes(b"not scilc's either")
     sim1_run(out, capsys, 1, "--force")
+    assert (out / "iterations" / "123notes.npz").read_bytes() == b"not scilc's either"
     assert (out / "notes.txt").read_text() == "mine\n"
     assert (out / ".ssh" / "id").read_text() == "key\n"
     assert (out / "iterations" / "mine.npz").read_bytes() == b"not scilc's"
     assert sorted(p.name for p in (out / "iterations").glob("[0-9]*.npz")) == [
-        "001.npz"
+        "001.npz",
+        "123notes.npz",
     ]
     assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 1
 
