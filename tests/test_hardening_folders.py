@@ -622,21 +622,30 @@ def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
     )
 
 
-def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path, capsys):
+def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
     # input_gain 1e12: the step estimate does not see the plant's gain, error
-    # control cut the steps ever smaller, and iteration 2 ran for hours
-    import time
-
+    # control cut the steps ever smaller, and iteration 2 ran for hours (in a
+    # child with a timeout, so a regression fails here instead of hanging)
     path = scenario_file(tmp_path, "sim1", "input_gain: 1.0e+12\n")
-    started = time.monotonic()
-    status, _, err = run_cli(
-        ["sim1", "--scenario", path, "--iterations", "3", "--out", tmp_path / "o",
-         "--quiet"],
-        capsys,
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.cli", "sim1", "--scenario", str(path),
+         "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],
+        capture_output=True, text=True, timeout=120,
     )  # fmt: skip
-    assert status == 1, err
-    assert "smaller than minimum allowed" in err and len(err.strip().splitlines()) == 1
-    assert time.monotonic() - started < 60
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "smaller than minimum allowed" in lines[0], lines
+
+
+def test_a_run_folder_from_before_identities_is_still_a_run(tmp_path, capsys):
+    out = tmp_path / "old"
+    sim1_run(out, capsys, 1)
+    (out / FOLDER_ID_FILE).unlink()  # as a scilc before this round left it
+    expect_bad_input(
+        ["sim1", "--iterations", "1", "--out", out], capsys, "holds another run"
+    )
+    sim1_run(out, capsys, 2, "--force")  # replaced like any run
+    assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 2
 
 
 @pytest.mark.parametrize("text", ["", "# only a comment\n", "- a list\n", "3\n"])
