@@ -21,6 +21,7 @@ import pytest
 import scilc_drake.learn as learn_module
 from scilc_drake.ilc import LearningState
 from scilc_drake.learn import main as learn
+from tests.test_learn import snapshot
 
 SCILC_LEARN = [sys.executable, "-m", "scilc_drake.cli", "learn"]
 GOOD = "time_s,left,right\n0,0.1,0.2\n2,0.3,0.1\n4,0.0,0.0\n"
@@ -34,14 +35,6 @@ def cli(*args, env=None, timeout=60):
         env=env,
         timeout=timeout,
     )
-
-
-def snapshot(folder: Path) -> dict:
-    return {
-        path.relative_to(folder): path.read_bytes()
-        for path in sorted(folder.rglob("*"))
-        if path.is_file() and not path.name.startswith(".")
-    }
 
 
 def init_folder(folder: Path, *extra) -> None:

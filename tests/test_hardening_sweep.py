@@ -376,14 +376,12 @@ def test_a_duplicate_key_in_a_spec_is_refused(tmp_path, capsys):
 
 
 # ---- 9: cell files read back are checked ---------------------------------------
-def test_damaged_cell_files_are_rerun_never_counted(tmp_path):
-    spec = sweep.load_spec(
-        spec_file(
-            tmp_path,
-            "simulation: sim1\nset: {iterations: 2}\naxes:\n"
-            "  method: [stretch, zero-fill]\n  divergence_max_error: [100.0, 200.0, 300.0]\n",
-        )
-    )
+def read_back_cells(tmp_path, axes: str, cell_files):
+    """A sim1 sweep folder over ``axes`` whose cells/ holds ``cell_files(tasks,
+    good)`` ({key: file text}; good: a real finished cell of the first task),
+    read back: (the spec, its tasks, the cells found good, the damaged ones)."""
+    text = f"simulation: sim1\nset: {{iterations: 2}}\naxes:\n{axes}"
+    spec = sweep.load_spec(spec_file(tmp_path, text))
     tasks = sweep.tasks_of(spec)
     good = sweep.run_cell(tasks[0])
     assert sweep.cell_problem(good, tasks[0]["key"], tasks[0]["values"], spec) is None
@@ -391,29 +389,39 @@ def test_damaged_cell_files_are_rerun_never_counted(tmp_path):
     cells = out / "cells"
     cells.mkdir(parents=True)
     (out / "sweep.json").write_text(json.dumps(spec.identity()))
-
-    def damaged(task, **changes):
-        result = {**good, "key": task["key"], "values": task["values"], **changes}
-        return {k: v for k, v in result.items() if v is not None}
-
-    record = good["iterations"][0]
-    files = {
-        tasks[0]["key"]: good,
-        tasks[1]["key"]: damaged(tasks[1], iterations=[]),  # 'ok', no iterations
-        tasks[2]["key"]: {"key": tasks[2]["key"]},  # parses, lacks fields
-        tasks[3]["key"]: damaged(
-            tasks[3], iterations=[{**record, "max_error": math.nan}, record]
-        ),
-        tasks[4]["key"]: damaged(tasks[4], values=tasks[0]["values"]),
-    }
-    for key, result in files.items():
-        (cells / f"{key}.json").write_text(json.dumps(result))
-    (cells / f"{tasks[5]['key']}.json").write_text("{not json")
+    for key, text in cell_files(tasks, good).items():
+        (cells / f"{key}.json").write_text(text)
     folder = sweep.SweepFolder(out, spec)
     try:
         found, bad = folder.done()
     finally:
         folder.release()
+    return spec, tasks, found, bad
+
+
+def damaged(good: dict, task: dict, **changes) -> dict:
+    """``good`` as ``task``'s cell, with ``changes`` (a None value: left out)."""
+    result = {**good, "key": task["key"], "values": task["values"], **changes}
+    return {k: v for k, v in result.items() if v is not None}
+
+
+def test_damaged_cell_files_are_rerun_never_counted(tmp_path):
+    def cell_files(tasks, good):
+        record = good["iterations"][0]
+        files = {
+            tasks[0]["key"]: good,
+            tasks[1]["key"]: damaged(good, tasks[1], iterations=[]),  # 'ok', none
+            tasks[2]["key"]: {"key": tasks[2]["key"]},  # parses, lacks fields
+            tasks[3]["key"]: damaged(
+                good, tasks[3], iterations=[{**record, "max_error": math.nan}, record]
+            ),
+            tasks[4]["key"]: damaged(good, tasks[4], values=tasks[0]["values"]),
+        }
+        texts = {key: json.dumps(result) for key, result in files.items()}
+        return {**texts, tasks[5]["key"]: "{not json"}
+
+    axes = "  method: [stretch, zero-fill]\n  divergence_max_error: [100.0, 200.0, 300.0]\n"
+    spec, tasks, found, bad = read_back_cells(tmp_path, axes, cell_files)
     assert list(found) == [tasks[0]["key"]]
     assert len(bad) == 5
     reasons = " ".join(bad)
@@ -487,47 +495,26 @@ def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):
 def test_cell_files_damaged_in_subtler_ways_are_rerun(tmp_path):
     """Round 3's red-team: a bool iteration number, a non-finite wall_s, a
     measure that is not a number, a JSON nested past the recursion limit."""
-    spec = sweep.load_spec(
-        spec_file(
-            tmp_path,
-            "simulation: sim1\nset: {iterations: 2}\naxes:\n"
-            "  divergence_max_error: [100.0, 200.0, 300.0, 400.0, 500.0]\n",
-        )
-    )
-    tasks = sweep.tasks_of(spec)
-    good = sweep.run_cell(tasks[0])
-    record = good["iterations"][0]
-    out = tmp_path / "out"
-    cells = out / "cells"
-    cells.mkdir(parents=True)
-    (out / "sweep.json").write_text(json.dumps(spec.identity()))
 
-    def damaged(task, **changes):
-        return {**good, "key": task["key"], "values": task["values"], **changes}
+    def cell_files(tasks, good):
+        first, second = good["iterations"]
+        return {
+            tasks[0]["key"]: json.dumps(good),
+            tasks[1]["key"]: json.dumps(
+                damaged(
+                    good, tasks[1], iterations=[{**first, "iteration": True}, second]
+                )
+            ),
+            tasks[2]["key"]: json.dumps(damaged(good, tasks[2], wall_s=math.nan)),
+            tasks[3]["key"]: json.dumps(
+                damaged(
+                    good, tasks[3], iterations=[{**first, "phase_error_s": "x"}, second]
+                )
+            ),
+            tasks[4]["key"]: "[" * 100_000 + "]" * 100_000,
+        }
 
-    files = {
-        tasks[0]["key"]: json.dumps(good),
-        tasks[1]["key"]: json.dumps(
-            damaged(
-                tasks[1],
-                iterations=[{**record, "iteration": True}, good["iterations"][1]],
-            )  # fmt: skip
-        ),
-        tasks[2]["key"]: json.dumps(damaged(tasks[2], wall_s=math.nan)),
-        tasks[3]["key"]: json.dumps(
-            damaged(
-                tasks[3],
-                iterations=[{**record, "phase_error_s": "x"}, good["iterations"][1]],
-            )  # fmt: skip
-        ),
-        tasks[4]["key"]: "[" * 100_000 + "]" * 100_000,
-    }
-    for key, text in files.items():
-        (cells / f"{key}.json").write_text(text)
-    folder = sweep.SweepFolder(out, spec)
-    try:
-        found, bad = folder.done()
-    finally:
-        folder.release()
+    axes = "  divergence_max_error: [100.0, 200.0, 300.0, 400.0, 500.0]\n"
+    _, tasks, found, bad = read_back_cells(tmp_path, axes, cell_files)
     assert list(found) == [tasks[0]["key"]]
     assert len(bad) == 4, bad
