@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from scilc_drake.errors import InputError
@@ -86,12 +87,10 @@ SEED_LIMIT = 2**32  # 0 <= seed < 2**32 (NumPy's default_rng takes any of them)
 INTEGRATOR_ACCURACY_RANGE = (1e-10, 1.0)
 
 
-def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") -> None:
-    """A rate (1/s or Hz) finite and in :data:`RATE_RANGE` (or 0 when allowed);
-    what a run can afford is check_resources' call (the fastest rate's steps)."""
+def _check_range(name, value, low, high, unit: str, zero_allowed: bool) -> None:
+    """A number (not a bool) finite and in [low, high] (or 0 when allowed)."""
     if zero_allowed and value == 0:
         return
-    low, high = RATE_RANGE
     if (
         isinstance(value, bool)
         or not isinstance(value, int | float)
@@ -104,20 +103,15 @@ def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") 
         )
 
 
+def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") -> None:
+    """A rate (1/s or Hz) finite and in :data:`RATE_RANGE` (or 0 when allowed);
+    what a run can afford is check_resources' call (the fastest rate's steps)."""
+    _check_range(name, value, *RATE_RANGE, unit, zero_allowed)
+
+
 def check_time(name: str, value, minimum: float, zero_allowed: bool = False) -> None:
     """A time (s) that is finite and in [minimum, MAX_TIME_S] (or 0 when allowed)."""
-    if zero_allowed and value == 0:
-        return
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not np.isfinite(value)
-        or not minimum <= value <= MAX_TIME_S
-    ):
-        allowed = "0 or " if zero_allowed else ""
-        raise ScenarioError(
-            f"{name} must be {allowed}in [{minimum:g}, {MAX_TIME_S:g}] s, got {value}"
-        )
+    _check_range(name, value, minimum, MAX_TIME_S, "s", zero_allowed)
 
 
 def physical_memory_bytes() -> float:
@@ -947,8 +941,7 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
         check_yaml(text, label)
     except InputError as error:
         raise ScenarioError(str(error)) from None
-    import yaml  # composed only (Drake's tags such as !LissajousTrajectory stay)
-
+    # composed only: Drake's tags (!LissajousTrajectory) need no constructor
     if not isinstance(yaml.compose(text, Loader=yaml.SafeLoader), yaml.MappingNode):
         raise ScenarioError(
             f"{label} is not a mapping of scenario fields (an empty file, a "
