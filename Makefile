@@ -26,7 +26,7 @@ demo: $(STAMP)
 docs-figures: demo
 	mkdir -p docs/figures
 	cp results/fig4_sim2_tracking.png results/fig5_sim2_force.png results/convergence.png docs/figures/
-	MPLBACKEND=Agg $(BIN)/python -c "from scilc_drake.plots import warps_figure; warps_figure('docs/figures/warps.png')"
+	MPLBACKEND=Agg $(BIN)/python -c "from scilc_drake.studies.plots import warps_figure; warps_figure('docs/figures/warps.png')"
 
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh

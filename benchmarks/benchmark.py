@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import scipy_arm  # noqa: E402
 from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
-from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
-from scilc_drake.sim1 import Sim1Settings, run_sim1  # noqa: E402
-from scilc_drake.sim2 import (  # noqa: E402
+from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
+from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1  # noqa: E402
+from scilc_drake.experiments.sim2 import (  # noqa: E402
     Sim2Experiment,
     Sim2Settings,
     end_effector_positions,

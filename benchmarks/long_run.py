@@ -14,9 +14,9 @@ import statistics
 import tempfile
 import time
 
-from scilc_drake.scenarios import Sim1Settings, Sim2Settings
-from scilc_drake.sim1 import run_sim1
-from scilc_drake.sim2 import run_sim2
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.experiments.sim1 import run_sim1
+from scilc_drake.experiments.sim2 import run_sim2
 
 
 def per_iteration(run, settings, out) -> list[float]:

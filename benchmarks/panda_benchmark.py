@@ -34,10 +34,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pinocchio_arm  # noqa: E402
 from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
-from scilc_drake.experiment import simulate_trial, trial_configuration  # noqa: E402
-from scilc_drake.robot import _example_robot_data_folder  # noqa: E402
-from scilc_drake.scenarios import load_scenario  # noqa: E402
-from scilc_drake.sim2 import Sim2Experiment, end_effector_positions, run_sim2  # noqa: E402
+from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
+from scilc_drake.experiments.scenarios import load_scenario  # noqa: E402
+from scilc_drake.experiments.sim2 import (  # noqa: E402
+    Sim2Experiment,
+    end_effector_positions,
+    run_sim2,
+)
+from scilc_drake.systems.robot import _example_robot_data_folder  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "panda_circle.yaml"

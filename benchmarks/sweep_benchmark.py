@@ -25,8 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from scilc_drake import sweep
-from scilc_drake.engine import dask_client, run_parallel
+from scilc_drake.studies import sweep
+from scilc_drake.studies.engine import dask_client, run_parallel
 
 
 def spec_text(cells: int, iterations: int) -> str:

@@ -9,7 +9,12 @@ lasts a different time, as when a person sets the pace.
 
 import numpy as np
 
-from scilc_drake.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, StretchCompress
+from scilc_drake.core.ilc import (
+    DTypeLaw,
+    LearningGrid,
+    PeriodVaryingILC,
+    StretchCompress,
+)
 
 DESIRED_PERIOD_S = 4.0
 PERIOD_STD_S = (

@@ -16,7 +16,7 @@ import argparse
 
 import numpy as np
 
-from scilc_drake.engine import run_parallel
+from scilc_drake.studies.engine import run_parallel
 
 REMEDIES = {
     "none": {},
@@ -35,10 +35,10 @@ REMEDIES = {
 
 def one_run(job):
     name, iterations = job
-    from scilc_drake.robustness import DISTURBANCES
-    from scilc_drake.scenarios import load_scenario
-    from scilc_drake.sim2 import run_sim2
-    from scilc_drake.sweep import set_field
+    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.sim2 import run_sim2
+    from scilc_drake.studies.robustness import DISTURBANCES
+    from scilc_drake.studies.sweep import set_field
 
     settings = load_scenario("sim2", "panda_circle")
     settings.method, settings.iterations = "phase", iterations

@@ -28,19 +28,19 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, Gain
 from scipy.interpolate import CubicSpline
 
-from scilc_drake.experiment import (
+from scilc_drake.core.ilc import Variation
+from scilc_drake.experiments.experiment import (
     add_loggers,
     make_simulator,
     read_log,
     trial_configuration,
 )
-from scilc_drake.ilc import Variation
-from scilc_drake.scenarios import Sim1Settings
-from scilc_drake.sim1 import run_sim1, sim1_desired_output
+from scilc_drake.experiments.scenarios import Sim1Settings
+from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
 
-SCILC = [sys.executable, "-m", "scilc_drake.cli", "learn"]
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli", "learn"]
 
 
 class PlayedSignal(LeafSystem):

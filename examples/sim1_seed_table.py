@@ -12,9 +12,9 @@ from itertools import product
 
 import numpy as np
 
-from scilc_drake.engine import run_parallel
-from scilc_drake.results import first_iteration_below
-from scilc_drake.sim1 import Sim1Settings, run_sim1
+from scilc_drake.core.results import first_iteration_below
+from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1
+from scilc_drake.studies.engine import run_parallel
 
 
 def one_run(job):

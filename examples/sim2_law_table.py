@@ -13,10 +13,10 @@ import argparse
 import time
 from itertools import product
 
-from scilc_drake.engine import run_parallel
-from scilc_drake.results import first_iteration_below
-from scilc_drake.scenarios import SIM2_LAWS, load_scenario
-from scilc_drake.sim2 import run_sim2
+from scilc_drake.core.results import first_iteration_below
+from scilc_drake.experiments.scenarios import SIM2_LAWS, load_scenario
+from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.studies.engine import run_parallel
 
 
 def one_run(job):

@@ -8,8 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake.cli import main
-from scilc_drake.scenarios import dump_scenario, load_scenario, parse_scenario
+from scilc_drake.app.cli import main
+from scilc_drake.experiments.scenarios import (
+    dump_scenario,
+    load_scenario,
+    parse_scenario,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = REPO / "scenarios"
@@ -257,7 +261,7 @@ def _completed(folder: Path) -> int:
 
 
 def test_resume_after_a_kill_gives_identical_numbers(tmp_path, capsys):
-    scilc = [sys.executable, "-m", "scilc_drake.cli"]
+    scilc = [sys.executable, "-m", "scilc_drake.app.cli"]
     whole, broken = tmp_path / "whole", tmp_path / "broken"
     common = ["sim1", "--iterations", "10", "--quiet"]
     subprocess.run([*scilc, *common, "--out", str(whole)], check=True)
@@ -297,9 +301,36 @@ def test_resume_refuses_overrides(tmp_path, capsys):
 
 def test_a_real_process_exits_2_with_one_line(tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.cli", "sim1", "--iterations", "-3"],
+        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--iterations", "-3"],
         capture_output=True,
         text=True,
     )
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        "variation: warp\nwarp_size: 0.3\n",  # the warp draws from the seed
+        "force_sensor: {enabled: true, noise_std_n: [0.01, 0.01]}\n",  # the noise too
+    ],
+)
+def test_seed_is_accepted_where_it_draws_something(tmp_path, capsys, extra):
+    # Table I's periods are listed, but a warp or a noisy sensor still draws
+    # from the seed: --seed must be taken, and reach the scenario.
+    path = scenario_file(tmp_path, "sim2", "periods: table1\n" + extra)
+    code, out, err = run_cli(
+        ["show-scenario", "sim2", "--scenario", path, "--seed", "7"], capsys
+    )
+    assert code == 0, err
+    assert "\nseed: 7\n" in "\n" + out
+
+
+def test_seed_is_refused_where_nothing_is_random(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim2", "periods: table1\n")
+    expect_bad_input(
+        ["show-scenario", "sim2", "--scenario", path, "--seed", "7"],
+        capsys,
+        "nothing is random",
+    )

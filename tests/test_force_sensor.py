@@ -6,8 +6,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from scilc_drake.scenarios import ForceSensorSpec, Sim2Settings
-from scilc_drake.sim2 import run_sim2
+from scilc_drake.experiments.scenarios import ForceSensorSpec, Sim2Settings
+from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.force_sensor import ForceSensor
 
 FORCE = np.array([2.0, -1.0, 0.5])

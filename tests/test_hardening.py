@@ -18,7 +18,7 @@ import pytest
 
 from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
 
-SCILC = [sys.executable, "-m", "scilc_drake.cli"]
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 
 
@@ -275,7 +275,7 @@ def test_progress_is_plain_lines_in_a_log(tmp_path):
 def test_help_version_and_show_scenario_comments(capsys):
     import re
 
-    from scilc_drake.cli import build_parser
+    from scilc_drake.app.cli import build_parser
 
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--version"])
@@ -297,7 +297,7 @@ def test_help_version_and_show_scenario_comments(capsys):
 
 
 def test_reproduce_resume_keeps_finished_runs(tmp_path, capsys):
-    from scilc_drake.reproduce import paper_runs, run_all
+    from scilc_drake.studies.reproduce import paper_runs, run_all
 
     specs = [spec for spec in paper_runs(2, 1) if spec.simulation == "sim1"][:2]
     first = run_all(specs, tmp_path, workers=1)
@@ -332,8 +332,8 @@ def test_the_readme_cites_the_paper_instead_of_a_path_a_clone_lacks():
 
 
 def test_an_interrupted_reproduce_says_how_to_go_on(tmp_path, capsys, monkeypatch):
-    import scilc_drake.reproduce as reproduce_module
-    from scilc_drake.cli import main
+    import scilc_drake.studies.reproduce as reproduce_module
+    from scilc_drake.app.cli import main
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

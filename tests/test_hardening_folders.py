@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scilc_drake.results import (
+from scilc_drake.core.results import (
     FOLDER_ID_FILE,
     LOCK_FILE,
     RunFolderError,
@@ -112,7 +112,7 @@ def run_like_folder(folder: Path) -> None:
 
 
 def test_reproduce_refuses_a_run_folder_it_did_not_write(tmp_path, capsys):
-    from scilc_drake.reproduce import paper_runs
+    from scilc_drake.studies.reproduce import paper_runs
 
     name = paper_runs()[0].name
     run_like_folder(tmp_path / name)
@@ -125,7 +125,7 @@ def test_reproduce_refuses_a_run_folder_it_did_not_write(tmp_path, capsys):
 
 
 def test_study_force_removes_the_foreign_run_and_only_what_scilc_wrote(tmp_path):
-    from scilc_drake.results import ITERATION_PATTERNS, WRITTEN_FILES
+    from scilc_drake.core.results import ITERATION_PATTERNS, WRITTEN_FILES
 
     run_like_folder(tmp_path / "a")
     (tmp_path / "a" / "mine.txt").write_text("mine\n")
@@ -156,7 +156,7 @@ def test_a_second_study_into_one_folder_is_refused(tmp_path):
 
 
 def test_robustness_is_guarded_like_a_run(tmp_path, capsys):
-    from scilc_drake.robustness import cells
+    from scilc_drake.studies.robustness import cells
 
     run_like_folder(tmp_path / cells()[0].name)
     expect_bad_input(
@@ -258,7 +258,7 @@ def test_resume_repairs_a_damaged_summary_of_a_finished_run(tmp_path, capsys):
 
 # ---- (6) what the command line reports ----------------------------------------------
 def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
-    import scilc_drake.cli as cli
+    import scilc_drake.app.cli as cli
 
     def broken(args):
         raise ValueError("an internal mistake")
@@ -280,7 +280,7 @@ def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
 
 
 def test_plot_of_a_learn_folder_says_what_it_is(tmp_path, capsys):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     folder = tmp_path / "learn"
     assert learn_main(["init", str(folder), "--desired-period-s", "1",
@@ -296,13 +296,13 @@ def test_plot_of_a_learn_folder_says_what_it_is(tmp_path, capsys):
 
 
 def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
-    from scilc_drake.cli import build_parser
+    from scilc_drake.app.cli import build_parser
 
     text = build_parser().format_help()
     assert "learn" in text and "``" not in text and ":class:" not in text
     expect_bad_input(["nonsense"], capsys, "'learn'")
     result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.cli", "learn", "--help"],
+        [sys.executable, "-m", "scilc_drake.app.cli", "learn", "--help"],
         capture_output=True,
         text=True,
     )
@@ -317,7 +317,7 @@ def test_resume_of_a_file_says_it_is_not_a_folder(tmp_path, capsys):
 
 # ---- a cutoff the filter design cannot take (found by a field-by-field sweep) --------
 def test_the_lowpass_refuses_a_cutoff_its_design_cannot_take():
-    from scilc_drake.ilc.learning import zero_phase_lowpass
+    from scilc_drake.core.ilc.learning import zero_phase_lowpass
 
     values = np.sin(np.linspace(0.0, 10.0, 1001))[:, None]
     with pytest.raises(ValueError, match="filter cutoff must be in"):
@@ -337,7 +337,7 @@ def test_a_tiny_cutoff_in_a_scenario_is_bad_input(tmp_path, capsys, name):
 
 
 def test_a_tiny_cutoff_at_learn_init_is_bad_input(tmp_path, capsys):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     status = learn_main(["init", str(tmp_path / "l"), "--desired-period-s", "4",
                          "--learning-rates", "0.3", "--filter-cutoff-hz", "1e-300"])  # fmt: skip
@@ -363,7 +363,7 @@ def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
     """Against a TLS `dask scheduler` with no worker: without the files the
     sweep is refused for want of certificates, with them it gets as far as
     finding no worker (so the command line handed them to the engine)."""
-    import scilc_drake.engine as engine
+    import scilc_drake.studies.engine as engine
     from tests.test_hardening_sweep import tls_scheduler
 
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
@@ -387,7 +387,7 @@ def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
 
 # ---- round 3's red-team pass: what slipped through --------------------------------
 def test_a_symlinked_subfolder_is_never_written_through(tmp_path, capsys):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     victim = tmp_path / "victim"
     victim.mkdir()
@@ -447,7 +447,7 @@ def test_a_folder_with_files_not_scilcs_is_refused_and_left_as_it_was(tmp_path, 
 
 @pytest.mark.parametrize("period", ["5e-324", "1e-300", "1e300"])
 def test_learn_bounds_a_trial_period_it_plays_or_adds(tmp_path, capsys, period):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     folder = tmp_path / "l"
     assert learn_main(["init", str(folder), "--desired-period-s", "1",
@@ -463,7 +463,7 @@ def test_learn_bounds_a_trial_period_it_plays_or_adds(tmp_path, capsys, period):
 
 
 def test_a_bug_in_scilc_learn_is_exit_3(monkeypatch, capsys):
-    import scilc_drake.learn as learn_module
+    import scilc_drake.app.learn as learn_module
 
     def broken(args):
         raise IndexError("an internal mistake")
@@ -475,7 +475,7 @@ def test_a_bug_in_scilc_learn_is_exit_3(monkeypatch, capsys):
 
 
 def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     args = ["init", str(tmp_path / "l"), "--desired-period-s", "1",
             "--learning-rates", "0.5", "--law", "eq27", "--human-stiffness", "1"]  # fmt: skip
@@ -487,7 +487,7 @@ def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
 def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked(
     tmp_path, capsys
 ):
-    from scilc_drake.learn import main as learn_main
+    from scilc_drake.app.learn import main as learn_main
 
     run, other = tmp_path / "run", tmp_path / "other"
     sim1_run(run, capsys, 1)
@@ -543,8 +543,8 @@ def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
 def test_a_joint_welded_outside_its_limits_is_refused(tmp_path):
     from pydrake.multibody.plant import MultibodyPlant
 
-    from scilc_drake.errors import InputError
-    from scilc_drake.robot import RobotSpec, add_robot
+    from scilc_drake.core.errors import InputError
+    from scilc_drake.systems.robot import RobotSpec, add_robot
 
     text = (
         Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
@@ -628,7 +628,7 @@ def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
     # child with a timeout, so a regression fails here instead of hanging)
     path = scenario_file(tmp_path, "sim1", "input_gain: 1.0e+12\n")
     result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.cli", "sim1", "--scenario", str(path),
+        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario", str(path),
          "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
@@ -659,7 +659,7 @@ def test_a_scenario_that_is_not_a_mapping_says_so(tmp_path, capsys, text):
 
 
 def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
-    import scilc_drake.cli as cli
+    import scilc_drake.app.cli as cli
 
     def drake_fails(args):  # what pydrake raises for a DRAKE_DEMAND
         raise SystemExit(

@@ -13,17 +13,17 @@ import pytest
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
-from scilc_drake.arm import ArmKinematics
-from scilc_drake.errors import InputError
-from scilc_drake.robot import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.task_space import TaskSpace
+from scilc_drake.experiments.scenarios import parse_scenario
+from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.systems.arm import ArmKinematics
+from scilc_drake.systems.robot import (
     RobotSpec,
     _example_robot_data_folder,
     add_robot,
     prepared_model_text,
 )
-from scilc_drake.scenarios import parse_scenario
-from scilc_drake.sim2 import run_sim2
-from scilc_drake.task_space import TaskSpace
 from tests.test_cli_scenarios import expect_bad_input, scenario_file
 
 ROBOTS_FOLDER = _example_robot_data_folder()
@@ -320,7 +320,7 @@ def test_what_drake_refuses_in_a_urdf_is_repaired_and_logged(tmp_path, caplog):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     spec = RobotSpec(model=str(urdf), end_effector_frame="tip")
-    with caplog.at_level(logging.WARNING, logger="scilc_drake.robot"):
+    with caplog.at_level(logging.WARNING, logger="scilc_drake.systems.robot"):
         robot = add_robot(plant, spec)
     plant.Finalize()
     assert robot.joint_names == ["j1", "j2"] and plant.num_constraints() == 0
@@ -330,7 +330,9 @@ def test_what_drake_refuses_in_a_urdf_is_repaired_and_logged(tmp_path, caplog):
         0.2: [1.0, 0.0, 0.0, 1.0],  # link2's reference: the first definition
         0.3: None,  # 'nowhere': dropped, Drake's default colour
     }
-    lines = [r.getMessage() for r in caplog.records if r.name == "scilc_drake.robot"]
+    lines = [
+        r.getMessage() for r in caplog.records if r.name == "scilc_drake.systems.robot"
+    ]
     assert lines == [
         "robot model repaired.urdf: material 'paint' is defined twice with different "
         "colours: the later one is renamed 'paint_2'",
@@ -343,7 +345,7 @@ def test_what_drake_refuses_in_a_urdf_is_repaired_and_logged(tmp_path, caplog):
     ]
     # a file Drake takes as it is is passed on unchanged, with no warning
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="scilc_drake.robot"):
+    with caplog.at_level(logging.WARNING, logger="scilc_drake.systems.robot"):
         text, mimics = prepared_model_text(PAPER_ARM, drop_collision_geometry=True)
     assert not caplog.records and mimics == {}
     assert text.count("<material") == PAPER_ARM.read_text().count("<material")
@@ -480,7 +482,7 @@ def test_a_start_point_at_a_singular_configuration_is_refused(tmp_path, capsys):
 def test_a_model_that_is_not_a_regular_file_or_too_large_is_refused(
     tmp_path, monkeypatch
 ):
-    import scilc_drake.robot as robot_module
+    import scilc_drake.systems.robot as robot_module
 
     fifo = tmp_path / "arm.urdf"
     os.mkfifo(fifo)  # reading it would wait for a writer for ever

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import read_user_file
-from scilc_drake.scenarios import load_scenario, parse_scenario
-from scilc_drake.trajectories import MAX_CSV_BYTES, desired_from_csv
-from scilc_drake.yaml_safety import MAX_CHARS, MAX_NODES, check_yaml, load_yaml
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import read_user_file
+from scilc_drake.core.trajectories import MAX_CSV_BYTES, desired_from_csv
+from scilc_drake.core.yaml_safety import MAX_CHARS, MAX_NODES, check_yaml, load_yaml
+from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
 from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
 
 
@@ -267,7 +267,7 @@ def test_a_fifo_as_the_desired_output_is_refused_without_waiting(tmp_path):
     os.mkfifo(fifo)  # nobody writes: a blocking open would wait forever
     path = _desired_csv_scenario(tmp_path, fifo)
     result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.cli", "show-scenario", "sim1",
+        [sys.executable, "-m", "scilc_drake.app.cli", "show-scenario", "sim1",
          "--scenario", str(path)],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip

@@ -23,11 +23,11 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake import engine, sweep
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
+from scilc_drake.studies import engine, sweep
 from tests.test_cli_scenarios import run_cli
 
-SCILC = [sys.executable, "-m", "scilc_drake.cli"]
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 ONE_CELL = "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
 
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scilc_drake.ilc import (
+from scilc_drake.core.ilc import (
     DTypeLaw,
     ImpedanceInverseLaw,
     LearningGrid,
@@ -166,7 +166,7 @@ def test_learning_term_is_linear_in_the_signal(a, b, period_s):
 def test_the_q_filter_halves_a_sinusoid_at_its_cutoff_and_keeps_slow_ones():
     # filtfilt of a 2nd-order digital Butterworth (bilinear, prewarped at f_c):
     # gain |H(f)|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi f_c / fs))^4): 1/2 at f_c.
-    from scilc_drake.ilc import (
+    from scilc_drake.core.ilc import (
         DTypeLaw,
         LearningGrid,
         PeriodVaryingILC,
@@ -206,7 +206,7 @@ def test_the_q_filter_halves_a_sinusoid_at_its_cutoff_and_keeps_slow_ones():
 def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
     # Played at T^ in a trial of T_i, stretch's phase s = Td t / T_i saw
     # u(Td t / T^) = u(s T_i / T^) (held at Td): Phi must average that.
-    from scilc_drake.ilc import (
+    from scilc_drake.core.ilc import (
         DTypeLaw,
         LearningGrid,
         PeriodVaryingILC,
@@ -231,7 +231,7 @@ def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
 
 
 def test_zero_fill_plays_the_same_whatever_the_period():
-    from scilc_drake.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, ZeroFill
+    from scilc_drake.core.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, ZeroFill
 
     grid = LearningGrid.from_step(10.0, 0.01)
     ilc = PeriodVaryingILC(grid, ZeroFill(), DTypeLaw([0.5]))

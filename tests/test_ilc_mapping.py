@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from scilc_drake.ilc import LearningGrid, StretchCompress, Variation, ZeroFill
+from scilc_drake.core.ilc import LearningGrid, StretchCompress, Variation, ZeroFill
 
 GRID = LearningGrid(desired_period_s=10.0, num_intervals=100)
 

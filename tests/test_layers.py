@@ -1,4 +1,6 @@
-"""The package's imports point one way: core <- Drake systems <- experiments <- app.
+"""The package's imports point one way: core <- systems <- experiments <- studies <- app.
+
+Each layer is a folder of scilc_drake (core/, systems/, experiments/, studies/, app/).
 
 Every import counts, also the ones deferred into functions (a cycle hidden by a
 deferred import is still a cycle).
@@ -9,32 +11,9 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "scilc_drake"
 
-# The layer of each module (a package's modules share its layer).
-LAYERS = {
-    "core": [
-        "errors",
-        "files",
-        "ilc",
-        "task_space",
-        "trajectories",
-        "results",
-        "yaml_safety",
-    ],
-    "drake": ["robot", "arm", "systems", "visualization"],
-    "experiments": ["scenarios", "experiment", "tracking", "sim1", "sim2"],
-    "app": [
-        "cli_common",
-        "cli",
-        "reproduce",
-        "robustness",
-        "plots",
-        "learn",
-        "engine",
-        "sweep",
-        "__init__",
-    ],
-}
-ORDER = list(LAYERS)
+# The layers, in order: a module's layer is the subpackage it lives in.
+LAYERS = ["core", "systems", "experiments", "studies", "app"]
+ORDER = LAYERS
 
 
 def module_name(path: Path) -> str:
@@ -52,11 +31,11 @@ def imports_of(path: Path) -> set[str]:
 
 
 def layer_of(module: str) -> str:
-    top = module.split(".")[1] if "." in module else module
-    for layer, members in LAYERS.items():
-        if top in members:
-            return layer
-    raise AssertionError(f"{module} is in no layer; add it to LAYERS")
+    parts = module.split(".")
+    if parts[1:] == ["__init__"]:
+        return LAYERS[-1]  # the package's own __init__ may re-export anything
+    assert parts[1] in LAYERS, f"{module} is in no layer folder ({LAYERS})"
+    return parts[1]
 
 
 def graph() -> dict[str, set[str]]:
@@ -103,7 +82,7 @@ def test_there_is_no_import_cycle():
 
 
 def test_the_core_imports_no_drake():
-    for path in (PACKAGE / "ilc").rglob("*.py"):
+    for path in (PACKAGE / "core").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             names = (
                 [node.module or ""]

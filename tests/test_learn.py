@@ -19,10 +19,15 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
-from scilc_drake.ilc import DTypeLaw, LearningGrid, PeriodVaryingILC, StretchCompress
-from scilc_drake.learn import main as learn
+from scilc_drake.app.learn import main as learn
+from scilc_drake.core.ilc import (
+    DTypeLaw,
+    LearningGrid,
+    PeriodVaryingILC,
+    StretchCompress,
+)
 
-SCILC_LEARN = [sys.executable, "-m", "scilc_drake.cli", "learn"]
+SCILC_LEARN = [sys.executable, "-m", "scilc_drake.app.cli", "learn"]
 RATES = [0.3, 0.25, 0.2]
 A = np.array([[-0.3, 0.1], [0.0, -0.5]])  # dx/dt = A x + B u, y = x: C B = B
 B = np.diag([1.0, 0.8])
@@ -111,12 +116,12 @@ def test_learn_does_not_import_drake(tmp_path):
     folder = tmp_path / "f"
     init_folder(folder)
     result = subprocess.run(
-        [sys.executable, "-X", "importtime", "-m", "scilc_drake.cli", "learn", "show",
+        [sys.executable, "-X", "importtime", "-m", "scilc_drake.app.cli", "learn", "show",
          str(folder)],
         capture_output=True, text=True,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    assert "pydrake" not in result.stderr and "scilc_drake.learn" in result.stderr
+    assert "pydrake" not in result.stderr and "scilc_drake.app.learn" in result.stderr
 
 
 def test_play_writes_the_signal_at_the_trials_pace(tmp_path, capsys):

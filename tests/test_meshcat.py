@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from scilc_drake.sim2 import Sim2Settings, run_sim2
-from scilc_drake.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
+from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
+from scilc_drake.systems.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -131,7 +131,7 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
 @needs_browser
 def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
-    from scilc_drake.robot import _example_robot_data_folder
+    from scilc_drake.systems.robot import _example_robot_data_folder
 
     if _example_robot_data_folder() is None and not os.environ.get(
         "SCILC_REQUIRE_ROBOTS"
@@ -140,7 +140,7 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    from scilc_drake.scenarios import load_scenario
+    from scilc_drake.experiments.scenarios import load_scenario
 
     settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
     settings.iterations, settings.periods_s = 1, [1.0]
@@ -224,7 +224,7 @@ def test_meshcat_keep_serves_one_url_until_ctrl_c(tmp_path):
         probe.bind(("localhost", 0))
         port = probe.getsockname()[1]
     keep = _Keep(
-        tmp_path / "o", ["-m", "scilc_drake.cli"], ["--meshcat-port", str(port)]
+        tmp_path / "o", ["-m", "scilc_drake.app.cli"], ["--meshcat-port", str(port)]
     )
     try:
         lines = [keep.line(), keep.line()]
@@ -268,7 +268,7 @@ class CtrlCAtTheLine:
         return getattr(self._stream, name)
 
 sys.stderr = CtrlCAtTheLine(sys.stderr)
-from scilc_drake.cli import main
+from scilc_drake.app.cli import main
 sys.exit(main(sys.argv[1:]))
 """
 

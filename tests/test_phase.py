@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scilc_drake.ilc import (
+from scilc_drake.core.ilc import (
     DTypeLaw,
     ImpedanceInverseLaw,
     LearningGrid,

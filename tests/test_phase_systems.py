@@ -8,16 +8,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from scilc_drake.ilc import (
+from scilc_drake.core.ilc import (
     LearningGrid,
     OnlinePhaseEstimator,
     TimeWarp,
     Variation,
     warp_coefficients,
 )
-from scilc_drake.scenarios import Sim1Settings, Sim2Settings
-from scilc_drake.sim1 import run_sim1
-from scilc_drake.sim2 import run_sim2
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.experiments.sim1 import run_sim1
+from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import PhaseEstimator
 from tests.test_cli_scenarios import run_cli, scenario_file

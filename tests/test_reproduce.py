@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from scilc_drake.cli import main
+from scilc_drake.app.cli import main
 
 ARTEFACTS = [
     "fig3_sim1.png",

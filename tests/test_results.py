@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from scilc_drake.results import (
+from scilc_drake.core.results import (
     atomic_write,
     error_metrics,
     first_iteration_below,

@@ -22,19 +22,19 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from scilc_drake.arm import ArmKinematics
-from scilc_drake.cli import main
-from scilc_drake.errors import InputError
-from scilc_drake.robot import (
+from scilc_drake.app.cli import main
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.task_space import TaskSpace
+from scilc_drake.experiments.scenarios import load_scenario
+from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.systems.arm import ArmKinematics
+from scilc_drake.systems.impedance import ImpedanceController
+from scilc_drake.systems.robot import (
     RobotSpec,
     _example_robot_data_folder,
     add_robot,
     prepared_model_text,
 )
-from scilc_drake.scenarios import load_scenario
-from scilc_drake.sim2 import run_sim2
-from scilc_drake.systems.impedance import ImpedanceController
-from scilc_drake.task_space import TaskSpace
 from tests.test_cli_scenarios import SCENARIOS, expect_bad_input, scenario_file
 
 if _example_robot_data_folder() is None:  # make test installs the 'robots' extra
@@ -305,8 +305,8 @@ def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monke
     import json
 
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")  # --record
-    from scilc_drake.experiment import load_checkpoint
-    from scilc_drake.scenarios import parse_scenario
+    from scilc_drake.experiments.experiment import load_checkpoint
+    from scilc_drake.experiments.scenarios import parse_scenario
 
     scenario = SCENARIOS / "panda_circle.yaml"
     out = tmp_path / "run"
@@ -343,7 +343,7 @@ def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monke
 
 
 def test_joint_limit_violation_names_the_joint_and_the_sample():
-    from scilc_drake.sim2 import joint_limit_violation
+    from scilc_drake.experiments.sim2 import joint_limit_violation
 
     plant = MultibodyPlant(0.0)
     add_robot(plant, panda_spec())

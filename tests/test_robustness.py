@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-import scilc_drake.robustness as study
+import scilc_drake.studies.robustness as study
 
 
 def test_the_cells_cover_every_simulation_method_and_disturbance():
@@ -23,7 +23,7 @@ def test_the_report_table_is_read_from_the_runs(tmp_path, monkeypatch):
         study, "DISTURBANCES", {k: study.DISTURBANCES[k] for k in ("none", "warp 0.3")}
     )
     monkeypatch.setattr(
-        "scilc_drake.plots.robustness_figure", lambda runs, path, title: path
+        "scilc_drake.studies.plots.robustness_figure", lambda runs, path, title: path
     )  # the figures are drawn by the full study
     results = study.robustness(tmp_path, workers=1)
     report = (tmp_path / "robustness.md").read_text()

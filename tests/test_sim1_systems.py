@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Integrator, Sine
 from scipy.integrate import solve_ivp
 
-from scilc_drake.ilc import (
+from scilc_drake.core.ilc import (
     DTypeLaw,
     LearningGrid,
     PeriodVaryingILC,
@@ -15,7 +15,7 @@ from scilc_drake.ilc import (
     Variation,
     ZeroFill,
 )
-from scilc_drake.sim1 import Sim1Settings, run_sim1, sim1_desired_output
+from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1, sim1_desired_output
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
@@ -199,8 +199,8 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     # first state) gives the same samples as the first. This is what makes a
     # resumed run equal an unbroken one; it broke once when a re-applied
     # integrator config carried the last trial's end time as its start time.
-    from scilc_drake.experiment import run_trials
-    from scilc_drake.sim1 import build_sim1_diagram
+    from scilc_drake.experiments.experiment import run_trials
+    from scilc_drake.experiments.sim1 import build_sim1_diagram
 
     settings = Sim1Settings()
     parts = build_sim1_diagram(settings)

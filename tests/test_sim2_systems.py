@@ -15,18 +15,18 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 from scipy.integrate import solve_ivp
 
-from scilc_drake.arm import ArmKinematics, add_arm, plane_to_world
-from scilc_drake.experiment import make_simulator
-from scilc_drake.ilc import Variation
-from scilc_drake.sim2 import (
+from scilc_drake.core.ilc import Variation
+from scilc_drake.core.trajectories import EllipseTrajectory
+from scilc_drake.experiments.experiment import make_simulator
+from scilc_drake.experiments.sim2 import (
     Sim2Settings,
     build_sim2_diagram,
     run_sim2,
     start_configuration,
 )
+from scilc_drake.systems.arm import ArmKinematics, add_arm, plane_to_world
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
-from scilc_drake.trajectories import EllipseTrajectory
 
 Kh = np.diag([0.12, 0.14])
 Kp = np.diag([20.0, 30.0])
@@ -364,8 +364,8 @@ def test_the_diagram_learns_what_the_core_learns_from_the_logged_force(law):
     # force, the filter or the learner moves the learned X_r.
     from scipy.interpolate import CubicSpline
 
-    from scilc_drake.experiment import run_learning
-    from scilc_drake.sim2 import Sim2Experiment
+    from scilc_drake.experiments.experiment import run_learning
+    from scilc_drake.experiments.sim2 import Sim2Experiment
 
     settings = Sim2Settings(law=law, iterations=3, integrator_accuracy=1e-6)
     experiment = Sim2Experiment.build(settings)

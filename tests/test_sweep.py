@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake import sweep
+from scilc_drake.studies import sweep
 from tests.test_cli_scenarios import run_cli
 
-SCILC = [sys.executable, "-m", "scilc_drake.cli"]
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 
 
 def spec_file(tmp_path, text: str, name: str = "spec.yaml") -> Path:

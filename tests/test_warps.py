@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from scilc_drake.ilc import TimeWarp, warp_coefficients
-from scilc_drake.scenarios import Sim1Settings, Sim2Settings
-from scilc_drake.sim1 import run_sim1, sim1_desired_output
-from scilc_drake.sim2 import run_sim2
+from scilc_drake.core.ilc import TimeWarp, warp_coefficients
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
+from scilc_drake.experiments.sim2 import run_sim2
 
 
 def g_by_hand(x, b):
@@ -99,8 +99,8 @@ def test_predicted_periods_by_hand():
 
 
 def test_a_robot_that_predicts_plays_at_the_prediction_and_learns_with_t_i():
-    from scilc_drake.experiment import run_learning
-    from scilc_drake.sim2 import Sim2Experiment
+    from scilc_drake.experiments.experiment import run_learning
+    from scilc_drake.experiments.sim2 import Sim2Experiment
 
     first = Sim2Settings(iterations=1)  # T_1 = 10 = Td: the first prediction
     experiment = Sim2Experiment.build(first)

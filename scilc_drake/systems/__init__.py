@@ -1,1 +1,2 @@
-"""Drake LeafSystems, one per file."""
+"""Drake systems: the robot from its URDF (robot, arm), one LeafSystem per file,
+Meshcat (visualization). Imports the core only."""

@@ -11,7 +11,7 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 SENSOR_STREAM = 0x5345  # separates the sensor's random stream from the others'
 

@@ -9,11 +9,11 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlan
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from scilc_drake.arm import ArmKinematics
-from scilc_drake.errors import InputError
-from scilc_drake.ilc import TimeWarp, Variation
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import TimeWarp, Variation
+from scilc_drake.core.trajectories import TaskPath
+from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.warped_pace import WarpedPace
-from scilc_drake.trajectories import TaskPath
 
 
 class HumanPartner(WarpedPace, LeafSystem):
@@ -44,7 +44,7 @@ class HumanPartner(WarpedPace, LeafSystem):
         end_effector: where the human holds the arm.
         stiffness: K_h (n x n), positive definite.
         desired_path: X_h as a function of task time (a path of
-            :mod:`scilc_drake.trajectories`: ``position(t)`` and ``velocity(t)``
+            :mod:`scilc_drake.core.trajectories`: ``position(t)`` and ``velocity(t)``
             vectorised, ``position_and_velocity(t, rate)`` at one time as floats).
         desired_period_s: Td.
         variation: how trial i's pace relates to Td.

@@ -15,8 +15,8 @@ from pydrake.multibody.tree import Frame, MultibodyForces
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from scipy.linalg import lapack
 
-from scilc_drake.arm import ArmKinematics
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
+from scilc_drake.systems.arm import ArmKinematics
 
 
 class ImpedanceController(LeafSystem):

@@ -15,8 +15,8 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from scilc_drake.errors import InputError
-from scilc_drake.ilc import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import (
     LearningState,
     PeriodVaryingILC,
     StretchCompress,
@@ -94,7 +94,7 @@ class IterativeLearner(LeafSystem):
     parameter; the running trial's samples are a log in a cache entry, as a
     VectorLogSink keeps its log.
 
-    Two optional inputs (:mod:`scilc_drake.ilc.phase`): ``phase_signal`` (a
+    Two optional inputs (:mod:`scilc_drake.core.ilc.phase`): ``phase_signal`` (a
     signal that says where in the task the trial is; sampled with the
     learning signal, it gives the ``phase`` method the phase map each trial
     followed, and the template of the phase estimate), and ``phase`` ([sigma,

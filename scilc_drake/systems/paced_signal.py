@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from scilc_drake.ilc import Variation
+from scilc_drake.core.ilc import Variation
 from scilc_drake.systems.warped_pace import WarpedPace
 
 

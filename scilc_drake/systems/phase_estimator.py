@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from scilc_drake.ilc import LearningGrid, OnlinePhaseEstimator
+from scilc_drake.core.ilc import LearningGrid, OnlinePhaseEstimator
 
 
 class PhaseEstimator(LeafSystem):
@@ -21,7 +21,7 @@ class PhaseEstimator(LeafSystem):
         - phase
 
     A periodic discrete update every ``update_period_s`` (a sensor's rate)
-    runs one step of the core's :class:`~scilc_drake.ilc.OnlinePhaseEstimator`
+    runs one step of the core's :class:`~scilc_drake.core.ilc.OnlinePhaseEstimator`
     (nearest point of the template + alpha-beta tracker) on ``measurement``;
     ``phase`` outputs the phase to play and its rate [sigma, dsigma/dt]:
     continuous, linear between updates towards the estimate's prediction,

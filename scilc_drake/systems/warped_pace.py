@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context
 
-from scilc_drake.ilc import TimeWarp, Variation, padded, warp_from_parameter
+from scilc_drake.core.ilc import TimeWarp, Variation, padded, warp_from_parameter
 
 
 class WarpedPace:

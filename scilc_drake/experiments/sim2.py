@@ -1,7 +1,7 @@
 """Simulation II: a human guides an arm along a path; the ILC learns X_r.
 
 The paper's case is a 2-DOF arm in the x-z plane (the defaults); any serial
-arm a :class:`~scilc_drake.robot.RobotSpec` names, in a 2-D or 3-D task space,
+arm a :class:`~scilc_drake.systems.robot.RobotSpec` names, in a 2-D or 3-D task space,
 runs through the same diagram: plant (from its URDF/SDF) + human spring +
 impedance controller + force filter + learner.
 """
@@ -16,9 +16,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import LinearSystem
 
-from scilc_drake.arm import ArmKinematics
-from scilc_drake.errors import InputError
-from scilc_drake.experiment import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import Variation
+from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.experiment import (
     PHASE,
     PLAYED,
     PartsExperiment,
@@ -30,15 +31,14 @@ from scilc_drake.experiment import (
     make_simulator,
     run_learning,
 )
-from scilc_drake.ilc import Variation
-from scilc_drake.results import error_metrics, iteration_key
-from scilc_drake.robot import Robot, add_robot
-from scilc_drake.scenarios import Sim2Settings
+from scilc_drake.experiments.scenarios import Sim2Settings
+from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.phase_estimator import HumanTargetEstimate
+from scilc_drake.systems.robot import Robot, add_robot
 
 __all__ = [
     "Sim2Settings",
@@ -74,7 +74,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     controller's joint torques go to the plant's ``applied_generalized_force``
     (no actuators needed), the human's force to ``applied_spatial_force``.
 
-    Nothing for drawing is part of it (see :mod:`scilc_drake.visualization`).
+    Nothing for drawing is part of it (see :mod:`scilc_drake.systems.visualization`).
 
     Args:
         settings: the scenario.
@@ -431,7 +431,7 @@ def run_sim2(
     periods = settings.trial_periods()
     experiment = Sim2Experiment.build(settings)
     if meshcat is not None:
-        from scilc_drake.visualization import ArmScene
+        from scilc_drake.systems.visualization import ArmScene
 
         scene = ArmScene(meshcat, settings)
         user_on_trial = on_trial

@@ -22,7 +22,7 @@ from typing import Protocol
 
 import numpy as np
 
-from scilc_drake.ilc.warps import TimeWarp
+from scilc_drake.core.ilc.warps import TimeWarp
 
 # How a trial's time relates to the grid: its length T_i (s; the pace is
 # uniform), or the phase map s_i(t) it followed (a TimeWarp, e.g. estimated
@@ -373,7 +373,7 @@ class Variation(StrEnum):
     ``truncation``: the task keeps its pace and the trial is cut short or runs
     long; trial i's desired signal is y_d(t) on [0, Ti] (Li, Xu & Huang).
     ``warp``: the pace changes within the trial; y_d(s_i(t)) with s_i a
-    smooth increasing warp from 0 to Td (:mod:`scilc_drake.ilc.warps`); its
+    smooth increasing warp from 0 to Td (:mod:`scilc_drake.core.ilc.warps`); its
     task time and rate come from the trial's :class:`TimeWarp` (``warp``).
     """
 

@@ -2,14 +2,14 @@
 
 import numpy as np
 
-from scilc_drake.scenarios import Sim1Settings
-from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
-from scilc_drake.tracking import (
+from scilc_drake.core.trajectories import desired_from_csv
+from scilc_drake.experiments.scenarios import Sim1Settings
+from scilc_drake.experiments.tracking import (
     TrackingDiagram,
     build_tracking_diagram,
     run_tracking,
 )
-from scilc_drake.trajectories import desired_from_csv
+from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
 
 __all__ = ["Sim1Settings", "build_sim1_diagram", "run_sim1"]
 

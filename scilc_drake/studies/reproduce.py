@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.results import (
+from scilc_drake.core.results import (
     StudyFolder,
     first_iteration_below,
     write_json,
@@ -72,11 +72,11 @@ def _run(spec: RunSpec, out: str) -> tuple[str, dict]:
         seed=spec.seed,
     )
     if spec.simulation == "sim1":
-        from scilc_drake.sim1 import Sim1Settings, run_sim1
+        from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1
 
         summary, trajectories = run_sim1(Sim1Settings(**shared))
     else:
-        from scilc_drake.sim2 import Sim2Settings, run_sim2
+        from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
 
         summary, trajectories = run_sim2(Sim2Settings(law=spec.law, **shared))
     folder = Path(out) / spec.name
@@ -141,7 +141,7 @@ def run_all(
             if progress:
                 progress(name)
     else:  # on the project's one engine (dask.distributed), as they finish
-        from scilc_drake.engine import run_parallel
+        from scilc_drake.studies.engine import run_parallel
 
         for _, (name, summary) in run_parallel(
             partial(_run, out=str(out)), order, workers=workers
@@ -342,8 +342,8 @@ def write_period_table(out: Path, runs: dict[str, dict]) -> None:
 
 
 def make_artifacts(out: Path, summaries: dict[str, dict]) -> None:
-    from scilc_drake import plots
-    from scilc_drake.trajectories import HUMAN_DESIRED
+    from scilc_drake.core.trajectories import HUMAN_DESIRED
+    from scilc_drake.studies import plots
 
     def load(name):
         with np.load(out / name / "trajectories.npz") as data:
@@ -397,7 +397,7 @@ REPRODUCE_FILES = (
 
 
 def study_folder(out: Path, force: bool = False, resume: bool = False) -> StudyFolder:
-    """``out`` locked for reproduce (see :class:`~scilc_drake.results.StudyFolder`)."""
+    """``out`` locked for reproduce (see :class:`~scilc_drake.core.results.StudyFolder`)."""
     return StudyFolder(
         out,
         "reproduce",

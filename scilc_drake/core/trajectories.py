@@ -1,7 +1,7 @@
 """Task-space paths with closed-form derivatives, in 2-D or 3-D (no Drake import).
 
 A path is X(t) in task coordinates (the task space's n axes, see
-:mod:`scilc_drake.task_space`), played in task time. Every path class has the
+:mod:`scilc_drake.core.task_space`), played in task time. Every path class has the
 same methods, so the human, the learner's first reference and the plots take
 any of them:
 
@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import read_user_file
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import read_user_file
 
 
 def _plane_axes(

@@ -12,7 +12,7 @@ cell (``set``) and axes crossed into cells (each cell is one run)::
       seed: {range: [0, 100]}             # 0, 1, ..., 99 ({linspace: [a, b, n]} too)
 
 Fields are the scenario's (``scilc show-scenario``), nested ones dotted
-(``force_sensor.noise_std_n``). The cells run on :mod:`scilc_drake.engine`;
+(``force_sensor.noise_std_n``). The cells run on :mod:`scilc_drake.studies.engine`;
 each finished cell is written to ``DIR/cells/KEY.json`` at once (atomically),
 KEY the hash of the simulation, the base scenario and the cell's values, so
 running the same command again runs only the cells not yet done (a killed
@@ -44,8 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.errors import InputError
-from scilc_drake.results import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.results import (
     FOLDER_ID_FILE,
     LOCK_FILE,
     RunFolderError,
@@ -55,7 +55,7 @@ from scilc_drake.results import (
     write_json,
     write_text,
 )
-from scilc_drake.yaml_safety import shorten
+from scilc_drake.core.yaml_safety import shorten
 
 CONVERGED = 0.05  # of iteration 1's max_error
 SPEC_KEYS = ("simulation", "scenario", "set", "axes", "keep_trajectories")
@@ -165,7 +165,7 @@ class SweepSpec:
         if "iterations" in self.fixed:
             return self.fixed["iterations"]
         if self._base_iterations is None:
-            from scilc_drake.scenarios import parse_scenario
+            from scilc_drake.experiments.scenarios import parse_scenario
 
             base = parse_scenario(self.simulation, self.base_yaml, self.source)
             self._base_iterations = base.iterations
@@ -178,7 +178,7 @@ def _field_types(schema) -> dict:
 
 def resolve_field(simulation: str, name: str):
     """The type of (dotted) field ``name`` of ``simulation``'s scenario."""
-    from scilc_drake.scenarios import SIMULATIONS
+    from scilc_drake.experiments.scenarios import SIMULATIONS
 
     schema = SIMULATIONS[simulation]
     parts = name.split(".")
@@ -302,7 +302,7 @@ def _axis_form(name: str, given):
 
 def _read_spec(path: Path):
     """The spec file's YAML (bounded size, no duplicate key, no alias bomb)."""
-    from scilc_drake.yaml_safety import MAX_CHARS, load_yaml
+    from scilc_drake.core.yaml_safety import MAX_CHARS, load_yaml
 
     try:
         size = path.stat().st_size
@@ -325,7 +325,7 @@ def _read_spec(path: Path):
 
 def load_spec(path) -> SweepSpec:
     """Read and validate a sweep spec (SweepError naming what is wrong)."""
-    from scilc_drake.scenarios import (
+    from scilc_drake.experiments.scenarios import (
         SIMULATIONS,
         ScenarioError,
         dump_scenario,
@@ -427,7 +427,7 @@ def set_field(scenario, name: str, value) -> None:
 
 def cell_scenario(spec: SweepSpec, values: dict):
     """The cell's scenario: the base, ``set``, the cell's values; validated."""
-    from scilc_drake.scenarios import parse_scenario
+    from scilc_drake.experiments.scenarios import parse_scenario
 
     scenario = parse_scenario(spec.simulation, spec.base_yaml, spec.source)
     for name, value in {**spec.fixed, **values}.items():
@@ -443,7 +443,7 @@ def run_cell(task: dict) -> dict:
     A cell that diverges or fails is a result, not an error: the records of
     the iterations before it are kept.
     """
-    from scilc_drake.experiment import DivergenceError
+    from scilc_drake.experiments.experiment import DivergenceError
 
     spec = SweepSpec(
         task["simulation"], task["base_yaml"], task["fixed"], {}, task["keep"]
@@ -454,11 +454,11 @@ def run_cell(task: dict) -> dict:
     try:
         scenario = cell_scenario(spec, task["values"])
         if spec.simulation == "sim1":
-            from scilc_drake.sim1 import run_sim1
+            from scilc_drake.experiments.sim1 import run_sim1
 
             _, trajectories = run_sim1(scenario, progress=records.append)
         else:
-            from scilc_drake.sim2 import run_sim2
+            from scilc_drake.experiments.sim2 import run_sim2
 
             _, trajectories = run_sim2(scenario, progress=records.append)
     except DivergenceError as error:
@@ -1037,14 +1037,14 @@ def run_sweep(
         progress: called with a label after each finished cell.
         on_start: called with (cells done before, cells to run) before running.
         security: how to reach a tls:// ``scheduler``
-            (:func:`scilc_drake.engine.scheduler_security`).
+            (:func:`scilc_drake.studies.engine.scheduler_security`).
     Raises:
         RunFolderError: ``out`` is busy, holds another sweep (without force) or
             is not a sweep's folder (even with force).
         EngineError: no cluster (an unreachable scheduler, a protocol without
             credentials, too many workers); nothing is written.
     """
-    from scilc_drake.engine import (
+    from scilc_drake.studies.engine import (
         check_workers,
         dask_client,
         run_parallel,

@@ -7,11 +7,11 @@ Loading uses ``pydrake.common.yaml.yaml_load_typed``, as Drake's own examples
 do: an unknown key, a wrong type or YAML that does not parse is an error.
 
 A scenario is data: this module imports the NumPy core (to build the ILC a
-scenario describes) and config entries (:class:`~scilc_drake.robot.RobotSpec`,
+scenario describes) and config entries (:class:`~scilc_drake.systems.robot.RobotSpec`,
 the paths), never a diagram builder or a runner. The simulations
-(:mod:`scilc_drake.sim1`, :mod:`scilc_drake.sim2`) import it, not the reverse.
+(:mod:`scilc_drake.experiments.sim1`, :mod:`scilc_drake.experiments.sim2`) import it, not the reverse.
 The names a scenario may give (methods, laws, period schedules) are read from
-one registry each: :data:`~scilc_drake.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
+one registry each: :data:`~scilc_drake.core.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
 :data:`SIM2_PERIOD_SCHEDULES`; the command line reads the same tables.
 """
 
@@ -26,9 +26,9 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import describe_path, read_user_file
-from scilc_drake.ilc import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import describe_path, read_user_file
+from scilc_drake.core.ilc import (
     ALIGNMENTS,
     DTypeLaw,
     ImpedanceInverseLaw,
@@ -45,15 +45,15 @@ from scilc_drake.ilc import (
     table1_periods,
     warp_coefficients,
 )
-from scilc_drake.robot import RobotSpec
-from scilc_drake.task_space import TASK_SPACES, TaskSpace
-from scilc_drake.trajectories import (
+from scilc_drake.core.task_space import TASK_SPACES, TaskSpace
+from scilc_drake.core.trajectories import (
     TaskPath,
     desired_from_csv,
     first_reference,
     human_desired,
 )
-from scilc_drake.yaml_safety import MAX_CHARS, check_yaml, shorten
+from scilc_drake.core.yaml_safety import MAX_CHARS, check_yaml, shorten
+from scilc_drake.systems.robot import RobotSpec
 
 
 class ScenarioError(InputError):
@@ -585,7 +585,7 @@ class Sim1Settings(CommonScenario):
 
 # ---- Simulation II ---------------------------------------------------------------
 # Learning laws of Simulation II: name -> the law a scenario describes (a new law
-# is one class in scilc_drake.ilc and one entry here).
+# is one class in scilc_drake.core.ilc and one entry here).
 SIM2_LAWS: dict[str, Callable[["Sim2Settings"], object]] = {
     # the project's: eq. (13) solved for e' (recommended)
     "impedance-inverse": lambda s: ImpedanceInverseLaw(
@@ -895,7 +895,7 @@ def load_scenario(simulation: str, path: Path | str | None = None):
     ``path`` is a file, or the name of a shipped scenario (``panda_circle``).
     Relative paths inside it (robot model, package folders, ``urdf_path``)
     are relative to the file's folder, and made absolute here. The file must be
-    a regular file of at most :data:`~scilc_drake.yaml_safety.MAX_CHARS` bytes.
+    a regular file of at most :data:`~scilc_drake.core.yaml_safety.MAX_CHARS` bytes.
     """
     schema = scenario_class(simulation)
     if path is None:
@@ -932,7 +932,7 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
     """The scenario of ``simulation`` from YAML ``text``; ScenarioError naming
     ``label`` when it does not load.
 
-    The text passes :func:`~scilc_drake.yaml_safety.check_yaml` first (bounded
+    The text passes :func:`~scilc_drake.core.yaml_safety.check_yaml` first (bounded
     size, no duplicate key, no alias bomb: Drake's loader keeps the last of two
     equal keys, and expanded a bomb into gigabytes); quoted errors are cut.
     """

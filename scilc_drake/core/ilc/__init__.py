@@ -1,6 +1,6 @@
 """Pure-NumPy core of period-varying ILC: no Drake import, runs on logged data."""
 
-from scilc_drake.ilc.learning import (
+from scilc_drake.core.ilc.learning import (
     DTypeLaw,
     ImpedanceInverseLaw,
     LearningState,
@@ -10,7 +10,7 @@ from scilc_drake.ilc.learning import (
     grid_derivative,
     iteration_average,
 )
-from scilc_drake.ilc.mapping import (
+from scilc_drake.core.ilc.mapping import (
     ALIGNMENTS,
     LearningGrid,
     StretchCompress,
@@ -23,17 +23,17 @@ from scilc_drake.ilc.mapping import (
     spline_rows,
     trial_length,
 )
-from scilc_drake.ilc.periods import (
+from scilc_drake.core.ilc.periods import (
     TABLE_I_EVEN_PERIODS_S,
     gaussian_periods,
     table1_periods,
 )
-from scilc_drake.ilc.phase import (
+from scilc_drake.core.ilc.phase import (
     OnlinePhaseEstimator,
     PhaseAlignment,
     estimate_warp,
 )
-from scilc_drake.ilc.warps import (
+from scilc_drake.core.ilc.warps import (
     TimeWarp,
     padded,
     warp_coefficients,

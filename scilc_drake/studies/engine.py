@@ -29,8 +29,8 @@ import ssl
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import describe_path
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import describe_path
 
 CONNECT_TIMEOUT_S = 5.0
 WORKERS_WAIT_S = 30.0  # for a --scheduler's first worker

@@ -29,10 +29,10 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import read_user_file
-from scilc_drake.ilc import LearningState, PeriodVaryingILC, TimeWarp, Variation
-from scilc_drake.results import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import read_user_file
+from scilc_drake.core.ilc import LearningState, PeriodVaryingILC, TimeWarp, Variation
+from scilc_drake.core.results import (
     CHECKPOINT,
     ITERATION_PATTERNS,
     ITERATIONS_FOLDER,
@@ -48,10 +48,14 @@ from scilc_drake.results import (
     write_npz,
     write_text,
 )
-from scilc_drake.scenarios import MAX_STEPS_PER_TRIAL, CommonScenario, dump_scenario
+from scilc_drake.core.yaml_safety import MAX_CHARS
+from scilc_drake.experiments.scenarios import (
+    MAX_STEPS_PER_TRIAL,
+    CommonScenario,
+    dump_scenario,
+)
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.phase_estimator import PhaseEstimator
-from scilc_drake.yaml_safety import MAX_CHARS
 
 
 @dataclass

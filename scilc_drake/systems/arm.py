@@ -2,8 +2,8 @@
 
 The paper works in its X-Y plane. Here that plane is Drake's world x-z plane, a
 vertical plane (gravity along -z): a paper vector [X, Y] is the world vector
-[X, 0, Y] (task space ``"xz"``, see :mod:`scilc_drake.task_space`). Any other
-arm is loaded by :func:`scilc_drake.robot.add_robot`.
+[X, 0, Y] (task space ``"xz"``, see :mod:`scilc_drake.core.task_space`). Any other
+arm is loaded by :func:`scilc_drake.systems.robot.add_robot`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
-from scilc_drake.errors import InputError
-from scilc_drake.robot import BUNDLED_ARM, RobotSpec, add_robot
-from scilc_drake.task_space import TaskSpace
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.task_space import TaskSpace
+from scilc_drake.systems.robot import BUNDLED_ARM, RobotSpec, add_robot
 
 PLANE_SLICE = TaskSpace("xz").rows  # rows x and z, the paper's X and Y
 DEFAULT_URDF = BUNDLED_ARM

@@ -7,14 +7,14 @@ anything is read from it, in one line saying what it is: the file is opened
 without blocking (``O_NONBLOCK``: opening a FIFO does not wait for a writer)
 and checked with ``fstat`` on the opened descriptor, so what is checked is
 what is read. A file larger than ``max_bytes`` is refused before it is read.
-Every refusal is an :class:`~scilc_drake.errors.InputError`.
+Every refusal is an :class:`~scilc_drake.core.errors.InputError`.
 """
 
 import os
 import stat
 from pathlib import Path
 
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 KINDS = (
     (stat.S_ISDIR, "a folder"),

@@ -14,7 +14,7 @@ trial's phase signal, resampled at N uniform times on [0, Ti], is aligned to
 the template by dynamic time warping (DTW; Sakoe & Chiba 1978, with their
 band constraint; the library ``dtaidistance``, Apache-2.0, a C
 implementation: ~2 ms for 1001 x 1001 samples). DTW's path is a staircase;
-the phase map is the smooth warp of :mod:`scilc_drake.ilc.warps` fitted to it
+the phase map is the smooth warp of :mod:`scilc_drake.core.ilc.warps` fitted to it
 by linear least squares, s(t) = Td (x + sum_k b_k sin(k pi x) / (k pi)),
 x = t / Ti, which is strictly increasing with the right end points whatever
 the fit (its size is capped below 1). Under a uniform pace the resampled
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scilc_drake.ilc.mapping import (
+from scilc_drake.core.ilc.mapping import (
     ALIGNMENTS,
     LearningGrid,
     StretchCompress,
@@ -54,7 +54,7 @@ from scilc_drake.ilc.mapping import (
     _interp_columns,
     trial_length,
 )
-from scilc_drake.ilc.warps import TimeWarp
+from scilc_drake.core.ilc.warps import TimeWarp
 
 MAX_WARP_SIZE = 0.95  # a fitted warp's sum |b_k| is capped here (monotone: < 1)
 
@@ -353,6 +353,6 @@ class OnlinePhaseEstimator:
 
 
 # The registry of alignments lives with the first two (mapping); the phase
-# alignment joins it here, where it is defined (importing scilc_drake.ilc
+# alignment joins it here, where it is defined (importing scilc_drake.core.ilc
 # imports this module).
 ALIGNMENTS["phase"] = PhaseAlignment()

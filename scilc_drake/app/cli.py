@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from scilc_drake.cli_common import (
+from scilc_drake.app.cli_common import (
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
     EXIT_INTERNAL,
@@ -23,7 +23,7 @@ from scilc_drake.cli_common import (
     plain_text,
     report_internal_error,
 )
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 
 def _positive_int(text: str) -> int:
@@ -52,15 +52,15 @@ def _integer(text: str) -> int:
 
 def _writable_folder(path: Path) -> Path:
     """An output folder the command may write (checked; made only by its lock)."""
-    from scilc_drake.results import check_writable_folder
+    from scilc_drake.core.results import check_writable_folder
 
     return check_writable_folder(path)
 
 
 def _writable_file(path: Path, option: str, force: bool, allowed=None) -> Path:
     """Where ``option``'s file goes, checked before the run (see
-    :func:`scilc_drake.results.check_output_file`)."""
-    from scilc_drake.results import check_output_file
+    :func:`scilc_drake.core.results.check_output_file`)."""
+    from scilc_drake.core.results import check_output_file
 
     return check_output_file(path, option, force, allowed)
 
@@ -80,8 +80,12 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     """The options of a run; ``simulation`` 'show' gives show-scenario's subset
     (--scenario and the overrides of both simulations)."""
     # The names come from the registries the scenarios validate against.
-    from scilc_drake.ilc import Variation
-    from scilc_drake.scenarios import METHODS, SIM2_LAWS, SIM2_PERIOD_SCHEDULES
+    from scilc_drake.core.ilc import Variation
+    from scilc_drake.experiments.scenarios import (
+        METHODS,
+        SIM2_LAWS,
+        SIM2_PERIOD_SCHEDULES,
+    )
 
     show = simulation == "show"
 
@@ -229,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
         help_text, description = SUBCOMMANDS[name]
         return commands.add_parser(name, help=help_text, description=description)
 
-    # dispatched to scilc_drake.learn before parsing (it imports no Drake);
+    # dispatched to scilc_drake.app.learn before parsing (it imports no Drake);
     # here so that the help and the invalid-choice error list it
     commands.add_parser(
         "learn",
@@ -264,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="replace a reproduce study in --out (removes only the files it wrote)",
     )  # fmt: skip
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
-    from scilc_drake.scenarios import SIMULATIONS
+    from scilc_drake.experiments.scenarios import SIMULATIONS
 
     show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
@@ -386,8 +390,8 @@ class _Progress:
 
 def _scenario_for(args):
     """(scenario, checkpoint or None, output folder) from the options."""
-    from scilc_drake.experiment import load_checkpoint
-    from scilc_drake.scenarios import load_scenario, parse_scenario
+    from scilc_drake.experiments.experiment import load_checkpoint
+    from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
 
     checkpoint = None
     if args.resume is not None:
@@ -424,6 +428,7 @@ def _scenario_for(args):
             value = getattr(args, name, None)
             if value is not None:
                 setattr(scenario, name, value)
+        _check_seed_option(args, scenario)
         out = args.out or Path(f"results/{args.command}")
     scenario.validate()
     return scenario, checkpoint, _writable_folder(out)
@@ -432,22 +437,28 @@ def _scenario_for(args):
 def _check_schedule_options(args, scenario) -> None:
     """Options the scenario's period schedule would silently ignore are errors."""
     listed = bool(scenario.periods_s)
-    periods = getattr(args, "periods", None) or getattr(scenario, "periods", "gaussian")
     if listed and getattr(args, "periods", None) is not None:
         raise UsageError(
             f"the scenario lists its periods (periods_s); --periods {args.periods} "
             "would be ignored"
         )
-    if args.seed is not None and (listed or periods != "gaussian"):
-        schedule = "listed periods (periods_s)" if listed else f"{periods} periods"
-        raise UsageError(f"--seed has no effect with {schedule}: nothing is random")
+
+
+def _check_seed_option(args, scenario) -> None:
+    """--seed is an error when nothing draws from it (read after the other
+    options are applied: a warp or a noisy sensor draws from the seed too)."""
+    if getattr(args, "seed", None) is not None and not scenario.uses_seed():
+        raise UsageError(
+            f"--seed has no effect with {scenario.schedule_name()}, no warp and no "
+            "sensor noise: nothing is random"
+        )
 
 
 def _run_simulation(args) -> int:
     import numpy as np
 
-    from scilc_drake.experiment import RunStoppedError
-    from scilc_drake.scenarios import bound_warning
+    from scilc_drake.experiments.experiment import RunStoppedError
+    from scilc_drake.experiments.scenarios import bound_warning
 
     scenario, checkpoint, out = _scenario_for(args)
     warning = bound_warning(scenario)
@@ -479,7 +490,7 @@ def _run_simulation(args) -> int:
 
 def _simulate(args, scenario, checkpoint, out, progress):
     if args.command == "sim1":
-        from scilc_drake.sim1 import run_sim1
+        from scilc_drake.experiments.sim1 import run_sim1
 
         return run_sim1(
             scenario, progress=progress, out=out, resume=checkpoint, force=args.force
@@ -489,7 +500,7 @@ def _simulate(args, scenario, checkpoint, out, progress):
 
 def _draw_run(out: Path) -> None:
     """The run folder's figure, run.png (a run without iterations has none)."""
-    from scilc_drake.plots import run_figure
+    from scilc_drake.studies.plots import run_figure
 
     if (out / "summary.json").is_file():
         try:
@@ -499,7 +510,7 @@ def _draw_run(out: Path) -> None:
 
 
 def _run_robustness(args) -> int:
-    from scilc_drake.robustness import cells, robustness
+    from scilc_drake.studies.robustness import cells, robustness
 
     out = _writable_folder(args.out)
     started = time.perf_counter()
@@ -516,14 +527,14 @@ def _run_robustness(args) -> int:
 
 
 def _run_sweep(args) -> int:
-    from scilc_drake.sweep import load_spec, run_sweep
+    from scilc_drake.studies.sweep import load_spec, run_sweep
 
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("give --workers or --scheduler, not both")
     certificates = (args.scheduler_ca, args.scheduler_cert, args.scheduler_key)
     security = None
     if any(path is not None for path in certificates):
-        from scilc_drake.engine import scheduler_security
+        from scilc_drake.studies.engine import scheduler_security
 
         if args.scheduler is None:
             raise UsageError("--scheduler-ca/-cert/-key are for a --scheduler")
@@ -573,7 +584,7 @@ def _run_sweep(args) -> int:
 
 
 def _plot(args) -> int:
-    from scilc_drake.plots import run_figure
+    from scilc_drake.studies.plots import run_figure
 
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UsageError(f"--out needs a .png file name, got {args.out}")
@@ -604,7 +615,7 @@ def _start_meshcat(port: int | None = None):
 
 
 def _run_sim2(args, scenario, checkpoint, out, progress):
-    from scilc_drake.sim2 import run_sim2
+    from scilc_drake.experiments.sim2 import run_sim2
 
     if args.record is not None and args.record.suffix.lower() != ".html":
         raise UsageError(f"--record needs an .html file name, got {args.record}")
@@ -632,11 +643,11 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         meshcat_speed=1.0 if args.meshcat_speed is None else args.meshcat_speed,
     )
     if args.record is not None:
-        from scilc_drake.visualization import record_run
+        from scilc_drake.systems.visualization import record_run
 
         record_run(record_meshcat, scenario, trajectories, args.record)
         if meshcat is not None:  # the live scene again, after the recording
-            from scilc_drake.visualization import ArmScene
+            from scilc_drake.systems.visualization import ArmScene
 
             ArmScene(meshcat, scenario).replay(
                 trajectories, max(_iterations(trajectories)), speed=0
@@ -647,7 +658,7 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
 
 
 def _iterations(trajectories) -> list[int]:
-    from scilc_drake.results import iterations_in
+    from scilc_drake.core.results import iterations_in
 
     return iterations_in(trajectories) or [0]
 
@@ -668,7 +679,7 @@ def _wait_for_interrupt(announcement: str) -> None:
 
 
 def _run_reproduce(args) -> int:
-    from scilc_drake.reproduce import paper_runs, reproduce
+    from scilc_drake.studies.reproduce import paper_runs, reproduce
 
     if args.resume and args.force:
         raise UsageError("give --resume (keep the finished runs) or --force, not both")
@@ -693,7 +704,10 @@ def _run_reproduce(args) -> int:
 
 
 def _show_scenario(args) -> int:
-    from scilc_drake.scenarios import dump_scenario_with_comments, load_scenario
+    from scilc_drake.experiments.scenarios import (
+        dump_scenario_with_comments,
+        load_scenario,
+    )
 
     scenario = load_scenario(args.simulation, args.scenario)
     _check_schedule_options(args, scenario)
@@ -704,6 +718,7 @@ def _show_scenario(args) -> int:
         if not hasattr(scenario, name):
             raise UsageError(f"--{name} is not an option of {args.simulation}")
         setattr(scenario, name, value)
+    _check_seed_option(args, scenario)
     scenario.validate()
     sys.stdout.write(dump_scenario_with_comments(scenario))
     return 0
@@ -712,10 +727,10 @@ def _show_scenario(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     if argv[:1] == ["learn"]:  # before anything that imports Drake
-        from scilc_drake.learn import main as learn_main
+        from scilc_drake.app.learn import main as learn_main
 
         return learn_main(argv[1:])
-    from scilc_drake.experiment import RunStoppedError
+    from scilc_drake.experiments.experiment import RunStoppedError
 
     try:
         args = build_parser().parse_args(argv)

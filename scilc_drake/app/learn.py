@@ -2,7 +2,7 @@
 
 The robot's own controller plays a signal and logs the trial; this tool reads
 the log and writes the next signal. A learning folder holds the learning
-state of PeriodVaryingILC (scilc_drake.ilc) on disk:
+state of PeriodVaryingILC (scilc_drake.core.ilc) on disk:
 
     DIR/settings.yaml      what was given to `init` (format_version, Td, beta, ...)
     DIR/states/000.npz     the state before the first trial; NNN.npz after trial
@@ -48,9 +48,9 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import file_kind, read_user_file
-from scilc_drake.ilc import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import file_kind, read_user_file
+from scilc_drake.core.ilc import (
     ALIGNMENTS,
     DTypeLaw,
     ImpedanceInverseLaw,
@@ -60,7 +60,7 @@ from scilc_drake.ilc import (
     check_filter_cutoff,
     make_alignment,
 )
-from scilc_drake.results import (
+from scilc_drake.core.results import (
     FOLDER_ID_FILE,
     LOCK_FILE,
     RunFolderError,
@@ -130,7 +130,7 @@ def _reason(error: BaseException) -> str:
 
 def read_regular(path: Path, what: str, max_bytes: float, missing: str = "") -> bytes:
     """The bytes of ``path``, a regular file of at most ``max_bytes``
-    (:func:`scilc_drake.files.read_user_file`: a folder, FIFO or device is
+    (:func:`scilc_drake.core.files.read_user_file`: a folder, FIFO or device is
     named as such and never read, a file too big is refused by its size)."""
     if missing and not os.path.lexists(path):
         raise LearnError(missing)
@@ -325,7 +325,7 @@ def make_ilc(settings: dict) -> PeriodVaryingILC:
 
 
 def read_settings(folder: Path) -> dict:
-    from scilc_drake.yaml_safety import load_yaml
+    from scilc_drake.core.yaml_safety import load_yaml
 
     try:
         mode = os.stat(folder).st_mode
@@ -850,7 +850,7 @@ def _play_target(out: Path, folder: Path, force: bool) -> Path:
     """The file play writes: never in the learning folder (nor in any folder
     scilc identifies), never a folder, device or FIFO (or a link to one), an
     existing file only with --force (a link to one: the file it points to,
-    replaced atomically); see :func:`scilc_drake.results.check_output_file`."""
+    replaced atomically); see :func:`scilc_drake.core.results.check_output_file`."""
     try:
         target, home = out.resolve(), folder.resolve()
     except (OSError, RuntimeError) as error:  # a loop of links
@@ -1000,7 +1000,7 @@ def show(args) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from scilc_drake.cli_common import _Parser, _path
+    from scilc_drake.app.cli_common import _Parser, _path
 
     parser = _Parser(
         prog="scilc learn",
@@ -1131,7 +1131,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str]) -> int:
-    from scilc_drake.cli_common import EXIT_BAD_INPUT
+    from scilc_drake.app.cli_common import EXIT_BAD_INPUT
 
     try:
         args = build_parser().parse_args(argv)
@@ -1145,6 +1145,6 @@ def main(argv: list[str]) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception:  # not the user's input: a bug in scilc, reported as one
-        from scilc_drake.cli_common import report_internal_error
+        from scilc_drake.app.cli_common import report_internal_error
 
         return report_internal_error("scilc learn")

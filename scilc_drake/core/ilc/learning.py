@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from scilc_drake.ilc.mapping import (
+from scilc_drake.core.ilc.mapping import (
     Alignment,
     LearningGrid,
     TrialTiming,
@@ -35,7 +35,7 @@ from scilc_drake.ilc.mapping import (
     _nonuniform,
     trial_length,
 )
-from scilc_drake.ilc.phase import resample_trial
+from scilc_drake.core.ilc.phase import resample_trial
 
 
 def iteration_average(signal_history: np.ndarray) -> np.ndarray:
@@ -408,7 +408,7 @@ class PeriodVaryingILC:
                 learning term, instead of the one that was meant: the learning
                 term measures the error of what was played.
             phase_signal: the trial's phase signal at ``trial_time_s`` (see
-                :mod:`scilc_drake.ilc.phase`): needed by the ``phase`` method,
+                :mod:`scilc_drake.core.ilc.phase`): needed by the ``phase`` method,
                 and gives the template when the state has none.
             played_signal: what the trial actually played, at ``trial_time_s``
                 (the online phase estimate plays the signal at its own phase);

@@ -21,12 +21,12 @@ editing files:
   plant's ``applied_generalized_force`` input, so a URDF without
   ``<transmission>`` elements works unchanged (and one with them too).
 - **What Drake refuses in shipped files is repaired**, one warning line each
-  (logger ``scilc_drake.robot``): clashing material colours renamed (Kinova),
+  (logger ``scilc_drake.systems.robot``): clashing material colours renamed (Kinova),
   ``<mimic>`` on fixed joints and transmissions of missing joints dropped
   (TALOS's arm), all-zero placeholder limits dropped (the double pendulum);
   see :func:`prepared_model_text`.
 - **What Drake asserts on or would simulate into a divergence is refused**
-  (:class:`~scilc_drake.errors.InputError`, one line): a joint's lower limit
+  (:class:`~scilc_drake.core.errors.InputError`, one line): a joint's lower limit
   above its upper, a negative mass, a moving link without mass and inertia
   (a singular mass matrix, checked on a scratch plant).
 - **Packages**: ``packages`` maps a name to a folder; the PyPI wheel
@@ -51,8 +51,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
-from scilc_drake.errors import InputError
-from scilc_drake.files import describe_path, read_user_file
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import describe_path, read_user_file
 
 # The paper's arm, inside the package (scilc_drake/urdf links to the top-level
 # urdf/ folder in a checkout; a wheel holds a copy): found through the package
@@ -216,7 +216,7 @@ def prepared_model_text(path: Path, drop_collision_geometry: bool) -> tuple[str,
     ``<safety_controller>`` too, and relative mesh paths made absolute
     (``file://`` URIs: Drake parses the text as a string). What Drake would
     refuse in files robot-description packages ship is repaired, each repair
-    logged as one warning line (logger ``scilc_drake.robot``):
+    logged as one warning line (logger ``scilc_drake.systems.robot``):
 
     - a material name defined twice with different colours (Kinova's
       ``carbon_fiber``): the later colours get new names (``NAME_2``, ...);

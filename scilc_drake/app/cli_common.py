@@ -3,7 +3,7 @@
 import argparse
 from pathlib import Path
 
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 EXIT_DIVERGED = 1
 EXIT_BAD_INPUT = 2

@@ -4,7 +4,7 @@
     check_yaml(text, label="scenario.yaml")         # the same checks only (for
                                                     # text then given to Drake)
 
-Both raise :class:`~scilc_drake.errors.InputError` with one short line naming
+Both raise :class:`~scilc_drake.core.errors.InputError` with one short line naming
 ``label``:
 
 - the text is longer than ``max_chars`` (checked before parsing);
@@ -24,7 +24,7 @@ cut to :data:`QUOTE_CHARS` characters.
 
 import yaml
 
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 MAX_CHARS = 1_000_000  # a configuration file is a few kB
 MAX_NODES = 1_000_000  # with every alias expanded

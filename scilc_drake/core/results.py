@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.errors import InputError
+from scilc_drake.core.errors import InputError
 
 
 def error_metrics(error: np.ndarray) -> dict[str, float]:
@@ -202,7 +202,7 @@ def check_output_file(path, option: str, force: bool = False, allowed=None) -> P
     except OSError as error:
         raise RunFolderError(f"{option} {path}: {error.strerror or error}") from None
     if not stat.S_ISREG(mode):
-        from scilc_drake.files import file_kind
+        from scilc_drake.core.files import file_kind
 
         raise RunFolderError(f"{option} {path} is {file_kind(mode)}, not a file")
     if not force:

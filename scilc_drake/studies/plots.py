@@ -13,8 +13,8 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
-from scilc_drake.errors import InputError
-from scilc_drake.results import iteration_key, iterations_in  # noqa: E402
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.results import iteration_key, iterations_in  # noqa: E402
 
 FIGURE_DPI = 110
 ITERATION_COLORMAP = "viridis"  # dark = early iterations, yellow = late
@@ -42,7 +42,7 @@ def _iteration_colorbar(figure, axes, norm):
 
 
 def _save(figure, path: Path) -> None:
-    from scilc_drake.results import atomic_write
+    from scilc_drake.core.results import atomic_write
 
     atomic_write(
         path, lambda stream: figure.savefig(stream, format="png", dpi=FIGURE_DPI)
@@ -299,7 +299,7 @@ def run_figure(folder: Path, path: Path | None = None) -> Path:
 
 def warps_figure(path: Path, sizes=(0.3, 0.6, 0.9), harmonics: int = 3, count: int = 5):
     """A few warps s(t) / Td per size against the uniform pace (variation 'warp')."""
-    from scilc_drake.ilc import TimeWarp, warp_coefficients
+    from scilc_drake.core.ilc import TimeWarp, warp_coefficients
 
     figure, axes = plt.subplots(
         1,

@@ -5,8 +5,8 @@ Drake system with a vector input port u and a vector output port y of the
 same size runs through the same diagram, trial loop, alignments, laws,
 checkpoints and files:
 
-    from scilc_drake.scenarios import Sim1Settings
-    from scilc_drake.tracking import run_tracking
+    from scilc_drake.experiments.scenarios import Sim1Settings
+    from scilc_drake.experiments.tracking import run_tracking
 
     summary, trajectories = run_tracking(
         my_plant,                      # e.g. a LinearSystem, a Diagram
@@ -39,8 +39,10 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Adder, Gain
 
-from scilc_drake.errors import InputError
-from scilc_drake.experiment import (
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import Variation
+from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.experiment import (
     PHASE,
     PLAYED,
     PartsExperiment,
@@ -51,9 +53,7 @@ from scilc_drake.experiment import (
     make_simulator,
     run_learning,
 )
-from scilc_drake.ilc import Variation
-from scilc_drake.results import error_metrics, iteration_key
-from scilc_drake.scenarios import CommonScenario
+from scilc_drake.experiments.scenarios import CommonScenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 
@@ -266,7 +266,7 @@ def run_tracking(
         name: the summary's ``simulation`` field.
         system_CB: the plant's C B (scalar or matrix): the summary then holds
             the bound (24) of the scenario's law for it.
-        progress, out, resume, force: as for :func:`scilc_drake.sim1.run_sim1`.
+        progress, out, resume, force: as for :func:`scilc_drake.experiments.sim1.run_sim1`.
     """
     scenario.validate()
     periods = scenario.trial_periods()

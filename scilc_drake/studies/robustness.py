@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-from scilc_drake.results import StudyFolder, write_json, write_npz, write_text
+from scilc_drake.core.results import StudyFolder, write_json, write_npz, write_text
 
 CONVERGED = 0.05
 
@@ -130,7 +130,7 @@ def run_cell(
 ) -> tuple[str, dict]:
     """One cell's run (on a worker); ``simulations`` and ``disturbances`` are the
     study's tables as the caller sees them (the module's when None)."""
-    from scilc_drake.scenarios import load_scenario
+    from scilc_drake.experiments.scenarios import load_scenario
 
     kind, scenario, iterations = (simulations or SIMULATIONS)[cell.simulation]
     settings = load_scenario(kind, scenario)
@@ -139,11 +139,11 @@ def run_cell(
     started = time.perf_counter()
     try:
         if kind == "sim1":
-            from scilc_drake.sim1 import run_sim1
+            from scilc_drake.experiments.sim1 import run_sim1
 
             summary, trajectories = run_sim1(settings)
         else:
-            from scilc_drake.sim2 import run_sim2
+            from scilc_drake.experiments.sim2 import run_sim2
 
             summary, trajectories = run_sim2(settings)
         summary["status"] = "ok"
@@ -159,7 +159,7 @@ def run_cell(
 
 def metrics(summary: dict) -> dict:
     """first <= 5 %, stays <= 5 % from, tail: the sweep's per-run metrics."""
-    from scilc_drake.sweep import cell_metrics
+    from scilc_drake.studies.sweep import cell_metrics
 
     m = cell_metrics([r["max_error"] for r in summary["iterations"]])
     return {
@@ -177,7 +177,7 @@ def _fmt(value) -> str:
 
 
 def write_report(out: Path, results: dict[Cell, dict], elapsed_s: float) -> str:
-    from scilc_drake import plots
+    from scilc_drake.studies import plots
 
     table = {cell: metrics(summary) for cell, summary in results.items()}
     lines = [
@@ -317,7 +317,7 @@ in the sensor brings phase's tail from 0.598 to 0.170, with a slower tracker
 
 
 def study_folder(out: Path, force: bool = False) -> StudyFolder:
-    """``out`` locked for the study (see :class:`~scilc_drake.results.StudyFolder`)."""
+    """``out`` locked for the study (see :class:`~scilc_drake.core.results.StudyFolder`)."""
     files = ("robustness.md", "timing.json") + tuple(
         f"robustness_{simulation}.png" for simulation in SIMULATIONS
     )
@@ -353,7 +353,9 @@ def _robustness(out: Path, workers: int | None, progress) -> dict:
     order = sorted(
         todo, key=lambda c: (c.simulation != "panda", "noise" not in c.disturbance)
     )
-    from scilc_drake.engine import run_parallel  # the project's one engine (Dask)
+    from scilc_drake.studies.engine import (
+        run_parallel,  # the project's one engine (Dask)
+    )
 
     for cell, (_, summary) in run_parallel(
         partial(

@@ -41,9 +41,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from scilc_drake.results import iteration_key, iterations_in, write_text
-from scilc_drake.robot import add_robot
-from scilc_drake.task_space import TaskSpace
+from scilc_drake.core.results import iteration_key, iterations_in, write_text
+from scilc_drake.core.task_space import TaskSpace
+from scilc_drake.systems.robot import add_robot
 
 DESIRED_COLOR = Rgba(0.85, 0.1, 0.1, 1.0)  # the paper draws X_d in red
 REFERENCE_COLOR = Rgba(0.2, 0.4, 0.95, 1.0)

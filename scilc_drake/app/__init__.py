@@ -1,0 +1,1 @@
+"""The command line: scilc (cli) and scilc learn (learn, no Drake)."""

@@ -1,0 +1,2 @@
+"""Studies: many runs on the Dask engine (sweep, reproduce, robustness), their
+metrics, tables and figures (plots)."""
