@@ -52,14 +52,16 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import file_kind, read_user_file
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
-    DTypeLaw,
-    ImpedanceInverseLaw,
+    MODEL_MATRICES,
+    LawConfig,
     LearningGrid,
     LearningState,
     PeriodVaryingILC,
     check_filter_cutoff,
     make_alignment,
+    make_law,
 )
+from scilc_drake.core.ilc import LAWS as ILC_LAWS
 from scilc_drake.core.results import (
     FOLDER_ID_FILE,
     LOCK_FILE,
@@ -74,7 +76,7 @@ FORMAT_VERSION = 1
 SETTINGS_FILE = "settings.yaml"
 STATES_FOLDER = "states"
 SUMMARY_FILE = "summary.json"
-LAWS = ("d-type", "eq27", "impedance-inverse")
+LAWS = tuple(ILC_LAWS)  # the one registry (core.ilc.laws); any signal may be logged
 METHODS = tuple(  # 'phase' needs each trial's phase signal, which trial files lack
     name
     for name, alignment in ALIGNMENTS.items()
@@ -282,8 +284,7 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
             check_filter_cutoff(cutoff, grid.step_s)
         except ValueError as error:
             raise LearnError(f"--filter-cutoff-hz: {error}") from None
-    gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
-    for name in gains if settings["law"] == "impedance-inverse" else ():
+    for name in ILC_LAWS[settings["law"]].needs:
         values = settings.get(name)
         option = f"--{name.replace('_', '-')}"
         if values is None:
@@ -309,18 +310,15 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
 
 def make_ilc(settings: dict) -> PeriodVaryingILC:
     grid = LearningGrid.from_step(settings["desired_period_s"], settings["grid_step_s"])
-    rates = settings["learning_rates"]
-    cutoff = settings.get("filter_cutoff_hz")
-    if settings["law"] == "impedance-inverse":
-        law = ImpedanceInverseLaw(
-            rates,
-            np.diag(settings["human_stiffness"]),
-            np.diag(settings["impedance_stiffness"]),
-            np.diag(settings["impedance_damping"]),
-            derivative_filter_cutoff=cutoff,
-        )
-    else:  # d-type (eq. 23), eq27 (the same law on the filtered force)
-        law = DTypeLaw(rates, derivative_filter_cutoff=cutoff)
+    model = {
+        name: np.diag(settings[name])
+        for name in MODEL_MATRICES
+        if settings.get(name) is not None
+    }
+    config = LawConfig(
+        settings["learning_rates"], settings.get("filter_cutoff_hz"), **model
+    )
+    law = make_law(settings["law"], config)
     return PeriodVaryingILC(grid, make_alignment(settings["method"]), law)
 
 
@@ -1055,8 +1053,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--law",
         choices=LAWS,
         default="d-type",
-        help="d-type (eq. 23), eq27 (the same law on F'_h), "
-        "impedance-inverse (needs the three gains below)",
+        help="; ".join(
+            f"{name}: {entry.summary}"
+            + (" (needs the three gains below)" if entry.needs else "")
+            for name, entry in ILC_LAWS.items()
+        ),
     )
     init_.add_argument("--human-stiffness", metavar="K,...", help="K_h diagonal (N/m)")
     init_.add_argument(

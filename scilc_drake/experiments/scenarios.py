@@ -21,6 +21,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import yaml
@@ -30,8 +31,8 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import describe_path, read_user_file
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
-    DTypeLaw,
-    ImpedanceInverseLaw,
+    Law,
+    LawConfig,
     LearningGrid,
     OnlinePhaseEstimator,
     PeriodVaryingILC,
@@ -39,9 +40,10 @@ from scilc_drake.core.ilc import (
     TimeWarp,
     Variation,
     check_filter_cutoff,
-    convergence_bound,
     gaussian_periods,
+    laws_for,
     make_alignment,
+    make_law,
     table1_periods,
     warp_coefficients,
 )
@@ -156,6 +158,8 @@ class OnlinePhaseSpec:
 class CommonScenario:
     """The fields and checks both simulations share (their scenarios extend it)."""
 
+    LEARNING_SIGNAL: ClassVar[str]  # 'error' or 'force': the laws it may use
+
     # alignment: 'stretch' (the paper), 'zero-fill' (Li, Xu & Huang) or
     # 'phase' (each trial by the phase it followed, estimated after it by DTW)
     method: str = "stretch"
@@ -235,6 +239,24 @@ class CommonScenario:
             ]
         )
         return means
+
+    def law_config(self) -> LawConfig:
+        """What the law is built from (a simulation adds its model matrices)."""
+        return LawConfig(self.learning_rates, self.filter_cutoffs()[0])
+
+    def make_law(self) -> Law:
+        """The scenario's law, from the one registry (core.ilc.laws.LAWS)."""
+        check_choice("law", self.law, laws_for(self.LEARNING_SIGNAL))
+        try:
+            return make_law(self.law, self.law_config(), self.LEARNING_SIGNAL)
+        except ValueError as error:  # the core's verdict on this field
+            raise ScenarioError(f"law: {shorten(error)}") from None
+
+    def make_ilc(self) -> PeriodVaryingILC:
+        """Grid + alignment + law + Q-filter: the ILC this scenario describes."""
+        return PeriodVaryingILC(
+            self.grid(), self.alignment(), self.make_law(), self.filter_cutoffs()[1]
+        )
 
     def filter_cutoffs(self) -> tuple[float | None, float | None]:
         """(derivative filter, Q-filter) cutoffs for the core; None when off."""
@@ -525,9 +547,13 @@ class Sim1Settings(CommonScenario):
     CommonScenario's. Loaded from YAML with ``yaml_load_typed``.
     """
 
+    LEARNING_SIGNAL: ClassVar[str] = "error"  # what its laws learn from
+
     iterations: int = 60
     integrator_accuracy: float = 1e-5
     divergence_max_error: float = 1e3
+    # learning law: 'd-type' (eq. 23, the paper)
+    law: str = "d-type"
     # beta_0 .. beta_m
     learning_rates: list[float] = field(
         default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
@@ -546,6 +572,7 @@ class Sim1Settings(CommonScenario):
     def validate(self) -> None:
         """Raises ScenarioError (an InputError) in one line for the first bad field."""
         self.validate_common()
+        check_choice("law", self.law, laws_for(self.LEARNING_SIGNAL))
         if self.desired_output_csv:
             desired = desired_from_csv(self.desired_output_csv)
             if desired.end_time_s < self.desired_period_s * (1 - 1e-9):
@@ -565,41 +592,19 @@ class Sim1Settings(CommonScenario):
         listed = self.listed_periods()
         return self.gaussian() if listed is None else listed
 
-    def make_ilc(self) -> PeriodVaryingILC:
-        derivative, q_filter = self.filter_cutoffs()
-        return PeriodVaryingILC(
-            self.grid(),
-            self.alignment(),
-            DTypeLaw(self.learning_rates, derivative_filter_cutoff=derivative),
-            q_filter,
-        )
-
     def system_CB(self) -> float:
         """C B of the plant (15): 0.05 * 12 = 0.6 in the paper."""
         return self.output_gain * self.input_gain
 
     def bound(self) -> float:
-        """Bound (24) with C B."""
-        return convergence_bound(self.learning_rates, self.system_CB())
+        """Bound (24) of the chosen law with C B (the D-type law: eq. 24 itself)."""
+        return self.make_law().bound(self.system_CB())
 
 
 # ---- Simulation II ---------------------------------------------------------------
-# Learning laws of Simulation II: name -> the law a scenario describes (a new law
-# is one class in scilc_drake.core.ilc and one entry here).
-SIM2_LAWS: dict[str, Callable[["Sim2Settings"], object]] = {
-    # the project's: eq. (13) solved for e' (recommended)
-    "impedance-inverse": lambda s: ImpedanceInverseLaw(
-        s.learning_rates,
-        s.Kh,
-        s.Kp,
-        s.Kv,
-        derivative_filter_cutoff=s.filter_cutoffs()[0],
-    ),
-    # eq. (27) as printed: + sum beta_j dF'_h/ds
-    "eq27": lambda s: DTypeLaw(
-        s.learning_rates, derivative_filter_cutoff=s.filter_cutoffs()[0]
-    ),
-}
+# Learning laws of Simulation II: the registry's laws that learn from the force
+# (a new law is a class and one LAWS line in scilc_drake.core.ilc.laws).
+SIM2_LAWS = laws_for("force")
 RECOMMENDED_LAW = "impedance-inverse"
 # Period schedules of Simulation II: name -> T_1 .. T_iterations.
 SIM2_PERIOD_SCHEDULES: dict[str, Callable[["Sim2Settings"], np.ndarray]] = {
@@ -662,6 +667,8 @@ class Sim2Settings(CommonScenario):
     are the paper's 2-DOF arm in the x-z plane; ``robot`` and ``task_space``
     put any arm in a 2-D or 3-D task (``scenarios/panda_circle.yaml``).
     """
+
+    LEARNING_SIGNAL: ClassVar[str] = "force"  # what its laws learn from
 
     # learning law: 'impedance-inverse' (the project's, recommended) or 'eq27'
     law: str = RECOMMENDED_LAW
@@ -733,7 +740,7 @@ class Sim2Settings(CommonScenario):
     def validate(self) -> None:
         """Raises ScenarioError (an InputError) in one line for the first bad field."""
         self.validate_common()
-        check_choice("law", self.law, SIM2_LAWS)
+        check_choice("law", self.law, laws_for(self.LEARNING_SIGNAL))
         check_choice("periods", self.periods, SIM2_PERIOD_SCHEDULES)
         check_choice("task_space", self.task_space, TASK_SPACES)
         n = self.task.dimension
@@ -829,16 +836,12 @@ class Sim2Settings(CommonScenario):
             return listed
         return SIM2_PERIOD_SCHEDULES[self.periods](self)
 
-    def make_law(self):
-        check_choice("law", self.law, SIM2_LAWS)
-        return SIM2_LAWS[self.law](self)
-
-    def make_ilc(self) -> PeriodVaryingILC:
-        return PeriodVaryingILC(
-            self.grid(),
-            self.alignment(),
-            self.make_law(),
-            self.filter_cutoffs()[1],
+    def law_config(self) -> LawConfig:
+        return dataclasses.replace(
+            super().law_config(),
+            human_stiffness=self.Kh,
+            impedance_stiffness=self.Kp,
+            impedance_damping=self.Kv,
         )
 
     def system_CB(self) -> np.ndarray:

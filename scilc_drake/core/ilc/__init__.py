@@ -1,8 +1,18 @@
 """Pure-NumPy core of period-varying ILC: no Drake import, runs on logged data."""
 
-from scilc_drake.core.ilc.learning import (
+from scilc_drake.core.ilc.laws import (
+    LAWS,
+    LEARNING_SIGNALS,
+    MODEL_MATRICES,
     DTypeLaw,
     ImpedanceInverseLaw,
+    Law,
+    LawConfig,
+    LawEntry,
+    laws_for,
+    make_law,
+)
+from scilc_drake.core.ilc.learning import (
     LearningState,
     PeriodVaryingILC,
     check_filter_cutoff,
@@ -44,6 +54,14 @@ __all__ = [
     "check_filter_cutoff",
     "ALIGNMENTS",
     "DTypeLaw",
+    "LAWS",
+    "LEARNING_SIGNALS",
+    "MODEL_MATRICES",
+    "Law",
+    "LawConfig",
+    "LawEntry",
+    "laws_for",
+    "make_law",
     "ImpedanceInverseLaw",
     "LearningGrid",
     "LearningState",

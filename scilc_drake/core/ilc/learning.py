@@ -12,8 +12,9 @@ The law, for either alignment (sigma is s for stretch, t for zero-fill):
 
 where Phi averages the last m+1 signals (eq. 22) and L_k is trial k's *learning
 term*, which the law computes from trial k's aligned learning signal z_k:
-``DTypeLaw`` gives L = Gamma dz/dsigma (eq. 23 / 27); ``ImpedanceInverseLaw``
-gives the estimate of e' from eq. (13).
+the laws (:mod:`scilc_drake.core.ilc.laws`, one registry ``LAWS``) give it:
+``DTypeLaw`` L = Gamma dz/dsigma (eq. 23 / 27), ``ImpedanceInverseLaw`` the
+estimate of e' from eq. (13).
 
 Over the first m iterations fewer than m+1 signals exist. Decision: the history
 starts as m+1 copies of the initial signal u_1 and m+1 zero learning terms, i.e.
@@ -23,7 +24,8 @@ same linear recursion from the first update on, the one bound (24) is about.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -138,121 +140,6 @@ def zero_phase_lowpass(values: np.ndarray, step: float, cutoff: float) -> np.nda
 
 
 @dataclass(frozen=True)
-class DTypeLaw:
-    """The D-type law of eq. (23) (Simulation I) and eq. (27) (Simulation II).
-
-    Learning term L_k(sigma) = Gamma dz_k/dsigma, with z_k trial k's learning signal
-    on the grid: the output error e* = y_d - y in eq. (23); the filtered force F'_h
-    in eq. (27).
-
-    Args:
-        learning_rates: beta_0 .. beta_m (m = len - 1).
-        gain: Gamma, a (dim x dim) learning gain; identity when None (the paper).
-        derivative_filter_cutoff: optional Q-filter cutoff for the derivative, see
-            :func:`grid_derivative`. None (the paper) differentiates unfiltered.
-    """
-
-    learning_rates: tuple[float, ...]
-    gain: np.ndarray | None = None
-    derivative_filter_cutoff: float | None = None
-    name: str = field(default="d-type")
-
-    def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "learning_rates", _check_learning_rates(self.learning_rates)
-        )
-
-    @property
-    def memory(self) -> int:
-        """m: the law uses the last m + 1 trials."""
-        return len(self.learning_rates) - 1
-
-    def learning_term(
-        self,
-        grid: LearningGrid,
-        aligned_signal: np.ndarray,
-        valid: np.ndarray,
-        grid_rate: float,
-    ) -> np.ndarray:
-        derivative = grid_derivative(
-            grid, aligned_signal, valid, self.derivative_filter_cutoff
-        )
-        if self.gain is None:
-            return derivative
-        return derivative @ np.atleast_2d(self.gain).T
-
-    def bound(self, CB) -> float:
-        """Bound (24) with Gamma C B in place of C B."""
-        CB = np.atleast_2d(np.asarray(CB, dtype=float))
-        gain = np.eye(CB.shape[0]) if self.gain is None else np.atleast_2d(self.gain)
-        return convergence_bound(self.learning_rates, gain @ CB)
-
-
-@dataclass(frozen=True)
-class ImpedanceInverseLaw:
-    """The project's law for Simulation II: learn e' itself, inverted from eq. (13).
-
-    Eq. (13) says Kv dF'_h/dt + (Kp + Kh) F'_h = Kh e', with e' = X_h - X_r. So the
-    trial's measured F'_h gives e' exactly (for a known Kh):
-
-        L_k = Kh^-1 (Kv dF'_h/dt + (Kp + Kh) F'_h),     dF'_h/dt = (dsigma/dt) dF'_h/dsigma
-
-    and X_r(i+1) = Phi{X_r(i)} + sum_j beta_j L_{i-j}. It is eq. (23)'s D-type law
-    with the learning gain Gamma = Kh^-1 Kv (plus a proportional term that cancels
-    the drift A of eq. 14), so bound (24) applies with Gamma C B = Kh_model^-1 Kh,
-    which is I when the model stiffness is right. Equivalently
-    L = Kh^-1 F_h + (X - X_r): the human's target, estimated from the force.
-
-    Args:
-        learning_rates: beta_0 .. beta_m.
-        human_stiffness: Kh as the learner believes it (dim x dim).
-        impedance_stiffness: Kp of the impedance model (7).
-        impedance_damping: Kv of the impedance model (7).
-        derivative_filter_cutoff: optional Q-filter, see :func:`grid_derivative`.
-    """
-
-    learning_rates: tuple[float, ...]
-    human_stiffness: np.ndarray
-    impedance_stiffness: np.ndarray
-    impedance_damping: np.ndarray
-    derivative_filter_cutoff: float | None = None
-    name: str = field(default="impedance-inverse")
-
-    def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "learning_rates", _check_learning_rates(self.learning_rates)
-        )
-        for label in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
-            object.__setattr__(
-                self, label, np.atleast_2d(np.asarray(getattr(self, label), float))
-            )
-
-    @property
-    def memory(self) -> int:
-        return len(self.learning_rates) - 1
-
-    def learning_term(self, grid, aligned_signal, valid, grid_rate):
-        values, was_1d = _as_2d(aligned_signal)
-        rate = grid_derivative(grid, values, valid, self.derivative_filter_cutoff)
-        rate = rate * grid_rate  # dF'/dt = (dsigma/dt) dF'/dsigma
-        Kh, Kp, Kv = (
-            self.human_stiffness,
-            self.impedance_stiffness,
-            self.impedance_damping,
-        )
-        # eq. (13) solved for e': e' = Kh^-1 (Kv dF'/dt + (Kp + Kh) F')
-        combined = rate @ Kv.T + values @ (Kp + Kh).T
-        term = np.linalg.solve(Kh, combined.T).T
-        term[~np.asarray(valid, bool)] = 0.0
-        return term[:, 0] if was_1d else term
-
-    def bound(self, CB) -> float:
-        """Bound (24) with Gamma C B, Gamma = Kh_model^-1 Kv."""
-        gain = np.linalg.solve(self.human_stiffness, self.impedance_damping)
-        return convergence_bound(self.learning_rates, gain @ np.atleast_2d(CB))
-
-
-@dataclass(frozen=True)
 class LearningState:
     """What a period-varying ILC remembers, as plain arrays.
 
@@ -283,6 +170,30 @@ class LearningState:
         return self.signal_history[0]
 
 
+@runtime_checkable
+class Law(Protocol):
+    """What :class:`~scilc_drake.core.ilc.learning.PeriodVaryingILC` asks of a law."""
+
+    learning_rates: tuple[float, ...]  # beta_0 .. beta_m
+
+    @property
+    def memory(self) -> int:
+        """m: the law uses the last m + 1 trials."""
+
+    def learning_term(
+        self,
+        grid: LearningGrid,
+        aligned_signal: np.ndarray,
+        valid: np.ndarray,
+        grid_rate: float,
+    ) -> np.ndarray:
+        """L_k on the grid from z_k (zero where ``valid`` is False); ``grid_rate``
+        is dsigma/dt of the trial (Td / T_k for stretch, 1 for zero-fill)."""
+
+    def bound(self, CB) -> float:
+        """Bound (24) for this law and a plant's C B (< 1: it converges)."""
+
+
 @dataclass(frozen=True)
 class PeriodVaryingILC:
     """ILC for trials of varying length: grid + alignment + law.
@@ -290,7 +201,8 @@ class PeriodVaryingILC:
     Args:
         grid: the learning grid on [0, Td].
         alignment: ``StretchCompress()`` (the paper) or ``ZeroFill()``.
-        law: a law with ``learning_rates``, ``memory`` and ``learning_term``.
+        law: a :class:`~scilc_drake.core.ilc.laws.Law` (``learning_rates``,
+            ``memory``, ``learning_term``, ``bound``).
         q_filter_cutoff: the standard ILC remedy for noise, a Q-filter: a
             zero-phase low-pass (2nd-order Butterworth, forward and backward)
             on every updated signal, u_{i+1} = Q(Phi{u_i} + sum beta_j L_{i-j}),
@@ -301,7 +213,7 @@ class PeriodVaryingILC:
 
     grid: LearningGrid
     alignment: Alignment
-    law: DTypeLaw | ImpedanceInverseLaw
+    law: Law
     q_filter_cutoff: float | None = None
 
     def initial_state(self, initial_signal, phase_template=None) -> LearningState:

@@ -1,0 +1,220 @@
+"""The learning laws and their one registry ``LAWS`` (the protocol they meet,
+:class:`Law`, is the learner's: :mod:`scilc_drake.core.ilc.learning`).
+
+A law turns trial k's aligned learning signal z_k into its learning term L_k of
+
+    u_{i+1}(sigma) = Phi{u_i}(sigma) + sum_{j=0}^{m} beta_j L_{i-j}(sigma)   eq. (23)
+
+and says what bound (24) becomes for it. Every simulation, ``scilc learn`` and
+the command lines' choices read :data:`LAWS`; a new law is one class (here or
+in a file of its own) plus one ``LAWS`` entry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scilc_drake.core.ilc.learning import (
+    Law,
+    _check_learning_rates,
+    convergence_bound,
+    grid_derivative,
+)
+from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+
+# What a law learns from: "error" (y_d - y, output tracking: Simulation I, any
+# Drake system) or "force" (the filtered interaction force F'_h: Simulation II).
+LEARNING_SIGNALS = ("error", "force")
+# The model matrices a law may need, as LawConfig names them.
+MODEL_MATRICES = ("human_stiffness", "impedance_stiffness", "impedance_damping")
+
+
+@dataclass(frozen=True)
+class LawConfig:
+    """Everything a law may be built from (plain data; a scenario or
+    ``scilc learn``'s settings fill it). Matrices are (dim x dim)."""
+
+    learning_rates: tuple[float, ...]
+    derivative_filter_cutoff: float | None = None
+    human_stiffness: np.ndarray | None = None  # Kh as the learner believes it
+    impedance_stiffness: np.ndarray | None = None  # Kp of eq. (7)
+    impedance_damping: np.ndarray | None = None  # Kv of eq. (7)
+
+
+@dataclass(frozen=True)
+class DTypeLaw:
+    """The D-type law of eq. (23) (Simulation I) and eq. (27) (Simulation II).
+
+    Learning term L_k(sigma) = Gamma dz_k/dsigma, with z_k trial k's learning signal
+    on the grid: the output error e* = y_d - y in eq. (23); the filtered force F'_h
+    in eq. (27).
+
+    Args:
+        learning_rates: beta_0 .. beta_m (m = len - 1).
+        gain: Gamma, a (dim x dim) learning gain; identity when None (the paper).
+        derivative_filter_cutoff: optional Q-filter cutoff for the derivative, see
+            :func:`grid_derivative`. None (the paper) differentiates unfiltered.
+    """
+
+    learning_rates: tuple[float, ...]
+    gain: np.ndarray | None = None
+    derivative_filter_cutoff: float | None = None
+    name: str = field(default="d-type")
+
+    @classmethod
+    def from_config(cls, config: LawConfig) -> DTypeLaw:
+        return cls(
+            config.learning_rates,
+            derivative_filter_cutoff=config.derivative_filter_cutoff,
+        )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "learning_rates", _check_learning_rates(self.learning_rates)
+        )
+
+    @property
+    def memory(self) -> int:
+        """m: the law uses the last m + 1 trials."""
+        return len(self.learning_rates) - 1
+
+    def learning_term(
+        self,
+        grid: LearningGrid,
+        aligned_signal: np.ndarray,
+        valid: np.ndarray,
+        grid_rate: float,
+    ) -> np.ndarray:
+        derivative = grid_derivative(
+            grid, aligned_signal, valid, self.derivative_filter_cutoff
+        )
+        if self.gain is None:
+            return derivative
+        return derivative @ np.atleast_2d(self.gain).T
+
+    def bound(self, CB) -> float:
+        """Bound (24) with Gamma C B in place of C B."""
+        CB = np.atleast_2d(np.asarray(CB, dtype=float))
+        gain = np.eye(CB.shape[0]) if self.gain is None else np.atleast_2d(self.gain)
+        return convergence_bound(self.learning_rates, gain @ CB)
+
+
+@dataclass(frozen=True)
+class ImpedanceInverseLaw:
+    """The project's law for Simulation II: learn e' itself, inverted from eq. (13).
+
+    Eq. (13) says Kv dF'_h/dt + (Kp + Kh) F'_h = Kh e', with e' = X_h - X_r. So the
+    trial's measured F'_h gives e' exactly (for a known Kh):
+
+        L_k = Kh^-1 (Kv dF'_h/dt + (Kp + Kh) F'_h),     dF'_h/dt = (dsigma/dt) dF'_h/dsigma
+
+    and X_r(i+1) = Phi{X_r(i)} + sum_j beta_j L_{i-j}. It is eq. (23)'s D-type law
+    with the learning gain Gamma = Kh^-1 Kv (plus a proportional term that cancels
+    the drift A of eq. 14), so bound (24) applies with Gamma C B = Kh_model^-1 Kh,
+    which is I when the model stiffness is right. Equivalently
+    L = Kh^-1 F_h + (X - X_r): the human's target, estimated from the force.
+
+    Args:
+        learning_rates: beta_0 .. beta_m.
+        human_stiffness: Kh as the learner believes it (dim x dim).
+        impedance_stiffness: Kp of the impedance model (7).
+        impedance_damping: Kv of the impedance model (7).
+        derivative_filter_cutoff: optional Q-filter, see :func:`grid_derivative`.
+    """
+
+    learning_rates: tuple[float, ...]
+    human_stiffness: np.ndarray
+    impedance_stiffness: np.ndarray
+    impedance_damping: np.ndarray
+    derivative_filter_cutoff: float | None = None
+    name: str = field(default="impedance-inverse")
+
+    @classmethod
+    def from_config(cls, config: LawConfig) -> ImpedanceInverseLaw:
+        return cls(
+            config.learning_rates,
+            config.human_stiffness,
+            config.impedance_stiffness,
+            config.impedance_damping,
+            derivative_filter_cutoff=config.derivative_filter_cutoff,
+        )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "learning_rates", _check_learning_rates(self.learning_rates)
+        )
+        for label in ("human_stiffness", "impedance_stiffness", "impedance_damping"):
+            object.__setattr__(
+                self, label, np.atleast_2d(np.asarray(getattr(self, label), float))
+            )
+
+    @property
+    def memory(self) -> int:
+        return len(self.learning_rates) - 1
+
+    def learning_term(self, grid, aligned_signal, valid, grid_rate):
+        values, was_1d = _as_2d(aligned_signal)
+        rate = grid_derivative(grid, values, valid, self.derivative_filter_cutoff)
+        rate = rate * grid_rate  # dF'/dt = (dsigma/dt) dF'/dsigma
+        Kh, Kp, Kv = (
+            self.human_stiffness,
+            self.impedance_stiffness,
+            self.impedance_damping,
+        )
+        # eq. (13) solved for e': e' = Kh^-1 (Kv dF'/dt + (Kp + Kh) F')
+        combined = rate @ Kv.T + values @ (Kp + Kh).T
+        term = np.linalg.solve(Kh, combined.T).T
+        term[~np.asarray(valid, bool)] = 0.0
+        return term[:, 0] if was_1d else term
+
+    def bound(self, CB) -> float:
+        """Bound (24) with Gamma C B, Gamma = Kh_model^-1 Kv."""
+        gain = np.linalg.solve(self.human_stiffness, self.impedance_damping)
+        return convergence_bound(self.learning_rates, gain @ np.atleast_2d(CB))
+
+
+@dataclass(frozen=True)
+class LawEntry:
+    """One registry line: how to build the law and where it applies."""
+
+    build: Callable[[LawConfig], Law]
+    signals: tuple[str, ...]  # the learning signals it is for (LEARNING_SIGNALS)
+    needs: tuple[str, ...] = ()  # the LawConfig matrices it needs (MODEL_MATRICES)
+    summary: str = ""
+
+
+# The laws, by the name scenarios, sweeps and command lines give. A new law: its
+# class and one line here.
+LAWS: dict[str, LawEntry] = {
+    "d-type": LawEntry(DTypeLaw.from_config, ("error",),
+                       summary="eq. (23): L = d e / d sigma"),
+    "impedance-inverse": LawEntry(ImpedanceInverseLaw.from_config, ("force",),
+                                  needs=MODEL_MATRICES,
+                                  summary="eq. (13) solved for e' (recommended)"),
+    "eq27": LawEntry(DTypeLaw.from_config, ("force",),
+                     summary="eq. (27) as printed: the D-type law on F'_h "
+                             "(the class of d-type)"),
+}  # fmt: skip
+
+
+def laws_for(signal: str) -> tuple[str, ...]:
+    """The names of the laws that learn from ``signal`` ("error" or "force")."""
+    if signal not in LEARNING_SIGNALS:
+        raise ValueError(f"signal must be one of {', '.join(LEARNING_SIGNALS)}")
+    return tuple(name for name, entry in LAWS.items() if signal in entry.signals)
+
+
+def make_law(name: str, config: LawConfig, signal: str | None = None) -> Law:
+    """The law ``name`` built from ``config``; ValueError naming what is wrong
+    (an unknown name, a law for another signal, a missing model matrix)."""
+    choices = laws_for(signal) if signal is not None else tuple(LAWS)
+    if name not in choices:
+        raise ValueError(f"law must be one of {', '.join(choices)}, got {name!r}")
+    entry = LAWS[name]
+    missing = [m for m in entry.needs if getattr(config, m) is None]
+    if missing:
+        raise ValueError(f"law {name} needs {', '.join(missing)}")
+    return entry.build(config)
