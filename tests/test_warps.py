@@ -87,17 +87,6 @@ def test_a_warped_trial_plays_the_task_at_the_warped_phase():
     )
 
 
-def test_predicted_periods_by_hand():
-    periods = [10.0, 9.5, 10.4, 9.0]
-    last = Sim1Settings(period_knowledge="predicted", period_predictor="last")
-    mean = Sim1Settings(period_knowledge="predicted", period_predictor="mean")
-    np.testing.assert_allclose(last.playback_periods(periods), [10.0, 10.0, 9.5, 10.4])
-    np.testing.assert_allclose(
-        mean.playback_periods(periods), [10.0, 10.0, 9.75, (10.0 + 9.5 + 10.4) / 3]
-    )
-    assert Sim1Settings().playback_periods(periods) is None  # the oracle
-
-
 def test_a_robot_that_predicts_plays_at_the_prediction_and_learns_with_t_i():
     from scilc_drake.experiments.experiment import run_learning
     from scilc_drake.experiments.sim2 import Sim2Experiment

@@ -10,7 +10,6 @@ learned state never leaves the learner's Context.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
@@ -90,7 +89,8 @@ def make_learner(
 ) -> IterativeLearner:
     """The IterativeLearner for ``ilc`` with the scenario's sampling; with a
     ``phase_signal`` input of ``phase_signal_size`` when the scenario uses one
-    (method phase, period knowledge online) and a ``phase`` input when online."""
+    (method phase, period knowledge online) and a ``phase`` input when its
+    period knowledge estimates the phase online."""
     uses_phase = scenario.uses_phase_signal
     return IterativeLearner(
         ilc,
@@ -98,7 +98,7 @@ def make_learner(
         sample_period_s=scenario.sample_period_s,
         phase_signal_size=phase_signal_size if uses_phase else 0,
         phase_template=phase_template if uses_phase else None,
-        online_phase=scenario.period_knowledge == "online",
+        online_phase=scenario.knowledge().online,
     )
 
 
@@ -108,28 +108,21 @@ def connect_phase_signal(
     learner: IterativeLearner,
     phase_signal,
 ) -> PhaseEstimator | None:
-    """Wire the phase signal (an output port) into the learner, and for period
-    knowledge 'online' through a PhaseEstimator into the learner's ``phase``.
+    """Wire the phase signal (an output port) into the learner, and through the
+    period knowledge's estimator (online: a PhaseEstimator) into its ``phase``.
 
-    Returns the estimator (None unless online). Nothing is added when the
-    scenario uses no phase signal.
+    Returns the estimator (None unless online): the trial loop starts it with
+    the learner (``run_trials``' ``phase_estimator``). Nothing is added when
+    the scenario uses no phase signal.
     """
     if not scenario.uses_phase_signal:
         return None
     builder.Connect(phase_signal, learner.GetInputPort("phase_signal"))
-    if scenario.period_knowledge != "online":
-        return None
-    estimator = builder.AddNamedSystem(
-        "phase_estimator",
-        PhaseEstimator(
-            learner.ilc.grid,
-            phase_signal.size(),
-            **dataclasses.asdict(scenario.online_phase),  # the same parameters
-        ),
+    estimator = scenario.knowledge().add_estimator(
+        builder, learner.ilc.grid, phase_signal
     )
-    builder.Connect(phase_signal, estimator.GetInputPort("measurement"))
-    builder.Connect(estimator.GetOutputPort("phase"), learner.GetInputPort("phase"))
-    learner.phase_estimator = estimator
+    if estimator is not None:
+        builder.Connect(estimator.GetOutputPort("phase"), learner.GetInputPort("phase"))
     return estimator
 
 
@@ -248,7 +241,8 @@ class Experiment(Protocol):
     def reset_physical_state(self, context: Context) -> None:
         """Put the plant (and any filter) at its start state; never the learner."""
 
-    # optional: start_trial(context, iteration, period_s), before each trial
+    # optional: start_trial(context, iteration, period_s), before each trial;
+    # phase_estimator, the diagram's online phase estimate (started per trial)
 
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         """A trial's summary record and its arrays {npz key: array}.
@@ -283,6 +277,7 @@ def simulate_trial(
     reset_physical_state: Callable[[Context], None],
     integration_config: SimulatorConfig | None = None,
     playback_period_s: float | None = None,
+    phase_estimator: PhaseEstimator | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
@@ -297,7 +292,7 @@ def simulate_trial(
     period_s = float(period_s)
     learner_context = learner.GetMyMutableContextFromRoot(context)
     learner.start_trial(learner_context, period_s, playback_period_s)
-    estimator = learner.phase_estimator
+    estimator = phase_estimator
     if estimator is not None:  # online: phase 0 at the predicted (or known) rate
         estimator.start_trial(
             estimator.GetMyMutableContextFromRoot(context),
@@ -337,6 +332,7 @@ def run_trials(
     first_iteration: int = 1,
     start_trial: Callable[[Context, int, float], None] | None = None,
     playback_periods_s: Sequence[float] | None = None,
+    phase_estimator: PhaseEstimator | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -357,6 +353,7 @@ def run_trials(
             trial (e.g. to set the trial's warp); must not touch the learner.
         playback_periods_s: the period the learner plays each trial's signal
             at (the robot's prediction of T_i); T_i itself when None.
+        phase_estimator: the diagram's online phase estimate (None: none).
     """
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
@@ -376,6 +373,7 @@ def run_trials(
             reset_physical_state,
             integration_config,
             None if playback_periods_s is None else float(playback_periods_s[offset]),
+            phase_estimator,
         )
         if signals:  # the loggers all sample at the same steps
             times = next(iter(signals.values()))[0]
@@ -398,6 +396,10 @@ class PartsExperiment:
     @property
     def loggers(self) -> dict:
         return self.parts.loggers
+
+    @property
+    def phase_estimator(self) -> PhaseEstimator | None:
+        return self.parts.phase_estimator
 
 
 class RunStoppedError(RuntimeError):
@@ -686,7 +688,9 @@ def run_learning(
             learner.GetMyMutableContextFromRoot(context), checkpoint.learning_state
         )
     first = len(checkpoint.summary["iterations"]) + 1
-    playback = scenario.playback_periods(periods_s)  # None: the robot knows T_i
+    knowledge = scenario.knowledge()
+    # None: the robot knows T_i
+    playback = knowledge.playback_periods(periods_s, scenario.desired_period_s)
     trials = run_trials(
         experiment.diagram,
         simulator,
@@ -697,6 +701,7 @@ def run_learning(
         first_iteration=first,
         start_trial=getattr(experiment, "start_trial", None),
         playback_periods_s=None if playback is None else playback[first - 1 :],
+        phase_estimator=getattr(experiment, "phase_estimator", None),
     )
     try:
         _learn(
@@ -727,7 +732,9 @@ def _learn(experiment, trials, first, checkpoint, writer, scenario, progress, on
             record, arrays = experiment.measure(trial)
         except TrialStoppedError as error:
             raise RunStoppedError(trial.iteration, str(error)) from None
-        playback = scenario.playback_periods(checkpoint.trajectories["periods"])
+        playback = scenario.knowledge().playback_periods(
+            checkpoint.trajectories["periods"], scenario.desired_period_s
+        )
         if playback is not None:  # what the robot played the trial at
             record["played_period"] = float(playback[trial.iteration - 1])
         if not np.isfinite(record["max_error"]):

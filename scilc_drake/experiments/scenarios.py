@@ -55,6 +55,10 @@ from scilc_drake.core.trajectories import (
     human_desired,
 )
 from scilc_drake.core.yaml_safety import MAX_CHARS, check_yaml, shorten
+from scilc_drake.experiments.period_knowledge import (
+    PERIOD_KNOWLEDGE as PERIOD_KNOWLEDGE_KINDS,
+)
+from scilc_drake.experiments.period_knowledge import PERIOD_PREDICTORS, Oracle
 from scilc_drake.systems.robot import RobotSpec
 
 
@@ -72,8 +76,7 @@ def check_choice(field_name: str, value, choices) -> None:
 
 
 METHODS = tuple(ALIGNMENTS)
-PERIOD_KNOWLEDGE = ("oracle", "predicted", "online")
-PERIOD_PREDICTORS = ("last", "mean")
+PERIOD_KNOWLEDGE = tuple(PERIOD_KNOWLEDGE_KINDS)  # the strategies' names
 # What a run may ask of the machine (checked before anything is allocated).
 MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
 MEMORY_FRACTION = 0.5  # of the machine's physical memory
@@ -214,7 +217,13 @@ class CommonScenario:
     @property
     def uses_phase_signal(self) -> bool:
         """Whether the learner needs a phase signal (method phase, or online)."""
-        return self.method == "phase" or self.period_knowledge == "online"
+        return self.method == "phase" or self.knowledge().online
+
+    def knowledge(self) -> Oracle:
+        """The period knowledge's strategy (experiments.period_knowledge)."""
+        check_choice("period_knowledge", self.period_knowledge, PERIOD_KNOWLEDGE)
+        check_choice("period_predictor", self.period_predictor, PERIOD_PREDICTORS)
+        return PERIOD_KNOWLEDGE_KINDS[self.period_knowledge](self)
 
     def alignment(self):
         """The method's alignment (the phase method with phase_harmonics)."""
@@ -222,23 +231,6 @@ class CommonScenario:
         if self.method == "phase":
             return PhaseAlignment(harmonics=self.phase_harmonics)
         return make_alignment(self.method)
-
-    def playback_periods(self, periods_s) -> np.ndarray | None:
-        """The period each trial's signal is played at; None when T_i is known."""
-        if self.period_knowledge == "oracle":
-            return None
-        periods = np.asarray(periods_s, dtype=float)
-        before = np.concatenate([[self.desired_period_s], periods[:-1]])
-        if self.period_predictor == "last":
-            return before
-        counts = np.arange(len(periods))
-        means = np.concatenate(
-            [
-                [self.desired_period_s],
-                np.cumsum(periods)[:-1] / np.maximum(counts[1:], 1),
-            ]
-        )
-        return means
 
     def law_config(self) -> LawConfig:
         """What the law is built from (a simulation adds its model matrices)."""
@@ -394,10 +386,10 @@ class CommonScenario:
              f"variation is {self.variation!r}, not 'warp'"),
             (("phase_harmonics",), self.method != "phase",
              f"method is {self.method!r}, not 'phase'"),
-            (("period_predictor",), self.period_knowledge == "oracle",
+            (("period_predictor",), not self.knowledge().uses_predictor,
              "period_knowledge is 'oracle' (T_i is known)"),
             (tuple(f"online_phase.{f.name}" for f in dataclasses.fields(OnlinePhaseSpec)),
-             self.period_knowledge != "online",
+             not self.knowledge().online,
              f"period_knowledge is {self.period_knowledge!r}, not 'online'"),
             (("period_mean_s", "period_std_s"), not self.gaussian_schedule(),
              f"the {self.schedule_name()} are not drawn at random"),
@@ -509,7 +501,7 @@ class CommonScenario:
         # periodic events end an integrator step each: the learner's samples and
         # the online phase estimate's updates
         events = {"sample_period_s": self.sample_period_s}
-        if self.period_knowledge == "online":
+        if self.knowledge().online:
             events["online_phase.update_period_s"] = self.online_phase.update_period_s
         counts = {name: longest / period for name, period in events.items() if period}
         if counts and steps + sum(counts.values()) > MAX_STEPS_PER_TRIAL:

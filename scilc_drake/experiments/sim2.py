@@ -37,7 +37,7 @@ from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
-from scilc_drake.systems.phase_estimator import HumanTargetEstimate
+from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
 from scilc_drake.systems.robot import Robot, add_robot
 
 __all__ = [
@@ -64,6 +64,7 @@ class Sim2Diagram:
     loggers: dict
     robot: Robot
     sensor: ForceSensor | None = None
+    phase_estimator: PhaseEstimator | None = None  # online period knowledge
 
 
 def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
@@ -188,6 +189,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     logged = {"state": state}
     if sensor is not None:  # the measured force is what is learned: log it
         logged["measured_force"] = force
+    estimator = None
     if settings.uses_phase_signal:
         target = builder.AddNamedSystem(
             "human_target_estimate", HumanTargetEstimate(kinematics, settings.Kh)
@@ -211,6 +213,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         loggers,
         robot,
         sensor,
+        estimator,
     )
 
 

@@ -56,6 +56,7 @@ from scilc_drake.experiments.experiment import (
 from scilc_drake.experiments.scenarios import CommonScenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
+from scilc_drake.systems.phase_estimator import PhaseEstimator
 
 
 @dataclass
@@ -65,6 +66,7 @@ class TrackingDiagram:
     learner: IterativeLearner
     loggers: dict
     desired: PacedSignal | None = None
+    phase_estimator: PhaseEstimator | None = None  # online period knowledge
 
 
 def _port(system: System, given, kind: str):
@@ -158,7 +160,7 @@ def build_tracking_diagram(
     if estimator is not None:
         logged[PHASE] = estimator.GetOutputPort("phase")
     loggers = add_loggers(scenario, builder, logged)
-    return TrackingDiagram(builder.Build(), plant, learner, loggers, desired)
+    return TrackingDiagram(builder.Build(), plant, learner, loggers, desired, estimator)
 
 
 @dataclass

@@ -19,7 +19,6 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
     LearningState,
     PeriodVaryingILC,
-    StretchCompress,
     evaluate_spline_derivatives,
     play_at,
     spline_coefficients,
@@ -113,9 +112,8 @@ class IterativeLearner(LeafSystem):
         phase_signal_size: declares ``phase_signal`` of this size (0: none).
         phase_template: the phase signal on the grid when it is known (else
             the first trial's gives it).
-        online_phase: declares ``phase`` (the online phase estimate).
-        phase_estimator: the diagram's PhaseEstimator feeding ``phase``; the
-            trial loop starts it with the learner (None: no online estimate).
+        online_phase: declares ``phase`` (the online phase estimate; the trial
+            loop starts the system that feeds it).
     """
 
     def __init__(
@@ -136,7 +134,6 @@ class IterativeLearner(LeafSystem):
             raise InputError(
                 f"the {ilc.alignment.name!r} method needs a phase_signal input"
             )
-        self.phase_estimator = None  # set by the diagram's builder when online
         # the phase template was given (else the first trial gives it)
         self.phase_template_given = phase_template is not None
         self._history_shape = initial_state.signal_history.shape
@@ -179,7 +176,7 @@ class IterativeLearner(LeafSystem):
             self.DeclareVectorInputPort(name="phase", size=2) if online_phase else None
         )
         # the online phase plays an s-grid; zero-fill's grid is time
-        self._plays_phase = online_phase and isinstance(ilc.alignment, StretchCompress)
+        self._plays_phase = online_phase and ilc.alignment.grid_is_phase
         period_ticket = {
             self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
         }

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import cached_property
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -140,6 +140,9 @@ class Alignment(Protocol):
     """How a trial of length T_i is put on the learning grid and played back."""
 
     name: str
+    # the grid is the task's phase s (a signal can be played at an estimated
+    # phase), not time t (zero-fill: it plays by time)
+    grid_is_phase: ClassVar[bool]
 
     def to_grid(
         self,
@@ -187,6 +190,7 @@ class StretchCompress:
     """
 
     name: str = "stretch"
+    grid_is_phase: ClassVar[bool] = True
 
     def to_grid(self, grid, trial_time_s, trial_values, period_s):
         trial_time_s = np.asarray(trial_time_s, dtype=float)
@@ -233,6 +237,7 @@ class ZeroFill:
     """
 
     name: str = "zero-fill"
+    grid_is_phase: ClassVar[bool] = False
 
     def to_grid(self, grid, trial_time_s, trial_values, period_s):
         trial_time_s = np.asarray(trial_time_s, dtype=float)
