@@ -334,3 +334,24 @@ def test_seed_is_refused_where_nothing_is_random(tmp_path, capsys):
         capsys,
         "nothing is random",
     )
+
+
+def test_show_scenario_comments_every_blocks_fields(capsys):
+    # Each block's fields carry the comment written above them in its class
+    # (robot, online_phase, force_sensor alike), indented under the block.
+    import dataclasses
+
+    from scilc_drake.experiments.scenarios import field_comments
+
+    code, out, err = run_cli(["show-scenario", "sim2"], capsys)
+    assert code == 0, err
+    scenario = load_scenario("sim2")
+    for block in ("robot", "online_phase", "force_sensor"):
+        value = getattr(scenario, block)
+        assert dataclasses.is_dataclass(value)
+        section = out.split(f"\n{block}:\n", 1)[1].split("\n# ", 1)[0]
+        for name, comment in field_comments(type(value)).items():
+            assert "  " + "\n  ".join(comment) + f"\n  {name}:" in section, (
+                block,
+                name,
+            )

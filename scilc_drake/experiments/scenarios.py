@@ -55,68 +55,35 @@ from scilc_drake.core.trajectories import (
     human_desired,
 )
 from scilc_drake.core.yaml_safety import MAX_CHARS, check_yaml, shorten
+from scilc_drake.experiments.checks import (  # noqa: F401 (re-exported)
+    INTEGRATOR_ACCURACY_RANGE,
+    MAX_STEPS_PER_TRIAL,
+    MAX_TIME_S,
+    MEMORY_FRACTION,
+    MIN_PERIOD_S,
+    MIN_SAMPLES_PER_TRIAL,
+    MIN_TIME_STEP_S,
+    RATE_RANGE,
+    RK3_STABILITY,
+    SEED_LIMIT,
+    ScenarioError,
+    check_choice,
+    check_rate,
+    check_time,
+)
+from scilc_drake.experiments.disturbances import (  # noqa: F401 (re-exported)
+    DISTURBANCES,
+    Disturbance,
+    ForceSensorSpec,
+)
 from scilc_drake.experiments.period_knowledge import (
     PERIOD_KNOWLEDGE as PERIOD_KNOWLEDGE_KINDS,
 )
 from scilc_drake.experiments.period_knowledge import PERIOD_PREDICTORS, Oracle
 from scilc_drake.systems.robot import RobotSpec
 
-
-class ScenarioError(InputError):
-    """A scenario that cannot be loaded or is invalid (one line, for the user)."""
-
-
-def check_choice(field_name: str, value, choices) -> None:
-    """A field naming one of ``choices`` (a registry's keys); ScenarioError otherwise."""
-    if value not in choices:
-        raise ScenarioError(
-            f"unknown {field_name} {shorten(repr(value))}; choose one of "
-            f"{', '.join(choices)}"
-        )
-
-
 METHODS = tuple(ALIGNMENTS)
 PERIOD_KNOWLEDGE = tuple(PERIOD_KNOWLEDGE_KINDS)  # the strategies' names
-# What a run may ask of the machine (checked before anything is allocated).
-MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
-MEMORY_FRACTION = 0.5  # of the machine's physical memory
-MIN_SAMPLES_PER_TRIAL = 20  # a trial must be sampled at least this often
-RK3_STABILITY = 2.5  # an explicit RK3 step is stable up to ~2.5 / (fastest rate)
-# The range of every time a scenario gives (checked before any arithmetic on it:
-# a subnormal period made 1 / T infinite and the run a traceback).
-MIN_PERIOD_S = 1e-3  # a trial, Td, the Gaussian mean
-MIN_TIME_STEP_S = 1e-9  # a step or sample period: the grid, integrator, sampling
-MAX_TIME_S = 1e12  # any time (s); what a run can afford is check_resources' call
-RATE_RANGE = (1e-12, 1e15)  # 1/s or Hz: no subnormal, no infinite period
-SEED_LIMIT = 2**32  # 0 <= seed < 2**32 (NumPy's default_rng takes any of them)
-INTEGRATOR_ACCURACY_RANGE = (1e-10, 1.0)
-
-
-def _check_range(name, value, low, high, unit: str, zero_allowed: bool) -> None:
-    """A number (not a bool) finite and in [low, high] (or 0 when allowed)."""
-    if zero_allowed and value == 0:
-        return
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, int | float)
-        or not np.isfinite(value)
-        or not low <= value <= high
-    ):
-        allowed = "0 or " if zero_allowed else ""
-        raise ScenarioError(
-            f"{name} must be {allowed}in [{low:g}, {high:g}] {unit}, got {value}"
-        )
-
-
-def check_rate(name: str, value, zero_allowed: bool = False, unit: str = "1/s") -> None:
-    """A rate (1/s or Hz) finite and in :data:`RATE_RANGE` (or 0 when allowed);
-    what a run can afford is check_resources' call (the fastest rate's steps)."""
-    _check_range(name, value, *RATE_RANGE, unit, zero_allowed)
-
-
-def check_time(name: str, value, minimum: float, zero_allowed: bool = False) -> None:
-    """A time (s) that is finite and in [minimum, MAX_TIME_S] (or 0 when allowed)."""
-    _check_range(name, value, minimum, MAX_TIME_S, "s", zero_allowed)
 
 
 def physical_memory_bytes() -> float:
@@ -512,12 +479,20 @@ class CommonScenario:
                 f"most {MAX_STEPS_PER_TRIAL:,} are allowed: raise {name}"
             )
 
+    def disturbances(self, enabled_only: bool = True) -> dict[str, Disturbance]:
+        """The scenario's disturbance blocks by field name (experiments.disturbances)."""
+        blocks = {name: getattr(self, name, None) for name in DISTURBANCES}
+        return {
+            name: block
+            for name, block in blocks.items()
+            if block is not None and (block.enabled or not enabled_only)
+        }
+
     def uses_seed(self) -> bool:
         """Whether the seed draws anything (Gaussian periods, warps, sensor noise)."""
         if self.variation == "warp" and self.warp_size > 0:
             return True
-        sensor = getattr(self, "force_sensor", None)
-        if sensor is not None and sensor.enabled and any(sensor.noise_std_n):
+        if any(block.draws_from_seed() for block in self.disturbances().values()):
             return True
         return not self.periods_s and getattr(self, "periods", "gaussian") == "gaussian"
 
@@ -603,37 +578,6 @@ SIM2_PERIOD_SCHEDULES: dict[str, Callable[["Sim2Settings"], np.ndarray]] = {
     "table1": lambda s: table1_periods(s.iterations, s.desired_period_s),
     "gaussian": lambda s: s.gaussian(),
 }
-
-
-@dataclass
-class ForceSensorSpec:
-    """The force sensor between the human and what the controller and learner see."""
-
-    # off (the paper): the controller and the learner see the exact force
-    enabled: bool = False
-    # white noise, standard deviation per axis (N), and a constant bias (N);
-    # empty lists are zero
-    noise_std_n: list[float] = field(default_factory=list)
-    bias_n: list[float] = field(default_factory=list)
-    # sample-and-hold rate (Hz), an optional first-order low-pass (Hz, 0 = none),
-    # and the bandwidth of the filtered derivative the controller uses (Hz)
-    rate_hz: float = 200.0
-    lowpass_hz: float = 0.0
-    derivative_hz: float = 20.0
-
-    def validate(self, dimension: int) -> None:
-        for name in ("noise_std_n", "bias_n"):
-            values = getattr(self, name)
-            if len(values) not in (0, dimension) or not np.all(np.isfinite(values)):
-                raise ScenarioError(
-                    f"force_sensor.{name} needs {dimension} finite entries (or none)"
-                )
-        if any(v < 0 for v in self.noise_std_n):
-            raise ScenarioError("force_sensor.noise_std_n must be >= 0")
-        for name in ("rate_hz", "derivative_hz", "lowpass_hz"):
-            check_rate(
-                f"force_sensor.{name}", getattr(self, name), name == "lowpass_hz", "Hz"
-            )
 
 
 def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
@@ -764,7 +708,8 @@ class Sim2Settings(CommonScenario):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ScenarioError(f"{name} must be finite")
         self.robot_spec().validate()
-        self.force_sensor.validate(n)
+        for name, block in self.disturbances(enabled_only=False).items():
+            block.validate(name, n)
         self.check_ignored_settings()
         self.check_resources()
         self.check_trial_periods()
@@ -773,13 +718,14 @@ class Sim2Settings(CommonScenario):
         ignored = super().ignored_settings()
         if self.periods_s and self._differs_from_default("periods"):
             ignored.append(("periods", "the scenario lists its periods (periods_s)"))
-        if not self.force_sensor.enabled:
-            ignored += [
-                (f"force_sensor.{f.name}", "force_sensor.enabled is false")
-                for f in dataclasses.fields(ForceSensorSpec)
-                if f.name != "enabled"
-                and self._differs_from_default(f"force_sensor.{f.name}")
-            ]
+        for name, block in self.disturbances(enabled_only=False).items():
+            if not block.enabled:
+                ignored += [
+                    (f"{name}.{f.name}", f"{name}.enabled is false")
+                    for f in dataclasses.fields(block)
+                    if f.name != "enabled"
+                    and self._differs_from_default(f"{name}.{f.name}")
+                ]
         return ignored
 
     def longest_period_s(self) -> float:
@@ -788,19 +734,14 @@ class Sim2Settings(CommonScenario):
         return max(float(np.max(table1_periods(20, self.desired_period_s))), 0.0)
 
     def fastest_rate(self) -> float:
-        """Lambda(0), the impedance model's (Kp + Kh) / Kv, the sensor's filters;
-        its sampling counts as a rate too (a step per sample at most)."""
+        """Lambda(0), the impedance model's (Kp + Kh) / Kv, and every enabled
+        disturbance's rates (a sensor's filters and sampling)."""
         model = (
             np.asarray(self.impedance_stiffness) + np.asarray(self.human_stiffness)
         ) / np.asarray(self.impedance_damping)
         rates = [self.constraint_rate, float(model.max())]
-        sensor = self.force_sensor
-        if sensor.enabled:
-            rates += [
-                RK3_STABILITY * sensor.rate_hz,
-                2 * np.pi * sensor.derivative_hz,
-                2 * np.pi * sensor.lowpass_hz,
-            ]
+        for block in self.disturbances().values():
+            rates += block.rates()
         return float(max(rates))
 
     def signal_dimension(self) -> int:
@@ -984,7 +925,6 @@ def dump_scenario_with_comments(scenario) -> str:
         name: field_comments(type(getattr(scenario, name)))
         for name in top
         if dataclasses.is_dataclass(getattr(scenario, name, None))
-        and isinstance(getattr(scenario, name), RobotSpec)
     }
     out, section = [], None
     for line in dump_scenario(scenario).splitlines():

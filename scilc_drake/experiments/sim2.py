@@ -8,7 +8,7 @@ impedance controller + force filter + learner.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
@@ -33,7 +33,6 @@ from scilc_drake.experiments.experiment import (
 )
 from scilc_drake.experiments.scenarios import Sim2Settings
 from scilc_drake.systems.arm import ArmKinematics
-from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
@@ -63,7 +62,8 @@ class Sim2Diagram:
     kinematics: ArmKinematics
     loggers: dict
     robot: Robot
-    sensor: ForceSensor | None = None
+    # the disturbances' systems by scenario block (force_sensor: a ForceSensor)
+    disturbances: dict = field(default_factory=dict)
     phase_estimator: PhaseEstimator | None = None  # online period knowledge
 
 
@@ -141,26 +141,14 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         ),
     )
     # What the controller and the learner see of F_h: the human's exact force,
-    # or a force sensor's reading (force_sensor.enabled)
-    sensor = None
+    # or what the enabled disturbances (a force sensor) make of it, in turn
     force = human.GetOutputPort("interaction_force")
     force_rate = human.GetOutputPort("interaction_force_rate")
-    if settings.force_sensor.enabled:
-        spec = settings.force_sensor
-        sensor = builder.AddNamedSystem(
-            "force_sensor",
-            ForceSensor(
-                n,
-                spec.noise_std_n or 0.0,
-                spec.bias_n or 0.0,
-                spec.rate_hz,
-                spec.lowpass_hz,
-                spec.derivative_hz,
-            ),
+    disturbances = {}
+    for name, block in settings.disturbances().items():
+        disturbances[name], force, force_rate = block.add_to(
+            builder, name, n, force, force_rate
         )
-        builder.Connect(force, sensor.GetInputPort("interaction_force"))
-        force = sensor.GetOutputPort("measured_force")
-        force_rate = sensor.GetOutputPort("measured_force_rate")
     state = plant.get_state_output_port()
     builder.Connect(state, human.GetInputPort("estimated_state"))
     builder.Connect(state, controller.GetInputPort("estimated_state"))
@@ -187,7 +175,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     )
 
     logged = {"state": state}
-    if sensor is not None:  # the measured force is what is learned: log it
+    if disturbances:  # the measured force is what is learned: log it
         logged["measured_force"] = force
     estimator = None
     if settings.uses_phase_signal:
@@ -212,7 +200,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         kinematics,
         loggers,
         robot,
-        sensor,
+        disturbances,
         estimator,
     )
 
@@ -317,17 +305,16 @@ class Sim2Experiment(PartsExperiment):
         return cls(settings, parts, simulator, start_positions)
 
     def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
-        """Set the trial's warp (variation 'warp') and sensor noise."""
+        """Set the trial's warp (variation 'warp') and the disturbances' draws."""
         warp = self.settings.trial_warp(iteration, period_s)
         if warp is not None:
             human = self.parts.human
             human.set_warp(
                 human.GetMyMutableContextFromRoot(context), warp.coefficients
             )
-        sensor = self.parts.sensor
-        if sensor is not None:  # the trial's noise samples, from the seed
-            sensor.start_trial(
-                sensor.GetMyMutableContextFromRoot(context),
+        for system in self.parts.disturbances.values():  # draws from the seed
+            system.start_trial(
+                system.GetMyMutableContextFromRoot(context),
                 self.settings.seed,
                 iteration,
                 period_s,
@@ -340,10 +327,8 @@ class Sim2Experiment(PartsExperiment):
         plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
         filter_context = self.parts.force_filter.GetMyMutableContextFromRoot(context)
         filter_context.SetContinuousState(np.zeros(self.settings.task.dimension))
-        if self.parts.sensor is not None:
-            self.parts.sensor.reset(
-                self.parts.sensor.GetMyMutableContextFromRoot(context)
-            )
+        for system in self.parts.disturbances.values():
+            system.reset(system.GetMyMutableContextFromRoot(context))
 
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         parts = self.parts
@@ -368,7 +353,7 @@ class Sim2Experiment(PartsExperiment):
         # step costs Python calls at a state no integrator stage asks for).
         warp = self.settings.trial_warp(trial.iteration, trial.period_s)
         X_h, _ = parts.human.desired_at(times, trial.period_s, warp)
-        if parts.sensor is not None:  # what the sensor measured (and was learned)
+        if parts.disturbances:  # what was measured (and learned)
             F_h = trial.values("measured_force")
         else:
             F_h = parts.human.interaction_force_at(times, trial.period_s, X, warp)

@@ -1,0 +1,97 @@
+"""Disturbances as registered scenario blocks (experiments.disturbances): a
+block's checks, seed use and rates reach the scenario, its system the diagram."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.primitives import Gain
+
+from scilc_drake.experiments import disturbances
+from scilc_drake.experiments.disturbances import DISTURBANCES, Disturbance
+from scilc_drake.experiments.scenarios import (
+    ForceSensorSpec,
+    ScenarioError,
+    Sim2Settings,
+)
+from scilc_drake.experiments.sim2 import build_sim2_diagram
+
+
+class _Scaled(Gain):
+    """A Gain with the trial hooks a disturbance's system has."""
+
+    def start_trial(self, context, seed, iteration, period_s):
+        pass
+
+    def reset(self, context):
+        pass
+
+
+@dataclasses.dataclass
+class ForceScale(Disturbance):
+    """A disturbance added by a user: the sensor reads ``factor`` times F_h."""
+
+    enabled: bool = False
+    factor: float = 2.0
+
+    def validate(self, block, dimension):
+        if not self.factor > 0:
+            raise ScenarioError(f"{block}.factor must be > 0")
+
+    def draws_from_seed(self):
+        return False
+
+    def rates(self):
+        return []
+
+    def add_to(self, builder, name, dimension, force, force_rate):
+        scale = builder.AddNamedSystem(name, _Scaled(self.factor, dimension))
+        rate = builder.AddNamedSystem(name + "_rate", _Scaled(self.factor, dimension))
+        builder.Connect(force, scale.get_input_port())
+        builder.Connect(force_rate, rate.get_input_port())
+        return scale, scale.get_output_port(), rate.get_output_port()
+
+
+@dataclasses.dataclass
+class ScaledScenario(Sim2Settings):
+    force_scale: ForceScale = dataclasses.field(default_factory=ForceScale)
+
+
+def test_a_registered_block_is_wired_checked_and_seedless(monkeypatch):
+    monkeypatch.setitem(DISTURBANCES, "force_scale", ForceScale)
+    settings = ScaledScenario(iterations=1, force_scale=ForceScale(enabled=True))
+    settings.validate()
+    assert not settings.uses_seed()  # Table I, nothing random
+    parts = build_sim2_diagram(settings)
+    assert set(parts.disturbances) == {"force_scale"}
+    context = parts.diagram.CreateDefaultContext()
+    plant_context = parts.plant.GetMyMutableContextFromRoot(context)
+    parts.plant.SetPositions(plant_context, [1.4, -2.8])
+    exact = parts.human.GetOutputPort("interaction_force").Eval(
+        parts.human.GetMyContextFromRoot(context)
+    )
+    seen = parts.controller.GetInputPort("interaction_force").Eval(
+        parts.controller.GetMyContextFromRoot(context)
+    )
+    assert np.abs(exact).max() > 0
+    np.testing.assert_allclose(seen, 2.0 * exact, rtol=1e-12)
+    settings.force_scale.factor = -1.0
+    with pytest.raises(ScenarioError, match="force_scale.factor must be > 0"):
+        settings.validate()
+    # off, its fields are refused as ignored (like every block's)
+    off = ScaledScenario(force_scale=ForceScale(enabled=False, factor=3.0))
+    with pytest.raises(ScenarioError, match="force_scale.factor"):
+        off.validate()
+
+
+def test_the_force_sensor_is_the_registered_block():
+    assert DISTURBANCES == {"force_sensor": ForceSensorSpec}
+    assert disturbances.ForceSensorSpec is ForceSensorSpec
+    noisy = Sim2Settings(
+        force_sensor=ForceSensorSpec(enabled=True, noise_std_n=[0.01, 0.01])
+    )
+    assert noisy.uses_seed() and not Sim2Settings().uses_seed()
+    # the sensor's sampling bounds the integrator's step: RK3's 2.5 / rate
+    fast = Sim2Settings(force_sensor=ForceSensorSpec(enabled=True, rate_hz=1e4))
+    assert fast.fastest_rate() == pytest.approx(2.5e4)
+    assert Sim2Settings().fastest_rate() == pytest.approx(100.0)  # Lambda(0)
