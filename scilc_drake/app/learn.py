@@ -49,7 +49,12 @@ from pathlib import Path
 import numpy as np
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.core.files import file_kind, read_user_file
+from scilc_drake.core.files import (
+    MEMORY_FRACTION,
+    file_kind,
+    physical_memory_bytes,
+    read_user_file,
+)
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
     MODEL_MATRICES,
@@ -85,10 +90,8 @@ METHODS = tuple(  # 'phase' needs each trial's phase signal, which trial files l
 PAUSE_ENV = "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S"  # tests: a window to kill -9 in
 CHANNEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")  # a CSV/npz-safe name
 CHANNEL_RULE = "a letter or _, then letters, digits, _ . or -, at most 64 characters"
-# Sizes, bounded before anything is allocated. The runs allow half the
-# machine's physical memory (scenarios.MEMORY_FRACTION); re-derived here, as
-# scenarios imports Drake.
-MEMORY_FRACTION = 0.5
+# Sizes, bounded before anything is allocated; the memory budget is the runs'
+# (core.files.MEMORY_FRACTION of the machine's physical memory).
 MAX_ROWS = 10_000_000  # of a trial file and of a played signal
 MAX_GRID_POINTS = 1_000_000
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-6, 1e7  # Td: a microsecond to four months
@@ -105,13 +108,6 @@ class LearnError(InputError):
 
 
 # ---- sizes and files -------------------------------------------------------------
-def physical_memory_bytes() -> float:
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # not POSIX: assume 8 GiB
-        return 8.0 * 2**30
-
-
 def memory_budget() -> float:
     return MEMORY_FRACTION * physical_memory_bytes()
 

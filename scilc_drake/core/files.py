@@ -114,3 +114,16 @@ def read_user_file(
 
 
 __all__ = ["describe_path", "file_kind", "read_user_file"]
+
+
+# What a run may ask of the machine's memory (scenarios and scilc learn check
+# their arrays against it before allocating them).
+MEMORY_FRACTION = 0.5
+
+
+def physical_memory_bytes() -> float:
+    """This machine's physical memory (bytes); 8 GiB where it cannot be read."""
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # not POSIX: assume 8 GiB
+        return 8.0 * 2**30

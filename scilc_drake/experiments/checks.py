@@ -8,6 +8,7 @@ lines print it as one line (exit status 2).
 import numpy as np
 
 from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import MEMORY_FRACTION  # noqa: F401 (re-exported)
 from scilc_drake.core.yaml_safety import shorten
 
 
@@ -26,7 +27,6 @@ def check_choice(field_name: str, value, choices) -> None:
 
 # What a run may ask of the machine (checked before anything is allocated).
 MAX_STEPS_PER_TRIAL = 200_000  # explicit RK3 steps; ~1 min of wall time a trial
-MEMORY_FRACTION = 0.5  # of the machine's physical memory
 MIN_SAMPLES_PER_TRIAL = 20  # a trial must be sampled at least this often
 RK3_STABILITY = 2.5  # an explicit RK3 step is stable up to ~2.5 / (fastest rate)
 # The range of every time a scenario gives (checked before any arithmetic on it:

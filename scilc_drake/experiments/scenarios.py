@@ -17,7 +17,6 @@ one registry each: :data:`~scilc_drake.core.ilc.ALIGNMENTS`, :data:`SIM2_LAWS`,
 
 import dataclasses
 import importlib.resources
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.core.files import describe_path, read_user_file
+from scilc_drake.core.files import describe_path, physical_memory_bytes, read_user_file
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
     Law,
@@ -84,13 +83,6 @@ from scilc_drake.systems.robot import RobotSpec
 
 METHODS = tuple(ALIGNMENTS)
 PERIOD_KNOWLEDGE = tuple(PERIOD_KNOWLEDGE_KINDS)  # the strategies' names
-
-
-def physical_memory_bytes() -> float:
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):  # not POSIX: assume 8 GiB
-        return 8.0 * 2**30
 
 
 @dataclass
