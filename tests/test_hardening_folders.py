@@ -112,9 +112,9 @@ def run_like_folder(folder: Path) -> None:
 
 
 def test_reproduce_refuses_a_run_folder_it_did_not_write(tmp_path, capsys):
-    from scilc_drake.studies.reproduce import paper_runs
+    from scilc_drake.studies.reproduce import study_spec
 
-    name = paper_runs()[0].name
+    name = study_spec().all_run_names()[0]
     run_like_folder(tmp_path / name)
     expect_bad_input(
         ["reproduce", "--out", tmp_path, "--sim1-iterations", "1"],
@@ -156,9 +156,9 @@ def test_a_second_study_into_one_folder_is_refused(tmp_path):
 
 
 def test_robustness_is_guarded_like_a_run(tmp_path, capsys):
-    from scilc_drake.studies.robustness import cells
+    from scilc_drake.studies.robustness import study_spec
 
-    run_like_folder(tmp_path / cells()[0].name)
+    run_like_folder(tmp_path / study_spec().all_run_names()[0])
     expect_bad_input(
         ["robustness", "--out", tmp_path, "--quiet"],
         capsys,
@@ -395,8 +395,22 @@ def test_a_symlinked_subfolder_is_never_written_through(tmp_path, capsys):
     for command, link in (
         (["sim1", "--iterations", "1", "--out"], "iterations"),
         (["sweep", "SPEC", "--workers", "1", "--quiet", "--out"], "cells"),
+        (
+            [
+                "reproduce",
+                "--iterations",
+                "1",
+                "--only",
+                "simulation=sim1",
+                "--only",
+                "method=stretch",
+                "--quiet",
+                "--out",
+            ],
+            "cells",
+        ),
     ):
-        out = tmp_path / link
+        out = tmp_path / command[0]
         out.mkdir()
         (out / link).symlink_to(victim)
         if command[0] == "sweep":

@@ -25,6 +25,10 @@ import pytest
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.studies import engine, sweep
+from scilc_drake.studies.cells import cell_problem, run_cell, tasks_of
+from scilc_drake.studies.folders import SweepFolder
+from scilc_drake.studies.spec import _axis_form, normalize_value
+from scilc_drake.studies.tables import table_rows
 from tests.test_cli_scenarios import run_cli
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
@@ -382,16 +386,16 @@ def read_back_cells(tmp_path, axes: str, cell_files):
     read back: (the spec, its tasks, the cells found good, the damaged ones)."""
     text = f"simulation: sim1\nset: {{iterations: 2}}\naxes:\n{axes}"
     spec = sweep.load_spec(spec_file(tmp_path, text))
-    tasks = sweep.tasks_of(spec)
-    good = sweep.run_cell(tasks[0])
-    assert sweep.cell_problem(good, tasks[0]["key"], tasks[0]["values"], spec) is None
+    tasks = tasks_of(spec)
+    good = run_cell(tasks[0])
+    assert cell_problem(good, tasks[0]["key"], tasks[0]["values"], spec) is None
     out = tmp_path / "out"
     cells = out / "cells"
     cells.mkdir(parents=True)
     (out / "sweep.json").write_text(json.dumps(spec.identity()))
     for key, text in cell_files(tasks, good).items():
         (cells / f"{key}.json").write_text(text)
-    folder = sweep.SweepFolder(out, spec)
+    folder = SweepFolder(out, spec)
     try:
         found, bad = folder.done()
     finally:
@@ -428,14 +432,14 @@ def test_damaged_cell_files_are_rerun_never_counted(tmp_path):
     for reason in ("'ok' with 0 of 2 iterations", "no values", "max_error is not a "
                    "finite", "its values are not its key's"):  # fmt: skip
         assert reason in reasons, reasons
-    iterations, runs = sweep.table_rows(spec, found)
+    iterations, runs = table_rows(spec, found)
     assert len(runs) == 1 and len(iterations) == 2
 
 
 def test_a_tampered_cell_is_run_again(tmp_path, capsys):
     path = spec_file(tmp_path, ONE_CELL)
     spec = sweep.load_spec(path)
-    (task,) = sweep.tasks_of(spec)
+    (task,) = tasks_of(spec)
     out = tmp_path / "out"
     (out / "cells").mkdir(parents=True)
     (out / "sweep.json").write_text(json.dumps(spec.identity()))
@@ -471,17 +475,17 @@ def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
     [[0, 10], [3, 3], [5, 0], [0, 10, 3], [10, 0, -3], [0, 10, -1], [-7, 8, 4]],
 )
 def test_a_range_axis_is_counted_as_python_counts_it(arguments):
-    count, make = sweep._axis_form("x", {"range": arguments})
+    count, make = _axis_form("x", {"range": arguments})
     assert count == len(range(*arguments)) == len(make())
 
 
 def test_integers_are_bounded_to_64_bits():
-    assert sweep.normalize_value("memory_m", int, 2**63 - 1) == 2**63 - 1
+    assert normalize_value("memory_m", int, 2**63 - 1) == 2**63 - 1
     for value in (2**63, -(2**63) - 1, 10**30):
         with pytest.raises(sweep.SweepError, match="out of range"):
-            sweep.normalize_value("memory_m", int, value)
+            normalize_value("memory_m", int, value)
     with pytest.raises(sweep.SweepError, match="out of range"):
-        sweep.normalize_value("x", list[int], [1, 2**64])
+        normalize_value("x", list[int], [1, 2**64])
 
 
 def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):

@@ -8,9 +8,13 @@ import pytest
 from matplotlib import image as mpimg
 
 from scilc_drake.app.cli import main
+from tests.test_cli_scenarios import run_cli
 
 ARTEFACTS = [
     "fig3_sim1.png",
+    "fig3_sim1_truncation.png",
+    "summaries.json",
+    "runs.csv",
     "fig4_sim2_tracking.png",
     "fig5_sim2_force.png",
     "convergence.png",
@@ -20,6 +24,7 @@ ARTEFACTS = [
 # Each figure's size in pixels (width, height) at the plots' dpi.
 EXPECTED_SIZES = {
     "fig3_sim1.png": (1210, 825),
+    "fig3_sim1_truncation.png": (1210, 825),
     "fig4_sim2_tracking.png": (1210, 550),
     "fig5_sim2_force.png": (1210, 462),
     "convergence.png": (1320, 495),
@@ -121,3 +126,50 @@ def test_report_numbers_in_the_text_are_from_the_summaries(reproduced):
     eq27 = json.loads((reproduced / "sim2_eq27_stretch" / "summary.json").read_text())
     assert f"{eq27['bound_24']:.4g}" in report
     assert "28" in report and "45" in report  # the paper's claims, quoted
+
+
+def test_summaries_json_holds_every_runs_summary(reproduced):
+    summaries = json.loads((reproduced / "summaries.json").read_text())
+    assert len(summaries) == 8
+    for name, summary in summaries.items():
+        assert summary == json.loads((reproduced / name / "summary.json").read_text())
+        assert len(summary["iterations"]) == (3 if name.startswith("sim1") else 2)
+
+
+def _small(out, *more):
+    """A reproduce of two Simulation I runs (stretch), 2 iterations each."""
+    return ["reproduce", "--out", out, "--iterations", "2", "--only",
+            "simulation=sim1", "--only", "method=stretch", "--quiet", *more]  # fmt: skip
+
+
+def test_a_smaller_reproduce_runs_only_its_cells_and_says_n_a(tmp_path, capsys):
+    out = tmp_path / "small"
+    code, _, err = run_cli(_small(out), capsys)
+    assert code == 0, err
+    folders = sorted(p.name for p in out.iterdir() if (p / "summary.json").is_file())
+    assert folders == ["sim1_stretch_speed", "sim1_stretch_truncation"]
+    report = (out / "report.md").read_text()
+    rows = re.findall(r"^\| `(sim[12]_[^`]+)` \|", report, flags=re.MULTILINE)
+    assert rows == folders  # the table holds what ran
+    assert "Its bound (24) is\nn/a" in report  # eq. (27)'s run did not run
+    assert not (out / "fig4_sim2_tracking.png").exists()
+    # --iterations and --sim1-iterations together are refused
+    code, _, err = run_cli([*_small(tmp_path / "o"), "--sim1-iterations", "3"], capsys)
+    assert code == 2 and "not both" in err
+
+
+def test_resume_keeps_finished_runs_and_reruns_what_is_missing(tmp_path, capsys):
+    out = tmp_path / "study"
+    assert run_cli(_small(out), capsys)[0] == 0
+    kept = out / "sim1_stretch_speed" / "summary.json"
+    before = kept.stat().st_mtime_ns
+    (out / "sim1_stretch_truncation" / "trajectories.npz").unlink()  # unfinished
+    code, _, err = run_cli(_small(out), capsys)
+    assert code == 2 and "continue it with --resume" in err
+    assert run_cli([*_small(out), "--resume"], capsys)[0] == 0
+    assert kept.stat().st_mtime_ns == before  # not run again
+    assert (out / "sim1_stretch_truncation" / "trajectories.npz").is_file()
+    # more iterations are other cells: run again, the folders replaced
+    args = [a if a != "2" else "3" for a in _small(out, "--resume")]
+    assert run_cli(args, capsys)[0] == 0
+    assert len(json.loads(kept.read_text())["iterations"]) == 3

@@ -11,7 +11,12 @@ from pathlib import Path
 
 import pytest
 
+from scilc_drake.core.metrics import run_metrics
 from scilc_drake.studies import sweep
+from scilc_drake.studies.cells import run_cell, tasks_of
+from scilc_drake.studies.report import converged_from
+from scilc_drake.studies.spec import cell_scenario
+from scilc_drake.studies.tables import table_rows
 from tests.test_cli_scenarios import run_cli
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
@@ -62,7 +67,7 @@ def test_linspace_and_dotted_fields(tmp_path):
     )
     spec = sweep.load_spec(spec_file(tmp_path, text))
     assert spec.axes["period_std_s"] == [0.0, 0.5, 1.0, 1.5, 2.0]
-    scenario = sweep.cell_scenario(spec, spec.cells()[-1])
+    scenario = cell_scenario(spec, spec.cells()[-1])
     assert scenario.force_sensor.rate_hz == 200.0 and scenario.period_std_s == 2.0
 
 
@@ -74,8 +79,8 @@ def test_linspace_and_dotted_fields(tmp_path):
             "'bogus' is not a field of the sim1",
         ),
         (
-            "simulation: sim1\naxes:\n  law: [eq27]\n",
-            "'law' is a field of sim2, not of sim1",
+            "simulation: sim1\naxes:\n  periods: [table1]\n",
+            "'periods' is a field of sim2, not of sim1",
         ),
         ("simulation: sim1\naxes:\n  iterations: [3.5]\n", "3.5 is not an integer"),
         ("simulation: sim1\naxes:\n  period_std_s: [fast]\n", "'fast' is not a number"),
@@ -101,11 +106,16 @@ def test_bad_specs_are_one_line_and_exit_2(tmp_path, capsys, text, fragment):
     assert not (out / "runs.csv").exists()
 
 
+def run_row(errors: list[float]) -> dict:
+    """The runs-table metrics of a run with these max_errors."""
+    return run_metrics([{"max_error": e} for e in errors])
+
+
 def test_a_lucky_dip_is_not_convergence():
-    metrics = sweep.cell_metrics([1.0, 0.04, 0.4, 0.3, 0.45])
+    metrics = run_row([1.0, 0.04, 0.4, 0.3, 0.45])
     assert metrics["iterations_to_5pct"] == 2
     assert metrics["stays_below_5pct_from"] is None
-    metrics = sweep.cell_metrics([1.0, 0.5, 0.04, 0.2, 0.03, 0.02])
+    metrics = run_row([1.0, 0.5, 0.04, 0.2, 0.03, 0.02])
     assert (metrics["iterations_to_5pct"], metrics["stays_below_5pct_from"]) == (3, 5)
 
 
@@ -113,9 +123,9 @@ def test_a_lucky_dip_is_not_convergence():
 def in_process_rows(spec):
     """The same cells run one after another in this process (no Dask)."""
     results = {}
-    for task in sweep.tasks_of(spec):
-        results[task["key"]] = sweep.run_cell(task)
-    return sweep.table_rows(spec, results)
+    for task in tasks_of(spec):
+        results[task["key"]] = run_cell(task)
+    return table_rows(spec, results)
 
 
 def read_rows(out: Path, name: str) -> list[dict]:
@@ -301,11 +311,11 @@ def test_a_killed_sweep_resumes_with_only_the_missing_cells(tmp_path):
 
 
 def test_a_dip_at_the_end_is_not_convergence_either():
-    late = {**sweep.cell_metrics([1.0] + [0.5] * 17 + [0.04, 0.03])}
+    late = {**run_row([1.0] + [0.5] * 17 + [0.04, 0.03])}
     assert late["stays_below_5pct_from"] == 19
-    assert sweep.converged_from(late) is None  # 2 of the last 10
-    early = sweep.cell_metrics([1.0, 0.5] + [0.04] * 18)
-    assert sweep.converged_from(early) == 3
-    short = sweep.cell_metrics([1.0, 0.5, 0.04, 0.03])
-    assert sweep.converged_from(short) == 3  # the last half of a short run
-    assert sweep.converged_from(sweep.cell_metrics([1.0, 0.5, 0.3, 0.04])) is None
+    assert converged_from(late) is None  # 2 of the last 10
+    early = run_row([1.0, 0.5] + [0.04] * 18)
+    assert converged_from(early) == 3
+    short = run_row([1.0, 0.5, 0.04, 0.03])
+    assert converged_from(short) == 3  # the last half of a short run
+    assert converged_from(run_row([1.0, 0.5, 0.3, 0.04])) is None

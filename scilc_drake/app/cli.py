@@ -1,4 +1,4 @@
-"""The ``scilc`` command line: sim1, sim2, reproduce, show-scenario, plot, learn.
+"""The ``scilc`` command line: sim1, sim2, reproduce, robustness, sweep, plot, learn.
 
 Bad input gets one line on stderr and exit status 2, never a traceback; a run
 that diverges gets one line and exit status 1, its completed iterations kept.
@@ -213,6 +213,42 @@ SUBCOMMANDS = {
 }
 
 
+def _add_study_options(parser, example: str) -> None:
+    """The options every study command has: run it smaller, and where."""
+    parser.add_argument(
+        "--iterations", type=_positive_int, metavar="N",
+        help="trials in every run (count; default: the study's): a quicker try",
+    )  # fmt: skip
+    parser.add_argument(
+        "--only", action="append", metavar="AXIS=VALUE[,VALUE]",
+        help=f"run only the cells whose AXIS has one of the values (e.g. {example}); "
+        "repeat it for other axes",
+    )  # fmt: skip
+    parser.add_argument(
+        "--workers", type=_positive_int, metavar="N",
+        help="local worker processes, one thread each (default: one per core)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="run on the Dask cluster at tls://HOST:PORT (certificates from "
+        "--scheduler-ca/-cert/-key or DASK_DISTRIBUTED__COMM__TLS__*) or "
+        "tcp://HOST:PORT (unauthenticated: whoever reaches it runs code as its "
+        "workers); started with 'dask scheduler' and 'dask worker'",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler-ca", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: the CA that signed its certificate",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler-cert", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: this client's certificate",
+    )  # fmt: skip
+    parser.add_argument(
+        "--scheduler-key", type=_path, metavar="FILE",
+        help="for a tls:// scheduler: the certificate's key (if not in its file)",
+    )  # fmt: skip
+
+
 def _version() -> str:
     import importlib.metadata
 
@@ -252,11 +288,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default: results)",
     )
     reproduce.add_argument(
-        "--sim1-iterations", type=_positive_int, default=60,
+        "--sim1-iterations", type=_positive_int, metavar="N",
         help="trials in each Simulation I run (count; default: 60)",
     )  # fmt: skip
     reproduce.add_argument(
-        "--sim2-iterations", type=_positive_int, default=30,
+        "--sim2-iterations", type=_positive_int, metavar="N",
         help="trials in each Simulation II run (count; default: 30)",
     )  # fmt: skip
     reproduce.add_argument(
@@ -267,6 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--force", action="store_true",
         help="replace a reproduce study in --out (removes only the files it wrote)",
     )  # fmt: skip
+    _add_study_options(reproduce, "simulation=sim1 or method=stretch")
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
     from scilc_drake.experiments.scenarios import SIMULATIONS
 
@@ -279,9 +316,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default: results/robustness)",
     )  # fmt: skip
     robust.add_argument(
+        "--resume", action="store_true",
+        help="keep the runs already finished in --out, run the rest",
+    )  # fmt: skip
+    robust.add_argument(
         "--force", action="store_true",
         help="replace a robustness study in --out (removes only the files it wrote)",
     )  # fmt: skip
+    _add_study_options(robust, "simulation=sim2 or 'disturbance=none,warp 0.3'")
     robust.add_argument("--quiet", action="store_true", help="no progress output")
     sweep = command("sweep")
     sweep.add_argument("spec", type=_path, metavar="SPEC.yaml", help="the sweep spec")
@@ -290,33 +332,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default: results/sweeps/SPEC's name)",
     )  # fmt: skip
     sweep.add_argument(
-        "--workers", type=_positive_int, metavar="N",
-        help="local worker processes, one thread each (default: one per core)",
-    )  # fmt: skip
-    sweep.add_argument(
-        "--scheduler", metavar="ADDRESS",
-        help="run on the Dask cluster at tls://HOST:PORT (certificates from "
-        "--scheduler-ca/-cert/-key or DASK_DISTRIBUTED__COMM__TLS__*) or "
-        "tcp://HOST:PORT (unauthenticated: whoever reaches it runs code as its "
-        "workers); started with 'dask scheduler' and 'dask worker'",
-    )  # fmt: skip
-    sweep.add_argument(
-        "--scheduler-ca", type=_path, metavar="FILE",
-        help="for a tls:// scheduler: the CA that signed its certificate",
-    )  # fmt: skip
-    sweep.add_argument(
-        "--scheduler-cert", type=_path, metavar="FILE",
-        help="for a tls:// scheduler: this client's certificate",
-    )  # fmt: skip
-    sweep.add_argument(
-        "--scheduler-key", type=_path, metavar="FILE",
-        help="for a tls:// scheduler: the certificate's key (if not in its file)",
-    )  # fmt: skip
-    sweep.add_argument(
         "--force", action="store_true",
         help="replace DIR's sweep if it is another study's (only the files a "
         "sweep writes)",
     )  # fmt: skip
+    _add_study_options(sweep, "method=stretch or seed=0,1")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
     plot = command("plot")
     plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
@@ -509,26 +529,22 @@ def _draw_run(out: Path) -> None:
             pass
 
 
-def _run_robustness(args) -> int:
-    from scilc_drake.studies.robustness import cells, robustness
-
-    out = _writable_folder(args.out)
-    started = time.perf_counter()
-    progress = _Progress(len(cells()), args.quiet, "robustness")
-    try:
-        robustness(out, progress=progress.step, force=args.force)
-    finally:
-        progress.close()
-    if not args.quiet:
-        print(
-            f"robustness: {time.perf_counter() - started:.0f} s -> {out}/robustness.md"
-        )
-    return 0
+def _only(args) -> dict[str, list[str]]:
+    """--only AXIS=VALUE[,VALUE] options as {axis: [value texts]}."""
+    only: dict[str, list[str]] = {}
+    for given in args.only or []:
+        axis, equals, values = given.partition("=")
+        axis = axis.strip()
+        if not equals or not axis or not values.strip():
+            raise UsageError(f"--only needs AXIS=VALUE[,VALUE...], got {given!r}")
+        if axis in only:
+            raise UsageError(f"--only {axis}=... is given twice; list its values once")
+        only[axis] = [values]
+    return only
 
 
-def _run_sweep(args) -> int:
-    from scilc_drake.studies.sweep import load_spec, run_sweep
-
+def _engine(args) -> dict:
+    """The engine's options (workers, scheduler, its certificates), checked."""
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("give --workers or --scheduler, not both")
     certificates = (args.scheduler_ca, args.scheduler_cert, args.scheduler_key)
@@ -539,42 +555,75 @@ def _run_sweep(args) -> int:
         if args.scheduler is None:
             raise UsageError("--scheduler-ca/-cert/-key are for a --scheduler")
         security = scheduler_security(*certificates)
-    spec = load_spec(args.spec)
-    out = _writable_folder(args.out or Path("results/sweeps") / args.spec.stem)
+    return {"workers": args.workers, "scheduler": args.scheduler, "security": security}
+
+
+def _run_study(args, out: Path, label: str, run) -> dict:
+    """Run a study command: ``run(progress=..., on_start=...)``; a progress
+    bar over its cells (those finished before counted)."""
     progress = None
 
     def on_start(done: int, todo: int) -> None:
         nonlocal progress
-        if not args.quiet:
+        if not args.quiet and label == "sweep":
             print(
                 f"sweep: {done + todo} cells, {done} already done in {out}, "
                 f"{todo} to run",
                 file=sys.stderr,
             )
-        progress = _Progress(
-            done + todo, args.quiet, "sweep", initial=done, unit="cell"
-        )
+        progress = _Progress(done + todo, args.quiet, label, initial=done, unit="cell")
 
     try:
-        result = run_sweep(
-            spec,
-            out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            progress=lambda label: progress.step(label),
-            force=args.force,
-            on_start=on_start,
-            security=security,
-        )
+        result = run(progress=lambda name: progress.step(name), on_start=on_start)
     finally:
         if progress is not None:
             progress.close()
     if not args.quiet and result.get("damaged"):
         print(
-            f"sweep: ran again {len(result['damaged'])} damaged cell file(s) "
+            f"{label}: ran again {len(result['damaged'])} damaged cell file(s) "
             f"(first: {result['damaged'][0]})",
             file=sys.stderr,
         )
+    return result
+
+
+def _run_robustness(args) -> int:
+    from scilc_drake.studies import robustness as study
+
+    if args.resume and args.force:
+        raise UsageError("give --resume (keep the finished runs) or --force, not both")
+    engine, only = _engine(args), _only(args)
+    out = _writable_folder(args.out)
+    started = time.perf_counter()
+    _run_study(
+        args,
+        out,
+        "robustness",
+        lambda **hooks: study.robustness(
+            out, force=args.force, resume=args.resume, only=only,
+            iterations=args.iterations, **engine, **hooks,
+        ),
+    )  # fmt: skip
+    if not args.quiet:
+        print(
+            f"robustness: {time.perf_counter() - started:.0f} s -> {out}/robustness.md"
+        )
+    return 0
+
+
+def _run_sweep(args) -> int:
+    from scilc_drake.studies.sweep import load_spec, run_sweep
+
+    engine, only = _engine(args), _only(args)
+    whole = load_spec(args.spec)
+    spec = whole.narrowed(only, args.iterations)
+    out = _writable_folder(args.out or Path("results/sweeps") / args.spec.stem)
+    result = _run_study(
+        args,
+        out,
+        "sweep",
+        lambda **hooks: run_sweep(spec, out, force=args.force, **engine, **hooks),
+    )
     if not args.quiet:
         print(
             f"sweep: ran {result['ran']} of {result['cells']} cells in "
@@ -679,25 +728,27 @@ def _wait_for_interrupt(announcement: str) -> None:
 
 
 def _run_reproduce(args) -> int:
-    from scilc_drake.studies.reproduce import paper_runs, reproduce
+    from scilc_drake.studies import reproduce as study
 
     if args.resume and args.force:
         raise UsageError("give --resume (keep the finished runs) or --force, not both")
-
+    if args.iterations is not None and (args.sim1_iterations or args.sim2_iterations):
+        raise UsageError(
+            "give --iterations (every run) or --sim1-/--sim2-iterations, not both"
+        )
+    engine, only = _engine(args), _only(args)
     out = _writable_folder(args.out)
     started = time.perf_counter()
-    progress = _Progress(len(paper_runs()), args.quiet, "reproduce")
-    try:
-        reproduce(
-            out,
-            args.sim1_iterations,
-            args.sim2_iterations,
-            progress=progress.step,
-            resume=args.resume,
-            force=args.force,
-        )
-    finally:
-        progress.close()
+    _run_study(
+        args,
+        out,
+        "reproduce",
+        lambda **hooks: study.reproduce(
+            out, args.sim1_iterations, args.sim2_iterations, resume=args.resume,
+            force=args.force, only=only, iterations=args.iterations, **engine,
+            **hooks,
+        ),
+    )  # fmt: skip
     if not args.quiet:
         print(f"reproduce: {time.perf_counter() - started:.1f} s -> {out}/report.md")
     return 0
@@ -762,6 +813,7 @@ def main(argv: list[str] | None = None) -> int:
         command = getattr(locals().get("args"), "command", None)
         hint = {
             "reproduce": "run it again with --resume to keep the runs already finished",
+            "robustness": "run it again with --resume to keep the runs already finished",
             "sim1": "resume with --resume DIR",
             "sim2": "resume with --resume DIR",
             "sweep": "run the same command again to run the cells not finished",
