@@ -5,7 +5,7 @@
 The cells are Simulation I runs (the paper's scenario, `iterations` trials,
 seeds 0..cells-1). Measured on the same cells:
 
-1. in one process, one after another (``sweep.run_cell``, no Dask), after
+1. in one process, one after another (``run_cell``, no Dask), after
    one warm-up cell (pydrake's and SciPy's imports are nobody's cell time):
    the reference time per cell;
 2. the engine (``engine.run_parallel`` on a LocalCluster of 1, then 2
@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 from scilc_drake.studies import sweep
+from scilc_drake.studies.cells import run_cell, tasks_of
 from scilc_drake.studies.engine import dask_client, run_parallel
 
 
@@ -41,10 +42,10 @@ def engine_time(tasks: list[dict], workers: int) -> tuple[float, float]:
     """(start and warm-up s, the cells' wall time s) on a fresh LocalCluster."""
     started = time.perf_counter()
     with dask_client(workers) as client:
-        client.run(sweep.run_cell, tasks[0])  # each worker's warm-up cell
+        client.run(run_cell, tasks[0])  # each worker's warm-up cell
         warm = time.perf_counter() - started
         began = time.perf_counter()
-        for _ in run_parallel(sweep.run_cell, tasks, client=client):
+        for _ in run_parallel(run_cell, tasks, client=client):
             pass
         return warm, time.perf_counter() - began
 
@@ -59,11 +60,11 @@ def main() -> None:
         path = folder / "spec.yaml"
         path.write_text(spec_text(args.cells, args.iterations))
         spec = sweep.load_spec(path)
-        tasks = sweep.tasks_of(spec)
-        sweep.run_cell(tasks[0])  # warm-up: imports, caches
+        tasks = tasks_of(spec)
+        run_cell(tasks[0])  # warm-up: imports, caches
         started = time.perf_counter()
         for task in tasks:
-            sweep.run_cell(task)
+            run_cell(task)
         sequential = time.perf_counter() - started
         per_cell = sequential / len(tasks)
         engine = {workers: engine_time(tasks, workers) for workers in (1, 2)}

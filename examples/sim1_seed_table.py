@@ -10,9 +10,7 @@ iteration 1's. Runs the four pairs in parallel processes.
 import argparse
 from itertools import product
 
-import numpy as np
-
-from scilc_drake.core.results import first_iteration_below
+from scilc_drake.core.metrics import first_at_or_below, tail_ratio
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1
 from scilc_drake.studies.engine import run_parallel
 
@@ -25,7 +23,7 @@ def one_run(job):
         )
     )
     errors = [r["max_error"] for r in summary["iterations"]]
-    return job, first_iteration_below(errors, 0.05), np.median(errors[-10:]) / errors[0]
+    return job, first_at_or_below(errors), tail_ratio(errors)
 
 
 def main():

@@ -13,7 +13,7 @@ import argparse
 import time
 from itertools import product
 
-from scilc_drake.core.results import first_iteration_below
+from scilc_drake.core.metrics import first_at_or_below
 from scilc_drake.experiments.scenarios import SIM2_LAWS, load_scenario
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.studies.engine import run_parallel
@@ -31,8 +31,8 @@ def one_run(job):
     forces = [r["max_force"] for r in records]
     return (
         job,
-        first_iteration_below(errors, 0.05),
-        first_iteration_below(forces, 0.05),
+        first_at_or_below(errors),
+        first_at_or_below(forces),
         errors[-1],
         forces[-1],
         summary["bound_24"],

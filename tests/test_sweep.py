@@ -319,3 +319,52 @@ def test_a_dip_at_the_end_is_not_convergence_either():
     short = run_row([1.0, 0.5, 0.04, 0.03])
     assert converged_from(short) == 3  # the last half of a short run
     assert converged_from(run_row([1.0, 0.5, 0.3, 0.04])) is None
+
+
+# ---- run smaller: --only, --iterations -------------------------------------------
+def test_only_and_iterations_run_part_of_a_sweep_and_the_rest_resumes(tmp_path, capsys):
+    path = spec_file(tmp_path, SMALL)
+    out = tmp_path / "out"
+    small = ["sweep", path, "--out", out, "--workers", "1", "--iterations", "2"]
+    code, _, err = run_cli([*small, "--only", "method=zero-fill", "--only",
+                            "seed=0,2"], capsys)  # fmt: skip
+    assert code == 0, err
+    runs = read_rows(out, "runs")
+    assert [(r["method"], r["seed"], r["iterations"]) for r in runs] == [
+        ("zero-fill", 0, 2), ("zero-fill", 2, 2),
+    ]  # fmt: skip
+    # the whole grid at the same size: the same study, only the rest runs
+    code, _, err = run_cli(small, capsys)
+    assert code == 0 and "2 already done" in err and "4 to run" in err
+    assert len(read_rows(out, "runs")) == 6
+    # another number of iterations is another study (its cells' scenario)
+    code, _, err = run_cli(small[:-1] + ["3"], capsys)
+    assert code == 2 and "of another study" in err
+
+
+@pytest.mark.parametrize(
+    "options, fragment",
+    [
+        (["--only", "seed=7"], "'7' is not a value of axis seed (its values: 0, 1, 2)"),
+        (["--only", "law=eq27"], "the study has no axis 'law' (its axes: method, seed)"),
+        (["--only", "seed=0", "--only", "seed=1"], "--only seed=... is given twice"),
+        (["--only", "seed"], "--only needs AXIS=VALUE[,VALUE...], got 'seed'"),
+        (["--iterations", "0"], "must be >= 1"),
+    ],
+)  # fmt: skip
+def test_a_bad_only_or_iterations_is_one_line_and_exit_2(tmp_path, capsys, options,
+                                                          fragment):  # fmt: skip
+    out = tmp_path / "out"
+    code, _, err = run_cli(["sweep", spec_file(tmp_path, SMALL), "--out", out,
+                            *options], capsys)  # fmt: skip
+    assert code == 2, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert fragment in err, err
+    assert not out.exists()
+
+
+def test_iterations_is_refused_when_it_is_an_axis(tmp_path, capsys):
+    text = "simulation: sim1\naxes:\n  iterations: [2, 3]\n"
+    code, _, err = run_cli(["sweep", spec_file(tmp_path, text), "--out",
+                            tmp_path / "out", "--iterations", "4"], capsys)  # fmt: skip
+    assert code == 2 and "iterations is an axis of the study" in err

@@ -182,8 +182,10 @@ SUBCOMMANDS = {
     ),
     "reproduce": (
         "every run of the paper, its figures, Table I and report.md",
-        "Run all of the paper's runs (two processes at a time) and write their "
-        "folders, the figures, table1_periods.md and report.md.",
+        "Run all of the paper's runs (the study studies/reproduce.yaml, on the "
+        "local Dask cluster) and write their folders, the figures, "
+        "table1_periods.md and report.md. --only and --iterations run part of it "
+        "(its axes: simulation sim1|sim2, variation, method, law).",
     ),
     "show-scenario": (
         "print the effective scenario as YAML (loads back unchanged)",
@@ -193,9 +195,12 @@ SUBCOMMANDS = {
     ),
     "robustness": (
         "what breaks the methods: warps, predicted periods, sensor noise",
-        "Run Simulation I, II and the Panda with stretch and zero-fill against a "
-        "pace that changes within the trial, a robot that predicts T_i, a noisy "
-        "force sensor and all together; write robustness.md, the table and figures.",
+        "Run Simulation I, II and the Panda with stretch, zero-fill and phase "
+        "against a pace that changes within the trial, a robot that predicts T_i, "
+        "a noisy force sensor and all together (the study "
+        "studies/robustness.yaml); write robustness.md, the table and figures. "
+        "--only and --iterations run part of it (its axes: simulation "
+        "sim1|sim2|panda, disturbance, method): minutes instead of half an hour.",
     ),
     "sweep": (
         "a grid of scenarios x seeds on Dask: tables, statistics, figures",

@@ -29,6 +29,15 @@ def study_spec() -> StudySpec:
     return shipped_spec(KIND)
 
 
+def disturbance(simulation: str, label: str) -> dict:
+    """The fields the study's disturbance ``label`` sets on the scenario of
+    ``simulation`` (sim1, sim2 or panda), e.g. to set them on a scenario
+    of one's own with :func:`scilc_drake.studies.spec.set_field`."""
+    spec = study_spec()
+    part = next(p for p in spec.parts if p.name == simulation)
+    return dict(part.named["disturbance"][label])
+
+
 def robustness(
     out: Path,
     workers: int | None = None,
