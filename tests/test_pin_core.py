@@ -7,21 +7,38 @@ cases by hand, or a NumPy computation written out here again.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 from scilc_drake.core.ilc import (
     DTypeLaw,
+    ImpedanceInverseLaw,
     LearningGrid,
     OnlinePhaseEstimator,
     PeriodVaryingILC,
     PhaseAlignment,
     StretchCompress,
     TimeWarp,
+    Variation,
     ZeroFill,
+    estimate_warp,
+    evaluate_spline_derivatives,
+    gaussian_periods,
+    grid_derivative,
+    iteration_average,
+    make_alignment,
+    padded,
+    play_at,
+    spline_coefficients,
+    spline_rows,
+    table1_periods,
+    warp_coefficients,
+    warp_from_parameter,
 )
-from scilc_drake.core.ilc.phase import resample_trial
+from scilc_drake.core.ilc.learning import check_filter_cutoff, filter_cutoff_range
+from scilc_drake.core.ilc.phase import _spread, resample_trial
 
 GRID = LearningGrid(10.0, 1000)
 
@@ -353,3 +370,796 @@ def test_inverse_by_hand_inverts_g():
             )
         )
         assert inverse_by_hand(b, 10.7, phase) == pytest.approx(t, abs=1e-6)
+
+
+# --- warps (mutants mutmut left alive) --------------------------------------
+
+
+def exactly(message):
+    """pytest.raises' match for exactly ``message`` (the whole line)."""
+    return "^" + re.escape(message) + "$"
+
+
+B3 = (0.3, -0.1, 0.05)
+
+
+def g_by_hand(x, b=B3):
+    return x + sum(
+        bk * math.sin(k * math.pi * x) / (k * math.pi) for k, bk in enumerate(b, 1)
+    )
+
+
+def g_prime_by_hand(x, b=B3):
+    return 1 + sum(bk * math.cos(k * math.pi * x) for k, bk in enumerate(b, 1))
+
+
+@pytest.mark.parametrize(
+    ("desired", "period"), [(0.0, 10.0), (10.0, 0.0), (-1.0, 10.0), (10.0, -1.0)]
+)
+def test_a_warp_needs_both_periods_positive(desired, period):
+    with pytest.raises(ValueError, match=exactly("a warp needs positive periods")):
+        TimeWarp(desired, period, B3)
+
+
+def test_a_warp_of_short_periods_and_of_size_just_below_1_is_fine():
+    warp = TimeWarp(0.5, 0.25, (0.6, -0.3999))
+    assert warp.size == pytest.approx(0.9999)
+    message = exactly("a warp's size (sum |b_k|) must be below 1")
+    with pytest.raises(ValueError, match=message):
+        TimeWarp(10.0, 10.0, (0.5, -0.5))  # size exactly 1: g' = 0 at x = 0
+    with pytest.raises(ValueError, match=message):
+        TimeWarp(10.0, 10.0, (1.5,))
+
+
+@pytest.mark.parametrize("x", [0.0, 0.2, 0.5, 0.9, 1.0])
+def test_the_phase_and_its_rate_are_the_formula_on_the_float_and_array_paths(x):
+    """s = Td g(x), ds/dt = (Td / Ti) g'(x), x = t / Ti, at the ends too."""
+    warp = TimeWarp(10.0, 10.7, B3)
+    t = x * 10.7
+    assert warp.phase(t) == pytest.approx(10.0 * g_by_hand(x), abs=1e-12)
+    assert warp.phase(np.array([t]))[0] == pytest.approx(10.0 * g_by_hand(x), abs=1e-12)
+    rate = 10.0 / 10.7 * g_prime_by_hand(x)
+    assert isinstance(warp.rate(t), float)
+    assert warp.rate(t) == pytest.approx(rate, rel=1e-12)
+    assert warp.rate(np.array([t]))[0] == pytest.approx(rate, rel=1e-12)
+
+
+@pytest.mark.parametrize("x", [-0.5, -0.01, 1.01, 1.5, 2.5])
+def test_past_the_trial_the_phase_runs_at_the_average_pace(x):
+    warp = TimeWarp(10.0, 10.7, B3)
+    t = x * 10.7
+    assert warp.phase(t) == pytest.approx(10.0 * x, rel=1e-12)
+    assert warp.phase(np.array([t, 0.3 * 10.7]))[0] == pytest.approx(
+        10.0 * x, rel=1e-12
+    )
+    assert warp.rate(t) == pytest.approx(10.0 / 10.7, rel=1e-12)
+    assert warp.rate(np.array([t, 0.3]))[0] == pytest.approx(10.0 / 10.7, rel=1e-12)
+    assert warp.time_of(np.array([10.0 * x]))[0] == pytest.approx(t, rel=1e-12)
+
+
+def test_time_of_inverts_a_large_warp_to_rounding():
+    """size 0.95, 8 harmonics (g' down to 0.05): phase(time_of(s)) = s to 1e-12."""
+    b = tuple(0.95 * c for c in (0.3, -0.2, 0.1, -0.1, 0.1, -0.05, 0.1, -0.05))
+    warp = TimeWarp(10.0, 9.3, b)
+    phases = np.linspace(0.0, 10.0, 5001)
+    times = warp.time_of(phases)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(9.3, abs=1e-12)
+    np.testing.assert_allclose(warp.phase(times), phases, atol=1e-12)
+    x = times / 9.3
+    np.testing.assert_allclose([10.0 * g_by_hand(v, b) for v in x], phases, atol=1e-11)
+
+
+def test_a_uniform_warp_is_the_uniform_pace_exactly():
+    warp = TimeWarp(10.0, 8.0, ())
+    t = np.array([0.0, 2.0, 8.0, 9.0])
+    np.testing.assert_array_equal(warp.phase(t), t * 10.0 / 8.0)
+    np.testing.assert_array_equal(warp.rate(t), np.full(4, 1.25))
+    assert warp.rate(2.0) == 1.25
+    np.testing.assert_array_equal(warp.time_of(np.array([0.0, 5.0])), [0.0, 4.0])
+    assert TimeWarp(10.0, 8.0, (0.0, 0.0)).time_of(5.0) == 4.0
+
+
+def test_warp_coefficients_scale_normal_draws_to_the_size():
+    """b = z size / sum |z|, z the generator [0x5741, seed, iteration]'s normals."""
+    z = np.random.default_rng([0x5741, 4, 7]).normal(size=3)
+    expected = z * 0.5 / np.abs(z).sum()
+    assert warp_coefficients(0.5, 3, 4, 7) == pytest.approx(tuple(expected), rel=1e-15)
+    assert len(warp_coefficients(0.2, 1, 0, 1)) == 1
+    assert warp_coefficients(0.2, 1, 0, 1)[0] == pytest.approx(
+        0.2
+    ) or warp_coefficients(0.2, 1, 0, 1)[0] == pytest.approx(-0.2)
+
+
+@pytest.mark.parametrize(
+    ("size", "harmonics", "message"),
+    [
+        (1.0, 3, "warp size must be in [0, 1), got 1.0"),
+        (-0.1, 3, "warp size must be in [0, 1), got -0.1"),
+        (0.5, 0, "warp harmonics must be >= 1, got 0"),
+    ],
+)
+def test_warp_coefficients_check_their_input(size, harmonics, message):
+    with pytest.raises(ValueError, match=exactly(message)):
+        warp_coefficients(size, harmonics, 0, 1)
+
+
+def test_a_warp_from_a_parameter_vector_and_back():
+    assert warp_from_parameter(10.0, 9.0, np.zeros(4)) is None
+    warp = warp_from_parameter(10.0, 9.0, np.array([0.2, 0.0, -0.1, 0.0]))
+    assert warp == TimeWarp(10.0, 9.0, (0.2, 0.0, -0.1, 0.0))
+    np.testing.assert_array_equal(padded((0.2, -0.1), 4), [0.2, -0.1, 0.0, 0.0])
+    np.testing.assert_array_equal(padded((), 2), [0.0, 0.0])
+
+
+# --- period schedules ---------------------------------------------------------
+
+
+def test_table1_periods_by_hand():
+    """Odd iterations last 10 s, even ones Table I's, the 20-cycle repeats."""
+    even = [9.5, 9.0, 10.4, 10.2, 9.6, 8.6, 11.0, 11.2, 9.6, 10.5]
+    cycle = [p for pair in zip([10.0] * 10, even, strict=True) for p in pair]
+    np.testing.assert_array_equal(table1_periods(20), cycle)
+    np.testing.assert_array_equal(table1_periods(45), (cycle * 3)[:45])
+    np.testing.assert_array_equal(
+        table1_periods(3, odd_period_s=12.0), [12.0, 9.5, 12.0]
+    )
+    np.testing.assert_array_equal(table1_periods(1), [10.0])
+
+
+def test_gaussian_periods_are_numpys_pcg64_draws():
+    np.testing.assert_array_equal(
+        gaussian_periods(5), np.random.default_rng(0).normal(10.0, 0.5, 5)
+    )
+    np.testing.assert_array_equal(
+        gaussian_periods(3, 8.0, 0.0, seed=4), [8.0, 8.0, 8.0]
+    )
+    np.testing.assert_array_equal(
+        gaussian_periods(4, 0.5, 0.1, seed=9),
+        np.random.default_rng(9).normal(0.5, 0.1, 4),
+    )
+
+
+@pytest.mark.parametrize(
+    ("mean", "std"), [(0.0, 0.5), (-1.0, 0.5), (10.0, -0.1), (-1.0, -1.0)]
+)
+def test_gaussian_periods_need_a_positive_mean_and_a_std_of_at_least_0(mean, std):
+    with pytest.raises(
+        ValueError, match=exactly(f"need mean > 0 and std >= 0, got {mean}, {std}")
+    ):
+        gaussian_periods(3, mean, std)
+
+
+def test_a_drawn_period_that_is_not_positive_is_refused():
+    draws = np.random.default_rng(0).normal(1.0, 2.0, 50)
+    assert draws.min() <= 0
+    with pytest.raises(
+        ValueError, match=exactly("a drawn period is not positive; lower the std")
+    ):
+        gaussian_periods(50, 1.0, 2.0)
+
+
+@pytest.mark.parametrize("count", [0, -1, 2.5, 1.5])
+def test_a_schedule_needs_a_whole_number_of_iterations(count):
+    message = exactly(f"iterations must be an integer >= 1, got {count}")
+    with pytest.raises(ValueError, match=message):
+        table1_periods(count)
+    with pytest.raises(ValueError, match=message):
+        gaussian_periods(count)
+
+
+# --- the grid and the alignments ----------------------------------------------
+
+
+@pytest.mark.parametrize("td", [0.0, -1.0, math.inf, math.nan])
+def test_a_grid_needs_a_finite_positive_td(td):
+    with pytest.raises(
+        ValueError, match=exactly(f"desired period Td must be positive, got {td}")
+    ):
+        LearningGrid(td, 100)
+
+
+@pytest.mark.parametrize("count", [2.5, 1, 0])
+def test_a_grid_needs_a_whole_number_of_at_least_two_intervals(count):
+    with pytest.raises(
+        ValueError, match=exactly(f"num_intervals must be an integer >= 2, got {count}")
+    ):
+        LearningGrid(10.0, count)
+
+
+def test_a_grid_from_a_step_rounds_and_has_at_least_two_intervals():
+    assert LearningGrid.from_step(10.0, 0.01).num_intervals == 1000
+    assert LearningGrid.from_step(10.0, 4.0).num_intervals == 2  # round(2.5) = 2
+    assert LearningGrid.from_step(10.0, 100.0).num_intervals == 2
+    for step in (0.0, -0.1):
+        with pytest.raises(
+            ValueError, match=exactly(f"grid step must be positive, got {step}")
+        ):
+            LearningGrid.from_step(10.0, step)
+
+
+def test_a_signal_of_three_dimensions_is_refused():
+    with pytest.raises(
+        ValueError,
+        match=exactly("signal must be 1-D or 2-D (samples x dim), got (3, 2, 2)"),
+    ):
+        StretchCompress().to_grid(GRID, [0.0, 1.0, 2.0], np.zeros((3, 2, 2)), 2.0)
+
+
+def test_a_trial_is_checked():
+    stretch = StretchCompress()
+    two = exactly("a trial needs at least two samples")
+    with pytest.raises(ValueError, match=two):
+        stretch.to_grid(GRID, [0.0], [1.0], 1.0)
+    with pytest.raises(ValueError, match=two):  # times that are not a vector
+        stretch.to_grid(GRID, [[0.0, 1.0], [2.0, 3.0]], np.zeros((2, 3)), 3.0)
+    with pytest.raises(ValueError, match=exactly("3 sample times but 2 sample values")):
+        stretch.to_grid(GRID, [0.0, 1.0, 2.0], np.zeros((2, 5)), 2.0)
+    with pytest.raises(
+        ValueError, match=exactly("trial sample times must increase strictly")
+    ):
+        stretch.to_grid(GRID, [0.0, 1.0, 1.0], [0.0, 1.0, 2.0], 2.0)
+    with pytest.raises(
+        ValueError, match=exactly("trial period must be positive, got 0.0")
+    ):
+        stretch.to_grid(GRID, [0.0, 1.0], [0.0, 1.0], 0.0)
+
+
+def test_resampling_holds_the_end_values_outside_the_samples():
+    """_interp_columns clips to the samples: no spline extrapolation."""
+    times = np.linspace(1.0, 3.0, 9)
+    values = (times**3)[:, None]
+    out = resample_trial([0.0, 0.5, 3.5, 9.0], times, values)[:, 0]
+    np.testing.assert_allclose(out, [1.0, 1.0, 27.0, 27.0], rtol=1e-14)
+
+
+def test_four_samples_are_a_cubic_and_three_are_piecewise_linear():
+    times = np.array([0.0, 1.0, 2.5, 4.0])
+    cubic = times**3 - times
+    new = np.array([0.5, 1.7, 3.2])
+    np.testing.assert_allclose(
+        resample_trial(new, times, cubic[:, None])[:, 0], new**3 - new, atol=1e-12
+    )
+    three = resample_trial([0.5, 1.75], times[:3], cubic[:3, None])[:, 0]
+    np.testing.assert_allclose(
+        three, [0.0, 0.0 + (1.75 - 1.0) / 1.5 * 13.125], atol=1e-12
+    )
+
+
+def test_stretch_grid_coordinate_float_array_and_warp():
+    stretch = StretchCompress()
+    assert stretch.grid_coordinate(GRID, 2.0, 8.0) == 2.5
+    assert isinstance(stretch.grid_coordinate(GRID, 2.0, 8.0), float)
+    np.testing.assert_array_equal(
+        stretch.grid_coordinate(GRID, [0, 4], 8.0), [0.0, 5.0]
+    )
+    warp = TimeWarp(10.0, 10.7, B3)
+    for t in (1.0, 5.5):
+        assert stretch.grid_coordinate(GRID, t, warp) == pytest.approx(
+            10.0 * g_by_hand(t / 10.7), abs=1e-12
+        )
+
+
+def test_zero_fill_keeps_the_grid_point_on_the_trials_end_to_a_millionth_of_a_step():
+    """A trial ending at 6 s - 1e-9 (rounding) keeps the point 6 s; one ending
+    half a hundredth of a step before it (6 - 5e-5 s) does not."""
+    zero_fill = ZeroFill()
+    for end, keeps in ((6.0 - 1e-9, True), (6.0 - 5e-5, False), (6.0, True)):
+        times = np.linspace(0.0, end, 200)
+        _, valid = zero_fill.to_grid(GRID, times, times, end)
+        assert valid[600] == keeps
+        assert valid[:600].all() and not valid[601:].any()
+
+
+def test_zero_fill_plays_time_itself():
+    zero_fill = ZeroFill()
+    assert zero_fill.grid_coordinate(GRID, 3.25, 7.0) == 3.25
+    np.testing.assert_array_equal(
+        zero_fill.grid_coordinate(GRID, [1, 2], 7.0), [1.0, 2.0]
+    )
+    values = np.sin(GRID.points)
+    np.testing.assert_allclose(
+        zero_fill.from_grid(GRID, values, np.array([1.0, 2.5]), 7.0),
+        np.sin([1.0, 2.5]),
+        atol=1e-9,
+    )
+    assert zero_fill.grid_rate(GRID, 7.0) == 1.0
+
+
+def scipy_spline(values):
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline(GRID.points, values, axis=0, bc_type="not-a-knot")
+
+
+@pytest.mark.parametrize("coordinate", [0.0, 0.003, 0.5, 4.2371, 9.995, 10.0])
+@pytest.mark.parametrize("with_rows", [False, True])
+def test_spline_derivatives_are_scipys_with_the_chain_rule(coordinate, with_rows):
+    """y, r dy/ds, r^2 d2y/ds2 against scipy's own evaluation of the spline
+    (PPoly with derivatives), for a signal that is not a polynomial."""
+    values = np.column_stack([np.sin(GRID.points), np.exp(-0.3 * GRID.points)])
+    coefficients = spline_coefficients(GRID, values)
+    rows = spline_rows(coefficients) if with_rows else None
+    rate = 1.7
+    out = evaluate_spline_derivatives(GRID, coefficients, coordinate, rate, rows)
+    spline = scipy_spline(values)
+    expected = np.vstack(
+        [
+            spline(coordinate),
+            rate * spline(coordinate, 1),
+            rate**2 * spline(coordinate, 2),
+        ]
+    )
+    assert out.shape == (3, 2)
+    np.testing.assert_allclose(out, expected, rtol=1e-9, atol=1e-12)
+    default = evaluate_spline_derivatives(GRID, coefficients, coordinate)
+    np.testing.assert_allclose(default[1], spline(coordinate, 1), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(("coordinate", "end"), [(-0.5, 0.0), (10.5, 10.0)])
+def test_outside_the_grid_the_value_holds_with_zero_derivatives(coordinate, end):
+    values = np.column_stack([np.sin(GRID.points), np.cos(GRID.points)])
+    coefficients = spline_coefficients(GRID, values)
+    out = evaluate_spline_derivatives(GRID, coefficients, coordinate, 2.0)
+    np.testing.assert_allclose(out[0], [np.sin(end), np.cos(end)], atol=1e-12)
+    np.testing.assert_array_equal(out[1:], np.zeros((2, 2)))
+
+
+def test_play_at_is_the_spline_held_outside():
+    values = np.sin(GRID.points)
+    spline = scipy_spline(values)
+    points = np.array([-1.0, 0.0, 3.3333, 9.996, 10.0, 12.0])
+    expected = spline(np.clip(points, 0.0, 10.0))
+    np.testing.assert_allclose(play_at(GRID, values, points), expected, atol=1e-12)
+    one = play_at(GRID, values, 3.3333)
+    assert np.ndim(one) == 0 and one == pytest.approx(float(spline(3.3333)), abs=1e-12)
+    two = play_at(GRID, np.column_stack([values, 2 * values]), 9.996)
+    np.testing.assert_allclose(two, [spline(9.996), 2 * spline(9.996)], atol=1e-12)
+
+
+def test_spline_coefficients_need_one_value_per_grid_point():
+    with pytest.raises(
+        ValueError, match=exactly("grid signal has 5 samples, grid has 1001")
+    ):
+        spline_coefficients(GRID, np.zeros((5, 3)))
+
+
+def test_unknown_names_are_refused_with_the_choices():
+    with pytest.raises(
+        ValueError,
+        match=exactly("unknown method 'skew'; choose one of stretch, zero-fill, phase"),
+    ):
+        make_alignment("skew")
+    assert make_alignment("zero-fill") == ZeroFill()
+    with pytest.raises(
+        ValueError,
+        match=exactly(
+            "unknown variation 'skew'; choose one of speed, truncation, warp"
+        ),
+    ):
+        Variation.parse("skew")
+
+
+def test_task_time_and_rate_of_each_variation():
+    times = np.array([0.0, 2.0, 4.0])
+    np.testing.assert_allclose(
+        Variation.SPEED.task_time(times, 8.0, 10.0), times * 1.25
+    )
+    assert Variation.SPEED.task_rate(8.0, 10.0) == 1.25
+    assert Variation.TRUNCATION.task_rate(8.0, 10.0) == 1.0
+    warp = TimeWarp(10.0, 10.7, B3)
+    assert Variation.WARP.task_rate(10.7, 10.0) == pytest.approx(10.0 / 10.7)
+    np.testing.assert_allclose(
+        Variation.WARP.task_rate(10.7, 10.0, times, warp), warp.rate(times)
+    )
+    np.testing.assert_allclose(
+        Variation.WARP.task_time(times, 10.7, 10.0, warp), warp.phase(times)
+    )
+
+
+# --- the learning update (learning.py) ---------------------------------------
+
+
+def test_the_iteration_average_of_scalars_and_its_input_check():
+    assert iteration_average([1.0, 3.0]) == 2.0  # a history of m + 1 scalars
+    np.testing.assert_array_equal(iteration_average(np.ones((3, 0))), np.zeros(0))
+    message = exactly("the history must hold at least one signal")
+    for empty in (np.float64(2.0), np.zeros((0, 4))):
+        with pytest.raises(ValueError, match=message):
+            iteration_average(empty)
+
+
+def test_a_law_needs_a_learning_rate():
+    with pytest.raises(
+        ValueError, match=exactly("beta needs at least one learning rate (m + 1 >= 1)")
+    ):
+        DTypeLaw(())
+
+
+def test_three_valid_points_are_differentiated_and_a_1d_signal_stays_1d():
+    """np.gradient's second-order differences are exact on a quadratic; with
+    fewer than three valid points there is no derivative (zeros)."""
+    s = GRID.points
+    valid = np.zeros(GRID.num_points, bool)
+    valid[:3] = True
+    derivative = grid_derivative(GRID, s**2, valid)
+    assert derivative.shape == (GRID.num_points,)
+    np.testing.assert_allclose(derivative[:3], 2 * s[:3], atol=1e-12)
+    np.testing.assert_array_equal(derivative[3:], 0.0)
+    valid[2] = False
+    np.testing.assert_array_equal(grid_derivative(GRID, s**2, valid), 0.0)
+    valid[5] = True
+    with pytest.raises(
+        ValueError,
+        match=exactly("the valid grid points must form a prefix of the grid"),
+    ):
+        grid_derivative(GRID, s, valid)
+
+
+def test_a_short_valid_prefix_is_filtered_with_the_padding_it_allows():
+    """Five valid points through the Q-filter: the padding shrinks to 4 (scipy's
+    default, 9, needs more than 9 samples)."""
+    s = GRID.points
+    valid = np.zeros(GRID.num_points, bool)
+    valid[:5] = True
+    derivative = grid_derivative(GRID, 3.0 * s, valid, filter_cutoff=5.0)
+    assert np.all(np.isfinite(derivative[:5])) and np.any(derivative[:5] != 0.0)
+    np.testing.assert_array_equal(derivative[5:], 0.0)
+
+
+def test_the_filter_cutoff_range_is_from_1e_6_of_nyquist_to_below_it():
+    lowest, nyquist = filter_cutoff_range(0.01)
+    assert nyquist == 50.0 and lowest == pytest.approx(5e-5, rel=1e-12)
+    check_filter_cutoff(lowest, 0.01)  # the lowest is taken
+    check_filter_cutoff(49.99, 0.01)
+    for bad in (50.0, math.inf, math.nan, 1e-5):
+        with pytest.raises(
+            ValueError,
+            match=exactly(
+                "filter cutoff must be in [5e-05, 50) Hz (from 1e-6 of the grid's "
+                "Nyquist frequency 1/(2 grid step) = 50 Hz to below it), "
+                f"got {bad}"
+            ),
+        ):
+            check_filter_cutoff(bad, 0.01)
+
+
+def test_the_initial_state_and_the_template_are_checked():
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5,)))
+    with pytest.raises(
+        ValueError, match=exactly("initial signal has 5 samples, the grid has 1001")
+    ):
+        ilc.initial_state(np.zeros((5, 3)))
+    with pytest.raises(
+        ValueError, match=exactly("the phase template has 5 samples, the grid 1001")
+    ):
+        ilc.initial_state(0.0, np.zeros((5, 3)))
+    state = ilc.initial_state([1.0, 2.0])  # a constant vector signal
+    assert state.iteration == 0 and state.next_signal.shape == (1001, 2)
+    np.testing.assert_array_equal(state.next_signal[7], [1.0, 2.0])
+
+
+def test_a_learning_signal_of_another_dimension_is_refused():
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5,)))
+    times = np.linspace(0.0, 10.0, 50)
+    with pytest.raises(
+        ValueError,
+        match=exactly("learning signal has dimension (3,), the history (1,)"),
+    ):
+        ilc.update(ilc.initial_state(0.0), times, np.zeros((50, 3)), 10.0)
+
+
+def test_three_updates_with_m_2_by_hand():
+    """m = 2, learning signal z_i = c_i s (L_i = c_i), u_1 = 1, equal periods:
+    u_2 = 1 + b0 c1; u_3 = (u_2 + 1 + 1) / 3 + b0 c2 + b1 c1;
+    u_4 = (u_3 + u_2 + 1) / 3 + b0 c3 + b1 c2 + b2 c1."""
+    b0, b1, b2 = 0.5, 0.3, 0.2
+    c = [1.0, 2.0, -1.0]
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((b0, b1, b2)))
+    state = ilc.initial_state(1.0)
+    s = GRID.points
+    for ci in c:
+        state = ilc.update(state, s, ci * s, 10.0)
+    u2 = 1 + b0 * c[0]
+    u3 = (u2 + 2) / 3 + b0 * c[1] + b1 * c[0]
+    u4 = (u3 + u2 + 1) / 3 + b0 * c[2] + b1 * c[1] + b2 * c[0]
+    assert state.signal_history.shape == (3, 1001, 1)
+    np.testing.assert_allclose(state.signal_history[:, 500, 0], [u4, u3, u2], atol=1e-9)
+    np.testing.assert_allclose(state.term_history[:, 500, 0], c[::-1], atol=1e-9)
+    assert state.iteration == 3
+
+
+def test_with_m_1_the_played_signal_replaces_only_the_newest():
+    """m = 1, L = 0: u_2 = (played + u_0) / 2 with u_0 = u_1 = 2."""
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5, 0.5)))
+    state = ilc.initial_state(2.0)
+    times = np.linspace(0.0, 10.0, 101)
+    updated = ilc.update(state, times, 0 * times, 10.0, played_signal=4.0 + 0 * times)
+    assert updated.signal_history.shape == (2, 1001, 1)
+    np.testing.assert_allclose(updated.next_signal, 3.0, atol=1e-12)
+    np.testing.assert_allclose(updated.signal_history[1], 4.0, atol=1e-12)
+
+
+# --- the laws (through the package's exports) -----------------------------------
+
+
+def test_the_d_type_gain_multiplies_the_derivative_and_the_bound():
+    gain = np.array([[2.0, 0.0], [1.0, 0.5]])
+    law = DTypeLaw((0.4,), gain=gain)
+    s = GRID.points
+    z = np.column_stack([s, 3 * s])  # dz/ds = (1, 3)
+    term = law.learning_term(GRID, z, np.ones(GRID.num_points, bool), 1.0)
+    np.testing.assert_allclose(term[100], [2.0, 2.5], atol=1e-9)
+    CB = np.diag([1.0, 2.0])
+    expected = np.linalg.norm(np.eye(2) - 0.4 * gain @ CB, ord=2)
+    assert law.bound(CB) == pytest.approx(expected, rel=1e-12)
+    assert DTypeLaw((0.4,)).bound(CB) == pytest.approx(
+        np.linalg.norm(np.eye(2) - 0.4 * CB, ord=2), rel=1e-12
+    )
+
+
+def test_the_impedance_inverse_term_by_hand_and_zero_where_no_data():
+    """Scalar: L = (Kv r dF/ds + (Kp + Kh) F) / Kh on the valid prefix, 0 after;
+    F = 2 s (dF/ds = 2), r = 1.25: L = (7 x 2.5 + 20.12 x 2 s) / 0.12."""
+    Kh, Kp, Kv = 0.12, 20.0, 7.0
+    law = ImpedanceInverseLaw([0.5, 0.3], [[Kh]], [[Kp]], [[Kv]])
+    assert law.learning_rates == (0.5, 0.3)
+    s = GRID.points
+    valid = s <= 6.0
+    term = law.learning_term(GRID, 2 * s, valid, 1.25)
+    assert term.shape == (GRID.num_points,)
+    expected = (Kv * 1.25 * 2.0 + (Kp + Kh) * 2 * s) / Kh
+    np.testing.assert_allclose(term[valid], expected[valid], rtol=1e-9)
+    np.testing.assert_array_equal(term[~valid], 0.0)
+
+
+def test_the_impedance_inverse_law_filters_its_derivative():
+    """With a cutoff the derivative goes through the Q-filter. F = 0.01 sin(2 pi
+    40 s), Kh = Kv = 1, Kp = 0: L = dF/dt + F. Unfiltered, central differences
+    give dF/dt the amplitude 0.01 sin(2 pi 40 h) / h = 0.59; filtered at 5 Hz it
+    keeps 1 / (1 + 8^4) of it, and L is F to 1e-3."""
+    s = GRID.points
+    force = 0.01 * np.sin(2 * np.pi * 40.0 * s)
+    raw = ImpedanceInverseLaw([1.0], [[1.0]], [[0.0]], [[1.0]])
+    filtered = ImpedanceInverseLaw(
+        [1.0], [[1.0]], [[0.0]], [[1.0]], derivative_filter_cutoff=5.0
+    )
+    valid = np.ones(GRID.num_points, bool)
+    inner = slice(100, -100)
+    noisy = raw.learning_term(GRID, force, valid, 1.0)[inner]
+    clean = filtered.learning_term(GRID, force, valid, 1.0)[inner]
+    assert np.abs(noisy).max() > 0.5
+    np.testing.assert_allclose(clean, force[inner], atol=1e-3)
+
+
+# --- phase.py: the spread, the merge's threshold, DTW's settings ----------------
+
+
+def test_the_spread_is_the_std_and_1_for_a_coordinate_constant_to_1e_12():
+    """Constant means a std within 1e-12 of max(1, |template|): a column of std
+    1.5e-12 in a template within [-1, 1] keeps its std; one of std ~7e-8 in a
+    template of size 1e6 is constant; a column of zeros is constant."""
+    s = GRID.points
+    small = np.column_stack([np.sin(s), 0.5 + 1.5e-12 * np.sign(np.sin(7 * s))])
+    scale = _spread(small)
+    assert scale[0] == pytest.approx(np.std(np.sin(s)), rel=1e-12)
+    assert scale[1] == pytest.approx(np.std(small[:, 1]), rel=1e-9)
+    assert 1e-12 < scale[1] < 2e-12
+    large = np.column_stack([np.sin(s), 1e6 + 1e-7 * np.sin(s)])
+    assert np.std(large[:, 1]) > 1e-8
+    assert _spread(large)[1] == 1.0
+    zeros = np.column_stack([np.sin(s), 0 * s])
+    np.testing.assert_allclose(_spread(zeros), [np.std(np.sin(s)), 1.0], rtol=1e-12)
+
+
+def test_a_constant_coordinate_of_a_large_value_does_not_steer_the_phase():
+    """A template (circle, 1e6 + 1e-7 sin) measured as (circle, 1e6): the second
+    coordinate is constant to 1e-12 of its size and counts as such."""
+    s = GRID.points
+    template = np.column_stack([circle(s), 1e6 + 1e-7 * np.sin(2 * np.pi * s / 10)])
+    estimator = OnlinePhaseEstimator(GRID, template, prior_std_s=1e6)
+    for phase in (2.0, 4.1, 7.3):
+        measurement = np.append(circle([phase])[0], 1e6)
+        assert estimator.nearest_phase(measurement, phase + 0.1) == pytest.approx(
+            phase, abs=1e-3
+        )
+
+
+def pair_signal(times_before, pair_time, gap, end):
+    """Samples of a signal that is 0 then 1 from ``pair_time``: the change as a
+    pair of samples ``gap`` apart, (pair_time, 0) and (pair_time + gap, 1)."""
+    after = np.linspace(pair_time + 1.0, end, 5)
+    times = np.concatenate([times_before, [pair_time, pair_time + gap], after])
+    values = np.concatenate([0 * times_before, [0.0, 1.0], 1 + 0 * after])
+    return times, values[:, None]
+
+
+@pytest.mark.parametrize(
+    ("before", "gap", "end", "merged"),
+    [
+        # a 100 s trial: closer than 1e-9 x 100 = 1e-7 s is merged, whatever the
+        # samples next to the ends
+        (np.array([0.0, 40.0]), 7e-8, 100.0, True),
+        (np.array([0.0, 40.0]), 2e-7, 100.0, False),
+        # a 1 s trial: 1e-9 s (max(1, length))
+        (np.array([0.0, 0.2]), 0.7e-9, 1.0, True),
+        (np.array([0.0, 0.2]), 1.5e-9, 1.0, False),
+        # a trial from 100 s to 101 s: its length, 1 s, not its end time
+        (np.array([100.0, 100.2]), 1e-8, 101.0, False),
+    ],
+)
+def test_samples_closer_than_1e_9_of_the_trial_are_merged(before, gap, end, merged):
+    """Merged, the pair is its later sample: the value at the pair's first
+    time is 1; kept, the spline passes through (pair time, 0)."""
+    pair_time = before[-1] + 0.3 * (end - before[-1]) * (0.5 if end > 50 else 1)
+    times, values = pair_signal(before, pair_time, gap, end)
+    times = np.sort(times)
+    at_pair = resample_trial([pair_time], times, values)[0, 0]
+    if merged:
+        assert at_pair == pytest.approx(1.0, abs=1e-6)
+    else:
+        assert at_pair == 0.0
+
+
+def test_estimate_warp_checks_its_input():
+    times = np.linspace(0.0, 10.0, 101)
+    signal = circle(times)
+    with pytest.raises(
+        ValueError,
+        match=exactly("the phase template has shape (1001, 1), expected (1001, 2)"),
+    ):
+        estimate_warp(GRID, np.zeros(1001), times, signal, 10.0)
+    with pytest.raises(
+        ValueError, match=exactly("the warp needs >= 1 harmonics, got 0")
+    ):
+        estimate_warp(GRID, circle(GRID.points), times, signal, 10.0, harmonics=0)
+    for band in (0.0, 1.5):
+        with pytest.raises(
+            ValueError, match=exactly(f"band_fraction must be in (0, 1], got {band}")
+        ):
+            estimate_warp(GRID, circle(GRID.points), times, signal, 10.0, 3, band)
+
+
+def test_one_harmonic_and_the_whole_band_are_allowed_and_8_is_the_default():
+    truth = TimeWarp(10.0, 10.0, (0.3,))
+    times = np.linspace(0.0, 10.0, 2001)
+    signal = circle(truth.phase(times))
+    template = circle(GRID.points)
+    one = estimate_warp(
+        GRID, template, times, signal, 10.0, harmonics=1, band_fraction=1.0
+    )
+    assert len(one.coefficients) == 1
+    assert one.coefficients[0] == pytest.approx(0.3, abs=0.01)
+    assert len(estimate_warp(GRID, template, times, signal, 10.0).coefficients) == 8
+
+
+@pytest.mark.parametrize("dim", [1, 2])
+def test_the_band_limits_how_far_dtw_goes_from_the_diagonal(dim):
+    """A warp of b_1 = 0.9 goes 0.9 / pi = 0.286 of the trial off the uniform
+    pace: with the whole band DTW follows it; in a band of 0.2 it cannot."""
+    truth = TimeWarp(10.0, 10.0, (0.9,))
+    times = np.linspace(0.0, 10.0, 3001)
+    if dim == 2:
+        template, signal = circle(GRID.points), circle(truth.phase(times))
+    else:
+        template, signal = GRID.points / 10.0, truth.phase(times) / 10.0
+    x = GRID.points / 10.0
+
+    def deviation(band):
+        warp = estimate_warp(GRID, template, times, signal, 10.0, 3, band)
+        return np.abs(warp.phase(GRID.points) / 10.0 - x).max()
+
+    assert deviation(1.0) == pytest.approx(0.9 / np.pi, abs=0.005)
+    assert deviation(0.2) < 0.2
+    follows = PhaseAlignment(harmonics=3, band_fraction=1.0).trial_timing(
+        GRID, template, times, signal, 10.0
+    )
+    assert follows.coefficients[0] == pytest.approx(0.9, abs=0.01)
+
+
+def test_a_fitted_warp_too_large_to_be_increasing_is_scaled_to_0_95():
+    """A person who waits 4 s, then does the task in 6 s: the least-squares
+    fit exceeds size 1; it is scaled to 0.95 (so s(t) still increases)."""
+    times = np.linspace(0.0, 10.0, 3001)
+    phase = np.clip((times - 4.0) / 6.0, 0.0, 1.0) * 10.0
+    warp = estimate_warp(GRID, circle(GRID.points), times, circle(phase), 10.0)
+    assert warp.size == pytest.approx(0.95, abs=1e-12)
+    assert np.all(np.diff(warp.phase(np.linspace(0.0, 10.0, 2001))) > 0)
+
+
+# --- the online estimator's input and its search window -------------------------
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"update_period_s": 0.0}, "update_period_s must be positive, got 0.0"),
+        ({"update_period_s": math.inf}, "update_period_s must be positive, got inf"),
+        ({"alpha": 1.5}, "alpha must be in (0, 1], got 1.5"),
+        ({"alpha": 0.0}, "alpha must be in (0, 1], got 0.0"),
+        ({"measurement_std": 0.0}, "measurement_std must be positive, got 0.0"),
+        ({"measurement_std": math.inf}, "measurement_std must be positive, got inf"),
+        ({"prior_std_s": -1.0}, "prior_std_s must be positive, got -1.0"),
+        (
+            {"rate_min": 0.0},
+            "the rate bounds need 0 < rate_min < 1 < rate_max, got 0.0, 2.0",
+        ),
+        (
+            {"rate_min": 1.0},
+            "the rate bounds need 0 < rate_min < 1 < rate_max, got 1.0, 2.0",
+        ),
+        (
+            {"rate_max": 1.0},
+            "the rate bounds need 0 < rate_min < 1 < rate_max, got 0.5, 1.0",
+        ),
+        (
+            {"rate_max": math.inf},
+            "the rate bounds need 0 < rate_min < 1 < rate_max, got 0.5, inf",
+        ),
+        (
+            {"window_s": 0.005},
+            "window_s must be at least a grid step (0.01), got 0.005",
+        ),
+    ],
+)
+def test_the_online_estimators_input_is_checked(options, message):
+    with pytest.raises(ValueError, match=exactly(message)):
+        ramp_estimator(**options)
+
+
+def test_the_online_estimators_limits_are_allowed():
+    estimator = ramp_estimator(alpha=1.0, window_s=0.01)
+    assert estimator.beta == 1.0
+    with pytest.raises(
+        ValueError, match=exactly("the phase template has 5 samples, the grid 1001")
+    ):
+        OnlinePhaseEstimator(GRID, np.zeros((5, 3)))
+
+
+def wide(**options):
+    """A ramp estimator whose prior is negligible: z is the measurement's."""
+    return ramp_estimator(prior_std_s=1e6, **options)
+
+
+@pytest.mark.parametrize(
+    ("measurement", "around", "expected"),
+    [
+        (0.0, 0.0, 0.0),  # the grid's first point: no parabola (j = 0)
+        (0.013, 0.01, 0.013),  # j = 1: a parabola
+        (9.993, 9.995, 9.993),  # j one before the window's last point
+        (10.0, 10.0, 10.0),  # the grid's last point
+    ],
+)
+def test_the_nearest_phase_at_the_grids_ends(measurement, around, expected):
+    assert wide().nearest_phase(measurement, around) == pytest.approx(
+        expected, abs=1e-9
+    )
+
+
+def test_the_window_is_searched_on_both_sides_of_the_prediction_only():
+    """A template that comes back (a triangle: s, then 10 - s) takes the value
+    3 at s = 3 and s = 7: around 7 the window finds 7, around 3 it finds 3."""
+    s = GRID.points
+    estimator = OnlinePhaseEstimator(GRID, np.minimum(s, 10.0 - s), prior_std_s=1e6)
+    assert estimator.nearest_phase(3.0, 7.1) == pytest.approx(7.0, abs=1e-9)
+    assert estimator.nearest_phase(3.0, 2.9) == pytest.approx(3.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("measurement", "around", "expected"),
+    [
+        # past the end (window [20.5, 21.5] outside the grid): the last two points
+        (9.99, 21.0, 9.99),
+        (10.0, 21.0, 10.0),
+        # the window's low edge on the last point: the last two points
+        (9.99, 10.5, 9.99),
+        # before the start: the first two points
+        (0.01, -5.0, 0.01),
+        (0.0, -5.0, 0.0),
+    ],
+)
+def test_a_prediction_off_the_grid_searches_its_nearest_two_points(
+    measurement, around, expected
+):
+    assert wide().nearest_phase(measurement, around) == pytest.approx(
+        expected, abs=1e-9
+    )

@@ -1,0 +1,149 @@
+"""Mutation testing of one package with mutmut 3, and its score.
+
+    python scripts/mutation.py [--package core|systems] [--only GLOB] [COMMAND ...]
+
+``make mutation`` runs it (``make mutation PACKAGE=systems``). COMMAND is
+mutmut's (default ``run``; also ``results``, ``show NAME``, ``browse``...),
+with the package's configuration: mutmut reads one ``[tool.mutmut]`` table
+from pyproject.toml (the core's), so this script overrides, per package, the
+files mutated, the tests run and the mutants folder (``mutants/<package>/``:
+mutmut copies the tree there and runs the tests from the copy; one folder per
+package keeps each one's results apart). After ``run`` it prints the score:
+mutants killed / total, per file and in all.
+
+Not part of ``make test``: a run on the core takes minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import os
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# package -> (files mutated, tests that run against the mutants): each
+# package's own tests. The core's are pyproject.toml's [tool.mutmut] (what a
+# plain `mutmut run` does).
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+PACKAGES = {
+    "core": (
+        PYPROJECT["only_mutate"][0],
+        PYPROJECT["pytest_add_cli_args_test_selection"],
+    ),
+    "systems": (
+        "scilc_drake/systems/*",
+        [
+            "tests/test_sim1_systems.py",
+            "tests/test_sim2_systems.py",
+            "tests/test_phase_systems.py",
+            "tests/test_force_sensor.py",
+            "tests/test_pin_systems.py",
+        ],
+    ),
+}
+
+# the package's links to the top-level folders (urdf/, scenarios/): mutmut
+# copies files, not links to folders, so the copy gets links to the originals
+LINKS = {"urdf": "urdf", "shipped_scenarios": "scenarios"}
+
+
+def overrides(package: str, only: str | None) -> dict:
+    pattern, tests = PACKAGES[package]
+    return {
+        "source_paths": ["scilc_drake"],
+        "only_mutate": [only or pattern],
+        "pytest_add_cli_args_test_selection": [t for t in tests if (ROOT / t).exists()],
+        "mutants_dir": f"mutants/{package}",
+    }
+
+
+def link_top_level_folders(mutants_dir: Path) -> None:
+    package = mutants_dir / "scilc_drake"
+    package.mkdir(parents=True, exist_ok=True)
+    for name, target in LINKS.items():
+        link = package / name
+        if not link.is_symlink():
+            link.symlink_to(os.path.relpath(ROOT / target, package))
+
+
+def configure_mutmut(values: dict) -> None:
+    """mutmut's configuration with ``values`` in place of pyproject.toml's."""
+    import mutmut.configuration as configuration
+
+    read_pyproject = configuration._config_reader
+
+    def reader():
+        read = read_pyproject()
+        return lambda key, default: values.get(key, read(key, default))
+
+    configuration._config_reader = reader
+    configuration.reset_config()
+
+
+def score(mutants_dir: Path, pattern: str) -> tuple[int, int]:
+    """Prints killed / total per mutated file and in all; returns the totals."""
+    from mutmut.stats import status_by_exit_code
+
+    rows = []
+    for meta in sorted(mutants_dir.glob("scilc_drake/**/*.py.meta")):
+        source = meta.relative_to(mutants_dir).with_suffix("")
+        if not fnmatch.fnmatch(str(source), pattern):
+            continue
+        codes = json.loads(meta.read_text())["exit_code_by_key"].values()
+        statuses = [status_by_exit_code[c] for c in codes]
+        rows.append((str(source), statuses))
+    print(f"\n{'file':44} {'killed':>7} {'total':>6} {'score':>7}  other")
+    killed_all = total_all = 0
+    for source, statuses in rows:
+        killed = statuses.count("killed") + statuses.count("timeout")
+        total = len(statuses)
+        other = sorted({s for s in statuses} - {"killed", "timeout"})
+        text = ", ".join(f"{statuses.count(s)} {s}" for s in other)
+        print(
+            f"{source:44} {killed:7d} {total:6d} {killed / max(total, 1):7.1%}  {text}"
+        )
+        killed_all += killed
+        total_all += total
+    print(
+        f"{'total':44} {killed_all:7d} {total_all:6d} {killed_all / max(total_all, 1):7.1%}"
+    )
+    print("(killed counts timeouts: a mutant that hangs the tests is caught)")
+    return killed_all, total_all
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--package", default="core", choices=sorted(PACKAGES))
+    parser.add_argument(
+        "--only", help="mutate only the files matching this glob (inside the package)"
+    )
+    parser.add_argument("command", nargs=argparse.REMAINDER, help="mutmut's command")
+    args = parser.parse_args(argv)
+    values = overrides(args.package, args.only)
+    pattern = values["only_mutate"][0]
+    if not pattern.startswith(PACKAGES[args.package][0].rstrip("*")):
+        parser.error(f"--only must be inside {PACKAGES[args.package][0]}")
+    os.chdir(ROOT)
+    mutants_dir = ROOT / values["mutants_dir"]
+    link_top_level_folders(mutants_dir)
+    configure_mutmut(values)
+    from mutmut.__main__ import cli
+
+    command = args.command or ["run"]
+    try:
+        cli(command, standalone_mode=False)
+    except SystemExit as stop:
+        if stop.code:
+            return int(stop.code) if isinstance(stop.code, int) else 1
+    if command[0] == "run":
+        score(mutants_dir, pattern)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
