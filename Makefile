@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
+MUTATION_STAMP := $(VENV)/.installed-mutation
 
-.PHONY: demo test lint format clean docs-figures
+.PHONY: demo test lint format clean docs-figures mutation
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +32,20 @@ docs-figures: demo
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
+
+# Mutation testing (mutmut 3) of one package, not part of `make test`:
+# make mutation [PACKAGE=core|systems] [ONLY=glob] [MUTMUT="run --max-children 1"]
+# (MUTMUT="results" lists the surviving mutants, MUTMUT="show NAME" one of them)
+PACKAGE ?= core
+MUTMUT ?= run
+
+$(MUTATION_STAMP): pyproject.toml $(TEST_STAMP)
+	$(BIN)/python -m pip install --quiet -e ".[test,robots,bench,mutation]"
+	touch $@
+
+mutation: $(MUTATION_STAMP)
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python scripts/mutation.py \
+		--package $(PACKAGE) $(if $(ONLY),--only '$(ONLY)') $(MUTMUT)
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff format --check . && $(BIN)/ruff check .
