@@ -337,6 +337,11 @@ def test_only_and_iterations_run_part_of_a_sweep_and_the_rest_resumes(tmp_path, 
     code, _, err = run_cli(small, capsys)
     assert code == 0 and "2 already done" in err and "4 to run" in err
     assert len(read_rows(out, "runs")) == 6
+    # a part run again: nothing to run, and the tables keep the whole study
+    code, _, err = run_cli([*small, "--only", "method=stretch"], capsys)
+    assert code == 0 and "3 already done" in err and "0 to run" in err
+    assert len(read_rows(out, "runs")) == 6
+    assert "6 of 6 cells finished" in (out / "report.md").read_text()
     # another number of iterations is another study (its cells' scenario)
     code, _, err = run_cli(small[:-1] + ["3"], capsys)
     assert code == 2 and "of another study" in err

@@ -620,14 +620,16 @@ def _run_sweep(args) -> int:
     from scilc_drake.studies.sweep import load_spec, run_sweep
 
     engine, only = _engine(args), _only(args)
-    whole = load_spec(args.spec)
-    spec = whole.narrowed(only, args.iterations)
+    spec = load_spec(args.spec).narrowed(None, args.iterations)
+    cells = spec.narrowed(only)  # what runs; the tables hold all that finished
     out = _writable_folder(args.out or Path("results/sweeps") / args.spec.stem)
     result = _run_study(
         args,
         out,
         "sweep",
-        lambda **hooks: run_sweep(spec, out, force=args.force, **engine, **hooks),
+        lambda **hooks: run_sweep(
+            spec, out, force=args.force, only=cells, **engine, **hooks
+        ),
     )
     if not args.quiet:
         print(

@@ -83,7 +83,7 @@ class _CellStore:
                 result = json.loads(path.read_text())
                 problem = cell_problem(
                     result, path.stem, expected[path.stem], self.spec
-                ) or self._missing(result)
+                ) or self._check_exports(result)
             except (OSError, ValueError, RecursionError) as error:  # too deep
                 problem = " ".join(str(error).split())[:80] or "unreadable"
             if problem is None:
@@ -92,7 +92,7 @@ class _CellStore:
                 damaged.append(f"{path.name} ({problem})")
         return found, damaged
 
-    def _missing(self, result: dict) -> str | None:
+    def _check_exports(self, result: dict) -> str | None:
         """What a finished cell lacks beside its file (None: nothing)."""
         return None
 
@@ -241,7 +241,7 @@ class StudyRunsFolder(_CellStore):
     def trajectories_path(self, result: dict) -> Path:
         return self.run_folder(result) / "trajectories.npz"
 
-    def _missing(self, result: dict) -> str | None:
+    def _check_exports(self, result: dict) -> str | None:
         if (
             self.spec.keep_trajectories
             and result["status"] == "ok"

@@ -51,18 +51,18 @@ def reproduce(
             ``resume`` or ``force``) or another command's run where a paper
             run goes (without ``force``).
     """
-    whole = study_spec()
     by_part = {"sim1": sim1_iterations, "sim2": sim2_iterations}
     counts = {part: count for part, count in by_part.items() if count is not None}
-    spec = whole.narrowed(
-        only, iterations if iterations is not None else counts or None
+    shipped = study_spec()
+    names = shipped.all_run_names()
+    whole = shipped.narrowed(
+        None, iterations if iterations is not None else counts or None
     )
     return run_study(
-        spec,
+        whole,
         out,
-        lambda: StudyRunsFolder(
-            out, spec, KIND, whole.all_run_names(), force=force, resume=resume
-        ),  # fmt: skip
+        lambda: StudyRunsFolder(out, whole, KIND, names, force=force, resume=resume),
+        only=whole.narrowed(only),
         workers=workers,
         progress=progress,
         on_start=on_start,

@@ -57,20 +57,16 @@ def robustness(
             ``resume`` or ``force``) or another command's run where a cell
             goes (without ``force``).
     """
-    whole = study_spec()
-    spec = whole.narrowed(only, iterations)
+    shipped = study_spec()
+    names = shipped.all_run_names()
+    whole = shipped.narrowed(None, iterations)
     return run_study(
-        spec,
+        whole,
         out,
         lambda: StudyRunsFolder(
-            out,
-            spec,
-            KIND,
-            whole.all_run_names(),
-            OLD_FILES,
-            force=force,
-            resume=resume,
+            out, whole, KIND, names, OLD_FILES, force=force, resume=resume
         ),  # fmt: skip
+        only=whole.narrowed(only),
         workers=workers,
         progress=progress,
         on_start=on_start,

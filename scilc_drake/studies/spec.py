@@ -666,22 +666,27 @@ def _load_part(path: Path, data: dict, where: str, name=None, run=None) -> Part:
 def _check_part(part: Part, source: str) -> None:
     """Each value on the base (with set) must make a valid scenario: one line
     naming the axis and the value if not."""
+    from scilc_drake.experiments.scenarios import parse_scenario
+
+    base = parse_scenario(part.simulation, part.base_yaml, source)  # parsed once
+
+    def scenario(values):
+        cell = copy.deepcopy(base)
+        for name, value in part.settings(values).items():
+            set_field(cell, name, value)
+        cell.validate()
+        return cell
+
     first = {axis: values[0] for axis, values in part.axes.items()}
     for axis, values in part.axes.items():
         for value in values:
             try:
-                scenario_of(part.simulation, part.base_yaml,
-                            part.settings({**first, axis: value}), source)  # fmt: skip
+                scenario({**first, axis: value})
             except ValueError as error:
                 raise SweepError(
                     f"axis {axis} = {value!r}: {' '.join(str(error).split())}"
                 ) from None
-    if (
-        "seed" in part.axes
-        and not scenario_of(
-            part.simulation, part.base_yaml, part.settings(first), source
-        ).uses_seed()
-    ):
+    if "seed" in part.axes and not scenario(first).uses_seed():
         raise SweepError(
             "axis seed has no effect: the scenario's periods draw nothing at random "
             "(use periods: gaussian, or a warp)"

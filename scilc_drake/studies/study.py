@@ -35,9 +35,12 @@ def run_study(
     progress=None,
     on_start=None,
     security=None,
+    only: StudySpec | None = None,
 ) -> dict:
-    """Run the spec's cells not yet in ``out``; returns {done_before, ran, cells,
-    wall_s, where, damaged} (damaged: the cell files found damaged, re-run).
+    """Run the spec's cells not yet in ``out`` (those of ``only``, a
+    :meth:`~StudySpec.narrowed` spec, when given); returns {done_before, ran,
+    cells, wall_s, where, damaged} (damaged: the cell files found damaged,
+    re-run). The tables and the report hold every finished cell of ``spec``.
 
     Args:
         open_folder: makes the locked folder (a SweepFolder or a
@@ -68,8 +71,10 @@ def run_study(
     started = time.perf_counter()
     folder = open_folder()  # makes it (and removes it if unused)
     try:
-        tasks = tasks_of(spec)
+        tasks = tasks_of(spec if only is None else only)
         results, damaged = ({}, []) if folder.replacing else folder.done()
+        keys = {task["key"] for task in tasks}
+        damaged = [name for name in damaged if name[:20] in keys]  # re-run here
         todo = [task for task in tasks if task["key"] not in results]
         todo.sort(key=lambda task: -spec.cost(task["values"]))  # longest first
         before = len(tasks) - len(todo)
@@ -131,6 +136,7 @@ def run_sweep(
     force: bool = False,
     on_start=None,
     security=None,
+    only: StudySpec | None = None,
 ) -> dict:
     """:func:`run_study` into a sweep's folder (:class:`SweepFolder`).
 
@@ -147,6 +153,7 @@ def run_sweep(
         progress=progress,
         on_start=on_start,
         security=security,
+        only=only,
     )
 
 
