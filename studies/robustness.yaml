@@ -107,6 +107,7 @@ report:
   template: robustness.md
   file: robustness.md
   number_format: .3g
+  finished_only: true  # a run that stopped (left the joint limits) shows no metrics
   tables:
     runs:
       columns:

@@ -130,3 +130,28 @@ def test_a_value_holding_commas_is_matched_whole():
     spec = study_spec().narrowed({"disturbance": [f"none,{label}"]})
     assert {c["disturbance"] for c in spec.cells()} == {"none", label}
     assert len(spec.cells()) == 3 * 2 * 3
+
+
+def test_a_run_that_stopped_shows_no_metrics_and_says_why():
+    """As the study's first report did: a run that left the joint limits at
+    iteration 14 has no first/stays/tail (its 13 iterations are in runs.csv)."""
+    from scilc_drake.studies import report
+
+    spec = study_spec()
+    why = "iteration 14 stopped: joint 'panda_joint6' left its limits"
+    rows = [
+        {"run": "panda_stretch_noise_high", "simulation": "panda",
+         "disturbance": "noise high", "method": "stretch", "iterations": 13,
+         "iterations_to_5pct": 3, "stays_below_5pct_from": 4, "tail_ratio": 0.5,
+         "status": "failed", "message": why},
+        {"run": "panda_stretch_noise_low", "simulation": "panda",
+         "disturbance": "noise low", "method": "stretch", "iterations": 20,
+         "iterations_to_5pct": 3, "stays_below_5pct_from": None, "tail_ratio": 0.25,
+         "status": "ok", "message": ""},
+    ]  # fmt: skip
+    info = {"wall_s": 1.0, "where": "here", "cores": 2, "converged_fraction": 0.05}
+    text = report.render(report.template_text(spec), spec, rows, info)
+    assert "| panda | noise high | stretch | never | never | never | stopped |" in text
+    assert "| panda | noise low | stretch | 3 | never | 0.25 | ok |" in text
+    assert f"(Panda; the run stopped: {why});" in text
+    assert "0.25 and\nnever (Panda;" in text  # the prose's tails: low, high

@@ -48,7 +48,7 @@ def run_cell(task: dict) -> dict:
     A cell that diverges or fails is a result, not an error: the records of
     the iterations before it are kept.
     """
-    from scilc_drake.experiments.experiment import DivergenceError
+    from scilc_drake.experiments.experiment import DivergenceError, RunStoppedError
     from scilc_drake.studies.simulations import run_scenario
 
     records: list[dict] = []
@@ -61,6 +61,8 @@ def run_cell(task: dict) -> dict:
         )
     except DivergenceError as error:
         status, message = "diverged", " ".join(str(error).split())
+    except RunStoppedError as error:  # it left the joint limits, say: its words
+        status, message = "failed", " ".join(str(error).split())[:500]
     except Exception as error:  # noqa: BLE001 - a failed cell is recorded
         status = "failed"
         message = f"{type(error).__name__}: {' '.join(str(error).split())}"[:500]

@@ -204,18 +204,20 @@ def _expression(text: str) -> tuple[str, list[str]]:
     return head, filters
 
 
-def _cell(row: dict, expression: str, default: str) -> str:
+def _cell(row: dict, expression: str, default: str, finished_only=False) -> str:
     column, filters = _expression(expression)
     if column == "." or column == "":
         value = None
     elif column not in row:
         raise TemplateError(f"report template: the runs table has no {column!r}")
+    elif finished_only and column in METRICS and row["status"] != "ok":
+        return "never"  # a run that stopped reached no result
     else:
         value = row[column]
     return _filtered(value, column, filters, row, default)
 
 
-def _table(rows: list[dict], table: dict, default: str) -> str:
+def _table(rows: list[dict], table: dict, default: str, finished_only=False) -> str:
     where = table.get("rows", {})
     columns = table["columns"]
     lines = [
@@ -224,7 +226,9 @@ def _table(rows: list[dict], table: dict, default: str) -> str:
     ]
     for row in rows:
         if all(row.get(axis) == value for axis, value in where.items()):
-            cells = [_cell(row, source, default) for _, source in columns]
+            cells = [
+                _cell(row, source, default, finished_only) for _, source in columns
+            ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -234,6 +238,7 @@ def render(template: str, spec: StudySpec, rows: list[dict], info: dict) -> str:
     (each with its run's name) and ``info`` (the study's: wall_s, where, cores)."""
     report = spec.report or {}
     default = report.get("number_format", ".4g")
+    finished_only = report.get("finished_only", False)  # metrics of 'ok' runs only
     by_name = {row["run"]: row for row in rows}
 
     def fill(match) -> str:
@@ -242,7 +247,7 @@ def render(template: str, spec: StudySpec, rows: list[dict], info: dict) -> str:
             name = text.split(None, 1)[1].strip()
             if name not in report.get("tables", {}):
                 raise TemplateError(f"report template: no table {name!r} in the spec")
-            return _table(rows, report["tables"][name], default)
+            return _table(rows, report["tables"][name], default, finished_only)
         head, filters = _expression(text)
         run, _, column = head.partition(".")
         if run == "study":
@@ -251,7 +256,8 @@ def render(template: str, spec: StudySpec, rows: list[dict], info: dict) -> str:
             if run not in spec.all_run_names():
                 raise TemplateError(f"report template: the study has no run {run!r}")
             return "n/a"  # not run this time (--only)
-        return _cell(by_name[run], "|".join([column or ".", *filters]), default)
+        expression = "|".join([column or ".", *filters])
+        return _cell(by_name[run], expression, default, finished_only)
 
     return PLACEHOLDER.sub(fill, template)
 
