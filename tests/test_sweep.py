@@ -28,6 +28,7 @@ def spec_file(tmp_path, text: str, name: str = "spec.yaml") -> Path:
     return path
 
 
+ONE_SEED = "simulation: sim1\naxes:\n  seed: [0]\n"
 SMALL = """\
 simulation: sim1
 set: {iterations: 4}
@@ -94,10 +95,28 @@ def test_linspace_and_dotted_fields(tmp_path):
         ("simulation: sim1\naxes:\n  seed: [1, 1]\n", "repeats a value"),
         ("simulation: sim1\naxes:\n  human_path: [1]\n", "field of sim2"),
         ("simulation: sim1\naxes:\n  seed: [1\n", "expected ',' or ']'"),
+        (f"{ONE_SEED}files: {{a.png: {{draw: nope}}}}\n", "draw must be one of"),
+        (
+            f"{ONE_SEED}files: {{../a.png: {{draw: summaries}}}}\n",
+            "files: ../a.png is not a file name the study may write",
+        ),
+        (
+            f"{ONE_SEED}files: {{a.png: {{draw: summaries, x: 1}}}}\n",
+            "unexpected keyword argument 'x'",
+        ),
+        (
+            f"{ONE_SEED}report: {{template: nope.md}}\n",
+            "report template nope.md: No such file",
+        ),
+        (f"{ONE_SEED}report: {{template: bad.md}}\n", "the study has no run '0_1'"),
+        (f"{ONE_SEED}report: {{template: bad2.md}}\n", "runs table has no 'nope'"),
+        (f"{ONE_SEED}metrics: [tail_ratio, nope]\n", "unknown metric 'nope'"),
     ],
 )
 def test_bad_specs_are_one_line_and_exit_2(tmp_path, capsys, text, fragment):
     path = spec_file(tmp_path, text)
+    (tmp_path / "bad.md").write_text("{{ 0_1.tail_ratio }}\n")  # seed 1: not in it
+    (tmp_path / "bad2.md").write_text("{{ 0.nope }}\n")
     out = tmp_path / "out"
     code, _, err = run_cli(["sweep", path, "--out", out], capsys)
     assert code == 2

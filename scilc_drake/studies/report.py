@@ -262,13 +262,48 @@ def render(template: str, spec: StudySpec, rows: list[dict], info: dict) -> str:
     return PLACEHOLDER.sub(fill, template)
 
 
+def check_report(spec: StudySpec) -> None:
+    """The spec's report section and template are whole: every placeholder
+    names a run, a column, a table and filters the study has (rendered once on
+    empty rows). TemplateError otherwise."""
+    from scilc_drake.studies.tables import RUN_NAME_COLUMN, run_columns
+
+    report = spec.report
+    if not isinstance(report.get("template"), str):
+        raise TemplateError("report: template must name a file in studies/templates")
+    tables = report.get("tables", {})
+    for name, table in tables.items() if isinstance(tables, dict) else [(0, 0)]:
+        columns = table.get("columns") if isinstance(table, dict) else None
+        if not (
+            isinstance(columns, list)
+            and all(isinstance(c, list) and len(c) == 2 for c in columns)
+            and isinstance(table.get("rows", {}), dict)
+        ):
+            raise TemplateError(
+                f"report table {name}: columns is a list of [title, field] "
+                "and rows a mapping of axes to values"
+            )
+    empty = dict.fromkeys(run_columns(spec))
+    rows = [
+        {**empty, **values, RUN_NAME_COLUMN: spec.run_name(values), "status": "ok",
+         "message": ""}
+        for values in spec.cells()
+    ]  # fmt: skip
+    info = dict.fromkeys(["wall_s", "where", "cores", "converged_fraction"])
+    render(template_text(spec), spec, rows, info)
+
+
 def template_text(spec: StudySpec) -> str:
+    """The spec's template: a file beside the spec, else one of the package's
+    (``scilc_drake/studies/templates``)."""
     name = spec.report["template"]
-    path = TEMPLATES / name
+    beside = Path(spec.source).parent / name
+    path = beside if beside.is_file() else TEMPLATES / name
     try:
         return path.read_text()
-    except OSError as error:
-        raise TemplateError(f"report template {path}: {error.strerror}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        why = getattr(error, "strerror", None) or "not UTF-8 text"
+        raise TemplateError(f"report template {name}: {why}") from None
 
 
 # ---- the files a study writes from its runs ------------------------------------------

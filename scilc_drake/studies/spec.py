@@ -139,33 +139,8 @@ class StudySpec:
     summary_fields: tuple = ()
     report: dict | None = None
     files: dict = field(default_factory=dict)
-
-    def __init__(
-        self,
-        simulation=None,
-        base_yaml=None,
-        fixed=None,
-        axes=None,
-        keep_trajectories=False,
-        source="spec",
-        *,
-        parts=None,
-        part_axis=None,
-        metrics=RUN_METRICS,
-        summary_fields=(),
-        report=None,
-        files=None,
-    ):
-        if parts is None:
-            parts = [Part(simulation, base_yaml, dict(fixed or {}), dict(axes or {}))]
-        self.parts = parts
-        self.part_axis = part_axis
-        self.keep_trajectories = keep_trajectories
-        self.source = source
-        self.metrics = tuple(metrics)
-        self.summary_fields = tuple(summary_fields)
-        self.report = report
-        self.files = dict(files or {})
+    # the whole study's run names, kept by narrowed() (what a report may name)
+    whole_run_names: list | None = field(default=None, repr=False, compare=False)
 
     # one part: the sweep's view
     @property
@@ -268,8 +243,9 @@ class StudySpec:
 
     def all_run_names(self) -> list[str]:
         """The names of the whole study's runs (before :meth:`narrowed`)."""
-        whole = getattr(self, "_whole_run_names", None)
-        return whole if whole is not None else [self.run_name(v) for v in self.cells()]
+        if self.whole_run_names is not None:
+            return self.whole_run_names
+        return [self.run_name(values) for values in self.cells()]
 
     def cost(self, values: dict) -> float:
         """A cell's relative time (to run the longest first)."""
@@ -284,7 +260,7 @@ class StudySpec:
         ``iterations`` (an int, or {part name: int}) sets every part's (or
         those parts') iterations. SweepError naming an unknown axis or value."""
         spec = copy.deepcopy(self)
-        spec._whole_run_names = self.all_run_names()
+        spec.whole_run_names = self.all_run_names()
         for axis, texts in (only or {}).items():
             spec._keep_only(axis, texts)
         if iterations is not None:
@@ -758,13 +734,47 @@ def load_spec(path) -> StudySpec:
         part_axis=part_axis,
         keep_trajectories=keep,
         source=str(path),
-        metrics=metrics,
-        summary_fields=summary,
+        metrics=tuple(metrics),
+        summary_fields=tuple(summary),
         report=report,
         files=files,
     )
     _check_names(spec, path)
+    _check_outputs(spec, path)
     return spec
+
+
+def _check_outputs(spec: StudySpec, path: Path) -> None:
+    """The files the spec draws and its report: known drawers, their
+    arguments, file names that are the study's own, a whole template."""
+    import inspect
+
+    if not spec.files and spec.report is None:
+        return
+    from scilc_drake.studies import folders, plots, report
+
+    drawers = {**plots.STUDY_FIGURES, **report.FILE_WRITERS}
+    taken = {folders.SWEEP_FILE, folders.INVOCATIONS_FILE, *folders.TABLE_FILES,
+             folders.CELLS_FOLDER, *spec.all_run_names()}  # fmt: skip
+    for name, entry in spec.files.items():
+        where = f"{path}: files: {shorten(str(name), 40)}"
+        if not isinstance(name, str) or not RUN_NAME.fullmatch(name) or name in taken:
+            raise SweepError(f"{where} is not a file name the study may write")
+        if not isinstance(entry, dict) or entry.get("draw") not in drawers:
+            raise SweepError(f"{where}: draw must be one of {', '.join(drawers)}")
+        arguments = {k: v for k, v in entry.items() if k != "draw"}
+        try:
+            inspect.signature(drawers[entry["draw"]]).bind(None, None, **arguments)
+        except TypeError as error:
+            raise SweepError(f"{where}: {error}") from None
+    if spec.report is not None:
+        file = spec.report.get("file", "report.md")
+        if not isinstance(file, str) or not RUN_NAME.fullmatch(file):
+            raise SweepError(f"{path}: report: file must be a file name")
+        try:
+            report.check_report(spec)
+        except InputError as error:
+            raise SweepError(f"{path}: {error}") from None
 
 
 def _check_names(spec: StudySpec, path: Path) -> None:
