@@ -43,6 +43,7 @@ PACKAGES = {
             "tests/test_phase_systems.py",
             "tests/test_force_sensor.py",
             "tests/test_pin_systems.py",
+            "tests/test_pin_systems_mutants.py",
         ],
     ),
 }

@@ -110,6 +110,7 @@ class HumanPartner(WarpedPace, LeafSystem):
             self.time_ticket(),
             self._state_port.ticket(),
             self._trial_period_port.ticket(),
+            self.warp_ticket(),
         }
         self._interaction = self.DeclareCacheEntry(
             description="interaction force and its rate",
@@ -149,7 +150,11 @@ class HumanPartner(WarpedPace, LeafSystem):
             "desired_position",
             dimension,
             self._calc_desired_position,
-            {self.time_ticket(), self._trial_period_port.ticket()},
+            {
+                self.time_ticket(),
+                self._trial_period_port.ticket(),
+                self.warp_ticket(),
+            },
         )
 
     def desired_at(

@@ -53,7 +53,11 @@ class PacedSignal(WarpedPace, LeafSystem):
             "desired",
             size,
             self._calc_desired,
-            {self.time_ticket(), self._trial_period_port.ticket()},
+            {
+                self.time_ticket(),
+                self._trial_period_port.ticket(),
+                self.warp_ticket(),
+            },
         )
 
     def _calc_desired(self, context: Context, output: BasicVector) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context
+from pydrake.systems.framework import BasicVector, Context, NumericParameterIndex
 
 from scilc_drake.core.ilc import TimeWarp, Variation, padded, warp_from_parameter
 
@@ -18,6 +18,11 @@ class WarpedPace:
         self._warp_index = self.DeclareNumericParameter(
             BasicVector(np.zeros(harmonics))
         )
+
+    def warp_ticket(self):
+        """The warp parameter's ticket: what is played at the trial's pace
+        depends on it (set between trials, it must invalidate the cache)."""
+        return self.numeric_parameter_ticket(NumericParameterIndex(self._warp_index))
 
     def set_warp(self, context: Context, coefficients) -> None:
         """The running trial's warp coefficients b_k (zeros: the uniform pace)."""

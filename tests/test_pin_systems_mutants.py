@@ -1,0 +1,480 @@
+"""Kills the meaningful surviving mutants of scilc_drake/systems/ (issue 19.5).
+
+Each test evaluates a LeafSystem through its Context (fast), against values
+derived independently (closed forms, NumPy, Drake's MultibodyPlant).
+``make mutation PACKAGE=systems`` runs this file with the systems' tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import (
+    DTypeLaw,
+    LearningGrid,
+    PeriodVaryingILC,
+    PhaseAlignment,
+    StretchCompress,
+    Variation,
+)
+from scilc_drake.core.trajectories import EllipseTrajectory
+from scilc_drake.systems import force_sensor as force_sensor_module
+from scilc_drake.systems.force_sensor import ForceSensor
+from scilc_drake.systems.human import HumanPartner
+from scilc_drake.systems.learner import IterativeLearner
+from scilc_drake.systems.paced_signal import PacedSignal
+from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
+from tests.test_sim2_systems import Kh, hand_jacobian, hand_position, make_plant
+
+# ---------------------------------------------------------------- the force sensor
+
+STD = np.array([0.3, 0.1])
+BIAS = np.array([0.4, -0.25])
+
+
+def sample_now(sensor, context, force, time_s):
+    """The periodic sample the sensor takes at ``time_s`` (its discrete update)."""
+    sensor.GetInputPort("interaction_force").FixValue(context, force)
+    context.SetTime(time_s)
+    return sensor.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+
+
+def test_sensor_noise_is_the_seeded_streams_draws_times_the_std():
+    # The documented stream: default_rng([0x5345, seed, iteration]), standard
+    # normals scaled per axis; ceil(T rate) + 2 rows (one per sample time from
+    # t = 0 to t = T, and one spare). Fixing the stream fixes the studies' numbers.
+    assert force_sensor_module.SENSOR_STREAM == 0x5345
+    sensor = ForceSensor(2, STD, BIAS, 100.0)
+    context = sensor.CreateDefaultContext()
+    sensor.start_trial(context, seed=7, iteration=3, period_s=0.255)
+    rows = math.ceil(0.255 * 100.0) + 2  # 26 + 2
+    draws = np.random.default_rng([0x5345, 7, 3]).normal(size=(rows, 2))
+    np.testing.assert_array_equal(sensor.noise(context), draws * STD)
+
+
+def test_sensor_samples_force_plus_bias_plus_the_noise_of_its_sample_index():
+    sensor = ForceSensor(2, STD, BIAS, 100.0)
+    context = sensor.CreateDefaultContext()
+    sensor.start_trial(context, seed=1, iteration=1, period_s=0.05)
+    noise = sensor.noise(context)
+    assert noise.shape == (7, 2)  # ceil(5) + 2
+    force = np.array([2.0, -1.0])
+    for time_s, k in ((0.0, 0), (0.01, 1), (0.03, 3), (0.0299999, 3), (0.05, 5)):
+        held = sample_now(sensor, context, force, time_s)
+        np.testing.assert_allclose(held, force + BIAS + noise[k], rtol=1e-15)
+    # past the drawn samples (a trial longer than announced): the last row
+    for time_s in (0.06, 0.07, 1.0):
+        held = sample_now(sensor, context, force, time_s)
+        np.testing.assert_allclose(held, force + BIAS + noise[-1], rtol=1e-15)
+
+
+def test_sensor_samples_every_period_from_zero_and_at_initialization():
+    sensor = ForceSensor(2, 0.0, BIAS, 250.0)
+    timing = sensor.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert timing.period_sec() == pytest.approx(1 / 250.0, rel=1e-15)
+    assert timing.offset_sec() == 0.0
+    context = sensor.CreateDefaultContext()
+    sensor.GetInputPort("interaction_force").FixValue(context, [1.0, 2.0])
+    # the initialization event samples before the first step
+    simulator = Simulator(sensor, context)
+    simulator.Initialize()
+    np.testing.assert_allclose(
+        sensor.GetOutputPort("measured_force").Eval(context),
+        np.array([1.0, 2.0]) + BIAS,
+    )
+
+
+def test_sensor_broadcasts_a_scalar_std_and_bias_per_axis():
+    sensor = ForceSensor(3, 0.2, 0.5, 100.0)
+    np.testing.assert_array_equal(sensor.noise_std_n, [0.2, 0.2, 0.2])
+    np.testing.assert_array_equal(sensor.bias_n, [0.5, 0.5, 0.5])
+    assert sensor.rate_hz == 100.0 and isinstance(sensor.rate_hz, float)
+    assert sensor.num_continuous_states() == 3  # no low-pass: z only
+    assert ForceSensor(3, 0.2, 0.5, 100.0, 4.0).num_continuous_states() == 6
+    context = sensor.CreateDefaultContext()
+    sensor.reset(context)
+    np.testing.assert_array_equal(
+        context.get_continuous_state_vector().CopyToVector(), [0.5, 0.5, 0.5]
+    )
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (dict(rate_hz=0.0), "sensor rate_hz must be positive, got 0.0"),
+        (dict(rate_hz=-5.0), "sensor rate_hz must be positive, got -5.0"),
+        (dict(rate_hz=np.inf), "sensor rate_hz must be positive, got inf"),
+        (dict(rate_hz=np.nan), "sensor rate_hz must be positive, got nan"),
+        (dict(derivative_hz=0.0), "sensor derivative_hz must be positive, got 0.0"),
+        (dict(derivative_hz=np.inf), "sensor derivative_hz must be positive"),
+        (dict(lowpass_hz=-1.0), "sensor lowpass_hz must be >= 0, got -1.0"),
+        (dict(lowpass_hz=np.inf), "sensor lowpass_hz must be >= 0, got inf"),
+        (dict(noise_std_n=-0.1), "sensor noise_std_n must be finite and >= 0"),
+        (dict(noise_std_n=[0.1, np.inf]), "sensor noise_std_n must be finite"),
+        (dict(noise_std_n=[np.nan, 0.1]), "sensor noise_std_n must be finite"),
+    ],
+)
+def test_sensor_refuses_bad_settings_in_one_line(options, message):
+    settings = dict(noise_std_n=0.1, bias_n=0.0, rate_hz=100.0) | options
+    with pytest.raises(InputError) as raised:
+        ForceSensor(2, **settings)
+    assert str(raised.value).startswith(message)
+
+
+def test_sensor_accepts_the_edge_values():
+    # a noiseless sensor without low-pass is valid (0 is allowed for both)
+    sensor = ForceSensor(2, 0.0, 0.0, 1e-3, 0.0, 1e-3)
+    assert sensor.num_continuous_states() == 2
+
+
+# ---------------------------------------------------------------- the learner
+
+LEARNER_GRID = LearningGrid(1.0, 10)  # s = 0, 0.1, ..., 1
+
+
+def small_ilc(alignment=None, rates=(0.5,)):
+    return PeriodVaryingILC(
+        LEARNER_GRID, alignment or StretchCompress(), DTypeLaw(rates)
+    )
+
+
+def test_learner_refuses_a_phase_method_without_a_phase_signal_and_a_negative_period():
+    with pytest.raises(InputError) as raised:
+        IterativeLearner(small_ilc(PhaseAlignment()), 0.0)
+    assert str(raised.value) == "the 'phase' method needs a phase_signal input"
+    learner = IterativeLearner(small_ilc(PhaseAlignment()), 0.0, phase_signal_size=1)
+    assert learner.GetInputPort("phase_signal").size() == 1
+    with pytest.raises(InputError) as raised:
+        IterativeLearner(small_ilc(), 0.0, sample_period_s=-0.01)
+    assert str(raised.value) == "sample period must be >= 0, got -0.01"
+    IterativeLearner(small_ilc(), 0.0, sample_period_s=0.0)  # per step: valid
+
+
+def test_learner_knows_whether_its_phase_template_was_given():
+    ilc = small_ilc(PhaseAlignment())
+    template = LEARNER_GRID.points[:, None]
+    given = IterativeLearner(ilc, 0.0, phase_signal_size=1, phase_template=template)
+    assert given.phase_template_given is True
+    assert IterativeLearner(ilc, 0.0, phase_signal_size=1).phase_template_given is False
+
+
+def test_learner_periods_default_to_td_and_take_a_playback_period():
+    learner = IterativeLearner(small_ilc(), 0.0)
+    context = learner.CreateDefaultContext()
+    assert learner.trial_period(context) == 1.0 == learner.playback_period(context)
+    learner = IterativeLearner(small_ilc(), 0.0, initial_period_s=0.8)
+    context = learner.CreateDefaultContext()
+    assert learner.trial_period(context) == 0.8 == learner.playback_period(context)
+    assert learner.GetOutputPort("trial_period").Eval(context)[0] == 0.8
+    learner.set_trial_period(context, 1.2, 0.9)
+    assert (learner.trial_period(context), learner.playback_period(context)) == (
+        1.2,
+        0.9,
+    )
+    assert learner.GetOutputPort("trial_period").Eval(context)[0] == 1.2
+    learner.set_trial_period(context, 1.1)  # the playback period is T_i
+    assert learner.playback_period(context) == 1.1
+
+
+@pytest.mark.parametrize(
+    "periods, shown",
+    [
+        ((0.0, None), "0.0"),
+        ((-1.0, None), "-1.0"),
+        ((np.inf, None), "inf"),
+        ((np.nan, None), "nan"),
+        ((1.0, 0.0), "0.0"),
+        ((1.0, np.inf), "inf"),
+    ],
+)
+def test_learner_refuses_a_period_that_is_not_positive(periods, shown):
+    learner = IterativeLearner(small_ilc(), 0.0)
+    context = learner.CreateDefaultContext()
+    with pytest.raises(InputError) as raised:
+        learner.set_trial_period(context, *periods)
+    assert str(raised.value) == f"trial period must be positive, got {shown}"
+
+
+def test_learner_state_round_trips_and_refuses_a_wrong_shape_or_non_finite_signal():
+    ilc = small_ilc()
+    learner = IterativeLearner(ilc, np.zeros((11, 2)))
+    context = learner.CreateDefaultContext()
+    state = ilc.initial_state(
+        np.column_stack([LEARNER_GRID.points, -LEARNER_GRID.points])
+    )
+    learner.set_learning_state(context, state)
+    np.testing.assert_array_equal(
+        learner.learning_state(context).signal_history, state.signal_history
+    )
+    context.SetTime(0.5)  # s = 0.5 at T_i = Td
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal").Eval(context), [0.5, -0.5]
+    )
+    wrong = ilc.initial_state(np.zeros((11, 3)))
+    with pytest.raises(InputError) as raised:
+        learner.set_learning_state(context, wrong)
+    assert str(raised.value) == (
+        "learning state has shape (1, 11, 3), the learner (1, 11, 2)"
+    )
+    bad = ilc.initial_state(np.full((11, 2), np.nan))
+    with pytest.raises(RuntimeError, match="the learned signal is not finite"):
+        learner.set_learning_state(context, bad)
+
+
+def test_learner_signal_with_derivatives_stacks_value_rate_and_acceleration():
+    # u(s) = (s^2, s^3) on s = Td t / T_i (stretch), T_i = 0.8: ds/dt = 1.25
+    points = LEARNER_GRID.points
+    learner = IterativeLearner(small_ilc(), np.column_stack([points**2, points**3]))
+    context = learner.CreateDefaultContext()
+    learner.set_trial_period(context, 0.8)
+    context.SetTime(0.4)  # s = 0.5
+    r = 1.25
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal_with_derivatives").Eval(context),
+        [0.25, 0.125, r * 1.0, r * 0.75, r**2 * 2.0, r**2 * 3.0],
+        rtol=1e-9,
+        atol=2e-3,  # the spline of s^3 on a 0.1 grid: its acceleration is near
+    )
+    # played at the playback period, not at T_i
+    learner.set_trial_period(context, 2.0, 0.8)
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal").Eval(context), [0.25, 0.125], rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        learner.played_signal(context, [0.4]), [[0.25, 0.125]], rtol=1e-9
+    )
+
+
+def learner_trial(learner, period_s, value=2.0, playback_period_s=None):
+    """The learner alone, its learning signal fixed at ``value``, for one trial."""
+    simulator = Simulator(learner)
+    context = simulator.get_mutable_context()
+    learner.GetInputPort("learning_signal").FixValue(context, [value])
+    learner.start_trial(context, period_s, playback_period_s)
+    simulator.Initialize()
+    simulator.AdvanceTo(period_s)
+    return simulator, context
+
+
+def test_learner_samples_every_period_from_zero_and_learns_from_the_trial():
+    ilc = small_ilc(rates=(0.5,))
+    learner = IterativeLearner(ilc, 1.0, sample_period_s=0.25)
+    simulator, context = learner_trial(learner, 1.0, value=2.0)
+    times, values = learner.trial_samples(context)
+    assert times[0] == 0.0
+    np.testing.assert_allclose(np.diff(times), 0.25)
+    assert times[-1] >= 0.75 - 1e-12
+    np.testing.assert_array_equal(values, 2.0)
+    assert values.shape == (times.size, 1)
+    learner.ExecuteForcedEvents(context, publish=False)
+    # a constant error e = 2 has e' = 0: the D-type term is 0 and the P... the
+    # law is the core's; the learner gives it the samples, the end one at T_i
+    state = learner.learning_state(context)
+    expected = ilc.update(
+        ilc.initial_state(1.0), np.arange(5) * 0.25, np.full((5, 1), 2.0), 1.0
+    )
+    np.testing.assert_allclose(state.next_signal, expected.next_signal, atol=1e-12)
+    assert state.iteration == 1
+    assert learner.trial_samples(context)[0].size == 0  # cleared
+
+
+def test_learner_refuses_to_learn_at_another_time_than_the_trial_period():
+    learner = IterativeLearner(small_ilc(), 1.0, sample_period_s=0.25)
+    simulator, context = learner_trial(learner, 1.0)
+    learner.set_trial_period(context, 1.0 + 2e-6)  # off by 2e-6 T
+    with pytest.raises(RuntimeError) as raised:
+        learner.ExecuteForcedEvents(context, publish=False)
+    assert str(raised.value) == (
+        "learning at t = 1.0 s but the trial period is 1.000002 s"
+    )
+    learner = IterativeLearner(small_ilc(), 1.0, sample_period_s=0.25)
+    simulator, context = learner_trial(learner, 1.0)
+    learner.set_trial_period(context, 1.0 + 5e-7)  # within 1e-6 T: learns
+    learner.ExecuteForcedEvents(context, publish=False)
+    assert learner.learning_state(context).iteration == 1
+
+
+def test_learner_start_trial_clears_the_log():
+    learner = IterativeLearner(small_ilc(), 1.0, sample_period_s=0.25)
+    simulator, context = learner_trial(learner, 1.0)
+    assert learner.trial_samples(context)[0].size > 0
+    learner.start_trial(context, 0.9, 0.7)
+    assert learner.trial_samples(context)[0].size == 0
+    assert (learner.trial_period(context), learner.playback_period(context)) == (
+        0.9,
+        0.7,
+    )
+
+
+# ------------------------------------------------- the paced signal, the warp
+
+
+def paced(variation, harmonics=3, size=1):
+    def signal(task_time):  # y_d(t) = t: reads the task time
+        return np.full(size, task_time)
+
+    return PacedSignal(signal, size, 10.0, variation, harmonics)
+
+
+def test_paced_signal_follows_the_trials_warp_in_closed_form():
+    # s(t) = Td (x + sum b_k sin(k pi x) / (k pi)), x = t / T_i
+    system = paced(Variation.WARP)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("trial_period").FixValue(context, [8.0])
+    context.SetTime(2.0)  # x = 1/4
+    # no warp set: the uniform pace, Td t / T_i
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(2.5)
+    system.set_warp(context, [0.3, -0.2])  # padded to 3 coefficients
+    np.testing.assert_array_equal(
+        context.get_numeric_parameter(0).get_value(), [0.3, -0.2, 0.0]
+    )
+    x = 0.25
+    expected = 10.0 * (
+        x
+        + 0.3 * math.sin(math.pi * x) / math.pi
+        - 0.2 * math.sin(2 * math.pi * x) / (2 * math.pi)
+    )
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(
+        expected, rel=1e-14
+    )
+    warp = system.warp(context, 8.0)
+    assert (warp.desired_period_s, warp.period_s) == (10.0, 8.0)
+    assert warp.coefficients == (0.3, -0.2, 0.0)
+
+
+def test_paced_signal_ignores_a_warp_unless_its_variation_is_warp():
+    for variation, expected in ((Variation.SPEED, 2.5), (Variation.TRUNCATION, 2.0)):
+        system = paced(variation)
+        context = system.CreateDefaultContext()
+        system.GetInputPort("trial_period").FixValue(context, [8.0])
+        system.set_warp(context, [0.3])
+        assert system.warp(context, 8.0) is None
+        context.SetTime(2.0)
+        assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(
+            expected
+        )
+
+
+def test_paced_signal_sizes_and_harmonics():
+    system = paced(Variation.WARP, harmonics=5, size=2)
+    assert system.GetOutputPort("desired").size() == 2
+    assert system.GetInputPort("trial_period").size() == 1
+    context = system.CreateDefaultContext()
+    np.testing.assert_array_equal(
+        context.get_numeric_parameter(0).get_value(), [0.0] * 5
+    )
+    system.GetInputPort("trial_period").FixValue(context, [10.0])
+    context.SetTime(3.0)
+    np.testing.assert_allclose(
+        system.GetOutputPort("desired").Eval(context), [3.0, 3.0]
+    )
+    assert (
+        paced(Variation.WARP).CreateDefaultContext().get_numeric_parameter(0).size()
+        == 3
+    )
+
+
+def test_paced_signal_depends_on_time_and_the_trial_period_only():
+    # its output is cached on time and T_i: a new time or period is seen
+    system = paced(Variation.SPEED)
+    context = system.CreateDefaultContext()
+    port = system.GetInputPort("trial_period")
+    port.FixValue(context, [10.0])
+    context.SetTime(1.0)
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(1.0)
+    context.SetTime(4.0)
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(4.0)
+    port.FixValue(context, [5.0])
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(8.0)
+
+
+# ---------------------------------------------------------------- the scalar plant
+
+
+def test_scalar_plant_is_eq15_with_its_own_coefficients_and_x0():
+    a, b, B, C, x0 = 0.3, -1.1, 4.0, 2.5, 0.4
+    plant = ScalarNonlinearPlant(a, b, B, C, x0)
+    assert (plant.sin_coefficient, plant.cos_coefficient) == (a, b)
+    assert (plant.input_gain, plant.output_gain, plant.initial_state) == (B, C, x0)
+    context = plant.CreateDefaultContext()
+    assert context.get_continuous_state_vector().CopyToVector().tolist() == [x0]
+    plant.GetInputPort("input").FixValue(context, [0.7])
+    assert plant.EvalTimeDerivatives(context).CopyToVector()[0] == pytest.approx(
+        a * math.sin(x0) + b * math.cos(x0) + B * 0.7, rel=1e-15
+    )
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(C * x0)
+    assert plant.GetOutputPort("state").Eval(context)[0] == x0
+    x = np.array([0.0, 1.0, -2.0])
+    np.testing.assert_allclose(plant.drift(x), a * np.sin(x) + b * np.cos(x))
+
+
+def test_scalar_plant_defaults_are_the_papers():
+    plant = ScalarNonlinearPlant()
+    assert (plant.sin_coefficient, plant.cos_coefficient) == (0.5, 0.8)
+    assert (plant.input_gain, plant.output_gain, plant.initial_state) == (
+        12.0,
+        0.05,
+        0.0,
+    )
+    assert all(
+        isinstance(v, float)
+        for v in (
+            plant.sin_coefficient,
+            plant.cos_coefficient,
+            plant.input_gain,
+            plant.output_gain,
+            plant.initial_state,
+        )
+    )
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState([1.0])  # the output follows the state (its ticket)
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(0.05)
+    context.SetContinuousState([2.0])
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(0.1)
+
+
+# ---------------------------------------------------------------- the human
+
+
+def human_at(variation=Variation.WARP, time_s=2.0, period_s=8.0, **options):
+    _, plant, end_effector = make_plant()
+    path = EllipseTrajectory((0.4, 0.0), (0.2, 0.2), 0.2 * np.pi)
+    human = HumanPartner(plant, end_effector, Kh, path, 10.0, variation, **options)
+    context = human.CreateDefaultContext()
+    context.SetTime(time_s)
+    q, v = np.array([0.3, 0.5]), np.array([0.1, -0.2])
+    human.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
+    human.GetInputPort("trial_period").FixValue(context, [period_s])
+    return human, context, path, q, v
+
+
+def test_human_follows_the_warp_set_after_an_evaluation():
+    # s(t) = Td (x + b sin(pi x) / pi), ds/dt = (Td / T_i)(1 + b cos(pi x)), x = t / T_i.
+    # The warp is a parameter: setting it must invalidate what the ports cached.
+    human, context, path, q, v = human_at()
+    human.GetOutputPort("interaction_force").Eval(context)  # cached, no warp
+    human.GetOutputPort("desired_position").Eval(context)
+    human.set_warp(context, [0.4])
+    x = 2.0 / 8.0
+    s = 10.0 * (x + 0.4 * math.sin(math.pi * x) / math.pi)
+    rate = 10.0 / 8.0 * (1 + 0.4 * math.cos(math.pi * x))
+    X_h = np.asarray(path.position(s))
+    Xdot_h = rate * np.asarray(path.velocity(s))
+    np.testing.assert_allclose(
+        human.GetOutputPort("desired_position").Eval(context), X_h, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        human.GetOutputPort("interaction_force").Eval(context),
+        -Kh @ (hand_position(q) - X_h),
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        human.GetOutputPort("interaction_force_rate").Eval(context),
+        -Kh @ (hand_jacobian(q) @ v - Xdot_h),
+        atol=1e-12,
+    )
