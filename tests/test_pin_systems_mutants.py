@@ -17,6 +17,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
     DTypeLaw,
     LearningGrid,
+    OnlinePhaseEstimator,
     PeriodVaryingILC,
     PhaseAlignment,
     StretchCompress,
@@ -24,10 +25,13 @@ from scilc_drake.core.ilc import (
 )
 from scilc_drake.core.trajectories import EllipseTrajectory
 from scilc_drake.systems import force_sensor as force_sensor_module
+from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
+from scilc_drake.systems.impedance import ImpedanceController, solve_2x2
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
+from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
 from tests.test_sim2_systems import Kh, hand_jacobian, hand_position, make_plant
 
@@ -478,3 +482,201 @@ def test_human_follows_the_warp_set_after_an_evaluation():
         -Kh @ (hand_jacobian(q) @ v - Xdot_h),
         atol=1e-12,
     )
+
+
+# ---------------------------------------------------------------- the phase estimator
+
+PHASE_GRID = LearningGrid(10.0, 1000)
+
+
+def phase_now(estimator, context, time_s):
+    context.SetTime(time_s)
+    return estimator.GetOutputPort("phase").Eval(context).copy()
+
+
+def test_phase_estimator_updates_every_period_from_one_period_on():
+    estimator = PhaseEstimator(PHASE_GRID, 1, update_period_s=0.02)
+    timing = estimator.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (timing.period_sec(), timing.offset_sec()) == (0.02, 0.02)
+    assert estimator.update_period_s == 0.02
+    default = PhaseEstimator(PHASE_GRID, 1)
+    assert default.update_period_s == OnlinePhaseEstimator.update_period_s == 0.01
+    timing = default.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (timing.period_sec(), timing.offset_sec()) == (0.01, 0.01)
+    assert estimator.GetInputPort("measurement").size() == 1
+    assert PhaseEstimator(PHASE_GRID, 3).GetInputPort("measurement").size() == 3
+
+
+def test_phase_estimator_without_a_template_runs_at_the_nominal_rate_to_td():
+    estimator = PhaseEstimator(PHASE_GRID, 1, update_period_s=0.5)
+    context = estimator.CreateDefaultContext()
+    estimator.GetInputPort("measurement").FixValue(context, [0.0])
+    estimator.start_trial(context, nominal_period_s=8.0)
+    rate = 10.0 / 8.0
+    np.testing.assert_array_equal(
+        context.get_discrete_state(0).value(), [0.0, rate, rate, 0.0, 0.0, rate]
+    )
+    # linear between updates: sigma = rate t
+    np.testing.assert_allclose(phase_now(estimator, context, 0.3), [0.3 * rate, rate])
+    # an update at t = 4: sigma = 0 + rate dt (state), played = rate t
+    context.SetTime(4.0)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(update, [0.5 * rate, rate, rate, 4.0, 5.0, rate])
+    # past Td: held at Td, rate 0 (the played phase reaches Td at t = 8)
+    np.testing.assert_allclose(phase_now(estimator, context, 8.0), [10.0, 0.0])
+    np.testing.assert_allclose(phase_now(estimator, context, 9.0), [10.0, 0.0])
+    context.SetDiscreteState(0, [9.9, rate, rate, 8.0, 10.0, rate])
+    context.SetTime(8.5)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    # sigma capped at Td; the played phase is Td: its rate is 0
+    np.testing.assert_allclose(update, [10.0, rate, rate, 8.5, 10.0, 0.0])
+    context.SetDiscreteState(0, [2.0, rate, rate, 1.0, 9.0, 1.5])
+    context.SetTime(1.4)  # played = 9 + 1.5 * 0.4 = 9.6 < Td
+    np.testing.assert_allclose(phase_now(estimator, context, 1.4), [9.6, 1.5])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(update, [2.0 + 0.5 * rate, rate, rate, 1.4, 9.6, rate])
+
+
+def test_phase_estimator_with_a_template_steps_the_core_estimator():
+    template = np.column_stack([np.sin(0.3 * PHASE_GRID.points), PHASE_GRID.points])
+    options = dict(update_period_s=0.01, alpha=0.4)
+    estimator = PhaseEstimator(PHASE_GRID, 2, **options)
+    context = estimator.CreateDefaultContext()
+    estimator.start_trial(context, 9.0, template)
+    core = OnlinePhaseEstimator(PHASE_GRID, template, **options)
+    measurement = np.array([np.sin(0.3 * 2.04), 2.04])
+    estimator.GetInputPort("measurement").FixValue(context, measurement)
+    state = (2.0, 1.1, 10.0 / 9.0)
+    context.SetDiscreteState(0, [*state, 1.99, 1.98, 1.2])
+    context.SetTime(2.0)
+    played = 1.98 + 1.2 * 0.01
+    expected_state = core.step(state, measurement)
+    expected_rate = core.played_rate(expected_state, played)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(
+        update, [*expected_state, 2.0, played, expected_rate], rtol=1e-12
+    )
+    assert expected_state != state  # the measurement moved it
+    # a new trial without a template forgets the estimator
+    estimator.start_trial(context, 9.0)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    rate = 10.0 / 9.0
+    np.testing.assert_allclose(update, [0.01 * rate, rate, rate, 2.0, 2.0 * rate, rate])
+
+
+def test_human_target_estimate_is_the_position_plus_the_compliance_times_the_force():
+    _, plant, end_effector = make_plant()
+    kinematics = ArmKinematics(plant, end_effector)
+    stiffness = np.array([[0.3, 0.05], [0.05, 0.2]])
+    system = HumanTargetEstimate(kinematics, stiffness)
+    context = system.CreateDefaultContext()
+    q, v = np.array([0.3, 0.5]), np.array([0.1, -0.2])
+    force = np.array([0.7, -0.4])
+    system.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
+    system.GetInputPort("interaction_force").FixValue(context, force)
+    np.testing.assert_allclose(
+        system.GetOutputPort("human_target").Eval(context),
+        hand_position(q) + np.linalg.solve(stiffness, force),
+        atol=1e-12,
+    )
+
+
+# ---------------------------------------------------------------- the impedance controller
+
+KP_GOOD, KV_GOOD = np.diag([20.0, 30.0]), np.diag([6.8, 7.5])
+
+
+def controller(**options):
+    _, plant, end_effector = make_plant()
+    settings = dict(stiffness=KP_GOOD, damping=KV_GOOD) | options
+    return ImpedanceController(plant, end_effector, **settings)
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (
+            dict(stiffness=np.eye(3)),
+            "impedance stiffness must be 2 x 2 for the xz task, got (3, 3)",
+        ),
+        (
+            dict(damping=np.eye(3)),
+            "impedance damping must be 2 x 2 for the xz task, got (3, 3)",
+        ),
+        (
+            dict(stiffness=np.diag([1.0, 0.0])),
+            "impedance stiffness must be positive definite",
+        ),
+        (
+            dict(damping=np.diag([1.0, -1.0])),
+            "impedance damping must be positive definite",
+        ),
+        (dict(constraint_rate=0.0), "constraint rate must be positive, got 0.0"),
+        (dict(constraint_rate=-1.0), "constraint rate must be positive, got -1.0"),
+        (dict(holding_rate=0.0), "holding_rate must be in (0, constraint_rate]"),
+        (dict(holding_rate=100.5), "holding_rate must be in (0, constraint_rate]"),
+        (dict(settle_time_s=0.0), "settle_time_s must be positive, got 0.0"),
+        (dict(posture_stiffness=-1.0), "posture_stiffness must be >= 0, got -1.0"),
+        (dict(posture_stiffness=np.inf), "posture_stiffness must be >= 0, got inf"),
+        (dict(posture_damping=-0.5), "posture_damping must be >= 0, got -0.5"),
+        (dict(posture_damping=np.nan), "posture_damping must be >= 0, got nan"),
+    ],
+)
+def test_impedance_controller_refuses_bad_settings_in_one_line(options, message):
+    with pytest.raises(InputError) as raised:
+        controller(**options)
+    assert str(raised.value) == message
+
+
+def test_impedance_controller_accepts_its_edge_values_and_keeps_them_as_floats():
+    # the symmetric part decides definiteness; holding == constraint is valid
+    skew = np.array([[2.0, 3.0], [-3.0, 2.0]])  # x^T A x = 2 |x|^2 > 0
+    system = controller(
+        stiffness=skew,
+        constraint_rate=50,
+        holding_rate=50,
+        settle_time_s=1e-3,
+        posture_stiffness=0,
+        posture_damping=0,
+    )
+    assert (system.constraint_rate, system.holding_rate) == (50.0, 50.0)
+    assert (system.posture_stiffness, system.posture_damping) == (0.0, 0.0)
+    assert isinstance(system.constraint_rate, float)
+    assert isinstance(system.holding_rate, float)
+    assert isinstance(system.settle_time_s, float)
+    default = controller()
+    assert default.constraint_rate == 100.0 == default.holding_rate
+    assert default.settle_time_s == 0.1
+    assert (default.posture_stiffness, default.posture_damping) == (25.0, 10.0)
+    assert default.GetInputPort("reference").size() == 6
+    assert default.GetOutputPort("generalized_force").size() == 2
+
+
+def test_impedance_rate_fades_from_the_constraint_to_the_holding_rate():
+    system = controller(constraint_rate=80.0, holding_rate=8.0, settle_time_s=0.2)
+    for t in (0.0, 0.2, 0.5, 3.0):
+        assert system.rate_at(t) == pytest.approx(
+            8.0 + 72.0 * math.exp(-t / 0.2), rel=1e-15
+        )
+    assert controller(constraint_rate=30.0).rate_at(5.0) == 30.0
+
+
+def test_impedance_nominal_posture_is_checked_and_kept():
+    system = controller()
+    context = system.CreateDefaultContext()
+    system.set_nominal_posture(context, [0.1, -0.2])
+    np.testing.assert_array_equal(
+        context.get_numeric_parameter(0).get_value(), [0.1, -0.2]
+    )
+    for bad in ([0.1], [0.1, np.nan], [0.1, 0.2, 0.3]):
+        with pytest.raises(InputError) as raised:
+            system.set_nominal_posture(context, bad)
+        assert str(raised.value) == "nominal posture must be 2 finite values"
+
+
+def test_solve_2x2_is_cramers_rule_and_refuses_a_singular_matrix():
+    A = [[2.0, -1.0], [0.5, 3.0]]
+    b = [1.0, -2.0]
+    np.testing.assert_allclose(solve_2x2(A, b), np.linalg.solve(A, b), rtol=1e-15)
+    with pytest.raises(ValueError, match=r"singular configuration \(det J = 0\)"):
+        solve_2x2([[1.0, 2.0], [2.0, 4.0]], b)
