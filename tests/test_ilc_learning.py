@@ -10,6 +10,7 @@ from scilc_drake.core.ilc import (
     ImpedanceInverseLaw,
     LearningGrid,
     PeriodVaryingILC,
+    Playback,
     StretchCompress,
     ZeroFill,
     convergence_bound,
@@ -225,7 +226,9 @@ def test_a_signal_played_at_a_predicted_period_is_learned_as_played():
     times = np.linspace(0.0, 9.0, 50)
     zero_error = np.zeros(50)
     meant = ilc.update(state, times, zero_error, 9.0)
-    as_played = ilc.update(state, times, zero_error, 9.0, played_period_s=10.0)
+    as_played = ilc.update(
+        state, times, zero_error, 9.0, played=Playback(period_s=10.0)
+    )
     np.testing.assert_allclose(meant.next_signal[:, 0], u, atol=1e-12)  # beta e = 0
     np.testing.assert_allclose(as_played.next_signal[:, 0], 0.9 * u, atol=1e-9)  # m = 0
 

@@ -19,6 +19,7 @@ from scilc_drake.core.ilc import (
     OnlinePhaseEstimator,
     PeriodVaryingILC,
     PhaseAlignment,
+    Playback,
     StretchCompress,
     TimeWarp,
     Variation,
@@ -312,7 +313,7 @@ def test_where_a_short_trial_has_no_data_phi_averages_the_signal_it_meant():
     state = ilc.initial_state(2.0 + s / 10.0)
     times = np.linspace(0.0, 6.0, 301)
     updated = ilc.update(
-        state, times, 0.0 * times, 6.0, played_signal=5.0 - times
+        state, times, 0.0 * times, 6.0, played=Playback(signal=5.0 - times)
     ).next_signal[:, 0]
     short = s <= 6.0
     np.testing.assert_allclose(updated[short], 5.0 - s[short], atol=1e-12)
@@ -873,7 +874,9 @@ def test_with_m_1_the_played_signal_replaces_only_the_newest():
     ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5, 0.5)))
     state = ilc.initial_state(2.0)
     times = np.linspace(0.0, 10.0, 101)
-    updated = ilc.update(state, times, 0 * times, 10.0, played_signal=4.0 + 0 * times)
+    updated = ilc.update(
+        state, times, 0 * times, 10.0, played=Playback(signal=4.0 + 0 * times)
+    )
     assert updated.signal_history.shape == (2, 1001, 1)
     np.testing.assert_allclose(updated.next_signal, 3.0, atol=1e-12)
     np.testing.assert_allclose(updated.signal_history[1], 4.0, atol=1e-12)
@@ -967,7 +970,8 @@ def test_a_constant_coordinate_of_a_large_value_does_not_steer_the_phase():
 def pair_signal(times_before, pair_time, gap, end):
     """Samples of a signal that is 0 then 1 from ``pair_time``: the change as a
     pair of samples ``gap`` apart, (pair_time, 0) and (pair_time + gap, 1)."""
-    after = np.linspace(pair_time + 1.0, end, 5)
+    # few samples next to the end: the one before it is near the pair
+    after = np.array([pair_time + min(1.0, (end - pair_time) / 2), end])
     times = np.concatenate([times_before, [pair_time, pair_time + gap], after])
     values = np.concatenate([0 * times_before, [0.0, 1.0], 1 + 0 * after])
     return times, values[:, None]
@@ -990,9 +994,9 @@ def pair_signal(times_before, pair_time, gap, end):
 def test_samples_closer_than_1e_9_of_the_trial_are_merged(before, gap, end, merged):
     """Merged, the pair is its later sample: the value at the pair's first
     time is 1; kept, the spline passes through (pair time, 0)."""
-    pair_time = before[-1] + 0.3 * (end - before[-1]) * (0.5 if end > 50 else 1)
+    pair_time = before[-1] + (0.3 if end > 50 else 0.3 * (end - before[-1]))
     times, values = pair_signal(before, pair_time, gap, end)
-    times = np.sort(times)
+    assert np.all(np.diff(times) > 0) and times[-1] == end
     at_pair = resample_trial([pair_time], times, values)[0, 0]
     if merged:
         assert at_pair == pytest.approx(1.0, abs=1e-6)
@@ -1050,6 +1054,9 @@ def test_the_band_limits_how_far_dtw_goes_from_the_diagonal(dim):
 
     assert deviation(1.0) == pytest.approx(0.9 / np.pi, abs=0.005)
     assert deviation(0.2) < 0.2
+    # the narrowest band is 2 (dtaidistance: within window - 1 = 1 sample of
+    # the diagonal), whatever the fraction: the fit stays within ~1 sample
+    assert 0.5e-3 < deviation(1e-4) < 1.5e-3
     follows = PhaseAlignment(harmonics=3, band_fraction=1.0).trial_timing(
         GRID, template, times, signal, 10.0
     )
@@ -1142,6 +1149,13 @@ def test_the_window_is_searched_on_both_sides_of_the_prediction_only():
     estimator = OnlinePhaseEstimator(GRID, np.minimum(s, 10.0 - s), prior_std_s=1e6)
     assert estimator.nearest_phase(3.0, 7.1) == pytest.approx(7.0, abs=1e-9)
     assert estimator.nearest_phase(3.0, 2.9) == pytest.approx(3.0, abs=1e-9)
+    # a slower way back (5 - 0.9 (s - 5)): 2.0 is at s = 2 only; in the
+    # window [6.6, 7.6] around 7.1 the nearest is its end, 7.6
+    slower = OnlinePhaseEstimator(
+        GRID, np.where(s <= 5.0, s, 5.0 - 0.9 * (s - 5.0)), prior_std_s=1e6
+    )
+    assert slower.nearest_phase(2.0, 7.1) == pytest.approx(7.6, abs=1e-9)
+    assert slower.nearest_phase(2.0, 2.3) == pytest.approx(2.0, abs=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -1149,12 +1163,14 @@ def test_the_window_is_searched_on_both_sides_of_the_prediction_only():
     [
         # past the end (window [20.5, 21.5] outside the grid): the last two points
         (9.99, 21.0, 9.99),
+        (9.98, 21.0, 9.99),
         (10.0, 21.0, 10.0),
         # the window's low edge on the last point: the last two points
         (9.99, 10.5, 9.99),
         # before the start: the first two points
         (0.01, -5.0, 0.01),
         (0.0, -5.0, 0.0),
+        (0.02, -5.0, 0.01),
     ],
 )
 def test_a_prediction_off_the_grid_searches_its_nearest_two_points(
@@ -1163,3 +1179,13 @@ def test_a_prediction_off_the_grid_searches_its_nearest_two_points(
     assert wide().nearest_phase(measurement, around) == pytest.approx(
         expected, abs=1e-9
     )
+
+
+def test_the_q_filter_pads_the_signals_ends():
+    """Regression pin (measured, not derived): a ramp through the Q-filter
+    (1 Hz) keeps its first 50 samples within 0.061 of it with filtfilt's odd
+    padding of 3 x (filter order + 1) = 9 samples (0.169 without padding)."""
+    s = GRID.points
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((1.0,)), 1.0)
+    updated = ilc.update(ilc.initial_state(3.0 * s), s, 0 * s, 10.0).next_signal
+    assert np.abs(updated[:50, 0] - 3.0 * s[:50]).max() < 0.07

@@ -19,6 +19,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
     LearningState,
     PeriodVaryingILC,
+    Playback,
     evaluate_spline_derivatives,
     play_at,
     spline_coefficients,
@@ -347,9 +348,10 @@ class IterativeLearner(LeafSystem):
             times,
             values,
             period_s,
-            self.playback_period(context),  # what was played, if not T_i
             phase_signal=phase_signal,
-            played_signal=played,
+            # what was played: at the playback period (T_i or a prediction),
+            # sampled when played at the online phase estimate
+            played=Playback(self.playback_period(context), played),
         )  # eq. (23) / (27)
         state.get_mutable_abstract_state(self._learned_index).set_value(
             self._learned(new_state)

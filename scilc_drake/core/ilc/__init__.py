@@ -15,6 +15,7 @@ from scilc_drake.core.ilc.laws import (
 from scilc_drake.core.ilc.learning import (
     LearningState,
     PeriodVaryingILC,
+    Playback,
     check_filter_cutoff,
     convergence_bound,
     grid_derivative,
@@ -68,6 +69,7 @@ __all__ = [
     "OnlinePhaseEstimator",
     "PhaseAlignment",
     "PeriodVaryingILC",
+    "Playback",
     "StretchCompress",
     "TABLE_I_EVEN_PERIODS_S",
     "TimeWarp",

@@ -195,6 +195,22 @@ class Law(Protocol):
 
 
 @dataclass(frozen=True)
+class Playback:
+    """How a trial's signal was played when not as meant (at T_i, mapped by the
+    alignment); :meth:`PeriodVaryingILC.update` averages what was played.
+
+    Attributes:
+        period_s: the period it was played at, when the robot did not know T_i
+            (a prediction); None: T_i.
+        signal: what it played, at the trial's sample times (the online phase
+            estimate plays the signal at its own phase); None: not sampled.
+    """
+
+    period_s: float | None = None
+    signal: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
 class PeriodVaryingILC:
     """ILC for trials of varying length: grid + alignment + law.
 
@@ -303,9 +319,9 @@ class PeriodVaryingILC:
         trial_time_s: np.ndarray,
         trial_signal: np.ndarray,
         period_s: float,
-        played_period_s: float | None = None,
+        *,
         phase_signal: np.ndarray | None = None,
-        played_signal: np.ndarray | None = None,
+        played: Playback | None = None,
     ) -> LearningState:
         """One learning step, eq. (23): trial i's samples -> the signal of trial i+1.
 
@@ -314,39 +330,19 @@ class PeriodVaryingILC:
             trial_time_s: trial i's sample times on [0, Ti], increasing.
             trial_signal: the learning signal at those times, (n,) or (n, dim).
             period_s: Ti.
-            played_period_s: the period trial i's signal was played at, when the
-                robot did not know Ti (a prediction). Phi then averages the
-                signal *as it was played*, put on the grid by Ti like the
-                learning term, instead of the one that was meant: the learning
-                term measures the error of what was played.
             phase_signal: the trial's phase signal at ``trial_time_s`` (see
                 :mod:`scilc_drake.core.ilc.phase`): needed by the ``phase`` method,
                 and gives the template when the state has none.
-            played_signal: what the trial actually played, at ``trial_time_s``
-                (the online phase estimate plays the signal at its own phase);
-                Phi averages it, put on the grid by the trial's timing.
+            played: how the trial's signal was played when not as meant (at a
+                predicted period, or sampled as played): Phi averages the
+                signal as played (:meth:`played_on_grid`).
         """
         state, timing = self.trial_timing(state, trial_time_s, phase_signal, period_s)
-        played = None
-        if played_signal is not None:
-            played, valid = self.alignment.to_grid(
-                self.grid, trial_time_s, played_signal, timing
-            )
-            played = np.array(played, dtype=float).reshape(state.next_signal.shape)
-            played[~valid] = state.next_signal[~valid]
-        elif (
-            played_period_s is not None and played_period_s != period_s
-        ) or _nonuniform(timing) is not None:
-            played = self.as_played(
-                state.next_signal,
-                timing,
-                period_s if played_period_s is None else played_period_s,
-            )
-        if played is not None:
-            state = replace(
-                state,
-                signal_history=np.concatenate([played[None], state.signal_history[1:]]),
-            )
+        averaged = self.played_on_grid(state, trial_time_s, timing, period_s, played)
+        state = replace(
+            state,
+            signal_history=np.concatenate([averaged[None], state.signal_history[1:]]),
+        )
         term = self.learning_term(trial_time_s, trial_signal, timing)
         if term.shape != state.term_history.shape[1:]:
             raise ValueError(
@@ -369,6 +365,41 @@ class PeriodVaryingILC:
             term_history=term_history,
             iteration=state.iteration + 1,
         )
+
+    def played_on_grid(
+        self,
+        state: LearningState,
+        trial_time_s: np.ndarray,
+        timing: TrialTiming,
+        period_s: float,
+        played: Playback | None = None,
+    ) -> np.ndarray:
+        """What Phi averages for trial i: its signal as it was played, on the grid
+        by the trial's timing (T_i or the phase map it followed), as the learning
+        term is; the signal meant where the trial has no data. Three cases:
+
+        - ``played.signal``, what the trial played at its sample times (the
+          online phase estimate plays the signal at its own phase): put on the
+          grid like the learning signal;
+        - played at another period than T_i (``played.period_s``, a
+          prediction), or the trial followed a non-uniform phase map: the
+          meant signal as that playback maps it (:meth:`as_played`);
+        - otherwise the signal meant (the paper's case).
+        """
+        meant = state.next_signal
+        if played is not None and played.signal is not None:
+            on_grid, valid = self.alignment.to_grid(
+                self.grid, trial_time_s, played.signal, timing
+            )
+            on_grid = np.array(on_grid, dtype=float).reshape(meant.shape)
+            on_grid[~valid] = meant[~valid]
+            return on_grid
+        played_period_s = (
+            period_s if played is None or played.period_s is None else played.period_s
+        )
+        if played_period_s != period_s or _nonuniform(timing) is not None:
+            return self.as_played(meant, timing, played_period_s)
+        return meant
 
     def as_played(
         self, grid_signal: np.ndarray, period_s: TrialTiming, played_period_s: float
