@@ -25,7 +25,12 @@ from scilc_drake.core.ilc import (
 )
 from scilc_drake.core.trajectories import EllipseTrajectory
 from scilc_drake.systems import force_sensor as force_sensor_module
-from scilc_drake.systems.arm import ArmKinematics
+from scilc_drake.systems.arm import (
+    MAX_CONDITION,
+    PLANE_SLICE,
+    ArmKinematics,
+    plane_to_world,
+)
 from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController, solve_2x2
@@ -680,3 +685,86 @@ def test_solve_2x2_is_cramers_rule_and_refuses_a_singular_matrix():
     np.testing.assert_allclose(solve_2x2(A, b), np.linalg.solve(A, b), rtol=1e-15)
     with pytest.raises(ValueError, match=r"singular configuration \(det J = 0\)"):
         solve_2x2([[1.0, 2.0], [2.0, 4.0]], b)
+
+
+# ---------------------------------------------------------------- the arm's kinematics
+
+
+def paper_arm():
+    _, plant, end_effector = make_plant()
+    return plant, ArmKinematics(plant, end_effector)
+
+
+def test_the_papers_plane_is_the_world_x_z_plane():
+    np.testing.assert_array_equal(plane_to_world([1.5, -2.0]), [1.5, 0.0, -2.0])
+    assert list(np.arange(3)[PLANE_SLICE]) == [0, 2]
+    assert MAX_CONDITION == 1e4
+
+
+def test_bias_acceleration_is_jdot_v_by_central_differences():
+    plant, kinematics = paper_arm()
+    q, v = np.array([0.4, -1.1]), np.array([0.7, 0.3])
+    context = kinematics.set_state(np.r_[q, v])
+    h = 1e-6
+    Jdot_v = (hand_jacobian(q + h * v) - hand_jacobian(q - h * v)) @ v / (2 * h)
+    np.testing.assert_allclose(kinematics.bias_acceleration(context), Jdot_v, atol=1e-7)
+    np.testing.assert_allclose(
+        kinematics.position(context), hand_position(q), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        kinematics.jacobian(context), hand_jacobian(q), atol=1e-12
+    )
+
+
+def test_motion_puts_the_scratch_context_back_at_its_state():
+    # memoised motion: after set_positions moved the scratch context elsewhere,
+    # motion(state) must put it back there (callers read further quantities)
+    plant, kinematics = paper_arm()
+    state = np.array([0.4, -1.1, 0.7, 0.3])
+    kinematics.motion(state)
+    kinematics.set_positions(np.array([1.0, 1.0]))
+    X, J, Xdot = kinematics.motion(state)
+    np.testing.assert_array_equal(
+        plant.GetPositionsAndVelocities(kinematics.scratch_context), state
+    )
+    np.testing.assert_allclose(X, hand_position(state[:2]), atol=1e-12)
+    np.testing.assert_allclose(Xdot, hand_jacobian(state[:2]) @ state[2:], atol=1e-12)
+    other = np.array([0.1, 0.2, 0.0, 0.0])
+    np.testing.assert_allclose(
+        kinematics.motion(other)[0], hand_position(other[:2]), atol=1e-12
+    )
+
+
+@pytest.mark.parametrize("guess, elbow_sign", [((0.3, 1.0), 1), ((1.5, -1.0), -1)])
+def test_solve_positions_reaches_the_target_on_the_guessed_branch(guess, elbow_sign):
+    _, kinematics = paper_arm()
+    target = np.array([1.0, 2.5])
+    q = kinematics.solve_positions(target, guess)
+    np.testing.assert_allclose(hand_position(q), target, atol=1e-11)
+    # |X|^2 = 8 + 8 cos q2 (two links of 2 m): q2 = +-acos(|X|^2 / 8 - 1)
+    assert q[1] == pytest.approx(elbow_sign * math.acos(target @ target / 8 - 1))
+
+
+def test_solve_positions_refuses_an_ill_conditioned_or_unreachable_target():
+    _, kinematics = paper_arm()
+    target = np.array([1.0, 2.5])
+    q = kinematics.solve_positions(target, (0.3, 1.0))
+    singular_values = np.linalg.svd(hand_jacobian(q), compute_uv=False)
+    condition = singular_values[0] / singular_values[1]
+    assert 1.5 < condition < 1e4
+    with pytest.raises(InputError) as raised:
+        kinematics.solve_positions(target, (0.3, 1.0), max_condition=1.5)
+    assert str(raised.value) == (
+        "the arm reaches [1.0, 2.5] m only at a singular configuration (the task "
+        f"Jacobian's condition number {condition:.3g} > 1.5): move the point away "
+        "from the arm's base and its reach"
+    )
+    kinematics.solve_positions(target, (0.3, 1.0), max_condition=condition * 1.01)
+    with pytest.raises(InputError) as raised:
+        kinematics.solve_positions([5.0, 0.0], (0.3, 1.0))
+    assert str(raised.value) == "the arm cannot reach [5.0, 0.0] m"
+    with pytest.raises(InputError, match="cannot reach"):  # too few steps
+        kinematics.solve_positions(target, (0.3, 1.0), max_steps=1)
+    # a loose tolerance stops early: not on the target to 1e-11
+    loose = kinematics.solve_positions(target, (0.3, 1.0), tolerance_m=0.5)
+    assert np.linalg.norm(hand_position(loose) - target) > 1e-11
