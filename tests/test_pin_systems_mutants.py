@@ -23,6 +23,7 @@ from scilc_drake.core.ilc import (
     StretchCompress,
     Variation,
 )
+from scilc_drake.core.task_space import TaskSpace
 from scilc_drake.core.trajectories import EllipseTrajectory
 from scilc_drake.systems import force_sensor as force_sensor_module
 from scilc_drake.systems.arm import (
@@ -768,3 +769,79 @@ def test_solve_positions_refuses_an_ill_conditioned_or_unreachable_target():
     # a loose tolerance stops early: not on the target to 1e-11
     loose = kinematics.solve_positions(target, (0.3, 1.0), tolerance_m=0.5)
     assert np.linalg.norm(hand_position(loose) - target) > 1e-11
+
+
+def test_human_force_with_a_full_stiffness_in_2d_and_3d():
+    # eq. (5) with off-diagonal K_h (the per-element float arithmetic), 2-D and
+    # 3-D (the point P at an offset), against Drake's kinematics by hand
+    K2 = np.array([[0.3, 0.07], [-0.05, 0.2]])
+    K3 = np.array([[0.3, 0.07, 0.02], [-0.05, 0.2, 0.04], [0.01, -0.03, 0.25]])
+    offset = [0.3, 0.2, -0.15]
+    q, v = np.array([0.3, 0.5]), np.array([0.1, -0.2])
+    for task, K, center, point in (
+        ("xz", K2, [0.4, 0.0], None),
+        ("xyz", K3, [0.4, 0.1, 0.2], offset),
+    ):
+        _, plant, end_effector = make_plant()
+        kinematics = ArmKinematics(plant, end_effector, TaskSpace(task), point)
+        path = EllipseTrajectory(center, (0.2, 0.1), 0.2 * np.pi)
+        human = HumanPartner(
+            plant, end_effector, K, path, 10.0, Variation.SPEED, kinematics
+        )
+        context = human.CreateDefaultContext()
+        context.SetTime(2.5)
+        human.GetInputPort("estimated_state").FixValue(context, np.r_[q, v])
+        human.GetInputPort("trial_period").FixValue(context, [8.0])
+        X, J, Xdot = ArmKinematics(plant, end_effector, TaskSpace(task), point).motion(
+            np.r_[q, v]
+        )
+        s = 10.0 * 2.5 / 8.0
+        X_h, Xdot_h = path.position(s), (10.0 / 8.0) * path.velocity(s)
+        force = -K @ (X - X_h)
+        np.testing.assert_allclose(
+            human.GetOutputPort("interaction_force").Eval(context), force, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            human.GetOutputPort("interaction_force_rate").Eval(context),
+            -K @ (Xdot - Xdot_h),
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            human.GetOutputPort("desired_position").Eval(context), X_h, atol=1e-12
+        )
+        (applied,) = human.GetOutputPort("applied_spatial_force").Eval(context)
+        world = np.zeros(3)
+        world[TaskSpace(task).rows] = force
+        np.testing.assert_allclose(applied.F_Bq_W.translational(), world, atol=1e-12)
+        np.testing.assert_array_equal(applied.F_Bq_W.rotational(), np.zeros(3))
+        assert applied.body_index == end_effector.body().index()
+        X_BE = end_effector.GetFixedPoseInBodyFrame()
+        expected_point = X_BE.multiply(np.asarray(point or [0, 0, 0], float))
+        np.testing.assert_allclose(applied.p_BoBq_B, expected_point, atol=1e-15)
+        # the vectorised force of a logged trial is the same expression
+        np.testing.assert_allclose(
+            human.interaction_force_at(np.array([2.5]), 8.0, X[None]),
+            force[None],
+            atol=1e-12,
+        )
+
+
+@pytest.mark.parametrize(
+    "stiffness, center, message",
+    [
+        (
+            np.eye(3),
+            [0.4, 0.0],
+            "human stiffness must be 2 x 2 for the xz task, got (3, 3)",
+        ),
+        (np.eye(2), [0.4, 0.0, 0.1], "a 3-D desired path for a 2-D task"),
+    ],
+)
+def test_human_refuses_a_stiffness_or_path_of_another_dimension(
+    stiffness, center, message
+):
+    _, plant, end_effector = make_plant()
+    path = EllipseTrajectory(center, (0.2, 0.1), 0.2 * np.pi)
+    with pytest.raises(InputError) as raised:
+        HumanPartner(plant, end_effector, stiffness, path, 10.0, Variation.SPEED)
+    assert str(raised.value) == message
