@@ -22,6 +22,7 @@ from scilc_drake.core.ilc import (
     PhaseAlignment,
     StretchCompress,
     Variation,
+    ZeroFill,
 )
 from scilc_drake.core.task_space import TaskSpace
 from scilc_drake.core.trajectories import EllipseTrajectory
@@ -110,6 +111,19 @@ def test_sensor_broadcasts_a_scalar_std_and_bias_per_axis():
     sensor.reset(context)
     np.testing.assert_array_equal(
         context.get_continuous_state_vector().CopyToVector(), [0.5, 0.5, 0.5]
+    )
+
+
+def test_sensor_rate_bandwidth_defaults_to_20_hz():
+    # rate = w_d (F_meas - z), w_d = 2 pi 20 by default; no low-pass by default
+    sensor = ForceSensor(2, 0.0, 0.0, 100.0)
+    context = sensor.CreateDefaultContext()
+    context.SetDiscreteState(np.array([1.0, -2.0]))
+    context.SetContinuousState(np.array([0.5, 0.5]))
+    np.testing.assert_allclose(
+        sensor.GetOutputPort("measured_force_rate").Eval(context),
+        2 * np.pi * 20.0 * np.array([0.5, -2.5]),
+        rtol=1e-15,
     )
 
 
@@ -845,3 +859,37 @@ def test_human_refuses_a_stiffness_or_path_of_another_dimension(
     with pytest.raises(InputError) as raised:
         HumanPartner(plant, end_effector, stiffness, path, 10.0, Variation.SPEED)
     assert str(raised.value) == message
+
+
+def test_learner_with_the_online_phase_plays_at_the_estimate_an_s_grid_only():
+    # u(s) = s^2 on an s-grid: at the phase input [sigma, dsigma/dt] it plays
+    # [sigma^2, 2 sigma rate, 2 rate^2]; zero-fill's grid is time: it plays by time
+    grid = LearningGrid(10.0, 100)
+    initial = np.column_stack([grid.points**2])
+    ilc = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw((1.0,)))
+    learner = IterativeLearner(ilc, initial, sample_period_s=0.5, online_phase=True)
+    assert learner.GetInputPort("phase").size() == 2
+    simulator = Simulator(learner)
+    context = simulator.get_mutable_context()
+    learner.GetInputPort("learning_signal").FixValue(context, [0.0])
+    learner.GetInputPort("phase").FixValue(context, [5.0, 0.8])
+    learner.start_trial(context, 8.0)
+    context.SetTime(1.0)  # the time does not matter: the phase does
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal_with_derivatives").Eval(context),
+        [25.0, 8.0, 1.28],
+        rtol=1e-9,
+    )
+    context.SetTime(0.0)
+    simulator.Initialize()
+    simulator.AdvanceTo(1.0)  # samples the phase 5 at t = 0, 0.5, 1
+    np.testing.assert_allclose(learner.played_signal(context, [0.2, 0.7]), [[25.0]] * 2)
+    zero_fill = PeriodVaryingILC(grid, ZeroFill(), DTypeLaw((1.0,)))
+    learner = IterativeLearner(zero_fill, initial, online_phase=True)
+    context = learner.CreateDefaultContext()
+    learner.GetInputPort("phase").FixValue(context, [5.0, 0.8])
+    learner.set_trial_period(context, 8.0)
+    context.SetTime(3.0)  # zero-fill: s = t
+    np.testing.assert_allclose(
+        learner.GetOutputPort("signal").Eval(context), [9.0], rtol=1e-9
+    )
