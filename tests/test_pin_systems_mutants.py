@@ -35,11 +35,18 @@ from scilc_drake.systems.arm import (
 )
 from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
-from scilc_drake.systems.impedance import ImpedanceController, solve_2x2
+from scilc_drake.systems.impedance import (
+    ImpedanceController,
+    SingularConfigurationError,
+    _task_acceleration_3d,
+    solve_2x2,
+)
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
+from scilc_drake.systems.robot import RobotSpec
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
+from tests.test_pin_systems import THREE_LINK_URDF, load
 from tests.test_sim2_systems import Kh, hand_jacobian, hand_position, make_plant
 
 # ---------------------------------------------------------------- the force sensor
@@ -893,3 +900,77 @@ def test_learner_with_the_online_phase_plays_at_the_estimate_an_s_grid_only():
     np.testing.assert_allclose(
         learner.GetOutputPort("signal").Eval(context), [9.0], rtol=1e-9
     )
+
+
+def law_context(system, state, time_s=0.07, force=(0.5, -0.3)):
+    n = system.GetInputPort("interaction_force").size()
+    context = system.CreateDefaultContext()
+    context.SetTime(time_s)
+    system.GetInputPort("estimated_state").FixValue(context, state)
+    system.GetInputPort("reference").FixValue(context, np.linspace(0.1, 0.9, 3 * n))
+    system.GetInputPort("interaction_force").FixValue(context, np.resize(force, n))
+    system.GetInputPort("interaction_force_rate").FixValue(context, np.ones(n))
+    return context
+
+
+def test_fast_path_at_a_singular_configuration_raises_the_documented_error():
+    # The paper's arm stretched out (q2 = 0): det J = 4 sin q2 = 0. The class
+    # documents SingularConfigurationError (a RuntimeError: the trial loop stops
+    # the run, naming the iteration), as the general path raises.
+    system = controller()
+    context = law_context(system, np.zeros(4))
+    with pytest.raises(SingularConfigurationError) as raised:
+        system.GetOutputPort("generalized_force").Eval(context)
+    assert str(raised.value) == (
+        "the arm is at a singular configuration at t = 0.07 s (det J = 0)"
+    )
+
+
+def three_link_arm(tmp_path, task):
+    path = tmp_path / "three_link.urdf"
+    path.write_text(THREE_LINK_URDF)
+    plant, robot = load(RobotSpec(model=str(path), end_effector_frame="grip"))
+    kinematics = ArmKinematics(plant, robot.end_effector, TaskSpace(task))
+    n = kinematics.task_space.dimension
+    return plant, ImpedanceController(
+        plant, robot.end_effector, np.eye(n) * 20, np.eye(n) * 7, kinematics=kinematics
+    )
+
+
+@pytest.mark.parametrize("task", ["xz", "xyz"])
+def test_general_path_at_a_singular_configuration_raises(tmp_path, task):
+    # "xz", redundant, stretched along x: J's x row is 0, J M^-1 J^T singular;
+    # "xyz" with three joints: a square J of a planar arm (no y motion)
+    plant, system = three_link_arm(tmp_path, task)
+    state = np.zeros(6) if task == "xz" else np.r_[0.3, 0.6, -0.4, np.zeros(3)]
+    context = law_context(system, state, time_s=1.25)
+    with pytest.raises(SingularConfigurationError) as raised:
+        system.GetOutputPort("generalized_force").Eval(context)
+    assert str(raised.value) == (
+        "the arm is at a singular configuration at t = 1.25 s "
+        "(J M^-1 J^T cannot be inverted)"
+    )
+
+
+def test_task_acceleration_3d_is_the_commanded_error_acceleration():
+    # X''_cmd - Jdot v = X_r'' + Kv^-1 (F' + L F) - Kv^-1 Kp (e' + L e) - L e' - b
+    rng = np.random.default_rng(5)
+    X, V, F, dF, b = rng.normal(size=(5, 3))
+    reference = rng.normal(size=9)
+    Kv = np.array([[7.0, 0.5, 0.1], [0.2, 6.0, -0.3], [0.0, 0.4, 8.0]])
+    Kp = np.array([[20.0, 1.0, 0.0], [-2.0, 25.0, 0.5], [0.3, 0.0, 30.0]])
+    rate = 37.0
+    Kv_inv = np.linalg.inv(Kv)
+    e, de = X - reference[:3], V - reference[3:6]
+    expected = (
+        reference[6:]
+        + Kv_inv @ (dF + rate * F)
+        - Kv_inv @ Kp @ (de + rate * e)
+        - rate * de
+        - b
+    )
+    got = _task_acceleration_3d(
+        X.tolist(), V.tolist(), reference.tolist(), F.tolist(), dF.tolist(),
+        b.tolist(), rate, Kv_inv.tolist(), (Kv_inv @ Kp).tolist(),
+    )  # fmt: skip
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)

@@ -234,8 +234,15 @@ class ImpedanceController(LeafSystem):
         # plant's force elements (gravity) as the applied forces; minus J^T F_h.
         plant.CalcForceElementsContribution(plant_context, self._force_elements)
         J_rows = J.tolist()
+        try:
+            accelerations = solve_2x2(J_rows, task_acceleration)
+        except ValueError:  # det J = 0: the documented error, as the general path's
+            raise SingularConfigurationError(
+                f"the arm is at a singular configuration at t = "
+                f"{context.get_time():.4g} s (det J = 0)"
+            ) from None
         torque = plant.CalcInverseDynamics(
-            plant_context, solve_2x2(J_rows, task_acceleration), self._force_elements
+            plant_context, accelerations, self._force_elements
         )
         (j00, j01), (j10, j11) = J_rows
         torque[0] -= j00 * fx + j10 * fy
