@@ -112,6 +112,8 @@ def test_sensor_broadcasts_a_scalar_std_and_bias_per_axis():
     np.testing.assert_array_equal(sensor.noise_std_n, [0.2, 0.2, 0.2])
     np.testing.assert_array_equal(sensor.bias_n, [0.5, 0.5, 0.5])
     assert sensor.rate_hz == 100.0 and isinstance(sensor.rate_hz, float)
+    integers = ForceSensor(2, 1, 2, 100)  # integers (a YAML "1") become floats
+    assert integers.noise_std_n.dtype == float and integers.bias_n.dtype == float
     assert sensor.num_continuous_states() == 3  # no low-pass: z only
     assert ForceSensor(3, 0.2, 0.5, 100.0, 4.0).num_continuous_states() == 6
     context = sensor.CreateDefaultContext()
