@@ -976,3 +976,43 @@ def test_task_acceleration_3d_is_the_commanded_error_acceleration():
         b.tolist(), rate, Kv_inv.tolist(), (Kv_inv @ Kp).tolist(),
     )  # fmt: skip
     np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_fast_path_torque_is_the_computed_torque_of_the_commanded_acceleration():
+    # The paper's arm (no joint damping), full Kp, Kv, Lambda fading (t > 0):
+    #   e''_cmd = Kv^-1 (dF - Kp e' - L z), z = Kv e' + Kp e - F,
+    #   vdot = J^-1 (X_r'' + e''_cmd - Jdot v),
+    #   u = M vdot + C v - tau_g - J^T F  (Drake's M, C v, tau_g; J by hand)
+    Kp = np.array([[20.0, 3.0], [-2.0, 30.0]])
+    Kv = np.array([[6.8, 0.9], [0.4, 7.5]])
+    _, plant, end_effector = make_plant()
+    system = ImpedanceController(
+        plant, end_effector, Kp, Kv, 80.0, holding_rate=8.0, settle_time_s=0.1
+    )
+    q, v = np.array([0.4, -1.1]), np.array([0.7, 0.3])
+    reference = np.array([2.1, 2.3, 0.2, -0.4, 0.5, -0.7])
+    force, force_rate = np.array([1.2, -0.6]), np.array([-3.0, 2.5])
+    context = system.CreateDefaultContext()
+    context.SetTime(0.07)
+    system.GetInputPort("estimated_state").FixValue(context, np.r_[q, v])
+    system.GetInputPort("reference").FixValue(context, reference)
+    system.GetInputPort("interaction_force").FixValue(context, force)
+    system.GetInputPort("interaction_force_rate").FixValue(context, force_rate)
+    torque = system.GetOutputPort("generalized_force").Eval(context)
+    rate = 8.0 + 72.0 * math.exp(-0.07 / 0.1)
+    J = hand_jacobian(q)
+    h = 1e-6
+    Jdot_v = (hand_jacobian(q + h * v) - hand_jacobian(q - h * v)) @ v / (2 * h)
+    e, de = hand_position(q) - reference[:2], J @ v - reference[2:4]
+    z = Kv @ de + Kp @ e - force
+    command = np.linalg.solve(Kv, force_rate - Kp @ de - rate * z)
+    vdot = np.linalg.solve(J, reference[4:] + command - Jdot_v)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(plant_context, np.r_[q, v])
+    expected = (
+        plant.CalcMassMatrix(plant_context) @ vdot
+        + plant.CalcBiasTerm(plant_context)
+        - plant.CalcGravityGeneralizedForces(plant_context)
+        - J.T @ force
+    )
+    np.testing.assert_allclose(torque, expected, rtol=1e-7, atol=1e-7)
