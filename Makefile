@@ -35,7 +35,8 @@ test: $(TEST_STAMP)
 
 # Mutation testing (mutmut 3) of one package, not part of `make test`:
 # make mutation [PACKAGE=core|systems] [ONLY=glob] [MUTMUT="run --max-children 1"]
-# (MUTMUT="results" lists the surviving mutants, MUTMUT="show NAME" one of them)
+# (MUTMUT="results" lists the surviving mutants, MUTMUT="show NAME" one of them,
+# MUTMUT=score the last run's score)
 PACKAGE ?= core
 MUTMUT ?= run
 

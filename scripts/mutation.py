@@ -3,7 +3,8 @@
     python scripts/mutation.py [--package core|systems] [--only GLOB] [COMMAND ...]
 
 ``make mutation`` runs it (``make mutation PACKAGE=systems``). COMMAND is
-mutmut's (default ``run``; also ``results``, ``show NAME``, ``browse``...),
+mutmut's (default ``run``; also ``results``, ``show NAME``, ``browse``...)
+or ``score`` (the last run's score),
 with the package's configuration: mutmut reads one ``[tool.mutmut]`` table
 from pyproject.toml (the core's), so this script overrides, per package, the
 files mutated, the tests run and the mutants folder (``mutants/<package>/``:
@@ -98,22 +99,37 @@ def score(mutants_dir: Path, pattern: str) -> tuple[int, int]:
         codes = json.loads(meta.read_text())["exit_code_by_key"].values()
         statuses = [status_by_exit_code[c] for c in codes]
         rows.append((str(source), statuses))
-    print(f"\n{'file':44} {'killed':>7} {'total':>6} {'score':>7}  other")
+    columns = ("killed", "timeout", "survived")
+    print(
+        f"\n{'file':40}"
+        + "".join(f"{c:>9}" for c in columns)
+        + "    total    score  other"
+    )
     killed_all = total_all = 0
+    counts_all = dict.fromkeys(columns, 0)
     for source, statuses in rows:
-        killed = statuses.count("killed") + statuses.count("timeout")
+        if not statuses:
+            continue
+        counts = {c: statuses.count(c) for c in columns}
+        killed = counts["killed"] + counts["timeout"]
         total = len(statuses)
-        other = sorted({s for s in statuses} - {"killed", "timeout"})
+        other = sorted(set(statuses) - set(columns))
         text = ", ".join(f"{statuses.count(s)} {s}" for s in other)
         print(
-            f"{source:44} {killed:7d} {total:6d} {killed / max(total, 1):7.1%}  {text}"
+            f"{source:40}"
+            + "".join(f"{counts[c]:9d}" for c in columns)
+            + f"{total:9d} {killed / total:8.1%}  {text}"
         )
         killed_all += killed
         total_all += total
+        for c in columns:
+            counts_all[c] += counts[c]
     print(
-        f"{'total':44} {killed_all:7d} {total_all:6d} {killed_all / max(total_all, 1):7.1%}"
+        f"{'total':40}"
+        + "".join(f"{counts_all[c]:9d}" for c in columns)
+        + f"{total_all:9d} {killed_all / max(total_all, 1):8.1%}"
     )
-    print("(killed counts timeouts: a mutant that hangs the tests is caught)")
+    print("score = (killed + timeout) / total: a mutant that hangs the tests is caught")
     return killed_all, total_all
 
 
@@ -136,6 +152,9 @@ def main(argv=None) -> int:
     from mutmut.__main__ import cli
 
     command = args.command or ["run"]
+    if command == ["score"]:  # the last run's score, without running
+        score(mutants_dir, pattern)
+        return 0
     try:
         cli(command, standalone_mode=False)
     except SystemExit as stop:
