@@ -88,7 +88,9 @@ def test_simulation_one_learns_with_its_scenario_law():
     by_hand = sum(abs(0.2 - 0.6 * b) for b in scenario.learning_rates)
     assert scenario.bound() == pytest.approx(by_hand, rel=1e-12)
     scenario.law = "impedance-inverse"  # a force law: not Simulation I's
-    with pytest.raises(ScenarioError, match="unknown law .impedance-inverse.; choose one of d-type"):
+    with pytest.raises(
+        ScenarioError, match="unknown law .impedance-inverse.; choose one of d-type"
+    ):
         scenario.validate()
 
 
@@ -133,3 +135,25 @@ def test_a_law_added_to_the_registry_is_everyones(monkeypatch, tmp_path):
     assert status == 0
     assert isinstance(learn_module.make_ilc(learn_module.read_settings(folder)).law,
                       HalfLaw)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_every_law_keeps_the_configs_derivative_filter(name):
+    law = make_law(name, dataclasses.replace(FULL, derivative_filter_cutoff=3.0))
+    assert law.derivative_filter_cutoff == 3.0
+
+
+def test_the_refusals_name_the_choices_exactly():
+    with pytest.raises(ValueError, match=r"^signal must be one of error, force$"):
+        laws_for("torque")
+    with pytest.raises(
+        ValueError,
+        match=r"^law must be one of d-type, impedance-inverse, eq27, got 'p-type'$",
+    ):
+        make_law("p-type", LawConfig(RATES))
+    with pytest.raises(
+        ValueError,
+        match=r"^law impedance-inverse needs human_stiffness, impedance_stiffness, "
+        r"impedance_damping$",
+    ):
+        make_law("impedance-inverse", LawConfig(RATES))
