@@ -705,10 +705,11 @@ def test_impedance_nominal_posture_is_checked_and_kept():
 
 def test_solve_2x2_is_cramers_rule_and_refuses_a_singular_matrix():
     A = [[2.0, -1.0], [0.5, 3.0]]
-    b = [1.0, -2.0]
+    b = [1.5, -2.0]  # no entry 1: a product by it is not a quotient
     np.testing.assert_allclose(solve_2x2(A, b), np.linalg.solve(A, b), rtol=1e-15)
-    with pytest.raises(ValueError, match=r"singular configuration \(det J = 0\)"):
+    with pytest.raises(ValueError) as raised:
         solve_2x2([[1.0, 2.0], [2.0, 4.0]], b)
+    assert str(raised.value) == "the arm is at a singular configuration (det J = 0)"
 
 
 # ---------------------------------------------------------------- the arm's kinematics
