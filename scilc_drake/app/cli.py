@@ -631,10 +631,11 @@ def _run_sweep(args) -> int:
             spec, out, force=args.force, only=cells, **engine, **hooks
         ),
     )
+    report = (spec.report or {}).get("file", "report.md")
     if not args.quiet:
         print(
             f"sweep: ran {result['ran']} of {result['cells']} cells in "
-            f"{result['wall_s']:.1f} s on {result['where']} -> {out}/report.md"
+            f"{result['wall_s']:.1f} s on {result['where']} -> {out}/{report}"
         )
     return 0
 
