@@ -291,23 +291,23 @@ def test_help_version_and_show_scenario_comments(capsys):
     assert status == 0 and "\nlaw: eq27\n" in out
     assert "# diagonals of K_h (N/m), K_p (N/m), K_v (N s/m)" in out
     assert "  # the frame welded to the world" in out  # robot's fields too
-    expect_bad_input(
-        ["show-scenario", "sim1", "--law", "eq27"], capsys, "not an option"
+    expect_bad_input(  # Simulation I's laws learn from the error, not a force
+        ["show-scenario", "sim1", "--law", "eq27"], capsys, "choose one of d-type"
     )
 
 
 def test_reproduce_resume_keeps_finished_runs(tmp_path, capsys):
-    from scilc_drake.studies.reproduce import paper_runs, run_all
-
-    specs = [spec for spec in paper_runs(2, 1) if spec.simulation == "sim1"][:2]
-    first = run_all(specs, tmp_path, workers=1)
-    kept = tmp_path / specs[0].name / "summary.json"
+    # A part of the study first (stretch only), then --resume runs the rest and
+    # leaves the finished runs' files as they were.
+    common = ["reproduce", "--out", tmp_path, "--iterations", "2", "--workers", "1",
+              "--only", "simulation=sim1", "--only", "variation=speed", "--quiet"]  # fmt: skip
+    assert run_cli([*common, "--only", "method=stretch"], capsys)[0] == 0
+    kept = tmp_path / "sim1_stretch_speed" / "summary.json"
     before = kept.stat().st_mtime_ns
-    (tmp_path / specs[1].name / "trajectories.npz").unlink()  # an unfinished run
-    again = run_all(specs, tmp_path, workers=1, resume=True)
-    assert again == first
+    assert not (tmp_path / "sim1_zero-fill_speed").exists()
+    assert run_cli([*common, "--resume"], capsys)[0] == 0
     assert kept.stat().st_mtime_ns == before  # not run again
-    assert (tmp_path / specs[1].name / "trajectories.npz").is_file()  # run again
+    assert (tmp_path / "sim1_zero-fill_speed" / "trajectories.npz").is_file()
 
 
 def test_the_checkpoint_does_not_grow_with_the_run(tmp_path, capsys):
