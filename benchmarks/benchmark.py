@@ -35,6 +35,7 @@ import scipy_arm  # noqa: E402
 from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
 from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
+from scilc_drake.experiments.scenarios import with_fields  # noqa: E402
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1  # noqa: E402
 from scilc_drake.experiments.sim2 import (  # noqa: E402
     Sim2Experiment,
@@ -101,7 +102,8 @@ def learning_accuracy(iterations: int) -> list[tuple[int, float, float]]:
     """
     default_summary, default = run_sim2(Sim2Settings(iterations=iterations))
     fine_summary, fine = run_sim2(
-        Sim2Settings(
+        with_fields(
+            Sim2Settings(),
             iterations=iterations,
             integrator_accuracy=1e-9,
             max_step_s=1e-3,

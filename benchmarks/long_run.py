@@ -34,7 +34,7 @@ def main() -> None:
         run_sim2, Sim2Settings)  # fmt: skip
     settings = schema(iterations=args.iterations)
     if args.simulation == "sim2":
-        settings.periods = "gaussian"  # Table I repeats every 20: any length
+        settings.periods.schedule = "gaussian"  # Table I repeats every 20: any length
     rows = []
     for label in ("with the run's files", "without files"):
         with tempfile.TemporaryDirectory() as folder:

@@ -28,7 +28,7 @@ class PinocchioArm:
 
     def __init__(self, urdf_path, settings):
         full = pin.buildModelFromUrdf(str(urdf_path))
-        spec = settings.robot_spec()
+        spec = settings.robot
         task = set(spec.task_joints) or None
         locked, reference = [], pin.neutral(full)
         for joint_id in range(1, full.njoints):
@@ -62,11 +62,14 @@ def closed_loop(arm: PinocchioArm, settings, q_nominal, period_s):
     """The right-hand side d[q, v]/dt of one trial (speed variation)."""
     Kh, Kp, Kv = settings.Kh, settings.Kp, settings.Kv
     Kv_inverse = np.linalg.inv(Kv)
-    Lam0, Lam1 = settings.constraint_rate, settings.holding_rate
-    settle_s = settings.constraint_settle_s
-    kp_null, kd_null = settings.posture_stiffness, settings.posture_damping
-    pace = settings.desired_period_s / period_s
-    reference, human_path = settings.first_reference, settings.human_path
+    Lam0, Lam1 = settings.controller.constraint_rate, settings.controller.holding_rate
+    settle_s = settings.controller.constraint_settle_s
+    kp_null, kd_null = (
+        settings.controller.posture_stiffness,
+        settings.controller.posture_damping,
+    )
+    pace = settings.periods.desired_period_s / period_s
+    reference, human_path = settings.task.first_reference, settings.human.path
     model, data, nq = arm.model, arm.data, arm.model.nq
 
     def rhs(t, y):

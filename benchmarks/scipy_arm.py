@@ -75,9 +75,9 @@ def closed_loop(settings, reference, human_path, period_s):
     (kh0, _), (_, kh1) = settings.Kh.tolist()
     (kp0, _), (_, kp1) = settings.Kp.tolist()
     (kv0, _), (_, kv1) = settings.Kv.tolist()
-    Lam0, Lam1 = settings.constraint_rate, settings.holding_rate
-    settle_s = settings.constraint_settle_s
-    pace = settings.desired_period_s / period_s
+    Lam0, Lam1 = settings.controller.constraint_rate, settings.controller.holding_rate
+    settle_s = settings.controller.constraint_settle_s
+    pace = settings.periods.desired_period_s / period_s
     (cr0, cr1), (ar, br), wr = (
         reference.center_m,
         reference.semi_axes_m,
@@ -140,7 +140,9 @@ def closed_loop(settings, reference, human_path, period_s):
 
 def run_trial(settings, q0, period_s, rtol=1e-6, atol=1e-9, method="RK45", t_eval=None):
     """One trial from rest at q0; returns the solve_ivp solution (dense output on)."""
-    rhs = closed_loop(settings, settings.first_reference, settings.human_path, period_s)
+    rhs = closed_loop(
+        settings, settings.task.first_reference, settings.human.path, period_s
+    )
     return solve_ivp(
         rhs,
         (0.0, period_s),

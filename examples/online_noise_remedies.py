@@ -41,7 +41,7 @@ def one_run(job):
     from scilc_drake.studies.sweep import set_field
 
     settings = load_scenario("sim2", "panda_circle")
-    settings.method, settings.iterations = "phase", iterations
+    settings.ilc.method, settings.iterations = "phase", iterations
     DISTURBANCES["all online (warp 0.3, online phase, noise low)"](settings)
     for field, value in REMEDIES[name].items():
         set_field(settings, field, value)

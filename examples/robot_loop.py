@@ -67,11 +67,11 @@ class Robot:
         builder = DiagramBuilder()
         self.plant = builder.AddSystem(
             ScalarNonlinearPlant(
-                settings.sin_coefficient,
-                settings.cos_coefficient,
-                settings.input_gain,
-                settings.output_gain,
-                settings.initial_state,
+                settings.plant.sin_coefficient,
+                settings.plant.cos_coefficient,
+                settings.plant.input_gain,
+                settings.plant.output_gain,
+                settings.plant.initial_state,
             )
         )
         self.played = builder.AddSystem(PlayedSignal())
@@ -79,8 +79,8 @@ class Robot:
             PacedSignal(
                 sim1_desired_output,
                 1,
-                settings.desired_period_s,
-                Variation.parse(settings.variation),
+                settings.periods.desired_period_s,
+                Variation.parse(settings.periods.variation),
             )
         )
         negate, error = builder.AddSystem(Gain(-1.0, 1)), builder.AddSystem(Adder(2, 1))
@@ -103,7 +103,7 @@ class Robot:
             self.desired.GetMyMutableContextFromRoot(context), [period_s]
         )
         self.plant.GetMyMutableContextFromRoot(context).SetContinuousState(
-            [self.settings.initial_state]
+            [self.settings.plant.initial_state]
         )
         logger = self.loggers["error"]
         logger.FindMutableLog(context).Clear()
@@ -135,8 +135,8 @@ def main() -> None:
     settings = Sim1Settings(iterations=args.iterations)
     periods = settings.trial_periods()
     folder = args.folder or Path(tempfile.mkdtemp()) / "learning"
-    rates = ",".join(repr(b) for b in settings.learning_rates)
-    learn("init", folder, "--desired-period-s", settings.desired_period_s,
+    rates = ",".join(repr(b) for b in settings.ilc.learning_rates)
+    learn("init", folder, "--desired-period-s", settings.periods.desired_period_s,
           "--learning-rates", rates, "--cb", settings.system_CB(), "--force")  # fmt: skip
     robot = Robot(settings)
     started = time.perf_counter()

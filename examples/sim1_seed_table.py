@@ -11,6 +11,7 @@ import argparse
 from itertools import product
 
 from scilc_drake.core.metrics import first_at_or_below, tail_ratio
+from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1
 from scilc_drake.studies.engine import run_parallel
 
@@ -18,8 +19,12 @@ from scilc_drake.studies.engine import run_parallel
 def one_run(job):
     method, variation, seed, iterations = job
     summary, _ = run_sim1(
-        Sim1Settings(
-            method=method, variation=variation, iterations=iterations, seed=seed
+        with_fields(
+            Sim1Settings(),
+            method=method,
+            variation=variation,
+            iterations=iterations,
+            seed=seed,
         )
     )
     errors = [r["max_error"] for r in summary["iterations"]]

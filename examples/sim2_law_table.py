@@ -22,7 +22,7 @@ from scilc_drake.studies.engine import run_parallel
 def one_run(job):
     law, method, iterations, scenario = job
     settings = load_scenario("sim2", scenario)
-    settings.law, settings.method, settings.iterations = law, method, iterations
+    settings.ilc.law, settings.ilc.method, settings.iterations = law, method, iterations
     started = time.perf_counter()
     summary, _ = run_sim2(settings)
     wall_per_trial = (time.perf_counter() - started) / iterations

@@ -4,7 +4,7 @@
 # (needs the optional extra: pip install 'scilc-drake[robots]').
 #
 # Sizes and gains (see the README, "Other robots"):
-# - human_stiffness 300 N/m per axis: the hand stiffness people show while
+# - human.stiffness 300 N/m per axis: the hand stiffness people show while
 #   holding a posture is a few hundred N/m (Mussa-Ivaldi, Hogan & Bizzi 1985,
 #   J. Neurosci. 5(10):2732-2743: ellipses of roughly 200-800 N/m);
 # - the impedance model (7) Kp = 600 N/m, Kv = 120 N s/m (time constant 0.2 s):
@@ -13,32 +13,21 @@
 #   thousand);
 # - one circle in Td = 10 s, as the paper's.
 iterations: 20
-law: impedance-inverse
-periods: table1
-task_space: xyz
-human_stiffness: [300.0, 300.0, 300.0]
-impedance_stiffness: [600.0, 600.0, 600.0]
-impedance_damping: [120.0, 120.0, 120.0]
-# the human's circle: centre 0.45 m in front of the base, 0.45 m up, in a plane
-# tilted 20 degrees back from the vertical
-human_path:
-  center_m: [0.45, 0.0, 0.45]
-  semi_axes_m: [0.15, 0.15]
-  angular_rate: 0.6283185307179586
-  first_axis: [0.0, 1.0, 0.0]
-  second_axis: [0.3420201433256687, 0.0, 0.9396926207859084]
-# X_r(1): what the robot starts with, a smaller ellipse in the same plane that
-# starts where the circle does (as the paper's: both start at A)
-first_reference:
-  center_m: [0.45, 0.05, 0.45]
-  semi_axes_m: [0.1, 0.12]
-  angular_rate: 0.6283185307179586
-  first_axis: [0.0, 1.0, 0.0]
-  second_axis: [0.3420201433256687, 0.0, 0.9396926207859084]
-# A: where the human takes the hand, the start of both paths
-start_point_m: [0.45, 0.15, 0.45]
-# the Panda's 'ready' posture (rad): starts the inverse kinematics of A
-start_joint_guess: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+divergence_max_error: 1.0
+ilc:
+  law: impedance-inverse
+periods:
+  schedule: table1
+human:
+  stiffness: [300.0, 300.0, 300.0]
+  # the human's circle: centre 0.45 m in front of the base, 0.45 m up, in a
+  # plane tilted 20 degrees back from the vertical
+  path:
+    center_m: [0.45, 0.0, 0.45]
+    semi_axes_m: [0.15, 0.15]
+    angular_rate: 0.6283185307179586
+    first_axis: [0.0, 1.0, 0.0]
+    second_axis: [0.3420201433256687, 0.0, 0.9396926207859084]
 robot:
   model: package://example-robot-data/robots/panda_description/urdf/panda.urdf
   base_frame: panda_link0
@@ -46,7 +35,24 @@ robot:
   task_joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
                 panda_joint5, panda_joint6, panda_joint7]
   fixed_joint_positions: {panda_finger_joint1: 0.02, panda_finger_joint2: 0.02}
-posture_stiffness: 25.0
-posture_damping: 10.0
-force_arrow_m_per_n: 0.01
-divergence_max_error: 1.0
+  # the Panda's 'ready' posture (rad): starts the inverse kinematics of A
+  start_joint_guess: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+controller:
+  stiffness: [600.0, 600.0, 600.0]
+  damping: [120.0, 120.0, 120.0]
+  posture_stiffness: 25.0
+  posture_damping: 10.0
+task:
+  space: xyz
+  # A: where the human takes the hand, the start of both paths
+  start_point_m: [0.45, 0.15, 0.45]
+  # X_r(1): what the robot starts with, a smaller ellipse in the same plane
+  # that starts where the circle does (as the paper's: both start at A)
+  first_reference:
+    center_m: [0.45, 0.05, 0.45]
+    semi_axes_m: [0.1, 0.12]
+    angular_rate: 0.6283185307179586
+    first_axis: [0.0, 1.0, 0.0]
+    second_axis: [0.3420201433256687, 0.0, 0.9396926207859084]
+visualization:
+  force_arrow_m_per_n: 0.01

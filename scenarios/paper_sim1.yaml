@@ -1,22 +1,107 @@
 # The paper's Simulation 1 scenario: every field, as 'scilc show-scenario sim1' prints it.
 # Run it with: scilc sim1 --scenario scenarios/paper_sim1.yaml
-method: stretch
-variation: speed
+# number of trials
 iterations: 60
+# seeds everything drawn at random (Gaussian periods, warps, sensor noise)
 seed: 0
-desired_period_s: 10.0
-period_mean_s: 10.0
-period_std_s: 0.5
-periods_s: []
-memory_m: 4
-grid_step_s: 0.01
-sample_period_s: 0.0
-integrator_accuracy: 1.0e-05
-max_step_s: 0.1
+# a run stops when max_error turns non-finite or exceeds this
 divergence_max_error: 1000.0
-learning_rates: [0.2, 0.18, 0.16, 0.14, 0.12]
-sin_coefficient: 0.5
-cos_coefficient: 0.8
-input_gain: 12.0
-output_gain: 0.05
-initial_state: 0.0
+# the learning: alignment, law, memory, grid, filters
+ilc:
+  # alignment: 'stretch' (the paper), 'zero-fill' (Li, Xu & Huang) or
+  # 'phase' (each trial by the phase it followed, estimated after it by DTW)
+  method: stretch
+  # learning law, from the registry scilc_drake.core.ilc.laws.LAWS: Simulation
+  # I 'd-type' (eq. 23); Simulation II 'impedance-inverse' (recommended) or
+  # 'eq27' (the paper's, as printed)
+  law: d-type
+  # m: the law averages and learns from the last m + 1 trials
+  memory_m: 4
+  # beta_0 .. beta_m
+  learning_rates: [0.2, 0.18, 0.16, 0.14, 0.12]
+  # the learning s-grid's step (s)
+  grid_step_s: 0.01
+  # learner and loggers sampling period (s); 0 samples once per integrator step
+  sample_period_s: 0.0
+  # noise: a zero-phase low-pass (Hz on the s-grid) of the learning signal
+  # before the D-type derivative, and the Q-filter on every updated signal;
+  # 0 is off (the paper)
+  derivative_filter_cutoff_hz: 0.0
+  q_filter_cutoff_hz: 0.0
+  # method 'phase': the harmonics K of the warp fitted to each trial's DTW path
+  phase_harmonics: 8
+# Td, the trials' periods and how a trial varies
+periods:
+  # Td (s), the desired task's period
+  desired_period_s: 10.0
+  # T_1, T_2, ...: 'gaussian' (T_i ~ N(mean_s, std_s), drawn from the seed)
+  # or 'table1' (the paper's Table I); listed_s, when not empty, replaces it
+  schedule: gaussian
+  mean_s: 10.0
+  std_s: 0.5
+  # explicit periods (s), one per iteration at least
+  listed_s: []
+  # how an iteration varies: 'speed' (another pace), 'truncation' (cut short
+  # or run long) or 'warp' (the pace changes within the trial)
+  variation: speed
+  # variation 'warp': the size sum |b_k| of each trial's time warp (0: the
+  # uniform pace of 'speed'; below 1) and its number of harmonics K
+  warp_size: 0.0
+  warp_harmonics: 3
+# what the robot knows of T_i while a trial runs
+period_knowledge:
+  # 'oracle' (T_i, given before the trial: the paper), 'predicted' (it plays
+  # at a period predicted from the trials before; the trial ends when the
+  # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
+  # (it estimates the task's phase while the trial runs and plays the
+  # reference at that phase, starting at the predicted rate)
+  kind: oracle
+  # the prediction: 'last' (T_{i-1}) or 'mean' (of the trials before); Td for
+  # the first
+  predictor: last
+  # kind 'online': the phase estimator
+  online:
+    # the estimate's update period (a sensor's rate) (s)
+    update_period_s: 0.01
+    # the alpha-beta tracker's position gain (beta = alpha^2 / (2 - alpha))
+    alpha: 0.2
+    # the nearest-point search's half-width around the predicted phase (s)
+    window_s: 0.5
+    # the measurement's noise, in units of the template's spread per axis
+    measurement_std: 0.05
+    # the prior's spread around the predicted phase (s)
+    prior_std_s: 0.1
+    # the phase rate's bounds, as fractions of the nominal Td / T
+    rate_min: 0.5
+    rate_max: 2.0
+# the integrator: Drake's SimulatorConfig (error-controlled RK3)
+simulator:
+  # the integrator (Drake's GetIntegrationSchemes())
+  integration_scheme: runge_kutta3
+  # the largest step it takes (s)
+  max_step_size: 0.1
+  # the error control's target accuracy (relative)
+  accuracy: 1.0e-05
+  # false: fixed steps of max_step_size
+  use_error_control: true
+  # a trial starts at t = 0 (s); must be 0
+  start_time: 0.0
+  # 0: as fast as possible; 1: real time (Meshcat)
+  target_realtime_rate: 0.0
+  # publish at every step (loggers sample anyway)
+  publish_every_time_step: false
+# the plant (15)
+plant:
+  # a and b
+  sin_coefficient: 0.5
+  cos_coefficient: 0.8
+  # B and C
+  input_gain: 12.0
+  output_gain: 0.05
+  # x(0)
+  initial_state: 0.0
+# y_d, the output it should follow
+task:
+  # y_d as data: a CSV (header time_s,y; samples over [0, Td]); empty is the
+  # paper's y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7)
+  desired_output_csv: ''

@@ -9,10 +9,12 @@ from pydrake.systems.primitives import Gain
 
 from scilc_drake.experiments import disturbances
 from scilc_drake.experiments.disturbances import DISTURBANCES, Disturbance
+from scilc_drake.experiments.scenario_blocks import disturbances_block
 from scilc_drake.experiments.scenarios import (
     ForceSensorSpec,
     ScenarioError,
     Sim2Settings,
+    with_fields,
 )
 from scilc_drake.experiments.sim2 import build_sim2_diagram
 
@@ -52,14 +54,23 @@ class ForceScale(Disturbance):
         return scale, scale.get_output_port(), rate.get_output_port()
 
 
+# a registry with the user's block after the sensor: its scenario's
+# disturbances block has both (what one DISTURBANCES line gives the shipped one)
+ScaledDisturbances = disturbances_block({**DISTURBANCES, "force_scale": ForceScale})
+
+
 @dataclasses.dataclass
 class ScaledScenario(Sim2Settings):
-    force_scale: ForceScale = dataclasses.field(default_factory=ForceScale)
+    disturbances: ScaledDisturbances = dataclasses.field(
+        default_factory=ScaledDisturbances
+    )
 
 
-def test_a_registered_block_is_wired_checked_and_seedless(monkeypatch):
-    monkeypatch.setitem(DISTURBANCES, "force_scale", ForceScale)
-    settings = ScaledScenario(iterations=1, force_scale=ForceScale(enabled=True))
+def test_a_registered_block_is_wired_checked_and_seedless():
+    settings = with_fields(
+        ScaledScenario(iterations=1),
+        {"disturbances.force_scale": ForceScale(enabled=True)},
+    )
     settings.validate()
     assert not settings.uses_seed()  # Table I, nothing random
     parts = build_sim2_diagram(settings)
@@ -75,23 +86,31 @@ def test_a_registered_block_is_wired_checked_and_seedless(monkeypatch):
     )
     assert np.abs(exact).max() > 0
     np.testing.assert_allclose(seen, 2.0 * exact, rtol=1e-12)
-    settings.force_scale.factor = -1.0
-    with pytest.raises(ScenarioError, match="force_scale.factor must be > 0"):
+    settings.disturbances.force_scale.factor = -1.0
+    with pytest.raises(
+        ScenarioError, match="disturbances.force_scale.factor must be > 0"
+    ):
         settings.validate()
     # off, its fields are refused as ignored (like every block's)
-    off = ScaledScenario(force_scale=ForceScale(enabled=False, factor=3.0))
-    with pytest.raises(ScenarioError, match="force_scale.factor"):
+    off = with_fields(
+        ScaledScenario(),
+        {"disturbances.force_scale": ForceScale(enabled=False, factor=3.0)},
+    )
+    with pytest.raises(ScenarioError, match="^disturbances.force_scale.factor would"):
         off.validate()
 
 
 def test_the_force_sensor_is_the_registered_block():
     assert DISTURBANCES == {"force_sensor": ForceSensorSpec}
     assert disturbances.ForceSensorSpec is ForceSensorSpec
-    noisy = Sim2Settings(
-        force_sensor=ForceSensorSpec(enabled=True, noise_std_n=[0.01, 0.01])
+    noisy = with_fields(
+        Sim2Settings(),
+        force_sensor=ForceSensorSpec(enabled=True, noise_std_n=[0.01, 0.01]),
     )
     assert noisy.uses_seed() and not Sim2Settings().uses_seed()
     # the sensor's sampling bounds the integrator's step: RK3's 2.5 / rate
-    fast = Sim2Settings(force_sensor=ForceSensorSpec(enabled=True, rate_hz=1e4))
+    fast = with_fields(
+        Sim2Settings(), force_sensor=ForceSensorSpec(enabled=True, rate_hz=1e4)
+    )
     assert fast.fastest_rate() == pytest.approx(2.5e4)
     assert Sim2Settings().fastest_rate() == pytest.approx(100.0)  # Lambda(0)

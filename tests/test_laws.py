@@ -82,14 +82,14 @@ def test_make_law_refuses_in_one_sentence(name, config, signal, message):
 
 def test_simulation_one_learns_with_its_scenario_law():
     scenario = load_scenario("sim1")
-    assert scenario.law == "d-type"
-    assert scenario.make_ilc().law == DTypeLaw(tuple(scenario.learning_rates))
+    assert scenario.ilc.law == "d-type"
+    assert scenario.make_ilc().law == DTypeLaw(tuple(scenario.ilc.learning_rates))
     # bound (24) with C B = 0.05 * 12, by hand: sum_j |1/5 - 0.6 beta_j|
-    by_hand = sum(abs(0.2 - 0.6 * b) for b in scenario.learning_rates)
+    by_hand = sum(abs(0.2 - 0.6 * b) for b in scenario.ilc.learning_rates)
     assert scenario.bound() == pytest.approx(by_hand, rel=1e-12)
-    scenario.law = "impedance-inverse"  # a force law: not Simulation I's
+    scenario.ilc.law = "impedance-inverse"  # a force law: not Simulation I's
     with pytest.raises(
-        ScenarioError, match="unknown law .impedance-inverse.; choose one of d-type"
+        ScenarioError, match="unknown ilc.law .impedance-inverse.; choose one of d-type"
     ):
         scenario.validate()
 
@@ -99,11 +99,11 @@ def test_simulation_two_bound_is_the_chosen_laws():
     gain = np.linalg.solve(scenario.Kh, scenario.Kv)  # Gamma of impedance-inverse
     CB = scenario.Kh @ np.linalg.inv(scenario.Kv)
     assert scenario.bound() == pytest.approx(
-        convergence_bound(scenario.learning_rates, gain @ CB)
+        convergence_bound(scenario.ilc.learning_rates, gain @ CB)
     )
-    scenario.law = "eq27"
+    scenario.ilc.law = "eq27"
     assert scenario.bound() == pytest.approx(
-        convergence_bound(scenario.learning_rates, CB)
+        convergence_bound(scenario.ilc.learning_rates, CB)
     )
 
 
@@ -123,7 +123,7 @@ def test_a_law_added_to_the_registry_is_everyones(monkeypatch, tmp_path):
     # One LAWS line makes a new law a choice of the scenarios and of scilc learn.
     monkeypatch.setitem(LAWS, "half", LawEntry(HalfLaw.from_config, ("error",)))
     scenario = load_scenario("sim1")
-    scenario.law = "half"
+    scenario.ilc.law = "half"
     scenario.validate()
     assert isinstance(scenario.make_ilc().law, HalfLaw)
     from scilc_drake.app import learn as learn_module

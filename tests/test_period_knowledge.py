@@ -14,14 +14,18 @@ from scilc_drake.experiments.period_knowledge import (
     Oracle,
     Predicted,
 )
-from scilc_drake.experiments.scenarios import ScenarioError, Sim1Settings
+from scilc_drake.experiments.scenarios import ScenarioError, Sim1Settings, with_fields
 from scilc_drake.experiments.sim1 import build_sim1_diagram
 
 
 def test_predicted_periods_by_hand():
     periods = [10.0, 9.5, 10.4, 9.0]
-    last = Sim1Settings(period_knowledge="predicted", period_predictor="last")
-    mean = Sim1Settings(period_knowledge="predicted", period_predictor="mean")
+    last = with_fields(
+        Sim1Settings(), period_knowledge="predicted", period_predictor="last"
+    )
+    mean = with_fields(
+        Sim1Settings(), period_knowledge="predicted", period_predictor="mean"
+    )
     np.testing.assert_allclose(
         last.knowledge().playback_periods(periods, 10.0), [10.0, 10.0, 9.5, 10.4]
     )
@@ -38,13 +42,18 @@ def test_predicted_periods_by_hand():
 
 def test_each_kind_is_its_strategy():
     assert type(Sim1Settings().knowledge()) is Oracle
-    online = Sim1Settings(period_knowledge="online", period_predictor="mean")
+    online = with_fields(
+        Sim1Settings(), period_knowledge="online", period_predictor="mean"
+    )
     strategy = online.knowledge()
     assert isinstance(strategy, Online) and strategy.online
-    assert strategy.predictor == "mean" and strategy.estimator == online.online_phase
+    assert (
+        strategy.predictor == "mean"
+        and strategy.estimator == online.period_knowledge.online
+    )
     assert not Oracle.online and not Predicted.online
     assert Predicted.uses_predictor and not Oracle.uses_predictor
-    with pytest.raises(ValueError, match="period_predictor must be one of"):
+    with pytest.raises(ValueError, match="period_knowledge.predictor must be one of"):
         Predicted("median")
 
 
@@ -56,7 +65,7 @@ def _system_names(diagram) -> set[str]:
     ("kind", "estimates"), [("oracle", False), ("predicted", False), ("online", True)]
 )
 def test_only_online_wires_a_phase_estimator(kind, estimates):
-    parts = build_sim1_diagram(Sim1Settings(period_knowledge=kind))
+    parts = build_sim1_diagram(with_fields(Sim1Settings(), period_knowledge=kind))
     assert ("phase_estimator" in _system_names(parts.diagram)) is estimates
     assert (parts.phase_estimator is not None) is estimates
     assert parts.learner.HasInputPort("phase") is estimates
@@ -73,12 +82,21 @@ def test_only_online_wires_a_phase_estimator(kind, estimates):
 
 
 def test_settings_a_kind_does_not_read_are_refused():
-    with pytest.raises(ScenarioError, match="period_predictor"):
-        Sim1Settings(period_predictor="mean").validate()  # the oracle predicts nothing
-    with pytest.raises(ScenarioError, match="online_phase.alpha"):
-        Sim1Settings(
+    with pytest.raises(
+        ScenarioError, match="^period_knowledge.predictor would be ignored"
+    ):
+        with_fields(
+            Sim1Settings(), period_predictor="mean"
+        ).validate()  # the oracle predicts nothing
+    with pytest.raises(
+        ScenarioError, match="^period_knowledge.online.alpha would be ignored"
+    ):
+        with_fields(
+            Sim1Settings(),
             period_knowledge="predicted",
-            online_phase=dataclasses.replace(Sim1Settings().online_phase, alpha=0.3),
+            online_phase=dataclasses.replace(
+                Sim1Settings().period_knowledge.online, alpha=0.3
+            ),
         ).validate()
 
 
@@ -94,12 +112,14 @@ class Late(Predicted):
 
 def test_a_kind_added_to_the_registry_is_a_scenarios_choice(monkeypatch):
     monkeypatch.setitem(
-        PERIOD_KNOWLEDGE, "late", lambda scenario: Late(scenario.period_predictor)
+        PERIOD_KNOWLEDGE,
+        "late",
+        lambda block: Late(block.predictor),  # a period_knowledge block
     )
     from scilc_drake.experiments import scenarios
 
     monkeypatch.setattr(scenarios, "PERIOD_KNOWLEDGE", tuple(PERIOD_KNOWLEDGE))
-    scenario = Sim1Settings(period_knowledge="late", iterations=2)
+    scenario = with_fields(Sim1Settings(), period_knowledge="late", iterations=2)
     scenario.validate()
     np.testing.assert_allclose(
         scenario.knowledge().playback_periods([10.0, 9.0], 10.0), [11.0, 11.0]

@@ -27,6 +27,7 @@ from pydrake.systems.analysis import Simulator
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.task_space import TaskSpace
 from scilc_drake.core.trajectories import EllipseTrajectory
+from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim2 import Sim2Settings, build_sim2_diagram
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.force_sensor import ForceSensor
@@ -286,7 +287,7 @@ def test_sim2_holds_and_pushes_the_arm_at_the_robot_specs_offset():
     # force acts on the arm (the world point of the applied force).
     chain = planar_chain(BUNDLED_ARM)
     parts = build_sim2_diagram(
-        Sim2Settings(robot=RobotSpec(end_effector_offset_m=OFFSET))
+        with_fields(Sim2Settings(), {"robot.end_effector_offset_m": OFFSET})
     )
     np.testing.assert_array_equal(parts.robot.end_effector_offset_m, OFFSET)
     q = np.array([0.9, -1.4])

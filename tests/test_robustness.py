@@ -45,9 +45,9 @@ def test_the_sensor_noise_is_sized_to_each_robot(simulation, level):
     robot that was not the paper's arm as the Panda)."""
     spec = study_spec()
     values = {"simulation": simulation, "disturbance": level, "method": "stretch"}
-    sensor = cell_scenario(spec, values).force_sensor
+    sensor = cell_scenario(spec, values).disturbances.force_sensor
     base = load_scenario("sim2", "panda_circle" if simulation == "panda" else None)
-    dimension = base.task.dimension
+    dimension = base.task_space.dimension
     scale = NOISE[level] * PEAK_FORCE[simulation]
     assert sensor.enabled and sensor.rate_hz == 200.0
     np.testing.assert_allclose(sensor.noise_std_n, [scale] * dimension, rtol=1e-12)

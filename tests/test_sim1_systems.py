@@ -15,6 +15,7 @@ from scilc_drake.core.ilc import (
     Variation,
     ZeroFill,
 )
+from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1, sim1_desired_output
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
@@ -169,7 +170,7 @@ def _independent_sim1(settings, periods):
         def dynamics(t, x, input_at=input_at):
             return 0.5 * np.sin(x) + 0.8 * np.cos(x) + 12 * input_at(t)
 
-        times = np.arange(0.0, period_s, settings.grid_step_s)
+        times = np.arange(0.0, period_s, settings.ilc.grid_step_s)
         times = np.append(times, period_s)
         solution = solve_ivp(
             dynamics, (0, period_s), [0.0], t_eval=times, rtol=1e-10, atol=1e-12,
@@ -184,7 +185,9 @@ def _independent_sim1(settings, periods):
 
 
 def test_short_sim1_run_learns_and_matches_an_independent_integration():
-    settings = Sim1Settings(method="stretch", variation="speed", iterations=6, seed=1)
+    settings = with_fields(
+        Sim1Settings(), method="stretch", variation="speed", iterations=6, seed=1
+    )
     summary, trajectories = run_sim1(settings)
     drake_errors = np.array([r["max_error"] for r in summary["iterations"]])
     reference = _independent_sim1(settings, trajectories["periods"])

@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.trajectories import EllipseTrajectory
 from scilc_drake.experiments.experiment import make_simulator
+from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim2 import (
     Sim2Settings,
     build_sim2_diagram,
@@ -244,9 +245,9 @@ def test_first_trial_matches_an_independent_integration_of_the_impedance_loop():
     summary, trajectories = run_sim2(settings)
     t = trajectories["time_001"]
     X = trajectories["X_001"]
-    X_r, X_h = settings.first_reference, settings.human_path
-    Lam0, Lam1 = settings.constraint_rate, settings.holding_rate
-    settle_s = settings.constraint_settle_s
+    X_r, X_h = settings.task.first_reference, settings.human.path
+    Lam0, Lam1 = settings.controller.constraint_rate, settings.controller.holding_rate
+    settle_s = settings.controller.constraint_settle_s
     Kv_inv = np.linalg.inv(Kv)
 
     # The exact controller cancels the arm: what is left is e = X - X_r with
@@ -290,7 +291,7 @@ def test_start_configuration_puts_the_end_effector_at_a():
 
 
 def test_unreachable_start_is_an_error():
-    settings = Sim2Settings(start_point_m=(5.0, 0.0))
+    settings = with_fields(Sim2Settings(), start_point_m=(5.0, 0.0))
     parts = build_sim2_diagram(settings)
     with pytest.raises(ValueError, match="cannot reach"):
         start_configuration(settings, parts.kinematics)
@@ -367,13 +368,15 @@ def test_the_diagram_learns_what_the_core_learns_from_the_logged_force(law):
     from scilc_drake.experiments.experiment import run_learning
     from scilc_drake.experiments.sim2 import Sim2Experiment
 
-    settings = Sim2Settings(law=law, iterations=3, integrator_accuracy=1e-6)
+    settings = with_fields(
+        Sim2Settings(), law=law, iterations=3, integrator_accuracy=1e-6
+    )
     experiment = Sim2Experiment.build(settings)
     periods = settings.trial_periods()
     checkpoint = run_learning(experiment, periods, settings, {})
     trajectories = checkpoint.trajectories
     ilc = settings.make_ilc()
-    state = ilc.initial_state(settings.first_reference.position(ilc.grid.points))
+    state = ilc.initial_state(settings.task.first_reference.position(ilc.grid.points))
     Kv_inv = np.linalg.inv(Kv)
     for i, period_s in enumerate(periods, start=1):
         t, F_h = trajectories[f"time_{i:03d}"], trajectories[f"F_h_{i:03d}"]
@@ -389,7 +392,7 @@ def test_the_diagram_learns_what_the_core_learns_from_the_logged_force(law):
         )
         state = ilc.update(state, t, filtered.sol(t).T, period_s)
     learned = checkpoint.learning_state
-    change = state.signal_history[0] - settings.first_reference.position(
+    change = state.signal_history[0] - settings.task.first_reference.position(
         ilc.grid.points
     )
     assert np.abs(change).max() > 1e-4  # three trials did move X_r (eq27: barely)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from scilc_drake.core.ilc import TimeWarp, warp_coefficients
-from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.sim2 import run_sim2
 
@@ -57,18 +57,22 @@ def test_the_same_seed_draws_the_same_warps():
 
 def test_warp_of_size_0_is_the_speed_variation():
     speed, _ = run_sim1(Sim1Settings(iterations=3))
-    warp, _ = run_sim1(Sim1Settings(iterations=3, variation="warp", warp_size=0.0))
+    warp, _ = run_sim1(
+        with_fields(Sim1Settings(), iterations=3, variation="warp", warp_size=0.0)
+    )
     assert warp["iterations"] == speed["iterations"]
     speed2, _ = run_sim2(Sim2Settings(iterations=2))
-    warp2, _ = run_sim2(Sim2Settings(iterations=2, variation="warp"))
+    warp2, _ = run_sim2(with_fields(Sim2Settings(), iterations=2, variation="warp"))
     assert warp2["iterations"] == speed2["iterations"]
 
 
 def test_a_warped_trial_plays_the_task_at_the_warped_phase():
-    settings = Sim1Settings(iterations=2, variation="warp", warp_size=0.6, seed=3)
+    settings = with_fields(
+        Sim1Settings(), iterations=2, variation="warp", warp_size=0.6, seed=3
+    )
     summary, data = run_sim1(settings)
     period = summary["iterations"][1]["period"]
-    b = warp_coefficients(0.6, settings.warp_harmonics, 3, 2)
+    b = warp_coefficients(0.6, settings.periods.warp_harmonics, 3, 2)
     t = data["time_002"]
     phase = np.array([10.0 * g_by_hand(x, b) for x in t / period])
     np.testing.assert_allclose(
@@ -77,13 +81,15 @@ def test_a_warped_trial_plays_the_task_at_the_warped_phase():
     speed_phase = 10.0 * t / period
     assert np.abs(data["desired_002"] - sim1_desired_output(speed_phase)).max() > 0.1
     # Simulation II: the human walks the circle at the warped phase
-    settings2 = Sim2Settings(iterations=1, variation="warp", warp_size=0.6, seed=3)
+    settings2 = with_fields(
+        Sim2Settings(), iterations=1, variation="warp", warp_size=0.6, seed=3
+    )
     _, data2 = run_sim2(settings2)
-    b1 = warp_coefficients(0.6, settings2.warp_harmonics, 3, 1)
+    b1 = warp_coefficients(0.6, settings2.periods.warp_harmonics, 3, 1)
     t1 = data2["time_001"]
     phase1 = np.array([10.0 * g_by_hand(x, b1) for x in t1 / 10.0])
     np.testing.assert_allclose(
-        data2["X_h_001"], settings2.human_path.position(phase1), atol=1e-12
+        data2["X_h_001"], settings2.human.path.position(phase1), atol=1e-12
     )
 
 
@@ -96,7 +102,7 @@ def test_a_robot_that_predicts_plays_at_the_prediction_and_learns_with_t_i():
     after_one = run_learning(
         experiment, first.trial_periods(), first, {}
     ).learning_state
-    predicted = Sim2Settings(iterations=2, period_knowledge="predicted")
+    predicted = with_fields(Sim2Settings(), iterations=2, period_knowledge="predicted")
     summary, data = run_sim2(predicted)
     record = summary["iterations"][1]
     assert record["period"] == 9.5 and record["played_period"] == 10.0

@@ -83,8 +83,8 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     from scilc_drake.core.ilc import Variation
     from scilc_drake.experiments.scenarios import (
         METHODS,
+        PERIOD_SCHEDULES,
         SIM2_LAWS,
-        SIM2_PERIOD_SCHEDULES,
     )
 
     show = simulation == "show"
@@ -114,9 +114,9 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )  # fmt: skip
     if simulation in ("sim2", "show"):
         parser.add_argument(
-            "--periods", choices=list(SIM2_PERIOD_SCHEDULES),
+            "--periods", choices=list(PERIOD_SCHEDULES),
             help="period schedule (default: table1; gaussian draws T_i ~ "
-            "N(period_mean_s, period_std_s), 10 s and 0.5 s)",
+            "N(periods.mean_s, periods.std_s), 10 s and 0.5 s)",
         )  # fmt: skip
     parser.add_argument(
         "--iterations", type=_positive_int,
@@ -165,6 +165,7 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )
 
 
+# the run options that set a scenario field (by its flat name, FLAT_NAMES)
 OVERRIDES = ("law", "method", "variation", "periods", "iterations", "seed")
 
 
@@ -416,7 +417,11 @@ class _Progress:
 def _scenario_for(args):
     """(scenario, checkpoint or None, output folder) from the options."""
     from scilc_drake.experiments.experiment import load_checkpoint
-    from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
+    from scilc_drake.experiments.scenarios import (
+        load_scenario,
+        parse_scenario,
+        set_field,
+    )
 
     checkpoint = None
     if args.resume is not None:
@@ -452,7 +457,7 @@ def _scenario_for(args):
         for name in OVERRIDES:
             value = getattr(args, name, None)
             if value is not None:
-                setattr(scenario, name, value)
+                set_field(scenario, name, value)
         _check_seed_option(args, scenario)
         out = args.out or Path(f"results/{args.command}")
     scenario.validate()
@@ -461,10 +466,10 @@ def _scenario_for(args):
 
 def _check_schedule_options(args, scenario) -> None:
     """Options the scenario's period schedule would silently ignore are errors."""
-    listed = bool(scenario.periods_s)
+    listed = bool(scenario.periods.listed_s)
     if listed and getattr(args, "periods", None) is not None:
         raise UsageError(
-            f"the scenario lists its periods (periods_s); --periods {args.periods} "
+            f"the scenario lists its periods (periods.listed_s); --periods {args.periods} "
             "would be ignored"
         )
 
@@ -766,17 +771,15 @@ def _show_scenario(args) -> int:
     from scilc_drake.experiments.scenarios import (
         dump_scenario_with_comments,
         load_scenario,
+        set_field,
     )
 
     scenario = load_scenario(args.simulation, args.scenario)
     _check_schedule_options(args, scenario)
     for name in OVERRIDES:
         value = getattr(args, name, None)
-        if value is None:
-            continue
-        if not hasattr(scenario, name):
-            raise UsageError(f"--{name} is not an option of {args.simulation}")
-        setattr(scenario, name, value)
+        if value is not None:
+            set_field(scenario, name, value)
     _check_seed_option(args, scenario)
     scenario.validate()
     sys.stdout.write(dump_scenario_with_comments(scenario))

@@ -8,9 +8,10 @@ estimate see the last one's output, and it is what a run logs and learns as
 F_h. The trial loop starts each one's system per trial (its draws from the
 seed and the iteration) and resets it with the plant.
 
-A new disturbance: its block class (here or in a file of its own), one
-:data:`DISTURBANCES` line, and a field of its type in the scenario (the field's
-name is the registry's key).
+A new disturbance: its block class (here or in a file of its own) and one
+:data:`DISTURBANCES` line. Simulation II's ``disturbances`` block is made from
+the registry (:func:`~scilc_drake.experiments.scenario_blocks.disturbances_block`):
+the key is the block's field name, ``disturbances.KEY`` in a scenario file.
 """
 
 from dataclasses import dataclass, field

@@ -95,7 +95,7 @@ def make_learner(
     return IterativeLearner(
         ilc,
         initial_signal,
-        sample_period_s=scenario.sample_period_s,
+        sample_period_s=scenario.ilc.sample_period_s,
         phase_signal_size=phase_signal_size if uses_phase else 0,
         phase_template=phase_template if uses_phase else None,
         online_phase=scenario.knowledge().online,
@@ -131,11 +131,14 @@ def true_phase(
 ) -> np.ndarray:
     """The phase trial ``iteration`` followed at times ``time_s`` (the simulated
     human's; for measuring estimates): s_i(t) of its variation."""
-    variation = Variation.parse(scenario.variation)
+    variation = Variation.parse(scenario.periods.variation)
     warp = scenario.trial_warp(iteration, period_s)
     return np.asarray(
         variation.task_time(
-            np.asarray(time_s, dtype=float), period_s, scenario.desired_period_s, warp
+            np.asarray(time_s, dtype=float),
+            period_s,
+            scenario.periods.desired_period_s,
+            warp,
         ),
         dtype=float,
     )
@@ -153,7 +156,7 @@ def template_phase(
     (``template_period_s`` None), else that of the first trial, which gave the
     template at its uniform pace: sigma = Td t_1(s_i(t)) / T_1, with t_1 the
     inverse of trial 1's phase map."""
-    Td = scenario.desired_period_s
+    Td = scenario.periods.desired_period_s
     phase = np.clip(true_phase(scenario, iteration, period_s, time_s), 0.0, Td)
     if template_period_s is None:
         return phase
@@ -178,8 +181,8 @@ def phase_metrics(
     ``online_phase_error_s``: the online estimate's.
     """
     record = {}
-    Td, Ti, i = scenario.desired_period_s, trial.period_s, trial.iteration
-    if scenario.method == "phase":
+    Td, Ti, i = scenario.periods.desired_period_s, trial.period_s, trial.iteration
+    if scenario.ilc.method == "phase":
         times = np.linspace(0.0, Ti, 201)
         fitted = TimeWarp(Td, Ti, tuple(state.trial_warp)).phase(times)
         truth = template_phase(scenario, i, Ti, times, template_period_s)
@@ -195,11 +198,13 @@ def add_loggers(scenario: CommonScenario, builder: DiagramBuilder, ports: dict) 
     """Loggers on ``ports`` (name -> output port) that record when the learner
     samples (every period, or every step) and on forced publish (t = T_i)."""
     sampling = (
-        TriggerType.kPeriodic if scenario.sample_period_s > 0 else TriggerType.kPerStep
+        TriggerType.kPeriodic
+        if scenario.ilc.sample_period_s > 0
+        else TriggerType.kPerStep
     )
     triggers = {sampling, TriggerType.kForced}
     return {
-        name: LogVectorOutput(port, builder, triggers, scenario.sample_period_s)
+        name: LogVectorOutput(port, builder, triggers, scenario.ilc.sample_period_s)
         for name, port in ports.items()
     }
 
@@ -211,17 +216,10 @@ MAX_STEPS_TAKEN_PER_TRIAL = 10 * MAX_STEPS_PER_TRIAL
 
 
 def make_simulator(scenario: CommonScenario, diagram: Diagram) -> Simulator:
-    """A Simulator for ``diagram`` with the scenario's integrator (RK3, error control)."""
+    """A Simulator for ``diagram`` with the scenario's ``simulator`` (Drake's
+    SimulatorConfig: error-controlled RK3 unless the scenario says otherwise)."""
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(
-        SimulatorConfig(
-            integration_scheme="runge_kutta3",
-            accuracy=scenario.integrator_accuracy,
-            max_step_size=scenario.max_step_s,
-            use_error_control=True,
-        ),
-        simulator,
-    )
+    ApplySimulatorConfig(scenario.simulator, simulator)
     return simulator
 
 
@@ -690,7 +688,7 @@ def run_learning(
     first = len(checkpoint.summary["iterations"]) + 1
     knowledge = scenario.knowledge()
     # None: the robot knows T_i
-    playback = knowledge.playback_periods(periods_s, scenario.desired_period_s)
+    playback = knowledge.playback_periods(periods_s, scenario.periods.desired_period_s)
     trials = run_trials(
         experiment.diagram,
         simulator,
@@ -733,7 +731,7 @@ def _learn(experiment, trials, first, checkpoint, writer, scenario, progress, on
         except TrialStoppedError as error:
             raise RunStoppedError(trial.iteration, str(error)) from None
         playback = scenario.knowledge().playback_periods(
-            checkpoint.trajectories["periods"], scenario.desired_period_s
+            checkpoint.trajectories["periods"], scenario.periods.desired_period_s
         )
         if playback is not None:  # what the robot played the trial at
             record["played_period"] = float(playback[trial.iteration - 1])

@@ -1,6 +1,6 @@
 """What the robot knows of T_i while a trial runs: one strategy object per kind.
 
-A scenario names its kind (``period_knowledge``: oracle, predicted, online);
+A scenario names its kind (``period_knowledge.kind``: oracle, predicted, online);
 :data:`PERIOD_KNOWLEDGE` builds the strategy, which owns what differs between
 them:
 
@@ -39,7 +39,7 @@ class Oracle:
 
     name: ClassVar[str] = "oracle"
     online: ClassVar[bool] = False  # the learner plays at an online phase estimate
-    uses_predictor: ClassVar[bool] = False  # reads the scenario's period_predictor
+    uses_predictor: ClassVar[bool] = False  # reads period_knowledge.predictor
 
     def playback_periods(self, periods_s, desired_period_s: float) -> np.ndarray | None:
         """The period each trial is played at; None: at T_i itself."""
@@ -65,7 +65,7 @@ class Predicted(Oracle):
     def __post_init__(self) -> None:
         if self.predictor not in PERIOD_PREDICTORS:
             raise ValueError(
-                f"period_predictor must be one of {', '.join(PERIOD_PREDICTORS)}, "
+                f"period_knowledge.predictor must be one of {', '.join(PERIOD_PREDICTORS)}, "
                 f"got {self.predictor!r}"
             )
 
@@ -87,7 +87,7 @@ class Online(Predicted):
 
     name: ClassVar[str] = "online"
     online: ClassVar[bool] = True
-    # the estimator's parameters (a scenario's online_phase block: any dataclass
+    # the estimator's parameters (a scenario's period_knowledge.online: any dataclass
     # with PhaseEstimator's keyword arguments)
     estimator: object = None
 
@@ -101,9 +101,10 @@ class Online(Predicted):
         return estimator
 
 
-# name -> the strategy, from a scenario (its period_predictor, online_phase)
+# kind -> the strategy, from a scenario's period_knowledge block (its
+# predictor, its online estimator's parameters)
 PERIOD_KNOWLEDGE: dict[str, Callable[[object], Oracle]] = {
-    "oracle": lambda scenario: Oracle(),
-    "predicted": lambda scenario: Predicted(scenario.period_predictor),
-    "online": lambda scenario: Online(scenario.period_predictor, scenario.online_phase),
+    "oracle": lambda block: Oracle(),
+    "predicted": lambda block: Predicted(block.predictor),
+    "online": lambda block: Online(block.predictor, block.online),
 }

@@ -24,19 +24,19 @@ Sim1Diagram = TrackingDiagram  # plant (eq. 15), learner, desired signal, logger
 
 def sim1_desired(settings: Sim1Settings):
     """y_d of the scenario: the paper's, or the samples in desired_output_csv."""
-    if settings.desired_output_csv:
-        return desired_from_csv(settings.desired_output_csv)
+    if settings.task.desired_output_csv:
+        return desired_from_csv(settings.task.desired_output_csv)
     return sim1_desired_output
 
 
 def sim1_plant(settings: Sim1Settings) -> ScalarNonlinearPlant:
     """The scalar plant of eq. (15) with the scenario's coefficients."""
     return ScalarNonlinearPlant(
-        sin_coefficient=settings.sin_coefficient,
-        cos_coefficient=settings.cos_coefficient,
-        input_gain=settings.input_gain,
-        output_gain=settings.output_gain,
-        initial_state=settings.initial_state,
+        sin_coefficient=settings.plant.sin_coefficient,
+        cos_coefficient=settings.plant.cos_coefficient,
+        input_gain=settings.plant.input_gain,
+        output_gain=settings.plant.output_gain,
+        initial_state=settings.plant.initial_state,
     )
 
 
@@ -68,7 +68,7 @@ def run_sim1(
         settings,
         input_port="input",
         output_port="output",
-        initial_state=[settings.initial_state],
+        initial_state=[settings.plant.initial_state],
         name="sim1",
         system_CB=settings.system_CB(),  # 0.05 * 12 = 0.6 in the paper
         progress=progress,

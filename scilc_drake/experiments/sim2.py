@@ -82,23 +82,25 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     """
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    robot = add_robot(plant, settings.robot_spec())
+    robot = add_robot(plant, settings.robot)
     plant.Finalize()
     robot.joint_names.sort(  # the plant's velocity order
         key=lambda name: plant.GetJointByName(
             name, robot.model_instance
         ).velocity_start()
     )
-    task = settings.task
+    task = settings.task_space
     n = task.dimension
     kinematics = ArmKinematics(
         plant, robot.end_effector, task, robot.end_effector_offset_m
     )
-    Td = settings.desired_period_s
-    variation = Variation.parse(settings.variation)
+    Td = settings.periods.desired_period_s
+    variation = Variation.parse(settings.periods.variation)
 
     ilc = settings.make_ilc()
-    initial_reference = settings.first_reference.position(ilc.grid.points)  # X_r(1)(s)
+    initial_reference = settings.task.first_reference.position(
+        ilc.grid.points
+    )  # X_r(1)(s)
     # the phase signal (method phase, online): the human's target estimated
     # from the motion and the measured force; its template: the first trial's
     learner = builder.AddNamedSystem(
@@ -110,11 +112,11 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
             plant,
             robot.end_effector,
             settings.Kh,
-            settings.human_path,
+            settings.human.path,
             Td,
             variation,
             kinematics,
-            settings.warp_harmonics,
+            settings.periods.warp_harmonics,
         ),
     )
     controller = builder.AddNamedSystem(
@@ -124,12 +126,12 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
             robot.end_effector,
             settings.Kp,
             settings.Kv,
-            settings.constraint_rate,
+            settings.controller.constraint_rate,
             kinematics,
-            holding_rate=settings.holding_rate,
-            settle_time_s=settings.constraint_settle_s,
-            posture_stiffness=settings.posture_stiffness,
-            posture_damping=settings.posture_damping,
+            holding_rate=settings.controller.holding_rate,
+            settle_time_s=settings.controller.constraint_settle_s,
+            posture_stiffness=settings.controller.posture_stiffness,
+            posture_damping=settings.controller.posture_damping,
         ),
     )
     # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).
@@ -145,7 +147,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     force = human.GetOutputPort("interaction_force")
     force_rate = human.GetOutputPort("interaction_force_rate")
     disturbances = {}
-    for name, block in settings.disturbances().items():
+    for name, block in settings.disturbance_blocks().items():
         disturbances[name], force, force_rate = block.add_to(
             builder, name, n, force, force_rate
         )
@@ -209,14 +211,16 @@ def start_configuration(
     settings: Sim2Settings, kinematics: ArmKinematics
 ) -> np.ndarray:
     """Joint angles that put the end effector at the start point A."""
-    guess = np.asarray(settings.start_joint_guess, dtype=float)
+    guess = np.asarray(settings.robot.start_joint_guess, dtype=float)
     num_positions = kinematics.plant.num_positions()
+    if guess.size == 0:  # the model's default positions
+        guess = kinematics.plant.GetDefaultPositions()
     if guess.shape != (num_positions,):
         raise InputError(
-            f"start_joint_guess needs {num_positions} entries (one per task joint), "
+            f"robot.start_joint_guess needs {num_positions} entries (one per task joint), "
             f"got {guess.size}"
         )
-    return kinematics.solve_positions(settings.start_point_m, guess)
+    return kinematics.solve_positions(settings.task.start_point_m, guess)
 
 
 def end_effector_positions(kinematics: ArmKinematics, states: np.ndarray) -> np.ndarray:
@@ -243,15 +247,15 @@ def check_reachable(settings: Sim2Settings, kinematics: ArmKinematics) -> np.nda
     try:
         q = start_configuration(settings, kinematics)
     except ValueError as error:
-        if "start_joint_guess" in str(error):
+        if "robot.start_joint_guess" in str(error):
             raise
         raise InputError(
-            f"the arm cannot reach the start point {list(settings.start_point_m)} m"
+            f"the arm cannot reach the start point {list(settings.task.start_point_m)} m"
             + _why(error)
         ) from None
-    times = np.linspace(0.0, settings.desired_period_s, 41)
-    for label, path in (("human_path", settings.human_path),
-                        ("first_reference", settings.first_reference)):  # fmt: skip
+    times = np.linspace(0.0, settings.periods.desired_period_s, 41)
+    for label, path in (("human.path", settings.human.path),
+                        ("task.first_reference", settings.task.first_reference)):  # fmt: skip
         guess = q
         for time_s, point in zip(times, path.position(times), strict=True):
             try:
@@ -326,7 +330,7 @@ class Sim2Experiment(PartsExperiment):
         plant.SetPositions(plant_context, self.start_positions)
         plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
         filter_context = self.parts.force_filter.GetMyMutableContextFromRoot(context)
-        filter_context.SetContinuousState(np.zeros(self.settings.task.dimension))
+        filter_context.SetContinuousState(np.zeros(self.settings.task_space.dimension))
         for system in self.parts.disturbances.values():
             system.reset(system.GetMyMutableContextFromRoot(context))
 
@@ -339,14 +343,14 @@ class Sim2Experiment(PartsExperiment):
             raise TrialStoppedError(violation)
         X = end_effector_positions(parts.kinematics, states)
         times = trial.times("state")
-        if self.settings.singular_value_min > 0:
+        if self.settings.controller.singular_value_min > 0:
             smallest = smallest_singular_values(parts.kinematics, states)
-            if smallest.min() < self.settings.singular_value_min:
+            if smallest.min() < self.settings.controller.singular_value_min:
                 k = int(np.argmin(smallest))
                 raise TrialStoppedError(
                     f"the arm came near a singular configuration at t = "
                     f"{times[k]:.4g} s (smallest singular value of J {smallest[k]:.3g}"
-                    f" m/rad < singular_value_min {self.settings.singular_value_min:.3g})"
+                    f" m/rad < singular_value_min {self.settings.controller.singular_value_min:.3g})"
                 )
         # X_h,i and F_h at the logged times, from the human's own path and the
         # logged state (not logged: a logger evaluating them at the end of every
@@ -375,15 +379,17 @@ class Sim2Experiment(PartsExperiment):
         settings = self.settings
         return {
             "simulation": "sim2",
-            "law": settings.law,
-            "method": settings.method,
-            "variation": settings.variation,
-            "periods": "listed" if settings.periods_s else settings.periods,
+            "law": settings.ilc.law,
+            "method": settings.ilc.method,
+            "variation": settings.periods.variation,
+            "periods": "listed"
+            if settings.periods.listed_s
+            else settings.periods.schedule,
             "seed": settings.seed if settings.uses_seed() else None,  # only if used
             "bound_24": settings.bound(),
             "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1
-            "constraint_rate": settings.constraint_rate,
-            "task_space": settings.task_space,
+            "constraint_rate": settings.controller.constraint_rate,
+            "task_space": settings.task.space,
             "joints": list(self.parts.robot.joint_names),
         }
 

@@ -5,13 +5,13 @@ Drake system with a vector input port u and a vector output port y of the
 same size runs through the same diagram, trial loop, alignments, laws,
 checkpoints and files:
 
-    from scilc_drake.experiments.scenarios import Sim1Settings
+    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
     from scilc_drake.experiments.tracking import run_tracking
 
     summary, trajectories = run_tracking(
         my_plant,                      # e.g. a LinearSystem, a Diagram
         lambda t: np.sin(0.5 * t),     # y_d(task time), or desired_from_csv(...)
-        Sim1Settings(learning_rates=[0.5], memory_m=0),  # ILC and periods
+        with_fields(Sim1Settings(), learning_rates=[0.5], memory_m=0),  # ILC, periods
         initial_state=[0.0, 0.0],      # the plant's state at every trial start
         out="results/mine",
     )
@@ -138,9 +138,9 @@ def build_tracking_diagram(
         PacedSignal(
             desired_output,
             size,
-            scenario.desired_period_s,
-            Variation.parse(scenario.variation),
-            scenario.warp_harmonics,
+            scenario.periods.desired_period_s,
+            Variation.parse(scenario.periods.variation),
+            scenario.periods.warp_harmonics,
         ),
     )
     negate = builder.AddNamedSystem("negate_output", Gain(-1.0, size))
@@ -223,9 +223,9 @@ class TrackingExperiment(PartsExperiment):
         scenario = self.scenario
         header = {
             "simulation": self.name,
-            "method": scenario.method,
-            "variation": scenario.variation,
-            "periods": "listed" if scenario.periods_s else "gaussian",
+            "method": scenario.ilc.method,
+            "variation": scenario.periods.variation,
+            "periods": "listed" if scenario.periods.listed_s else "gaussian",
             "seed": scenario.seed if scenario.uses_seed() else None,  # only if used
         }
         if self.system_CB is not None:

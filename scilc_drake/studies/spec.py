@@ -362,15 +362,30 @@ def parse_values(spec: StudySpec, axis: str, texts: list[str]) -> list:
 
 # ---- fields and values -----------------------------------------------------------------
 def _field_types(schema) -> dict:
+    if not dataclasses.is_dataclass(schema) and hasattr(schema, "__fields__"):
+        return {f.name: f.type for f in schema.__fields__}  # a Drake struct
     return typing.get_type_hints(schema)
 
 
+def _has_fields(kind) -> bool:
+    return dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__")
+
+
+def _is_field_of(simulation: str, name: str) -> bool:
+    try:
+        resolve_field(simulation, name)
+    except SweepError:
+        return False
+    return True
+
+
 def resolve_field(simulation: str, name: str):
-    """The type of (dotted) field ``name`` of ``simulation``'s scenario."""
-    from scilc_drake.experiments.scenarios import SIMULATIONS
+    """The type of field ``name`` of ``simulation``'s scenario: a dotted path
+    (``ilc.method``) or a flat name of scilc 0.3 (``method``; FLAT_NAMES)."""
+    from scilc_drake.experiments.scenarios import SIMULATIONS, field_path
 
     schema = SIMULATIONS[simulation]
-    parts = name.split(".")
+    parts = field_path(simulation, name).split(".")
     current = schema
     for depth, part in enumerate(parts):
         types = _field_types(current)
@@ -378,8 +393,8 @@ def resolve_field(simulation: str, name: str):
             if depth == 0:
                 others = [
                     other
-                    for other, cls in SIMULATIONS.items()
-                    if other != simulation and part in _field_types(cls)
+                    for other in SIMULATIONS
+                    if other != simulation and _is_field_of(other, name)
                 ]
                 if others:
                     raise SweepError(
@@ -393,7 +408,7 @@ def resolve_field(simulation: str, name: str):
                 f"{name!r}: {'.'.join(parts[:depth])} has no field {part!r}"
             )
         current = types[part]
-        if depth < len(parts) - 1 and not dataclasses.is_dataclass(current):
+        if depth < len(parts) - 1 and not _has_fields(current):
             raise SweepError(f"{name!r}: {'.'.join(parts[: depth + 1])} has no fields")
     return current
 
@@ -498,17 +513,9 @@ def _is_named_axis(given) -> bool:
     )
 
 
-def set_field(scenario, name: str, value) -> None:
-    parts = name.split(".")
-    target = scenario
-    for part in parts[:-1]:
-        target = getattr(target, part)
-    setattr(target, parts[-1], copy.deepcopy(value))
-
-
 def scenario_of(simulation: str, base_yaml: str, settings: dict, source="spec"):
     """The base scenario with ``settings`` (field: value) set; validated."""
-    from scilc_drake.experiments.scenarios import parse_scenario
+    from scilc_drake.experiments.scenarios import parse_scenario, set_field
 
     scenario = parse_scenario(simulation, base_yaml, source)
     for name, value in settings.items():
@@ -642,7 +649,7 @@ def _load_part(path: Path, data: dict, where: str, name=None, run=None) -> Part:
 def _check_part(part: Part, source: str) -> None:
     """Each value on the base (with set) must make a valid scenario: one line
     naming the axis and the value if not."""
-    from scilc_drake.experiments.scenarios import parse_scenario
+    from scilc_drake.experiments.scenarios import parse_scenario, set_field
 
     base = parse_scenario(part.simulation, part.base_yaml, source)  # parsed once
 
@@ -665,7 +672,7 @@ def _check_part(part: Part, source: str) -> None:
     if "seed" in part.axes and not scenario(first).uses_seed():
         raise SweepError(
             "axis seed has no effect: the scenario's periods draw nothing at random "
-            "(use periods: gaussian, or a warp)"
+            "(use periods.schedule: gaussian, or a warp)"
         )
 
 

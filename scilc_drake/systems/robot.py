@@ -103,6 +103,10 @@ class RobotSpec:
     # Other joints are welded at fixed_joint_positions (rad or m; 0 if absent)
     task_joints: list[str] = field(default_factory=list)
     fixed_joint_positions: dict[str, float] = field(default_factory=dict)
+    # joint angles (rad) that start the start point's inverse kinematics (they
+    # pick the branch), one per task joint in the plant's order; empty: the
+    # model's default positions
+    start_joint_guess: list[float] = field(default_factory=list)
     # drop <collision> elements before parsing (no contact here; Drake cannot
     # make proximity geometry from .stl/.dae meshes)
     drop_collision_geometry: bool = True
@@ -119,6 +123,8 @@ class RobotSpec:
                     f"robot.{name} entries must be within +-{MAX_COORDINATE:g}, "
                     f"got {values}"
                 )
+        if not np.all(np.isfinite(self.start_joint_guess)):
+            raise InputError("robot.start_joint_guess must be finite")
         for name, value in self.fixed_joint_positions.items():
             if not np.isfinite(value):
                 raise InputError(

@@ -80,11 +80,16 @@ class SceneView:
 
 def scene_view(settings) -> SceneView:
     """The view of a Simulation II scenario: 2-D for the paper's arm in x-z."""
-    planar = settings.task_space == "xz" and not settings.robot_spec().model
-    times = np.linspace(0.0, settings.desired_period_s, 50)
-    target = settings.task.to_world(settings.human_path.position(times).mean(axis=0))
+    planar = settings.task.space == "xz" and not settings.robot.model
+    times = np.linspace(0.0, settings.periods.desired_period_s, 50)
+    target = settings.task_space.to_world(
+        settings.human.path.position(times).mean(axis=0)
+    )
     return SceneView(
-        settings.task, planar, settings.force_arrow_m_per_n, tuple(target.tolist())
+        settings.task_space,
+        planar,
+        settings.visualization.force_arrow_m_per_n,
+        tuple(target.tolist()),
     )
 
 
@@ -205,7 +210,7 @@ class ArmScene:
         self.frames_per_second = frames_per_second
         builder = DiagramBuilder()
         self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_robot(self.plant, settings.robot_spec())
+        add_robot(self.plant, settings.robot)
         self.plant.Finalize()
         self.visualizer = add_arm_visualization(
             builder, scene_graph, meshcat, self.view, 1.0 / frames_per_second
@@ -215,7 +220,7 @@ class ArmScene:
         self._plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
         self._visualizer_context = self.visualizer.GetMyContextFromRoot(self.context)
         draw_desired_path(
-            meshcat, settings.human_path, settings.desired_period_s, self.view
+            meshcat, settings.human.path, settings.periods.desired_period_s, self.view
         )
         _add_force_arrow(meshcat)
 

@@ -1,0 +1,448 @@
+"""The blocks a scenario is made of: plain dataclasses, one per concern.
+
+A scenario (:mod:`scilc_drake.experiments.scenarios`) is nested the way
+Drake's ``hardware_sim`` scenario is: ``ilc`` (alignment, law, memory, grid,
+filters), ``periods`` (Td, the schedule of T_i, how a trial varies),
+``period_knowledge`` (what the robot knows of T_i while a trial runs),
+``simulator`` (Drake's own :class:`~pydrake.systems.analysis.SimulatorConfig`),
+and each simulation's own blocks (Simulation I's ``plant`` and ``task``;
+Simulation II's ``human``, ``robot``, ``controller``, ``task``,
+``visualization`` and ``disturbances``). The comment above each field is its
+documentation: ``scilc show-scenario`` prints it above the field.
+
+Each block checks its own fields (:meth:`validate`, naming ``block.field``);
+the scenario checks what spans blocks (the grid against Td, the learning rates
+against m, the resources a run needs).
+"""
+
+import copyreg
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+
+from scilc_drake.core.ilc import (
+    ALIGNMENTS,
+    LearningGrid,
+    OnlinePhaseEstimator,
+    Variation,
+    check_filter_cutoff,
+)
+from scilc_drake.core.task_space import TASK_SPACES
+from scilc_drake.core.trajectories import TaskPath, first_reference, human_desired
+from scilc_drake.core.yaml_safety import shorten
+from scilc_drake.experiments.checks import (
+    INTEGRATOR_ACCURACY_RANGE,
+    MIN_PERIOD_S,
+    MIN_TIME_STEP_S,
+    ScenarioError,
+    check_choice,
+    check_rate,
+    check_time,
+)
+from scilc_drake.experiments.disturbances import DISTURBANCES
+from scilc_drake.experiments.period_knowledge import PERIOD_KNOWLEDGE, PERIOD_PREDICTORS
+
+METHODS = tuple(ALIGNMENTS)
+PERIOD_SCHEDULES = ("gaussian", "table1")  # scenarios.PERIOD_SCHEDULES draws them
+
+
+def check_integer(name: str, value, low: int, high: int | None = None) -> None:
+    """An int (not a bool) in [low, high]; ScenarioError naming ``name``."""
+    if (
+        not isinstance(value, int)
+        or isinstance(value, bool)
+        or value < low
+        or (high is not None and value > high)
+    ):
+        span = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise ScenarioError(
+            f"{name} must be an integer {span}, got {shorten(repr(value))}"
+        )
+
+
+def check_finite(name: str, value) -> None:
+    if not np.all(np.isfinite(value)):
+        raise ScenarioError(f"{name} must be finite")
+
+
+def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
+    """A diagonal gain matrix is positive definite iff every entry is positive."""
+    values = list(diagonal)
+    if len(values) != size:
+        raise ScenarioError(
+            f"{name} needs {size} diagonal entries (one per task coordinate), "
+            f"got {len(values)}"
+        )
+    if any(not np.isfinite(v) or v <= 0 for v in values):
+        raise ScenarioError(
+            f"{name} must be positive definite (entries > 0), got {values}"
+        )
+
+
+# ---- shared blocks -----------------------------------------------------------------
+@dataclass
+class IlcSpec:
+    """The learning: how trials are aligned, the law, its memory and grid."""
+
+    # alignment: 'stretch' (the paper), 'zero-fill' (Li, Xu & Huang) or
+    # 'phase' (each trial by the phase it followed, estimated after it by DTW)
+    method: str = "stretch"
+    # learning law, from the registry scilc_drake.core.ilc.laws.LAWS: Simulation
+    # I 'd-type' (eq. 23); Simulation II 'impedance-inverse' (recommended) or
+    # 'eq27' (the paper's, as printed)
+    law: str = "d-type"
+    # m: the law averages and learns from the last m + 1 trials
+    memory_m: int = 4
+    # beta_0 .. beta_m
+    learning_rates: list[float] = field(
+        default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
+    )
+    # the learning s-grid's step (s)
+    grid_step_s: float = 0.01
+    # learner and loggers sampling period (s); 0 samples once per integrator step
+    sample_period_s: float = 0.0
+    # noise: a zero-phase low-pass (Hz on the s-grid) of the learning signal
+    # before the D-type derivative, and the Q-filter on every updated signal;
+    # 0 is off (the paper)
+    derivative_filter_cutoff_hz: float = 0.0
+    q_filter_cutoff_hz: float = 0.0
+    # method 'phase': the harmonics K of the warp fitted to each trial's DTW path
+    phase_harmonics: int = 8
+
+    def validate(self) -> None:
+        check_choice("ilc.method", self.method, METHODS)
+        check_integer("ilc.phase_harmonics", self.phase_harmonics, 1, 50)
+        check_time("ilc.grid_step_s", self.grid_step_s, MIN_TIME_STEP_S)
+        check_time("ilc.sample_period_s", self.sample_period_s, MIN_TIME_STEP_S, True)
+        for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
+            value = getattr(self, name)
+            if value == 0:  # off
+                continue
+            try:
+                check_filter_cutoff(value, self.grid_step_s)
+            except ValueError as error:
+                raise ScenarioError(f"ilc.{name}: {error}, or 0 (off)") from None
+        check_integer("ilc.memory_m", self.memory_m, 0)
+        rates = list(self.learning_rates)
+        if len(rates) != self.memory_m + 1:
+            raise ScenarioError(
+                f"ilc.learning_rates (beta) must have m + 1 = {self.memory_m + 1} "
+                f"entries, got {len(rates)}"
+            )
+        if any(not np.isfinite(b) or b < 0 for b in rates):
+            raise ScenarioError(
+                "ilc.learning_rates (beta) must be finite and >= 0, got "
+                f"{shorten(str(rates))}"
+            )
+
+    def filter_cutoffs(self) -> tuple[float | None, float | None]:
+        """(derivative filter, Q-filter) cutoffs for the core; None when off."""
+        return (
+            self.derivative_filter_cutoff_hz or None,
+            self.q_filter_cutoff_hz or None,
+        )
+
+
+@dataclass
+class PeriodsSpec:
+    """The trials' periods: Td, the schedule of T_i, how a trial varies."""
+
+    # Td (s), the desired task's period
+    desired_period_s: float = 10.0
+    # T_1, T_2, ...: 'gaussian' (T_i ~ N(mean_s, std_s), drawn from the seed)
+    # or 'table1' (the paper's Table I); listed_s, when not empty, replaces it
+    schedule: str = "gaussian"
+    mean_s: float = 10.0
+    std_s: float = 0.5
+    # explicit periods (s), one per iteration at least
+    listed_s: list[float] = field(default_factory=list)
+    # how an iteration varies: 'speed' (another pace), 'truncation' (cut short
+    # or run long) or 'warp' (the pace changes within the trial)
+    variation: str = "speed"
+    # variation 'warp': the size sum |b_k| of each trial's time warp (0: the
+    # uniform pace of 'speed'; below 1) and its number of harmonics K
+    warp_size: float = 0.0
+    warp_harmonics: int = 3
+
+    def validate(self) -> None:
+        check_choice("periods.variation", self.variation, [v.value for v in Variation])
+        check_choice("periods.schedule", self.schedule, PERIOD_SCHEDULES)
+        for name in ("desired_period_s", "mean_s"):
+            check_time(f"periods.{name}", getattr(self, name), MIN_PERIOD_S)
+        check_time("periods.std_s", self.std_s, 0.0)
+        for period in self.listed_s:
+            check_time("every period in periods.listed_s", period, MIN_PERIOD_S)
+        if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
+            raise ScenarioError(
+                f"periods.warp_size must be in [0, 1), got {self.warp_size}"
+            )
+        check_integer("periods.warp_harmonics", self.warp_harmonics, 1, 20)
+
+
+@dataclass
+class OnlinePhaseSpec:
+    """The online phase estimate (period knowledge 'online'; core.ilc.phase)."""
+
+    # the estimate's update period (a sensor's rate) (s)
+    update_period_s: float = OnlinePhaseEstimator.update_period_s
+    # the alpha-beta tracker's position gain (beta = alpha^2 / (2 - alpha))
+    alpha: float = OnlinePhaseEstimator.alpha
+    # the nearest-point search's half-width around the predicted phase (s)
+    window_s: float = OnlinePhaseEstimator.window_s
+    # the measurement's noise, in units of the template's spread per axis
+    measurement_std: float = OnlinePhaseEstimator.measurement_std
+    # the prior's spread around the predicted phase (s)
+    prior_std_s: float = OnlinePhaseEstimator.prior_std_s
+    # the phase rate's bounds, as fractions of the nominal Td / T
+    rate_min: float = OnlinePhaseEstimator.rate_min
+    rate_max: float = OnlinePhaseEstimator.rate_max
+
+    def validate(self, grid_step_s: float, block: str) -> None:
+        """The core estimator's checks, naming this block (on a grid of two
+        steps: only the step matters to them, and a long task's grid could be
+        too large to allocate before the resource checks have run)."""
+        check_time(f"{block}.update_period_s", self.update_period_s, MIN_TIME_STEP_S)
+        for name in ("window_s", "prior_std_s"):
+            check_time(f"{block}.{name}", getattr(self, name), 0.0)
+        grid = LearningGrid(2.0 * grid_step_s, 2)
+        try:
+            OnlinePhaseEstimator(
+                grid, np.zeros(grid.num_points), **dataclasses.asdict(self)
+            )
+        except ValueError as error:  # the core's check is this field's verdict
+            raise ScenarioError(f"{block}: {shorten(error)}") from None
+
+
+@dataclass
+class PeriodKnowledgeSpec:
+    """What the robot knows of T_i while a trial runs (experiments.period_knowledge)."""
+
+    # 'oracle' (T_i, given before the trial: the paper), 'predicted' (it plays
+    # at a period predicted from the trials before; the trial ends when the
+    # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
+    # (it estimates the task's phase while the trial runs and plays the
+    # reference at that phase, starting at the predicted rate)
+    kind: str = "oracle"
+    # the prediction: 'last' (T_{i-1}) or 'mean' (of the trials before); Td for
+    # the first
+    predictor: str = "last"
+    # kind 'online': the phase estimator
+    online: OnlinePhaseSpec = field(default_factory=OnlinePhaseSpec)
+
+    def validate(self, grid_step_s: float) -> None:
+        check_choice("period_knowledge.kind", self.kind, tuple(PERIOD_KNOWLEDGE))
+        check_choice("period_knowledge.predictor", self.predictor, PERIOD_PREDICTORS)
+        self.online.validate(grid_step_s, "period_knowledge.online")
+
+
+# ---- the simulator: Drake's own SimulatorConfig -------------------------------------
+def simulator_config(accuracy: float) -> SimulatorConfig:
+    """The scenarios' integrator: error-controlled RK3 with steps of at most 0.1 s."""
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3",
+        accuracy=accuracy,
+        max_step_size=0.1,
+        use_error_control=True,
+    )
+
+
+# SimulatorConfig is a C++ struct (its fields have no comments in Python):
+# show-scenario prints these above them
+SIMULATOR_COMMENTS = {
+    "integration_scheme": "the integrator (Drake's GetIntegrationSchemes())",
+    "max_step_size": "the largest step it takes (s)",
+    "accuracy": "the error control's target accuracy (relative)",
+    "use_error_control": "false: fixed steps of max_step_size",
+    "start_time": "a trial starts at t = 0 (s); must be 0",
+    "target_realtime_rate": "0: as fast as possible; 1: real time (Meshcat)",
+    "publish_every_time_step": "publish at every step (loggers sample anyway)",
+}
+IMPLICIT_SCHEMES = ("implicit_euler", "radau1", "radau3", "velocity_implicit_euler")
+
+
+def simulator_fields(config: SimulatorConfig) -> dict:
+    """The config's fields by name (SimulatorConfig has no == of its own)."""
+    return {f.name: getattr(config, f.name) for f in config.__fields__}
+
+
+def validate_simulator(config: SimulatorConfig) -> None:
+    check_choice(
+        "simulator.integration_scheme",
+        config.integration_scheme,
+        tuple(GetIntegrationSchemes()),
+    )
+    check_time("simulator.max_step_size", config.max_step_size, MIN_TIME_STEP_S)
+    low, high = INTEGRATOR_ACCURACY_RANGE
+    if not np.isfinite(config.accuracy) or not low <= config.accuracy <= high:
+        raise ScenarioError(
+            f"simulator.accuracy must be in [{low:g}, {high:g}], got {config.accuracy}"
+        )
+    if config.start_time != 0.0:
+        raise ScenarioError(
+            f"simulator.start_time must be 0 (every trial starts at t = 0), got "
+            f"{config.start_time}"
+        )
+    rate = config.target_realtime_rate
+    if not np.isfinite(rate) or rate < 0:
+        raise ScenarioError(
+            f"simulator.target_realtime_rate must be >= 0 (0: as fast as possible), "
+            f"got {rate}"
+        )
+
+
+def _reduce_simulator_config(config: SimulatorConfig):
+    return (_make_simulator_config, (simulator_fields(config),))
+
+
+def _make_simulator_config(fields: dict) -> SimulatorConfig:
+    return SimulatorConfig(**fields)
+
+
+# a scenario copies and pickles whole (a Dask worker, a process pool)
+copyreg.pickle(SimulatorConfig, _reduce_simulator_config)
+
+
+# ---- Simulation I's blocks -----------------------------------------------------------
+@dataclass
+class Sim1PlantSpec:
+    """The plant dx/dt = a sin x + b cos x + B u, y = C x, eq. (15)."""
+
+    # a and b
+    sin_coefficient: float = 0.5
+    cos_coefficient: float = 0.8
+    # B and C
+    input_gain: float = 12.0
+    output_gain: float = 0.05
+    # x(0)
+    initial_state: float = 0.0
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            check_finite(f"plant.{f.name}", getattr(self, f.name))
+
+
+@dataclass
+class Sim1TaskSpec:
+    """What the output should follow."""
+
+    # y_d as data: a CSV (header time_s,y; samples over [0, Td]); empty is the
+    # paper's y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7)
+    desired_output_csv: str = ""
+
+
+# ---- Simulation II's blocks ----------------------------------------------------------
+@dataclass
+class HumanSpec:
+    """The human partner: a spring K_h towards the path they want."""
+
+    # the diagonal of K_h (N/m), one entry per task coordinate
+    stiffness: list[float] = field(default_factory=lambda: [0.12, 0.14])
+    # X_h, the human's desired path, in task time and task coordinates;
+    # untagged: an ellipse, or !LissajousTrajectory {...}
+    path: TaskPath = field(default_factory=human_desired)
+
+    def validate(self, dimension: int) -> None:
+        check_positive_diagonal("human.stiffness", self.stiffness, dimension)
+        self.path.validate("human.path", dimension)
+
+
+@dataclass
+class ImpedanceControllerSpec:
+    """The robot's impedance controller: the model (7) and how it is held."""
+
+    # the diagonals of K_p (N/m) and K_v (N s/m), one entry per task coordinate
+    stiffness: list[float] = field(default_factory=lambda: [20.0, 30.0])
+    damping: list[float] = field(default_factory=lambda: [6.8, 7.5])
+    # Lambda (1/s): how fast the controller pulls the arm onto the model (7) at a
+    # trial's start; it fades (time constant constraint_settle_s) to
+    # holding_rate, which only has to hold z = 0 once it is reached
+    constraint_rate: float = 100.0
+    holding_rate: float = 10.0
+    constraint_settle_s: float = 0.1
+    # redundant arms: the null-space posture term's stiffness (1/s^2) and damping
+    # (1/s), pulling towards the start posture without disturbing the task
+    posture_stiffness: float = 25.0
+    posture_damping: float = 10.0
+    # the run stops when the smallest singular value of J (m/rad) falls below this
+    singular_value_min: float = 1e-3
+
+    def validate(self, dimension: int) -> None:
+        for name in ("stiffness", "damping"):
+            check_positive_diagonal(
+                f"controller.{name}", getattr(self, name), dimension
+            )
+        check_rate("controller.constraint_rate", self.constraint_rate)
+        check_rate("controller.holding_rate", self.holding_rate)
+        check_time(
+            "controller.constraint_settle_s", self.constraint_settle_s, MIN_TIME_STEP_S
+        )
+        if not 0 < self.holding_rate <= self.constraint_rate:
+            raise ScenarioError(
+                "controller.holding_rate must be in (0, controller.constraint_rate], "
+                f"got {self.holding_rate}"
+            )
+        for name in ("posture_stiffness", "posture_damping", "singular_value_min"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ScenarioError(f"controller.{name} must be >= 0, got {value}")
+
+
+@dataclass
+class Sim2TaskSpec:
+    """The task: its coordinates, where it starts, the robot's first reference."""
+
+    # task coordinates: world axes 'xz' (the paper's plane), 'xy', 'yz' or 'xyz'
+    space: str = "xz"
+    # A: every trial starts here, at rest (m, task coordinates)
+    start_point_m: list[float] = field(default_factory=lambda: [0.6, 0.0])
+    # X_r(1), the robot's reference in the first trial (task time and
+    # coordinates; untagged: an ellipse, or !LissajousTrajectory {...})
+    first_reference: TaskPath = field(default_factory=first_reference)
+
+    def validate(self) -> int:
+        """The checks; returns the task's dimension."""
+        check_choice("task.space", self.space, TASK_SPACES)
+        dimension = len(self.space)
+        self.first_reference.validate("task.first_reference", dimension)
+        if len(self.start_point_m) != dimension:
+            raise ScenarioError(
+                f"task.start_point_m needs {dimension} entries for the {self.space} "
+                f"task, got {len(self.start_point_m)}"
+            )
+        check_finite("task.start_point_m", self.start_point_m)
+        return dimension
+
+
+@dataclass
+class VisualizationSpec:
+    """What Meshcat draws (scilc sim2 --meshcat)."""
+
+    # the force arrow's length per newton (m/N)
+    force_arrow_m_per_n: float = 10.0
+
+    def validate(self) -> None:
+        value = self.force_arrow_m_per_n
+        if not np.isfinite(value) or value <= 0:
+            raise ScenarioError(
+                f"visualization.force_arrow_m_per_n must be positive, got {value}"
+            )
+
+
+def disturbances_block(registry: dict | None = None) -> type:
+    """The ``disturbances`` block: one field per registered disturbance, named
+    as the registry names it, in its order (``registry``: DISTURBANCES)."""
+    registry = DISTURBANCES if registry is None else registry
+    block = dataclasses.make_dataclass(
+        "DisturbancesSpec",
+        [(name, kind, field(default_factory=kind)) for name, kind in registry.items()],
+        namespace={
+            "__doc__": "What disturbs what the robot measures (each off by default)."
+        },
+    )
+    block.__module__ = __name__
+    return block
+
+
+DisturbancesSpec = disturbances_block()

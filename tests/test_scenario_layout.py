@@ -1,0 +1,269 @@
+"""The scenario as nested blocks: the flat layout's migration, dotted and
+flat names, Drake's SimulatorConfig as the simulator block, the disturbances
+block made from its registry, and show-scenario's comments at every depth."""
+
+import copy
+import dataclasses
+import logging
+import pickle
+from pathlib import Path
+
+import pytest
+import yaml
+from pydrake.systems.analysis import RungeKutta2Integrator, SimulatorConfig
+
+from scilc_drake.experiments.disturbances import DISTURBANCES
+from scilc_drake.experiments.experiment import make_simulator
+from scilc_drake.experiments.scenario_blocks import (
+    DisturbancesSpec,
+    simulator_fields,
+)
+from scilc_drake.experiments.scenario_layout import (
+    FLAT_NAMES,
+    field_comments,
+    field_path,
+)
+from scilc_drake.experiments.scenarios import (
+    ScenarioError,
+    Sim1Settings,
+    Sim2Settings,
+    dump_scenario,
+    dump_scenario_with_comments,
+    load_scenario,
+    parse_scenario,
+    set_field,
+    with_fields,
+)
+from scilc_drake.experiments.sim1 import build_sim1_diagram
+from scilc_drake.studies.spec import resolve_field
+
+DATA = Path(__file__).parent / "data"
+SCENARIOS = Path(__file__).parents[1] / "scenarios"
+
+
+@pytest.mark.parametrize(
+    ("simulation", "flat", "nested", "moved"),
+    [
+        ("sim1", "flat_paper_sim1.yaml", "paper_sim1.yaml", 17),
+        ("sim2", "flat_paper_sim2.yaml", "paper_sim2.yaml", 26),
+        ("sim2", "flat_panda_realistic.yaml", "panda_realistic.yaml", 20),
+    ],
+)
+def test_a_flat_file_of_scilc_0_3_loads_as_its_nested_twin_with_one_warning(
+    simulation, flat, nested, moved, caplog
+):
+    # the shipped files were the flat ones until this layout (kept in
+    # tests/data as they were): each migrates to the very scenario its
+    # rewritten twin describes, field for field
+    with caplog.at_level(logging.WARNING, logger="scilc_drake"):
+        migrated = load_scenario(simulation, DATA / flat)
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{DATA / flat}: the flat layout of scilc 0.3 ({moved} fields moved into "
+        f"blocks, e.g. {next(iter(_first_flat_key(DATA / flat, simulation)))}); "
+        f"scilc show-scenario {simulation} --scenario {DATA / flat} prints it in "
+        "the nested layout"
+    ]
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="scilc_drake"):
+        rewritten = load_scenario(simulation, SCENARIOS / nested)
+    assert caplog.records == []  # the shipped files are nested: no warning
+    assert dump_scenario(migrated) == dump_scenario(rewritten)
+
+
+def _first_flat_key(path: Path, simulation: str):
+    table = FLAT_NAMES[simulation]
+    for key in yaml.safe_load(path.read_text()):
+        if key in table:
+            yield f"{key} -> {table[key]}"
+
+
+def test_the_migration_moves_values_tags_and_whole_blocks_into_place():
+    text = (
+        "method: phase\n"
+        "periods: gaussian\n"  # the flat schedule: a scalar
+        "period_std_s: 0.25\n"
+        "period_knowledge: online\n"  # the flat kind: a scalar
+        "online_phase: {alpha: 0.3}\n"  # a whole block moves
+        "integrator_accuracy: 1.0e-4\n"
+        "force_sensor: {enabled: true, rate_hz: 500.0}\n"
+        "human_path: !LissajousTrajectory\n"
+        "  center_m: [0.4, 0.0]\n"
+        "  amplitudes_m: [0.1, 0.05]\n"
+        "  angular_rates: [0.6283185307179586, 1.2566370614359172]\n"
+        "  phases_rad: [0.0, 0.0]\n"
+        "urdf_path: arm.urdf\n"
+    )
+    scenario = parse_scenario("sim2", text)
+    assert scenario.ilc.method == "phase"
+    assert scenario.periods.schedule == "gaussian"
+    assert scenario.periods.std_s == 0.25
+    assert scenario.period_knowledge.kind == "online"
+    assert scenario.period_knowledge.online.alpha == 0.3
+    assert scenario.period_knowledge.online.rate_max == 2.0  # the rest: defaults
+    assert scenario.simulator.accuracy == 1e-4
+    assert scenario.disturbances.force_sensor.enabled
+    assert scenario.disturbances.force_sensor.rate_hz == 500.0
+    assert type(scenario.human.path).__name__ == "LissajousTrajectory"
+    assert scenario.human.path.amplitudes_m == [0.1, 0.05]
+    assert scenario.robot.model == "arm.urdf"
+    assert scenario.robot.start_joint_guess == [1.4, -2.8]  # the block's default
+
+
+def test_a_field_given_in_both_layouts_is_refused_naming_both():
+    with pytest.raises(ScenarioError, match=r"^s: urdf_path .* and robot.model are "):
+        parse_scenario("sim2", "urdf_path: a.urdf\nrobot: {model: b.urdf}\n", "s")
+    with pytest.raises(ScenarioError, match="method .* and ilc.method are both"):
+        parse_scenario("sim1", "method: phase\nilc: {method: stretch}\n")
+
+
+def test_the_nested_blocks_of_periods_and_period_knowledge_are_not_flat_names():
+    scenario = parse_scenario(
+        "sim1", "periods: {schedule: table1}\nperiod_knowledge: {kind: predicted}\n"
+    )
+    assert scenario.periods.schedule == "table1"
+    assert scenario.period_knowledge.kind == "predicted"
+
+
+@pytest.mark.parametrize(
+    ("simulation", "name", "path"),
+    [
+        ("sim1", "method", "ilc.method"),
+        ("sim1", "period_std_s", "periods.std_s"),
+        ("sim1", "periods", "periods.schedule"),
+        ("sim1", "periods.std_s", "periods.std_s"),  # dotted: itself
+        ("sim1", "online_phase.alpha", "period_knowledge.online.alpha"),
+        ("sim1", "initial_state", "plant.initial_state"),
+        ("sim2", "force_sensor.noise_std_n", "disturbances.force_sensor.noise_std_n"),
+        ("sim2", "human_path.center_m", "human.path.center_m"),
+        ("sim2", "task_space", "task.space"),
+        ("sim2", "iterations", "iterations"),
+        ("sim1", "human_stiffness", "human_stiffness"),  # not Simulation I's
+    ],
+)
+def test_field_path_maps_a_flat_name_to_its_dotted_path(simulation, name, path):
+    assert field_path(simulation, name) == path
+
+
+def test_every_flat_name_resolves_to_a_field_of_its_simulation():
+    for simulation, table in FLAT_NAMES.items():
+        for flat, dotted in table.items():
+            assert resolve_field(simulation, flat) == resolve_field(simulation, dotted)
+
+
+def test_with_fields_sets_flat_and_dotted_names_on_a_copy():
+    base = Sim2Settings()
+    changed = with_fields(base, {"controller.damping": [1.0, 2.0]}, method="phase")
+    assert changed.ilc.method == "phase" and changed.controller.damping == [1.0, 2.0]
+    assert base.ilc.method == "stretch" and base.controller.damping == [6.8, 7.5]
+    set_field(base, "force_sensor.rate_hz", 400.0)
+    assert base.disturbances.force_sensor.rate_hz == 400.0
+
+
+def test_the_simulator_block_is_drakes_simulator_config_and_is_applied():
+    scenario = parse_scenario(
+        "sim1",
+        "simulator: {integration_scheme: runge_kutta2, use_error_control: false,"
+        " max_step_size: 0.001}\n",
+    )
+    assert isinstance(scenario.simulator, SimulatorConfig)
+    scenario.validate()
+    simulator = make_simulator(scenario, build_sim1_diagram(scenario).diagram)
+    integrator = simulator.get_integrator()
+    assert isinstance(integrator, RungeKutta2Integrator)
+    assert integrator.get_maximum_step_size() == 0.001
+    assert integrator.get_fixed_step_mode()  # use_error_control false
+    # each simulation's default: error-controlled RK3, the paper's accuracies
+    assert simulator_fields(Sim1Settings().simulator)["accuracy"] == 1e-5
+    assert simulator_fields(Sim2Settings().simulator)["accuracy"] == 1e-3
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "integration_scheme: rk4",
+            "unknown simulator.integration_scheme .rk4.; choose",
+        ),
+        ("start_time: 1.0", "simulator.start_time must be 0"),
+        ("target_realtime_rate: -1.0", "simulator.target_realtime_rate must be >= 0"),
+        ("accuracy: 2.0", r"simulator.accuracy must be in \[1e-10, 1\], got 2"),
+        ("max_step_size: 0.0", "simulator.max_step_size"),
+    ],
+)
+def test_a_bad_simulator_field_is_refused_by_name(text, message):
+    scenario = parse_scenario("sim1", f"simulator: {{{text}}}\n")
+    with pytest.raises(ScenarioError, match=message):
+        scenario.validate()
+
+
+def test_a_scenario_copies_and_pickles_whole():
+    scenario = parse_scenario("sim2", "simulator: {accuracy: 2.0e-4}\n")
+    for copied in (copy.deepcopy(scenario), pickle.loads(pickle.dumps(scenario))):
+        assert dump_scenario(copied) == dump_scenario(scenario)
+        assert copied.simulator is not scenario.simulator
+
+
+def test_the_disturbances_block_has_one_field_per_registered_disturbance():
+    fields = {f.name: f.type for f in dataclasses.fields(DisturbancesSpec)}
+    assert fields == DISTURBANCES
+    assert Sim2Settings().disturbance_blocks() == {}  # all off by default
+    on = with_fields(Sim2Settings(), {"disturbances.force_sensor.enabled": True})
+    assert list(on.disturbance_blocks()) == ["force_sensor"]
+
+
+def _dataclass_blocks(value, path=()):
+    """(path, block) for every dataclass in a scenario, at every depth."""
+    if dataclasses.is_dataclass(value):
+        yield path, value
+        for f in dataclasses.fields(value):
+            yield from _dataclass_blocks(getattr(value, f.name), (*path, f.name))
+
+
+@pytest.mark.parametrize("schema", [Sim1Settings, Sim2Settings])
+def test_show_scenario_prints_every_commented_field_with_its_comment(schema):
+    # every field of every block, at its depth, has its comment right above it
+    # (a field without one of its own shares the comment of the field above:
+    # then the comment is above that one)
+    lines = dump_scenario_with_comments(schema()).splitlines()
+    checked = 0
+    for path, block in _dataclass_blocks(schema()):
+        indent = "  " * len(path)
+        keys = [f"{indent}{f.name}:" for f in dataclasses.fields(block)]
+        at = _block_start(lines, path)
+        for name, comment in field_comments(type(block)).items():
+            row = next(
+                k
+                for k in range(at, len(lines))
+                if lines[k].startswith(f"{indent}{name}:")
+            )
+            above = lines[row - len(comment) : row]
+            assert above == [indent + c for c in comment], (path, name)
+            checked += 1
+        assert keys  # a block with fields
+    assert checked > (30 if schema is Sim1Settings else 50)
+    # Drake's SimulatorConfig has no Python source: its comments are ours
+    start = lines.index("simulator:")
+    row = next(
+        k for k in range(start, len(lines)) if lines[k].startswith("  accuracy:")
+    )
+    assert lines[row - 1] == "  # the error control's target accuracy (relative)"
+
+
+def _block_start(lines: list[str], path: tuple) -> int:
+    at = 0
+    for depth, name in enumerate(path):
+        at = next(
+            k
+            for k in range(at, len(lines))
+            if lines[k].startswith("  " * depth + f"{name}:")
+        )
+    return at
+
+
+def test_scenarios_compare_field_by_field_the_simulator_too():
+    assert Sim1Settings() == Sim1Settings() and Sim2Settings() == Sim2Settings()
+    other = Sim1Settings()
+    other.simulator.accuracy = 1e-4
+    assert other != Sim1Settings()
+    assert with_fields(Sim1Settings(), method="phase") != Sim1Settings()
+    assert Sim1Settings() != Sim2Settings()
