@@ -131,10 +131,14 @@ def test_an_alias_bomb_in_a_scenario_is_one_line_at_once(tmp_path, capsys):
 @pytest.mark.parametrize(
     "text, fragment",
     [
-        ("seed: 1\nmethod: stretch\nseed: 2\n", "duplicate key 'seed' at line 3"),
         (
-            "period_knowledge: online\nonline_phase:\n  alpha: 0.5\n  alpha: 0.6\n",
-            "duplicate key 'alpha' at line 4 (first given at line 3)",
+            "seed: 1\nilc: {method: stretch}\nseed: 2\n",
+            "duplicate key 'seed' at line 3",
+        ),
+        (
+            "period_knowledge:\n  kind: online\n  online:\n    alpha: 0.5\n"
+            "    alpha: 0.6\n",
+            "duplicate key 'alpha' at line 5 (first given at line 4)",
         ),
     ],
 )
@@ -160,7 +164,7 @@ def test_a_seed_out_of_range_is_refused_naming_the_field(seed, tmp_path, capsys)
         f"seed: {seed}\n",
         tmp_path,
         capsys,
-        "seed must be an integer in [0, 2**32)",
+        "seed must be an integer in [0, 4294967295]",
     )
 
 
@@ -172,17 +176,17 @@ def test_the_largest_seed_is_accepted(tmp_path, capsys):
 
 # ---- (3) a field the other settings ignore is an error ---------------------------
 IGNORED = [
-    ("sim1", "variation: speed\nwarp_size: 0.3\n", "warp_size would be ignored: variation is 'speed'"),
-    ("sim1", "variation: truncation\nwarp_harmonics: 5\n", "warp_harmonics would be ignored: variation is 'truncation'"),
-    ("sim1", "phase_harmonics: 4\n", "phase_harmonics would be ignored: method is 'stretch'"),
-    ("sim1", "period_predictor: mean\n", "period_predictor would be ignored: period_knowledge is 'oracle'"),
-    ("sim1", "period_knowledge: predicted\nonline_phase: {alpha: 0.5}\n", "online_phase.alpha would be ignored"),
-    ("sim1", "periods_s: [9.0, 11.0]\niterations: 2\nperiod_std_s: 1.0\n", "period_std_s would be ignored: the listed periods"),
-    ("sim2", "period_mean_s: 9.0\n", "period_mean_s would be ignored: the periods: table1"),
+    ("sim1", "periods: {variation: speed, warp_size: 0.3}\n", "periods.warp_size would be ignored: periods.variation is 'speed'"),
+    ("sim1", "periods: {variation: truncation, warp_harmonics: 5}\n", "periods.warp_harmonics would be ignored: periods.variation is 'truncation'"),
+    ("sim1", "ilc: {phase_harmonics: 4}\n", "ilc.phase_harmonics would be ignored: ilc.method is 'stretch'"),
+    ("sim1", "period_knowledge: {predictor: mean}\n", "period_knowledge.predictor would be ignored: period_knowledge.kind is 'oracle'"),
+    ("sim1", "period_knowledge: {kind: predicted, online: {alpha: 0.5}}\n", "period_knowledge.online.alpha would be ignored"),
+    ("sim1", "periods: {listed_s: [9.0, 11.0], std_s: 1.0}\niterations: 2\n", "periods.std_s would be ignored: the listed periods"),
+    ("sim2", "periods: {mean_s: 9.0}\n", "periods.mean_s would be ignored: the 'table1' periods"),
     ("sim2", "seed: 3\n", "seed would be ignored: nothing is random"),
-    ("sim1", "periods_s: [9.0, 11.0]\niterations: 2\nseed: 3\n", "seed would be ignored"),
-    ("sim2", "periods_s: [9.0, 11.0]\niterations: 2\nperiods: gaussian\n", "periods would be ignored: the scenario lists its periods"),
-    ("sim2", "force_sensor: {rate_hz: 500.0}\n", "force_sensor.rate_hz would be ignored: force_sensor.enabled is false"),
+    ("sim1", "periods: {listed_s: [9.0, 11.0]}\niterations: 2\nseed: 3\n", "seed would be ignored"),
+    ("sim2", "periods: {listed_s: [9.0, 11.0], schedule: gaussian}\niterations: 2\n", "periods.schedule would be ignored: the scenario lists its periods"),
+    ("sim2", "disturbances: {force_sensor: {rate_hz: 500.0}}\n", "disturbances.force_sensor.rate_hz would be ignored: disturbances.force_sensor.enabled is false"),
 ]  # fmt: skip
 
 
@@ -196,11 +200,11 @@ def test_a_field_the_other_settings_ignore_is_refused(
 @pytest.mark.parametrize(
     "simulation, text",
     [
-        ("sim1", "variation: warp\nwarp_size: 0.3\nwarp_harmonics: 5\n"),
-        ("sim1", "method: phase\nphase_harmonics: 4\n"),
-        ("sim1", "period_knowledge: online\nperiod_predictor: mean\nonline_phase: {alpha: 0.5}\n"),
-        ("sim2", "periods: gaussian\nperiod_mean_s: 9.0\nseed: 3\n"),
-        ("sim2", "force_sensor: {enabled: true, rate_hz: 500.0, noise_std_n: [0.01, 0.01]}\nseed: 3\n"),
+        ("sim1", "periods: {variation: warp, warp_size: 0.3, warp_harmonics: 5}\n"),
+        ("sim1", "ilc: {method: phase, phase_harmonics: 4}\n"),
+        ("sim1", "period_knowledge: {kind: online, predictor: mean, online: {alpha: 0.5}}\n"),
+        ("sim2", "periods: {schedule: gaussian, mean_s: 9.0}\nseed: 3\n"),
+        ("sim2", "disturbances:\n  force_sensor: {enabled: true, rate_hz: 500.0, noise_std_n: [0.01, 0.01]}\nseed: 3\n"),
         ("sim2", "panda_realistic"),
     ],
 )  # fmt: skip
@@ -219,22 +223,22 @@ def test_the_same_fields_are_accepted_where_they_are_used(
 
 # ---- (4) every time in range, before any arithmetic -------------------------------
 TIMES = [
-    ("sim1", "periods_s: [5.0e-324]\niterations: 1\n", "every period in periods_s must be in [0.001, 1e+12] s, got 5e-324"),
-    ("sim1", "desired_period_s: 5.0e-324\n", "desired_period_s must be in [0.001"),
-    ("sim1", "period_mean_s: 5.0e-324\n", "period_mean_s must be in [0.001"),
-    ("sim1", "period_std_s: .inf\n", "period_std_s must be in [0, 1e+12] s, got inf"),
-    ("sim1", "grid_step_s: 5.0e-324\n", "grid_step_s must be in [1e-09"),
-    ("sim1", "max_step_s: 5.0e-324\n", "max_step_s must be in [1e-09"),
-    ("sim1", "sample_period_s: 5.0e-324\n", "sample_period_s must be 0 or in [1e-09"),
-    ("sim1", "period_knowledge: online\nonline_phase: {update_period_s: 5.0e-324}\n", "online_phase.update_period_s must be in [1e-09"),
-    ("sim1", "period_knowledge: online\nonline_phase: {prior_std_s: .nan}\n", "online_phase.prior_std_s must be in"),
-    ("sim1", "integrator_accuracy: 5.0e-324\n", "integrator_accuracy must be in [1e-10, 1]"),
-    ("sim1", "period_std_s: 5.0\n", "the period schedule: a drawn period is not positive"),
-    ("sim2", "periods: gaussian\nperiod_mean_s: 0.01\nperiod_std_s: 0.004\n", "a trial period of 0.0006999 s (periods: gaussian) is below 0.001 s"),
-    ("sim2", "force_sensor: {enabled: true, rate_hz: 5.0e-324}\n", "force_sensor.rate_hz must be in [1e-12, 1e+15] Hz, got 5e-324"),
-    ("sim2", "force_sensor: {enabled: true, lowpass_hz: .nan}\n", "force_sensor.lowpass_hz must be 0 or in"),
-    ("sim2", "holding_rate: 5.0e-324\n", "holding_rate must be in [1e-12"),
-    ("sim2", "constraint_settle_s: 5.0e-324\n", "constraint_settle_s must be in [1e-09"),
+    ("sim1", "periods: {listed_s: [5.0e-324]}\niterations: 1\n", "every period in periods.listed_s must be in [0.001, 1e+12] s, got 5e-324"),
+    ("sim1", "periods: {desired_period_s: 5.0e-324}\n", "periods.desired_period_s must be in [0.001"),
+    ("sim1", "periods: {mean_s: 5.0e-324}\n", "periods.mean_s must be in [0.001"),
+    ("sim1", "periods: {std_s: .inf}\n", "periods.std_s must be in [0, 1e+12] s, got inf"),
+    ("sim1", "ilc: {grid_step_s: 5.0e-324}\n", "ilc.grid_step_s must be in [1e-09"),
+    ("sim1", "simulator: {max_step_size: 5.0e-324}\n", "simulator.max_step_size must be in [1e-09"),
+    ("sim1", "ilc: {sample_period_s: 5.0e-324}\n", "ilc.sample_period_s must be 0 or in [1e-09"),
+    ("sim1", "period_knowledge: {kind: online, online: {update_period_s: 5.0e-324}}\n", "period_knowledge.online.update_period_s must be in [1e-09"),
+    ("sim1", "period_knowledge: {kind: online, online: {prior_std_s: .nan}}\n", "period_knowledge.online.prior_std_s must be in"),
+    ("sim1", "simulator: {accuracy: 5.0e-324}\n", "simulator.accuracy must be in [1e-10, 1]"),
+    ("sim1", "periods: {std_s: 5.0}\n", "the period schedule: a drawn period is not positive"),
+    ("sim2", "periods: {schedule: gaussian, mean_s: 0.01, std_s: 0.004}\n", "a trial period of 0.0006999 s ('gaussian' periods) is below 0.001 s"),
+    ("sim2", "disturbances: {force_sensor: {enabled: true, rate_hz: 5.0e-324}}\n", "disturbances.force_sensor.rate_hz must be in [1e-12, 1e+15] Hz, got 5e-324"),
+    ("sim2", "disturbances: {force_sensor: {enabled: true, lowpass_hz: .nan}}\n", "disturbances.force_sensor.lowpass_hz must be 0 or in"),
+    ("sim2", "controller: {holding_rate: 5.0e-324}\n", "controller.holding_rate must be in [1e-12"),
+    ("sim2", "controller: {constraint_settle_s: 5.0e-324}\n", "controller.constraint_settle_s must be in [1e-09"),
 ]  # fmt: skip
 
 
@@ -249,17 +253,17 @@ def test_a_time_out_of_range_is_refused_naming_the_field(
 def test_a_tiny_online_update_period_is_refused_as_too_many_steps(tmp_path, capsys):
     show(
         "sim1",
-        "period_knowledge: online\nonline_phase: {update_period_s: 1.0e-9}\n",
+        "period_knowledge: {kind: online, online: {update_period_s: 1.0e-9}}\n",
         tmp_path,
         capsys,
-        "online_phase.update_period_s 1e-09 s makes a trial of 13 s take ~1.3e+10 "
+        "period_knowledge.online.update_period_s 1e-09 s makes a trial of 13 s take ~1.3e+10 "
         "steps (an event each); at most 200,000 are allowed",
     )
 
 
 # ---- (6), (8) files a scenario names: regular, bounded, said what they are -------
 def _desired_csv_scenario(tmp_path, target) -> Path:
-    return scenario_file(tmp_path, "sim1", f"desired_output_csv: {target}\n")
+    return scenario_file(tmp_path, "sim1", f"task:\n  desired_output_csv: {target}\n")
 
 
 def test_a_fifo_as_the_desired_output_is_refused_without_waiting(tmp_path):
@@ -355,16 +359,17 @@ def test_read_user_file_reads_a_regular_file_and_refuses_the_rest(tmp_path):
 @pytest.mark.parametrize(
     "simulation, text, fragment",
     [
-        ("sim1", "variation: sideways\n", "unknown variation"),  # the core's parse
-        ("sim1", "period_knowledge: online\nonline_phase: {alpha: 2.0}\n",
-         "online_phase: alpha must be in (0, 1]"),  # the core's estimator
-        ("sim1", "method: warp\n", "unknown method"),
+        ("sim1", "periods: {variation: sideways}\n", "unknown periods.variation"),  # the core's parse
+        ("sim1", "period_knowledge: {kind: online, online: {alpha: 2.0}}\n",
+         "period_knowledge.online: alpha must be in (0, 1]"),  # the core's estimator
+        ("sim1", "ilc: {method: warp}\n", "unknown ilc.method"),
         ("sim1", "iterations: 0\n", "iterations must be"),
-        ("sim1", "periods_s: [9.0]\niterations: 2\n", "lists 1 periods for 2"),
-        ("sim2", "human_path: {center_m: [0.4, 0.0], semi_axes_m: [0.2]}\n",
-         "human_path: semi_axes_m needs two entries"),  # trajectories
-        ("sim2", "impedance_damping: [0.0, 7.5]\n", "positive definite"),
-        ("sim2", "force_sensor: {bias_n: [1.0]}\n", "force_sensor.bias_n needs 2"),
+        ("sim1", "periods: {listed_s: [9.0]}\niterations: 2\n", "lists 1 periods for 2"),
+        ("sim2", "human: {path: {center_m: [0.4, 0.0], semi_axes_m: [0.2]}}\n",
+         "human.path: semi_axes_m needs two entries"),  # trajectories
+        ("sim2", "controller: {damping: [0.0, 7.5]}\n", "positive definite"),
+        ("sim2", "disturbances: {force_sensor: {bias_n: [1.0]}}\n",
+         "disturbances.force_sensor.bias_n needs 2"),
     ],
 )  # fmt: skip
 def test_every_scenario_check_raises_input_error(simulation, text, fragment):
@@ -376,9 +381,12 @@ def test_every_scenario_check_raises_input_error(simulation, text, fragment):
         parse_scenario(simulation, "bogus_key: 1\n")
 
 
-@pytest.mark.parametrize("name", ["method", "variation", "period_knowledge"])
+@pytest.mark.parametrize(
+    "name", ["ilc.method", "periods.variation", "period_knowledge.kind"]
+)
 def test_a_long_unknown_name_is_cut_in_the_message(name):
-    scenario = parse_scenario("sim1", f"{name}: {'x' * 100_000}\n")
+    block, field = name.split(".")
+    scenario = parse_scenario("sim1", f"{block}:\n  {field}: {'x' * 100_000}\n")
     with pytest.raises(InputError) as caught:
         scenario.validate()
     message = str(caught.value)
