@@ -301,6 +301,9 @@ def test_a_filter_cutoff_add_would_refuse_is_refused_at_init(tmp_path, capsys, c
         (["--learning-rates", "0.2", "--desired-period-s", "1e300",
           "--grid-step-s", "1e295"], "--desired-period-s must be between"),
         (["--learning-rates", "0.2", "--cb", "1,2"], "--cb needs 1 value"),
+        (["--learning-rates", "0.2", "--cb", "0"], "--cb entries must be nonzero"),
+        (["--learning-rates", "0.2", "--channels", "a,b", "--cb", "1,-0.0"],
+         "--cb entries must be nonzero"),
         (["--learning-rates", "0.2", "--memory-m", "-1"], "--memory-m must be >= 0"),
     ],
 )  # fmt: skip

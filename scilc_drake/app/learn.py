@@ -298,6 +298,13 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
         raise LearnError(
             f"--cb needs 1 or {n} values" if n > 1 else "--cb needs 1 value"
         )
+    if cb is not None and any(v == 0 for v in cb):
+        # C B = 0: u does not reach dy/dt, the D-type law (23) cannot learn
+        # (its bound (24) would be 1 whatever the rates)
+        raise LearnError(
+            "--cb entries must be nonzero (C B = 0: the input does not reach the "
+            "output's derivative, so the law cannot learn)"
+        )
     try:
         return make_ilc(settings)
     except (ValueError, TypeError, np.linalg.LinAlgError) as error:
