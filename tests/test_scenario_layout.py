@@ -5,9 +5,13 @@ block made from its registry, and show-scenario's comments at every depth."""
 import copy
 import dataclasses
 import logging
+import os
 import pickle
+import subprocess
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from pydrake.systems.analysis import RungeKutta2Integrator, SimulatorConfig
@@ -267,3 +271,26 @@ def test_scenarios_compare_field_by_field_the_simulator_too():
     assert other != Sim1Settings()
     assert with_fields(Sim1Settings(), method="phase") != Sim1Settings()
     assert Sim1Settings() != Sim2Settings()
+
+
+def test_an_error_controlled_scheme_runs_with_fixed_steps(tmp_path):
+    # Drake 1.51.1's ExtractSimulatorConfig aborts the process (not an
+    # exception) for RK3 in fixed-step mode, and every trial reads the config
+    # back: run in a process of its own, and its steps are the fixed ones
+    scenario = tmp_path / "fixed.yaml"
+    scenario.write_text(
+        "iterations: 2\nsimulator: {use_error_control: false, max_step_size: 0.005}\n"
+    )
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario",
+         str(scenario), "--out", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=300,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    with np.load(out / "trajectories.npz") as data:
+        for iteration in (1, 2):
+            times = data[f"time_{iteration:03d}"]
+            steps = np.diff(times)[:-1]  # the last one ends the trial at T_i
+            np.testing.assert_allclose(steps, 0.005, rtol=1e-9)

@@ -219,8 +219,25 @@ def make_simulator(scenario: CommonScenario, diagram: Diagram) -> Simulator:
     """A Simulator for ``diagram`` with the scenario's ``simulator`` (Drake's
     SimulatorConfig: error-controlled RK3 unless the scenario says otherwise)."""
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator, simulator)
+    apply_simulator_config(scenario.simulator, simulator)
     return simulator
+
+
+def apply_simulator_config(config: SimulatorConfig, simulator: Simulator) -> None:
+    """Drake's ApplySimulatorConfig, leaving an integrator that can be read back.
+
+    An error-controlled scheme run with fixed steps (``use_error_control:
+    false``) gets no accuracy from Apply, and Drake 1.51.1's
+    ExtractSimulatorConfig then aborts the whole process (its accuracy in use is
+    NaN). Fixed steps ignore the accuracy, so setting the config's is harmless.
+    """
+    ApplySimulatorConfig(config, simulator)
+    integrator = simulator.get_mutable_integrator()
+    if integrator.get_fixed_step_mode():
+        try:
+            integrator.set_target_accuracy(config.accuracy)
+        except RuntimeError:  # a scheme without error estimation: nothing to read
+            pass
 
 
 class Experiment(Protocol):
@@ -306,7 +323,7 @@ def simulate_trial(
     if integration_config is None:
         integration_config = trial_configuration(simulator)
     simulator.get_mutable_integrator().Reset()
-    ApplySimulatorConfig(integration_config, simulator)  # Reset() clears it
+    apply_simulator_config(integration_config, simulator)  # Reset() clears it
     # A trial that error control would cut into ever smaller steps (a stiff
     # loop the step estimate did not foresee, a gain of 1e12) stops as failed
     # once a step would be shorter than the budget allows, instead of running
