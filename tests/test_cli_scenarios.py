@@ -47,61 +47,64 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
     status, out, err = run_cli(
         ["show-scenario", simulation, "--scenario", path], capsys
     )
-    assert status == 0 and err == ""
+    assert status == 0 and err == ""  # nested: no warning of the flat layout
     assert parse_scenario(simulation, out) == load_scenario(simulation, path)
-    # The shipped file is what show-scenario prints (below its comments); the
-    # paper's files predate later fields (other robots and tasks, y_d as data),
-    # which show-scenario prints too (their defaults are the paper's).
-    body = "".join(
-        line
-        for line in path.read_text().splitlines(keepends=True)
-        if not line.startswith("#")
-    )
+    # The shipped file is what show-scenario prints, to the byte, below a
+    # header of comments: every field at every depth, each block's fields
+    # under the block with their comments indented above them.
+    text = path.read_text()
+    assert text.endswith(out)
+    header = text[: len(text) - len(out)].splitlines()
+    assert header and all(line.startswith("# ") for line in header), header
+    assert "\nilc:\n  # " in out  # a block's fields' comments, under the block
+    assert "\n  online:\n    # " in out  # a block's block's too
+    # ...and it is the paper's scenario, the defaults.
+    assert load_scenario(simulation, path) == load_scenario(simulation)
     fields = "".join(
         line
         for line in out.splitlines(keepends=True)
         if not line.lstrip().startswith("#")
-    )  # show-scenario writes each field's comment above it
-    printed = iter(fields.splitlines())
-    assert all(line in printed for line in body.splitlines())  # in order
-    # ...and it is the paper's scenario, the defaults.
-    assert load_scenario(simulation, path) == load_scenario(simulation)
+    )  # show-scenario writes each field's comment above it, at every depth
     assert dump_scenario(parse_scenario(simulation, out)) == fields
 
 
 BAD_YAML = [
     ("sim1", "bogus_key: 1\n", "bogus_key"),
     ("sim1", "iterations: many\n", "many"),
-    ("sim1", "learning_rates: [0.2, 0.18\n", "scenario"),  # does not parse
-    ("sim1", "desired_period_s: 0.0\n", "desired_period_s must be in [0.001,"),
+    ("sim1", "ilc:\n  learning_rates: [0.2, 0.18\n", "scenario"),  # does not parse
     (
         "sim1",
-        "periods_s: [10.0, -1.0]\niterations: 2\n",
-        "every period in periods_s must be in",
+        "periods: {desired_period_s: 0.0}\n",
+        "periods.desired_period_s must be in [0.001,",
+    ),
+    (
+        "sim1",
+        "periods: {listed_s: [10.0, -1.0]}\niterations: 2\n",
+        "every period in periods.listed_s must be in",
     ),
     ("sim1", "iterations: 0\n", "iterations must be an integer >= 1"),
     ("sim1", "seed: 1.5\n", "seed"),
-    ("sim1", "method: warp\n", "unknown method"),
-    ("sim1", "variation: sideways\n", "unknown variation"),
-    ("sim2", "law: magic\n", "unknown law"),
-    ("sim1", "learning_rates: [0.2, 0.1]\n", "m + 1 = 5 entries"),
-    ("sim1", "learning_rates: [0.2, -0.1, 0.1, 0.1, 0.1]\n", ">= 0"),
+    ("sim1", "ilc: {method: warp}\n", "unknown ilc.method"),
+    ("sim1", "periods: {variation: sideways}\n", "unknown periods.variation"),
+    ("sim2", "ilc: {law: magic}\n", "unknown ilc.law"),
+    ("sim1", "ilc: {learning_rates: [0.2, 0.1]}\n", "m + 1 = 5 entries"),
+    ("sim1", "ilc: {learning_rates: [0.2, -0.1, 0.1, 0.1, 0.1]}\n", ">= 0"),
     (
         "sim2",
-        "impedance_stiffness: [20.0, -1.0]\n",
-        "impedance_stiffness must be positive definite",
+        "controller: {stiffness: [20.0, -1.0]}\n",
+        "controller.stiffness must be positive definite",
     ),
     (
         "sim2",
-        "impedance_damping: [0.0, 7.5]\n",
-        "impedance_damping must be positive definite",
+        "controller: {damping: [0.0, 7.5]}\n",
+        "controller.damping must be positive definite",
     ),
     (
         "sim2",
-        "human_stiffness: [0.12, 0.0]\n",
-        "human_stiffness must be positive definite",
+        "human: {stiffness: [0.12, 0.0]}\n",
+        "human.stiffness must be positive definite",
     ),
-    ("sim2", "urdf_path: /no/such/arm.urdf\n", "not found: /no/such/arm.urdf"),
+    ("sim2", "robot: {model: /no/such/arm.urdf}\n", "not found: /no/such/arm.urdf"),
 ]
 
 
@@ -134,22 +137,22 @@ def test_bad_options_are_one_line_and_exit_2(args, fragment, capsys):
 
 
 def test_unreachable_start_and_path_are_bad_input(tmp_path, capsys):
-    far = scenario_file(tmp_path, "sim2", "start_point_m: [5.0, 0.0]\n")
+    far = scenario_file(tmp_path, "sim2", "task: {start_point_m: [5.0, 0.0]}\n")
     expect_bad_input(
         ["sim2", "--scenario", far, "--out", tmp_path / "a"], capsys, "start point"
     )
     path = scenario_file(
         tmp_path,
         "sim2",
-        "human_path: {center_m: [3.5, 0.0], semi_axes_m: [1.0, 1.0]}\n",
+        "human: {path: {center_m: [3.5, 0.0], semi_axes_m: [1.0, 1.0]}}\n",
     )
     expect_bad_input(
-        ["sim2", "--scenario", path, "--out", tmp_path / "b"], capsys, "human_path"
+        ["sim2", "--scenario", path, "--out", tmp_path / "b"], capsys, "human.path"
     )
 
 
 def test_urdf_without_the_end_effector_frame_is_bad_input(tmp_path, capsys):
-    path = scenario_file(tmp_path, "sim2", "end_effector_frame: hand\n")
+    path = scenario_file(tmp_path, "sim2", "robot: {end_effector_frame: hand}\n")
     expect_bad_input(
         ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "'hand'"
     )
@@ -172,16 +175,18 @@ def test_bad_input_leaves_earlier_results_untouched(tmp_path, capsys):
         run_cli(["sim1", "--iterations", "1", "--out", out, "--quiet"], capsys)[0] == 0
     )
     before = (out / "summary.json").read_bytes()
-    bad = scenario_file(tmp_path, "sim1", "method: warp\n")
+    bad = scenario_file(tmp_path, "sim1", "ilc: {method: warp}\n")
     expect_bad_input(
-        ["sim1", "--scenario", bad, "--out", out], capsys, "unknown method"
+        ["sim1", "--scenario", bad, "--out", out], capsys, "unknown ilc.method"
     )
     assert (out / "summary.json").read_bytes() == before
 
 
 def test_bound_above_one_is_a_warning_not_an_error(tmp_path, capsys):
     path = scenario_file(
-        tmp_path, "sim1", "learning_rates: [2.0, 0.0, 0.0, 0.0, 0.0]\niterations: 1\n"
+        tmp_path,
+        "sim1",
+        "ilc: {learning_rates: [2.0, 0.0, 0.0, 0.0, 0.0]}\niterations: 1\n",
     )
     status, _, err = run_cli(
         ["sim1", "--scenario", path, "--out", tmp_path / "o"], capsys
@@ -198,7 +203,8 @@ def test_divergence_stops_naming_the_iteration_and_keeps_the_earlier_ones(
     path = scenario_file(
         tmp_path,
         "sim1",
-        "learning_rates: [3.2, 0.0, 0.0, 0.0, 0.0]\niterations: 12\ndivergence_max_error: 4.0\n",
+        "ilc: {learning_rates: [3.2, 0.0, 0.0, 0.0, 0.0]}\niterations: 12\n"
+        "divergence_max_error: 4.0\n",
     )
     out = tmp_path / "o"
     status, _, err = run_cli(
@@ -310,16 +316,17 @@ def test_a_real_process_exits_2_with_one_line(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "extra",
-    [
-        "variation: warp\nwarp_size: 0.3\n",  # the warp draws from the seed
-        "force_sensor: {enabled: true, noise_std_n: [0.01, 0.01]}\n",  # the noise too
+    "text",
+    [  # the warp draws from the seed; the noise too
+        "periods: {schedule: table1, variation: warp, warp_size: 0.3}\n",
+        "periods: {schedule: table1}\n"
+        "disturbances:\n  force_sensor: {enabled: true, noise_std_n: [0.01, 0.01]}\n",
     ],
 )
-def test_seed_is_accepted_where_it_draws_something(tmp_path, capsys, extra):
+def test_seed_is_accepted_where_it_draws_something(tmp_path, capsys, text):
     # Table I's periods are listed, but a warp or a noisy sensor still draws
     # from the seed: --seed must be taken, and reach the scenario.
-    path = scenario_file(tmp_path, "sim2", "periods: table1\n" + extra)
+    path = scenario_file(tmp_path, "sim2", text)
     code, out, err = run_cli(
         ["show-scenario", "sim2", "--scenario", path, "--seed", "7"], capsys
     )
@@ -328,7 +335,7 @@ def test_seed_is_accepted_where_it_draws_something(tmp_path, capsys, extra):
 
 
 def test_seed_is_refused_where_nothing_is_random(tmp_path, capsys):
-    path = scenario_file(tmp_path, "sim2", "periods: table1\n")
+    path = scenario_file(tmp_path, "sim2", "periods: {schedule: table1}\n")
     expect_bad_input(
         ["show-scenario", "sim2", "--scenario", path, "--seed", "7"],
         capsys,
@@ -336,22 +343,70 @@ def test_seed_is_refused_where_nothing_is_random(tmp_path, capsys):
     )
 
 
-def test_show_scenario_comments_every_blocks_fields(capsys):
-    # Each block's fields carry the comment written above them in its class
-    # (robot, online_phase, force_sensor alike), indented under the block.
+def blocks_of(value, path=()):
+    """(path, block) of the scenario and of every block in it, at every depth: its
+    fields that are dataclasses or Drake structs (the simulator's config)."""
     import dataclasses
 
+    yield path, value
+    if dataclasses.is_dataclass(value):
+        names = [f.name for f in dataclasses.fields(value)]
+    else:
+        names = [f.name for f in value.__fields__]
+    for name in names:
+        child = getattr(value, name)
+        if dataclasses.is_dataclass(child) or hasattr(child, "__fields__"):
+            yield from blocks_of(child, (*path, name))
+
+
+def block_lines(out: str, path) -> list[str]:
+    """The lines show-scenario prints for block ``path``, under its key."""
+    lines = out.splitlines()
+    for depth, name in enumerate(path):
+        indent = "  " * depth
+        start = lines.index(f"{indent}{name}:") + 1
+        end = next(
+            (k for k in range(start, len(lines)) if not lines[k].startswith(indent + "  ")),
+            len(lines),
+        )  # fmt: skip
+        lines = lines[start:end]
+    return lines
+
+
+@pytest.mark.parametrize("simulation", ["sim1", "sim2"])
+def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
+    # Every field, at every depth, carries the comment written above it in its
+    # block's class (robot, period_knowledge.online, disturbances.force_sensor
+    # alike; the simulator's from SIMULATOR_COMMENTS), right above the field
+    # and indented as the field is, under its block; and no other comment.
+    import dataclasses
+
+    from scilc_drake.experiments.scenario_blocks import SIMULATOR_COMMENTS
     from scilc_drake.experiments.scenarios import field_comments
 
-    code, out, err = run_cli(["show-scenario", "sim2"], capsys)
+    code, out, err = run_cli(["show-scenario", simulation], capsys)
     assert code == 0, err
-    scenario = load_scenario("sim2")
-    for block in ("robot", "online_phase", "force_sensor"):
-        value = getattr(scenario, block)
-        assert dataclasses.is_dataclass(value)
-        section = out.split(f"\n{block}:\n", 1)[1].split("\n# ", 1)[0]
-        for name, comment in field_comments(type(value)).items():
-            assert "  " + "\n  ".join(comment) + f"\n  {name}:" in section, (
-                block,
-                name,
-            )
+    scenario = load_scenario(simulation)
+    checked, printed = {}, 0
+    for path, block in blocks_of(scenario):
+        if dataclasses.is_dataclass(block):
+            comments = field_comments(type(block))
+        else:  # a Drake struct: SimulatorConfig
+            comments = {k: [f"# {v}"] for k, v in SIMULATOR_COMMENTS.items()}
+        text = "\n" + "\n".join(block_lines(out, path)) + "\n"
+        indent = "  " * len(path)
+        for name, comment in comments.items():
+            above = "".join(f"\n{indent}{line}" for line in comment)
+            assert f"{above}\n{indent}{name}:" in text, (path, name)
+            printed += len(comment)
+        checked[".".join(path)] = comments
+    assert printed == sum(line.lstrip().startswith("#") for line in out.splitlines())
+    blocks = ["", "ilc", "periods", "period_knowledge", "period_knowledge.online",
+              "simulator"]  # fmt: skip
+    if simulation == "sim2":
+        blocks += ["human", "robot", "controller", "task", "visualization",
+                   "disturbances", "disturbances.force_sensor"]  # fmt: skip
+    else:
+        blocks += ["plant", "task"]
+    for name in blocks:
+        assert checked.get(name), name  # checked, and it has comments

@@ -26,13 +26,17 @@ REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf
 @pytest.mark.parametrize(
     "simulation, text, fragment",
     [
-        ("sim2", "desired_period_s: 1.0e9\n", "integrator steps"),
-        ("sim2", "desired_period_s: 1.0e6\n", "integrator steps"),
-        ("sim2", "constraint_rate: 1.0e9\n", "fastest rate 1e+09"),
-        ("sim1", "grid_step_s: 1.0e-7\n", "a grid of 1e+08 points"),
-        ("sim1", "sample_period_s: 1.0e-7\n", "samples a trial"),
-        ("sim2", "sample_period_s: 100.0\n", "fewer than 20 samples"),
-        ("sim2", "start_joint_guess: [.nan, 0]\n", "start_joint_guess must be finite"),
+        ("sim2", "periods: {desired_period_s: 1.0e9}\n", "integrator steps"),
+        ("sim2", "periods: {desired_period_s: 1.0e6}\n", "integrator steps"),
+        ("sim2", "controller: {constraint_rate: 1.0e9}\n", "fastest rate 1e+09"),
+        ("sim1", "ilc: {grid_step_s: 1.0e-7}\n", "a grid of 1e+08 points"),
+        ("sim1", "ilc: {sample_period_s: 1.0e-7}\n", "samples a trial"),
+        ("sim2", "ilc: {sample_period_s: 100.0}\n", "fewer than 20 samples"),
+        (
+            "sim2",
+            "robot: {start_joint_guess: [.nan, 0]}\n",
+            "robot.start_joint_guess must be finite",
+        ),
     ],
 )
 def test_a_scenario_that_cannot_run_is_refused_at_once(
@@ -80,8 +84,10 @@ def test_a_damaged_file_is_named_on_resume(tmp_path, capsys, damage, fragment):
 def test_resume_refuses_a_scenario_edited_after_the_checkpoint(tmp_path, capsys):
     out = finished_run(tmp_path, capsys)
     scenario = out / "scenario.yaml"
+    text = scenario.read_text()
+    assert "\n  method: stretch\n" in text  # ilc.method
     scenario.write_text(
-        scenario.read_text().replace("method: stretch", "method: zero-fill")
+        text.replace("\n  method: stretch\n", "\n  method: zero-fill\n")
     )
     expect_bad_input(["sim1", "--resume", out], capsys, "was changed after the run")
 
@@ -158,7 +164,7 @@ def test_resume_with_more_iterations_extends_to_the_unbroken_numbers(tmp_path, c
 # ---- (4) what the run used is what the summary says -----------------------------
 def test_options_the_schedule_ignores_are_errors(tmp_path, capsys):
     listed = scenario_file(
-        tmp_path, "sim2", "periods_s: [9.0, 10.0, 11.0]\niterations: 3\n"
+        tmp_path, "sim2", "periods: {listed_s: [9.0, 10.0, 11.0]}\niterations: 3\n"
     )
     expect_bad_input(
         [
@@ -179,7 +185,9 @@ def test_options_the_schedule_ignores_are_errors(tmp_path, capsys):
 
 
 def test_the_summary_says_listed_periods_and_no_seed(tmp_path, capsys):
-    listed = scenario_file(tmp_path, "sim1", "periods_s: [9.0, 11.0]\niterations: 2\n")
+    listed = scenario_file(
+        tmp_path, "sim1", "periods: {listed_s: [9.0, 11.0]}\niterations: 2\n"
+    )
     out = tmp_path / "o"
     assert (
         run_cli(["sim1", "--scenario", listed, "--out", out, "--quiet"], capsys)[0] == 0
@@ -224,7 +232,7 @@ def test_paths_in_a_scenario_are_relative_to_its_file(tmp_path, capsys, monkeypa
     (folder / "arms" / "arm.urdf").write_text(REPO_URDF.read_text())
     scenario = folder / "mine.yaml"
     scenario.write_text(
-        "iterations: 1\nperiods_s: [1.0]\nrobot: {model: arms/arm.urdf}\n"
+        "iterations: 1\nperiods: {listed_s: [1.0]}\nrobot: {model: arms/arm.urdf}\n"
     )
     monkeypatch.chdir(tmp_path)  # not the scenario's folder
     assert (
@@ -244,7 +252,9 @@ def test_drake_warnings_follow_quiet(tmp_path):
         )
     )
     scenario = scenario_file(
-        tmp_path, "sim2", f"iterations: 1\nperiods_s: [0.5]\nurdf_path: {urdf}\n"
+        tmp_path,
+        "sim2",
+        f"iterations: 1\nperiods: {{listed_s: [0.5]}}\nrobot: {{model: {urdf}}}\n",
     )
     common = [*SCILC, "sim2", "--scenario", str(scenario), "--force"]
     loud = subprocess.run(
@@ -288,8 +298,9 @@ def test_help_version_and_show_scenario_comments(capsys):
     for fragment in ("count", "integer", "x real time", "(file)"):
         assert fragment in sim2_help, fragment
     status, out, _ = run_cli(["show-scenario", "sim2", "--law", "eq27"], capsys)
-    assert status == 0 and "\nlaw: eq27\n" in out
-    assert "# diagonals of K_h (N/m), K_p (N/m), K_v (N s/m)" in out
+    assert status == 0 and "\n  law: eq27\n" in out  # ilc.law
+    assert "  # the diagonal of K_h (N/m)" in out  # human's fields
+    assert "  # the diagonals of K_p (N/m) and K_v (N s/m)" in out  # controller's
     assert "  # the frame welded to the world" in out  # robot's fields too
     expect_bad_input(  # Simulation I's laws learn from the error, not a force
         ["show-scenario", "sim1", "--law", "eq27"], capsys, "choose one of d-type"

@@ -217,23 +217,28 @@ def arm_scenario(model: str, iterations: int, period_s: float):
     gains = lambda value: [value] * n  # noqa: E731
     text = f"""
 iterations: {iterations}
-periods_s: {[period_s] * iterations}
-desired_period_s: {period_s}
-grid_step_s: 0.02
-task_space: {space}
-human_stiffness: {gains(300.0)}
-impedance_stiffness: {gains(600.0)}
-impedance_damping: {gains(120.0)}
-human_path: {ellipse(radius)}
-first_reference: {ellipse(0.6 * radius)}
-start_point_m: {start.tolist()}
-start_joint_guess: {q0.tolist()}
+periods:
+  listed_s: {[period_s] * iterations}
+  desired_period_s: {period_s}
+ilc:
+  grid_step_s: 0.02
+task:
+  space: {space}
+  first_reference: {ellipse(0.6 * radius)}
+  start_point_m: {start.tolist()}
+human:
+  stiffness: {gains(300.0)}
+  path: {ellipse(radius)}
+controller:
+  stiffness: {gains(600.0)}
+  damping: {gains(120.0)}
 robot:
   model: {spec.model}
   base_frame: {spec.base_frame}
   end_effector_frame: {spec.end_effector_frame}
   end_effector_offset_m: {offset.tolist()}
   task_joints: {spec.task_joints}
+  start_joint_guess: {q0.tolist()}
 divergence_max_error: 1.0
 """
     return parse_scenario("sim2", text, model), n_joints
@@ -255,7 +260,7 @@ def test_every_arm_the_wheel_ships_loads_and_learns(model):
     forces = np.array([r["max_force"] for r in records])
     # the human pulls the arm off X_r(1), a circle 40 % smaller through the
     # same start: at most K_h times the widest gap, 300 N/m x 0.8 radius
-    radius = settings.human_path.semi_axes_m[0]
+    radius = settings.human.path.semi_axes_m[0]
     assert 300.0 * 0.3 * radius < forces[0] < 300.0 * 0.8 * radius
     # the arm learns the human's circle: force and error fall at every trial,
     # to under 15 % in six (the impedance model's response, whatever the arm)
@@ -432,7 +437,9 @@ def test_a_urdf_value_drake_would_fail_on_is_one_line(
 ):
     urdf = paper_arm_variant(tmp_path, old, new)
     path = scenario_file(
-        tmp_path, "sim2", f"iterations: 1\nperiods_s: [1.0]\nrobot: {{model: {urdf}}}\n"
+        tmp_path,
+        "sim2",
+        f"iterations: 1\nperiods: {{listed_s: [1.0]}}\nrobot: {{model: {urdf}}}\n",
     )
     out = tmp_path / "out"
     expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, fragment)
@@ -472,7 +479,9 @@ def test_a_start_point_at_a_singular_configuration_is_refused(tmp_path, capsys):
         kinematics.position(kinematics.set_positions(q)), [0.6, 0.0], atol=1e-12
     )
     path = scenario_file(
-        tmp_path, "sim2", "iterations: 1\nperiods_s: [1.0]\nstart_point_m: [0.0, 0.0]\n"
+        tmp_path,
+        "sim2",
+        "iterations: 1\nperiods: {listed_s: [1.0]}\ntask: {start_point_m: [0.0, 0.0]}\n",
     )
     out = tmp_path / "out"
     expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, "start point")

@@ -15,7 +15,7 @@ from scilc_drake.core.ilc import (
     Variation,
     warp_coefficients,
 )
-from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.paced_signal import PacedSignal
@@ -34,7 +34,7 @@ def test_phase_gives_stretchs_numbers_under_a_uniform_pace():
     """Simulation I (template y_d): DTW finds the diagonal, so every number is
     stretch's, to the last bit."""
     stretch, _ = run_sim1(Sim1Settings(iterations=4))
-    phase, _ = run_sim1(Sim1Settings(iterations=4, method="phase"))
+    phase, _ = run_sim1(with_fields(Sim1Settings(), iterations=4, method="phase"))
     assert max_errors(phase) == max_errors(stretch)
     assert all(r["phase_error_s"] < 1e-12 for r in phase["iterations"])
 
@@ -102,9 +102,9 @@ def test_phase_with_the_online_estimate_copes_with_a_warp_stretch_does_not():
     (the impedance model makes e' independent of the pace, so one X_r(s) serves
     every warp once it is played at the human's phase)."""
     common = dict(iterations=14, variation="warp", warp_size=0.3)
-    stretch, _ = run_sim2(Sim2Settings(**common))
+    stretch, _ = run_sim2(with_fields(Sim2Settings(), **common))
     coping, _ = run_sim2(
-        Sim2Settings(**common, method="phase", period_knowledge="online")
+        with_fields(Sim2Settings(), **common, method="phase", period_knowledge="online")
     )
     assert tail(stretch) > 0.15
     assert tail(coping) < 0.05
@@ -115,7 +115,10 @@ def test_phase_with_the_online_estimate_copes_with_a_warp_stretch_does_not():
 
 def test_a_phase_run_resumes_to_the_unbroken_numbers(tmp_path, capsys):
     """The template (from the first trial) is saved and read back with the state."""
-    text = "method: phase\nvariation: warp\nwarp_size: 0.3\nperiod_knowledge: online\n"
+    text = (
+        "ilc: {method: phase}\nperiods: {variation: warp, warp_size: 0.3}\n"
+        "period_knowledge: {kind: online}\n"
+    )
     path = scenario_file(tmp_path, "sim2", text)
     short, whole = tmp_path / "short", tmp_path / "whole"
     base = ["sim2", "--scenario", path, "--quiet"]

@@ -257,7 +257,7 @@ def test_third_party_arm_learns_the_human_path(scenario, iterations):
     # the human's path is the one the scenario names, in 3-D
     times = trajectories["time_001"]
     np.testing.assert_allclose(
-        trajectories["X_h_001"], settings.human_path.position(times), atol=1e-12
+        trajectories["X_h_001"], settings.human.path.position(times), atol=1e-12
     )
 
 
@@ -270,14 +270,15 @@ BAD_ROBOTS = [
     ("robot: {end_effector_frame: hand}\n", "'hand'"),
     ("robot: {task_joints: [shoulder, wrist]}\n", "no moving joint named 'wrist'"),
     (
-        "task_space: xyz\nhuman_stiffness: [1, 1, 1]\nimpedance_stiffness: [1, 1, 1]\n"
-        "impedance_damping: [1, 1, 1]\nstart_point_m: [0.6, 0, 0]\n"
-        "human_path: {center_m: [0.4, 0, 0]}\nfirst_reference: {center_m: [0.5, 0, 0]}\n",
+        "task:\n  space: xyz\n  start_point_m: [0.6, 0, 0]\n"
+        "  first_reference: {center_m: [0.5, 0, 0]}\n"
+        "human:\n  stiffness: [1, 1, 1]\n  path: {center_m: [0.4, 0, 0]}\n"
+        "controller: {stiffness: [1, 1, 1], damping: [1, 1, 1]}\n",
         "fewer than the task's 3 coordinates",
     ),  # fmt: skip
-    ("human_path: {center_m: [0.4, 0.0, 0.1]}\n", "3-d path for a 2-d task"),
-    ("human_path: {center_m: [0.4, 0.0], first_axis: [1.0, 1.0]}\n", "unit vector"),
-    ("task_space: xw\n", "unknown task_space"),
+    ("human: {path: {center_m: [0.4, 0.0, 0.1]}}\n", "3-d path for a 2-d task"),
+    ("human: {path: {center_m: [0.4, 0.0], first_axis: [1.0, 1.0]}}\n", "unit vector"),
+    ("task: {space: xw}\n", "unknown task.space"),
 ]
 
 
@@ -362,7 +363,8 @@ def test_a_singularity_stops_the_run_naming_the_iteration(tmp_path, capsys):
     path = scenario_file(
         tmp_path,
         "sim2",
-        "iterations: 2\nperiods_s: [1.0, 1.0]\nsingular_value_min: 100.0\n",
+        "iterations: 2\nperiods: {listed_s: [1.0, 1.0]}\n"
+        "controller: {singular_value_min: 100.0}\n",
     )
     status = main(["sim2", "--scenario", str(path), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
@@ -398,9 +400,9 @@ def test_a_urdf_drake_cannot_load_is_one_line(tmp_path, capsys, text, fragment):
 
 
 def test_a_start_joint_guess_of_the_wrong_size_is_bad_input(tmp_path, capsys):
-    path = scenario_file(tmp_path, "sim2", "start_joint_guess: [1.0]\n")
+    path = scenario_file(tmp_path, "sim2", "robot: {start_joint_guess: [1.0]}\n")
     expect_bad_input(
         ["sim2", "--scenario", path, "--out", tmp_path / "o"],
         capsys,
-        "start_joint_guess needs 2 entries",
+        "robot.start_joint_guess needs 2 entries",
     )

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import LinearSystem
 
-from scilc_drake.experiments.scenarios import Sim1Settings
+from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.tracking import run_tracking
 from tests.test_cli_scenarios import expect_bad_input, scenario_file
@@ -29,7 +29,7 @@ def settings(**changes):
         iterations=2,
         integrator_accuracy=1e-8,
     )
-    return Sim1Settings(**{**base, **changes})
+    return with_fields(Sim1Settings(), **{**base, **changes})
 
 
 def test_a_users_system_learns_what_the_core_learns_from_its_error():
@@ -82,7 +82,9 @@ def test_desired_output_from_a_csv_matches_the_formula(tmp_path):
     rows = "\n".join(f"{t:.6f},{sim1_desired_output(t):.12f}" for t in times)
     csv.write_text("time_s,y\n" + rows + "\n")
     formula, _ = run_sim1(Sim1Settings(iterations=3))
-    data, _ = run_sim1(Sim1Settings(iterations=3, desired_output_csv=str(csv)))
+    data, _ = run_sim1(
+        with_fields(Sim1Settings(), iterations=3, desired_output_csv=str(csv))
+    )
     for a, b in zip(formula["iterations"], data["iterations"], strict=True):
         assert b["max_error"] == pytest.approx(a["max_error"], rel=1e-4)
 
@@ -100,7 +102,9 @@ def test_desired_output_from_a_csv_matches_the_formula(tmp_path):
 def test_a_bad_desired_output_csv_is_one_line(tmp_path, capsys, text, fragment):
     csv = tmp_path / "yd.csv"
     csv.write_text(text)
-    path = scenario_file(tmp_path, "sim1", "desired_output_csv: yd.csv\n")  # relative
+    path = scenario_file(
+        tmp_path, "sim1", "task: {desired_output_csv: yd.csv}\n"
+    )  # relative
     expect_bad_input(
         ["sim1", "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
     )
