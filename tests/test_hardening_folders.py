@@ -169,7 +169,7 @@ def test_robustness_is_guarded_like_a_run(tmp_path, capsys):
 # ---- (4) nothing left behind -------------------------------------------------------
 def test_a_refused_run_leaves_no_folder(tmp_path, capsys):
     # refused after the options were read, where the folder used to be made
-    path = scenario_file(tmp_path, "sim2", "start_point_m: [100.0, 100.0]\n")
+    path = scenario_file(tmp_path, "sim2", "task: {start_point_m: [100.0, 100.0]}\n")
     out = tmp_path / "new" / "deeper"
     expect_bad_input(["sim2", "--scenario", path, "--out", out], capsys, "reach")
     assert not (tmp_path / "new").exists()
@@ -328,11 +328,11 @@ def test_the_lowpass_refuses_a_cutoff_its_design_cannot_take():
 
 @pytest.mark.parametrize("name", ["q_filter_cutoff_hz", "derivative_filter_cutoff_hz"])
 def test_a_tiny_cutoff_in_a_scenario_is_bad_input(tmp_path, capsys, name):
-    path = scenario_file(tmp_path, "sim1", f"{name}: 1.0e-300\n")
+    path = scenario_file(tmp_path, "sim1", f"ilc: {{{name}: 1.0e-300}}\n")
     expect_bad_input(
         ["sim1", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
         capsys,
-        f"{name}: filter cutoff must be in",
+        f"ilc.{name}: filter cutoff must be in",
     )
 
 
@@ -544,7 +544,7 @@ def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked
 
 
 def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
-    path = scenario_file(tmp_path, "sim1", "initial_state: 1.0e+308\n")
+    path = scenario_file(tmp_path, "sim1", "plant: {initial_state: 1.0e+308}\n")
     status, _, err = run_cli(
         ["sim1", "--scenario", path, "--iterations", "2", "--out", tmp_path / "o"],
         capsys,
@@ -637,10 +637,10 @@ def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
 
 
 def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
-    # input_gain 1e12: the step estimate does not see the plant's gain, error
+    # plant.input_gain 1e12: the step estimate does not see the plant's gain, error
     # control cut the steps ever smaller, and iteration 2 ran for hours (in a
     # child with a timeout, so a regression fails here instead of hanging)
-    path = scenario_file(tmp_path, "sim1", "input_gain: 1.0e+12\n")
+    path = scenario_file(tmp_path, "sim1", "plant: {input_gain: 1.0e+12}\n")
     result = subprocess.run(
         [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario", str(path),
          "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],

@@ -310,7 +310,7 @@ def test_force_never_clears_a_folder_that_is_not_a_sweeps(tmp_path, capsys):
 
 def test_one_study_per_folder_and_force_removes_only_the_sweeps_files(tmp_path, capsys):
     base = tmp_path / "base.yaml"
-    base.write_text("iterations: 2\nmethod: stretch\n")
+    base.write_text("iterations: 2\nilc: {method: stretch}\n")
     first = spec_file(
         tmp_path, "simulation: sim1\nscenario: base.yaml\naxes:\n  method: [stretch]\n"
     )
@@ -320,7 +320,7 @@ def test_one_study_per_folder_and_force_removes_only_the_sweeps_files(tmp_path, 
     assert code == 0, err
     assert (out / "cells" / f"{key}.json").is_file()
     # an edited base scenario is another study: other cell keys, refused here
-    base.write_text("iterations: 3\nmethod: stretch\n")
+    base.write_text("iterations: 3\nilc: {method: stretch}\n")
     edited = sweep.load_spec(first)
     assert edited.cell_key({"method": "stretch"}) != key
     assert (

@@ -73,7 +73,8 @@ def test_the_wheel_runs_from_another_folder(tmp_path):
         check=True,
     ).stdout
     assert where.startswith(str(venv)), where  # the installed copy, not the checkout
-    assert "urdf_path" in scilc("show-scenario", "sim2")
+    shown = scilc("show-scenario", "sim2")
+    assert "\nrobot:\n" in shown and "\n  model: " in shown  # the arm's model file
     assert "panda_joint7" in scilc(
         "show-scenario", "sim2", "--scenario", "panda_circle"
     )

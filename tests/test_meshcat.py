@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
+from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
 from scilc_drake.systems.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
 
@@ -80,7 +81,7 @@ def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypat
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    settings = Sim2Settings(iterations=2, periods_s=[3.0, 2.5])
+    settings = with_fields(Sim2Settings(), iterations=2, periods_s=[3.0, 2.5])
     _, trajectories = run_sim2(settings)
 
     empty_meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
@@ -117,7 +118,7 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     assert not meshcat.HasPath("force/tip")
-    settings = Sim2Settings(iterations=2, periods_s=[1.0, 0.8])
+    settings = with_fields(Sim2Settings(), iterations=2, periods_s=[1.0, 0.8])
     started = time.monotonic()
     drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
     assert time.monotonic() - started > 0.8  # each trial replayed at 2x real time
@@ -143,7 +144,7 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     from scilc_drake.experiments.scenarios import load_scenario
 
     settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
-    settings.iterations, settings.periods_s = 1, [1.0]
+    settings.iterations, settings.periods.listed_s = 1, [1.0]
     _, trajectories = run_sim2(settings)
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     html_path = tmp_path / "panda.html"

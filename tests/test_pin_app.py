@@ -31,7 +31,12 @@ from scilc_drake.app.learn import main as learn
 # A Simulation I scenario whose trials are short (a 2 s task on a 0.02 s grid:
 # a cell runs its iterations in well under a second).
 FAST_SIM1 = (
-    "desired_period_s: 2.0\nperiod_mean_s: 2.0\nperiod_std_s: 0.1\ngrid_step_s: 0.02\n"
+    "periods: {desired_period_s: 2.0, mean_s: 2.0, std_s: 0.1}\n"
+    "ilc: {grid_step_s: 0.02}\n"
+)
+# the same fields by their short names, for a study spec's set
+FAST_SIM1_SET = (
+    "desired_period_s: 2.0, period_mean_s: 2.0, period_std_s: 0.1, grid_step_s: 0.02"
 )
 
 
@@ -84,8 +89,8 @@ def test_an_edited_base_scenario_never_reuses_the_cells_of_the_old_one(
     scenario's content included: the cells of the base before an edit are
     not the edited base's, not even when they sit in the same cells/ folder
     (a merge of two sweeps' cells, or cells kept from before a --force)."""
-    old_base = FAST_SIM1 + "input_gain: 12.0\n"
-    new_base = FAST_SIM1 + "input_gain: 6.0\n"  # another plant: other errors
+    old_base = FAST_SIM1 + "plant: {input_gain: 12.0}\n"
+    new_base = FAST_SIM1 + "plant: {input_gain: 6.0}\n"  # another plant: other errors
     (tmp_path / "old.yaml").write_text(old_base)
     (tmp_path / "new.yaml").write_text(new_base)
     old_errors = sim1_errors(tmp_path, capsys, tmp_path / "old.yaml", 0, 2)
@@ -161,7 +166,7 @@ def test_converged_means_staying_below_5_percent_through_the_last_10(tmp_path, c
     spec = tmp_path / "spec.yaml"
     spec.write_text(
         "simulation: sim1\nset: {iterations: 20, "
-        + ", ".join(FAST_SIM1.splitlines())
+        + FAST_SIM1_SET
         + "}\naxes:\n  seed: [0, 1]\n"
     )
     out = tmp_path / "out"
@@ -418,7 +423,9 @@ def test_a_noisy_sensor_makes_table_one_runs_depend_on_the_seed(tmp_path, capsys
     seed null and --seed was refused."""
     scenario = tmp_path / "noisy.yaml"
     scenario.write_text(
-        "periods: table1\nforce_sensor: {enabled: true, noise_std_n: [0.05, 0.05], rate_hz: 20.0}\n"
+        "periods: {schedule: table1}\n"
+        "disturbances:\n"
+        "  force_sensor: {enabled: true, noise_std_n: [0.05, 0.05], rate_hz: 20.0}\n"
     )
     summaries = {}
     for seed in (3, 4):

@@ -69,7 +69,10 @@ def test_linspace_and_dotted_fields(tmp_path):
     spec = sweep.load_spec(spec_file(tmp_path, text))
     assert spec.axes["period_std_s"] == [0.0, 0.5, 1.0, 1.5, 2.0]
     scenario = cell_scenario(spec, spec.cells()[-1])
-    assert scenario.force_sensor.rate_hz == 200.0 and scenario.period_std_s == 2.0
+    assert (
+        scenario.disturbances.force_sensor.rate_hz == 200.0
+        and scenario.periods.std_s == 2.0
+    )
 
 
 @pytest.mark.parametrize(
@@ -80,14 +83,17 @@ def test_linspace_and_dotted_fields(tmp_path):
             "'bogus' is not a field of the sim1",
         ),
         (
-            "simulation: sim1\naxes:\n  periods: [table1]\n",
-            "'periods' is a field of sim2, not of sim1",
+            "simulation: sim1\naxes:\n  task_space: [xy]\n",
+            "'task_space' is a field of sim2, not of sim1",
         ),
         ("simulation: sim1\naxes:\n  iterations: [3.5]\n", "3.5 is not an integer"),
         ("simulation: sim1\naxes:\n  period_std_s: [fast]\n", "'fast' is not a number"),
         ("simulation: sim1\naxes:\n  method: []\n", "axis method is empty"),
         ("simulation: sim1\naxes:\n  seed: {range: [3, 3]}\n", "axis seed is empty"),
-        ("simulation: sim1\naxes:\n  method: [nope]\n", "unknown method 'nope'"),
+        (
+            "simulation: sim1\naxes:\n  method: [nope]\n",
+            "unknown ilc.method 'nope'",
+        ),
         ("simulation: sim1\naxes: {}\n", "axes must name at least one field"),
         ("simulation: sim3\naxes:\n  seed: [1]\n", "simulation must be one of"),
         ("simulation: sim1\nextra: 1\naxes:\n  seed: [1]\n", "unknown key 'extra'"),

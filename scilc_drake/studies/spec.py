@@ -371,46 +371,45 @@ def _has_fields(kind) -> bool:
     return dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__")
 
 
-def _is_field_of(simulation: str, name: str) -> bool:
-    try:
-        resolve_field(simulation, name)
-    except SweepError:
-        return False
-    return True
+def _field_type(simulation: str, name: str):
+    """(the type of field ``name``, None) or (None, why not; '' at the top)."""
+    from scilc_drake.experiments.scenarios import SIMULATIONS, field_path
+
+    parts = field_path(simulation, name).split(".")
+    current = SIMULATIONS[simulation]
+    for depth, part in enumerate(parts):
+        if depth and not _has_fields(current):
+            return None, f"{name!r}: {'.'.join(parts[:depth])} has no fields"
+        types = _field_types(current)
+        if part not in types:
+            if not depth:
+                return None, ""
+            return None, f"{name!r}: {'.'.join(parts[:depth])} has no field {part!r}"
+        current = types[part]
+    return current, None
 
 
 def resolve_field(simulation: str, name: str):
     """The type of field ``name`` of ``simulation``'s scenario: a dotted path
     (``ilc.method``) or a flat name of scilc 0.3 (``method``; FLAT_NAMES)."""
-    from scilc_drake.experiments.scenarios import SIMULATIONS, field_path
+    from scilc_drake.experiments.scenarios import SIMULATIONS
 
-    schema = SIMULATIONS[simulation]
-    parts = field_path(simulation, name).split(".")
-    current = schema
-    for depth, part in enumerate(parts):
-        types = _field_types(current)
-        if part not in types:
-            if depth == 0:
-                others = [
-                    other
-                    for other in SIMULATIONS
-                    if other != simulation and _is_field_of(other, name)
-                ]
-                if others:
-                    raise SweepError(
-                        f"{name!r} is a field of {others[0]}, not of {simulation}"
-                    )
-                raise SweepError(
-                    f"{name!r} is not a field of the {simulation} scenario "
-                    f"(scilc show-scenario {simulation} lists them)"
-                )
-            raise SweepError(
-                f"{name!r}: {'.'.join(parts[:depth])} has no field {part!r}"
-            )
-        current = types[part]
-        if depth < len(parts) - 1 and not _has_fields(current):
-            raise SweepError(f"{name!r}: {'.'.join(parts[: depth + 1])} has no fields")
-    return current
+    kind, why = _field_type(simulation, name)
+    if kind is not None:
+        return kind
+    if why:
+        raise SweepError(why)
+    others = [
+        other
+        for other in SIMULATIONS
+        if other != simulation and _field_type(other, name)[0] is not None
+    ]
+    if others:
+        raise SweepError(f"{name!r} is a field of {others[0]}, not of {simulation}")
+    raise SweepError(
+        f"{name!r} is not a field of the {simulation} scenario "
+        f"(scilc show-scenario {simulation} lists them)"
+    )
 
 
 def normalize_value(name: str, kind, value):
