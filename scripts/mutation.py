@@ -45,6 +45,10 @@ PACKAGES = {
             "tests/test_force_sensor.py",
             "tests/test_pin_systems.py",
             "tests/test_pin_systems_mutants.py",
+            "tests/test_robots.py",  # robot.py: every arm from a URDF
+            "tests/test_hardening_robots.py",
+            "tests/test_period_knowledge.py",  # the phase estimator's wiring
+            "tests/test_disturbances.py",
         ],
     ),
 }

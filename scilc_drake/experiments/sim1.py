@@ -23,7 +23,7 @@ Sim1Diagram = TrackingDiagram  # plant (eq. 15), learner, desired signal, logger
 
 
 def sim1_desired(settings: Sim1Settings):
-    """y_d of the scenario: the paper's, or the samples in desired_output_csv."""
+    """y_d of the scenario: the paper's, or the samples in task.desired_output_csv."""
     if settings.task.desired_output_csv:
         return desired_from_csv(settings.task.desired_output_csv)
     return sim1_desired_output

@@ -72,7 +72,7 @@ class ImpedanceController(LeafSystem):
     not invertible) the controller raises :class:`SingularConfigurationError`
     and the trial loop stops the run, naming the iteration. Near one, J# and
     the torques grow without bound: Simulation II also stops a run whose
-    logged states come closer than its scenario's ``singular_value_min`` (the
+    logged states come closer than its scenario's ``controller.singular_value_min`` (the
     smallest singular value of J, m/rad) to one, naming the iteration and the
     time: a check of the logged trial, not of every integrator stage, where an
     SVD would cost more than the rest of the controller.
