@@ -35,16 +35,18 @@ REMEDIES = {
 
 def one_run(job):
     name, iterations = job
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenarios import load_scenario, with_fields
     from scilc_drake.experiments.sim2 import run_sim2
-    from scilc_drake.studies.robustness import DISTURBANCES
-    from scilc_drake.studies.sweep import set_field
+    from scilc_drake.studies.robustness import disturbance
 
-    settings = load_scenario("sim2", "panda_circle")
-    settings.ilc.method, settings.iterations = "phase", iterations
-    DISTURBANCES["all online (warp 0.3, online phase, noise low)"](settings)
-    for field, value in REMEDIES[name].items():
-        set_field(settings, field, value)
+    # the study's row, as studies/robustness.yaml sets it on the Panda
+    study_row = disturbance("panda", "all online (warp 0.3, online phase, noise low)")
+    settings = with_fields(
+        load_scenario("sim2", "panda_circle"),
+        {**study_row, **REMEDIES[name]},
+        method="phase",
+        iterations=iterations,
+    )
     summary, _ = run_sim2(settings)
     records = summary["iterations"]
     errors = [r["max_error"] for r in records]
@@ -56,6 +58,8 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--iterations", type=int, default=20)
     args = parser.parse_args()
+    if args.iterations < 2:  # the first trial plays at Td: nothing estimated yet
+        parser.error("--iterations must be at least 2")
     jobs = [(name, args.iterations) for name in REMEDIES]
     finished = dict(run_parallel(one_run, jobs, workers=2))
     print("| remedy | tail / iteration 1 | largest online phase error (s) |")
