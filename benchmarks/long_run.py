@@ -30,6 +30,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--simulation", choices=["sim1", "sim2"], default="sim2")
     args = parser.parse_args()
+    if args.iterations < 17:  # iterations 8-12 and the last five, apart
+        parser.error("--iterations must be at least 17")
     run, schema = (run_sim1, Sim1Settings) if args.simulation == "sim1" else (
         run_sim2, Sim2Settings)  # fmt: skip
     settings = schema(iterations=args.iterations)
