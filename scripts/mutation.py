@@ -53,9 +53,16 @@ PACKAGES = {
     ),
 }
 
-# the package's links to the top-level folders (urdf/, scenarios/): mutmut
-# copies files, not links to folders, so the copy gets links to the originals
-LINKS = {"urdf": "urdf", "shipped_scenarios": "scenarios"}
+# the package's links to the top-level folders (urdf/, scenarios/, studies/):
+# mutmut copies files, not links to folders, so the copy gets links to the
+# originals; and the top-level folders themselves, which tests read by path
+# (tests/test_robots.py runs scenarios/panda_circle.yaml)
+LINKS = {
+    "urdf": "urdf",
+    "shipped_scenarios": "scenarios",
+    "studies/shipped": "studies",
+}
+TOP_LEVEL = ("urdf", "scenarios", "studies")
 
 
 def overrides(package: str, only: str | None) -> dict:
@@ -74,7 +81,12 @@ def link_top_level_folders(mutants_dir: Path) -> None:
     for name, target in LINKS.items():
         link = package / name
         if not link.is_symlink():
-            link.symlink_to(os.path.relpath(ROOT / target, package))
+            link.parent.mkdir(parents=True, exist_ok=True)
+            link.symlink_to(os.path.relpath(ROOT / target, link.parent))
+    for name in TOP_LEVEL:
+        link = mutants_dir / name
+        if not link.exists() and not link.is_symlink():
+            link.symlink_to(ROOT / name)
 
 
 def configure_mutmut(values: dict) -> None:
