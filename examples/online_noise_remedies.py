@@ -7,7 +7,7 @@ a low-pass in the sensor, a slower phase tracker, the Q-filter. Prints the
 tail (median of the last 10 iterations over iteration 1) and the largest
 online phase error.
 
-    python examples/online_noise_remedies.py [--iterations 20]
+    python examples/online_noise_remedies.py [--iterations 20] [--remedy NAME ...]
 
 Runs on the project's engine (dask.distributed), two worker processes.
 """
@@ -57,10 +57,14 @@ def one_run(job):
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--iterations", type=int, default=20)
+    parser.add_argument(
+        "--remedy", choices=list(REMEDIES), action="append",
+        help="run only this remedy (repeatable; default: all)",
+    )  # fmt: skip
     args = parser.parse_args()
     if args.iterations < 2:  # the first trial plays at Td: nothing estimated yet
         parser.error("--iterations must be at least 2")
-    jobs = [(name, args.iterations) for name in REMEDIES]
+    jobs = [(name, args.iterations) for name in args.remedy or REMEDIES]
     finished = dict(run_parallel(one_run, jobs, workers=2))
     print("| remedy | tail / iteration 1 | largest online phase error (s) |")
     print("|---|---|---|")

@@ -21,7 +21,7 @@ RUNS = {
     "sim2_law_table.py": (["--iterations", "1"], "| eq27 | stretch |"),
     "robot_loop.py": (["--iterations", "2"], "largest relative difference"),
     "online_noise_remedies.py": (
-        ["--iterations", "2"],
+        ["--iterations", "2", "--remedy", "low-pass 10 Hz + Q-filter 2 Hz"],
         "| low-pass 10 Hz + Q-filter 2 Hz |",
     ),
 }

@@ -360,8 +360,11 @@ def _gated_task(item: str, folder: str) -> str:
 def dask_client():
     from scilc_drake.studies.engine import dask_client as make
 
-    with make(workers=1) as client:  # a cluster that outlives the loop, as a
-        yield client  # --scheduler's does
+    # a cluster that outlives the loop, as a --scheduler's does; two workers,
+    # so "first" runs even if the scheduler hands a gated item out before it
+    # (with one, a gated item could hold the only thread until its deadline)
+    with make(workers=2) as client:
+        yield client
 
 
 def gated(first: str, folder: Path) -> tuple:
@@ -386,7 +389,7 @@ def test_a_failed_task_cancels_the_pending_ones(dask_client, tmp_path):
     with pytest.raises(ValueError, match="this cell is broken"):
         for _ in run_parallel(task, items, client=dask_client):
             pass
-    assert len(ran_past_the_gate(tmp_path)) <= 1  # the one at the gate
+    assert len(ran_past_the_gate(tmp_path)) <= 2  # one at the gate per worker
 
 
 def test_a_loop_left_early_cancels_the_pending_ones(dask_client, tmp_path):
@@ -397,7 +400,7 @@ def test_a_loop_left_early_cancels_the_pending_ones(dask_client, tmp_path):
     results = run_parallel(task, items, client=dask_client)
     assert next(results) == ("first", "first")
     results.close()  # what a break does to the loop's generator
-    assert len(ran_past_the_gate(tmp_path)) <= 1
+    assert len(ran_past_the_gate(tmp_path)) <= 2  # one at the gate per worker
 
 
 def test_an_interrupt_cancels_the_pending_ones(dask_client, tmp_path):
@@ -413,7 +416,7 @@ def test_an_interrupt_cancels_the_pending_ones(dask_client, tmp_path):
                 timer.start()  # Ctrl-C while it waits for the gated ones
     finally:
         timer.cancel()
-    assert len(ran_past_the_gate(tmp_path)) <= 1
+    assert len(ran_past_the_gate(tmp_path)) <= 2  # one at the gate per worker
 
 
 # ---- uses_seed: a noisy force sensor draws from the seed ------------------------------
