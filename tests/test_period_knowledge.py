@@ -116,9 +116,7 @@ def test_a_kind_added_to_the_registry_is_a_scenarios_choice(monkeypatch):
         "late",
         lambda block: Late(block.predictor),  # a period_knowledge block
     )
-    from scilc_drake.experiments import scenarios
-
-    monkeypatch.setattr(scenarios, "PERIOD_KNOWLEDGE", tuple(PERIOD_KNOWLEDGE))
+    # the registry line is all it takes: the scenario reads the live registry
     scenario = with_fields(Sim1Settings(), period_knowledge="late", iterations=2)
     scenario.validate()
     np.testing.assert_allclose(

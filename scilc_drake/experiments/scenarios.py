@@ -115,7 +115,6 @@ from scilc_drake.systems.robot import RobotSpec
 LOG = logging.getLogger("scilc_drake")
 # a robot's joints, when its start guess does not say (the resource estimate)
 MAX_JOINTS_ESTIMATE = 10
-PERIOD_KNOWLEDGE = tuple(PERIOD_KNOWLEDGE_KINDS)  # the strategies' names
 # Period schedules: name -> T_1 .. T_iterations.
 PERIOD_SCHEDULES: dict[str, Callable[["CommonScenario"], np.ndarray]] = {
     "gaussian": lambda s: gaussian_periods(
