@@ -294,3 +294,23 @@ def test_an_error_controlled_scheme_runs_with_fixed_steps(tmp_path):
             times = data[f"time_{iteration:03d}"]
             steps = np.diff(times)[:-1]  # the last one ends the trial at T_i
             np.testing.assert_allclose(steps, 0.005, rtol=1e-9)
+
+
+def test_an_implicit_scheme_is_not_held_to_the_explicit_steps_stability():
+    # a 1 kHz sensor makes Simulation II's fastest rate 2.5e3 1/s: an explicit
+    # RK3 needs ~2.5 / 2.5e3 s steps, 10,000 a 10 s trial; a trial of 300 s is
+    # over the 200,000-step budget, but not for an implicit scheme (its steps
+    # are bounded by max_step_size only: 3,000)
+    settings = {
+        "periods.listed_s": [300.0],
+        "iterations": 1,
+        "disturbances.force_sensor.enabled": True,
+        "disturbances.force_sensor.rate_hz": 1000.0,
+    }
+    explicit = with_fields(Sim2Settings(), settings)
+    with pytest.raises(ScenarioError, match="integrator steps"):
+        explicit.check_resources()
+    implicit = with_fields(
+        Sim2Settings(), {**settings, "simulator.integration_scheme": "radau3"}
+    )
+    implicit.check_resources()
