@@ -109,7 +109,7 @@ def test_a_folder_holding_a_run_is_not_overwritten_without_force(tmp_path, capsy
 def test_two_runs_cannot_write_one_folder_at_once(tmp_path):
     out = tmp_path / "shared"
     first = subprocess.Popen(
-        [*SCILC, "sim1", "--iterations", "40", "--out", str(out), "--quiet"]
+        [*SCILC, "sim1", "--iterations", "2000", "--out", str(out), "--quiet"]
     )
     try:
         deadline = time.monotonic() + 60

@@ -221,7 +221,13 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     for _ in range(2):
         parts.learner.set_learning_state(learner_context, first_learned)
         (trial,) = run_trials(
-            parts.diagram, simulator, parts.learner, parts.loggers, [9.3], reset
+            parts.diagram,
+            simulator,
+            parts.learner,
+            parts.loggers,
+            [9.3],
+            reset,
+            learning_samples=parts.learning_samples,
         )
         logs.append(trial)
     np.testing.assert_array_equal(logs[0].times("output"), logs[1].times("output"))

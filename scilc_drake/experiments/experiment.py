@@ -86,11 +86,13 @@ def make_learner(
     initial_signal,
     phase_signal_size: int = 0,
     phase_template=None,
+    trajectory_playback: bool = False,
 ) -> IterativeLearner:
     """The IterativeLearner for ``ilc`` with the scenario's sampling; with a
     ``phase_signal`` input of ``phase_signal_size`` when the scenario uses one
     (method phase, period knowledge online) and a ``phase`` input when its
-    period knowledge estimates the phase online."""
+    period knowledge estimates the phase online; ``trajectory_playback``: the
+    per-step path in C++ (see IterativeLearner)."""
     uses_phase = scenario.uses_phase_signal
     return IterativeLearner(
         ilc,
@@ -99,6 +101,7 @@ def make_learner(
         phase_signal_size=phase_signal_size if uses_phase else 0,
         phase_template=phase_template if uses_phase else None,
         online_phase=scenario.knowledge().online,
+        trajectory_playback=trajectory_playback,
     )
 
 
@@ -257,7 +260,8 @@ class Experiment(Protocol):
         """Put the plant (and any filter) at its start state; never the learner."""
 
     # optional: start_trial(context, iteration, period_s), before each trial;
-    # phase_estimator, the diagram's online phase estimate (started per trial)
+    # phase_estimator, the diagram's online phase estimate (started per trial);
+    # learning_samples (LearningSamples), for a learner with trajectory playback
 
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         """A trial's summary record and its arrays {npz key: array}.
@@ -337,6 +341,13 @@ def simulate_trial(
     return {name: read_log(logger, context) for name, logger in loggers.items()}
 
 
+# (iteration, T_i, the loggers' signals by name) -> (times, learning signal,
+# phase signal or None): a trial's samples for IterativeLearner.record_trial
+LearningSamples = Callable[
+    [int, float, dict], tuple[np.ndarray, np.ndarray, np.ndarray | None]
+]
+
+
 def run_trials(
     diagram: Diagram,
     simulator: Simulator,
@@ -348,6 +359,7 @@ def run_trials(
     start_trial: Callable[[Context, int, float], None] | None = None,
     playback_periods_s: Sequence[float] | None = None,
     phase_estimator: PhaseEstimator | None = None,
+    learning_samples: LearningSamples | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -369,6 +381,10 @@ def run_trials(
         playback_periods_s: the period the learner plays each trial's signal
             at (the robot's prediction of T_i); T_i itself when None.
         phase_estimator: the diagram's online phase estimate (None: none).
+        learning_samples: for a learner with trajectory playback: computes the
+            learner's samples from the loggers' signals after each trial (and
+            may add signals to them, e.g. the desired output); see
+            :data:`LearningSamples`.
     """
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
@@ -390,6 +406,11 @@ def run_trials(
             None if playback_periods_s is None else float(playback_periods_s[offset]),
             phase_estimator,
         )
+        if learning_samples is not None:  # the per-step path in C++
+            learner.record_trial(
+                learner_context,
+                *learning_samples(first_iteration + offset, float(period_s), signals),
+            )
         if signals:  # the loggers all sample at the same steps
             times = next(iter(signals.values()))[0]
             signals[PLAYED] = (times, learner.played_signal(learner_context, times))
@@ -717,6 +738,7 @@ def run_learning(
         start_trial=getattr(experiment, "start_trial", None),
         playback_periods_s=None if playback is None else playback[first - 1 :],
         phase_estimator=getattr(experiment, "phase_estimator", None),
+        learning_samples=getattr(experiment, "learning_samples", None),
     )
     try:
         _learn(

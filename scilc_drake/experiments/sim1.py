@@ -1,6 +1,8 @@
 """Simulation I: the scalar nonlinear system, proposed (stretch) vs zero-fill."""
 
 import numpy as np
+from pydrake.symbolic import Variable, cos, sin
+from pydrake.systems.primitives import SymbolicVectorSystem
 
 from scilc_drake.core.trajectories import desired_from_csv
 from scilc_drake.experiments.scenarios import Sim1Settings
@@ -40,15 +42,52 @@ def sim1_plant(settings: Sim1Settings) -> ScalarNonlinearPlant:
     )
 
 
-def build_sim1_diagram(settings: Sim1Settings) -> Sim1Diagram:
-    """The scalar plant of eq. (15) in the output-tracking diagram (see tracking)."""
+def sim1_symbolic_plant(settings: Sim1Settings) -> SymbolicVectorSystem:
+    """The plant of eq. (15) as Drake's C++ ``SymbolicVectorSystem`` (the same
+    dynamics as :class:`ScalarNonlinearPlant`, evaluated without Python):
+    dx/dt = a sin x + b cos x + B u, y = C x; input ``u0``, output ``y0``."""
+    plant = settings.plant
+    x, u = Variable("x"), Variable("u")
+    return SymbolicVectorSystem(
+        state=[x],
+        input=[u],
+        dynamics=[
+            plant.sin_coefficient * sin(x)
+            + plant.cos_coefficient * cos(x)
+            + plant.input_gain * u  # eq. (15)
+        ],
+        output=[plant.output_gain * x],
+    )
+
+
+def _plant_and_ports(settings: Sim1Settings, per_step: str):
+    """The plant for the per-step path: C++ (symbolic) or Python (LeafSystem)."""
+    if per_step == "python":
+        return sim1_plant(settings), "input", "output"
+    return sim1_symbolic_plant(settings), None, None
+
+
+def build_sim1_diagram(settings: Sim1Settings, per_step: str = "drake") -> Sim1Diagram:
+    """The scalar plant of eq. (15) in the output-tracking diagram (see
+    tracking; ``per_step`` "drake": every system of a trial's steps is C++)."""
+    plant, input_port, output_port = _plant_and_ports(settings, per_step)
     return build_tracking_diagram(  # u_0 = 0
-        sim1_plant(settings), sim1_desired(settings), settings, "input", "output"
+        plant,
+        sim1_desired(settings),
+        settings,
+        input_port,
+        output_port,
+        per_step=per_step,
     )
 
 
 def run_sim1(
-    settings: Sim1Settings, progress=None, out=None, resume=None, force=False
+    settings: Sim1Settings,
+    progress=None,
+    out=None,
+    resume=None,
+    force=False,
+    per_step: str = "drake",
 ) -> tuple[dict, dict]:
     """Run Simulation I; returns (summary, trajectories).
 
@@ -59,15 +98,20 @@ def run_sim1(
             checkpoint.npz into after every iteration; None writes nothing.
         resume: a Checkpoint to continue from (see experiment.load_checkpoint).
         force: write into ``out`` even if it holds another run (deleting it).
+        per_step: "drake": the plant as a SymbolicVectorSystem, the input as a
+            TrajectorySource, the error after the trial (every system of the
+            trial's steps in C++); "python": the LeafSystem plant and the
+            learner in the loop (see tracking). Equal up to rounding.
     Raises:
         DivergenceError: a trial diverged (the files hold every iteration before).
     """
+    plant, input_port, output_port = _plant_and_ports(settings, per_step)
     return run_tracking(
-        sim1_plant(settings),
+        plant,
         sim1_desired(settings),
         settings,
-        input_port="input",
-        output_port="output",
+        input_port=input_port,
+        output_port=output_port,
         initial_state=[settings.plant.initial_state],
         name="sim1",
         system_CB=settings.system_CB(),  # 0.05 * 12 = 0.6 in the paper
@@ -75,4 +119,5 @@ def run_sim1(
         out=out,
         resume=resume,
         force=force,
+        per_step=per_step,
     )

@@ -20,6 +20,17 @@ The learner's learning signal is e* = y_d,i - y (eq. 17/20) and its signal
 the plant's input u_i(t); the D-type law (23) learns with the scenario's
 beta_j (identity learning gain: the plant's C B should be positive definite
 for the bound (24) to be below 1).
+
+**The per-step path is Drake's C++** (``per_step="drake"``, the default): the
+trial's input is a ``TrajectorySource`` holding the learned grid's cubic at
+the trial's playback period (the learner sets it before each trial), one
+logger records y, and y_d,i and e* are computed after the trial from the
+logged times (NumPy): no Python runs during a trial's steps unless the plant
+itself is Python. The learner owns what it learned and updates between trials
+as before. ``per_step="python"`` keeps the learner in the loop (it plays
+``signal`` and samples e* from an Adder at every step), the path the online
+phase always takes (its timing is known only during the trial). Both give
+the same numbers up to rounding (tests/test_tracking_paths.py).
 """
 
 from __future__ import annotations
@@ -37,7 +48,7 @@ from pydrake.systems.framework import (
     OutputPort,
     System,
 )
-from pydrake.systems.primitives import Adder, Gain
+from pydrake.systems.primitives import Adder, Gain, TrajectorySource
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
@@ -52,21 +63,34 @@ from scilc_drake.experiments.experiment import (
     make_learner,
     make_simulator,
     run_learning,
+    true_phase,
 )
 from scilc_drake.experiments.scenarios import CommonScenario
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import PhaseEstimator
 
+PER_STEP_PATHS = ("drake", "python")
+
 
 @dataclass
 class TrackingDiagram:
+    """The tracking diagram's parts.
+
+    ``playback`` is the TrajectorySource the learner plays through on the C++
+    per-step path (None on the Python path, where ``desired`` is the paced
+    y_d system instead); ``learning_samples`` (C++ path) computes y_d,i and
+    e* from the logged output after a trial, for the trial loop.
+    """
+
     diagram: Diagram
     plant: System
     learner: IterativeLearner
     loggers: dict
     desired: PacedSignal | None = None
     phase_estimator: PhaseEstimator | None = None  # online period knowledge
+    playback: TrajectorySource | None = None
+    learning_samples: Callable | None = None
 
 
 def _port(system: System, given, kind: str):
@@ -100,12 +124,21 @@ def build_tracking_diagram(
     input_port: str | None = None,
     output_port: str | None = None,
     initial_input=0.0,
+    per_step: str = "drake",
 ) -> TrackingDiagram:
-    """Plant + learner + paced desired signal + error, with loggers.
+    """Plant + learner (+ paced desired signal + error), with loggers.
 
-    ``learning_signal`` of the learner is e* = y_d,i - y (eq. 17/20), its
-    ``signal`` the plant's input u_i(t).
+    The learner's learning signal is e* = y_d,i - y (eq. 17/20), its signal
+    the plant's input u_i(t). ``per_step``: "drake" plays the input through a
+    TrajectorySource and logs y only (the learning signal follows from the
+    log after the trial); "python" wires the learner into the loop. The
+    online phase always takes the Python path.
     """
+    if per_step not in PER_STEP_PATHS:
+        raise InputError(
+            f"per_step must be one of {', '.join(PER_STEP_PATHS)}, got {per_step!r}"
+        )
+    in_cpp = per_step == "drake" and not scenario.knowledge().online
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", plant)
     plant_input = _port(plant, input_port, "input")
@@ -131,8 +164,13 @@ def build_tracking_diagram(
             )
             if scenario.uses_phase_signal
             else None,
+            trajectory_playback=in_cpp,
         ),
     )
+    if in_cpp:
+        return _finish_cpp_path(
+            builder, scenario, plant, plant_input, plant_output, learner, desired_output
+        )
     desired = builder.AddNamedSystem(
         "desired",
         PacedSignal(
@@ -161,6 +199,39 @@ def build_tracking_diagram(
         logged[PHASE] = estimator.GetOutputPort("phase")
     loggers = add_loggers(scenario, builder, logged)
     return TrackingDiagram(builder.Build(), plant, learner, loggers, desired, estimator)
+
+
+def _finish_cpp_path(
+    builder, scenario, plant, plant_input, plant_output, learner, desired_output
+) -> TrackingDiagram:
+    """The C++ per-step path: learner -> TrajectorySource -> plant -> logger."""
+    size = plant_output.size()
+    context = learner.CreateDefaultContext()
+    playback = builder.AddNamedSystem(
+        "playback", TrajectorySource(learner.playback_trajectory(context))
+    )
+    learner.play_through(playback)
+    builder.Connect(playback.get_output_port(), plant_input)
+    loggers = add_loggers(scenario, builder, {"output": plant_output})
+    uses_phase_signal = scenario.uses_phase_signal
+
+    def learning_samples(iteration: int, period_s: float, signals: dict):
+        """y_d,i at the logged times (the task at the trial's pace, its warp
+        included), e* = y_d,i - y (eq. 17/20), and y_d,i as the phase signal."""
+        times, output = signals["output"]
+        task_time = true_phase(scenario, iteration, period_s, times)
+        desired = np.reshape(desired_output(task_time), (times.size, size))
+        signals["desired"] = (times, desired)
+        return times, desired - output, desired if uses_phase_signal else None
+
+    return TrackingDiagram(
+        builder.Build(),
+        plant,
+        learner,
+        loggers,
+        playback=playback,
+        learning_samples=learning_samples,
+    )
 
 
 @dataclass
@@ -195,6 +266,11 @@ class TrackingExperiment(PartsExperiment):
             desired.set_warp(
                 desired.GetMyMutableContextFromRoot(context), warp.coefficients
             )
+
+    @property
+    def learning_samples(self):
+        """The C++ path's samples after a trial (None on the Python path)."""
+        return self.parts.learning_samples
 
     def reset_physical_state(self, context: Context) -> None:
         plant_context = self.parts.plant.GetMyMutableContextFromRoot(context)
@@ -254,6 +330,7 @@ def run_tracking(
     out=None,
     resume=None,
     force: bool = False,
+    per_step: str = "drake",
 ) -> tuple[dict, dict]:
     """Learn to track ``desired_output`` with ``plant``; returns (summary, trajectories).
 
@@ -269,11 +346,19 @@ def run_tracking(
         system_CB: the plant's C B (scalar or matrix): the summary then holds
             the bound (24) of the scenario's law for it.
         progress, out, resume, force: as for :func:`scilc_drake.experiments.sim1.run_sim1`.
+        per_step: "drake" (the trial's steps in C++, see the module) or
+            "python" (the learner in the loop).
     """
     scenario.validate()
     periods = scenario.trial_periods()
     parts = build_tracking_diagram(
-        plant, desired_output, scenario, input_port, output_port, initial_input
+        plant,
+        desired_output,
+        scenario,
+        input_port,
+        output_port,
+        initial_input,
+        per_step,
     )
     experiment = TrackingExperiment(
         scenario,

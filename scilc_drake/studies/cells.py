@@ -10,6 +10,7 @@ run's summary without its records when the study keeps summaries.
 
 from __future__ import annotations
 
+import gc
 import io
 import math
 import time
@@ -20,6 +21,12 @@ from scilc_drake.core.yaml_safety import shorten
 from scilc_drake.studies.spec import StudySpec, scenario_of
 
 STATUSES = ("ok", "diverged", "failed")
+# Short cells travel to a worker in batches of about this cost (StudySpec.cost
+# units: one iteration of Simulation I is 1, ~8 ms on its C++ path), so that
+# a task is ~1 s of work and the engine's per-task cost (scheduling, the
+# result's transfer) stays small beside it; a longer cell is a task alone.
+BATCH_COST = 120.0
+BATCHES_PER_WORKER = 4  # at least this many tasks per worker (the tail balances)
 
 
 def tasks_of(spec: StudySpec) -> list[dict]:
@@ -40,6 +47,41 @@ def tasks_of(spec: StudySpec) -> list[dict]:
             }
         )
     return tasks
+
+
+def batches_of(tasks: list[dict], spec: StudySpec, workers: int) -> list[list[dict]]:
+    """``tasks`` (in their order: longest first) grouped into batches of
+    consecutive cells of summed cost up to BATCH_COST, and into at least
+    BATCHES_PER_WORKER * ``workers`` batches while there are cells enough."""
+    if not tasks:
+        return []
+    limit = BATCH_COST
+    enough = BATCHES_PER_WORKER * max(1, workers)
+    total = sum(spec.cost(task["values"]) for task in tasks)
+    limit = min(limit, max(total / enough, 0.0))
+    batches: list[list[dict]] = []
+    batch_cost = 0.0
+    for task in tasks:
+        cost = spec.cost(task["values"])
+        if batches and batch_cost + cost <= limit:
+            batches[-1].append(task)
+            batch_cost += cost
+        else:
+            batches.append([task])
+            batch_cost = cost
+    return batches
+
+
+def run_cells(tasks: list[dict]) -> list[dict]:
+    """Run a batch of cells on one worker, one after the other (see
+    :func:`run_cell`); what a cell built is freed before the next (pydrake
+    systems hold reference cycles: without a collection each cell's diagram
+    stays alive until the collector's next full pass)."""
+    results = []
+    for task in tasks:
+        results.append(run_cell(task))
+        gc.collect()
+    return results
 
 
 def run_cell(task: dict) -> dict:

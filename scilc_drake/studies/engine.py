@@ -52,6 +52,22 @@ HTTP_ROUTES = {
     "distributed.scheduler.http.routes": [],
     "distributed.worker.http.routes": [],
 }
+# A quiet worker: the local cluster's workers run one cell at a time, and
+# pydrake's AdvanceTo releases the GIL, so every callback of the worker's event
+# loop (the statistical profiler every 10 ms, the admin tick every 20 ms, the
+# system monitor every 0.5 s and its GIL contention probe every 1 ms) takes
+# the GIL from the cell. Together they cost the cells ~5-15 % (each alone
+# less); this set measured 1.00-1.04 against a clean process (the issue 20
+# measurement; benchmarks/sweep_benchmark.py --overhead measures it here).
+# The Nanny hands this configuration to the worker processes it starts; a
+# --scheduler's own workers keep theirs (start them with these settings in
+# DASK_DISTRIBUTED__... variables or a dask config file).
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "10s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+}
 
 
 class EngineError(InputError):
@@ -241,7 +257,7 @@ def dask_client(
             client.close()
         return
     count = check_workers(default_workers() if workers is None else workers)
-    with quiet_comm_logs(), dask.config.set(HTTP_ROUTES):
+    with quiet_comm_logs(), dask.config.set({**HTTP_ROUTES, **QUIET_WORKERS}):
         try:
             security = Security.temporary()
         except ImportError as error:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from scilc_drake.core.metrics import CONVERGED_FRACTION
 from scilc_drake.core.results import write_json, write_text
-from scilc_drake.studies.cells import run_cell, tasks_of
+from scilc_drake.studies.cells import batches_of, run_cells, tasks_of
 from scilc_drake.studies.folders import INVOCATIONS_FILE, SweepFolder
 from scilc_drake.studies.spec import StudySpec
 from scilc_drake.studies.tables import StudyRuns, read_table, write_tables
@@ -96,11 +96,15 @@ def run_study(
             try:
                 if client is not None:
                     where = _describe(client, scheduler)
-                    for task, result in run_parallel(run_cell, todo, client=client):
-                        folder.store(result)
-                        results[task["key"]] = result
-                        if progress is not None:
-                            progress(_label(spec, result))
+                    batches = batches_of(todo, spec, _worker_count(client))
+                    for batch, batch_results in run_parallel(
+                        run_cells, batches, client=client
+                    ):
+                        for task, result in zip(batch, batch_results, strict=True):
+                            folder.store(result)
+                            results[task["key"]] = result
+                            if progress is not None:
+                                progress(_label(spec, result))
                         if time.monotonic() - refreshed > TABLE_REFRESH_S:
                             write_tables(out, spec, results)
                             refreshed = time.monotonic()
@@ -209,7 +213,11 @@ def _label(spec: StudySpec, result: dict) -> str:
     return label if result["status"] == "ok" else f"{label}: {result['status']}"
 
 
+def _worker_count(client) -> int:
+    return len(client.scheduler_info().get("workers", {}))
+
+
 def _describe(client, scheduler) -> str:
-    count = len(client.scheduler_info().get("workers", {}))
+    count = _worker_count(client)
     where = f"the cluster at {scheduler}" if scheduler else "a local cluster"
     return f"{where} with {count} worker process(es)"

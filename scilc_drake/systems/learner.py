@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -14,6 +14,7 @@ from pydrake.systems.framework import (
     State,
     ValueProducer,
 )
+from pydrake.trajectories import PiecewisePolynomial
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
@@ -23,6 +24,7 @@ from scilc_drake.core.ilc import (
     evaluate_spline_derivatives,
     play_at,
     spline_coefficients,
+    spline_knots,
     spline_rows,
 )
 
@@ -44,17 +46,49 @@ class _TrialSamples:
     phases: list[float] = field(default_factory=list)  # the online phase estimate
 
     def clear(self) -> None:
-        for samples in (self.times, self.values, self.phase_signal, self.phases):
-            samples.clear()
+        self.times, self.values, self.phase_signal, self.phases = [], [], [], []
 
 
 @dataclass(frozen=True)
 class _Learned:
-    """The learner's abstract state: what it learned, and the next trial's spline."""
+    """The learner's abstract state: what it learned, and the next trial's spline.
+
+    Immutable: its arrays are read-only copies and it is replaced, never
+    changed, by the learning update. Drake clones abstract state with
+    ``copy.deepcopy`` (the unrestricted update's scratch state, copying it
+    back, a context's clone): three deep copies of the playback table per
+    update, ~60 % of Simulation I's update. Sharing an immutable value is the
+    same value, so a copy is the object itself.
+    """
 
     state: LearningState
     playback: np.ndarray  # spline_coefficients of state.next_signal
     playback_rows: list  # the same as nested lists (spline_rows), for playback
+
+    def __copy__(self) -> _Learned:
+        return self
+
+    def __deepcopy__(self, memo) -> _Learned:
+        return self
+
+
+def _read_only(array: np.ndarray | None) -> np.ndarray | None:
+    """A read-only copy of ``array`` (None stays None)."""
+    if array is None:
+        return None
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+def _frozen(state: LearningState) -> LearningState:
+    """``state`` with read-only copies of its arrays (what _Learned holds)."""
+    return replace(
+        state,
+        signal_history=_read_only(state.signal_history),
+        term_history=_read_only(state.term_history),
+        phase_template=_read_only(state.phase_template),
+    )
 
 
 class IterativeLearner(LeafSystem):
@@ -103,6 +137,16 @@ class IterativeLearner(LeafSystem):
     of at Td t / T (period knowledge ``online``; zero-fill's grid is time and
     it plays by time), and what was played is what Phi averages.
 
+    **Trajectory playback** (``trajectory_playback=True``, the per-step path in
+    C++): the learner then takes no part in a trial's steps. At each trial's
+    start it puts the signal it would play, as a function of trial time (the
+    grid's cubic at the playback period: :meth:`playback_trajectory`), into a
+    ``TrajectorySource`` (:meth:`play_through`) that feeds the plant, and the
+    trial loop hands it the trial's samples afterwards (:meth:`record_trial`,
+    computed from a logger). It declares no sampling event and no
+    ``phase_signal`` input; the learning update is the same. Not with the
+    online phase (a timing known only during the trial).
+
     Args:
         ilc: the period-varying ILC (grid, alignment, law).
         initial_signal: the first trial's signal on the grid, (N, dim), or a
@@ -115,6 +159,8 @@ class IterativeLearner(LeafSystem):
             the first trial's gives it).
         online_phase: declares ``phase`` (the online phase estimate; the trial
             loop starts the system that feeds it).
+        trajectory_playback: play through a TrajectorySource and take the
+            samples from the trial loop (see above).
     """
 
     def __init__(
@@ -126,6 +172,7 @@ class IterativeLearner(LeafSystem):
         phase_signal_size: int = 0,
         phase_template=None,
         online_phase: bool = False,
+        trajectory_playback: bool = False,
     ):
         super().__init__()
         self._ilc = ilc
@@ -141,6 +188,14 @@ class IterativeLearner(LeafSystem):
         self._dim = self._history_shape[2]
         if sample_period_s < 0:
             raise InputError(f"sample period must be >= 0, got {sample_period_s}")
+        if trajectory_playback and online_phase:
+            raise InputError(
+                "trajectory playback needs the trial's timing before the trial; "
+                "the online phase is known only during it"
+            )
+        self._trajectory_playback = trajectory_playback
+        self._playback_source = None  # the TrajectorySource (play_through)
+        self._phase_signal_size = phase_signal_size
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
@@ -170,7 +225,7 @@ class IterativeLearner(LeafSystem):
         )
         self._phase_signal_port = (
             self.DeclareVectorInputPort(name="phase_signal", size=phase_signal_size)
-            if phase_signal_size
+            if phase_signal_size and not trajectory_playback
             else None
         )
         self._phase_port = (
@@ -205,7 +260,9 @@ class IterativeLearner(LeafSystem):
         self.DeclareVectorOutputPort(
             "trial_period", 1, self._calc_trial_period, period_ticket
         )
-        if sample_period_s > 0:
+        if trajectory_playback:
+            pass  # the trial loop hands over the samples (record_trial)
+        elif sample_period_s > 0:
             self.DeclarePeriodicPublishEvent(
                 period_sec=sample_period_s, offset_sec=0.0, publish=self._record_sample
             )
@@ -237,8 +294,8 @@ class IterativeLearner(LeafSystem):
             raise RuntimeError(
                 "the learned signal is not finite (the update overflowed)"
             )
-        table = self._playback_table(state.next_signal)
-        return _Learned(state, table, spline_rows(table))
+        table = _read_only(self._playback_table(state.next_signal))
+        return _Learned(_frozen(state), table, spline_rows(table))
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
         """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
@@ -303,6 +360,53 @@ class IterativeLearner(LeafSystem):
         """
         self.set_trial_period(context, period_s, playback_period_s)
         self._clear_samples(context)
+        if self._playback_source is not None:
+            # a system's trajectory, not context: one diagram, one simulator
+            self._playback_source.UpdateTrajectory(self.playback_trajectory(context))
+
+    # ---- trajectory playback (the per-step path in C++) ------------------------
+    @property
+    def trajectory_playback(self) -> bool:
+        """Whether the learner plays through a TrajectorySource (see the class)."""
+        return self._trajectory_playback
+
+    def playback_trajectory(self, context: Context) -> PiecewisePolynomial:
+        """What ``signal`` plays in the running trial, as a function of trial
+        time: the learned grid's cubic spline with its knots at sigma_k / rate
+        (rate = d sigma / dt at the playback period; 1 for zero-fill), a cubic
+        Hermite through the spline's values and slopes there, so the same
+        cubic up to rounding. Held (clamped) outside the knots, as the
+        per-step path holds the grid's ends."""
+        learned = context.get_abstract_state(self._learned_index).get_value()
+        grid = self._ilc.grid
+        rate = self._ilc.alignment.grid_rate(grid, self.playback_period(context))
+        values, slopes = spline_knots(grid, learned.playback)
+        return PiecewisePolynomial.CubicHermite(
+            grid.points / rate, values.T, (slopes * rate).T
+        )
+
+    def play_through(self, source) -> None:
+        """Play the signal through ``source`` (a TrajectorySource of this
+        learner's dimension), set from :meth:`playback_trajectory` at every
+        trial start (:meth:`start_trial`)."""
+        if not self._trajectory_playback:
+            raise InputError("play_through needs trajectory_playback=True")
+        self._playback_source = source
+
+    def record_trial(self, context: Context, times, values, phase_signal=None) -> None:
+        """Hand over the trial's samples of the learning signal (trajectory
+        playback): times (n,) from 0 to T_i, values (n, dim), and the phase
+        signal at those times when the alignment or a missing template needs
+        it. The forced update then learns from them as from its own samples."""
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(values, dtype=float).reshape(times.size, self._dim)
+        samples = self._trial_log(context)
+        samples.clear()
+        samples.times, samples.values = times, values
+        if phase_signal is not None:
+            samples.phase_signal = np.asarray(phase_signal, dtype=float).reshape(
+                times.size, -1
+            )
 
     def _clear_samples(self, context: Context) -> None:
         self._trial_log(context).clear()
@@ -326,11 +430,19 @@ class IterativeLearner(LeafSystem):
     def _learn_from_trial(self, context: Context, state: State):
         end_time = context.get_time()
         samples = self._trial_log(context)
-        if not samples.times or end_time > samples.times[-1] + 1e-9:
+        if self._trajectory_playback:
+            if len(samples.times) == 0 or end_time > samples.times[-1] + 1e-9:
+                raise RuntimeError(
+                    f"the trial loop handed no samples up to t = {end_time} s "
+                    "(trajectory playback: record_trial before the update)"
+                )
+        elif not samples.times or end_time > samples.times[-1] + 1e-9:
             self._record_sample(context)  # the trial's last sample, at T_i
         times, values = self.trial_samples(context)
         phase_signal = played = None
-        if self._phase_signal_port is not None:
+        if self._phase_signal_port is not None or (
+            self._trajectory_playback and len(samples.phase_signal)
+        ):
             phase_signal = np.array(samples.phase_signal, dtype=float)
         if self._plays_phase:  # what was played: the signal at the estimated phase
             played = play_at(

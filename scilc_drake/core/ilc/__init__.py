@@ -31,6 +31,7 @@ from scilc_drake.core.ilc.mapping import (
     make_alignment,
     play_at,
     spline_coefficients,
+    spline_knots,
     spline_rows,
     trial_length,
 )
@@ -84,6 +85,7 @@ __all__ = [
     "make_alignment",
     "play_at",
     "spline_coefficients",
+    "spline_knots",
     "spline_rows",
     "trial_length",
     "table1_periods",

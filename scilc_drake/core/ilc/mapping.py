@@ -306,6 +306,24 @@ def spline_rows(coefficients: np.ndarray) -> list:
     return np.asarray(coefficients).transpose(1, 2, 0).tolist()
 
 
+def spline_knots(grid: LearningGrid, coefficients: np.ndarray) -> tuple:
+    """The spline's values and slopes d/dsigma at the grid points: two (N, dim).
+
+    A cubic on an interval is fixed by its end values and slopes, so a cubic
+    Hermite through these (Drake's ``PiecewisePolynomial.CubicHermite``) is the
+    same spline up to rounding; with the knots at sigma_k / rate and the slopes
+    times rate it is the spline played at d sigma / dt = rate.
+    """
+    coefficients = np.asarray(coefficients, dtype=float)
+    c3, c2, c1, c0 = coefficients
+    h = grid.step_s
+    last_value = ((c3[-1] * h + c2[-1]) * h + c1[-1]) * h + c0[-1]
+    last_slope = (3.0 * c3[-1] * h + 2.0 * c2[-1]) * h + c1[-1]
+    values = np.concatenate([c0, last_value[None]])
+    slopes = np.concatenate([c1, last_slope[None]])
+    return values, slopes
+
+
 def evaluate_spline_derivatives(
     grid: LearningGrid,
     coefficients: np.ndarray,
