@@ -90,6 +90,11 @@ simulator:
   target_realtime_rate: 0.0
   # publish at every step (loggers sample anyway)
   publish_every_time_step: false
+# integrate every trial with fixed steps at the playback's knots: the step
+# is ilc.grid_step_s x T_i / Td (stretch, phase) or ilc.grid_step_s
+# (zero-fill), in simulator.integration_scheme; false: the simulator
+# block's own steps (error control at simulator.accuracy)
+step_at_knots: false
 # the plant (15)
 plant:
   # a and b

@@ -198,3 +198,38 @@ def test_the_learned_state_is_shared_not_deep_copied():
     mine = ilc.initial_state(0.0)
     parts.learner.set_learning_state(context, mine)
     assert mine.signal_history.flags.writeable
+
+
+@pytest.mark.parametrize("method", ["stretch", "zero-fill"])
+def test_step_at_knots_steps_on_the_playbacks_knots(method):
+    scenario = with_fields(
+        Sim1Settings(), iterations=2, method=method, step_at_knots=True
+    )
+    scenario.validate()
+    summary, arrays = run_sim1(scenario)
+    for record in summary["iterations"]:
+        period_s, i = record["period"], record["iteration"]
+        times = arrays[f"time_{i:03d}"]
+        # a sample per step: stretch's knots are Td's grid stretched to T_i
+        # (1001 of them), zero-fill's the grid's own times up to T_i
+        step_s = 0.01 * period_s / 10.0 if method == "stretch" else 0.01
+        expected = np.arange(times.size) * step_s
+        # (the step is a hair, 1e-10, longer: the last one ends at T_i)
+        np.testing.assert_allclose(times[:-1], expected[:-1], rtol=2e-10, atol=1e-12)
+        assert times[-1] == pytest.approx(period_s, abs=1e-12)
+        if method == "stretch":
+            assert times.size == 1001
+        else:
+            assert times.size == int(np.ceil(period_s / 0.01 - 1e-9)) + 1
+
+
+def test_step_at_knots_refuses_the_simulator_fields_it_ignores():
+    from scilc_drake.experiments.scenarios import ScenarioError
+
+    with pytest.raises(
+        ScenarioError,
+        match=r"^simulator.accuracy would be ignored: step_at_knots is true",
+    ):
+        with_fields(
+            Sim1Settings(), step_at_knots=True, **{"simulator.accuracy": 1e-7}
+        ).validate()

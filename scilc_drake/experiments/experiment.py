@@ -10,6 +10,7 @@ learned state never leaves the learner's Context.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
@@ -360,6 +361,7 @@ def run_trials(
     playback_periods_s: Sequence[float] | None = None,
     phase_estimator: PhaseEstimator | None = None,
     learning_samples: LearningSamples | None = None,
+    fixed_step_s: Callable[[float], float | None] | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -385,6 +387,9 @@ def run_trials(
             learner's samples from the loggers' signals after each trial (and
             may add signals to them, e.g. the desired output); see
             :data:`LearningSamples`.
+        fixed_step_s: the fixed step of a trial played at a period (the
+            playback's knot spacing, see ``CommonScenario.fixed_step_s``), or
+            None for the simulator's own configuration.
     """
     learner_context = learner.GetMyMutableContextFromRoot(
         simulator.get_mutable_context()
@@ -395,6 +400,15 @@ def run_trials(
             start_trial(
                 simulator.get_mutable_context(), first_iteration + offset, period_s
             )
+        played_s = (
+            None if playback_periods_s is None else float(playback_periods_s[offset])
+        )
+        config = integration_config
+        step_s = None if fixed_step_s is None else fixed_step_s(played_s or period_s)
+        if step_s is not None:  # fixed steps at the playback's knots
+            config = copy.copy(integration_config)
+            config.use_error_control = False
+            config.max_step_size = step_s
         signals = simulate_trial(
             diagram,
             simulator,
@@ -402,8 +416,8 @@ def run_trials(
             loggers,
             period_s,
             reset_physical_state,
-            integration_config,
-            None if playback_periods_s is None else float(playback_periods_s[offset]),
+            config,
+            played_s,
             phase_estimator,
         )
         if learning_samples is not None:  # the per-step path in C++
@@ -739,6 +753,7 @@ def run_learning(
         playback_periods_s=None if playback is None else playback[first - 1 :],
         phase_estimator=getattr(experiment, "phase_estimator", None),
         learning_samples=getattr(experiment, "learning_samples", None),
+        fixed_step_s=scenario.fixed_step_s,
     )
     try:
         _learn(

@@ -280,6 +280,7 @@ class CommonScenario:
             (("seed",), not self.uses_seed(), "nothing is random (the "
              f"{self.schedule_name()}, no warp, no sensor noise)"),
         ]  # fmt: skip
+        rules += self.own_ignored_rules()
         for name, block in self.disturbance_blocks(enabled_only=False).items():
             rules.append((
                 tuple(f"disturbances.{name}.{f.name}" for f in dataclasses.fields(block)
@@ -293,6 +294,16 @@ class CommonScenario:
             for name in names
             if self._differs_from_default(name)
         ]
+
+    def own_ignored_rules(self) -> list[tuple[tuple[str, ...], bool, str]]:
+        """The simulation's own (fields, ignored?, why) rules (see ignored_settings)."""
+        return []
+
+    def fixed_step_s(self, period_s: float) -> float | None:
+        """The fixed step of a trial played at ``period_s``, when the scenario
+        steps at the playback's knots (Simulation I's ``step_at_knots``);
+        None: the simulator block's own steps."""
+        return None
 
     def _differs_from_default(self, dotted: str) -> bool:
         default, value = type(self)(), self
@@ -372,7 +383,7 @@ class CommonScenario:
         """
         longest = self.longest_period_s()
         rate = self.fastest_rate()
-        max_step = self.simulator.max_step_size
+        max_step = self.fixed_step_s(longest) or self.simulator.max_step_size
         stable = 0.0 if self.simulator.integration_scheme in IMPLICIT_SCHEMES else 1.0
         steps = longest * max(1.0 / max_step, stable * rate / RK3_STABILITY)
         if steps > MAX_STEPS_PER_TRIAL:
@@ -443,6 +454,9 @@ class CommonScenario:
 
 
 # ---- Simulation I ----------------------------------------------------------------
+KNOT_STEP_MARGIN = 1e-10  # see Sim1Settings.fixed_step_s
+
+
 @dataclass(eq=False)  # CommonScenario's ==
 class Sim1Settings(CommonScenario):
     """The Simulation I scenario: the paper's values, plus the choices it leaves open.
@@ -458,6 +472,11 @@ class Sim1Settings(CommonScenario):
     divergence_max_error: float = 1e3
     # the integrator: Drake's SimulatorConfig (error-controlled RK3)
     simulator: SimulatorConfig = field(default_factory=lambda: simulator_config(1e-5))
+    # integrate every trial with fixed steps at the playback's knots: the step
+    # is ilc.grid_step_s x T_i / Td (stretch, phase) or ilc.grid_step_s
+    # (zero-fill), in simulator.integration_scheme; false: the simulator
+    # block's own steps (error control at simulator.accuracy)
+    step_at_knots: bool = False
     # the plant (15)
     plant: Sim1PlantSpec = field(default_factory=Sim1PlantSpec)
     # y_d, the output it should follow
@@ -473,6 +492,30 @@ class Sim1Settings(CommonScenario):
                     f"{self.periods.desired_period_s} s"
                 )
         self.plant.validate()
+
+    def own_ignored_rules(self) -> list[tuple[tuple[str, ...], bool, str]]:
+        return [
+            (
+                (
+                    "simulator.use_error_control",
+                    "simulator.accuracy",
+                    "simulator.max_step_size",
+                ),
+                self.step_at_knots,
+                "step_at_knots is true (fixed steps at the playback's knots)",
+            )
+        ]
+
+    def fixed_step_s(self, period_s: float) -> float | None:
+        if not self.step_at_knots:
+            return None
+        ilc = self.make_ilc()
+        knot_spacing_s = ilc.grid.step_s / ilc.alignment.grid_rate(
+            ilc.grid, float(period_s)
+        )
+        # a hair (1e-10) longer: the steps' rounding then ends the last one at
+        # T_i (cut to it), with no sliver of a step of ~1e-15 s after it
+        return knot_spacing_s * (1.0 + KNOT_STEP_MARGIN)
 
     def system_CB(self) -> float:
         """C B of the plant (15): 0.05 * 12 = 0.6 in the paper."""

@@ -26,6 +26,7 @@ from scilc_drake.core.ilc import (
     spline_coefficients,
     spline_knots,
     spline_rows,
+    spline_values,
 )
 
 
@@ -63,7 +64,8 @@ class _Learned:
 
     state: LearningState
     playback: np.ndarray  # spline_coefficients of state.next_signal
-    playback_rows: list  # the same as nested lists (spline_rows), for playback
+    playback_rows: list | None  # the same as nested lists (spline_rows), for
+    # the per-step playback (None with trajectory playback)
 
     def __copy__(self) -> _Learned:
         return self
@@ -295,7 +297,9 @@ class IterativeLearner(LeafSystem):
                 "the learned signal is not finite (the update overflowed)"
             )
         table = _read_only(self._playback_table(state.next_signal))
-        return _Learned(_frozen(state), table, spline_rows(table))
+        # the nested lists serve the per-step path only (a third of the update)
+        rows = None if self._trajectory_playback else spline_rows(table)
+        return _Learned(_frozen(state), table, rows)
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
         """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
@@ -311,9 +315,14 @@ class IterativeLearner(LeafSystem):
             return play_at(
                 self._ilc.grid, self.learning_state(context).next_signal, phases
             )
-        return self._ilc.signal_at(
-            self.learning_state(context), time_s, self.playback_period(context)
+        # the playback spline's own coefficients: the values signal_at gives
+        # (the same spline of the same grid signal), without fitting it again
+        grid, alignment = self._ilc.grid, self._ilc.alignment
+        learned = context.get_abstract_state(self._learned_index).get_value()
+        coordinates = alignment.grid_coordinate(
+            grid, np.asarray(time_s, dtype=float), self.playback_period(context)
         )
+        return spline_values(grid, learned.playback, coordinates)
 
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""

@@ -33,6 +33,7 @@ from scilc_drake.core.ilc.mapping import (
     spline_coefficients,
     spline_knots,
     spline_rows,
+    spline_values,
     trial_length,
 )
 from scilc_drake.core.ilc.periods import (
@@ -87,6 +88,7 @@ __all__ = [
     "spline_coefficients",
     "spline_knots",
     "spline_rows",
+    "spline_values",
     "trial_length",
     "table1_periods",
     "padded",

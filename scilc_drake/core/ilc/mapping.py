@@ -297,6 +297,15 @@ def _spline_values(
     return ((c3 * d + c2) * d + c1) * d + c0
 
 
+def spline_values(
+    grid: LearningGrid, coefficients: np.ndarray, coordinates
+) -> np.ndarray:
+    """A spline (:func:`spline_coefficients`) at grid coordinates (n,), held
+    outside [0, Td]: (n, dim); what :func:`play_at` gives for its grid signal,
+    without fitting the spline again."""
+    return _spline_values(grid, coefficients, np.atleast_1d(coordinates))
+
+
 def spline_rows(coefficients: np.ndarray) -> list:
     """The spline's coefficients as nested lists [interval][dimension][c3, c2, c1, c0].
 
