@@ -1,33 +1,40 @@
-"""The sweep engine's cost: overhead per cell, and the speed-up from 1 to 2 workers.
+"""The sweep engine's cost: overhead per cell, 1 -> 2 workers, workers' memory.
 
-    python benchmarks/sweep_benchmark.py [--cells 16] [--iterations 30]
+    python benchmarks/sweep_benchmark.py [--pairs 12] [--cells 64]
+        [--iterations 30] [--memory-cells 400] [--loud]
 
-The cells are Simulation I runs (the paper's scenario, `iterations` trials,
-seeds 0..cells-1). Measured on the same cells:
+The cells are Simulation I runs (the paper's scenario, ``--iterations``
+trials, seeds 0, 1, ...). Measured:
 
-1. in one process, one after another (``run_cell``, no Dask), after
-   one warm-up cell (pydrake's and SciPy's imports are nobody's cell time):
-   the reference time per cell;
-2. the engine (``engine.run_parallel`` on a LocalCluster of 1, then 2
-   worker processes), each worker warmed up the same way first: the overhead
-   per cell is (engine time - sequential time) / cells with 1 worker (goal:
-   under 5 % of a cell's time); the speed-up is the 1-worker time over the
-   2-worker time (goal: >= 1.8 on 2 cores);
-3. the whole ``scilc sweep`` path (``sweep.run_sweep``: the cluster's start,
-   the cell store, the tables, the report and its figures), 2 workers, for
-   the one-off costs around the engine.
+1. **Overhead per cell**, the way that isolates it: the same cell run in a
+   worker of the engine's LocalCluster (1 worker) and in a clean process
+   (a spawned Python that only runs cells), alternately, ``--pairs`` times,
+   each warmed up by one cell first; a cell's time is its own ``wall_s``
+   (measured inside run_cell, so scheduling is not in it). The overhead is
+   the median of the per-pair ratios worker / clean minus 1 (goal < 5 %).
+   ``--loud`` also measures it with Dask's default worker settings (the
+   profiler, a 20 ms tick, the system monitor and its GIL probe), i.e.
+   without ``engine.QUIET_WORKERS``.
+2. **Speed-up 1 -> 2 workers**: ``--cells`` cells through the study path's
+   batches (``cells.batches_of`` + ``run_cells``) on a 1-worker and a
+   2-worker cluster, each warmed up; wall times (goal >= 1.9x).
+3. **Workers' memory**: their resident set size before and after
+   ``--memory-cells`` cells (goal: growth < 50 MB).
+4. The whole ``scilc sweep`` path for the ``--cells`` cells, 2 workers
+   (cluster start, cell store, tables, report and figures).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
-from scilc_drake.studies import sweep
-from scilc_drake.studies.cells import run_cell, tasks_of
-from scilc_drake.studies.engine import dask_client, run_parallel
+from scilc_drake.studies import engine, sweep
+from scilc_drake.studies.cells import batches_of, run_cell, run_cells, tasks_of
 
 
 def spec_text(cells: int, iterations: int) -> str:
@@ -38,59 +45,127 @@ def spec_text(cells: int, iterations: int) -> str:
     )
 
 
-def engine_time(tasks: list[dict], workers: int) -> tuple[float, float]:
-    """(start and warm-up s, the cells' wall time s) on a fresh LocalCluster."""
-    started = time.perf_counter()
-    with dask_client(workers) as client:
-        client.run(run_cell, tasks[0])  # each worker's warm-up cell
-        warm = time.perf_counter() - started
+def _clean_process(connection) -> None:
+    """A process that only runs cells: task in, the cell's wall_s out."""
+    while True:
+        task = connection.recv()
+        if task is None:
+            return
+        connection.send(run_cell(task)["wall_s"])
+
+
+def _rss_bytes() -> int:
+    import psutil
+
+    return psutil.Process().memory_info().rss
+
+
+def overhead(tasks: list[dict], pairs: int) -> tuple[float, float, float]:
+    """(median cell s in the worker, in the clean process, median ratio)."""
+    context = multiprocessing.get_context("spawn")
+    ours, theirs = context.Pipe()
+    clean = context.Process(target=_clean_process, args=(theirs,), daemon=True)
+    clean.start()
+    try:
+        with engine.dask_client(1) as client:
+            client.submit(run_cell, tasks[0], pure=False).result()  # warm-up
+            ours.send(tasks[0])
+            ours.recv()
+            in_worker, in_clean = [], []
+            for k in range(pairs):
+                task = tasks[1 + k % (len(tasks) - 1)]
+                result = client.submit(run_cell, task, pure=False).result()
+                in_worker.append(result["wall_s"])
+                ours.send(task)
+                in_clean.append(ours.recv())
+    finally:
+        ours.send(None)
+        clean.join(timeout=30)
+    ratio = statistics.median(w / c for w, c in zip(in_worker, in_clean, strict=True))
+    return statistics.median(in_worker), statistics.median(in_clean), ratio
+
+
+def batched_wall_s(tasks: list[dict], spec, workers: int) -> float:
+    """The cells' wall time on a fresh cluster of ``workers``, each warmed up."""
+    with engine.dask_client(workers) as client:
+        client.run(run_cell, tasks[0])  # every worker's warm-up cell
+        batches = batches_of(tasks, spec, workers)
         began = time.perf_counter()
-        for _ in run_parallel(run_cell, tasks, client=client):
+        for _ in engine.run_parallel(run_cells, batches, client=client):
             pass
-        return warm, time.perf_counter() - began
+        return time.perf_counter() - began
+
+
+def memory_growth_mb(tasks: list[dict], spec) -> list[float]:
+    """Each worker's resident set growth (MB) over the cells, after a warm-up."""
+    with engine.dask_client(2) as client:
+        client.run(run_cells, tasks[:2])
+        before = client.run(_rss_bytes)
+        for _ in engine.run_parallel(
+            run_cells, batches_of(tasks, spec, 2), client=client
+        ):
+            pass
+        after = client.run(_rss_bytes)
+    return [(after[w] - before[w]) / 1e6 for w in sorted(before)]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cells", type=int, default=16)
+    parser.add_argument("--pairs", type=int, default=12)
+    parser.add_argument("--cells", type=int, default=64)
     parser.add_argument("--iterations", type=int, default=30)
+    parser.add_argument("--memory-cells", type=int, default=400)
+    parser.add_argument("--loud", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         path = folder / "spec.yaml"
-        path.write_text(spec_text(args.cells, args.iterations))
+        path.write_text(spec_text(max(args.cells, args.memory_cells), args.iterations))
         spec = sweep.load_spec(path)
-        tasks = tasks_of(spec)
-        run_cell(tasks[0])  # warm-up: imports, caches
-        started = time.perf_counter()
-        for task in tasks:
-            run_cell(task)
-        sequential = time.perf_counter() - started
-        per_cell = sequential / len(tasks)
-        engine = {workers: engine_time(tasks, workers) for workers in (1, 2)}
+        all_tasks = tasks_of(spec)
+        tasks = all_tasks[: args.cells]
+        worker_s, clean_s, ratio = overhead(tasks, args.pairs)
+        print(
+            f"overhead per cell ({args.pairs} alternating pairs, a cell of "
+            f"{args.iterations} iterations): in the worker {worker_s:.3f} s, in a "
+            f"clean process {clean_s:.3f} s, median ratio {ratio:.3f} -> "
+            f"{100 * (ratio - 1):+.1f} % (goal < 5 %)"
+        )
+        if args.loud:
+            quiet = dict(engine.QUIET_WORKERS)
+            engine.QUIET_WORKERS.clear()
+            try:
+                worker_s, clean_s, ratio = overhead(tasks, args.pairs)
+            finally:
+                engine.QUIET_WORKERS.update(quiet)
+            print(
+                f"  with Dask's default worker settings: in the worker {worker_s:.3f}"
+                f" s, clean {clean_s:.3f} s, ratio {ratio:.3f} -> "
+                f"{100 * (ratio - 1):+.1f} %"
+            )
+        walls = {workers: batched_wall_s(tasks, spec, workers) for workers in (1, 2)}
+        print(
+            f"{len(tasks)} cells in {len(batches_of(tasks, spec, 2))} batches: 1 "
+            f"worker {walls[1]:.2f} s, 2 workers {walls[2]:.2f} s, speed-up "
+            f"{walls[1] / walls[2]:.2f}x (goal >= 1.9x)"
+        )
+        growth = memory_growth_mb(all_tasks[: args.memory_cells], spec)
+        print(
+            f"workers' memory over {args.memory_cells} cells: "
+            + ", ".join(f"{g:+.1f} MB" for g in growth)
+            + " (goal < 50 MB)"
+        )
+        small_path = folder / "small.yaml"
+        small_path.write_text(spec_text(args.cells, args.iterations))
+        small = sweep.load_spec(small_path)
         began = time.perf_counter()
-        sweep.run_sweep(spec, folder / "out", workers=2)
+        sweep.run_sweep(small, folder / "out", workers=2)
         whole = time.perf_counter() - began
-    print(
-        f"{len(tasks)} cells of Simulation I ({args.iterations} iterations each); "
-        f"in one process: {sequential:.2f} s, {per_cell:.3f} s per cell"
-    )
-    print(
-        "| workers | cluster start + warm-up cell (s) | the cells on the engine (s) |"
-    )
-    print("|---|---|---|")
-    for workers, (warm, cells) in engine.items():
-        print(f"| {workers} | {warm:.2f} | {cells:.2f} |")
-    overhead = (engine[1][1] - sequential) / len(tasks)
-    print(
-        f"engine overhead per cell (1 worker): {overhead * 1e3:.1f} ms = "
-        f"{100 * overhead / per_cell:.1f} % of a cell (goal < 5 %)"
-    )
-    print(f"speed-up 1 -> 2 workers: {engine[1][1] / engine[2][1]:.2f}x (goal >= 1.8x)")
-    print(
-        f"scilc sweep's whole path, 2 workers (start, store, tables, report, "
-        f"figures): {whole:.2f} s = the 2-worker cells + {whole - engine[2][1]:.2f} s"
-    )
+        print(
+            f"scilc sweep's whole path, {args.cells} cells, 2 workers (start, store, "
+            f"tables, report, figures): {whole:.2f} s = the 2-worker cells + "
+            f"{whole - walls[2]:.2f} s"
+        )
 
 
 if __name__ == "__main__":

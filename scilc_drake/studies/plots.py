@@ -8,19 +8,39 @@ import os
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")  # files only; never opens a window
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.cm import ScalarMappable  # noqa: E402
-from matplotlib.colors import Normalize  # noqa: E402
-
-from scilc_drake.core.errors import InputError  # noqa: E402
-from scilc_drake.core.metrics import CONVERGED_FRACTION, TAIL_ITERATIONS  # noqa: E402
-from scilc_drake.core.results import iteration_key, iterations_in  # noqa: E402
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.metrics import CONVERGED_FRACTION, TAIL_ITERATIONS
+from scilc_drake.core.results import iteration_key, iterations_in
 
 FIGURE_DPI = 110
 ITERATION_COLORMAP = "viridis"  # dark = early iterations, yellow = late
+
+
+class _Figures:
+    """Figures without pyplot: a ``matplotlib.figure.Figure`` saves itself as
+    PNG (Agg) with no GUI, no global figure registry to close and none of
+    pyplot's import (~0.6 s of a command's start)."""
+
+    @staticmethod
+    def subplots(nrows=1, ncols=1, *, figsize=None, constrained_layout=False, **kw):
+        figure = Figure(
+            figsize=figsize, layout="constrained" if constrained_layout else None
+        )
+        return figure, figure.subplots(nrows, ncols, **kw)
+
+    @staticmethod
+    def get_cmap(name: str):
+        return matplotlib.colormaps[name]
+
+    rcParams = matplotlib.rcParams
+
+
+plt = _Figures  # the few pyplot calls this module makes, on Figure objects
 
 
 def _iterations(trajectories) -> list[int]:
@@ -50,7 +70,6 @@ def _save(figure, path: Path) -> None:
     atomic_write(
         path, lambda stream: figure.savefig(stream, format="png", dpi=FIGURE_DPI)
     )
-    plt.close(figure)
 
 
 def fig3_sim1(existing: dict, proposed: dict, path: Path, variation: str) -> None:
@@ -241,9 +260,13 @@ def run_figure(folder: Path, path: Path | None = None) -> Path:
     iterations = [i for i in _iterations(data) if i <= records[-1]["iteration"]]
     shown = _shown(iterations, 5)
     panels = 3 if sim2 else 2
-    figure, axes = plt.subplots(
-        1, panels, figsize=(5.2 * panels, 4.2), constrained_layout=True
-    )
+    # fixed margins: a constrained layout measures every tick label (most of
+    # the drawing's time), and this figure's layout never changes
+    figure, axes = plt.subplots(1, panels, figsize=(5.2 * panels, 4.2))
+    figure.subplots_adjust(
+        left=0.22 / panels, right=1 - 0.2 / panels, bottom=0.12, top=0.86,
+        wspace=0.45,
+    )  # fmt: skip
     numbers = [r["iteration"] for r in records]
     convergence = axes[0]
     convergence.semilogy(numbers, [r["max_error"] for r in records], "o-", ms=3,
