@@ -209,9 +209,7 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     parts = build_sim1_diagram(settings)
     simulator = Simulator(parts.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-5)
-    learner_context = parts.learner.GetMyMutableContextFromRoot(
-        simulator.get_mutable_context()
-    )
+    learner_context = parts.learner_context  # its own: not in the diagram
     first_learned = parts.learner.learning_state(learner_context)
 
     def reset(context):
@@ -228,6 +226,7 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
             [9.3],
             reset,
             learning_samples=parts.learning_samples,
+            learner_context=learner_context,
         )
         logs.append(trial)
     np.testing.assert_array_equal(logs[0].times("output"), logs[1].times("output"))

@@ -84,12 +84,14 @@ def test_the_cpp_path_runs_no_python_system_in_a_trials_steps():
         for system in parts.diagram.GetSystems()
         if not type(system).__module__.startswith("pydrake")
     }
-    assert python_systems == {"learner"}
-    assert parts.learner.trajectory_playback
+    # not even the learner: it takes no part in the steps and keeps a context
+    # of its own (a diagram holding a Python system is never freed, #23161)
+    assert python_systems == set()
+    assert parts.learner.trajectory_playback and parts.learner_context is not None
     assert parts.desired is None and parts.playback is not None
     assert set(parts.loggers) == {"output"}
-    # and the learner takes no part in the steps: a trial leaves its sample
-    # log empty (no sampling event fired), the logger holds every step
+    # a trial leaves the learner's sample log empty (no sampling event), the
+    # logger holds every step
     simulator = Simulator(parts.diagram)
     signals = simulate_trial(
         parts.diagram,
@@ -100,9 +102,9 @@ def test_the_cpp_path_runs_no_python_system_in_a_trials_steps():
         lambda context: parts.plant.GetMyMutableContextFromRoot(
             context
         ).SetContinuousState([0.0]),
+        learner_context=parts.learner_context,
     )
-    learner_context = parts.learner.GetMyContextFromRoot(simulator.get_context())
-    times, _ = parts.learner.trial_samples(learner_context)
+    times, _ = parts.learner.trial_samples(parts.learner_context)
     assert times.size == 0
     assert signals["output"][0].size > 50 and signals["output"][0][-1] == 9.5
 
@@ -161,7 +163,13 @@ def test_the_learner_refuses_to_learn_without_the_trials_samples():
     with pytest.raises(RuntimeError, match="handed no samples"):
         next(
             run_trials(
-                parts.diagram, simulator, parts.learner, parts.loggers, [10.0], reset
+                parts.diagram,
+                simulator,
+                parts.learner,
+                parts.loggers,
+                [10.0],
+                reset,
+                learner_context=parts.learner_context,
             )
         )
     (trial,) = run_trials(
@@ -172,11 +180,10 @@ def test_the_learner_refuses_to_learn_without_the_trials_samples():
         [10.0],
         reset,
         learning_samples=parts.learning_samples,
+        learner_context=parts.learner_context,
     )
     assert "desired" in trial.signals  # y_d,i, computed from the logged times
-    state = parts.learner.learning_state(
-        parts.learner.GetMyContextFromRoot(simulator.get_context())
-    )
+    state = parts.learner.learning_state(parts.learner_context)
     assert state.iteration == 1
 
 
@@ -233,3 +240,29 @@ def test_step_at_knots_refuses_the_simulator_fields_it_ignores():
         with_fields(
             Sim1Settings(), step_at_knots=True, **{"simulator.accuracy": 1e-7}
         ).validate()
+
+
+def test_a_cells_diagram_is_freed_after_its_run():
+    # pydrake 1.51.1 never frees a diagram that holds a Python LeafSystem
+    # (Drake issue #23161); the C++ path's diagram holds none, so a sweep's
+    # worker does not grow by a diagram per cell
+    import gc
+    import weakref
+
+    import scilc_drake.experiments.tracking as tracking
+
+    built = []
+    original = tracking.make_simulator
+
+    def spy(scenario, diagram):
+        built.append(weakref.ref(diagram))
+        return original(scenario, diagram)
+
+    tracking.make_simulator = spy
+    try:
+        for seed in range(3):
+            run_sim1(with_fields(Sim1Settings(), iterations=2, seed=seed))
+    finally:
+        tracking.make_simulator = original
+    gc.collect()
+    assert len(built) == 3 and all(ref() is None for ref in built)

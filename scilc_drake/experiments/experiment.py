@@ -262,7 +262,8 @@ class Experiment(Protocol):
 
     # optional: start_trial(context, iteration, period_s), before each trial;
     # phase_estimator, the diagram's online phase estimate (started per trial);
-    # learning_samples (LearningSamples), for a learner with trajectory playback
+    # learning_samples (LearningSamples) and learner_context (its own Context),
+    # for a learner with trajectory playback
 
     def measure(self, trial: TrialLog) -> tuple[dict, dict]:
         """A trial's summary record and its arrays {npz key: array}.
@@ -288,6 +289,17 @@ def trial_configuration(simulator: Simulator) -> SimulatorConfig:
     return config
 
 
+def learner_context_of(
+    learner: IterativeLearner, root_context: Context, own: Context | None = None
+) -> Context:
+    """The learner's context: ``own`` when the learner has a context of its own
+    (with trajectory playback it takes no part in a trial's steps and is not
+    in the trial's diagram; see tracking), else its part of ``root_context``."""
+    if own is not None:
+        return own
+    return learner.GetMyMutableContextFromRoot(root_context)
+
+
 def simulate_trial(
     diagram: Diagram,
     simulator: Simulator,
@@ -298,6 +310,7 @@ def simulate_trial(
     integration_config: SimulatorConfig | None = None,
     playback_period_s: float | None = None,
     phase_estimator: PhaseEstimator | None = None,
+    learner_context: Context | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
@@ -307,10 +320,15 @@ def simulate_trial(
     loggers recorded, by name. The learner's samples of the trial stay in its
     context for its forced update. ``integration_config``: the simulator's
     configuration (read from it when None; a trial loop reads it once).
+    ``learner_context``: the learner's own context when it is not in the
+    diagram (trajectory playback, see :func:`learner_context_of`).
     """
     context = simulator.get_mutable_context()
     period_s = float(period_s)
-    learner_context = learner.GetMyMutableContextFromRoot(context)
+    own_context = learner_context
+    learner_context = learner_context_of(learner, context, learner_context)
+    if own_context is not None:
+        own_context.SetTime(0.0)
     learner.start_trial(learner_context, period_s, playback_period_s)
     estimator = phase_estimator
     if estimator is not None:  # online: phase 0 at the predicted (or known) rate
@@ -339,6 +357,8 @@ def simulate_trial(
     simulator.Initialize()
     simulator.AdvanceTo(period_s)
     diagram.ForcedPublish(context)  # loggers record t = T_i
+    if own_context is not None:  # beside the diagram: its time follows the trial's
+        own_context.SetTime(context.get_time())
     return {name: read_log(logger, context) for name, logger in loggers.items()}
 
 
@@ -362,6 +382,7 @@ def run_trials(
     phase_estimator: PhaseEstimator | None = None,
     learning_samples: LearningSamples | None = None,
     fixed_step_s: Callable[[float], float | None] | None = None,
+    learner_context: Context | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -390,9 +411,12 @@ def run_trials(
         fixed_step_s: the fixed step of a trial played at a period (the
             playback's knot spacing, see ``CommonScenario.fixed_step_s``), or
             None for the simulator's own configuration.
+        learner_context: the learner's own context when it is not in the
+            diagram (see :func:`learner_context_of`).
     """
-    learner_context = learner.GetMyMutableContextFromRoot(
-        simulator.get_mutable_context()
+    own_context = learner_context
+    learner_context = learner_context_of(
+        learner, simulator.get_mutable_context(), own_context
     )
     integration_config = trial_configuration(simulator)
     for offset, period_s in enumerate(periods_s):
@@ -419,6 +443,7 @@ def run_trials(
             config,
             played_s,
             phase_estimator,
+            own_context,
         )
         if learning_samples is not None:  # the per-step path in C++
             learner.record_trial(
@@ -733,9 +758,11 @@ def run_learning(
     )
     simulator, learner = experiment.simulator, experiment.learner
     context = simulator.get_mutable_context()
+    own_context = getattr(experiment, "learner_context", None)
     if checkpoint.learning_state is not None:
         learner.set_learning_state(
-            learner.GetMyMutableContextFromRoot(context), checkpoint.learning_state
+            learner_context_of(learner, context, own_context),
+            checkpoint.learning_state,
         )
     first = len(checkpoint.summary["iterations"]) + 1
     knowledge = scenario.knowledge()
@@ -754,6 +781,7 @@ def run_learning(
         phase_estimator=getattr(experiment, "phase_estimator", None),
         learning_samples=getattr(experiment, "learning_samples", None),
         fixed_step_s=scenario.fixed_step_s,
+        learner_context=own_context,
     )
     try:
         _learn(
@@ -798,7 +826,9 @@ def _learn(experiment, trials, first, checkpoint, writer, scenario, progress, on
                 f"divergence_max_error {divergence_max_error:.4g}",
             )
         checkpoint.learning_state = learner.learning_state(
-            learner.GetMyContextFromRoot(context)
+            learner_context_of(
+                learner, context, getattr(experiment, "learner_context", None)
+            )
         )
         record.update(
             phase_metrics(

@@ -80,7 +80,9 @@ class TrackingDiagram:
     ``playback`` is the TrajectorySource the learner plays through on the C++
     per-step path (None on the Python path, where ``desired`` is the paced
     y_d system instead); ``learning_samples`` (C++ path) computes y_d,i and
-    e* from the logged output after a trial, for the trial loop.
+    e* from the logged output after a trial, for the trial loop. On the C++
+    path the learner is not in ``diagram``: ``learner_context`` is its own
+    context (pass it to the trial loop's functions).
     """
 
     diagram: Diagram
@@ -91,6 +93,7 @@ class TrackingDiagram:
     phase_estimator: PhaseEstimator | None = None  # online period knowledge
     playback: TrajectorySource | None = None
     learning_samples: Callable | None = None
+    learner_context: Context | None = None  # the learner's own (C++ path)
 
 
 def _port(system: System, given, kind: str):
@@ -152,25 +155,23 @@ def build_tracking_diagram(
     ilc = scenario.make_ilc()
     # the phase signal (method phase, online) is the trial's y_d,i(t); its
     # template y_d(s) on the grid is known
-    learner = builder.AddNamedSystem(
-        "learner",
-        make_learner(
-            scenario,
-            ilc,
-            initial_input,
-            phase_signal_size=size,
-            phase_template=np.reshape(
-                desired_output(ilc.grid.points), (ilc.grid.num_points, size)
-            )
-            if scenario.uses_phase_signal
-            else None,
-            trajectory_playback=in_cpp,
-        ),
+    learner = make_learner(
+        scenario,
+        ilc,
+        initial_input,
+        phase_signal_size=size,
+        phase_template=np.reshape(
+            desired_output(ilc.grid.points), (ilc.grid.num_points, size)
+        )
+        if scenario.uses_phase_signal
+        else None,
+        trajectory_playback=in_cpp,
     )
     if in_cpp:
         return _finish_cpp_path(
             builder, scenario, plant, plant_input, plant_output, learner, desired_output
         )
+    learner = builder.AddNamedSystem("learner", learner)
     desired = builder.AddNamedSystem(
         "desired",
         PacedSignal(
@@ -204,11 +205,15 @@ def build_tracking_diagram(
 def _finish_cpp_path(
     builder, scenario, plant, plant_input, plant_output, learner, desired_output
 ) -> TrackingDiagram:
-    """The C++ per-step path: learner -> TrajectorySource -> plant -> logger."""
+    """The C++ per-step path: TrajectorySource -> plant -> logger, and the
+    learner beside the diagram with a context of its own: it takes no part in
+    a trial's steps, and a diagram holding a Python LeafSystem is never freed
+    in pydrake 1.51.1 (Drake issue #23161: a sweep's worker would grow by
+    ~0.7 MB a cell); this diagram holds none."""
     size = plant_output.size()
-    context = learner.CreateDefaultContext()
+    learner_context = learner.CreateDefaultContext()
     playback = builder.AddNamedSystem(
-        "playback", TrajectorySource(learner.playback_trajectory(context))
+        "playback", TrajectorySource(learner.playback_trajectory(learner_context))
     )
     learner.play_through(playback)
     builder.Connect(playback.get_output_port(), plant_input)
@@ -231,6 +236,7 @@ def _finish_cpp_path(
         loggers,
         playback=playback,
         learning_samples=learning_samples,
+        learner_context=learner_context,
     )
 
 
@@ -271,6 +277,11 @@ class TrackingExperiment(PartsExperiment):
     def learning_samples(self):
         """The C++ path's samples after a trial (None on the Python path)."""
         return self.parts.learning_samples
+
+    @property
+    def learner_context(self):
+        """The learner's own context (C++ path; None: it is in the diagram)."""
+        return self.parts.learner_context
 
     def reset_physical_state(self, context: Context) -> None:
         plant_context = self.parts.plant.GetMyMutableContextFromRoot(context)

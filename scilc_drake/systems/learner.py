@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -90,6 +91,23 @@ def _frozen(state: LearningState) -> LearningState:
         signal_history=_read_only(state.signal_history),
         term_history=_read_only(state.term_history),
         phase_template=_read_only(state.phase_template),
+    )
+
+
+def _first_state(state: LearningState) -> LearningState:
+    """The state before the first trial (m+1 copies of u_1, zero terms) as
+    read-only broadcast views of one signal: the same values in 1/(m+1) of the
+    memory. It is the abstract state's model value, which the system keeps as
+    long as it lives (pydrake 1.51.1 keeps a Python LeafSystem that was added
+    to a DiagramBuilder alive for the process's life: Drake issue #23161)."""
+    frozen = _frozen(state)
+    history, terms = frozen.signal_history, frozen.term_history
+    if not (np.all(history == history[:1]) and not terms.any()):
+        return frozen
+    return replace(
+        frozen,
+        signal_history=np.broadcast_to(_read_only(history[:1]), history.shape),
+        term_history=np.broadcast_to(np.zeros((1,) * terms.ndim), terms.shape),
     )
 
 
@@ -204,7 +222,7 @@ class IterativeLearner(LeafSystem):
         # unrestricted update. The running trial's samples are a log in a cache
         # entry (see _TrialSamples), appended to by publish events.
         self._learned_index = self.DeclareAbstractState(
-            AbstractValue.Make(self._learned(initial_state))
+            AbstractValue.Make(self._learned(initial_state, first=True))
         )
         self._samples = self.DeclareCacheEntry(
             description="the running trial's samples (a log)",
@@ -290,7 +308,7 @@ class IterativeLearner(LeafSystem):
             )
         context.SetAbstractState(self._learned_index, self._learned(state))
 
-    def _learned(self, state: LearningState) -> _Learned:
+    def _learned(self, state: LearningState, first: bool = False) -> _Learned:
         if not np.all(np.isfinite(state.next_signal)):  # the update overflowed
             # a RuntimeError, as the integrator's: the run stops as diverged
             raise RuntimeError(
@@ -299,7 +317,7 @@ class IterativeLearner(LeafSystem):
         table = _read_only(self._playback_table(state.next_signal))
         # the nested lists serve the per-step path only (a third of the update)
         rows = None if self._trajectory_playback else spline_rows(table)
-        return _Learned(_frozen(state), table, rows)
+        return _Learned(_first_state(state) if first else _frozen(state), table, rows)
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
         """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
@@ -369,9 +387,10 @@ class IterativeLearner(LeafSystem):
         """
         self.set_trial_period(context, period_s, playback_period_s)
         self._clear_samples(context)
-        if self._playback_source is not None:
+        source = self._playback_source() if self._playback_source else None
+        if source is not None:
             # a system's trajectory, not context: one diagram, one simulator
-            self._playback_source.UpdateTrajectory(self.playback_trajectory(context))
+            source.UpdateTrajectory(self.playback_trajectory(context))
 
     # ---- trajectory playback (the per-step path in C++) ------------------------
     @property
@@ -397,10 +416,13 @@ class IterativeLearner(LeafSystem):
     def play_through(self, source) -> None:
         """Play the signal through ``source`` (a TrajectorySource of this
         learner's dimension), set from :meth:`playback_trajectory` at every
-        trial start (:meth:`start_trial`)."""
+        trial start (:meth:`start_trial`), while the source lives."""
         if not self._trajectory_playback:
             raise InputError("play_through needs trajectory_playback=True")
-        self._playback_source = source
+        # weakly: pydrake 1.51.1 never frees a Python LeafSystem (Drake issues
+        # #22515, #23161); a strong reference would keep the source's whole
+        # diagram alive with it
+        self._playback_source = weakref.ref(source)
 
     def record_trial(self, context: Context, times, values, phase_signal=None) -> None:
         """Hand over the trial's samples of the learning signal (trajectory
