@@ -74,13 +74,21 @@ def batches_of(tasks: list[dict], spec: StudySpec, workers: int) -> list[list[di
 
 def run_cells(tasks: list[dict]) -> list[dict]:
     """Run a batch of cells on one worker, one after the other (see
-    :func:`run_cell`); what a cell built is freed before the next (pydrake
-    systems hold reference cycles: without a collection each cell's diagram
-    stays alive until the collector's next full pass)."""
+    :func:`run_cell`); what a cell built is freed before the next.
+
+    A diagram is a reference cycle (pydrake's ``ref_cycle``): without a full
+    collection each cell's would stay alive until the collector's next one.
+    A full collection scans every object (~80,000 after pydrake's import,
+    ~30 ms, a tenth of a short cell), so what survives it is frozen
+    (``gc.freeze``): the next collection scans only what the next cell made
+    (~0.3 ms). What survives a collection is alive or immortal (pydrake
+    never frees a Python LeafSystem: Drake #22515), never garbage yet.
+    """
     results = []
     for task in tasks:
         results.append(run_cell(task))
         gc.collect()
+        gc.freeze()
     return results
 
 
