@@ -266,3 +266,24 @@ def test_a_cells_diagram_is_freed_after_its_run():
         tracking.make_simulator = original
     gc.collect()
     assert len(built) == 3 and all(ref() is None for ref in built)
+
+
+def test_a_learners_first_state_is_one_signal_broadcast():
+    # the abstract state's model value lives as long as the system (pydrake
+    # never frees a Python LeafSystem): m+1 copies of u_1 and zero terms are
+    # views of one signal, and they read as the full arrays
+    parts = build_sim1_diagram(Sim1Settings())
+    state = parts.learner.learning_state(parts.learner_context)
+    for history in (state.signal_history, state.term_history):
+        assert history.shape == (5, 1001, 1) and history.strides[0] == 0
+    np.testing.assert_array_equal(state.term_history, np.zeros((5, 1001, 1)))
+    # a learned state is not broadcast (its rows differ)
+    ilc = parts.learner.ilc
+    other = ilc.initial_state(0.0)
+    other = type(other)(
+        other.signal_history + np.arange(5)[:, None, None], other.term_history
+    )
+    parts.learner.set_learning_state(parts.learner_context, other)
+    kept = parts.learner.learning_state(parts.learner_context).signal_history
+    assert kept.strides[0] != 0
+    np.testing.assert_array_equal(kept, other.signal_history)
