@@ -36,6 +36,13 @@ from scilc_drake.core.ilc.mapping import (
     spline_values,
     trial_length,
 )
+from scilc_drake.core.ilc.pace import (
+    PACE_BASES,
+    PaceBasis,
+    fit_pace_signals,
+    pace_basis,
+    play_pace,
+)
 from scilc_drake.core.ilc.periods import (
     TABLE_I_EVEN_PERIODS_S,
     gaussian_periods,
@@ -56,6 +63,11 @@ from scilc_drake.core.ilc.warps import (
 __all__ = [
     "check_filter_cutoff",
     "ALIGNMENTS",
+    "PACE_BASES",
+    "PaceBasis",
+    "fit_pace_signals",
+    "pace_basis",
+    "play_pace",
     "DTypeLaw",
     "LAWS",
     "LEARNING_SIGNALS",

@@ -1,0 +1,168 @@
+"""The pace basis' estimator (core, pure NumPy): closed forms of linear plants,
+today's law at the nominal pace to the last bit."""
+
+import numpy as np
+import pytest
+
+from scilc_drake.core.ilc import LearningGrid, iteration_average
+from scilc_drake.core.ilc.pace import (
+    PACE_BASES,
+    fit_pace_signals,
+    pace_basis,
+    play_pace,
+)
+
+GRID = LearningGrid.from_step(10.0, 0.01)
+S = GRID.points
+W = 2 * np.pi / 5.0
+Y_D, DY_D, DDY_D = np.sin(W * S), W * np.cos(W * S), -(W**2) * np.sin(W * S)
+R0 = 1.0  # the nominal rate Td / Td
+
+
+def _histories(signals: list[np.ndarray]):
+    history = np.stack([u[:, None] for u in signals])  # (W, N, 1)
+    return history, np.zeros_like(history), np.zeros(len(signals))
+
+
+def _design(basis, rates, rate_rates=None):
+    rate_rates = [0.0] * len(rates) if rate_rates is None else rate_rates
+    return np.stack(
+        [
+            basis.design(np.full(S.shape, r), np.full(S.shape, rd), R0)
+            for r, rd in zip(rates, rate_rates, strict=True)
+        ]
+    )
+
+
+def test_the_bases_terms_vanish_at_the_nominal_pace():
+    rate = np.array([0.8, 1.0, 1.25])
+    rate_rate = np.array([0.1, 0.0, -0.2])
+    np.testing.assert_array_equal(
+        pace_basis("rate").design(rate, rate_rate, R0),
+        np.stack([np.ones(3), rate - R0], axis=-1),
+    )
+    np.testing.assert_array_equal(
+        pace_basis("rate2").design(rate, rate_rate, R0),
+        np.stack([np.ones(3), rate - R0, rate**2 - R0**2, rate_rate], axis=-1),
+    )
+    for basis in PACE_BASES.values():
+        nominal = basis.design(np.array([R0]), np.array([0.0]), R0)
+        assert nominal.tolist() == [[1.0] + [0.0] * (basis.size - 1)]
+    with pytest.raises(ValueError, match="unknown pace_basis 'speed'; choose one of"):
+        pace_basis("speed")
+
+
+def test_a_first_order_plant_at_two_paces_gives_a_and_b_and_every_other_pace():
+    # dx/dt = -a x + b u, y = x, following y_d(s), s = r t: the exact input is
+    # u*(t) = (a y_d(s) + r y_d'(s)) / b = A(s) + r B(s). Two converged trials
+    # at two paces determine A and B; the basis then plays any third pace.
+    a, b = 0.7, 2.0
+    exact = {r: (a * Y_D + r * DY_D) / b for r in (0.9, 1.15, 1.05)}
+    basis = pace_basis("rate")
+    history, terms, rates = _histories([exact[0.9], exact[1.15]])
+    theta = fit_pace_signals(history, terms, rates, _design(basis, [0.9, 1.15]), 0.0)
+    np.testing.assert_allclose(theta[0, :, 0], (a * Y_D + R0 * DY_D) / b, atol=1e-12)
+    np.testing.assert_allclose(theta[1, :, 0], DY_D / b, atol=1e-12)  # B(s)
+    third = basis.design(np.full(S.shape, 1.05), np.zeros(S.shape), R0)
+    np.testing.assert_allclose(play_pace(theta, third)[:, 0], exact[1.05], atol=1e-12)
+    # the single signal ("none") can only average the two: wrong at any pace
+    none = fit_pace_signals(
+        history, terms, rates, _design(pace_basis("none"), [0.9, 1.15]), 0.0
+    )
+    assert np.abs(none[0, :, 0] - exact[1.05]).max() > 0.01
+
+
+def test_a_second_order_plant_needs_rate2_and_rate2_recovers_it():
+    # M y'' + D y' + K y = u along y_d(s(t)): u* = K y_d + D r y_d' +
+    # M (r^2 y_d'' + (dr/dt) y_d'); four trials of distinct (r, dr/dt)
+    mass, damping, stiffness = 1.5, 0.4, 3.0
+    paces = [(0.9, 0.0), (1.1, 0.05), (1.2, -0.1), (0.95, 0.2)]
+
+    def exact(r, rd):
+        return stiffness * Y_D + damping * r * DY_D + mass * (r * r * DDY_D + rd * DY_D)
+
+    history, terms, rates = _histories([exact(*p) for p in paces])
+    basis = pace_basis("rate2")
+    design = _design(basis, [p[0] for p in paces], [p[1] for p in paces])
+    theta = fit_pace_signals(history, terms, rates, design, 0.0)
+    expected = [
+        stiffness * Y_D + damping * R0 * DY_D + mass * R0**2 * DDY_D,  # 1
+        damping * DY_D,  # r - r0
+        mass * DDY_D,  # r^2 - r0^2
+        mass * DY_D,  # dr/dt
+    ]
+    for k, signal in enumerate(expected):
+        np.testing.assert_allclose(theta[k, :, 0], signal, atol=1e-9, err_msg=str(k))
+    new = basis.design(np.full(S.shape, 1.07), np.full(S.shape, -0.03), R0)
+    np.testing.assert_allclose(
+        play_pace(theta, new)[:, 0], exact(1.07, -0.03), atol=1e-9
+    )
+    # 'rate' misses the r^2 and dr/dt terms: it cannot play a new pace exactly
+    rate = fit_pace_signals(
+        history, terms, rates, _design(pace_basis("rate"), [p[0] for p in paces]), 0.0
+    )
+    played = play_pace(rate, pace_basis("rate").design(np.full(S.shape, 1.07), 0.0, R0))
+    assert np.abs(played[:, 0] - exact(1.07, -0.03)).max() > 0.01
+
+
+def test_at_the_nominal_pace_it_is_todays_law_to_the_last_bit():
+    rng = np.random.default_rng(7)
+    history = rng.normal(size=(5, GRID.num_points, 2))
+    terms = rng.normal(size=(5, GRID.num_points, 2))
+    rates = np.array([0.2, 0.18, 0.16, 0.14, 0.12])
+    today = iteration_average(history) + np.tensordot(rates, terms, axes=1)  # (23)
+    for basis in PACE_BASES.values():
+        design = _design(basis, [R0] * 5)
+        theta = fit_pace_signals(history, terms, rates, design, ridge=0.5)
+        assert np.array_equal(theta[0], today)
+        assert not theta[1:].any()
+        assert np.array_equal(play_pace(theta, design[0]), today)
+
+
+def test_the_corrected_signals_weigh_each_term_as_todays_law_does():
+    # with the paces differing, theta_0 at the window's mean pace is today's
+    # next signal: the mean of v_j = u_j + (m+1) beta_j L_j (eq. 22-23)
+    rng = np.random.default_rng(3)
+    history = rng.normal(size=(3, GRID.num_points, 1))
+    terms = rng.normal(size=(3, GRID.num_points, 1))
+    rates = np.array([0.3, 0.2, 0.1])
+    paces = [0.9, 1.0, 1.2]
+    basis = pace_basis("rate")
+    theta = fit_pace_signals(history, terms, rates, _design(basis, paces), 0.0)
+    at_mean = basis.design(np.full(S.shape, np.mean(paces)), 0.0, R0)
+    today = iteration_average(history) + np.tensordot(rates, terms, axes=1)
+    np.testing.assert_allclose(play_pace(theta, at_mean), today, atol=1e-12)
+
+
+def test_the_ridge_pulls_the_slopes_to_zero_and_a_point_without_spread_gets_none():
+    a, b = 0.7, 2.0
+    signals = [(a * Y_D + r * DY_D) / b for r in (0.9, 1.1)]
+    history, terms, rates = _histories(signals)
+    design = _design(pace_basis("rate"), [0.9, 1.1])
+    exact = fit_pace_signals(history, terms, rates, design, 0.0)
+    shrunk = fit_pace_signals(history, terms, rates, design, 0.02)
+    # ridge lambda on sum (r_j - mean r)^2 = 0.02: the slope shrinks by half
+    np.testing.assert_allclose(shrunk[1], 0.5 * exact[1], atol=1e-12)
+    huge = fit_pace_signals(history, terms, rates, design, 1e12)
+    assert np.abs(huge[1]).max() < 1e-9
+    # at points where both trials had the same rate the slope is undetermined:
+    # none is learned there (plain least squares)
+    same = design.copy()
+    same[:, :100, 1] = 0.1
+    partial = fit_pace_signals(history, terms, rates, same, 0.0)
+    assert not partial[1, :100].any() and partial[1, 100:].any()
+
+
+def test_bad_inputs_are_refused():
+    history, terms, rates = _histories([Y_D, Y_D])
+    design = _design(pace_basis("rate"), [0.9, 1.1])
+    with pytest.raises(ValueError, match="ridge must be finite and >= 0"):
+        fit_pace_signals(history, terms, rates, design, -1.0)
+    bad = design.copy()
+    bad[..., 0] = 2.0
+    with pytest.raises(ValueError, match="first term must be the constant 1"):
+        fit_pace_signals(history, terms, rates, bad, 0.0)
+    with pytest.raises(ValueError, match="do not match"):
+        fit_pace_signals(history, terms, np.zeros(3), design, 0.0)
+    with pytest.raises(ValueError, match="needs \\(N, K\\)"):
+        play_pace(np.zeros((2, 5, 1)), np.zeros((5, 3)))
