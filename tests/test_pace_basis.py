@@ -1,6 +1,8 @@
 """The pace basis' estimator (core, pure NumPy): closed forms of linear plants,
 today's law at the nominal pace to the last bit."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -166,3 +168,115 @@ def test_bad_inputs_are_refused():
         fit_pace_signals(history, terms, np.zeros(3), design, 0.0)
     with pytest.raises(ValueError, match="needs \\(N, K\\)"):
         play_pace(np.zeros((2, 5, 1)), np.zeros((5, 3)))
+
+
+# ---- the core's ILC with a pace basis -----------------------------------------
+from scilc_drake.core.ilc import (  # noqa: E402
+    DTypeLaw,
+    PeriodVaryingILC,
+    StretchCompress,
+    TimeWarp,
+    spline_coefficients,
+    spline_values,
+)
+
+
+def _ilc(pace=None, rates=(0.2, 0.18, 0.16, 0.14, 0.12), q=None, ridge=0.0):
+    return PeriodVaryingILC(
+        GRID, StretchCompress(), DTypeLaw(tuple(rates)), q, pace, ridge
+    )
+
+
+def _trial(period_s, seed):
+    times = np.linspace(0.0, period_s, 1501)
+    values = (
+        np.random.default_rng(seed).normal(size=1)[0]
+        * np.sin(W * times * 10.0 / period_s)
+        + 0.1 * times
+    )
+    return times, values
+
+
+@pytest.mark.parametrize("q", [None, 2.0])
+def test_with_every_trial_at_td_the_pace_ilc_is_todays_to_the_last_bit(q):
+    plain, paced = _ilc(q=q), _ilc(pace_basis("rate2"), q=q)
+    a = plain.initial_state(np.cos(S))
+    b = paced.initial_state(np.cos(S))
+    for k in range(7):
+        times, values = _trial(10.0, k)
+        a = plain.update(a, times, values, 10.0)
+        b = paced.update(b, times, values, 10.0)
+        assert np.array_equal(a.signal_history, b.signal_history), k
+        assert np.array_equal(a.term_history, b.term_history), k
+        assert not b.pace_signals[1:].any()
+    # and "none" is the plain ILC itself (no basis state)
+    assert _ilc(pace_basis("none")).initial_state(0.0).pace_signals is None
+
+
+def test_the_basis_learns_from_the_rate_the_trial_had():
+    ilc = _ilc(pace_basis("rate2"))
+    state = ilc.initial_state(0.0)
+    times, values = _trial(8.0, 1)
+    state = ilc.update(state, times, values, 8.0)
+    np.testing.assert_array_equal(state.pace_design[0, :, 1], np.full(S.shape, 0.25))
+    np.testing.assert_array_equal(state.pace_design[1:, :, 1:], 0.0)  # the prior
+    # a warped trial: the warp's own rate at each grid point's time, and dr/dt
+    warp = TimeWarp(10.0, 10.0, (0.3, 0.0, 0.0))
+    times_of_s = warp.time_of(S)
+    design = ilc.trial_pace_design(warp)
+    np.testing.assert_allclose(design[:, 1] + 1.0, warp.rate(times_of_s), atol=1e-12)
+    expected = np.gradient(warp.rate(times_of_s), times_of_s)
+    np.testing.assert_allclose(design[:, 3][5:-5], expected[5:-5], atol=1e-3)
+
+
+def test_the_next_trial_plays_the_basis_at_its_own_rate():
+    ilc = _ilc(pace_basis("rate"))
+    state = ilc.initial_state(0.0)
+    theta = np.stack([np.sin(S)[:, None], np.cos(S)[:, None]])
+    state = dataclasses.replace(state, pace_signals=theta)
+    times = np.linspace(0.0, 8.0, 333)
+    played = ilc.signal_at(state, times, 8.0)  # r = 10 / 8
+    # the basis at r = 1.25: theta_0 + 0.25 theta_1, through the grid's spline
+    expected = ilc.alignment.from_grid(GRID, np.sin(S) + 0.25 * np.cos(S), times, 8.0)
+    np.testing.assert_allclose(played[:, 0], expected, atol=1e-12)
+
+
+def _first_order_run(pace, iterations):
+    """dx/dt = -a x + b u, y = x, x(0) = y_d(0), learning y_d at two paces
+    (T alternating 8.5 s and 11.5 s); the last two trials' max |e|."""
+    from scipy.integrate import solve_ivp
+
+    a, b = 0.5, 2.0
+    ilc = _ilc(pace, rates=(0.15, 0.1), ridge=1e-6)
+    state = ilc.initial_state(0.0)
+    errors = []
+    for i in range(iterations):
+        period = 8.5 if i % 2 else 11.5
+        times = np.linspace(0.0, period, 1201)
+
+        # what signal_at plays (the basis at this trial's rate), its spline once
+        table = spline_coefficients(GRID, ilc.grid_signal_for(state, period))
+
+        def field(t, x, table=table, period=period):
+            u = spline_values(GRID, table, t * 10.0 / period)[0, 0]
+            return [-a * x[0] + b * u]
+
+        solution = solve_ivp(
+            field, (0.0, period), [np.sin(0.0)], t_eval=times, rtol=1e-9, atol=1e-11
+        )
+        error = np.sin(W * times * 10.0 / period) - solution.y[0]
+        errors.append(np.abs(error).max())
+        state = ilc.update(state, times, error, period)
+    return errors
+
+
+def test_a_first_order_plant_learns_both_paces_with_rate_and_not_without():
+    # the issue's claim in miniature: one u(s) cannot serve two paces of a
+    # real-time plant; u = theta_0(s) + (r - 1) theta_1(s) can
+    # (measured: none stops at 0.162 of iteration 1 from iteration ~40, rate
+    # falls on, 0.0048 at iteration 64 and 0.0018 at 72)
+    with_rate = _first_order_run(pace_basis("rate"), iterations=64)
+    without = _first_order_run(None, iterations=64)
+    assert min(without[-10:]) > 0.1 * without[0]  # the floor of one signal
+    assert max(with_rate[-2:]) < 0.1 * max(without[-2:])
+    assert max(with_rate[-2:]) < 0.02 * with_rate[0]

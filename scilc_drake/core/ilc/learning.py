@@ -37,6 +37,12 @@ from scilc_drake.core.ilc.mapping import (
     _nonuniform,
     trial_length,
 )
+from scilc_drake.core.ilc.pace import (
+    PaceBasis,
+    fit_pace_signals,
+    play_pace,
+    trial_rates,
+)
 from scilc_drake.core.ilc.phase import resample_trial
 
 
@@ -156,6 +162,13 @@ class LearningState:
             origin). None when nothing needs it.
         trial_warp: the warp coefficients b_k the ``phase`` alignment estimated
             for the last trial (empty: the uniform pace).
+        pace_signals: with a pace basis (:mod:`scilc_drake.core.ilc.pace`):
+            theta, (K, N, dim), the next trial's K signals (``next_signal`` is
+            theta_0, what it plays at the nominal pace); None without one.
+        pace_design: with a pace basis: phi of each trial of the window at
+            each grid point, (m+1, N, K), [j] the trial j trials before the
+            next one (as ``term_history``); the trials before the first are
+            at the nominal pace.
     """
 
     signal_history: np.ndarray
@@ -163,6 +176,8 @@ class LearningState:
     iteration: int = 0
     phase_template: np.ndarray | None = None
     trial_warp: tuple[float, ...] = ()
+    pace_signals: np.ndarray | None = None
+    pace_design: np.ndarray | None = None
 
     @property
     def next_signal(self) -> np.ndarray:
@@ -225,12 +240,40 @@ class PeriodVaryingILC:
             cutoff in cycles per grid unit (Hz on an s-grid in seconds). None
             (the paper) filters nothing. Its gain at the cutoff is 1/2 (the
             Butterworth's 1/sqrt(2), twice).
+        pace: a pace basis (:class:`~scilc_drake.core.ilc.pace.PaceBasis`):
+            the learned object becomes K signals theta_k(s), fitted over the
+            law's window by :func:`~scilc_drake.core.ilc.pace.fit_pace_signals`
+            and played as sum_k phi_k theta_k at the trial's rate; None (the
+            default, and ``none``) is today's single signal, bit for bit.
+        pace_ridge: the fit's ridge on the non-constant terms (>= 0).
     """
 
     grid: LearningGrid
     alignment: Alignment
     law: Law
     q_filter_cutoff: float | None = None
+    pace: PaceBasis | None = None
+    pace_ridge: float = 0.0
+
+    @property
+    def uses_pace(self) -> bool:
+        """Whether a pace basis with more than the constant term is learned."""
+        return self.pace is not None and self.pace.size > 1
+
+    def trial_pace_design(self, timing: TrialTiming) -> np.ndarray:
+        """phi at each grid point for a trial of ``timing`` (T_i, or the phase
+        map it followed), (N, K): the task's phase rate r = ds/dt there (Td /
+        T_i, or the warp's rate at the grid point's time) and dr/dt."""
+        rate, rate_rate = trial_rates(self.grid, self.alignment, timing)
+        return self.pace.design(rate, rate_rate, 1.0)
+
+    def pace_signal(self, state: LearningState, design: np.ndarray) -> np.ndarray:
+        """The grid signal the pace basis plays for a trial of ``design``
+        ((N, K), :meth:`trial_pace_design`): sum_k phi_k theta_k; the state's
+        next signal without a basis."""
+        if not self.uses_pace or state.pace_signals is None:
+            return state.next_signal
+        return play_pace(state.pace_signals, design)
 
     def initial_state(self, initial_signal, phase_template=None) -> LearningState:
         """History before the first trial: m+1 copies of u_1, zero learning terms.
@@ -260,11 +303,19 @@ class PeriodVaryingILC:
                     f"the phase template has {phase_template.shape[0]} samples, "
                     f"the grid {self.grid.num_points}"
                 )
+        pace_signals = pace_design = None
+        if self.uses_pace:  # theta_0 = u_1, no slope; the window at the nominal pace
+            pace_signals = np.zeros((self.pace.size, *initial.shape))
+            pace_signals[0] = initial
+            nominal = self.trial_pace_design(self.grid.desired_period_s)
+            pace_design = np.repeat(nominal[None], depth, axis=0)
         return LearningState(
             signal_history=np.repeat(initial[None], depth, axis=0),
             term_history=np.zeros((depth, *initial.shape)),
             iteration=0,
             phase_template=phase_template,
+            pace_signals=pace_signals,
+            pace_design=pace_design,
         )
 
     @property
@@ -338,6 +389,17 @@ class PeriodVaryingILC:
                 signal as played (:meth:`played_on_grid`).
         """
         state, timing = self.trial_timing(state, trial_time_s, phase_signal, period_s)
+        if self.uses_pace:  # what was meant: the basis at the pace it was played at
+            played_timing = (
+                period_s
+                if played is None or played.period_s is None
+                else played.period_s
+            )
+            meant = self.pace_signal(state, self.trial_pace_design(played_timing))
+            state = replace(
+                state,
+                signal_history=np.concatenate([meant[None], state.signal_history[1:]]),
+            )
         averaged = self.played_on_grid(state, trial_time_s, timing, period_s, played)
         state = replace(
             state,
@@ -351,19 +413,40 @@ class PeriodVaryingILC:
             )
         term_history = np.concatenate([term[None], state.term_history[:-1]])
         rates = np.asarray(self.law.learning_rates)
-        next_signal = iteration_average(state.signal_history) + np.tensordot(
-            rates, term_history, axes=1
-        )  # eq. (23)
-        if self.q_filter_cutoff is not None:  # u_{i+1} = Q(...)
-            next_signal = zero_phase_lowpass(
-                next_signal, self.grid.step_s, self.q_filter_cutoff
+        pace_signals = pace_design = None
+        if self.uses_pace:  # the window's corrected signals fitted on the basis
+            pace_design = np.concatenate(
+                [self.trial_pace_design(timing)[None], state.pace_design[:-1]]
             )
+            pace_signals = fit_pace_signals(
+                state.signal_history, term_history, rates, pace_design, self.pace_ridge
+            )
+            if self.q_filter_cutoff is not None:  # Q on every signal (it is linear)
+                pace_signals = np.stack(
+                    [
+                        zero_phase_lowpass(
+                            theta, self.grid.step_s, self.q_filter_cutoff
+                        )
+                        for theta in pace_signals
+                    ]
+                )
+            next_signal = pace_signals[0]
+        else:
+            next_signal = iteration_average(state.signal_history) + np.tensordot(
+                rates, term_history, axes=1
+            )  # eq. (23)
+            if self.q_filter_cutoff is not None:  # u_{i+1} = Q(...)
+                next_signal = zero_phase_lowpass(
+                    next_signal, self.grid.step_s, self.q_filter_cutoff
+                )
         signal_history = np.concatenate([next_signal[None], state.signal_history[:-1]])
         return replace(
             state,
             signal_history=signal_history,
             term_history=term_history,
             iteration=state.iteration + 1,
+            pace_signals=pace_signals,
+            pace_design=pace_design,
         )
 
     def played_on_grid(
@@ -422,5 +505,16 @@ class PeriodVaryingILC:
         return aligned
 
     def signal_at(self, state: LearningState, time_s, period_s: float) -> np.ndarray:
-        """The next trial's signal at trial times ``time_s`` for a trial of length Ti."""
-        return self.alignment.from_grid(self.grid, state.next_signal, time_s, period_s)
+        """The next trial's signal at trial times ``time_s`` for a trial of length Ti
+        (with a pace basis: the basis at that trial's rate)."""
+        return self.alignment.from_grid(
+            self.grid, self.grid_signal_for(state, period_s), time_s, period_s
+        )
+
+    def grid_signal_for(self, state: LearningState, period_s) -> np.ndarray:
+        """The grid signal the next trial plays when it is played at
+        ``period_s`` (T_i, a prediction, or a phase map): the state's next
+        signal; with a pace basis, sum_k phi_k theta_k at that trial's rate."""
+        if not self.uses_pace:
+            return state.next_signal
+        return self.pace_signal(state, self.trial_pace_design(period_s))

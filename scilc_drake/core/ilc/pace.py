@@ -31,8 +31,12 @@ the window's mean computed as :func:`iteration_average` computes it: today's
 eq. (22)-(23) to the last bit. The ridge also keeps theta' bounded when the
 window's paces barely differ.
 
-Pure NumPy (no Drake): this module fits and plays; the learner's wiring (which
-rate each period knowledge feeds, the window) comes next.
+Pure NumPy (no Drake): this module fits and plays;
+:class:`~scilc_drake.core.ilc.learning.PeriodVaryingILC` (``pace=``) learns
+with it. The rate fed to the basis is the task's phase rate r = ds/dt of the
+trial (:func:`trial_rates`), for every alignment: for stretch the grid is s,
+for zero-fill the grid is t but the task still ran at r. The nominal rate r0
+is 1 (the task at Td).
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scilc_drake.core.ilc.learning import iteration_average
+from scilc_drake.core.ilc.mapping import LearningGrid, _nonuniform, trial_length
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,8 @@ def fit_pace_signals(
     others = design[..., 1:]  # (W, N, K-1)
     if size == 1 or not others.any():  # every trial at the nominal pace
         # eq. (22)-(23) exactly as the core's update computes it
-        theta[0] = iteration_average(signals) + np.tensordot(rates, terms, axes=1)
+        # (iteration_average's mean: learning.py imports this module)
+        theta[0] = signals.mean(axis=0) + np.tensordot(rates, terms, axes=1)
         return theta
     corrected = signals + (window * rates)[:, None, None] * terms  # v_j
     mean_v = corrected.mean(axis=0)  # (N, dim)
@@ -183,3 +188,22 @@ def play_pace(theta: np.ndarray, design: np.ndarray) -> np.ndarray:
     if theta.shape[0] == 1 or not design[:, 1:].any():
         return theta[0].copy()  # the nominal pace: the single signal itself
     return np.einsum("nk,knd->nd", design, theta)
+
+
+def trial_rates(grid: LearningGrid, alignment, timing) -> tuple[np.ndarray, np.ndarray]:
+    """The task's phase rate r = ds/dt and dr/dt at each grid point for a trial
+    of ``timing`` (T_i: r = Td / T_i everywhere, dr/dt = 0; a TimeWarp: the
+    warp's rate at the time the grid point stands for, s_i^-1(s) on an s-grid
+    or t itself on zero-fill's time grid, and dr/dt = r dr/ds there)."""
+    warp = _nonuniform(timing)
+    points = grid.points
+    if warp is None:
+        rate = np.full(points.shape, grid.desired_period_s / trial_length(timing))
+        return rate, np.zeros(points.shape)
+    times = warp.time_of(points) if alignment.grid_is_phase else points
+    rate = np.asarray(warp.rate(times), dtype=float).reshape(points.shape)
+    if alignment.grid_is_phase:  # dr/dt = (dr/ds) (ds/dt)
+        rate_rate = np.gradient(rate, grid.step_s) * rate
+    else:  # the grid is t
+        rate_rate = np.gradient(rate, grid.step_s)
+    return rate, rate_rate
