@@ -30,6 +30,13 @@ ilc:
   q_filter_cutoff_hz: 0.0
   # method 'phase': the harmonics K of the warp fitted to each trial's DTW path
   phase_harmonics: 8
+  # the learned object: 'none' (one signal, the paper), 'rate' (theta_0 +
+  # (r - 1) theta_1, r = ds/dt the trial's phase rate: first-order plants)
+  # or 'rate2' (+ (r^2 - 1) theta_2 + (dr/dt) theta_3: second order), fitted
+  # over the last m + 1 trials (scilc_drake.core.ilc.pace)
+  pace_basis: none
+  # the fit's ridge on the non-constant terms (>= 0)
+  pace_ridge: 0.0
 # Td, the trials' periods and how a trial varies
 periods:
   # Td (s), the desired task's period

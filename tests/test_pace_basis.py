@@ -280,3 +280,39 @@ def test_a_first_order_plant_learns_both_paces_with_rate_and_not_without():
     assert min(without[-10:]) > 0.1 * without[0]  # the floor of one signal
     assert max(with_rate[-2:]) < 0.1 * max(without[-2:])
     assert max(with_rate[-2:]) < 0.02 * with_rate[0]
+
+
+# ---- in the simulations ------------------------------------------------------------
+def test_simulation_i_with_the_rate_basis_learns_every_pace():
+    # the paper's Simulation I (N(10 s, 0.5 s) periods): one signal stops at
+    # ~5 % of iteration 1 (the pace floor); the rate basis goes on (measured
+    # for seeds 0-2: 0.0482-0.0518 against 0.0001-0.0002)
+    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.sim1 import run_sim1
+
+    def tail(**changes):
+        summary, _ = run_sim1(with_fields(Sim1Settings(), iterations=60, **changes))
+        errors = np.array([r["max_error"] for r in summary["iterations"]])
+        return np.median(errors[-10:]) / errors[0], summary
+
+    floor, plain = tail()
+    learned, paced = tail(pace_basis="rate")
+    assert floor > 0.03 and learned < 0.005
+    assert paced["pace_basis"] == "rate" and "pace_basis" not in plain
+
+
+def test_a_pace_basis_is_refused_with_the_online_phase_and_its_ridge_without_it():
+    from scilc_drake.experiments.scenarios import (
+        ScenarioError,
+        Sim1Settings,
+        with_fields,
+    )
+
+    with pytest.raises(ScenarioError, match="^ilc.pace_basis with period_knowledge"):
+        with_fields(
+            Sim1Settings(), pace_basis="rate", period_knowledge="online"
+        ).validate()
+    with pytest.raises(ScenarioError, match="^ilc.pace_ridge would be ignored"):
+        with_fields(Sim1Settings(), pace_ridge=0.1).validate()
+    with pytest.raises(ScenarioError, match="unknown ilc.pace_basis .speed.; choose one"):
+        with_fields(Sim1Settings(), pace_basis="speed").validate()

@@ -623,6 +623,9 @@ class RunWriter:
             if state.phase_template is not None:
                 header["learner/phase_template"] = state.phase_template
             header["learner/trial_warp"] = np.asarray(state.trial_warp, dtype=float)
+            if state.pace_signals is not None:  # a pace basis (ilc.pace_basis)
+                header["learner/pace_signals"] = state.pace_signals
+                header["learner/pace_design"] = state.pace_design
         write_npz(self.out / CHECKPOINT, header, compressed=False)
         write_json(self.out / SUMMARY_FILE, checkpoint.summary)
 
@@ -676,6 +679,12 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                     tuple(data["learner/trial_warp"].tolist())
                     if "learner/trial_warp" in data.files
                     else (),
+                    data["learner/pace_signals"]
+                    if "learner/pace_signals" in data.files
+                    else None,
+                    data["learner/pace_design"]
+                    if "learner/pace_design" in data.files
+                    else None,
                 )
     except Exception as error:  # zipfile.BadZipFile, OSError, ValueError, KeyError
         raise InputError(

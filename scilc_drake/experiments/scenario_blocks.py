@@ -24,6 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
+    PACE_BASES,
     LearningGrid,
     OnlinePhaseEstimator,
     Variation,
@@ -110,9 +111,21 @@ class IlcSpec:
     q_filter_cutoff_hz: float = 0.0
     # method 'phase': the harmonics K of the warp fitted to each trial's DTW path
     phase_harmonics: int = 8
+    # the learned object: 'none' (one signal, the paper), 'rate' (theta_0 +
+    # (r - 1) theta_1, r = ds/dt the trial's phase rate: first-order plants)
+    # or 'rate2' (+ (r^2 - 1) theta_2 + (dr/dt) theta_3: second order), fitted
+    # over the last m + 1 trials (scilc_drake.core.ilc.pace)
+    pace_basis: str = "none"
+    # the fit's ridge on the non-constant terms (>= 0)
+    pace_ridge: float = 0.0
 
     def validate(self) -> None:
         check_choice("ilc.method", self.method, METHODS)
+        check_choice("ilc.pace_basis", self.pace_basis, tuple(PACE_BASES))
+        if not (np.isfinite(self.pace_ridge) and self.pace_ridge >= 0):
+            raise ScenarioError(
+                f"ilc.pace_ridge must be finite and >= 0, got {self.pace_ridge}"
+            )
         check_integer("ilc.phase_harmonics", self.phase_harmonics, 1, 50)
         check_time("ilc.grid_step_s", self.grid_step_s, MIN_TIME_STEP_S)
         check_time("ilc.sample_period_s", self.sample_period_s, MIN_TIME_STEP_S, True)

@@ -35,6 +35,8 @@ _COMMON = {
     "derivative_filter_cutoff_hz": "ilc.derivative_filter_cutoff_hz",
     "q_filter_cutoff_hz": "ilc.q_filter_cutoff_hz",
     "phase_harmonics": "ilc.phase_harmonics",
+    "pace_basis": "ilc.pace_basis",
+    "pace_ridge": "ilc.pace_ridge",
     # periods
     "desired_period_s": "periods.desired_period_s",
     "periods": "periods.schedule",

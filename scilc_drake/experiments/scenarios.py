@@ -52,6 +52,7 @@ from scilc_drake.core.ilc import (
     laws_for,
     make_alignment,
     make_law,
+    pace_basis,
     table1_periods,
     warp_coefficients,
 )
@@ -190,8 +191,16 @@ class CommonScenario:
 
     def make_ilc(self) -> PeriodVaryingILC:
         """Grid + alignment + law + Q-filter: the ILC this scenario describes."""
+        pace = (
+            None if self.ilc.pace_basis == "none" else pace_basis(self.ilc.pace_basis)
+        )
         return PeriodVaryingILC(
-            self.grid(), self.alignment(), self.make_law(), self.ilc.filter_cutoffs()[1]
+            self.grid(),
+            self.alignment(),
+            self.make_law(),
+            self.ilc.filter_cutoffs()[1],
+            pace,
+            self.ilc.pace_ridge,
         )
 
     def trial_warp(self, iteration: int, period_s: float) -> TimeWarp | None:
@@ -220,6 +229,12 @@ class CommonScenario:
         self.periods.validate()
         self.ilc.validate()
         validate_simulator(self.simulator)
+        if self.ilc.pace_basis != "none" and self.knowledge().online:
+            raise ScenarioError(
+                "ilc.pace_basis with period_knowledge.kind 'online' is not built "
+                "yet (the basis is played at a rate known before the trial): use "
+                "oracle or predicted, or ilc.pace_basis: none"
+            )
         self.period_knowledge.validate(self.ilc.grid_step_s)
         check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
         desired = self.periods.desired_period_s
@@ -268,6 +283,8 @@ class CommonScenario:
              f"periods.variation is {periods.variation!r}, not 'warp'"),
             (("ilc.phase_harmonics",), self.ilc.method != "phase",
              f"ilc.method is {self.ilc.method!r}, not 'phase'"),
+            (("ilc.pace_ridge",), self.ilc.pace_basis == "none",
+             "ilc.pace_basis is 'none'"),
             (("period_knowledge.predictor",), not self.knowledge().uses_predictor,
              "period_knowledge.kind is 'oracle' (T_i is known)"),
             (tuple(f"period_knowledge.online.{f.name}" for f in online_fields),

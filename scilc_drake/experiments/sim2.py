@@ -377,7 +377,15 @@ class Sim2Experiment(PartsExperiment):
 
     def summary_header(self) -> dict:
         settings = self.settings
+        pace = (
+            {}
+            if settings.ilc.pace_basis == "none"
+            else {
+                "pace_basis": settings.ilc.pace_basis  # (absent: the single signal)
+            }
+        )
         return {
+            **pace,
             "simulation": "sim2",
             "law": settings.ilc.law,
             "method": settings.ilc.method,

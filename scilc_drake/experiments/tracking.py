@@ -315,6 +315,8 @@ class TrackingExperiment(PartsExperiment):
             "periods": "listed" if scenario.periods.listed_s else "gaussian",
             "seed": scenario.seed if scenario.uses_seed() else None,  # only if used
         }
+        if scenario.ilc.pace_basis != "none":  # (absent: the single signal)
+            header["pace_basis"] = scenario.ilc.pace_basis
         if self.system_CB is not None:
             header["bound_24"] = scenario.make_ilc().law.bound(self.system_CB)
             header["C_B"] = (

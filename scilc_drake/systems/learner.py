@@ -91,6 +91,8 @@ def _frozen(state: LearningState) -> LearningState:
         signal_history=_read_only(state.signal_history),
         term_history=_read_only(state.term_history),
         phase_template=_read_only(state.phase_template),
+        pace_signals=_read_only(state.pace_signals),
+        pace_design=_read_only(state.pace_design),
     )
 
 
@@ -306,15 +308,26 @@ class IterativeLearner(LeafSystem):
                 f"learning state has shape {state.signal_history.shape}, the learner "
                 f"{self._history_shape}"
             )
+        if self._ilc.uses_pace and state.pace_signals is None:
+            raise InputError(
+                "the learner learns a pace basis; the learning state has none"
+            )
         context.SetAbstractState(self._learned_index, self._learned(state))
 
-    def _learned(self, state: LearningState, first: bool = False) -> _Learned:
+    def _learned(
+        self, state: LearningState, first: bool = False, period_s: float | None = None
+    ) -> _Learned:
         if not np.all(np.isfinite(state.next_signal)):  # the update overflowed
             # a RuntimeError, as the integrator's: the run stops as diverged
             raise RuntimeError(
                 "the learned signal is not finite (the update overflowed)"
             )
-        table = _read_only(self._playback_table(state.next_signal))
+        # with a pace basis what is played depends on the trial's rate: the
+        # table is rebuilt at each trial's start (start_trial), for its period
+        signal = self._ilc.grid_signal_for(
+            state, period_s or self._ilc.grid.desired_period_s
+        )
+        table = _read_only(self._playback_table(signal))
         # the nested lists serve the per-step path only (a third of the update)
         rows = None if self._trajectory_playback else spline_rows(table)
         return _Learned(_first_state(state) if first else _frozen(state), table, rows)
@@ -387,6 +400,14 @@ class IterativeLearner(LeafSystem):
         """
         self.set_trial_period(context, period_s, playback_period_s)
         self._clear_samples(context)
+        if self._ilc.uses_pace:  # the basis at the rate the trial is played at
+            context.SetAbstractState(
+                self._learned_index,
+                self._learned(
+                    self.learning_state(context),
+                    period_s=self.playback_period(context),
+                ),
+            )
         source = self._playback_source() if self._playback_source else None
         if source is not None:
             # a system's trajectory, not context: one diagram, one simulator
