@@ -314,5 +314,28 @@ def test_a_pace_basis_is_refused_with_the_online_phase_and_its_ridge_without_it(
         ).validate()
     with pytest.raises(ScenarioError, match="^ilc.pace_ridge would be ignored"):
         with_fields(Sim1Settings(), pace_ridge=0.1).validate()
-    with pytest.raises(ScenarioError, match="unknown ilc.pace_basis .speed.; choose one"):
+    with pytest.raises(
+        ScenarioError, match="unknown ilc.pace_basis .speed.; choose one"
+    ):
         with_fields(Sim1Settings(), pace_basis="speed").validate()
+
+
+def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsys):
+    # the checkpoint keeps theta and the window's design: a run resumed
+    # after 3 iterations ends where an unbroken one does, to the byte
+    from tests.test_cli_scenarios import run_cli
+
+    scenario = tmp_path / "paced.yaml"
+    scenario.write_text("ilc: {pace_basis: rate}\n")
+    short, whole = tmp_path / "short", tmp_path / "whole"
+    common = ["sim1", "--scenario", scenario, "--quiet"]
+    assert run_cli([*common, "--iterations", "3", "--out", short], capsys)[0] == 0
+    with np.load(short / "checkpoint.npz") as checkpoint:
+        assert checkpoint["learner/pace_signals"].shape == (2, GRID.num_points, 1)
+        assert checkpoint["learner/pace_design"].shape == (5, GRID.num_points, 2)
+    resumed = ["sim1", "--resume", short, "--iterations", "6", "--quiet"]
+    assert run_cli(resumed, capsys)[0] == 0
+    assert run_cli([*common, "--iterations", "6", "--out", whole], capsys)[0] == 0
+    assert (short / "summary.json").read_bytes() == (
+        whole / "summary.json"
+    ).read_bytes()
