@@ -339,3 +339,13 @@ def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsy
     assert (short / "summary.json").read_bytes() == (
         whole / "summary.json"
     ).read_bytes()
+
+
+def test_simulation_iis_summary_names_the_basis_only_when_there_is_one():
+    from scilc_drake.experiments.scenarios import with_fields
+    from scilc_drake.experiments.sim2 import Sim2Experiment, Sim2Settings
+
+    paced = Sim2Experiment.build(with_fields(Sim2Settings(), pace_basis="rate"))
+    assert paced.summary_header()["pace_basis"] == "rate"
+    plain = Sim2Experiment.build(Sim2Settings())
+    assert "pace_basis" not in plain.summary_header()

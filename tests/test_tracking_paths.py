@@ -160,28 +160,21 @@ def test_the_learner_refuses_to_learn_without_the_trials_samples():
     def reset(context):
         parts.plant.GetMyMutableContextFromRoot(context).SetContinuousState([0.0])
 
-    with pytest.raises(RuntimeError, match="handed no samples"):
-        next(
-            run_trials(
-                parts.diagram,
-                simulator,
-                parts.learner,
-                parts.loggers,
-                [10.0],
-                reset,
-                learner_context=parts.learner_context,
-            )
+    def one_trial(**hooks):
+        return run_trials(
+            parts.diagram,
+            simulator,
+            parts.learner,
+            parts.loggers,
+            [10.0],
+            reset,
+            learner_context=parts.learner_context,
+            **hooks,
         )
-    (trial,) = run_trials(
-        parts.diagram,
-        simulator,
-        parts.learner,
-        parts.loggers,
-        [10.0],
-        reset,
-        learning_samples=parts.learning_samples,
-        learner_context=parts.learner_context,
-    )
+
+    with pytest.raises(RuntimeError, match="handed no samples"):
+        next(one_trial())
+    (trial,) = one_trial(learning_samples=parts.learning_samples)
     assert "desired" in trial.signals  # y_d,i, computed from the logged times
     state = parts.learner.learning_state(parts.learner_context)
     assert state.iteration == 1

@@ -217,7 +217,6 @@ class IterativeLearner(LeafSystem):
             )
         self._trajectory_playback = trajectory_playback
         self._playback_source = None  # the TrajectorySource (play_through)
-        self._phase_signal_size = phase_signal_size
 
         # What is learned (the core's LearningState and the next trial's playback
         # spline) is abstract state: it changes once per trial, in the forced
