@@ -35,8 +35,9 @@ ilc:
   # or 'rate2' (+ (r^2 - 1) theta_2 + (dr/dt) theta_3: second order), fitted
   # over the last m + 1 trials (scilc_drake.core.ilc.pace)
   pace_basis: none
-  # the fit's ridge on the non-constant terms (>= 0)
-  pace_ridge: 0.0
+  # the fit's ridge on the non-constant terms (>= 0, in units of rate^2:
+  # slopes need a spread of the window's rates of about its square root)
+  pace_ridge: 0.001
 # Td, the trials' periods (the paper's Table I) and how a trial varies
 periods:
   # Td (s), the desired task's period
@@ -57,7 +58,9 @@ periods:
   warp_harmonics: 3
 # what the robot knows of T_i while a trial runs
 period_knowledge:
-  # 'oracle' (T_i, given before the trial: the paper), 'predicted' (it plays
+  # 'oracle' (T_i, given before the trial: the paper), 'oracle-phase' (the
+  # trial's phase map s_i(t) is given before it: under the 'warp' variation
+  # it plays at the human's warp and learns with it), 'predicted' (it plays
   # at a period predicted from the trials before; the trial ends when the
   # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
   # (it estimates the task's phase while the trial runs and plays the

@@ -112,6 +112,58 @@ def test_the_loop_through_files_equals_the_core_in_memory(tmp_path):
     assert "8 iteration(s)" in shown.stdout and "bound (24)" in shown.stdout
 
 
+def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
+    # init --pace-basis rate: play plays the basis at each trial's rate, add
+    # learns with the trial's T_i; the states hold the window's thetas
+    from scilc_drake.core.ilc import pace_basis
+
+    folder = tmp_path / "learning"
+    init_folder(folder, "--pace-basis", "rate", "--pace-ridge", "0.002")
+    periods = np.random.default_rng(5).normal(TD, 0.4, 5)
+    ilc = PeriodVaryingILC(
+        LearningGrid.from_step(TD, 0.01),
+        StretchCompress(),
+        DTypeLaw(RATES),
+        pace=pace_basis("rate"),
+        pace_ridge=0.002,
+    )
+    state = ilc.initial_state(np.zeros(2))
+    for k, period in enumerate(periods):
+        played = tmp_path / f"signal_{k}.csv"
+        assert learn(["play", str(folder), "--period-s", repr(float(period)),
+                      "--out", str(played)]) == 0  # fmt: skip
+        table = np.loadtxt(played, delimiter=",", skiprows=1)
+        np.testing.assert_allclose(
+            table[:, 1:], ilc.signal_at(state, table[:, 0], float(period)), atol=1e-12
+        )
+        times, error = robot_trial(played, float(period), tmp_path / f"trial_{k}.csv")
+        assert learn(["add", str(folder), str(tmp_path / f"trial_{k}.csv")]) == 0
+        state = ilc.update(state, times, error, float(times[-1]))
+    assert np.abs(state.pace_signals[1]).max() > 1e-3  # a slope was learned
+    with np.load(sorted((folder / "states").glob("*.npz"))[-1]) as data:
+        np.testing.assert_array_equal(data["pace_history"], state.pace_history)
+        np.testing.assert_array_equal(data["pace_design"], state.pace_design)
+        np.testing.assert_array_equal(data["signal_history"], state.signal_history)
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["pace_basis"] == "rate"
+    # a state without its thetas is damaged, named, and nothing is written
+    last = sorted((folder / "states").glob("*.npz"))[-1]
+    with np.load(last) as data:
+        arrays = {k: data[k] for k in data.files if k != "pace_history"}
+    np.savez(last, **arrays)
+    capsys.readouterr()
+    assert learn(["play", str(folder), "--period-s", "4", "--out",
+                  str(tmp_path / "x.csv")]) == 2  # fmt: skip
+    assert (
+        "is damaged (pace_history is not an array of shape" in capsys.readouterr().err
+    )
+    assert not (tmp_path / "x.csv").exists()
+    # a ridge without a basis is refused (an ignored option)
+    assert learn(["init", str(tmp_path / "other"), "--desired-period-s", "4",
+                  "--learning-rates", "0.3", "--pace-ridge", "0.1"]) == 2  # fmt: skip
+    assert "--pace-ridge is for --pace-basis rate or rate2" in capsys.readouterr().err
+
+
 def test_learn_does_not_import_drake(tmp_path):
     folder = tmp_path / "f"
     init_folder(folder)

@@ -1,5 +1,6 @@
 """The pace basis' estimator (core, pure NumPy): closed forms of linear plants,
-today's law at the nominal pace to the last bit."""
+today's law at the nominal pace to the last bit, the window's own learning not
+read as pace."""
 
 import dataclasses
 
@@ -9,16 +10,24 @@ import pytest
 from scilc_drake.core.ilc import LearningGrid, iteration_average
 from scilc_drake.core.ilc.pace import (
     PACE_BASES,
-    fit_pace_signals,
     pace_basis,
     play_pace,
 )
+from scilc_drake.core.ilc.pace import fit_pace_signals as _fit_pace_signals
 
 GRID = LearningGrid.from_step(10.0, 0.01)
 S = GRID.points
 W = 2 * np.pi / 5.0
 Y_D, DY_D, DDY_D = np.sin(W * S), W * np.cos(W * S), -(W**2) * np.sin(W * S)
 R0 = 1.0  # the nominal rate Td / Td
+
+
+def fit_pace_signals(history, terms, rates, design, ridge, thetas=None):
+    """The estimator with a window whose thetas are 0 unless given: the
+    innovations are then the corrected signals u_j + (m+1) beta_j L_j."""
+    if thetas is None:
+        thetas = np.zeros((history.shape[0], design.shape[2], *history.shape[1:]))
+    return _fit_pace_signals(history, terms, rates, design, ridge, thetas)
 
 
 def _histories(signals: list[np.ndarray]):
@@ -115,10 +124,40 @@ def test_at_the_nominal_pace_it_is_todays_law_to_the_last_bit():
     today = iteration_average(history) + np.tensordot(rates, terms, axes=1)  # (23)
     for basis in PACE_BASES.values():
         design = _design(basis, [R0] * 5)
-        theta = fit_pace_signals(history, terms, rates, design, ridge=0.5)
+        thetas = rng.normal(size=(5, basis.size, GRID.num_points, 2))
+        theta = fit_pace_signals(history, terms, rates, design, 0.5, thetas)
         assert np.array_equal(theta[0], today)
-        assert not theta[1:].any()
+        # the slopes learned before keep their window mean (eq. 22 on them)
+        np.testing.assert_allclose(theta[1:], thetas[:, 1:].mean(axis=0), atol=1e-15)
         assert np.array_equal(play_pace(theta, design[0]), today)
+
+
+def test_the_windows_own_learning_is_not_read_as_pace():
+    # every trial played what its thetas meant at its pace and learned nothing
+    # new (L = 0): the next thetas are the window's mean, whatever the paces.
+    # A regression of the played signals on the paces (the first estimator)
+    # reads the thetas' differences as slopes, 1 / (pace spread) times over.
+    rng = np.random.default_rng(11)
+    basis = pace_basis("rate")
+    paces = [0.97, 0.99, 1.0, 1.01, 1.03]
+    design = _design(basis, paces)
+    thetas = rng.normal(size=(5, 2, GRID.num_points, 1))
+    played = np.einsum("wnk,wknd->wnd", design, thetas)
+    terms = np.zeros_like(played)
+    rates = np.array([0.2, 0.18, 0.16, 0.14, 0.12])
+    theta = fit_pace_signals(played, terms, rates, design, 0.0, thetas)
+    np.testing.assert_allclose(theta, thetas.mean(axis=0), atol=1e-12)
+    regressed = fit_pace_signals(played, terms, rates, design, 0.0)  # thetas 0
+    assert np.abs(regressed[1] - thetas[:, 1].mean(axis=0)).max() > 10.0
+    # a learning term moves theta by its innovation at its own pace: one trial
+    # (the newest) with L_0 = c, the others 0, at paces whose mean is 1: delta
+    # fits (m+1) beta_0 c at r_0 and 0 elsewhere
+    terms[0] = 1.0
+    moved = fit_pace_signals(played, terms, rates, design, 0.0, thetas)
+    pc = np.array(paces) - np.mean(paces)
+    slope = (5 * 0.2) * pc[0] / (pc @ pc)
+    np.testing.assert_allclose(moved[1] - theta[1], slope, atol=1e-9)
+    np.testing.assert_allclose(moved[0] - theta[0], 0.2, atol=1e-9)
 
 
 def test_the_corrected_signals_weigh_each_term_as_todays_law_does():
@@ -136,7 +175,7 @@ def test_the_corrected_signals_weigh_each_term_as_todays_law_does():
     np.testing.assert_allclose(play_pace(theta, at_mean), today, atol=1e-12)
 
 
-def test_the_ridge_pulls_the_slopes_to_zero_and_a_point_without_spread_gets_none():
+def test_the_ridge_pulls_the_slopes_to_their_mean_and_a_point_without_spread_keeps_it():
     a, b = 0.7, 2.0
     signals = [(a * Y_D + r * DY_D) / b for r in (0.9, 1.1)]
     history, terms, rates = _histories(signals)
@@ -148,11 +187,14 @@ def test_the_ridge_pulls_the_slopes_to_zero_and_a_point_without_spread_gets_none
     huge = fit_pace_signals(history, terms, rates, design, 1e12)
     assert np.abs(huge[1]).max() < 1e-9
     # at points where both trials had the same rate the slope is undetermined:
-    # none is learned there (plain least squares)
+    # it keeps the window's mean there (plain least squares)
     same = design.copy()
     same[:, :100, 1] = 0.1
-    partial = fit_pace_signals(history, terms, rates, same, 0.0)
-    assert not partial[1, :100].any() and partial[1, 100:].any()
+    thetas = np.zeros((2, 2, GRID.num_points, 1))
+    thetas[:, 1] = 0.25
+    partial = fit_pace_signals(history, terms, rates, same, 0.0, thetas)
+    np.testing.assert_array_equal(partial[1, :100], 0.25)
+    assert np.abs(partial[1, 100:] - 0.25).max() > 0.1
 
 
 def test_bad_inputs_are_refused():
@@ -166,6 +208,8 @@ def test_bad_inputs_are_refused():
         fit_pace_signals(history, terms, rates, bad, 0.0)
     with pytest.raises(ValueError, match="do not match"):
         fit_pace_signals(history, terms, np.zeros(3), design, 0.0)
+    with pytest.raises(ValueError, match="theta history has shape"):
+        _fit_pace_signals(history, terms, rates, design, 0.0, np.zeros((2, 1, 5, 1)))
     with pytest.raises(ValueError, match="needs \\(N, K\\)"):
         play_pace(np.zeros((2, 5, 1)), np.zeros((5, 3)))
 
@@ -225,15 +269,17 @@ def test_the_basis_learns_from_the_rate_the_trial_had():
     times_of_s = warp.time_of(S)
     design = ilc.trial_pace_design(warp)
     np.testing.assert_allclose(design[:, 1] + 1.0, warp.rate(times_of_s), atol=1e-12)
+    # dr/dt: the warp's own d2s/dt2 there, against differences of its rate
     expected = np.gradient(warp.rate(times_of_s), times_of_s)
     np.testing.assert_allclose(design[:, 3][5:-5], expected[5:-5], atol=1e-3)
+    np.testing.assert_allclose(design[:, 3], warp.rate_rate(times_of_s), atol=1e-12)
 
 
 def test_the_next_trial_plays_the_basis_at_its_own_rate():
     ilc = _ilc(pace_basis("rate"))
     state = ilc.initial_state(0.0)
     theta = np.stack([np.sin(S)[:, None], np.cos(S)[:, None]])
-    state = dataclasses.replace(state, pace_signals=theta)
+    state = dataclasses.replace(state, pace_history=np.repeat(theta[None], 5, axis=0))
     times = np.linspace(0.0, 8.0, 333)
     played = ilc.signal_at(state, times, 8.0)  # r = 10 / 8
     # the basis at r = 1.25: theta_0 + 0.25 theta_1, through the grid's spline
@@ -301,23 +347,113 @@ def test_simulation_i_with_the_rate_basis_learns_every_pace():
     assert paced["pace_basis"] == "rate" and "pace_basis" not in plain
 
 
-def test_a_pace_basis_is_refused_with_the_online_phase_and_its_ridge_without_it():
+def test_what_a_pace_basis_cannot_combine_with_is_refused():
     from scilc_drake.experiments.scenarios import (
         ScenarioError,
         Sim1Settings,
         with_fields,
     )
 
-    with pytest.raises(ScenarioError, match="^ilc.pace_basis with period_knowledge"):
-        with_fields(
-            Sim1Settings(), pace_basis="rate", period_knowledge="online"
-        ).validate()
     with pytest.raises(ScenarioError, match="^ilc.pace_ridge would be ignored"):
         with_fields(Sim1Settings(), pace_ridge=0.1).validate()
     with pytest.raises(
         ScenarioError, match="unknown ilc.pace_basis .speed.; choose one"
     ):
         with_fields(Sim1Settings(), pace_basis="speed").validate()
+    with pytest.raises(ScenarioError, match="^ilc.method 'phase' estimates the phase"):
+        with_fields(
+            Sim1Settings(), method="phase", period_knowledge="oracle-phase"
+        ).validate()
+    # a name that is no field is refused, not set as a new attribute
+    with pytest.raises(ScenarioError, match="unknown scenario field 'kind'"):
+        with_fields(Sim1Settings(), kind="online")
+
+
+def _warped_sim1(tmp_path, iterations, **changes):
+    """Simulation I under warp 0.3 with ``changes``: (max errors, the learner's
+    last design (N, K) from the checkpoint, T_i, the scenario)."""
+    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.sim1 import run_sim1
+
+    fields = {"variation": "warp", "warp_size": 0.3, "pace_basis": "rate"}
+    scenario = with_fields(Sim1Settings(), iterations=iterations, **fields | changes)
+    out = tmp_path / f"run{len(list(tmp_path.iterdir()))}"
+    summary, _ = run_sim1(scenario, out=out)
+    with np.load(out / "checkpoint.npz") as checkpoint:
+        paced = "learner/pace_design" in checkpoint.files
+        design = checkpoint["learner/pace_design"][0] if paced else None
+        periods = checkpoint["periods"]
+    errors = np.array([r["max_error"] for r in summary["iterations"]])
+    return errors, design, periods, scenario
+
+
+def _true_rate_on_grid(scenario, iteration, period_s):
+    """The simulated human's phase rate ds/dt at each grid point's time."""
+    warp = scenario.trial_warp(iteration, period_s)
+    return warp.rate(warp.time_of(S))
+
+
+@pytest.mark.parametrize(
+    "knowledge, method, tolerance",
+    [("oracle-phase", "stretch", 1e-12), ("oracle", "phase", 0.05)],
+)
+def test_the_rate_fed_to_the_basis_is_the_one_the_trial_had(
+    tmp_path, knowledge, method, tolerance
+):
+    # oracle-phase: the human's own warp, exactly; the phase method: the map
+    # it fitted to the trial (the warp, within its fit: measured 0.003-0.03)
+    _, design, periods, scenario = _warped_sim1(
+        tmp_path, 2, period_knowledge=knowledge, method=method
+    )
+    truth = _true_rate_on_grid(scenario, 2, float(periods[1]))
+    assert np.abs(design[:, 1] + 1.0 - truth).max() < tolerance
+    uniform = 10.0 / float(periods[1])  # what stretch at T_i would have fed it
+    assert np.abs(truth - uniform).max() > 0.2
+
+
+def test_a_predicted_period_plays_at_the_prediction_and_learns_with_t_i(tmp_path):
+    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.sim1 import run_sim1
+
+    out = tmp_path / "run"
+    run_sim1(
+        with_fields(
+            Sim1Settings(),
+            iterations=3,
+            pace_basis="rate",
+            period_knowledge="predicted",
+        ),
+        out=out,
+    )
+    with np.load(out / "checkpoint.npz") as checkpoint:
+        design, periods = checkpoint["learner/pace_design"], checkpoint["periods"]
+    # [j]: trial 3 - j; each learned with its own T_i, not T_{i-1} it played at
+    for j, period in enumerate(periods[2::-1]):
+        np.testing.assert_allclose(design[j, :, 1], 10.0 / period - 1.0, rtol=1e-12)
+
+
+def test_under_a_warp_the_basis_played_at_the_known_phase_learns_it(tmp_path):
+    # the issue's target: Simulation I, warp 0.3, oracle phase, tail <= 3 %
+    # (measured at 40 iterations: rate 0.0053 of iteration 1; one signal
+    # played at the same phase 0.31, the floor of one u(s))
+    paced, *_ = _warped_sim1(tmp_path, 40, period_knowledge="oracle-phase")
+    plain, *_ = _warped_sim1(
+        tmp_path, 40, period_knowledge="oracle-phase", pace_basis="none"
+    )
+    assert np.median(paced[-10:]) < 0.03 * paced[0]
+    assert np.median(plain[-10:]) > 0.1 * plain[0]
+
+
+def test_with_the_online_phase_the_basis_plays_at_the_estimate_and_learns(tmp_path):
+    # the phase method's fitted map to learn with, the online estimate (and its
+    # rate) to play at: warp 0.3 tail <= 5 % (measured at 30 iterations:
+    # 0.0113 at 40; one signal 0.33)
+    paced, *_ = _warped_sim1(tmp_path, 30, period_knowledge="online", method="phase")
+    plain, *_ = _warped_sim1(
+        tmp_path, 30, period_knowledge="online", method="phase", pace_basis="none"
+    )
+    assert np.median(paced[-5:]) < 0.05 * paced[0]
+    assert np.median(plain[-5:]) > 0.15 * plain[0]
 
 
 def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsys):
@@ -331,7 +467,12 @@ def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsy
     common = ["sim1", "--scenario", scenario, "--quiet"]
     assert run_cli([*common, "--iterations", "3", "--out", short], capsys)[0] == 0
     with np.load(short / "checkpoint.npz") as checkpoint:
-        assert checkpoint["learner/pace_signals"].shape == (2, GRID.num_points, 1)
+        assert checkpoint["learner/pace_history"].shape == (
+            5,
+            2,
+            GRID.num_points,
+            1,
+        )
         assert checkpoint["learner/pace_design"].shape == (5, GRID.num_points, 2)
     resumed = ["sim1", "--resume", short, "--iterations", "6", "--quiet"]
     assert run_cli(resumed, capsys)[0] == 0

@@ -108,6 +108,73 @@ def test_learner_plays_the_signal_at_the_trial_pace():
     assert learner.GetOutputPort("trial_period").Eval(context)[0] == 8.0
 
 
+@pytest.mark.parametrize("trajectory_playback", [False, True])
+def test_a_known_phase_map_is_played_and_learned_with(trajectory_playback):
+    # u(s) = s^2 played at a known warp s(t): u = s^2, du/dt = 2 s r,
+    # d2u/dt2 = 2 r^2 + 2 s dr/dt (the chain rule, r = ds/dt)
+    from scilc_drake.core.errors import InputError
+    from scilc_drake.core.ilc import TimeWarp
+
+    grid = LearningGrid(10.0, 100)
+    ilc = PeriodVaryingILC(grid, StretchCompress(), DTypeLaw((0.5, 0.3)))
+    learner = IterativeLearner(
+        ilc,
+        np.column_stack([grid.points**2]),
+        warp_harmonics=3,
+        trajectory_playback=trajectory_playback,
+    )
+    context = learner.CreateDefaultContext()
+    warp = TimeWarp(10.0, 8.0, (0.2, -0.1))
+    learner.start_trial(context, 8.0, warp=warp)
+    assert learner.known_warp(context) == TimeWarp(10.0, 8.0, (0.2, -0.1, 0.0))
+    times = np.array([0.0, 0.7, 2.9, 4.0, 6.31, 8.0])
+    s, r = warp.phase(times), warp.rate(times)
+    np.testing.assert_allclose(learner.played_signal(context, times)[:, 0], s**2)
+    if trajectory_playback:  # the TrajectorySource's cubic in t
+        played = learner.playback_trajectory(context)
+        values = np.array([played.value(t)[0, 0] for t in times])
+        slopes = np.array([played.EvalDerivative(t, 1)[0, 0] for t in times])
+        np.testing.assert_allclose(values, s**2, atol=1e-6)
+        np.testing.assert_allclose(slopes, 2 * s * r, atol=1e-3)
+    else:
+        for time_s, s_t, r_t in zip(times, s, r, strict=True):
+            context.SetTime(time_s)
+            expected = [
+                s_t**2,
+                2 * s_t * r_t,
+                2 * r_t**2 + 2 * s_t * warp.rate_rate(time_s),
+            ]
+            np.testing.assert_allclose(
+                learner.GetOutputPort("signal_with_derivatives").Eval(context),
+                expected,
+                rtol=1e-9,
+                atol=1e-9,
+            )
+    # the update learns with the map: the core's update given the warp
+    trial_times = np.linspace(0.0, 8.0, 801)
+    error = np.sin(warp.phase(trial_times))
+    before = learner.learning_state(context)
+    learner.record_trial(context, trial_times, error)  # as the trial loop does
+    context.SetTime(8.0)
+    learner.ExecuteForcedEvents(context, publish=False)
+    expected_state = ilc.update(before, trial_times, error, warp, played=None)
+    np.testing.assert_allclose(
+        learner.learning_state(context).signal_history,
+        expected_state.signal_history,
+        atol=1e-12,
+    )
+    stretched = ilc.update(before, trial_times, error, 8.0)
+    assert np.abs(stretched.next_signal - expected_state.next_signal).max() > 1e-3
+    # what it refuses: a map longer than it takes, of another trial, or none
+    with pytest.raises(InputError, match="takes at most 3"):
+        learner.start_trial(context, 8.0, warp=TimeWarp(10.0, 8.0, (0.1,) * 4))
+    with pytest.raises(InputError, match="lasts 9.0 s, the trial 8.0 s"):
+        learner.start_trial(context, 8.0, warp=TimeWarp(10.0, 9.0, (0.1,)))
+    plain = IterativeLearner(ilc, 0.0)
+    with pytest.raises(InputError, match="built without warp_harmonics"):
+        plain.start_trial(plain.CreateDefaultContext(), 8.0, warp=warp)
+
+
 def test_a_restarted_trial_starts_a_new_sample_log():
     # Simulating again from t = 0 without learning from the first trial must not
     # mix the two trials' samples: the second log holds the second trial only.

@@ -57,7 +57,9 @@ from scilc_drake.core.files import (
 )
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
+    DEFAULT_PACE_RIDGE,
     MODEL_MATRICES,
+    PACE_BASES,
     LawConfig,
     LearningGrid,
     LearningState,
@@ -65,6 +67,7 @@ from scilc_drake.core.ilc import (
     check_filter_cutoff,
     make_alignment,
     make_law,
+    pace_basis,
 )
 from scilc_drake.core.ilc import LAWS as ILC_LAWS
 from scilc_drake.core.results import (
@@ -266,11 +269,20 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
         raise LearnError(f"--method must be one of {', '.join(METHODS)}")
     if settings.get("law") not in LAWS:
         raise LearnError(f"--law must be one of {', '.join(LAWS)}")
+    basis = settings.get("pace_basis", "none")
+    if basis not in PACE_BASES:
+        raise LearnError(f"--pace-basis must be one of {', '.join(PACE_BASES)}")
+    ridge = settings.get("pace_ridge", DEFAULT_PACE_RIDGE)
+    if not _is_number(ridge) or not (np.isfinite(ridge) and ridge >= 0):
+        raise LearnError(f"--pace-ridge must be a number >= 0, got {ridge!r}")
     grid = LearningGrid.from_step(float(td), float(step))  # no array yet
+    # a pace basis keeps K thetas per trial of the window besides the histories
+    terms = PACE_BASES[basis].size
     _check_memory(
-        8.0 * grid.num_points * n * len(rates) * STATE_COPIES,
+        8.0 * grid.num_points * n * len(rates) * STATE_COPIES * (1 + terms),
         f"the learning state ({grid.num_points:,} grid points x {n} channel(s) x "
-        f"{len(rates)} learning rates)",
+        f"{len(rates)} learning rates"
+        + (f" x {terms} pace terms)" if terms > 1 else ")"),
     )
     cutoff = settings.get("filter_cutoff_hz")
     if cutoff is not None:
@@ -322,7 +334,14 @@ def make_ilc(settings: dict) -> PeriodVaryingILC:
         settings["learning_rates"], settings.get("filter_cutoff_hz"), **model
     )
     law = make_law(settings["law"], config)
-    return PeriodVaryingILC(grid, make_alignment(settings["method"]), law)
+    basis = settings.get("pace_basis", "none")  # absent: written before it existed
+    return PeriodVaryingILC(
+        grid,
+        make_alignment(settings["method"]),
+        law,
+        pace=None if basis == "none" else pace_basis(basis),
+        pace_ridge=float(settings.get("pace_ridge", DEFAULT_PACE_RIDGE)),
+    )
 
 
 def read_settings(folder: Path) -> dict:
@@ -406,12 +425,19 @@ def write_state(folder: Path, index: int, state: LearningState, summary: dict) -
     text = json.dumps(summary, allow_nan=False)
 
     def save(stream):
+        pace = {}
+        if state.pace_history is not None:  # a pace basis: the window's thetas
+            pace = {
+                "pace_history": state.pace_history,
+                "pace_design": state.pace_design,
+            }
         np.savez(
             stream,
             signal_history=state.signal_history,
             term_history=state.term_history,
             iteration=np.array(state.iteration),
             summary_json=np.array(text),
+            **pace,
         )
 
     pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
@@ -439,6 +465,10 @@ def read_state(
     data = read_regular(path, "state", memory_budget())
     members = npz_members(data, path)
     expected = {"signal_history": history, "term_history": history, "iteration": ()}
+    terms = PACE_BASES[settings.get("pace_basis", "none")].size
+    if terms > 1:  # (m+1, K, N, dim) thetas, (m+1, N, K) their paces
+        expected["pace_history"] = (history[0], terms, *history[1:])
+        expected["pace_design"] = (history[0], history[1], terms)
     for name, shape in expected.items():
         if name not in members or members[name][0] != shape:
             raise LearnError(
@@ -452,6 +482,10 @@ def read_state(
             np.asarray(arrays["signal_history"], float),
             np.asarray(arrays["term_history"], float),
             int(arrays["iteration"]),
+            pace_history=(
+                np.asarray(arrays["pace_history"], float) if terms > 1 else None
+            ),
+            pace_design=np.asarray(arrays["pace_design"], float) if terms > 1 else None,
         )
         summary = json.loads(str(arrays["summary_json"]))
         assert isinstance(summary, dict) and isinstance(summary["iterations"], list)
@@ -664,6 +698,7 @@ def _finite_state(state: LearningState) -> bool:
     return bool(
         np.all(np.isfinite(state.signal_history))
         and np.all(np.isfinite(state.term_history))
+        and (state.pace_history is None or np.all(np.isfinite(state.pace_history)))
     )
 
 
@@ -675,6 +710,12 @@ def _initial_summary(settings: dict) -> dict:
         "law": settings["law"],
         "channels": settings["channels"],
         "bound_24": _bound(settings),
+        # as the simulations' summaries: named only when there is one
+        **(
+            {"pace_basis": settings["pace_basis"]}
+            if settings.get("pace_basis", "none") != "none"
+            else {}
+        ),
         "iterations": [],
     }
 
@@ -746,7 +787,12 @@ def _settings_from(args) -> dict:
         "channels": channels,
         "filter_cutoff_hz": args.filter_cutoff_hz,
         "system_CB": None,
+        "pace_basis": args.pace_basis,
     }
+    if args.pace_ridge is not None:
+        if args.pace_basis == "none":  # ignored options are errors
+            raise LearnError("--pace-ridge is for --pace-basis rate or rate2; drop it")
+        settings["pace_ridge"] = args.pace_ridge
     n = len(channels)
     gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
     given = [name for name in gains if getattr(args, name) is not None]
@@ -1068,6 +1114,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     init_.add_argument(
         "--impedance-damping", metavar="D,...", help="K_v diagonal (N s/m)"
+    )
+    init_.add_argument(
+        "--pace-basis",
+        choices=tuple(PACE_BASES),
+        default="none",
+        help="the learned signal's pace basis: none (one signal), rate (theta_0 + "
+        "(r - 1) theta_1, r = Td / T_i of each trial) or rate2 (+ (r^2 - 1) "
+        "theta_2; dr/dt is 0 for a trial of uniform pace); default none",
+    )
+    init_.add_argument(
+        "--pace-ridge",
+        type=float,
+        help=f"the pace fit's ridge on the non-constant terms (>= 0; default "
+        f"{DEFAULT_PACE_RIDGE:g})",
     )
     init_.add_argument(
         "--filter-cutoff-hz",

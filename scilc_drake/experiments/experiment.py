@@ -103,6 +103,9 @@ def make_learner(
         phase_template=phase_template if uses_phase else None,
         online_phase=scenario.knowledge().online,
         trajectory_playback=trajectory_playback,
+        warp_harmonics=(
+            scenario.periods.warp_harmonics if scenario.knowledge().knows_phase else 0
+        ),
     )
 
 
@@ -311,6 +314,7 @@ def simulate_trial(
     playback_period_s: float | None = None,
     phase_estimator: PhaseEstimator | None = None,
     learner_context: Context | None = None,
+    known_warp: TimeWarp | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Simulate one trial of T_i = ``period_s`` from the start state; no learning.
 
@@ -322,6 +326,8 @@ def simulate_trial(
     configuration (read from it when None; a trial loop reads it once).
     ``learner_context``: the learner's own context when it is not in the
     diagram (trajectory playback, see :func:`learner_context_of`).
+    ``known_warp``: the trial's phase map when the robot knows it
+    (oracle-phase): the learner plays and learns with it.
     """
     context = simulator.get_mutable_context()
     period_s = float(period_s)
@@ -329,7 +335,7 @@ def simulate_trial(
     learner_context = learner_context_of(learner, context, learner_context)
     if own_context is not None:
         own_context.SetTime(0.0)
-    learner.start_trial(learner_context, period_s, playback_period_s)
+    learner.start_trial(learner_context, period_s, playback_period_s, known_warp)
     estimator = phase_estimator
     if estimator is not None:  # online: phase 0 at the predicted (or known) rate
         estimator.start_trial(
@@ -383,6 +389,7 @@ def run_trials(
     learning_samples: LearningSamples | None = None,
     fixed_step_s: Callable[[float], float | None] | None = None,
     learner_context: Context | None = None,
+    known_warp: Callable[[int, float], TimeWarp | None] | None = None,
 ) -> Iterator[TrialLog]:
     """Run one trial per period; yields each trial's log after its learning update.
 
@@ -413,6 +420,8 @@ def run_trials(
             None for the simulator's own configuration.
         learner_context: the learner's own context when it is not in the
             diagram (see :func:`learner_context_of`).
+        known_warp: (iteration, T_i) -> the trial's phase map when the robot
+            knows it before the trial (period knowledge oracle-phase), or None.
     """
     own_context = learner_context
     learner_context = learner_context_of(
@@ -427,9 +436,14 @@ def run_trials(
         played_s = (
             None if playback_periods_s is None else float(playback_periods_s[offset])
         )
+        warp = (
+            None
+            if known_warp is None
+            else known_warp(first_iteration + offset, float(period_s))
+        )
         config = integration_config
         step_s = None if fixed_step_s is None else fixed_step_s(played_s or period_s)
-        if step_s is not None:  # fixed steps at the playback's knots
+        if step_s is not None and warp is None:  # fixed steps at the playback's knots
             config = copy.copy(integration_config)
             config.use_error_control = False
             config.max_step_size = step_s
@@ -444,6 +458,7 @@ def run_trials(
             played_s,
             phase_estimator,
             own_context,
+            warp,
         )
         if learning_samples is not None:  # the per-step path in C++
             learner.record_trial(
@@ -623,8 +638,8 @@ class RunWriter:
             if state.phase_template is not None:
                 header["learner/phase_template"] = state.phase_template
             header["learner/trial_warp"] = np.asarray(state.trial_warp, dtype=float)
-            if state.pace_signals is not None:  # a pace basis (ilc.pace_basis)
-                header["learner/pace_signals"] = state.pace_signals
+            if state.pace_history is not None:  # a pace basis (ilc.pace_basis)
+                header["learner/pace_history"] = state.pace_history
                 header["learner/pace_design"] = state.pace_design
         write_npz(self.out / CHECKPOINT, header, compressed=False)
         write_json(self.out / SUMMARY_FILE, checkpoint.summary)
@@ -679,8 +694,8 @@ def load_checkpoint(out) -> tuple[str, Checkpoint]:
                     tuple(data["learner/trial_warp"].tolist())
                     if "learner/trial_warp" in data.files
                     else (),
-                    data["learner/pace_signals"]
-                    if "learner/pace_signals" in data.files
+                    data["learner/pace_history"]
+                    if "learner/pace_history" in data.files
                     else None,
                     data["learner/pace_design"]
                     if "learner/pace_design" in data.files
@@ -791,6 +806,7 @@ def run_learning(
         learning_samples=getattr(experiment, "learning_samples", None),
         fixed_step_s=scenario.fixed_step_s,
         learner_context=own_context,
+        known_warp=scenario.trial_warp if knowledge.knows_phase else None,
     )
     try:
         _learn(

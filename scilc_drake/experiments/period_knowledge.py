@@ -1,6 +1,7 @@
 """What the robot knows of T_i while a trial runs: one strategy object per kind.
 
-A scenario names its kind (``period_knowledge.kind``: oracle, predicted, online);
+A scenario names its kind (``period_knowledge.kind``: oracle, oracle-phase,
+predicted, online);
 :data:`PERIOD_KNOWLEDGE` builds the strategy, which owns what differs between
 them:
 
@@ -8,7 +9,9 @@ them:
   (:meth:`PeriodKnowledge.playback_periods`; None: T_i itself, known before
   the trial);
 - **wiring**: whether the learner has a ``phase`` input, and the system that
-  feeds it (:meth:`PeriodKnowledge.add_estimator`);
+  feeds it (:meth:`PeriodKnowledge.add_estimator`); whether the trial loop
+  tells the learner each trial's phase map before it runs (``knows_phase``:
+  oracle-phase, the phase the simulated human will follow);
 - **what is learned**: the learner always learns with T_i (stretch) or the
   fitted phase map (method phase), known once the trial has ended; what an
   online robot *played* is the signal at its estimated phase, and that is what
@@ -40,6 +43,7 @@ class Oracle:
     name: ClassVar[str] = "oracle"
     online: ClassVar[bool] = False  # the learner plays at an online phase estimate
     uses_predictor: ClassVar[bool] = False  # reads period_knowledge.predictor
+    knows_phase: ClassVar[bool] = False  # told each trial's phase map before it
 
     def playback_periods(self, periods_s, desired_period_s: float) -> np.ndarray | None:
         """The period each trial is played at; None: at T_i itself."""
@@ -50,6 +54,18 @@ class Oracle:
     ) -> PhaseEstimator | None:
         """The system that feeds the learner's ``phase`` input (None: no input)."""
         return None
+
+
+@dataclass(frozen=True)
+class OraclePhase(Oracle):
+    """The trial's phase map s_i(t) is given before the trial (under the
+    ``warp`` variation, the warp the simulated human will follow; under
+    ``speed`` it is T_i, the same as oracle): the learner plays its s-grid
+    signal at s_i(t), a pace basis at the map's own rate, and learns with the
+    map. The best case of every phase method, as oracle is of T_i."""
+
+    name: ClassVar[str] = "oracle-phase"
+    knows_phase: ClassVar[bool] = True
 
 
 @dataclass(frozen=True)
@@ -105,6 +121,7 @@ class Online(Predicted):
 # predictor, its online estimator's parameters)
 PERIOD_KNOWLEDGE: dict[str, Callable[[object], Oracle]] = {
     "oracle": lambda block: Oracle(),
+    "oracle-phase": lambda block: OraclePhase(),
     "predicted": lambda block: Predicted(block.predictor),
     "online": lambda block: Online(block.predictor, block.online),
 }

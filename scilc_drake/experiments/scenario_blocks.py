@@ -24,6 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from scilc_drake.core.ilc import (
     ALIGNMENTS,
+    DEFAULT_PACE_RIDGE,
     PACE_BASES,
     LearningGrid,
     OnlinePhaseEstimator,
@@ -116,8 +117,9 @@ class IlcSpec:
     # or 'rate2' (+ (r^2 - 1) theta_2 + (dr/dt) theta_3: second order), fitted
     # over the last m + 1 trials (scilc_drake.core.ilc.pace)
     pace_basis: str = "none"
-    # the fit's ridge on the non-constant terms (>= 0)
-    pace_ridge: float = 0.0
+    # the fit's ridge on the non-constant terms (>= 0, in units of rate^2:
+    # slopes need a spread of the window's rates of about its square root)
+    pace_ridge: float = DEFAULT_PACE_RIDGE
 
     def validate(self) -> None:
         check_choice("ilc.method", self.method, METHODS)
@@ -232,7 +234,9 @@ class OnlinePhaseSpec:
 class PeriodKnowledgeSpec:
     """What the robot knows of T_i while a trial runs (experiments.period_knowledge)."""
 
-    # 'oracle' (T_i, given before the trial: the paper), 'predicted' (it plays
+    # 'oracle' (T_i, given before the trial: the paper), 'oracle-phase' (the
+    # trial's phase map s_i(t) is given before it: under the 'warp' variation
+    # it plays at the human's warp and learns with it), 'predicted' (it plays
     # at a period predicted from the trials before; the trial ends when the
     # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
     # (it estimates the task's phase while the trial runs and plays the

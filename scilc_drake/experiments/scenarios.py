@@ -229,13 +229,13 @@ class CommonScenario:
         self.periods.validate()
         self.ilc.validate()
         validate_simulator(self.simulator)
-        if self.ilc.pace_basis != "none" and self.knowledge().online:
-            raise ScenarioError(
-                "ilc.pace_basis with period_knowledge.kind 'online' is not built "
-                "yet (the basis is played at a rate known before the trial): use "
-                "oracle or predicted, or ilc.pace_basis: none"
-            )
         self.period_knowledge.validate(self.ilc.grid_step_s)
+        if self.knowledge().knows_phase and self.ilc.method == "phase":
+            raise ScenarioError(
+                "ilc.method 'phase' estimates the phase map that "
+                "period_knowledge.kind 'oracle-phase' gives: use method stretch "
+                "with oracle-phase, or another period_knowledge.kind"
+            )
         check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
         desired = self.periods.desired_period_s
         if self.ilc.grid_step_s >= desired / 2:
@@ -666,8 +666,17 @@ def set_field(scenario, name: str, value) -> None:
     """Set field ``name`` (dotted, or a flat name of FLAT_NAMES) to a copy of ``value``."""
     parts = field_path(scenario.SIMULATION, name).split(".")
     target = scenario
-    for part in parts[:-1]:
-        target = getattr(target, part)
+    for depth, part in enumerate(parts):
+        # a name that is no field is refused, not set as a new attribute
+        if not (dataclasses.is_dataclass(target) or hasattr(target, "__fields__")) or (
+            not hasattr(target, part)
+        ):
+            raise ScenarioError(
+                f"unknown scenario field {name!r} ({'.'.join(parts[: depth + 1])} "
+                "does not exist)"
+            )
+        if depth < len(parts) - 1:
+            target = getattr(target, part)
     setattr(target, parts[-1], copy.deepcopy(value))
 
 

@@ -22,6 +22,7 @@ from scilc_drake.core.ilc import (
     LearningState,
     PeriodVaryingILC,
     Playback,
+    TimeWarp,
     evaluate_spline_derivatives,
     play_at,
     spline_coefficients,
@@ -46,9 +47,11 @@ class _TrialSamples:
     values: list[list[float]] = field(default_factory=list)
     phase_signal: list[list[float]] = field(default_factory=list)  # if connected
     phases: list[float] = field(default_factory=list)  # the online phase estimate
+    phase_rates: list[float] = field(default_factory=list)  # and its rate
 
     def clear(self) -> None:
         self.times, self.values, self.phase_signal, self.phases = [], [], [], []
+        self.phase_rates = []
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,9 @@ class _Learned:
     playback: np.ndarray  # spline_coefficients of state.next_signal
     playback_rows: list | None  # the same as nested lists (spline_rows), for
     # the per-step playback (None with trajectory playback)
+    # a pace basis played at the online phase estimate: each theta_k's spline
+    # (coefficients, rows), weighed by the basis at the estimate's rate
+    pace_playback: tuple = ()
 
     def __copy__(self) -> _Learned:
         return self
@@ -91,7 +97,7 @@ def _frozen(state: LearningState) -> LearningState:
         signal_history=_read_only(state.signal_history),
         term_history=_read_only(state.term_history),
         phase_template=_read_only(state.phase_template),
-        pace_signals=_read_only(state.pace_signals),
+        pace_history=_read_only(state.pace_history),
         pace_design=_read_only(state.pace_design),
     )
 
@@ -183,6 +189,11 @@ class IterativeLearner(LeafSystem):
             loop starts the system that feeds it).
         trajectory_playback: play through a TrajectorySource and take the
             samples from the trial loop (see above).
+        warp_harmonics: the largest phase map (a TimeWarp of this many
+            coefficients) the trial loop may tell the learner before a trial
+            (period knowledge ``oracle-phase``: :meth:`start_trial`'s
+            ``warp``); 0: none. A known map is played (s-grid signals at
+            s_i(t), a pace basis at its rate) and learned with.
     """
 
     def __init__(
@@ -195,6 +206,7 @@ class IterativeLearner(LeafSystem):
         phase_template=None,
         online_phase: bool = False,
         trajectory_playback: bool = False,
+        warp_harmonics: int = 0,
     ):
         super().__init__()
         self._ilc = ilc
@@ -222,6 +234,8 @@ class IterativeLearner(LeafSystem):
         # spline) is abstract state: it changes once per trial, in the forced
         # unrestricted update. The running trial's samples are a log in a cache
         # entry (see _TrialSamples), appended to by publish events.
+        # the online phase plays an s-grid; zero-fill's grid is time
+        self._plays_phase = online_phase and ilc.alignment.grid_is_phase
         self._learned_index = self.DeclareAbstractState(
             AbstractValue.Make(self._learned(initial_state, first=True))
         )
@@ -240,6 +254,20 @@ class IterativeLearner(LeafSystem):
         self._period_index = self.DeclareNumericParameter(
             BasicVector([first_period, first_period])
         )
+        # the trial's phase map when the trial loop knows it (oracle-phase):
+        # its coefficients b_k, zeros for the uniform pace
+        if int(warp_harmonics) != warp_harmonics or warp_harmonics < 0:
+            raise InputError(f"warp_harmonics must be >= 0, got {warp_harmonics}")
+        if warp_harmonics and online_phase:
+            raise InputError(
+                "a known phase map (warp_harmonics) and the online phase estimate "
+                "are two answers to one question: choose one"
+            )
+        self._warp_index = (
+            self.DeclareNumericParameter(BasicVector(np.zeros(int(warp_harmonics))))
+            if warp_harmonics
+            else None
+        )
 
         self._learning_signal_port = self.DeclareVectorInputPort(
             name="learning_signal", size=self._dim
@@ -252,11 +280,13 @@ class IterativeLearner(LeafSystem):
         self._phase_port = (
             self.DeclareVectorInputPort(name="phase", size=2) if online_phase else None
         )
-        # the online phase plays an s-grid; zero-fill's grid is time
-        self._plays_phase = online_phase and ilc.alignment.grid_is_phase
         period_ticket = {
             self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
         }
+        if self._warp_index is not None:
+            period_ticket.add(
+                self.numeric_parameter_ticket(NumericParameterIndex(self._warp_index))
+            )
         playback_tickets = {
             self.time_ticket(),
             self.abstract_state_ticket(self._learned_index),
@@ -307,14 +337,28 @@ class IterativeLearner(LeafSystem):
                 f"learning state has shape {state.signal_history.shape}, the learner "
                 f"{self._history_shape}"
             )
-        if self._ilc.uses_pace and state.pace_signals is None:
-            raise InputError(
-                "the learner learns a pace basis; the learning state has none"
+        if self._ilc.uses_pace:
+            expected = (
+                self._history_shape[0],
+                self._ilc.pace.size,
+                *self._history_shape[1:],
             )
+            if state.pace_history is None:
+                raise InputError(
+                    "the learner learns a pace basis; the learning state has none"
+                )
+            if state.pace_history.shape != expected or (
+                state.pace_design is None
+                or state.pace_design.shape != (*expected[:1], expected[2], expected[1])
+            ):
+                raise InputError(
+                    f"the learning state's pace basis has shape "
+                    f"{state.pace_history.shape}, the learner {expected}"
+                )
         context.SetAbstractState(self._learned_index, self._learned(state))
 
     def _learned(
-        self, state: LearningState, first: bool = False, period_s: float | None = None
+        self, state: LearningState, first: bool = False, period_s=None
     ) -> _Learned:
         if not np.all(np.isfinite(state.next_signal)):  # the update overflowed
             # a RuntimeError, as the integrator's: the run stops as diverged
@@ -322,14 +366,24 @@ class IterativeLearner(LeafSystem):
                 "the learned signal is not finite (the update overflowed)"
             )
         # with a pace basis what is played depends on the trial's rate: the
-        # table is rebuilt at each trial's start (start_trial), for its period
+        # table is rebuilt at each trial's start (start_trial), for its timing
+        # (a period, or the phase map the trial loop knows)
         signal = self._ilc.grid_signal_for(
             state, period_s or self._ilc.grid.desired_period_s
         )
         table = _read_only(self._playback_table(signal))
         # the nested lists serve the per-step path only (a third of the update)
         rows = None if self._trajectory_playback else spline_rows(table)
-        return _Learned(_first_state(state) if first else _frozen(state), table, rows)
+        pace_playback = ()
+        if self._plays_phase and self._ilc.uses_pace:  # the rate is known per step
+            tables = [_read_only(self._playback_table(t)) for t in state.pace_signals]
+            pace_playback = tuple((t, spline_rows(t)) for t in tables)
+        return _Learned(
+            _first_state(state) if first else _frozen(state),
+            table,
+            rows,
+            pace_playback,
+        )
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
         """What ``signal`` plays in the running trial at trial times (n,): (n, dim).
@@ -342,17 +396,30 @@ class IterativeLearner(LeafSystem):
         if self._plays_phase:
             samples = self._trial_log(context)
             phases = np.interp(time_s, samples.times, samples.phases)
-            return play_at(
-                self._ilc.grid, self.learning_state(context).next_signal, phases
-            )
+            rates = np.interp(time_s, samples.times, samples.phase_rates)
+            return self._played_at_phase(context, phases, rates)
         # the playback spline's own coefficients: the values signal_at gives
         # (the same spline of the same grid signal), without fitting it again
         grid, alignment = self._ilc.grid, self._ilc.alignment
         learned = context.get_abstract_state(self._learned_index).get_value()
         coordinates = alignment.grid_coordinate(
-            grid, np.asarray(time_s, dtype=float), self.playback_period(context)
+            grid, np.asarray(time_s, dtype=float), self.playback_timing(context)
         )
         return spline_values(grid, learned.playback, coordinates)
+
+    def _played_at_phase(self, context: Context, phases, rates) -> np.ndarray:
+        """The signal played at the online phase estimates ``phases`` (n,),
+        with a pace basis at the estimate's ``rates``: sum_k phi_k(r) theta_k
+        (dr/dt taken as 0: the estimate has no acceleration)."""
+        state = self.learning_state(context)
+        grid = self._ilc.grid
+        if not self._ilc.uses_pace:
+            return play_at(grid, state.next_signal, phases)
+        design = self._ilc.pace.design(np.asarray(rates), 0.0, 1.0)  # (n, K)
+        return sum(
+            design[:, [k]] * play_at(grid, theta, phases).reshape(len(phases), -1)
+            for k, theta in enumerate(state.pace_signals)
+        )
 
     def trial_samples(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The running trial's samples so far: (times (n,), values (n, dim))."""
@@ -375,6 +442,26 @@ class IterativeLearner(LeafSystem):
         """The period the signal is played at: T_i, or the robot's prediction of it."""
         return context.get_numeric_parameter(self._period_index).GetAtIndex(1)
 
+    def known_warp(self, context: Context) -> TimeWarp | None:
+        """The running trial's phase map s_i(t) when the trial loop told it
+        (:meth:`start_trial`'s ``warp``); None: the uniform pace."""
+        if self._warp_index is None:
+            return None
+        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
+        if not coefficients.any():
+            return None
+        return TimeWarp(
+            self._ilc.grid.desired_period_s,
+            self.trial_period(context),
+            tuple(float(b) for b in coefficients),
+        )
+
+    def playback_timing(self, context: Context):
+        """What the signal is played at: the known phase map (a TimeWarp), else
+        the playback period (T_i or its prediction)."""
+        warp = self.known_warp(context)
+        return self.playback_period(context) if warp is None else warp
+
     def set_trial_period(
         self, context: Context, period_s: float, playback_period_s: float | None = None
     ) -> None:
@@ -389,28 +476,57 @@ class IterativeLearner(LeafSystem):
         )
 
     def start_trial(
-        self, context: Context, period_s: float, playback_period_s: float | None = None
+        self,
+        context: Context,
+        period_s: float,
+        playback_period_s: float | None = None,
+        warp: TimeWarp | None = None,
     ) -> None:
-        """Set T_i of the trial about to run (and the playback period) and empty
-        the sample log.
+        """Set T_i of the trial about to run (and the playback period, and the
+        phase map ``warp`` when the trial loop knows it) and empty the sample
+        log.
 
         The forced update empties the log too; this makes a trial start clean
         even when the one before it was simulated without learning from it.
         """
         self.set_trial_period(context, period_s, playback_period_s)
+        self._set_known_warp(context, period_s, warp)
         self._clear_samples(context)
         if self._ilc.uses_pace:  # the basis at the rate the trial is played at
             context.SetAbstractState(
                 self._learned_index,
                 self._learned(
                     self.learning_state(context),
-                    period_s=self.playback_period(context),
+                    period_s=self.playback_timing(context),
                 ),
             )
         source = self._playback_source() if self._playback_source else None
         if source is not None:
             # a system's trajectory, not context: one diagram, one simulator
             source.UpdateTrajectory(self.playback_trajectory(context))
+
+    def _set_known_warp(self, context: Context, period_s: float, warp) -> None:
+        coefficients = () if warp is None else tuple(warp.coefficients)
+        if self._warp_index is None:
+            if any(coefficients):
+                raise InputError(
+                    "this learner was built without warp_harmonics: it cannot "
+                    "play a known phase map"
+                )
+            return
+        size = context.get_numeric_parameter(self._warp_index).size()
+        if len(coefficients) > size:
+            raise InputError(
+                f"the phase map has {len(coefficients)} coefficients, the learner "
+                f"takes at most {size} (warp_harmonics)"
+            )
+        if warp is not None and abs(warp.period_s - period_s) > 1e-9 * period_s:
+            raise InputError(
+                f"the phase map lasts {warp.period_s} s, the trial {period_s} s"
+            )
+        values = np.zeros(size)
+        values[: len(coefficients)] = coefficients
+        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
 
     # ---- trajectory playback (the per-step path in C++) ------------------------
     @property
@@ -426,9 +542,18 @@ class IterativeLearner(LeafSystem):
         cubic up to rounding. Held (clamped) outside the knots, as the
         per-step path holds the grid's ends."""
         learned = context.get_abstract_state(self._learned_index).get_value()
-        grid = self._ilc.grid
-        rate = self._ilc.alignment.grid_rate(grid, self.playback_period(context))
+        grid, alignment = self._ilc.grid, self._ilc.alignment
         values, slopes = spline_knots(grid, learned.playback)
+        warp = self.known_warp(context)
+        if warp is not None and alignment.grid_is_phase:
+            # at the known phase map: knots at t_k = s_i^-1(s_k), slopes by
+            # the chain rule (ds/dt there); a cubic in t between them
+            knot_times = warp.time_of(grid.points)
+            rates = np.asarray(warp.rate(knot_times), dtype=float)[:, None]
+            return PiecewisePolynomial.CubicHermite(
+                knot_times, values.T, (slopes * rates).T
+            )
+        rate = alignment.grid_rate(grid, self.playback_period(context))
         return PiecewisePolynomial.CubicHermite(
             grid.points / rate, values.T, (slopes * rate).T
         )
@@ -466,7 +591,7 @@ class IterativeLearner(LeafSystem):
     def _record_sample(self, context: Context) -> None:
         samples = self._trial_log(context)
         time_s = context.get_time()
-        if samples.times:
+        if len(samples.times):
             if time_s == samples.times[-1]:
                 return  # a step of zero length: no new sample
             if time_s < samples.times[-1]:  # time went back: a trial restarted
@@ -476,7 +601,9 @@ class IterativeLearner(LeafSystem):
         if self._phase_signal_port is not None:
             samples.phase_signal.append(self._phase_signal_port.Eval(context).tolist())
         if self._plays_phase:
-            samples.phases.append(float(self._phase_port.Eval(context)[0]))
+            phase, rate = self._phase_port.Eval(context)
+            samples.phases.append(float(phase))
+            samples.phase_rates.append(float(rate))
 
     def _learn_from_trial(self, context: Context, state: State):
         end_time = context.get_time()
@@ -487,7 +614,7 @@ class IterativeLearner(LeafSystem):
                     f"the trial loop handed no samples up to t = {end_time} s "
                     "(trajectory playback: record_trial before the update)"
                 )
-        elif not samples.times or end_time > samples.times[-1] + 1e-9:
+        elif len(samples.times) == 0 or end_time > samples.times[-1] + 1e-9:
             self._record_sample(context)  # the trial's last sample, at T_i
         times, values = self.trial_samples(context)
         phase_signal = played = None
@@ -496,25 +623,24 @@ class IterativeLearner(LeafSystem):
         ):
             phase_signal = np.array(samples.phase_signal, dtype=float)
         if self._plays_phase:  # what was played: the signal at the estimated phase
-            played = play_at(
-                self._ilc.grid,
-                self.learning_state(context).next_signal,
-                np.array(samples.phases),
+            played = self._played_at_phase(
+                context, np.array(samples.phases), np.array(samples.phase_rates)
             ).reshape(values.shape)
         period_s = self.trial_period(context)
         if abs(end_time - period_s) > 1e-6 * period_s:
             raise RuntimeError(
                 f"learning at t = {end_time} s but the trial period is {period_s} s"
             )
+        warp = self.known_warp(context)
         new_state = self._ilc.update(
             self.learning_state(context),
             times,
             values,
-            period_s,
+            period_s if warp is None else warp,  # a known map aligns the trial
             phase_signal=phase_signal,
-            # what was played: at the playback period (T_i or a prediction),
-            # sampled when played at the online phase estimate
-            played=Playback(self.playback_period(context), played),
+            # what was played: at the playback timing (T_i, a prediction or
+            # the known map), sampled when played at the online phase estimate
+            played=Playback(self.playback_timing(context), played),
         )  # eq. (23) / (27)
         state.get_mutable_abstract_state(self._learned_index).set_value(
             self._learned(new_state)
@@ -532,8 +658,27 @@ class IterativeLearner(LeafSystem):
         learned = context.get_abstract_state(self._learned_index).get_value()
         if self._plays_phase:  # at the online estimate of the phase
             phase, rate = self._phase_port.Eval(context)
+            if learned.pace_playback:  # the basis at the estimate's rate
+                weights = self._ilc.pace.design(np.array([rate]), 0.0, 1.0)[0]
+                return sum(
+                    weight * evaluate_spline_derivatives(grid, table, phase, rate, rows)
+                    for weight, (table, rows) in zip(
+                        weights, learned.pace_playback, strict=True
+                    )
+                )
             return evaluate_spline_derivatives(
                 grid, learned.playback, phase, rate, learned.playback_rows
+            )
+        warp = None if self._warp_index is None else self.known_warp(context)
+        if warp is not None and alignment.grid_is_phase:  # at the known map
+            time_s = context.get_time()
+            return evaluate_spline_derivatives(
+                grid,
+                learned.playback,
+                warp.phase(time_s),
+                warp.rate(time_s),
+                learned.playback_rows,
+                warp.rate_rate(time_s),
             )
         period_s = self.playback_period(context)
         return evaluate_spline_derivatives(

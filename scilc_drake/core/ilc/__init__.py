@@ -37,6 +37,7 @@ from scilc_drake.core.ilc.mapping import (
     trial_length,
 )
 from scilc_drake.core.ilc.pace import (
+    DEFAULT_PACE_RIDGE,
     PACE_BASES,
     PaceBasis,
     fit_pace_signals,
@@ -63,6 +64,7 @@ from scilc_drake.core.ilc.warps import (
 __all__ = [
     "check_filter_cutoff",
     "ALIGNMENTS",
+    "DEFAULT_PACE_RIDGE",
     "PACE_BASES",
     "PaceBasis",
     "fit_pace_signals",

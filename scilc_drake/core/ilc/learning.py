@@ -38,6 +38,7 @@ from scilc_drake.core.ilc.mapping import (
     trial_length,
 )
 from scilc_drake.core.ilc.pace import (
+    DEFAULT_PACE_RIDGE,
     PaceBasis,
     fit_pace_signals,
     play_pace,
@@ -162,9 +163,11 @@ class LearningState:
             origin). None when nothing needs it.
         trial_warp: the warp coefficients b_k the ``phase`` alignment estimated
             for the last trial (empty: the uniform pace).
-        pace_signals: with a pace basis (:mod:`scilc_drake.core.ilc.pace`):
-            theta, (K, N, dim), the next trial's K signals (``next_signal`` is
-            theta_0, what it plays at the nominal pace); None without one.
+        pace_history: with a pace basis (:mod:`scilc_drake.core.ilc.pace`):
+            the thetas of the window, (m+1, K, N, dim): [0] the next trial's K
+            signals (``next_signal`` is theta_0, what it plays at the nominal
+            pace), [j] those of the trial j trials before it (as
+            ``signal_history``); None without a basis.
         pace_design: with a pace basis: phi of each trial of the window at
             each grid point, (m+1, N, K), [j] the trial j trials before the
             next one (as ``term_history``); the trials before the first are
@@ -176,13 +179,18 @@ class LearningState:
     iteration: int = 0
     phase_template: np.ndarray | None = None
     trial_warp: tuple[float, ...] = ()
-    pace_signals: np.ndarray | None = None
+    pace_history: np.ndarray | None = None
     pace_design: np.ndarray | None = None
 
     @property
     def next_signal(self) -> np.ndarray:
         """The grid signal the next trial plays, (N, dim)."""
         return self.signal_history[0]
+
+    @property
+    def pace_signals(self) -> np.ndarray | None:
+        """theta, the next trial's K signals (K, N, dim); None without a basis."""
+        return None if self.pace_history is None else self.pace_history[0]
 
 
 @runtime_checkable
@@ -215,13 +223,14 @@ class Playback:
     alignment); :meth:`PeriodVaryingILC.update` averages what was played.
 
     Attributes:
-        period_s: the period it was played at, when the robot did not know T_i
-            (a prediction); None: T_i.
+        period_s: the timing it was played at, when not the trial's own: a
+            period (a prediction of T_i) or the phase map the robot knew (a
+            TimeWarp); None: T_i.
         signal: what it played, at the trial's sample times (the online phase
             estimate plays the signal at its own phase); None: not sampled.
     """
 
-    period_s: float | None = None
+    period_s: TrialTiming | None = None
     signal: np.ndarray | None = None
 
 
@@ -245,7 +254,8 @@ class PeriodVaryingILC:
             law's window by :func:`~scilc_drake.core.ilc.pace.fit_pace_signals`
             and played as sum_k phi_k theta_k at the trial's rate; None (the
             default, and ``none``) is today's single signal, bit for bit.
-        pace_ridge: the fit's ridge on the non-constant terms (>= 0).
+        pace_ridge: the fit's ridge on the non-constant terms (>= 0, in
+            units of rate^2; default 1e-3).
     """
 
     grid: LearningGrid
@@ -253,7 +263,7 @@ class PeriodVaryingILC:
     law: Law
     q_filter_cutoff: float | None = None
     pace: PaceBasis | None = None
-    pace_ridge: float = 0.0
+    pace_ridge: float = DEFAULT_PACE_RIDGE
 
     @property
     def uses_pace(self) -> bool:
@@ -303,10 +313,11 @@ class PeriodVaryingILC:
                     f"the phase template has {phase_template.shape[0]} samples, "
                     f"the grid {self.grid.num_points}"
                 )
-        pace_signals = pace_design = None
+        pace_history = pace_design = None
         if self.uses_pace:  # theta_0 = u_1, no slope; the window at the nominal pace
             pace_signals = np.zeros((self.pace.size, *initial.shape))
             pace_signals[0] = initial
+            pace_history = np.repeat(pace_signals[None], depth, axis=0)
             nominal = self.trial_pace_design(self.grid.desired_period_s)
             pace_design = np.repeat(nominal[None], depth, axis=0)
         return LearningState(
@@ -314,7 +325,7 @@ class PeriodVaryingILC:
             term_history=np.zeros((depth, *initial.shape)),
             iteration=0,
             phase_template=phase_template,
-            pace_signals=pace_signals,
+            pace_history=pace_history,
             pace_design=pace_design,
         )
 
@@ -331,7 +342,12 @@ class PeriodVaryingILC:
         Without a phase signal the timing is T_i. With one, the first trial
         gives the template (at its uniform pace) if there is none yet; the
         ``phase`` alignment then estimates the phase map the trial followed.
+        A ``period_s`` that is a phase map (a TimeWarp the robot knew: period
+        knowledge ``oracle-phase``) is the timing, estimated by no one.
         """
+        if _nonuniform(period_s) is not None:
+            return state, period_s
+        period_s = trial_length(period_s)
         if phase_signal is None:
             if self.needs_phase_signal:
                 raise ValueError(
@@ -380,7 +396,9 @@ class PeriodVaryingILC:
             state: the state before trial i was learned from.
             trial_time_s: trial i's sample times on [0, Ti], increasing.
             trial_signal: the learning signal at those times, (n,) or (n, dim).
-            period_s: Ti.
+            period_s: Ti, or the phase map the trial followed when it is known
+                (a TimeWarp: it aligns the trial, and a pace basis learns
+                with its rate).
             phase_signal: the trial's phase signal at ``trial_time_s`` (see
                 :mod:`scilc_drake.core.ilc.phase`): needed by the ``phase`` method,
                 and gives the template when the state has none.
@@ -413,13 +431,18 @@ class PeriodVaryingILC:
             )
         term_history = np.concatenate([term[None], state.term_history[:-1]])
         rates = np.asarray(self.law.learning_rates)
-        pace_signals = pace_design = None
-        if self.uses_pace:  # the window's corrected signals fitted on the basis
+        pace_history = pace_design = None
+        if self.uses_pace:  # the window's innovations fitted on the basis
             pace_design = np.concatenate(
                 [self.trial_pace_design(timing)[None], state.pace_design[:-1]]
             )
             pace_signals = fit_pace_signals(
-                state.signal_history, term_history, rates, pace_design, self.pace_ridge
+                state.signal_history,
+                term_history,
+                rates,
+                pace_design,
+                self.pace_ridge,
+                state.pace_history,
             )
             if self.q_filter_cutoff is not None:  # Q on every signal (it is linear)
                 pace_signals = np.stack(
@@ -431,6 +454,7 @@ class PeriodVaryingILC:
                     ]
                 )
             next_signal = pace_signals[0]
+            pace_history = np.concatenate([pace_signals[None], state.pace_history[:-1]])
         else:
             next_signal = iteration_average(state.signal_history) + np.tensordot(
                 rates, term_history, axes=1
@@ -445,7 +469,7 @@ class PeriodVaryingILC:
             signal_history=signal_history,
             term_history=term_history,
             iteration=state.iteration + 1,
-            pace_signals=pace_signals,
+            pace_history=pace_history,
             pace_design=pace_design,
         )
 
@@ -477,25 +501,32 @@ class PeriodVaryingILC:
             on_grid = np.array(on_grid, dtype=float).reshape(meant.shape)
             on_grid[~valid] = meant[~valid]
             return on_grid
-        played_period_s = (
+        played_timing = (
             period_s if played is None or played.period_s is None else played.period_s
         )
-        if played_period_s != period_s or _nonuniform(timing) is not None:
-            return self.as_played(meant, timing, played_period_s)
+        if played_timing != timing:  # a prediction, or not at the map it followed
+            return self.as_played(meant, timing, played_timing)
         return meant
 
     def as_played(
-        self, grid_signal: np.ndarray, period_s: TrialTiming, played_period_s: float
+        self,
+        grid_signal: np.ndarray,
+        period_s: TrialTiming,
+        played_period_s: TrialTiming,
     ) -> np.ndarray:
-        """A grid signal played at ``played_period_s`` in a trial of Ti, on the grid
-        as the alignment maps that trial (where the trial has no data, unchanged).
+        """A grid signal played at ``played_period_s`` (a period or a phase
+        map) in a trial of ``period_s``, on the grid as the alignment maps that
+        trial (where the trial has no data, unchanged).
 
         ``period_s`` is the trial's timing: T_i, or the phase map it followed.
         """
         grid, alignment = self.grid, self.alignment
-        if _nonuniform(period_s) is None and alignment.grid_rate(
-            grid, period_s
-        ) == alignment.grid_rate(grid, played_period_s):
+        if (
+            _nonuniform(period_s) is None
+            and _nonuniform(played_period_s) is None
+            and alignment.grid_rate(grid, period_s)
+            == alignment.grid_rate(grid, played_period_s)
+        ):
             return np.asarray(grid_signal)  # the mapping ignores the period (zero-fill)
         times = np.linspace(0.0, trial_length(period_s), grid.num_points)
         played = alignment.from_grid(grid, grid_signal, times, played_period_s)

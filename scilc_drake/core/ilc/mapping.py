@@ -339,13 +339,15 @@ def evaluate_spline_derivatives(
     coordinate: float,
     rate: float = 1.0,
     rows: list | None = None,
+    rate_rate: float = 0.0,
 ) -> np.ndarray:
     """(3, dim): the spline's value and first two time derivatives at one point.
 
-    With sigma = ``coordinate`` and d sigma / dt = ``rate`` (the chain rule), the
-    rows are y, rate dy/dsigma, rate^2 d2y/dsigma2. Outside [0, Td] the value is
-    held and the derivatives are zero. Scalar, for the per-step path of a
-    simulation; ``rows`` (from :func:`spline_rows`) saves a slice per call.
+    With sigma = ``coordinate``, d sigma / dt = ``rate`` and d2 sigma / dt2 =
+    ``rate_rate`` (the chain rule), the rows are y, rate dy/dsigma, rate^2
+    d2y/dsigma2 + rate_rate dy/dsigma. Outside [0, Td] the value is held and
+    the derivatives are zero. Scalar, for the per-step path of a simulation;
+    ``rows`` (from :func:`spline_rows`) saves a slice per call.
     """
     if coordinate > grid.desired_period_s or coordinate < 0.0:
         held = _spline_values(grid, coefficients, np.array([coordinate]))[0]
@@ -358,6 +360,21 @@ def evaluate_spline_derivatives(
     columns = rows[index] if rows is not None else coefficients[:, index].T.tolist()
     # Horner on the interval's coefficients, column by column, in plain floats
     # (called at every integrator stage: NumPy calls on (4, dim) cost more).
+    if rate_rate:  # a phase map's acceleration (a known warp)
+        return np.array(
+            [
+                [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in columns],
+                [
+                    rate * ((3.0 * c3 * d + 2.0 * c2) * d + c1)
+                    for c3, c2, c1, c0 in columns
+                ],
+                [
+                    rate2 * (6.0 * c3 * d + 2.0 * c2)
+                    + rate_rate * ((3.0 * c3 * d + 2.0 * c2) * d + c1)
+                    for c3, c2, c1, c0 in columns
+                ],
+            ]
+        )
     return np.array(
         [
             [((c3 * d + c2) * d + c1) * d + c0 for c3, c2, c1, c0 in columns],

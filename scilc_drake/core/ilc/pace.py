@@ -14,22 +14,41 @@ signals theta_k(s) and a basis phi(r, dr/dt) with phi_0 = 1:
 
 The estimator (what Phi of eq. 22 becomes). Today's law is
 
-    u_{i+1} = (1/(m+1)) sum_j u_{i-j} + sum_j beta_j L_{i-j}
-            = mean_j v_j,   v_j = u_{i-j} + (m+1) beta_j L_{i-j}           (22-23)
+    u_{i+1} = (1/(m+1)) sum_j u_{i-j} + sum_j beta_j L_{i-j}          (22-23)
 
-the mean of the window's *corrected signals* v_j. With a basis, per grid point
-s, theta(s) is the ridge regression of v_j(s) on phi_j(s) over the window,
-the ridge on the non-constant terms only:
+an average of the window's signals plus its learning terms. With a basis,
+each trial j of the window (j = 0..m) played with the signals theta_j at its
+pace phi_j, and says how the signal at *its* pace should move: its
+innovation
 
-    theta = argmin  sum_j (v_j - phi_j^T theta)^2 + lambda |theta_{1..K-1}|^2
+    d_j = (u_j - phi_j^T theta_j) + (m+1) beta_j L_j,
 
-Solved centred: theta' = (Pc^T Pc + lambda I)^-1 Pc^T vc for the non-constant
-terms (Pc, vc: phi and v minus their window means), theta_0 = mean(v) -
-mean(phi')^T theta'. When every trial of the window had the nominal pace
-(phi' = 0 for all: Table I's long runs of T_i = Td) theta' is 0 and theta_0 is
-the window's mean computed as :func:`iteration_average` computes it: today's
-eq. (22)-(23) to the last bit. The ridge also keeps theta' bounded when the
-window's paces barely differ.
+the learning term plus whatever the trial played other than phi_j^T theta_j
+(a predicted period, the online phase estimate: u_j is what was played, as
+Phi averages it today). The update averages the window's thetas, as Phi
+averages its signals, and adds the ridge regression of the innovations on
+the basis, per grid point s, the ridge on the non-constant terms only:
+
+    theta_{i+1} = (1/(m+1)) sum_j theta_j + delta,
+    delta = argmin sum_j (d_j - phi_j^T delta)^2 + lambda |delta_{1..K-1}|^2.
+
+Solved centred: delta' = (Pc^T Pc + lambda I)^-1 Pc^T dc for the non-constant
+terms (Pc, dc: phi and d minus their window means), delta_0 = mean(d) -
+mean(phi')^T delta'. Why the innovations and not the signals themselves: the
+window's thetas differ (they are learning), and a regression of the signals
+u_j on the paces reads those differences as the pace's effect, amplified by
+1 / (the paces' spread) where the paces barely differ; under a warp inside
+the trial the rate crosses the nominal one somewhere, and that point's slope
+blew up (measured: Simulation I, warp 0.3, oracle phase: a tail of 0.55 of
+iteration 1 against 0.005 with the innovations). The ridge (lambda, in
+units of rate^2; default 1e-3, a rate spread of ~0.03 over the window)
+keeps delta' small where the window's paces do not determine it: the first
+trials, whose window still holds the m copies of u_1 at the nominal pace.
+
+When every trial of the window had the nominal pace (phi' = 0 for all:
+Table I's long runs of T_i = Td) delta' = 0, the slopes keep their window
+mean, and theta_0 is computed as :func:`iteration_average` and eq. (23)
+compute it: today's law to the last bit.
 
 Pure NumPy (no Drake): this module fits and plays;
 :class:`~scilc_drake.core.ilc.learning.PeriodVaryingILC` (``pace=``) learns
@@ -47,6 +66,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from scilc_drake.core.ilc.mapping import LearningGrid, _nonuniform, trial_length
+
+# lambda of the fit (rate^2): a spread of the window's rates of ~0.03 (sqrt)
+# determines a slope; below it the ridge holds the slopes (see the module)
+DEFAULT_PACE_RIDGE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -112,29 +135,34 @@ def fit_pace_signals(
     learning_rates,
     design: np.ndarray,
     ridge: float,
+    theta_history: np.ndarray,
 ) -> np.ndarray:
-    """theta per grid point: the ridge regression of the window's corrected
-    signals v_j = u_{i-j} + (m+1) beta_j L_{i-j} on the basis (see the module).
-    The window is the law's memory, m + 1 trials.
+    """The next thetas: the window's mean theta plus the ridge regression of its
+    innovations d_j = u_j - phi_j^T theta_j + (m+1) beta_j L_j on the basis (see
+    the module). The window is the law's memory, m + 1 trials.
 
     Args:
-        signal_history: u_{i-j} on the grid, (m+1, N, dim) (what Phi averages).
-        term_history: L_{i-j}, (m+1, N, dim).
+        signal_history: u_j on the grid, what each trial of the window played
+            (m+1, N, dim) (what Phi averages).
+        term_history: L_j, (m+1, N, dim).
         learning_rates: beta_0 .. beta_m.
         design: phi of each of those trials at each grid point, (m+1, N, K),
             phi_0 = 1 (:meth:`PaceBasis.design` of the rate each trial had).
         ridge: lambda >= 0 on the non-constant terms (0: plain least squares;
             a point where the window's paces do not determine the slopes then
-            gets none, theta' = 0).
+            keeps their window mean).
+        theta_history: theta_j, the signals each trial of the window played
+            with, (m+1, K, N, dim).
     Returns:
         theta, (K, N, dim). When every trial had the nominal pace, theta_0 is
         today's next signal to the last bit, Phi{u} + sum_j beta_j L_j
         (eq. 22-23, as :meth:`PeriodVaryingILC.update` computes it), and the
-        other thetas are 0.
+        other thetas their window mean.
     """
     signals = np.asarray(signal_history, dtype=float)
     terms = np.asarray(term_history, dtype=float)
     design = np.asarray(design, dtype=float)
+    thetas = np.asarray(theta_history, dtype=float)
     rates = np.asarray(learning_rates, dtype=float)
     if signals.ndim != 3 or terms.shape != signals.shape or design.ndim != 3:
         raise ValueError(
@@ -146,32 +174,38 @@ def fit_pace_signals(
             f"design {design.shape} and {rates.size} learning rates do not match "
             f"the histories {signals.shape}"
         )
+    size = design.shape[2]
+    if thetas.shape != (window, size, points, dim):
+        raise ValueError(
+            f"theta history has shape {thetas.shape}, needs (m+1, K, N, dim) = "
+            f"{(window, size, points, dim)}"
+        )
     if not (np.isfinite(ridge) and ridge >= 0):
         raise ValueError(f"the ridge must be finite and >= 0, got {ridge}")
     if not np.all(design[..., 0] == 1.0):
         raise ValueError("the basis' first term must be the constant 1")
-    size = design.shape[2]
-    theta = np.zeros((size, points, dim))
+    theta = thetas.mean(axis=0)  # Phi on the thetas (eq. 22)
     others = design[..., 1:]  # (W, N, K-1)
     if size == 1 or not others.any():  # every trial at the nominal pace
         # eq. (22)-(23) exactly as the core's update computes it
         # (iteration_average's mean: learning.py imports this module)
         theta[0] = signals.mean(axis=0) + np.tensordot(rates, terms, axes=1)
         return theta
-    corrected = signals + (window * rates)[:, None, None] * terms  # v_j
-    mean_v = corrected.mean(axis=0)  # (N, dim)
+    modelled = np.einsum("wnk,wknd->wnd", design, thetas)  # phi_j^T theta_j
+    innovations = signals - modelled + (window * rates)[:, None, None] * terms
+    mean_d = innovations.mean(axis=0)  # (N, dim)
     mean_p = others.mean(axis=0)  # (N, K-1)
     pc = others - mean_p  # (W, N, K-1)
-    vc = corrected - mean_v  # (W, N, dim)
-    # per grid point: (Pc^T Pc + lambda I) theta' = Pc^T vc
+    dc = innovations - mean_d  # (W, N, dim)
+    # per grid point: (Pc^T Pc + lambda I) delta' = Pc^T dc
     normal = np.einsum("wnk,wnl->nkl", pc, pc) + ridge * np.eye(size - 1)
-    right = np.einsum("wnk,wnd->nkd", pc, vc)
+    right = np.einsum("wnk,wnd->nkd", pc, dc)
     solvable = np.linalg.matrix_rank(normal) == size - 1  # (N,)
     slopes = np.zeros((points, size - 1, dim))
     if solvable.any():
         slopes[solvable] = np.linalg.solve(normal[solvable], right[solvable])
-    theta[1:] = slopes.transpose(1, 0, 2)
-    theta[0] = mean_v - np.einsum("nk,nkd->nd", mean_p, slopes)
+    theta[1:] += slopes.transpose(1, 0, 2)
+    theta[0] += mean_d - np.einsum("nk,nkd->nd", mean_p, slopes)
     return theta
 
 
@@ -194,7 +228,7 @@ def trial_rates(grid: LearningGrid, alignment, timing) -> tuple[np.ndarray, np.n
     """The task's phase rate r = ds/dt and dr/dt at each grid point for a trial
     of ``timing`` (T_i: r = Td / T_i everywhere, dr/dt = 0; a TimeWarp: the
     warp's rate at the time the grid point stands for, s_i^-1(s) on an s-grid
-    or t itself on zero-fill's time grid, and dr/dt = r dr/ds there)."""
+    or t itself on zero-fill's time grid, and its dr/dt there)."""
     warp = _nonuniform(timing)
     points = grid.points
     if warp is None:
@@ -202,8 +236,5 @@ def trial_rates(grid: LearningGrid, alignment, timing) -> tuple[np.ndarray, np.n
         return rate, np.zeros(points.shape)
     times = warp.time_of(points) if alignment.grid_is_phase else points
     rate = np.asarray(warp.rate(times), dtype=float).reshape(points.shape)
-    if alignment.grid_is_phase:  # dr/dt = (dr/ds) (ds/dt)
-        rate_rate = np.gradient(rate, grid.step_s) * rate
-    else:  # the grid is t
-        rate_rate = np.gradient(rate, grid.step_s)
+    rate_rate = np.asarray(warp.rate_rate(times), dtype=float).reshape(points.shape)
     return rate, rate_rate

@@ -90,6 +90,26 @@ class TimeWarp:
         )
         return (Td / Ti) * np.where(inside, shape, 1.0)
 
+    def rate_rate(self, time_s):
+        """d2s/dt2 at trial time(s) ``time_s`` (0 past the ends, where the pace
+        is the average one): (Td / Ti^2) sum_k -b_k k pi sin(k pi t / Ti)."""
+        Td, Ti = self.desired_period_s, self.period_s
+        if isinstance(time_s, float):
+            x = time_s / Ti
+            if not 0.0 <= x <= 1.0:
+                return 0.0
+            return (Td / (Ti * Ti)) * sum(
+                -b * k * math.pi * math.sin(k * math.pi * x)
+                for k, b in enumerate(self.coefficients, start=1)
+            )
+        x = np.asarray(time_s, dtype=float) / Ti
+        inside = (x >= 0.0) & (x <= 1.0)
+        shape = sum(
+            -b * k * np.pi * np.sin(k * np.pi * x)
+            for k, b in enumerate(self.coefficients, start=1)
+        )
+        return (Td / (Ti * Ti)) * np.where(inside, shape, 0.0)
+
     def time_of(self, phase):
         """The trial time(s) at which the phase is ``phase`` (the inverse of
         :meth:`phase`; on [0, Td] the warp is strictly increasing).
