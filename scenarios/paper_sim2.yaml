@@ -36,7 +36,9 @@ ilc:
   # over the last m + 1 trials (scilc_drake.core.ilc.pace)
   pace_basis: none
   # the fit's ridge on the non-constant terms (>= 0, in units of rate^2:
-  # slopes need a spread of the window's rates of about its square root)
+  # slopes need a spread of the window's rates of about its square root;
+  # rate2's four terms from five trials wanted 0.1 in the second-order
+  # example)
   pace_ridge: 0.001
 # Td, the trials' periods (the paper's Table I) and how a trial varies
 periods:

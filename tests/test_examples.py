@@ -14,6 +14,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RUNS = {
     "core_on_logged_data.py": ([], "trial 25: T = "),
     "own_system.py": (["--iterations", "2"], "| stretch |"),
+    "second_order_pace.py": (["--iterations", "2", "--seeds", "1"], "| rate2 | 0 |"),
     "sim1_seed_table.py": (
         ["--iterations", "2", "--seeds", "0"],
         "| zero-fill | speed | 0 |",

@@ -347,6 +347,30 @@ def test_simulation_i_with_the_rate_basis_learns_every_pace():
     assert paced["pace_basis"] == "rate" and "pace_basis" not in plain
 
 
+def test_a_second_order_plant_converges_with_rate2_and_not_with_none():
+    # examples/second_order_pace.py: a mass-spring-damper under warps and a
+    # period spread needs the r^2 and dr/dt terms (measured, seeds 0-4, 60
+    # iterations: none 0.107-0.148, rate 0.034-0.057, rate2 0.005-0.023)
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "examples" / "second_order_pace.py"
+    spec = importlib.util.spec_from_file_location("second_order_pace", path)
+    from scilc_drake.core.ilc import LAWS
+
+    example = importlib.util.module_from_spec(spec)
+    tails = {}
+    try:
+        spec.loader.exec_module(example)  # registers its law in LAWS
+        for basis in example.BASES:
+            errors = np.array(example.run(basis, 60, seed=2))
+            tails[basis] = np.median(errors[-10:]) / errors[0]
+    finally:  # the registry as the other tests know it
+        LAWS.pop("linear-model-inverse", None)
+    assert tails["none"] > 0.08
+    assert tails["rate2"] < 0.02 and tails["rate2"] < 0.5 * tails["rate"]
+
+
 def test_what_a_pace_basis_cannot_combine_with_is_refused():
     from scilc_drake.experiments.scenarios import (
         ScenarioError,
@@ -395,13 +419,18 @@ def _true_rate_on_grid(scenario, iteration, period_s):
 
 @pytest.mark.parametrize(
     "knowledge, method, tolerance",
-    [("oracle-phase", "stretch", 1e-12), ("oracle", "phase", 0.05)],
+    [
+        ("oracle-phase", "stretch", 1e-12),
+        ("oracle", "phase", 0.05),
+        ("online", "phase", 0.05),
+    ],
 )
 def test_the_rate_fed_to_the_basis_is_the_one_the_trial_had(
     tmp_path, knowledge, method, tolerance
 ):
     # oracle-phase: the human's own warp, exactly; the phase method: the map
-    # it fitted to the trial (the warp, within its fit: measured 0.003-0.03)
+    # it fitted to the trial (the warp, within its fit: measured 0.003-0.03),
+    # also when the trial was played at the online estimate
     _, design, periods, scenario = _warped_sim1(
         tmp_path, 2, period_knowledge=knowledge, method=method
     )

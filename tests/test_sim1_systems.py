@@ -139,11 +139,12 @@ def test_a_known_phase_map_is_played_and_learned_with(trajectory_playback):
     else:
         for time_s, s_t, r_t in zip(times, s, r, strict=True):
             context.SetTime(time_s)
-            expected = [
-                s_t**2,
-                2 * s_t * r_t,
-                2 * r_t**2 + 2 * s_t * warp.rate_rate(time_s),
-            ]
+            # dr/dt of s = Td g(t / Ti), g' = 1 + sum b_k cos(k pi x), by hand
+            x = time_s / 8.0
+            rate_rate = (10.0 / 64.0) * (
+                -0.2 * np.pi * np.sin(np.pi * x) + 0.2 * np.pi * np.sin(2 * np.pi * x)
+            )
+            expected = [s_t**2, 2 * s_t * r_t, 2 * r_t**2 + 2 * s_t * rate_rate]
             np.testing.assert_allclose(
                 learner.GetOutputPort("signal_with_derivatives").Eval(context),
                 expected,

@@ -44,6 +44,15 @@ def test_warps_are_strictly_increasing_from_0_to_td(size, seed):
         assert warp.phase(float(0.3 * period)) == pytest.approx(
             float(warp.phase(np.array([0.3 * period]))[0])
         )
+        # d2s/dt2 is the rate's derivative (central differences), both paths
+        inner = t[1:-1]
+        differences = (rate[2:] - rate[:-2]) / (t[2:] - t[:-2])
+        np.testing.assert_allclose(warp.rate_rate(inner), differences, atol=1e-5)
+        for time_s in (0.0, 0.37 * period, float(period)):
+            assert warp.rate_rate(float(time_s)) == pytest.approx(
+                float(warp.rate_rate(np.array([time_s]))[0]), abs=1e-15
+            )
+        assert warp.rate_rate(1.5 * period) == 0.0  # past the end: uniform
 
 
 def test_the_same_seed_draws_the_same_warps():

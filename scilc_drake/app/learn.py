@@ -7,8 +7,9 @@ state of PeriodVaryingILC (scilc_drake.core.ilc) on disk:
     DIR/settings.yaml      what was given to `init` (format_version, Td, beta, ...)
     DIR/states/000.npz     the state before the first trial; NNN.npz after trial
                            NNN (three digits or more: 1000.npz follows 999.npz;
-                           signal and learning-term histories, and the summary
-                           records so far): the highest is the current
+                           signal and learning-term histories, with a pace
+                           basis the window's thetas and paces, and the
+                           summary records so far): the highest is the current
     DIR/summary.json       the same schema as `scilc sim1`'s (a view of it)
     DIR/.lock              held by the verb that writes the folder
 

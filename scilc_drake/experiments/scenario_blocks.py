@@ -118,7 +118,9 @@ class IlcSpec:
     # over the last m + 1 trials (scilc_drake.core.ilc.pace)
     pace_basis: str = "none"
     # the fit's ridge on the non-constant terms (>= 0, in units of rate^2:
-    # slopes need a spread of the window's rates of about its square root)
+    # slopes need a spread of the window's rates of about its square root;
+    # rate2's four terms from five trials wanted 0.1 in the second-order
+    # example)
     pace_ridge: float = DEFAULT_PACE_RIDGE
 
     def validate(self) -> None:

@@ -73,6 +73,7 @@ class _Learned:
     # a pace basis played at the online phase estimate: each theta_k's spline
     # (coefficients, rows), weighed by the basis at the estimate's rate
     pace_playback: tuple = ()
+    pace_rates: tuple = (1.0, 1.0)  # the rates the window learned from (min, max)
 
     def __copy__(self) -> _Learned:
         return self
@@ -163,7 +164,11 @@ class IterativeLearner(LeafSystem):
     dsigma/dt] from a :class:`~scilc_drake.systems.phase_estimator.PhaseEstimator`):
     when connected, an s-grid signal is played at the estimated phase instead
     of at Td t / T (period knowledge ``online``; zero-fill's grid is time and
-    it plays by time), and what was played is what Phi averages.
+    it plays by time), and what was played is what Phi averages. A pace
+    basis is then played at the estimate's rate dsigma/dt, kept within the
+    rates its window learned from (the played rate jumps where it catches up
+    with an update; measured, Simulation I, warp 0.6: unclipped, 9 of 10
+    seeds diverged).
 
     **Trajectory playback** (``trajectory_playback=True``, the per-step path in
     C++): the learner then takes no part in a trial's steps. At each trial's
@@ -280,6 +285,7 @@ class IterativeLearner(LeafSystem):
         self._phase_port = (
             self.DeclareVectorInputPort(name="phase", size=2) if online_phase else None
         )
+
         period_ticket = {
             self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
         }
@@ -294,6 +300,7 @@ class IterativeLearner(LeafSystem):
         }
         if self._plays_phase:
             playback_tickets.add(self._phase_port.ticket())
+
         # Each port computes its value itself (Drake caches it per time): no
         # cache entry and relay ports, which cost a Python call each per stage.
         self.DeclareVectorOutputPort(
@@ -374,15 +381,18 @@ class IterativeLearner(LeafSystem):
         table = _read_only(self._playback_table(signal))
         # the nested lists serve the per-step path only (a third of the update)
         rows = None if self._trajectory_playback else spline_rows(table)
-        pace_playback = ()
+        pace_playback, pace_rates = (), (1.0, 1.0)
         if self._plays_phase and self._ilc.uses_pace:  # the rate is known per step
             tables = [_read_only(self._playback_table(t)) for t in state.pace_signals]
             pace_playback = tuple((t, spline_rows(t)) for t in tables)
+            learned_rates = state.pace_design[..., 1] + 1.0  # r - 1 -> r
+            pace_rates = (float(learned_rates.min()), float(learned_rates.max()))
         return _Learned(
             _first_state(state) if first else _frozen(state),
             table,
             rows,
             pace_playback,
+            pace_rates,
         )
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
@@ -396,7 +406,11 @@ class IterativeLearner(LeafSystem):
         if self._plays_phase:
             samples = self._trial_log(context)
             phases = np.interp(time_s, samples.times, samples.phases)
-            rates = np.interp(time_s, samples.times, samples.phase_rates)
+            rates = (
+                np.interp(time_s, samples.times, samples.phase_rates)
+                if len(samples.phase_rates)
+                else None  # no basis: the phase alone
+            )
             return self._played_at_phase(context, phases, rates)
         # the playback spline's own coefficients: the values signal_at gives
         # (the same spline of the same grid signal), without fitting it again
@@ -407,6 +421,15 @@ class IterativeLearner(LeafSystem):
         )
         return spline_values(grid, learned.playback, coordinates)
 
+    @staticmethod
+    def _online_rate(played_rate: float, learned: _Learned) -> float:
+        """The rate a pace basis is played at with the online phase: the
+        played phase's own rate, kept within the rates the window learned
+        from (no extrapolation of the fit: the played rate jumps where it
+        catches up with an update of the estimate)."""
+        low, high = learned.pace_rates
+        return min(high, max(low, played_rate))
+
     def _played_at_phase(self, context: Context, phases, rates) -> np.ndarray:
         """The signal played at the online phase estimates ``phases`` (n,),
         with a pace basis at the estimate's ``rates``: sum_k phi_k(r) theta_k
@@ -415,7 +438,10 @@ class IterativeLearner(LeafSystem):
         grid = self._ilc.grid
         if not self._ilc.uses_pace:
             return play_at(grid, state.next_signal, phases)
-        design = self._ilc.pace.design(np.asarray(rates), 0.0, 1.0)  # (n, K)
+        learned = context.get_abstract_state(self._learned_index).get_value()
+        low, high = learned.pace_rates
+        rates = np.clip(np.asarray(rates, dtype=float), low, high)
+        design = self._ilc.pace.design(rates, 0.0, 1.0)  # (n, K)
         return sum(
             design[:, [k]] * play_at(grid, theta, phases).reshape(len(phases), -1)
             for k, theta in enumerate(state.pace_signals)
@@ -601,9 +627,9 @@ class IterativeLearner(LeafSystem):
         if self._phase_signal_port is not None:
             samples.phase_signal.append(self._phase_signal_port.Eval(context).tolist())
         if self._plays_phase:
-            phase, rate = self._phase_port.Eval(context)
-            samples.phases.append(float(phase))
-            samples.phase_rates.append(float(rate))
+            samples.phases.append(float(self._phase_port.Eval(context)[0]))
+            if self._ilc.uses_pace:
+                samples.phase_rates.append(float(self._phase_port.Eval(context)[1]))
 
     def _learn_from_trial(self, context: Context, state: State):
         end_time = context.get_time()
@@ -659,7 +685,9 @@ class IterativeLearner(LeafSystem):
         if self._plays_phase:  # at the online estimate of the phase
             phase, rate = self._phase_port.Eval(context)
             if learned.pace_playback:  # the basis at the estimate's rate
-                weights = self._ilc.pace.design(np.array([rate]), 0.0, 1.0)[0]
+                weights = self._ilc.pace.design(
+                    np.array([self._online_rate(rate, learned)]), 0.0, 1.0
+                )[0]
                 return sum(
                     weight * evaluate_spline_derivatives(grid, table, phase, rate, rows)
                     for weight, (table, rows) in zip(
