@@ -22,8 +22,9 @@ converges in the lambda-norm only: on this lightly damped plant its error
 grew from iteration 1 (5.4 times in 15 trials at a constant period). So this
 example brings a model-based law of its own, registered in the core's LAWS
 (one class, one entry): the inverse of the plant's *linear* model along the
-trial, L = M r^2 e'' + D r e' + K e (the cubic spring left out: the model's
-error), an estimate of u* - u; eq. (23) then moves u by beta_j of it (bound
+trial, L = M r^2 e'' + D r e' + K e (the cubic spring and the M (dr/dt) e'
+term left out: the model's error, and a law sees r alone), an estimate of
+u* - u; eq. (23) then moves u by beta_j of it (bound
 (24) with C B = 1). Issue 22 brings model-based laws to the core.
 
     python examples/second_order_pace.py [--iterations 60] [--seeds 3]
@@ -131,6 +132,8 @@ def main():
     parser.add_argument("--iterations", type=int, default=60)
     parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
+    if args.iterations < 1 or args.seeds < 1:
+        parser.error("--iterations and --seeds must be at least 1")
     print(
         "| pace_basis | seed | max_error, iteration 1 (m) | <= 5 % from | median of "
         "the last 10 / iteration 1 |"

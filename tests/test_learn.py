@@ -146,6 +146,8 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
         np.testing.assert_array_equal(data["signal_history"], state.signal_history)
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["pace_basis"] == "rate"
+    assert learn(["show", str(folder)]) == 0
+    assert "pace basis rate (ridge 0.002)" in capsys.readouterr().out
     # a state without its thetas is damaged, named, and nothing is written
     last = sorted((folder / "states").glob("*.npz"))[-1]
     with np.load(last) as data:
@@ -158,6 +160,24 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
         "is damaged (pace_history is not an array of shape" in capsys.readouterr().err
     )
     assert not (tmp_path / "x.csv").exists()
+    # a damaged design is the state's fault, named (not the trial's)
+    with np.load(last) as data:
+        arrays = {k: data[k] for k in data.files}
+    np.savez(last, **{**arrays, "pace_history": state.pace_history})
+    arrays["pace_design"] = arrays["pace_design"].copy()
+    arrays["pace_design"][0, 0, 0] = 3.0
+    np.savez(last, **{**arrays, "pace_history": state.pace_history})
+    capsys.readouterr()
+    assert learn(["add", str(folder), str(tmp_path / "trial_0.csv"), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "is damaged (pace_design's first term is not the constant 1)" in err
+    # settings edited to a basis that is not a name: one line, exit 2
+    settings = folder / "settings.yaml"
+    settings.write_text(
+        settings.read_text().replace("pace_basis: rate", "pace_basis: [rate]")
+    )
+    assert learn(["show", str(folder)]) == 2
+    assert "--pace-basis must be one of" in capsys.readouterr().err
     # a ridge without a basis is refused (an ignored option)
     assert learn(["init", str(tmp_path / "other"), "--desired-period-s", "4",
                   "--learning-rates", "0.3", "--pace-ridge", "0.1"]) == 2  # fmt: skip

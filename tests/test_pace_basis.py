@@ -197,6 +197,57 @@ def test_the_ridge_pulls_the_slopes_to_their_mean_and_a_point_without_spread_kee
     assert np.abs(partial[1, 100:] - 0.25).max() > 0.1
 
 
+def test_the_first_trials_learn_as_todays_law_and_slopes_start_once_k_have_run():
+    # the window's copies of u_1 before the first trial carry no pace: after
+    # one trial (pace r = 1.2, L = 1) the next signal is u_1 + beta_0 L at
+    # every pace (eq. 23), not a slope L / (r - 1) that the next trial at
+    # another pace plays the wrong way
+    rates = np.array([0.2, 0.18, 0.16, 0.14, 0.12])
+    basis = pace_basis("rate")
+    thetas = np.zeros((5, 2, GRID.num_points, 1))
+    design = _design(basis, [1.2, 1.0, 1.0, 1.0, 1.0])
+    played = np.zeros((5, GRID.num_points, 1))
+    terms = np.zeros_like(played)
+    terms[0] = 1.0
+    first = _fit_pace_signals(played, terms, rates, design, 0.0, thetas, real_trials=1)
+    for pace in (0.8, 1.0, 1.2):
+        at = basis.design(np.full(S.shape, pace), 0.0, R0)
+        np.testing.assert_allclose(play_pace(first, at), 0.2, atol=1e-15)
+    # two trials: the slope from them, at their share of the window (2 / 5)
+    design = _design(basis, [1.2, 0.9, 1.0, 1.0, 1.0])
+    terms[1] = -0.5
+    second = _fit_pace_signals(played, terms, rates, design, 0.0, thetas, real_trials=2)
+    innovations = np.array([5 * 0.2 * 1.0, 5 * 0.18 * -0.5])
+    slope = (innovations[0] - innovations[1]) / (1.2 - 0.9)
+    np.testing.assert_allclose(second[1], 0.4 * slope, atol=1e-12)
+    at_first = basis.design(np.full(S.shape, 1.2), 0.0, R0)
+    np.testing.assert_allclose(play_pace(second, at_first), 0.4 * innovations[0])
+    # the same window read as five real trials (the first estimator's view)
+    # makes the first trial's correction a slope: the wrong way at r = 0.8
+    read_as_real = fit_pace_signals(played, terms * [[[1]], [[0]], [[0]], [[0]], [[0]]],
+                                    rates, _design(basis, [1.2, 1.0, 1.0, 1.0, 1.0]),
+                                    0.0, thetas)  # fmt: skip
+    at_slow = basis.design(np.full(S.shape, 0.8), 0.0, R0)
+    assert np.all(play_pace(read_as_real, at_slow) < -0.5)
+
+
+def test_a_term_without_spread_does_not_stop_the_others():
+    # rate2 under uniform paces: dr/dt is 0 in every trial, so that slope is
+    # undetermined; the r and r^2 slopes are learned (least norm), not dropped
+    stiffness, damping, mass = 3.0, 0.4, 1.5
+    paces = [0.8, 0.9, 1.0, 1.1, 1.25]
+
+    def exact(r):
+        return stiffness * Y_D + damping * r * DY_D + mass * r * r * DDY_D
+
+    history, terms, rates = _histories([exact(r) for r in paces])
+    basis = pace_basis("rate2")
+    theta = fit_pace_signals(history, terms, rates, _design(basis, paces), 0.0)
+    np.testing.assert_allclose(theta[1, :, 0], damping * DY_D, atol=1e-8)
+    np.testing.assert_allclose(theta[2, :, 0], mass * DDY_D, atol=1e-8)
+    assert not theta[3].any()
+
+
 def test_bad_inputs_are_refused():
     history, terms, rates = _histories([Y_D, Y_D])
     design = _design(pace_basis("rate"), [0.9, 1.1])
@@ -255,6 +306,18 @@ def test_with_every_trial_at_td_the_pace_ilc_is_todays_to_the_last_bit(q):
         assert not b.pace_signals[1:].any()
     # and "none" is the plain ILC itself (no basis state)
     assert _ilc(pace_basis("none")).initial_state(0.0).pace_signals is None
+
+
+def test_after_one_trial_the_basis_plays_todays_next_signal_at_every_pace():
+    plain, paced = _ilc(), _ilc(pace_basis("rate"))
+    times, values = _trial(8.0, 3)
+    a = plain.update(plain.initial_state(np.cos(S)), times, values, 8.0)
+    b = paced.update(paced.initial_state(np.cos(S)), times, values, 8.0)
+    for period in (8.0, 10.0, 12.5):
+        np.testing.assert_allclose(
+            paced.grid_signal_for(b, period), a.next_signal, rtol=0, atol=1e-14
+        )
+    assert not b.pace_signals[1].any()
 
 
 def test_the_basis_learns_from_the_rate_the_trial_had():
@@ -388,9 +451,18 @@ def test_what_a_pace_basis_cannot_combine_with_is_refused():
         with_fields(
             Sim1Settings(), method="phase", period_knowledge="oracle-phase"
         ).validate()
-    # a name that is no field is refused, not set as a new attribute
-    with pytest.raises(ScenarioError, match="unknown scenario field 'kind'"):
-        with_fields(Sim1Settings(), kind="online")
+    warped = {"variation": "warp", "warp_size": 0.3, "period_knowledge": "oracle-phase"}
+    with pytest.raises(ScenarioError, match="^step_at_knots would be ignored.*not"):
+        with_fields(Sim1Settings(), step_at_knots=True, **warped).validate()
+    with pytest.raises(ScenarioError, match="kind is 'oracle-phase' .T_i is known"):
+        with_fields(
+            Sim1Settings(), period_knowledge="oracle-phase", period_predictor="mean"
+        ).validate()
+    # a name that is no field is refused, not set as a new attribute (nor
+    # over a method or a class attribute)
+    for name in ("kind", "bound", "SIMULATION", "ilc.validate", "ilc.__class__"):
+        with pytest.raises(ScenarioError, match="unknown scenario field"):
+            with_fields(Sim1Settings(), {name: 1})
 
 
 def _warped_sim1(tmp_path, iterations, **changes):
@@ -509,6 +581,39 @@ def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsy
     assert (short / "summary.json").read_bytes() == (
         whole / "summary.json"
     ).read_bytes()
+
+
+def test_a_damaged_pace_design_is_refused_on_resume_and_nothing_is_written(
+    tmp_path, capsys
+):
+    from tests.test_cli_scenarios import run_cli
+
+    scenario = tmp_path / "paced.yaml"
+    scenario.write_text("ilc: {pace_basis: rate}\n")
+    out = tmp_path / "run"
+    assert run_cli(["sim1", "--scenario", scenario, "--quiet", "--iterations", "2",
+                    "--out", out], capsys)[0] == 0  # fmt: skip
+    path = out / "checkpoint.npz"
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    for damage, message in (
+        (lambda a: a["learner/pace_design"].__setitem__((0, 0, 0), 3.0), "first term"),
+        (
+            lambda a: a["learner/pace_history"].__setitem__((0, 1, 5, 0), np.nan),
+            "finite",
+        ),
+        (lambda a: a.pop("learner/pace_design"), "pace_design has none"),
+    ):
+        broken = {k: v.copy() for k, v in arrays.items()}
+        damage(broken)
+        np.savez(path, **broken)
+        before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+        status, _, err = run_cli(
+            ["sim1", "--resume", out, "--iterations", "4", "--quiet"], capsys
+        )
+        assert status == 2 and message in err and len(err.strip().splitlines()) == 1
+        after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+        assert after == before
 
 
 def test_simulation_iis_summary_names_the_basis_only_when_there_is_one():

@@ -66,6 +66,7 @@ from scilc_drake.core.ilc import (
     LearningState,
     PeriodVaryingILC,
     check_filter_cutoff,
+    check_pace_state,
     make_alignment,
     make_law,
     pace_basis,
@@ -271,11 +272,13 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
     if settings.get("law") not in LAWS:
         raise LearnError(f"--law must be one of {', '.join(LAWS)}")
     basis = settings.get("pace_basis", "none")
-    if basis not in PACE_BASES:
+    if not isinstance(basis, str) or basis not in PACE_BASES:
         raise LearnError(f"--pace-basis must be one of {', '.join(PACE_BASES)}")
     ridge = settings.get("pace_ridge", DEFAULT_PACE_RIDGE)
     if not _is_number(ridge) or not (np.isfinite(ridge) and ridge >= 0):
         raise LearnError(f"--pace-ridge must be a number >= 0, got {ridge!r}")
+    if basis == "none" and "pace_ridge" in settings:  # ignored: refused
+        raise LearnError("--pace-ridge is for --pace-basis rate or rate2; drop it")
     grid = LearningGrid.from_step(float(td), float(step))  # no array yet
     # a pace basis keeps K thetas per trial of the window besides the histories
     terms = PACE_BASES[basis].size
@@ -488,6 +491,8 @@ def read_state(
             ),
             pace_design=np.asarray(arrays["pace_design"], float) if terms > 1 else None,
         )
+        if terms > 1:  # what the fit needs of them (else a trial gets the blame)
+            check_pace_state(state.pace_history, state.pace_design)
         summary = json.loads(str(arrays["summary_json"]))
         assert isinstance(summary, dict) and isinstance(summary["iterations"], list)
     except Exception as error:  # ValueError, TypeError, KeyError, AssertionError
@@ -1034,6 +1039,10 @@ def show(args) -> str:
         f"channels {', '.join(settings['channels'])}",
         f"learning rates {settings['learning_rates']} (m = {settings['memory_m']})",
     ]
+    basis = settings.get("pace_basis", "none")
+    if basis != "none":
+        ridge = settings.get("pace_ridge", DEFAULT_PACE_RIDGE)
+        lines.append(f"pace basis {basis} (ridge {ridge:g})")
     for record in records[-3:]:
         lines.append(
             f"  iteration {record['iteration']}: T = {record['period']:.6g} s, "

@@ -775,19 +775,19 @@ def run_learning(
                 f"{done} iterations already run"
             )
         resume.trajectories["periods"] = periods_s
+    simulator, learner = experiment.simulator, experiment.learner
+    context = simulator.get_mutable_context()
+    own_context = getattr(experiment, "learner_context", None)
+    if checkpoint.learning_state is not None:  # checked before anything is written
+        learner.set_learning_state(
+            learner_context_of(learner, context, own_context),
+            checkpoint.learning_state,
+        )
     writer = (
         RunWriter(out, dump_scenario(scenario), force=force, resume=resume)
         if out is not None
         else None
     )
-    simulator, learner = experiment.simulator, experiment.learner
-    context = simulator.get_mutable_context()
-    own_context = getattr(experiment, "learner_context", None)
-    if checkpoint.learning_state is not None:
-        learner.set_learning_state(
-            learner_context_of(learner, context, own_context),
-            checkpoint.learning_state,
-        )
     first = len(checkpoint.summary["iterations"]) + 1
     knowledge = scenario.knowledge()
     # None: the robot knows T_i

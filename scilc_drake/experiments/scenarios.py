@@ -286,7 +286,7 @@ class CommonScenario:
             (("ilc.pace_ridge",), self.ilc.pace_basis == "none",
              "ilc.pace_basis is 'none'"),
             (("period_knowledge.predictor",), not self.knowledge().uses_predictor,
-             "period_knowledge.kind is 'oracle' (T_i is known)"),
+             f"period_knowledge.kind is {knowledge.kind!r} (T_i is known)"),
             (tuple(f"period_knowledge.online.{f.name}" for f in online_fields),
              not self.knowledge().online,
              f"period_knowledge.kind is {knowledge.kind!r}, not 'online'"),
@@ -520,7 +520,15 @@ class Sim1Settings(CommonScenario):
                 ),
                 self.step_at_knots,
                 "step_at_knots is true (fixed steps at the playback's knots)",
-            )
+            ),
+            (  # a known warp's knots are not evenly spaced in time
+                ("step_at_knots",),
+                self.knowledge().knows_phase
+                and self.periods.variation == "warp"
+                and self.periods.warp_size > 0,
+                "period_knowledge.kind is 'oracle-phase' under a warp (the "
+                "playback's knots are not evenly spaced in time)",
+            ),
         ]
 
     def fixed_step_s(self, period_s: float) -> float | None:
@@ -667,10 +675,13 @@ def set_field(scenario, name: str, value) -> None:
     parts = field_path(scenario.SIMULATION, name).split(".")
     target = scenario
     for depth, part in enumerate(parts):
-        # a name that is no field is refused, not set as a new attribute
-        if not (dataclasses.is_dataclass(target) or hasattr(target, "__fields__")) or (
-            not hasattr(target, part)
-        ):
+        # a name that is no field is refused, not set as a new attribute (nor
+        # over a method)
+        if dataclasses.is_dataclass(target):
+            names = {f.name for f in dataclasses.fields(target)}
+        else:  # Drake's SimulatorConfig
+            names = {f.name for f in getattr(target, "__fields__", ())}
+        if part not in names:
             raise ScenarioError(
                 f"unknown scenario field {name!r} ({'.'.join(parts[: depth + 1])} "
                 "does not exist)"

@@ -23,6 +23,7 @@ from scilc_drake.core.ilc import (
     PeriodVaryingILC,
     Playback,
     TimeWarp,
+    check_pace_state,
     evaluate_spline_derivatives,
     play_at,
     spline_coefficients,
@@ -354,14 +355,21 @@ class IterativeLearner(LeafSystem):
                 raise InputError(
                     "the learner learns a pace basis; the learning state has none"
                 )
-            if state.pace_history.shape != expected or (
-                state.pace_design is None
-                or state.pace_design.shape != (*expected[:1], expected[2], expected[1])
+            design = (expected[0], expected[2], expected[1])
+            for name, array, shape in (
+                ("pace_history", state.pace_history, expected),
+                ("pace_design", state.pace_design, design),
             ):
-                raise InputError(
-                    f"the learning state's pace basis has shape "
-                    f"{state.pace_history.shape}, the learner {expected}"
-                )
+                if array is None or array.shape != shape:
+                    found = "none" if array is None else f"shape {array.shape}"
+                    raise InputError(
+                        f"the learning state's {name} has {found}, the learner "
+                        f"needs {shape}"
+                    )
+            try:
+                check_pace_state(state.pace_history, state.pace_design)
+            except ValueError as error:
+                raise InputError(f"the learning state is damaged ({error})") from None
         context.SetAbstractState(self._learned_index, self._learned(state))
 
     def _learned(

@@ -443,6 +443,7 @@ class PeriodVaryingILC:
                 pace_design,
                 self.pace_ridge,
                 state.pace_history,
+                real_trials=min(state.iteration + 1, len(rates)),
             )
             if self.q_filter_cutoff is not None:  # Q on every signal (it is linear)
                 pace_signals = np.stack(

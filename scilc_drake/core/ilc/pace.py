@@ -41,9 +41,20 @@ u_j on the paces reads those differences as the pace's effect, amplified by
 the trial the rate crosses the nominal one somewhere, and that point's slope
 blew up (measured: Simulation I, warp 0.3, oracle phase: a tail of 0.55 of
 iteration 1 against 0.005 with the innovations). The ridge (lambda, in
-units of rate^2; default 1e-3, a rate spread of ~0.03 over the window)
-keeps delta' small where the window's paces do not determine it: the first
-trials, whose window still holds the m copies of u_1 at the nominal pace.
+units of rate^2 for the rate term; default 1e-3, a rate spread of ~0.03
+over the window) keeps delta' small where the window's paces barely
+determine it; a term with no spread at all (dr/dt under uniform paces)
+gets the least-norm solution, 0 along it.
+
+The first trials. Before the first trial the window holds m copies of u_1
+and zero learning terms (eq. 23's convention). They carry no pace: the fit
+uses the trials that ran, and scales the result by their share of the
+window, as their zero terms scale eq. (23)'s first steps; slopes start once
+K trials have run. (Read as trials at the nominal pace with nothing to
+learn, they made the first real trial's whole correction a slope: up to
+(m+1) beta_0 L at the next trial, the wrong way when its pace crossed Td;
+measured, Simulation I under warp 0.3: 1.5-3.0 times iteration 1's error at
+iteration 2.)
 
 When every trial of the window had the nominal pace (phi' = 0 for all:
 Table I's long runs of T_i = Td) delta' = 0, the slopes keep their window
@@ -136,6 +147,7 @@ def fit_pace_signals(
     design: np.ndarray,
     ridge: float,
     theta_history: np.ndarray,
+    real_trials: int | None = None,
 ) -> np.ndarray:
     """The next thetas: the window's mean theta plus the ridge regression of its
     innovations d_j = u_j - phi_j^T theta_j + (m+1) beta_j L_j on the basis (see
@@ -153,6 +165,10 @@ def fit_pace_signals(
             keeps their window mean).
         theta_history: theta_j, the signals each trial of the window played
             with, (m+1, K, N, dim).
+        real_trials: how many of the window's trials ran ([0] the newest;
+            None: all). The others are the m copies of u_1 before the first
+            trial: innovation 0 at every pace, they carry no pace and count
+            only in the step size, as their zero learning terms do in eq. (23).
     Returns:
         theta, (K, N, dim). When every trial had the nominal pace, theta_0 is
         today's next signal to the last bit, Phi{u} + sum_j beta_j L_j
@@ -191,22 +207,46 @@ def fit_pace_signals(
         # (iteration_average's mean: learning.py imports this module)
         theta[0] = signals.mean(axis=0) + np.tensordot(rates, terms, axes=1)
         return theta
+    real = window if real_trials is None else int(real_trials)
+    if not 1 <= real <= window:
+        raise ValueError(f"real_trials must be in [1, {window}], got {real_trials}")
     modelled = np.einsum("wnk,wknd->wnd", design, thetas)  # phi_j^T theta_j
     innovations = signals - modelled + (window * rates)[:, None, None] * terms
+    # the fit on the trials that ran, scaled by their share of the window: the
+    # copies before the first trial add innovation 0 at every pace
+    innovations, others = innovations[:real], others[:real]
     mean_d = innovations.mean(axis=0)  # (N, dim)
     mean_p = others.mean(axis=0)  # (N, K-1)
-    pc = others - mean_p  # (W, N, K-1)
-    dc = innovations - mean_d  # (W, N, dim)
-    # per grid point: (Pc^T Pc + lambda I) delta' = Pc^T dc
-    normal = np.einsum("wnk,wnl->nkl", pc, pc) + ridge * np.eye(size - 1)
-    right = np.einsum("wnk,wnd->nkd", pc, dc)
-    solvable = np.linalg.matrix_rank(normal) == size - 1  # (N,)
     slopes = np.zeros((points, size - 1, dim))
-    if solvable.any():
-        slopes[solvable] = np.linalg.solve(normal[solvable], right[solvable])
-    theta[1:] += slopes.transpose(1, 0, 2)
-    theta[0] += mean_d - np.einsum("nk,nkd->nd", mean_p, slopes)
+    if real >= size:  # K trials determine K - 1 slopes and the mean
+        pc = others - mean_p  # (R, N, K-1)
+        dc = innovations - mean_d  # (R, N, dim)
+        # per grid point: (Pc^T Pc + lambda I) delta' = Pc^T dc
+        normal = np.einsum("wnk,wnl->nkl", pc, pc) + ridge * np.eye(size - 1)
+        right = np.einsum("wnk,wnd->nkd", pc, dc)
+        solvable = np.linalg.matrix_rank(normal) == size - 1  # (N,)
+        if solvable.any():
+            slopes[solvable] = np.linalg.solve(normal[solvable], right[solvable])
+        if not solvable.all():  # a term without spread (dr/dt at uniform
+            # paces): the least-norm solution, 0 along what it cannot tell
+            slopes[~solvable] = np.linalg.pinv(normal[~solvable]) @ right[~solvable]
+    share = real / window
+    theta[1:] += share * slopes.transpose(1, 0, 2)
+    theta[0] += share * (mean_d - np.einsum("nk,nkd->nd", mean_p, slopes))
     return theta
+
+
+def check_pace_state(pace_history, pace_design) -> None:
+    """ValueError unless a state's pace arrays are what the fit needs: both
+    present, finite, and the design's first term the constant 1 (a loaded
+    checkpoint or learning state, checked before it is learned from)."""
+    for name, array in (("pace_history", pace_history), ("pace_design", pace_design)):
+        if array is None:
+            raise ValueError(f"{name} is missing")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} holds a value that is not finite")
+    if not np.all(np.asarray(pace_design)[..., 0] == 1.0):
+        raise ValueError("pace_design's first term is not the constant 1")
 
 
 def play_pace(theta: np.ndarray, design: np.ndarray) -> np.ndarray:
