@@ -109,8 +109,9 @@ def scenario(pace_basis: str, iterations: int, seed: int):
         period_knowledge="oracle-phase",
         integrator_accuracy=1e-7,
         # four terms from a window of five trials need more ridge than the
-        # default 1e-3 (measured, 5 seeds, median tail of rate2: 0.034 at
-        # 1e-2, 0.017 at 3e-2, 0.009 at 0.1; rate 0.041-0.045 at all three)
+        # default 1e-3 (measured, 5 seeds, before the first-trials fix:
+        # median tail of rate2 0.034 at 1e-2, 0.017 at 3e-2, 0.009 at 0.1;
+        # rate 0.041-0.045 at all three; with it, at 0.1: 0.0035-0.0049)
         **({} if pace_basis == "none" else {"pace_ridge": 0.1}),
     )  # the paper's beta_0..beta_4
 

@@ -413,7 +413,7 @@ def test_simulation_i_with_the_rate_basis_learns_every_pace():
 def test_a_second_order_plant_converges_with_rate2_and_not_with_none():
     # examples/second_order_pace.py: a mass-spring-damper under warps and a
     # period spread needs the r^2 and dr/dt terms (measured, seeds 0-4, 60
-    # iterations: none 0.107-0.148, rate 0.034-0.057, rate2 0.005-0.023)
+    # iterations: none 0.107-0.148, rate 0.034-0.057, rate2 0.0035-0.0049)
     import importlib.util
     from pathlib import Path
 
@@ -535,7 +535,7 @@ def test_a_predicted_period_plays_at_the_prediction_and_learns_with_t_i(tmp_path
 
 def test_under_a_warp_the_basis_played_at_the_known_phase_learns_it(tmp_path):
     # the target: Simulation I, warp 0.3, oracle phase, tail <= 3 %
-    # (measured at 40 iterations: rate 0.0053 of iteration 1; one signal
+    # (measured at 40 iterations: rate 0.0065 of iteration 1; one signal
     # played at the same phase 0.31, the floor of one u(s))
     paced, *_ = _warped_sim1(tmp_path, 40, period_knowledge="oracle-phase")
     plain, *_ = _warped_sim1(
@@ -547,8 +547,8 @@ def test_under_a_warp_the_basis_played_at_the_known_phase_learns_it(tmp_path):
 
 def test_with_the_online_phase_the_basis_plays_at_the_estimate_and_learns(tmp_path):
     # the phase method's fitted map to learn with, the online estimate (and its
-    # rate) to play at: warp 0.3 tail <= 5 % (measured at 30 iterations:
-    # 0.0113 at 40; one signal 0.33)
+    # rate) to play at: warp 0.3 tail <= 5 % (measured, the median of the last
+    # 5 at 30 iterations: 0.029; one signal 0.33)
     paced, *_ = _warped_sim1(tmp_path, 30, period_knowledge="online", method="phase")
     plain, *_ = _warped_sim1(
         tmp_path, 30, period_knowledge="online", method="phase", pace_basis="none"
