@@ -1,0 +1,234 @@
+"""Convergence analysis of a learning law for trials of varying length
+(issue 22, first step: the lifted operators; pure NumPy/SciPy, no Drake).
+
+The lifted system of one trial of N samples (step dt), relative degree 1:
+y = H u with H the N x N lower-triangular Toeplitz matrix of the plant's
+impulse response h_k = C A_d^k B_d (row i is y_{i+1}, column j is u_j; ZOH
+discretisation, :func:`zoh_impulse_response`). A law u+ = u + L e gives the
+error recursion e+ = (I - H L) e. With trials of varying length (Li & Xu
+2015, "Lifted system framework for learning control with different trial
+lengths"; Seel et al. 2016) a trial of N_k < N samples learns from its first
+N_k errors only, L S_{N_k} with S_N = diag(1 (N times), 0, ...):
+
+- **convergence in expectation** needs rho(I - H L diag(p)) < 1, p_t = Prob(
+  N_k >= t) (:func:`expected_spectral_radius`);
+- **monotonic convergence** (of ||e||_2, whatever lengths come) needs
+  ||I - H L S_N||_2 <= 1 for every length N that can occur
+  (:func:`worst_monotonic_norm`): a law monotone at full length need not be
+  once trials are cut (the issue's counterexample, P = 2 / (s + 4), dt
+  0.01 s, N on 180-300, the gradient law L = 2 H^T: 0.9998 at full length,
+  1.0229 at N = 180 with this module's ZOH; the issue's 1.0243 came from a
+  discretisation it did not state);
+- the **frequency-domain** condition sup_w |Q(e^jw) (1 - L(e^jw) P(e^jw))|
+  < 1 of the time-invariant view (:func:`frequency_peak`).
+
+The lifted laws: P-type L = gamma I, D-type L = (gamma / dt) (I - shift)
+(the paper's eq. 23 on a uniform grid, first differences), gradient L =
+beta H^T (:func:`lifted_law`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+from scipy.linalg import expm, toeplitz
+
+LIFTED_LAWS = ("p-type", "d-type", "gradient")
+
+
+def zoh_impulse_response(A, B, C, dt: float, samples: int) -> np.ndarray:
+    """h_k = C A_d^k B_d, k = 0 .. samples-1, of the ZOH discretisation of the
+    SISO system dx/dt = A x + B u, y = C x at step ``dt`` (Van Loan's block
+    exponential): y_{k+1} = sum_j h_{k-j} u_j."""
+    A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C))
+    n = A.shape[0]
+    if A.shape != (n, n) or B.shape != (n, 1) or C.shape != (1, n):
+        raise ValueError(
+            f"a SISO system needs A (n, n), B (n, 1), C (1, n); got {A.shape}, "
+            f"{B.shape}, {C.shape}"
+        )
+    if not (np.isfinite(dt) and dt > 0) or int(samples) != samples or samples < 1:
+        raise ValueError(f"dt must be positive and samples >= 1, got {dt}, {samples}")
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n], block[:n, n:] = A * dt, B * dt
+    exponential = expm(block)
+    a_d, b_d = exponential[:n, :n], exponential[:n, n:]
+    response = np.empty(int(samples))
+    state = b_d
+    for k in range(int(samples)):
+        response[k] = (C @ state)[0, 0]
+        state = a_d @ state
+    return response
+
+
+def lifted_matrix(impulse_response) -> np.ndarray:
+    """H, the N x N lower-triangular Toeplitz matrix of h_0 .. h_{N-1}."""
+    h = np.asarray(impulse_response, dtype=float)
+    if h.ndim != 1 or h.size < 1:
+        raise ValueError("the impulse response must be a non-empty 1-D array")
+    return toeplitz(h, np.zeros(h.size))
+
+
+def lifted_law(
+    name: str, gain: float, lifted_plant: np.ndarray, dt: float
+) -> np.ndarray:
+    """L of a law on N samples: 'p-type' gamma I, 'd-type' (gamma / dt)
+    (I - shift) (e_{t} - e_{t-1}, e_{-1} = 0), 'gradient' beta H^T."""
+    n = lifted_plant.shape[0]
+    if name == "p-type":
+        return gain * np.eye(n)
+    if name == "d-type":
+        return (gain / dt) * (np.eye(n) - np.eye(n, k=-1))
+    if name == "gradient":
+        return gain * lifted_plant.T
+    raise ValueError(f"law must be one of {', '.join(LIFTED_LAWS)}, got {name!r}")
+
+
+def length_selector(samples: int, length: int) -> np.ndarray:
+    """S_N: the diagonal 0/1 vector of a trial of ``length`` samples of N."""
+    if not 0 <= length <= samples:
+        raise ValueError(f"a trial length must be in [0, {samples}], got {length}")
+    return (np.arange(samples) < length).astype(float)
+
+
+def reach_probabilities(samples: int, lengths, probabilities=None) -> np.ndarray:
+    """p_t = Prob(N_k > t) for t = 0 .. N-1 (sample t is in a trial of N_k
+    samples when t < N_k), from the lengths that can occur and their
+    probabilities (equal when None)."""
+    lengths = np.asarray(list(lengths), dtype=int)
+    if lengths.size == 0 or lengths.min() < 0 or lengths.max() > samples:
+        raise ValueError(f"lengths must lie in [0, {samples}]")
+    weights = (
+        np.full(lengths.size, 1.0 / lengths.size)
+        if probabilities is None
+        else np.asarray(probabilities, dtype=float)
+    )
+    if weights.shape != lengths.shape or weights.min() < 0:
+        raise ValueError("one probability >= 0 per length")
+    weights = weights / weights.sum()
+    return np.array([weights[lengths > t].sum() for t in range(samples)])
+
+
+def expected_spectral_radius(lifted_plant, law, reach) -> float:
+    """rho(I - H L diag(p)): below 1, the expected error converges."""
+    operator = np.eye(lifted_plant.shape[0]) - lifted_plant @ law * np.asarray(reach)
+    return float(np.max(np.abs(np.linalg.eigvals(operator))))
+
+
+def worst_monotonic_norm(
+    lifted_plant, law, lengths: Iterable[int]
+) -> tuple[float, int]:
+    """(max over the lengths of ||I - H L S_N||_2, the length where it peaks):
+    at most 1, ||e||_2 never grows whatever lengths come."""
+    n = lifted_plant.shape[0]
+    product = lifted_plant @ law
+    worst, where = -np.inf, -1
+    for length in lengths:
+        norm = np.linalg.norm(
+            np.eye(n) - product * length_selector(n, int(length)), ord=2
+        )
+        if norm > worst:
+            worst, where = float(norm), int(length)
+    return worst, where
+
+
+def frequency_peak(
+    impulse_response, law_response, dt: float, q_response=None, points: int = 2048
+) -> tuple[float, float]:
+    """(sup over w of |Q (1 - L P)|, its frequency in Hz) on [0, Nyquist]:
+    P(e^jw) = sum_k h_k e^-jw(k+1) from the impulse response; ``law_response``
+    and ``q_response`` map the normalised frequencies w (rad/sample) to L and
+    Q (Q = 1 when None)."""
+    h = np.asarray(impulse_response, dtype=float)
+    w = np.linspace(0.0, np.pi, points)
+    plant = np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
+    value = 1.0 - law_response(w) * plant
+    if q_response is not None:
+        value = q_response(w) * value
+    magnitude = np.abs(value)
+    peak = int(np.argmax(magnitude))
+    return float(magnitude[peak]), float(w[peak] / (2.0 * np.pi * dt))
+
+
+def law_frequency_response(name: str, gain: float, impulse_response, dt: float):
+    """L(e^jw) of :func:`lifted_law`'s laws (the gradient's is beta P*)."""
+    h = np.asarray(impulse_response, dtype=float)
+    if name == "p-type":
+        return lambda w: gain * np.ones_like(w, dtype=complex)
+    if name == "d-type":
+        return lambda w: (gain / dt) * (1.0 - np.exp(-1j * w))
+    if name == "gradient":
+        return lambda w: (
+            gain * np.conj(np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h)
+        )
+    raise ValueError(f"law must be one of {', '.join(LIFTED_LAWS)}, got {name!r}")
+
+
+def analyze_law(
+    A,
+    B,
+    C,
+    *,
+    grid_step_s: float,
+    desired_period_s: float,
+    periods_s,
+    law: str,
+    gain: float,
+    alignment: str = "stretch",
+) -> dict:
+    """The convergence figures of a lifted law on the learning grid for the
+    trials' periods ``periods_s`` (samples of their distribution), for the
+    SISO model (A, B, C):
+
+    - ``stretch``: every trial fills the s-grid; trial i's model is the
+      nominal one re-timed to its pace (ZOH at dt = grid step / r, r = Td /
+      T_i): e+ = (I - H_r L) e. Expected operator: the mean over the trials
+      of I - H_r L; monotonic: the worst ||I - H_r L||.
+    - ``zero-fill``: the grid is time; a trial of T_i fills its first
+      round(T_i / step) + 1 points (at most all): e+ = (I - H L S_N) e.
+
+    Returns ``expected_spectral_radius``, ``worst_monotonic_norm``,
+    ``worst_length_s`` (the period where it peaks), ``frequency_peak`` and
+    ``frequency_peak_hz`` (of the nominal model and law).
+    """
+    if alignment not in ("stretch", "zero-fill"):
+        raise ValueError(f"alignment must be stretch or zero-fill, got {alignment!r}")
+    periods = np.asarray(list(periods_s), dtype=float)
+    if periods.size == 0 or not np.all(np.isfinite(periods)) or periods.min() <= 0:
+        raise ValueError("periods must be positive numbers")
+    samples = int(round(desired_period_s / grid_step_s)) + 1
+    nominal = zoh_impulse_response(A, B, C, grid_step_s, samples)
+    lifted = lifted_matrix(nominal)
+    lifted_l = lifted_law(law, gain, lifted, grid_step_s)
+    identity = np.eye(samples)
+    if alignment == "stretch":
+        operators = {}
+        for period in np.unique(periods):
+            rate = desired_period_s / period
+            plant = lifted_matrix(
+                zoh_impulse_response(A, B, C, grid_step_s / rate, samples)
+            )
+            operators[float(period)] = identity - plant @ lifted_l
+        counts = {float(p): int(np.sum(periods == p)) for p in np.unique(periods)}
+        expected = sum(counts[p] * op for p, op in operators.items()) / periods.size
+        radius = float(np.max(np.abs(np.linalg.eigvals(expected))))
+        norms = {p: float(np.linalg.norm(op, ord=2)) for p, op in operators.items()}
+        worst_period = max(norms, key=norms.get)
+        worst = norms[worst_period]
+    else:
+        lengths = np.minimum(np.round(periods / grid_step_s).astype(int) + 1, samples)
+        reach = reach_probabilities(samples, lengths)
+        radius = expected_spectral_radius(lifted, lifted_l, reach)
+        worst, length = worst_monotonic_norm(lifted, lifted_l, np.unique(lengths))
+        worst_period = float(periods[np.argmax(lengths == length)])
+    peak, peak_hz = frequency_peak(
+        nominal, law_frequency_response(law, gain, nominal, grid_step_s), grid_step_s
+    )
+    return {
+        "expected_spectral_radius": radius,
+        "worst_monotonic_norm": worst,
+        "worst_length_s": worst_period,
+        "frequency_peak": peak,
+        "frequency_peak_hz": peak_hz,
+    }

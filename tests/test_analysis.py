@@ -1,0 +1,130 @@
+"""The lifted convergence analysis for trials of varying length (core, pure
+NumPy): closed forms of a first-order plant, and the issue's counterexample of
+a law monotone at full length and not once trials are cut."""
+
+import numpy as np
+import pytest
+
+from scilc_drake.core.ilc.analysis import (
+    expected_spectral_radius,
+    frequency_peak,
+    law_frequency_response,
+    lifted_law,
+    lifted_matrix,
+    reach_probabilities,
+    worst_monotonic_norm,
+    zoh_impulse_response,
+)
+
+DT, N = 0.01, 300
+# P = 2 / (s + 4): dx/dt = -4 x + 2 u, y = x
+A, B, C = [[-4.0]], [[2.0]], [[1.0]]
+H_RESPONSE = zoh_impulse_response(A, B, C, DT, N)
+H = lifted_matrix(H_RESPONSE)
+POLE = np.exp(-4.0 * DT)
+GAIN = 0.5 * (1.0 - POLE)  # C B_d = (2 / 4) (1 - e^(-4 dt))
+
+
+def test_the_zoh_impulse_response_is_the_first_order_closed_form():
+    np.testing.assert_allclose(H_RESPONSE, GAIN * POLE ** np.arange(N), rtol=1e-12)
+    assert H[0, 0] == H_RESPONSE[0] and H[5, 2] == H_RESPONSE[3] and H[2, 5] == 0.0
+
+
+def test_the_p_type_expected_radius_is_one_minus_gamma_cb_p_per_sample():
+    # I - gamma H diag(p) is lower triangular: its eigenvalues are its
+    # diagonal 1 - gamma h_0 p_t (the issue's closed form)
+    lengths = range(180, 301)
+    reach = reach_probabilities(N, lengths)
+    assert reach[0] == 1.0 and reach[179] == 1.0 and reach[-1] == pytest.approx(1 / 121)
+    for gamma in (0.5 / GAIN, 1.0 / GAIN, 1.8 / GAIN):
+        law = lifted_law("p-type", gamma, H, DT)
+        closed = np.max(np.abs(1.0 - gamma * GAIN * reach))
+        assert expected_spectral_radius(H, law, reach) == pytest.approx(
+            closed, rel=1e-9
+        )
+    # a flipped sign: every sample's factor above 1
+    flipped = lifted_law("p-type", -0.5 / GAIN, H, DT)
+    assert expected_spectral_radius(H, flipped, reach) > 1.0
+
+
+def test_the_d_type_laws_high_frequency_limit_is_its_closed_form():
+    # at Nyquist L = 2 gamma / dt and P(-1) = sum_k h_k (-1)^(k+1) = -h_0 / (1 + a)
+    gamma = 0.05
+    law = law_frequency_response("d-type", gamma, H_RESPONSE, DT)
+    peak, where = frequency_peak(H_RESPONSE, law, DT)
+    closed = abs(1.0 + (2.0 * gamma / DT) * GAIN / (1.0 + POLE))
+    assert where == pytest.approx(0.5 / DT)  # the D-type law is worst at Nyquist
+    assert peak == pytest.approx(closed, rel=1e-6)
+    # the P-type law converges in the lifted sense (|1 - gamma h_0| < 1) but
+    # not monotonically: near Nyquist |1 - gamma P| = 1 + gamma h_0 / (1 + a)
+    gamma = 0.1
+    p_law = law_frequency_response("p-type", gamma, H_RESPONSE, DT)
+    peak, where = frequency_peak(H_RESPONSE, p_law, DT)
+    assert peak == pytest.approx(1.0 + gamma * GAIN / (1.0 + POLE), rel=1e-5)
+    assert peak > 1.0 and where > 0.99 * 0.5 / DT
+    law = lifted_law("p-type", gamma, H, DT)
+    assert expected_spectral_radius(H, law, np.ones(N)) == pytest.approx(
+        1 - gamma * GAIN
+    )
+
+
+def test_a_gradient_law_monotone_at_full_length_is_not_once_trials_are_cut():
+    # the issue's counterexample: P = 2 / (s + 4), dt 0.01 s, N on 180-300,
+    # L = 2 H^T: ||I - H L|| = 0.9998 at full length; cut to 180 samples,
+    # ||I - H L S_180|| = 1.0229 (this ZOH; the issue's 1.0243 came from a
+    # discretisation it did not state: sampled impulses give 1.0239)
+    law = lifted_law("gradient", 2.0, H, DT)
+    full, _ = worst_monotonic_norm(H, law, [N])
+    worst, where = worst_monotonic_norm(H, law, range(180, 301))
+    assert full == pytest.approx(0.9998, abs=5e-5) and full < 1.0
+    assert worst == pytest.approx(1.0229, abs=5e-5) and where == 180
+    # in expectation it still converges (the lengths' average is benign)
+    reach = reach_probabilities(N, range(180, 301))
+    assert expected_spectral_radius(H, law, reach) < 1.0
+    # a flipped sign is not monotone even at full length
+    assert worst_monotonic_norm(H, -law, [N])[0] > 1.0
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="SISO system needs"):
+        zoh_impulse_response([[1.0, 0.0]], B, C, DT, 3)
+    with pytest.raises(ValueError, match="dt must be positive"):
+        zoh_impulse_response(A, B, C, 0.0, 3)
+    with pytest.raises(ValueError, match="law must be one of"):
+        lifted_law("q-type", 1.0, H, DT)
+    with pytest.raises(ValueError, match="lengths must lie in"):
+        reach_probabilities(N, [400])
+    with pytest.raises(ValueError, match="one probability"):
+        reach_probabilities(N, [10, 20], [1.0])
+
+
+def test_the_law_summary_for_both_alignments():
+    from scilc_drake.core.ilc.analysis import analyze_law
+
+    common = {
+        "grid_step_s": DT,
+        "desired_period_s": 2.99,
+        "law": "gradient",
+        "gain": 2.0,
+    }
+    # every trial at Td: stretch and zero-fill are the same operator
+    at_td = [analyze_law(A, B, C, periods_s=[2.99] * 3, alignment=a, **common)
+             for a in ("stretch", "zero-fill")]  # fmt: skip
+    for key in ("expected_spectral_radius", "worst_monotonic_norm"):
+        assert at_td[0][key] == pytest.approx(at_td[1][key], rel=1e-12)
+    assert at_td[0]["worst_monotonic_norm"] < 1.0
+    # zero-fill with trials cut to 1.79-2.99 s: the counterexample above
+    cut = analyze_law(A, B, C, periods_s=np.linspace(1.79, 2.99, 121),
+                      alignment="zero-fill", **common)  # fmt: skip
+    assert cut["worst_monotonic_norm"] == pytest.approx(1.0229, abs=5e-5)
+    assert cut["worst_length_s"] == pytest.approx(1.79)
+    assert cut["expected_spectral_radius"] < 1.0
+    # stretch re-times the model instead: a slower trial (r < 1) sees a
+    # faster plant on the s-grid, a larger gain; the worst is the extreme pace
+    paced = analyze_law(A, B, C, periods_s=[2.5, 2.99, 3.5], alignment="stretch",
+                        **common)  # fmt: skip
+    assert paced["worst_length_s"] in (2.5, 3.5)
+    with pytest.raises(ValueError, match="alignment must be"):
+        analyze_law(A, B, C, periods_s=[1.0], alignment="phase", **common)
+    with pytest.raises(ValueError, match="periods must be positive"):
+        analyze_law(A, B, C, periods_s=[-1.0], alignment="stretch", **common)
