@@ -128,3 +128,62 @@ def test_the_law_summary_for_both_alignments():
         analyze_law(A, B, C, periods_s=[1.0], alignment="phase", **common)
     with pytest.raises(ValueError, match="periods must be positive"):
         analyze_law(A, B, C, periods_s=[-1.0], alignment="stretch", **common)
+
+
+def test_the_memory_law_recursion_is_the_per_sample_polynomials_and_bound_24():
+    # eq. (22)-(23) with the P-type law on a lower-triangular H: the block
+    # recursion splits per sample into z^(m+1) = sum_j c_j,t z^(m-j),
+    # c_j,t = 1/(m+1) - beta_j gamma h_0 p_t: its radius is theirs
+    from scilc_drake.core.ilc.analysis import (
+        memory_law_blocks,
+        memory_law_norm_bound,
+        memory_law_radius,
+    )
+
+    n = 40
+    h = lifted_matrix(H_RESPONSE[:n])
+    rates = np.array([0.2, 0.18, 0.16, 0.14, 0.12])  # the paper's
+    reach = reach_probabilities(n, range(25, 41))
+    gamma = 0.6 / GAIN  # gamma h_0 = 0.6, the paper's C B
+    law = lifted_law("p-type", gamma, h, DT)
+    blocks = memory_law_blocks(h, law, rates, reach)
+    roots = [
+        np.max(np.abs(np.roots([1.0, *-(1 / 5 - rates * gamma * GAIN * p)])))
+        for p in np.unique(reach)
+    ]
+    assert memory_law_radius(blocks) == pytest.approx(max(roots), rel=1e-6)
+    # bound (24) of the paper for C B = 0.6: sum |1/5 - beta_j 0.6| = 0.52
+    full = memory_law_blocks(h, law, rates)
+    diagonal = sum(abs(block[0, 0]) for block in full)
+    assert diagonal == pytest.approx(sum(abs(0.2 - rates * 0.6)), rel=1e-12)
+    assert memory_law_radius(full) < 1.0
+    # the lifted norm bound sees the off-diagonal coupling bound (24) ignores
+    assert memory_law_norm_bound(full) > diagonal
+    # rates too large: the recursion diverges (the closed form says so too)
+    big = np.array([4.0, 0.0, 0.0, 0.0, 0.0])  # beta_0 C B = 2.4
+    root = np.max(np.abs(np.roots([1.0, *-(1 / 5 - big * gamma * GAIN)])))
+    assert root > 1.0
+    assert memory_law_radius(memory_law_blocks(h, law, big)) == pytest.approx(root)
+
+
+def test_the_causal_shortcut_equals_the_companions_eigenvalues_where_they_are_reliable():
+    # 4 samples with 4 distinct reaches: distinct eigenvalues, so a general
+    # eigensolver is accurate; the per-sample roots must be its spectrum
+    from scilc_drake.core.ilc.analysis import memory_law_blocks, memory_law_radius
+
+    n = 4
+    h = lifted_matrix(H_RESPONSE[:n])
+    rates = np.array([0.9, 0.5, 0.3])
+    reach = np.array([1.0, 0.8, 0.55, 0.3])
+    law = lifted_law("p-type", 3.0 / GAIN, h, DT)
+    blocks = memory_law_blocks(h, law, rates, reach)
+    companion = np.zeros((3 * n, 3 * n))
+    companion[:n] = np.hstack(blocks)
+    companion[n:, :-n] = np.eye(2 * n)
+    general = np.max(np.abs(np.linalg.eigvals(companion)))
+    assert memory_law_radius(blocks) == pytest.approx(general, rel=1e-9)
+    assert general > 1.0  # gamma h_0 = 3 with these rates: it diverges
+    operator_radius = expected_spectral_radius(h, law, reach)
+    assert operator_radius == pytest.approx(
+        np.max(np.abs(np.linalg.eigvals(np.eye(n) - h @ law * reach))), rel=1e-9
+    )

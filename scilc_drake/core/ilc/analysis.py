@@ -110,9 +110,19 @@ def reach_probabilities(samples: int, lengths, probabilities=None) -> np.ndarray
     return np.array([weights[lengths > t].sum() for t in range(samples)])
 
 
+def _causal(matrix: np.ndarray) -> bool:
+    """Lower triangular (a causal law on a causal plant): its eigenvalues are
+    its diagonal, exactly. A general eigensolver is not reliable there: the
+    lifted operators of an LTI plant repeat one eigenvalue N times in a
+    Jordan-like block, which perturbations of 1e-16 move by 1e-16^(1/N)."""
+    return not np.triu(matrix, 1).any()
+
+
 def expected_spectral_radius(lifted_plant, law, reach) -> float:
     """rho(I - H L diag(p)): below 1, the expected error converges."""
     operator = np.eye(lifted_plant.shape[0]) - lifted_plant @ law * np.asarray(reach)
+    if _causal(operator):
+        return float(np.max(np.abs(np.diag(operator))))
     return float(np.max(np.abs(np.linalg.eigvals(operator))))
 
 
@@ -232,3 +242,49 @@ def analyze_law(
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
     }
+
+
+def memory_law_blocks(lifted_plant, law, learning_rates, reach=None) -> list:
+    """The paper's law with memory, eq. (22)-(23), on a lifted model: with
+    e_k = y_d - H u_k the update u_{i+1} = (1/(m+1)) sum_j u_{i-j} + sum_j
+    beta_j L e_{i-j} gives the error recursion
+
+        e_{i+1} = sum_j M_j e_{i-j},   M_j = I / (m+1) - beta_j H L diag(p)
+
+    (``reach`` p: the trials' lengths in expectation, :func:`reach_probabilities`;
+    None: every trial full). Returns M_0 .. M_m; bound (24) is sum_j ||M_j||
+    with C B for H L."""
+    rates = np.asarray(learning_rates, dtype=float)
+    n = lifted_plant.shape[0]
+    product = lifted_plant @ law
+    if reach is not None:
+        product = product * np.asarray(reach, dtype=float)
+    window = rates.size
+    return [np.eye(n) / window - beta * product for beta in rates]
+
+
+def memory_law_radius(blocks) -> float:
+    """The spectral radius of the recursion e_{i+1} = sum_j M_j e_{i-j} (its
+    block companion matrix): below 1, the error converges (in expectation
+    when the blocks were built with the lengths' reach)."""
+    window = len(blocks)
+    n = blocks[0].shape[0]
+    if all(_causal(block) for block in blocks):  # per sample: the roots of
+        # z^(m+1) = sum_j (M_j)_tt z^(m-j), exactly (see _causal)
+        diagonals = np.array([np.diag(block) for block in blocks])  # (m+1, N)
+        return float(
+            max(
+                np.max(np.abs(np.roots([1.0, *-column])))
+                for column in np.unique(diagonals.T, axis=0)
+            )
+        )
+    companion = np.zeros((window * n, window * n))
+    companion[:n, :] = np.hstack(blocks)
+    companion[n:, :-n] = np.eye((window - 1) * n)
+    return float(np.max(np.abs(np.linalg.eigvals(companion))))
+
+
+def memory_law_norm_bound(blocks) -> float:
+    """sum_j ||M_j||_2: bound (24) on the lifted model (below 1: the error's
+    largest norm over the window shrinks every iteration)."""
+    return float(sum(np.linalg.norm(block, ord=2) for block in blocks))
