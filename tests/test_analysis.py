@@ -187,3 +187,28 @@ def test_the_causal_shortcut_equals_the_companions_eigenvalues_where_they_are_re
     assert operator_radius == pytest.approx(
         np.max(np.abs(np.linalg.eigvals(np.eye(n) - h @ law * reach))), rel=1e-9
     )
+
+
+def test_the_time_varying_lifting_is_the_lti_one_for_a_constant_model():
+    from scilc_drake.core.ilc.analysis import ltv_lifted_matrix
+
+    n = 50
+    constant = ltv_lifted_matrix(
+        np.full((n, 1, 1), -4.0), np.full((n, 1, 1), 2.0), np.ones((n + 1, 1, 1)), DT
+    )
+    np.testing.assert_allclose(constant, lifted_matrix(H_RESPONSE[:n]), rtol=1e-12)
+    # two states (the general path) against the same plant in a
+    # non-minimal form: x2 follows nothing, y = x1
+    A2 = np.tile([[-4.0, 0.0], [0.0, -1.0]], (n, 1, 1))
+    B2 = np.tile([[2.0], [1.0]], (n, 1, 1))
+    C2 = np.tile([[1.0, 0.0]], (n + 1, 1, 1))
+    np.testing.assert_allclose(ltv_lifted_matrix(A2, B2, C2, DT), constant, rtol=1e-12)
+    # time-varying: the scalar fast path equals the general loop
+    rates = -4.0 + np.sin(np.arange(n) * 0.3)
+    scalar = ltv_lifted_matrix(rates[:, None, None], np.full((n, 1, 1), 2.0),
+                               np.ones((n + 1, 1, 1)), DT)  # fmt: skip
+    A3 = np.zeros((n, 2, 2))
+    A3[:, 0, 0], A3[:, 1, 1] = rates, -1.0
+    np.testing.assert_allclose(ltv_lifted_matrix(A3, B2, C2, DT), scalar, rtol=1e-10)
+    with pytest.raises(ValueError, match="are needed"):
+        ltv_lifted_matrix(A2, B2, C2[:-1], DT)

@@ -5,6 +5,7 @@ that diverges gets one line and exit status 1, its completed iterations kept.
 """
 
 import argparse
+import json
 import logging
 import math
 import os
@@ -188,6 +189,14 @@ SUBCOMMANDS = {
         "table1_periods.md and report.md. --only and --iterations run part of it "
         "(its axes: simulation sim1|sim2, variation, method, law).",
     ),
+    "analyze": (
+        "what the lifted analysis predicts for a scenario's law (Simulation I)",
+        "The convergence figures of the scenario's law, alignment and periods on "
+        "the plant linearised along the task (Drake's FirstOrderTaylorApproximation): "
+        "bound (24), the expected error operator's spectral radius (convergence in "
+        "expectation), the worst lifted window norm over the paces or lengths that "
+        "occur (monotonic convergence) and sup |1 - L P| (the frequency view).",
+    ),
     "show-scenario": (
         "print the effective scenario as YAML (loads back unchanged)",
         "Print the scenario a run would use, every field with its meaning and "
@@ -316,6 +325,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
     _add_run_options(show, "show", "")
+    analyze = command("analyze")
+    analyze.add_argument("simulation", choices=["sim1"])
+    _add_run_options(analyze, "show", "")
+    analyze.add_argument(
+        "--json", action="store_true", help="print one JSON object instead of text"
+    )
     robust = command("robustness")
     robust.add_argument(
         "--out", type=_path, default=Path("results/robustness"),
@@ -786,6 +801,35 @@ def _show_scenario(args) -> int:
     return 0
 
 
+def _analyze(args) -> int:
+    from scilc_drake.experiments.analysis import analyze_sim1
+    from scilc_drake.experiments.scenarios import load_scenario, set_field
+
+    scenario = load_scenario(args.simulation, args.scenario)
+    _check_schedule_options(args, scenario)
+    for name in OVERRIDES:
+        value = getattr(args, name, None)
+        if value is not None:
+            set_field(scenario, name, value)
+    _check_seed_option(args, scenario)
+    figures = analyze_sim1(scenario)
+    if args.json:
+        print(json.dumps(figures))
+        return 0
+    print(
+        f"{args.simulation}, method {figures['method']}, law {figures['law']}\n"
+        f"  bound (24): {figures['bound_24']:.4g}\n"
+        f"  expected spectral radius: {figures['expected_spectral_radius']:.4g} "
+        "(below 1: converges in expectation)\n"
+        f"  worst window norm: {figures['worst_monotonic_norm']:.4g} at T = "
+        f"{figures['worst_length_s']:.4g} s (at most 1: monotonic)\n"
+        f"  sup |1 - L P|: {figures['frequency_peak']:.4g} at "
+        f"{figures['frequency_peak_hz']:.4g} Hz\n"
+        f"  model: {figures['model']}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     if argv[:1] == ["learn"]:  # before anything that imports Drake
@@ -806,6 +850,7 @@ def main(argv: list[str] | None = None) -> int:
             "sim2": _run_simulation,
             "reproduce": _run_reproduce,
             "show-scenario": _show_scenario,
+            "analyze": _analyze,
             "plot": _plot,
             "robustness": _run_robustness,
             "sweep": _run_sweep,

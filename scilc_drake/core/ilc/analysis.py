@@ -288,3 +288,60 @@ def memory_law_norm_bound(blocks) -> float:
     """sum_j ||M_j||_2: bound (24) on the lifted model (below 1: the error's
     largest norm over the window shrinks every iteration)."""
     return float(sum(np.linalg.norm(block, ord=2) for block in blocks))
+
+
+def ltv_lifted_matrix(A_sequence, B_sequence, C_sequence, dt: float) -> np.ndarray:
+    """H of a linear time-varying SISO model held constant over each step
+    (ZOH): x_{k+1} = A_d,k x_k + B_d,k u_k, y_{k+1} = C_{k+1} x_{k+1}, with
+    A_d,k, B_d,k the step's exact discretisation of (A_k, B_k). Row i is
+    y_{i+1}, column j u_j: H[i, j] = C_{i+1} A_d,i ... A_d,j+1 B_d,j.
+
+    A_sequence (N, n, n), B_sequence (N, n, 1), C_sequence (N + 1, 1, n):
+    the model at the samples (the linearisation along a trajectory)."""
+    A_seq = np.asarray(A_sequence, dtype=float)
+    B_seq = np.asarray(B_sequence, dtype=float)
+    C_seq = np.asarray(C_sequence, dtype=float)
+    steps, n = A_seq.shape[0], A_seq.shape[1]
+    if (
+        A_seq.shape != (steps, n, n)
+        or B_seq.shape != (steps, n, 1)
+        or C_seq.shape != (steps + 1, 1, n)
+    ):
+        raise ValueError(
+            "A (N, n, n), B (N, n, 1) and C (N + 1, 1, n) are needed, got "
+            f"{A_seq.shape}, {B_seq.shape}, {C_seq.shape}"
+        )
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be positive, got {dt}")
+    lifted = np.zeros((steps, steps))
+    if n == 1:  # scalar state: B_d = (e^(a dt) - 1) / a b; Phi = exp(dt sum A)
+        a_dt = A_seq[:, 0, 0] * dt
+        factor = np.where(
+            np.abs(a_dt) > 1e-8,
+            np.expm1(a_dt) / np.where(a_dt == 0.0, 1.0, a_dt),
+            1.0 + 0.5 * a_dt,
+        )
+        b_d = (factor * B_seq[:, 0, 0] * dt)[:, None, None]
+        logs = np.concatenate([[0.0], np.cumsum(A_seq[:, 0, 0] * dt)])  # S_k
+        # H[i, j] = C_{i+1} exp(dt (sum_{k=j+1..i} A_k)) B_d,j
+        exponent = logs[1:, None] - logs[None, 1:]  # S_{i+1} - S_{j+1}
+        lower = np.tril(np.ones((steps, steps), dtype=bool))
+        lifted[lower] = (
+            C_seq[1:, 0, 0][:, None] * np.exp(np.where(lower, exponent, 0.0))
+            * b_d[:, 0, 0][None, :]
+        )[lower]  # fmt: skip
+        return lifted
+    a_d = np.empty_like(A_seq)
+    b_d = np.empty_like(B_seq)
+    for k in range(steps):
+        block = np.zeros((n + 1, n + 1))
+        block[:n, :n], block[:n, n:] = A_seq[k] * dt, B_seq[k] * dt
+        exponential = expm(block)
+        a_d[k], b_d[k] = exponential[:n, :n], exponential[:n, n:]
+    for j in range(steps):
+        state = b_d[j]
+        for i in range(j, steps):
+            lifted[i, j] = (C_seq[i + 1] @ state)[0, 0]
+            if i + 1 < steps:
+                state = a_d[i + 1] @ state
+    return lifted
