@@ -129,3 +129,12 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
     status, _, err = run_cli(["analyze", "sim1", "--scenario", scenario], capsys)
     assert status == 2 and "does not cover a pace basis" in err
     assert len(err.strip().splitlines()) == 1
+    for text, message in (
+        ("periods: {variation: warp, warp_size: 0.3}", "covers periods.variation"),
+        ("period_knowledge: {kind: predicted}", "assumes period_knowledge.kind"),
+        ("ilc: {q_filter_cutoff_hz: 2.0}", "does not cover the ilc filters"),
+    ):
+        scenario.write_text(text + "\n")
+        status, _, err = run_cli(["analyze", "sim1", "--scenario", scenario], capsys)
+        assert status == 2 and message in err, err
+        assert len(err.strip().splitlines()) == 1

@@ -104,6 +104,18 @@ def analyze_sim1(settings) -> dict:
         raise InputError(
             "scilc analyze does not cover a pace basis yet (ilc.pace_basis)"
         )
+    if settings.periods.variation != "speed":
+        raise InputError(
+            f"scilc analyze covers periods.variation 'speed', not "
+            f"{settings.periods.variation!r} (yet)"
+        )
+    if settings.period_knowledge.kind != "oracle":
+        raise InputError(
+            "scilc analyze assumes period_knowledge.kind 'oracle' (T_i known), "
+            f"not {settings.period_knowledge.kind!r}"
+        )
+    if settings.ilc.q_filter_cutoff_hz or settings.ilc.derivative_filter_cutoff_hz:
+        raise InputError("scilc analyze does not cover the ilc filters yet")
     grid, rates = ilc.grid, np.asarray(ilc.law.learning_rates)
     step = grid.step_s
     periods = np.asarray(settings.trial_periods(), dtype=float)
