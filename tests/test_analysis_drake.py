@@ -138,3 +138,32 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
         status, _, err = run_cli(["analyze", "sim1", "--scenario", scenario], capsys)
         assert status == 2 and message in err, err
         assert len(err.strip().splitlines()) == 1
+
+
+def test_analyze_sim2_the_impedance_inverse_law_is_the_per_sample_polynomial():
+    # L G = I under the impedance model: z^(m+1) = sum_j (1/(m+1) - beta_j)
+    # z^(m-j) per sample, and the window norm is bound (24) itself
+    from scilc_drake.experiments.analysis import analyze_sim2
+    from scilc_drake.experiments.sim2 import Sim2Settings
+
+    settings = Sim2Settings()
+    rates = np.array(settings.ilc.learning_rates)
+    figures = analyze_sim2(settings)
+    root = np.max(np.abs(np.roots([1.0, *-(1 / rates.size - rates)])))
+    assert figures["expected_spectral_radius"] == pytest.approx(root, rel=1e-9)
+    assert figures["worst_monotonic_norm"] == pytest.approx(
+        np.sum(np.abs(1 / rates.size - rates))
+    )
+    assert figures["bound_24"] == pytest.approx(figures["worst_monotonic_norm"])
+    # eq27 (the D-type law on F'): C B = Kh / Kv per axis; on the paper's
+    # arm it barely learns (radius ~0.995), on the Panda bound (24) fails
+    # (1.325) while it converges in expectation, not monotonically
+    from scilc_drake.experiments.scenarios import load_scenario, with_fields
+
+    paper = analyze_sim2(with_fields(settings, law="eq27"))
+    assert 0.99 < paper["expected_spectral_radius"] < 1.0
+    panda = analyze_sim2(with_fields(load_scenario("sim2", "panda_circle"), law="eq27"))
+    assert panda["bound_24"] > 1.0 and panda["expected_spectral_radius"] < 1.0
+    assert panda["worst_monotonic_norm"] > 1.0 and panda["frequency_peak"] > 1.0
+    with pytest.raises(Exception, match="not zero-fill"):
+        analyze_sim2(with_fields(settings, method="zero-fill"))

@@ -190,7 +190,7 @@ SUBCOMMANDS = {
         "(its axes: simulation sim1|sim2, variation, method, law).",
     ),
     "analyze": (
-        "what the lifted analysis predicts for a scenario's law (Simulation I)",
+        "what the lifted analysis predicts for a scenario's law",
         "The convergence figures of the scenario's law, alignment and periods on "
         "the plant linearised along the task (Drake's FirstOrderTaylorApproximation): "
         "bound (24), the expected error operator's spectral radius (convergence in "
@@ -326,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("simulation", choices=list(SIMULATIONS))
     _add_run_options(show, "show", "")
     analyze = command("analyze")
-    analyze.add_argument("simulation", choices=["sim1"])
+    analyze.add_argument("simulation", choices=["sim1", "sim2"])
     _add_run_options(analyze, "show", "")
     analyze.add_argument(
         "--json", action="store_true", help="print one JSON object instead of text"
@@ -802,7 +802,7 @@ def _show_scenario(args) -> int:
 
 
 def _analyze(args) -> int:
-    from scilc_drake.experiments.analysis import analyze_sim1
+    from scilc_drake.experiments.analysis import analyze_sim1, analyze_sim2
     from scilc_drake.experiments.scenarios import load_scenario, set_field
 
     scenario = load_scenario(args.simulation, args.scenario)
@@ -812,7 +812,8 @@ def _analyze(args) -> int:
         if value is not None:
             set_field(scenario, name, value)
     _check_seed_option(args, scenario)
-    figures = analyze_sim1(scenario)
+    analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
+    figures = analyze(scenario)
     if args.json:
         print(json.dumps(figures))
         return 0
@@ -824,8 +825,9 @@ def _analyze(args) -> int:
         f"  worst window norm: {figures['worst_monotonic_norm']:.4g} at T = "
         f"{figures['worst_length_s']:.4g} s (at most 1: monotonic)\n"
         f"  sup |1 - L P|: {figures['frequency_peak']:.4g} at "
-        f"{figures['frequency_peak_hz']:.4g} Hz\n"
-        f"  model: {figures['model']}"
+        f"{figures['frequency_peak_hz']:.4g} Hz"
+        + (f" (axis {figures['axis']})" if "axis" in figures else "")
+        + f"\n  model: {figures['model']}"
     )
     return 0
 

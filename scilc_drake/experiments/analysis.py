@@ -87,19 +87,22 @@ def _scalar_b_d(a, b, step: float) -> np.ndarray:
 
 
 def _largest_singular_value(matrix: np.ndarray) -> float:
-    from scipy.sparse.linalg import svds
+    """||matrix||_2: exact for a diagonal one (the impedance-inverse law's,
+    0 when beta_j = 1/(m+1)), else ARPACK's largest singular value."""
+    from scipy.sparse.linalg import ArpackError, svds
 
-    return float(svds(matrix, k=1, return_singular_vectors=False)[0])
+    diagonal = np.diagonal(matrix)
+    if not np.any(matrix - np.diag(diagonal)):
+        return float(np.max(np.abs(diagonal)))
+    try:  # a few hundred products; clustered top values may not converge
+        value = svds(matrix, k=1, tol=1e-8, maxiter=20, return_singular_vectors=False)
+        return float(value[0])
+    except ArpackError:  # (ArpackNoConvergence too) the dense SVD
+        return float(np.linalg.norm(matrix, ord=2))
 
 
-def analyze_sim1(settings) -> dict:
-    """The figures `scilc analyze sim1` prints (see the module)."""
-    settings.validate()
-    ilc = settings.make_ilc()
-    if settings.ilc.law != "d-type":
-        raise InputError(
-            f"scilc analyze covers the d-type law, not {settings.ilc.law!r}"
-        )
+def _check_covered(settings) -> None:
+    """InputError (one line) for what the analysis does not model yet."""
     if settings.ilc.pace_basis != "none":
         raise InputError(
             "scilc analyze does not cover a pace basis yet (ilc.pace_basis)"
@@ -116,6 +119,17 @@ def analyze_sim1(settings) -> dict:
         )
     if settings.ilc.q_filter_cutoff_hz or settings.ilc.derivative_filter_cutoff_hz:
         raise InputError("scilc analyze does not cover the ilc filters yet")
+
+
+def analyze_sim1(settings) -> dict:
+    """The figures `scilc analyze sim1` prints (see the module)."""
+    settings.validate()
+    ilc = settings.make_ilc()
+    if settings.ilc.law != "d-type":
+        raise InputError(
+            f"scilc analyze covers the d-type law, not {settings.ilc.law!r}"
+        )
+    _check_covered(settings)
     grid, rates = ilc.grid, np.asarray(ilc.law.learning_rates)
     step = grid.step_s
     periods = np.asarray(settings.trial_periods(), dtype=float)
@@ -169,11 +183,106 @@ def analyze_sim1(settings) -> dict:
         "simulation": "sim1",
         "method": settings.ilc.method,
         "law": settings.ilc.law,
-        "bound_24": float(ilc.law.bound(settings.system_CB())),
+        "bound_24": float(settings.bound()),  # as the run's summary gives it
         "expected_spectral_radius": radius,
         "worst_monotonic_norm": norms[worst_period],
         "worst_length_s": worst_period,
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
         "model": "Drake's FirstOrderTaylorApproximation along y_d, per grid point",
+    }
+
+
+def analyze_sim2(settings) -> dict:
+    """The figures `scilc analyze sim2` prints: per task axis, the impedance
+    model of eq. (13), Kv dF'/dt + (Kp + Kh) F' = Kh e' (e' = X_h - X_r, the
+    reference's error; the arm assumed to realise the impedance model), the
+    learner's input e' and its learning signal F'. The error recursion on e'
+    is e'_{i+1} = sum_j (I/(m+1) - beta_j L G) e'_{i-j}, G the lifted eq. (13)
+    at the trial's pace:
+
+    - ``impedance-inverse``: L inverts eq. (13) with the model's own gains,
+      L G = I (the pace included: it differentiates at the trial's rate), so
+      the recursion is per sample z^(m+1) = sum_j (1/(m+1) - beta_j) z^(m-j);
+    - ``eq27``: the D-type law on F', L = d/ds: L G has C B = Kh / Kv.
+
+    The axis with the largest expected radius (the slowest) is reported
+    (``axis``), its window norm at the periods' min, median and max."""
+    settings.validate()
+    _check_covered(settings)
+    if settings.ilc.method == "zero-fill":
+        raise InputError(
+            "scilc analyze sim2 covers stretch and phase, not zero-fill (yet)"
+        )
+    ilc = settings.make_ilc()
+    grid, rates = ilc.grid, np.asarray(ilc.law.learning_rates)
+    step, samples = grid.step_s, grid.num_intervals
+    periods = np.asarray(settings.trial_periods(), dtype=float)
+    picks = np.unique(np.quantile(periods, PACE_QUANTILES, method="nearest"))
+    identity = np.eye(samples)
+    inverse = settings.ilc.law == "impedance-inverse"  # L G = I (the model's)
+
+    def axis_model(kh, kp, kv):
+        return np.full(samples, -(kp + kh) / kv), np.full(samples, kh / kv)
+
+    def expected_radius(kh, kp, kv):
+        if inverse:
+            expected = identity
+        else:  # eq27 (causal): E[L G]'s diagonal C B_d(r) / step
+            a, b = axis_model(kh, kp, kv)
+            diagonals = [
+                _markov_diagonal(a, b, 1.0, step, grid.desired_period_s / p)
+                for p in periods
+            ]
+            expected = np.diag(np.mean(diagonals, axis=0) / step)
+        return memory_law_radius(
+            [identity / rates.size - beta * expected for beta in rates]
+        )
+
+    gains = list(
+        zip(
+            np.diag(settings.Kh),
+            np.diag(settings.Kp),
+            np.diag(settings.Kv),
+            strict=True,
+        )
+    )
+    radii = [expected_radius(*g) for g in gains]
+    axis = int(np.argmax(radii))  # the axis that converges slowest
+    a, b = axis_model(*gains[axis])
+    if inverse:
+        products = {float(p): identity for p in picks}
+        peak, peak_hz = 0.0, 0.0  # 1 - L P = 0 at every frequency
+    else:  # eq27: the D-type law on F' (first differences on the grid)
+        products = {}
+        for period in picks:
+            model = _lifted(a, b, 1.0, step, grid.desired_period_s / period)
+            products[float(period)] = lifted_law("d-type", 1.0, model, step) @ model
+        response = zoh_impulse_response([[a[0]]], [[b[0]]], [[1.0]], step, samples)
+        peak, peak_hz = frequency_peak(
+            response, law_frequency_response("d-type", 1.0, response, step), step
+        )
+    norms = {
+        period: sum(
+            _largest_singular_value(identity / rates.size - beta * product)
+            for beta in rates
+        )
+        for period, product in products.items()
+    }
+    worst_period = max(norms, key=norms.get)
+    worst = {
+        "expected_spectral_radius": radii[axis],
+        "worst_monotonic_norm": norms[worst_period],
+        "worst_length_s": worst_period,
+        "frequency_peak": peak,
+        "frequency_peak_hz": peak_hz,
+        "axis": settings.task.space[axis],
+    }
+    return {
+        "simulation": "sim2",
+        "method": settings.ilc.method,
+        "law": settings.ilc.law,
+        "bound_24": float(settings.bound()),  # as the run's summary gives it
+        **worst,
+        "model": "the impedance model of eq. (13) per task axis (the scenario's gains)",
     }
