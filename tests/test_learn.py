@@ -171,6 +171,13 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
     assert learn(["add", str(folder), str(tmp_path / "trial_0.csv"), "--force"]) == 2
     err = capsys.readouterr().err
     assert "is damaged (pace_design's first term is not the constant 1)" in err
+    # complex values in a state are refused, not cast with a warning
+    np.savez(last, **{**arrays, "pace_history": state.pace_history.astype(complex)})
+    capsys.readouterr()
+    assert learn(["show", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "pace_history holds complex128 values, not real numbers" in err
+    assert len(err.strip().splitlines()) == 1
     # settings edited to a basis that is not a name: one line, exit 2
     settings = folder / "settings.yaml"
     settings.write_text(

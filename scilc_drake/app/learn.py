@@ -478,6 +478,13 @@ def read_state(
             raise LearnError(
                 f"{path} is damaged ({name} is not an array of shape {shape})"
             )
+        # real numbers only: a complex array would lose its imaginary part
+        # (with a warning) and an object array is not data
+        if members[name][1].kind not in "fiu" or members[name][1].hasobject:
+            raise LearnError(
+                f"{path} is damaged ({name} holds {members[name][1]} values, not "
+                "real numbers)"
+            )
     if members.get("summary_json", ((None,), None))[0] != ():
         raise LearnError(f"{path} is damaged (no summary)")
     arrays = _load_npz(data, path)
