@@ -75,6 +75,9 @@ class _Learned:
     # (coefficients, rows), weighed by the basis at the estimate's rate
     pace_playback: tuple = ()
     pace_rates: tuple = (1.0, 1.0)  # the rates the window learned from (min, max)
+    # the running trial's phase map when the trial loop told it (oracle-phase;
+    # set by start_trial, so the per-step playback builds no TimeWarp)
+    warp: TimeWarp | None = None
 
     def __copy__(self) -> _Learned:
         return self
@@ -260,8 +263,8 @@ class IterativeLearner(LeafSystem):
         self._period_index = self.DeclareNumericParameter(
             BasicVector([first_period, first_period])
         )
-        # the trial's phase map when the trial loop knows it (oracle-phase):
-        # its coefficients b_k, zeros for the uniform pace
+        # the largest phase map the trial loop may tell (oracle-phase); the
+        # map itself is abstract state (_Learned.warp), set per trial
         if int(warp_harmonics) != warp_harmonics or warp_harmonics < 0:
             raise InputError(f"warp_harmonics must be >= 0, got {warp_harmonics}")
         if warp_harmonics and online_phase:
@@ -269,11 +272,7 @@ class IterativeLearner(LeafSystem):
                 "a known phase map (warp_harmonics) and the online phase estimate "
                 "are two answers to one question: choose one"
             )
-        self._warp_index = (
-            self.DeclareNumericParameter(BasicVector(np.zeros(int(warp_harmonics))))
-            if warp_harmonics
-            else None
-        )
+        self._warp_harmonics = int(warp_harmonics)
 
         self._learning_signal_port = self.DeclareVectorInputPort(
             name="learning_signal", size=self._dim
@@ -290,10 +289,6 @@ class IterativeLearner(LeafSystem):
         period_ticket = {
             self.numeric_parameter_ticket(NumericParameterIndex(self._period_index))
         }
-        if self._warp_index is not None:
-            period_ticket.add(
-                self.numeric_parameter_ticket(NumericParameterIndex(self._warp_index))
-            )
         playback_tickets = {
             self.time_ticket(),
             self.abstract_state_ticket(self._learned_index),
@@ -373,7 +368,11 @@ class IterativeLearner(LeafSystem):
         context.SetAbstractState(self._learned_index, self._learned(state))
 
     def _learned(
-        self, state: LearningState, first: bool = False, period_s=None
+        self,
+        state: LearningState,
+        first: bool = False,
+        period_s=None,
+        warp: TimeWarp | None = None,
     ) -> _Learned:
         if not np.all(np.isfinite(state.next_signal)):  # the update overflowed
             # a RuntimeError, as the integrator's: the run stops as diverged
@@ -401,6 +400,7 @@ class IterativeLearner(LeafSystem):
             rows,
             pace_playback,
             pace_rates,
+            warp,
         )
 
     def played_signal(self, context: Context, time_s) -> np.ndarray:
@@ -479,16 +479,7 @@ class IterativeLearner(LeafSystem):
     def known_warp(self, context: Context) -> TimeWarp | None:
         """The running trial's phase map s_i(t) when the trial loop told it
         (:meth:`start_trial`'s ``warp``); None: the uniform pace."""
-        if self._warp_index is None:
-            return None
-        coefficients = context.get_numeric_parameter(self._warp_index).get_value()
-        if not coefficients.any():
-            return None
-        return TimeWarp(
-            self._ilc.grid.desired_period_s,
-            self.trial_period(context),
-            tuple(float(b) for b in coefficients),
-        )
+        return context.get_abstract_state(self._learned_index).get_value().warp
 
     def playback_timing(self, context: Context):
         """What the signal is played at: the known phase map (a TimeWarp), else
@@ -524,31 +515,32 @@ class IterativeLearner(LeafSystem):
         even when the one before it was simulated without learning from it.
         """
         self.set_trial_period(context, period_s, playback_period_s)
-        self._set_known_warp(context, period_s, warp)
+        warp = self._checked_warp(period_s, warp)
         self._clear_samples(context)
+        learned = context.get_abstract_state(self._learned_index).get_value()
         if self._ilc.uses_pace:  # the basis at the rate the trial is played at
-            context.SetAbstractState(
-                self._learned_index,
-                self._learned(
-                    self.learning_state(context),
-                    period_s=self.playback_timing(context),
-                ),
-            )
+            timing = self.playback_period(context) if warp is None else warp
+            learned = self._learned(learned.state, period_s=timing, warp=warp)
+        elif learned.warp != warp:  # the same table, played at this map
+            learned = replace(learned, warp=warp)
+        context.SetAbstractState(self._learned_index, learned)
         source = self._playback_source() if self._playback_source else None
         if source is not None:
             # a system's trajectory, not context: one diagram, one simulator
             source.UpdateTrajectory(self.playback_trajectory(context))
 
-    def _set_known_warp(self, context: Context, period_s: float, warp) -> None:
+    def _checked_warp(self, period_s: float, warp) -> TimeWarp | None:
+        """``warp`` as the learner keeps it (its coefficients padded to
+        warp_harmonics; None for the uniform pace), checked."""
         coefficients = () if warp is None else tuple(warp.coefficients)
-        if self._warp_index is None:
+        size = self._warp_harmonics
+        if not size:
             if any(coefficients):
                 raise InputError(
                     "this learner was built without warp_harmonics: it cannot "
                     "play a known phase map"
                 )
-            return
-        size = context.get_numeric_parameter(self._warp_index).size()
+            return None
         if len(coefficients) > size:
             raise InputError(
                 f"the phase map has {len(coefficients)} coefficients, the learner "
@@ -558,9 +550,12 @@ class IterativeLearner(LeafSystem):
             raise InputError(
                 f"the phase map lasts {warp.period_s} s, the trial {period_s} s"
             )
-        values = np.zeros(size)
-        values[: len(coefficients)] = coefficients
-        context.get_mutable_numeric_parameter(self._warp_index).SetFromVector(values)
+        if not any(coefficients):
+            return None
+        padded = tuple(float(b) for b in coefficients) + (0.0,) * (
+            size - len(coefficients)
+        )
+        return TimeWarp(self._ilc.grid.desired_period_s, float(period_s), padded)
 
     # ---- trajectory playback (the per-step path in C++) ------------------------
     @property
@@ -705,7 +700,7 @@ class IterativeLearner(LeafSystem):
             return evaluate_spline_derivatives(
                 grid, learned.playback, phase, rate, learned.playback_rows
             )
-        warp = None if self._warp_index is None else self.known_warp(context)
+        warp = learned.warp
         if warp is not None and alignment.grid_is_phase:  # at the known map
             time_s = context.get_time()
             return evaluate_spline_derivatives(
