@@ -433,9 +433,7 @@ def _scenario_for(args):
     """(scenario, checkpoint or None, output folder) from the options."""
     from scilc_drake.experiments.experiment import load_checkpoint
     from scilc_drake.experiments.scenarios import (
-        load_scenario,
         parse_scenario,
-        set_field,
     )
 
     checkpoint = None
@@ -467,13 +465,7 @@ def _scenario_for(args):
             scenario.iterations = args.iterations
         out = args.out or args.resume
     else:
-        scenario = load_scenario(args.command, args.scenario)
-        _check_schedule_options(args, scenario)
-        for name in OVERRIDES:
-            value = getattr(args, name, None)
-            if value is not None:
-                set_field(scenario, name, value)
-        _check_seed_option(args, scenario)
+        scenario = _scenario_with_options(args, args.command)
         out = args.out or Path(f"results/{args.command}")
     scenario.validate()
     return scenario, checkpoint, _writable_folder(out)
@@ -782,20 +774,27 @@ def _run_reproduce(args) -> int:
     return 0
 
 
-def _show_scenario(args) -> int:
-    from scilc_drake.experiments.scenarios import (
-        dump_scenario_with_comments,
-        load_scenario,
-        set_field,
-    )
+def _scenario_with_options(args, simulation: str):
+    """The scenario of ``--scenario`` (or the paper's) with the run options
+    applied: what sim1/sim2, show-scenario and analyze start from."""
+    from scilc_drake.experiments.scenarios import load_scenario, set_field
 
-    scenario = load_scenario(args.simulation, args.scenario)
+    scenario = load_scenario(simulation, args.scenario)
     _check_schedule_options(args, scenario)
     for name in OVERRIDES:
         value = getattr(args, name, None)
         if value is not None:
             set_field(scenario, name, value)
     _check_seed_option(args, scenario)
+    return scenario
+
+
+def _show_scenario(args) -> int:
+    from scilc_drake.experiments.scenarios import (
+        dump_scenario_with_comments,
+    )
+
+    scenario = _scenario_with_options(args, args.simulation)
     scenario.validate()
     sys.stdout.write(dump_scenario_with_comments(scenario))
     return 0
@@ -803,15 +802,8 @@ def _show_scenario(args) -> int:
 
 def _analyze(args) -> int:
     from scilc_drake.experiments.analysis import analyze_sim1, analyze_sim2
-    from scilc_drake.experiments.scenarios import load_scenario, set_field
 
-    scenario = load_scenario(args.simulation, args.scenario)
-    _check_schedule_options(args, scenario)
-    for name in OVERRIDES:
-        value = getattr(args, name, None)
-        if value is not None:
-            set_field(scenario, name, value)
-    _check_seed_option(args, scenario)
+    scenario = _scenario_with_options(args, args.simulation)
     analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
     figures = analyze(scenario)
     if args.json:
