@@ -25,6 +25,7 @@ from scilc_drake.core.ilc.analysis import (
     memory_law_blocks,
     memory_law_radius,
     reach_probabilities,
+    scalar_zoh_input_gain,
     zoh_impulse_response,
 )
 
@@ -72,18 +73,7 @@ def _lifted(a, b, c, step: float, rate: float) -> np.ndarray:
 
 def _markov_diagonal(a, b, c, step: float, rate: float) -> np.ndarray:
     """H_r's diagonal C B_d,k (what ltv_lifted_matrix puts there)."""
-    return c * _scalar_b_d(a / rate, b / rate, step)
-
-
-def _scalar_b_d(a, b, step: float) -> np.ndarray:
-    """B_d of a scalar step held over ``step``: (e^(a step) - 1) / a b."""
-    a_dt = a * step
-    factor = np.where(
-        np.abs(a_dt) > 1e-8,
-        np.expm1(a_dt) / np.where(a_dt == 0.0, 1.0, a_dt),
-        1.0 + 0.5 * a_dt,
-    )
-    return factor * b * step
+    return c * scalar_zoh_input_gain(a / rate, b / rate, step)
 
 
 def _largest_singular_value(matrix: np.ndarray) -> float:

@@ -150,10 +150,8 @@ def frequency_peak(
     P(e^jw) = sum_k h_k e^-jw(k+1) from the impulse response; ``law_response``
     and ``q_response`` map the normalised frequencies w (rad/sample) to L and
     Q (Q = 1 when None)."""
-    h = np.asarray(impulse_response, dtype=float)
     w = np.linspace(0.0, np.pi, points)
-    plant = np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
-    value = 1.0 - law_response(w) * plant
+    value = 1.0 - law_response(w) * _plant_response(impulse_response, w)
     if q_response is not None:
         value = q_response(w) * value
     magnitude = np.abs(value)
@@ -161,17 +159,20 @@ def frequency_peak(
     return float(magnitude[peak]), float(w[peak] / (2.0 * np.pi * dt))
 
 
+def _plant_response(impulse_response, w) -> np.ndarray:
+    """P(e^jw) = sum_k h_k e^-jw(k+1) (y_{k+1} = sum_j h_{k-j} u_j)."""
+    h = np.asarray(impulse_response, dtype=float)
+    return np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
+
+
 def law_frequency_response(name: str, gain: float, impulse_response, dt: float):
     """L(e^jw) of :func:`lifted_law`'s laws (the gradient's is beta P*)."""
-    h = np.asarray(impulse_response, dtype=float)
     if name == "p-type":
         return lambda w: gain * np.ones_like(w, dtype=complex)
     if name == "d-type":
         return lambda w: (gain / dt) * (1.0 - np.exp(-1j * w))
     if name == "gradient":
-        return lambda w: (
-            gain * np.conj(np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h)
-        )
+        return lambda w: gain * np.conj(_plant_response(impulse_response, w))
     raise ValueError(f"law must be one of {', '.join(LIFTED_LAWS)}, got {name!r}")
 
 
@@ -290,6 +291,19 @@ def memory_law_norm_bound(blocks) -> float:
     return float(sum(np.linalg.norm(block, ord=2) for block in blocks))
 
 
+def scalar_zoh_input_gain(a, b, dt: float) -> np.ndarray:
+    """B_d = (e^(a dt) - 1) / a b of scalar steps dx/dt = a x + b u held over
+    ``dt`` (elementwise; b dt (1 + a dt / 2) where a dt is below 1e-8).
+    C B_d is the lifted model's diagonal: what a causal law's spectrum sees."""
+    a_dt = np.asarray(a, dtype=float) * dt
+    factor = np.where(
+        np.abs(a_dt) > 1e-8,
+        np.expm1(a_dt) / np.where(a_dt == 0.0, 1.0, a_dt),
+        1.0 + 0.5 * a_dt,
+    )
+    return factor * np.asarray(b, dtype=float) * dt
+
+
 def ltv_lifted_matrix(A_sequence, B_sequence, C_sequence, dt: float) -> np.ndarray:
     """H of a linear time-varying SISO model held constant over each step
     (ZOH): x_{k+1} = A_d,k x_k + B_d,k u_k, y_{k+1} = C_{k+1} x_{k+1}, with
@@ -315,13 +329,7 @@ def ltv_lifted_matrix(A_sequence, B_sequence, C_sequence, dt: float) -> np.ndarr
         raise ValueError(f"dt must be positive, got {dt}")
     lifted = np.zeros((steps, steps))
     if n == 1:  # scalar state: B_d = (e^(a dt) - 1) / a b; Phi = exp(dt sum A)
-        a_dt = A_seq[:, 0, 0] * dt
-        factor = np.where(
-            np.abs(a_dt) > 1e-8,
-            np.expm1(a_dt) / np.where(a_dt == 0.0, 1.0, a_dt),
-            1.0 + 0.5 * a_dt,
-        )
-        b_d = (factor * B_seq[:, 0, 0] * dt)[:, None, None]
+        b_d = scalar_zoh_input_gain(A_seq[:, 0, 0], B_seq[:, 0, 0], dt)[:, None, None]
         logs = np.concatenate([[0.0], np.cumsum(A_seq[:, 0, 0] * dt)])  # S_k
         # H[i, j] = C_{i+1} exp(dt (sum_{k=j+1..i} A_k)) B_d,j
         exponent = logs[1:, None] - logs[None, 1:]  # S_{i+1} - S_{j+1}
