@@ -133,6 +133,8 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
         ("periods: {variation: warp, warp_size: 0.3}", "covers periods.variation"),
         ("period_knowledge: {kind: predicted}", "assumes period_knowledge.kind"),
         ("ilc: {q_filter_cutoff_hz: 2.0}", "does not cover the ilc filters"),
+        # 100,001 grid points: refused before an N x N matrix is allocated
+        ("ilc: {grid_step_s: 0.0001}", "at most 4001 grid points, the scenario has"),
     ):
         scenario.write_text(text + "\n")
         status, _, err = run_cli(["analyze", "sim1", "--scenario", scenario], capsys)

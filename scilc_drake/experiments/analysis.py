@@ -91,8 +91,21 @@ def _largest_singular_value(matrix: np.ndarray) -> float:
         return float(np.linalg.norm(matrix, ord=2))
 
 
+# the analysis holds a few N x N matrices of the grid (8 N^2 bytes each):
+# 4001 points are ~130 MB apiece; a finer grid is refused, not allocated
+MAX_ANALYSIS_GRID_POINTS = 4001
+
+
 def _check_covered(settings) -> None:
-    """InputError (one line) for what the analysis does not model yet."""
+    """InputError (one line) for what the analysis does not model yet, and
+    for a grid too fine for its N x N matrices (before any is allocated)."""
+    points = round(settings.periods.desired_period_s / settings.ilc.grid_step_s) + 1
+    if points > MAX_ANALYSIS_GRID_POINTS:
+        raise InputError(
+            f"scilc analyze builds N x N matrices of the grid: at most "
+            f"{MAX_ANALYSIS_GRID_POINTS} grid points, the scenario has {points} "
+            "(raise ilc.grid_step_s)"
+        )
     if settings.ilc.pace_basis != "none":
         raise InputError(
             "scilc analyze does not cover a pace basis yet (ilc.pace_basis)"
