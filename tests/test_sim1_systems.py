@@ -300,3 +300,37 @@ def test_a_trial_does_not_depend_on_the_trials_before_it():
     np.testing.assert_array_equal(logs[0].times("output"), logs[1].times("output"))
     np.testing.assert_array_equal(logs[0].values("output"), logs[1].values("output"))
     assert logs[0].times("output")[-1] == pytest.approx(9.3)
+
+
+def test_a_pace_basis_at_the_online_phase_plays_within_the_rates_it_learned():
+    # the played phase's rate jumps where it catches up with an update of the
+    # estimate; the basis is played at it kept within [min, max] of the
+    # window's rates (here 0.9-1.1), not extrapolated to 3 or 0.5
+    import dataclasses
+
+    from scilc_drake.core.ilc import pace_basis
+
+    grid = LearningGrid(10.0, 100)
+    ilc = PeriodVaryingILC(
+        grid, StretchCompress(), DTypeLaw((0.5, 0.3)), pace=pace_basis("rate")
+    )
+    learner = IterativeLearner(ilc, 0.0, online_phase=True)
+    context = learner.CreateDefaultContext()
+    state = ilc.initial_state(0.0)
+    thetas = np.zeros_like(state.pace_history)
+    thetas[:, 0, :, 0] = grid.points  # theta_0(s) = s
+    thetas[:, 1] = 1.0  # theta_1 = 1
+    design = state.pace_design.copy()
+    design[0, :, 1], design[1, :, 1] = 0.1, -0.1  # rates 1.1 and 0.9
+    learner.set_learning_state(
+        context,
+        dataclasses.replace(
+            state, pace_history=thetas, pace_design=design, signal_history=thetas[:, 0]
+        ),  # fmt: skip
+    )
+    port = learner.GetInputPort("phase")
+    for rate, expected in ((3.0, 5.1), (0.5, 4.9), (1.05, 5.05)):
+        port.FixValue(context, [5.0, rate])
+        assert learner.GetOutputPort("signal").Eval(context)[0] == pytest.approx(
+            expected
+        ), rate
