@@ -39,8 +39,9 @@ window's thetas differ (they are learning), and a regression of the signals
 u_j on the paces reads those differences as the pace's effect, amplified by
 1 / (the paces' spread) where the paces barely differ; under a warp inside
 the trial the rate crosses the nominal one somewhere, and that point's slope
-blew up (measured: Simulation I, warp 0.3, oracle phase: a tail of 0.55 of
-iteration 1 against 0.005 with the innovations). The ridge (lambda, in
+blew up (measured: Simulation I, warp 0.3, oracle phase, 40 iterations: a
+tail of 0.61 of iteration 1, worse than one signal's 0.33, against 0.0065
+with the innovations). The ridge (lambda, in
 units of rate^2 for the rate term; default 1e-3, a rate spread of ~0.03
 over the window) keeps delta' small where the window's paces barely
 determine it; a term with no spread at all (dr/dt under uniform paces)
