@@ -2,6 +2,8 @@
 
 Prints the iteration at which max_error and max_force first fall to 5 % of
 iteration 1's, the final values, the bound (24) and the wall time per trial.
+The model-based laws (norm-optimal, gradient, inverse) run with their own
+update, m = 0 and beta = 1; the others with the scenario's memory and betas.
 
     python examples/sim2_law_table.py [--iterations 30] [--scenario FILE.yaml]
 
@@ -13,6 +15,7 @@ import argparse
 import time
 from itertools import product
 
+from scilc_drake.core.ilc import MODEL_BASED_LAWS
 from scilc_drake.core.metrics import first_at_or_below
 from scilc_drake.experiments.scenarios import SIM2_LAWS, load_scenario
 from scilc_drake.experiments.sim2 import run_sim2
@@ -23,6 +26,8 @@ def one_run(job):
     law, method, iterations, scenario = job
     settings = load_scenario("sim2", scenario)
     settings.ilc.law, settings.ilc.method, settings.iterations = law, method, iterations
+    if law in MODEL_BASED_LAWS:  # their own update: m = 0, beta = 1
+        settings.ilc.memory_m, settings.ilc.learning_rates = 0, [1.0]
     started = time.perf_counter()
     summary, _ = run_sim2(settings)
     wall_per_trial = (time.perf_counter() - started) / iterations
@@ -59,7 +64,7 @@ def main():
         (law, method, *_), e5, f5, e, f, bound, wall = finished[job]
         print(
             f"| {law} | {method} | {e5 or 'never'} | {f5 or 'never'} | {e:.3g} "
-            f"| {f:.3g} | {bound:.4f} | {wall:.2f} |"
+            f"| {f:.3g} | {'-' if bound is None else f'{bound:.4f}'} | {wall:.2f} |"
         )
 
 

@@ -40,6 +40,22 @@ ilc:
   # rate2's four terms from five trials wanted 0.1 in the second-order
   # example)
   pace_ridge: 0.001
+# the model-based laws' weights, step, filter and model error
+model_law:
+  # norm-optimal: the weight w on the input change, relative to the nominal
+  # trial model's largest gain squared; the error left per iteration where
+  # the model's gain is largest is w / (1 + w) (smaller: faster, trusts the
+  # model more)
+  input_change_weight: 0.01
+  # gradient: the step in units of 1 / sigma^2 (0 < step < 2 is monotone in
+  # the model)
+  gradient_step: 1.0
+  # inverse: the Q-filter's cutoff (Hz on the s-grid) on the inverted model's
+  # input change
+  inverse_filter_cutoff_hz: 2.0
+  # the model's gain as a multiple of the scenario's own (the model-error
+  # studies: 1.2 is 20 % too high, 0.5 half); 1 is the scenario's model
+  model_gain_factor: 1.0
 # Td, the trials' periods (the paper's Table I) and how a trial varies
 periods:
   # Td (s), the desired task's period

@@ -9,11 +9,13 @@ import pytest
 from scilc_drake.app.learn import main as learn
 from scilc_drake.core.ilc import (
     LAWS,
+    ChannelModel,
     DTypeLaw,
     ImpedanceInverseLaw,
     LawConfig,
     LawEntry,
     LearningGrid,
+    LearningModel,
     convergence_bound,
     laws_for,
     make_law,
@@ -27,7 +29,15 @@ from scilc_drake.experiments.scenarios import (
 
 RATES = (0.3, 0.2)
 KH, KP, KV = np.diag([0.12, 0.14]), np.diag([10.0, 12.0]), np.diag([3.0, 4.0])
-FULL = LawConfig(RATES, None, KH, KP, KV)
+# the model-based laws' model: eq. (13) per axis (see test_model_laws)
+MODEL = LearningModel(
+    tuple(
+        ChannelModel([[-(kp + kh) / kv]], [kh / kv], [1.0])
+        for kh, kp, kv in zip(np.diag(KH), np.diag(KP), np.diag(KV), strict=True)
+    )
+)
+FULL = LawConfig(RATES, None, KH, KP, KV, model=MODEL)
+MODEL_LAWS = ("norm-optimal", "gradient", "inverse")
 
 
 def test_every_registered_law_is_a_law_and_learns_zero_from_zero():
@@ -42,8 +52,8 @@ def test_every_registered_law_is_a_law_and_learns_zero_from_zero():
 
 
 def test_which_law_learns_from_what():
-    assert laws_for("error") == ("d-type",)
-    assert set(laws_for("force")) == {"eq27", "impedance-inverse"}
+    assert laws_for("error") == ("d-type", *MODEL_LAWS)
+    assert set(laws_for("force")) == {"eq27", "impedance-inverse", *MODEL_LAWS}
     assert SIM2_LAWS == laws_for("force")  # the command line's choices
     with pytest.raises(ValueError, match="signal must be one of"):
         laws_for("torque")
@@ -137,8 +147,9 @@ def test_a_law_added_to_the_registry_is_everyones(monkeypatch, tmp_path):
                       HalfLaw)  # fmt: skip
 
 
-@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("name", [n for n in LAWS if n not in MODEL_LAWS])
 def test_every_law_keeps_the_configs_derivative_filter(name):
+    # (the model-based laws differentiate nothing: no derivative filter)
     law = make_law(name, dataclasses.replace(FULL, derivative_filter_cutoff=3.0))
     assert law.derivative_filter_cutoff == 3.0
 
@@ -148,7 +159,8 @@ def test_the_refusals_name_the_choices_exactly():
         laws_for("torque")
     with pytest.raises(
         ValueError,
-        match=r"^law must be one of d-type, impedance-inverse, eq27, got 'p-type'$",
+        match=r"^law must be one of d-type, impedance-inverse, eq27, norm-optimal, "
+        r"gradient, inverse, got 'p-type'$",
     ):
         make_law("p-type", LawConfig(RATES))
     with pytest.raises(

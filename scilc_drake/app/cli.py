@@ -76,6 +76,33 @@ def _finite_float(text: str) -> float:
     return value
 
 
+# at most this many beta_j on the command line (m + 1): a bounded list
+MAX_LEARNING_RATES = 50
+
+
+def _learning_rates(text: str) -> list[float]:
+    """beta_0,beta_1,...: comma-separated finite numbers >= 0 (m + 1 of them)."""
+    parts = text.split(",")
+    if len(parts) > MAX_LEARNING_RATES:
+        raise argparse.ArgumentTypeError(
+            f"at most {MAX_LEARNING_RATES} learning rates, got {len(parts)}"
+        )
+    rates = []
+    for part in parts:
+        value = _finite_float(part.strip())
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"a learning rate is >= 0, got {value}")
+        rates.append(value)
+    return rates
+
+
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return value
+
+
 # Options that override one scenario field each; None means "keep the scenario's".
 def _add_run_options(parser, simulation: str, default_out: str) -> None:
     """The options of a run; ``simulation`` 'show' gives show-scenario's subset
@@ -85,6 +112,7 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     from scilc_drake.experiments.scenarios import (
         METHODS,
         PERIOD_SCHEDULES,
+        SIM1_LAWS,
         SIM2_LAWS,
     )
 
@@ -100,11 +128,25 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
             help="continue the run in DIR (its scenario.yaml); with --iterations, "
             "extend it",
         )  # fmt: skip
-    if simulation in ("sim2", "show"):
-        parser.add_argument(
-            "--law", choices=list(SIM2_LAWS),
-            help="learning law (default: impedance-inverse; eq27 is the paper's)",
-        )  # fmt: skip
+    laws = {"sim1": SIM1_LAWS, "sim2": SIM2_LAWS}.get(
+        simulation, tuple(dict.fromkeys(SIM1_LAWS + SIM2_LAWS))
+    )
+    parser.add_argument(
+        "--law", choices=list(laws),
+        help="learning law (default: Simulation I d-type, eq. 23; Simulation II "
+        "impedance-inverse, eq27 the paper's; norm-optimal, gradient and inverse "
+        "learn with the scenario's model, block model_law)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--learning-rates", type=_learning_rates, metavar="B0,B1,...",
+        help="beta_0 .. beta_m of eq. (23), comma-separated (sets ilc.memory_m to "
+        "their count - 1; norm-optimal ILC itself is 1)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--model-gain-factor", type=_positive_float, metavar="F",
+        help="a model-based law's model gain, x the scenario's (1.2: 20 %% too "
+        "high; model_law.model_gain_factor)",
+    )  # fmt: skip
     parser.add_argument(
         "--method", choices=list(METHODS),
         help="alignment of trials of varying length (default: stretch, the paper's)",
@@ -330,6 +372,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(analyze, "show", "")
     analyze.add_argument(
         "--json", action="store_true", help="print one JSON object instead of text"
+    )
+    analyze.add_argument(
+        "--figure", type=_path, metavar="FILE.png",
+        help="draw |Q (1 - L P)| over frequency with the unit line (.png; an "
+        "existing file is replaced only with --force)",
+    )  # fmt: skip
+    analyze.add_argument(
+        "--force", action="store_true", help="replace an existing --figure file"
     )
     robust = command("robustness")
     robust.add_argument(
@@ -785,6 +835,13 @@ def _scenario_with_options(args, simulation: str):
         value = getattr(args, name, None)
         if value is not None:
             set_field(scenario, name, value)
+    rates = getattr(args, "learning_rates", None)
+    if rates is not None:  # the memory follows the rates' count
+        set_field(scenario, "ilc.learning_rates", rates)
+        set_field(scenario, "ilc.memory_m", len(rates) - 1)
+    factor = getattr(args, "model_gain_factor", None)
+    if factor is not None:
+        set_field(scenario, "model_law.model_gain_factor", factor)
     _check_seed_option(args, scenario)
     return scenario
 
@@ -804,23 +861,40 @@ def _analyze(args) -> int:
     from scilc_drake.experiments.analysis import analyze_sim1, analyze_sim2
 
     scenario = _scenario_with_options(args, args.simulation)
+    figure = None
+    if args.figure is not None:  # checked before the analysis runs
+        if args.figure.suffix.lower() != ".png":
+            raise InputError(f"--figure {args.figure}: the figure is a .png file")
+        figure = _writable_file(args.figure, "--figure", args.force)
     analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
-    figures = analyze(scenario)
+    figures = analyze(scenario, curve=figure is not None)
+    curve = figures.pop("frequency_curve", None)
+    if figure is not None:
+        from scilc_drake.studies.plots import frequency_figure
+
+        frequency_figure(figure, curve, figures)
     if args.json:
         print(json.dumps(figures))
         return 0
-    print(
-        f"{args.simulation}, method {figures['method']}, law {figures['law']}\n"
-        f"  bound (24): {figures['bound_24']:.4g}\n"
+    bound = figures["bound_24"]
+    lines = [
+        f"{args.simulation}, method {figures['method']}, law {figures['law']}",
+        f"  bound (24): {bound:.4g}"
+        if bound is not None
+        else "  bound (24): none (it is the D-type law's; a model-based law has the "
+        "lifted figures below)",
         f"  expected spectral radius: {figures['expected_spectral_radius']:.4g} "
-        "(below 1: converges in expectation)\n"
+        "(below 1: converges in expectation)",
         f"  worst window norm: {figures['worst_monotonic_norm']:.4g} at T = "
-        f"{figures['worst_length_s']:.4g} s (at most 1: monotonic)\n"
+        f"{figures['worst_length_s']:.4g} s (at most 1: monotonic)",
         f"  sup |1 - L P|: {figures['frequency_peak']:.4g} at "
         f"{figures['frequency_peak_hz']:.4g} Hz"
-        + (f" (axis {figures['axis']})" if "axis" in figures else "")
-        + f"\n  model: {figures['model']}"
-    )
+        + (f" (axis {figures['axis']})" if "axis" in figures else ""),
+        f"  model: {figures['model']}",
+    ]
+    if figure is not None:
+        lines.append(f"  figure: {figure}")
+    print("\n".join(lines))
     return 0
 
 

@@ -371,6 +371,11 @@ def desired_from_csv(path: "pathlib.Path | str") -> Callable[[np.ndarray], np.nd
 
 
 # Simulation II of the paper.
+def sim1_desired_output(task_time_s):
+    """y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7) (Simulation I)."""
+    return np.sin(0.5 * np.pi * task_time_s) + np.sin(2 * np.pi * task_time_s / 7)
+
+
 def human_desired() -> EllipseTrajectory:
     """X_h = X_d = [0.2 cos(0.2 pi t) + 0.4, 0.2 sin(0.2 pi t)] m."""
     return EllipseTrajectory([0.4, 0.0], [0.2, 0.2], 0.2 * np.pi)

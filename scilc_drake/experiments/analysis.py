@@ -13,11 +13,11 @@ eq. (22)'s memory: e_{i+1} = sum_j (I/(m+1) - beta_j H L S_i-j) e_{i-j}.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.primitives import FirstOrderTaylorApproximation
 
 from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import MODEL_BASED_LAWS, ChannelModel
 from scilc_drake.core.ilc.analysis import (
-    frequency_peak,
+    frequency_curve,
     law_frequency_response,
     length_selector,
     lifted_law,
@@ -35,30 +35,16 @@ PACE_QUANTILES = (0.0, 0.5, 1.0)
 
 
 def sim1_linearisation(settings) -> tuple[np.ndarray, np.ndarray, float]:
-    """(A_k, B_k at the grid points s_0..s_{N-1}, C) of Simulation I's plant
-    linearised along the task x_d(s) = y_d(s) / C (Drake)."""
-    from scilc_drake.experiments.sim1 import sim1_desired, sim1_symbolic_plant
-
-    plant = sim1_symbolic_plant(settings)
-    grid = settings.make_ilc().grid
-    output_gain = settings.plant.output_gain
-    states = np.asarray(sim1_desired(settings)(grid.points), dtype=float) / output_gain
-    context = plant.CreateDefaultContext()
-    plant.get_input_port(0).FixValue(context, [0.0])  # affine in u: any u
-    a, b = [], []
-    for state in states[:-1]:
-        context.SetContinuousState([state])
-        affine = FirstOrderTaylorApproximation(plant, context)
-        a.append(affine.A()[0, 0])
-        b.append(affine.B()[0, 0])
-        c = affine.C()[0, 0]
-    return np.array(a), np.array(b), float(c)
+    """(A_k, B_k at the grid points s_0..s_{N-2}, C) of Simulation I's plant
+    linearised along the task x_d(s) = y_d(s) / C (Drake; the scenario's
+    :meth:`~scilc_drake.experiments.scenarios.Sim1Settings.linearisation`)."""
+    return settings.linearisation()
 
 
 def sim1_lifted_model(settings, rate: float = 1.0) -> np.ndarray:
     """H of Simulation I's linearised plant on the grid, at pace ``rate``."""
     a, b, c = sim1_linearisation(settings)
-    return _lifted(a, b, c, settings.make_ilc().grid.step_s, rate)
+    return _lifted(a, b, c, settings.grid().step_s, rate)
 
 
 def _lifted(a, b, c, step: float, rate: float) -> np.ndarray:
@@ -124,9 +110,170 @@ def _check_covered(settings) -> None:
         raise InputError("scilc analyze does not cover the ilc filters yet")
 
 
-def analyze_sim1(settings) -> dict:
-    """The figures `scilc analyze sim1` prints (see the module)."""
+# scilc analyze's expectation over a model-based law's paces: the periods'
+# quantiles (each an N x N product); its companion matrix at most this size
+MODEL_LAW_QUANTILES = (0.1, 0.3, 0.5, 0.7, 0.9)
+MAX_COMPANION_SIZE = 3000
+
+
+def _model_law_response(law, channel, sigma: float, step: float, samples: int):
+    """L(e^jw) of a model-based law on the LTI ``channel`` (the law's own
+    model, scaled as the law has it) at pace 1: norm-optimal conj(M) / (|M|^2
+    + w sigma^2), gradient (step / sigma^2) conj(M), inverse Q / M with Q the
+    zero-phase Butterworth's |H|^2."""
+    from scilc_drake.core.ilc.analysis import _plant_response
+
+    response = zoh_impulse_response(channel.A, channel.B, channel.C, step, samples)
+
+    def evaluate(w):
+        model = _plant_response(response, w)
+        if law.name == "norm-optimal":
+            return np.conj(model) / (
+                np.abs(model) ** 2 + law.input_change_weight * sigma**2
+            )
+        if law.name == "gradient":
+            return law.step / sigma**2 * np.conj(model)
+        from scipy import signal as scipy_signal
+
+        b, a = scipy_signal.butter(2, law.filter_cutoff_hz, fs=1.0 / step)
+        _, h = scipy_signal.freqz(b, a, worN=w)
+        return np.abs(h) ** 2 / model
+
+    return evaluate
+
+
+CURVE_POINTS = 2048  # frequencies of the frequency view (core default)
+
+
+def _peak(curve: dict) -> tuple[float, float]:
+    """(sup |Q (1 - L P)|, its frequency in Hz) of a frequency curve."""
+    where = int(np.argmax(curve["magnitude"]))
+    return float(curve["magnitude"][where]), float(curve["frequency_hz"][where])
+
+
+def _with_curve(figures: dict, curve: dict | None, wanted: bool) -> dict:
+    """The figures, with the curve (lists, for --figure) only when wanted."""
+    if wanted and curve is not None:
+        figures["frequency_curve"] = {
+            key: np.asarray(value).tolist() for key, value in curve.items()
+        }
+    return figures
+
+
+def analyze_model_law(settings, curve: bool = False) -> dict:
+    """The figures of a model-based law (core.ilc.model_laws) on the
+    scenario's own model, taken as the truth (so ``model_law.model_gain_factor``
+    is a model error the figures see): per channel, trial i's error operator
+    on the learning signal is I/(m+1) - beta_j P_r L_r (P_r the model re-timed
+    to the trial's pace, L_r the law's lifted matrix at that pace and length;
+    zero-fill: pace 1, the trial's prefix). Expected: the mean of P_r L_r over
+    the periods' quantiles MODEL_LAW_QUANTILES; monotonic: the window norm at
+    the periods' min, median and max; the frequency view: the LTI model (Sim
+    I: the linearisation's mean) at pace 1. The slowest channel is reported."""
+    ilc = settings.make_ilc()
+    law, grid = ilc.law, ilc.grid
+    rates = np.asarray(law.learning_rates)
+    step, size = grid.step_s, grid.num_points
+    if rates.size * size > MAX_COMPANION_SIZE and rates.size > 1:
+        raise InputError(
+            f"scilc analyze: a model-based law with memory m = {rates.size - 1} "
+            f"on {size} grid points needs a {rates.size * size}-square companion "
+            f"matrix (at most {MAX_COMPANION_SIZE}): use memory_m 0 or a coarser grid"
+        )
+    truth = settings.learning_model()
+    periods = np.asarray(settings.trial_periods(), dtype=float)
+    zero_fill = settings.ilc.method == "zero-fill"
+
+    def pace(period):
+        if zero_fill:
+            return 1.0, min(int(round(period / step)) + 1, size)
+        return grid.desired_period_s / period, size
+
+    picks = np.unique(np.quantile(periods, PACE_QUANTILES, method="nearest"))
+    expected_periods = np.unique(
+        np.quantile(periods, MODEL_LAW_QUANTILES, method="nearest")
+    )
+    identity = np.eye(size - 1)
+    channels = []
+    for k, channel in enumerate(truth.channels):
+        products = {}
+        for period in np.union1d(picks, expected_periods):
+            rate, count = pace(float(period))
+            plant = channel.discretise(step, rate, size - 1).dense()
+            # the error at grid points 1 .. N-1: the first is the initial
+            # condition's, which no input moves (as the D-type analysis's H)
+            product = plant @ law.lifted_matrices(grid, rate, count)[k]
+            products[float(period)] = product[1:, 1:]
+        expected = np.mean([products[float(p)] for p in expected_periods], axis=0)
+        radius = memory_law_radius(
+            [identity / rates.size - beta * expected for beta in rates]
+        )
+        norms = {
+            float(p): sum(
+                _largest_singular_value(identity / rates.size - beta * products[p])
+                for beta in rates
+            )
+            for p in picks
+        }
+        frozen = channel
+        if channel.time_varying:
+            frozen = ChannelModel(
+                channel.A.mean(axis=0), channel.B.mean(axis=0), channel.C
+            )
+        lawful = law.model.channels[k]
+        if lawful.time_varying:
+            lawful = ChannelModel(
+                lawful.A.mean(axis=0), lawful.B.mean(axis=0), lawful.C
+            )
+        response = zoh_impulse_response(frozen.A, frozen.B, frozen.C, step, size - 1)
+        curve = frequency_curve(
+            response,
+            _model_law_response(
+                law, lawful, law.nominal_norms(grid)[k], step, size - 1
+            ),
+            step,
+        )
+        peak, peak_hz = _peak(curve)
+        worst_period = max(norms, key=norms.get)
+        channels.append({
+            "expected_spectral_radius": radius,
+            "worst_monotonic_norm": norms[worst_period],
+            "worst_length_s": worst_period,
+            "frequency_peak": peak,
+            "frequency_peak_hz": peak_hz,
+            "frequency_curve": curve,
+        })  # fmt: skip
+    slowest = int(np.argmax([c["expected_spectral_radius"] for c in channels]))
+    slowest_curve = channels[slowest].pop("frequency_curve")
+    for other in channels:
+        other.pop("frequency_curve", None)
+    figures = {
+        "simulation": settings.SIMULATION,
+        "method": settings.ilc.method,
+        "law": settings.ilc.law,
+        "bound_24": None,  # bound (24) is the D-type law's
+        **channels[slowest],
+        "model_gain_factor": settings.model_law.model_gain_factor,
+    }
+    if settings.SIMULATION == "sim2":
+        figures["axis"] = settings.task.space[slowest]
+        figures["model"] = (
+            "the impedance model of eq. (13) per task axis (the scenario's gains)"
+        )
+    else:
+        figures["model"] = (
+            "Drake's FirstOrderTaylorApproximation along y_d, per grid point"
+        )
+    return _with_curve(figures, slowest_curve, curve)
+
+
+def analyze_sim1(settings, curve: bool = False) -> dict:
+    """The figures `scilc analyze sim1` prints (see the module); ``curve``
+    adds the frequency view's curve (``frequency_curve``, for --figure)."""
     settings.validate()
+    if settings.ilc.law in MODEL_BASED_LAWS:
+        _check_covered(settings)
+        return analyze_model_law(settings, curve)
     ilc = settings.make_ilc()
     if settings.ilc.law != "d-type":
         raise InputError(
@@ -179,10 +326,11 @@ def analyze_sim1(settings) -> dict:
     worst_period = max(norms, key=norms.get)
     # the frequency view: the LTI model at the task's mean linearisation
     response = zoh_impulse_response([[a.mean()]], [[b.mean()]], [[c]], step, samples)
-    peak, peak_hz = frequency_peak(
+    curve_values = frequency_curve(
         response, law_frequency_response("d-type", 1.0, response, step), step
     )
-    return {
+    peak, peak_hz = _peak(curve_values)
+    figures = {
         "simulation": "sim1",
         "method": settings.ilc.method,
         "law": settings.ilc.law,
@@ -194,9 +342,10 @@ def analyze_sim1(settings) -> dict:
         "frequency_peak_hz": peak_hz,
         "model": "Drake's FirstOrderTaylorApproximation along y_d, per grid point",
     }
+    return _with_curve(figures, curve_values, curve)
 
 
-def analyze_sim2(settings) -> dict:
+def analyze_sim2(settings, curve: bool = False) -> dict:
     """The figures `scilc analyze sim2` prints: per task axis, the impedance
     model of eq. (13), Kv dF'/dt + (Kp + Kh) F' = Kh e' (e' = X_h - X_r, the
     reference's error; the arm assumed to realise the impedance model), the
@@ -213,6 +362,8 @@ def analyze_sim2(settings) -> dict:
     (``axis``), its window norm at the periods' min, median and max."""
     settings.validate()
     _check_covered(settings)
+    if settings.ilc.law in MODEL_BASED_LAWS:
+        return analyze_model_law(settings, curve)
     if settings.ilc.method == "zero-fill":
         raise InputError(
             "scilc analyze sim2 covers stretch and phase, not zero-fill (yet)"
@@ -255,16 +406,20 @@ def analyze_sim2(settings) -> dict:
     a, b = axis_model(*gains[axis])
     if inverse:
         products = {float(p): identity for p in picks}
-        peak, peak_hz = 0.0, 0.0  # 1 - L P = 0 at every frequency
+        curve_values = {  # 1 - L P = 0 at every frequency
+            "frequency_hz": np.linspace(0.0, 0.5 / step, CURVE_POINTS),
+            "magnitude": np.zeros(CURVE_POINTS),
+        }
     else:  # eq27: the D-type law on F' (first differences on the grid)
         products = {}
         for period in picks:
             model = _lifted(a, b, 1.0, step, grid.desired_period_s / period)
             products[float(period)] = lifted_law("d-type", 1.0, model, step) @ model
         response = zoh_impulse_response([[a[0]]], [[b[0]]], [[1.0]], step, samples)
-        peak, peak_hz = frequency_peak(
+        curve_values = frequency_curve(
             response, law_frequency_response("d-type", 1.0, response, step), step
         )
+    peak, peak_hz = _peak(curve_values)
     norms = {
         period: sum(
             _largest_singular_value(identity / rates.size - beta * product)
@@ -281,7 +436,7 @@ def analyze_sim2(settings) -> dict:
         "frequency_peak_hz": peak_hz,
         "axis": settings.task.space[axis],
     }
-    return {
+    figures = {
         "simulation": "sim2",
         "method": settings.ilc.method,
         "law": settings.ilc.law,
@@ -289,3 +444,4 @@ def analyze_sim2(settings) -> dict:
         **worst,
         "model": "the impedance model of eq. (13) per task axis (the scenario's gains)",
     }
+    return _with_curve(figures, curve_values, curve)

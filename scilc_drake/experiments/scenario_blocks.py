@@ -31,6 +31,11 @@ from scilc_drake.core.ilc import (
     Variation,
     check_filter_cutoff,
 )
+from scilc_drake.core.ilc.model_laws import (
+    DEFAULT_GRADIENT_STEP,
+    DEFAULT_INPUT_CHANGE_WEIGHT,
+    DEFAULT_INVERSE_CUTOFF_HZ,
+)
 from scilc_drake.core.task_space import TASK_SPACES
 from scilc_drake.core.trajectories import TaskPath, first_reference, human_desired
 from scilc_drake.core.yaml_safety import shorten
@@ -160,6 +165,45 @@ class IlcSpec:
             self.derivative_filter_cutoff_hz or None,
             self.q_filter_cutoff_hz or None,
         )
+
+
+@dataclass
+class ModelLawSpec:
+    """The model-based laws' parameters (ilc.law norm-optimal, gradient or
+    inverse; scilc_drake.core.ilc.model_laws). The model is the scenario's:
+    Simulation I's plant linearised by Drake along the task, Simulation II's
+    impedance model (eq. 13) from its gains."""
+
+    # norm-optimal: the weight w on the input change, relative to the nominal
+    # trial model's largest gain squared; the error left per iteration where
+    # the model's gain is largest is w / (1 + w) (smaller: faster, trusts the
+    # model more)
+    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT
+    # gradient: the step in units of 1 / sigma^2 (0 < step < 2 is monotone in
+    # the model)
+    gradient_step: float = DEFAULT_GRADIENT_STEP
+    # inverse: the Q-filter's cutoff (Hz on the s-grid) on the inverted model's
+    # input change
+    inverse_filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ
+    # the model's gain as a multiple of the scenario's own (the model-error
+    # studies: 1.2 is 20 % too high, 0.5 half); 1 is the scenario's model
+    model_gain_factor: float = 1.0
+
+    def validate(self, grid_step_s: float, law: str) -> None:
+        """Each field's range; the inverse's cutoff against the grid only when
+        the law is 'inverse' (the others ignore it)."""
+        for name in ("input_change_weight", "gradient_step", "model_gain_factor"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ScenarioError(f"model_law.{name} must be > 0, got {value}")
+        if law != "inverse":
+            return
+        try:
+            check_filter_cutoff(self.inverse_filter_cutoff_hz, grid_step_s)
+        except ValueError as error:
+            raise ScenarioError(
+                f"model_law.inverse_filter_cutoff_hz: {error}"
+            ) from None
 
 
 @dataclass

@@ -42,9 +42,12 @@ from pydrake.systems.analysis import SimulatorConfig
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import describe_path, physical_memory_bytes, read_user_file
 from scilc_drake.core.ilc import (
+    MODEL_BASED_LAWS,
+    ChannelModel,
     Law,
     LawConfig,
     LearningGrid,
+    LearningModel,
     PeriodVaryingILC,
     PhaseAlignment,
     TimeWarp,
@@ -57,7 +60,7 @@ from scilc_drake.core.ilc import (
     warp_coefficients,
 )
 from scilc_drake.core.task_space import TaskSpace
-from scilc_drake.core.trajectories import desired_from_csv
+from scilc_drake.core.trajectories import desired_from_csv, sim1_desired_output
 from scilc_drake.core.yaml_safety import MAX_CHARS, check_yaml, shorten
 from scilc_drake.experiments.checks import (  # noqa: F401 (re-exported)
     INTEGRATOR_ACCURACY_RANGE,
@@ -91,6 +94,7 @@ from scilc_drake.experiments.scenario_blocks import (  # noqa: F401 (re-exported
     HumanSpec,
     IlcSpec,
     ImpedanceControllerSpec,
+    ModelLawSpec,
     OnlinePhaseSpec,
     PeriodKnowledgeSpec,
     PeriodsSpec,
@@ -111,7 +115,9 @@ from scilc_drake.experiments.scenario_layout import (
     field_path,
     migrate_flat_layout,
 )
+from scilc_drake.systems.linearisation import linearise_along
 from scilc_drake.systems.robot import RobotSpec
+from scilc_drake.systems.scalar_plant import symbolic_scalar_plant
 
 LOG = logging.getLogger("scilc_drake")
 # a robot's joints, when its start guess does not say (the resource estimate)
@@ -141,6 +147,8 @@ class CommonScenario:
     divergence_max_error: float = 10.0
     # the learning: alignment, law, memory, grid, filters
     ilc: IlcSpec = field(default_factory=IlcSpec)
+    # the model-based laws' weights, step, filter and model error
+    model_law: ModelLawSpec = field(default_factory=ModelLawSpec)
     # Td, the trials' periods and how a trial varies
     periods: PeriodsSpec = field(default_factory=PeriodsSpec)
     # what the robot knows of T_i while a trial runs
@@ -178,8 +186,24 @@ class CommonScenario:
         return make_alignment(self.ilc.method)
 
     def law_config(self) -> LawConfig:
-        """What the law is built from (a simulation adds its model matrices)."""
-        return LawConfig(self.ilc.learning_rates, self.ilc.filter_cutoffs()[0])
+        """What the law is built from (a simulation adds its model matrices;
+        a model-based law gets the scenario's learning model)."""
+        model_law = self.model_law
+        model = None
+        if self.ilc.law in MODEL_BASED_LAWS:
+            model = self.learning_model().scaled(model_law.model_gain_factor)
+        return LawConfig(
+            self.ilc.learning_rates,
+            self.ilc.filter_cutoffs()[0],
+            model=model,
+            input_change_weight=model_law.input_change_weight,
+            gradient_step=model_law.gradient_step,
+            inverse_filter_cutoff_hz=model_law.inverse_filter_cutoff_hz,
+        )
+
+    def learning_model(self) -> LearningModel:
+        """The model the model-based laws learn with (the simulation's)."""
+        raise NotImplementedError
 
     def make_law(self) -> Law:
         """The scenario's law, from the one registry (core.ilc.laws.LAWS)."""
@@ -237,6 +261,7 @@ class CommonScenario:
                 "with oracle-phase, or another period_knowledge.kind"
             )
         check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
+        self.model_law.validate(self.ilc.grid_step_s, self.ilc.law)
         desired = self.periods.desired_period_s
         if self.ilc.grid_step_s >= desired / 2:
             raise ScenarioError(
@@ -285,6 +310,15 @@ class CommonScenario:
              f"ilc.method is {self.ilc.method!r}, not 'phase'"),
             (("ilc.pace_ridge",), self.ilc.pace_basis == "none",
              "ilc.pace_basis is 'none'"),
+            (tuple(f"model_law.{f.name}" for f in dataclasses.fields(ModelLawSpec)),
+             self.ilc.law not in MODEL_BASED_LAWS,
+             f"ilc.law is {self.ilc.law!r}, not a model-based law"),
+            (("model_law.input_change_weight",), self.ilc.law != "norm-optimal",
+             f"ilc.law is {self.ilc.law!r}, not 'norm-optimal'"),
+            (("model_law.gradient_step",), self.ilc.law != "gradient",
+             f"ilc.law is {self.ilc.law!r}, not 'gradient'"),
+            (("model_law.inverse_filter_cutoff_hz",), self.ilc.law != "inverse",
+             f"ilc.law is {self.ilc.law!r}, not 'inverse'"),
             (("period_knowledge.predictor",), not self.knowledge().uses_predictor,
              f"period_knowledge.kind is {knowledge.kind!r} (T_i is known)"),
             (tuple(f"period_knowledge.online.{f.name}" for f in online_fields),
@@ -474,6 +508,11 @@ class CommonScenario:
 KNOT_STEP_MARGIN = 1e-10  # see Sim1Settings.fixed_step_s
 
 
+# Drake's linearisations of Simulation I's plant, by (plant, task, grid)
+_LINEARISATIONS: dict[str, tuple] = {}
+MAX_LINEARISATIONS = 8
+
+
 @dataclass(eq=False)  # CommonScenario's ==
 class Sim1Settings(CommonScenario):
     """The Simulation I scenario: the paper's values, plus the choices it leaves open.
@@ -542,19 +581,67 @@ class Sim1Settings(CommonScenario):
         # T_i (cut to it), with no sliver of a step of ~1e-15 s after it
         return knot_spacing_s * (1.0 + KNOT_STEP_MARGIN)
 
+    def desired_output(self):
+        """y_d: the paper's, or the samples in task.desired_output_csv."""
+        if self.task.desired_output_csv:
+            return desired_from_csv(self.task.desired_output_csv)
+        return sim1_desired_output
+
+    def symbolic_plant(self):
+        """The plant of eq. (15) as Drake's C++ ``SymbolicVectorSystem``."""
+        plant = self.plant
+        return symbolic_scalar_plant(
+            plant.sin_coefficient,
+            plant.cos_coefficient,
+            plant.input_gain,
+            plant.output_gain,
+        )
+
+    def linearisation(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(A_k, B_k at the grid points s_0 .. s_{N-2}, C) of the plant (15)
+        linearised by Drake along the task x_d(s) = y_d(s) / C (pydrake's
+        ``FirstOrderTaylorApproximation``; the plant is affine in u: any u).
+        Computed once per plant, task and grid (a run builds its ILC more
+        than once)."""
+        key = repr(
+            (self.plant, self.task, self.ilc.grid_step_s,
+             self.periods.desired_period_s)
+        )  # fmt: skip
+        if key not in _LINEARISATIONS:
+            grid = self.grid()
+            states = np.asarray(self.desired_output()(grid.points), dtype=float)
+            states = states[:-1] / self.plant.output_gain
+            a, b, c = linearise_along(self.symbolic_plant(), states[:, None], [0.0])
+            a, b = a[:, 0, 0].copy(), b[:, 0, 0].copy()
+            a.setflags(write=False)
+            b.setflags(write=False)
+            if len(_LINEARISATIONS) >= MAX_LINEARISATIONS:
+                _LINEARISATIONS.clear()
+            _LINEARISATIONS[key] = (a, b, float(c[0, 0, 0]))
+        return _LINEARISATIONS[key]
+
+    def learning_model(self) -> LearningModel:
+        """The plant (15) linearised along the task (:meth:`linearisation`): a
+        time-varying scalar model over the grid's steps; the error falls by
+        G v."""
+        a, b, c = self.linearisation()
+        return LearningModel((ChannelModel(a[:, None, None], b[:, None, None], [c]),))
+
     def system_CB(self) -> float:
         """C B of the plant (15): 0.05 * 12 = 0.6 in the paper."""
         return self.plant.output_gain * self.plant.input_gain
 
-    def bound(self) -> float:
-        """Bound (24) of the chosen law with C B (the D-type law: eq. 24 itself)."""
-        return self.make_law().bound(self.system_CB())
+    def bound(self) -> float | None:
+        """Bound (24) of the chosen law with C B (the D-type law: eq. 24
+        itself); None for a model-based law (it is not its figure)."""
+        return finite_or_none(self.make_law().bound(self.system_CB()))
 
 
 # ---- Simulation II ---------------------------------------------------------------
 # Learning laws of Simulation II: the registry's laws that learn from the force
 # (a new law is a class and one LAWS line in scilc_drake.core.ilc.laws).
 SIM2_LAWS = laws_for("force")
+SIM1_LAWS = laws_for("error")
 RECOMMENDED_LAW = "impedance-inverse"
 
 
@@ -648,13 +735,30 @@ class Sim2Settings(CommonScenario):
             impedance_damping=self.Kv,
         )
 
+    def learning_model(self) -> LearningModel:
+        """The impedance model, eq. (13), per task axis: F'_h falls by P v when
+        X_r moves by v, P = Kh / (Kv d/dt + Kp + Kh)."""
+        gains = zip(np.diag(self.Kh), np.diag(self.Kp), np.diag(self.Kv), strict=True)
+        return LearningModel(
+            tuple(
+                ChannelModel([[-(kp + kh) / kv]], [kh / kv], [1.0])
+                for kh, kp, kv in gains
+            )
+        )
+
     def system_CB(self) -> np.ndarray:
         """C B of the learning system (14): B = K_h K_v^-1, C = I."""
         return self.Kh @ np.linalg.inv(self.Kv)
 
-    def bound(self) -> float:
-        """Bound (24) of the chosen law."""
-        return self.make_law().bound(self.system_CB())
+    def bound(self) -> float | None:
+        """Bound (24) of the chosen law; None for a model-based law."""
+        return finite_or_none(self.make_law().bound(self.system_CB()))
+
+
+def finite_or_none(value: float) -> float | None:
+    """``value``, or None when it is NaN (a figure the law does not have)."""
+    value = float(value)
+    return None if np.isnan(value) else value
 
 
 # ---- loading ---------------------------------------------------------------------
@@ -820,7 +924,7 @@ def dump_scenario_with_comments(scenario) -> str:
 def bound_warning(scenario) -> str | None:
     """A warning when bound (24) is 1 or more (allowed: divergence can be studied)."""
     bound = scenario.bound()
-    if bound >= 1.0:
+    if bound is not None and bound >= 1.0:
         return f"bound (24) is {bound:.4g} >= 1: convergence is not guaranteed"
     return None
 
@@ -830,6 +934,7 @@ __all__ = [
     "METHODS",
     "PERIOD_SCHEDULES",
     "RECOMMENDED_LAW",
+    "SIM1_LAWS",
     "SIM2_LAWS",
     "SIMULATIONS",
     "CommonScenario",

@@ -1,10 +1,8 @@
 """Simulation I: the scalar nonlinear system, proposed (stretch) vs zero-fill."""
 
-import numpy as np
-from pydrake.symbolic import Variable, cos, sin
 from pydrake.systems.primitives import SymbolicVectorSystem
 
-from scilc_drake.core.trajectories import desired_from_csv
+from scilc_drake.core.trajectories import sim1_desired_output  # noqa: F401 (API)
 from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.tracking import (
     TrackingDiagram,
@@ -16,19 +14,12 @@ from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
 __all__ = ["Sim1Settings", "build_sim1_diagram", "run_sim1"]
 
 
-def sim1_desired_output(task_time_s):
-    """y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7) (Simulation I)."""
-    return np.sin(0.5 * np.pi * task_time_s) + np.sin(2 * np.pi * task_time_s / 7)
-
-
 Sim1Diagram = TrackingDiagram  # plant (eq. 15), learner, desired signal, loggers
 
 
 def sim1_desired(settings: Sim1Settings):
     """y_d of the scenario: the paper's, or the samples in task.desired_output_csv."""
-    if settings.task.desired_output_csv:
-        return desired_from_csv(settings.task.desired_output_csv)
-    return sim1_desired_output
+    return settings.desired_output()
 
 
 def sim1_plant(settings: Sim1Settings) -> ScalarNonlinearPlant:
@@ -43,21 +34,9 @@ def sim1_plant(settings: Sim1Settings) -> ScalarNonlinearPlant:
 
 
 def sim1_symbolic_plant(settings: Sim1Settings) -> SymbolicVectorSystem:
-    """The plant of eq. (15) as Drake's C++ ``SymbolicVectorSystem`` (the same
-    dynamics as :class:`ScalarNonlinearPlant`, evaluated without Python):
-    dx/dt = a sin x + b cos x + B u, y = C x; input ``u0``, output ``y0``."""
-    plant = settings.plant
-    x, u = Variable("x"), Variable("u")
-    return SymbolicVectorSystem(
-        state=[x],
-        input=[u],
-        dynamics=[
-            plant.sin_coefficient * sin(x)
-            + plant.cos_coefficient * cos(x)
-            + plant.input_gain * u  # eq. (15)
-        ],
-        output=[plant.output_gain * x],
-    )
+    """The plant of eq. (15) as Drake's C++ ``SymbolicVectorSystem`` (see
+    :func:`~scilc_drake.systems.scalar_plant.symbolic_scalar_plant`)."""
+    return settings.symbolic_plant()
 
 
 def _plant_and_ports(settings: Sim1Settings, per_step: str):

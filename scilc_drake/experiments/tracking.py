@@ -318,7 +318,8 @@ class TrackingExperiment(PartsExperiment):
         if scenario.ilc.pace_basis != "none":  # (absent: the single signal)
             header["pace_basis"] = scenario.ilc.pace_basis
         if self.system_CB is not None:
-            header["bound_24"] = scenario.make_ilc().law.bound(self.system_CB)
+            bound = float(scenario.make_ilc().law.bound(self.system_CB))
+            header["bound_24"] = None if np.isnan(bound) else bound  # model laws
             header["C_B"] = (
                 self.system_CB.tolist()
                 if isinstance(self.system_CB, np.ndarray)

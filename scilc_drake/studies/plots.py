@@ -558,3 +558,26 @@ STUDY_FIGURES = {
     "convergence": study_convergence,
     "error_curves": study_error_curves,
 }
+
+
+def frequency_figure(path: Path, curve: dict, figures: dict) -> None:
+    """``scilc analyze --figure``: |Q (1 - L P)| over frequency with the unit
+    line (below it at every frequency: the error shrinks there each trial)."""
+    figure, axes = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    hz = np.asarray(curve["frequency_hz"], dtype=float)
+    magnitude = np.asarray(curve["magnitude"], dtype=float)
+    axes.semilogx(hz[1:], magnitude[1:], label="|Q (1 - L P)|")
+    axes.axhline(1.0, color="k", linestyle="--", linewidth=1, label="1")
+    axes.plot(
+        [figures["frequency_peak_hz"]], [figures["frequency_peak"]], "o", color="C3",
+        label=f"sup {figures['frequency_peak']:.3g} at "
+        f"{figures['frequency_peak_hz']:.3g} Hz",
+    )  # fmt: skip
+    axes.set_xlabel("frequency on the s-grid (Hz)")
+    axes.set_ylabel("|Q (1 - L P)|")
+    axes.set_title(
+        f"{figures['simulation']}, {figures['method']}, law {figures['law']}"
+    )
+    axes.legend(loc="best")
+    axes.grid(True, which="both", alpha=0.3)
+    _save(figure, path)

@@ -3,7 +3,29 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.symbolic import Variable, cos, sin
 from pydrake.systems.framework import BasicVector, Context, ContinuousState, LeafSystem
+from pydrake.systems.primitives import SymbolicVectorSystem
+
+
+def symbolic_scalar_plant(
+    sin_coefficient: float,
+    cos_coefficient: float,
+    input_gain: float,
+    output_gain: float,
+) -> SymbolicVectorSystem:
+    """The plant of eq. (15) as Drake's C++ ``SymbolicVectorSystem`` (the same
+    dynamics as :class:`ScalarNonlinearPlant`, evaluated without Python):
+    dx/dt = a sin x + b cos x + B u, y = C x; input ``u0``, output ``y0``."""
+    x, u = Variable("x"), Variable("u")
+    return SymbolicVectorSystem(
+        state=[x],
+        input=[u],
+        dynamics=[
+            sin_coefficient * sin(x) + cos_coefficient * cos(x) + input_gain * u
+        ],  # eq. (15)
+        output=[output_gain * x],
+    )
 
 
 class ScalarNonlinearPlant(LeafSystem):

@@ -3,6 +3,7 @@
 from scilc_drake.core.ilc.laws import (
     LAWS,
     LEARNING_SIGNALS,
+    MODEL_BASED_LAWS,
     MODEL_MATRICES,
     DTypeLaw,
     ImpedanceInverseLaw,
@@ -35,6 +36,13 @@ from scilc_drake.core.ilc.mapping import (
     spline_rows,
     spline_values,
     trial_length,
+)
+from scilc_drake.core.ilc.model_laws import (
+    ChannelModel,
+    GradientLaw,
+    InverseLaw,
+    LearningModel,
+    NormOptimalLaw,
 )
 from scilc_drake.core.ilc.pace import (
     DEFAULT_PACE_RIDGE,
@@ -74,6 +82,12 @@ __all__ = [
     "play_pace",
     "DTypeLaw",
     "LAWS",
+    "MODEL_BASED_LAWS",
+    "ChannelModel",
+    "LearningModel",
+    "NormOptimalLaw",
+    "GradientLaw",
+    "InverseLaw",
     "LEARNING_SIGNALS",
     "MODEL_MATRICES",
     "Law",

@@ -150,13 +150,21 @@ def frequency_peak(
     P(e^jw) = sum_k h_k e^-jw(k+1) from the impulse response; ``law_response``
     and ``q_response`` map the normalised frequencies w (rad/sample) to L and
     Q (Q = 1 when None)."""
+    curve = frequency_curve(impulse_response, law_response, dt, q_response, points)
+    peak = int(np.argmax(curve["magnitude"]))
+    return float(curve["magnitude"][peak]), float(curve["frequency_hz"][peak])
+
+
+def frequency_curve(
+    impulse_response, law_response, dt: float, q_response=None, points: int = 2048
+) -> dict:
+    """|Q (1 - L P)| at ``points`` frequencies on [0, Nyquist] (see
+    :func:`frequency_peak`): {"frequency_hz": [...], "magnitude": [...]}."""
     w = np.linspace(0.0, np.pi, points)
     value = 1.0 - law_response(w) * _plant_response(impulse_response, w)
     if q_response is not None:
         value = q_response(w) * value
-    magnitude = np.abs(value)
-    peak = int(np.argmax(magnitude))
-    return float(magnitude[peak]), float(w[peak] / (2.0 * np.pi * dt))
+    return {"frequency_hz": w / (2.0 * np.pi * dt), "magnitude": np.abs(value)}
 
 
 def _plant_response(impulse_response, w) -> np.ndarray:

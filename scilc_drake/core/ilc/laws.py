@@ -24,12 +24,23 @@ from scilc_drake.core.ilc.learning import (
     grid_derivative,
 )
 from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+from scilc_drake.core.ilc.model_laws import (
+    DEFAULT_GRADIENT_STEP,
+    DEFAULT_INPUT_CHANGE_WEIGHT,
+    DEFAULT_INVERSE_CUTOFF_HZ,
+    GradientLaw,
+    InverseLaw,
+    LearningModel,
+    NormOptimalLaw,
+)
 
 # What a law learns from: "error" (y_d - y, output tracking: Simulation I, any
 # Drake system) or "force" (the filtered interaction force F'_h: Simulation II).
 LEARNING_SIGNALS = ("error", "force")
 # The model matrices a law may need, as LawConfig names them.
 MODEL_MATRICES = ("human_stiffness", "impedance_stiffness", "impedance_damping")
+# The model-based laws need LawConfig.model (a LearningModel).
+MODEL_BASED = ("model",)
 
 
 @dataclass(frozen=True)
@@ -42,6 +53,12 @@ class LawConfig:
     human_stiffness: np.ndarray | None = None  # Kh as the learner believes it
     impedance_stiffness: np.ndarray | None = None  # Kp of eq. (7)
     impedance_damping: np.ndarray | None = None  # Kv of eq. (7)
+    # the model-based laws (core.ilc.model_laws): the learning model and
+    # each law's parameter
+    model: LearningModel | None = None
+    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT  # norm-optimal's w
+    gradient_step: float = DEFAULT_GRADIENT_STEP  # gradient's step
+    inverse_filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ  # inverse's Q
 
 
 @dataclass(frozen=True)
@@ -197,7 +214,22 @@ LAWS: dict[str, LawEntry] = {
     "eq27": LawEntry(DTypeLaw.from_config, ("force",),
                      summary="eq. (27) as printed: the D-type law on F'_h "
                              "(the class of d-type)"),
+    "norm-optimal": LawEntry(
+        lambda c: NormOptimalLaw(c.learning_rates, c.model, c.input_change_weight),
+        LEARNING_SIGNALS, needs=MODEL_BASED,
+        summary="argmin ||z - M v||^2 + w sigma^2 ||v||^2 on the trial's model"),
+    "gradient": LawEntry(
+        lambda c: GradientLaw(c.learning_rates, c.model, c.gradient_step),
+        LEARNING_SIGNALS, needs=MODEL_BASED,
+        summary="(step / sigma^2) M^T z on the trial's model"),
+    "inverse": LawEntry(
+        lambda c: InverseLaw(c.learning_rates, c.model, c.inverse_filter_cutoff_hz),
+        LEARNING_SIGNALS, needs=MODEL_BASED,
+        summary="Q(M^-1 z): the trial's model inverted, then a low-pass"),
 }  # fmt: skip
+
+# the laws a model makes (scenarios give them the model they know)
+MODEL_BASED_LAWS = tuple(n for n, e in LAWS.items() if "model" in e.needs)
 
 
 def laws_for(signal: str) -> tuple[str, ...]:

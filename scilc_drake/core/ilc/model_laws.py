@@ -1,0 +1,555 @@
+"""Model-based learning laws on the s-grid, for trials of any length (issue 22).
+
+The model says how an input change v moves the learning signal z of a trial,
+one channel at a time (a diagonal model: a task coordinate, or a SISO plant):
+
+    z_{i+1} = z_i - M_i v,     M_i the lifted model of trial i
+
+with the sign convention of both learning signals: the output error e = y_d - y
+falls by G v (Simulation I: M = G, the plant); the interaction force F'_h falls
+by P v when the reference moves by v (Simulation II, eq. 13: P = Kh / (Kv d/dt +
+Kp + Kh) per axis). A channel is a continuous-time state-space model in the
+plant's time, dx/dt = A x + B v, M v = C x, time-invariant or time-varying
+along the grid (a linearisation along the task). Trial i's lifted model is the
+nominal one *re-timed to the trial's pace and cut to its length*: on the
+s-grid of step ds at phase rate r = ds/dt, dx/ds = (A x + B v) / r, held over
+each step (ZOH; the same discretisation as :mod:`~scilc_drake.core.ilc.analysis`),
+and only the grid points the trial reached (its valid prefix) are used.
+
+The laws (their learning term L_i enters eq. 23 as every law's does):
+
+- ``norm-optimal``: L = argmin_v  ||z_i - M_i v||^2 + w sigma^2 ||v||^2, the
+  input-change weight w relative to sigma^2 = ||M_i||_2^2 (the contraction
+  where the model's gain is largest is w / (1 + w));
+- ``gradient``: L = (step / sigma^2) M_i^T z_i (the steepest descent of
+  ||z||^2; monotone in the model for 0 < step < 2);
+- ``inverse``: L = Q(M_i^-1 z_i): the model inverted (a relative-degree-1
+  model), then a zero-phase low-pass Q at the law's cutoff.
+
+Long trials: no N x N matrix is formed. Every operation is a recursion over
+the model's state, O(N n^3) per channel: the norm-optimal solve is the LQ
+problem's backward Riccati sweep and forward pass (Amann, Owens & Rogers 1996),
+the gradient the adjoint (backward) recursion, the inverse a forward one;
+sigma is the *nominal* trial's (pace 1, the whole grid; Lanczos on M^T M
+with the same recursions, once per law and grid): the weights are fixed,
+as in norm-optimal ILC, not renormalised per trial. Scalar
+channels (n = 1: Simulation I's linearisation, Simulation II's axes) run on
+Python floats, which for these short loops beats NumPy's per-call overhead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scilc_drake.core.ilc.learning import (
+    _check_learning_rates,
+    check_filter_cutoff,
+    zero_phase_lowpass,
+)
+from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+
+# power iterations for sigma = ||M||_2 when ARPACK does not converge
+NORM_ITERATIONS = 30
+DEFAULT_INPUT_CHANGE_WEIGHT = 0.01
+DEFAULT_GRADIENT_STEP = 1.0
+DEFAULT_INVERSE_CUTOFF_HZ = 2.0
+# the inverse law filters a trial of at least this many grid points (the
+# forward-backward filter's edges need them); a shorter one is left unfiltered
+MIN_FILTERED_POINTS = 16
+# an inverse refuses a model whose first Markov parameter C B_d is this small
+# relative to the largest (a relative degree above 1: its inverse is not causal)
+MIN_RELATIVE_MARKOV = 1e-9
+
+
+@dataclass(frozen=True)
+class ChannelModel:
+    """One channel of the learning model, continuous time in the plant's time:
+    dx/dt = A x + B v, and the learning signal falls by C x.
+
+    Args:
+        A: (n, n), or (N - 1, n, n) along the grid's steps (time-varying).
+        B: (n,) / (n, 1), or (N - 1, n, 1) along the grid's steps.
+        C: (n,) / (1, n), constant.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+
+    def __post_init__(self) -> None:
+        A = np.asarray(self.A, dtype=float)
+        B = np.asarray(self.B, dtype=float)
+        C = np.asarray(self.C, dtype=float).reshape(1, -1)
+        n = C.shape[1]
+        if A.ndim <= 2:
+            A = A.reshape(n, n)
+            B = B.reshape(n, 1)
+        elif A.ndim == 3:
+            if A.shape[1:] != (n, n) or B.reshape(A.shape[0], -1).shape[1] != n:
+                raise ValueError(
+                    f"a time-varying model needs A (T, {n}, {n}) and B (T, {n}, 1), "
+                    f"got {A.shape} and {B.shape}"
+                )
+            B = B.reshape(A.shape[0], n, 1)
+        else:
+            raise ValueError(f"A must be (n, n) or (T, n, n), got {A.shape}")
+        for name, value in (("A", A), ("B", B), ("C", C)):
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"the model's {name} must be finite")
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", C)
+
+    @property
+    def time_varying(self) -> bool:
+        return self.A.ndim == 3
+
+    @property
+    def order(self) -> int:
+        return self.C.shape[1]
+
+    def scaled(self, gain: float) -> ChannelModel:
+        """The model with its gain times ``gain`` (a model error of gain - 1)."""
+        return ChannelModel(self.A, self.B * gain, self.C)
+
+    def discretise(self, step: float, rate: float, steps: int) -> DiscreteChannel:
+        """The ZOH model over ``steps`` grid steps of ``step`` at phase rate
+        ``rate`` (dx/ds = (A x + B v) / rate)."""
+        if self.time_varying and self.A.shape[0] < steps:
+            raise ValueError(
+                f"the time-varying model covers {self.A.shape[0]} steps, "
+                f"the trial needs {steps}"
+            )
+        n = self.order
+        A = self.A[:steps] if self.time_varying else self.A[None]
+        B = self.B[:steps] if self.time_varying else self.B[None]
+        scale = step / rate
+        if n == 1:  # exact scalar ZOH: a_d = e^(a h), b_d = (e^(a h) - 1) / a b
+            from scilc_drake.core.ilc.analysis import scalar_zoh_input_gain
+
+            a_d = np.exp(A[:, 0, 0] * scale)
+            b_d = scalar_zoh_input_gain(A[:, 0, 0] / rate, B[:, 0, 0] / rate, step)
+            a_d = a_d[:, None, None]
+            b_d = b_d[:, None, None]
+        else:
+            from scipy.linalg import expm
+
+            a_d = np.empty_like(A)
+            b_d = np.empty_like(B)
+            for k in range(A.shape[0]):
+                block = np.zeros((n + 1, n + 1))
+                block[:n, :n], block[:n, n:] = A[k] * scale, B[k] * scale
+                exponential = expm(block)
+                a_d[k], b_d[k] = exponential[:n, :n], exponential[:n, n:]
+        if not self.time_varying:
+            a_d = np.broadcast_to(a_d, (steps, n, n))
+            b_d = np.broadcast_to(b_d, (steps, n, 1))
+        return DiscreteChannel(a_d, b_d, self.C)
+
+
+@dataclass(frozen=True)
+class LearningModel:
+    """The learning model: one :class:`ChannelModel` per channel of z."""
+
+    channels: tuple[ChannelModel, ...]
+
+    def __post_init__(self) -> None:
+        channels = tuple(self.channels)
+        if not channels or not all(isinstance(c, ChannelModel) for c in channels):
+            raise ValueError("a learning model needs one ChannelModel per channel")
+        object.__setattr__(self, "channels", channels)
+
+    def scaled(self, gain: float) -> LearningModel:
+        """Every channel's gain times ``gain`` (the model-error studies)."""
+        if not (np.isfinite(gain) and gain > 0):
+            raise ValueError(f"a model gain factor must be positive, got {gain}")
+        return LearningModel(tuple(c.scaled(gain) for c in self.channels))
+
+    def lifted(self, step: float, rate: float, samples: int) -> list:
+        """Each channel's trial model on ``samples`` grid points (dense N x N,
+        row i = the signal at grid point i, column j = the input at j; for
+        tests and the analysis, not the laws)."""
+        return [c.discretise(step, rate, samples - 1).dense() for c in self.channels]
+
+
+@dataclass(frozen=True)
+class DiscreteChannel:
+    """x_{t+1} = a_t x_t + b_t v_t (t = 0 .. T-1), the signal's fall at grid
+    point t+1 is C x_{t+1}; x_0 = 0: the lifted M (T+1 x T+1) is strictly
+    lower triangular (the input at the last point moves nothing in the trial)."""
+
+    a: np.ndarray  # (T, n, n)
+    b: np.ndarray  # (T, n, 1)
+    C: np.ndarray  # (1, n)
+
+    @property
+    def steps(self) -> int:
+        return self.a.shape[0]
+
+    @property
+    def scalar(self) -> bool:
+        return self.C.shape[1] == 1
+
+    def _scalars(self):
+        return self.a[:, 0, 0].tolist(), self.b[:, 0, 0].tolist(), float(self.C[0, 0])
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        """M v: the signal's fall at the T + 1 grid points (0 at the first)."""
+        out = np.zeros(self.steps + 1)
+        if self.scalar:
+            a, b, c = self._scalars()
+            x = 0.0
+            values = np.asarray(v, float).tolist()
+            for t in range(self.steps):
+                x = a[t] * x + b[t] * values[t]
+                out[t + 1] = c * x
+            return out
+        x = np.zeros((self.C.shape[1], 1))
+        for t in range(self.steps):
+            x = self.a[t] @ x + self.b[t] * v[t]
+            out[t + 1] = (self.C @ x)[0, 0]
+        return out
+
+    def adjoint(self, w: np.ndarray) -> np.ndarray:
+        """M^T w (the backward, adjoint recursion); 0 at the last point."""
+        out = np.zeros(self.steps + 1)
+        values = np.asarray(w, float).tolist()
+        if self.scalar:
+            a, b, c = self._scalars()
+            costate = 0.0  # lambda_{t+1} = C^T w_{t+1} + a_{t+1}^T lambda_{t+2}
+            for t in range(self.steps - 1, -1, -1):
+                following = a[t + 1] * costate if t + 1 < self.steps else 0.0
+                costate = c * values[t + 1] + following
+                out[t] = b[t] * costate
+            return out
+        costate = np.zeros((self.C.shape[1], 1))
+        for t in range(self.steps - 1, -1, -1):
+            following = self.a[t + 1].T @ costate if t + 1 < self.steps else 0.0
+            costate = self.C.T * values[t + 1] + following
+            out[t] = (self.b[t].T @ costate)[0, 0]
+        return out
+
+    def norm(self) -> float:
+        """sigma = ||M||_2: the largest eigenvalue of M^T M by Lanczos (ARPACK,
+        from the deterministic start ones; matrix-free, the recursions), to
+        1e-10; power iteration if ARPACK does not converge."""
+        from scipy.sparse.linalg import ArpackError, LinearOperator, eigsh
+
+        size = self.steps + 1
+        if self.steps == 0:
+            return 0.0
+        if size <= 3:  # ARPACK needs k < size - 1: the dense norm
+            return float(np.linalg.norm(self.dense(), ord=2))
+        operator = LinearOperator(
+            (size, size), matvec=lambda v: self.adjoint(self.apply(np.ravel(v))),
+            dtype=float,
+        )  # fmt: skip
+        try:
+            value = eigsh(
+                operator, k=1, which="LA", v0=np.ones(size), tol=1e-10,
+                return_eigenvectors=False,
+            )[0]  # fmt: skip
+        except ArpackError:
+            v = np.ones(size)
+            for _ in range(NORM_ITERATIONS):
+                length = float(np.linalg.norm(v))
+                if length == 0.0:
+                    return 0.0
+                v = operator.matvec(v / length)
+            value = float(np.linalg.norm(v))
+        return float(np.sqrt(max(value, 0.0)))
+
+    def norm_optimal(self, z: np.ndarray, input_weight: float) -> np.ndarray:
+        """argmin_v ||z - M v||^2 + input_weight ||v||^2 (input_weight > 0):
+        the LQ problem's Riccati sweep; the last point holds the one before."""
+        s = float(input_weight)
+        z_values = np.asarray(z, float).tolist()
+        T = self.steps
+        if self.scalar:
+            a, b, c = self._scalars()
+            gain_fb = [0.0] * T
+            gain_ff = [0.0] * T
+            P, p = c * c, c * z_values[T]  # the value's x^T P x - 2 p x at x_T
+            for t in range(T - 1, -1, -1):
+                den = s + b[t] * b[t] * P
+                gain_fb[t] = b[t] * P * a[t] / den
+                gain_ff[t] = b[t] * p / den
+                stage_P, stage_p = (c * c, c * z_values[t]) if t > 0 else (0.0, 0.0)
+                P = stage_P + a[t] * a[t] * P * s / den
+                p = stage_p + a[t] * p * s / den
+            out = [0.0] * (T + 1)
+            x = 0.0
+            for t in range(T):
+                v = gain_ff[t] - gain_fb[t] * x
+                out[t] = v
+                x = a[t] * x + b[t] * v
+            out[T] = out[T - 1] if T > 0 else 0.0
+            return np.asarray(out)
+        n = self.C.shape[1]
+        CtC = self.C.T @ self.C
+        gain_fb = np.zeros((T, 1, n))
+        gain_ff = np.zeros(T)
+        P, p = CtC.copy(), self.C.T * z_values[T]
+        for t in range(T - 1, -1, -1):
+            a, b = self.a[t], self.b[t]
+            den = s + (b.T @ P @ b)[0, 0]
+            gain_fb[t] = (b.T @ P @ a) / den
+            gain_ff[t] = (b.T @ p)[0, 0] / den
+            closed = a - b @ gain_fb[t]
+            stage = t > 0
+            P = (CtC if stage else 0.0) + a.T @ P @ closed
+            P = 0.5 * (P + P.T)
+            p = (self.C.T * z_values[t] if stage else 0.0) + closed.T @ p
+        out = np.zeros(T + 1)
+        x = np.zeros((n, 1))
+        for t in range(T):
+            v = gain_ff[t] - (gain_fb[t] @ x)[0, 0]
+            out[t] = v
+            x = self.a[t] @ x + self.b[t] * v
+        out[T] = out[T - 1] if T > 0 else 0.0
+        return out
+
+    def invert(self, z: np.ndarray) -> np.ndarray:
+        """v with M v = z at grid points 1..T (relative degree 1: C b_t != 0);
+        the last point holds the one before."""
+        first = np.einsum("ij,tjk->t", self.C, self.b)  # C b_t, every step
+        if np.min(np.abs(first)) <= MIN_RELATIVE_MARKOV * max(
+            np.max(np.abs(first)), np.finfo(float).tiny
+        ):
+            raise ValueError(
+                "the inverse law needs a model of relative degree 1 (C B != 0)"
+            )
+        z_values = np.asarray(z, float).tolist()
+        out = np.zeros(self.steps + 1)
+        if self.scalar:
+            a, b, c = self._scalars()
+            x = 0.0
+            for t in range(self.steps):
+                v = (z_values[t + 1] - c * a[t] * x) / (c * b[t])
+                out[t] = v
+                x = a[t] * x + b[t] * v
+        else:
+            x = np.zeros((self.C.shape[1], 1))
+            for t in range(self.steps):
+                free = (self.C @ self.a[t] @ x)[0, 0]
+                v = (z_values[t + 1] - free) / first[t]
+                out[t] = v
+                x = self.a[t] @ x + self.b[t] * v
+        if self.steps:
+            out[-1] = out[-2]
+        return out
+
+    def dense(self) -> np.ndarray:
+        """The lifted M, (T+1) x (T+1) (tests, analysis): M[i, j] = C a_{i-1}
+        ... a_{j+1} b_j for i > j. Scalar: c exp(S_i - S_{j+1}) b_j with S_k
+        the sum of log a_t over t < k (a_t = e^(a h) > 0); time-invariant:
+        the impulse response's Toeplitz; otherwise column by column."""
+        size = self.steps + 1
+        lifted = np.zeros((size, size))
+        if self.steps == 0:
+            return lifted
+        rows, cols = np.tril_indices(size, -1)
+        a_flat = self.a[:, 0, 0] if self.scalar else None
+        if self.scalar and np.all(a_flat > 0):
+            logs = np.concatenate([[0.0], np.cumsum(np.log(a_flat))])  # S_k
+            b = self.b[:, 0, 0]
+            lifted[rows, cols] = (
+                self.C[0, 0] * np.exp(logs[rows] - logs[cols + 1]) * b[cols]
+            )
+            return lifted
+        if np.all(self.a == self.a[0]) and np.all(self.b == self.b[0]):
+            unit = np.zeros(size)
+            unit[0] = 1.0
+            response = self.apply(unit)  # M[k, 0]: the impulse response
+            lifted[rows, cols] = response[rows - cols]
+            return lifted
+        for j in range(self.steps):
+            unit = np.zeros(size)
+            unit[j] = 1.0
+            lifted[:, j] = self.apply(unit)
+        return lifted
+
+
+def _valid_count(valid: np.ndarray) -> int:
+    valid = np.asarray(valid, dtype=bool)
+    count = int(np.argmin(valid)) if not valid.all() else valid.size
+    if valid[count:].any():
+        raise ValueError("the valid grid points must form a prefix of the grid")
+    return count
+
+
+@dataclass(frozen=True)
+class _ModelLaw:
+    """What the model-based laws share: the model, re-timed and cut per trial."""
+
+    learning_rates: tuple[float, ...]
+    model: LearningModel
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "learning_rates", _check_learning_rates(self.learning_rates)
+        )
+        if not isinstance(self.model, LearningModel):
+            raise ValueError(f"law {self.name} needs a LearningModel")
+        object.__setattr__(self, "_nominal_norms", {})
+
+    def nominal_norms(self, grid: LearningGrid) -> list[float]:
+        """sigma per channel: ||M||_2 of the nominal trial (pace 1, every
+        grid point), computed once per grid."""
+        key = (grid.step_s, grid.num_points)
+        cache = self._nominal_norms
+        if key not in cache:
+            cache[key] = [
+                c.discretise(grid.step_s, 1.0, grid.num_points - 1).norm()
+                for c in self.model.channels
+            ]
+        return cache[key]
+
+    @property
+    def memory(self) -> int:
+        return len(self.learning_rates) - 1
+
+    def trial_channels(self, grid: LearningGrid, count: int, grid_rate: float):
+        """Trial i's model, one DiscreteChannel per channel: re-timed to the
+        trial's pace (grid_rate = dsigma/dt) and cut to its ``count`` points."""
+        return [
+            c.discretise(grid.step_s, grid_rate, max(count - 1, 0))
+            for c in self.model.channels
+        ]
+
+    def learning_term(self, grid, aligned_signal, valid, grid_rate):
+        values, was_1d = _as_2d(aligned_signal)
+        if values.shape[1] != len(self.model.channels):
+            raise ValueError(
+                f"the model has {len(self.model.channels)} channels, the learning "
+                f"signal {values.shape[1]}"
+            )
+        count = _valid_count(valid)
+        term = np.zeros_like(values)
+        if count >= 2:
+            norms = self.nominal_norms(grid)
+            for k, channel in enumerate(self.trial_channels(grid, count, grid_rate)):
+                term[:count, k] = self.channel_term(
+                    grid, channel, values[:count, k], norms[k]
+                )
+        return term[:, 0] if was_1d else term
+
+    def bound(self, CB) -> float:
+        """Bound (24) does not describe a model-based law: NaN (scilc
+        analyze's lifted figures do)."""
+        return float("nan")
+
+    def lifted_matrices(
+        self, grid: LearningGrid, grid_rate: float, count: int | None = None
+    ) -> list[np.ndarray]:
+        """The law as matrices, one per channel: L with learning_term's column
+        k = L @ z_k, N x N, zero outside the first ``count`` points (the
+        trial's valid prefix; all by default). Dense: for the analysis and
+        the tests (which check it against learning_term's recursions)."""
+        size = grid.num_points
+        count = size if count is None else int(count)
+        matrices = []
+        norms = self.nominal_norms(grid)
+        for k, channel in enumerate(self.trial_channels(grid, count, grid_rate)):
+            full = np.zeros((size, size))
+            if count >= 2:
+                full[:count, :count] = self.channel_matrix(
+                    grid, channel.dense(), norms[k]
+                )
+            matrices.append(full)
+        return matrices
+
+
+@dataclass(frozen=True)
+class NormOptimalLaw(_ModelLaw):
+    """Norm-optimal ILC: L = argmin ||z - M_i v||^2 + w sigma_i^2 ||v||^2.
+
+    Args:
+        learning_rates: beta_0 .. beta_m of eq. (23) (norm-optimal ILC itself is
+            m = 0, beta = 1).
+        model: the learning model (:class:`LearningModel`).
+        input_change_weight: w > 0, relative to sigma_i^2 = ||M_i||_2^2: the
+            error left per iteration where the model's gain is largest is
+            w / (1 + w); smaller learns faster and trusts the model more.
+    """
+
+    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT
+    name: str = field(default="norm-optimal")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (np.isfinite(self.input_change_weight) and self.input_change_weight > 0):
+            raise ValueError(
+                f"the input-change weight must be > 0, got {self.input_change_weight}"
+            )
+
+    def channel_term(self, grid, channel, signal, sigma: float) -> np.ndarray:
+        if sigma == 0.0:
+            return np.zeros_like(signal)
+        return channel.norm_optimal(signal, self.input_change_weight * sigma**2)
+
+    def channel_matrix(self, grid, model: np.ndarray, sigma: float) -> np.ndarray:
+        """(M^T M + w sigma^2 I)^-1 M^T, its last row holding the one before."""
+        if sigma == 0.0:
+            return np.zeros_like(model)
+        weight = self.input_change_weight * sigma**2
+        matrix = np.linalg.solve(
+            model.T @ model + weight * np.eye(model.shape[0]), model.T
+        )
+        matrix[-1] = matrix[-2]
+        return matrix
+
+
+@dataclass(frozen=True)
+class GradientLaw(_ModelLaw):
+    """Gradient ILC: L = (step / sigma_i^2) M_i^T z (0 < step < 2: monotone
+    in the model's norm)."""
+
+    step: float = DEFAULT_GRADIENT_STEP
+    name: str = field(default="gradient")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (np.isfinite(self.step) and self.step > 0):
+            raise ValueError(f"the gradient step must be > 0, got {self.step}")
+
+    def channel_term(self, grid, channel, signal, sigma: float) -> np.ndarray:
+        if sigma == 0.0:
+            return np.zeros_like(signal)
+        return (self.step / sigma**2) * channel.adjoint(signal)
+
+    def channel_matrix(self, grid, model: np.ndarray, sigma: float) -> np.ndarray:
+        if sigma == 0.0:
+            return np.zeros_like(model)
+        return (self.step / sigma**2) * model.T
+
+
+@dataclass(frozen=True)
+class InverseLaw(_ModelLaw):
+    """Plant inversion with a Q-filter: L = Q(M_i^-1 z), Q a zero-phase
+    low-pass at ``filter_cutoff_hz`` (cycles per grid unit; the Q of
+    :func:`~scilc_drake.core.ilc.learning.zero_phase_lowpass`)."""
+
+    filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ
+    name: str = field(default="inverse")
+
+    def channel_term(self, grid, channel, signal, sigma: float) -> np.ndarray:
+        check_filter_cutoff(self.filter_cutoff_hz, grid.step_s)
+        raw = channel.invert(signal)
+        return self._filtered(grid, raw)
+
+    def _filtered(self, grid, raw: np.ndarray) -> np.ndarray:
+        if raw.shape[0] < MIN_FILTERED_POINTS:  # too short for the filter's edges
+            return raw
+        return zero_phase_lowpass(raw, grid.step_s, self.filter_cutoff_hz)
+
+    def channel_matrix(self, grid, model: np.ndarray, sigma: float) -> np.ndarray:
+        """Q [G^-1 on points 1..T, the last row holding the one before]."""
+        check_filter_cutoff(self.filter_cutoff_hz, grid.step_s)
+        size = model.shape[0]
+        raw = np.zeros((size, size))
+        raw[:-1, 1:] = np.linalg.inv(model[1:, :-1])
+        raw[-1] = raw[-2]
+        return self._filtered(grid, raw)

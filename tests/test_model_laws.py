@@ -1,0 +1,213 @@
+"""The model-based laws (core.ilc.model_laws, pure NumPy): the recursions
+against the dense least-squares / lifted solutions they replace, the model
+re-timed and cut per trial, and a closed loop in which a right model
+converges, a flipped one diverges and a gain error has its closed form."""
+
+import numpy as np
+import pytest
+
+from scilc_drake.core.ilc import (
+    LAWS,
+    ChannelModel,
+    GradientLaw,
+    InverseLaw,
+    LawConfig,
+    LearningGrid,
+    LearningModel,
+    NormOptimalLaw,
+    make_law,
+)
+from scilc_drake.core.ilc.analysis import (
+    lifted_matrix,
+    ltv_lifted_matrix,
+    zoh_impulse_response,
+)
+from scilc_drake.core.ilc.learning import zero_phase_lowpass
+
+STEP = 0.01
+GRID = LearningGrid.from_step(1.0, STEP)  # 101 points
+SIZE = GRID.num_points
+# the Simulation II axis: Kv dF/dt + (Kp + Kh) F = Kh e', Kh 0.12, Kp 20, Kv 6.8
+KH, KP, KV = 0.12, 20.0, 6.8
+FIRST_ORDER = ChannelModel([[-(KP + KH) / KV]], [KH / KV], [1.0])
+SECOND_ORDER = ChannelModel([[0.0, 1.0], [-40.0, -3.0]], [0.0, 5.0], [1.0, 0.0])
+RNG = np.random.default_rng(7)
+SIGNAL = RNG.normal(size=SIZE)
+
+
+def independent_lifted(channel: ChannelModel, rate: float, count: int) -> np.ndarray:
+    """M from the analysis module's ZOH impulse response (another code path):
+    row i = grid point i, column j = input j (one step of delay)."""
+    response = zoh_impulse_response(
+        channel.A / rate, channel.B / rate, channel.C, STEP, count - 1
+    )
+    lifted = np.zeros((count, count))
+    lifted[1:, :-1] = lifted_matrix(response)
+    return lifted
+
+
+@pytest.mark.parametrize("channel", [FIRST_ORDER, SECOND_ORDER])
+@pytest.mark.parametrize("rate", [1.0, 1.25, 0.8])
+def test_the_trial_model_is_the_zoh_model_re_timed_to_the_pace(channel, rate):
+    discrete = channel.discretise(STEP, rate, SIZE - 1)
+    expected = independent_lifted(channel, rate, SIZE)
+    np.testing.assert_allclose(discrete.dense(), expected, rtol=1e-9, atol=1e-15)
+    # a faster trial (rate > 1) sees the plant slower on the s-grid: another M
+    if rate != 1.0:
+        assert not np.allclose(expected, independent_lifted(channel, 1.0, SIZE))
+
+
+def test_a_time_varying_model_is_analysis_ltv_lifting():
+    a = np.linspace(-2.0, 0.9, SIZE - 1)  # unstable in places, like Sim I's
+    b = np.full(SIZE - 1, 12.0)
+    channel = ChannelModel(a[:, None, None], b[:, None, None], [0.05])
+    for rate in (1.0, 1.1):
+        expected = ltv_lifted_matrix(
+            (a / rate)[:, None, None],
+            (b / rate)[:, None, None],
+            np.full((SIZE, 1, 1), 0.05),
+            STEP,
+        )
+        dense = channel.discretise(STEP, rate, SIZE - 1).dense()
+        np.testing.assert_allclose(dense[1:, :-1], expected, rtol=1e-9)
+        assert not dense[0].any() and not dense[:, -1].any()
+
+
+@pytest.mark.parametrize("channel", [FIRST_ORDER, SECOND_ORDER])
+def test_the_norm_optimal_update_is_the_least_squares_solution_of_its_cost(channel):
+    rate, weight = 1.1, 0.003
+    law = NormOptimalLaw((1.0,), LearningModel((channel,)), weight)
+    term = law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), rate)
+    model = independent_lifted(channel, rate, SIZE)
+    sigma = np.linalg.norm(independent_lifted(channel, 1.0, SIZE), ord=2)
+    # min ||z - M v||^2 + w sigma^2 ||v||^2, solved directly
+    stacked = np.vstack([model, np.sqrt(weight) * sigma * np.eye(SIZE)])
+    direct = np.linalg.lstsq(
+        stacked, np.concatenate([SIGNAL, np.zeros(SIZE)]), rcond=None
+    )[0]
+    scale = np.abs(direct).max()
+    np.testing.assert_allclose(term[:-1], direct[:-1], atol=1e-8 * scale)
+    assert term[-1] == term[-2]  # the last input moves nothing: it holds
+    matrix = law.lifted_matrices(GRID, rate)[0]
+    np.testing.assert_allclose(matrix @ SIGNAL, term, atol=1e-8 * scale)
+
+
+def test_sigma_is_the_nominal_models_norm():
+    law = GradientLaw((1.0,), LearningModel((FIRST_ORDER, SECOND_ORDER)), 1.0)
+    for found, channel in zip(
+        law.nominal_norms(GRID), (FIRST_ORDER, SECOND_ORDER), strict=True
+    ):
+        exact = np.linalg.norm(independent_lifted(channel, 1.0, SIZE), ord=2)
+        assert found == pytest.approx(exact, rel=1e-3)
+
+
+def test_the_gradient_law_is_its_step_over_sigma_squared_times_m_transpose():
+    law = GradientLaw((1.0,), LearningModel((SECOND_ORDER,)), 0.7)
+    term = law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 0.9)
+    model = independent_lifted(SECOND_ORDER, 0.9, SIZE)
+    sigma = law.nominal_norms(GRID)[0]
+    np.testing.assert_allclose(term, 0.7 / sigma**2 * model.T @ SIGNAL, rtol=1e-9)
+
+
+def test_the_inverse_law_inverts_the_model_then_filters():
+    law = InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 5.0)
+    model = independent_lifted(FIRST_ORDER, 1.2, SIZE)
+    raw = np.zeros(SIZE)
+    raw[:-1] = np.linalg.solve(model[1:, :-1], SIGNAL[1:])
+    raw[-1] = raw[-2]
+    term = law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 1.2)
+    np.testing.assert_allclose(
+        term, zero_phase_lowpass(raw, STEP, 5.0), rtol=1e-7, atol=1e-9 * abs(raw).max()
+    )
+    np.testing.assert_allclose(
+        law.lifted_matrices(GRID, 1.2)[0] @ SIGNAL, term, atol=1e-8 * abs(raw).max()
+    )
+
+
+def test_an_inverse_needs_relative_degree_one():
+    # C B = 0: the output is the position of a double integrator-like model
+    model = ChannelModel([[0.0, 1.0], [0.0, 0.0]], [0.0, 1.0], [0.0, 0.0])
+    law = InverseLaw((1.0,), LearningModel((model,)))
+    with pytest.raises(ValueError, match="relative degree 1"):
+        law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 1.0)
+
+
+def test_a_cut_trial_learns_on_its_prefix_with_the_model_cut_to_it():
+    count = 60
+    valid = np.arange(SIZE) < count
+    law = NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER,)), 0.01)
+    term = law.learning_term(GRID, SIGNAL, valid, 1.0)
+    assert not term[count:].any()
+    sigma = law.nominal_norms(GRID)[0]  # the nominal (whole-grid) sigma
+    model = independent_lifted(FIRST_ORDER, 1.0, count)
+    direct = np.linalg.solve(
+        model.T @ model + 0.01 * sigma**2 * np.eye(count), model.T @ SIGNAL[:count]
+    )
+    np.testing.assert_allclose(term[: count - 1], direct[:-1], rtol=1e-7, atol=1e-9)
+    with pytest.raises(ValueError, match="prefix"):
+        law.learning_term(GRID, SIGNAL, np.arange(SIZE) % 2 == 0, 1.0)
+
+
+def closed_loop(law, truth: ChannelModel, trials: int, rate: float = 1.0):
+    """z_{i+1} = z_i - M_true L(z_i), m = 0, beta = 1: the error norms."""
+    model = independent_lifted(truth, rate, SIZE)
+    z = np.sin(np.linspace(0, 2 * np.pi, SIZE)) + 0.1
+    norms = [np.linalg.norm(z)]
+    for _ in range(trials):
+        z = z - model @ law.learning_term(GRID, z, np.ones(SIZE, bool), rate)
+        norms.append(np.linalg.norm(z))
+    return np.array(norms)
+
+
+@pytest.mark.parametrize("name", ["norm-optimal", "gradient", "inverse"])
+def test_a_right_model_converges_and_a_flipped_one_diverges(name):
+    right = LearningModel((FIRST_ORDER,))
+    flipped = LearningModel((FIRST_ORDER.scaled(-1.0),))
+    config = LawConfig((1.0,), model=right, inverse_filter_cutoff_hz=10.0)
+    norms = closed_loop(make_law(name, config), FIRST_ORDER, 5)
+    assert np.all(np.diff(norms) < 0)  # monotone
+    flipped_norms = closed_loop(
+        make_law(name, LawConfig((1.0,), model=flipped, inverse_filter_cutoff_hz=10.0)),
+        FIRST_ORDER,
+        5,
+    )
+    assert flipped_norms[-1] > 2 * flipped_norms[0]
+    if name != "gradient":  # the gradient law's slow directions take longer
+        assert norms[-1] < 0.2 * norms[0]
+
+
+def test_a_gain_error_leaves_the_closed_form_factor_on_the_top_singular_direction():
+    # M_hat = f M, s = w sigma_hat^2: L = (1/f)(M^T M + w sigma^2)^-1 M^T, so
+    # the error along M's top singular direction is scaled by 1 - 1/(f (1 + w))
+    weight = 0.01
+    model = independent_lifted(FIRST_ORDER, 1.0, SIZE)
+    left, _, _ = np.linalg.svd(model)
+    top = left[:, 0]
+    for factor in (0.5, 0.8, 1.2, 2.0):
+        law = NormOptimalLaw(
+            (1.0,), LearningModel((FIRST_ORDER.scaled(factor),)), weight
+        )
+        after = top - model @ law.learning_term(GRID, top, np.ones(SIZE, bool), 1.0)
+        # the hold of the last input adds a little along other directions
+        assert float(top @ after) == pytest.approx(
+            1.0 - 1.0 / (factor * (1.0 + weight)), abs=2e-3
+        )
+
+
+def test_the_registry_builds_each_model_law_and_refuses_one_without_a_model():
+    model = LearningModel((FIRST_ORDER,))
+    for name, cls in (
+        ("norm-optimal", NormOptimalLaw),
+        ("gradient", GradientLaw),
+        ("inverse", InverseLaw),
+    ):
+        assert {"error", "force"} <= set(LAWS[name].signals)
+        assert isinstance(make_law(name, LawConfig((1.0,), model=model)), cls)
+        with pytest.raises(ValueError, match="needs model"):
+            make_law(name, LawConfig((1.0,)))
+    with pytest.raises(ValueError, match="> 0"):
+        NormOptimalLaw((1.0,), model, 0.0)
+    with pytest.raises(ValueError, match="channels"):
+        NormOptimalLaw((1.0,), model).learning_term(
+            GRID, np.zeros((SIZE, 2)), np.ones(SIZE, bool), 1.0
+        )

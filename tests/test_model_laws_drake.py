@@ -1,0 +1,150 @@
+"""The model-based laws in the Drake diagrams: Simulation II's force falls
+as the impedance model's closed form says, with the model right and with its
+gain wrong; Simulation I's Drake linearisation is the plant's analytic
+derivative; `scilc analyze` predicts the measured per-iteration factor; the
+command line's options and bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from scilc_drake.app.cli import main
+from scilc_drake.experiments.analysis import analyze_sim2
+from scilc_drake.experiments.scenarios import load_scenario, with_fields
+from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.systems.linearisation import linearise_along
+from scilc_drake.systems.scalar_plant import symbolic_scalar_plant
+
+NORM_OPTIMAL = {
+    "ilc.law": "norm-optimal",
+    "ilc.memory_m": 0,
+    "ilc.learning_rates": [1.0],
+}
+
+
+def force_ratios(extra: dict, iterations: int) -> np.ndarray:
+    scenario = with_fields(
+        load_scenario("sim2"), {**NORM_OPTIMAL, **extra}, iterations=iterations
+    )
+    summary, _ = run_sim2(scenario)
+    forces = np.array([r["max_force"] for r in summary["iterations"]])
+    return forces / forces[0]
+
+
+def test_norm_optimal_cancels_the_force_of_simulation_two_in_one_trial():
+    # the model is eq. (13) with the scenario's gains: the first update
+    # leaves w / (1 + w) ~ 1 % of the force where the model's gain is largest
+    ratios = force_ratios({}, 3)
+    assert ratios[1] < 0.05 and ratios[2] < 0.05
+    # the D-type law of the paper (eq27) is still at more than half after 2
+    eq27 = with_fields(load_scenario("sim2"), {"ilc.law": "eq27"}, iterations=2)
+    summary, _ = run_sim2(eq27)
+    forces = [r["max_force"] for r in summary["iterations"]]
+    assert forces[1] > 0.5 * forces[0]
+
+
+def test_a_model_gain_half_the_truth_leaves_the_closed_form_factor():
+    # M_hat = f M: the error along M's top (low-frequency) direction is scaled
+    # by 1 - 1 / (f (1 + w)) each trial: f = 0.5, w = 0.01: -0.9802 (an
+    # oscillation that barely decays); the circle's force is that direction
+    factor = 1.0 - 1.0 / (0.5 * 1.01)
+    ratios = force_ratios({"model_law.model_gain_factor": 0.5}, 4)
+    steps = ratios[1:] / ratios[:-1]
+    np.testing.assert_allclose(steps, abs(factor), rtol=2e-3)
+    # and scilc analyze predicts it from the lifted model (spectral radius)
+    scenario = with_fields(
+        load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.model_gain_factor": 0.5}
+    )
+    figures = analyze_sim2(scenario)
+    assert figures["expected_spectral_radius"] == pytest.approx(abs(factor), rel=1e-3)
+    assert figures["bound_24"] is None
+
+
+def test_a_twenty_percent_model_error_still_converges_within_six_trials():
+    for factor in (0.8, 1.2):
+        ratios = force_ratios({"model_law.model_gain_factor": factor}, 6)
+        assert ratios[5] < 0.05, (factor, ratios)
+        # the first step is the closed form's |1 - 1/(f (1 + w))| (0.24 / 0.17)
+        assert ratios[1] == pytest.approx(abs(1 - 1 / (factor * 1.01)), rel=0.05), (
+            factor
+        )
+
+
+def test_drakes_linearisation_of_simulation_one_is_the_analytic_derivative():
+    scenario = load_scenario("sim1")
+    plant = scenario.plant
+    states = np.linspace(-3.0, 3.0, 7)
+    system = symbolic_scalar_plant(
+        plant.sin_coefficient,
+        plant.cos_coefficient,
+        plant.input_gain,
+        plant.output_gain,
+    )
+    a, b, c = linearise_along(system, states[:, None], [0.0])
+    # d/dx (a sin x + b cos x + B u) = a cos x - b sin x, by hand
+    expected = plant.sin_coefficient * np.cos(states) - plant.cos_coefficient * np.sin(
+        states
+    )
+    np.testing.assert_allclose(a[:, 0, 0], expected, rtol=1e-12)
+    np.testing.assert_allclose(b[:, 0, 0], plant.input_gain)
+    np.testing.assert_allclose(c[:, 0, 0], plant.output_gain)
+    model = scenario.learning_model()
+    assert model.channels[0].time_varying
+    assert model.channels[0].A.shape == (scenario.grid().num_points - 1, 1, 1)
+
+
+def run_cli(args, capsys):
+    status = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def test_the_command_line_runs_a_model_law_and_writes_null_for_bound_24(
+    tmp_path, capsys
+):
+    out = tmp_path / "run"
+    status, _, err = run_cli(
+        ["sim2", "--law", "norm-optimal", "--learning-rates", "1", "--iterations",
+         "2", "--out", out, "--quiet"], capsys,
+    )  # fmt: skip
+    assert status == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["bound_24"] is None
+    assert (
+        summary["iterations"][1]["max_force"]
+        < 0.05 * (summary["iterations"][0]["max_force"])
+    )
+    figure = tmp_path / "view.png"
+    status, text, err = run_cli(
+        ["analyze", "sim2", "--law", "gradient", "--learning-rates", "1",
+         "--figure", figure], capsys,
+    )  # fmt: skip
+    assert status == 0, err
+    assert "bound (24): none" in text and figure.stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["analyze", "sim2", "--learning-rates", "1,x"], "expected a number"),
+        (["analyze", "sim2", "--learning-rates", "0.5,-1"], ">= 0"),
+        (["analyze", "sim2", "--model-gain-factor", "0"], "must be > 0"),
+        (["analyze", "sim2", "--figure", "view.svg"], "is a .png file"),
+        (["sim1", "--law", "eq27"], "invalid choice"),
+        (["analyze", "sim1", "--law", "gradient", "--learning-rates", "1",
+          "--model-gain-factor", "2"],
+         None),  # allowed: a model error is a model-based law's
+        (["analyze", "sim1", "--model-gain-factor", "2"],
+         "model_law.model_gain_factor would be ignored"),
+    ],
+)  # fmt: skip
+def test_bad_model_law_options_are_one_line_and_exit_two(args, fragment, capsys):
+    status, _, err = run_cli(args, capsys)
+    if fragment is None:
+        assert status == 0, err
+        return
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert fragment in lines[0], lines[0]
