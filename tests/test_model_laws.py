@@ -211,3 +211,47 @@ def test_the_registry_builds_each_model_law_and_refuses_one_without_a_model():
         NormOptimalLaw((1.0,), model).learning_term(
             GRID, np.zeros((SIZE, 2)), np.ones(SIZE, bool), 1.0
         )
+
+
+# ---- an impulse response identified from logged trials (scilc learn) --------
+def test_an_fir_channel_is_the_lifted_toeplitz_and_its_laws_the_dense_solutions():
+    from scilc_drake.core.ilc.model_laws import FirChannel
+
+    truth = independent_lifted(FIRST_ORDER, 1.0, SIZE)[1:, 0]  # h_k = M[k+1, 0]
+    channel = FirChannel(truth[:40], STEP)  # truncated: an FIR of 40 taps
+    discrete = channel.discretise(STEP, 1.0, SIZE - 1)
+    dense = discrete.dense()
+    assert dense[1, 0] == truth[0] and dense[44, 4] == truth[39]
+    np.testing.assert_allclose(dense[41:, 0], 0.0)
+    np.testing.assert_allclose(dense[1:41, 0], truth[:40])
+    np.testing.assert_allclose(discrete.apply(SIGNAL), dense @ SIGNAL, atol=1e-15)
+    np.testing.assert_allclose(discrete.adjoint(SIGNAL), dense.T @ SIGNAL, atol=1e-15)
+    weight = 1e-5
+    direct = np.linalg.solve(dense.T @ dense + weight * np.eye(SIZE), dense.T @ SIGNAL)
+    found = discrete.norm_optimal(SIGNAL, weight)
+    np.testing.assert_allclose(found[:-1], direct[:-1], atol=1e-8 * abs(direct).max())
+    inverse = discrete.invert(SIGNAL)
+    np.testing.assert_allclose((dense @ inverse)[1:], SIGNAL[1:], atol=1e-9)
+    assert discrete.norm() == pytest.approx(np.linalg.norm(dense, ord=2), rel=1e-6)
+    # re-timed to pace r: the kernel sampled at the trial's steps, h(k+1)/r
+    faster = channel.discretise(STEP, 2.0, SIZE - 1).taps
+    np.testing.assert_allclose(faster[1::2], truth[:40][: faster[1::2].size] / 2.0)
+    with pytest.raises(ValueError, match="grid step"):
+        channel.discretise(2 * STEP, 1.0, SIZE - 1)
+
+
+def test_the_impulse_response_is_identified_from_trials_with_different_inputs():
+    from scilc_drake.core.ilc.model_laws import identify_impulse_response
+
+    truth = independent_lifted(SECOND_ORDER, 1.0, SIZE)
+    rng = np.random.default_rng(3)
+    inputs = rng.normal(size=(4, SIZE))
+    repeated = rng.normal(size=SIZE)  # what every trial shares (the task)
+    signals = repeated - inputs @ truth.T  # z = z_task - M u
+    taps, residual = identify_impulse_response(inputs, signals, SIZE - 1, ridge=0.0)
+    np.testing.assert_allclose(taps, truth[1:, 0], atol=1e-9 * abs(truth).max())
+    assert residual < 1e-8
+    with pytest.raises(ValueError, match="do not change"):
+        identify_impulse_response(np.ones((3, SIZE)), signals[:3], 10)
+    with pytest.raises(ValueError, match="two trials"):
+        identify_impulse_response(inputs[:1], signals[:1], 10)

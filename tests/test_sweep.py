@@ -398,3 +398,19 @@ def test_iterations_is_refused_when_it_is_an_axis(tmp_path, capsys):
     code, _, err = run_cli(["sweep", spec_file(tmp_path, text), "--out",
                             tmp_path / "out", "--iterations", "4"], capsys)  # fmt: skip
     assert code == 2 and "iterations is an axis of the study" in err
+
+
+def test_a_spec_naming_other_metrics_still_gets_its_report(tmp_path, capsys):
+    # the report's statistics need iterations_to_5pct, stays_below_5pct_from,
+    # tail_ratio and iterations: a spec listing other metrics crashed it
+    text = (
+        "simulation: sim1\nset: {iterations: 2}\nmetrics: [final_max_error]\n"
+        "axes:\n  seed: [0]\n"
+    )
+    out = tmp_path / "out"
+    code, _, err = run_cli(["sweep", spec_file(tmp_path, text), "--out", out,
+                            "--workers", "1"], capsys)  # fmt: skip
+    assert code == 0, err
+    (run,) = read_rows(out, "runs")
+    assert run["final_max_error"] > 0 and run["iterations"] == 2
+    assert "| runs |" in (out / "report.md").read_text()

@@ -25,7 +25,8 @@ each other. Beside the cells a spec may say:
   a value is shortened to a folder-safe slug, :func:`slug`); a study command
   writes each run to a folder of that name;
 - ``metrics``: the columns of its runs table (names in
-  :data:`scilc_drake.core.metrics.METRICS`), ``summary``: the fields of a
+  :data:`scilc_drake.core.metrics.METRICS`; the report's own, RUN_METRICS,
+  are added after them when missing), ``summary``: the fields of a
   run's summary.json copied to it (``bound_24``);
 - ``report``: its report's template and tables; ``files``: the figures and
   other files drawn from its runs (:mod:`scilc_drake.studies.artifacts`);
@@ -727,6 +728,8 @@ def load_spec(path) -> StudySpec:
         raise SweepError(
             f"{path}: unknown metric {bad[0]!r} (the metrics: {', '.join(METRICS)})"
         )
+    # the report's statistics read RUN_METRICS: always in the runs table
+    metrics = list(dict.fromkeys([*metrics, *RUN_METRICS]))
     summary = data.get("summary", [])
     if not isinstance(summary, list) or not all(isinstance(s, str) for s in summary):
         raise SweepError(f"{path}: summary must be a list of summary.json fields")
