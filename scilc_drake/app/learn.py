@@ -28,6 +28,13 @@ module imports no Drake: a robot PC does not pay for it.
     scilc learn add  DIR TRIAL.csv
     scilc learn undo DIR
     scilc learn show DIR
+    scilc learn identify DIR --taps K --out FILE.csv [--force]
+
+The model-based laws (norm-optimal, gradient, inverse) learn with an impulse
+response per channel on the grid (``init --impulse-response FILE``), which
+``identify`` fits to the folder's last trials: each state keeps the grid
+signals the last IDENTIFICATION_TRIALS trials played and their learning
+signals on the grid (``identification_inputs`` / ``identification_signals``).
 """
 
 from __future__ import annotations
@@ -72,6 +79,15 @@ from scilc_drake.core.ilc import (
     pace_basis,
 )
 from scilc_drake.core.ilc import LAWS as ILC_LAWS
+from scilc_drake.core.ilc.model_laws import (
+    DEFAULT_GRADIENT_STEP,
+    DEFAULT_INPUT_CHANGE_WEIGHT,
+    DEFAULT_INVERSE_CUTOFF_HZ,
+    MAX_TAPS,
+    FirChannel,
+    LearningModel,
+    identify_impulse_response,
+)
 from scilc_drake.core.results import (
     FOLDER_ID_FILE,
     LOCK_FILE,
@@ -104,6 +120,15 @@ CSV_CELL_BYTES = 32  # a number as text and its comma (repr(float): <= 24 chars)
 CSV_READ_FACTOR = 6  # the file, its text, the table: bytes per byte of a CSV
 WORK_BYTES_PER_CELL = 64  # a trial's or a played signal's float and its copies
 STATE_COPIES = 6  # the two histories (m+1, N, dim), held ~3 times during an add
+# the trials a state keeps for `identify` (played grid signal, learning signal)
+IDENTIFICATION_TRIALS = 10
+IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
+# the model-based laws' own settings (init options), by law
+MODEL_LAW_SETTINGS = {
+    "norm-optimal": ("input_change_weight", DEFAULT_INPUT_CHANGE_WEIGHT),
+    "gradient": ("gradient_step", DEFAULT_GRADIENT_STEP),
+    "inverse": ("inverse_filter_cutoff_hz", DEFAULT_INVERSE_CUTOFF_HZ),
+}
 SETTINGS_MAX_BYTES = 1 << 20
 NPZ_MEMBER_OVERHEAD = 4096  # a member's zip entry and .npy header
 
@@ -283,10 +308,14 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
     # a pace basis keeps K thetas per trial of the window besides the histories
     terms = PACE_BASES[basis].size
     _check_memory(
-        8.0 * grid.num_points * n * len(rates) * STATE_COPIES * (1 + terms),
+        8.0
+        * grid.num_points
+        * n
+        * (len(rates) * STATE_COPIES * (1 + terms) + 4 * IDENTIFICATION_TRIALS),
         f"the learning state ({grid.num_points:,} grid points x {n} channel(s) x "
         f"{len(rates)} learning rates"
-        + (f" x {terms} pace terms)" if terms > 1 else ")"),
+        + (f" x {terms} pace terms" if terms > 1 else "")
+        + f", and {IDENTIFICATION_TRIALS} trials kept for identify)",
     )
     cutoff = settings.get("filter_cutoff_hz")
     if cutoff is not None:
@@ -296,7 +325,10 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
             check_filter_cutoff(cutoff, grid.step_s)
         except ValueError as error:
             raise LearnError(f"--filter-cutoff-hz: {error}") from None
+    _check_model_settings(settings, n, grid)
     for name in ILC_LAWS[settings["law"]].needs:
+        if name == "model":  # the impulse response: _check_model_settings
+            continue
         values = settings.get(name)
         option = f"--{name.replace('_', '-')}"
         if values is None:
@@ -327,6 +359,65 @@ def check_settings(settings: dict) -> PeriodVaryingILC:
         raise LearnError(_reason(error)) from None
 
 
+def _check_model_settings(settings: dict, n: int, grid: LearningGrid) -> None:
+    """A model-based law's impulse response (n channels of 1..MAX_TAPS finite
+    numbers) and its parameter (> 0); refused for another law."""
+    law = settings["law"]
+    response = settings.get("impulse_response")
+    own = [name for name, _ in MODEL_LAW_SETTINGS.values() if name in settings]
+    if law not in MODEL_LAW_SETTINGS:
+        if response is not None:
+            raise LearnError(
+                "--impulse-response is for the model-based laws (norm-optimal, "
+                "gradient, inverse); drop it"
+            )
+        if own:
+            raise LearnError(f"--{own[0].replace('_', '-')} is for a model-based law")
+        return
+    if response is None:
+        raise LearnError(
+            f"--law {law} needs --impulse-response FILE (the model; 'scilc learn "
+            "identify' fits one to a folder's trials)"
+        )
+    if (
+        not isinstance(response, list)
+        or len(response) != n
+        or not all(
+            isinstance(taps, list)
+            and 1 <= len(taps) <= MAX_TAPS
+            and all(_is_number(h) and math.isfinite(h) for h in taps)
+            for taps in response
+        )
+    ):
+        raise LearnError(
+            f"the impulse response needs {n} channel(s) of 1 to {MAX_TAPS} finite "
+            "numbers"
+        )
+    name, _ = MODEL_LAW_SETTINGS[law]
+    wrong = [other for other in own if other != name]
+    if wrong:
+        raise LearnError(f"--{wrong[0].replace('_', '-')} is not for --law {law}")
+    value = settings.get(name)
+    if value is not None and not (_is_number(value) and math.isfinite(value)):
+        raise LearnError(f"--{name.replace('_', '-')} must be a number")
+    if value is not None and value <= 0:
+        raise LearnError(f"--{name.replace('_', '-')} must be > 0, got {value}")
+    if law == "inverse" and value is not None:
+        try:
+            check_filter_cutoff(value, grid.step_s)
+        except ValueError as error:
+            raise LearnError(f"--inverse-filter-cutoff-hz: {error}") from None
+
+
+def _learning_model(settings: dict) -> LearningModel | None:
+    response = settings.get("impulse_response")
+    if response is None:
+        return None
+    return LearningModel(
+        tuple(FirChannel(taps, settings["grid_step_s"]) for taps in response)
+    )
+
+
 def make_ilc(settings: dict) -> PeriodVaryingILC:
     grid = LearningGrid.from_step(settings["desired_period_s"], settings["grid_step_s"])
     model = {
@@ -334,8 +425,17 @@ def make_ilc(settings: dict) -> PeriodVaryingILC:
         for name in MODEL_MATRICES
         if settings.get(name) is not None
     }
+    own = {
+        name: settings[name]
+        for name, _ in MODEL_LAW_SETTINGS.values()
+        if settings.get(name) is not None
+    }
     config = LawConfig(
-        settings["learning_rates"], settings.get("filter_cutoff_hz"), **model
+        settings["learning_rates"],
+        settings.get("filter_cutoff_hz"),
+        **model,
+        model=_learning_model(settings),
+        **own,
     )
     law = make_law(settings["law"], config)
     basis = settings.get("pace_basis", "none")  # absent: written before it existed
@@ -425,11 +525,18 @@ def _summary_text(summary: dict) -> str:
         ) from None
 
 
-def write_state(folder: Path, index: int, state: LearningState, summary: dict) -> None:
+def write_state(
+    folder: Path,
+    index: int,
+    state: LearningState,
+    summary: dict,
+    identification: dict | None = None,
+) -> None:
     text = json.dumps(summary, allow_nan=False)
+    identification = identification or {}
 
     def save(stream):
-        pace = {}
+        pace = dict(identification)
         if state.pace_history is not None:  # a pace basis: the window's thetas
             pace = {
                 "pace_history": state.pace_history,
@@ -451,11 +558,15 @@ def write_state(folder: Path, index: int, state: LearningState, summary: dict) -
 
 
 def read_state(
-    folder: Path, settings: dict, below: int | None = None
+    folder: Path,
+    settings: dict,
+    below: int | None = None,
+    identification: dict | None = None,
 ) -> tuple[int, LearningState, dict]:
     """(index, state, summary) of the folder's current state (or the last one
     before index ``below``), its arrays' shapes checked against the settings
-    before they are loaded."""
+    before they are loaded; ``identification``, when given, is filled with
+    the state's identification arrays (empty when it has none)."""
     indices = [i for i in state_indices(folder) if below is None or i < below]
     if not indices:
         raise LearnError(f"{folder} has no learning state ({STATES_FOLDER}/ is empty)")
@@ -487,6 +598,22 @@ def read_state(
             )
     if members.get("summary_json", ((None,), None))[0] != ():
         raise LearnError(f"{path} is damaged (no summary)")
+    kept = [members.get(name) for name in IDENTIFICATION_MEMBERS]
+    if any(kept):  # optional (states before them, init's): both or neither
+        shapes = {m[0] if m else None for m in kept}
+        (shape,) = shapes if len(shapes) == 1 else (None,)
+        if (
+            shape is None
+            or len(shape) != 3
+            or not 1 <= shape[0] <= IDENTIFICATION_TRIALS
+            or shape[1:] != history[1:]
+            or any(m[1].kind != "f" for m in kept)
+        ):
+            raise LearnError(
+                f"{path} is damaged (identification_inputs and _signals are not "
+                f"two float arrays of shape (1 to {IDENTIFICATION_TRIALS}, "
+                f"{history[1]}, {history[2]}))"
+            )
     arrays = _load_npz(data, path)
     try:
         state = LearningState(
@@ -504,6 +631,15 @@ def read_state(
         assert isinstance(summary, dict) and isinstance(summary["iterations"], list)
     except Exception as error:  # ValueError, TypeError, KeyError, AssertionError
         raise LearnError(f"{path} is damaged ({_reason(error)})") from None
+    if identification is not None:  # the caller's dict gets them
+        identification.clear()
+        if any(kept):
+            identification.update(
+                {
+                    name: np.asarray(arrays[name], float)
+                    for name in IDENTIFICATION_MEMBERS
+                }
+            )
     return indices[-1], state, summary
 
 
@@ -822,7 +958,32 @@ def _settings_from(args) -> dict:
     if args.cb is not None:
         cb = _numbers(args.cb, "--cb")
         settings["system_CB"] = cb * n if len(cb) == 1 else cb
+    if args.impulse_response is not None:
+        settings["impulse_response"] = _read_impulse_response(
+            args.impulse_response, channels, float(args.grid_step_s)
+        )
+    for name, _ in MODEL_LAW_SETTINGS.values():
+        value = getattr(args, name)
+        if value is not None:
+            settings[name] = value
     return settings
+
+
+def _read_impulse_response(path: Path, channels: list[str], step: float) -> list:
+    """An impulse-response file (``identify`` writes one): time_s = 0, step,
+    2 step, ... (the grid's step), one column h_0, h_1, ... per channel."""
+    times, values, _ = read_series(path, channels, "--impulse-response file")
+    if values.shape[0] > MAX_TAPS:
+        raise LearnError(
+            f"{path}: {values.shape[0]} taps; an impulse response has at most {MAX_TAPS}"
+        )
+    lags = np.arange(times.size) * step
+    if not np.allclose(times, lags, rtol=1e-9, atol=1e-9 * step):
+        raise LearnError(
+            f"{path}: time_s must be 0, {step:g}, {2 * step:g}, ... (the grid step "
+            "--grid-step-s; one row per tap)"
+        )
+    return [values[:, k].tolist() for k in range(values.shape[1])]
 
 
 def _check_init_target(folder: Path, force: bool) -> None:
@@ -972,9 +1133,31 @@ def add(args) -> str:
         lock.release()
 
 
+def _identification_after(ilc, state, kept: dict, times, values, period) -> dict:
+    """The identification arrays with this trial appended (the last
+    IDENTIFICATION_TRIALS): the grid signal it played (as meant: at its
+    period) and its learning signal on the grid (NaN where it did not reach)."""
+    design = ilc.trial_pace_design(period) if ilc.uses_pace else None
+    played = state.next_signal if design is None else ilc.pace_signal(state, design)
+    aligned, valid = ilc.alignment.to_grid(ilc.grid, times, values, period)
+    aligned = np.array(aligned, dtype=float)
+    aligned[~np.asarray(valid, bool)] = np.nan
+    inputs = kept.get("identification_inputs", np.zeros((0, *played.shape)))
+    signals = kept.get("identification_signals", np.zeros((0, *aligned.shape)))
+    return {
+        "identification_inputs": np.concatenate([inputs, played[None]])[
+            -IDENTIFICATION_TRIALS:
+        ],
+        "identification_signals": np.concatenate([signals, aligned[None]])[
+            -IDENTIFICATION_TRIALS:
+        ],
+    }
+
+
 def _add(args, settings: dict) -> str:
     folder = args.folder
-    index, state, summary = read_state(folder, settings)
+    identification: dict = {}
+    index, state, summary = read_state(folder, settings, identification=identification)
     times, values, data = read_series(args.trial, settings["channels"])
     digest = hashlib.sha256(data).hexdigest()
     del data
@@ -988,6 +1171,9 @@ def _add(args, settings: dict) -> str:
     ilc = make_ilc(settings)
     try:
         with np.errstate(all="ignore"):  # overflow: refused below, by its result
+            kept = _identification_after(
+                ilc, state, identification, times, values, period
+            )
             new_state = ilc.update(state, times, values, period)  # eq. (23)
             metrics = error_metrics(values[:, 0] if values.shape[1] == 1 else values)
     except ValueError as error:
@@ -1005,7 +1191,7 @@ def _add(args, settings: dict) -> str:
     record["trial_sha256"] = digest
     new_summary = {**summary, "iterations": [*records, record]}
     _summary_text(new_summary)  # JSON-safe, before anything is written
-    write_state(folder, index + 1, new_state, new_summary)  # the commit
+    write_state(folder, index + 1, new_state, new_summary, kept)  # the commit
     _sync_summary(folder, new_summary)
     return (
         f"learn: iteration {record['iteration']} added (T = {period:.6g} s, "
@@ -1035,6 +1221,64 @@ def undo(args) -> str:
     return f"learn: iteration {index} undone; {len(summary['iterations'])} remain"
 
 
+# identify's default number of taps
+DEFAULT_TAPS = 100
+
+
+def identify(args) -> str:
+    """Fit an impulse response per channel to the folder's last trials
+    (core.ilc.model_laws.identify_impulse_response) and write it as a file
+    init's --impulse-response reads."""
+    settings = read_settings(args.folder)
+    identification: dict = {}
+    read_state(args.folder, settings, identification=identification)
+    if not identification:
+        raise LearnError(
+            f"{args.folder} keeps no trials to identify from yet (add trials "
+            "first; states written before this version keep none)"
+        )
+    inputs = identification["identification_inputs"]
+    signals = identification["identification_signals"]
+    if inputs.shape[0] < 2:
+        raise LearnError(
+            f"{args.folder} keeps {inputs.shape[0]} trial; identify needs two or "
+            "more with different inputs"
+        )
+    grid_points = inputs.shape[1]
+    taps = args.taps
+    if not 1 <= taps <= min(MAX_TAPS, grid_points - 1):
+        raise LearnError(
+            f"--taps must be 1 to {min(MAX_TAPS, grid_points - 1)} (the grid's "
+            f"{grid_points} points), got {taps}"
+        )
+    if not (math.isfinite(args.ridge) and args.ridge >= 0):
+        raise LearnError(f"--ridge must be >= 0, got {args.ridge}")
+    _check_memory(
+        8.0 * grid_points * taps * 3,
+        f"the identification ({grid_points:,} points x {taps} taps)",
+    )
+    out = _play_target(args.out, args.folder, args.force)
+    channels = settings["channels"]
+    columns, notes = [], []
+    for k, name in enumerate(channels):
+        try:
+            impulse, residual = identify_impulse_response(
+                inputs[:, :, k], signals[:, :, k], taps, args.ridge
+            )
+        except ValueError as error:
+            raise LearnError(f"identify, channel {name}: {error}") from None
+        columns.append(impulse)
+        notes.append(f"{name} residual {residual:.3g}")
+    step = settings["grid_step_s"]
+    write_series(out, np.arange(taps) * step, np.column_stack(columns), channels)
+    return (
+        f"learn: impulse response of {taps} taps from {inputs.shape[0]} trials -> "
+        f"{out} ({'; '.join(notes)}: the part of the trials' changes it does not "
+        "explain); use it with scilc learn init --law norm-optimal "
+        "--impulse-response FILE"
+    )
+
+
 def show(args) -> str:
     settings = read_settings(args.folder)
     _, state, summary = read_state(args.folder, settings)
@@ -1054,6 +1298,13 @@ def show(args) -> str:
         lines.append(
             f"  iteration {record['iteration']}: T = {record['period']:.6g} s, "
             f"max_error {record['max_error']:.4g}, rms_error {record['rms_error']:.4g}"
+        )
+    if settings.get("impulse_response") is not None:
+        name, default = MODEL_LAW_SETTINGS[settings["law"]]
+        taps = len(settings["impulse_response"][0])
+        lines.append(
+            f"model: an impulse response of {taps} taps per channel; "
+            f"{name.replace('_', ' ')} {settings.get(name, default):g}"
         )
     bound = summary.get("bound_24")
     lines.append(
@@ -1121,7 +1372,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="d-type",
         help="; ".join(
             f"{name}: {entry.summary}"
-            + (" (needs the three gains below)" if entry.needs else "")
+            + (
+                " (needs --impulse-response)"
+                if "model" in entry.needs
+                else " (needs the three gains below)"
+                if entry.needs
+                else ""
+            )
             for name, entry in ILC_LAWS.items()
         ),
     )
@@ -1131,6 +1388,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     init_.add_argument(
         "--impedance-damping", metavar="D,...", help="K_v diagonal (N s/m)"
+    )
+    init_.add_argument(
+        "--impulse-response",
+        type=_path,
+        metavar="FILE.csv",
+        help="the model-based laws' model: time_s = 0, grid step, 2 grid steps, "
+        "...; per channel h_0, h_1, ...: the learning signal's fall k + 1 grid "
+        "steps after a unit input change held over one step ('scilc learn "
+        "identify' writes one)",
+    )
+    init_.add_argument(
+        "--input-change-weight",
+        type=float,
+        help=f"norm-optimal: w, relative to the model's largest gain squared "
+        f"(default {DEFAULT_INPUT_CHANGE_WEIGHT:g})",
+    )
+    init_.add_argument(
+        "--gradient-step",
+        type=float,
+        help=f"gradient: the step in units of 1 / sigma^2 (default "
+        f"{DEFAULT_GRADIENT_STEP:g})",
+    )
+    init_.add_argument(
+        "--inverse-filter-cutoff-hz",
+        type=float,
+        help=f"inverse: the Q-filter's cutoff (Hz; default {DEFAULT_INVERSE_CUTOFF_HZ:g})",
     )
     init_.add_argument(
         "--pace-basis",
@@ -1208,6 +1491,39 @@ def build_parser() -> argparse.ArgumentParser:
         description="Print the learning state in a few lines.",
     )
     show_.add_argument("folder", type=_path, metavar="DIR")
+    identify_ = verbs.add_parser(
+        "identify",
+        help="fit an impulse response to the folder's last trials",
+        description=(
+            "Fit an impulse response per channel to the folder's last "
+            f"{IDENTIFICATION_TRIALS} trials (least squares on consecutive "
+            "trials' differences) and write it for init --impulse-response."
+        ),
+    )
+    identify_.add_argument("folder", type=_path, metavar="DIR")
+    identify_.add_argument(
+        "--taps",
+        type=int,
+        default=DEFAULT_TAPS,
+        help=f"the impulse response's length in grid steps (default {DEFAULT_TAPS})",
+    )
+    identify_.add_argument(
+        "--ridge",
+        type=float,
+        default=1e-9,
+        help="Tikhonov weight, relative to the regression's mean diagonal "
+        "(default 1e-9)",
+    )
+    identify_.add_argument(
+        "--out",
+        type=_path,
+        required=True,
+        metavar="FILE.csv",
+        help="the file to write, outside DIR (an existing one only with --force)",
+    )
+    identify_.add_argument(
+        "--force", action="store_true", help="replace an existing --out file"
+    )
     return parser
 
 
@@ -1216,7 +1532,10 @@ def main(argv: list[str]) -> int:
 
     try:
         args = build_parser().parse_args(argv)
-        handler = {"init": init, "play": play, "add": add, "undo": undo, "show": show}
+        handler = {
+            "init": init, "play": play, "add": add, "undo": undo, "show": show,
+            "identify": identify,
+        }  # fmt: skip
         print(handler[args.verb](args))
         return 0
     except InputError as error:  # LearnError, UsageError, RunFolderError, ...

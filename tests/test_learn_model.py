@@ -1,0 +1,123 @@
+"""scilc learn with a model-based law: the model is an impulse response
+identified from the folder's own logged trials (`identify`), then used by
+norm-optimal ILC on a robot whose plant the tool never sees (here a
+first-order system integrated by SciPy, its trials of varying length)."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.interpolate import interp1d
+
+from scilc_drake.app.learn import main
+
+
+def learn(args) -> int:
+    return main([str(a) for a in args])
+
+
+TD = 2.0  # s
+STEP = 0.02  # the grid step (s)
+
+
+def desired(task_time):
+    return np.sin(np.pi * task_time) + 0.5 * np.sin(2 * np.pi * task_time / TD)
+
+
+def run_trial(folder, tmp_path, period, index):
+    """Play the folder's signal for a trial of ``period`` on dx/dt = -3 x + 4 u,
+    y = x (x(0) = 0, u linearly interpolated), log e = y_d(s) - y as a trial."""
+    played = tmp_path / f"u_{index}.csv"
+    assert learn(["play", folder, "--period-s", str(period), "--out", played]) == 0
+    table = np.loadtxt(played, delimiter=",", skiprows=1)
+    times, inputs = table[:, 0], table[:, 1]
+    signal = interp1d(times, inputs, fill_value="extrapolate")
+    solution = solve_ivp(
+        lambda t, x: -3.0 * x + 4.0 * signal(t), (0.0, times[-1]), [0.0],
+        t_eval=times, rtol=1e-10, atol=1e-12, max_step=STEP / 4,
+    )  # fmt: skip
+    error = desired(times * TD / period) - solution.y[0]
+    trial = tmp_path / f"trial_{index}.csv"
+    rows = "\n".join(
+        f"{float(t)!r},{float(e)!r}" for t, e in zip(times, error, strict=True)
+    )
+    trial.write_text("time_s,u\n" + rows + "\n")
+    assert learn(["add", folder, trial]) == 0
+    return float(np.max(np.abs(error)))
+
+
+PERIODS = [2.0, 2.1, 1.9, 2.05, 1.95, 2.0]
+
+
+def test_identify_then_norm_optimal_learns_the_robot_in_one_trial(tmp_path, capsys):
+    explore = tmp_path / "explore"
+    common = ["--desired-period-s", str(TD), "--grid-step-s", str(STEP)]
+    assert learn(["init", explore, *common, "--learning-rates", "0.5"]) == 0
+    explored = [run_trial(explore, tmp_path, p, k) for k, p in enumerate(PERIODS[:3])]
+    response = tmp_path / "response.csv"
+    assert learn(["identify", explore, "--taps", "60", "--out", response]) == 0
+    assert "residual" in capsys.readouterr().out
+    taps = np.loadtxt(response, delimiter=",", skiprows=1)
+    # the plant's ZOH impulse response on the grid: h_k = (4/3)(1 - e^-3h) e^-3hk
+    pole = np.exp(-3.0 * STEP)
+    exact = (4.0 / 3.0) * (1.0 - pole) * pole ** np.arange(60)
+    assert taps[:, 0] == pytest.approx(np.arange(60) * STEP)
+    # the trials played splines, not held steps, and ran at other paces: the
+    # fit is the plant's response to within a few per cent of its peak
+    assert np.max(np.abs(taps[:, 1] - exact)) < 0.1 * exact.max()
+    model = tmp_path / "model"
+    assert learn(["init", model, *common, "--learning-rates", "1", "--law",
+                  "norm-optimal", "--impulse-response", response,
+                  "--input-change-weight", "0.001"]) == 0  # fmt: skip
+    errors = [run_trial(model, tmp_path, p, 10 + k) for k, p in enumerate(PERIODS)]
+    assert errors[1] < 0.05 * errors[0], errors  # one update: below 5 %
+    # then a floor of a few per cent: the periods change by 5-10 % from trial
+    # to trial and the plant runs in real time (the pace basis's subject)
+    assert max(errors[1:]) < 0.1 * errors[0], errors
+    # the D-type law of the exploration folder was still at half after 2
+    assert explored[2] > 0.3 * explored[0]
+    assert learn(["show", model]) == 0
+    assert "impulse response of 60 taps" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--law", "norm-optimal"], "needs --impulse-response"),
+        (["--input-change-weight", "0.1"], "is for a model-based law"),
+        (["--law", "gradient", "--impulse-response", "RESPONSE",
+          "--input-change-weight", "0.1"], "is not for --law gradient"),
+        (["--law", "norm-optimal", "--impulse-response", "RESPONSE",
+          "--input-change-weight", "-1"], "must be > 0"),
+        (["--impulse-response", "RESPONSE"], "is for the model-based laws"),
+        (["--law", "inverse", "--impulse-response", "BADLAGS"], "time_s must be 0"),
+    ],
+)  # fmt: skip
+def test_bad_model_settings_are_one_line_and_exit_two(tmp_path, capsys, args, fragment):
+    response = tmp_path / "response.csv"
+    response.write_text("time_s,u\n0,0.1\n0.02,0.05\n")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,u\n0,0.1\n0.5,0.05\n")
+    args = [str(response) if a == "RESPONSE" else str(bad) if a == "BADLAGS" else a
+            for a in args]  # fmt: skip
+    status = learn(["init", tmp_path / "f", "--desired-period-s", "1",
+                    "--grid-step-s", "0.02", "--learning-rates", "1", *args])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert len(err.strip().splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "f").exists()
+
+
+def test_identify_needs_two_kept_trials(tmp_path, capsys):
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    out = tmp_path / "r.csv"
+    assert learn(["identify", folder, "--out", out]) == 2
+    assert "keeps no trials" in capsys.readouterr().err
+    run_trial(folder, tmp_path, 2.0, 0)
+    assert learn(["identify", folder, "--out", out]) == 2
+    assert "identify needs two or more" in capsys.readouterr().err
+    run_trial(folder, tmp_path, 2.0, 1)
+    assert learn(["identify", folder, "--taps", "0", "--out", out]) == 2
+    assert "--taps must be 1 to" in capsys.readouterr().err
+    assert not out.exists()
