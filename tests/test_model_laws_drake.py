@@ -69,6 +69,13 @@ def test_a_twenty_percent_model_error_still_converges_within_six_trials():
         assert ratios[1] == pytest.approx(abs(1 - 1 / (factor * 1.01)), rel=0.05), (
             factor
         )
+    # scilc analyze's |1 - L P| at the task's frequency is the measured step
+    scenario = with_fields(
+        load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.model_gain_factor": 0.8}
+    )
+    assert analyze_sim2(scenario)["task_frequency_factor"] == pytest.approx(
+        force_ratios({"model_law.model_gain_factor": 0.8}, 2)[1], rel=0.02
+    )
 
 
 def test_drakes_linearisation_of_simulation_one_is_the_analytic_derivative():

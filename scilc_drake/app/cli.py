@@ -890,6 +890,9 @@ def _analyze(args) -> int:
         f"  sup |1 - L P|: {figures['frequency_peak']:.4g} at "
         f"{figures['frequency_peak_hz']:.4g} Hz"
         + (f" (axis {figures['axis']})" if "axis" in figures else ""),
+        f"  |1 - L P| at the task's frequency 1/Td: "
+        f"{figures['task_frequency_factor']:.4g} (what a trial leaves of an error "
+        "shaped like the task)",
         f"  model: {figures['model']}",
     ]
     if figure is not None:

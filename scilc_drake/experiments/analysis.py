@@ -151,6 +151,16 @@ def _peak(curve: dict) -> tuple[float, float]:
     return float(curve["magnitude"][where]), float(curve["frequency_hz"][where])
 
 
+def _at_task_frequency(curve: dict, grid) -> float:
+    """|Q (1 - L P)| at the task's own frequency 1 / Td: what each trial
+    leaves of an error shaped like the task (the circle, y_d's slowest sine)."""
+    return float(
+        np.interp(
+            1.0 / grid.desired_period_s, curve["frequency_hz"], curve["magnitude"]
+        )
+    )
+
+
 def _with_curve(figures: dict, curve: dict | None, wanted: bool) -> dict:
     """The figures, with the curve (lists, for --figure) only when wanted."""
     if wanted and curve is not None:
@@ -195,14 +205,25 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
     )
     identity = np.eye(size - 1)
     channels = []
+    periods_used = [float(p) for p in np.union1d(picks, expected_periods)]
+    laws = {p: law.lifted_matrices(grid, *pace(p)) for p in periods_used}
+    done = {}  # channels whose model and law's model are another's: its figures
+
+    def key(model: ChannelModel) -> bytes:
+        return model.A.tobytes() + model.B.tobytes() + model.C.tobytes()
+
     for k, channel in enumerate(truth.channels):
+        same = key(channel) + key(law.model.channels[k])
+        if same in done:
+            channels.append(dict(done[same]))
+            continue
         products = {}
-        for period in np.union1d(picks, expected_periods):
+        for period in periods_used:
             rate, count = pace(float(period))
             plant = channel.discretise(step, rate, size - 1).dense()
             # the error at grid points 1 .. N-1: the first is the initial
             # condition's, which no input moves (as the D-type analysis's H)
-            product = plant @ law.lifted_matrices(grid, rate, count)[k]
+            product = plant @ laws[period][k]
             products[float(period)] = product[1:, 1:]
         expected = np.mean([products[float(p)] for p in expected_periods], axis=0)
         radius = memory_law_radius(
@@ -241,8 +262,10 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             "worst_length_s": worst_period,
             "frequency_peak": peak,
             "frequency_peak_hz": peak_hz,
+            "task_frequency_factor": _at_task_frequency(curve, grid),
             "frequency_curve": curve,
         })  # fmt: skip
+        done[same] = channels[-1]
     slowest = int(np.argmax([c["expected_spectral_radius"] for c in channels]))
     slowest_curve = channels[slowest].pop("frequency_curve")
     for other in channels:
@@ -340,6 +363,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
         "worst_length_s": worst_period,
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
+        "task_frequency_factor": _at_task_frequency(curve_values, grid),
         "model": "Drake's FirstOrderTaylorApproximation along y_d, per grid point",
     }
     return _with_curve(figures, curve_values, curve)
@@ -434,6 +458,7 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
         "worst_length_s": worst_period,
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
+        "task_frequency_factor": _at_task_frequency(curve_values, grid),
         "axis": settings.task.space[axis],
     }
     figures = {
