@@ -155,3 +155,35 @@ def test_bad_model_law_options_are_one_line_and_exit_two(args, fragment, capsys)
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err, err
     assert fragment in lines[0], lines[0]
+
+
+def test_your_own_system_learns_with_its_drake_linearisation():
+    from pydrake.systems.primitives import LinearSystem
+
+    from scilc_drake.core.errors import InputError
+    from scilc_drake.experiments.scenarios import Sim1Settings
+    from scilc_drake.experiments.tracking import plant_learning_model, run_tracking
+    from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
+
+    # a motor, J dw/dt = -b w + u (examples/own_system.py): its model is itself
+    motor = LinearSystem(A=[[-0.2]], B=[[1.0]], C=[[1.0]], D=[[0.0]])
+    model = plant_learning_model(motor, None, None, [0.0], 0.0)
+    (channel,) = model.channels
+    np.testing.assert_allclose([channel.A[0, 0], channel.B[0, 0], channel.C[0, 0]],
+                               [-0.2, 1.0, 1.0])  # fmt: skip
+    scenario = with_fields(
+        Sim1Settings(), NORM_OPTIMAL, iterations=3, desired_period_s=4.0,
+        period_mean_s=4.0, period_std_s=0.0,
+    )  # fmt: skip
+    summary, _ = run_tracking(
+        motor, lambda t: 0.3 * np.sin(2 * np.pi * np.asarray(t) / 4.0), scenario,
+        initial_state=[0.0], system_CB=1.0,
+    )  # fmt: skip
+    errors = [r["max_error"] for r in summary["iterations"]]
+    # trials of one length: the model is exact, what is left is w / (1 + w)
+    # where the gain is largest, more at the task's frequency (0.25 Hz)
+    assert errors[1] < 0.4 * errors[0] and errors[2] < 0.2 * errors[0], errors
+    assert summary["bound_24"] is None
+    # a Python LeafSystem Drake cannot differentiate: one line, what to do
+    with pytest.raises(InputError, match="give run_tracking a learning_model="):
+        plant_learning_model(ScalarNonlinearPlant(), None, "output", [0.0], 0.0)

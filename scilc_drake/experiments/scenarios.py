@@ -185,13 +185,15 @@ class CommonScenario:
             return PhaseAlignment(harmonics=self.ilc.phase_harmonics)
         return make_alignment(self.ilc.method)
 
-    def law_config(self) -> LawConfig:
+    def law_config(self, model: LearningModel | None = None) -> LawConfig:
         """What the law is built from (a simulation adds its model matrices;
-        a model-based law gets the scenario's learning model)."""
+        a model-based law gets ``model``, or the scenario's learning model,
+        its gain times model_law.model_gain_factor)."""
         model_law = self.model_law
-        model = None
-        if self.ilc.law in MODEL_BASED_LAWS:
-            model = self.learning_model().scaled(model_law.model_gain_factor)
+        if self.ilc.law not in MODEL_BASED_LAWS:
+            model = None
+        else:
+            model = (model or self.learning_model()).scaled(model_law.model_gain_factor)
         return LawConfig(
             self.ilc.learning_rates,
             self.ilc.filter_cutoffs()[0],
@@ -205,23 +207,25 @@ class CommonScenario:
         """The model the model-based laws learn with (the simulation's)."""
         raise NotImplementedError
 
-    def make_law(self) -> Law:
-        """The scenario's law, from the one registry (core.ilc.laws.LAWS)."""
+    def make_law(self, model: LearningModel | None = None) -> Law:
+        """The scenario's law, from the one registry (core.ilc.laws.LAWS);
+        ``model``: a model-based law's model (default: the scenario's)."""
         check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
         try:
-            return make_law(self.ilc.law, self.law_config(), self.LEARNING_SIGNAL)
+            return make_law(self.ilc.law, self.law_config(model), self.LEARNING_SIGNAL)
         except ValueError as error:  # the core's verdict on this field
             raise ScenarioError(f"ilc.law: {shorten(error)}") from None
 
-    def make_ilc(self) -> PeriodVaryingILC:
-        """Grid + alignment + law + Q-filter: the ILC this scenario describes."""
+    def make_ilc(self, model: LearningModel | None = None) -> PeriodVaryingILC:
+        """Grid + alignment + law + Q-filter: the ILC this scenario describes
+        (``model``: a model-based law's model, default the scenario's)."""
         pace = (
             None if self.ilc.pace_basis == "none" else pace_basis(self.ilc.pace_basis)
         )
         return PeriodVaryingILC(
             self.grid(),
             self.alignment(),
-            self.make_law(),
+            self.make_law(model),
             self.ilc.filter_cutoffs()[1],
             pace,
             self.ilc.pace_ridge,
@@ -727,9 +731,9 @@ class Sim2Settings(CommonScenario):
     def Kv(self) -> np.ndarray:
         return np.diag(self.controller.damping)
 
-    def law_config(self) -> LawConfig:
+    def law_config(self, model: LearningModel | None = None) -> LawConfig:
         return dataclasses.replace(
-            super().law_config(),
+            super().law_config(model),
             human_stiffness=self.Kh,
             impedance_stiffness=self.Kp,
             impedance_damping=self.Kv,

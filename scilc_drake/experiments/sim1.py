@@ -2,6 +2,7 @@
 
 from pydrake.systems.primitives import SymbolicVectorSystem
 
+from scilc_drake.core.ilc import MODEL_BASED_LAWS
 from scilc_drake.core.trajectories import sim1_desired_output  # noqa: F401 (API)
 from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.tracking import (
@@ -99,4 +100,8 @@ def run_sim1(
         resume=resume,
         force=force,
         per_step=per_step,
+        # a model-based law: Drake's linearisation along the task (the scenario's)
+        learning_model=(
+            settings.learning_model() if settings.ilc.law in MODEL_BASED_LAWS else None
+        ),
     )

@@ -51,7 +51,12 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import Adder, Gain, TrajectorySource
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.core.ilc import Variation
+from scilc_drake.core.ilc import (
+    MODEL_BASED_LAWS,
+    ChannelModel,
+    LearningModel,
+    Variation,
+)
 from scilc_drake.core.results import error_metrics, iteration_key
 from scilc_drake.experiments.experiment import (
     PHASE,
@@ -67,6 +72,7 @@ from scilc_drake.experiments.experiment import (
 )
 from scilc_drake.experiments.scenarios import CommonScenario
 from scilc_drake.systems.learner import IterativeLearner
+from scilc_drake.systems.linearisation import linearised_model
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import PhaseEstimator
 
@@ -128,6 +134,7 @@ def build_tracking_diagram(
     output_port: str | None = None,
     initial_input=0.0,
     per_step: str = "drake",
+    learning_model=None,
 ) -> TrackingDiagram:
     """Plant + learner (+ paced desired signal + error), with loggers.
 
@@ -152,7 +159,7 @@ def build_tracking_diagram(
             f"the plant's input ({plant_input.size()}) and output ({size}) must "
             "have the same size for the D-type law"
         )
-    ilc = scenario.make_ilc()
+    ilc = scenario.make_ilc(model=learning_model)
     # the phase signal (method phase, online) is the trial's y_d,i(t); its
     # template y_d(s) on the grid is known
     learner = make_learner(
@@ -318,7 +325,7 @@ class TrackingExperiment(PartsExperiment):
         if scenario.ilc.pace_basis != "none":  # (absent: the single signal)
             header["pace_basis"] = scenario.ilc.pace_basis
         if self.system_CB is not None:
-            bound = float(scenario.make_ilc().law.bound(self.system_CB))
+            bound = float(self.parts.learner.ilc.law.bound(self.system_CB))
             header["bound_24"] = None if np.isnan(bound) else bound  # model laws
             header["C_B"] = (
                 self.system_CB.tolist()
@@ -326,6 +333,45 @@ class TrackingExperiment(PartsExperiment):
                 else self.system_CB
             )
         return header
+
+
+def plant_learning_model(
+    plant: System, input_port, output_port, initial_state, initial_input
+) -> LearningModel:
+    """A model-based law's model of ``plant``: Drake's linearisation
+    (FirstOrderTaylorApproximation) at the initial state with the input at
+    u_1's mean, one SISO channel (the error falls by C x, dx/dt = A x + B v).
+    InputError, in one line, for a plant Drake cannot differentiate, one
+    with several inputs and outputs, or one with direct feedthrough."""
+    if np.ndim(initial_input) > 1 and np.shape(initial_input)[1] > 1:
+        raise InputError("the model-based laws linearise SISO plants only")
+    u_port, y_port = (
+        _port(plant, input_port, "input"),
+        _port(plant, output_port, "output"),
+    )
+    if u_port.size() != 1 or y_port.size() != 1:
+        raise InputError(
+            "the model-based laws linearise SISO plants only (give run_tracking "
+            "a learning_model= for this one)"
+        )
+    try:
+        A, B, C, D = linearised_model(
+            plant, u_port, y_port, initial_state, float(np.mean(initial_input))
+        )
+    except RuntimeError as error:
+        raise InputError(
+            "the model-based laws need the plant linearised, and Drake cannot "
+            f"({' '.join(str(error).split())[:160]}); give run_tracking a "
+            "learning_model="
+        ) from None
+    if np.any(D):
+        raise InputError(
+            "the plant feeds its input straight through (D != 0): the model-based "
+            "laws' models are strictly proper; give run_tracking a learning_model="
+        )
+    if A.size == 0:
+        raise InputError("the plant has no continuous state to linearise")
+    return LearningModel((ChannelModel(A, B[:, :1], C[:1]),))
 
 
 def run_tracking(
@@ -345,6 +391,7 @@ def run_tracking(
     resume=None,
     force: bool = False,
     per_step: str = "drake",
+    learning_model=None,
 ) -> tuple[dict, dict]:
     """Learn to track ``desired_output`` with ``plant``; returns (summary, trajectories).
 
@@ -362,9 +409,17 @@ def run_tracking(
         progress, out, resume, force: as for :func:`scilc_drake.experiments.sim1.run_sim1`.
         per_step: "drake" (the trial's steps in C++, see the module) or
             "python" (the learner in the loop).
+        learning_model: a model-based law's model (a
+            :class:`~scilc_drake.core.ilc.LearningModel`); None: the plant
+            linearised by Drake at its initial state and input
+            (:func:`plant_learning_model`).
     """
     scenario.validate()
     periods = scenario.trial_periods()
+    if scenario.ilc.law in MODEL_BASED_LAWS and learning_model is None:
+        learning_model = plant_learning_model(
+            plant, input_port, output_port, initial_state, initial_input
+        )
     parts = build_tracking_diagram(
         plant,
         desired_output,
@@ -373,6 +428,7 @@ def run_tracking(
         output_port,
         initial_input,
         per_step,
+        learning_model,
     )
     experiment = TrackingExperiment(
         scenario,

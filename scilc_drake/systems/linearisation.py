@@ -26,3 +26,26 @@ def linearise_along(
         b.append(affine.B())
         c.append(affine.C())
     return np.array(a), np.array(b), np.array(c)
+
+
+def linearised_model(
+    system: System, input_port, output_port, state, input_value
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C, D) of ``system`` linearised at ``state`` with ``input_port``
+    fixed at ``input_value`` (the other inputs at zero), from
+    ``input_port`` to ``output_port`` (pydrake's FirstOrderTaylorApproximation;
+    RuntimeError when Drake cannot differentiate the system, e.g. a Python
+    LeafSystem without AutoDiff support)."""
+    context = system.CreateDefaultContext()
+    for k in range(system.num_input_ports()):
+        port = system.get_input_port(k)
+        if port.get_index() == input_port.get_index():
+            port.FixValue(context, np.broadcast_to(input_value, (port.size(),)).copy())
+        else:
+            port.FixValue(context, np.zeros(port.size()))
+    if state is not None:
+        context.SetContinuousState(np.atleast_1d(np.asarray(state, dtype=float)))
+    affine = FirstOrderTaylorApproximation(
+        system, context, input_port.get_index(), output_port.get_index()
+    )
+    return affine.A(), affine.B(), affine.C(), affine.D()
