@@ -125,11 +125,26 @@ def test_the_inverse_law_inverts_the_model_then_filters():
 
 
 def test_an_inverse_needs_relative_degree_one():
-    # C B = 0: the output is the position of a double integrator-like model
-    model = ChannelModel([[0.0, 1.0], [0.0, 0.0]], [0.0, 1.0], [0.0, 0.0])
-    law = InverseLaw((1.0,), LearningModel((model,)))
+    from scilc_drake.core.ilc.model_laws import FirChannel
+
+    # an impulse response whose first tap is 0 (a delay of one grid step):
+    # its lifted model is singular, the inverse is refused
+    fir = FirChannel([0.0, 0.5, 0.25], STEP)
+    law = InverseLaw((1.0,), LearningModel((fir,)))
     with pytest.raises(ValueError, match="relative degree 1"):
         law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 1.0)
+    # (a continuous model of relative degree 2, a double integrator's
+    # position, is not: its ZOH first Markov parameter is h^2 / 2)
+    model = ChannelModel([[0.0, 1.0], [0.0, 0.0]], [0.0, 1.0], [1.0, 0.0])
+    assert model.discretise(STEP, 1.0, 3).dense()[1, 0] == pytest.approx(STEP**2 / 2)
+    # a model whose gain is zero is refused by every law
+    zero = ChannelModel([[0.0, 1.0], [0.0, 0.0]], [0.0, 1.0], [0.0, 0.0])
+    with pytest.raises(ValueError, match="gain is zero"):
+        NormOptimalLaw((1.0,), LearningModel((zero,))).learning_term(
+            GRID, SIGNAL, np.ones(SIZE, bool), 1.0
+        )
+    with pytest.raises(ValueError, match="all zeros"):
+        FirChannel([0.0, 0.0], STEP)
 
 
 def test_a_cut_trial_learns_on_its_prefix_with_the_model_cut_to_it():
@@ -233,9 +248,21 @@ def test_an_fir_channel_is_the_lifted_toeplitz_and_its_laws_the_dense_solutions(
     inverse = discrete.invert(SIGNAL)
     np.testing.assert_allclose((dense @ inverse)[1:], SIGNAL[1:], atol=1e-9)
     assert discrete.norm() == pytest.approx(np.linalg.norm(dense, ord=2), rel=1e-6)
-    # re-timed to pace r: the kernel sampled at the trial's steps, h(k+1)/r
+    # re-timed to pace r: the step response read at the trial's steps; at r
+    # = 2 each nominal tap splits in two halves, the DC gain kept
     faster = channel.discretise(STEP, 2.0, SIZE - 1).taps
-    np.testing.assert_allclose(faster[1::2], truth[:40][: faster[1::2].size] / 2.0)
+    np.testing.assert_allclose(faster[0::2], truth[:40] / 2.0)
+    np.testing.assert_allclose(faster[1::2], truth[:40] / 2.0)
+    # slower (r = 0.5): pairs of taps merge; r = 1/100 of a 40-tap response:
+    # one tap, the whole DC gain (the trial's step is longer than the response)
+    slower = channel.discretise(STEP, 0.5, SIZE - 1).taps
+    np.testing.assert_allclose(slower, truth[:40].reshape(20, 2).sum(axis=1))
+    (single,) = channel.discretise(STEP, 0.01, SIZE - 1).taps
+    assert single == pytest.approx(truth[:40].sum())
+    # a trial 1 % fast keeps its first tap (it was dropped: the inverse refused)
+    assert channel.discretise(STEP, 1.01, SIZE - 1).taps[0] == pytest.approx(
+        truth[0] / 1.01, rel=1e-3
+    )
     with pytest.raises(ValueError, match="grid step"):
         channel.discretise(2 * STEP, 1.0, SIZE - 1)
 
@@ -255,3 +282,24 @@ def test_the_impulse_response_is_identified_from_trials_with_different_inputs():
         identify_impulse_response(np.ones((3, SIZE)), signals[:3], 10)
     with pytest.raises(ValueError, match="two trials"):
         identify_impulse_response(inputs[:1], signals[:1], 10)
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_the_laws_do_not_depend_on_the_models_scale(scale):
+    # the weight is relative to sigma^2: M x scale gives the same update / scale
+    # (sigma^2 of 1e-200 underflowed to 0 and learned nothing)
+    base = NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER,)), 0.01)
+    scaled = NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER.scaled(scale),)), 0.01)
+    valid = np.ones(SIZE, bool)
+    expected = base.learning_term(GRID, SIGNAL, valid, 1.1)
+    np.testing.assert_allclose(
+        scaled.learning_term(GRID, SIGNAL, valid, 1.1) * scale, expected, rtol=1e-9
+    )
+    gradient = GradientLaw((1.0,), LearningModel((FIRST_ORDER.scaled(scale),)))
+    np.testing.assert_allclose(
+        gradient.learning_term(GRID, SIGNAL, valid, 1.1) * scale,
+        GradientLaw((1.0,), LearningModel((FIRST_ORDER,))).learning_term(
+            GRID, SIGNAL, valid, 1.1
+        ),
+        rtol=1e-9,
+    )

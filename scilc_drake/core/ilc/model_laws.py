@@ -191,6 +191,10 @@ class DiscreteChannel:
     def steps(self) -> int:
         return self.a.shape[0]
 
+    def scaled(self, factor: float) -> DiscreteChannel:
+        """M times ``factor`` (b scaled)."""
+        return DiscreteChannel(self.a, self.b * factor, self.C)
+
     @property
     def scalar(self) -> bool:
         return self.C.shape[1] == 1
@@ -387,10 +391,11 @@ class FirChannel:
     learning signal at grid point j + 1 + k falls by ``impulse_response[k]``
     per unit input change at point j.
 
-    A trial at pace r sees it re-timed: the kernel sampled at the trial's
-    steps, h_r[k] = h((k + 1) / r - 1) / r (h linearly interpolated between
-    its taps, 0 before the first lag and after the last), the same kernel in
-    the plant's time as the continuous models' (A / r, B / r).
+    A trial at pace r sees it re-timed: its step response S (S_0 = 0, S_k =
+    h_0 + .. + h_{k-1}) read at the trial's steps, S_r(k) = S(k / r) (linear
+    between the nominal lags, S_K after the last), h_r[k] = S_r(k + 1) -
+    S_r(k): the same response in the plant's time, as the continuous
+    models' (A / r, B / r), its DC gain S_K kept.
 
     Args:
         impulse_response: h_0 .. h_{K-1}, K <= MAX_TAPS.
@@ -408,6 +413,10 @@ class FirChannel:
             )
         if not np.all(np.isfinite(taps)):
             raise ValueError("the impulse response must be finite")
+        if not np.any(taps):
+            raise ValueError(
+                "the impulse response is all zeros (the input would move nothing)"
+            )
         if not (np.isfinite(self.step_s) and self.step_s > 0):
             raise ValueError(
                 f"the impulse response's step must be > 0, got {self.step_s}"
@@ -428,10 +437,14 @@ class FirChannel:
         taps = self.impulse_response
         if rate == 1.0:
             return DiscreteFir(taps[: max(steps, 1)], steps)
-        count = int(np.floor(taps.size * rate + 1e-9))
-        lags = (np.arange(1, count + 1) / rate) - 1.0  # in nominal taps
-        resampled = np.interp(lags, np.arange(taps.size), taps, left=0.0, right=0.0)
-        return DiscreteFir(resampled[: max(steps, 1)] / rate, steps)
+        # the step response S at the nominal lags 0, 1, .., K (S_0 = 0), read
+        # at the trial's lags k / r (linear between, S_K after): its
+        # differences are the trial's taps; the DC gain S_K is kept
+        step_response = np.concatenate([[0.0], np.cumsum(taps)])
+        count = max(1, int(np.ceil(taps.size * rate - 1e-9)))
+        lags = np.arange(count + 1) / rate
+        sampled = np.interp(lags, np.arange(taps.size + 1), step_response)
+        return DiscreteFir(np.diff(sampled)[: max(steps, 1)], steps)
 
 
 @dataclass(frozen=True)
@@ -442,6 +455,9 @@ class DiscreteFir:
 
     taps: np.ndarray
     steps: int
+
+    def scaled(self, factor: float) -> DiscreteFir:
+        return DiscreteFir(self.taps * factor, self.steps)
 
     def apply(self, v: np.ndarray) -> np.ndarray:
         out = np.zeros(self.steps + 1)
@@ -567,6 +583,24 @@ def identify_impulse_response(
     return impulse, relative
 
 
+def _scaled_norm(channel) -> float:
+    """||M||_2 computed on M / g, g the size of its response to ones (so
+    the Lanczos iteration neither under- nor overflows), times g."""
+    probe = np.ones(channel.steps + 1)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+        response = channel.apply(probe)
+    gain = float(np.max(np.abs(response))) if np.all(np.isfinite(response)) else 0.0
+    if gain == 0.0 or not np.isfinite(gain):  # a scale from the first column
+        unit = np.zeros(channel.steps + 1)
+        unit[0] = 1.0
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            column = channel.apply(unit)
+        gain = float(np.max(np.abs(column))) if np.all(np.isfinite(column)) else 0.0
+    if gain == 0.0 or not np.isfinite(gain):
+        return gain
+    return gain * channel.scaled(1.0 / gain).norm()
+
+
 def _valid_count(valid: np.ndarray) -> int:
     valid = np.asarray(valid, dtype=bool)
     count = int(np.argmin(valid)) if not valid.all() else valid.size
@@ -596,10 +630,16 @@ class _ModelLaw:
         key = (grid.step_s, grid.num_points)
         cache = self._nominal_norms
         if key not in cache:
-            cache[key] = [
-                c.discretise(grid.step_s, 1.0, grid.num_points - 1).norm()
-                for c in self.model.channels
-            ]
+            norms = []
+            for channel in self.model.channels:
+                nominal = channel.discretise(grid.step_s, 1.0, grid.num_points - 1)
+                norms.append(_scaled_norm(nominal))
+                if not (np.isfinite(norms[-1]) and norms[-1] > 0.0):
+                    raise ValueError(
+                        "the model's gain is zero or not finite: the law would "
+                        "learn nothing"
+                    )
+            cache[key] = norms
         return cache[key]
 
     @property
@@ -681,17 +721,20 @@ class NormOptimalLaw(_ModelLaw):
             )
 
     def channel_term(self, grid, channel, signal, sigma: float) -> np.ndarray:
-        if sigma == 0.0:
-            return np.zeros_like(signal)
-        return channel.norm_optimal(signal, self.input_change_weight * sigma**2)
+        # on M / sigma (whatever the model's scale: no over- or underflow of
+        # sigma^2): v = argmin ||z - (M / sigma) u||^2 + w ||u||^2, / sigma
+        unit = channel.scaled(1.0 / sigma)
+        return unit.norm_optimal(signal, self.input_change_weight) / sigma
 
     def channel_matrix(self, grid, model: np.ndarray, sigma: float) -> np.ndarray:
         """(M^T M + w sigma^2 I)^-1 M^T, its last row holding the one before."""
-        if sigma == 0.0:
-            return np.zeros_like(model)
-        weight = self.input_change_weight * sigma**2
-        matrix = np.linalg.solve(
-            model.T @ model + weight * np.eye(model.shape[0]), model.T
+        unit = model / sigma
+        matrix = (
+            np.linalg.solve(
+                unit.T @ unit + self.input_change_weight * np.eye(model.shape[0]),
+                unit.T,
+            )
+            / sigma
         )
         matrix[-1] = matrix[-2]
         return matrix
@@ -711,14 +754,11 @@ class GradientLaw(_ModelLaw):
             raise ValueError(f"the gradient step must be > 0, got {self.step}")
 
     def channel_term(self, grid, channel, signal, sigma: float) -> np.ndarray:
-        if sigma == 0.0:
-            return np.zeros_like(signal)
-        return (self.step / sigma**2) * channel.adjoint(signal)
+        unit = channel.scaled(1.0 / sigma)  # (step / sigma) (M / sigma)^T z
+        return (self.step / sigma) * unit.adjoint(signal)
 
     def channel_matrix(self, grid, model: np.ndarray, sigma: float) -> np.ndarray:
-        if sigma == 0.0:
-            return np.zeros_like(model)
-        return (self.step / sigma**2) * model.T
+        return (self.step / sigma) * (model / sigma).T
 
 
 @dataclass(frozen=True)
