@@ -121,3 +121,47 @@ def test_identify_needs_two_kept_trials(tmp_path, capsys):
     assert learn(["identify", folder, "--taps", "0", "--out", out]) == 2
     assert "--taps must be 1 to" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_identify_refuses_a_tampered_state_and_a_one_tap_response_loads(
+    tmp_path, capsys
+):
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    for k, period in enumerate((2.0, 2.1)):
+        run_trial(folder, tmp_path, period, k)
+    one = tmp_path / "one.csv"
+    assert learn(["identify", folder, "--taps", "1", "--out", one]) == 0
+    # a 1-tap response is an impulse response too (it read as "a trial needs
+    # at least two samples")
+    assert learn(["init", tmp_path / "g", "--desired-period-s", str(TD),
+                  "--grid-step-s", str(STEP), "--learning-rates", "1", "--law",
+                  "norm-optimal", "--impulse-response", one]) == 0  # fmt: skip
+    capsys.readouterr()
+    # the last state with a NaN input kept for identify: damaged, one line
+    state = sorted((folder / "states").glob("*.npz"))[-1]
+    with np.load(state) as data:
+        arrays = {name: data[name] for name in data.files}
+    arrays["identification_inputs"][0, 3, 0] = np.nan
+    np.savez(state, **arrays)
+    out = tmp_path / "r.csv"
+    assert learn(["identify", folder, "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "damaged (non-finite identification arrays)" in err and not out.exists()
+    # --out inside the folder names what identify writes
+    assert learn(["identify", folder, "--out", folder / "h.csv"]) == 2
+    assert "write the impulse response elsewhere" in capsys.readouterr().err
+
+
+def test_an_impulse_response_too_costly_for_the_grid_is_refused(tmp_path, capsys):
+    response = tmp_path / "long.csv"
+    rows = "\n".join(f"{k * 0.001!r},{0.5**k!r}" for k in range(2000))
+    response.write_text("time_s,u\n" + rows + "\n")
+    # 100 s on a 1 ms grid: 100,001 points x 2000^2 = 4e11 operations a trial
+    status = learn(["init", tmp_path / "f", "--desired-period-s", "100",
+                    "--grid-step-s", "0.001", "--learning-rates", "1", "--law",
+                    "norm-optimal", "--impulse-response", response])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2 and "operations per trial" in err, err
+    assert not (tmp_path / "f").exists()

@@ -240,6 +240,11 @@ def test_an_fir_channel_is_the_lifted_toeplitz_and_its_laws_the_dense_solutions(
     np.testing.assert_allclose(dense[41:, 0], 0.0)
     np.testing.assert_allclose(dense[1:41, 0], truth[:40])
     np.testing.assert_allclose(discrete.apply(SIGNAL), dense @ SIGNAL, atol=1e-15)
+    long = FirChannel(truth[:90], STEP).discretise(STEP, 1.0, SIZE - 1)  # by FFT
+    np.testing.assert_allclose(long.apply(SIGNAL), long.dense() @ SIGNAL, atol=1e-12)
+    np.testing.assert_allclose(
+        long.adjoint(SIGNAL), long.dense().T @ SIGNAL, atol=1e-12
+    )
     np.testing.assert_allclose(discrete.adjoint(SIGNAL), dense.T @ SIGNAL, atol=1e-15)
     weight = 1e-5
     direct = np.linalg.solve(dense.T @ dense + weight * np.eye(SIZE), dense.T @ SIGNAL)
@@ -277,7 +282,7 @@ def test_the_impulse_response_is_identified_from_trials_with_different_inputs():
     signals = repeated - inputs @ truth.T  # z = z_task - M u
     taps, residual = identify_impulse_response(inputs, signals, SIZE - 1, ridge=0.0)
     np.testing.assert_allclose(taps, truth[1:, 0], atol=1e-9 * abs(truth).max())
-    assert residual < 1e-8
+    assert residual < 1e-12  # from the rows (the normal equations gave 1e-8)
     with pytest.raises(ValueError, match="do not change"):
         identify_impulse_response(np.ones((3, SIZE)), signals[:3], 10)
     with pytest.raises(ValueError, match="two trials"):

@@ -67,12 +67,13 @@ def _writable_file(path: Path, option: str, force: bool, allowed=None) -> Path:
 
 
 def _finite_float(text: str) -> float:
+    shown = text if len(text) <= 40 else text[:40] + "..."
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a number, got {shown!r}") from None
     if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {shown!r}")
     return value
 
 
@@ -89,6 +90,8 @@ def _learning_rates(text: str) -> list[float]:
         )
     rates = []
     for part in parts:
+        if "_" in part:  # Python's float() reads 1_0 as 10
+            raise argparse.ArgumentTypeError(f"expected a number, got {part[:40]!r}")
         value = _finite_float(part.strip())
         if value < 0:
             raise argparse.ArgumentTypeError(f"a learning rate is >= 0, got {value}")

@@ -122,6 +122,10 @@ WORK_BYTES_PER_CELL = 64  # a trial's or a played signal's float and its copies
 STATE_COPIES = 6  # the two histories (m+1, N, dim), held ~3 times during an add
 # the trials a state keeps for `identify` (played grid signal, learning signal)
 IDENTIFICATION_TRIALS = 10
+# an impulse response's work per trial, N K^2 (the banded solve; ~1 s at 1e10)
+# and the copies of its (K, N) band the solve holds
+MAX_FIR_WORK = 1e10
+FIR_COPIES = 3
 IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
 # the model-based laws' own settings (init options), by law
 MODEL_LAW_SETTINGS = {
@@ -231,6 +235,8 @@ def _lock(folder: Path) -> RunFolderLock:
 # ---- settings --------------------------------------------------------------------
 def _numbers(text: str, label: str) -> list[float]:
     try:
+        if "_" in text:  # Python's float() reads 1_0 as 10
+            raise ValueError(text)
         values = [float(x) for x in text.split(",")]
     except ValueError:
         raise LearnError(
@@ -392,6 +398,18 @@ def _check_model_settings(settings: dict, n: int, grid: LearningGrid) -> None:
         raise LearnError(
             f"the impulse response needs {n} channel(s) of 1 to {MAX_TAPS} finite "
             "numbers"
+        )
+    taps = max(len(t) for t in response)
+    _check_memory(
+        8.0 * taps * grid.num_points * FIR_COPIES,
+        f"the norm-optimal law's banded normal equations ({taps} taps x "
+        f"{grid.num_points:,} grid points)",
+    )
+    if grid.num_points * taps**2 > MAX_FIR_WORK:
+        raise LearnError(
+            f"an impulse response of {taps} taps on {grid.num_points:,} grid points "
+            f"costs N K^2 = {grid.num_points * taps**2:.3g} operations per trial "
+            f"(at most {MAX_FIR_WORK:.0e}): use fewer taps or a coarser grid"
         )
     name, _ = MODEL_LAW_SETTINGS[law]
     wrong = [other for other in own if other != name]
@@ -615,6 +633,11 @@ def read_state(
                 f"{history[1]}, {history[2]}))"
             )
     arrays = _load_npz(data, path)
+    if any(kept) and not (
+        np.all(np.isfinite(arrays["identification_inputs"]))
+        and not np.any(np.isinf(arrays["identification_signals"]))
+    ):  # the signals are NaN where a trial did not reach, never infinite
+        raise LearnError(f"{path} is damaged (non-finite identification arrays)")
     try:
         state = LearningState(
             np.asarray(arrays["signal_history"], float),
@@ -681,16 +704,20 @@ def _repair_summary(folder: Path, settings: dict, summary: dict) -> None:
 
 
 # ---- time series files -----------------------------------------------------------
-def _trial_limit(path: Path, channels: list[str]) -> float:
-    """The largest trial file read: MAX_ROWS rows of time and every channel."""
-    cells = MAX_ROWS * (len(channels) + 1)
+def _trial_limit(path: Path, channels: list[str], rows: int = MAX_ROWS) -> float:
+    """The largest trial file read: ``rows`` rows of time and every channel."""
+    cells = rows * (len(channels) + 1)
     if path.suffix.lower() == ".npz":
         return cells * 8 + (len(channels) + 1) * NPZ_MEMBER_OVERHEAD
     return cells * CSV_CELL_BYTES + SETTINGS_MAX_BYTES  # and a header row
 
 
 def read_series(
-    path: Path, channels: list[str], what: str = "trial file"
+    path: Path,
+    channels: list[str],
+    what: str = "trial file",
+    max_rows: int = MAX_ROWS,
+    min_rows: int = 2,
 ) -> tuple[np.ndarray, np.ndarray, bytes]:
     """(times (n,), values (n, channels), the file's bytes) of a CSV or .npz log.
 
@@ -699,7 +726,7 @@ def read_series(
     one length. Sizes are bounded before anything is allocated: the file's
     bytes, an npz member's shape (read from its header), and the rows.
     """
-    limit = _trial_limit(path, channels)
+    limit = _trial_limit(path, channels, max_rows)
     npz = path.suffix.lower() == ".npz"
     try:
         size = os.stat(path).st_size
@@ -721,10 +748,14 @@ def read_series(
     if len(set(header)) != len(header):
         raise LearnError(f"{path}: a column name appears twice")
     times = columns.get("time_s", np.array([]))
-    if times.size < 2:
-        raise LearnError(f"{path}: a trial needs at least two samples")
-    if times.size > MAX_ROWS:
-        raise LearnError(f"{path}: {times.size:,} rows; at most {MAX_ROWS:,}")
+    if times.size < min_rows:
+        raise LearnError(
+            f"{path}: a trial needs at least two samples"
+            if min_rows == 2
+            else f"{path}: a {what} needs at least {min_rows} row(s)"
+        )
+    if times.size > max_rows:
+        raise LearnError(f"{path}: {times.size:,} rows; at most {max_rows:,}")
     _check_memory(
         times.size * (len(channels) + 1) * WORK_BYTES_PER_CELL,
         f"learning from {path} ({times.size:,} rows x {len(channels)} channel(s))",
@@ -972,11 +1003,9 @@ def _settings_from(args) -> dict:
 def _read_impulse_response(path: Path, channels: list[str], step: float) -> list:
     """An impulse-response file (``identify`` writes one): time_s = 0, step,
     2 step, ... (the grid's step), one column h_0, h_1, ... per channel."""
-    times, values, _ = read_series(path, channels, "--impulse-response file")
-    if values.shape[0] > MAX_TAPS:
-        raise LearnError(
-            f"{path}: {values.shape[0]} taps; an impulse response has at most {MAX_TAPS}"
-        )
+    times, values, _ = read_series(
+        path, channels, "--impulse-response file", max_rows=MAX_TAPS, min_rows=1
+    )
     lags = np.arange(times.size) * step
     if not np.allclose(times, lags, rtol=1e-9, atol=1e-9 * step):
         raise LearnError(
@@ -1067,7 +1096,7 @@ def init(args) -> str:
     return f"learn: {folder} ready ({n} channel(s): {', '.join(channels)})"
 
 
-def _play_target(out: Path, folder: Path, force: bool) -> Path:
+def _play_target(out: Path, folder: Path, force: bool, what: str = "signal") -> Path:
     """The file play writes: never in the learning folder (nor in any folder
     scilc identifies), never a folder, device or FIFO (or a link to one), an
     existing file only with --force (a link to one: the file it points to,
@@ -1079,7 +1108,7 @@ def _play_target(out: Path, folder: Path, force: bool) -> Path:
     if target == home or home in target.parents:  # also one from before identities
         raise LearnError(
             f"--out {out} is inside the learning folder {folder}; write the "
-            "signal elsewhere"
+            f"{what} elsewhere"
         )
     return check_output_file(out, "--out", force)
 
@@ -1221,8 +1250,9 @@ def undo(args) -> str:
     return f"learn: iteration {index} undone; {len(summary['iterations'])} remain"
 
 
-# identify's default number of taps
+# identify's default number of taps, and its work bound (trials x N x K^2)
 DEFAULT_TAPS = 100
+MAX_IDENTIFY_WORK = 2e11
 
 
 def identify(args) -> str:
@@ -1230,6 +1260,7 @@ def identify(args) -> str:
     (core.ilc.model_laws.identify_impulse_response) and write it as a file
     init's --impulse-response reads."""
     settings = read_settings(args.folder)
+    out = _play_target(args.out, args.folder, args.force, "impulse response")
     identification: dict = {}
     read_state(args.folder, settings, identification=identification)
     if not identification:
@@ -1257,7 +1288,13 @@ def identify(args) -> str:
         8.0 * grid_points * taps * 3,
         f"the identification ({grid_points:,} points x {taps} taps)",
     )
-    out = _play_target(args.out, args.folder, args.force)
+    work = (inputs.shape[0] - 1) * grid_points * taps**2
+    if work > MAX_IDENTIFY_WORK:
+        raise LearnError(
+            f"identify: {inputs.shape[0]} trials x {grid_points:,} points x {taps}^2 "
+            f"taps is {work:.3g} operations (at most {MAX_IDENTIFY_WORK:.0e}): use "
+            "fewer taps"
+        )
     channels = settings["channels"]
     columns, notes = [], []
     for k, name in enumerate(channels):
@@ -1265,8 +1302,13 @@ def identify(args) -> str:
             impulse, residual = identify_impulse_response(
                 inputs[:, :, k], signals[:, :, k], taps, args.ridge
             )
-        except ValueError as error:
-            raise LearnError(f"identify, channel {name}: {error}") from None
+        except (ValueError, np.linalg.LinAlgError) as error:
+            raise LearnError(f"identify, channel {name}: {_reason(error)}") from None
+        if not (np.all(np.isfinite(impulse)) and np.isfinite(residual)):
+            raise LearnError(
+                f"identify, channel {name}: the fit is not finite (the trials' "
+                "values are too large)"
+            )
         columns.append(impulse)
         notes.append(f"{name} residual {residual:.3g}")
     step = settings["grid_step_s"]

@@ -462,14 +462,14 @@ class DiscreteFir:
     def apply(self, v: np.ndarray) -> np.ndarray:
         out = np.zeros(self.steps + 1)
         if self.steps:
-            out[1:] = np.convolve(np.asarray(v, float)[:-1], self.taps)[: self.steps]
+            out[1:] = _convolve(np.asarray(v, float)[:-1], self.taps)[: self.steps]
         return out
 
     def adjoint(self, w: np.ndarray) -> np.ndarray:
         out = np.zeros(self.steps + 1)
         if self.steps:
             reverse = np.asarray(w, float)[1:][::-1]
-            out[:-1] = np.convolve(reverse, self.taps)[: self.steps][::-1]
+            out[:-1] = _convolve(reverse, self.taps)[: self.steps][::-1]
         return out
 
     norm = DiscreteChannel.norm  # Lanczos on the convolutions
@@ -525,6 +525,20 @@ class DiscreteFir:
         return out
 
 
+# taps above which a convolution goes by FFT (overlap-add) rather than directly
+DIRECT_CONVOLUTION_TAPS = 64
+
+
+def _convolve(signal: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """The full convolution: direct for short responses, overlap-add FFT
+    (scipy.signal.oaconvolve, O(N log K)) for long ones."""
+    if taps.size <= DIRECT_CONVOLUTION_TAPS or signal.size <= DIRECT_CONVOLUTION_TAPS:
+        return np.convolve(signal, taps)
+    from scipy.signal import oaconvolve
+
+    return oaconvolve(signal, taps)
+
+
 def identify_impulse_response(
     inputs: np.ndarray, signals: np.ndarray, taps: int, ridge: float = 1e-9
 ) -> tuple[np.ndarray, float]:
@@ -559,27 +573,33 @@ def identify_impulse_response(
         raise ValueError("identification needs at least two trials")
     normal = np.zeros((taps, taps))
     moment = np.zeros(taps)
-    energy = 0.0
     rows = 0
-    for j in range(trials - 1):
-        du = inputs[j + 1] - inputs[j]
-        dz = signals[j + 1] - signals[j]
-        # X[t, k] = -du[t - 1 - k], t = 1 .. N-1
-        lagged = np.zeros((size - 1, taps))
-        for k in range(min(taps, size - 1)):
-            lagged[k:, k] = -du[: size - 1 - k]
-        target = dz[1:]
-        keep = np.isfinite(target)
-        normal += lagged[keep].T @ lagged[keep]
-        moment += lagged[keep].T @ target[keep]
-        energy += float(target[keep] @ target[keep])
-        rows += int(keep.sum())
+
+    def pairs():
+        for j in range(trials - 1):
+            du = inputs[j + 1] - inputs[j]
+            target = (signals[j + 1] - signals[j])[1:]
+            # X[t, k] = -du[t - 1 - k], t = 1 .. N-1
+            lagged = np.zeros((size - 1, taps))
+            for k in range(min(taps, size - 1)):
+                lagged[k:, k] = -du[: size - 1 - k]
+            keep = np.isfinite(target)
+            yield lagged[keep], target[keep]
+
+    for lagged, target in pairs():
+        normal += lagged.T @ lagged
+        moment += lagged.T @ target
+        rows += target.size
     scale = float(np.trace(normal)) / taps
     if rows == 0 or scale <= 0.0:
         raise ValueError("the trials' inputs do not change: nothing to identify from")
     impulse = np.linalg.solve(normal + ridge * scale * np.eye(taps), moment)
-    residual = energy - 2 * impulse @ moment + impulse @ normal @ impulse
-    relative = float(np.sqrt(max(residual, 0.0) / energy)) if energy > 0 else 0.0
+    energy = residual = 0.0  # computed from the rows (not from the normal
+    for lagged, target in pairs():  # equations: that cancels to ~1e-8)
+        energy += float(target @ target)
+        error = target - lagged @ impulse
+        residual += float(error @ error)
+    relative = float(np.sqrt(residual / energy)) if energy > 0 else 0.0
     return impulse, relative
 
 
