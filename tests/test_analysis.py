@@ -212,3 +212,23 @@ def test_the_time_varying_lifting_is_the_lti_one_for_a_constant_model():
     np.testing.assert_allclose(ltv_lifted_matrix(A3, B2, C2, DT), scalar, rtol=1e-10)
     with pytest.raises(ValueError, match="are needed"):
         ltv_lifted_matrix(A2, B2, C2[:-1], DT)
+
+
+def test_the_frequency_view_sees_the_learning_rates_and_the_memory():
+    from scilc_drake.core.ilc.analysis import (
+        memory_frequency_factor,
+        memory_law_radius,
+    )
+
+    gains = np.array([0.2 + 0.1j, 1.0, 1.5 - 0.5j])
+    # m = 0: |1 - beta_0 c| (it printed |1 - c| whatever beta was)
+    np.testing.assert_allclose(
+        memory_frequency_factor(gains, [0.5]), np.abs(1 - 0.5 * gains)
+    )
+    np.testing.assert_allclose(memory_frequency_factor(gains, [0.0]), 1.0)
+    # memory: at L P = 1 the factor is the per-sample recursion's radius
+    rates = [0.25, 0.2, 0.18, 0.16, 0.14]
+    blocks = [np.eye(3) / 5 - beta * np.eye(3) for beta in rates]
+    assert memory_frequency_factor(np.ones(1), rates)[0] == pytest.approx(
+        memory_law_radius(blocks), rel=1e-9
+    )

@@ -89,6 +89,8 @@ def test_identify_then_norm_optimal_learns_the_robot_in_one_trial(tmp_path, caps
         (["--law", "norm-optimal", "--impulse-response", "RESPONSE",
           "--input-change-weight", "-1"], "must be > 0"),
         (["--impulse-response", "RESPONSE"], "is for the model-based laws"),
+        (["--law", "gradient", "--impulse-response", "RESPONSE", "--gradient-step",
+          "1e300"], "must be in [1e-09, 100]"),
         (["--law", "inverse", "--impulse-response", "BADLAGS"], "time_s must be 0"),
     ],
 )  # fmt: skip

@@ -142,6 +142,11 @@ def test_the_command_line_runs_a_model_law_and_writes_null_for_bound_24(
         (["analyze", "sim1", "--law", "gradient", "--learning-rates", "1",
           "--model-gain-factor", "2"],
          None),  # allowed: a model error is a model-based law's
+        (["analyze", "sim2", "--law", "norm-optimal", "--learning-rates", "0.5,0.5"],
+         "companion matrix"),
+        (["analyze", "sim2", "--law", "norm-optimal", "--learning-rates", "1",
+          "--model-gain-factor", "1e170"], "must be in [1e-06, 1e+06]"),
+        (["analyze", "sim2", "--learning-rates", "1_0"], "expected a number"),
         (["analyze", "sim1", "--model-gain-factor", "2"],
          "model_law.model_gain_factor would be ignored"),
     ],
@@ -187,3 +192,13 @@ def test_your_own_system_learns_with_its_drake_linearisation():
     # a Python LeafSystem Drake cannot differentiate: one line, what to do
     with pytest.raises(InputError, match="give run_tracking a learning_model="):
         plant_learning_model(ScalarNonlinearPlant(), None, "output", [0.0], 0.0)
+
+
+def test_a_figure_through_a_link_to_another_kind_of_file_is_refused(tmp_path, capsys):
+    notes = tmp_path / "notes.md"
+    notes.write_text("my notes\n")
+    link = tmp_path / "view.png"
+    link.symlink_to(notes)
+    status, _, err = run_cli(["analyze", "sim2", "--figure", link, "--force"], capsys)
+    assert status == 2 and "not a .png file" in err, err
+    assert notes.read_text() == "my notes\n"  # (it was replaced by a PNG)

@@ -869,6 +869,10 @@ def _analyze(args) -> int:
         if args.figure.suffix.lower() != ".png":
             raise InputError(f"--figure {args.figure}: the figure is a .png file")
         figure = _writable_file(args.figure, "--figure", args.force)
+        if figure.suffix.lower() != ".png":  # a link: what it points to
+            raise InputError(
+                f"--figure {args.figure} links to {figure}, which is not a .png file"
+            )
     analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
     figures = analyze(scenario, curve=figure is not None)
     curve = figures.pop("frequency_curve", None)

@@ -127,6 +127,8 @@ IDENTIFICATION_TRIALS = 10
 MAX_FIR_WORK = 1e10
 FIR_COPIES = 3
 IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
+# their ranges (the scenarios' model_law block's, core-free here)
+MODEL_LAW_RANGES = {"input_change_weight": (1e-12, 1e6), "gradient_step": (1e-9, 100.0)}
 # the model-based laws' own settings (init options), by law
 MODEL_LAW_SETTINGS = {
     "norm-optimal": ("input_change_weight", DEFAULT_INPUT_CHANGE_WEIGHT),
@@ -420,6 +422,11 @@ def _check_model_settings(settings: dict, n: int, grid: LearningGrid) -> None:
         raise LearnError(f"--{name.replace('_', '-')} must be a number")
     if value is not None and value <= 0:
         raise LearnError(f"--{name.replace('_', '-')} must be > 0, got {value}")
+    low, high = MODEL_LAW_RANGES.get(name, (0.0, math.inf))
+    if value is not None and not low <= value <= high:
+        raise LearnError(
+            f"--{name.replace('_', '-')} must be in [{low:g}, {high:g}], got {value}"
+        )
     if law == "inverse" and value is not None:
         try:
             check_filter_cutoff(value, grid.step_s)

@@ -22,6 +22,7 @@ from scilc_drake.core.ilc.analysis import (
     length_selector,
     lifted_law,
     ltv_lifted_matrix,
+    memory_frequency_factor,
     memory_law_blocks,
     memory_law_radius,
     reach_probabilities,
@@ -113,7 +114,10 @@ def _check_covered(settings) -> None:
 # scilc analyze's expectation over a model-based law's paces: the periods'
 # quantiles (each an N x N product); its companion matrix at most this size
 MODEL_LAW_QUANTILES = (0.1, 0.3, 0.5, 0.7, 0.9)
-MAX_COMPANION_SIZE = 3000
+MAX_COMPANION_SIZE = 1500
+# a model-based law's analysis forms N x N products at each of ~7 paces (and
+# an eigenvalue problem of N): at most this many grid points (~10 s)
+MAX_MODEL_LAW_POINTS = 1201
 
 
 def _model_law_response(law, channel, sigma: float, step: float, samples: int):
@@ -184,6 +188,12 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
     law, grid = ilc.law, ilc.grid
     rates = np.asarray(law.learning_rates)
     step, size = grid.step_s, grid.num_points
+    if size > MAX_MODEL_LAW_POINTS:
+        raise InputError(
+            f"scilc analyze: a model-based law's analysis forms N x N products per "
+            f"pace: at most {MAX_MODEL_LAW_POINTS} grid points, the scenario has "
+            f"{size} (raise ilc.grid_step_s)"
+        )
     if rates.size * size > MAX_COMPANION_SIZE and rates.size > 1:
         raise InputError(
             f"scilc analyze: a model-based law with memory m = {rates.size - 1} "
@@ -253,6 +263,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
                 law, lawful, law.nominal_norms(grid)[k], step, size - 1
             ),
             step,
+            learning_rates=rates,
         )
         peak, peak_hz = _peak(curve)
         worst_period = max(norms, key=norms.get)
@@ -350,7 +361,10 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
     # the frequency view: the LTI model at the task's mean linearisation
     response = zoh_impulse_response([[a.mean()]], [[b.mean()]], [[c]], step, samples)
     curve_values = frequency_curve(
-        response, law_frequency_response("d-type", 1.0, response, step), step
+        response,
+        law_frequency_response("d-type", 1.0, response, step),
+        step,
+        learning_rates=rates,
     )
     peak, peak_hz = _peak(curve_values)
     figures = {
@@ -430,9 +444,9 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     a, b = axis_model(*gains[axis])
     if inverse:
         products = {float(p): identity for p in picks}
-        curve_values = {  # 1 - L P = 0 at every frequency
+        curve_values = {  # L P = 1 at every frequency: the memory's roots
             "frequency_hz": np.linspace(0.0, 0.5 / step, CURVE_POINTS),
-            "magnitude": np.zeros(CURVE_POINTS),
+            "magnitude": memory_frequency_factor(np.ones(CURVE_POINTS), rates),
         }
     else:  # eq27: the D-type law on F' (first differences on the grid)
         products = {}
@@ -441,7 +455,10 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
             products[float(period)] = lifted_law("d-type", 1.0, model, step) @ model
         response = zoh_impulse_response([[a[0]]], [[b[0]]], [[1.0]], step, samples)
         curve_values = frequency_curve(
-            response, law_frequency_response("d-type", 1.0, response, step), step
+            response,
+            law_frequency_response("d-type", 1.0, response, step),
+            step,
+            learning_rates=rates,
         )
     peak, peak_hz = _peak(curve_values)
     norms = {

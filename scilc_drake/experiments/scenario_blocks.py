@@ -167,6 +167,15 @@ class IlcSpec:
         )
 
 
+# the model_law fields' ranges: beyond them the update over- or underflows or
+# means nothing (a weight of 1e-12 is an inverse; a step of 100 diverges)
+MODEL_LAW_RANGES = {
+    "input_change_weight": (1e-12, 1e6),
+    "gradient_step": (1e-9, 100.0),
+    "model_gain_factor": (1e-6, 1e6),
+}
+
+
 @dataclass
 class ModelLawSpec:
     """The model-based laws' parameters (ilc.law norm-optimal, gradient or
@@ -192,10 +201,12 @@ class ModelLawSpec:
     def validate(self, grid_step_s: float, law: str) -> None:
         """Each field's range; the inverse's cutoff against the grid only when
         the law is 'inverse' (the others ignore it)."""
-        for name in ("input_change_weight", "gradient_step", "model_gain_factor"):
+        for name, (low, high) in MODEL_LAW_RANGES.items():
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ScenarioError(f"model_law.{name} must be > 0, got {value}")
+            if not (np.isfinite(value) and low <= value <= high):
+                raise ScenarioError(
+                    f"model_law.{name} must be in [{low:g}, {high:g}], got {value}"
+                )
         if law != "inverse":
             return
         try:

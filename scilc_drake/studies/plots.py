@@ -561,12 +561,13 @@ STUDY_FIGURES = {
 
 
 def frequency_figure(path: Path, curve: dict, figures: dict) -> None:
-    """``scilc analyze --figure``: |Q (1 - L P)| over frequency with the unit
-    line (below it at every frequency: the error shrinks there each trial)."""
+    """``scilc analyze --figure``: what a trial leaves of each frequency,
+    |Q (1 - beta_0 L P)| (with memory: the largest root of its recursion
+    there), with the unit line (below it: the error shrinks there)."""
     figure, axes = plt.subplots(figsize=(7, 4), constrained_layout=True)
     hz = np.asarray(curve["frequency_hz"], dtype=float)
     magnitude = np.asarray(curve["magnitude"], dtype=float)
-    axes.semilogx(hz[1:], magnitude[1:], label="|Q (1 - L P)|")
+    axes.semilogx(hz[1:], magnitude[1:], label="per-trial factor")
     axes.axhline(1.0, color="k", linestyle="--", linewidth=1, label="1")
     axes.plot(
         [figures["frequency_peak_hz"]], [figures["frequency_peak"]], "o", color="C3",
@@ -574,7 +575,7 @@ def frequency_figure(path: Path, curve: dict, figures: dict) -> None:
         f"{figures['frequency_peak_hz']:.3g} Hz",
     )  # fmt: skip
     axes.set_xlabel("frequency on the s-grid (Hz)")
-    axes.set_ylabel("|Q (1 - L P)|")
+    axes.set_ylabel("|Q (1 - beta L P)| (memory: its largest root)")
     axes.set_title(
         f"{figures['simulation']}, {figures['method']}, law {figures['law']}"
     )

@@ -143,6 +143,24 @@ def worst_monotonic_norm(
     return worst, where
 
 
+def memory_frequency_factor(loop_gain, learning_rates, q=None) -> np.ndarray:
+    """Per frequency, what the law with its memory leaves of that frequency
+    each trial: the largest root modulus of z^(m+1) = Q sum_j (1/(m+1) -
+    beta_j c) z^(m-j), c = L P there (eq. 22-23 on one frequency; m = 0:
+    |Q (1 - beta_0 c)|)."""
+    c = np.asarray(loop_gain, dtype=complex)
+    rates = np.asarray(learning_rates, dtype=float)
+    q = np.ones_like(c) if q is None else np.asarray(q, dtype=complex)
+    window = rates.size
+    if window == 1:
+        return np.abs(q * (1.0 - rates[0] * c))
+    factors = np.empty(c.size)
+    for k in range(c.size):
+        coefficients = q[k] * (1.0 / window - rates * c[k])
+        factors[k] = np.max(np.abs(np.roots([1.0, *-coefficients])))
+    return factors
+
+
 def frequency_peak(
     impulse_response, law_response, dt: float, q_response=None, points: int = 2048
 ) -> tuple[float, float]:
@@ -156,15 +174,26 @@ def frequency_peak(
 
 
 def frequency_curve(
-    impulse_response, law_response, dt: float, q_response=None, points: int = 2048
+    impulse_response,
+    law_response,
+    dt: float,
+    q_response=None,
+    points: int = 2048,
+    learning_rates=None,
 ) -> dict:
     """|Q (1 - L P)| at ``points`` frequencies on [0, Nyquist] (see
-    :func:`frequency_peak`): {"frequency_hz": [...], "magnitude": [...]}."""
+    :func:`frequency_peak`): {"frequency_hz": [...], "magnitude": [...]};
+    with ``learning_rates`` (beta_0 .. beta_m) the memory recursion's
+    factor instead (:func:`memory_frequency_factor`)."""
     w = np.linspace(0.0, np.pi, points)
-    value = 1.0 - law_response(w) * _plant_response(impulse_response, w)
-    if q_response is not None:
-        value = q_response(w) * value
-    return {"frequency_hz": w / (2.0 * np.pi * dt), "magnitude": np.abs(value)}
+    gain = law_response(w) * _plant_response(impulse_response, w)
+    q = None if q_response is None else q_response(w)
+    if learning_rates is not None:
+        magnitude = memory_frequency_factor(gain, learning_rates, q)
+    else:
+        value = 1.0 - gain
+        magnitude = np.abs(value if q is None else q * value)
+    return {"frequency_hz": w / (2.0 * np.pi * dt), "magnitude": magnitude}
 
 
 def _plant_response(impulse_response, w) -> np.ndarray:
