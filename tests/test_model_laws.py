@@ -308,3 +308,34 @@ def test_the_laws_do_not_depend_on_the_models_scale(scale):
         ),
         rtol=1e-9,
     )
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_the_norm_optimal_sweep_of_time_varying_models_of_order_two_and_three(order):
+    # the n = 2 sweep written out and the general n > 2 one, on a model that
+    # changes at every step, against the dense least squares
+    rng = np.random.default_rng(order)
+    steps = SIZE - 1
+    base = rng.normal(size=(order, order)) - 3 * np.eye(order)
+    A = base[None] + 0.5 * np.sin(np.arange(steps))[:, None, None] * np.eye(order)
+    B = rng.normal(size=(steps, order, 1))
+    channel = ChannelModel(A, B, rng.normal(size=order))
+    discrete = channel.discretise(STEP, 0.9, steps)
+    dense = discrete.dense()
+    weight = 1e-4 * np.linalg.norm(dense, ord=2) ** 2
+    direct = np.linalg.solve(dense.T @ dense + weight * np.eye(SIZE), dense.T @ SIGNAL)
+    found = discrete.norm_optimal(SIGNAL, weight)
+    np.testing.assert_allclose(found[:-1], direct[:-1], atol=1e-8 * abs(direct).max())
+
+
+def test_a_time_invariant_model_of_order_two_filters_exactly():
+    # apply, adjoint and invert of a time-invariant n = 2 model run as
+    # filters (scipy.signal.lfilter): the dense M built column by column
+    discrete = SECOND_ORDER.discretise(STEP, 1.3, SIZE - 1)
+    assert discrete.invariant
+    columns = np.column_stack([discrete.apply(np.eye(SIZE)[j]) for j in range(SIZE)])
+    np.testing.assert_allclose(columns, independent_lifted(SECOND_ORDER, 1.3, SIZE),
+                               rtol=1e-9, atol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(discrete.adjoint(SIGNAL), columns.T @ SIGNAL, atol=1e-12)
+    inverse = discrete.invert(SIGNAL)
+    np.testing.assert_allclose((columns @ inverse)[1:], SIGNAL[1:], atol=1e-8)

@@ -199,6 +199,19 @@ class DiscreteChannel:
     def scalar(self) -> bool:
         return self.C.shape[1] == 1
 
+    @property
+    def invariant(self) -> bool:
+        """One (a, b) for every step (a time-invariant model, broadcast)."""
+        return self.a.strides[0] == 0 and self.b.strides[0] == 0
+
+    def _transfer(self):
+        """(numerator, denominator) of C (zI - a)^-1 b (scipy.signal.ss2tf),
+        for a time-invariant model of order n > 1: M v is then lfilter's."""
+        from scipy.signal import ss2tf
+
+        numerator, denominator = ss2tf(self.a[0], self.b[0], self.C, np.zeros((1, 1)))
+        return numerator[0], denominator
+
     def _scalars(self):
         return self.a[:, 0, 0].tolist(), self.b[:, 0, 0].tolist(), float(self.C[0, 0])
 
@@ -213,6 +226,11 @@ class DiscreteChannel:
                 x = a[t] * x + b[t] * values[t]
                 out[t + 1] = c * x
             return out
+        if self.invariant and self.steps:  # a filter: lfilter, in C
+            from scipy.signal import lfilter
+
+            numerator, denominator = self._transfer()
+            return lfilter(numerator, denominator, np.asarray(v, float))
         x = np.zeros((self.C.shape[1], 1))
         for t in range(self.steps):
             x = self.a[t] @ x + self.b[t] * v[t]
@@ -231,6 +249,12 @@ class DiscreteChannel:
                 costate = c * values[t + 1] + following
                 out[t] = b[t] * costate
             return out
+        if self.invariant and self.steps:  # the filter on the reversed signal
+            from scipy.signal import lfilter
+
+            numerator, denominator = self._transfer()
+            reverse = np.asarray(w, float)[::-1]
+            return lfilter(numerator, denominator, reverse)[::-1].copy()
         costate = np.zeros((self.C.shape[1], 1))
         for t in range(self.steps - 1, -1, -1):
             following = self.a[t + 1].T @ costate if t + 1 < self.steps else 0.0
@@ -294,29 +318,107 @@ class DiscreteChannel:
                 x = a[t] * x + b[t] * v
             out[T] = out[T - 1] if T > 0 else 0.0
             return np.asarray(out)
-        n = self.C.shape[1]
-        CtC = self.C.T @ self.C
-        gain_fb = np.zeros((T, 1, n))
-        gain_ff = np.zeros(T)
-        P, p = CtC.copy(), self.C.T * z_values[T]
+        return self._norm_optimal_small(z_values, s)
+
+    def _norm_optimal_small(self, z_values: list, s: float) -> np.ndarray:
+        """The Riccati sweep of :meth:`norm_optimal` for n > 1 on Python
+        floats (n x n lists): for the small n of a learning model, NumPy's
+        per-call overhead on 2 x 2 products cost ~4x more."""
+        T, n = self.steps, self.C.shape[1]
+        rng = range(n)
+        c = self.C[0].tolist()
+        invariant = self.a.strides[0] == 0 and self.b.strides[0] == 0
+        if invariant:  # broadcast: one matrix for every step
+            a_all, b_all = [self.a[0].tolist()], [self.b[0, :, 0].tolist()]
+        else:
+            a_all, b_all = self.a.tolist(), self.b[:, :, 0].tolist()
+        if n == 2:
+            return self._norm_optimal_two(z_values, s, a_all, b_all, c, invariant)
+        CtC = [[c[i] * c[j] for j in rng] for i in rng]
+        P = [row[:] for row in CtC]  # the value's x^T P x - 2 p^T x at x_T
+        p = [c[i] * z_values[T] for i in rng]
+        gain_fb = [None] * T
+        gain_ff = [0.0] * T
         for t in range(T - 1, -1, -1):
-            a, b = self.a[t], self.b[t]
-            den = s + (b.T @ P @ b)[0, 0]
-            gain_fb[t] = (b.T @ P @ a) / den
-            gain_ff[t] = (b.T @ p)[0, 0] / den
-            closed = a - b @ gain_fb[t]
-            stage = t > 0
-            P = (CtC if stage else 0.0) + a.T @ P @ closed
-            P = 0.5 * (P + P.T)
-            p = (self.C.T * z_values[t] if stage else 0.0) + closed.T @ p
-        out = np.zeros(T + 1)
-        x = np.zeros((n, 1))
+            a = a_all[0 if invariant else t]
+            b = b_all[0 if invariant else t]
+            Pb = [sum([P[i][j] * b[j] for j in rng]) for i in rng]
+            den = s + sum([b[i] * Pb[i] for i in rng])
+            K = [sum([Pb[i] * a[i][j] for i in rng]) / den for j in rng]  # P = P^T
+            gain_fb[t] = K
+            gain_ff[t] = sum([b[i] * p[i] for i in rng]) / den
+            closed = [[a[i][j] - b[i] * K[j] for j in rng] for i in rng]
+            Pc = [
+                [sum([P[i][k] * closed[k][j] for k in rng]) for j in rng] for i in rng
+            ]
+            new_P = [[sum([a[k][i] * Pc[k][j] for k in rng]) for j in rng] for i in rng]
+            new_p = [sum([closed[k][i] * p[k] for k in rng]) for i in rng]
+            if t > 0:  # the stage cost at grid point t
+                for i in rng:
+                    new_p[i] += c[i] * z_values[t]
+                    for j in rng:
+                        new_P[i][j] += CtC[i][j]
+            P = [[0.5 * (new_P[i][j] + new_P[j][i]) for j in rng] for i in rng]
+            p = new_p
+        out = [0.0] * (T + 1)
+        x = [0.0] * n
         for t in range(T):
-            v = gain_ff[t] - (gain_fb[t] @ x)[0, 0]
+            a = a_all[0 if invariant else t]
+            b = b_all[0 if invariant else t]
+            K = gain_fb[t]
+            v = gain_ff[t] - sum([K[i] * x[i] for i in rng])
             out[t] = v
-            x = self.a[t] @ x + self.b[t] * v
+            x = [sum([a[i][j] * x[j] for j in rng]) + b[i] * v for i in rng]
         out[T] = out[T - 1] if T > 0 else 0.0
-        return out
+        return np.asarray(out)
+
+    def _norm_optimal_two(self, z, s, a_all, b_all, c, invariant) -> np.ndarray:
+        """:meth:`_norm_optimal_small` written out for n = 2 (a second-order
+        plant's model: ~3x faster than the general lists)."""
+        T = self.steps
+        c0, c1 = c
+        cc00, cc01, cc11 = c0 * c0, c0 * c1, c1 * c1
+        p00, p01, p11 = cc00, cc01, cc11
+        q0, q1 = c0 * z[T], c1 * z[T]
+        gains = [None] * T
+        (a00, a01), (a10, a11) = a_all[0]
+        b0, b1 = b_all[0]
+        for t in range(T - 1, -1, -1):
+            if not invariant:
+                (a00, a01), (a10, a11) = a_all[t]
+                b0, b1 = b_all[t]
+            pb0 = p00 * b0 + p01 * b1
+            pb1 = p01 * b0 + p11 * b1
+            den = s + b0 * pb0 + b1 * pb1
+            k0 = (pb0 * a00 + pb1 * a10) / den
+            k1 = (pb0 * a01 + pb1 * a11) / den
+            gains[t] = (k0, k1, (b0 * q0 + b1 * q1) / den)
+            f00, f01 = a00 - b0 * k0, a01 - b0 * k1  # the closed loop a - b K
+            f10, f11 = a10 - b1 * k0, a11 - b1 * k1
+            m00, m01 = p00 * f00 + p01 * f10, p00 * f01 + p01 * f11
+            m10, m11 = p01 * f00 + p11 * f10, p01 * f01 + p11 * f11
+            n00 = a00 * m00 + a10 * m10
+            n01 = 0.5 * (a00 * m01 + a10 * m11 + a01 * m00 + a11 * m10)
+            n11 = a01 * m01 + a11 * m11
+            q0, q1 = f00 * q0 + f10 * q1, f01 * q0 + f11 * q1
+            if t > 0:  # the stage cost at grid point t
+                n00, n01, n11 = n00 + cc00, n01 + cc01, n11 + cc11
+                q0, q1 = q0 + c0 * z[t], q1 + c1 * z[t]
+            p00, p01, p11 = n00, n01, n11
+        out = [0.0] * (T + 1)
+        x0 = x1 = 0.0
+        (a00, a01), (a10, a11) = a_all[0]
+        b0, b1 = b_all[0]
+        for t in range(T):
+            if not invariant:
+                (a00, a01), (a10, a11) = a_all[t]
+                b0, b1 = b_all[t]
+            k0, k1, feed = gains[t]
+            v = feed - k0 * x0 - k1 * x1
+            out[t] = v
+            x0, x1 = a00 * x0 + a01 * x1 + b0 * v, a10 * x0 + a11 * x1 + b1 * v
+        out[T] = out[T - 1] if T > 0 else 0.0
+        return np.asarray(out)
 
     def invert(self, z: np.ndarray) -> np.ndarray:
         """v with M v = z at grid points 1..T (relative degree 1: C b_t != 0);
@@ -337,6 +439,11 @@ class DiscreteChannel:
                 v = (z_values[t + 1] - c * a[t] * x) / (c * b[t])
                 out[t] = v
                 x = a[t] * x + b[t] * v
+        elif self.invariant and self.steps:  # the inverse filter, one step ahead
+            from scipy.signal import lfilter
+
+            numerator, denominator = self._transfer()
+            out[:-1] = lfilter(denominator, numerator[1:], np.asarray(z, float)[1:])
         else:
             x = np.zeros((self.C.shape[1], 1))
             for t in range(self.steps):
