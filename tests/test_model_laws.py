@@ -339,3 +339,14 @@ def test_a_time_invariant_model_of_order_two_filters_exactly():
     np.testing.assert_allclose(discrete.adjoint(SIGNAL), columns.T @ SIGNAL, atol=1e-12)
     inverse = discrete.invert(SIGNAL)
     np.testing.assert_allclose((columns @ inverse)[1:], SIGNAL[1:], atol=1e-8)
+
+
+def test_a_scaled_time_invariant_model_stays_time_invariant():
+    # (scaling materialised the broadcast b: every update of a second-order
+    # model then took the per-step loops, 5x slower)
+    discrete = SECOND_ORDER.discretise(STEP, 1.0, SIZE - 1)
+    scaled = discrete.scaled(0.5)
+    assert scaled.invariant
+    np.testing.assert_allclose(
+        scaled.dense(), 0.5 * discrete.dense(), rtol=1e-9, atol=1e-15
+    )

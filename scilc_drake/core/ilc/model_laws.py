@@ -192,7 +192,10 @@ class DiscreteChannel:
         return self.a.shape[0]
 
     def scaled(self, factor: float) -> DiscreteChannel:
-        """M times ``factor`` (b scaled)."""
+        """M times ``factor`` (b scaled; a time-invariant model stays one)."""
+        if self.invariant:
+            b = np.broadcast_to(self.b[0] * factor, self.b.shape)
+            return DiscreteChannel(self.a, b, self.C)
         return DiscreteChannel(self.a, self.b * factor, self.C)
 
     @property
