@@ -711,9 +711,10 @@ def _repair_summary(folder: Path, settings: dict, summary: dict) -> None:
 
 
 # ---- time series files -----------------------------------------------------------
-def _trial_limit(path: Path, channels: list[str], rows: int = MAX_ROWS) -> float:
-    """The largest trial file read: ``rows`` rows of time and every channel."""
-    cells = rows * (len(channels) + 1)
+def _trial_limit(path: Path, channels: list[str], rows: int | None = None) -> float:
+    """The largest trial file read: ``rows`` (MAX_ROWS) rows of time and
+    every channel."""
+    cells = (MAX_ROWS if rows is None else rows) * (len(channels) + 1)
     if path.suffix.lower() == ".npz":
         return cells * 8 + (len(channels) + 1) * NPZ_MEMBER_OVERHEAD
     return cells * CSV_CELL_BYTES + SETTINGS_MAX_BYTES  # and a header row
@@ -723,7 +724,7 @@ def read_series(
     path: Path,
     channels: list[str],
     what: str = "trial file",
-    max_rows: int = MAX_ROWS,
+    max_rows: int | None = None,
     min_rows: int = 2,
 ) -> tuple[np.ndarray, np.ndarray, bytes]:
     """(times (n,), values (n, channels), the file's bytes) of a CSV or .npz log.
@@ -733,6 +734,7 @@ def read_series(
     one length. Sizes are bounded before anything is allocated: the file's
     bytes, an npz member's shape (read from its header), and the rows.
     """
+    max_rows = MAX_ROWS if max_rows is None else max_rows  # (read at the call)
     limit = _trial_limit(path, channels, max_rows)
     npz = path.suffix.lower() == ".npz"
     try:

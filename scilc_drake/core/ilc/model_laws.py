@@ -34,7 +34,12 @@ sigma is the *nominal* trial's (pace 1, the whole grid; Lanczos on M^T M
 with the same recursions, once per law and grid): the weights are fixed,
 as in norm-optimal ILC, not renormalised per trial. Scalar
 channels (n = 1: Simulation I's linearisation, Simulation II's axes) run on
-Python floats, which for these short loops beats NumPy's per-call overhead.
+Python floats, which for these short loops beats NumPy's per-call overhead;
+so does the sweep of order n > 1 (written out for n = 2), and a
+time-invariant model of order > 1 is applied, adjointed and inverted as a
+filter (scipy.signal.lfilter). An identified impulse response
+(:class:`FirChannel`) uses convolutions (FFT for long ones) and a banded
+Cholesky solve. ``benchmarks/model_laws.py`` times them.
 """
 
 from __future__ import annotations
