@@ -350,3 +350,128 @@ def test_a_scaled_time_invariant_model_stays_time_invariant():
     np.testing.assert_allclose(
         scaled.dense(), 0.5 * discrete.dense(), rtol=1e-9, atol=1e-15
     )
+
+
+# ---- the mutation pass's survivors (each test failed on its mutant) -----------
+def test_a_time_varying_scalar_models_adjoint_is_its_transpose():
+    a = np.linspace(-2.0, 0.9, SIZE - 1)
+    channel = ChannelModel(a[:, None, None], np.full((SIZE - 1, 1, 1), 12.0), [0.05])
+    discrete = channel.discretise(STEP, 1.1, SIZE - 1)
+    np.testing.assert_allclose(
+        discrete.adjoint(SIGNAL), discrete.dense().T @ SIGNAL, rtol=1e-9, atol=1e-12
+    )
+
+
+def test_time_varying_order_two_adjoint_and_inverse_are_the_dense_ones():
+    rng = np.random.default_rng(5)
+    steps = SIZE - 1
+    A = np.array([[0.0, 1.0], [-40.0, -3.0]])[None] + 0.3 * np.sin(np.arange(steps))[
+        :, None, None
+    ] * np.eye(2)
+    channel = ChannelModel(A, np.tile([[0.0], [5.0]], (steps, 1, 1)), [1.0, 0.2])
+    discrete = channel.discretise(STEP, 1.2, steps)
+    assert not discrete.invariant
+    dense = discrete.dense()
+    z = rng.normal(size=SIZE)
+    np.testing.assert_allclose(discrete.adjoint(z), dense.T @ z, atol=1e-12)
+    inverse = discrete.invert(z)
+    np.testing.assert_allclose((dense @ inverse)[1:], z[1:], atol=1e-7)
+
+
+def test_an_inverse_of_a_model_whose_first_markov_parameter_is_zero_is_refused():
+    # C orthogonal to the ZOH b_d: C b_d = 0 exactly (relative degree 2 on the grid)
+    model = ChannelModel([[0.0, 1.0], [0.0, 0.0]], [0.0, 1.0], [1.0, 0.0])
+    b_d = model.discretise(STEP, 1.0, 3).b[0, :, 0]
+    orthogonal = ChannelModel(model.A, model.B, [b_d[1], -b_d[0]])
+    with pytest.raises(ValueError, match="relative degree 1"):
+        orthogonal.discretise(STEP, 1.0, SIZE - 1).invert(SIGNAL)
+
+
+def test_an_fir_norm_optimal_update_holds_its_last_input():
+    from scilc_drake.core.ilc.model_laws import FirChannel
+
+    taps = np.random.default_rng(2).normal(size=10)
+    update = (
+        FirChannel(taps, STEP)
+        .discretise(STEP, 1.0, SIZE - 1)
+        .norm_optimal(SIGNAL, 1e-3)
+    )
+    assert update[-1] == update[-2]
+
+
+def test_the_identification_ridge_is_relative_and_unreached_points_are_left_out():
+    from scilc_drake.core.ilc.model_laws import FirChannel, identify_impulse_response
+
+    rng = np.random.default_rng(4)
+    truth = np.exp(-np.arange(20) * 0.3)
+    inputs = rng.normal(size=(3, SIZE))
+    lifted = FirChannel(truth, STEP).discretise(STEP, 1.0, SIZE - 1).dense()
+    signals = -(inputs @ lifted.T)
+    # the ridge is relative to the regression's scale: inputs x 1e3 -> taps / 1e3
+    small, _ = identify_impulse_response(inputs, signals, 20, ridge=1e-2)
+    large, _ = identify_impulse_response(inputs * 1e3, signals, 20, ridge=1e-2)
+    np.testing.assert_allclose(large * 1e3, small, rtol=1e-9)
+    # a trial that did not reach the end (NaN there): the fit is still exact
+    signals[2, 80:] = np.nan
+    taps, residual = identify_impulse_response(inputs, signals, 20, ridge=0.0)
+    np.testing.assert_allclose(taps, truth, atol=1e-9)
+    assert residual < 1e-9
+
+
+def test_each_channel_learns_with_its_own_sigma():
+    valid = np.ones(SIZE, bool)
+    two = NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER, SECOND_ORDER)), 0.01)
+    term = two.learning_term(GRID, np.column_stack([SIGNAL, SIGNAL]), valid, 1.0)
+    one = NormOptimalLaw((1.0,), LearningModel((SECOND_ORDER,)), 0.01)
+    np.testing.assert_allclose(
+        term[:, 1], one.learning_term(GRID, SIGNAL, valid, 1.0), rtol=1e-9, atol=1e-12
+    )
+    # sigma is per grid: one law on two grids of one step, as a fresh one
+    law = GradientLaw((1.0,), LearningModel((FIRST_ORDER,)))
+    short = LearningGrid.from_step(0.5, STEP)
+    whole, half = law.nominal_norms(GRID)[0], law.nominal_norms(short)[0]
+    fresh = GradientLaw((1.0,), LearningModel((FIRST_ORDER,))).nominal_norms(short)
+    assert half == fresh[0] and whole != half
+
+
+def test_the_inverse_filters_from_sixteen_points_and_checks_its_cutoff_below():
+    law = InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 5.0)
+    grid = LearningGrid.from_step(0.15, STEP)
+    size = grid.num_points
+    assert size == 16  # MIN_FILTERED_POINTS: filtered
+    raw = FIRST_ORDER.discretise(STEP, 1.0, size - 1).invert(SIGNAL[:size])
+    np.testing.assert_allclose(
+        law.learning_term(grid, SIGNAL[:size], np.ones(size, bool), 1.0),
+        zero_phase_lowpass(raw, STEP, 5.0),
+        rtol=1e-9,
+    )
+    # a cutoff above Nyquist (50 Hz) is refused even on a 10-point prefix
+    # (too short to be filtered)
+    above = InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 80.0)
+    with pytest.raises(ValueError, match="cutoff"):
+        above.learning_term(GRID, SIGNAL, np.arange(SIZE) < 10, 1.0)
+    # one valid point: nothing to learn, zeros
+    one = np.zeros(SIZE, bool)
+    one[0] = True
+    assert not law.learning_term(GRID, SIGNAL, one, 1.0).any()
+
+
+def test_the_memory_frequency_factor_applies_the_q_filter():
+    from scilc_drake.core.ilc.analysis import (
+        frequency_curve,
+        memory_frequency_factor,
+    )
+
+    gains = np.array([0.2 + 0.1j, 1.0, 1.5 - 0.5j])
+    q = 0.5 * np.ones(3)
+    np.testing.assert_allclose(
+        memory_frequency_factor(gains, [0.5], q), 0.5 * np.abs(1 - 0.5 * gains)
+    )
+    response = zoh_impulse_response([[-4.0]], [[2.0]], [[1.0]], STEP, 50)
+    law = lambda w: np.ones_like(w, dtype=complex)  # noqa: E731 (P-type, gain 1)
+    with_q = frequency_curve(
+        response, law, STEP, q_response=lambda w: 0.5 * np.ones_like(w),
+        learning_rates=[1.0], points=64,
+    )  # fmt: skip
+    without = frequency_curve(response, law, STEP, points=64)
+    np.testing.assert_allclose(with_q["magnitude"], 0.5 * without["magnitude"])
