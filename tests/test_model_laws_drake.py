@@ -202,3 +202,86 @@ def test_a_figure_through_a_link_to_another_kind_of_file_is_refused(tmp_path, ca
     status, _, err = run_cli(["analyze", "sim2", "--figure", link, "--force"], capsys)
     assert status == 2 and "not a .png file" in err, err
     assert notes.read_text() == "my notes\n"  # (it was replaced by a PNG)
+
+
+def coarse(law: str, rates=(1.0,), **fields):
+    """Simulation II on a 0.05 s grid (201 points): a model law's analysis in
+    a fraction of a second."""
+    settings = {"ilc.law": law, "ilc.memory_m": len(rates) - 1,
+                "ilc.learning_rates": list(rates), "ilc.grid_step_s": 0.05}  # fmt: skip
+    return with_fields(load_scenario("sim2"), {**settings, **fields})
+
+
+def by_hand(scenario, zero_fill=False):
+    """The analysis's operators rebuilt from the core's pieces: per period,
+    P_r L_r on grid points 1 .. N-1 (slowest axis: x, the first)."""
+    ilc = scenario.make_ilc()
+    grid, law = ilc.grid, ilc.law
+    step, size = grid.step_s, grid.num_points
+    channel = scenario.learning_model().channels[0]
+
+    def product(period):
+        if zero_fill:
+            rate, count = 1.0, min(int(round(period / step)) + 1, size)
+        else:
+            rate, count = grid.desired_period_s / period, size
+        plant = channel.discretise(step, rate, size - 1).dense()
+        return (plant @ law.lifted_matrices(grid, rate, count)[0])[1:, 1:]
+
+    return product, np.asarray(scenario.trial_periods(), float), size
+
+
+def test_the_model_law_analysis_is_its_operators_rebuilt_by_hand():
+    from scilc_drake.core.ilc.analysis import memory_law_radius
+    from scilc_drake.experiments.analysis import MODEL_LAW_QUANTILES, PACE_QUANTILES
+
+    # memory m = 1 with the periods of Table I: the expected radius is the
+    # companion's of I/2 - beta_j E[P_r L_r] (the mean over the quantiles)
+    rates = (0.6, 0.4)
+    scenario = coarse("norm-optimal", rates)
+    product, periods, size = by_hand(scenario)
+    quantiles = np.unique(np.quantile(periods, MODEL_LAW_QUANTILES, method="nearest"))
+    expected = np.mean([product(p) for p in quantiles], axis=0)
+    identity = np.eye(size - 1)
+    blocks = [identity / 2 - beta * expected for beta in rates]
+    figures = analyze_sim2(scenario)
+    assert figures["expected_spectral_radius"] == pytest.approx(
+        memory_law_radius(blocks), rel=1e-9
+    )
+    # the worst window norm is the largest over the periods' min, median, max
+    picks = np.unique(np.quantile(periods, PACE_QUANTILES, method="nearest"))
+    norms = [
+        sum(np.linalg.norm(identity / 2 - b * product(p), ord=2) for b in rates)
+        for p in picks
+    ]
+    assert figures["worst_monotonic_norm"] == pytest.approx(max(norms), rel=1e-6)
+    # zero-fill: a trial of T fills round(T / step) + 1 points at pace 1
+    zero = coarse("norm-optimal", method="zero-fill")
+    product, periods, size = by_hand(zero, zero_fill=True)
+    picks = np.unique(np.quantile(periods, PACE_QUANTILES, method="nearest"))
+    worst = max(np.linalg.norm(np.eye(size - 1) - product(p), ord=2) for p in picks)
+    assert analyze_sim2(zero)["worst_monotonic_norm"] == pytest.approx(worst, rel=1e-6)
+
+
+def test_the_frequency_view_of_the_gradient_and_inverse_laws_by_hand():
+    from scilc_drake.core.ilc.analysis import zoh_impulse_response
+
+    scenario = coarse("gradient")
+    ilc = scenario.make_ilc()
+    step, grid = ilc.grid.step_s, ilc.grid
+    channel = scenario.learning_model().channels[0]
+    response = zoh_impulse_response(channel.A, channel.B, channel.C, step, 200)
+    w = 2 * np.pi * step / grid.desired_period_s  # the task's frequency
+    plant = np.sum(response * np.exp(-1j * w * np.arange(1, response.size + 1)))
+    sigma = ilc.law.nominal_norms(grid)[0]
+    factor = abs(1 - ilc.law.step / sigma**2 * abs(plant) ** 2)
+    assert analyze_sim2(scenario)["task_frequency_factor"] == pytest.approx(
+        factor, rel=1e-3
+    )
+    # the inverse with the exact model leaves 1 - |H|^2 of the Butterworth Q:
+    # 1/2 at its cutoff
+    inverse = coarse("inverse", **{"model_law.inverse_filter_cutoff_hz": 2.0})
+    curve = analyze_sim2(inverse, curve=True)["frequency_curve"]
+    assert np.interp(2.0, curve["frequency_hz"], curve["magnitude"]) == pytest.approx(
+        0.5, abs=2e-3
+    )
