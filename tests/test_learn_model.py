@@ -167,3 +167,63 @@ def test_an_impulse_response_too_costly_for_the_grid_is_refused(tmp_path, capsys
     err = capsys.readouterr().err
     assert status == 2 and "operations per trial" in err, err
     assert not (tmp_path / "f").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--law", "norm-optimal", "--input-change-weight", "0"], "must be > 0"),
+        (["--law", "inverse", "--inverse-filter-cutoff-hz", "30"],
+         "--inverse-filter-cutoff-hz:"),  # above the 0.02 s grid's 25 Hz
+    ],
+)  # fmt: skip
+def test_a_model_laws_parameter_is_checked_at_init(tmp_path, capsys, args, fragment):
+    response = tmp_path / "response.csv"
+    response.write_text("time_s,u\n0,0.1\n0.02,0.05\n")
+    status = learn(["init", tmp_path / "f", "--desired-period-s", "1",
+                    "--grid-step-s", "0.02", "--learning-rates", "1",
+                    "--impulse-response", response, *args])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2 and fragment in err, err
+
+
+def kept(folder):
+    """The identification arrays of the folder's current state."""
+    state = sorted((folder / "states").glob("*.npz"))[-1]
+    with np.load(state) as data:
+        return {name: data[name] for name in data.files}, state
+
+
+def test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end(
+    tmp_path, capsys
+):
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5", "--method",
+                  "zero-fill"]) == 0  # fmt: skip
+    for k in range(11):
+        played_before = kept(folder)[0]["signal_history"][0].copy()
+        run_trial(folder, tmp_path, 1.5 if k == 10 else 2.0, k)
+    arrays, state = kept(folder)
+    inputs, signals = arrays["identification_inputs"], arrays["identification_signals"]
+    assert inputs.shape[0] == 10  # the last ten of eleven
+    np.testing.assert_array_equal(inputs[-1], played_before)  # trial 11's signal
+    # zero-fill: the 1.5 s trial reached 76 of the 101 grid points
+    assert np.isnan(signals[-1, 76:]).all() and np.isfinite(signals[-1, :76]).all()
+    capsys.readouterr()
+    out = tmp_path / "r.csv"
+    assert learn(["identify", folder, "--taps", "101", "--out", out]) == 2
+    assert "--taps must be 1 to 100" in capsys.readouterr().err
+    # an infinite learning signal, or arrays of another grid: a damaged state
+    for damage in ("inf", "shape"):
+        broken = dict(arrays)
+        if damage == "inf":
+            broken["identification_signals"] = signals.copy()
+            broken["identification_signals"][0, 3, 0] = np.inf
+        else:
+            broken["identification_inputs"] = np.zeros((10, 102, 1))
+            broken["identification_signals"] = np.zeros((10, 102, 1))
+        np.savez(state, **broken)
+        assert learn(["identify", folder, "--out", out]) == 2
+        assert "is damaged" in capsys.readouterr().err, damage
+    assert not out.exists()
