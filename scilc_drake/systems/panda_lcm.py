@@ -1,0 +1,120 @@
+"""The Panda's LCM contract, as drake-franka-driver keeps it (issue 23, the
+first pieces): a command sender stamped with the *wall clock*, and the rules
+by which the driver takes or drops a command.
+
+drake-franka-driver takes ``lcmt_panda_command`` on ``PANDA_COMMAND`` in
+torque mode: ``control_mode_expected`` must say torque (the driver throws
+otherwise), the torques must be one per joint, and a command older than
+``--expire_sec`` (0.05-0.1 s; ``utime`` in microseconds since the epoch,
+against the driver's wall clock) is dropped, the arm falling back to gravity
+compensation with damping. pydrake's own ``PandaCommandSender`` stamps
+``utime`` with the *simulation* time (a few thousand microseconds into a
+run), so every command it sends a real driver is expired:
+:class:`WallClockPandaCommandSender` is the sender to use, and
+:func:`check_command` is the driver's rule a simulated robot applies.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from drake import lcmt_panda_command, lcmt_panda_status
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem
+
+PANDA_JOINTS = 7
+# the driver's --expire_sec default range (s); robot-sim's default
+DEFAULT_EXPIRE_S = 0.1
+CONTROL_MODE_TORQUE = lcmt_panda_status.CONTROL_MODE_TORQUE
+
+
+def wall_clock_us() -> int:
+    """Microseconds since the epoch: the clock the driver's expiry reads."""
+    return time.time_ns() // 1000
+
+
+class WallClockPandaCommandSender(LeafSystem):
+    """Torques in, ``lcmt_panda_command`` out (torque mode), stamped with the
+    wall clock when the message is computed (not the simulation time, which
+    the driver would read as a command from 1970).
+
+    .. pydrake_system::
+
+        name: WallClockPandaCommandSender
+        input_ports:
+        - torque
+        output_ports:
+        - lcmt_panda_command
+
+    Args:
+        num_joints: the arm's joints (7 for the Panda).
+        clock: microseconds since the epoch (tests inject their own).
+    """
+
+    def __init__(
+        self,
+        num_joints: int = PANDA_JOINTS,
+        clock: Callable[[], int] = wall_clock_us,
+    ):
+        super().__init__()
+        self._num_joints = int(num_joints)
+        self._clock = clock
+        self.DeclareVectorInputPort("torque", self._num_joints)
+        self.DeclareAbstractOutputPort(
+            "lcmt_panda_command",
+            lambda: AbstractValue.Make(lcmt_panda_command()),
+            self._calc_command,
+        )
+
+    def _calc_command(self, context: Context, output) -> None:
+        message = lcmt_panda_command()
+        message.utime = int(self._clock())
+        message.control_mode_expected = CONTROL_MODE_TORQUE
+        message.num_joint_position = 0
+        message.joint_position = []
+        message.num_joint_velocity = 0
+        message.joint_velocity = []
+        torque = self.get_input_port(0).Eval(context)
+        message.num_joint_torque = self._num_joints
+        message.joint_torque = [float(value) for value in torque]
+        output.set_value(message)
+
+
+@dataclass(frozen=True)
+class CommandVerdict:
+    """What the driver does with a command: ``torque`` to apply (None: not
+    applied) and why (``ok``, ``expired``: the damping fallback; ``mode``,
+    ``size``: the driver refuses the command stream and stops)."""
+
+    torque: np.ndarray | None
+    reason: str
+    age_s: float
+
+    @property
+    def fatal(self) -> bool:
+        return self.reason in ("mode", "size")
+
+
+def check_command(
+    message: lcmt_panda_command,
+    now_us: int,
+    expire_s: float = DEFAULT_EXPIRE_S,
+    num_joints: int = PANDA_JOINTS,
+) -> CommandVerdict:
+    """The driver's rules for a torque-mode command received at ``now_us``
+    (microseconds since the epoch): the mode, one torque per joint, and an
+    age (now - utime) of at most ``expire_s``."""
+    age_s = (int(now_us) - int(message.utime)) * 1e-6
+    if message.control_mode_expected != CONTROL_MODE_TORQUE:
+        return CommandVerdict(None, "mode", age_s)
+    if (
+        message.num_joint_torque != num_joints
+        or len(message.joint_torque) != num_joints
+    ):
+        return CommandVerdict(None, "size", age_s)
+    if age_s > expire_s:
+        return CommandVerdict(None, "expired", age_s)
+    return CommandVerdict(np.asarray(message.joint_torque, dtype=float), "ok", age_s)

@@ -1,0 +1,93 @@
+"""The Panda's LCM contract (issue 23's first pieces): the wall-clock command
+sender over memq:// LCM, and the driver's rules, which expire every command
+pydrake's own sender stamps with the simulation time (the timestamp trap)."""
+
+import time
+
+import numpy as np
+import pytest
+from drake import lcmt_panda_command
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import PandaCommandSender, PandaControlMode
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmPublisherSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from scilc_drake.systems.panda_lcm import (
+    CONTROL_MODE_TORQUE,
+    WallClockPandaCommandSender,
+    check_command,
+    wall_clock_us,
+)
+
+TORQUE = np.arange(7.0) - 3.0
+
+
+def published(sender, channel: str, *, cpp: bool, until_s: float = 0.01) -> list:
+    """The commands ``sender`` publishes over memq:// LCM every 1 ms of
+    simulated time, as a subscriber decodes them."""
+    lcm = DrakeLcm("memq://")
+    received = []
+    lcm.Subscribe(
+        channel, lambda data: received.append(lcmt_panda_command.decode(data))
+    )
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(TORQUE))
+    sender = builder.AddSystem(sender)
+    publisher = builder.AddSystem(
+        LcmPublisherSystem.Make(
+            channel=channel, lcm_type=lcmt_panda_command, lcm=lcm,
+            publish_period=0.001, use_cpp_serializer=cpp,
+        )
+    )  # fmt: skip
+    builder.Connect(source.get_output_port(), sender.get_input_port())
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    Simulator(builder.Build()).AdvanceTo(until_s)
+    lcm.HandleSubscriptions(0)
+    return received
+
+
+def test_the_wall_clock_sender_passes_the_drivers_rules_over_lcm():
+    messages = published(WallClockPandaCommandSender(), "PANDA_COMMAND", cpp=False)
+    assert len(messages) >= 10  # one per 1 ms of the 10 ms run
+    now = wall_clock_us()
+    for message in messages:
+        verdict = check_command(message, now)
+        assert verdict.reason == "ok", verdict
+        assert 0.0 <= verdict.age_s < 1.0  # stamped a moment ago, not in 1970
+        np.testing.assert_array_equal(verdict.torque, TORQUE)
+    assert messages[-1].control_mode_expected == CONTROL_MODE_TORQUE
+
+
+def test_pydrakes_sender_stamps_simulation_time_so_the_driver_expires_it():
+    # the trap: PandaCommandSender's utime is the simulation time in us
+    messages = published(
+        PandaCommandSender(7, PandaControlMode.kTorque), "PANDA_COMMAND", cpp=True
+    )
+    assert [m.utime for m in messages[:3]] == [0, 1000, 2000]
+    verdicts = [check_command(m, wall_clock_us()) for m in messages]
+    assert {v.reason for v in verdicts} == {"expired"}
+    assert all(v.torque is None and v.age_s > 1e9 for v in verdicts)  # ~56 years
+
+
+def test_the_drivers_rules_mode_size_and_expiry():
+    clock = iter([1_000_000, 1_000_000])
+    sender = WallClockPandaCommandSender(clock=lambda: next(clock))
+    (message, *_) = published(sender, "C", cpp=False, until_s=0.0)
+    assert message.utime == 1_000_000
+    assert check_command(message, 1_000_000 + 100_000).reason == "ok"  # 0.1 s: kept
+    assert check_command(message, 1_000_000 + 100_001).reason == "expired"
+    assert check_command(message, 1_050_001, expire_s=0.05).reason == "expired"
+    wrong = lcmt_panda_command()
+    wrong.utime, wrong.control_mode_expected = 1_000_000, 2  # position mode
+    wrong.num_joint_torque, wrong.joint_torque = 7, [0.0] * 7
+    verdict = check_command(wrong, 1_000_000)
+    assert verdict.reason == "mode" and verdict.fatal
+    wrong.control_mode_expected, wrong.num_joint_torque = CONTROL_MODE_TORQUE, 6
+    wrong.joint_torque = [0.0] * 6
+    assert check_command(wrong, 1_000_000).reason == "size"
+
+
+def test_the_wall_clock_is_microseconds_since_the_epoch():
+    assert wall_clock_us() == pytest.approx(time.time() * 1e6, abs=5e4)
