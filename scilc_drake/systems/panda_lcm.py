@@ -107,7 +107,8 @@ def check_command(
     """The driver's rules for a torque-mode command received at ``now_us``
     (microseconds since the epoch): the mode, one torque per joint, and an
     age (now - utime) of at most ``expire_s``."""
-    age_s = (int(now_us) - int(message.utime)) * 1e-6
+    age_us = int(now_us) - int(message.utime)  # integers: the boundary exact
+    age_s = age_us * 1e-6
     if message.control_mode_expected != CONTROL_MODE_TORQUE:
         return CommandVerdict(None, "mode", age_s)
     if (
@@ -115,6 +116,6 @@ def check_command(
         or len(message.joint_torque) != num_joints
     ):
         return CommandVerdict(None, "size", age_s)
-    if age_s > expire_s:
+    if age_us > round(expire_s * 1e6):
         return CommandVerdict(None, "expired", age_s)
     return CommandVerdict(np.asarray(message.joint_torque, dtype=float), "ok", age_s)
