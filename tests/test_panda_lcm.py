@@ -91,3 +91,50 @@ def test_the_drivers_rules_mode_size_and_expiry():
 
 def test_the_wall_clock_is_microseconds_since_the_epoch():
     assert wall_clock_us() == pytest.approx(time.time() * 1e6, abs=5e4)
+
+
+def test_the_human_force_is_recovered_from_the_drivers_external_torque():
+    # on the Panda: a force F at the hand, as Drake computes the joint
+    # torques it causes (MultibodyForces + CalcGeneralizedForces, not J^T F),
+    # reported with the driver's sign (tau_ext = -tau): F comes back
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+
+    from scilc_drake.systems.panda_lcm import human_force_from_external_torque
+    from scilc_drake.systems.robot import _example_robot_data_folder, add_robot
+    from tests.test_robots import READY, panda_spec
+
+    if _example_robot_data_folder() is None:
+        pytest.skip("the 'robots' extra is not installed")
+    plant = MultibodyPlant(0.0)
+    robot = add_robot(plant, panda_spec())
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, robot.model_instance, READY)
+    force = np.array([12.0, -7.0, 30.0])  # N, in the world frame
+    hand = robot.end_effector
+    body = hand.body()
+    # the held point 6 cm off the hand body's origin (a moment arm: the
+    # torques then depend on where the force acts)
+    offset_B = np.array([0.06, 0.0, 0.02])
+    X_WB = plant.EvalBodyPoseInWorld(context, body)
+    forces = MultibodyForces(plant)
+    body.AddInForce(
+        context, p_BP_E=X_WB.rotation() @ offset_B,  # expressed in the world
+        F_Bp_E=SpatialForce(np.zeros(3), force), frame_E=plant.world_frame(),
+        forces=forces,
+    )  # fmt: skip
+    assert plant.num_velocities() == 7  # the fingers are welded at 0.02 m
+    tau_drake = plant.CalcGeneralizedForces(context, forces)
+    jacobian = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, body.body_frame(), offset_B.reshape(3, 1),
+        plant.world_frame(), plant.world_frame(),
+    )  # fmt: skip
+    columns = jacobian  # (3, 7)
+    estimate = human_force_from_external_torque(columns, -tau_drake)
+    np.testing.assert_allclose(estimate, force, rtol=1e-9, atol=1e-9)
+    # Drake's own sign would give the force backwards
+    np.testing.assert_allclose(
+        human_force_from_external_torque(columns, tau_drake), -force, rtol=1e-9
+    )

@@ -119,3 +119,24 @@ def check_command(
     if age_us > round(expire_s * 1e6):
         return CommandVerdict(None, "expired", age_s)
     return CommandVerdict(np.asarray(message.joint_torque, dtype=float), "ok", age_s)
+
+
+def human_force_from_external_torque(
+    translational_jacobian: np.ndarray, joint_torque_external: np.ndarray
+) -> np.ndarray:
+    """F_h, the force the human applies at the held point, from the driver's
+    ``joint_torque_external`` (libfranka's tau_ext_hat_filtered), whose sign
+    is opposite to Drake's: the driver reports tau_ext = -J^T F_h, so
+
+        F_h = -(J^T)^+ tau_ext,    J = d p / d q (3 x n, the held point)
+
+    (least squares: the joint torques a force at the hand can explain; a
+    singular posture's lost direction is left at 0 by the pseudo-inverse)."""
+    jacobian = np.atleast_2d(np.asarray(translational_jacobian, dtype=float))
+    torque = np.asarray(joint_torque_external, dtype=float).reshape(-1)
+    if jacobian.shape[1] != torque.size:
+        raise ValueError(
+            f"the Jacobian has {jacobian.shape[1]} joint columns, tau_ext "
+            f"{torque.size} values"
+        )
+    return -np.linalg.pinv(jacobian.T) @ torque
