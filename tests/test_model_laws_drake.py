@@ -88,7 +88,7 @@ def test_drakes_linearisation_of_simulation_one_is_the_analytic_derivative():
         plant.input_gain,
         plant.output_gain,
     )
-    a, b, c = linearise_along(system, states[:, None], [0.0])
+    a, b, c, _ = linearise_along(system, states[:, None], 0.0)
     # d/dx (a sin x + b cos x + B u) = a cos x - b sin x, by hand
     expected = plant.sin_coefficient * np.cos(states) - plant.cos_coefficient * np.sin(
         states

@@ -84,6 +84,7 @@ from scilc_drake.core.ilc.model_laws import (
     DEFAULT_INPUT_CHANGE_WEIGHT,
     DEFAULT_INVERSE_CUTOFF_HZ,
     MAX_TAPS,
+    MODEL_LAW_RANGES,
     FirChannel,
     LearningModel,
     identify_impulse_response,
@@ -127,8 +128,6 @@ IDENTIFICATION_TRIALS = 10
 MAX_FIR_WORK = 1e10
 FIR_COPIES = 3
 IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
-# their ranges (the scenarios' model_law block's, core-free here)
-MODEL_LAW_RANGES = {"input_change_weight": (1e-12, 1e6), "gradient_step": (1e-9, 100.0)}
 # the model-based laws' own settings (init options), by law
 MODEL_LAW_SETTINGS = {
     "norm-optimal": ("input_change_weight", DEFAULT_INPUT_CHANGE_WEIGHT),
@@ -1365,6 +1364,20 @@ def show(args) -> str:
     return "\n".join(lines)
 
 
+def _add_out_options(verb, path_type) -> None:
+    """--out FILE.csv and --force, as play and identify take them."""
+    verb.add_argument(
+        "--out",
+        type=path_type,
+        required=True,
+        metavar="FILE.csv",
+        help="the file to write, outside DIR (an existing one only with --force)",
+    )
+    verb.add_argument(
+        "--force", action="store_true", help="replace an existing --out file"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from scilc_drake.app.cli_common import _Parser, _path
 
@@ -1509,16 +1522,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="rows per second (default: the grid step scaled to T)",
     )
-    play_.add_argument(
-        "--out",
-        type=_path,
-        required=True,
-        metavar="FILE.csv",
-        help="the file to write, outside DIR (an existing one only with --force)",
-    )
-    play_.add_argument(
-        "--force", action="store_true", help="replace an existing --out file"
-    )
+    _add_out_options(play_, _path)
     add_ = verbs.add_parser(
         "add",
         help="learn from a logged trial",
@@ -1565,16 +1569,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="Tikhonov weight, relative to the regression's mean diagonal "
         "(default 1e-9)",
     )
-    identify_.add_argument(
-        "--out",
-        type=_path,
-        required=True,
-        metavar="FILE.csv",
-        help="the file to write, outside DIR (an existing one only with --force)",
-    )
-    identify_.add_argument(
-        "--force", action="store_true", help="replace an existing --out file"
-    )
+    _add_out_options(identify_, _path)
     return parser
 
 

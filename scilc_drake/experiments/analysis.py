@@ -63,6 +63,29 @@ def _markov_diagonal(a, b, c, step: float, rate: float) -> np.ndarray:
     return c * scalar_zoh_input_gain(a / rate, b / rate, step)
 
 
+def _window_norm(product: np.ndarray, rates) -> float:
+    """sum_j ||I/(m+1) - beta_j P L||_2, the lifted window norm of eq. (22-23)
+    for one trial's P L (at most 1: the window's largest error never grows)."""
+    identity = np.eye(product.shape[0])
+    return float(
+        sum(
+            _largest_singular_value(identity / len(rates) - beta * product)
+            for beta in rates
+        )
+    )
+
+
+def _d_type_curve(a: float, b: float, c: float, step: float, samples: int, rates):
+    """The D-type law's frequency view on the scalar LTI model (a, b, c)."""
+    response = zoh_impulse_response([[a]], [[b]], [[c]], step, samples)
+    return frequency_curve(
+        response,
+        law_frequency_response("d-type", 1.0, response, step),
+        step,
+        learning_rates=rates,
+    )
+
+
 def _largest_singular_value(matrix: np.ndarray) -> float:
     """||matrix||_2: exact for a diagonal one (the impedance-inverse law's,
     0 when beta_j = 1/(m+1)), else ARPACK's largest singular value."""
@@ -239,13 +262,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
         radius = memory_law_radius(
             [identity / rates.size - beta * expected for beta in rates]
         )
-        norms = {
-            float(p): sum(
-                _largest_singular_value(identity / rates.size - beta * products[p])
-                for beta in rates
-            )
-            for p in picks
-        }
+        norms = {float(p): _window_norm(products[p], rates) for p in picks}
         frozen = channel
         if channel.time_varying:
             frozen = ChannelModel(
@@ -330,11 +347,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
 
         def window_norm(period):
             length = min(int(round(period / step)), samples)
-            selected = product * length_selector(samples, length)
-            return sum(
-                _largest_singular_value(np.eye(samples) / rates.size - beta * selected)
-                for beta in rates
-            )
+            return _window_norm(product * length_selector(samples, length), rates)
     else:  # stretch, phase: the model re-timed to each trial's pace
         # the D-type law is causal: the recursion's spectrum is set by the
         # diagonal of E[H_r] L alone (core.ilc.analysis._causal), H_r's
@@ -350,22 +363,12 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
 
         def window_norm(period):
             model = _lifted(a, b, c, step, grid.desired_period_s / period)
-            product = model @ law
-            return sum(
-                _largest_singular_value(np.eye(samples) / rates.size - beta * product)
-                for beta in rates
-            )
+            return _window_norm(model @ law, rates)
 
     norms = {float(p): window_norm(float(p)) for p in np.unique(picks)}
     worst_period = max(norms, key=norms.get)
     # the frequency view: the LTI model at the task's mean linearisation
-    response = zoh_impulse_response([[a.mean()]], [[b.mean()]], [[c]], step, samples)
-    curve_values = frequency_curve(
-        response,
-        law_frequency_response("d-type", 1.0, response, step),
-        step,
-        learning_rates=rates,
-    )
+    curve_values = _d_type_curve(a.mean(), b.mean(), c, step, samples, rates)
     peak, peak_hz = _peak(curve_values)
     figures = {
         "simulation": "sim1",
@@ -414,14 +417,14 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     identity = np.eye(samples)
     inverse = settings.ilc.law == "impedance-inverse"  # L G = I (the model's)
 
-    def axis_model(kh, kp, kv):
-        return np.full(samples, -(kp + kh) / kv), np.full(samples, kh / kv)
+    def axis_model(channel):  # the scenario's eq. (13) model of the axis
+        return np.full(samples, channel.A[0, 0]), np.full(samples, channel.B[0, 0])
 
-    def expected_radius(kh, kp, kv):
+    def expected_radius(channel):
         if inverse:
             expected = identity
         else:  # eq27 (causal): E[L G]'s diagonal C B_d(r) / step
-            a, b = axis_model(kh, kp, kv)
+            a, b = axis_model(channel)
             diagonals = [
                 _markov_diagonal(a, b, 1.0, step, grid.desired_period_s / p)
                 for p in periods
@@ -431,17 +434,10 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
             [identity / rates.size - beta * expected for beta in rates]
         )
 
-    gains = list(
-        zip(
-            np.diag(settings.Kh),
-            np.diag(settings.Kp),
-            np.diag(settings.Kv),
-            strict=True,
-        )
-    )
-    radii = [expected_radius(*g) for g in gains]
+    axes = settings.learning_model().channels
+    radii = [expected_radius(channel) for channel in axes]
     axis = int(np.argmax(radii))  # the axis that converges slowest
-    a, b = axis_model(*gains[axis])
+    a, b = axis_model(axes[axis])
     if inverse:
         products = {float(p): identity for p in picks}
         curve_values = {  # L P = 1 at every frequency: the memory's roots
@@ -453,20 +449,10 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
         for period in picks:
             model = _lifted(a, b, 1.0, step, grid.desired_period_s / period)
             products[float(period)] = lifted_law("d-type", 1.0, model, step) @ model
-        response = zoh_impulse_response([[a[0]]], [[b[0]]], [[1.0]], step, samples)
-        curve_values = frequency_curve(
-            response,
-            law_frequency_response("d-type", 1.0, response, step),
-            step,
-            learning_rates=rates,
-        )
+        curve_values = _d_type_curve(a[0], b[0], 1.0, step, samples, rates)
     peak, peak_hz = _peak(curve_values)
     norms = {
-        period: sum(
-            _largest_singular_value(identity / rates.size - beta * product)
-            for beta in rates
-        )
-        for period, product in products.items()
+        period: _window_norm(product, rates) for period, product in products.items()
     }
     worst_period = max(norms, key=norms.get)
     worst = {

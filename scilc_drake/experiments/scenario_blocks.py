@@ -35,6 +35,7 @@ from scilc_drake.core.ilc.model_laws import (
     DEFAULT_GRADIENT_STEP,
     DEFAULT_INPUT_CHANGE_WEIGHT,
     DEFAULT_INVERSE_CUTOFF_HZ,
+    MODEL_LAW_RANGES,
 )
 from scilc_drake.core.task_space import TASK_SPACES
 from scilc_drake.core.trajectories import TaskPath, first_reference, human_desired
@@ -165,15 +166,6 @@ class IlcSpec:
             self.derivative_filter_cutoff_hz or None,
             self.q_filter_cutoff_hz or None,
         )
-
-
-# the model_law fields' ranges: beyond them the update over- or underflows or
-# means nothing (a weight of 1e-12 is an inverse; a step of 100 diverges)
-MODEL_LAW_RANGES = {
-    "input_change_weight": (1e-12, 1e6),
-    "gradient_step": (1e-9, 100.0),
-    "model_gain_factor": (1e-6, 1e6),
-}
 
 
 @dataclass

@@ -615,7 +615,7 @@ class Sim1Settings(CommonScenario):
             grid = self.grid()
             states = np.asarray(self.desired_output()(grid.points), dtype=float)
             states = states[:-1] / self.plant.output_gain
-            a, b, c = linearise_along(self.symbolic_plant(), states[:, None], [0.0])
+            a, b, c, _ = linearise_along(self.symbolic_plant(), states[:, None], 0.0)
             a, b = a[:, 0, 0].copy(), b[:, 0, 0].copy()
             a.setflags(write=False)
             b.setflags(write=False)

@@ -70,7 +70,7 @@ from scilc_drake.experiments.experiment import (
     run_learning,
     true_phase,
 )
-from scilc_drake.experiments.scenarios import CommonScenario
+from scilc_drake.experiments.scenarios import CommonScenario, finite_or_none
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.linearisation import linearised_model
 from scilc_drake.systems.paced_signal import PacedSignal
@@ -325,8 +325,10 @@ class TrackingExperiment(PartsExperiment):
         if scenario.ilc.pace_basis != "none":  # (absent: the single signal)
             header["pace_basis"] = scenario.ilc.pace_basis
         if self.system_CB is not None:
-            bound = float(self.parts.learner.ilc.law.bound(self.system_CB))
-            header["bound_24"] = None if np.isnan(bound) else bound  # model laws
+            # None for a model-based law (bound 24 is the D-type's)
+            header["bound_24"] = finite_or_none(
+                self.parts.learner.ilc.law.bound(self.system_CB)
+            )
             header["C_B"] = (
                 self.system_CB.tolist()
                 if isinstance(self.system_CB, np.ndarray)

@@ -85,6 +85,16 @@ def convergence_bound(learning_rates, CB) -> float:
     )
 
 
+def valid_prefix_length(valid) -> int:
+    """How many grid points a trial reached: its ``valid`` mask's length of
+    leading True; ValueError unless the valid points form that prefix."""
+    valid = np.asarray(valid, dtype=bool)
+    count = int(np.argmin(valid)) if not valid.all() else valid.size
+    if valid[count:].any():
+        raise ValueError("the valid grid points must form a prefix of the grid")
+    return count
+
+
 def grid_derivative(
     grid: LearningGrid,
     values: np.ndarray,
@@ -99,10 +109,7 @@ def grid_derivative(
     tames the noise amplification of differentiating measured data.
     """
     values, was_1d = _as_2d(values)
-    valid = np.asarray(valid, dtype=bool)
-    count = int(np.argmin(valid)) if not valid.all() else valid.size
-    if valid[count:].any():
-        raise ValueError("the valid grid points must form a prefix of the grid")
+    count = valid_prefix_length(valid)
     derivative = np.zeros_like(values)
     if count >= 3:
         segment = values[:count]

@@ -51,6 +51,7 @@ import numpy as np
 from scilc_drake.core.ilc.learning import (
     _check_learning_rates,
     check_filter_cutoff,
+    valid_prefix_length,
     zero_phase_lowpass,
 )
 from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
@@ -60,6 +61,14 @@ NORM_ITERATIONS = 30
 DEFAULT_INPUT_CHANGE_WEIGHT = 0.01
 DEFAULT_GRADIENT_STEP = 1.0
 DEFAULT_INVERSE_CUTOFF_HZ = 2.0
+# the laws' parameters' ranges (scenario block model_law, scilc learn init):
+# beyond them the update over- or underflows or means nothing (a weight of
+# 1e-12 is an inverse; a step of 100 diverges)
+MODEL_LAW_RANGES = {
+    "input_change_weight": (1e-12, 1e6),
+    "gradient_step": (1e-9, 100.0),
+    "model_gain_factor": (1e-6, 1e6),
+}
 # the inverse law filters a trial of at least this many grid points (the
 # forward-backward filter's edges need them); a shorter one is left unfiltered
 MIN_FILTERED_POINTS = 16
@@ -736,14 +745,6 @@ def _scaled_norm(channel) -> float:
     return gain * channel.scaled(1.0 / gain).norm()
 
 
-def _valid_count(valid: np.ndarray) -> int:
-    valid = np.asarray(valid, dtype=bool)
-    count = int(np.argmin(valid)) if not valid.all() else valid.size
-    if valid[count:].any():
-        raise ValueError("the valid grid points must form a prefix of the grid")
-    return count
-
-
 @dataclass(frozen=True)
 class _ModelLaw:
     """What the model-based laws share: the model, re-timed and cut per trial."""
@@ -796,7 +797,7 @@ class _ModelLaw:
                 f"the model has {len(self.model.channels)} channels, the learning "
                 f"signal {values.shape[1]}"
             )
-        count = _valid_count(valid)
+        count = valid_prefix_length(valid)
         term = np.zeros_like(values)
         if count >= 2:
             norms = self.nominal_norms(grid)
