@@ -58,12 +58,14 @@ def _writable_folder(path: Path) -> Path:
     return check_writable_folder(path)
 
 
-def _writable_file(path: Path, option: str, force: bool, allowed=None) -> Path:
+def _writable_file(
+    path: Path, option: str, force: bool, allowed=None, suffix: str | None = None
+) -> Path:
     """Where ``option``'s file goes, checked before the run (see
     :func:`scilc_drake.core.results.check_output_file`)."""
     from scilc_drake.core.results import check_output_file
 
-    return check_output_file(path, option, force, allowed)
+    return check_output_file(path, option, force, allowed, suffix)
 
 
 def _finite_float(text: str) -> float:
@@ -866,13 +868,7 @@ def _analyze(args) -> int:
     scenario = _scenario_with_options(args, args.simulation)
     figure = None
     if args.figure is not None:  # checked before the analysis runs
-        if args.figure.suffix.lower() != ".png":
-            raise InputError(f"--figure {args.figure}: the figure is a .png file")
-        figure = _writable_file(args.figure, "--figure", args.force)
-        if figure.suffix.lower() != ".png":  # a link: what it points to
-            raise InputError(
-                f"--figure {args.figure} links to {figure}, which is not a .png file"
-            )
+        figure = _writable_file(args.figure, "--figure", args.force, suffix=".png")
     analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
     figures = analyze(scenario, curve=figure is not None)
     curve = figures.pop("frequency_curve", None)

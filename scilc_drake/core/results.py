@@ -159,7 +159,9 @@ def folder_kind(folder) -> str | None:
 WHOLE_TREE_KINDS = ("run", "learn", "sweep")
 
 
-def check_output_file(path, option: str, force: bool = False, allowed=None) -> Path:
+def check_output_file(
+    path, option: str, force: bool = False, allowed=None, suffix: str | None = None
+) -> Path:
     """The file an option names (``--out FILE``, ``--record FILE``), checked
     before anything is computed; returns the path to write (a link: the file
     it points to, replaced atomically).
@@ -167,16 +169,24 @@ def check_output_file(path, option: str, force: bool = False, allowed=None) -> P
     Never inside a folder scilc identifies (a run's, a learning folder, a
     sweep's; ``allowed``: the one folder it may be in), never a folder, FIFO
     or device (or a link to one), an existing file only with ``force``; the
-    folder it goes in must exist and take files.
+    folder it goes in must exist and take files. With ``suffix`` (".png"),
+    the name and, for a link, the file it points to must end in it (a link
+    named view.png is not a licence to replace notes.md).
 
     Raises:
         RunFolderError: one of those, in one line.
     """
     path = Path(path)
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise RunFolderError(f"{option} {path}: the file written is a {suffix} file")
     try:
         target = path.resolve()
     except (OSError, RuntimeError) as error:  # a loop of links
         raise RunFolderError(f"{option} {path}: {error}") from None
+    if suffix is not None and target.suffix.lower() != suffix:
+        raise RunFolderError(
+            f"{option} {path} links to {target}, which is not a {suffix} file"
+        )
     allowed = None if allowed is None else Path(allowed).resolve()
     for depth, folder in enumerate(target.parents):
         kind = folder_kind(folder)
