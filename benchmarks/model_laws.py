@@ -4,7 +4,8 @@
 
 For each law (norm-optimal, gradient, inverse) and model (Simulation II's
 axis, eq. 13: a scalar time-invariant channel; Simulation I's kind, a scalar
-time-varying one; a second-order channel, n = 2) it times ``learning_term``
+time-varying one; a second-order channel, n = 2; a third-order one that
+changes at every step, n = 3) it times ``learning_term``
 on a trial at pace 1.1 (the model re-timed to it), the median of
 ``--repeats`` after a warm-up, and separately the once-per-law-and-grid
 sigma (the nominal model's norm by Lanczos, cached afterwards). Beside it,
@@ -45,6 +46,14 @@ MODELS = {
     "2nd-order LTI (n = 2)": lambda steps: ChannelModel(
         [[0.0, 1.0], [-40.0, -3.0]], [0.0, 5.0], [1.0, 0.0]
     ),
+    # a third-order model that changes at every step: discretised step by
+    # step (expm) at each trial's pace, and the general sweep
+    "3rd-order LTV (n = 3)": lambda steps: ChannelModel(
+        np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-6.0, -11.0, -6.0]])[None]
+        + 0.5 * np.sin(np.linspace(0, 20, steps))[:, None, None] * np.eye(3),
+        np.tile([[0.0], [0.0], [1.0]], (steps, 1, 1)),
+        [1.0, 0.5, 0.0],
+    ),
 }
 LAWS = {
     "norm-optimal": lambda model: NormOptimalLaw((1.0,), model, 0.01),
@@ -78,6 +87,8 @@ def main() -> None:
         grid = LearningGrid(10.0, size - 1)
         signal = rng.normal(size=size)
         valid = np.ones(size, bool)
+        rows = []  # every update timed first: a dense N x N solve leaves
+        # BLAS threads spinning that slowed the next timing 25-fold here
         for model_name, make in MODELS.items():
             model = LearningModel((make(size - 1),))
             for law_name, build in LAWS.items():
@@ -91,18 +102,18 @@ def main() -> None:
                     ),
                     args.repeats,
                 )
-                dense_ms, difference = "-", "-"
-                if size <= DENSE_LIMIT:
-                    term = law.learning_term(grid, signal, valid, 1.1)
-                    started = time.perf_counter()
-                    matrix = law.lifted_matrices(grid, 1.1)[0]
-                    dense = matrix @ signal
-                    dense_ms = f"{1e3 * (time.perf_counter() - started):.0f}"
-                    difference = (
-                        f"{np.abs(term - dense).max() / np.abs(dense).max():.1e}"
-                    )
-                print(f"| {model_name} | {law_name} | {size} | {1e3 * update:.2f} | "
-                      f"{sigma_ms:.0f} | {dense_ms} | {difference} |")  # fmt: skip
+                rows.append((model_name, law_name, law, update, sigma_ms))
+        for model_name, law_name, law, update, sigma_ms in rows:
+            dense_ms, difference = "-", "-"
+            if size <= DENSE_LIMIT:
+                term = law.learning_term(grid, signal, valid, 1.1)
+                started = time.perf_counter()
+                matrix = law.lifted_matrices(grid, 1.1)[0]
+                dense = matrix @ signal
+                dense_ms = f"{1e3 * (time.perf_counter() - started):.0f}"
+                difference = f"{np.abs(term - dense).max() / np.abs(dense).max():.1e}"
+            print(f"| {model_name} | {law_name} | {size} | {1e3 * update:.2f} | "
+                  f"{sigma_ms:.0f} | {dense_ms} | {difference} |")  # fmt: skip
 
 
 if __name__ == "__main__":

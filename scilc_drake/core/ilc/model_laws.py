@@ -340,7 +340,8 @@ class DiscreteChannel:
     def _norm_optimal_small(self, z_values: list, s: float) -> np.ndarray:
         """The Riccati sweep of :meth:`norm_optimal` for n > 1 on Python
         floats (n x n lists): for the small n of a learning model, NumPy's
-        per-call overhead on 2 x 2 products cost ~4x more."""
+        per-call overhead on 2 x 2 products cost 1.7x more (42 against 24 ms
+        at N = 1001, n = 2, measured on a loaded machine)."""
         T, n = self.steps, self.C.shape[1]
         rng = range(n)
         c = self.C[0].tolist()
@@ -391,7 +392,8 @@ class DiscreteChannel:
 
     def _norm_optimal_two(self, z, s, a_all, b_all, c, invariant) -> np.ndarray:
         """:meth:`_norm_optimal_small` written out for n = 2 (a second-order
-        plant's model: ~3x faster than the general lists)."""
+        plant's model: 1.5 us a step against the general lists' ~24 us at n
+        = 3; ``benchmarks/model_laws.py``)."""
         T = self.steps
         c0, c1 = c
         cc00, cc01, cc11 = c0 * c0, c0 * c1, c1 * c1
