@@ -227,3 +227,25 @@ def test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end(
         assert learn(["identify", folder, "--out", out]) == 2
         assert "is damaged" in capsys.readouterr().err, damage
     assert not out.exists()
+
+
+def test_identify_bounds_its_work_and_learn_refuses_underscored_numbers(
+    tmp_path, capsys, monkeypatch
+):
+    import scilc_drake.app.learn as learn_module
+
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    for k, period in enumerate((2.0, 2.1)):
+        run_trial(folder, tmp_path, period, k)
+    capsys.readouterr()
+    monkeypatch.setattr(learn_module, "MAX_IDENTIFY_WORK", 1e5)
+    out = tmp_path / "r.csv"
+    assert learn(["identify", folder, "--taps", "60", "--out", out]) == 2
+    assert "operations (at most 1e+05)" in capsys.readouterr().err
+    assert not out.exists()
+    # Python's float() reads 1_0 as 10: not a learning rate
+    assert learn(["init", tmp_path / "g", "--desired-period-s", "1",
+                  "--learning-rates", "1_0"]) == 2  # fmt: skip
+    assert "needs comma-separated numbers" in capsys.readouterr().err

@@ -285,3 +285,35 @@ def test_the_frequency_view_of_the_gradient_and_inverse_laws_by_hand():
     assert np.interp(2.0, curve["frequency_hz"], curve["magnitude"]) == pytest.approx(
         0.5, abs=2e-3
     )
+
+
+def test_a_plant_with_feedthrough_or_several_channels_is_refused_in_one_line():
+    from pydrake.systems.primitives import LinearSystem
+
+    from scilc_drake.core.errors import InputError
+    from scilc_drake.experiments.tracking import plant_learning_model
+
+    feedthrough = LinearSystem(A=[[-1.0]], B=[[1.0]], C=[[1.0]], D=[[0.5]])
+    with pytest.raises(InputError, match="feeds its input straight through"):
+        plant_learning_model(feedthrough, None, None, [0.0], 0.0)
+    two = LinearSystem(A=-np.eye(2), B=np.eye(2), C=np.eye(2), D=np.zeros((2, 2)))
+    with pytest.raises(InputError, match="SISO plants only"):
+        plant_learning_model(two, None, None, [0.0, 0.0], 0.0)
+
+
+def test_a_field_of_another_model_law_is_refused():
+    from scilc_drake.experiments.scenarios import ScenarioError
+
+    scenario = with_fields(
+        load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.gradient_step": 0.5}
+    )
+    with pytest.raises(ScenarioError, match="model_law.gradient_step would be ignored"):
+        scenario.validate()
+    # and a model law's analysis on a grid finer than it forms N x N for
+    fine = with_fields(
+        load_scenario("sim2"), {**NORM_OPTIMAL, "ilc.grid_step_s": 0.004}
+    )
+    from scilc_drake.core.errors import InputError
+
+    with pytest.raises(InputError, match="at most 1201 grid points"):
+        analyze_sim2(fine)
