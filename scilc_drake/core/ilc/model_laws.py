@@ -184,12 +184,6 @@ class LearningModel:
             raise ValueError(f"a model gain factor must be positive, got {gain}")
         return LearningModel(tuple(c.scaled(gain) for c in self.channels))
 
-    def lifted(self, step: float, rate: float, samples: int) -> list:
-        """Each channel's trial model on ``samples`` grid points (dense N x N,
-        row i = the signal at grid point i, column j = the input at j; for
-        tests and the analysis, not the laws)."""
-        return [c.discretise(step, rate, samples - 1).dense() for c in self.channels]
-
 
 @dataclass(frozen=True)
 class DiscreteChannel:
