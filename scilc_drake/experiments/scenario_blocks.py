@@ -512,3 +512,95 @@ def disturbances_block(registry: dict | None = None) -> type:
 
 
 DisturbancesSpec = disturbances_block()
+
+
+# the Panda's joint torque limits (N m, Franka's datasheet) and its torque
+# rate limit (libfranka's kMaxTorqueRate, N m / s)
+PANDA_TORQUE_LIMITS_NM = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+PANDA_TORQUE_RATE_LIMIT = 1000.0
+# Drake's default LCM URL (DrakeLcmParams), local to the machine (ttl=0)
+DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+LCM_URL_SCHEMES = ("udpm://", "memq://")
+
+
+@dataclass
+class LcmSpec:
+    """The robot over LCM (scilc robot-sim, scilc hardware): the bus, the
+    channels, the rates and the safety limits (Drake's lcm_buses style; the
+    channels are drake-franka-driver's)."""
+
+    # the LCM URL both processes use (udpm://GROUP:PORT?ttl=0, or memq:// in
+    # one process)
+    url: str = DEFAULT_LCM_URL
+    # the driver's channels, and the project's own trial trigger (start, end)
+    status_channel: str = "PANDA_STATUS"
+    command_channel: str = "PANDA_COMMAND"
+    trial_channel: str = "SCILC_TRIAL"
+    # the driver's loop rate: status out, commands in (Hz)
+    rate_hz: float = 1000.0
+    # a command older than this is dropped by the driver (its --expire_sec)
+    expire_s: float = 0.1
+    # the driver's fallback joint damping after an expired command (N m s / rad)
+    fallback_damping: float = 5.0
+    # no status for this long: scilc hardware stops commanding and exits
+    watchdog_s: float = 0.05
+    # the human's force from tau_ext: the low-pass cutoff (Hz)
+    force_filter_cutoff_hz: float = 30.0
+    # robot-sim: the noise of its external-torque estimate (N m per joint)
+    external_torque_noise_nm: float = 0.0
+    # the command's limits: per joint (N m, the Panda's) and its rate (N m / s)
+    torque_limits_nm: list[float] = field(
+        default_factory=lambda: list(PANDA_TORQUE_LIMITS_NM)
+    )
+    torque_rate_limit_nm_per_s: float = PANDA_TORQUE_RATE_LIMIT
+    # robot-sim: the rest between the controller's 'ready' and the next start
+    rest_s: float = 0.2
+    # how long either process waits for the other (s)
+    wait_s: float = 60.0
+
+    def validate(self) -> None:
+        if not self.url.startswith(LCM_URL_SCHEMES) or any(
+            c.isspace() for c in self.url
+        ):
+            raise ScenarioError(
+                f"lcm.url must start with {' or '.join(LCM_URL_SCHEMES)}, "
+                f"got {self.url!r}"
+            )
+        channels = (self.status_channel, self.command_channel, self.trial_channel)
+        for name, channel in zip(
+            ("status_channel", "command_channel", "trial_channel"),
+            channels,
+            strict=True,
+        ):
+            if not channel or not channel.isprintable() or len(channel) > 63:
+                raise ScenarioError(f"lcm.{name} must be 1-63 printable characters")
+        if len(set(channels)) != 3:
+            raise ScenarioError("lcm's three channels must differ")
+        ranges = {
+            "rate_hz": (10.0, 10000.0),
+            "expire_s": (1e-3, 10.0),
+            "fallback_damping": (0.0, 1e3),
+            "watchdog_s": (1e-3, 10.0),
+            "force_filter_cutoff_hz": (0.1, 1e3),
+            "external_torque_noise_nm": (0.0, 100.0),
+            "torque_rate_limit_nm_per_s": (1.0, 1e6),
+            "rest_s": (0.0, 60.0),
+            "wait_s": (0.1, 3600.0),
+        }
+        for name, (low, high) in ranges.items():
+            value = getattr(self, name)
+            if not (np.isfinite(value) and low <= value <= high):
+                raise ScenarioError(
+                    f"lcm.{name} must be in [{low:g}, {high:g}], got {value}"
+                )
+        limits = np.asarray(self.torque_limits_nm, dtype=float)
+        if (
+            limits.ndim != 1
+            or not limits.size
+            or not np.all(np.isfinite(limits) & (limits > 0))
+        ):
+            raise ScenarioError("lcm.torque_limits_nm must be positive, one per joint")
+        if self.force_filter_cutoff_hz >= self.rate_hz / 2:
+            raise ScenarioError(
+                "lcm.force_filter_cutoff_hz must be below half of lcm.rate_hz"
+            )

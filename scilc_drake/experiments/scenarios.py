@@ -94,6 +94,7 @@ from scilc_drake.experiments.scenario_blocks import (  # noqa: F401 (re-exported
     HumanSpec,
     IlcSpec,
     ImpedanceControllerSpec,
+    LcmSpec,
     ModelLawSpec,
     OnlinePhaseSpec,
     PeriodKnowledgeSpec,
@@ -685,6 +686,8 @@ class Sim2Settings(CommonScenario):
     visualization: VisualizationSpec = field(default_factory=VisualizationSpec)
     # the disturbances of what the robot measures (a force sensor, ...)
     disturbances: DisturbancesSpec = field(default_factory=DisturbancesSpec)
+    # the robot over LCM (scilc robot-sim and scilc hardware; sim2 ignores it)
+    lcm: LcmSpec = field(default_factory=LcmSpec)
 
     @property
     def task_space(self) -> TaskSpace:
@@ -695,6 +698,7 @@ class Sim2Settings(CommonScenario):
         self.human.validate(n)
         self.controller.validate(n)
         self.visualization.validate()
+        self.lcm.validate()
         try:
             self.robot.validate()
         except InputError as error:

@@ -140,3 +140,367 @@ def human_force_from_external_torque(
             f"{torque.size} values"
         )
     return -np.linalg.pinv(jacobian.T) @ torque
+
+
+# ---- the robot's side (scilc robot-sim): the driver's rules, its status ------
+COMMAND_VERDICTS = ("ok", "expired", "none", "mode", "size")
+
+
+class SimulatedPandaDriver(LeafSystem):
+    """What drake-franka-driver does with ``PANDA_COMMAND`` in torque mode, for a
+    simulated Panda: every ``period_s`` (its 1 kHz loop) it takes the latest
+    command by :func:`check_command` against the wall clock and holds its
+    torques; an expired command, or none yet, holds the fallback, damping
+    -``damping`` v; a command of the wrong mode or size is refused (the driver
+    throws; here it is counted and the fallback holds). The plant gets the
+    held torque plus gravity compensation (the robot adds it: commands are
+    torques *without* gravity).
+
+    .. pydrake_system::
+
+        name: SimulatedPandaDriver
+        input_ports:
+        - lcmt_panda_command
+        - estimated_state
+        output_ports:
+        - generalized_force
+        - commanded_torque
+
+    ``counts`` tallies the loop's verdicts (:data:`COMMAND_VERDICTS`) since the
+    last :meth:`reset_counts`: a process-wide tally a simulated robot reports,
+    as the driver's log does.
+
+    Args:
+        plant: the arm's finalized plant (a scratch context for gravity).
+        damping: the fallback's joint damping (N m s / rad).
+        period_s: the driver loop's period (s).
+        expire_s: a command older than this is dropped (the driver's --expire_sec).
+        clock: microseconds since the epoch (tests inject their own).
+    """
+
+    def __init__(
+        self,
+        plant,
+        damping: float,
+        period_s: float = 1e-3,
+        expire_s: float = DEFAULT_EXPIRE_S,
+        clock: Callable[[], int] = wall_clock_us,
+    ):
+        super().__init__()
+        self._plant = plant
+        self._scratch = plant.CreateDefaultContext()
+        self._num_joints = plant.num_velocities()
+        self._damping = float(damping)
+        self._expire_s = float(expire_s)
+        self._clock = clock
+        self.counts = dict.fromkeys(COMMAND_VERDICTS, 0)
+        self._command_port = self.DeclareAbstractInputPort(
+            "lcmt_panda_command", AbstractValue.Make(lcmt_panda_command())
+        )
+        self._state_port = self.DeclareVectorInputPort(
+            "estimated_state", 2 * self._num_joints
+        )
+        self._held = self.DeclareDiscreteState(self._num_joints)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._tick)
+        self.DeclareVectorOutputPort(
+            "generalized_force", self._num_joints, self._calc_generalized_force
+        )
+        self.DeclareVectorOutputPort(
+            "commanded_torque",
+            self._num_joints,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._held).get_value()
+            ),
+            {self.discrete_state_ticket(self._held)},
+        )
+
+    def reset_counts(self) -> None:
+        self.counts = dict.fromkeys(COMMAND_VERDICTS, 0)
+
+    def _tick(self, context: Context, discrete_state) -> None:
+        message = self._command_port.Eval(context)
+        if message.utime == 0:  # nothing received yet
+            reason, torque = "none", None
+        else:
+            verdict = check_command(
+                message, self._clock(), self._expire_s, self._num_joints
+            )
+            reason, torque = verdict.reason, verdict.torque
+        self.counts[reason] += 1
+        if torque is None:  # the fallback: gravity compensation with damping
+            velocity = self._state_port.Eval(context)[self._num_joints :]
+            torque = -self._damping * velocity
+        discrete_state.get_mutable_vector(self._held).SetFromVector(torque)
+
+    def _calc_generalized_force(self, context: Context, output) -> None:
+        state = self._state_port.Eval(context)
+        self._plant.SetPositions(self._scratch, state[: self._num_joints])
+        # tau_g is the generalized force gravity applies; compensation is -tau_g
+        gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)
+        held = context.get_discrete_state(self._held).get_value()
+        output.SetFromVector(held - gravity)
+
+
+def status_message(
+    utime: int,
+    positions,
+    velocities,
+    commanded_torque,
+    measured_torque,
+    external_torque,
+    success_rate: float = 1.0,
+) -> lcmt_panda_status:
+    """An ``lcmt_panda_status`` as the driver fills it in torque mode (every
+    per-joint array of the joints' size; ``joint_torque_external`` in the
+    driver's sign, opposite to Drake's)."""
+    message = lcmt_panda_status()
+    message.utime = int(utime)
+    message.robot_utime = int(utime)
+    num_joints = len(positions)
+    message.num_joints = num_joints
+    zeros = [0.0] * num_joints
+    message.joint_position = [float(v) for v in positions]
+    message.joint_position_desired = list(message.joint_position)
+    message.joint_velocity = [float(v) for v in velocities]
+    message.joint_velocity_desired = zeros
+    message.joint_acceleration_desired = zeros
+    message.joint_torque = [float(v) for v in measured_torque]
+    message.joint_torque_desired = [float(v) for v in commanded_torque]
+    message.joint_torque_external = [float(v) for v in external_torque]
+    message.control_mode = CONTROL_MODE_TORQUE
+    message.robot_mode = lcmt_panda_status.kMove
+    message.control_command_success_rate = float(success_rate)
+    return message
+
+
+class SimulatedPandaStatus(LeafSystem):
+    """``lcmt_panda_status`` of a simulated Panda, stamped with the wall clock:
+    q, v, the torque the driver holds, and libfranka's external-torque
+    estimate in the driver's sign, tau_ext = -J^T F_h (J: the held point's
+    task Jacobian) plus white noise of ``noise_std_nm`` per joint (drawn at
+    every ``period_s`` from the generator :meth:`start_trial` seeds).
+
+    .. pydrake_system::
+
+        name: SimulatedPandaStatus
+        input_ports:
+        - estimated_state
+        - commanded_torque
+        - interaction_force
+        output_ports:
+        - lcmt_panda_status
+
+    Args:
+        kinematics: an ArmKinematics of the simulated arm (its own scratch).
+        noise_std_nm: the external-torque estimate's noise (N m, per joint).
+        period_s: the status period (s); the noise is drawn at this rate.
+        clock: microseconds since the epoch.
+    """
+
+    def __init__(
+        self,
+        kinematics,
+        noise_std_nm: float = 0.0,
+        period_s: float = 1e-3,
+        clock: Callable[[], int] = wall_clock_us,
+    ):
+        super().__init__()
+        self._kinematics = kinematics
+        plant = kinematics.plant
+        self._num_joints = plant.num_velocities()
+        self._noise_std = float(noise_std_nm)
+        self._clock = clock
+        self._generator = np.random.default_rng(0)
+        self._gravity_context = plant.CreateDefaultContext()
+        self._state_port = self.DeclareVectorInputPort(
+            "estimated_state", 2 * self._num_joints
+        )
+        self._torque_port = self.DeclareVectorInputPort(
+            "commanded_torque", self._num_joints
+        )
+        self._force_port = self.DeclareVectorInputPort(
+            "interaction_force", kinematics.task_space.dimension
+        )
+        self._noise = self.DeclareDiscreteState(self._num_joints)
+        if self._noise_std > 0:
+            self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._draw)
+        self.DeclareAbstractOutputPort(
+            "lcmt_panda_status",
+            lambda: AbstractValue.Make(lcmt_panda_status()),
+            self._calc_status,
+        )
+
+    def start_trial(self, context: Context, seed: int, iteration: int) -> None:
+        """The noise of trial ``iteration``, from the seed (deterministic)."""
+        self._generator = np.random.default_rng([int(seed), int(iteration), 23])
+        context.get_mutable_discrete_state(self._noise).SetFromVector(
+            np.zeros(self._num_joints)
+        )
+
+    def _draw(self, context: Context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._noise).SetFromVector(
+            self._generator.normal(0.0, self._noise_std, self._num_joints)
+        )
+
+    def _calc_status(self, context: Context, output) -> None:
+        state = self._state_port.Eval(context)
+        n = self._num_joints
+        jacobian = self._kinematics.jacobian(self._kinematics.set_state(state))
+        force = self._force_port.Eval(context)
+        noise = context.get_discrete_state(self._noise).get_value()
+        external = -(jacobian.T @ force) + noise  # the driver's sign
+        commanded = self._torque_port.Eval(context)
+        plant = self._kinematics.plant
+        plant.SetPositions(self._gravity_context, state[:n])
+        measured = commanded - plant.CalcGravityGeneralizedForces(self._gravity_context)
+        output.set_value(
+            status_message(
+                self._clock(), state[:n], state[n:], commanded, measured, external
+            )
+        )
+
+
+# ---- the controller's side (scilc hardware) ----------------------------------
+class ExternalForceEstimate(LeafSystem):
+    """F_h on the task coordinates from the driver's ``joint_torque_external``:
+    F_raw = -(J^T)^+ tau_ext (:func:`human_force_from_external_torque`),
+    low-passed every ``period_s`` by a first-order filter of cutoff
+    ``cutoff_hz`` (F_f += (1 - exp(-w dt)) (F_raw - F_f), w = 2 pi f_c).
+    ``force`` is F_f; ``force_rate`` is the filter's own derivative,
+    w (F_raw - F_f): the controller's dF_h/dt without differencing noise.
+
+    .. pydrake_system::
+
+        name: ExternalForceEstimate
+        input_ports:
+        - position_measured
+        - torque_external
+        output_ports:
+        - force
+        - force_rate
+
+    Args:
+        kinematics: an ArmKinematics of the controller's model of the arm.
+        cutoff_hz: the filter's cutoff (Hz).
+        period_s: the update period (s), the status rate.
+    """
+
+    def __init__(self, kinematics, cutoff_hz: float, period_s: float = 1e-3):
+        super().__init__()
+        self._kinematics = kinematics
+        num_joints = kinematics.plant.num_positions()
+        self._num_joints = num_joints
+        n = kinematics.task_space.dimension
+        self._n = n
+        self._omega = 2.0 * np.pi * float(cutoff_hz)
+        self._alpha = 1.0 - float(np.exp(-self._omega * period_s))
+        self._position_port = self.DeclareVectorInputPort(
+            "position_measured", num_joints
+        )
+        self._torque_port = self.DeclareVectorInputPort("torque_external", num_joints)
+        self._state = self.DeclareDiscreteState(2 * n)  # [F_raw, F_f]
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        ticket = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "force",
+            n,
+            lambda context, output: output.SetFromVector(self._filtered(context)[1]),
+            ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "force_rate",
+            n,
+            lambda context, output: output.SetFromVector(
+                self._omega * np.subtract(*self._filtered(context))
+            ),
+            ticket,
+        )
+
+    def _filtered(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        value = context.get_discrete_state(self._state).get_value()
+        return value[: self._n], value[self._n :]
+
+    def _update(self, context: Context, discrete_state) -> None:
+        positions = self._position_port.Eval(context)
+        context_q = self._kinematics.set_positions(positions)
+        raw = human_force_from_external_torque(
+            self._kinematics.jacobian(context_q), self._torque_port.Eval(context)
+        )
+        _, filtered = self._filtered(context)
+        filtered = filtered + self._alpha * (raw - filtered)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([raw, filtered])
+        )
+
+
+class TorqueCommand(LeafSystem):
+    """The torque sent to the driver: the controller's joint torque u without
+    gravity (u + tau_g(q): the driver adds the compensation), every
+    ``period_s`` moved towards it by at most ``rate_limit_nm_per_s`` dt per
+    joint and clipped to +-``torque_limits_nm``. ``saturations`` counts the
+    updates a limit changed (since :meth:`reset`).
+
+    .. pydrake_system::
+
+        name: TorqueCommand
+        input_ports:
+        - generalized_force
+        - position_measured
+        output_ports:
+        - torque
+
+    Args:
+        plant: the controller's model of the arm (gravity).
+        torque_limits_nm: per joint (N m).
+        rate_limit_nm_per_s: the largest change per second (N m / s).
+        period_s: the command period (s).
+    """
+
+    def __init__(self, plant, torque_limits_nm, rate_limit_nm_per_s, period_s=1e-3):
+        super().__init__()
+        self._plant = plant
+        self._scratch = plant.CreateDefaultContext()
+        num_joints = plant.num_velocities()
+        self._limits = np.asarray(torque_limits_nm, dtype=float)
+        if self._limits.shape != (num_joints,):
+            raise ValueError(
+                f"the torque limits need {num_joints} values, got {self._limits.size}"
+            )
+        self._step = float(rate_limit_nm_per_s) * float(period_s)
+        self.saturations = 0
+        self._force_port = self.DeclareVectorInputPort("generalized_force", num_joints)
+        self._position_port = self.DeclareVectorInputPort(
+            "position_measured", num_joints
+        )
+        self._torque = self.DeclareDiscreteState(num_joints)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "torque",
+            num_joints,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._torque).get_value()
+            ),
+            {self.discrete_state_ticket(self._torque)},
+        )
+
+    def reset(self, context: Context) -> None:
+        """A trial's start: no torque held, no saturation counted."""
+        context.get_mutable_discrete_state(self._torque).SetFromVector(
+            np.zeros(self._limits.size)
+        )
+        self.saturations = 0
+
+    def _update(self, context: Context, discrete_state) -> None:
+        self._plant.SetPositions(self._scratch, self._position_port.Eval(context))
+        wanted = self._force_port.Eval(
+            context
+        ) + self._plant.CalcGravityGeneralizedForces(self._scratch)
+        last = context.get_discrete_state(self._torque).get_value()
+        torque = np.clip(
+            np.clip(wanted, last - self._step, last + self._step),
+            -self._limits,
+            self._limits,
+        )
+        if not np.array_equal(torque, wanted):
+            self.saturations += 1
+        discrete_state.get_mutable_vector(self._torque).SetFromVector(torque)

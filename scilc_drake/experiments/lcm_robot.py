@@ -1,0 +1,1032 @@
+"""The learning loop over LCM, the Drake way (issue 23): ``scilc robot-sim``
+is the robot, ``scilc hardware`` the controller, as drake-franka-driver and a
+Drake controller are on a lab's Panda.
+
+**robot-sim** (:class:`RobotSim`): the scenario's arm (a MultibodyPlant from its
+URDF), its simulated human pushing on the held point, and the driver's rules
+(:class:`~scilc_drake.systems.panda_lcm.SimulatedPandaDriver`): it publishes
+``lcmt_panda_status`` at ``lcm.rate_hz`` stamped with the wall clock, the
+external-torque estimate in the driver's sign with a noise model, and takes
+``lcmt_panda_command`` in torque mode (mode and size checked, gravity added by
+"the robot", an expired command replaced by the damping fallback; every
+verdict counted). It announces the human's trials on ``lcm.trial_channel``, as
+a lab's trigger (a button, a foot pedal) would.
+
+**hardware** (:class:`HardwareController`): status in, the human's force from
+tau_ext (F_h = -(J^T)^+ tau_ext, low-passed), Simulation II's impedance
+controller and learner, torques out without gravity, rate- and
+torque-limited, stamped with the wall clock
+(:class:`~scilc_drake.systems.panda_lcm.WallClockPandaCommandSender`); the
+learning update between trials; the run folder, checkpoints and resume as
+``scilc sim2`` writes them.
+
+**The trial protocol** on ``lcm.trial_channel`` (``lcmt_drake_signal``: val =
+[event, iteration, period_s]): the controller says ``ready`` i (its update is
+done, the reference checked), the robot ``start`` i (with T_i, what a lab's
+protocol announces; the controller plays it only when the scenario's period
+knowledge says T_i is known) and ``end`` i; the controller ``done`` when it
+has run its iterations. ``ping`` checks that the bus delivers at all (UDP
+multicast without a route drops every message silently).
+
+Both sides are generators (:meth:`RobotSim.steps`, :meth:`HardwareController.steps`)
+that yield after every driver tick: a process runs one to its end in real time
+(Drake's Simulator paced at rate 1, idle ticks paced by sleep), and
+:func:`run_lockstep` runs both in one process over ``memq://``, alternating
+tick by tick on a :class:`LockstepClock`: deterministic, as fast as the
+machine, the same code.
+
+What this does not guarantee: soft real time only (Python and Drake's
+Simulator pacing, not a hard real-time loop; on a lab's Panda the driver keeps
+the 1 kHz loop and its own safety), and the force is libfranka's estimate,
+not a sensor's.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from drake import lcmt_drake_signal, lcmt_panda_command, lcmt_panda_status
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import PandaStatusReceiver
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import (
+    LcmInterfaceSystem,
+    LcmPublisherSystem,
+    LcmSubscriberSystem,
+)
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LinearSystem,
+    Multiplexer,
+)
+from scipy.linalg import expm
+
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.ilc import Variation
+from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.experiment import (
+    PLAYED,
+    Checkpoint,
+    RunWriter,
+    add_loggers,
+    apply_simulator_config,
+    make_learner,
+    read_log,
+)
+from scilc_drake.experiments.scenarios import Sim2Settings, dump_scenario
+from scilc_drake.experiments.sim2 import (
+    check_reachable,
+    end_effector_positions,
+    joint_limit_violation,
+)
+from scilc_drake.systems.arm import ArmKinematics
+from scilc_drake.systems.human import HumanPartner
+from scilc_drake.systems.impedance import ImpedanceController
+from scilc_drake.systems.panda_lcm import (
+    ExternalForceEstimate,
+    SimulatedPandaDriver,
+    SimulatedPandaStatus,
+    TorqueCommand,
+    WallClockPandaCommandSender,
+    wall_clock_us,
+)
+from scilc_drake.systems.robot import add_robot
+
+TRIAL_EVENTS = ("ready", "start", "end", "done", "ping")
+# the learned reference is checked at this many points before it is played
+REFERENCE_CHECK_POINTS = 41
+# a trial that has not ended after this many times its announced period stops
+TRIAL_LENGTH_FACTOR = 3.0
+
+
+class LcmRobotError(RuntimeError):
+    """One process of the pair cannot go on (one line why; the run folder
+    holds every iteration before)."""
+
+
+# ---- clocks ---------------------------------------------------------------------
+class WallClock:
+    """The real clocks: wall time for stamps (us since the epoch), a monotonic
+    one for waits and the watchdog, and pacing by sleep."""
+
+    lockstep = False
+
+    def us(self) -> int:
+        return wall_clock_us()
+
+    def monotonic(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, monotonic_s: float) -> None:
+        delay = monotonic_s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+
+class LockstepClock:
+    """The clocks of :func:`run_lockstep`: one driver tick per round, from the
+    wall clock's epoch time at the start (a stamp from the simulation's time
+    is as old here as on a real driver)."""
+
+    lockstep = True
+
+    def __init__(self, tick_s: float):
+        self._start_us = wall_clock_us()
+        self._tick_us = round(tick_s * 1e6)
+        self.ticks = 0
+
+    def advance(self) -> None:
+        self.ticks += 1
+
+    def us(self) -> int:
+        return self._start_us + self.ticks * self._tick_us
+
+    def monotonic(self) -> float:
+        return self.ticks * self._tick_us * 1e-6
+
+    def sleep_until(self, monotonic_s: float) -> None:
+        pass  # the rounds are the time
+
+
+# ---- the trial channel ------------------------------------------------------------
+def trial_message(event: str, iteration: int, period_s: float, utime: int) -> bytes:
+    message = lcmt_drake_signal()
+    message.dim = 3
+    message.val = [float(TRIAL_EVENTS.index(event)), float(iteration), float(period_s)]
+    message.coord = ["event", "iteration", "period_s"]
+    message.timestamp = int(utime)
+    return message.encode()
+
+
+@dataclass(frozen=True)
+class TrialEvent:
+    event: str
+    iteration: int
+    period_s: float
+
+
+def parse_trial_message(data: bytes) -> TrialEvent | None:
+    """The event, or None for a message that is not one (ignored, counted)."""
+    try:
+        message = lcmt_drake_signal.decode(data)
+    except Exception:  # another type on the channel, a torn datagram
+        return None
+    values = list(message.val)
+    if message.dim != 3 or len(values) != 3 or not all(map(math.isfinite, values)):
+        return None
+    code, iteration, period_s = values
+    if code not in range(len(TRIAL_EVENTS)) or iteration != int(iteration):
+        return None
+    return TrialEvent(TRIAL_EVENTS[int(code)], int(iteration), float(period_s))
+
+
+class TrialChannel:
+    """The trial protocol's messages on the bus: what arrived, in order."""
+
+    def __init__(self, lcm: DrakeLcm, channel: str, clock):
+        self._lcm, self._channel, self._clock = lcm, channel, clock
+        self.received: deque[TrialEvent] = deque(maxlen=1000)
+        self.ignored = 0
+        lcm.Subscribe(channel, self._handle)
+
+    def _handle(self, data: bytes) -> None:
+        event = parse_trial_message(data)
+        if event is None:
+            self.ignored += 1
+        else:
+            self.received.append(event)
+
+    def publish(self, event: str, iteration: int, period_s: float = 0.0) -> None:
+        self._lcm.Publish(
+            self._channel, trial_message(event, iteration, period_s, self._clock.us())
+        )
+
+    def take(self, events: tuple[str, ...]) -> TrialEvent | None:
+        """The first received event of one of ``events`` (dropping those before
+        it that are not), or None."""
+        while self.received:
+            event = self.received.popleft()
+            if event.event in events:
+                return event
+        return None
+
+
+def open_lcm(url: str) -> DrakeLcm:
+    try:
+        return DrakeLcm(url)
+    except Exception as error:
+        raise InputError(f"lcm.url {url!r}: {' '.join(str(error).split())}") from None
+
+
+def check_bus(lcm: DrakeLcm, channel: TrialChannel, url: str, timeout_s=2.0) -> None:
+    """Publish a ping and hear it back: UDP multicast without a route loses
+    every message without an error (LCM only prints a warning)."""
+    if url.startswith("memq://"):
+        return  # in-process: delivered by HandleSubscriptions
+    channel.publish("ping", 0)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        lcm.HandleSubscriptions(10)
+        if any(event.event == "ping" for event in channel.received):
+            channel.received = deque(
+                (e for e in channel.received if e.event != "ping"), maxlen=1000
+            )
+            return
+    raise LcmRobotError(
+        f"LCM at {url} delivered none of its own messages in {timeout_s:g} s (a "
+        "multicast route is needed: ip route add 224.0.0.0/4 dev lo, or the "
+        "interface the robot's network is on)"
+    )
+
+
+def _arm(settings: Sim2Settings, plant: MultibodyPlant):
+    robot = add_robot(plant, settings.robot)
+    plant.Finalize()
+    robot.joint_names.sort(
+        key=lambda name: plant.GetJointByName(
+            name, robot.model_instance
+        ).velocity_start()
+    )
+    kinematics = ArmKinematics(
+        plant, robot.end_effector, settings.task_space, robot.end_effector_offset_m
+    )
+    return robot, kinematics
+
+
+def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
+    if len(settings.lcm.torque_limits_nm) != num_joints:
+        raise InputError(
+            f"lcm.torque_limits_nm lists {len(settings.lcm.torque_limits_nm)} "
+            f"limits for an arm of {num_joints} joints"
+        )
+    knowledge = settings.knowledge()
+    if knowledge.online or knowledge.knows_phase:
+        raise InputError(
+            f"scilc hardware and robot-sim take period_knowledge.kind 'oracle' or "
+            f"'predicted', not {settings.period_knowledge.kind!r} (trial boundaries "
+            "come from the trigger channel)"
+        )
+    if settings.ilc.method == "phase" or settings.disturbance_blocks():
+        raise InputError(
+            "scilc hardware and robot-sim do not take ilc.method 'phase' or "
+            "disturbances blocks (the force is estimated from tau_ext: see lcm.*)"
+        )
+
+
+# ---- the robot --------------------------------------------------------------------
+@dataclass
+class RobotTrialReport:
+    iteration: int
+    period: float
+    max_error: float
+    rms_error: float
+    max_force: float
+    commands: dict
+    status_published: int
+
+    def as_dict(self) -> dict:
+        ticks = sum(self.commands.values())
+        return {
+            "iteration": self.iteration,
+            "period": self.period,
+            "max_error": self.max_error,
+            "rms_error": self.rms_error,
+            "max_force": self.max_force,
+            "commands": dict(self.commands),
+            "expired_share": self.commands["expired"] / ticks if ticks else 0.0,
+            "status_published": self.status_published,
+        }
+
+
+class RobotSim:
+    """The simulated Panda and its human (see the module docstring).
+
+    Args:
+        settings: the scenario (its arm, human, periods and ``lcm`` block).
+        lcm: the bus.
+        clock: :class:`WallClock` (a process) or :class:`LockstepClock`.
+        iterations: trials to run at most (default: the scenario's).
+    """
+
+    def __init__(self, settings: Sim2Settings, lcm: DrakeLcm, clock, iterations=None):
+        settings.validate()
+        self.settings, self.lcm, self.clock = settings, lcm, clock
+        spec = settings.lcm
+        self.tick_s = 1.0 / spec.rate_hz
+        self.periods = settings.trial_periods()[: iterations or settings.iterations]
+        builder = DiagramBuilder()
+        plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+        self.robot, kinematics = _arm(settings, plant)
+        _check_lcm_settings(settings, plant.num_velocities())
+        self.plant, self.kinematics = plant, kinematics
+        Td = settings.periods.desired_period_s
+        self.human = builder.AddNamedSystem(
+            "human",
+            HumanPartner(
+                plant,
+                self.robot.end_effector,
+                settings.Kh,
+                settings.human.path,
+                Td,
+                Variation.parse(settings.periods.variation),
+                kinematics,
+                settings.periods.warp_harmonics,
+            ),
+        )
+        self.period_source = builder.AddNamedSystem(
+            "trial_period", ConstantVectorSource([Td])
+        )
+        self.driver = builder.AddNamedSystem(
+            "driver",
+            SimulatedPandaDriver(
+                plant, spec.fallback_damping, self.tick_s, spec.expire_s, clock.us
+            ),
+        )
+        status_kinematics = ArmKinematics(
+            plant,
+            self.robot.end_effector,
+            settings.task_space,
+            self.robot.end_effector_offset_m,
+        )
+        self.status = builder.AddNamedSystem(
+            "status",
+            SimulatedPandaStatus(
+                status_kinematics, spec.external_torque_noise_nm, self.tick_s, clock.us
+            ),
+        )
+        builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+        command_in = builder.AddNamedSystem(
+            "command_subscriber",
+            LcmSubscriberSystem.Make(
+                spec.command_channel, lcmt_panda_command, lcm, use_cpp_serializer=False
+            ),
+        )
+        self.status_out = builder.AddNamedSystem(
+            "status_publisher",
+            LcmPublisherSystem.Make(
+                spec.status_channel,
+                lcmt_panda_status,
+                lcm,
+                publish_period=self.tick_s,
+                use_cpp_serializer=False,
+            ),
+        )
+        state = plant.get_state_output_port()
+        connect = builder.Connect
+        connect(state, self.human.GetInputPort("estimated_state"))
+        connect(
+            self.period_source.get_output_port(),
+            self.human.GetInputPort("trial_period"),
+        )
+        connect(
+            self.human.GetOutputPort("applied_spatial_force"),
+            plant.get_applied_spatial_force_input_port(),
+        )
+        connect(
+            command_in.get_output_port(), self.driver.GetInputPort("lcmt_panda_command")
+        )
+        connect(state, self.driver.GetInputPort("estimated_state"))
+        connect(
+            self.driver.GetOutputPort("generalized_force"),
+            plant.get_applied_generalized_force_input_port(),
+        )
+        connect(state, self.status.GetInputPort("estimated_state"))
+        connect(
+            self.driver.GetOutputPort("commanded_torque"),
+            self.status.GetInputPort("commanded_torque"),
+        )
+        connect(
+            self.human.GetOutputPort("interaction_force"),
+            self.status.GetInputPort("interaction_force"),
+        )
+        connect(self.status.get_output_port(), self.status_out.get_input_port())
+        self.loggers = add_loggers(settings, builder, {"state": state})
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        config = copy.copy(settings.simulator)
+        config.max_step_size = min(config.max_step_size, self.tick_s)
+        apply_simulator_config(config, self.simulator)
+        self._config = config
+        if not clock.lockstep:
+            self.simulator.set_target_realtime_rate(1.0)
+        self.start_positions = check_reachable(settings, kinematics)
+        self.channel = TrialChannel(lcm, spec.trial_channel, clock)
+        self.reports: list[RobotTrialReport] = []
+        self.idle_commands = 0  # commands that arrived between trials
+        lcm.Subscribe(spec.command_channel, self._count_idle_command)
+        self._in_trial = False
+        self.done_by_controller = False
+
+    def _count_idle_command(self, data: bytes) -> None:
+        if not self._in_trial:
+            self.idle_commands += 1
+
+    def _idle_status(self):
+        n = self.plant.num_velocities()
+        zeros = np.zeros(n)
+        self.plant.SetPositions(self.kinematics.scratch_context, self.start_positions)
+        from scilc_drake.systems.panda_lcm import status_message
+
+        gravity = self.plant.CalcGravityGeneralizedForces(
+            self.kinematics.scratch_context
+        )
+        return status_message(
+            self.clock.us(), self.start_positions, zeros, zeros, -gravity, zeros
+        )
+
+    def _idle_ticks(self, wanted, seconds: float | None, what: str):
+        """Idle at the start posture (status published each tick, the bus
+        handled) until ``wanted()`` is true or ``seconds`` have passed."""
+        start = self.clock.monotonic()
+        channel = self.settings.lcm.status_channel
+        while True:
+            if wanted():
+                return
+            now = self.clock.monotonic()
+            if seconds is not None and now - start >= seconds:
+                return
+            if seconds is None and now - start > self.settings.lcm.wait_s:
+                raise LcmRobotError(
+                    f"robot-sim waited {self.settings.lcm.wait_s:g} s for {what} "
+                    "(lcm.wait_s): is scilc hardware running on the same lcm.url?"
+                )
+            self.lcm.Publish(channel, self._idle_status().encode())
+            self.lcm.HandleSubscriptions(0)
+            self.clock.sleep_until(now + self.tick_s)
+            yield
+
+    def steps(self):
+        """The trials, one tick per yield (see the module docstring)."""
+        context = self.simulator.get_mutable_context()
+        plant_context = self.plant.GetMyMutableContextFromRoot(context)
+        settings = self.settings
+        for iteration, period_s in enumerate(self.periods, start=1):
+            ready: list[TrialEvent] = []
+
+            def ready_or_done(iteration=iteration, ready=ready):
+                event = self.channel.take(("ready", "done"))
+                if event is not None and (
+                    event.event == "done" or event.iteration == iteration
+                ):
+                    ready.append(event)
+                return bool(ready)
+
+            yield from self._idle_ticks(
+                ready_or_done, None, f"the controller's 'ready' {iteration}"
+            )
+            if ready[0].event == "done":
+                self.done_by_controller = True
+                return
+            yield from self._idle_ticks(lambda: False, settings.lcm.rest_s, "")
+            # the trial: the arm at A (the human brought it back), time 0
+            context.SetTime(0.0)
+            self.plant.SetPositions(plant_context, self.start_positions)
+            self.plant.SetVelocities(
+                plant_context, np.zeros(self.plant.num_velocities())
+            )
+            self.period_source.get_mutable_source_value(
+                self.period_source.GetMyMutableContextFromRoot(context)
+            ).SetFromVector([period_s])
+            warp = settings.trial_warp(iteration, period_s)
+            if warp is not None:
+                self.human.set_warp(
+                    self.human.GetMyMutableContextFromRoot(context), warp.coefficients
+                )
+            self.status.start_trial(
+                self.status.GetMyMutableContextFromRoot(context),
+                settings.seed,
+                iteration,
+            )
+            driver_context = self.driver.GetMyMutableContextFromRoot(context)
+            driver_context.get_mutable_discrete_state(0).SetFromVector(
+                np.zeros(self.plant.num_velocities())
+            )
+            self.driver.reset_counts()
+            for logger in self.loggers.values():
+                logger.FindMutableLog(context).Clear()
+            self.simulator.get_mutable_integrator().Reset()
+            apply_simulator_config(self._config, self.simulator)  # Reset clears it
+            self._in_trial = True
+            self.channel.publish("start", iteration, period_s)
+            self.simulator.Initialize()
+            ticks = round(period_s / self.tick_s)
+            for k in range(1, ticks + 1):
+                self.simulator.AdvanceTo(min(k * self.tick_s, period_s))
+                yield
+            if context.get_time() < period_s:
+                self.simulator.AdvanceTo(period_s)
+            self.diagram.ForcedPublish(context)
+            self._in_trial = False
+            self.channel.publish("end", iteration, period_s)
+            self.reports.append(self._measure(iteration, period_s, context, ticks))
+        # the controller may still say 'ready' for a trial that will not come
+        yield from self._idle_ticks(lambda: False, settings.lcm.rest_s, "")
+
+    def _measure(self, iteration, period_s, context, ticks) -> RobotTrialReport:
+        """The truth the controller cannot see: X - X_h and the human's force."""
+        times, states = read_log(self.loggers["state"], context)
+        X = end_effector_positions(self.kinematics, states)
+        warp = self.settings.trial_warp(iteration, period_s)
+        X_h, _ = self.human.desired_at(times, period_s, warp)
+        F_h = self.human.interaction_force_at(times, period_s, X, warp)
+        metrics = error_metrics(X - X_h)
+        return RobotTrialReport(
+            iteration,
+            float(period_s),
+            metrics["max_error"],
+            metrics["rms_error"],
+            float(np.max(np.linalg.norm(F_h, axis=1))),
+            dict(self.driver.counts),
+            ticks,
+        )
+
+    def report(self) -> dict:
+        trials = [r.as_dict() for r in self.reports]
+        totals = dict.fromkeys(self.driver.counts, 0)
+        for trial in trials:
+            for name, count in trial["commands"].items():
+                totals[name] += count
+        ticks = sum(totals.values())
+        return {
+            "url": self.settings.lcm.url,
+            "rate_hz": self.settings.lcm.rate_hz,
+            "expire_s": self.settings.lcm.expire_s,
+            "trials": trials,
+            "commands": totals,
+            "expired_share": totals["expired"] / ticks if ticks else 0.0,
+            "commands_between_trials": self.idle_commands,
+            "ended_by_controller": self.done_by_controller,
+        }
+
+
+# ---- the controller --------------------------------------------------------------
+def discrete_force_filter(settings: Sim2Settings, period_s: float) -> LinearSystem:
+    """Eq. (12), Kv dF'/dt + Kp F' = F_h, held over each period (ZOH)."""
+    n = settings.task_space.dimension
+    Kv_inverse = np.linalg.inv(settings.Kv)
+    A, B = -Kv_inverse @ settings.Kp, Kv_inverse
+    block = np.zeros((2 * n, 2 * n))
+    block[:n, :n], block[:n, n:] = A * period_s, B * period_s
+    exponential = expm(block)
+    return LinearSystem(
+        exponential[:n, :n],
+        exponential[:n, n:],
+        np.eye(n),
+        np.zeros((n, n)),
+        period_s,
+    )
+
+
+class _StampRecorder:
+    """The command sender's clock, keeping the stamps (the command period's jitter)."""
+
+    def __init__(self, clock):
+        self._clock = clock
+        self.stamps: list[int] = []
+
+    def __call__(self) -> int:
+        stamp = self._clock.us()
+        self.stamps.append(stamp)
+        return stamp
+
+
+@dataclass
+class HardwareTiming:
+    """A trial's loop as the controller saw it."""
+
+    status_received: int = 0
+    wall_s: float = 0.0
+    command_stamps: list = field(default_factory=list)
+
+    def record(self, period_s: float, saturations: int) -> dict:
+        intervals = np.diff(np.asarray(self.command_stamps, dtype=float)) * 1e-3
+        return {
+            "status_rate_hz": self.status_received / self.wall_s
+            if self.wall_s
+            else 0.0,
+            "realtime_rate": period_s / self.wall_s if self.wall_s else 0.0,
+            "commands_sent": len(self.command_stamps),
+            "command_period_ms_mean": float(intervals.mean())
+            if intervals.size
+            else 0.0,
+            "command_period_ms_std": float(intervals.std()) if intervals.size else 0.0,
+            "command_period_ms_max": float(intervals.max()) if intervals.size else 0.0,
+            "torque_limited_ticks": int(saturations),
+        }
+
+
+class HardwareController:
+    """Simulation II's controller and learner against a Panda over LCM (see the
+    module docstring).
+
+    Args:
+        settings: the scenario (its gains, learning and ``lcm`` block).
+        lcm: the bus.
+        clock: :class:`WallClock` (a process) or :class:`LockstepClock`.
+        iterations: the last iteration to run (default: the scenario's).
+        out: the run folder (None: nothing written).
+        resume: a Checkpoint to continue.
+        force: replace another run in ``out``.
+    """
+
+    def __init__(
+        self,
+        settings: Sim2Settings,
+        lcm: DrakeLcm,
+        clock,
+        iterations: int | None = None,
+        out=None,
+        resume: Checkpoint | None = None,
+        force: bool = False,
+    ):
+        settings.validate()
+        self.settings, self.lcm, self.clock = settings, lcm, clock
+        spec = settings.lcm
+        self.tick_s = tick = 1.0 / spec.rate_hz
+        self.last_iteration = iterations or settings.iterations
+        plant = MultibodyPlant(0.0)  # the controller's model of the arm
+        self.robot, kinematics = _arm(settings, plant)
+        num_joints = plant.num_velocities()
+        _check_lcm_settings(settings, num_joints)
+        self.plant, self.kinematics = plant, kinematics
+        builder = DiagramBuilder()
+        builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+        status_in = builder.AddNamedSystem(
+            "status_subscriber",
+            LcmSubscriberSystem.Make(
+                spec.status_channel, lcmt_panda_status, lcm, use_cpp_serializer=True
+            ),
+        )
+        receiver = builder.AddNamedSystem("status", PandaStatusReceiver(num_joints))
+        state = builder.AddNamedSystem("state", Multiplexer([num_joints, num_joints]))
+        force = builder.AddNamedSystem(
+            "force_estimate",
+            ExternalForceEstimate(
+                ArmKinematics(
+                    plant,
+                    self.robot.end_effector,
+                    settings.task_space,
+                    self.robot.end_effector_offset_m,
+                ),
+                spec.force_filter_cutoff_hz,
+                tick,
+            ),
+        )
+        ilc = settings.make_ilc()
+        initial_reference = settings.task.first_reference.position(ilc.grid.points)
+        self.learner = builder.AddNamedSystem(
+            "learner", make_learner(settings, ilc, initial_reference)
+        )
+        self.controller = builder.AddNamedSystem(
+            "controller",
+            ImpedanceController(
+                plant,
+                self.robot.end_effector,
+                settings.Kp,
+                settings.Kv,
+                settings.controller.constraint_rate,
+                kinematics,
+                holding_rate=settings.controller.holding_rate,
+                settle_time_s=settings.controller.constraint_settle_s,
+                posture_stiffness=settings.controller.posture_stiffness,
+                posture_damping=settings.controller.posture_damping,
+            ),
+        )
+        self.force_filter = builder.AddNamedSystem(
+            "force_filter", discrete_force_filter(settings, tick)
+        )
+        self.command = builder.AddNamedSystem(
+            "torque_command",
+            TorqueCommand(
+                plant, spec.torque_limits_nm, spec.torque_rate_limit_nm_per_s, tick
+            ),
+        )
+        self.stamps = _StampRecorder(clock)
+        sender = builder.AddNamedSystem(
+            "command_sender", WallClockPandaCommandSender(num_joints, self.stamps)
+        )
+        self.command_out = builder.AddNamedSystem(
+            "command_publisher",
+            LcmPublisherSystem.Make(
+                spec.command_channel,
+                lcmt_panda_command,
+                lcm,
+                publish_period=tick,
+                use_cpp_serializer=False,
+            ),
+        )
+        connect = builder.Connect
+        connect(status_in.get_output_port(), receiver.get_input_port())
+        positions = receiver.GetOutputPort("position_measured")
+        connect(positions, state.get_input_port(0))
+        connect(receiver.GetOutputPort("velocity_measured"), state.get_input_port(1))
+        connect(positions, force.GetInputPort("position_measured"))
+        connect(
+            receiver.GetOutputPort("torque_external"),
+            force.GetInputPort("torque_external"),
+        )
+        connect(
+            state.get_output_port(), self.controller.GetInputPort("estimated_state")
+        )
+        connect(
+            self.learner.GetOutputPort("signal_with_derivatives"),
+            self.controller.GetInputPort("reference"),
+        )
+        connect(
+            force.GetOutputPort("force"),
+            self.controller.GetInputPort("interaction_force"),
+        )
+        connect(
+            force.GetOutputPort("force_rate"),
+            self.controller.GetInputPort("interaction_force_rate"),
+        )
+        connect(force.GetOutputPort("force"), self.force_filter.get_input_port())
+        connect(
+            self.force_filter.get_output_port(),
+            self.learner.GetInputPort("learning_signal"),
+        )
+        connect(
+            self.controller.GetOutputPort("generalized_force"),
+            self.command.GetInputPort("generalized_force"),
+        )
+        connect(positions, self.command.GetInputPort("position_measured"))
+        connect(self.command.get_output_port(), sender.get_input_port())
+        connect(sender.get_output_port(), self.command_out.get_input_port())
+        self.loggers = add_loggers(
+            settings,
+            builder,
+            {
+                "state": state.get_output_port(),
+                "measured_force": force.GetOutputPort("force"),
+            },
+        )
+        self.force_estimate = force
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        if not clock.lockstep:
+            self.simulator.set_target_realtime_rate(1.0)
+        self.start_positions = check_reachable(settings, kinematics)
+        self.controller.set_nominal_posture(
+            self.controller.GetMyMutableContextFromRoot(
+                self.simulator.get_mutable_context()
+            ),
+            self.start_positions,
+        )
+        self.channel = TrialChannel(lcm, spec.trial_channel, clock)
+        self.status_count = 0
+        self.last_status_s: float | None = None
+        lcm.Subscribe(spec.status_channel, self._on_status)
+        header = {
+            "simulation": "hardware",
+            "law": settings.ilc.law,
+            "method": settings.ilc.method,
+            "period_knowledge": settings.period_knowledge.kind,
+            "lcm_url": spec.url,
+            "rate_hz": spec.rate_hz,
+            "error_source": "estimated: X_h = X + Kh^-1 F_h (the scenario's human "
+            "stiffness; the robot does not see the human's path)",
+            "task_space": settings.task.space,
+            "joints": list(self.robot.joint_names),
+        }
+        self.checkpoint = resume or Checkpoint(
+            {**header, "iterations": []}, {"periods": np.zeros(0)}
+        )
+        context = self.simulator.get_mutable_context()
+        if self.checkpoint.learning_state is not None:
+            self.learner.set_learning_state(
+                self.learner.GetMyMutableContextFromRoot(context),
+                self.checkpoint.learning_state,
+            )
+        self.writer = (
+            RunWriter(out, dump_scenario(settings), force=force, resume=resume)
+            if out is not None
+            else None
+        )
+        self.interrupted_trial: int | None = None
+
+    def _on_status(self, data: bytes) -> None:
+        self.status_count += 1
+        self.last_status_s = self.clock.monotonic()
+
+    def _watchdog(self, what: str) -> None:
+        limit = self.settings.lcm.watchdog_s
+        now = self.clock.monotonic()
+        if self.last_status_s is None:
+            if now - self._waiting_since > self.settings.lcm.wait_s:
+                raise LcmRobotError(
+                    f"no {self.settings.lcm.status_channel} in "
+                    f"{self.settings.lcm.wait_s:g} s (lcm.wait_s): is the robot "
+                    "(its driver, or scilc robot-sim) on the same lcm.url?"
+                )
+            return
+        if now - self.last_status_s > limit:
+            raise LcmRobotError(
+                f"watchdog: no {self.settings.lcm.status_channel} for "
+                f"{(now - self.last_status_s) * 1e3:.0f} ms (lcm.watchdog_s "
+                f"{limit * 1e3:g} ms) {what}; stopped commanding (the driver's "
+                "fallback holds the arm)"
+            )
+
+    @property
+    def periods(self) -> np.ndarray:
+        return np.asarray(self.checkpoint.trajectories["periods"], dtype=float)
+
+    def check_reference(self, context) -> None:
+        """The reference about to be played: every checked point reachable and
+        inside the joint limits (else the run stops before the trial)."""
+        Td = self.settings.periods.desired_period_s
+        learner_context = self.learner.GetMyMutableContextFromRoot(context)
+        self.learner.set_trial_period(learner_context, Td)
+        times = np.linspace(0.0, Td, REFERENCE_CHECK_POINTS)
+        points = self.learner.played_signal(learner_context, times)
+        guess = self.start_positions
+        for time_s, point in zip(times, points, strict=True):
+            try:
+                guess = self.kinematics.solve_positions(point, guess)
+            except InputError as error:
+                raise LcmRobotError(
+                    f"the learned reference leaves the workspace at s = {time_s:.3g} s "
+                    f"({' '.join(str(error).split())}); not played"
+                ) from None
+            violation = joint_limit_violation(self.plant, guess[None, :])
+            if violation is not None:
+                raise LcmRobotError(
+                    f"the learned reference needs {violation.split(' at sample')[0]} "
+                    f"at s = {time_s:.3g} s; not played"
+                )
+
+    def _playback_period(self, announced_s: float) -> float:
+        knowledge = self.settings.knowledge()
+        periods = np.append(self.periods, announced_s)
+        playback = knowledge.playback_periods(
+            periods, self.settings.periods.desired_period_s
+        )
+        return announced_s if playback is None else float(playback[-1])
+
+    def steps(self):
+        """The trials, one tick per yield (see the module docstring)."""
+        context = self.simulator.get_mutable_context()
+        learner_context = self.learner.GetMyMutableContextFromRoot(context)
+        first = len(self.checkpoint.summary["iterations"]) + 1
+        self._waiting_since = self.clock.monotonic()
+        for iteration in range(first, self.last_iteration + 1):
+            self.check_reference(context)
+            self.channel.publish("ready", iteration)
+            start = None
+            while start is None:
+                self.lcm.HandleSubscriptions(0)
+                event = self.channel.take(("start",))
+                if event is not None and event.iteration == iteration:
+                    start = event
+                    break
+                self._watchdog(f"while waiting for trial {iteration}")
+                if (
+                    self.clock.monotonic() - self._waiting_since
+                    > self.settings.lcm.wait_s
+                ):
+                    raise LcmRobotError(
+                        f"no 'start' of trial {iteration} on "
+                        f"{self.settings.lcm.trial_channel} in "
+                        f"{self.settings.lcm.wait_s:g} s (lcm.wait_s)"
+                    )
+                now = self.clock.monotonic()
+                self.clock.sleep_until(now + self.tick_s)
+                yield
+            yield from self._trial(iteration, start.period_s, context, learner_context)
+            self._waiting_since = self.clock.monotonic()
+        self.channel.publish("done", self.last_iteration)
+
+    def _trial(self, iteration, announced_s, context, learner_context):
+        played_s = self._playback_period(announced_s)
+        self.interrupted_trial = iteration
+        context.SetTime(0.0)
+        self.learner.start_trial(learner_context, announced_s, played_s)
+        for system in (self.force_estimate, self.force_filter):
+            system.GetMyMutableContextFromRoot(context).SetDiscreteState(
+                np.zeros(
+                    system.GetMyContextFromRoot(context)
+                    .get_discrete_state_vector()
+                    .size()
+                )
+            )
+        self.command.reset(self.command.GetMyMutableContextFromRoot(context))
+        for logger in self.loggers.values():
+            logger.FindMutableLog(context).Clear()
+        self.stamps.stamps = []
+        timing = HardwareTiming()
+        status_before = self.status_count
+        wall_start = time.monotonic()
+        self.simulator.Initialize()
+        longest = TRIAL_LENGTH_FACTOR * announced_s
+        k = 0
+        while True:
+            self.lcm.HandleSubscriptions(0)
+            if self.channel.take(("end",)) is not None:
+                break
+            self._watchdog(f"in trial {iteration} at t = {context.get_time():.3f} s")
+            if context.get_time() > longest:
+                raise LcmRobotError(
+                    f"trial {iteration} did not end within {longest:g} s (no 'end' on "
+                    f"{self.settings.lcm.trial_channel}); stopped commanding"
+                )
+            k += 1
+            self.simulator.AdvanceTo(k * self.tick_s)
+            yield
+        length_s = context.get_time()
+        timing.wall_s = time.monotonic() - wall_start
+        if self.clock.lockstep:
+            timing.wall_s = length_s  # the rounds are the time
+        timing.status_received = self.status_count - status_before
+        timing.command_stamps = list(self.stamps.stamps)
+        self.learner.set_trial_period(learner_context, length_s, played_s)
+        self.diagram.ForcedPublish(context)
+        signals = {name: read_log(lg, context) for name, lg in self.loggers.items()}
+        times = signals["state"][0]
+        signals[PLAYED] = (times, self.learner.played_signal(learner_context, times))
+        self.learner.ExecuteForcedEvents(
+            learner_context, publish=False
+        )  # eq. (23)/(27)
+        record, arrays = self._measure(iteration, length_s, played_s, signals)
+        record.update(timing.record(length_s, self.command.saturations))
+        checkpoint = self.checkpoint
+        checkpoint.trajectories["periods"] = np.append(self.periods, length_s)
+        checkpoint.learning_state = self.learner.learning_state(learner_context)
+        checkpoint.summary["iterations"].append(record)
+        checkpoint.trajectories.update(arrays)
+        if self.writer is not None:
+            self.writer.write(checkpoint, iteration, arrays)
+        self.interrupted_trial = None
+
+    def _measure(self, iteration, length_s, played_s, signals):
+        times, states = signals["state"]
+        num_positions = self.plant.num_positions()
+        X = end_effector_positions(self.kinematics, states)
+        F_h = signals["measured_force"][1]
+        X_h = X + F_h @ np.linalg.inv(self.settings.Kh).T  # the human spring, inverted
+        record = {"iteration": iteration, "period": float(length_s)}
+        record["played_period"] = float(played_s)
+        record.update(error_metrics(X - X_h))
+        record["max_force"] = float(np.max(np.linalg.norm(F_h, axis=1)))
+        arrays = {
+            iteration_key("time", iteration): times,
+            iteration_key("X", iteration): X,
+            iteration_key("X_r", iteration): signals[PLAYED][1],
+            iteration_key("X_h", iteration): X_h,
+            iteration_key("F_h", iteration): F_h,
+            iteration_key("q", iteration): states[:, :num_positions],
+        }
+        return record, arrays
+
+    def finish(self) -> None:
+        if self.writer is not None:
+            self.writer.finish(self.checkpoint)
+            self.writer = None
+
+
+def run_lockstep(
+    settings: Sim2Settings,
+    iterations: int | None = None,
+    out=None,
+    force: bool = False,
+    resume: Checkpoint | None = None,
+    url: str = "memq://",
+) -> tuple[HardwareController, RobotSim]:
+    """scilc hardware against scilc robot-sim in one process over ``memq://``,
+    one driver tick of each per round (see the module docstring)."""
+    settings = copy.deepcopy(settings)
+    settings.lcm.url = url
+    lcm = open_lcm(url)
+    clock = LockstepClock(1.0 / settings.lcm.rate_hz)
+    robot = RobotSim(settings, lcm, clock, iterations)
+    hardware = HardwareController(settings, lcm, clock, iterations, out, resume, force)
+    try:
+        robot_steps, hardware_steps = robot.steps(), hardware.steps()
+        robot_running = hardware_running = True
+        while hardware_running:
+            if robot_running:
+                robot_running = next(robot_steps, StopIteration) is not StopIteration
+            hardware_running = next(hardware_steps, StopIteration) is not StopIteration
+            clock.advance()
+    finally:
+        hardware.finish()
+    return hardware, robot
+
+
+def run_process(steps) -> None:
+    """Run one side's generator to its end (its own pacing)."""
+    for _ in steps:
+        pass
+
+
+def write_report(path: Path, report: dict) -> None:
+    from scilc_drake.core.results import write_json
+
+    write_json(path, report)
