@@ -266,6 +266,23 @@ SUBCOMMANDS = {
         "iterations.parquet|csv, runs.parquet|csv, report.md and figures. Running "
         "it again runs only the cells not yet finished.",
     ),
+    "robot-sim": (
+        "a simulated Panda over LCM, for scilc hardware to run against",
+        "Be the robot over LCM: the scenario's arm (a MultibodyPlant) and its "
+        "simulated human, publishing lcmt_panda_status at lcm.rate_hz with "
+        "wall-clock stamps and tau_ext in the driver's sign, taking "
+        "lcmt_panda_command in torque mode by drake-franka-driver's rules "
+        "(mode, size, expiry -> damping fallback, counted), announcing the "
+        "human's trials on lcm.trial_channel.",
+    ),
+    "hardware": (
+        "Simulation II's controller and learner against a Panda over LCM",
+        "Run the impedance controller and the learner against a Panda's driver "
+        "(or scilc robot-sim) over LCM in real time: the human's force from "
+        "tau_ext, torques without gravity stamped with the wall clock, the "
+        "learning update between the trials the trigger channel announces; "
+        "the run folder, checkpoints and --resume as scilc sim2 writes them.",
+    ),
     "plot": (
         "draw a run folder's figure (convergence, tracking, force)",
         "Draw a finished or interrupted run's figure from its files: max_error "
@@ -414,6 +431,51 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     _add_study_options(sweep, "method=stretch or seed=0,1")
     sweep.add_argument("--quiet", action="store_true", help="no progress output")
+    for name in ("robot-sim", "hardware"):
+        robot = command(name)
+        robot.add_argument(
+            "--scenario", type=_path, default=Path("panda_circle"),
+            metavar="FILE.yaml|NAME",
+            help="the scenario (its robot, human, periods and lcm block; "
+            "default: panda_circle)",
+        )  # fmt: skip
+        robot.add_argument(
+            "--lcm-url", metavar="URL",
+            help="the LCM URL (lcm.url; default Drake's udpm://239.255.76.67:7667"
+            "?ttl=0)",
+        )  # fmt: skip
+        robot.add_argument(
+            "--iterations", type=_positive_int, metavar="N",
+            help="trials to run (count; default: the scenario's)",
+        )  # fmt: skip
+        robot.add_argument(
+            "--force", action="store_true",
+            help="replace an existing --report file"
+            if name == "robot-sim"
+            else "replace another run in --out (only the files a run writes)",
+        )  # fmt: skip
+        robot.add_argument("--quiet", action="store_true", help="no progress output")
+        if name == "robot-sim":
+            robot.add_argument(
+                "--report", type=_path, metavar="FILE.json",
+                help="write what the robot saw (the true max_error and max_force, "
+                "the command verdicts per trial) to FILE.json",
+            )  # fmt: skip
+            continue
+        robot.add_argument(
+            "--out", type=_path, metavar="DIR",
+            help="the run folder (default: results/hardware)",
+        )  # fmt: skip
+        robot.add_argument(
+            "--resume", type=_path, metavar="DIR",
+            help="continue the run in DIR (its scenario.yaml); with --iterations, "
+            "extend it",
+        )  # fmt: skip
+        robot.add_argument(
+            "--with-robot-sim", action="store_true",
+            help="run robot-sim in this process too, tick by tick over memq:// "
+            "(deterministic; no network)",
+        )  # fmt: skip
     plot = command("plot")
     plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
     plot.add_argument(
@@ -904,6 +966,13 @@ def _analyze(args) -> int:
     return 0
 
 
+def _robot_process(args) -> int:
+    """scilc robot-sim / scilc hardware (scilc_drake.experiments.lcm_robot)."""
+    from scilc_drake.app.robot_process import run_robot_process
+
+    return run_robot_process(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     if argv[:1] == ["learn"]:  # before anything that imports Drake
@@ -928,6 +997,8 @@ def main(argv: list[str] | None = None) -> int:
             "plot": _plot,
             "robustness": _run_robustness,
             "sweep": _run_sweep,
+            "robot-sim": _robot_process,
+            "hardware": _robot_process,
         }
         return handlers[args.command](args)
     except InputError as error:  # bad input: options, scenario values, files
@@ -946,6 +1017,9 @@ def main(argv: list[str] | None = None) -> int:
             "robustness": "run it again with --resume to keep the runs already finished",
             "sim1": "resume with --resume DIR",
             "sim2": "resume with --resume DIR",
+            "hardware": "stopped commanding (the driver's fallback holds the arm); "
+            "resume with --resume DIR",
+            "robot-sim": "its --report holds the trials before",
             "sweep": "run the same command again to run the cells not finished",
         }.get(command, "nothing was left half-written")
         print(f"scilc: interrupted; {hint}", file=sys.stderr)

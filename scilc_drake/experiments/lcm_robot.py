@@ -44,7 +44,9 @@ not a sensor's.
 from __future__ import annotations
 
 import copy
+import gc
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -96,6 +98,7 @@ from scilc_drake.systems.panda_lcm import (
     SimulatedPandaStatus,
     TorqueCommand,
     WallClockPandaCommandSender,
+    status_message,
     wall_clock_us,
 )
 from scilc_drake.systems.robot import add_robot
@@ -103,6 +106,8 @@ from scilc_drake.systems.robot import add_robot
 TRIAL_EVENTS = ("ready", "start", "end", "done", "ping")
 # the learned reference is checked at this many points before it is played
 REFERENCE_CHECK_POINTS = 41
+# the controller's poll of the bus while it waits for its next tick (s)
+PACING_POLL_S = 1e-4
 # a trial that has not ended after this many times its announced period stops
 TRIAL_LENGTH_FACTOR = 3.0
 
@@ -217,6 +222,33 @@ class TrialChannel:
             if event.event in events:
                 return event
         return None
+
+
+# the most messages one drain handles (a backlog of a stalled second at most)
+MAX_DRAINED = 5000
+
+
+def drain(lcm: DrakeLcm) -> int:
+    """Handle every pending message: one HandleSubscriptions(0) handles one
+    (measured, pydrake 1.51.1: at one call per 5 ms, 80 % of a 1 kHz stream
+    was lost), so a loop that calls it once per tick falls behind two
+    channels at 1 kHz."""
+    handled = 0
+    while handled < MAX_DRAINED and lcm.HandleSubscriptions(0) > 0:
+        handled += 1
+    return handled
+
+
+def _pause_collector() -> None:
+    """No garbage collection during a trial (a full collection stalled the
+    1 kHz loop by tens of ms); what a trial leaves is collected after it."""
+    gc.disable()
+
+
+def _resume_collector(collect: bool = True) -> None:
+    gc.enable()
+    if collect:
+        gc.collect()
 
 
 def open_lcm(url: str) -> DrakeLcm:
@@ -413,11 +445,14 @@ class RobotSim:
         self.simulator = Simulator(self.diagram)
         config = copy.copy(settings.simulator)
         config.max_step_size = min(config.max_step_size, self.tick_s)
+        # the trial's pace: real time for a process (re-applied after every
+        # integrator Reset, as the rest of the configuration)
+        config.target_realtime_rate = 0.0 if clock.lockstep else 1.0
         apply_simulator_config(config, self.simulator)
         self._config = config
-        if not clock.lockstep:
-            self.simulator.set_target_realtime_rate(1.0)
         self.start_positions = check_reachable(settings, kinematics)
+        self._idle_template = None
+        self._idle_status()
         self.channel = TrialChannel(lcm, spec.trial_channel, clock)
         self.reports: list[RobotTrialReport] = []
         self.idle_commands = 0  # commands that arrived between trials
@@ -429,18 +464,20 @@ class RobotSim:
         if not self._in_trial:
             self.idle_commands += 1
 
-    def _idle_status(self):
-        n = self.plant.num_velocities()
-        zeros = np.zeros(n)
-        self.plant.SetPositions(self.kinematics.scratch_context, self.start_positions)
-        from scilc_drake.systems.panda_lcm import status_message
-
-        gravity = self.plant.CalcGravityGeneralizedForces(
-            self.kinematics.scratch_context
-        )
-        return status_message(
-            self.clock.us(), self.start_positions, zeros, zeros, -gravity, zeros
-        )
+    def _idle_status(self) -> lcmt_panda_status:
+        """The arm at rest at A between trials (held, no external torque)."""
+        if self._idle_template is None:  # once: the thread never touches a plant
+            n = self.plant.num_velocities()
+            zeros = np.zeros(n)
+            scratch = self.plant.CreateDefaultContext()
+            self.plant.SetPositions(scratch, self.start_positions)
+            gravity = self.plant.CalcGravityGeneralizedForces(scratch)
+            self._idle_template = status_message(
+                0, self.start_positions, zeros, zeros, -gravity, zeros
+            )
+        message = copy.copy(self._idle_template)
+        message.utime = message.robot_utime = self.clock.us()
+        return message
 
     def _idle_ticks(self, wanted, seconds: float | None, what: str):
         """Idle at the start posture (status published each tick, the bus
@@ -458,33 +495,65 @@ class RobotSim:
                     f"robot-sim waited {self.settings.lcm.wait_s:g} s for {what} "
                     "(lcm.wait_s): is scilc hardware running on the same lcm.url?"
                 )
-            self.lcm.Publish(channel, self._idle_status().encode())
-            self.lcm.HandleSubscriptions(0)
+            if self.clock.lockstep:  # a process publishes from its idle thread
+                self.lcm.Publish(channel, self._idle_status().encode())
+            drain(self.lcm)
             self.clock.sleep_until(now + self.tick_s)
             yield
 
+    def _publish_idle_status(self, stop: threading.Event) -> None:
+        """A process's status between trials, every tick, from a thread: the
+        driver never stops publishing, not while robot-sim measures a trial."""
+        channel = self.settings.lcm.status_channel
+        next_s = time.monotonic()
+        while not stop.is_set():
+            if not self._in_trial:
+                self.lcm.Publish(channel, self._idle_status().encode())
+            next_s += self.tick_s
+            stop.wait(max(0.0, next_s - time.monotonic()))
+
     def steps(self):
         """The trials, one tick per yield (see the module docstring)."""
+        if self.clock.lockstep:
+            yield from self._trials()
+            return
+        stop = threading.Event()
+        publisher = threading.Thread(
+            target=self._publish_idle_status, args=(stop,), daemon=True
+        )
+        publisher.start()
+        try:
+            yield from self._trials()
+        finally:
+            stop.set()
+            publisher.join()
+
+    def _trials(self):
         context = self.simulator.get_mutable_context()
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
         settings = self.settings
-        for iteration, period_s in enumerate(self.periods, start=1):
+        done = 0
+        while done < len(self.periods):
             ready: list[TrialEvent] = []
 
-            def ready_or_done(iteration=iteration, ready=ready):
+            def ready_or_done(ready=ready, done=done):
+                # the trial the controller is ready for (a resumed run's next);
+                # never one this robot has run or has no period for
                 event = self.channel.take(("ready", "done"))
                 if event is not None and (
-                    event.event == "done" or event.iteration == iteration
+                    event.event == "done" or done < event.iteration <= len(self.periods)
                 ):
                     ready.append(event)
                 return bool(ready)
 
             yield from self._idle_ticks(
-                ready_or_done, None, f"the controller's 'ready' {iteration}"
+                ready_or_done, None, f"the controller's 'ready' (trial > {done})"
             )
             if ready[0].event == "done":
                 self.done_by_controller = True
                 return
+            iteration = done = ready[0].iteration
+            period_s = float(self.periods[iteration - 1])
             yield from self._idle_ticks(lambda: False, settings.lcm.rest_s, "")
             # the trial: the arm at A (the human brought it back), time 0
             context.SetTime(0.0)
@@ -516,14 +585,17 @@ class RobotSim:
             apply_simulator_config(self._config, self.simulator)  # Reset clears it
             self._in_trial = True
             self.channel.publish("start", iteration, period_s)
+            _pause_collector()
             self.simulator.Initialize()
             ticks = round(period_s / self.tick_s)
             for k in range(1, ticks + 1):
+                drain(self.lcm)  # the commands: one per tick, and the trial channel
                 self.simulator.AdvanceTo(min(k * self.tick_s, period_s))
                 yield
             if context.get_time() < period_s:
                 self.simulator.AdvanceTo(period_s)
             self.diagram.ForcedPublish(context)
+            _resume_collector(collect=False)  # its idle thread publishes
             self._in_trial = False
             self.channel.publish("end", iteration, period_s)
             self.reports.append(self._measure(iteration, period_s, context, ticks))
@@ -771,8 +843,6 @@ class HardwareController:
         self.force_estimate = force
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
-        if not clock.lockstep:
-            self.simulator.set_target_realtime_rate(1.0)
         self.start_positions = check_reachable(settings, kinematics)
         self.controller.set_nominal_posture(
             self.controller.GetMyMutableContextFromRoot(
@@ -782,6 +852,7 @@ class HardwareController:
         )
         self.channel = TrialChannel(lcm, spec.trial_channel, clock)
         self.status_count = 0
+        self.status_stamps: list[int] = []
         self.last_status_s: float | None = None
         lcm.Subscribe(spec.status_channel, self._on_status)
         header = {
@@ -812,9 +883,22 @@ class HardwareController:
         )
         self.interrupted_trial: int | None = None
 
+    def _pace(self, until_s: float) -> None:
+        """Wait for the wall clock's tick, handling every status as it comes
+        (a Drake subscription keeps only the latest message: waiting asleep,
+        as the Simulator's own pacing does, drops all but the last to arrive
+        in the wait). A tick already late is not waited for."""
+        if self.clock.lockstep:
+            return
+        while time.monotonic() < until_s:
+            if not drain(self.lcm):
+                time.sleep(PACING_POLL_S)
+
     def _on_status(self, data: bytes) -> None:
         self.status_count += 1
         self.last_status_s = self.clock.monotonic()
+        # utime, big-endian after the type's 8-byte fingerprint (no decode)
+        self.status_stamps.append(int.from_bytes(data[8:16], "big", signed=True))
 
     def _watchdog(self, what: str) -> None:
         limit = self.settings.lcm.watchdog_s
@@ -882,7 +966,7 @@ class HardwareController:
             self.channel.publish("ready", iteration)
             start = None
             while start is None:
-                self.lcm.HandleSubscriptions(0)
+                drain(self.lcm)
                 event = self.channel.take(("start",))
                 if event is not None and event.iteration == iteration:
                     start = event
@@ -924,11 +1008,12 @@ class HardwareController:
         timing = HardwareTiming()
         status_before = self.status_count
         wall_start = time.monotonic()
+        _pause_collector()
         self.simulator.Initialize()
         longest = TRIAL_LENGTH_FACTOR * announced_s
         k = 0
         while True:
-            self.lcm.HandleSubscriptions(0)
+            drain(self.lcm)
             if self.channel.take(("end",)) is not None:
                 break
             self._watchdog(f"in trial {iteration} at t = {context.get_time():.3f} s")
@@ -939,7 +1024,9 @@ class HardwareController:
                 )
             k += 1
             self.simulator.AdvanceTo(k * self.tick_s)
+            self._pace(wall_start + k * self.tick_s)
             yield
+        _resume_collector()
         length_s = context.get_time()
         timing.wall_s = time.monotonic() - wall_start
         if self.clock.lockstep:
@@ -998,11 +1085,14 @@ def run_lockstep(
     force: bool = False,
     resume: Checkpoint | None = None,
     url: str = "memq://",
+    progress=None,
 ) -> tuple[HardwareController, RobotSim]:
     """scilc hardware against scilc robot-sim in one process over ``memq://``,
-    one driver tick of each per round (see the module docstring)."""
+    one driver tick of each per round (see the module docstring);
+    ``progress``: called with each iteration's record."""
     settings = copy.deepcopy(settings)
     settings.lcm.url = url
+    settings.iterations = iterations or settings.iterations
     lcm = open_lcm(url)
     clock = LockstepClock(1.0 / settings.lcm.rate_hz)
     robot = RobotSim(settings, lcm, clock, iterations)
@@ -1010,20 +1100,19 @@ def run_lockstep(
     try:
         robot_steps, hardware_steps = robot.steps(), hardware.steps()
         robot_running = hardware_running = True
+        shown = len(hardware.checkpoint.summary["iterations"])
         while hardware_running:
             if robot_running:
                 robot_running = next(robot_steps, StopIteration) is not StopIteration
             hardware_running = next(hardware_steps, StopIteration) is not StopIteration
             clock.advance()
+            records = hardware.checkpoint.summary["iterations"]
+            if progress is not None and len(records) > shown:
+                progress(records[shown])
+                shown += 1
     finally:
         hardware.finish()
     return hardware, robot
-
-
-def run_process(steps) -> None:
-    """Run one side's generator to its end (its own pacing)."""
-    for _ in steps:
-        pass
 
 
 def write_report(path: Path, report: dict) -> None:

@@ -543,7 +543,7 @@ class LcmSpec:
     # the driver's fallback joint damping after an expired command (N m s / rad)
     fallback_damping: float = 5.0
     # no status for this long: scilc hardware stops commanding and exits
-    watchdog_s: float = 0.05
+    watchdog_s: float = 0.1
     # the human's force from tau_ext: the low-pass cutoff (Hz)
     force_filter_cutoff_hz: float = 30.0
     # robot-sim: the noise of its external-torque estimate (N m per joint)

@@ -1,0 +1,175 @@
+"""``scilc robot-sim`` and ``scilc hardware``: the two processes of the robot
+over LCM (scilc_drake.experiments.lcm_robot), or both in one with
+``hardware --with-robot-sim``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError
+from scilc_drake.core.results import check_output_file
+
+
+def _scenario(args):
+    from scilc_drake.experiments.experiment import load_checkpoint
+    from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
+
+    checkpoint = None
+    if getattr(args, "resume", None) is not None:
+        if args.force:
+            raise UsageError("--resume continues the run in DIR; drop --force")
+        scenario_yaml, checkpoint = load_checkpoint(args.resume)
+        if checkpoint.summary.get("simulation") != "hardware":
+            raise UsageError(
+                f"{args.resume} holds a {checkpoint.summary.get('simulation')} run, "
+                "not a scilc hardware run"
+            )
+        scenario = parse_scenario("sim2", scenario_yaml, str(args.resume))
+        done = len(checkpoint.summary["iterations"])
+        if args.iterations is not None and args.iterations < done:
+            raise UsageError(
+                f"{args.resume} has run {done} iterations already; "
+                f"--iterations {args.iterations} would drop some"
+            )
+    else:
+        scenario = load_scenario("sim2", args.scenario)
+    if args.iterations is not None:
+        scenario.iterations = args.iterations
+    if args.lcm_url is not None:
+        if checkpoint is not None:
+            raise UsageError("--resume continues the run as it was; drop --lcm-url")
+        scenario.lcm.url = args.lcm_url
+    scenario.validate()
+    return scenario, checkpoint
+
+
+def _say(args, text: str) -> None:
+    if not args.quiet:
+        print(text, file=sys.stderr, flush=True)
+
+
+def _robot_line(trial: dict) -> str:
+    commands = trial["commands"]
+    return (
+        f"robot-sim: trial {trial['iteration']} ({trial['period']:.4g} s): max_error "
+        f"{trial['max_error']:.4g} m, max_force {trial['max_force']:.4g} N; commands "
+        f"ok {commands['ok']}, expired {commands['expired']}, none {commands['none']}, "
+        f"refused {commands['mode'] + commands['size']}"
+    )
+
+
+def _hardware_line(record: dict) -> str:
+    return (
+        f"hardware: trial {record['iteration']} ({record['period']:.4g} s): max_force "
+        f"{record['max_force']:.4g} N (from tau_ext); status "
+        f"{record['status_rate_hz']:.0f}/s, command period "
+        f"{record['command_period_ms_mean']:.3f} +- "
+        f"{record['command_period_ms_std']:.3f} ms, real-time rate "
+        f"{record['realtime_rate']:.3f}"
+    )
+
+
+def _run_robot_sim(args, scenario) -> int:
+    from scilc_drake.experiments.lcm_robot import (
+        RobotSim,
+        WallClock,
+        check_bus,
+        open_lcm,
+        write_report,
+    )
+
+    report = (
+        None
+        if args.report is None
+        else check_output_file(args.report, "--report", args.force, suffix=".json")
+    )
+    lcm = open_lcm(scenario.lcm.url)
+    robot = RobotSim(scenario, lcm, WallClock(), args.iterations)
+    check_bus(lcm, robot.channel, scenario.lcm.url)
+    _say(args, f"robot-sim: on {scenario.lcm.url}, waiting for scilc hardware")
+    shown = 0
+    try:
+        for _ in robot.steps():
+            if len(robot.reports) > shown:
+                _say(args, _robot_line(robot.reports[shown].as_dict()))
+                shown += 1
+                if report is not None:
+                    write_report(report, robot.report())
+    finally:
+        if report is not None:
+            write_report(report, robot.report())
+    totals = robot.report()
+    _say(
+        args,
+        f"robot-sim: {len(robot.reports)} trials; expired commands "
+        f"{100 * totals['expired_share']:.3g} %",
+    )
+    return 0
+
+
+def _run_hardware(args, scenario, checkpoint) -> int:
+    from scilc_drake.app.cli import _draw_run, _writable_folder
+    from scilc_drake.experiments.lcm_robot import (
+        HardwareController,
+        WallClock,
+        check_bus,
+        open_lcm,
+        run_lockstep,
+    )
+
+    out = _writable_folder(args.out or args.resume or Path("results/hardware"))
+    iterations = args.iterations or scenario.iterations
+    if args.with_robot_sim:
+        if args.lcm_url is not None and not args.lcm_url.startswith("memq://"):
+            raise UsageError("--with-robot-sim runs over memq://; drop --lcm-url")
+        hardware, _ = run_lockstep(
+            scenario,
+            iterations,
+            out=out,
+            force=args.force,
+            resume=checkpoint,
+            progress=lambda record: _say(args, _hardware_line(record)),
+        )
+    else:
+        lcm = open_lcm(scenario.lcm.url)
+        hardware = HardwareController(
+            scenario, lcm, WallClock(), iterations, out, checkpoint, args.force
+        )
+        try:
+            check_bus(lcm, hardware.channel, scenario.lcm.url)
+            _say(args, f"hardware: on {scenario.lcm.url}, waiting for the robot")
+            shown = len(hardware.checkpoint.summary["iterations"])
+            for _ in hardware.steps():
+                records = hardware.checkpoint.summary["iterations"]
+                if len(records) > shown:
+                    _say(args, _hardware_line(records[shown]))
+                    shown += 1
+        finally:
+            hardware.finish()
+    _draw_run(out)
+    records = hardware.checkpoint.summary["iterations"]
+    if not args.quiet and records:
+        print(
+            f"hardware: {len(records)} iterations -> {out}; last max_force "
+            f"{records[-1]['max_force']:.4g} N"
+        )
+    return 0
+
+
+def run_robot_process(args) -> int:
+    from scilc_drake.experiments.lcm_robot import LcmRobotError
+
+    scenario, checkpoint = _scenario(args)
+    try:
+        if args.command == "robot-sim":
+            return _run_robot_sim(args, scenario)
+        return _run_hardware(args, scenario, checkpoint)
+    except LcmRobotError as error:
+        saved = (
+            "; the iterations before it are saved (resume with --resume DIR)"
+            if args.command == "hardware"
+            else ""
+        )
+        print(f"scilc: stopped: {error}{saved}", file=sys.stderr)
+        return EXIT_DIVERGED
