@@ -84,9 +84,9 @@ def _run_robot_sim(args, scenario) -> int:
         if args.report is None
         else check_output_file(args.report, "--report", args.force, suffix=".json")
     )
+    check_bus(scenario.lcm.url)
     lcm = open_lcm(scenario.lcm.url)
     robot = RobotSim(scenario, lcm, WallClock(), args.iterations)
-    check_bus(lcm, robot.channel, scenario.lcm.url)
     _say(args, f"robot-sim: on {scenario.lcm.url}, waiting for scilc hardware")
     shown = 0
     try:
@@ -132,12 +132,12 @@ def _run_hardware(args, scenario, checkpoint) -> int:
             progress=lambda record: _say(args, _hardware_line(record)),
         )
     else:
+        check_bus(scenario.lcm.url)
         lcm = open_lcm(scenario.lcm.url)
         hardware = HardwareController(
             scenario, lcm, WallClock(), iterations, out, checkpoint, args.force
         )
         try:
-            check_bus(lcm, hardware.channel, scenario.lcm.url)
             _say(args, f"hardware: on {scenario.lcm.url}, waiting for the robot")
             shown = len(hardware.checkpoint.summary["iterations"])
             for _ in hardware.steps():

@@ -25,8 +25,9 @@ learning update between trials; the run folder, checkpoints and resume as
 done, the reference checked), the robot ``start`` i (with T_i, what a lab's
 protocol announces; the controller plays it only when the scenario's period
 knowledge says T_i is known) and ``end`` i; the controller ``done`` when it
-has run its iterations. ``ping`` checks that the bus delivers at all (UDP
-multicast without a route drops every message silently).
+has run its iterations. A ``udpm://`` URL without a multicast route is
+refused before anything runs (:func:`check_bus`: LCM would lose every
+message between the processes silently).
 
 Both sides are generators (:meth:`RobotSim.steps`, :meth:`HardwareController.steps`)
 that yield after every driver tick: a process runs one to its end in real time
@@ -46,6 +47,7 @@ from __future__ import annotations
 import copy
 import gc
 import math
+import socket
 import threading
 import time
 from collections import deque
@@ -103,7 +105,7 @@ from scilc_drake.systems.panda_lcm import (
 )
 from scilc_drake.systems.robot import add_robot
 
-TRIAL_EVENTS = ("ready", "start", "end", "done", "ping")
+TRIAL_EVENTS = ("ready", "start", "end", "done")
 # the learned reference is checked at this many points before it is played
 REFERENCE_CHECK_POINTS = 41
 # the controller's poll of the bus while it waits for its next tick (s)
@@ -258,25 +260,24 @@ def open_lcm(url: str) -> DrakeLcm:
         raise InputError(f"lcm.url {url!r}: {' '.join(str(error).split())}") from None
 
 
-def check_bus(lcm: DrakeLcm, channel: TrialChannel, url: str, timeout_s=2.0) -> None:
-    """Publish a ping and hear it back: UDP multicast without a route loses
-    every message without an error (LCM only prints a warning)."""
-    if url.startswith("memq://"):
-        return  # in-process: delivered by HandleSubscriptions
-    channel.publish("ping", 0)
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        lcm.HandleSubscriptions(10)
-        if any(event.event == "ping" for event in channel.received):
-            channel.received = deque(
-                (e for e in channel.received if e.event != "ping"), maxlen=1000
-            )
-            return
-    raise LcmRobotError(
-        f"LCM at {url} delivered none of its own messages in {timeout_s:g} s (a "
-        "multicast route is needed: ip route add 224.0.0.0/4 dev lo, or the "
-        "interface the robot's network is on)"
-    )
+def check_bus(url: str) -> None:
+    """Refuse a ``udpm://`` URL whose multicast group has no route: LCM then
+    still delivers a process's messages to itself, but no other process
+    receives any, and Publish raises nothing (it prints a warning). A UDP
+    socket's connect() is the kernel's route lookup, and it fails at once."""
+    if not url.startswith("udpm://"):
+        return  # memq:// is in-process
+    address = url.removeprefix("udpm://").split("?")[0]
+    group, _, port = address.partition(":")
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.connect((group, int(port or 7667)))
+    except (OSError, ValueError) as error:
+        raise InputError(
+            f"LCM at {url}: no route to the multicast group {group} ({error}); "
+            "the other process would receive nothing. Add one: ip route add "
+            "224.0.0.0/4 dev lo (one machine) or dev <the robot's interface>"
+        ) from None
 
 
 def _arm(settings: Sim2Settings, plant: MultibodyPlant):

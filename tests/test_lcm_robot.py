@@ -1,0 +1,437 @@
+"""scilc hardware against scilc robot-sim (issue 23): one process over
+memq:// (tick by tick, deterministic) and two processes over UDP multicast in
+a private network namespace; the driver's rules, the timestamp trap, the
+watchdog and resume, the systems of either side.
+
+The short scenario is panda_circle at Td = 2 s (its paths' rates with it),
+trials of 2.0, 1.9 and 2.1 s: the arm, gains and learning of the Panda
+scenario in a few seconds of real time.
+"""
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from drake import lcmt_drake_signal, lcmt_panda_command
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import PandaCommandSender, PandaControlMode
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmPublisherSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from scilc_drake.app.cli import main
+from scilc_drake.experiments.experiment import load_checkpoint
+from scilc_drake.experiments.lcm_robot import (
+    HardwareController,
+    LcmRobotError,
+    LockstepClock,
+    RobotSim,
+    TrialChannel,
+    parse_trial_message,
+    run_lockstep,
+    trial_message,
+)
+from scilc_drake.experiments.scenarios import (
+    ScenarioError,
+    dump_scenario,
+    load_scenario,
+)
+from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.systems.arm import ArmKinematics
+from scilc_drake.systems.panda_lcm import (
+    ExternalForceEstimate,
+    TorqueCommand,
+    WallClockPandaCommandSender,
+)
+
+TD = 2.0
+PERIODS = [2.0, 1.9, 2.1]
+
+
+def short_scenario(iterations: int = 3):
+    scenario = load_scenario("sim2", "panda_circle")
+    scenario.periods.desired_period_s = TD
+    scenario.periods.listed_s = list(PERIODS)
+    scenario.iterations = iterations
+    scenario.human.path.angular_rate = 2 * math.pi / TD
+    scenario.task.first_reference.angular_rate = 2 * math.pi / TD
+    scenario.validate()
+    return scenario
+
+
+@pytest.fixture(scope="module")
+def sim2_records():
+    summary, _ = run_sim2(short_scenario())
+    return summary["iterations"]
+
+
+@pytest.fixture(scope="module")
+def lockstep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lockstep") / "run"
+    hardware, robot = run_lockstep(short_scenario(), out=out)
+    return out, hardware.checkpoint.summary["iterations"], robot.report()
+
+
+def test_one_process_agrees_with_sim2_and_learns(lockstep, sim2_records):
+    """The 1 kHz sampled loop over LCM (ZOH torques, one tick of latency each
+    way, the force from tau_ext through a 30 Hz low-pass) against the
+    continuous diagram of scilc sim2: within 3 % per trial here (measured
+    1.6 % at this Td of 2 s, 0.2 % at 4 s and at the paper's 10 s)."""
+    out, records, report = lockstep
+    assert [r["iteration"] for r in records] == [1, 2, 3]
+    for record, robot_trial, truth in zip(
+        records, report["trials"], sim2_records, strict=True
+    ):
+        assert record["period"] == pytest.approx(truth["period"], abs=1e-9)
+        # what the robot's human felt, and what the controller estimated
+        assert robot_trial["max_force"] == pytest.approx(truth["max_force"], rel=0.03)
+        assert robot_trial["max_error"] == pytest.approx(truth["max_error"], rel=0.03)
+        assert record["max_force"] == pytest.approx(robot_trial["max_force"], rel=0.03)
+    forces = [r["max_force"] for r in records]
+    assert forces[2] < forces[1] < forces[0]  # the learning converges
+    assert forces[2] < 0.7 * forces[0]
+    # the controller's commands pass the driver's rules: only a trial's first
+    # ticks see a command from before it (the rest between trials), expired
+    for trial in report["trials"]:
+        commands = trial["commands"]
+        assert commands["ok"] >= trial["status_published"] - 3
+        assert commands["mode"] == commands["size"] == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["simulation"] == "hardware"
+    assert load_checkpoint(out)[1].learning_state.iteration == 3
+
+
+def _tick_all(systems_steps, rounds, clock):
+    for _ in range(rounds):
+        for steps in systems_steps:
+            next(steps, None)
+        clock.advance()
+
+
+def test_the_timestamp_trap_commands_stamped_with_simulation_time_expire():
+    """pydrake's PandaCommandSender stamps utime with the simulation time: the
+    simulated driver (on the wall clock's epoch) expires every command and
+    holds the damping fallback; the wall-clock sender's commands pass."""
+    scenario = short_scenario(1)
+    scenario.periods.listed_s = [1.0]
+    counts = {}
+    for name in ("pydrake", "wall-clock"):
+        lcm = DrakeLcm("memq://")
+        clock = LockstepClock(1e-3)
+        robot = RobotSim(scenario, lcm, clock)
+        builder = DiagramBuilder()
+        source = builder.AddSystem(ConstantVectorSource(np.zeros(7)))
+        if name == "pydrake":
+            sender = builder.AddSystem(PandaCommandSender(7, PandaControlMode.kTorque))
+            cpp = True
+        else:
+            sender = builder.AddSystem(WallClockPandaCommandSender(clock=clock.us))
+            cpp = False
+        publisher = builder.AddSystem(
+            LcmPublisherSystem.Make(
+                scenario.lcm.command_channel, lcmt_panda_command, lcm, 1e-3,
+                use_cpp_serializer=cpp,
+            )
+        )  # fmt: skip
+        builder.Connect(source.get_output_port(), sender.get_input_port(0))
+        builder.Connect(sender.get_output_port(), publisher.get_input_port())
+        controller = Simulator(builder.Build())
+        TrialChannel(lcm, scenario.lcm.trial_channel, clock).publish("ready", 1)
+        steps = robot.steps()
+        for k in range(1, 3000):
+            next(steps)
+            controller.AdvanceTo(k * 1e-3)
+            clock.advance()
+            if robot.reports:
+                break
+        assert len(robot.reports) == 1
+        counts[name] = robot.reports[0].commands
+    ticks = 1000
+    assert counts["pydrake"]["ok"] == 0
+    assert counts["pydrake"]["expired"] >= ticks - 2  # all but the first ticks'
+    assert counts["wall-clock"]["expired"] == 0
+    assert counts["wall-clock"]["ok"] >= ticks - 2
+
+
+def test_watchdog_stops_commanding_and_the_run_resumes(tmp_path, lockstep):
+    """robot-sim dies in trial 2: the controller stops within lcm.watchdog_s
+    (plus a tick) with one line, the folder holds trial 1, and a resumed run
+    gives trial 2 as the unbroken run did."""
+    scenario = short_scenario(2)
+    out = tmp_path / "run"
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(1e-3)
+    robot = RobotSim(scenario, lcm, clock)
+    hardware = HardwareController(scenario, lcm, clock, out=out)
+    robot_steps, hardware_steps = robot.steps(), hardware.steps()
+    try:
+        while len(robot.reports) < 1 or robot._in_trial is False:
+            next(robot_steps)
+            next(hardware_steps)
+            clock.advance()
+        _tick_all([robot_steps, hardware_steps], 500, clock)  # 0.5 s into trial 2
+        died = clock.monotonic()
+        with pytest.raises(LcmRobotError, match="watchdog: no PANDA_STATUS") as error:
+            for _ in range(10_000):
+                next(hardware_steps)
+                clock.advance()
+        stopped_after_s = clock.monotonic() - died
+        assert stopped_after_s <= scenario.lcm.watchdog_s + 2e-3
+        assert "in trial 2" in str(error.value)
+    finally:
+        hardware.finish()
+    _, checkpoint = load_checkpoint(out)
+    assert len(checkpoint.summary["iterations"]) == 1
+    resumed, _ = run_lockstep(scenario, 2, out=out, resume=checkpoint)
+    records = resumed.checkpoint.summary["iterations"]
+    unbroken = lockstep[1]
+    assert [r["iteration"] for r in records] == [1, 2]
+    for key in ("max_force", "max_error", "period"):
+        assert records[1][key] == pytest.approx(unbroken[1][key], rel=1e-9)
+
+
+def test_a_learned_reference_out_of_reach_is_not_played():
+    scenario = short_scenario(1)
+    lcm = DrakeLcm("memq://")
+    hardware = HardwareController(scenario, lcm, LockstepClock(1e-3))
+    context = hardware.simulator.get_mutable_context()
+    learner_context = hardware.learner.GetMyMutableContextFromRoot(context)
+    state = hardware.learner.learning_state(learner_context)
+    far = state.signal_history.copy()
+    far[:] = [2.0, 0.0, 0.45]  # 2 m from the base: beyond the Panda's reach
+    hardware.learner.set_learning_state(
+        learner_context, dataclasses.replace(state, signal_history=far)
+    )
+    with pytest.raises(LcmRobotError, match="leaves the workspace .* not played"):
+        hardware.check_reference(context)
+    # nothing was said on the bus: no 'ready' for a reference not checked
+    heard = TrialChannel(lcm, scenario.lcm.trial_channel, LockstepClock(1e-3))
+    steps = hardware.steps()
+    with pytest.raises(LcmRobotError):
+        next(steps)
+    lcm.HandleSubscriptions(0)
+    assert not heard.received
+
+
+# ---- the systems of either side --------------------------------------------------
+def test_force_estimate_inverts_the_drivers_external_torque():
+    scenario = short_scenario(1)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+    kinematics = ArmKinematics(
+        hardware.plant, hardware.robot.end_effector, scenario.task_space,
+        hardware.robot.end_effector_offset_m,
+    )  # fmt: skip
+    estimate = ExternalForceEstimate(kinematics, cutoff_hz=30.0, period_s=1e-3)
+    context = estimate.CreateDefaultContext()
+    q = hardware.start_positions
+    force = np.array([3.0, -4.0, 12.0])
+    jacobian = kinematics.jacobian(kinematics.set_positions(q))
+    estimate.GetInputPort("position_measured").FixValue(context, q)
+    estimate.GetInputPort("torque_external").FixValue(context, -jacobian.T @ force)
+    simulator = Simulator(estimate, context)
+    simulator.AdvanceTo(1.5e-3)  # two updates (t = 0, 1 ms): 1 - (1 - a)^2 of it
+    alpha = 1 - math.exp(-2 * math.pi * 30.0 * 1e-3)
+    filtered = estimate.GetOutputPort("force").Eval(context)
+    np.testing.assert_allclose(filtered, (1 - (1 - alpha) ** 2) * force, rtol=1e-9)
+    rate = estimate.GetOutputPort("force_rate").Eval(context)
+    np.testing.assert_allclose(rate, 2 * math.pi * 30.0 * (force - filtered), rtol=1e-9)
+    simulator.AdvanceTo(0.5)  # 15 time constants: the force itself
+    np.testing.assert_allclose(
+        estimate.GetOutputPort("force").Eval(context), force, rtol=1e-6
+    )
+
+
+def test_torque_command_removes_gravity_and_limits_rate_and_size():
+    scenario = short_scenario(1)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+    plant = hardware.plant
+    limits = np.array(scenario.lcm.torque_limits_nm)
+    command = TorqueCommand(plant, limits, 1000.0, 1e-3)
+    context = command.CreateDefaultContext()
+    q = hardware.start_positions
+    scratch = plant.CreateDefaultContext()
+    plant.SetPositions(scratch, q)
+    gravity = plant.CalcGravityGeneralizedForces(scratch)  # tau_g
+    u = -gravity + 0.5  # compensation plus 0.5 N m on each joint
+    command.GetInputPort("generalized_force").FixValue(context, u)
+    command.GetInputPort("position_measured").FixValue(context, q)
+    simulator = Simulator(command, context)
+    simulator.AdvanceTo(0.0)  # one update at t = 0: at most 1 N m moved
+    np.testing.assert_allclose(command.get_output_port().Eval(context), 0.5)
+    assert command.saturations == 0
+    command.GetInputPort("generalized_force").FixValue(context, u + 100.0)
+    # the updates at 1 and 2 ms (one at 3 ms waits for the next AdvanceTo):
+    # 1 N m per tick towards 100.5, then the limits
+    simulator.AdvanceTo(3e-3)
+    torque = command.get_output_port().Eval(context)
+    np.testing.assert_allclose(torque, 2.5)
+    assert command.saturations == 2
+    simulator.AdvanceTo(0.2)
+    np.testing.assert_allclose(command.get_output_port().Eval(context), limits)
+
+
+def test_trial_messages_round_trip_and_junk_is_ignored():
+    event = parse_trial_message(trial_message("start", 7, 9.5, 123))
+    assert (event.event, event.iteration, event.period_s) == ("start", 7, 9.5)
+    assert parse_trial_message(b"\x00" * 5) is None
+    junk = lcmt_drake_signal()
+    junk.dim = 3
+    junk.val = [42.0, 1.0, 1.0]  # no such event
+    junk.coord = ["a", "b", "c"]
+    assert parse_trial_message(junk.encode()) is None
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("url", "tcp://x", "lcm.url must start with"),
+        ("status_channel", "PANDA_COMMAND", "three channels must differ"),
+        ("rate_hz", 0.0, "lcm.rate_hz must be in"),
+        ("watchdog_s", float("nan"), "lcm.watchdog_s must be in"),
+        ("torque_limits_nm", [-1.0], "lcm.torque_limits_nm must be positive"),
+        ("force_filter_cutoff_hz", 600.0, "must be in|below half"),
+    ],
+)
+def test_bad_lcm_fields_are_refused_in_one_line(field, value, message):
+    scenario = short_scenario(1)
+    setattr(scenario.lcm, field, value)
+    with pytest.raises(ScenarioError, match=message):
+        scenario.validate()
+
+
+def test_cli_bad_input_is_one_line_and_status_2(tmp_path, capsys):
+    scenario = short_scenario(1)
+    scenario.lcm.torque_limits_nm = [10.0, 10.0]
+    path = tmp_path / "two_limits.yaml"
+    path.write_text(dump_scenario(scenario))
+    arguments = ["--scenario", str(path), "--lcm-url", "memq://"]
+    assert main(["hardware", *arguments, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lcm.torque_limits_nm lists 2 limits" in err[0]
+    assert main(["robot-sim", "--lcm-url", "carrier-pigeon://"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "lcm.url must start with" in err[0]
+    sim2_run = tmp_path / "sim2_run"
+    assert main(["sim2", "--iterations", "1", "--out", str(sim2_run), "--quiet"]) == 0
+    assert main(["hardware", "--resume", str(sim2_run)]) == 2
+    assert "not a scilc hardware run" in capsys.readouterr().err
+
+
+# ---- two processes over UDP multicast --------------------------------------------
+def _namespace_works() -> bool:
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        return False
+    probe = subprocess.run(
+        ["unshare", "-n", "sh", "-c", "ip link set lo up && ip route add 224.0.0.0/4 dev lo"],
+        capture_output=True,
+    )  # fmt: skip
+    return probe.returncode == 0
+
+
+needs_namespace = pytest.mark.skipif(
+    not _namespace_works(), reason="needs root and unshare -n (a private network)"
+)
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
+URL = "udpm://239.255.76.121:7733?ttl=0"  # the tests' own group, in their namespace
+
+
+def _in_namespace(script: str, tmp_path: Path, timeout_s: float, route=True):
+    """Run ``script`` (bash; $SCILC, $URL, $SCENARIO set) in a private network
+    namespace: lo up and, with ``route``, a multicast route on it."""
+    setup = "ip link set lo up\n" + (
+        "ip route add 224.0.0.0/4 dev lo\n" if route else ""
+    )
+    env = dict(os.environ, DRAKE_ALLOW_NETWORK="package_map:lcm", MPLBACKEND="Agg")
+    env["SCILC"] = " ".join(SCILC)
+    env["URL"] = URL
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(dump_scenario(short_scenario(2)))
+    env["SCENARIO"] = str(scenario)
+    return subprocess.run(
+        ["unshare", "-n", "bash", "-c", setup + script],
+        capture_output=True, text=True, timeout=timeout_s, env=env, cwd=tmp_path,
+    )  # fmt: skip
+
+
+@needs_namespace
+def test_two_processes_over_udp_multicast(tmp_path, lockstep):
+    """Rates, real time and agreement with the memq run; a status stream that
+    does not arrive fails the test (UDP losses are silent)."""
+    script = """
+$SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --report robot.json --quiet &
+ROBOT=$!
+$SCILC hardware --scenario $SCENARIO --lcm-url $URL --out run --quiet
+echo "hardware $?"
+wait $ROBOT
+echo "robot $?"
+"""
+    result = _in_namespace(script, tmp_path, 240)
+    assert "hardware 0" in result.stdout and "robot 0" in result.stdout, result.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    report = json.loads((tmp_path / "robot.json").read_text())
+    memq = lockstep[1]
+    for record, robot_trial, together in zip(
+        summary["iterations"], report["trials"], memq, strict=False
+    ):
+        assert record["status_rate_hz"] >= 900, record
+        assert record["realtime_rate"] == pytest.approx(1.0, abs=0.03)
+        assert record["command_period_ms_mean"] == pytest.approx(1.0, abs=0.05)
+        assert record["period"] == pytest.approx(together["period"], abs=0.05)
+        assert robot_trial["max_force"] == pytest.approx(
+            together["max_force"], rel=0.03
+        )
+        assert record["max_force"] == pytest.approx(together["max_force"], rel=0.03)
+    assert len(summary["iterations"]) == 2
+    assert report["expired_share"] < 0.01
+
+
+@needs_namespace
+def test_no_multicast_route_is_one_line_not_silence(tmp_path):
+    result = _in_namespace(
+        "$SCILC robot-sim --scenario $SCENARIO --lcm-url $URL; echo \"rc $?\"",
+        tmp_path, 120, route=False,
+    )  # fmt: skip
+    assert "rc 2" in result.stdout
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines  # before LCM's own warning, no traceback
+    assert "no route to the multicast group 239.255.76.121" in lines[0]
+    assert "ip route add 224.0.0.0/4" in lines[0]
+
+
+@needs_namespace
+def test_killed_robot_stops_the_controller_which_resumes(tmp_path):
+    """kill -9 of robot-sim in trial 2: scilc hardware exits 1 with the
+    watchdog's line within a second, the folder resumes against a new robot."""
+    script = """
+$SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet &
+ROBOT=$!
+$SCILC hardware --scenario $SCENARIO --lcm-url $URL --out run --quiet 2> hardware.err &
+HARDWARE=$!
+until [ -f run/iterations/001.npz ]; do sleep 0.05; done
+sleep 0.8
+kill -9 $ROBOT
+KILLED=$(date +%s%N)
+wait $HARDWARE
+echo "hardware $?"
+echo "stopped_after_ms $(( ($(date +%s%N) - KILLED) / 1000000 ))"
+$SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet &
+$SCILC hardware --resume run --quiet; echo "resumed $?"
+"""
+    result = _in_namespace(script, tmp_path, 240)
+    assert "hardware 1" in result.stdout, result.stdout + result.stderr
+    err = (tmp_path / "hardware.err").read_text().strip().splitlines()
+    assert "watchdog: no PANDA_STATUS" in err[-1] and "in trial 2" in err[-1]
+    assert "resume with --resume DIR" in err[-1]
+    stopped_after_ms = int(result.stdout.split("stopped_after_ms")[1].split()[0])
+    assert stopped_after_ms < 1000  # the watchdog (0.1 s) and the process's exit
+    assert "resumed 0" in result.stdout, result.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert [r["iteration"] for r in summary["iterations"]] == [1, 2]
