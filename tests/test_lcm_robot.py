@@ -435,3 +435,39 @@ $SCILC hardware --resume run --quiet; echo "resumed $?"
     assert "resumed 0" in result.stdout, result.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert [r["iteration"] for r in summary["iterations"]] == [1, 2]
+
+
+def test_simulated_driver_applies_ok_commands_and_falls_back_to_damping():
+    scenario = short_scenario(1)
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(1e-3)
+    robot = RobotSim(scenario, lcm, clock)
+    plant, driver = robot.plant, robot.driver
+    q, v = robot.start_positions, np.linspace(-0.3, 0.3, 7)
+    scratch = plant.CreateDefaultContext()
+    plant.SetPositions(scratch, q)
+    gravity = plant.CalcGravityGeneralizedForces(scratch)
+    message = lcmt_panda_command()
+    message.control_mode_expected = lcmt_panda_command().control_mode_expected
+    cases = {
+        "ok": (clock.us() - 50_000, 4, np.arange(7.0)),  # 50 ms old: taken
+        "expired": (clock.us() - 100_001, 4, -5.0 * v),  # beyond 0.1 s: damping
+        "mode": (clock.us(), 1, -5.0 * v),  # position mode: refused
+    }
+    for reason, (utime, mode, held) in cases.items():
+        message.utime, message.control_mode_expected = utime, mode
+        message.num_joint_torque = 7
+        message.joint_torque = list(np.arange(7.0))
+        context = driver.CreateDefaultContext()
+        state = np.concatenate([q, v])
+        driver.GetInputPort("estimated_state").FixValue(context, state)
+        driver.GetInputPort("lcmt_panda_command").FixValue(context, message)
+        driver.reset_counts()
+        Simulator(driver, context).AdvanceTo(0.0)  # the driver's tick at t = 0
+        assert driver.counts[reason] == 1, (reason, driver.counts)
+        np.testing.assert_allclose(
+            driver.GetOutputPort("commanded_torque").Eval(context), held
+        )
+        np.testing.assert_allclose(  # gravity compensated by "the robot"
+            driver.GetOutputPort("generalized_force").Eval(context), held - gravity
+        )
