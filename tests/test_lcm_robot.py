@@ -383,6 +383,7 @@ echo "robot $?"
     ):
         assert record["status_rate_hz"] >= 900, record
         assert record["realtime_rate"] == pytest.approx(1.0, abs=0.03)
+        assert robot_trial["realtime_rate"] == pytest.approx(1.0, abs=0.03)
         assert record["command_period_ms_mean"] == pytest.approx(1.0, abs=0.05)
         assert record["period"] == pytest.approx(together["period"], abs=0.05)
         assert robot_trial["max_force"] == pytest.approx(

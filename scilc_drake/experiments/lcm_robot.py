@@ -324,6 +324,7 @@ class RobotTrialReport:
     max_force: float
     commands: dict
     status_published: int
+    realtime_rate: float | None = None  # None in lockstep (the rounds are the time)
 
     def as_dict(self) -> dict:
         ticks = sum(self.commands.values())
@@ -336,6 +337,7 @@ class RobotTrialReport:
             "commands": dict(self.commands),
             "expired_share": self.commands["expired"] / ticks if ticks else 0.0,
             "status_published": self.status_published,
+            "realtime_rate": self.realtime_rate,
         }
 
 
@@ -445,7 +447,11 @@ class RobotSim:
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         config = copy.copy(settings.simulator)
-        config.max_step_size = min(config.max_step_size, self.tick_s)
+        # one step per driver tick, of the scenario's scheme (RK3): the torque
+        # is held over the tick, and error control cut each tick into ~2.5
+        # steps (measured) where real time has room for one
+        config.max_step_size = self.tick_s
+        config.use_error_control = False
         # the trial's pace: real time for a process (re-applied after every
         # integrator Reset, as the rest of the configuration)
         config.target_realtime_rate = 0.0 if clock.lockstep else 1.0
@@ -459,6 +465,8 @@ class RobotSim:
         self.idle_commands = 0  # commands that arrived between trials
         lcm.Subscribe(spec.command_channel, self._count_idle_command)
         self._in_trial = False
+        self._idle = threading.Event()  # set: the idle thread publishes
+        self._idle.set()
         self.done_by_controller = False
 
     def _count_idle_command(self, data: bytes) -> None:
@@ -508,8 +516,10 @@ class RobotSim:
         channel = self.settings.lcm.status_channel
         next_s = time.monotonic()
         while not stop.is_set():
-            if not self._in_trial:
-                self.lcm.Publish(channel, self._idle_status().encode())
+            if not self._idle.is_set():  # a trial: wait for its end, asleep
+                self._idle.wait()  # (not polling: that takes the GIL each tick)
+                next_s = time.monotonic()
+            self.lcm.Publish(channel, self._idle_status().encode())
             next_s += self.tick_s
             stop.wait(max(0.0, next_s - time.monotonic()))
 
@@ -527,6 +537,7 @@ class RobotSim:
             yield from self._trials()
         finally:
             stop.set()
+            self._idle.set()
             publisher.join()
 
     def _trials(self):
@@ -577,7 +588,7 @@ class RobotSim:
             )
             driver_context = self.driver.GetMyMutableContextFromRoot(context)
             driver_context.get_mutable_discrete_state(0).SetFromVector(
-                np.zeros(self.plant.num_velocities())
+                np.zeros(2 * self.plant.num_velocities())
             )
             self.driver.reset_counts()
             for logger in self.loggers.values():
@@ -585,7 +596,9 @@ class RobotSim:
             self.simulator.get_mutable_integrator().Reset()
             apply_simulator_config(self._config, self.simulator)  # Reset clears it
             self._in_trial = True
+            self._idle.clear()
             self.channel.publish("start", iteration, period_s)
+            wall_start = time.monotonic()
             _pause_collector()
             self.simulator.Initialize()
             ticks = round(period_s / self.tick_s)
@@ -598,8 +611,13 @@ class RobotSim:
             self.diagram.ForcedPublish(context)
             _resume_collector(collect=False)  # its idle thread publishes
             self._in_trial = False
+            self._idle.set()
+            wall_s = time.monotonic() - wall_start
             self.channel.publish("end", iteration, period_s)
-            self.reports.append(self._measure(iteration, period_s, context, ticks))
+            report = self._measure(iteration, period_s, context, ticks)
+            if not self.clock.lockstep:
+                report.realtime_rate = period_s / wall_s
+            self.reports.append(report)
         # the controller may still say 'ready' for a trial that will not come
         yield from self._idle_ticks(lambda: False, settings.lcm.rest_s, "")
 

@@ -121,6 +121,10 @@ def check_command(
     return CommandVerdict(np.asarray(message.joint_torque, dtype=float), "ok", age_s)
 
 
+# above this condition number of J J^T, F_h comes from the SVD's pseudo-inverse
+FORCE_GRAM_MAX_CONDITION = 1e8
+
+
 def human_force_from_external_torque(
     translational_jacobian: np.ndarray, joint_torque_external: np.ndarray
 ) -> np.ndarray:
@@ -139,6 +143,11 @@ def human_force_from_external_torque(
             f"the Jacobian has {jacobian.shape[1]} joint columns, tau_ext "
             f"{torque.size} values"
         )
+    # (J^T)^+ = (J J^T)^-1 J for J of full row rank (a 3 x 3 solve: a tenth
+    # of an SVD's time at 1 kHz); the SVD's pseudo-inverse near a singularity
+    gram = jacobian @ jacobian.T
+    if np.linalg.cond(gram) < FORCE_GRAM_MAX_CONDITION:
+        return -np.linalg.solve(gram, jacobian @ torque)
     return -np.linalg.pinv(jacobian.T) @ torque
 
 
@@ -200,18 +209,26 @@ class SimulatedPandaDriver(LeafSystem):
         self._state_port = self.DeclareVectorInputPort(
             "estimated_state", 2 * self._num_joints
         )
-        self._held = self.DeclareDiscreteState(self._num_joints)
+        # [the held torque, the gravity compensation at the tick's q]: both
+        # held for a tick, as libfranka's 1 kHz cycle computes them
+        self._held = self.DeclareDiscreteState(2 * self._num_joints)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._tick)
+        n, ticket = self._num_joints, {self.discrete_state_ticket(self._held)}
         self.DeclareVectorOutputPort(
-            "generalized_force", self._num_joints, self._calc_generalized_force
+            "generalized_force",
+            n,
+            lambda context, output: output.SetFromVector(
+                np.add(*np.split(context.get_discrete_state(self._held).get_value(), 2))
+            ),
+            ticket,
         )
         self.DeclareVectorOutputPort(
             "commanded_torque",
-            self._num_joints,
+            n,
             lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._held).get_value()
+                context.get_discrete_state(self._held).get_value()[:n]
             ),
-            {self.discrete_state_ticket(self._held)},
+            ticket,
         )
 
     def reset_counts(self) -> None:
@@ -227,18 +244,15 @@ class SimulatedPandaDriver(LeafSystem):
             )
             reason, torque = verdict.reason, verdict.torque
         self.counts[reason] += 1
-        if torque is None:  # the fallback: gravity compensation with damping
-            velocity = self._state_port.Eval(context)[self._num_joints :]
-            torque = -self._damping * velocity
-        discrete_state.get_mutable_vector(self._held).SetFromVector(torque)
-
-    def _calc_generalized_force(self, context: Context, output) -> None:
         state = self._state_port.Eval(context)
+        if torque is None:  # the fallback: gravity compensation with damping
+            torque = -self._damping * state[self._num_joints :]
         self._plant.SetPositions(self._scratch, state[: self._num_joints])
         # tau_g is the generalized force gravity applies; compensation is -tau_g
         gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)
-        held = context.get_discrete_state(self._held).get_value()
-        output.SetFromVector(held - gravity)
+        discrete_state.get_mutable_vector(self._held).SetFromVector(
+            np.concatenate([torque, -gravity])
+        )
 
 
 def status_message(
@@ -492,9 +506,8 @@ class TorqueCommand(LeafSystem):
 
     def _update(self, context: Context, discrete_state) -> None:
         self._plant.SetPositions(self._scratch, self._position_port.Eval(context))
-        wanted = self._force_port.Eval(
-            context
-        ) + self._plant.CalcGravityGeneralizedForces(self._scratch)
+        gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)  # tau_g
+        wanted = self._force_port.Eval(context) + gravity
         last = context.get_discrete_state(self._torque).get_value()
         torque = np.clip(
             np.clip(wanted, last - self._step, last + self._step),
