@@ -13,8 +13,10 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -472,3 +474,50 @@ def test_simulated_driver_applies_ok_commands_and_falls_back_to_damping():
         np.testing.assert_allclose(  # gravity compensated by "the robot"
             driver.GetOutputPort("generalized_force").Eval(context), held - gravity
         )
+
+
+def test_the_phase_method_learns_over_lcm_as_in_sim2():
+    """ilc.method phase: its phase signal, X + Kh^-1 F_h, from the measured
+    motion and the force estimated from tau_ext (measured 1.5 % from sim2)."""
+    scenario = short_scenario(2)
+    scenario.ilc.method = "phase"
+    scenario.validate()
+    truth = run_sim2(scenario)[0]["iterations"]
+    hardware, _ = run_lockstep(scenario)
+    records = hardware.checkpoint.summary["iterations"]
+    for record, expected in zip(records, truth, strict=True):
+        assert record["max_force"] == pytest.approx(expected["max_force"], rel=0.03)
+    assert records[1]["max_force"] < 0.8 * records[0]["max_force"]
+
+
+def test_ctrl_c_stops_commanding_and_keeps_the_run(tmp_path):
+    """SIGINT (Ctrl-C) in trial 2: exit 130 and one line, the folder holds
+    trial 1 and resumes."""
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(dump_scenario(short_scenario(2)))
+    env = dict(os.environ, DRAKE_ALLOW_NETWORK="package_map", MPLBACKEND="Agg")
+    command = [*SCILC, "hardware", "--with-robot-sim", "--scenario", str(scenario)]
+    process = subprocess.Popen(
+        [*command, "--out", str(tmp_path / "run")],
+        stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    first = tmp_path / "run" / "iterations" / "001.npz"
+    deadline = time.monotonic() + 120
+    while not first.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("scilc: interrupted; stopped commanding")
+    assert "resume with --resume DIR" in lines[-1]
+    _, checkpoint = load_checkpoint(tmp_path / "run")
+    assert len(checkpoint.summary["iterations"]) == 1
+    resumed = subprocess.run(
+        [*SCILC, "hardware", "--with-robot-sim", "--resume", str(tmp_path / "run"),
+         "--quiet"], capture_output=True, text=True, env=env, timeout=120,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    _, checkpoint = load_checkpoint(tmp_path / "run")
+    assert len(checkpoint.summary["iterations"]) == 2

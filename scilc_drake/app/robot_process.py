@@ -60,11 +60,15 @@ def _robot_line(trial: dict) -> str:
 
 
 def _hardware_line(record: dict) -> str:
-    return (
+    line = (
         f"hardware: trial {record['iteration']} ({record['period']:.4g} s): max_force "
         f"{record['max_force']:.4g} N (from tau_ext); status "
-        f"{record['status_rate_hz']:.0f}/s, command period "
-        f"{record['command_period_ms_mean']:.3f} +- "
+        f"{record['status_rate_hz']:.0f}/s"
+    )
+    if record["realtime_rate"] is None:  # lockstep: no wall-clock figures
+        return line
+    return line + (
+        f", command period {record['command_period_ms_mean']:.3f} +- "
         f"{record['command_period_ms_std']:.3f} ms, real-time rate "
         f"{record['realtime_rate']:.3f}"
     )

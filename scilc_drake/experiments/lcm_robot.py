@@ -103,6 +103,7 @@ from scilc_drake.systems.panda_lcm import (
     status_message,
     wall_clock_us,
 )
+from scilc_drake.systems.phase_estimator import HumanTargetEstimate
 from scilc_drake.systems.robot import add_robot
 
 TRIAL_EVENTS = ("ready", "start", "end", "done")
@@ -307,10 +308,10 @@ def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
             f"'predicted', not {settings.period_knowledge.kind!r} (trial boundaries "
             "come from the trigger channel)"
         )
-    if settings.ilc.method == "phase" or settings.disturbance_blocks():
+    if settings.disturbance_blocks():
         raise InputError(
-            "scilc hardware and robot-sim do not take ilc.method 'phase' or "
-            "disturbances blocks (the force is estimated from tau_ext: see lcm.*)"
+            "scilc hardware and robot-sim take no disturbances blocks (the force "
+            "is estimated from tau_ext, with lcm.external_torque_noise_nm)"
         )
 
 
@@ -697,21 +698,22 @@ class HardwareTiming:
     wall_s: float = 0.0
     command_stamps: list = field(default_factory=list)
 
-    def record(self, period_s: float, saturations: int) -> dict:
+    def record(self, period_s: float, saturations: int, lockstep: bool) -> dict:
+        """The trial's loop figures; in lockstep the wall-clock ones are None
+        (the rounds are the time: nothing was measured)."""
         intervals = np.diff(np.asarray(self.command_stamps, dtype=float)) * 1e-3
-        return {
-            "status_rate_hz": self.status_received / self.wall_s
-            if self.wall_s
-            else 0.0,
-            "realtime_rate": period_s / self.wall_s if self.wall_s else 0.0,
+        measured = not lockstep and intervals.size > 0 and self.wall_s > 0
+        figures = {
+            "status_rate_hz": self.status_received / (self.wall_s or period_s),
+            "realtime_rate": period_s / self.wall_s if measured else None,
             "commands_sent": len(self.command_stamps),
-            "command_period_ms_mean": float(intervals.mean())
-            if intervals.size
-            else 0.0,
-            "command_period_ms_std": float(intervals.std()) if intervals.size else 0.0,
-            "command_period_ms_max": float(intervals.max()) if intervals.size else 0.0,
             "torque_limited_ticks": int(saturations),
         }
+        for name, reduce in (("mean", np.mean), ("std", np.std), ("max", np.max)):
+            figures[f"command_period_ms_{name}"] = (
+                float(reduce(intervals)) if measured else None
+            )
+        return figures
 
 
 class HardwareController:
@@ -774,7 +776,13 @@ class HardwareController:
         ilc = settings.make_ilc()
         initial_reference = settings.task.first_reference.position(ilc.grid.points)
         self.learner = builder.AddNamedSystem(
-            "learner", make_learner(settings, ilc, initial_reference)
+            "learner",
+            make_learner(
+                settings,
+                ilc,
+                initial_reference,
+                phase_signal_size=settings.task_space.dimension,
+            ),
         )
         self.controller = builder.AddNamedSystem(
             "controller",
@@ -851,6 +859,18 @@ class HardwareController:
         connect(positions, self.command.GetInputPort("position_measured"))
         connect(self.command.get_output_port(), sender.get_input_port())
         connect(sender.get_output_port(), self.command_out.get_input_port())
+        if settings.uses_phase_signal:  # method phase: the human's target
+            target = builder.AddNamedSystem(
+                "human_target_estimate", HumanTargetEstimate(kinematics, settings.Kh)
+            )
+            connect(state.get_output_port(), target.GetInputPort("estimated_state"))
+            connect(
+                force.GetOutputPort("force"), target.GetInputPort("interaction_force")
+            )
+            connect(
+                target.GetOutputPort("human_target"),
+                self.learner.GetInputPort("phase_signal"),
+            )
         self.loggers = add_loggers(
             settings,
             builder,
@@ -1061,7 +1081,9 @@ class HardwareController:
             learner_context, publish=False
         )  # eq. (23)/(27)
         record, arrays = self._measure(iteration, length_s, played_s, signals)
-        record.update(timing.record(length_s, self.command.saturations))
+        record.update(
+            timing.record(length_s, self.command.saturations, self.clock.lockstep)
+        )
         checkpoint = self.checkpoint
         checkpoint.trajectories["periods"] = np.append(self.periods, length_s)
         checkpoint.learning_state = self.learner.learning_state(learner_context)
