@@ -207,3 +207,31 @@ disturbances:
     rate_hz: 200.0
     lowpass_hz: 0.0
     derivative_hz: 20.0
+# the robot over LCM (scilc robot-sim and scilc hardware; sim2 ignores it)
+lcm:
+  # the LCM URL both processes use (udpm://GROUP:PORT?ttl=0, or memq:// in
+  # one process)
+  url: udpm://239.255.76.67:7667?ttl=0
+  # the driver's channels, and the project's own trial trigger (start, end)
+  status_channel: PANDA_STATUS
+  command_channel: PANDA_COMMAND
+  trial_channel: SCILC_TRIAL
+  # the driver's loop rate: status out, commands in (Hz)
+  rate_hz: 1000.0
+  # a command older than this is dropped by the driver (its --expire_sec)
+  expire_s: 0.1
+  # the driver's fallback joint damping after an expired command (N m s / rad)
+  fallback_damping: 5.0
+  # no status for this long: scilc hardware stops commanding and exits
+  watchdog_s: 0.1
+  # the human's force from tau_ext: the low-pass cutoff (Hz)
+  force_filter_cutoff_hz: 30.0
+  # robot-sim: the noise of its external-torque estimate (N m per joint)
+  external_torque_noise_nm: 0.0
+  # the command's limits: per joint (N m, the Panda's) and its rate (N m / s)
+  torque_limits_nm: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+  torque_rate_limit_nm_per_s: 1000.0
+  # robot-sim: the rest between the controller's 'ready' and the next start
+  rest_s: 0.2
+  # how long either process waits for the other (s)
+  wait_s: 60.0
