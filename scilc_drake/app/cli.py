@@ -24,6 +24,7 @@ from scilc_drake.app.cli_common import (
     plain_text,
     report_internal_error,
 )
+from scilc_drake.app.cli_common import draw_run as _draw_run
 from scilc_drake.core.errors import InputError
 
 
@@ -650,17 +651,6 @@ def _simulate(args, scenario, checkpoint, out, progress):
             scenario, progress=progress, out=out, resume=checkpoint, force=args.force
         )
     return _run_sim2(args, scenario, checkpoint, out, progress)
-
-
-def _draw_run(out: Path) -> None:
-    """The run folder's figure, run.png (a run without iterations has none)."""
-    from scilc_drake.studies.plots import run_figure
-
-    if (out / "summary.json").is_file():
-        try:
-            run_figure(out)
-        except ValueError:  # no finished iteration to draw
-            pass
 
 
 def _only(args) -> dict[str, list[str]]:

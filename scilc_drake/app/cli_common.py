@@ -26,6 +26,17 @@ def _path(text: str) -> Path:
     return Path(text)
 
 
+def draw_run(out: Path) -> None:
+    """The run folder's figure, run.png (a run without iterations has none)."""
+    from scilc_drake.studies.plots import run_figure
+
+    if (out / "summary.json").is_file():
+        try:
+            run_figure(out)
+        except ValueError:  # no finished iteration to draw
+            pass
+
+
 def one_line(error: BaseException, limit: int = 500) -> str:
     """An error's message on one line, cut to ``limit`` characters."""
     text = " ".join(str(error).split())

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError
+from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError, draw_run
 from scilc_drake.core.results import check_output_file
 
 
@@ -113,7 +113,7 @@ def _run_robot_sim(args, scenario) -> int:
 
 
 def _run_hardware(args, scenario, checkpoint) -> int:
-    from scilc_drake.app.cli import _draw_run, _writable_folder
+    from scilc_drake.core.results import check_writable_folder
     from scilc_drake.experiments.lcm_robot import (
         HardwareController,
         WallClock,
@@ -122,7 +122,7 @@ def _run_hardware(args, scenario, checkpoint) -> int:
         run_lockstep,
     )
 
-    out = _writable_folder(args.out or args.resume or Path("results/hardware"))
+    out = check_writable_folder(args.out or args.resume or Path("results/hardware"))
     iterations = args.iterations or scenario.iterations
     if args.with_robot_sim:
         if args.lcm_url is not None and not args.lcm_url.startswith("memq://"):
@@ -151,7 +151,7 @@ def _run_hardware(args, scenario, checkpoint) -> int:
                     shown += 1
         finally:
             hardware.finish()
-    _draw_run(out)
+    draw_run(out)
     records = hardware.checkpoint.summary["iterations"]
     if not args.quiet and records:
         print(
