@@ -388,10 +388,12 @@ echo "robot $?"
         assert robot_trial["realtime_rate"] == pytest.approx(1.0, abs=0.03)
         assert record["command_period_ms_mean"] == pytest.approx(1.0, abs=0.05)
         assert record["period"] == pytest.approx(together["period"], abs=0.05)
+        # soft real time: a process that lags (measured up to 2 %) delays the
+        # loop (measured 0.1-3.2 % from the memq run, which has no lag)
         assert robot_trial["max_force"] == pytest.approx(
-            together["max_force"], rel=0.03
+            together["max_force"], rel=0.05
         )
-        assert record["max_force"] == pytest.approx(together["max_force"], rel=0.03)
+        assert record["max_force"] == pytest.approx(robot_trial["max_force"], rel=0.01)
     assert len(summary["iterations"]) == 2
     assert report["expired_share"] < 0.01
 
