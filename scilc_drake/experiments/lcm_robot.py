@@ -82,6 +82,7 @@ from scilc_drake.experiments.experiment import (
     RunWriter,
     add_loggers,
     apply_simulator_config,
+    connect_phase_signal,
     make_learner,
     read_log,
 )
@@ -302,11 +303,16 @@ def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
             f"limits for an arm of {num_joints} joints"
         )
     knowledge = settings.knowledge()
-    if knowledge.online or knowledge.knows_phase:
+    if knowledge.knows_phase:
         raise InputError(
-            f"scilc hardware and robot-sim take period_knowledge.kind 'oracle' or "
-            f"'predicted', not {settings.period_knowledge.kind!r} (trial boundaries "
-            "come from the trigger channel)"
+            "scilc hardware and robot-sim take period_knowledge.kind 'oracle', "
+            "'predicted' or 'online', not 'oracle-phase' (no robot is told the "
+            "human's phase map before a trial)"
+        )
+    if settings.lcm.trial_end == "phase" and not knowledge.online:
+        raise InputError(
+            "lcm.trial_end 'phase' ends a trial at the online phase estimate: "
+            "it needs period_knowledge.kind 'online'"
         )
     if settings.disturbance_blocks():
         raise InputError(
@@ -859,7 +865,8 @@ class HardwareController:
         connect(positions, self.command.GetInputPort("position_measured"))
         connect(self.command.get_output_port(), sender.get_input_port())
         connect(sender.get_output_port(), self.command_out.get_input_port())
-        if settings.uses_phase_signal:  # method phase: the human's target
+        self.phase_estimator = None
+        if settings.uses_phase_signal:  # method phase, online: the human's target
             target = builder.AddNamedSystem(
                 "human_target_estimate", HumanTargetEstimate(kinematics, settings.Kh)
             )
@@ -867,9 +874,8 @@ class HardwareController:
             connect(
                 force.GetOutputPort("force"), target.GetInputPort("interaction_force")
             )
-            connect(
-                target.GetOutputPort("human_target"),
-                self.learner.GetInputPort("phase_signal"),
+            self.phase_estimator = connect_phase_signal(
+                settings, builder, self.learner, target.GetOutputPort("human_target")
             )
         self.loggers = add_loggers(
             settings,
@@ -922,6 +928,16 @@ class HardwareController:
         )
         self.interrupted_trial: int | None = None
 
+    def _at_task_end(self, context) -> bool:
+        """lcm.trial_end 'phase': the online estimate has reached the task's end."""
+        if self.settings.lcm.trial_end != "phase":
+            return False
+        estimator = self.phase_estimator
+        phase = estimator.GetOutputPort("phase").Eval(
+            estimator.GetMyContextFromRoot(context)
+        )[0]
+        return phase >= self.settings.periods.desired_period_s
+
     def _pace(self, until_s: float) -> None:
         """Wait for the wall clock's tick, handling every status as it comes
         (a Drake subscription keeps only the latest message: waiting asleep,
@@ -967,9 +983,8 @@ class HardwareController:
         inside the joint limits (else the run stops before the trial)."""
         Td = self.settings.periods.desired_period_s
         learner_context = self.learner.GetMyMutableContextFromRoot(context)
-        self.learner.set_trial_period(learner_context, Td)
         times = np.linspace(0.0, Td, REFERENCE_CHECK_POINTS)
-        points = self.learner.played_signal(learner_context, times)
+        points = self.learner.signal_at_desired_pace(learner_context, times)
         guess = self.start_positions
         for time_s, point in zip(times, points, strict=True):
             try:
@@ -1032,6 +1047,13 @@ class HardwareController:
         self.interrupted_trial = iteration
         context.SetTime(0.0)
         self.learner.start_trial(learner_context, announced_s, played_s)
+        estimator = self.phase_estimator
+        if estimator is not None:  # online: phase 0 at the predicted rate
+            estimator.start_trial(
+                estimator.GetMyMutableContextFromRoot(context),
+                played_s,
+                self.learner.learning_state(learner_context).phase_template,
+            )
         for system in (self.force_estimate, self.force_filter):
             system.GetMyMutableContextFromRoot(context).SetDiscreteState(
                 np.zeros(
@@ -1053,7 +1075,7 @@ class HardwareController:
         k = 0
         while True:
             drain(self.lcm)
-            if self.channel.take(("end",)) is not None:
+            if self.channel.take(("end",)) is not None or self._at_task_end(context):
                 break
             self._watchdog(f"in trial {iteration} at t = {context.get_time():.3f} s")
             if context.get_time() > longest:

@@ -33,6 +33,10 @@ from scilc_drake.core.ilc import (
 )
 
 
+# two samples closer than this in time are one (rounding, not a step), s
+SAME_SAMPLE_TIME_S = 1e-12
+
+
 @dataclass
 class _TrialSamples:
     """The running trial's samples of ``learning_signal``: a log, not state.
@@ -438,6 +442,17 @@ class IterativeLearner(LeafSystem):
         low, high = learned.pace_rates
         return min(high, max(low, played_rate))
 
+    def signal_at_desired_pace(self, context: Context, time_s) -> np.ndarray:
+        """What the next trial plays at trial times (n,) if it runs at Td's
+        pace: (n, dim). Before a trial, with or without the online phase (a
+        robot checks it against its workspace before playing it)."""
+        if self._plays_phase:  # phase = t at Td's pace (the s-grid is in s)
+            phases = np.asarray(time_s, dtype=float)
+            rates = np.ones_like(phases) if self._ilc.uses_pace else None
+            return self._played_at_phase(context, phases, rates)
+        self.set_trial_period(context, self._ilc.grid.desired_period_s)
+        return self.played_signal(context, time_s)
+
     def _played_at_phase(self, context: Context, phases, rates) -> np.ndarray:
         """The signal played at the online phase estimates ``phases`` (n,),
         with a pace basis at the estimate's ``rates``: sum_k phi_k(r) theta_k
@@ -621,8 +636,11 @@ class IterativeLearner(LeafSystem):
         samples = self._trial_log(context)
         time_s = context.get_time()
         if len(samples.times):
-            if time_s == samples.times[-1]:
-                return  # a step of zero length: no new sample
+            if abs(time_s - samples.times[-1]) <= SAME_SAMPLE_TIME_S:
+                # a step of zero length, or of a rounding's (an event at
+                # 0.30000000000000004 s after a step ended at 0.3: a spline
+                # through both samples has a slope of ~1e17): no new sample
+                return
             if time_s < samples.times[-1]:  # time went back: a trial restarted
                 self._clear_samples(context)  # without start_trial or learning
         samples.times.append(time_s)
