@@ -30,7 +30,6 @@ from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from scilc_drake.app.cli import main
-from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.experiment import load_checkpoint
 from scilc_drake.experiments.lcm_robot import (
     HardwareController,
@@ -526,32 +525,26 @@ def test_ctrl_c_stops_commanding_and_keeps_the_run(tmp_path):
     assert len(checkpoint.summary["iterations"]) == 2
 
 
-@pytest.mark.parametrize("trial_end", ["trigger", "phase"])
-def test_the_online_phase_over_lcm_learns_as_in_sim2(trial_end):
-    """period_knowledge online under a warp: the estimator started per trial,
-    played at the estimated phase; with lcm.trial_end 'phase' the trial also
-    ends where the estimate reaches Td. (Before the learner merged samples
-    closer than 1e-12 s, two samples 7e-18 s apart made the second reference
-    4e8 m, refused by the workspace check.)"""
-    scenario = short_scenario(2)
+def test_the_online_phase_over_lcm_learns_as_in_sim2():
+    """period_knowledge online under a warp: the estimator started per trial
+    with the learner's phase template, the reference played at the estimated
+    phase. Three trials: before the learner took samples closer than 1e-12 s
+    as one, two samples 7e-18 s apart (an estimator event at
+    0.30000000000000004 s after a tick ended at 0.3) made the third
+    reference 4e8 m, which the workspace check refused."""
+    scenario = short_scenario(3)
     scenario.periods.variation = "warp"
     scenario.periods.warp_size = 0.2
     scenario.period_knowledge.kind = "online"
     scenario.period_knowledge.predictor = "last"
-    scenario.lcm.trial_end = trial_end
     scenario.validate()
     truth = run_sim2(scenario)[0]["iterations"]
     hardware, _ = run_lockstep(scenario)
     records = hardware.checkpoint.summary["iterations"]
     for record, expected in zip(records, truth, strict=True):
         assert record["max_force"] == pytest.approx(expected["max_force"], rel=0.03)
-        assert record["period"] == pytest.approx(expected["period"], rel=0.05)
-        if trial_end == "trigger":
-            assert record["period"] == pytest.approx(expected["period"], abs=1e-9)
-
-
-def test_trial_end_phase_needs_the_online_phase():
-    scenario = short_scenario(1)
-    scenario.lcm.trial_end = "phase"
-    with pytest.raises(InputError, match="lcm.trial_end 'phase' .* needs"):
-        HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+        assert record["period"] == pytest.approx(expected["period"], abs=1e-9)
+    # the estimate as it ran is kept with the trial (sigma, dsigma/dt)
+    estimate = hardware.checkpoint.trajectories["phase_estimate_002"]
+    assert estimate.shape[1] == 2 and 0.9 * TD < estimate[-1, 0] <= TD
+    hardware.check_reference(hardware.simulator.get_mutable_context())

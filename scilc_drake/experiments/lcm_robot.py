@@ -77,6 +77,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.results import error_metrics, iteration_key
 from scilc_drake.experiments.experiment import (
+    PHASE,
     PLAYED,
     Checkpoint,
     RunWriter,
@@ -308,11 +309,6 @@ def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
             "scilc hardware and robot-sim take period_knowledge.kind 'oracle', "
             "'predicted' or 'online', not 'oracle-phase' (no robot is told the "
             "human's phase map before a trial)"
-        )
-    if settings.lcm.trial_end == "phase" and not knowledge.online:
-        raise InputError(
-            "lcm.trial_end 'phase' ends a trial at the online phase estimate: "
-            "it needs period_knowledge.kind 'online'"
         )
     if settings.disturbance_blocks():
         raise InputError(
@@ -883,6 +879,11 @@ class HardwareController:
             {
                 "state": state.get_output_port(),
                 "measured_force": force.GetOutputPort("force"),
+                **(
+                    {}
+                    if self.phase_estimator is None
+                    else {PHASE: self.phase_estimator.GetOutputPort("phase")}
+                ),
             },
         )
         self.force_estimate = force
@@ -927,16 +928,6 @@ class HardwareController:
             else None
         )
         self.interrupted_trial: int | None = None
-
-    def _at_task_end(self, context) -> bool:
-        """lcm.trial_end 'phase': the online estimate has reached the task's end."""
-        if self.settings.lcm.trial_end != "phase":
-            return False
-        estimator = self.phase_estimator
-        phase = estimator.GetOutputPort("phase").Eval(
-            estimator.GetMyContextFromRoot(context)
-        )[0]
-        return phase >= self.settings.periods.desired_period_s
 
     def _pace(self, until_s: float) -> None:
         """Wait for the wall clock's tick, handling every status as it comes
@@ -1075,7 +1066,7 @@ class HardwareController:
         k = 0
         while True:
             drain(self.lcm)
-            if self.channel.take(("end",)) is not None or self._at_task_end(context):
+            if self.channel.take(("end",)) is not None:
                 break
             self._watchdog(f"in trial {iteration} at t = {context.get_time():.3f} s")
             if context.get_time() > longest:
@@ -1133,6 +1124,8 @@ class HardwareController:
             iteration_key("F_h", iteration): F_h,
             iteration_key("q", iteration): states[:, :num_positions],
         }
+        if PHASE in signals:  # the online estimate [sigma, dsigma/dt] as it ran
+            arrays[iteration_key(PHASE, iteration)] = signals[PHASE][1]
         return record, arrays
 
     def finish(self) -> None:

@@ -521,7 +521,6 @@ PANDA_TORQUE_RATE_LIMIT = 1000.0
 # Drake's default LCM URL (DrakeLcmParams), local to the machine (ttl=0)
 DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 LCM_URL_SCHEMES = ("udpm://", "memq://")
-TRIAL_ENDS = ("trigger", "phase")
 
 
 @dataclass
@@ -554,10 +553,6 @@ class LcmSpec:
         default_factory=lambda: list(PANDA_TORQUE_LIMITS_NM)
     )
     torque_rate_limit_nm_per_s: float = PANDA_TORQUE_RATE_LIMIT
-    # where scilc hardware ends a trial: 'trigger' (the robot's 'end' on
-    # trial_channel) or 'phase' (also when the online phase estimate reaches
-    # Td: period_knowledge.kind online)
-    trial_end: str = "trigger"
     # robot-sim: the rest between the controller's 'ready' and the next start
     rest_s: float = 0.2
     # how long either process waits for the other (s)
@@ -579,11 +574,6 @@ class LcmSpec:
         ):
             if not channel or not channel.isprintable() or len(channel) > 63:
                 raise ScenarioError(f"lcm.{name} must be 1-63 printable characters")
-        if self.trial_end not in TRIAL_ENDS:
-            raise ScenarioError(
-                f"lcm.trial_end must be one of {', '.join(TRIAL_ENDS)}, "
-                f"got {self.trial_end!r}"
-            )
         if len(set(channels)) != 3:
             raise ScenarioError("lcm's three channels must differ")
         ranges = {

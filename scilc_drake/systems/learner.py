@@ -32,7 +32,6 @@ from scilc_drake.core.ilc import (
     spline_values,
 )
 
-
 # two samples closer than this in time are one (rounding, not a step), s
 SAME_SAMPLE_TIME_S = 1e-12
 
