@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 MUTATION_STAMP := $(VENV)/.installed-mutation
 
-.PHONY: demo test lint format clean docs-figures mutation
+.PHONY: demo test lint format clean docs docs-figures mutation
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,17 @@ docs-figures: demo
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
+
+# The documentation site (docs/, Sphinx): warnings are errors, every
+# cross-reference must resolve (-W -n)
+DOCS_STAMP := $(VENV)/.installed-docs
+
+$(DOCS_STAMP): pyproject.toml $(TEST_STAMP)
+	$(BIN)/python -m pip install --quiet -e ".[test,robots,bench,docs]"
+	touch $@
+
+docs: $(DOCS_STAMP)
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m sphinx -W -n --keep-going -q -b html docs docs/_build/html
 
 # Mutation testing (mutmut 3) of one package, not part of `make test`:
 # make mutation [PACKAGE=core|systems] [ONLY=glob] [MUTMUT="run --max-children 1"]

@@ -243,7 +243,7 @@ SUBCOMMANDS = {
         "the plant linearised along the task (Drake's FirstOrderTaylorApproximation): "
         "bound (24), the expected error operator's spectral radius (convergence in "
         "expectation), the worst lifted window norm over the paces or lengths that "
-        "occur (monotonic convergence) and sup |1 - L P| (the frequency view).",
+        "occur (monotonic convergence) and sup abs(1 - L P) (the frequency view).",
     ),
     "show-scenario": (
         "print the effective scenario as YAML (loads back unchanged)",
@@ -398,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     analyze.add_argument(
         "--figure", type=_path, metavar="FILE.png",
-        help="draw |Q (1 - L P)| over frequency with the unit line (.png; an "
+        help="draw abs(Q (1 - L P)) over frequency with the unit line (.png; an "
         "existing file is replaced only with --force)",
     )  # fmt: skip
     analyze.add_argument(

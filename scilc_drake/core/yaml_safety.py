@@ -1,4 +1,4 @@
-"""YAML a user gave, read with bounds: no duplicate keys, no alias bombs (no Drake).
+"""YAML a user gave, read with bounds: no duplicate keys, no alias bombs (no Drake)::
 
     data = load_yaml(text, label="sweep.yaml")     # the Python objects
     check_yaml(text, label="scenario.yaml")         # the same checks only (for

@@ -3,7 +3,7 @@
 Simulation I is one instance (the scalar plant of eq. 15 and its y_d); any
 Drake system with a vector input port u and a vector output port y of the
 same size runs through the same diagram, trial loop, alignments, laws,
-checkpoints and files:
+checkpoints and files::
 
     from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
     from scilc_drake.experiments.tracking import run_tracking
@@ -287,7 +287,7 @@ class TrackingExperiment(PartsExperiment):
 
     @property
     def learner_context(self):
-        """The learner's own context (C++ path; None: it is in the diagram)."""
+        """The learner's own context, on the C++ path; None when it is in the diagram."""
         return self.parts.learner_context
 
     def reset_physical_state(self, context: Context) -> None:

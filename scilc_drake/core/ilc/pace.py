@@ -27,7 +27,7 @@ the learning term plus whatever the trial played other than phi_j^T theta_j
 (a predicted period, the online phase estimate: u_j is what was played, as
 Phi averages it today). The update averages the window's thetas, as Phi
 averages its signals, and adds the ridge regression of the innovations on
-the basis, per grid point s, the ridge on the non-constant terms only:
+the basis, per grid point s, the ridge on the non-constant terms only::
 
     theta_{i+1} = (1/(m+1)) sum_j theta_j + delta,
     delta = argmin sum_j (d_j - phi_j^T delta)^2 + lambda |delta_{1..K-1}|^2.
