@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 MUTATION_STAMP := $(VENV)/.installed-mutation
 
-.PHONY: demo test lint format clean docs docs-figures mutation
+.PHONY: demo test lint format clean docs docs-results docs-figures mutation
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,11 @@ DOCS_STAMP := $(VENV)/.installed-docs
 $(DOCS_STAMP): pyproject.toml $(TEST_STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,robots,bench,docs]"
 	touch $@
+
+# Run the shipped sweeps and publish their reports as the docs' results pages
+# (scripts/docs_results.py; NAMES="model_laws pace_warps" for some)
+docs-results: $(TEST_STAMP)
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python scripts/docs_results.py --run $(NAMES)
 
 docs: $(DOCS_STAMP)
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m sphinx -W -n --keep-going -q -b html docs docs/_build/html
