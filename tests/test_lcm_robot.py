@@ -30,6 +30,7 @@ from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from scilc_drake.app.cli import main
+from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.experiment import load_checkpoint
 from scilc_drake.experiments.lcm_robot import (
     HardwareController,
@@ -294,7 +295,11 @@ def test_trial_messages_round_trip_and_junk_is_ignored():
 @pytest.mark.parametrize(
     "field, value, message",
     [
-        ("url", "tcp://x", "lcm.url must start with"),
+        ("url", "tcp://x", "the scheme must be one of"),
+        ("url", "udpm://239.255.76.67:99999", "a port in 1-65535"),
+        ("url", "udpm://localhost:7667", "not an IPv4 multicast group"),
+        ("url", "udpm://239.255.76.67:7667?foo=1", "LCM takes ttl"),
+        ("watchdog_s", 0.0015, "at least two ticks"),
         ("status_channel", "PANDA_COMMAND", "three channels must differ"),
         ("rate_hz", 0.0, "lcm.rate_hz must be in"),
         ("watchdog_s", float("nan"), "lcm.watchdog_s must be in"),
@@ -314,13 +319,13 @@ def test_cli_bad_input_is_one_line_and_status_2(tmp_path, capsys):
     scenario.lcm.torque_limits_nm = [10.0, 10.0]
     path = tmp_path / "two_limits.yaml"
     path.write_text(dump_scenario(scenario))
-    arguments = ["--scenario", str(path), "--lcm-url", "memq://"]
+    arguments = ["--scenario", str(path), "--with-robot-sim"]
     assert main(["hardware", *arguments, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lcm.torque_limits_nm lists 2 limits" in err[0]
     assert main(["robot-sim", "--lcm-url", "carrier-pigeon://"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "lcm.url must start with" in err[0]
+    assert len(err) == 1 and "the scheme must be one of" in err[0]
     sim2_run = tmp_path / "sim2_run"
     assert main(["sim2", "--iterations", "1", "--out", str(sim2_run), "--quiet"]) == 0
     assert main(["hardware", "--resume", str(sim2_run)]) == 2
@@ -548,3 +553,186 @@ def test_the_online_phase_over_lcm_learns_as_in_sim2():
     estimate = hardware.checkpoint.trajectories["phase_estimate_002"]
     assert estimate.shape[1] == 2 and 0.9 * TD < estimate[-1, 0] <= TD
     hardware.check_reference(hardware.simulator.get_mutable_context())
+
+
+# ---- what a careless user or an attacker sends (the red-team's findings) --------
+def _lockstep_pair(scenario, out=None):
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(1e-3)
+    robot = RobotSim(scenario, lcm, clock)
+    hardware = HardwareController(scenario, lcm, clock, out=out)
+    return lcm, clock, robot, hardware
+
+
+def _run_until(robot, hardware, clock, ticks, inject=None):
+    """Both sides for ``ticks`` rounds; ``inject(k)`` before round k."""
+    robot_steps, hardware_steps = robot.steps(), hardware.steps()
+    for k in range(ticks):
+        if inject is not None:
+            inject(k)
+        next(robot_steps, None)
+        next(hardware_steps, None)
+        clock.advance()
+
+
+def _status_bytes(positions, external):
+    from scilc_drake.systems.panda_lcm import status_message
+
+    n = len(positions)
+    return status_message(1, positions, [0.0] * n, [0.0] * n, [0.0] * n, external)
+
+
+@pytest.mark.parametrize(
+    "bad, line",
+    [
+        ("nan", "non-finite value"),
+        ("joints", "the robot reports 6 joints, the scenario's arm has 7"),
+        ("reflex", "the driver reports a reflex"),
+    ],
+)
+def test_a_bad_status_stops_commanding_in_one_line(bad, line):
+    """A status with NaN in tau_ext (it went out as NaN torques), another
+    joint count (pydrake's C++ receiver aborted the process) or a reflex
+    stops the controller before anything is sent from it."""
+    scenario = short_scenario(1)
+    lcm, clock, robot, hardware = _lockstep_pair(scenario)
+    sent = []
+    lcm.Subscribe(
+        scenario.lcm.command_channel,
+        lambda data: sent.append(lcmt_panda_command.decode(data).joint_torque),
+    )
+    q = list(robot.start_positions)
+    message = _status_bytes(q, [0.0] * 7)
+    if bad == "nan":
+        message.joint_torque_external = [float("nan")] * 7
+    elif bad == "joints":
+        message = _status_bytes(q[:6], [0.0] * 6)
+    else:
+        message.robot_mode = message.kReflex
+
+    def inject(k):
+        if k == 700:  # in trial 1
+            lcm.Publish(scenario.lcm.status_channel, message.encode())
+
+    with pytest.raises(LcmRobotError, match=line + ".*stopped commanding"):
+        _run_until(robot, hardware, clock, 3000, inject)
+    assert sent and all(np.all(np.isfinite(torque)) for torque in sent)
+
+
+def test_junk_on_the_status_channel_is_ignored_and_counted():
+    scenario = short_scenario(1)
+    lcm, clock, robot, hardware = _lockstep_pair(scenario)
+
+    def inject(k):
+        if k % 100 == 50:
+            lcm.Publish(scenario.lcm.status_channel, b"\x01\x02junk")
+
+    _run_until(robot, hardware, clock, 1500, inject)
+    assert hardware.mailbox.refused["junk"] == 15
+    assert hardware.mailbox.fault is None
+
+
+def test_the_trial_channel_takes_only_this_trials_end_and_a_plausible_start():
+    """A stray 'end' of another trial ended trial 1 at 0.8 s; a 'start' with
+    a period of 1e9 s was played. Both are ignored now (counted)."""
+    scenario = short_scenario(1)
+    lcm, clock, robot, hardware = _lockstep_pair(scenario)
+    channel = TrialChannel(lcm, scenario.lcm.trial_channel, clock)
+
+    def inject(k):
+        if k == 5:
+            channel.publish("start", 1, 1e9)  # before robot-sim's own start
+        if k == 1200:
+            channel.publish("end", 99, 2.0)
+
+    _run_until(robot, hardware, clock, 2700, inject)
+    records = hardware.checkpoint.summary["iterations"]
+    assert [r["period"] for r in records] == [PERIODS[0]]
+    assert hardware.channel.ignored >= 2
+
+
+@pytest.mark.parametrize(
+    "payload, reason",
+    [("junk", "junk"), ("nan", "nonfinite"), ("huge", "limit")],
+)
+def test_robot_sim_refuses_bad_commands_by_the_drivers_rules(payload, reason):
+    """Junk bytes on PANDA_COMMAND (a decode error stopped robot-sim), NaN
+    torques (robot-sim died on a NaN force) and 1e4 N m (applied as it was)
+    are refused and counted; the fallback holds."""
+    scenario = short_scenario(1)
+    scenario.periods.listed_s = [1.0]
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(1e-3)
+    robot = RobotSim(scenario, lcm, clock)
+    command = lcmt_panda_command()
+    command.control_mode_expected = 4
+    command.num_joint_torque = 7
+    value = {"nan": float("nan"), "huge": 1e4}.get(payload, 0.0)
+    command.joint_torque = [value] * 7
+    TrialChannel(lcm, scenario.lcm.trial_channel, clock).publish("ready", 1)
+    steps = robot.steps()
+    for _ in range(3000):
+        command.utime = clock.us()
+        data = b"not a command" if payload == "junk" else command.encode()
+        lcm.Publish(scenario.lcm.command_channel, data)
+        next(steps)
+        clock.advance()
+        if robot.reports:
+            break
+    counts = robot.reports[0].commands
+    assert counts[reason] >= 998 and counts["ok"] == 0
+
+
+def test_a_second_run_into_the_same_folder_needs_force(tmp_path, capsys):
+    """scilc hardware replaced an existing run without --force (the force
+    estimate's system was passed as RunWriter's force)."""
+    path = tmp_path / "short.yaml"
+    scenario = short_scenario(1)
+    scenario.periods.listed_s = [1.0]
+    path.write_text(dump_scenario(scenario))
+    arguments = ["hardware", "--with-robot-sim", "--scenario", str(path), "--quiet"]
+    assert main([*arguments, "--out", str(tmp_path / "run")]) == 0
+    before = (tmp_path / "run" / "summary.json").read_text()
+    assert main([*arguments, "--out", str(tmp_path / "run")]) == 2
+    assert "holds another run" in capsys.readouterr().err
+    assert (tmp_path / "run" / "summary.json").read_text() == before
+
+
+def test_a_lockstep_resume_keeps_the_runs_own_bus(tmp_path):
+    """--with-robot-sim --resume wrote memq:// into the run's scenario.yaml,
+    so the run could no longer continue on its real bus."""
+    scenario = short_scenario(2)
+    scenario.lcm.url = URL
+    out = tmp_path / "run"
+    run_lockstep(scenario, 1, out=out)
+    _, checkpoint = load_checkpoint(out)
+    run_lockstep(scenario, 2, out=out, resume=checkpoint)
+    yaml_text, checkpoint = load_checkpoint(out)
+    assert URL in yaml_text and "memq" not in yaml_text
+    assert len(checkpoint.summary["iterations"]) == 2
+
+
+def test_an_unstable_fallback_damping_and_too_many_samples_are_refused():
+    import gc
+
+    scenario = short_scenario(1)
+    scenario.lcm.rate_hz = 100.0
+    scenario.lcm.expire_s = 0.05
+    scenario.lcm.force_filter_cutoff_hz = 10.0
+    scenario.lcm.fallback_damping = 5.0
+    with pytest.raises(InputError, match="fallback_damping 5 .* unstable"):
+        RobotSim(scenario, DrakeLcm("memq://"), LockstepClock(0.01))
+    scenario = short_scenario(1)
+    scenario.periods.desired_period_s = 600.0
+    scenario.periods.listed_s = [600.0]
+    scenario.lcm.rate_hz = 10000.0
+    scenario.validate()
+    with pytest.raises(InputError, match="would log .* samples"):
+        HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-4))
+    assert gc.isenabled()  # no stop inside a trial left it off
+
+
+def test_memq_without_the_other_side_in_process_is_refused(capsys):
+    for command in (["robot-sim"], ["hardware", "--out", "/tmp/never_written"]):
+        assert main([*command, "--lcm-url", "memq://"]) == 2
+        assert "memq:// is in-process" in capsys.readouterr().err

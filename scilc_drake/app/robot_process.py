@@ -9,6 +9,7 @@ from pathlib import Path
 
 from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError, draw_run
 from scilc_drake.core.results import check_output_file
+from scilc_drake.experiments.lcm_robot import LcmRobotError
 
 
 def _scenario(args):
@@ -75,6 +76,11 @@ def _hardware_line(record: dict) -> str:
 
 
 def _run_robot_sim(args, scenario) -> int:
+    if scenario.lcm.url.startswith("memq://"):
+        raise UsageError(
+            "memq:// is in-process: no other process can be the controller; use "
+            "scilc hardware --with-robot-sim, or a udpm:// lcm.url"
+        )
     from scilc_drake.experiments.lcm_robot import (
         RobotSim,
         WallClock,
@@ -114,6 +120,21 @@ def _run_robot_sim(args, scenario) -> int:
 
 def _run_hardware(args, scenario, checkpoint) -> int:
     from scilc_drake.core.results import check_writable_folder
+
+    out = check_writable_folder(args.out or args.resume or Path("results/hardware"))
+    iterations = args.iterations or scenario.iterations
+    try:
+        return _run_hardware_into(args, scenario, checkpoint, out, iterations)
+    except LcmRobotError as error:
+        saved = (
+            "the iterations before it are saved (resume with --resume DIR)"
+            if (out / "checkpoint.npz").is_file()
+            else "no trial had finished: nothing to resume"
+        )
+        raise LcmRobotError(f"{error}; {saved}") from None
+
+
+def _run_hardware_into(args, scenario, checkpoint, out, iterations) -> int:
     from scilc_drake.experiments.lcm_robot import (
         HardwareController,
         WallClock,
@@ -122,8 +143,11 @@ def _run_hardware(args, scenario, checkpoint) -> int:
         run_lockstep,
     )
 
-    out = check_writable_folder(args.out or args.resume or Path("results/hardware"))
-    iterations = args.iterations or scenario.iterations
+    if not args.with_robot_sim and scenario.lcm.url.startswith("memq://"):
+        raise UsageError(
+            "memq:// is in-process: no other process can be the robot; use "
+            "--with-robot-sim, or a udpm:// lcm.url"
+        )
     if args.with_robot_sim:
         if args.lcm_url is not None and not args.lcm_url.startswith("memq://"):
             raise UsageError("--with-robot-sim runs over memq://; drop --lcm-url")
@@ -170,10 +194,5 @@ def run_robot_process(args) -> int:
             return _run_robot_sim(args, scenario)
         return _run_hardware(args, scenario, checkpoint)
     except LcmRobotError as error:
-        saved = (
-            "; the iterations before it are saved (resume with --resume DIR)"
-            if args.command == "hardware"
-            else ""
-        )
-        print(f"scilc: stopped: {error}{saved}", file=sys.stderr)
+        print(f"scilc: stopped: {error}", file=sys.stderr)
         return EXIT_DIVERGED

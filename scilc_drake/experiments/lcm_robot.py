@@ -57,7 +57,6 @@ from pathlib import Path
 import numpy as np
 from drake import lcmt_drake_signal, lcmt_panda_command, lcmt_panda_status
 from pydrake.lcm import DrakeLcm
-from pydrake.manipulation import PandaStatusReceiver
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -76,6 +75,7 @@ from scipy.linalg import expm
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.checks import MIN_PERIOD_S
 from scilc_drake.experiments.experiment import (
     PHASE,
     PLAYED,
@@ -98,8 +98,12 @@ from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.panda_lcm import (
     ExternalForceEstimate,
+    NonFiniteCommandError,
+    PandaStatusSource,
+    SafePandaCommand,
     SimulatedPandaDriver,
     SimulatedPandaStatus,
+    StatusMailbox,
     TorqueCommand,
     WallClockPandaCommandSender,
     status_message,
@@ -113,6 +117,8 @@ TRIAL_EVENTS = ("ready", "start", "end", "done")
 REFERENCE_CHECK_POINTS = 41
 # the controller's poll of the bus while it waits for its next tick (s)
 PACING_POLL_S = 1e-4
+# an announced period above this many times Td is not one of the task's
+MAX_PERIOD_FACTOR = 3.0
 # a trial that has not ended after this many times its announced period stops
 TRIAL_LENGTH_FACTOR = 3.0
 
@@ -297,6 +303,44 @@ def _arm(settings: Sim2Settings, plant: MultibodyPlant):
     return robot, kinematics
 
 
+# a trial logs at most this many samples (the learner's and the loggers')
+MAX_SAMPLES_PER_TRIAL = 2_000_000
+
+
+def _check_fallback_damping(settings: Sim2Settings, plant, start_positions) -> None:
+    """The fallback's damping held over a tick, v_{k+1} = (1 - d h M^-1) v_k,
+    stays stable only for d h lambda_max(M^-1) < 2; refused from 1 (it
+    would ring, then blow up on the light distal links)."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, start_positions)
+    inverse = np.linalg.inv(plant.CalcMassMatrix(context))
+    step = settings.lcm.fallback_damping / settings.lcm.rate_hz
+    factor = step * float(np.max(np.linalg.eigvalsh(0.5 * (inverse + inverse.T))))
+    if factor >= 1.0:
+        raise InputError(
+            f"lcm.fallback_damping {settings.lcm.fallback_damping:g} N m s/rad held "
+            f"over a tick of lcm.rate_hz {settings.lcm.rate_hz:g} Hz is unstable on "
+            f"this arm (d h lambda_max(M^-1) = {factor:.3g}, needs < 1): lower it "
+            f"below {settings.lcm.fallback_damping / factor:.3g} or raise the rate"
+        )
+
+
+def _check_samples(settings: Sim2Settings) -> None:
+    """The samples a trial can log, bounded before anything is allocated."""
+    longest_s = (
+        TRIAL_LENGTH_FACTOR * MAX_PERIOD_FACTOR * settings.periods.desired_period_s
+    )
+    period_s = settings.ilc.sample_period_s or 1.0 / settings.lcm.rate_hz
+    samples = longest_s / period_s
+    if samples > MAX_SAMPLES_PER_TRIAL:
+        raise InputError(
+            f"a trial of up to {longest_s:g} s (3 x 3 Td) sampled every "
+            f"{period_s:g} s would log {samples:.3g} samples, more than "
+            f"{MAX_SAMPLES_PER_TRIAL:.0e}: raise ilc.sample_period_s or lower "
+            "lcm.rate_hz"
+        )
+
+
 def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
     if len(settings.lcm.torque_limits_nm) != num_joints:
         raise InputError(
@@ -385,7 +429,12 @@ class RobotSim:
         self.driver = builder.AddNamedSystem(
             "driver",
             SimulatedPandaDriver(
-                plant, spec.fallback_damping, self.tick_s, spec.expire_s, clock.us
+                plant,
+                spec.fallback_damping,
+                self.tick_s,
+                spec.expire_s,
+                clock.us,
+                spec.torque_limits_nm,
             ),
         )
         status_kinematics = ArmKinematics(
@@ -404,7 +453,7 @@ class RobotSim:
         command_in = builder.AddNamedSystem(
             "command_subscriber",
             LcmSubscriberSystem.Make(
-                spec.command_channel, lcmt_panda_command, lcm, use_cpp_serializer=False
+                spec.command_channel, SafePandaCommand, lcm, use_cpp_serializer=False
             ),
         )
         self.status_out = builder.AddNamedSystem(
@@ -461,6 +510,7 @@ class RobotSim:
         apply_simulator_config(config, self.simulator)
         self._config = config
         self.start_positions = check_reachable(settings, kinematics)
+        _check_fallback_damping(settings, plant, self.start_positions)
         self._idle_template = None
         self._idle_status()
         self.channel = TrialChannel(lcm, spec.trial_channel, clock)
@@ -556,7 +606,8 @@ class RobotSim:
                 # never one this robot has run or has no period for
                 event = self.channel.take(("ready", "done"))
                 if event is not None and (
-                    event.event == "done" or done < event.iteration <= len(self.periods)
+                    (event.event == "done" and event.iteration >= done)
+                    or done < event.iteration <= len(self.periods)
                 ):
                     ready.append(event)
                 return bool(ready)
@@ -730,6 +781,8 @@ class HardwareController:
         out: the run folder (None: nothing written).
         resume: a Checkpoint to continue.
         force: replace another run in ``out``.
+        scenario_yaml: the scenario.yaml to write (default: ``settings``'; a
+            lockstep run writes the scenario as given, not its memq:// bus).
     """
 
     def __init__(
@@ -741,6 +794,7 @@ class HardwareController:
         out=None,
         resume: Checkpoint | None = None,
         force: bool = False,
+        scenario_yaml: str | None = None,
     ):
         settings.validate()
         self.settings, self.lcm, self.clock = settings, lcm, clock
@@ -751,18 +805,16 @@ class HardwareController:
         self.robot, kinematics = _arm(settings, plant)
         num_joints = plant.num_velocities()
         _check_lcm_settings(settings, num_joints)
+        _check_samples(settings)
         self.plant, self.kinematics = plant, kinematics
         builder = DiagramBuilder()
-        builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
-        status_in = builder.AddNamedSystem(
-            "status_subscriber",
-            LcmSubscriberSystem.Make(
-                spec.status_channel, lcmt_panda_status, lcm, use_cpp_serializer=True
-            ),
+        # the status, checked (StatusMailbox) and set in by the trial loop
+        self.status = receiver = builder.AddNamedSystem(
+            "status", PandaStatusSource(num_joints)
         )
-        receiver = builder.AddNamedSystem("status", PandaStatusReceiver(num_joints))
+        self.mailbox = StatusMailbox(num_joints, clock.monotonic)
         state = builder.AddNamedSystem("state", Multiplexer([num_joints, num_joints]))
-        force = builder.AddNamedSystem(
+        force_estimate = builder.AddNamedSystem(
             "force_estimate",
             ExternalForceEstimate(
                 ArmKinematics(
@@ -825,14 +877,13 @@ class HardwareController:
             ),
         )
         connect = builder.Connect
-        connect(status_in.get_output_port(), receiver.get_input_port())
         positions = receiver.GetOutputPort("position_measured")
         connect(positions, state.get_input_port(0))
         connect(receiver.GetOutputPort("velocity_measured"), state.get_input_port(1))
-        connect(positions, force.GetInputPort("position_measured"))
+        connect(positions, force_estimate.GetInputPort("position_measured"))
         connect(
             receiver.GetOutputPort("torque_external"),
-            force.GetInputPort("torque_external"),
+            force_estimate.GetInputPort("torque_external"),
         )
         connect(
             state.get_output_port(), self.controller.GetInputPort("estimated_state")
@@ -842,14 +893,16 @@ class HardwareController:
             self.controller.GetInputPort("reference"),
         )
         connect(
-            force.GetOutputPort("force"),
+            force_estimate.GetOutputPort("force"),
             self.controller.GetInputPort("interaction_force"),
         )
         connect(
-            force.GetOutputPort("force_rate"),
+            force_estimate.GetOutputPort("force_rate"),
             self.controller.GetInputPort("interaction_force_rate"),
         )
-        connect(force.GetOutputPort("force"), self.force_filter.get_input_port())
+        connect(
+            force_estimate.GetOutputPort("force"), self.force_filter.get_input_port()
+        )
         connect(
             self.force_filter.get_output_port(),
             self.learner.GetInputPort("learning_signal"),
@@ -868,7 +921,8 @@ class HardwareController:
             )
             connect(state.get_output_port(), target.GetInputPort("estimated_state"))
             connect(
-                force.GetOutputPort("force"), target.GetInputPort("interaction_force")
+                force_estimate.GetOutputPort("force"),
+                target.GetInputPort("interaction_force"),
             )
             self.phase_estimator = connect_phase_signal(
                 settings, builder, self.learner, target.GetOutputPort("human_target")
@@ -878,7 +932,7 @@ class HardwareController:
             builder,
             {
                 "state": state.get_output_port(),
-                "measured_force": force.GetOutputPort("force"),
+                "measured_force": force_estimate.GetOutputPort("force"),
                 **(
                     {}
                     if self.phase_estimator is None
@@ -886,7 +940,7 @@ class HardwareController:
                 ),
             },
         )
-        self.force_estimate = force
+        self.force_estimate = force_estimate
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.start_positions = check_reachable(settings, kinematics)
@@ -897,9 +951,6 @@ class HardwareController:
             self.start_positions,
         )
         self.channel = TrialChannel(lcm, spec.trial_channel, clock)
-        self.status_count = 0
-        self.status_stamps: list[int] = []
-        self.last_status_s: float | None = None
         lcm.Subscribe(spec.status_channel, self._on_status)
         header = {
             "simulation": "hardware",
@@ -923,7 +974,12 @@ class HardwareController:
                 self.checkpoint.learning_state,
             )
         self.writer = (
-            RunWriter(out, dump_scenario(settings), force=force, resume=resume)
+            RunWriter(
+                out,
+                scenario_yaml or dump_scenario(settings),
+                force=force,
+                resume=resume,
+            )
             if out is not None
             else None
         )
@@ -941,10 +997,28 @@ class HardwareController:
                 time.sleep(PACING_POLL_S)
 
     def _on_status(self, data: bytes) -> None:
-        self.status_count += 1
-        self.last_status_s = self.clock.monotonic()
-        # utime, big-endian after the type's 8-byte fingerprint (no decode)
-        self.status_stamps.append(int.from_bytes(data[8:16], "big", signed=True))
+        self.mailbox.handle(data)
+
+    @property
+    def status_count(self) -> int:
+        """The statuses taken (checked) so far."""
+        return self.mailbox.count
+
+    @property
+    def last_status_s(self) -> float | None:
+        return self.mailbox.last_s
+
+    def _take_status(self, context) -> None:
+        """The latest checked status into the diagram; a fault stops."""
+        if self.mailbox.fault is not None:
+            raise LcmRobotError(
+                f"{self.mailbox.fault}; stopped commanding (the driver's "
+                "fallback holds the arm)"
+            )
+        if self.mailbox.fresh:
+            self.status.set_status(
+                self.status.GetMyMutableContextFromRoot(context), self.mailbox
+            )
 
     def _watchdog(self, what: str) -> None:
         limit = self.settings.lcm.watchdog_s
@@ -992,6 +1066,15 @@ class HardwareController:
                     f"at s = {time_s:.3g} s; not played"
                 )
 
+    def _plausible_period(self, period_s: float) -> bool:
+        """An announced T_i a trial of this task can have (a 'start' with
+        another is ignored): finite, in [MIN_PERIOD_S, MAX_PERIOD_FACTOR Td]."""
+        desired = self.settings.periods.desired_period_s
+        return bool(
+            np.isfinite(period_s)
+            and MIN_PERIOD_S <= period_s <= MAX_PERIOD_FACTOR * desired
+        )
+
     def _playback_period(self, announced_s: float) -> float:
         knowledge = self.settings.knowledge()
         periods = np.append(self.periods, announced_s)
@@ -1012,10 +1095,13 @@ class HardwareController:
             start = None
             while start is None:
                 drain(self.lcm)
+                self._take_status(context)
                 event = self.channel.take(("start",))
                 if event is not None and event.iteration == iteration:
-                    start = event
-                    break
+                    if self._plausible_period(event.period_s):
+                        start = event
+                        break
+                    self.channel.ignored += 1  # a period no trial of this task has
                 self._watchdog(f"while waiting for trial {iteration}")
                 if (
                     self.clock.monotonic() - self._waiting_since
@@ -1060,25 +1146,40 @@ class HardwareController:
         timing = HardwareTiming()
         status_before = self.status_count
         wall_start = time.monotonic()
-        _pause_collector()
-        self.simulator.Initialize()
+        self._take_status(context)
         longest = TRIAL_LENGTH_FACTOR * announced_s
         k = 0
-        while True:
-            drain(self.lcm)
-            if self.channel.take(("end",)) is not None:
-                break
-            self._watchdog(f"in trial {iteration} at t = {context.get_time():.3f} s")
-            if context.get_time() > longest:
-                raise LcmRobotError(
-                    f"trial {iteration} did not end within {longest:g} s (no 'end' on "
-                    f"{self.settings.lcm.trial_channel}); stopped commanding"
-                )
-            k += 1
-            self.simulator.AdvanceTo(k * self.tick_s)
-            self._pace(wall_start + k * self.tick_s)
-            yield
-        _resume_collector()
+        _pause_collector()
+        try:
+            self.simulator.Initialize()
+            while True:
+                drain(self.lcm)
+                self._take_status(context)
+                end = self.channel.take(("end",))
+                if end is not None and end.iteration == iteration:
+                    break
+                if end is not None:  # another trial's 'end': not this one's
+                    self.channel.ignored += 1
+                where = f"in trial {iteration} at t = {context.get_time():.3f} s"
+                self._watchdog(where)
+                if context.get_time() > longest:
+                    raise LcmRobotError(
+                        f"trial {iteration} did not end within {longest:g} s (no "
+                        f"'end' on {self.settings.lcm.trial_channel}); stopped "
+                        "commanding"
+                    )
+                k += 1
+                try:
+                    self.simulator.AdvanceTo(k * self.tick_s)
+                except NonFiniteCommandError as error:
+                    raise LcmRobotError(
+                        f"{error} {where}; stopped commanding"
+                    ) from None
+                self._pace(wall_start + k * self.tick_s)
+                yield
+        finally:  # a stop inside the trial leaves the collector on too
+            _resume_collector(collect=False)
+        gc.collect()
         length_s = context.get_time()
         timing.wall_s = time.monotonic() - wall_start
         if self.clock.lockstep:
@@ -1146,13 +1247,16 @@ def run_lockstep(
     """scilc hardware against scilc robot-sim in one process over ``memq://``,
     one driver tick of each per round (see the module docstring);
     ``progress``: called with each iteration's record."""
+    scenario_yaml = dump_scenario(settings)  # as given: its own bus, not memq://
     settings = copy.deepcopy(settings)
     settings.lcm.url = url
     settings.iterations = iterations or settings.iterations
     lcm = open_lcm(url)
     clock = LockstepClock(1.0 / settings.lcm.rate_hz)
     robot = RobotSim(settings, lcm, clock, iterations)
-    hardware = HardwareController(settings, lcm, clock, iterations, out, resume, force)
+    hardware = HardwareController(
+        settings, lcm, clock, iterations, out, resume, force, scenario_yaml
+    )
     try:
         robot_steps, hardware_steps = robot.steps(), hardware.steps()
         robot_running = hardware_running = True

@@ -523,6 +523,49 @@ DEFAULT_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 LCM_URL_SCHEMES = ("udpm://", "memq://")
 
 
+# LCM's udpm options (lcm_udpm.c); others are refused rather than ignored
+LCM_URL_OPTIONS = ("ttl", "recv_buf_size")
+MAX_LCM_URL_CHARS = 256
+
+
+def check_lcm_url(url: str) -> None:
+    """``memq://`` or ``udpm://GROUP:PORT[?ttl=N&recv_buf_size=B]`` with an
+    IPv4 multicast GROUP (224.0.0.0/4) and a PORT in 1-65535: LCM takes a
+    malformed one with a message of its own in C and then delivers nothing
+    (or blocks in a self test for seconds); refused here in one line."""
+    import ipaddress
+
+    def bad(why: str) -> ScenarioError:
+        shown = url if len(url) <= 80 else url[:77] + "..."
+        return ScenarioError(
+            f"lcm.url {shown!r}: {why} (memq://, or udpm://GROUP:PORT?ttl=0 with "
+            "a multicast group, e.g. udpm://239.255.76.67:7667?ttl=0)"
+        )
+
+    if not isinstance(url, str) or len(url) > MAX_LCM_URL_CHARS:
+        raise bad("not a URL of at most 256 characters")
+    if url == "memq://":
+        return
+    if not url.startswith("udpm://"):
+        raise bad(f"the scheme must be one of {', '.join(LCM_URL_SCHEMES)}")
+    address, _, query = url.removeprefix("udpm://").partition("?")
+    group, colon, port = address.rpartition(":")
+    if not colon or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise bad("needs a port in 1-65535 after the group")
+    try:
+        multicast = ipaddress.IPv4Address(group).is_multicast
+    except ValueError:
+        multicast = False
+    if not multicast:
+        raise bad(f"{group!r} is not an IPv4 multicast group (224.0.0.0/4)")
+    for option in filter(None, query.split("&")):
+        key, equals, value = option.partition("=")
+        if key not in LCM_URL_OPTIONS or not equals or not value.isdigit():
+            raise bad(f"option {option!r}: LCM takes {', '.join(LCM_URL_OPTIONS)}=N")
+        if key == "ttl" and int(value) > 255:
+            raise bad("ttl is at most 255")
+
+
 @dataclass
 class LcmSpec:
     """The robot over LCM (scilc robot-sim, scilc hardware): the bus, the
@@ -559,13 +602,7 @@ class LcmSpec:
     wait_s: float = 60.0
 
     def validate(self) -> None:
-        if not self.url.startswith(LCM_URL_SCHEMES) or any(
-            c.isspace() for c in self.url
-        ):
-            raise ScenarioError(
-                f"lcm.url must start with {' or '.join(LCM_URL_SCHEMES)}, "
-                f"got {self.url!r}"
-            )
+        check_lcm_url(self.url)
         channels = (self.status_channel, self.command_channel, self.trial_channel)
         for name, channel in zip(
             ("status_channel", "command_channel", "trial_channel"),
@@ -600,6 +637,13 @@ class LcmSpec:
             or not np.all(np.isfinite(limits) & (limits > 0))
         ):
             raise ScenarioError("lcm.torque_limits_nm must be positive, one per joint")
+        tick_s = 1.0 / self.rate_hz
+        for name in ("expire_s", "watchdog_s"):
+            if getattr(self, name) < 2 * tick_s:
+                raise ScenarioError(
+                    f"lcm.{name} must be at least two ticks of lcm.rate_hz "
+                    f"({2 * tick_s:g} s)"
+                )
         if self.force_filter_cutoff_hz >= self.rate_hz / 2:
             raise ScenarioError(
                 "lcm.force_filter_cutoff_hz must be below half of lcm.rate_hz"

@@ -95,7 +95,31 @@ class CommandVerdict:
 
     @property
     def fatal(self) -> bool:
-        return self.reason in ("mode", "size")
+        return self.reason in REFUSED
+
+
+# the verdicts of a command the driver refuses (the real one throws or
+# reflexes): not decodable, another mode, another size, a non-finite torque,
+# a torque beyond the arm's limits
+REFUSED = ("junk", "mode", "size", "nonfinite", "limit")
+# a decoded message's utime when its bytes were not a command (SafePandaCommand)
+UNDECODABLE_UTIME = -1
+
+
+class SafePandaCommand(lcmt_panda_command):
+    """``lcmt_panda_command`` whose decode never raises: bytes that are not a
+    command decode to a message marked undecodable (``utime`` -1), which
+    :func:`check_command` refuses as "junk" (an LcmSubscriberSystem's handler
+    that raised would stop the whole simulation)."""
+
+    @staticmethod
+    def decode(data):
+        try:
+            return lcmt_panda_command.decode(data)
+        except Exception:  # another type on the channel, torn bytes
+            message = lcmt_panda_command()
+            message.utime = UNDECODABLE_UTIME
+            return message
 
 
 def check_command(
@@ -103,12 +127,16 @@ def check_command(
     now_us: int,
     expire_s: float = DEFAULT_EXPIRE_S,
     num_joints: int = PANDA_JOINTS,
+    torque_limits_nm=None,
 ) -> CommandVerdict:
     """The driver's rules for a torque-mode command received at ``now_us``
-    (microseconds since the epoch): the mode, one torque per joint, and an
-    age (now - utime) of at most ``expire_s``."""
+    (microseconds since the epoch): decodable, the mode, one finite torque
+    per joint within ``torque_limits_nm`` (when given), and an age (now -
+    utime) of at most ``expire_s``."""
     age_us = int(now_us) - int(message.utime)  # integers: the boundary exact
     age_s = age_us * 1e-6
+    if message.utime == UNDECODABLE_UTIME:
+        return CommandVerdict(None, "junk", age_s)
     if message.control_mode_expected != CONTROL_MODE_TORQUE:
         return CommandVerdict(None, "mode", age_s)
     if (
@@ -116,9 +144,14 @@ def check_command(
         or len(message.joint_torque) != num_joints
     ):
         return CommandVerdict(None, "size", age_s)
+    torque = np.asarray(message.joint_torque, dtype=float)
+    if not np.all(np.isfinite(torque)):
+        return CommandVerdict(None, "nonfinite", age_s)
+    if torque_limits_nm is not None and np.any(np.abs(torque) > torque_limits_nm):
+        return CommandVerdict(None, "limit", age_s)
     if age_us > round(expire_s * 1e6):
         return CommandVerdict(None, "expired", age_s)
-    return CommandVerdict(np.asarray(message.joint_torque, dtype=float), "ok", age_s)
+    return CommandVerdict(torque, "ok", age_s)
 
 
 # above this condition number of J J^T, F_h comes from the SVD's pseudo-inverse
@@ -152,7 +185,7 @@ def human_force_from_external_torque(
 
 
 # ---- the robot's side (scilc robot-sim): the driver's rules, its status ------
-COMMAND_VERDICTS = ("ok", "expired", "none", "mode", "size")
+COMMAND_VERDICTS = ("ok", "expired", "none", *REFUSED)
 
 
 class SimulatedPandaDriver(LeafSystem):
@@ -194,12 +227,16 @@ class SimulatedPandaDriver(LeafSystem):
         period_s: float = 1e-3,
         expire_s: float = DEFAULT_EXPIRE_S,
         clock: Callable[[], int] = wall_clock_us,
+        torque_limits_nm=None,
     ):
         super().__init__()
         self._plant = plant
         self._scratch = plant.CreateDefaultContext()
         self._num_joints = plant.num_velocities()
         self._damping = float(damping)
+        self._limits = (
+            None if torque_limits_nm is None else np.asarray(torque_limits_nm, float)
+        )
         self._expire_s = float(expire_s)
         self._clock = clock
         self.counts = dict.fromkeys(COMMAND_VERDICTS, 0)
@@ -240,7 +277,7 @@ class SimulatedPandaDriver(LeafSystem):
             reason, torque = "none", None
         else:
             verdict = check_command(
-                message, self._clock(), self._expire_s, self._num_joints
+                message, self._clock(), self._expire_s, self._num_joints, self._limits
             )
             reason, torque = verdict.reason, verdict.torque
         self.counts[reason] += 1
@@ -447,6 +484,10 @@ class ExternalForceEstimate(LeafSystem):
         )
 
 
+class NonFiniteCommandError(RuntimeError):
+    """A command that would not be finite (raised before it is sent)."""
+
+
 class TorqueCommand(LeafSystem):
     """The torque sent to the driver: the controller's joint torque u without
     gravity (u + tau_g(q): the driver adds the compensation), every
@@ -508,6 +549,10 @@ class TorqueCommand(LeafSystem):
         self._plant.SetPositions(self._scratch, self._position_port.Eval(context))
         gravity = self._plant.CalcGravityGeneralizedForces(self._scratch)  # tau_g
         wanted = self._force_port.Eval(context) + gravity
+        if not np.all(np.isfinite(wanted)):  # never sent: the trial loop stops
+            raise NonFiniteCommandError(
+                "the controller computed a non-finite joint torque"
+            )
         last = context.get_discrete_state(self._torque).get_value()
         torque = np.clip(
             np.clip(wanted, last - self._step, last + self._step),
@@ -517,3 +562,116 @@ class TorqueCommand(LeafSystem):
         if not np.array_equal(torque, wanted):
             self.saturations += 1
         discrete_state.get_mutable_vector(self._torque).SetFromVector(torque)
+
+
+# robot_mode values after which the driver does not follow commands (a
+# reflex, the user stop, the automatic recovery): a controller stops
+STOPPED_ROBOT_MODES = {
+    lcmt_panda_status.kReflex: "a reflex",
+    lcmt_panda_status.kUserStopped: "the user stop",
+    lcmt_panda_status.kAutomaticErrorRecovery: "automatic error recovery",
+}
+
+
+class StatusMailbox:
+    """The latest ``lcmt_panda_status`` of a subscription that passes the
+    checks (decodable, the arm's joint count in every per-joint array, finite
+    q, v and tau_ext), as arrays; what does not is counted by why and kept
+    out. A status that says the driver stopped following (``robot_mode``:
+    a reflex, the user stop) or that the robot has another number of joints
+    sets ``fault``: a controller must stop.
+
+    Args:
+        num_joints: the arm's joints.
+        clock: seconds (monotonic) of a status's arrival.
+    """
+
+    def __init__(self, num_joints: int, clock: Callable[[], float]):
+        self._num_joints = int(num_joints)
+        self._clock = clock
+        self.positions = self.velocities = self.external_torque = None
+        self.count = 0  # statuses taken
+        self.fresh = False  # one arrived since take()
+        self.last_s: float | None = None
+        self.refused = dict.fromkeys(("junk", "size", "nonfinite"), 0)
+        self.fault: str | None = None
+
+    def handle(self, data: bytes) -> None:
+        try:
+            message = lcmt_panda_status.decode(data)
+        except Exception:  # another type on the channel, torn bytes
+            self.refused["junk"] += 1
+            return
+        n = self._num_joints
+        arrays = (
+            message.joint_position,
+            message.joint_velocity,
+            message.joint_torque_external,
+        )
+        if message.num_joints != n or any(len(a) != n for a in arrays):
+            self.refused["size"] += 1
+            self.fault = self.fault or (
+                f"the robot reports {message.num_joints} joints, the scenario's "
+                f"arm has {n}"
+            )
+            return
+        values = [np.asarray(a, dtype=float) for a in arrays]
+        if not all(np.all(np.isfinite(v)) for v in values):
+            self.refused["nonfinite"] += 1
+            self.fault = self.fault or "the robot's status holds a non-finite value"
+            return
+        if message.robot_mode in STOPPED_ROBOT_MODES:
+            self.fault = self.fault or (
+                f"the driver reports {STOPPED_ROBOT_MODES[message.robot_mode]} "
+                f"(robot_mode {message.robot_mode})"
+            )
+        self.positions, self.velocities, self.external_torque = values
+        self.count += 1
+        self.fresh = True
+        self.last_s = self._clock()
+
+
+class PandaStatusSource(LeafSystem):
+    """The latest checked status (a :class:`StatusMailbox`'s), set into the
+    context between steps by the trial loop (:meth:`set_status`): what
+    pydrake's PandaStatusReceiver outputs, for a status checked first (the
+    C++ receiver aborts the process on a status of another joint count).
+
+    .. pydrake_system::
+
+        name: PandaStatusSource
+        output_ports:
+        - position_measured
+        - velocity_measured
+        - torque_external
+    """
+
+    def __init__(self, num_joints: int):
+        super().__init__()
+        n = self._num_joints = int(num_joints)
+        self._state = self.DeclareDiscreteState(3 * n)  # [q, v, tau_ext]
+        ticket = {self.discrete_state_ticket(self._state)}
+        for index, name in enumerate(
+            ("position_measured", "velocity_measured", "torque_external")
+        ):
+            self.DeclareVectorOutputPort(
+                name,
+                n,
+                lambda context, output, k=index: output.SetFromVector(
+                    context.get_discrete_state(self._state).get_value()[
+                        k * n : (k + 1) * n
+                    ]
+                ),
+                ticket,
+            )
+
+    def set_status(self, context: Context, mailbox: StatusMailbox) -> None:
+        """The mailbox's latest status into ``context`` (outside a step)."""
+        if mailbox.positions is None:
+            return
+        context.get_mutable_discrete_state(self._state).SetFromVector(
+            np.concatenate(
+                [mailbox.positions, mailbox.velocities, mailbox.external_torque]
+            )
+        )
+        mailbox.fresh = False
