@@ -736,3 +736,11 @@ def test_memq_without_the_other_side_in_process_is_refused(capsys):
     for command in (["robot-sim"], ["hardware", "--out", "/tmp/never_written"]):
         assert main([*command, "--lcm-url", "memq://"]) == 2
         assert "memq:// is in-process" in capsys.readouterr().err
+
+
+def test_resume_with_another_scenario_is_refused(tmp_path, capsys):
+    args = ["hardware", "--resume", str(tmp_path), "--scenario", "paper_sim2"]
+    assert main(args) == 2
+    assert "--resume reads the scenario from DIR; drop --scenario" in (
+        capsys.readouterr().err
+    )

@@ -435,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("robot-sim", "hardware"):
         robot = command(name)
         robot.add_argument(
-            "--scenario", type=_path, default=Path("panda_circle"),
+            "--scenario", type=_path,
             metavar="FILE.yaml|NAME",
             help="the scenario (its robot, human, periods and lcm block; "
             "default: panda_circle)",

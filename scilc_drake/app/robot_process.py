@@ -20,6 +20,8 @@ def _scenario(args):
     if getattr(args, "resume", None) is not None:
         if args.force:
             raise UsageError("--resume continues the run in DIR; drop --force")
+        if args.scenario is not None:
+            raise UsageError("--resume reads the scenario from DIR; drop --scenario")
         scenario_yaml, checkpoint = load_checkpoint(args.resume)
         if checkpoint.summary.get("simulation") != "hardware":
             raise UsageError(
@@ -34,7 +36,7 @@ def _scenario(args):
                 f"--iterations {args.iterations} would drop some"
             )
     else:
-        scenario = load_scenario("sim2", args.scenario)
+        scenario = load_scenario("sim2", args.scenario or Path("panda_circle"))
     if args.iterations is not None:
         scenario.iterations = args.iterations
     if args.lcm_url is not None:
