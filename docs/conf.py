@@ -24,7 +24,12 @@ extensions = [
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
-exclude_patterns = ["_build", "data", "Thumbs.db", ".DS_Store"]  # data: included by pages
+exclude_patterns = [
+    "_build",
+    "data",
+    "Thumbs.db",
+    ".DS_Store",
+]  # data: included by pages
 html_theme = "pydata_sphinx_theme"
 html_title = "scilc-drake"
 html_theme_options = {
@@ -50,24 +55,33 @@ napoleon_use_ivar = True  # a dataclass's Attributes: once, not twice
 # here, so references to it are not checked
 nitpicky = True
 nitpick_ignore_regex = [
-    (r"py:.*", r"(np|numpy|pydrake|drake|scipy|dask|pd|pyarrow|typing|collections)\..*"),
-    (r"py:.*", r"(Context|Diagram|DiagramBuilder|MultibodyPlant|Frame|LeafSystem"
-     r"|BasicVector|AbstractValue|OutputPort|InputPort|Simulator|SimulatorConfig"
-     r"|State|DiscreteValues|VectorLogSink|PiecewisePolynomial|LinearSystem"
-     r"|DrakeLcm|RigidTransform|Path|ndarray|Callable|Iterator|Iterable|Sequence"
-     r"|ClassVar|Protocol|Any|optional|callable|array_like|StrEnum)"),
+    (
+        r"py:.*",
+        r"(np|numpy|pydrake|drake|scipy|dask|pd|pyarrow|typing|collections)\..*",
+    ),
+    (
+        r"py:.*",
+        r"(Context|Diagram|DiagramBuilder|MultibodyPlant|Frame|LeafSystem"
+        r"|BasicVector|AbstractValue|OutputPort|InputPort|Simulator|SimulatorConfig"
+        r"|State|DiscreteValues|VectorLogSink|PiecewisePolynomial|LinearSystem"
+        r"|DrakeLcm|RigidTransform|Path|ndarray|Callable|Iterator|Iterable|Sequence"
+        r"|ClassVar|Protocol|Any|optional|callable|array_like|StrEnum)",
+    ),
     (r"py:class", r"(float|int|str|bool|dict|list|tuple|object|None)"),
     (r"py:class", r"scilc_drake\..*\._.*"),  # private helpers
     # the core's package-level names (re-exported; documented in their module)
     (r"py:.*", r"scilc_drake\.core\.ilc\.[A-Za-z_]+"),
-    (r"py:class", r"(pathlib\.Path|yaml\..*|Meshcat)"),
+    (r"py:class", r"(pathlib\.Path|yaml\..*|Meshcat|LCM Type)"),
     # module constants (registries, limits) carry no docstring of their own
     (r"py:data", r".*"),
     (r"py:meth", r"(validate|PeriodKnowledge\..*)"),
     (r"py:class", r"scilc_drake\.core\.ilc\.laws\.Law"),
     # names a docstring or a type hint gives unqualified (the module's own)
-    (r"py:.*", r"(TimeWarp|Sim2Settings|Checkpoint|ArmKinematics|Law|LAWS"
-     r"|LearningGrid|TaskPath|PeriodVaryingILC\..*|grid_derivative"
-     r"|iteration_average|desired_from_csv|COMMAND_VERDICTS|warps|m|InputError"
-     r"|RunFolderError|set_warp|PERIOD_SCHEDULES|MAX_CSV_BYTES|LearningSamples)"),
+    (
+        r"py:.*",
+        r"(TimeWarp|Sim2Settings|Checkpoint|ArmKinematics|Law|LAWS"
+        r"|LearningGrid|TaskPath|PeriodVaryingILC\..*|grid_derivative"
+        r"|iteration_average|desired_from_csv|COMMAND_VERDICTS|warps|m|InputError"
+        r"|RunFolderError|set_warp|PERIOD_SCHEDULES|MAX_CSV_BYTES|LearningSamples)",
+    ),
 ]

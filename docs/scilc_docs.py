@@ -5,6 +5,8 @@ meaning and units, from the dataclasses and their comments (what
 ``scilc show-scenario`` prints, the same function).
 """
 
+from pathlib import Path
+
 from docutils import nodes
 from sphinx.util.docutils import SphinxDirective
 
@@ -50,7 +52,44 @@ def escape_bars(app, what, name, obj, options, lines):
             lines[index] = line.replace("|", "\\|")
 
 
+class LcmLoopTable(SphinxDirective):
+    """``scilc-lcm-loop FILE.json``: the table of ``benchmarks/lcm_loop.py``'s
+    output (the two processes' figures per trial), as it measured them."""
+
+    required_arguments = 1
+
+    def run(self):
+        import json
+
+        from docutils.statemachine import StringList
+
+        path = Path(self.env.relfn2path(self.arguments[0])[1])
+        self.env.note_dependency(str(path))
+        data = json.loads(path.read_text())
+        lines = [
+            "| trial | T_i (s) | statuses handled (/s) | real-time rate, controller "
+            "/ robot | command period mean / std / largest (ms) | expired "
+            "commands | max_force vs sim2 | max_error vs sim2 |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for row in data["trials"]:
+            mean, std, largest = row["command_period_ms"]
+            lines.append(
+                f"| {row['iteration']} | {row['period']:.4g} | "
+                f"{row['status_rate_hz']:.0f} | "
+                f"{row['controller_realtime_rate']:.3f} / "
+                f"{row['robot_realtime_rate']:.3f} | {mean:.3f} / {std:.3f} / "
+                f"{largest:.2f} | {100 * row['expired_share']:.3f} % | "
+                f"{100 * row['max_force_vs_sim2']:+.2f} % | "
+                f"{100 * row['max_error_vs_sim2']:+.2f} % |"
+            )
+        node = nodes.container()
+        self.state.nested_parse(StringList(lines, source=str(path)), 0, node)
+        return node.children
+
+
 def setup(app):
+    app.add_directive("scilc-lcm-loop", LcmLoopTable)
     app.add_directive("scilc-scenario", ScenarioFields)
     app.add_directive("pydrake_system", SystemPorts)
     app.connect("autodoc-process-docstring", escape_bars)
