@@ -388,17 +388,25 @@ echo "robot $?"
     for record, robot_trial, together in zip(
         summary["iterations"], report["trials"], memq, strict=False
     ):
-        assert record["status_rate_hz"] >= 900, record
-        assert record["realtime_rate"] == pytest.approx(1.0, abs=0.03)
-        assert robot_trial["realtime_rate"] == pytest.approx(1.0, abs=0.03)
+        # delivery: what the robot sent in the trial arrived (a reader thread
+        # takes every datagram; losses would be silent)
+        sent = robot_trial["status_published"]
+        assert record["statuses_received"] >= 0.95 * sent, (record, robot_trial)
+        # the rate: 1000/s of the robot's time; >= 900 per wall second when
+        # the robot keeps real time (it did not on a loaded VM: measured
+        # real-time rates 0.62-1.00 under other work, 0.97-1.00 alone)
+        robot_pace = robot_trial["realtime_rate"]
+        assert record["status_rate_hz"] >= 900 * min(1.0, robot_pace), record
+        assert robot_pace > 0.6 and record["realtime_rate"] > 0.6
         assert record["command_period_ms_mean"] == pytest.approx(1.0, abs=0.05)
-        assert record["period"] == pytest.approx(together["period"], abs=0.05)
-        # soft real time: a process that lags (measured up to 2 %) delays the
-        # loop (measured 0.1-3.2 % from the memq run, which has no lag)
-        assert robot_trial["max_force"] == pytest.approx(
-            together["max_force"], rel=0.05
-        )
+        # the controller's force estimate is the robot's true force, always
         assert record["max_force"] == pytest.approx(robot_trial["max_force"], rel=0.01)
+        if min(robot_pace, record["realtime_rate"]) > 0.97:  # both in real time
+            # a lag of a few % delays the loop: 0.1-3.2 % from memq measured
+            assert record["period"] == pytest.approx(together["period"], abs=0.05)
+            assert robot_trial["max_force"] == pytest.approx(
+                together["max_force"], rel=0.05
+            )
     assert len(summary["iterations"]) == 2
     assert report["expired_share"] < 0.01
 
@@ -565,12 +573,14 @@ def _lockstep_pair(scenario, out=None):
 
 
 def _run_until(robot, hardware, clock, ticks, inject=None):
-    """Both sides for ``ticks`` rounds; ``inject(k)`` before round k."""
+    """Both sides for ``ticks`` rounds; ``inject(k)`` in round k between the
+    robot's tick and the controller's (what it publishes is the latest the
+    controller sees: a Drake subscription keeps one message)."""
     robot_steps, hardware_steps = robot.steps(), hardware.steps()
     for k in range(ticks):
+        next(robot_steps, None)
         if inject is not None:
             inject(k)
-        next(robot_steps, None)
         next(hardware_steps, None)
         clock.advance()
 
@@ -611,7 +621,8 @@ def test_a_bad_status_stops_commanding_in_one_line(bad, line):
         message.robot_mode = message.kReflex
 
     def inject(k):
-        if k == 700:  # in trial 1
+        if k >= 700:  # in trial 1, from then on (the controller checks the
+            # status it uses: the latest of each tick)
             lcm.Publish(scenario.lcm.status_channel, message.encode())
 
     with pytest.raises(LcmRobotError, match=line + ".*stopped commanding"):

@@ -113,6 +113,8 @@ from scilc_drake.systems.phase_estimator import HumanTargetEstimate
 from scilc_drake.systems.robot import add_robot
 
 TRIAL_EVENTS = ("ready", "start", "end", "done")
+# the first 8 bytes of every encoded lcmt_panda_status
+STATUS_FINGERPRINT = lcmt_panda_status._get_packed_fingerprint()
 # the learned reference is checked at this many points before it is played
 REFERENCE_CHECK_POINTS = 41
 # the controller's poll of the bus while it waits for its next tick (s)
@@ -359,6 +361,58 @@ def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
             "scilc hardware and robot-sim take no disturbances blocks (the force "
             "is estimated from tau_ext, with lcm.external_torque_noise_nm)"
         )
+
+
+class UdpmChannelReader:
+    """Every message of one channel of a ``udpm://`` bus, read from a socket
+    of its own by a thread (``socket.recv`` waits without the GIL): LCM's
+    short-message datagrams ("LC02", a sequence number, the channel, the
+    payload; LCM fragments only messages over 64 kB), each handed to
+    ``handler(payload)``. Sockets share the port as LCM's do (SO_REUSEADDR,
+    SO_REUSEPORT)."""
+
+    MAGIC = 0x4C433032
+
+    def __init__(self, url: str, channel: str, handler):
+        address = url.removeprefix("udpm://").split("?")[0]
+        group, _, port = address.rpartition(":")
+        self._channel = channel.encode()
+        self._handler = handler
+        self.datagrams = 0
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        if hasattr(socket, "SO_REUSEPORT"):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+        sock.bind(("", int(port)))
+        membership = socket.inet_aton(group) + socket.inet_aton("0.0.0.0")
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+        sock.settimeout(0.1)
+        self._socket = sock
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._socket.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if len(data) < 9 or int.from_bytes(data[:4], "big") != self.MAGIC:
+                continue  # a fragment of a large message, or not LCM's
+            end = data.find(b"\0", 8)
+            if end < 0 or data[8:end] != self._channel:
+                continue
+            self.datagrams += 1
+            self._handler(data[end + 1 :])
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._socket.close()
 
 
 # ---- the robot --------------------------------------------------------------------
@@ -759,6 +813,7 @@ class HardwareTiming:
         figures = {
             "status_rate_hz": self.status_received / (self.wall_s or period_s),
             "realtime_rate": period_s / self.wall_s if measured else None,
+            "statuses_received": int(self.status_received),
             "commands_sent": len(self.command_stamps),
             "torque_limited_ticks": int(saturations),
         }
@@ -951,7 +1006,19 @@ class HardwareController:
             self.start_positions,
         )
         self.channel = TrialChannel(lcm, spec.trial_channel, clock)
-        lcm.Subscribe(spec.status_channel, self._on_status)
+        # over UDP every status is read from the socket by a thread (a Drake
+        # subscription keeps only the latest message: under load 17 % of
+        # the statuses were lost between two ticks); memq:// in-process
+        self._status_reader = None
+        self._latest_status_bytes: bytes | None = None
+        self._statuses_received = 0
+        bus_url = lcm.get_lcm_url()  # the bus itself (a test's memq://)
+        if bus_url.startswith("udpm://"):
+            self._status_reader = UdpmChannelReader(
+                bus_url, spec.status_channel, self._on_status
+            )
+        else:
+            lcm.Subscribe(spec.status_channel, self._on_status)
         header = {
             "simulation": "hardware",
             "law": settings.ilc.law,
@@ -997,19 +1064,29 @@ class HardwareController:
                 time.sleep(PACING_POLL_S)
 
     def _on_status(self, data: bytes) -> None:
-        self.mailbox.handle(data)
+        # the reader thread's (or the memq subscription's) whole share: keep
+        # the latest bytes of the right type; decoding and checking them is
+        # the loop's, once a tick
+        if data[:8] != STATUS_FINGERPRINT:  # not an lcmt_panda_status
+            self.mailbox.refused["junk"] += 1
+            return
+        self._latest_status_bytes = data
+        self._statuses_received += 1
 
     @property
     def status_count(self) -> int:
-        """The statuses taken (checked) so far."""
-        return self.mailbox.count
+        """The statuses received so far (valid or not)."""
+        return self._statuses_received
 
     @property
     def last_status_s(self) -> float | None:
         return self.mailbox.last_s
 
     def _take_status(self, context) -> None:
-        """The latest checked status into the diagram; a fault stops."""
+        """The latest status received, checked, into the diagram; a fault stops."""
+        data, self._latest_status_bytes = self._latest_status_bytes, None
+        if data is not None:
+            self.mailbox.handle(data)
         if self.mailbox.fault is not None:
             raise LcmRobotError(
                 f"{self.mailbox.fault}; stopped commanding (the driver's "
@@ -1230,6 +1307,9 @@ class HardwareController:
         return record, arrays
 
     def finish(self) -> None:
+        if self._status_reader is not None:
+            self._status_reader.stop()
+            self._status_reader = None
         if self.writer is not None:
             self.writer.finish(self.checkpoint)
             self.writer = None

@@ -589,7 +589,7 @@ class StatusMailbox:
     def __init__(self, num_joints: int, clock: Callable[[], float]):
         self._num_joints = int(num_joints)
         self._clock = clock
-        self.positions = self.velocities = self.external_torque = None
+        self.latest: tuple | None = None  # (q, v, tau_ext) of the last one taken
         self.count = 0  # statuses taken
         self.fresh = False  # one arrived since take()
         self.last_s: float | None = None
@@ -625,7 +625,7 @@ class StatusMailbox:
                 f"the driver reports {STOPPED_ROBOT_MODES[message.robot_mode]} "
                 f"(robot_mode {message.robot_mode})"
             )
-        self.positions, self.velocities, self.external_torque = values
+        self.latest = tuple(values)  # one assignment: a reader thread's safe
         self.count += 1
         self.fresh = True
         self.last_s = self._clock()
@@ -667,11 +667,10 @@ class PandaStatusSource(LeafSystem):
 
     def set_status(self, context: Context, mailbox: StatusMailbox) -> None:
         """The mailbox's latest status into ``context`` (outside a step)."""
-        if mailbox.positions is None:
+        latest = mailbox.latest
+        if latest is None:
             return
-        context.get_mutable_discrete_state(self._state).SetFromVector(
-            np.concatenate(
-                [mailbox.positions, mailbox.velocities, mailbox.external_torque]
-            )
-        )
         mailbox.fresh = False
+        context.get_mutable_discrete_state(self._state).SetFromVector(
+            np.concatenate(latest)
+        )
