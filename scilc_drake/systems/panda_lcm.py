@@ -179,7 +179,8 @@ def human_force_from_external_torque(
     # (J^T)^+ = (J J^T)^-1 J for J of full row rank (a 3 x 3 solve: a tenth
     # of an SVD's time at 1 kHz); the SVD's pseudo-inverse near a singularity
     gram = jacobian @ jacobian.T
-    if np.linalg.cond(gram) < FORCE_GRAM_MAX_CONDITION:
+    eigenvalues = np.linalg.eigvalsh(gram)  # ascending; a tenth of an SVD's time
+    if eigenvalues[0] * FORCE_GRAM_MAX_CONDITION > eigenvalues[-1]:
         return -np.linalg.solve(gram, jacobian @ torque)
     return -np.linalg.pinv(jacobian.T) @ torque
 
