@@ -491,15 +491,20 @@ def test_simulated_driver_applies_ok_commands_and_falls_back_to_damping():
         )
 
 
+def lockstep_against_sim2(scenario):
+    """(the lockstep run's HardwareController, its records, sim2's records)."""
+    truth = run_sim2(scenario)[0]["iterations"]
+    hardware, _ = run_lockstep(scenario)
+    return hardware, hardware.checkpoint.summary["iterations"], truth
+
+
 def test_the_phase_method_learns_over_lcm_as_in_sim2():
     """ilc.method phase: its phase signal, X + Kh^-1 F_h, from the measured
     motion and the force estimated from tau_ext (measured 1.5 % from sim2)."""
     scenario = short_scenario(2)
     scenario.ilc.method = "phase"
     scenario.validate()
-    truth = run_sim2(scenario)[0]["iterations"]
-    hardware, _ = run_lockstep(scenario)
-    records = hardware.checkpoint.summary["iterations"]
+    hardware, records, truth = lockstep_against_sim2(scenario)
     for record, expected in zip(records, truth, strict=True):
         assert record["max_force"] == pytest.approx(expected["max_force"], rel=0.03)
     assert records[1]["max_force"] < 0.8 * records[0]["max_force"]
@@ -551,9 +556,7 @@ def test_the_online_phase_over_lcm_learns_as_in_sim2():
     scenario.period_knowledge.kind = "online"
     scenario.period_knowledge.predictor = "last"
     scenario.validate()
-    truth = run_sim2(scenario)[0]["iterations"]
-    hardware, _ = run_lockstep(scenario)
-    records = hardware.checkpoint.summary["iterations"]
+    hardware, records, truth = lockstep_against_sim2(scenario)
     for record, expected in zip(records, truth, strict=True):
         assert record["max_force"] == pytest.approx(expected["max_force"], rel=0.03)
         assert record["period"] == pytest.approx(expected["period"], abs=1e-9)

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError, draw_run
-from scilc_drake.core.results import check_output_file
+from scilc_drake.core.results import check_output_file, write_json
 from scilc_drake.experiments.lcm_robot import LcmRobotError
 
 
@@ -88,7 +88,6 @@ def _run_robot_sim(args, scenario) -> int:
         WallClock,
         check_bus,
         open_lcm,
-        write_report,
     )
 
     report = (
@@ -107,10 +106,10 @@ def _run_robot_sim(args, scenario) -> int:
                 _say(args, _robot_line(robot.reports[shown].as_dict()))
                 shown += 1
                 if report is not None:
-                    write_report(report, robot.report())
+                    write_json(report, robot.report())
     finally:
         if report is not None:
-            write_report(report, robot.report())
+            write_json(report, robot.report())
     totals = robot.report()
     _say(
         args,

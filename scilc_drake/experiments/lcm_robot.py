@@ -52,7 +52,6 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from drake import lcmt_drake_signal, lcmt_panda_command, lcmt_panda_status
@@ -89,13 +88,14 @@ from scilc_drake.experiments.experiment import (
 )
 from scilc_drake.experiments.scenarios import Sim2Settings, dump_scenario
 from scilc_drake.experiments.sim2 import (
+    add_arm,
     check_reachable,
     end_effector_positions,
     joint_limit_violation,
+    make_controller,
 )
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.human import HumanPartner
-from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.panda_lcm import (
     ExternalForceEstimate,
     NonFiniteCommandError,
@@ -110,7 +110,6 @@ from scilc_drake.systems.panda_lcm import (
     wall_clock_us,
 )
 from scilc_drake.systems.phase_estimator import HumanTargetEstimate
-from scilc_drake.systems.robot import add_robot
 
 TRIAL_EVENTS = ("ready", "start", "end", "done")
 # the first 8 bytes of every encoded lcmt_panda_status
@@ -291,20 +290,6 @@ def check_bus(url: str) -> None:
         ) from None
 
 
-def _arm(settings: Sim2Settings, plant: MultibodyPlant):
-    robot = add_robot(plant, settings.robot)
-    plant.Finalize()
-    robot.joint_names.sort(
-        key=lambda name: plant.GetJointByName(
-            name, robot.model_instance
-        ).velocity_start()
-    )
-    kinematics = ArmKinematics(
-        plant, robot.end_effector, settings.task_space, robot.end_effector_offset_m
-    )
-    return robot, kinematics
-
-
 # a trial logs at most this many samples (the learner's and the loggers')
 MAX_SAMPLES_PER_TRIAL = 2_000_000
 
@@ -460,7 +445,7 @@ class RobotSim:
         self.periods = settings.trial_periods()[: iterations or settings.iterations]
         builder = DiagramBuilder()
         plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-        self.robot, kinematics = _arm(settings, plant)
+        self.robot, kinematics = add_arm(settings, plant)
         _check_lcm_settings(settings, plant.num_velocities())
         self.plant, self.kinematics = plant, kinematics
         Td = settings.periods.desired_period_s
@@ -857,7 +842,7 @@ class HardwareController:
         self.tick_s = tick = 1.0 / spec.rate_hz
         self.last_iteration = iterations or settings.iterations
         plant = MultibodyPlant(0.0)  # the controller's model of the arm
-        self.robot, kinematics = _arm(settings, plant)
+        self.robot, kinematics = add_arm(settings, plant)
         num_joints = plant.num_velocities()
         _check_lcm_settings(settings, num_joints)
         _check_samples(settings)
@@ -894,19 +879,7 @@ class HardwareController:
             ),
         )
         self.controller = builder.AddNamedSystem(
-            "controller",
-            ImpedanceController(
-                plant,
-                self.robot.end_effector,
-                settings.Kp,
-                settings.Kv,
-                settings.controller.constraint_rate,
-                kinematics,
-                holding_rate=settings.controller.holding_rate,
-                settle_time_s=settings.controller.constraint_settle_s,
-                posture_stiffness=settings.controller.posture_stiffness,
-                posture_damping=settings.controller.posture_damping,
-            ),
+            "controller", make_controller(settings, self.robot, kinematics)
         )
         self.force_filter = builder.AddNamedSystem(
             "force_filter", discrete_force_filter(settings, tick)
@@ -1353,9 +1326,3 @@ def run_lockstep(
     finally:
         hardware.finish()
     return hardware, robot
-
-
-def write_report(path: Path, report: dict) -> None:
-    from scilc_drake.core.results import write_json
-
-    write_json(path, report)

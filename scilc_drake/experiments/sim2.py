@@ -67,6 +67,41 @@ class Sim2Diagram:
     phase_estimator: PhaseEstimator | None = None  # online period knowledge
 
 
+def add_arm(settings: Sim2Settings, plant: MultibodyPlant):
+    """The scenario's arm into ``plant`` (finalized here): (Robot, ArmKinematics),
+    the robot's joint names in the plant's velocity order."""
+    robot = add_robot(plant, settings.robot)
+    plant.Finalize()
+    robot.joint_names.sort(  # the plant's velocity order
+        key=lambda name: plant.GetJointByName(
+            name, robot.model_instance
+        ).velocity_start()
+    )
+    kinematics = ArmKinematics(
+        plant, robot.end_effector, settings.task_space, robot.end_effector_offset_m
+    )
+    return robot, kinematics
+
+
+def make_controller(
+    settings: Sim2Settings, robot: Robot, kinematics: ArmKinematics
+) -> ImpedanceController:
+    """The scenario's impedance controller (eq. 6/7) on ``kinematics``' plant."""
+    spec = settings.controller
+    return ImpedanceController(
+        kinematics.plant,
+        robot.end_effector,
+        settings.Kp,
+        settings.Kv,
+        spec.constraint_rate,
+        kinematics,
+        holding_rate=spec.holding_rate,
+        settle_time_s=spec.constraint_settle_s,
+        posture_stiffness=spec.posture_stiffness,
+        posture_damping=spec.posture_damping,
+    )
+
+
 def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     """Arm (MultibodyPlant from its URDF/SDF) + human + impedance controller + learner.
 
@@ -82,18 +117,8 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     """
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    robot = add_robot(plant, settings.robot)
-    plant.Finalize()
-    robot.joint_names.sort(  # the plant's velocity order
-        key=lambda name: plant.GetJointByName(
-            name, robot.model_instance
-        ).velocity_start()
-    )
-    task = settings.task_space
-    n = task.dimension
-    kinematics = ArmKinematics(
-        plant, robot.end_effector, task, robot.end_effector_offset_m
-    )
+    robot, kinematics = add_arm(settings, plant)
+    n = settings.task_space.dimension
     Td = settings.periods.desired_period_s
     variation = Variation.parse(settings.periods.variation)
 
@@ -120,19 +145,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         ),
     )
     controller = builder.AddNamedSystem(
-        "controller",
-        ImpedanceController(
-            plant,
-            robot.end_effector,
-            settings.Kp,
-            settings.Kv,
-            settings.controller.constraint_rate,
-            kinematics,
-            holding_rate=settings.controller.holding_rate,
-            settle_time_s=settings.controller.constraint_settle_s,
-            posture_stiffness=settings.controller.posture_stiffness,
-            posture_damping=settings.controller.posture_damping,
-        ),
+        "controller", make_controller(settings, robot, kinematics)
     )
     # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).
     Kv_inverse = np.linalg.inv(settings.Kv)
