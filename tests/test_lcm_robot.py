@@ -758,3 +758,18 @@ def test_resume_with_another_scenario_is_refused(tmp_path, capsys):
     assert "--resume reads the scenario from DIR; drop --scenario" in (
         capsys.readouterr().err
     )
+
+
+def test_a_stale_done_does_not_end_robot_sim():
+    """A 'done' naming no trial the controller ran (iteration 0, or one
+    before the robot's last) is ignored; the controller's own ends it."""
+    scenario = short_scenario(1)
+    scenario.periods.listed_s = [1.0]
+    lcm, clock, robot, hardware = _lockstep_pair(scenario)
+    channel = TrialChannel(lcm, scenario.lcm.trial_channel, clock)
+    _run_until(
+        robot, hardware, clock, 1800,
+        lambda k: channel.publish("done", 0) if k == 0 else None,
+    )  # fmt: skip
+    assert len(robot.reports) == 1 and not robot.done_by_controller
+    assert len(hardware.checkpoint.summary["iterations"]) == 1

@@ -645,7 +645,7 @@ class RobotSim:
                 # never one this robot has run or has no period for
                 event = self.channel.take(("ready", "done"))
                 if event is not None and (
-                    (event.event == "done" and event.iteration >= done)
+                    (event.event == "done" and event.iteration >= max(done, 1))
                     or done < event.iteration <= len(self.periods)
                 ):
                     ready.append(event)
