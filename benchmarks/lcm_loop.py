@@ -58,6 +58,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="panda_circle")
     parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument(
+        "--memq", action="store_true",
+        help="one process over memq:// (scilc hardware --with-robot-sim) instead",
+    )  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("results/benchmarks/lcm_loop"))
     args = parser.parse_args()
     from scilc_drake.experiments.scenarios import load_scenario
@@ -66,8 +70,14 @@ def main() -> int:
     scenario = load_scenario("sim2", args.scenario)
     scenario.iterations = args.iterations
     truth = run_sim2(scenario)[0]["iterations"]
-    with tempfile.TemporaryDirectory() as folder:
-        summary, report = run_pair(args.scenario, args.iterations, Path(folder))
+    if args.memq:  # both sides in one process, tick by tick (no timing)
+        from scilc_drake.experiments.lcm_robot import run_lockstep
+
+        hardware, robot = run_lockstep(scenario, args.iterations)
+        summary, report = hardware.checkpoint.summary, robot.report()
+    else:
+        with tempfile.TemporaryDirectory() as folder:
+            summary, report = run_pair(args.scenario, args.iterations, Path(folder))
     rows = []
     header = (
         "trial  T_i s  status/s  rt ctrl  rt robot  cmd ms mean/std/max  "
@@ -94,6 +104,11 @@ def main() -> int:
             "estimated_force_vs_true": record["max_force"] / robot["max_force"] - 1,
         }
         rows.append(row)
+        if args.memq:  # the rounds are the time: no wall-clock figures
+            print(f"{row['iteration']:5d}  {row['period']:5.2f}  "
+                  f"{100 * row['max_force_vs_sim2']:+9.2f}%  "
+                  f"{100 * row['max_error_vs_sim2']:+9.2f}%")  # fmt: skip
+            continue
         mean, std, largest = row["command_period_ms"]
         print(
             f"{row['iteration']:5d}  {row['period']:5.2f}  {row['status_rate_hz']:8.0f}"
@@ -109,8 +124,10 @@ def main() -> int:
         "trials": rows,
         "commands": report["commands"],
     }
-    (args.out / "lcm_loop.json").write_text(json.dumps(result, indent=2))
-    print(f"-> {args.out / 'lcm_loop.json'}")
+    name = "lcm_loop_memq.json" if args.memq else "lcm_loop.json"
+    result["memq"] = args.memq
+    (args.out / name).write_text(json.dumps(result, indent=2))
+    print(f"-> {args.out / name}")
     return 0
 
 

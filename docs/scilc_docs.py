@@ -73,6 +73,15 @@ class LcmLoopTable(SphinxDirective):
             "|---|---|---|---|---|---|---|---|",
         ]
         for row in data["trials"]:
+            if row["controller_realtime_rate"] is None:  # memq: no timing
+                lines.append(
+                    f"| {row['iteration']} | {row['period']:.4g} | "
+                    f"{row['status_rate_hz']:.0f} | - | - | "
+                    f"{100 * row['expired_share']:.3f} % | "
+                    f"{100 * row['max_force_vs_sim2']:+.2f} % | "
+                    f"{100 * row['max_error_vs_sim2']:+.2f} % |"
+                )
+                continue
             mean, std, largest = row["command_period_ms"]
             lines.append(
                 f"| {row['iteration']} | {row['period']:.4g} | "
