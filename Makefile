@@ -23,11 +23,15 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/scilc reproduce --out results --force
 
-# Refresh the figures the README shows (from a full reproduce run).
+# Refresh the figures the README and the docs show (from a full reproduce run,
+# and a 15-iteration Panda run for its animation)
 docs-figures: demo
 	mkdir -p docs/figures
 	cp results/fig4_sim2_tracking.png results/fig5_sim2_force.png results/convergence.png docs/figures/
 	MPLBACKEND=Agg $(BIN)/python -c "from scilc_drake.studies.plots import warps_figure; warps_figure('docs/figures/warps.png')"
+	MPLBACKEND=Agg $(BIN)/scilc plot results/sim2_impedance-inverse_stretch --animation docs/figures/convergence_sim2.gif --force
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/scilc sim2 --scenario panda_circle --iterations 15 --out results/panda_circle --force --quiet
+	MPLBACKEND=Agg $(BIN)/scilc plot results/panda_circle --animation docs/figures/convergence_panda.gif --force
 
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh

@@ -13,9 +13,11 @@ Runs on the project's engine (dask.distributed), two worker processes.
 """
 
 import argparse
+import sys
 
 import numpy as np
 
+from scilc_drake.core.results import write_printed_table
 from scilc_drake.studies.engine import run_parallel
 
 REMEDIES = {
@@ -61,16 +63,24 @@ def main():
         "--remedy", choices=list(REMEDIES), action="append",
         help="run only this remedy (repeatable; default: all)",
     )  # fmt: skip
+    parser.add_argument(
+        "--out", default=None, help="also write the table to this Markdown file"
+    )
     args = parser.parse_args()
     if args.iterations < 2:  # the first trial plays at Td: nothing estimated yet
         parser.error("--iterations must be at least 2")
     jobs = [(name, args.iterations) for name in args.remedy or REMEDIES]
     finished = dict(run_parallel(one_run, jobs, workers=2))
-    print("| remedy | tail / iteration 1 | largest online phase error (s) |")
-    print("|---|---|---|")
+    lines = [
+        "| remedy | tail / iteration 1 | largest online phase error (s) |",
+        "|---|---|---|",
+    ]
     for job in jobs:
         tail, online = finished[job]
-        print(f"| {job[0]} | {tail:.3g} | {online:.3g} |")
+        lines.append(f"| {job[0]} | {tail:.3g} | {online:.3g} |")
+    print("\n".join(lines))
+    if args.out:
+        write_printed_table(args.out, lines, sys.argv)
 
 
 if __name__ == "__main__":

@@ -12,11 +12,13 @@ scenario; the paper's Simulation II otherwise.
 """
 
 import argparse
+import sys
 import time
 from itertools import product
 
 from scilc_drake.core.ilc import MODEL_BASED_LAWS
 from scilc_drake.core.metrics import first_at_or_below
+from scilc_drake.core.results import write_printed_table
 from scilc_drake.experiments.scenarios import SIM2_LAWS, load_scenario
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.studies.engine import run_parallel
@@ -49,23 +51,29 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--iterations", type=int, default=30)
     parser.add_argument("--scenario", default=None, help="a Simulation II scenario")
+    parser.add_argument(
+        "--out", default=None, help="also write the table to this Markdown file"
+    )
     args = parser.parse_args()
     jobs = list(
         product(SIM2_LAWS, ["stretch", "zero-fill"], [args.iterations], [args.scenario])
     )
-    print(
+    lines = [
         "| law | method | max_error <= 5 % at | max_force <= 5 % at | final max_error (m) "
-        "| final max_force (N) | bound (24) | wall s / trial |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
+        "| final max_force (N) | bound (24) | wall s / trial |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     # on the project's engine (dask.distributed), two worker processes
     finished = dict(run_parallel(one_run, jobs, workers=2))
     for job in jobs:
         (law, method, *_), e5, f5, e, f, bound, wall = finished[job]
-        print(
+        lines.append(
             f"| {law} | {method} | {e5 or 'never'} | {f5 or 'never'} | {e:.3g} "
             f"| {f:.3g} | {'-' if bound is None else f'{bound:.4f}'} | {wall:.2f} |"
         )
+    print("\n".join(lines))
+    if args.out:
+        write_printed_table(args.out, lines, sys.argv)
 
 
 if __name__ == "__main__":

@@ -19,10 +19,14 @@ RUNS = {
         ["--iterations", "2", "--seeds", "0"],
         "| zero-fill | speed | 0 |",
     ),
-    "sim2_law_table.py": (["--iterations", "1"], "| eq27 | stretch |"),
+    "sim2_law_table.py": (
+        ["--iterations", "1", "--out", "table.md"],
+        "| eq27 | stretch |",
+    ),
     "robot_loop.py": (["--iterations", "2"], "largest relative difference"),
     "online_noise_remedies.py": (
-        ["--iterations", "2", "--remedy", "low-pass 10 Hz + Q-filter 2 Hz"],
+        ["--iterations", "2", "--remedy", "low-pass 10 Hz + Q-filter 2 Hz"]
+        + ["--out", "table.md"],
         "| low-pass 10 Hz + Q-filter 2 Hz |",
     ),
 }
@@ -42,3 +46,8 @@ def test_the_example_runs(name, tmp_path):
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
     assert expected in done.stdout, done.stdout[-2000:]
+    if "--out" in arguments:  # the table the docs include, with its command
+        written = (tmp_path / "table.md").read_text().splitlines()
+        assert written[0].startswith(f"Printed by `python {EXAMPLES / name} ")
+        table = [line for line in done.stdout.splitlines() if line.startswith("|")]
+        assert written[2:] == table

@@ -485,8 +485,19 @@ def build_parser() -> argparse.ArgumentParser:
         "only with --force, never in another scilc folder)",
     )  # fmt: skip
     plot.add_argument(
-        "--force", action="store_true", help="replace an existing --out file"
-    )
+        "--animation", type=_path, metavar="FILE.gif",
+        help="draw the run converging instead, one frame per iteration, as an "
+        "animated GIF (Simulation II: the path in the task plane with the "
+        "desired path, the reference, the actual path and the force)",
+    )  # fmt: skip
+    plot.add_argument(
+        "--every", type=int, default=1, metavar="N",
+        help="with --animation: draw every N-th iteration (the last always)",
+    )  # fmt: skip
+    plot.add_argument(
+        "--force", action="store_true",
+        help="replace an existing --out or --animation file",
+    )  # fmt: skip
     return parser
 
 
@@ -762,6 +773,20 @@ def _run_sweep(args) -> int:
 def _plot(args) -> int:
     from scilc_drake.studies.plots import run_figure
 
+    if args.animation is not None:
+        from scilc_drake.studies.plots import run_animation
+
+        if args.out is not None:
+            raise UsageError("give --out (a figure) or --animation (a GIF), not both")
+        if args.animation.suffix.lower() != ".gif":
+            raise UsageError(
+                f"--animation needs a .gif file name, got {args.animation}"
+            )
+        if args.every < 1:
+            raise UsageError(f"--every must be a positive count, got {args.every}")
+        _writable_file(args.animation, "--animation", args.force, allowed=args.folder)
+        print(f"plot: {run_animation(args.folder, args.animation, every=args.every)}")
+        return 0
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UsageError(f"--out needs a .png file name, got {args.out}")
     if args.out is not None:

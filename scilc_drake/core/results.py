@@ -55,6 +55,23 @@ def write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda stream: stream.write(text.encode()))
 
 
+def write_printed_table(path: Path | str, lines: list[str], argv: list[str]) -> None:
+    """A script's printed Markdown table as a file the docs include: a line
+    naming the command (and date) that printed it, then the table."""
+    import datetime
+    import shlex
+
+    command = " ".join(shlex.quote(word) for word in ["python", *argv])
+    today = datetime.date.today().isoformat()
+    cores = os.cpu_count()
+    write_text(
+        Path(path),
+        f"Printed by `{command}` on {today} ({cores} cores).\n\n"
+        + "\n".join(lines)
+        + "\n",
+    )
+
+
 def write_npz(
     path: Path, arrays: dict[str, np.ndarray], compressed: bool = True
 ) -> None:
