@@ -29,6 +29,7 @@ docs-figures: demo
 	mkdir -p docs/figures
 	cp results/fig4_sim2_tracking.png results/fig5_sim2_force.png results/convergence.png docs/figures/
 	MPLBACKEND=Agg $(BIN)/python -c "from scilc_drake.studies.plots import warps_figure; warps_figure('docs/figures/warps.png')"
+	MPLBACKEND=Agg $(BIN)/scilc plot results/sim2_impedance-inverse_stretch --out docs/figures/run_sim2.png --force
 	MPLBACKEND=Agg $(BIN)/scilc plot results/sim2_impedance-inverse_stretch --animation docs/figures/convergence_sim2.gif --force
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/scilc sim2 --scenario panda_circle --iterations 15 --out results/panda_circle --force --quiet
 	MPLBACKEND=Agg $(BIN)/scilc plot results/panda_circle --animation docs/figures/convergence_panda.gif --force

@@ -98,3 +98,54 @@ def test_the_readme_is_a_front_door():
     assert "make demo" in readme and "make test" in readme and "make docs" in readme
     for page in ("getting-started", "paper", "usage", "human", "learning"):
         assert f"docs/{page}.md" in readme
+
+
+def _docs_results():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "docs_results", ROOT / "scripts" / "docs_results.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_shipped_study_has_a_generated_page_with_its_figures():
+    docs_results = _docs_results()
+    names = docs_results.shipped()
+    assert {"reproduce", "robustness", "pace_basis"} <= set(names)
+    for name in names:
+        own = name in docs_results.OWN_COMMANDS
+        page = ROOT / "docs" / "results" / (f"{name}.md" if own else f"study-{name}.md")
+        assert page.is_file(), f"{page}: run scripts/docs_results.py {name}"
+        report = ROOT / "docs" / "data" / "studies" / name / "report.md"
+        assert f"../data/studies/{name}/report.md" in page.read_text()
+        for figure in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report.read_text()):
+            assert (report.parent / figure).is_file(), (name, figure)
+
+
+def test_publishing_copies_the_commands_own_report_figures_and_runs(
+    tmp_path, monkeypatch
+):
+    docs_results = _docs_results()
+    sweep = tmp_path / "results" / "sweeps" / "pace_basis"
+    sweep.mkdir(parents=True)
+    (sweep / "report.md").write_text("# Sweep\n\n| a |\n|---|\n| 1 |\n\n![c](c.png)\n")
+    (sweep / "c.png").write_bytes(b"png")
+    (sweep / "runs.csv").write_text("a\n1\n")
+    (sweep / "unshown.png").write_bytes(b"not shown")
+    monkeypatch.setattr(docs_results, "SWEEPS", tmp_path / "results" / "sweeps")
+    monkeypatch.setattr(docs_results, "DATA", tmp_path / "data")
+    monkeypatch.setattr(docs_results, "PAGES", tmp_path / "pages")
+    (tmp_path / "pages").mkdir()
+    page = docs_results.publish("pace_basis")
+    assert page == tmp_path / "pages" / "study-pace_basis.md"
+    target = tmp_path / "data" / "pace_basis"
+    assert (target / "report.md").read_text() == (sweep / "report.md").read_text()
+    assert (target / "c.png").read_bytes() == b"png"
+    assert (target / "runs.csv").read_text() == "a\n1\n"
+    assert not (target / "unshown.png").exists()  # only what the report shows
+    assert "../data/studies/pace_basis/report.md" in page.read_text()
+    # a study with a command of its own has a page of its own name
+    assert docs_results.source_of("robustness")[1] == "robustness.md"
