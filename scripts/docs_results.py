@@ -5,9 +5,12 @@
 For each shipped study (``studies/NAME.yaml``; default: every one with a
 folder in ``results/sweeps/``), copy what ``scilc sweep`` wrote there --
 ``report.md`` (its numbers read back from ``runs.parquet`` by the sweep
-itself), the figures it shows and ``runs.csv`` -- into
+itself), the figures it shows and ``runs.csv`` (and ``iterations.csv``, one
+row per run x iteration, for the studies in ``WITH_ITERATIONS``: the
+methods page reads per-trial figures from it) -- into
 ``docs/data/studies/NAME/``, and write ``docs/results/study-NAME.md``, a page
-that includes the report. ``--run`` runs the sweep first (``scilc sweep
+that includes the report. ``--from DIR`` reads the sweeps' folders in DIR instead of
+``results/sweeps`` (another checkout's). ``--run`` runs the sweep first (``scilc sweep
 studies/NAME.yaml --out results/sweeps/NAME``; a sweep run before keeps its
 finished cells). Nothing in these pages is typed by hand.
 """
@@ -27,6 +30,9 @@ DATA = ROOT / "docs" / "data" / "studies"
 PAGES = ROOT / "docs" / "results"
 # studies with a command of their own (scilc reproduce, scilc robustness)
 NOT_SWEEPS = {"reproduce", "robustness"}
+# studies whose per-iteration table the docs read (docs/learning.md: the first
+# trial's factor of max_force); the others' would only make the repository bigger
+WITH_ITERATIONS = {"model_error", "model_laws"}
 
 
 def shipped() -> list[str]:
@@ -43,8 +49,8 @@ def run(name: str) -> None:
     )  # fmt: skip
 
 
-def publish(name: str) -> Path:
-    source = SWEEPS / name
+def publish(name: str, sweeps: Path = SWEEPS) -> Path:
+    source = sweeps / name
     report = (source / "report.md").read_text()
     target = DATA / name
     if target.exists():
@@ -54,6 +60,8 @@ def publish(name: str) -> Path:
     for figure in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report):
         shutil.copy2(source / figure, target / figure)
     shutil.copy2(source / "runs.csv", target / "runs.csv")
+    if name in WITH_ITERATIONS:
+        shutil.copy2(source / "iterations.csv", target / "iterations.csv")
     page = PAGES / f"study-{name}.md"
     page.write_text(
         f"# Study `{name}`\n\n"
@@ -71,8 +79,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", help="study names (default: every one run)")
     parser.add_argument("--run", action="store_true", help="run each sweep first")
+    parser.add_argument(
+        "--from", dest="sweeps", type=Path, default=SWEEPS,
+        help="the folder of the sweeps' folders (default: results/sweeps)",
+    )  # fmt: skip
     args = parser.parse_args()
-    names = args.names or [n for n in shipped() if (SWEEPS / n / "report.md").is_file()]
+    if args.run and args.sweeps != SWEEPS:
+        parser.error("--run writes results/sweeps; it does not take --from")
+    sweeps = args.sweeps.resolve()
+    names = args.names or [n for n in shipped() if (sweeps / n / "report.md").is_file()]
     unknown = sorted(set(names) - set(shipped()))
     if unknown:
         print(f"docs_results: no shipped study {unknown[0]!r}", file=sys.stderr)
@@ -80,7 +95,7 @@ def main() -> int:
     for name in names:
         if args.run:
             run(name)
-        print(publish(name).relative_to(ROOT))
+        print(publish(name, sweeps).relative_to(ROOT))
     return 0
 
 
