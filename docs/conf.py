@@ -20,6 +20,7 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinxarg.ext",
     "scilc_docs",  # docs/scilc_docs.py: the generated pages (scenario fields)
+    "scilc_study_tables",  # docs/scilc_study_tables.py: tables from the runs' outputs
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
