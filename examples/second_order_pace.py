@@ -27,10 +27,16 @@ term left out: the model's error, and a law sees r alone), an estimate of
 u* - u; eq. (23) then moves u by beta_j of it (bound
 (24) with C B = 1). Issue 22 brings model-based laws to the core.
 
-    python examples/second_order_pace.py [--iterations 60] [--seeds 3]
+    python examples/second_order_pace.py [--iterations 60] [--seeds 3] [--json FILE]
+
+``--json FILE`` also writes the table's rows (and the command) as JSON: the
+docs' numbers of this example are read from it (docs/data/examples/).
 """
 
 import argparse
+import json
+import shlex
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,6 +138,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=60)
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = parser.parse_args()
     if args.iterations < 1 or args.seeds < 1:
         parser.error("--iterations and --seeds must be at least 1")
@@ -140,6 +147,7 @@ def main():
         "the last 10 / iteration 1 |"
     )
     print("|---|---|---|---|---|")
+    rows = []
     for pace_basis in BASES:
         for seed in range(args.seeds):
             errors = run(pace_basis, args.iterations, seed)
@@ -148,6 +156,16 @@ def main():
             print(
                 f"| {pace_basis} | {seed} | {errors[0]:.3g} | {converged} | {tail:.3g} |"
             )
+            rows.append(
+                {"pace_basis": pace_basis, "seed": seed, "first_max_error": errors[0],
+                 "below_5pct_from": first_iteration_below(errors, 0.05),
+                 "tail_ratio": float(tail), "iterations": len(errors)}
+            )  # fmt: skip
+    if args.json:
+        command = shlex.join(["python", "examples/second_order_pace.py", *sys.argv[1:]])
+        with open(args.json, "w") as out:
+            json.dump({"command": command, "rows": rows}, out, indent=1)
+            out.write("\n")
 
 
 if __name__ == "__main__":
