@@ -10,7 +10,9 @@ back from ``runs.parquet`` by the command itself), the figures it shows and
 are read from ``results/sweeps/NAME/`` (``scilc sweep``), ``robustness`` from
 ``results/robustness/`` (``scilc robustness``, its ``robustness.md``) and
 ``reproduce`` from ``results/`` (``make demo``'s ``scilc reproduce``, its
-``report.md``). ``--run`` runs the command first (a sweep or robustness run
+``report.md``). ``iterations.csv`` (one row per run x iteration) is
+published too for the studies in ``WITH_ITERATIONS`` (the methods page reads
+per-trial figures from it). ``--run`` runs the command first (a sweep or robustness run
 before keeps its finished cells). Nothing in these pages is typed by hand.
 """
 
@@ -35,6 +37,9 @@ OWN_COMMANDS = {
                    ["robustness", "--out", str(RESULTS / "robustness"), "--resume"]),
 }  # fmt: skip
 
+# studies whose per-iteration table the docs read (docs/learning.md: the first
+# trial's factor of max_force); the others' would only make the repository bigger
+WITH_ITERATIONS = {"model_error", "model_laws"}
 TITLES = {
     "reproduce": "The paper reproduced: `scilc reproduce`",
     "robustness": "Robustness: `scilc robustness`",
@@ -77,6 +82,8 @@ def publish(name: str) -> Path:
     if (source / "runs.csv").is_file():
         shutil.copy2(source / "runs.csv", target / "runs.csv")
         runs = f"; the runs, one row each: [runs.csv](../data/studies/{name}/runs.csv)"
+    if name in WITH_ITERATIONS:
+        shutil.copy2(source / "iterations.csv", target / "iterations.csv")
     command = (
         f"scilc {name}" if name in OWN_COMMANDS else f"scilc sweep studies/{name}.yaml"
     )
