@@ -111,7 +111,8 @@ def parse_value(text: str):
 
 def parse_filters(text: str | None) -> dict:
     """``a=1; b=paper arm; c=[0.4, 0.5]`` -> {'a': 1, 'b': 'paper arm',
-    'c': (0.4, 0.5)} (a list: any of its values)."""
+    'c': (0.4, 0.5)} (a list: any of its values); a value in double quotes
+    is that text as it is (``d="[0.00096, 0.00096]"``: a list-valued axis)."""
     where = {}
     for item in (text or "").split(";"):
         if not item.strip():
@@ -120,7 +121,9 @@ def parse_filters(text: str | None) -> dict:
         if not equals:
             raise TableError(f"filter {item.strip()!r} is not NAME=VALUE")
         value = value.strip()
-        if value.startswith("[") and value.endswith("]"):
+        if len(value) >= 2 and value[0] == value[-1] == '"':
+            where[name.strip()] = value[1:-1]
+        elif value.startswith("[") and value.endswith("]"):
             where[name.strip()] = tuple(parse_value(v) for v in value[1:-1].split(","))
         else:
             where[name.strip()] = parse_value(value)

@@ -88,6 +88,8 @@ def test_every_figure_and_example_the_docs_show_exists(page):
         assert (page.parent / target).is_file(), f"{page.name}: {target}"
     for link in re.findall(r"(?<!!)\[[^\]]*\]\(([^)\s#]+\.md)(?:#[^)]*)?\)", text):
         assert (page.parent / link).is_file(), f"{page.name}: {link}"
+    for included in re.findall(r"^```\{include\}\s+(\S+)", text, re.M):
+        assert (page.parent / included).is_file(), f"{page.name}: {included}"
     for script in re.findall(r"\bexamples/(\w+\.py)", text):
         assert (ROOT / "examples" / script).is_file(), f"{page.name}: {script}"
 

@@ -220,3 +220,10 @@ def test_the_pages_claims_on_model_error_hold():
         other = panda[("panda", f, w, schedule)]
         assert other["stays_below_5pct_from"] == run["stays_below_5pct_from"]
         assert 0.5 < other["tail_ratio"] / run["tail_ratio"] < 2
+
+
+def test_a_quoted_filter_value_is_the_text_of_a_list_valued_axis():
+    where = tables.parse_filters('noise="[0.00096, 0.00096]"; cutoff=2.0; k=[1, 2]')
+    assert where == {"noise": "[0.00096, 0.00096]", "cutoff": 2.0, "k": (1, 2)}
+    runs = [{"noise": "[0.00096, 0.00096]", "cutoff": 2.0, "k": 1}]
+    assert tables.select(runs, where) == runs
