@@ -53,6 +53,7 @@ from pydrake.multibody.tree import Frame, ModelInstanceIndex
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import describe_path, read_user_file
+from scilc_drake.systems import mesh_colours
 
 # The paper's arm, inside the package (scilc_drake/urdf links to the top-level
 # urdf/ folder in a checkout; a wheel holds a copy): found through the package
@@ -511,6 +512,86 @@ def _repair_limits(root: ElementTree.Element, changes: list[str]) -> None:
                 )
 
 
+_WARNED: set[str] = set()  # warning lines already logged (once per process)
+
+
+def _warn_once(message: str) -> None:
+    if message not in _WARNED:
+        _WARNED.add(message)
+        _LOG.warning(message)
+
+
+def _uri_path(uri: str, folders: dict[str, Path]) -> Path | None:
+    """The file a ``file://`` or ``package://`` mesh URI names (None: another)."""
+    if uri.startswith("file://"):
+        return Path(uri[len("file://") :])
+    match = _PACKAGE_URL.match(uri)
+    if match and match.group(1) in folders:
+        return folders[match.group(1)] / uri[match.end() :]
+    return None
+
+
+def coloured_visual_meshes(text: str, path: Path, folders: dict[str, Path]) -> str:
+    """``text`` (a prepared model) with its visual ``.dae`` meshes pointed at
+    glTF conversions that keep their colours in Meshcat.
+
+    See :mod:`scilc_drake.systems.mesh_colours`: turned off by
+    ``SCILC_MESH_COLOURS=0``; without trimesh, or for a mesh that is not
+    converted, the ``.dae`` stays (grey), with one warning line per model.
+    Collision meshes are never touched.
+    """
+    if not mesh_colours.enabled():
+        return text
+    root = ElementTree.fromstring(text)
+    meshes = []  # (element, its URI, whether the URI is the element's text)
+    for visual in root.iter():
+        if _local_tag(visual) != "visual":
+            continue
+        for mesh in visual.iter():
+            if _local_tag(mesh) != "mesh":
+                continue
+            if "filename" in mesh.attrib:  # URDF
+                meshes.append((mesh, mesh.get("filename"), False))
+            for uri in mesh:  # SDF
+                if _local_tag(uri) == "uri" and uri.text:
+                    meshes.append((uri, uri.text.strip(), True))
+    meshes = [m for m in meshes if m[1].lower().endswith(".dae")]
+    if not meshes:
+        return text
+    missing = mesh_colours.missing_converter()
+    if missing is not None:
+        _warn_once(
+            f"robot model {path.name}: {len(meshes)} visual .dae meshes drawn "
+            f"without their colours (grey): {missing}"
+        )
+        return text
+    converted: dict[Path, Path] = {}
+    failures = []
+    for element, uri, is_text in meshes:
+        source = _uri_path(uri, folders)
+        if source is None:
+            failures.append((uri, f"{uri}: not a file:// or package:// URI"))
+            continue
+        if source not in converted:
+            try:
+                converted[source] = mesh_colours.coloured_mesh(source)
+            except mesh_colours.ConversionError as error:
+                failures.append((uri, str(error)))
+                continue
+        target = "file://" + str(converted[source])
+        if is_text:
+            element.text = target
+        else:
+            element.set("filename", target)
+    if failures:
+        _warn_once(
+            f"robot model {path.name}: " + mesh_colours.describe_failures(failures)
+        )
+    if not converted:
+        return text
+    return ElementTree.tostring(root, encoding="unicode")
+
+
 def _absolute_uri(uri: str, folder: Path) -> str:
     """A mesh URI Drake resolves when parsing a string: package://, or file://."""
     if "://" in uri:
@@ -552,12 +633,20 @@ def _joint_pose(joint, position: float) -> RigidTransform:
     raise InputError(f"joint {joint.name()!r} ({kind}) can only be welded at 0")
 
 
-def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
+def add_robot(
+    plant: MultibodyPlant, spec: RobotSpec, coloured_meshes: bool = False
+) -> Robot:
     """Load ``spec``'s arm into ``plant`` (before Finalize); see the module docstring.
 
     The arm is also loaded into a scratch plant, finalized there, and its mass
     matrix checked: a moving link without mass and inertia (the mass matrix
     singular) is refused here rather than found as a diverged simulation.
+
+    Args:
+        coloured_meshes: point the visual ``.dae`` meshes at cached glTF
+            conversions that keep their colours in Meshcat
+            (:mod:`scilc_drake.systems.mesh_colours`; for drawing only: the
+            simulated plant keeps the model as it is).
 
     Raises:
         InputError: with one line naming what is wrong (file, package, frame,
@@ -570,6 +659,8 @@ def add_robot(plant: MultibodyPlant, spec: RobotSpec) -> Robot:
     folders.update(
         _package_folders(spec, set(_PACKAGE_URL.findall(text)) - set(folders))
     )
+    if coloured_meshes:
+        text = coloured_visual_meshes(text, path, folders)
     with _drake_refusals(path):
         robot = _load(plant, spec, path, text, mimics, folders)
         scratch = MultibodyPlant(0.0)

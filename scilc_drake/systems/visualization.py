@@ -210,7 +210,7 @@ class ArmScene:
         self.frames_per_second = frames_per_second
         builder = DiagramBuilder()
         self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_robot(self.plant, settings.robot)
+        add_robot(self.plant, settings.robot, coloured_meshes=True)
         self.plant.Finalize()
         self.visualizer = add_arm_visualization(
             builder, scene_graph, meshcat, self.view, 1.0 / frames_per_second
