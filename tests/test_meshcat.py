@@ -28,7 +28,12 @@ from matplotlib import image as mpimg
 
 from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
-from scilc_drake.systems.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
+from scilc_drake.systems.visualization import (
+    ACTUAL_COLOR,
+    DESIRED_COLOR,
+    LEGEND,
+    record_run,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -52,6 +57,11 @@ needs_browser = pytest.mark.skipif(
 
 def screenshot(html_path: Path, png_path: Path) -> list[str]:
     """Load the page, let it render, screenshot it; returns the errors it logged."""
+    return screenshots([(html_path, png_path)])
+
+
+def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str]:
+    """screenshot() of several pages in one browser; the errors they logged."""
     from playwright.sync_api import sync_playwright
 
     errors = []
@@ -59,14 +69,17 @@ def screenshot(html_path: Path, png_path: Path) -> list[str]:
         browser = playwright.chromium.launch(
             executable_path=CHROMIUM, args=CHROMIUM_ARGS
         )
-        page = browser.new_page(viewport={"width": 800, "height": 600})
-        page.on(
-            "console", lambda m: errors.append(m.text) if m.type == "error" else None
-        )
-        page.on("pageerror", lambda exc: errors.append(str(exc)))
-        page.goto(html_path.as_uri())
-        page.wait_for_timeout(3000)
-        page.screenshot(path=str(png_path))
+        for html_path, png_path in pages:
+            page = browser.new_page(viewport={"width": 800, "height": 600})
+            page.on(
+                "console",
+                lambda m: errors.append(m.text) if m.type == "error" else None,
+            )
+            page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.goto(html_path.as_uri())
+            page.wait_for_timeout(wait_ms)
+            page.screenshot(path=str(png_path))
+            page.close()
         browser.close()
     return errors
 
@@ -93,6 +106,8 @@ def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypat
     html = record_run(meshcat, settings, trajectories, html_path)
     assert html_path.read_text() == html
     assert "animation" in html.lower()
+    for name, _, _ in LEGEND:  # labelled in the recording too
+        assert meshcat.HasPath(f"legend/{name}"), name
 
     empty_errors = screenshot(empty_html, tmp_path / "empty.png")
     run_errors = screenshot(html_path, tmp_path / "run.png")
@@ -125,6 +140,8 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
     assert meshcat.HasPath("paths/latest/actual") and meshcat.HasPath("paths/desired")
+    for name, _, _ in LEGEND:  # the labels of what is drawn
+        assert meshcat.HasPath(f"legend/{name}"), name
     # Drawing changes nothing that is simulated or learned (it replays the logs).
     plain, _ = run_sim2(settings)
     assert drawn == plain
@@ -166,6 +183,62 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     levels = np.unique(np.round(shown[robot].mean(axis=1), 2))
     assert levels.size > 30, levels.size
     assert pixels_near(shown, DESIRED_COLOR) > 20  # the human's circle is drawn too
+
+
+def _robots_or_skip():
+    from scilc_drake.systems.mesh_colours import missing_converter
+    from scilc_drake.systems.robot import _example_robot_data_folder
+
+    installed = _example_robot_data_folder() is not None
+    if not (installed and missing_converter() is None) and not os.environ.get(
+        "SCILC_REQUIRE_ROBOTS"
+    ):
+        pytest.skip("the 'robots' extra is not installed")
+
+
+@needs_browser
+def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
+    tmp_path, monkeypatch
+):
+    """The converted glTF meshes (white shells, dark joint caps) against the
+    .dae drawn as before (SCILC_MESH_COLOURS=0: Drake's grey): the same
+    silhouette, and white that the grey never reaches."""
+    _robots_or_skip()
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.systems.visualization import ArmScene
+
+    settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
+    q = np.array(settings.robot.start_joint_guess)
+    X = np.array(settings.task.start_point_m)
+    pages = {}
+    for name, switch in (("coloured", "1"), ("grey", "0")):
+        monkeypatch.setenv("SCILC_MESH_COLOURS", switch)
+        meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+        ArmScene(meshcat, settings).show(q, X, np.zeros(3))
+        pages[name] = tmp_path / f"{name}.html"
+        pages[name].write_text(meshcat.StaticHtml())
+    meshcat.SetProperty("visualizer", "visible", False)
+    pages["hidden"] = tmp_path / "hidden.html"
+    pages["hidden"].write_text(meshcat.StaticHtml())
+    pictures = {name: tmp_path / f"{name}.png" for name in pages}
+    assert screenshots([(pages[n], pictures[n]) for n in pages], 2500) == []
+    shown = {name: mpimg.imread(pictures[name])[..., :3] for name in pages}
+    robot = {
+        name: np.any(np.abs(shown[name] - shown["hidden"]) > 0.05, axis=-1)
+        for name in ("coloured", "grey")
+    }
+    overlap = np.sum(robot["coloured"] & robot["grey"]) / np.sum(
+        robot["coloured"] | robot["grey"]
+    )
+    assert robot["grey"].mean() > 0.01 and overlap > 0.85, overlap
+    white = {  # the shells' diffuse 1 and 0.9: above Drake's grey of 0.9
+        name: np.mean(shown[name][robot[name]].min(axis=-1) > 0.93) for name in robot
+    }
+    assert white["coloured"] > 0.05 and white["grey"] < 0.005, white
 
 
 class _Keep:

@@ -51,6 +51,15 @@ ACTUAL_COLOR = Rgba(0.1, 0.65, 0.2, 1.0)
 FORCE_COLOR = Rgba(0.6, 0.1, 0.7, 1.0)
 # The paper's X-Y plane is the world x-z plane; the 2-D view looks at it from -y.
 VIEW_BOUNDS_M = dict(xmin=-1.2, xmax=2.0, ymin=-0.8, ymax=2.4)
+# A 3-D camera's position, from the point it looks at (world, m).
+CAMERA_OFFSET_M = (0.9, -0.75, 0.45)
+# The legend's lines, top to bottom: (Meshcat path under legend/, text, colour).
+LEGEND = (
+    ("desired", "X_d  desired path", DESIRED_COLOR),
+    ("reference", "X_r  reference", REFERENCE_COLOR),
+    ("actual", "X  actual path", ACTUAL_COLOR),
+    ("force", "F_h  human force", FORCE_COLOR),
+)
 
 
 @dataclass(frozen=True)
@@ -118,7 +127,52 @@ def set_view(meshcat: Meshcat, view: SceneView) -> None:
         return
     if view.camera_target_m is not None:
         target = np.asarray(view.camera_target_m)
-        meshcat.SetCameraPose(target + np.array([0.9, -0.75, 0.45]), target)
+        meshcat.SetCameraPose(target + np.asarray(CAMERA_OFFSET_M), target)
+
+
+def _facing_the_viewer(view: SceneView) -> RotationMatrix:
+    """The legend's orientation: its -y towards the camera, its z up as the
+    viewer sees it (the 2-D view looks from -y: no turn)."""
+    if view.planar or view.camera_target_m is None:
+        return RotationMatrix()
+    towards_camera = np.asarray(CAMERA_OFFSET_M) / np.linalg.norm(CAMERA_OFFSET_M)
+    up = np.array([0.0, 0.0, 1.0]) - towards_camera[2] * towards_camera
+    up /= np.linalg.norm(up)
+    y = -towards_camera
+    return RotationMatrix(np.column_stack([np.cross(y, up), y, up]))
+
+
+def draw_legend(meshcat: Meshcat, path_points: np.ndarray, view: SceneView) -> None:
+    """Labels of the drawn paths and the force arrow, beside the desired path.
+
+    A column of text quads (:mod:`scilc_drake.systems.meshcat_labels`) under
+    ``legend/``: what each colour is. It faces the camera the view sets,
+    right of and level with the top of ``path_points`` ((3, k) world points
+    of the desired path) as the viewer sees them; a line is about 20 pixels
+    high in an 800 x 600 view (the 2-D view's bounds, or the 3-D camera's
+    distance). Drawn from outside the simulated diagram, as the rest.
+    """
+    from scilc_drake.systems.meshcat_labels import label_mesh
+
+    rotation = _facing_the_viewer(view)
+    right, _, up = rotation.matrix().T
+    if view.planar or view.camera_target_m is None:
+        height = 0.1
+    else:
+        height = 0.05 * float(np.linalg.norm(CAMERA_OFFSET_M))
+    centre = path_points.mean(axis=1)
+    offsets = path_points - centre[:, None]
+    corner = centre + right * (np.max(right @ offsets) + 0.5 * height)
+    corner = corner + up * (np.max(up @ offsets) - height)
+    if view.planar:
+        corner[1] -= 0.4  # in front of the lines and the arrow
+    meshcat.SetTransform("legend", RigidTransform(rotation, corner))
+    for k, (name, text, colour) in enumerate(LEGEND):
+        mesh, _ = label_mesh(text, colour, height)
+        meshcat.SetObject(f"legend/{name}", mesh)
+        meshcat.SetTransform(
+            f"legend/{name}", RigidTransform([0.0, 0.0, -1.25 * height * k])
+        )
 
 
 def draw_desired_path(
@@ -223,6 +277,12 @@ class ArmScene:
             meshcat, settings.human.path, settings.periods.desired_period_s, self.view
         )
         _add_force_arrow(meshcat)
+        times = np.linspace(0, settings.periods.desired_period_s, 200)
+        draw_legend(
+            meshcat,
+            self.view.world_points(settings.human.path.position(times)),
+            self.view,
+        )
 
     def frame_indices(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(frame times, index of the logged sample shown at each) for one trial."""
