@@ -11,7 +11,10 @@ editing files:
   geometry from the ``.stl``/``.dae`` collision meshes robot-description
   packages ship. The ``<collision>`` elements are removed from the XML before
   parsing (``AddModelsFromString``; relative mesh paths are made absolute
-  first). Visual geometry stays, for Meshcat.
+  first). Visual geometry stays, for Meshcat; for drawing (``coloured_meshes``,
+  what :class:`~scilc_drake.systems.visualization.ArmScene` asks for) its
+  ``.dae`` meshes are pointed at cached glTF conversions that keep their
+  colours (:mod:`scilc_drake.systems.mesh_colours`).
 - **Joints outside ``task_joints`` are welded** at ``fixed_joint_positions``
   (0 by default): the joint is removed from the plant and its two frames are
   welded at the pose that position gives. ``<mimic>`` couplers (the Panda's

@@ -7,9 +7,11 @@ learned (a visualizer's periodic publish events inside the simulated diagram
 would cut the integrator's steps and so move the numbers).
 
 Live (``scilc sim2 --meshcat``): after each trial, the arm (its URDF's visual
-geometry: the Panda's meshes, the paper arm's cylinders), the human's desired
-path, the trial's reference X_r and actual path X and the force F_h as an
-arrow, the motion replayed at ``--meshcat-speed`` x real time. Task vectors
+geometry: the Panda's meshes in their own colours, see
+:mod:`scilc_drake.systems.mesh_colours`; the paper arm's cylinders), the
+human's desired path, the trial's reference X_r and actual path X and the
+force F_h as an arrow, the motion replayed at ``--meshcat-speed`` x real
+time, and a legend naming each colour (:func:`draw_legend`). Task vectors
 (2-D or 3-D) become world points through the scenario's task space.
 
 The paper's arm in its x-z plane is shown in Meshcat's 2-D mode, looking at the
