@@ -196,37 +196,92 @@ def _robots_or_skip():
         pytest.skip("the 'robots' extra is not installed")
 
 
+def _views_of_one_page(html_path: Path, steps: dict) -> tuple[dict, list[str]]:
+    """Screenshots of one page (loaded once): for each step, the JavaScript it
+    runs in the page first (Meshcat's viewer.handle_command), then a picture."""
+    from playwright.sync_api import sync_playwright
+
+    errors, pictures = [], {}
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=CHROMIUM, args=CHROMIUM_ARGS
+        )
+        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page.on(
+            "console", lambda m: errors.append(m.text) if m.type == "error" else None
+        )
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(html_path.as_uri())
+        page.wait_for_timeout(2500)
+        for name, script in steps.items():
+            if script:
+                page.evaluate(script)
+                page.wait_for_timeout(400)
+            png = html_path.parent / f"{name}.png"
+            page.screenshot(path=str(png))
+            pictures[name] = mpimg.imread(png)[..., :3]
+        browser.close()
+    return pictures, errors
+
+
+def _visible(path: str, visible: bool) -> str:
+    value = "true" if visible else "false"
+    return (
+        f"viewer.handle_command({{type: 'set_property', path: '/drake/{path}', "
+        f"property: 'visible', value: {value}}})"
+    )
+
+
 @needs_browser
 def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
     tmp_path, monkeypatch
 ):
-    """The converted glTF meshes (white shells, dark joint caps) against the
-    .dae drawn as before (SCILC_MESH_COLOURS=0: Drake's grey): the same
-    silhouette, and white that the grey never reaches."""
+    """The converted glTF meshes (white shells, dark grey joint caps: the
+    .dae's diffuse 1, 0.9 and 0.25) against the .dae drawn as before (one
+    grey, Drake's 0.9), the two arms at one posture in one page: the same
+    silhouette; white that the grey never reaches, and dark caps that a glTF
+    of one colour would not have."""
     _robots_or_skip()
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizerParams
+    from pydrake.geometry import MeshcatVisualizer as Visualizer
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
 
     from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.systems.robot import add_robot
     from scilc_drake.systems.visualization import ArmScene
 
     settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
     q = np.array(settings.robot.start_joint_guess)
-    X = np.array(settings.task.start_point_m)
-    pages = {}
-    for name, switch in (("coloured", "1"), ("grey", "0")):
-        monkeypatch.setenv("SCILC_MESH_COLOURS", switch)
-        meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
-        ArmScene(meshcat, settings).show(q, X, np.zeros(3))
-        pages[name] = tmp_path / f"{name}.html"
-        pages[name].write_text(meshcat.StaticHtml())
-    meshcat.SetProperty("visualizer", "visible", False)
-    pages["hidden"] = tmp_path / "hidden.html"
-    pages["hidden"].write_text(meshcat.StaticHtml())
-    pictures = {name: tmp_path / f"{name}.png" for name in pages}
-    assert screenshots([(pages[n], pictures[n]) for n in pages], 2500) == []
-    shown = {name: mpimg.imread(pictures[name])[..., :3] for name in pages}
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    ArmScene(meshcat, settings).show(q, settings.task.start_point_m, np.zeros(3))
+    # the arm as before, under /drake/grey: its .dae meshes, unconverted
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_robot(plant, settings.robot)
+    plant.Finalize()
+    grey = Visualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(prefix="grey")
+    )
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+    grey.ForcedPublish(grey.GetMyContextFromRoot(context))
+    meshcat.SetProperty("grey", "visible", False)
+    meshcat.SetCameraPose([0.95, -0.75, 0.75], [0.3, 0.0, 0.4])  # near the arm
+    page = tmp_path / "panda.html"
+    page.write_text(meshcat.StaticHtml())
+    shown, errors = _views_of_one_page(
+        page,
+        {
+            "coloured": None,
+            "grey": _visible("visualizer", False) + ";" + _visible("grey", True),
+            "hidden": _visible("grey", False),
+        },
+    )
+    assert errors == [], errors
     robot = {
         name: np.any(np.abs(shown[name] - shown["hidden"]) > 0.05, axis=-1)
         for name in ("coloured", "grey")
@@ -239,6 +294,9 @@ def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
         name: np.mean(shown[name][robot[name]].min(axis=-1) > 0.93) for name in robot
     }
     assert white["coloured"] > 0.05 and white["grey"] < 0.005, white
+    # the caps (diffuse 0.25): about 2 % of the arm's pixels, none in one colour
+    dark = np.mean(shown["coloured"][robot["coloured"]].mean(axis=-1) < 0.5)
+    assert dark > 0.01, dark
 
 
 class _Keep:
