@@ -28,7 +28,12 @@ from matplotlib import image as mpimg
 
 from scilc_drake.experiments.scenarios import with_fields
 from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
-from scilc_drake.systems.visualization import ACTUAL_COLOR, DESIRED_COLOR, record_run
+from scilc_drake.systems.visualization import (
+    ACTUAL_COLOR,
+    DESIRED_COLOR,
+    LEGEND,
+    record_run,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -52,6 +57,11 @@ needs_browser = pytest.mark.skipif(
 
 def screenshot(html_path: Path, png_path: Path) -> list[str]:
     """Load the page, let it render, screenshot it; returns the errors it logged."""
+    return screenshots([(html_path, png_path)])
+
+
+def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str]:
+    """screenshot() of several pages in one browser; the errors they logged."""
     from playwright.sync_api import sync_playwright
 
     errors = []
@@ -59,14 +69,17 @@ def screenshot(html_path: Path, png_path: Path) -> list[str]:
         browser = playwright.chromium.launch(
             executable_path=CHROMIUM, args=CHROMIUM_ARGS
         )
-        page = browser.new_page(viewport={"width": 800, "height": 600})
-        page.on(
-            "console", lambda m: errors.append(m.text) if m.type == "error" else None
-        )
-        page.on("pageerror", lambda exc: errors.append(str(exc)))
-        page.goto(html_path.as_uri())
-        page.wait_for_timeout(3000)
-        page.screenshot(path=str(png_path))
+        for html_path, png_path in pages:
+            page = browser.new_page(viewport={"width": 800, "height": 600})
+            page.on(
+                "console",
+                lambda m: errors.append(m.text) if m.type == "error" else None,
+            )
+            page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.goto(html_path.as_uri())
+            page.wait_for_timeout(wait_ms)
+            page.screenshot(path=str(png_path))
+            page.close()
         browser.close()
     return errors
 
@@ -93,6 +106,8 @@ def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypat
     html = record_run(meshcat, settings, trajectories, html_path)
     assert html_path.read_text() == html
     assert "animation" in html.lower()
+    for name, _, _ in LEGEND:  # labelled in the recording too
+        assert meshcat.HasPath(f"legend/{name}"), name
 
     empty_errors = screenshot(empty_html, tmp_path / "empty.png")
     run_errors = screenshot(html_path, tmp_path / "run.png")
@@ -125,6 +140,8 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
     assert meshcat.HasPath("paths/latest/actual") and meshcat.HasPath("paths/desired")
+    for name, _, _ in LEGEND:  # the labels of what is drawn
+        assert meshcat.HasPath(f"legend/{name}"), name
     # Drawing changes nothing that is simulated or learned (it replays the logs).
     plain, _ = run_sim2(settings)
     assert drawn == plain
@@ -166,6 +183,120 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     levels = np.unique(np.round(shown[robot].mean(axis=1), 2))
     assert levels.size > 30, levels.size
     assert pixels_near(shown, DESIRED_COLOR) > 20  # the human's circle is drawn too
+
+
+def _robots_or_skip():
+    from scilc_drake.systems.mesh_colours import missing_converter
+    from scilc_drake.systems.robot import _example_robot_data_folder
+
+    installed = _example_robot_data_folder() is not None
+    if not (installed and missing_converter() is None) and not os.environ.get(
+        "SCILC_REQUIRE_ROBOTS"
+    ):
+        pytest.skip("the 'robots' extra is not installed")
+
+
+def _views_of_one_page(html_path: Path, steps: dict) -> tuple[dict, list[str]]:
+    """Screenshots of one page (loaded once): for each step, the JavaScript it
+    runs in the page first (Meshcat's viewer.handle_command), then a picture."""
+    from playwright.sync_api import sync_playwright
+
+    errors, pictures = [], {}
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(
+            executable_path=CHROMIUM, args=CHROMIUM_ARGS
+        )
+        page = browser.new_page(viewport={"width": 800, "height": 600})
+        page.on(
+            "console", lambda m: errors.append(m.text) if m.type == "error" else None
+        )
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(html_path.as_uri())
+        page.wait_for_timeout(2500)
+        for name, script in steps.items():
+            if script:
+                page.evaluate(script)
+                page.wait_for_timeout(400)
+            png = html_path.parent / f"{name}.png"
+            page.screenshot(path=str(png))
+            pictures[name] = mpimg.imread(png)[..., :3]
+        browser.close()
+    return pictures, errors
+
+
+def _visible(path: str, visible: bool) -> str:
+    value = "true" if visible else "false"
+    return (
+        f"viewer.handle_command({{type: 'set_property', path: '/drake/{path}', "
+        f"property: 'visible', value: {value}}})"
+    )
+
+
+@needs_browser
+def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
+    tmp_path, monkeypatch
+):
+    """The converted glTF meshes (white shells, dark grey joint caps: the
+    .dae's diffuse 1, 0.9 and 0.25) against the .dae drawn as before (one
+    grey, Drake's 0.9), the two arms at one posture in one page: the same
+    silhouette; white that the grey never reaches, and dark caps that a glTF
+    of one colour would not have."""
+    _robots_or_skip()
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizerParams
+    from pydrake.geometry import MeshcatVisualizer as Visualizer
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.systems.robot import add_robot
+    from scilc_drake.systems.visualization import ArmScene
+
+    settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
+    q = np.array(settings.robot.start_joint_guess)
+    meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
+    ArmScene(meshcat, settings).show(q, settings.task.start_point_m, np.zeros(3))
+    # the arm as before, under /drake/grey: its .dae meshes, unconverted
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_robot(plant, settings.robot)
+    plant.Finalize()
+    grey = Visualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(prefix="grey")
+    )
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+    grey.ForcedPublish(grey.GetMyContextFromRoot(context))
+    meshcat.SetProperty("grey", "visible", False)
+    meshcat.SetCameraPose([0.95, -0.75, 0.75], [0.3, 0.0, 0.4])  # near the arm
+    page = tmp_path / "panda.html"
+    page.write_text(meshcat.StaticHtml())
+    shown, errors = _views_of_one_page(
+        page,
+        {
+            "coloured": None,
+            "grey": _visible("visualizer", False) + ";" + _visible("grey", True),
+            "hidden": _visible("grey", False),
+        },
+    )
+    assert errors == [], errors
+    robot = {
+        name: np.any(np.abs(shown[name] - shown["hidden"]) > 0.05, axis=-1)
+        for name in ("coloured", "grey")
+    }
+    overlap = np.sum(robot["coloured"] & robot["grey"]) / np.sum(
+        robot["coloured"] | robot["grey"]
+    )
+    assert robot["grey"].mean() > 0.01 and overlap > 0.85, overlap
+    white = {  # the shells' diffuse 1 and 0.9: above Drake's grey of 0.9
+        name: np.mean(shown[name][robot[name]].min(axis=-1) > 0.93) for name in robot
+    }
+    assert white["coloured"] > 0.05 and white["grey"] < 0.005, white
+    # the caps (diffuse 0.25): about 2 % of the arm's pixels, none in one colour
+    dark = np.mean(shown["coloured"][robot["coloured"]].mean(axis=-1) < 0.5)
+    assert dark > 0.01, dark
 
 
 class _Keep:
