@@ -1,6 +1,7 @@
 """Speed of scilc-drake against a plain SciPy model, with accuracy checked.
 
     .venv/bin/python benchmarks/benchmark.py [--repeats 9] [--reproduce]
+                                             [--json FILE]
 
 One 10 s Simulation II trial, the scenario's defaults:
 - the Drake diagram (built once; the timed part is `simulate_trial`: reset,
@@ -14,12 +15,13 @@ One 10 s Simulation II trial, the scenario's defaults:
   per-pair ratios; steps and derivative evaluations of each.
 Also a whole Simulation II ILC iteration (trial + learning update) and a
 Simulation I iteration from 10-iteration runs, and with --reproduce the full
-`scilc reproduce` (a subprocess). Prints Markdown tables.
+`scilc reproduce` and a 30-iteration `scilc sim2` (subprocesses, the command
+line as a user runs it). Prints Markdown tables; --json FILE also writes every
+figure with the run's record (docs/results/performance.md renders from it).
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
@@ -32,6 +34,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import scipy_arm  # noqa: E402
+from run_record import (  # noqa: E402
+    Parser,
+    add_json_option,
+    at_least,
+    check_json_path,
+    write_json,
+)
 from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
 from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
@@ -45,6 +54,7 @@ from scilc_drake.experiments.sim2 import (  # noqa: E402
 )
 
 PERIOD_S = 10.0
+COMMAND_ITERATIONS = 30  # the command line's run: scilc sim2 --iterations 30
 
 
 def median_time(function, repeats: int) -> tuple[float, object]:
@@ -129,19 +139,32 @@ def learning_accuracy(iterations: int) -> list[tuple[int, float, float]]:
     return rows
 
 
+def command_seconds(arguments: list[str]) -> float:
+    """Wall time of ``scilc ARGUMENTS --out TMP --quiet`` as a subprocess."""
+    scilc = Path(sys.executable).with_name("scilc")
+    with tempfile.TemporaryDirectory() as folder:
+        started = time.perf_counter()
+        subprocess.run([str(scilc), *arguments, "--out", folder, "--quiet"], check=True)
+        return time.perf_counter() - started
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=9)
+    parser = Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=at_least(1), default=9)
     parser.add_argument(
-        "--reproduce", action="store_true", help="also time scilc reproduce"
+        "--reproduce",
+        action="store_true",
+        help="also time scilc reproduce and a 30-iteration scilc sim2",
     )
     parser.add_argument(
         "--accuracy-iterations",
-        type=int,
+        type=at_least(0),
         default=0,
         help="also compare this many learning iterations with a fine-step run",
     )
+    add_json_option(parser)
     args = parser.parse_args()
+    check_json_path(parser, args.json)
 
     settings = Sim2Settings()
     drake_trial, end_effector, q0, simulator = drake_trial_factory(settings)
@@ -182,11 +205,12 @@ def main() -> None:
     )
 
     iterations = 10
+    whole_runs = max(1, args.repeats // 3)
     sim2_s, _ = median_time(
-        lambda: run_sim2(Sim2Settings(iterations=iterations)), max(1, args.repeats // 3)
+        lambda: run_sim2(Sim2Settings(iterations=iterations)), whole_runs
     )
     sim1_s, _ = median_time(
-        lambda: run_sim1(Sim1Settings(iterations=iterations)), max(1, args.repeats // 3)
+        lambda: run_sim1(Sim1Settings(iterations=iterations)), whole_runs
     )
 
     print(
@@ -224,19 +248,75 @@ def main() -> None:
     print("|---|---|")
     print(f"| Simulation II | {sim2_s / iterations:.3f} |")
     print(f"| Simulation I | {sim1_s / iterations:.3f} |")
+    figures = {
+        "period_s": PERIOD_S,
+        "repeats": args.repeats,
+        "drake": {
+            "wall_s": drake_s,
+            "realtime_factor": PERIOD_S / drake_s,
+            "steps": drake_steps,
+            "derivative_evaluations": drake_evaluations,
+            "largest_error_m": drake_error,
+            "us_per_evaluation": 1e6 * drake_s / drake_evaluations,
+        },
+        "scipy": {
+            "rtol": rtol,
+            "wall_s": scipy_s,
+            "realtime_factor": PERIOD_S / scipy_s,
+            "steps": len(solution.t) - 1,
+            "derivative_evaluations": int(solution.nfev),
+            "largest_error_m": scipy_error(solution),
+            "us_per_evaluation": 1e6 * scipy_s / solution.nfev,
+        },
+        "scipy_next_looser": (
+            {"rtol": looser[-1][0], "largest_error_m": looser[-1][1]}
+            if looser
+            else None
+        ),
+        "ratio": ratio,
+        "difference_m": difference,
+        "whole_iteration": {
+            "iterations": iterations,
+            "runs": whole_runs,
+            "sim2_s": sim2_s / iterations,
+            "sim1_s": sim1_s / iterations,
+        },
+        "reproduce_s": None,
+        "command_line": None,
+        "accuracy": None,
+    }
     if args.reproduce:
-        with tempfile.TemporaryDirectory() as folder:
-            scilc = Path(sys.executable).with_name("scilc")
-            started = time.perf_counter()
-            subprocess.run(
-                [str(scilc), "reproduce", "--out", folder, "--quiet"], check=True
-            )
-            print(
-                f"| scilc reproduce (whole run, once) | {time.perf_counter() - started:.1f} |"
-            )
+        reproduce_s = command_seconds(["reproduce"])
+        print(f"| scilc reproduce (whole run, once) | {reproduce_s:.1f} |")
+        runs = [
+            command_seconds(["sim2", "--iterations", str(COMMAND_ITERATIONS)])
+            for _ in range(3)
+        ]
+        print(
+            f"| scilc sim2 --iterations {COMMAND_ITERATIONS} (whole command, median "
+            f"of 3; per iteration) | {statistics.median(runs) / COMMAND_ITERATIONS:.3f} |"
+        )
+        print(
+            f"\nscilc sim2 --iterations {COMMAND_ITERATIONS}: "
+            + ", ".join(f"{run:.2f}" for run in runs)
+            + " s"
+        )
+        figures["reproduce_s"] = reproduce_s
+        figures["command_line"] = {
+            "command": f"scilc sim2 --iterations {COMMAND_ITERATIONS}",
+            "iterations": COMMAND_ITERATIONS,
+            "runs_s": runs,
+            "median_s": statistics.median(runs),
+            "fastest_s": min(runs),
+            "slowest_s": max(runs),
+        }
 
     if args.accuracy_iterations > 0:
         rows = learning_accuracy(args.accuracy_iterations)
+        figures["accuracy"] = [
+            {"iteration": i, "x_difference_m": d, "max_error_difference_m": e}
+            for i, d, e in rows
+        ]
         print(
             "\n| iteration | largest X difference to the fine run (m) "
             "| max_error difference (m) |"
@@ -249,6 +329,7 @@ def main() -> None:
             f"{max(row[1] for row in rows):.2e} m of the fine run, max_error within "
             f"{max(row[2] for row in rows):.2e} m."
         )
+    write_json(args.json, __file__, figures)
 
 
 if __name__ == "__main__":

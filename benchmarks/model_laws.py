@@ -1,6 +1,7 @@
 """One update of each model-based law (core.ilc.model_laws) at N grid points.
 
     .venv/bin/python benchmarks/model_laws.py [--repeats 7] [--sizes 1001,10001]
+                                              [--json FILE]
 
 For each law (norm-optimal, gradient, inverse) and model (Simulation II's
 axis, eq. 13: a scalar time-invariant channel; Simulation I's kind, a scalar
@@ -11,18 +12,31 @@ on a trial at pace 1.1 (the model re-timed to it), the median of
 sigma (the nominal model's norm by Lanczos, cached afterwards). Beside it,
 the dense solution the recursions replace ((M^T M + w sigma^2 I)^-1 M^T z
 with an N x N matrix: its build and LU), for N where it fits (<= 4001), and
-the largest difference between the two. Prints a Markdown table.
+the largest difference between the two. Prints a Markdown table; --json FILE
+also writes every figure with the run's record (docs/learning.md renders its
+table from it).
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.core.ilc import (
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from run_record import (  # noqa: E402
+    Parser,
+    add_json_option,
+    at_least,
+    check_json_path,
+    write_json,
+)
+
+from scilc_drake.core.ilc import (  # noqa: E402
     ChannelModel,
     GradientLaw,
     InverseLaw,
@@ -61,6 +75,8 @@ LAWS = {
     "inverse": lambda model: InverseLaw((1.0,), model, 2.0),
 }
 DENSE_LIMIT = 4001
+# the project's targets for one update (ms) at N grid points (docs/learning.md)
+TARGETS_MS = {1001: 10.0, 10001: 200.0}
 
 
 def median_time(call, repeats: int) -> float:
@@ -73,12 +89,29 @@ def median_time(call, repeats: int) -> float:
     return statistics.median(times)
 
 
+def grid_sizes(text: str) -> list[int]:
+    """--sizes: comma-separated grid sizes N >= 2 (points, N - 1 steps)."""
+    try:
+        sizes = [int(size) for size in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--sizes {text!r}: not comma-separated integers") from None
+    if any(size < 2 for size in sizes):
+        raise ValueError(f"--sizes {text!r}: every N must be >= 2")
+    return sizes
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
+    parser = Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=at_least(1), default=7)
     parser.add_argument("--sizes", default="1001,10001")
+    add_json_option(parser)
     args = parser.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
+    try:
+        sizes = grid_sizes(args.sizes)
+    except ValueError as error:
+        parser.error(str(error))
+    check_json_path(parser, args.json)
+    results = []
     rng = np.random.default_rng(0)
     print("| model | law | N | one update (ms) | sigma once (ms) | dense (ms) | "
           "max rel. diff |")  # fmt: skip
@@ -104,16 +137,29 @@ def main() -> None:
                 )
                 rows.append((model_name, law_name, law, update, sigma_ms))
         for model_name, law_name, law, update, sigma_ms in rows:
-            dense_ms, difference = "-", "-"
+            dense_ms = difference = None
             if size <= DENSE_LIMIT:
                 term = law.learning_term(grid, signal, valid, 1.1)
                 started = time.perf_counter()
                 matrix = law.lifted_matrices(grid, 1.1)[0]
                 dense = matrix @ signal
-                dense_ms = f"{1e3 * (time.perf_counter() - started):.0f}"
-                difference = f"{np.abs(term - dense).max() / np.abs(dense).max():.1e}"
+                dense_ms = 1e3 * (time.perf_counter() - started)
+                difference = float(np.abs(term - dense).max() / np.abs(dense).max())
             print(f"| {model_name} | {law_name} | {size} | {1e3 * update:.2f} | "
-                  f"{sigma_ms:.0f} | {dense_ms} | {difference} |")  # fmt: skip
+                  f"{sigma_ms:.0f} | "
+                  + ("-" if dense_ms is None else f"{dense_ms:.0f}")
+                  + " | " + ("-" if difference is None else f"{difference:.1e}")
+                  + " |")  # fmt: skip
+            results.append({
+                "model": model_name, "law": law_name, "N": size,
+                "update_ms": 1e3 * update, "sigma_ms": sigma_ms,
+                "dense_ms": dense_ms, "max_rel_diff": difference,
+                "target_ms": TARGETS_MS.get(size),
+            })  # fmt: skip
+    write_json(args.json, __file__, {
+        "repeats": args.repeats, "sizes": sizes, "pace": 1.1,
+        "dense_limit": DENSE_LIMIT, "targets_ms": TARGETS_MS, "rows": results,
+    })  # fmt: skip
 
 
 if __name__ == "__main__":

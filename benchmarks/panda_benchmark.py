@@ -1,6 +1,7 @@
 """Speed of a 7-DOF arm in the diagram against Pinocchio + SciPy, accuracy checked.
 
     .venv/bin/python benchmarks/panda_benchmark.py [--repeats 9] [--profile]
+                                                   [--json FILE]
 
 One 10 s Simulation II trial of ``scenarios/panda_circle.yaml`` at the
 scenario's accuracy (RK3, accuracy 1e-3, steps of at most 0.1 s):
@@ -15,12 +16,13 @@ scenario's accuracy (RK3, accuracy 1e-3, steps of at most 0.1 s):
   the per-pair ratios; steps and derivative evaluations of each.
 Also one whole iteration from the command line's path (trial + learning +
 files), and with --profile where the diagram's time goes (pyinstrument).
-Needs the extras 'robots' (example-robot-data) and 'bench' (pin).
+--json FILE: every figure, with the run's record (docs/results/performance.md
+renders from it). Needs the extras 'robots' (example-robot-data) and 'bench'
+(pin).
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import tempfile
@@ -32,6 +34,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import pinocchio_arm  # noqa: E402
+from run_record import (  # noqa: E402
+    Parser,
+    add_json_option,
+    at_least,
+    check_json_path,
+    write_json,
+)
 from timing import SCIPY_LADDER, time_alternately  # noqa: E402
 
 from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
@@ -74,11 +83,62 @@ def largest_error(times, X, arm, reference_solution) -> float:
     return float(np.abs(X - X_reference).max())
 
 
+def _frame_name(frame) -> str:
+    if frame.function == "[self]":
+        return "[self]"
+    name = (
+        f"{frame.class_name}.{frame.function}" if frame.class_name else frame.function
+    )
+    if frame.file_path_short in (None, "<built-in>"):
+        return name
+    return f"{name} ({Path(frame.file_path_short).name}:{frame.line_no})"
+
+
+def profile_tree(frame, total: float, depth: int, smallest: float = 0.01) -> list:
+    """A pyinstrument frame's children as [{name, share, children}], each share a
+    fraction of ``total``; down to ``depth`` levels, the ones >= ``smallest``."""
+    rows = []
+    for child in sorted(frame.children, key=lambda c: -c.time):
+        share = child.time / total
+        if share < smallest:
+            continue
+        rows.append(
+            {
+                "name": _frame_name(child),
+                "share": share,
+                "children": profile_tree(child, total, depth - 1, smallest)
+                if depth > 1
+                else [],
+            }
+        )
+    return rows
+
+
+def where_the_time_goes(session) -> dict:
+    """The profile under ``simulate_trial`` (the timed trial), two levels deep;
+    "[self]" of simulate_trial is the time in Drake's C++ (AdvanceTo). The
+    tree the printed profile shows (its processors: repeated calls summed)."""
+    from pyinstrument.renderers import ConsoleRenderer
+
+    frames = [ConsoleRenderer().preprocess(session.root_frame())]
+    while frames:
+        frame = frames.pop()
+        if frame.function == "simulate_trial":
+            return {
+                "seconds": frame.time,
+                "parts": profile_tree(frame, frame.time, depth=2),
+            }
+        frames.extend(frame.children)
+    raise RuntimeError("simulate_trial is not in the profile")
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=9)
+    parser = Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=at_least(1), default=9)
     parser.add_argument("--profile", action="store_true", help="profile 10 trials")
+    add_json_option(parser)
     args = parser.parse_args()
+    check_json_path(parser, args.json)
 
     settings = load_scenario("sim2", SCENARIO)
     urdf = _example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
@@ -164,15 +224,49 @@ def main() -> None:
         f"{iterations - 1}: {per_iteration:.4f} s"
     )
 
+    figures = {
+        "period_s": PERIOD_S,
+        "repeats": args.repeats,
+        "drake": {
+            "wall_s": drake_s,
+            "realtime_factor": PERIOD_S / drake_s,
+            "steps": drake_steps,
+            "derivative_evaluations": drake_evaluations,
+            "largest_error_m": drake_error,
+            "us_per_evaluation": 1e6 * drake_s / drake_evaluations,
+        },
+        "scipy": {
+            "rtol": rtol,
+            "wall_s": scipy_s,
+            "realtime_factor": PERIOD_S / scipy_s,
+            "steps": len(solution.t) - 1,
+            "derivative_evaluations": int(solution.nfev),
+            "largest_error_m": scipy_error(solution),
+            "us_per_evaluation": 1e6 * scipy_s / solution.nfev,
+        },
+        "scipy_next_looser": (
+            {"rtol": looser[-1][0], "largest_error_m": looser[-1][1]}
+            if looser
+            else None
+        ),
+        "ratio": ratio,
+        "difference_m": difference,
+        "command_line_iteration_s": per_iteration,
+        "command_line_iterations": iterations,
+        "profile": None,
+    }
     if args.profile:
         from pyinstrument import Profiler
 
+        trials = 10
         profiler = Profiler(interval=0.0002)
         profiler.start()
-        for _ in range(10):
+        for _ in range(trials):
             drake_trial()
-        profiler.stop()
+        session = profiler.stop()
         print(profiler.output_text(unicode=False, color=False))
+        figures["profile"] = {"trials": trials, **where_the_time_goes(session)}
+    write_json(args.json, __file__, figures)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """The sweep engine's cost: overhead per cell, 1 -> 2 workers, workers' memory.
 
     python benchmarks/sweep_benchmark.py [--pairs 12] [--cells 64]
-        [--iterations 30] [--memory-cells 400] [--loud]
+        [--iterations 30] [--memory-cells 400] [--loud] [--json FILE]
 
 The cells are Simulation I runs (the paper's scenario, ``--iterations``
 trials, seeds 0, 1, ...). Measured:
@@ -22,19 +22,39 @@ trials, seeds 0, 1, ...). Measured:
    ``--memory-cells`` cells (goal: growth < 50 MB).
 4. The whole ``scilc sweep`` path for the ``--cells`` cells, 2 workers
    (cluster start, cell store, tables, report and figures).
+
+--json FILE also writes every figure with the run's record
+(docs/results/performance.md renders from it).
 """
 
 from __future__ import annotations
 
-import argparse
 import multiprocessing
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from scilc_drake.studies import engine, sweep
-from scilc_drake.studies.cells import batches_of, run_cell, run_cells, tasks_of
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from run_record import (  # noqa: E402
+    Parser,
+    add_json_option,
+    at_least,
+    check_json_path,
+    write_json,
+)
+
+from scilc_drake.studies import engine, sweep  # noqa: E402
+from scilc_drake.studies.cells import (  # noqa: E402
+    batches_of,
+    run_cell,
+    run_cells,
+    tasks_of,
+)
+
+GOALS = {"overhead": 0.05, "speed_up": 1.9, "memory_mb": 50.0}
 
 
 def spec_text(cells: int, iterations: int) -> str:
@@ -110,13 +130,22 @@ def memory_growth_mb(tasks: list[dict], spec) -> list[float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pairs", type=int, default=12)
-    parser.add_argument("--cells", type=int, default=64)
-    parser.add_argument("--iterations", type=int, default=30)
-    parser.add_argument("--memory-cells", type=int, default=400)
+    parser = Parser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", type=at_least(1), default=12)
+    parser.add_argument("--cells", type=at_least(2), default=64)
+    parser.add_argument("--iterations", type=at_least(1), default=30)
+    parser.add_argument("--memory-cells", type=at_least(2), default=400)
     parser.add_argument("--loud", action="store_true")
+    add_json_option(parser)
     args = parser.parse_args()
+    check_json_path(parser, args.json)
+    figures = {
+        "pairs": args.pairs,
+        "cells": args.cells,
+        "iterations": args.iterations,
+        "memory_cells": args.memory_cells,
+        "goals": GOALS,
+    }
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         path = folder / "spec.yaml"
@@ -131,6 +160,11 @@ def main() -> None:
             f"clean process {clean_s:.3f} s, median ratio {ratio:.3f} -> "
             f"{100 * (ratio - 1):+.1f} % (goal < 5 %)"
         )
+        figures["overhead"] = {
+            "worker_s": worker_s, "clean_s": clean_s, "ratio": ratio,
+            "overhead": ratio - 1,
+        }  # fmt: skip
+        figures["loud_overhead"] = None
         if args.loud:
             quiet = dict(engine.QUIET_WORKERS)
             engine.QUIET_WORKERS.clear()
@@ -143,18 +177,29 @@ def main() -> None:
                 f" s, clean {clean_s:.3f} s, ratio {ratio:.3f} -> "
                 f"{100 * (ratio - 1):+.1f} %"
             )
+            figures["loud_overhead"] = {
+                "worker_s": worker_s, "clean_s": clean_s, "ratio": ratio,
+                "overhead": ratio - 1,
+            }  # fmt: skip
         walls = {workers: batched_wall_s(tasks, spec, workers) for workers in (1, 2)}
         print(
             f"{len(tasks)} cells in {len(batches_of(tasks, spec, 2))} batches: 1 "
             f"worker {walls[1]:.2f} s, 2 workers {walls[2]:.2f} s, speed-up "
             f"{walls[1] / walls[2]:.2f}x (goal >= 1.9x)"
         )
+        figures["speed_up"] = {
+            "batches": len(batches_of(tasks, spec, 2)),
+            "one_worker_s": walls[1],
+            "two_workers_s": walls[2],
+            "speed_up": walls[1] / walls[2],
+        }
         growth = memory_growth_mb(all_tasks[: args.memory_cells], spec)
         print(
             f"workers' memory over {args.memory_cells} cells: "
             + ", ".join(f"{g:+.1f} MB" for g in growth)
             + " (goal < 50 MB)"
         )
+        figures["memory"] = {"growth_mb": growth, "largest_growth_mb": max(growth)}
         small_path = folder / "small.yaml"
         small_path.write_text(spec_text(args.cells, args.iterations))
         small = sweep.load_spec(small_path)
@@ -166,6 +211,8 @@ def main() -> None:
             f"tables, report, figures): {whole:.2f} s = the 2-worker cells + "
             f"{whole - walls[2]:.2f} s"
         )
+        figures["whole_sweep"] = {"seconds": whole, "beyond_cells_s": whole - walls[2]}
+    write_json(args.json, __file__, figures)
 
 
 if __name__ == "__main__":
