@@ -20,6 +20,8 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinxarg.ext",
     "scilc_docs",  # docs/scilc_docs.py: the generated pages (scenario fields)
+    # docs/scilc_benchmarks.py: the benchmarks' tables and numbers, from their JSON
+    "scilc_benchmarks",
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
