@@ -83,9 +83,9 @@ def _commit() -> str | None:
             capture_output=True, text=True, check=True,
         ).stdout.strip()  # fmt: skip
         dirty = subprocess.run(
-            # the code's changes; not the benchmark JSON a run is rewriting
+            # the code's changes (not the docs: the JSON a run is rewriting)
             ["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no",
-             "--", ".", ":(exclude)docs/data/benchmarks"],
+             "--", ".", ":(exclude)docs"],
             capture_output=True, text=True, check=True,
         ).stdout.strip()  # fmt: skip
     except (OSError, subprocess.CalledProcessError):
