@@ -21,6 +21,8 @@ extensions = [
     "sphinxarg.ext",
     "scilc_docs",  # docs/scilc_docs.py: the generated pages (scenario fields)
     "scilc_study_tables",  # docs/scilc_study_tables.py: tables from the runs' outputs
+    # docs/scilc_benchmarks.py: the benchmarks' tables and numbers, from their JSON
+    "scilc_benchmarks",
 ]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
