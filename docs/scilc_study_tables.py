@@ -51,9 +51,14 @@ import re
 from pathlib import Path
 from types import SimpleNamespace
 
-from docutils import nodes
-from docutils.parsers.rst import directives
-from sphinx.util.docutils import SphinxDirective, SphinxRole
+try:
+    from docutils import nodes
+    from docutils.parsers.rst import directives
+    from sphinx.util.docutils import SphinxDirective, SphinxRole
+except ImportError:  # the table functions run without Sphinx (make test's venv)
+    nodes = None
+    directives = SimpleNamespace(unchanged=None)
+    SphinxDirective = SphinxRole = object
 
 NUMBER_FORMAT = ".3g"  # the sweep report's (scilc_drake.studies.report)
 ANALYSIS_FORMAT = ".4g"
