@@ -172,7 +172,12 @@ def test_the_cache_is_reused_and_a_corrupt_entry_rebuilt(monkeypatch, own_cache)
     )
     assert mesh_colours.coloured_mesh(source) == entry
     assert conversions == [1, 1, 1] and entry.read_bytes() == written
-    assert [p.name for p in own_cache.iterdir()] == [entry.name]  # no temporaries
+    # no temporaries: the entry, and the cache's lock and identity
+    assert sorted(p.name for p in own_cache.iterdir()) == [
+        ".lock",
+        ".scilc.json",
+        entry.name,
+    ]
 
 
 def test_a_source_above_the_bound_is_not_read(tmp_path, caplog):
@@ -274,7 +279,11 @@ def test_two_processes_converting_one_mesh_at_once(own_cache):
     (entry,) = entries
     key = mesh_colours.cache_key((VISUAL / "hand.dae").read_bytes())
     assert mesh_colours.valid_entry(entry, key)
-    assert [p.name for p in own_cache.iterdir()] == [entry.name]
+    assert sorted(p.name for p in own_cache.iterdir()) == [
+        ".lock",
+        ".scilc.json",
+        entry.name,
+    ]
 
 
 def test_the_dynamics_do_not_change():
@@ -299,3 +308,52 @@ def test_the_dynamics_do_not_change():
         results.append((plant.CalcMassMatrix(context), plant.CalcBiasTerm(context)))
     for a, b in zip(*results, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_the_cache_is_locked_while_written_identified_and_waits_its_turn(own_cache):
+    import threading
+    import time
+
+    from scilc_drake.core.results import RunFolderLock, folder_kind
+
+    source = VISUAL / "link1.dae"
+    held = RunFolderLock(own_cache, kind=mesh_colours.CACHE_KIND)
+    threading.Timer(0.5, held.release).start()  # another process's turn
+    started = time.monotonic()
+    entry = mesh_colours.coloured_mesh(source)
+    assert time.monotonic() - started >= 0.45  # it waited for the lock
+    assert mesh_colours.valid_entry(entry, mesh_colours.cache_key(source.read_bytes()))
+    assert folder_kind(own_cache) == mesh_colours.CACHE_KIND
+    assert (own_cache / ".lock").is_file()
+
+
+def test_a_folder_of_another_kind_is_not_written_as_a_cache(tmp_path):
+    folder = tmp_path / "a_run"
+    folder.mkdir()
+    (folder / ".scilc.json").write_text('{"tool": "scilc", "kind": "run"}')
+    (folder / "summary.json").write_text("{}")
+    with pytest.raises(mesh_colours.ConversionError, match="not a mesh-cache folder"):
+        mesh_colours.coloured_mesh(VISUAL / "link1.dae", folder)
+    # nothing written, nothing removed but the lock it made
+    assert sorted(p.name for p in folder.iterdir()) == [".scilc.json", "summary.json"]
+
+
+def test_only_a_killed_writers_old_temporaries_are_removed(own_cache):
+    own_cache.mkdir(parents=True)
+    stale = own_cache / f".{'a' * 64}.gltf.k3j_x9q2"
+    mine = own_cache / ".notes.gltf.bak"  # not a name the writer gives
+    fresh = own_cache / f".{'b' * 64}.gltf.zz1234ab"
+    for path in (stale, mine, fresh):
+        path.write_text("x")
+    day_old = time_now() - 2 * 86400
+    os.utime(stale, (day_old, day_old))
+    os.utime(mine, (day_old, day_old))
+    mesh_colours.coloured_mesh(VISUAL / "link1.dae")
+    assert not stale.exists()
+    assert mine.exists() and fresh.exists()
+
+
+def time_now():
+    import time
+
+    return time.time()

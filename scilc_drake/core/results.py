@@ -237,6 +237,16 @@ def check_output_file(
     return target
 
 
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether the open ``fd`` is still the file at ``path`` (not unlinked)."""
+    try:
+        there = os.stat(path, follow_symlinks=False)
+    except OSError:
+        return False
+    mine = os.fstat(fd)
+    return (there.st_dev, there.st_ino) == (mine.st_dev, mine.st_ino)
+
+
 class RunFolderLock:
     """An exclusive lock on a folder a command writes (``.lock``, flock),
     held while it writes, and the folder's identity.
@@ -250,16 +260,22 @@ class RunFolderLock:
     lock, the identity and the folders the lock created when nothing else
     was written: a refused or failed command leaves nothing behind.
 
+    ``wait_s``: how long to wait for another process's lock (a shared cache)
+    before refusing; 0, the default, refuses at once.
+
     Raises:
         RunFolderError: another process holds it (its PID is named), the
             folder cannot be made, its ``.lock`` is not a regular file, or it
             is a folder of another kind.
     """
 
-    def __init__(self, out, kind: str | None = None, subfolders=()):
+    def __init__(
+        self, out, kind: str | None = None, subfolders=(), wait_s: float = 0.0
+    ):
         import errno
         import fcntl
         import stat
+        import time
 
         self.out = out = Path(out)
         existing = _nearest_existing(out)
@@ -291,15 +307,37 @@ class RunFolderLock:
         if not stat.S_ISREG(os.fstat(self._fd).st_mode):
             os.close(self._fd)
             raise RunFolderError(f"{path} is not a regular file (remove it)")
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            owner = os.pread(self._fd, 64, 0).decode(errors="replace").strip()
-            os.close(self._fd)
-            raise RunFolderError(
-                f"{out} is being written by another scilc command "
-                f"(process {owner or 'unknown'})"
-            ) from None
+        deadline = time.monotonic() + wait_s  # a shared cache waits its turn
+        while True:
+            try:
+                fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                if wait_s <= 0 or _same_file(self._fd, path):
+                    break
+                # the holder released and removed the lock file (and the
+                # folders it made) while this process waited on it: lock the
+                # one that is there now
+                os.close(self._fd)
+                try:
+                    out.mkdir(parents=True, exist_ok=True)
+                    self._fd = os.open(path, flags, 0o644)
+                except OSError as error:
+                    raise RunFolderError(
+                        f"cannot lock {out}: {path}: {error.strerror or error}"
+                    ) from None
+                if not stat.S_ISREG(os.fstat(self._fd).st_mode):
+                    os.close(self._fd)
+                    raise RunFolderError(f"{path} is not a regular file (remove it)")
+                continue
+            except BlockingIOError:
+                if time.monotonic() < deadline:
+                    time.sleep(0.05)
+                    continue
+                owner = os.pread(self._fd, 64, 0).decode(errors="replace").strip()
+                os.close(self._fd)
+                raise RunFolderError(
+                    f"{out} is being written by another scilc command "
+                    f"(process {owner or 'unknown'})"
+                ) from None
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
         try:

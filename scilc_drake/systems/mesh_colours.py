@@ -15,9 +15,13 @@ does not enter the dynamics either way).
 - **The cache**: ``$XDG_CACHE_HOME/scilc-drake/meshes/`` (else
   ``~/.cache/scilc-drake/meshes/``), one ``HASH.gltf`` per source, HASH the
   SHA-256 of the source file's bytes and of the converter's version (this
-  module's :data:`CONVERTER_VERSION`, trimesh's and pycollada's). Written
-  beside and renamed over (two processes converting one mesh at once each
-  write a whole file; a reader never sees half of one). An entry carries the
+  module's :data:`CONVERTER_VERSION`, trimesh's and pycollada's). The folder
+  is locked while a process converts into it (``.lock``, waiting up to
+  :data:`LOCK_WAIT_S` for another's turn) and identified (``.scilc.json``,
+  kind ``mesh-cache``: a folder of another kind is refused); an entry is
+  written beside and renamed over, so a reader never sees half of one, and
+  the only files ever removed are a killed writer's day-old temporaries of
+  exactly those names. An entry carries the
   SHA-256 of its buffers (``asset.extras``): a truncated or corrupt entry is
   found when it is read and rebuilt.
 - **Bounds**: a source larger than :data:`MAX_SOURCE_BYTES` is not read
@@ -46,6 +50,7 @@ import importlib.util
 import io
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -53,7 +58,7 @@ import numpy as np
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import read_user_file
-from scilc_drake.core.results import atomic_write
+from scilc_drake.core.results import RunFolderError, RunFolderLock, atomic_write
 
 # Bumped whenever the conversion's output changes: old entries are then not used.
 CONVERTER_VERSION = 1
@@ -62,6 +67,12 @@ MAX_SOURCE_BYTES = 50_000_000
 # The largest cache entry read back (a .gltf of a 50 MB .dae stays below it).
 MAX_ENTRY_BYTES = 200_000_000
 ENVIRONMENT_SWITCH = "SCILC_MESH_COLOURS"
+CACHE_KIND = "mesh-cache"  # the cache folder's identity (.scilc.json)
+# how long a process waits for another's conversion (the Panda's ten meshes
+# take ~3 s) before drawing grey
+LOCK_WAIT_S = 120.0
+# atomic_write's temporary names in the cache: "." + the entry's name + a suffix
+_TEMPORARY = re.compile(r"\.[0-9a-f]{64}\.gltf\.[A-Za-z0-9_]+")
 _OFF = ("0", "off", "no", "false")
 _EXTRAS_KEY = "scilc_drake"
 # Turns the glTF's y-up into the z-up Meshcat shows a .dae in (a -90 degree
@@ -142,16 +153,24 @@ def coloured_mesh(source: Path, folder: Path | None = None) -> Path:
     key = cache_key(data)
     folder = folder or cache_folder()
     entry = folder / f"{key}.gltf"
-    if valid_entry(entry, key):
+    if valid_entry(entry, key):  # reading a whole entry needs no lock
         return entry
-    text = convert(data, source)
     try:
-        atomic_write(entry, lambda stream: stream.write(text.encode()))
+        # the cache is locked while one process writes it, and identified
+        # (.scilc.json: a mesh cache); another process waits its turn, then
+        # finds the entry made
+        with RunFolderLock(folder, kind=CACHE_KIND, wait_s=LOCK_WAIT_S):
+            if valid_entry(entry, key):
+                return entry
+            text = convert(data, source)
+            atomic_write(entry, lambda stream: stream.write(text.encode()))
+            _remove_stale_temporaries(folder)
+    except RunFolderError as error:
+        raise ConversionError(f"mesh cache: {error}") from None
     except OSError as error:
         raise ConversionError(
             f"cannot write the mesh cache {folder}: {error.strerror or error}"
         ) from None
-    _remove_stale_temporaries(folder)
     return entry
 
 
@@ -225,9 +244,13 @@ def convert(data: bytes, source: Path) -> str:
 
 
 def _remove_stale_temporaries(folder: Path, age_s: float = 86400.0) -> None:
-    """Temporary files a killed writer left (``.HASH.gltf.*``, a day old)."""
+    """Temporary files a killed writer left (``.HASH.gltf.XXXXXXXX``, the
+    names :func:`~scilc_drake.core.results.atomic_write` gives, a day old);
+    nothing else in the folder is touched."""
     now = time.time()
     for path in folder.glob(".*.gltf.*"):
+        if not _TEMPORARY.fullmatch(path.name) or path.is_symlink():
+            continue
         try:
             if now - path.stat().st_mtime > age_s:
                 path.unlink()
