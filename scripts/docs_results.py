@@ -13,7 +13,11 @@ are read from ``results/sweeps/NAME/`` (``scilc sweep``), ``robustness`` from
 ``report.md``). ``iterations.csv`` (one row per run x iteration) is
 published too for the studies in ``WITH_ITERATIONS`` (the methods page reads
 per-trial figures from it). ``--run`` runs the command first (a sweep or robustness run
-before keeps its finished cells). Nothing in these pages is typed by hand.
+before keeps its finished cells). The single runs a page quotes
+(``SINGLE_RUNS``, e.g. ``panda_realistic``) are published as
+``docs/data/runs/NAME/metrics.json``, the run's metrics
+(:mod:`scilc_drake.core.metrics`), for the role ``scilc-run``. Nothing in
+these pages is typed by hand.
 """
 
 from __future__ import annotations
@@ -37,6 +41,14 @@ OWN_COMMANDS = {
                    ["robustness", "--out", str(RESULTS / "robustness"), "--resume"]),
 }  # fmt: skip
 
+# single runs a page quotes (no study holds them): their folder, the command
+# that makes it; published as docs/data/runs/NAME/metrics.json (the run's
+# metrics, scilc_drake.core.metrics, and its summary.json)
+SINGLE_RUNS = {
+    "panda_realistic": ["sim2", "--scenario", "panda_realistic", "--iterations",
+                        "20", "--out", str(RESULTS / "panda_realistic"), "--force"],
+}  # fmt: skip
+RUNS_DATA = ROOT / "docs" / "data" / "runs"
 # studies whose per-iteration table the docs read (docs/learning.md: the first
 # trial's factor of max_force); the others' would only make the repository bigger
 WITH_ITERATIONS = {"model_error", "model_laws"}
@@ -44,6 +56,30 @@ TITLES = {
     "reproduce": "The paper reproduced: `scilc reproduce`",
     "robustness": "Robustness: `scilc robustness`",
 }
+
+
+def run_folder(name: str) -> Path:
+    words = SINGLE_RUNS[name]
+    return Path(words[words.index("--out") + 1])
+
+
+def publish_run(name: str) -> Path:
+    """A single run's metrics (and summary) for the pages that quote it."""
+    import json
+
+    from scilc_drake.core.metrics import METRICS, run_metrics
+
+    words = SINGLE_RUNS[name]
+    summary = json.loads((run_folder(name) / "summary.json").read_text())
+    target = RUNS_DATA / name
+    target.mkdir(parents=True, exist_ok=True)
+    (target / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    metrics = run_metrics(summary["iterations"], list(METRICS))
+    command = " ".join(["scilc", *words[: words.index("--out")]])
+    (target / "metrics.json").write_text(
+        json.dumps({"command": command, "metrics": metrics}, indent=1) + "\n"
+    )
+    return target / "metrics.json"
 
 
 def shipped() -> list[str]:
@@ -108,7 +144,17 @@ def main() -> int:
     args = parser.parse_args()
     names = args.names or [
         n for n in shipped() if (source_of(n)[0] / source_of(n)[1]).is_file()
-    ]
+    ] + [n for n in SINGLE_RUNS if (run_folder(n) / "summary.json").is_file()]
+    for name in [n for n in names if n in SINGLE_RUNS]:
+        if args.run:
+            subprocess.run(
+                [sys.executable, "-m", "scilc_drake.app.cli", *SINGLE_RUNS[name],
+                 "--quiet"], check=True,
+            )  # fmt: skip
+        print(publish_run(name).relative_to(ROOT))
+    names = [n for n in names if n not in SINGLE_RUNS]
+    if args.names and not names:
+        return 0
     unknown = sorted(set(names) - set(shipped()))
     if unknown:
         print(f"docs_results: no shipped study {unknown[0]!r}", file=sys.stderr)

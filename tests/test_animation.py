@@ -83,7 +83,7 @@ def test_bad_animation_requests_are_one_line(sim2_run, tmp_path, capsys):
 
 def test_the_frame_count_is_bounded_before_drawing(sim2_run, tmp_path, monkeypatch):
     monkeypatch.setattr(plots, "MAX_ANIMATION_FRAMES", 2)
-    with pytest.raises(InputError, match="more than 2: draw every 2th"):
+    with pytest.raises(InputError, match="more than 2: give --every 2 "):
         plots.run_animation(sim2_run, tmp_path / "a.gif")
     assert not (tmp_path / "a.gif").exists()
 
@@ -111,3 +111,46 @@ def test_a_3d_path_is_drawn_in_its_own_plane_without_distortion():
     flat, labels = plots._plane_coordinates({"X_h_001": circle[:, :2]}, [1])
     np.testing.assert_array_equal(flat(circle[:, :2]), circle[:, :2])
     assert labels == ("X (m)", "Y (m)")
+
+
+def test_the_suggested_every_is_one_that_fits(monkeypatch):
+    iterations = list(range(1, 401))
+    monkeypatch.setattr(plots, "MAX_ANIMATION_FRAMES", 200)
+    # every 2nd of 400 is 200 frames and the last (400) makes 201: 3 fits
+    assert len(plots._every(iterations, 2)) == 201
+    assert len(plots._every(iterations, 3)) == 134  # 1, 4, ..., 400
+    assert plots._every([1, 2, 3], 2) == [1, 3]
+
+
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        (lambda s, d: s.update(iterations=[1, 2]), "record 1 needs"),
+        (lambda s, d: s["iterations"][1].update(max_error=None), "record 2 needs"),
+        (lambda s, d: s["iterations"][0].update(max_force=float("nan")), "finite"),
+        (
+            lambda s, d: [
+                r.update(iteration=r["iteration"] + 100) for r in s["iterations"]
+            ],
+            "no iteration has both",
+        ),
+        (lambda s, d: d.__setitem__("X_002", d["X_002"] * np.nan), "X is not finite"),
+        (lambda s, d: d.pop("X_r_003"), "X_r is missing"),
+    ],
+)
+def test_a_damaged_run_is_one_line_not_a_traceback(
+    sim2_run, tmp_path, capsys, damage, fragment
+):
+    import json
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(sim2_run, run)
+    summary = json.loads((run / "summary.json").read_text())
+    with np.load(run / "trajectories.npz") as loaded:
+        arrays = {key: loaded[key] for key in loaded.files}
+    damage(summary, arrays)
+    (run / "summary.json").write_text(json.dumps(summary))
+    np.savez(run / "trajectories.npz", **arrays)
+    expect_bad_input(["plot", run, "--animation", tmp_path / "a.gif"], capsys, fragment)
+    assert not (tmp_path / "a.gif").exists()

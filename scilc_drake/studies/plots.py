@@ -349,6 +349,33 @@ def _plane_coordinates(data: dict, iterations: list[int]):
     )
 
 
+def _every(iterations: list[int], every: int) -> list[int]:
+    """Every ``every``-th iteration from the first, and the last always."""
+    drawn = iterations[::every]
+    return drawn if drawn[-1] == iterations[-1] else [*drawn, iterations[-1]]
+
+
+def _checked_records(folder, records) -> list[dict]:
+    """A run's records, each with an integer iteration and finite errors
+    (and forces, Simulation II), or one line naming what is wrong."""
+    sim2 = isinstance(records[0], dict) and "max_force" in records[0]
+    names = ("max_error", "max_force") if sim2 else ("max_error",)
+    for index, record in enumerate(records):
+        ok = isinstance(record, dict) and isinstance(record.get("iteration"), int)
+        ok = ok and all(
+            isinstance(record.get(n), int | float)
+            and not isinstance(record.get(n), bool)
+            and np.isfinite(record[n])
+            for n in names
+        )
+        if not ok:
+            raise InputError(
+                f"{folder}: summary.json's record {index + 1} needs an integer "
+                f"iteration and finite {' and '.join(names)}"
+            )
+    return records
+
+
 def run_animation(
     folder: Path, path: Path, frames_per_second: float = 4.0, every: int = 1
 ) -> Path:
@@ -384,17 +411,33 @@ def run_animation(
     if every < 1:
         raise InputError(f"every must be a positive count, got {every}")
     summary, data = load_run(folder)
-    records = summary["iterations"]
-    iterations = [i for i in _iterations(data) if i <= records[-1]["iteration"]]
-    drawn = iterations[::every]
-    if drawn[-1] != iterations[-1]:
-        drawn.append(iterations[-1])
-    if len(drawn) > MAX_ANIMATION_FRAMES:
-        raise InputError(
-            f"{len(drawn)} frames is more than {MAX_ANIMATION_FRAMES}: draw "
-            f"every {-(-len(iterations) // MAX_ANIMATION_FRAMES)}th iteration"
-        )
+    records = _checked_records(folder, summary["iterations"])
     sim2 = "max_force" in records[0]
+    known = {r["iteration"] for r in records}
+    iterations = [i for i in _iterations(data) if i in known]
+    if not iterations:
+        raise InputError(f"{folder}: no iteration has both a record and a trajectory")
+    drawn = _every(iterations, every)
+    if len(drawn) > MAX_ANIMATION_FRAMES:
+        fewer = next(
+            k for k in range(2, len(iterations) + 1)
+            if len(_every(iterations, k)) <= MAX_ANIMATION_FRAMES
+        )  # fmt: skip
+        raise InputError(
+            f"{len(drawn)} frames is more than {MAX_ANIMATION_FRAMES}: give "
+            f"--every {fewer} (or more)"
+        )
+    names = ("X", "X_h", "X_r", "F_h") if sim2 else ("output", "desired")
+    for i in iterations:
+        for name in ("time", *names):
+            values = data.get(iteration_key(name, i))
+            if values is None or not np.all(np.isfinite(values)):
+                what = "missing" if values is None else "not finite"
+                raise InputError(
+                    f"{folder}: iteration {i}'s {name} is {what} in its trajectories"
+                )
+        if sim2 and data[iteration_key("X", i)].ndim != 2:
+            raise InputError(f"{folder}: iteration {i}'s X is not (samples, n)")
     numbers = [r["iteration"] for r in records]
     errors = [r["max_error"] for r in records]
     forces = [r["max_force"] for r in records] if sim2 else None
