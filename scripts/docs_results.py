@@ -104,22 +104,37 @@ def run(name: str) -> None:
     )
 
 
+class MissingOutputError(Exception):
+    """A file the study's command should have written is not there."""
+
+
 def publish(name: str) -> Path:
+    """Copy what the study's command wrote into ``docs/data/studies/NAME/``
+    (every file checked first, built beside and swapped in, so a failure
+    leaves the published copy as it was) and write its page."""
     source, report_name = source_of(name)
+    if not (source / report_name).is_file():
+        raise MissingOutputError(f"{source / report_name} is missing: run the study first")
     report = (source / report_name).read_text()
+    files = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report)
+    files += ["runs.csv"] + (["iterations.csv"] if name in WITH_ITERATIONS else [])
+    for file in files:
+        if Path(file).is_absolute() or ".." in Path(file).parts:
+            raise MissingOutputError(f"{source / report_name} names {file}, outside it")
+        if not (source / file).is_file():
+            raise MissingOutputError(f"{source / file} is missing: the study is not whole")
     target = DATA / name
+    building = DATA / f".{name}.building"
+    if building.exists():
+        shutil.rmtree(building)
+    building.mkdir(parents=True)
+    (building / "report.md").write_text(report)
+    for file in files:
+        shutil.copy2(source / file, building / file)
     if target.exists():
         shutil.rmtree(target)
-    target.mkdir(parents=True)
-    (target / "report.md").write_text(report)
-    for figure in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report):
-        shutil.copy2(source / figure, target / figure)
-    runs = ""
-    if (source / "runs.csv").is_file():
-        shutil.copy2(source / "runs.csv", target / "runs.csv")
-        runs = f"; the runs, one row each: [runs.csv](../data/studies/{name}/runs.csv)"
-    if name in WITH_ITERATIONS:
-        shutil.copy2(source / "iterations.csv", target / "iterations.csv")
+    building.rename(target)
+    runs = f"; the runs, one row each: [runs.csv](../data/studies/{name}/runs.csv)"
     command = (
         f"scilc {name}" if name in OWN_COMMANDS else f"scilc sweep studies/{name}.yaml"
     )
@@ -162,7 +177,11 @@ def main() -> int:
     for name in names:
         if args.run:
             run(name)
-        print(publish(name).relative_to(ROOT))
+        try:
+            print(publish(name).relative_to(ROOT))
+        except MissingOutputError as error:
+            print(f"docs_results: {error}", file=sys.stderr)
+            return 2
     return 0
 
 

@@ -151,3 +151,12 @@ def test_publishing_copies_the_commands_own_report_figures_and_runs(
     assert "../data/studies/pace_basis/report.md" in page.read_text()
     # a study with a command of its own has a page of its own name
     assert docs_results.source_of("robustness")[1] == "robustness.md"
+    # a source that is not whole is refused before anything published is touched
+    (sweep / "c.png").unlink()
+    with pytest.raises(docs_results.MissingOutputError, match="c.png is missing"):
+        docs_results.publish("pace_basis")
+    assert sorted(p.name for p in target.iterdir()) == ["c.png", "report.md", "runs.csv"]
+    assert not (tmp_path / "data" / ".pace_basis.building").exists()
+    (sweep / "report.md").write_text("![c](../../outside.png)\n")
+    with pytest.raises(docs_results.MissingOutputError, match="outside it"):
+        docs_results.publish("pace_basis")
