@@ -60,6 +60,8 @@ except ImportError:  # the table functions run without Sphinx (make test's venv)
     directives = SimpleNamespace(unchanged=None)
     SphinxDirective = SphinxRole = object
 
+# report statistics a prose number may take over several groups (the count)
+POOLED_STATS = ("runs",)
 NUMBER_FORMAT = ".3g"  # the sweep report's (scilc_drake.studies.report)
 ANALYSIS_FORMAT = ".4g"
 # runs.csv's columns that are not axes (scilc_drake.studies.tables)
@@ -373,6 +375,17 @@ class StudyData:
         runs = select(self.table(study), parse_filters(filters))
         if not runs:
             raise TableError(f"{text!r}: no run matches")
+        # a report's statistic (median_tail, converged, ...) is of one group:
+        # filters that leave several would silently pool them; a range, min,
+        # max or count over the runs kept (STAT:COLUMN) may span groups
+        if stat not in POOLED_STATS and ":" not in stat:
+            for axis in axes_of(runs):
+                values = {repr(run[axis]) for run in runs}
+                if axis != "seed" and len(values) > 1:
+                    raise TableError(
+                        f"{text!r}: the filters leave {axis} at {len(values)} "
+                        "values; name one (a statistic is of one group)"
+                    )
         iterations = self.table(study, "iterations") if "first_step" in stat else None
         ((summary, members),) = groups(runs, [])
         return statistic(
@@ -552,7 +565,7 @@ class _Number(_Data, SphinxRole):
     def run(self):
         try:
             text = self.number(self.text)
-        except (TableError, OSError, KeyError) as error:
+        except (TableError, OSError, KeyError, ValueError, TypeError) as error:
             message = self.inliner.reporter.error(
                 f"{self.name}: {error}", line=self.lineno
             )

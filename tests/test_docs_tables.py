@@ -120,8 +120,13 @@ def test_the_pivot(study):
 def test_first_step_and_prose_numbers(study):
     # max_force 2 -> 1, 4 -> 1, 1 -> 0.5: factors 0.5, 0.25, 0.5; median 0.5
     assert study.number("tiny|first_step:max_force|basis=rate; spread=0.5") == "0.5"
-    assert study.number("tiny|median_tail|basis=none|%.2g") == "25"  # 0.1 0.2 0.3 0.4
-    assert study.number("tiny|converged|basis=rate") == "3 (75 %)"
+    # one group's statistic: tails 0.1 0.2 0.3 -> 0.2, in per cent
+    assert study.number("tiny|median_tail|basis=none; spread=0.5|%.2g") == "20"
+    assert study.number("tiny|converged|basis=rate; spread=0.5") == "3 (100 %)"
+    # filters that leave two groups would pool them (0.1 .. 0.4 -> 0.25): refused
+    with pytest.raises(tables.TableError, match="leave spread at 2 values"):
+        study.number("tiny|median_tail|basis=none")
+    assert study.number("tiny|runs|basis=none") == "4"  # a count may pool
     assert study.number("tiny|range:converged_from|basis=rate") == "3-11 (1 never)"
     assert study.number("tiny|wall_s|") == "42"
     with pytest.raises(tables.TableError):
