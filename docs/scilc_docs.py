@@ -97,23 +97,10 @@ class LcmLoopTable(SphinxDirective):
         return node.children
 
 
-def run_figure(text: str) -> tuple[Path, str]:
-    """``{scilc-run}`NAME:KEY[:SPEC]```: one number of a single run's
-    ``docs/data/runs/NAME/metrics.json`` (what ``scripts/docs_results.py
-    NAME`` wrote from the run's summary: ``metrics.tail_ratio``, ...)."""
-    import re
-
-    from scilc_benchmarks import figure, load
-
-    name, _, rest = text.strip().partition(":")
-    if not re.fullmatch(r"[\w-]+", name) or not rest:
-        raise ValueError(f"{text!r}: expected NAME:KEY[:SPEC]")
-    path = Path(__file__).resolve().parent / "data" / "runs" / name / "metrics.json"
-    return path, figure(load(path), rest)
-
-
 def _run_role(name, rawtext, text, lineno, inliner, options=None, content=()):
     try:
+        from scilc_benchmarks import run_figure
+
         path, value = run_figure(text)
     except (OSError, ValueError, KeyError, TypeError) as error:
         message = inliner.reporter.error(f"scilc-run {text!r}: {error}", line=lineno)
