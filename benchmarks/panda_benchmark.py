@@ -41,7 +41,7 @@ from run_record import (  # noqa: E402
     check_json_path,
     write_json,
 )
-from timing import SCIPY_LADDER, time_alternately  # noqa: E402
+from timing import SCIPY_LADDER, time_alternately, trial_figures  # noqa: E402
 
 from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
 from scilc_drake.experiments.scenarios import load_scenario  # noqa: E402
@@ -225,32 +225,15 @@ def main() -> None:
     )
 
     figures = {
-        "period_s": PERIOD_S,
-        "repeats": args.repeats,
-        "drake": {
-            "wall_s": drake_s,
-            "realtime_factor": PERIOD_S / drake_s,
-            "steps": drake_steps,
-            "derivative_evaluations": drake_evaluations,
-            "largest_error_m": drake_error,
-            "us_per_evaluation": 1e6 * drake_s / drake_evaluations,
-        },
-        "scipy": {
-            "rtol": rtol,
-            "wall_s": scipy_s,
-            "realtime_factor": PERIOD_S / scipy_s,
-            "steps": len(solution.t) - 1,
-            "derivative_evaluations": int(solution.nfev),
-            "largest_error_m": scipy_error(solution),
-            "us_per_evaluation": 1e6 * scipy_s / solution.nfev,
-        },
-        "scipy_next_looser": (
-            {"rtol": looser[-1][0], "largest_error_m": looser[-1][1]}
-            if looser
-            else None
-        ),
-        "ratio": ratio,
-        "difference_m": difference,
+        **trial_figures(
+            PERIOD_S,
+            args.repeats,
+            (drake_s, drake_steps, drake_evaluations, drake_error),
+            (rtol, scipy_s, solution, scipy_error(solution)),
+            looser,
+            ratio,
+            difference,
+        ),  # fmt: skip
         "command_line_iteration_s": per_iteration,
         "command_line_iterations": iterations,
         "profile": None,

@@ -1,5 +1,6 @@
-"""What both benchmark scripts time with: the SciPy tolerance ladder and the
-alternating pairs (this machine's speed drifts; a drift slows both alike)."""
+"""What both benchmark scripts time with: the SciPy tolerance ladder, the
+alternating pairs (this machine's speed drifts; a drift slows both alike) and
+the trial's figures they write as JSON."""
 
 from __future__ import annotations
 
@@ -25,3 +26,43 @@ def time_alternately(first, second, repeats: int) -> tuple[float, float, float]:
         second_s.append(time.perf_counter() - started)
     ratio = statistics.median(a / b for a, b in zip(first_s, second_s, strict=True))
     return statistics.median(first_s), statistics.median(second_s), ratio
+
+
+def trial_figures(period_s, repeats, drake, scipy, looser, ratio, difference) -> dict:
+    """The JSON figures of one trial, the diagram against SciPy at matched accuracy.
+
+    Args:
+        drake: (median wall s, steps, derivative evaluations, largest error m).
+        scipy: (rtol, median wall s, its solve_ivp solution, largest error m).
+        looser: the ladder's (rtol, error) pairs looser than ``rtol``, or [].
+    """
+    drake_s, steps, evaluations, drake_error = drake
+    rtol, scipy_s, solution, scipy_error = scipy
+    return {
+        "period_s": period_s,
+        "repeats": repeats,
+        "drake": {
+            "wall_s": drake_s,
+            "realtime_factor": period_s / drake_s,
+            "steps": steps,
+            "derivative_evaluations": evaluations,
+            "largest_error_m": drake_error,
+            "us_per_evaluation": 1e6 * drake_s / evaluations,
+        },
+        "scipy": {
+            "rtol": rtol,
+            "wall_s": scipy_s,
+            "realtime_factor": period_s / scipy_s,
+            "steps": len(solution.t) - 1,
+            "derivative_evaluations": int(solution.nfev),
+            "largest_error_m": scipy_error,
+            "us_per_evaluation": 1e6 * scipy_s / solution.nfev,
+        },
+        "scipy_next_looser": (
+            {"rtol": looser[-1][0], "largest_error_m": looser[-1][1]}
+            if looser
+            else None
+        ),
+        "ratio": ratio,
+        "difference_m": difference,
+    }
