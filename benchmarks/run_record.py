@@ -116,8 +116,9 @@ def write_json(path: Path | None, script: str, figures: dict) -> None:
     """Write ``{"run": run_record(script), **figures}`` to ``path`` (atomically)."""
     if path is None:
         return
-    text = json.dumps({"run": run_record(script), **figures}, indent=2) + "\n"
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    partial.replace(path)
+    from scilc_drake.core.results import write_text
+
+    write_text(
+        path, json.dumps({"run": run_record(script), **figures}, indent=2) + "\n"
+    )
     print(f"-> {path}")
