@@ -28,7 +28,6 @@ import re
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parent / "data" / "benchmarks"
-RUNS = Path(__file__).resolve().parent / "data" / "runs"  # single runs' metrics
 
 
 def load(path: str | Path) -> dict:
@@ -73,17 +72,6 @@ def parse_role(text: str) -> tuple[Path, str]:
     if not name or not rest or not re.fullmatch(r"[\w.-]+", name):
         raise ValueError(f"{text!r}: expected NAME:KEY[:SPEC]")
     return DATA / f"{name.removesuffix('.json')}.json", rest
-
-
-def run_figure(text: str) -> tuple[Path, str]:
-    """``{scilc-run}`NAME:KEY[:SPEC]```: one number of a single run's
-    ``docs/data/runs/NAME/metrics.json`` (what ``scripts/docs_results.py
-    NAME`` wrote from the run's summary: ``metrics.tail_ratio``, ...)."""
-    name, _, rest = text.strip().partition(":")
-    if not re.fullmatch(r"[\w-]+", name) or not rest:
-        raise ValueError(f"{text!r}: expected NAME:KEY[:SPEC]")
-    path = RUNS / name / "metrics.json"
-    return path, figure(load(path), rest)
 
 
 # -- the tables --------------------------------------------------------------

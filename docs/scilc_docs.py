@@ -97,20 +97,7 @@ class LcmLoopTable(SphinxDirective):
         return node.children
 
 
-def _run_role(name, rawtext, text, lineno, inliner, options=None, content=()):
-    try:
-        from scilc_benchmarks import run_figure
-
-        path, value = run_figure(text)
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        message = inliner.reporter.error(f"scilc-run {text!r}: {error}", line=lineno)
-        return [inliner.problematic(rawtext, rawtext, message)], [message]
-    inliner.document.settings.env.note_dependency(str(path))
-    return [nodes.Text(value)], []
-
-
 def setup(app):
-    app.add_role("scilc-run", _run_role)
     app.add_directive("scilc-lcm-loop", LcmLoopTable)
     app.add_directive("scilc-scenario", ScenarioFields)
     app.add_directive("pydrake_system", SystemPorts)

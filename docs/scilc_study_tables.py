@@ -584,7 +584,9 @@ class StudyNumber(_Number):
 
 class FileNumber(_Number):
     """``{scilc-analysis}`NAME|KEY|FIELD[|FORMAT]``` (docs/data/analysis) and
-    ``{scilc-example}`NAME|STAT:COLUMN|FILTERS[|FORMAT]``` (docs/data/examples)."""
+    ``{scilc-example}`NAME|STAT:COLUMN|FILTERS[|FORMAT]``` (docs/data/examples)
+    and ``{scilc-run}`NAME|FIELD|FORMAT``` (docs/data/runs: a single run's
+    metrics, what ``scripts/docs_results.py NAME`` published)."""
 
     def __init__(self, folder: str):
         self.folder = folder
@@ -604,4 +606,5 @@ def setup(app):
     app.add_role("scilc-study", StudyNumber())
     app.add_role("scilc-analysis", FileNumber("analysis"))
     app.add_role("scilc-example", FileNumber("examples"))
+    app.add_role("scilc-run", FileNumber("runs"))  # a single run's metrics
     return {"parallel_read_safe": True, "parallel_write_safe": True}

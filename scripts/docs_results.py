@@ -15,7 +15,7 @@ published too for the studies in ``WITH_ITERATIONS`` (the methods page reads
 per-trial figures from it). ``--run`` runs the command first (a sweep or robustness run
 before keeps its finished cells). The single runs a page quotes
 (``SINGLE_RUNS``, e.g. ``panda_realistic``) are published as
-``docs/data/runs/NAME/metrics.json``, the run's metrics
+``docs/data/runs/NAME.json``, the run's metrics
 (:mod:`scilc_drake.core.metrics`), for the role ``scilc-run``. Nothing in
 these pages is typed by hand.
 """
@@ -42,8 +42,8 @@ OWN_COMMANDS = {
 }  # fmt: skip
 
 # single runs a page quotes (no study holds them): their folder, the command
-# that makes it; published as docs/data/runs/NAME/metrics.json (the run's
-# metrics, scilc_drake.core.metrics, and its summary.json)
+# that makes it; published as docs/data/runs/NAME.json (the run's
+# metrics, scilc_drake.core.metrics, and its summary)
 SINGLE_RUNS = {
     "panda_realistic": ["sim2", "--scenario", "panda_realistic", "--iterations",
                         "20", "--out", str(RESULTS / "panda_realistic"), "--force"],
@@ -64,22 +64,24 @@ def run_folder(name: str) -> Path:
 
 
 def publish_run(name: str) -> Path:
-    """A single run's metrics (and summary) for the pages that quote it."""
+    """A single run's metrics (and its summary) for the pages that quote it:
+    ``docs/data/runs/NAME.json``, the metrics as top-level fields (what the
+    role ``scilc-run`` reads)."""
     import json
 
     from scilc_drake.core.metrics import METRICS, run_metrics
 
     words = SINGLE_RUNS[name]
     summary = json.loads((run_folder(name) / "summary.json").read_text())
-    target = RUNS_DATA / name
-    target.mkdir(parents=True, exist_ok=True)
-    (target / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    metrics = run_metrics(summary["iterations"], list(METRICS))
-    command = " ".join(["scilc", *words[: words.index("--out")]])
-    (target / "metrics.json").write_text(
-        json.dumps({"command": command, "metrics": metrics}, indent=1) + "\n"
-    )
-    return target / "metrics.json"
+    RUNS_DATA.mkdir(parents=True, exist_ok=True)
+    published = {
+        "command": " ".join(["scilc", *words[: words.index("--out")]]),
+        **run_metrics(summary["iterations"], list(METRICS)),
+        "summary": summary,
+    }
+    path = RUNS_DATA / f"{name}.json"
+    path.write_text(json.dumps(published, indent=1) + "\n")
+    return path
 
 
 def shipped() -> list[str]:
@@ -114,7 +116,9 @@ def publish(name: str) -> Path:
     leaves the published copy as it was) and write its page."""
     source, report_name = source_of(name)
     if not (source / report_name).is_file():
-        raise MissingOutputError(f"{source / report_name} is missing: run the study first")
+        raise MissingOutputError(
+            f"{source / report_name} is missing: run the study first"
+        )
     report = (source / report_name).read_text()
     files = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report)
     files += ["runs.csv"] + (["iterations.csv"] if name in WITH_ITERATIONS else [])
@@ -122,7 +126,9 @@ def publish(name: str) -> Path:
         if Path(file).is_absolute() or ".." in Path(file).parts:
             raise MissingOutputError(f"{source / report_name} names {file}, outside it")
         if not (source / file).is_file():
-            raise MissingOutputError(f"{source / file} is missing: the study is not whole")
+            raise MissingOutputError(
+                f"{source / file} is missing: the study is not whole"
+            )
     target = DATA / name
     building = DATA / f".{name}.building"
     if building.exists():

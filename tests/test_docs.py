@@ -155,7 +155,11 @@ def test_publishing_copies_the_commands_own_report_figures_and_runs(
     (sweep / "c.png").unlink()
     with pytest.raises(docs_results.MissingOutputError, match="c.png is missing"):
         docs_results.publish("pace_basis")
-    assert sorted(p.name for p in target.iterdir()) == ["c.png", "report.md", "runs.csv"]
+    assert sorted(p.name for p in target.iterdir()) == [
+        "c.png",
+        "report.md",
+        "runs.csv",
+    ]
     assert not (tmp_path / "data" / ".pace_basis.building").exists()
     (sweep / "report.md").write_text("![c](../../outside.png)\n")
     with pytest.raises(docs_results.MissingOutputError, match="outside it"):

@@ -15,7 +15,6 @@ import json
 import re
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -259,34 +258,3 @@ def test_the_role_formats():
     assert bench.formatted(1234.5, ",.0f") == "1,234"
     assert bench.formatted(None, ".2f") == "-"
     assert bench.lookup({"a": [{"b": 6.0}, {"b": 3.0}]}, "a.0.b/a.1.b") == 2.0
-
-
-RUN_ROLE = re.compile(r"\{scilc-run\}`([^`]+)`")
-
-
-def test_every_single_run_number_the_pages_quote_is_its_runs_own():
-    import json
-
-    from scilc_drake.core.metrics import tail_ratio
-
-    quoted = [
-        (page, text) for page in PAGES for text in RUN_ROLE.findall(page.read_text())
-    ]
-    assert quoted, "the realistic Panda's paragraph quotes its run"
-    for page, text in quoted:
-        path, value = bench.run_figure(text)
-        assert value and value != "-", (page.name, text)
-    # the published metrics against the run's own records, worked out here
-    folder = DOCS / "data" / "runs" / "panda_realistic"
-    records = json.loads((folder / "summary.json").read_text())["iterations"]
-    metrics = json.loads((folder / "metrics.json").read_text())["metrics"]
-    errors = [r["max_error"] for r in records]
-    assert metrics["first_max_error"] == errors[0]
-    assert metrics["final_max_error"] == errors[-1]
-    assert metrics["tail_ratio"] == pytest.approx(np.median(errors[-10:]) / errors[0])
-    assert metrics["tail_ratio"] == pytest.approx(tail_ratio(errors))
-    assert metrics["largest_online_phase_error_s"] == max(
-        r["online_phase_error_s"] for r in records[1:]
-    )
-    with pytest.raises(ValueError):
-        bench.run_figure("../etc:metrics.tail_ratio")

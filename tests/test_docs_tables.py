@@ -232,3 +232,39 @@ def test_a_quoted_filter_value_is_the_text_of_a_list_valued_axis():
     assert where == {"noise": "[0.00096, 0.00096]", "cutoff": 2.0, "k": (1, 2)}
     runs = [{"noise": "[0.00096, 0.00096]", "cutoff": 2.0, "k": 1}]
     assert tables.select(runs, where) == runs
+
+
+RUN_ROLE = re.compile(r"\{scilc-run\}`([^`|]+)\|([^`]+)`")
+
+
+def test_every_single_run_number_the_pages_quote_is_its_runs_own():
+    import numpy as np
+
+    from scilc_drake.core.metrics import tail_ratio
+
+    pages = [p for p in DOCS.rglob("*.md") if "_build" not in p.parts]
+    quoted = [m for page in pages for m in RUN_ROLE.findall(page.read_text())]
+    assert quoted, "the realistic Panda's paragraph quotes its run"
+    for name, rest in quoted:
+        path = DOCS / "data" / "runs" / f"{name}.json"
+        assert tables.json_number(path, rest) not in ("", "never"), (name, rest)
+    # the published metrics against the run's own records, worked out here
+    published = json.loads(
+        (DOCS / "data" / "runs" / "panda_realistic.json").read_text()
+    )
+    records = published["summary"]["iterations"]
+    errors = [r["max_error"] for r in records]
+    assert published["first_max_error"] == errors[0]
+    assert published["final_max_error"] == errors[-1]
+    assert published["tail_ratio"] == pytest.approx(np.median(errors[-10:]) / errors[0])
+    assert published["tail_ratio"] == pytest.approx(tail_ratio(errors))
+    assert published["largest_online_phase_error_s"] == max(
+        r["online_phase_error_s"] for r in records[1:]
+    )
+    # in per cent, as the page shows it
+    assert (
+        tables.json_number(
+            DOCS / "data" / "runs" / "panda_realistic.json", "tail_ratio|%.2g"
+        )
+        == f"{100 * published['tail_ratio']:.2g}"
+    )
