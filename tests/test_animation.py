@@ -125,7 +125,7 @@ def test_the_suggested_every_is_one_that_fits(monkeypatch):
 @pytest.mark.parametrize(
     "damage, fragment",
     [
-        (lambda s, d: s.update(iterations=[1, 2]), "record 1 needs"),
+        (lambda s, d: s.update(iterations=[1, 2]), "record 1 is not an iteration's"),
         (lambda s, d: s["iterations"][1].update(max_error=None), "record 2 needs"),
         (lambda s, d: s["iterations"][0].update(max_force=float("nan")), "finite"),
         (
@@ -154,3 +154,19 @@ def test_a_damaged_run_is_one_line_not_a_traceback(
     np.savez(run / "trajectories.npz", **arrays)
     expect_bad_input(["plot", run, "--animation", tmp_path / "a.gif"], capsys, fragment)
     assert not (tmp_path / "a.gif").exists()
+
+
+def test_records_that_are_not_records_are_one_line_for_plot_too(
+    sim2_run, tmp_path, capsys
+):
+    import json
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(sim2_run, run)
+    summary = json.loads((run / "summary.json").read_text())
+    summary["iterations"][1] = {"iteration": "2"}
+    (run / "summary.json").write_text(json.dumps(summary))
+    expect_bad_input(
+        ["plot", run, "--out", tmp_path / "a.png"], capsys, "record 2 is not"
+    )

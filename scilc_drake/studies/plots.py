@@ -228,6 +228,12 @@ def load_run(folder: Path) -> tuple[dict, dict]:
         raise InputError(f"{summary_path} is unreadable ({error})") from None
     if not isinstance(records, list) or not records:
         raise InputError(f"{folder} holds no finished iteration yet")
+    for index, record in enumerate(records):  # what every figure reads
+        if not (isinstance(record, dict) and isinstance(record.get("iteration"), int)):
+            raise InputError(
+                f"{summary_path}: record {index + 1} is not an iteration's record "
+                "(an object with an integer 'iteration')"
+            )
     if summary.get("simulation") == "learn":  # no trajectories: the robot's own log
         raise InputError(
             f"{folder} is a 'scilc learn' folder, not a run: it holds no "
@@ -356,22 +362,19 @@ def _every(iterations: list[int], every: int) -> list[int]:
 
 
 def _checked_records(folder, records) -> list[dict]:
-    """A run's records, each with an integer iteration and finite errors
-    (and forces, Simulation II), or one line naming what is wrong."""
-    sim2 = isinstance(records[0], dict) and "max_force" in records[0]
-    names = ("max_error", "max_force") if sim2 else ("max_error",)
+    """A run's records (load_run checked their form) with finite errors (and
+    forces, Simulation II), which the animation's scales need, or one line."""
+    names = ("max_error", "max_force") if "max_force" in records[0] else ("max_error",)
     for index, record in enumerate(records):
-        ok = isinstance(record, dict) and isinstance(record.get("iteration"), int)
-        ok = ok and all(
+        if not all(
             isinstance(record.get(n), int | float)
             and not isinstance(record.get(n), bool)
             and np.isfinite(record[n])
             for n in names
-        )
-        if not ok:
+        ):
             raise InputError(
-                f"{folder}: summary.json's record {index + 1} needs an integer "
-                f"iteration and finite {' and '.join(names)}"
+                f"{folder}: summary.json's record {index + 1} needs finite "
+                f"{' and '.join(names)}"
             )
     return records
 
