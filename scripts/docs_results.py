@@ -58,6 +58,10 @@ TITLES = {
 }
 
 
+class MissingOutputError(Exception):
+    """A file the study's command should have written is not there."""
+
+
 def run_folder(name: str) -> Path:
     words = SINGLE_RUNS[name]
     return Path(words[words.index("--out") + 1])
@@ -72,6 +76,10 @@ def publish_run(name: str) -> Path:
     from scilc_drake.core.metrics import METRICS, run_metrics
 
     words = SINGLE_RUNS[name]
+    if not (run_folder(name) / "summary.json").is_file():
+        raise MissingOutputError(
+            f"{run_folder(name) / 'summary.json'} is missing: run it first (--run)"
+        )
     summary = json.loads((run_folder(name) / "summary.json").read_text())
     RUNS_DATA.mkdir(parents=True, exist_ok=True)
     published = {
@@ -96,7 +104,9 @@ def source_of(name: str) -> tuple[Path, str]:
 
 
 def run(name: str) -> None:
-    if name in OWN_COMMANDS:
+    if name in SINGLE_RUNS:
+        words = SINGLE_RUNS[name]
+    elif name in OWN_COMMANDS:
         words = OWN_COMMANDS[name][2]
     else:
         words = ["sweep", str(ROOT / "studies" / f"{name}.yaml"), "--out",
@@ -104,10 +114,6 @@ def run(name: str) -> None:
     subprocess.run(
         [sys.executable, "-m", "scilc_drake.app.cli", *words, "--quiet"], check=True
     )
-
-
-class MissingOutputError(Exception):
-    """A file the study's command should have written is not there."""
 
 
 def publish(name: str) -> Path:
@@ -168,11 +174,12 @@ def main() -> int:
     ] + [n for n in SINGLE_RUNS if (run_folder(n) / "summary.json").is_file()]
     for name in [n for n in names if n in SINGLE_RUNS]:
         if args.run:
-            subprocess.run(
-                [sys.executable, "-m", "scilc_drake.app.cli", *SINGLE_RUNS[name],
-                 "--quiet"], check=True,
-            )  # fmt: skip
-        print(publish_run(name).relative_to(ROOT))
+            run(name)
+        try:
+            print(publish_run(name).relative_to(ROOT))
+        except MissingOutputError as error:
+            print(f"docs_results: {error}", file=sys.stderr)
+            return 2
     names = [n for n in names if n not in SINGLE_RUNS]
     if args.names and not names:
         return 0

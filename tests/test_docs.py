@@ -164,3 +164,16 @@ def test_publishing_copies_the_commands_own_report_figures_and_runs(
     (sweep / "report.md").write_text("![c](../../outside.png)\n")
     with pytest.raises(docs_results.MissingOutputError, match="outside it"):
         docs_results.publish("pace_basis")
+
+
+def test_publishing_a_single_run_that_was_not_run_is_one_line(
+    tmp_path, monkeypatch, capsys
+):
+    docs_results = _docs_results()
+    words = ["sim2", "--out", str(tmp_path / "never_run")]
+    monkeypatch.setattr(docs_results, "SINGLE_RUNS", {"panda_realistic": words})
+    monkeypatch.setattr(docs_results, "RUNS_DATA", tmp_path / "runs")
+    monkeypatch.setattr("sys.argv", ["docs_results.py", "panda_realistic"])
+    assert docs_results.main() == 2
+    assert "summary.json is missing" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
