@@ -237,6 +237,27 @@ def check_output_file(
     return target
 
 
+def _open_lock_file(out: Path, path: Path, flags: int) -> int:
+    """The lock file, opened without following a symbolic link; a regular file."""
+    import errno
+
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            raise RunFolderError(
+                f"{path} is a symbolic link; scilc does not write through it "
+                "(remove it)"
+            ) from None
+        raise RunFolderError(
+            f"cannot lock {out}: {path}: {error.strerror or error}"
+        ) from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise RunFolderError(f"{path} is not a regular file (remove it)")
+    return fd
+
+
 def _same_file(fd: int, path: Path) -> bool:
     """Whether the open ``fd`` is still the file at ``path`` (not unlinked)."""
     try:
@@ -272,9 +293,7 @@ class RunFolderLock:
     def __init__(
         self, out, kind: str | None = None, subfolders=(), wait_s: float = 0.0
     ):
-        import errno
         import fcntl
-        import stat
         import time
 
         self.out = out = Path(out)
@@ -293,20 +312,10 @@ class RunFolderLock:
         self._made = set() if os.path.lexists(path) else {LOCK_FILE}
         flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
         try:
-            self._fd = os.open(path, flags, 0o644)
-        except OSError as error:
+            self._fd = _open_lock_file(out, path, flags)
+        except RunFolderError:
             self._remove_created()
-            if error.errno == errno.ELOOP:
-                raise RunFolderError(
-                    f"{path} is a symbolic link; scilc does not write through it "
-                    "(remove it)"
-                ) from None
-            raise RunFolderError(
-                f"cannot lock {out}: {path}: {error.strerror or error}"
-            ) from None
-        if not stat.S_ISREG(os.fstat(self._fd).st_mode):
-            os.close(self._fd)
-            raise RunFolderError(f"{path} is not a regular file (remove it)")
+            raise
         deadline = time.monotonic() + wait_s  # a shared cache waits its turn
         while True:
             try:
@@ -317,16 +326,9 @@ class RunFolderLock:
                 # folders it made) while this process waited on it: lock the
                 # one that is there now
                 os.close(self._fd)
-                try:
+                with contextlib.suppress(OSError):
                     out.mkdir(parents=True, exist_ok=True)
-                    self._fd = os.open(path, flags, 0o644)
-                except OSError as error:
-                    raise RunFolderError(
-                        f"cannot lock {out}: {path}: {error.strerror or error}"
-                    ) from None
-                if not stat.S_ISREG(os.fstat(self._fd).st_mode):
-                    os.close(self._fd)
-                    raise RunFolderError(f"{path} is not a regular file (remove it)")
+                self._fd = _open_lock_file(out, path, flags)
                 continue
             except BlockingIOError:
                 if time.monotonic() < deadline:
