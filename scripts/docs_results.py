@@ -172,18 +172,7 @@ def main() -> int:
     names = args.names or [
         n for n in shipped() if (source_of(n)[0] / source_of(n)[1]).is_file()
     ] + [n for n in SINGLE_RUNS if (run_folder(n) / "summary.json").is_file()]
-    for name in [n for n in names if n in SINGLE_RUNS]:
-        if args.run:
-            run(name)
-        try:
-            print(publish_run(name).relative_to(ROOT))
-        except MissingOutputError as error:
-            print(f"docs_results: {error}", file=sys.stderr)
-            return 2
-    names = [n for n in names if n not in SINGLE_RUNS]
-    if args.names and not names:
-        return 0
-    unknown = sorted(set(names) - set(shipped()))
+    unknown = sorted(set(names) - set(shipped()) - set(SINGLE_RUNS))
     if unknown:
         print(f"docs_results: no shipped study {unknown[0]!r}", file=sys.stderr)
         return 2
@@ -191,10 +180,11 @@ def main() -> int:
         if args.run:
             run(name)
         try:
-            print(publish(name).relative_to(ROOT))
+            page = publish_run(name) if name in SINGLE_RUNS else publish(name)
         except MissingOutputError as error:
             print(f"docs_results: {error}", file=sys.stderr)
             return 2
+        print(page.relative_to(ROOT))
     return 0
 
 
