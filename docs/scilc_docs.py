@@ -2,7 +2,8 @@
 
 ``scilc-scenario sim1|sim2``: every field of a simulation's scenario with its
 meaning and units, from the dataclasses and their comments (what
-``scilc show-scenario`` prints, the same function).
+``scilc show-scenario`` prints, the same function). ``scilc-variants
+sim1|sim2``: every variant its tagged fields take (``show-scenario --variants``).
 """
 
 from pathlib import Path
@@ -21,6 +22,21 @@ class ScenarioFields(SphinxDirective):
         )
 
         text = dump_scenario_with_comments(scenario_class(self.arguments[0])())
+        block = nodes.literal_block(text, text)
+        block["language"] = "yaml"
+        return [block]
+
+
+class ScenarioVariants(SphinxDirective):
+    """``scilc-variants sim1|sim2``: every variant of the scenario's tagged
+    fields (what ``scilc show-scenario --variants`` prints)."""
+
+    required_arguments = 1
+
+    def run(self):
+        from scilc_drake.experiments.scenarios import variants_reference
+
+        text = variants_reference(self.arguments[0])
         block = nodes.literal_block(text, text)
         block["language"] = "yaml"
         return [block]
@@ -100,6 +116,7 @@ class LcmLoopTable(SphinxDirective):
 def setup(app):
     app.add_directive("scilc-lcm-loop", LcmLoopTable)
     app.add_directive("scilc-scenario", ScenarioFields)
+    app.add_directive("scilc-variants", ScenarioVariants)
     app.add_directive("pydrake_system", SystemPorts)
     app.connect("autodoc-process-docstring", escape_bars)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

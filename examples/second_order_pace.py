@@ -20,7 +20,7 @@ The law. The plant has relative degree 2 (C B = 0: the D-type law of eq. 23
 does not see u). The D-type law one derivative up (L = d^2 e / d sigma^2)
 converges in the lambda-norm only: on this lightly damped plant its error
 grew from iteration 1 (5.4 times in 15 trials at a constant period). So this
-example brings a model-based law of its own, registered in the core's LAWS
+example brings a model-based law of its own, registered with register_law
 (one class, one entry): the inverse of the plant's *linear* model along the
 trial, L = M r^2 e'' + D r e' + K e (the cubic spring and the M (dr/dt) e'
 term left out: the model's error, and a law sees r alone), an estimate of
@@ -38,12 +38,19 @@ import json
 import shlex
 import sys
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 
-from scilc_drake.core.ilc import LAWS, DTypeLaw, LawEntry, grid_derivative
+from scilc_drake.core.ilc import (
+    DTypeLaw,
+    LawContext,
+    LawEntry,
+    grid_derivative,
+    register_law,
+)
 from scilc_drake.core.results import first_iteration_below
 from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
 from scilc_drake.experiments.tracking import run_tracking
@@ -73,11 +80,29 @@ class LinearModelInverseLaw(DTypeLaw):
         )  # fmt: skip
 
 
+@dataclass
+class LinearModelInverse:
+    """Its scenario variant (``ilc.law: !LinearModelInverse {}``, or its name):
+    the law has no settings of its own."""
+
+    name: ClassVar[str] = LAW
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Nothing of its own to check."""
+
+    def build(self, context: LawContext) -> LinearModelInverseLaw:
+        return LinearModelInverseLaw(context.learning_rates)
+
+
 # one registry line makes it a scenario's ilc.law
-LAWS[LAW] = LawEntry(
-    lambda config: LinearModelInverseLaw(config.learning_rates), ("error",),
-    summary="the linear model's inverse along the trial (examples/second_order_pace.py)",
-)  # fmt: skip
+register_law(
+    LawEntry(
+        LinearModelInverse,
+        ("error",),
+        summary="the linear model's inverse along the trial "
+        "(examples/second_order_pace.py)",
+    )
+)
 
 
 def mass_spring_damper() -> SymbolicVectorSystem:

@@ -7,7 +7,7 @@
 # estimated phase), and a Q-filter against the noise.
 # Run it with: scilc sim2 --scenario scenarios/panda_realistic.yaml
 #
-# The sensor (disturbances.force_sensor below) is ASSUMED, not measured: the
+# The sensor (disturbances.force_sensor below: given, so on) is ASSUMED, not measured: the
 # Panda's external wrench estimate (libfranka's O_F_ext_hat_K, from its joint
 # torque sensors and model, at the 1 kHz of its control interface) taken as
 # white noise of 0.5 N per axis, a bias of about 1 N that the model error
@@ -25,11 +25,8 @@ ilc:
   q_filter_cutoff_hz: 2.0
 periods:
   schedule: table1
-  variation: warp
-  warp_size: 0.2
-period_knowledge:
-  kind: online
-  predictor: last
+  variation: !Warp {size: 0.2}
+period_knowledge: !Online {predictor: last}
 human:
   stiffness: [300.0, 300.0, 300.0]
   # the human's circle: centre 0.45 m in front of the base, 0.45 m up, in a
@@ -70,7 +67,6 @@ visualization:
   force_arrow_m_per_n: 0.01
 disturbances:
   force_sensor:
-    enabled: true
     noise_std_n: [0.5, 0.5, 0.5]
     bias_n: [1.0, -0.5, 1.0]
     rate_hz: 1000.0

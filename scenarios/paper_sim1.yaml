@@ -6,23 +6,24 @@ iterations: 60
 seed: 0
 # a run stops when max_error turns non-finite or exceeds this
 divergence_max_error: 1000.0
-# the learning: alignment, law, memory, grid, filters
+# the learning: alignment, law (and its own settings), memory, grid, filters
 ilc:
   # alignment: 'stretch' (the paper), 'zero-fill' (Li, Xu & Huang) or
   # 'phase' (each trial by the phase it followed, estimated after it by DTW)
   method: stretch
-  # learning law, from the registry scilc_drake.core.ilc.laws.LAWS: Simulation
-  # I 'd-type' (eq. 23); Simulation II 'impedance-inverse' (recommended) or
-  # 'eq27' (the paper's, as printed)
-  law: d-type
+  # the learning law and its own settings, a variant of the registry
+  # scilc_drake.core.ilc.laws.LAWS: !DType {} (eq. 23, Simulation I),
+  # !ImpedanceInverse {} (Simulation II, recommended), !Eq27 {} (the paper's,
+  # as printed), !NormOptimal {input_change_weight, model_gain_factor},
+  # !Gradient {gradient_step, ...}, !Inverse {inverse_filter_cutoff_hz, ...};
+  # or its name alone (law: norm-optimal) for its defaults
+  law: !DType {}
   # m: the law averages and learns from the last m + 1 trials
   memory_m: 4
   # beta_0 .. beta_m
   learning_rates: [0.2, 0.18, 0.16, 0.14, 0.12]
   # the learning s-grid's step (s)
   grid_step_s: 0.01
-  # learner and loggers sampling period (s); 0 samples once per integrator step
-  sample_period_s: 0.0
   # noise: a zero-phase low-pass (Hz on the s-grid) of the learning signal
   # before the D-type derivative, and the Q-filter on every updated signal;
   # 0 is off (the paper)
@@ -40,68 +41,33 @@ ilc:
   # rate2's four terms from five trials wanted 0.1 in the second-order
   # example)
   pace_ridge: 0.001
-# the model-based laws' weights, step, filter and model error
-model_law:
-  # norm-optimal: the weight w on the input change, relative to the nominal
-  # trial model's largest gain squared; the error left per iteration where
-  # the model's gain is largest is w / (1 + w) (smaller: faster, trusts the
-  # model more)
-  input_change_weight: 0.01
-  # gradient: the step in units of 1 / sigma^2 (0 < step < 2 is monotone in
-  # the model)
-  gradient_step: 1.0
-  # inverse: the Q-filter's cutoff (Hz on the s-grid) on the inverted model's
-  # input change
-  inverse_filter_cutoff_hz: 2.0
-  # the model's gain as a multiple of the scenario's own (the model-error
-  # studies: 1.2 is 20 % too high, 0.5 half); 1 is the scenario's model
-  model_gain_factor: 1.0
+  # learner and loggers sampling period (s); 0 samples once per integrator step
+  sample_period_s: 0.0
 # Td, the trials' periods and how a trial varies
 periods:
   # Td (s), the desired task's period
   desired_period_s: 10.0
-  # T_1, T_2, ...: 'gaussian' (T_i ~ N(mean_s, std_s), drawn from the seed)
-  # or 'table1' (the paper's Table I); listed_s, when not empty, replaces it
-  schedule: gaussian
-  mean_s: 10.0
-  std_s: 0.5
-  # explicit periods (s), one per iteration at least
-  listed_s: []
-  # how an iteration varies: 'speed' (another pace), 'truncation' (cut short
-  # or run long) or 'warp' (the pace changes within the trial)
-  variation: speed
-  # variation 'warp': the size sum |b_k| of each trial's time warp (0: the
-  # uniform pace of 'speed'; below 1) and its number of harmonics K
-  warp_size: 0.0
-  warp_harmonics: 3
-# what the robot knows of T_i while a trial runs
-period_knowledge:
-  # 'oracle' (T_i, given before the trial: the paper), 'oracle-phase' (the
-  # trial's phase map s_i(t) is given before it: under the 'warp' variation
-  # it plays at the human's warp and learns with it), 'predicted' (it plays
-  # at a period predicted from the trials before; the trial ends when the
-  # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
-  # (it estimates the task's phase while the trial runs and plays the
-  # reference at that phase, starting at the predicted rate)
-  kind: oracle
-  # the prediction: 'last' (T_{i-1}) or 'mean' (of the trials before); Td for
-  # the first
-  predictor: last
-  # kind 'online': the phase estimator
-  online:
-    # the estimate's update period (a sensor's rate) (s)
-    update_period_s: 0.01
-    # the alpha-beta tracker's position gain (beta = alpha^2 / (2 - alpha))
-    alpha: 0.2
-    # the nearest-point search's half-width around the predicted phase (s)
-    window_s: 0.5
-    # the measurement's noise, in units of the template's spread per axis
-    measurement_std: 0.05
-    # the prior's spread around the predicted phase (s)
-    prior_std_s: 0.1
-    # the phase rate's bounds, as fractions of the nominal Td / T
-    rate_min: 0.5
-    rate_max: 2.0
+  # T_1, T_2, ...: !Gaussian {mean_s, std_s} (T_i ~ N(mean_s, std_s), drawn
+  # from the seed), !Table1 {} (the paper's Table I) or !Listed {periods_s}
+  # (one per iteration at least); or the name alone (gaussian, table1)
+  schedule: !Gaussian
+    # the mean and the standard deviation of T_i (s)
+    mean_s: 10.0
+    std_s: 0.5
+  # how an iteration varies: !Speed {} (another pace), !Truncation {} (cut
+  # short or run long) or !Warp {size, harmonics} (the pace changes within
+  # the trial); or the name alone (speed, truncation, warp)
+  variation: !Speed {}
+# what the robot knows of T_i while a trial runs: !Oracle {} (T_i, given
+# before the trial: the paper), !OraclePhase {} (the trial's phase map
+# s_i(t) is given before it: under the 'warp' variation it plays at the
+# human's warp and learns with it), !Predicted {predictor} (it plays at a
+# period predicted from the trials before; the trial ends when the human's
+# motion ends, at T_i, and T_i is what it learns with) or !Online
+# {predictor, estimator} (it estimates the task's phase while the trial
+# runs and plays the reference at that phase, starting at the predicted
+# rate); or the kind's name alone (oracle, oracle-phase, predicted, online)
+period_knowledge: !Oracle {}
 # the integrator: Drake's SimulatorConfig (error-controlled RK3)
 simulator:
   # the integrator (Drake's GetIntegrationSchemes())

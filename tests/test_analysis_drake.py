@@ -131,7 +131,7 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
     assert len(err.strip().splitlines()) == 1
     for text, message in (
         ("periods: {variation: warp, warp_size: 0.3}", "covers periods.variation"),
-        ("period_knowledge: {kind: predicted}", "assumes period_knowledge.kind"),
+        ("period_knowledge: {kind: predicted}", "assumes period_knowledge 'oracle'"),
         ("ilc: {q_filter_cutoff_hz: 2.0}", "does not cover the ilc filters"),
         # 100,001 grid points: refused before an N x N matrix is allocated
         ("ilc: {grid_step_s: 0.0001}", "at most 4001 grid points, the scenario has"),

@@ -57,7 +57,9 @@ def test_scenario_files_round_trip_through_show_scenario(simulation, capsys):
     header = text[: len(text) - len(out)].splitlines()
     assert header and all(line.startswith("# ") for line in header), header
     assert "\nilc:\n  # " in out  # a block's fields' comments, under the block
-    assert "\n  online:\n    # " in out  # a block's block's too
+    if simulation == "sim1":  # a block's variant's too (sim2's has no fields)
+        assert "\n  schedule: !Gaussian\n    # " in out
+    assert "\n  law: !" in out and "\nperiod_knowledge: !Oracle {}\n" in out
     # ...and it is the paper's scenario, the defaults.
     assert load_scenario(simulation, path) == load_scenario(simulation)
     fields = "".join(
@@ -364,7 +366,11 @@ def block_lines(out: str, path) -> list[str]:
     lines = out.splitlines()
     for depth, name in enumerate(path):
         indent = "  " * depth
-        start = lines.index(f"{indent}{name}:") + 1
+        start = 1 + next(  # a block's key line; a variant's carries its tag
+            k
+            for k, line in enumerate(lines)
+            if line == f"{indent}{name}:" or line.startswith(f"{indent}{name}: !")
+        )
         end = next(
             (k for k in range(start, len(lines)) if not lines[k].startswith(indent + "  ")),
             len(lines),
@@ -376,9 +382,10 @@ def block_lines(out: str, path) -> list[str]:
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])
 def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
     # Every field, at every depth, carries the comment written above it in its
-    # block's class (robot, period_knowledge.online, disturbances.force_sensor
-    # alike; the simulator's from SIMULATOR_COMMENTS), right above the field
-    # and indented as the field is, under its block; and no other comment.
+    # block's class (robot, a variant such as periods.schedule alike; the
+    # simulator's from SIMULATOR_COMMENTS), right above the field and indented
+    # as the field is, under its block; and no other comment (a disturbance
+    # left out, None, is not printed, nor its comments).
     import dataclasses
 
     from scilc_drake.experiments.scenario_blocks import SIMULATOR_COMMENTS
@@ -389,6 +396,10 @@ def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
     scenario = load_scenario(simulation)
     checked, printed = {}, 0
     for path, block in blocks_of(scenario):
+        if dataclasses.is_dataclass(block) and all(
+            getattr(block, f.name) is None for f in dataclasses.fields(block)
+        ):
+            continue  # on one line: `law: !Eq27 {}`, `disturbances: {}`
         if dataclasses.is_dataclass(block):
             comments = field_comments(type(block))
         else:  # a Drake struct: SimulatorConfig
@@ -396,17 +407,17 @@ def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
         text = "\n" + "\n".join(block_lines(out, path)) + "\n"
         indent = "  " * len(path)
         for name, comment in comments.items():
+            if dataclasses.is_dataclass(block) and getattr(block, name) is None:
+                continue
             above = "".join(f"\n{indent}{line}" for line in comment)
             assert f"{above}\n{indent}{name}:" in text, (path, name)
             printed += len(comment)
         checked[".".join(path)] = comments
     assert printed == sum(line.lstrip().startswith("#") for line in out.splitlines())
-    blocks = ["", "ilc", "periods", "period_knowledge", "period_knowledge.online",
-              "simulator"]  # fmt: skip
+    blocks = ["", "ilc", "periods", "simulator"]
     if simulation == "sim2":
-        blocks += ["human", "robot", "controller", "task", "visualization",
-                   "disturbances", "disturbances.force_sensor"]  # fmt: skip
+        blocks += ["human", "robot", "controller", "task", "visualization"]
     else:
-        blocks += ["plant", "task"]
+        blocks += ["plant", "task", "periods.schedule"]  # !Gaussian's fields
     for name in blocks:
         assert checked.get(name), name  # checked, and it has comments

@@ -33,7 +33,6 @@ class _Scaled(Gain):
 class ForceScale(Disturbance):
     """A disturbance added by a user: the sensor reads ``factor`` times F_h."""
 
-    enabled: bool = False
     factor: float = 2.0
 
     def validate(self, block, dimension):
@@ -69,7 +68,7 @@ class ScaledScenario(Sim2Settings):
 def test_a_registered_block_is_wired_checked_and_seedless():
     settings = with_fields(
         ScaledScenario(iterations=1),
-        {"disturbances.force_scale": ForceScale(enabled=True)},
+        {"disturbances.force_scale": ForceScale()},
     )
     settings.validate()
     assert not settings.uses_seed()  # Table I, nothing random
@@ -91,13 +90,12 @@ def test_a_registered_block_is_wired_checked_and_seedless():
         ScenarioError, match="disturbances.force_scale.factor must be > 0"
     ):
         settings.validate()
-    # off, its fields are refused as ignored (like every block's)
-    off = with_fields(
-        ScaledScenario(),
-        {"disturbances.force_scale": ForceScale(enabled=False, factor=3.0)},
-    )
-    with pytest.raises(ScenarioError, match="^disturbances.force_scale.factor would"):
-        off.validate()
+    # off (not given), it has no fields to set (like every block)
+    assert ScaledScenario().disturbances.force_scale is None
+    with pytest.raises(ScenarioError, match="disturbances.force_scale is off"):
+        with_fields(ScaledScenario(), {"disturbances.force_scale.factor": 3.0})
+    on = with_fields(ScaledScenario(), {"disturbances.force_scale.enabled": True})
+    assert on.disturbances.force_scale == ForceScale()
 
 
 def test_the_force_sensor_is_the_registered_block():
@@ -105,12 +103,10 @@ def test_the_force_sensor_is_the_registered_block():
     assert disturbances.ForceSensorSpec is ForceSensorSpec
     noisy = with_fields(
         Sim2Settings(),
-        force_sensor=ForceSensorSpec(enabled=True, noise_std_n=[0.01, 0.01]),
+        force_sensor=ForceSensorSpec(noise_std_n=[0.01, 0.01]),
     )
     assert noisy.uses_seed() and not Sim2Settings().uses_seed()
     # the sensor's sampling bounds the integrator's step: RK3's 2.5 / rate
-    fast = with_fields(
-        Sim2Settings(), force_sensor=ForceSensorSpec(enabled=True, rate_hz=1e4)
-    )
+    fast = with_fields(Sim2Settings(), force_sensor=ForceSensorSpec(rate_hz=1e4))
     assert fast.fastest_rate() == pytest.approx(2.5e4)
     assert Sim2Settings().fastest_rate() == pytest.approx(100.0)  # Lambda(0)

@@ -70,23 +70,19 @@ def test_the_low_pass_cuts_the_noise_by_its_closed_form():
 
 def test_a_sensor_that_is_off_changes_nothing():
     plain, _ = run_sim2(Sim2Settings(iterations=2))
-    off, _ = run_sim2(
-        with_fields(
-            Sim2Settings(), iterations=2, force_sensor=ForceSensorSpec(enabled=False)
-        )
-    )
+    off, _ = run_sim2(with_fields(Sim2Settings(), iterations=2, force_sensor=None))
     assert off["iterations"] == plain["iterations"]
 
 
 def test_an_exact_sensor_is_close_to_no_sensor_and_noise_moves_the_numbers():
-    exact = ForceSensorSpec(enabled=True, rate_hz=500.0, derivative_hz=50.0)
+    exact = ForceSensorSpec(rate_hz=500.0, derivative_hz=50.0)
     plain, _ = run_sim2(Sim2Settings(iterations=2))
     sensed_run, data = run_sim2(
         with_fields(Sim2Settings(), iterations=2, force_sensor=exact)
     )
     for a, b in zip(plain["iterations"], sensed_run["iterations"], strict=True):
         assert b["max_error"] == pytest.approx(a["max_error"], rel=0.02)
-    noisy = ForceSensorSpec(enabled=True, noise_std_n=[0.01, 0.01], rate_hz=200.0)
+    noisy = ForceSensorSpec(noise_std_n=[0.01, 0.01], rate_hz=200.0)
     noisy_run, noisy_data = run_sim2(
         with_fields(Sim2Settings(), iterations=2, force_sensor=noisy)
     )

@@ -298,7 +298,7 @@ def test_help_version_and_show_scenario_comments(capsys):
     for fragment in ("count", "integer", "x real time", "(file)"):
         assert fragment in sim2_help, fragment
     status, out, _ = run_cli(["show-scenario", "sim2", "--law", "eq27"], capsys)
-    assert status == 0 and "\n  law: eq27\n" in out  # ilc.law
+    assert status == 0 and "\n  law: !Eq27 {}\n" in out  # ilc.law
     assert "  # the diagonal of K_h (N/m)" in out  # human's fields
     assert "  # the diagonals of K_p (N/m) and K_v (N s/m)" in out  # controller's
     assert "  # the frame welded to the world" in out  # robot's fields too

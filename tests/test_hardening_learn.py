@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import scilc_drake.app.learn as learn_module
+import scilc_drake.app.learn_settings as learn_settings
 from scilc_drake.app.learn import main as learn
 from scilc_drake.core.ilc import LearningState
 from tests.test_learn import snapshot
@@ -281,7 +282,17 @@ def test_channel_names_the_rule_allows(tmp_path):
     assert summary(folder)["channels"] == ["x.pos", "joint-1", "_u2"]
 
 
-@pytest.mark.parametrize("cutoff", ["-5", "nan", "inf", "0", "1000", "50"])
+def test_a_filter_cutoff_of_zero_is_off_as_in_a_scenario(tmp_path):
+    # 0 is the ilc block's "off" (the scenarios' rule): the same settings as none
+    for name, extra in (("zero", ["--filter-cutoff-hz", "0"]), ("none", [])):
+        assert learn(["init", str(tmp_path / name), "--desired-period-s", "4",
+                      "--learning-rates", "0.2", *extra]) == 0  # fmt: skip
+    assert (tmp_path / "zero" / "settings.yaml").read_text() == (
+        tmp_path / "none" / "settings.yaml"
+    ).read_text()
+
+
+@pytest.mark.parametrize("cutoff", ["-5", "nan", "inf", "1000", "50"])
 def test_a_filter_cutoff_add_would_refuse_is_refused_at_init(tmp_path, capsys, cutoff):
     folder = tmp_path / "f"
     capsys.readouterr()
@@ -321,12 +332,14 @@ def test_a_filter_cutoff_below_nyquist_learns(tmp_path, capsys):
     assert learn(["add", str(folder), str(trial(tmp_path / "a.csv"))]) == 0
     settings = folder / "settings.yaml"  # a hand-edited one: refused by every verb
     settings.write_text(
-        settings.read_text().replace("filter_cutoff_hz: 49", "filter_cutoff_hz: 1000")
+        settings.read_text().replace(
+            "derivative_filter_cutoff_hz: 49", "derivative_filter_cutoff_hz: 1000"
+        )
     )
     for verb in ("show", "undo"):
         capsys.readouterr()
         assert learn([verb, str(folder)]) == 2
-        one_error(capsys, "settings.yaml is damaged (--filter-cutoff-hz")
+        one_error(capsys, "settings.yaml is damaged (ilc.derivative_filter_cutoff_hz")
 
 
 # ---- 7: overflow ---------------------------------------------------------------------
@@ -461,8 +474,7 @@ def test_play_bounds_rows_times_channels(tmp_path, capsys, monkeypatch):
     folder = tmp_path / "f"
     init_folder(folder)
     out = tmp_path / "p.csv"
-    monkeypatch.setattr(learn_module, "physical_memory_bytes", lambda: 1e6,
-                        raising=False)  # fmt: skip
+    monkeypatch.setattr(learn_settings, "physical_memory_bytes", lambda: 1e6)
     capsys.readouterr()  # 4001 rows x 3 cells x 64 B > 0.5 MB
     args = ["play", str(folder), "--period-s", "4", "--rate-hz", "1000"]
     assert learn([*args, "--out", str(out)]) == 2
@@ -485,8 +497,7 @@ def test_play_of_many_channels_is_refused_at_once(tmp_path, capsys):
 
 def test_init_bounds_the_learning_state(tmp_path, capsys, monkeypatch):
     folder = tmp_path / "f"
-    monkeypatch.setattr(learn_module, "physical_memory_bytes", lambda: 2e5,
-                        raising=False)  # fmt: skip
+    monkeypatch.setattr(learn_settings, "physical_memory_bytes", lambda: 2e5)
     capsys.readouterr()  # 401 points x 2 channels x 3 rates x 8 B x 6 > 0.1 MB
     assert learn(["init", str(folder), "--desired-period-s", "4", "--learning-rates",
                   "0.3,0.2,0.1", "--channels", "a,b"]) == 2  # fmt: skip

@@ -179,14 +179,15 @@ IGNORED = [
     ("sim1", "periods: {variation: speed, warp_size: 0.3}\n", "periods.warp_size would be ignored: periods.variation is 'speed'"),
     ("sim1", "periods: {variation: truncation, warp_harmonics: 5}\n", "periods.warp_harmonics would be ignored: periods.variation is 'truncation'"),
     ("sim1", "ilc: {phase_harmonics: 4}\n", "ilc.phase_harmonics would be ignored: ilc.method is 'stretch'"),
-    ("sim1", "period_knowledge: {predictor: mean}\n", "period_knowledge.predictor would be ignored: period_knowledge.kind is 'oracle'"),
-    ("sim1", "period_knowledge: {kind: predicted, online: {alpha: 0.5}}\n", "period_knowledge.online.alpha would be ignored"),
+    ("sim1", "period_knowledge: {predictor: mean}\n", "period_knowledge.predictor would be ignored: period_knowledge is 'oracle' (!Oracle)"),
+    ("sim1", "period_knowledge: {kind: predicted, online: {alpha: 0.5}}\n", "period_knowledge.online would be ignored"),
+    ("sim1", "ilc: {pace_ridge: 0.5}\n", "ilc.pace_ridge would be ignored: ilc.pace_basis is 'none'"),
     ("sim1", "periods: {listed_s: [9.0, 11.0], std_s: 1.0}\niterations: 2\n", "periods.std_s would be ignored: the listed periods"),
     ("sim2", "periods: {mean_s: 9.0}\n", "periods.mean_s would be ignored: the 'table1' periods"),
     ("sim2", "seed: 3\n", "seed would be ignored: nothing is random"),
     ("sim1", "periods: {listed_s: [9.0, 11.0]}\niterations: 2\nseed: 3\n", "seed would be ignored"),
     ("sim2", "periods: {listed_s: [9.0, 11.0], schedule: gaussian}\niterations: 2\n", "periods.schedule would be ignored: the scenario lists its periods"),
-    ("sim2", "disturbances: {force_sensor: {rate_hz: 500.0}}\n", "disturbances.force_sensor.rate_hz would be ignored: disturbances.force_sensor.enabled is false"),
+    ("sim2", "disturbances: {force_sensor: {enabled: false, rate_hz: 500.0}}\n", "disturbances.force_sensor.rate_hz would be ignored: disturbances.force_sensor.enabled is false"),
 ]  # fmt: skip
 
 
@@ -223,15 +224,15 @@ def test_the_same_fields_are_accepted_where_they_are_used(
 
 # ---- (4) every time in range, before any arithmetic -------------------------------
 TIMES = [
-    ("sim1", "periods: {listed_s: [5.0e-324]}\niterations: 1\n", "every period in periods.listed_s must be in [0.001, 1e+12] s, got 5e-324"),
+    ("sim1", "periods: {listed_s: [5.0e-324]}\niterations: 1\n", "every period in periods.schedule.periods_s must be in [0.001, 1e+12] s, got 5e-324"),
     ("sim1", "periods: {desired_period_s: 5.0e-324}\n", "periods.desired_period_s must be in [0.001"),
-    ("sim1", "periods: {mean_s: 5.0e-324}\n", "periods.mean_s must be in [0.001"),
-    ("sim1", "periods: {std_s: .inf}\n", "periods.std_s must be in [0, 1e+12] s, got inf"),
+    ("sim1", "periods: {mean_s: 5.0e-324}\n", "periods.schedule.mean_s must be in [0.001"),
+    ("sim1", "periods: {std_s: .inf}\n", "periods.schedule.std_s must be in [0, 1e+12] s, got inf"),
     ("sim1", "ilc: {grid_step_s: 5.0e-324}\n", "ilc.grid_step_s must be in [1e-09"),
     ("sim1", "simulator: {max_step_size: 5.0e-324}\n", "simulator.max_step_size must be in [1e-09"),
     ("sim1", "ilc: {sample_period_s: 5.0e-324}\n", "ilc.sample_period_s must be 0 or in [1e-09"),
-    ("sim1", "period_knowledge: {kind: online, online: {update_period_s: 5.0e-324}}\n", "period_knowledge.online.update_period_s must be in [1e-09"),
-    ("sim1", "period_knowledge: {kind: online, online: {prior_std_s: .nan}}\n", "period_knowledge.online.prior_std_s must be in"),
+    ("sim1", "period_knowledge: {kind: online, online: {update_period_s: 5.0e-324}}\n", "period_knowledge.estimator.update_period_s must be in [1e-09"),
+    ("sim1", "period_knowledge: {kind: online, online: {prior_std_s: .nan}}\n", "period_knowledge.estimator.prior_std_s must be in"),
     ("sim1", "simulator: {accuracy: 5.0e-324}\n", "simulator.accuracy must be in [1e-10, 1]"),
     ("sim1", "periods: {std_s: 5.0}\n", "the period schedule: a drawn period is not positive"),
     ("sim2", "periods: {schedule: gaussian, mean_s: 0.01, std_s: 0.004}\n", "a trial period of 0.0006999 s ('gaussian' periods) is below 0.001 s"),
@@ -256,7 +257,7 @@ def test_a_tiny_online_update_period_is_refused_as_too_many_steps(tmp_path, caps
         "period_knowledge: {kind: online, online: {update_period_s: 1.0e-9}}\n",
         tmp_path,
         capsys,
-        "period_knowledge.online.update_period_s 1e-09 s makes a trial of 13 s take ~1.3e+10 "
+        "period_knowledge.estimator.update_period_s 1e-09 s makes a trial of 13 s take ~1.3e+10 "
         "steps (an event each); at most 200,000 are allowed",
     )
 
@@ -361,7 +362,7 @@ def test_read_user_file_reads_a_regular_file_and_refuses_the_rest(tmp_path):
     [
         ("sim1", "periods: {variation: sideways}\n", "unknown periods.variation"),  # the core's parse
         ("sim1", "period_knowledge: {kind: online, online: {alpha: 2.0}}\n",
-         "period_knowledge.online: alpha must be in (0, 1]"),  # the core's estimator
+         "period_knowledge.estimator: alpha must be in (0, 1]"),  # the core's estimator
         ("sim1", "ilc: {method: warp}\n", "unknown ilc.method"),
         ("sim1", "iterations: 0\n", "iterations must be"),
         ("sim1", "periods: {listed_s: [9.0]}\niterations: 2\n", "lists 1 periods for 2"),
@@ -373,24 +374,27 @@ def test_read_user_file_reads_a_regular_file_and_refuses_the_rest(tmp_path):
     ],
 )  # fmt: skip
 def test_every_scenario_check_raises_input_error(simulation, text, fragment):
-    scenario = parse_scenario(simulation, text)
-    with pytest.raises(InputError) as caught:
-        scenario.validate()
+    with pytest.raises(InputError) as caught:  # a variant's name: when it loads
+        parse_scenario(simulation, text).validate()
     assert fragment in str(caught.value)
     with pytest.raises(InputError):
         parse_scenario(simulation, "bogus_key: 1\n")
 
 
 @pytest.mark.parametrize(
-    "name", ["ilc.method", "periods.variation", "period_knowledge.kind"]
+    ("text", "name"),
+    [
+        ("ilc:\n  method: ", "ilc.method"),
+        ("periods:\n  variation: ", "periods.variation"),
+        ("ilc:\n  law: ", "ilc.law"),
+        ("period_knowledge: ", "period_knowledge"),
+    ],
 )
-def test_a_long_unknown_name_is_cut_in_the_message(name):
-    block, field = name.split(".")
-    scenario = parse_scenario("sim1", f"{block}:\n  {field}: {'x' * 100_000}\n")
+def test_a_long_unknown_name_is_cut_in_the_message(text, name):
     with pytest.raises(InputError) as caught:
-        scenario.validate()
+        parse_scenario("sim1", f"{text}{'x' * 100_000}\n").validate()
     message = str(caught.value)
-    assert message.startswith(f"unknown {name} 'xxx") and len(message) < 400
+    assert f"unknown {name} 'xxx" in message and len(message) < 400
 
 
 def test_a_bad_desired_output_csv_raises_input_error(tmp_path):

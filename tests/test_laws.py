@@ -2,6 +2,7 @@
 read it, so a law added there is a law of all of them."""
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -12,19 +13,23 @@ from scilc_drake.core.ilc import (
     ChannelModel,
     DTypeLaw,
     ImpedanceInverseLaw,
-    LawConfig,
+    LawContext,
     LawEntry,
     LearningGrid,
     LearningModel,
     convergence_bound,
     laws_for,
     make_law,
+    register_law,
+    unregister_law,
 )
 from scilc_drake.core.ilc.laws import Law
 from scilc_drake.experiments.scenarios import (
     SIM2_LAWS,
     ScenarioError,
+    dump_scenario,
     load_scenario,
+    parse_scenario,
 )
 
 RATES = (0.3, 0.2)
@@ -36,7 +41,7 @@ MODEL = LearningModel(
         for kh, kp, kv in zip(np.diag(KH), np.diag(KP), np.diag(KV), strict=True)
     )
 )
-FULL = LawConfig(RATES, None, KH, KP, KV, model=MODEL)
+FULL = LawContext(RATES, None, KH, KP, KV, model=MODEL)
 MODEL_LAWS = ("norm-optimal", "gradient", "inverse")
 
 
@@ -44,7 +49,7 @@ def test_every_registered_law_is_a_law_and_learns_zero_from_zero():
     grid = LearningGrid(1.0, 10)
     n = grid.num_points
     for name, entry in LAWS.items():
-        law = entry.build(FULL)
+        law = entry.variant().build(FULL)
         assert isinstance(law, Law), name
         assert law.memory == len(RATES) - 1
         term = law.learning_term(grid, np.zeros((n, 2)), np.ones(n, bool), 1.0)
@@ -60,7 +65,7 @@ def test_which_law_learns_from_what():
 
 
 def test_make_law_builds_what_the_classes_build():
-    assert make_law("d-type", LawConfig(RATES, 2.0)) == DTypeLaw(
+    assert make_law("d-type", LawContext(RATES, 2.0)) == DTypeLaw(
         RATES, derivative_filter_cutoff=2.0
     )
     built = make_law("impedance-inverse", FULL, "force")
@@ -79,9 +84,9 @@ def test_make_law_builds_what_the_classes_build():
 @pytest.mark.parametrize(
     ("name", "config", "signal", "message"),
     [
-        ("p-type", LawConfig(RATES), None, "law must be one of"),
-        ("eq27", LawConfig(RATES), "error", "law must be one of d-type"),
-        ("impedance-inverse", LawConfig(RATES, None, KH), "force",
+        ("p-type", LawContext(RATES), None, "law must be one of"),
+        ("eq27", LawContext(RATES), "error", "law must be one of d-type"),
+        ("impedance-inverse", LawContext(RATES, None, KH), "force",
          "needs impedance_stiffness, impedance_damping"),
     ],
 )  # fmt: skip
@@ -92,7 +97,7 @@ def test_make_law_refuses_in_one_sentence(name, config, signal, message):
 
 def test_simulation_one_learns_with_its_scenario_law():
     scenario = load_scenario("sim1")
-    assert scenario.ilc.law == "d-type"
+    assert scenario.ilc.law_name == "d-type"
     assert scenario.make_ilc().law == DTypeLaw(tuple(scenario.ilc.learning_rates))
     # bound (24) with C B = 0.05 * 12, by hand: sum_j |1/5 - 0.6 beta_j|
     by_hand = sum(abs(0.2 - 0.6 * b) for b in scenario.ilc.learning_rates)
@@ -118,33 +123,75 @@ def test_simulation_two_bound_is_the_chosen_laws():
 
 
 @dataclasses.dataclass(frozen=True)
-class HalfLaw(DTypeLaw):
-    """A law added by a user: half the D-type term."""
+class ScaledLaw(DTypeLaw):
+    """A law added by a user: the D-type term times a factor."""
 
-    @classmethod
-    def from_config(cls, config):
-        return cls(config.learning_rates)
+    factor: float = 0.5
 
     def learning_term(self, grid, aligned_signal, valid, grid_rate):
-        return 0.5 * super().learning_term(grid, aligned_signal, valid, grid_rate)
+        term = super().learning_term(grid, aligned_signal, valid, grid_rate)
+        return self.factor * term
 
 
-def test_a_law_added_to_the_registry_is_everyones(monkeypatch, tmp_path):
-    # One LAWS line makes a new law a choice of the scenarios and of scilc learn.
-    monkeypatch.setitem(LAWS, "half", LawEntry(HalfLaw.from_config, ("error",)))
+@dataclasses.dataclass
+class Scaled:
+    """Its variant: what a scenario's ilc.law holds (``!Scaled {factor: 0.25}``
+    or ``scaled``)."""
+
+    name: ClassVar[str] = "scaled"
+    # the factor on the D-type term
+    factor: float = 0.5
+
+    def validate(self, block, grid_step_s):
+        if not 0 < self.factor <= 1:
+            raise ScenarioError(f"{block}.factor must be in (0, 1], got {self.factor}")
+
+    def build(self, context):
+        return ScaledLaw(context.learning_rates, factor=self.factor)
+
+
+@pytest.fixture
+def scaled_law():
+    register_law(LawEntry(Scaled, ("error",)))
+    yield
+    unregister_law("scaled")
+
+
+def test_a_law_and_its_parameter_added_in_one_place_are_everyones(
+    scaled_law, monkeypatch, tmp_path, capsys
+):
+    # One class and one register_law line make a new law, with its own
+    # parameter, a choice of the scenarios (by name and by tag, its field
+    # checked and dumped) and of scilc learn (an init option of its own).
     scenario = load_scenario("sim1")
-    scenario.ilc.law = "half"
+    scenario.ilc.law = "scaled"
     scenario.validate()
-    assert isinstance(scenario.make_ilc().law, HalfLaw)
+    assert scenario.make_ilc().law == ScaledLaw(
+        (0.2, 0.18, 0.16, 0.14, 0.12), factor=0.5
+    )
+    tagged = parse_scenario("sim1", "ilc: {law: !Scaled {factor: 0.25}}")
+    assert tagged.make_ilc().law.factor == 0.25
+    assert "law: !Scaled\n" in dump_scenario(tagged)
+    assert parse_scenario("sim1", dump_scenario(tagged)) == tagged
+    with pytest.raises(ScenarioError, match=r"^ilc.law.factor must be in \(0, 1\]"):
+        parse_scenario("sim1", "ilc: {law: !Scaled {factor: 2.0}}").validate()
+    # another variant's field cannot be written
+    with pytest.raises(ScenarioError, match="factor"):
+        parse_scenario("sim1", "ilc: {law: !DType {factor: 0.25}}")
     from scilc_drake.app import learn as learn_module
 
     monkeypatch.setattr(learn_module, "LAWS", tuple(LAWS))
     folder = tmp_path / "learn"
     status = learn(["init", str(folder), "--desired-period-s", "1", "--learning-rates",
-                    "0.5", "--law", "half"])  # fmt: skip
+                    "0.5", "--law", "scaled", "--factor", "0.75"])  # fmt: skip
     assert status == 0
-    assert isinstance(learn_module.make_ilc(learn_module.read_settings(folder)).law,
-                      HalfLaw)  # fmt: skip
+    law = learn_module.read_settings(folder).make_ilc().law
+    assert isinstance(law, ScaledLaw) and law.factor == 0.75
+    capsys.readouterr()
+    status = learn(["init", str(tmp_path / "other"), "--desired-period-s", "1",
+                    "--learning-rates", "0.5", "--factor", "0.75"])  # fmt: skip
+    assert status == 2
+    assert "--factor is not for --law d-type" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", [n for n in LAWS if n not in MODEL_LAWS])
@@ -162,10 +209,10 @@ def test_the_refusals_name_the_choices_exactly():
         match=r"^law must be one of d-type, impedance-inverse, eq27, norm-optimal, "
         r"gradient, inverse, got 'p-type'$",
     ):
-        make_law("p-type", LawConfig(RATES))
+        make_law("p-type", LawContext(RATES))
     with pytest.raises(
         ValueError,
         match=r"^law impedance-inverse needs human_stiffness, impedance_stiffness, "
         r"impedance_damping$",
     ):
-        make_law("impedance-inverse", LawConfig(RATES))
+        make_law("impedance-inverse", LawContext(RATES))

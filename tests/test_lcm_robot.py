@@ -553,7 +553,7 @@ def test_the_online_phase_over_lcm_learns_as_in_sim2():
     scenario = short_scenario(3)
     scenario.periods.variation = "warp"
     scenario.periods.warp_size = 0.2
-    scenario.period_knowledge.kind = "online"
+    scenario.period_knowledge = "online"
     scenario.period_knowledge.predictor = "last"
     scenario.validate()
     hardware, records, truth = lockstep_against_sim2(scenario)

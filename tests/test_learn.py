@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+import scilc_drake.app.learn as learn_module
 from scilc_drake.app.learn import main as learn
 from scilc_drake.core.ilc import (
     DTypeLaw,
@@ -184,7 +186,7 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
         settings.read_text().replace("pace_basis: rate", "pace_basis: [rate]")
     )
     assert learn(["show", str(folder)]) == 2
-    assert "--pace-basis must be one of" in capsys.readouterr().err
+    assert "ilc.pace_basis must be text, got ['rate']" in capsys.readouterr().err
     # a ridge without a basis is refused (an ignored option)
     assert learn(["init", str(tmp_path / "other"), "--desired-period-s", "4",
                   "--learning-rates", "0.3", "--pace-ridge", "0.1"]) == 2  # fmt: skip
@@ -340,12 +342,12 @@ def test_other_bad_input_is_one_line_and_leaves_the_folder(tmp_path, capsys):
     assert learn(["add", str(folder), str(trial), "--force"]) == 0  # allowed so
     settings = folder / "settings.yaml"
     settings.write_text(
-        settings.read_text().replace("format_version: 1", "format_version: 2")
+        settings.read_text().replace("format_version: 2", "format_version: 3")
     )
     before = snapshot(folder)
     capsys.readouterr()
     assert learn(["show", str(folder)]) == 2
-    assert "format version 2" in capsys.readouterr().err
+    assert "format version 3" in capsys.readouterr().err
     settings.write_text(":\n  - [unbalanced")
     assert learn(["show", str(folder)]) == 2
     assert "settings.yaml is unreadable" in capsys.readouterr().err
@@ -404,3 +406,51 @@ def test_the_robot_loop_example_equals_scilc_sim1(tmp_path):
         result.stdout.split("largest relative difference")[1].split(":")[1].split()[0]
     )
     assert difference <= 1e-9
+
+
+FORMAT_1_SETTINGS = """\
+format_version: 1
+desired_period_s: 4.0
+grid_step_s: 0.01
+learning_rates: [0.3, 0.2]
+memory_m: 1
+method: stretch
+law: d-type
+channels: [u]
+filter_cutoff_hz: 10.0
+system_CB: [0.5]
+pace_basis: rate
+pace_ridge: 0.002
+"""
+
+
+def test_a_folder_of_format_1_opens_as_the_same_settings(tmp_path, capsys):
+    # the flat settings scilc 0.4 wrote (format 1) read as the ilc block
+    folder = tmp_path / "f"
+    assert learn(["init", str(folder), "--desired-period-s", "4", "--learning-rates",
+                  "0.3,0.2", "--filter-cutoff-hz", "10", "--pace-basis", "rate",
+                  "--pace-ridge", "0.002", "--cb", "0.5"]) == 0  # fmt: skip
+    written = learn_module.read_settings(folder)
+    assert written.ilc.derivative_filter_cutoff_hz == 10.0
+    (folder / "settings.yaml").write_text(FORMAT_1_SETTINGS)
+    assert learn_module.read_settings(folder) == written
+    capsys.readouterr()
+    assert learn(["show", str(folder)]) == 0
+    assert "pace basis rate (ridge 0.002)" in capsys.readouterr().out
+    # a model-based law's own setting moves into its variant
+    from scilc_drake.app.learn_settings import parse_settings
+    from scilc_drake.core.ilc import NormOptimal
+    from scilc_drake.core.typed import TaggedLoader
+
+    old = yaml.load(
+        FORMAT_1_SETTINGS.replace("law: d-type", "law: norm-optimal").replace(
+            "pace_basis: rate\npace_ridge: 0.002\n", ""
+        )
+        + "input_change_weight: 0.05\nimpulse_response: [[0.1, 0.05]]\n",
+        Loader=TaggedLoader,
+    )
+    settings = parse_settings(old, "old")
+    assert settings.ilc.law == NormOptimal(input_change_weight=0.05)
+    settings.validate()
+    with pytest.raises(learn_module.LearnError, match="gradient_step is not for"):
+        parse_settings({**old, "gradient_step": 0.5}, "old")

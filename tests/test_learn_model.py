@@ -83,11 +83,11 @@ def test_identify_then_norm_optimal_learns_the_robot_in_one_trial(tmp_path, caps
     ("args", "fragment"),
     [
         (["--law", "norm-optimal"], "needs --impulse-response"),
-        (["--input-change-weight", "0.1"], "is for a model-based law"),
+        (["--input-change-weight", "0.1"], "--input-change-weight is not for --law d-type"),
         (["--law", "gradient", "--impulse-response", "RESPONSE",
           "--input-change-weight", "0.1"], "is not for --law gradient"),
         (["--law", "norm-optimal", "--impulse-response", "RESPONSE",
-          "--input-change-weight", "-1"], "must be > 0"),
+          "--input-change-weight", "-1"], "--input-change-weight must be in [1e-12, 1e+06], got -1.0"),
         (["--impulse-response", "RESPONSE"], "is for the model-based laws"),
         (["--law", "gradient", "--impulse-response", "RESPONSE", "--gradient-step",
           "1e300"], "must be in [1e-09, 100]"),
@@ -172,7 +172,7 @@ def test_an_impulse_response_too_costly_for_the_grid_is_refused(tmp_path, capsys
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["--law", "norm-optimal", "--input-change-weight", "0"], "must be > 0"),
+        (["--law", "norm-optimal", "--input-change-weight", "0"], "must be in [1e-12, 1e+06], got 0.0"),
         (["--law", "inverse", "--inverse-filter-cutoff-hz", "30"],
          "--inverse-filter-cutoff-hz:"),  # above the 0.02 s grid's 25 Hz
     ],

@@ -11,7 +11,7 @@ from scilc_drake.core.ilc import (
     ChannelModel,
     GradientLaw,
     InverseLaw,
-    LawConfig,
+    LawContext,
     LearningGrid,
     LearningModel,
     NormOptimalLaw,
@@ -178,13 +178,15 @@ def closed_loop(law, truth: ChannelModel, trials: int, rate: float = 1.0):
 def test_a_right_model_converges_and_a_flipped_one_diverges(name):
     right = LearningModel((FIRST_ORDER,))
     flipped = LearningModel((FIRST_ORDER.scaled(-1.0),))
-    config = LawConfig((1.0,), model=right, inverse_filter_cutoff_hz=10.0)
-    norms = closed_loop(make_law(name, config), FIRST_ORDER, 5)
+    variant = LAWS[name].variant()
+    if name == "inverse":
+        variant.inverse_filter_cutoff_hz = 10.0
+    norms = closed_loop(
+        make_law(variant, LawContext((1.0,), model=right)), FIRST_ORDER, 5
+    )
     assert np.all(np.diff(norms) < 0)  # monotone
     flipped_norms = closed_loop(
-        make_law(name, LawConfig((1.0,), model=flipped, inverse_filter_cutoff_hz=10.0)),
-        FIRST_ORDER,
-        5,
+        make_law(variant, LawContext((1.0,), model=flipped)), FIRST_ORDER, 5
     )
     assert flipped_norms[-1] > 2 * flipped_norms[0]
     if name != "gradient":  # the gradient law's slow directions take longer
@@ -217,9 +219,9 @@ def test_the_registry_builds_each_model_law_and_refuses_one_without_a_model():
         ("inverse", InverseLaw),
     ):
         assert {"error", "force"} <= set(LAWS[name].signals)
-        assert isinstance(make_law(name, LawConfig((1.0,), model=model)), cls)
+        assert isinstance(make_law(name, LawContext((1.0,), model=model)), cls)
         with pytest.raises(ValueError, match="needs model"):
-            make_law(name, LawConfig((1.0,)))
+            make_law(name, LawContext((1.0,)))
     with pytest.raises(ValueError, match="> 0"):
         NormOptimalLaw((1.0,), model, 0.0)
     with pytest.raises(ValueError, match="channels"):

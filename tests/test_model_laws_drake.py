@@ -148,7 +148,7 @@ def test_the_command_line_runs_a_model_law_and_writes_null_for_bound_24(
           "--model-gain-factor", "1e170"], "must be in [1e-06, 1e+06]"),
         (["analyze", "sim2", "--learning-rates", "1_0"], "expected a number"),
         (["analyze", "sim1", "--model-gain-factor", "2"],
-         "model_law.model_gain_factor would be ignored"),
+         "ilc.law is 'd-type' (!DType), which has no field model_gain_factor"),
     ],
 )  # fmt: skip
 def test_bad_model_law_options_are_one_line_and_exit_two(args, fragment, capsys):
@@ -304,11 +304,12 @@ def test_a_plant_with_feedthrough_or_several_channels_is_refused_in_one_line():
 def test_a_field_of_another_model_law_is_refused():
     from scilc_drake.experiments.scenarios import ScenarioError
 
-    scenario = with_fields(
-        load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.gradient_step": 0.5}
-    )
-    with pytest.raises(ScenarioError, match="model_law.gradient_step would be ignored"):
-        scenario.validate()
+    with pytest.raises(
+        ScenarioError, match=r"ilc.law is 'norm-optimal' \(!NormOptimal\), which has no"
+    ):
+        with_fields(
+            load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.gradient_step": 0.5}
+        )
     # and a model law's analysis on a grid finer than it forms N x N for
     fine = with_fields(
         load_scenario("sim2"), {**NORM_OPTIMAL, "ilc.grid_step_s": 0.004}

@@ -454,7 +454,9 @@ def test_what_a_pace_basis_cannot_combine_with_is_refused():
     warped = {"variation": "warp", "warp_size": 0.3, "period_knowledge": "oracle-phase"}
     with pytest.raises(ScenarioError, match="^step_at_knots would be ignored.*not"):
         with_fields(Sim1Settings(), step_at_knots=True, **warped).validate()
-    with pytest.raises(ScenarioError, match="kind is 'oracle-phase' .T_i is known"):
+    with pytest.raises(
+        ScenarioError, match=r"is 'oracle-phase' \(!OraclePhase\), which has no"
+    ):
         with_fields(
             Sim1Settings(), period_knowledge="oracle-phase", period_predictor="mean"
         ).validate()

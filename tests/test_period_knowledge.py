@@ -11,10 +11,17 @@ from scilc_drake.experiments import period_knowledge
 from scilc_drake.experiments.period_knowledge import (
     PERIOD_KNOWLEDGE,
     Online,
+    OnlinePhaseSpec,
     Oracle,
     Predicted,
 )
-from scilc_drake.experiments.scenarios import ScenarioError, Sim1Settings, with_fields
+from scilc_drake.experiments.scenarios import (
+    ScenarioError,
+    Sim1Settings,
+    dump_scenario,
+    parse_scenario,
+    with_fields,
+)
 from scilc_drake.experiments.sim1 import build_sim1_diagram
 
 
@@ -47,14 +54,14 @@ def test_each_kind_is_its_strategy():
     )
     strategy = online.knowledge()
     assert isinstance(strategy, Online) and strategy.online
-    assert (
-        strategy.predictor == "mean"
-        and strategy.estimator == online.period_knowledge.online
-    )
+    assert strategy is online.period_knowledge  # the variant is the strategy
+    assert strategy.predictor == "mean"
     assert not Oracle.online and not Predicted.online
-    assert Predicted.uses_predictor and not Oracle.uses_predictor
-    with pytest.raises(ValueError, match="period_knowledge.predictor must be one of"):
-        Predicted("median")
+    with pytest.raises(
+        ScenarioError,
+        match=r"^unknown period_knowledge.predictor 'median'; choose one of last, mean",
+    ):
+        Predicted("median").validate("period_knowledge", 0.01)
 
 
 def _system_names(diagram) -> set[str]:
@@ -81,45 +88,58 @@ def test_only_online_wires_a_phase_estimator(kind, estimates):
         )
 
 
-def test_settings_a_kind_does_not_read_are_refused():
+def test_settings_a_kind_does_not_read_cannot_be_given():
+    # the oracle predicts nothing: it has no predictor to set
     with pytest.raises(
-        ScenarioError, match="^period_knowledge.predictor would be ignored"
+        ScenarioError,
+        match=r"^period_predictor \(period_knowledge.predictor\): period_knowledge "
+        r"is 'oracle' "
+        r"\(!Oracle\), which has no field predictor",
     ):
+        with_fields(Sim1Settings(), period_predictor="mean")
+    with pytest.raises(ScenarioError, match="is 'predicted' .!Predicted., which has"):
         with_fields(
-            Sim1Settings(), period_predictor="mean"
-        ).validate()  # the oracle predicts nothing
+            Sim1Settings(), period_knowledge="predicted", online_phase=OnlinePhaseSpec()
+        )
+    # in a file: the variant's fields only (Drake's loader names the key)
+    with pytest.raises(ScenarioError, match="predictor"):
+        parse_scenario("sim1", "period_knowledge: !Oracle {predictor: mean}")
+    # the layout of scilc 0.4 is refused as it was when it would be ignored
     with pytest.raises(
-        ScenarioError, match="^period_knowledge.online.alpha would be ignored"
+        ScenarioError, match="period_knowledge.predictor would be ignored"
     ):
-        with_fields(
-            Sim1Settings(),
-            period_knowledge="predicted",
-            online_phase=dataclasses.replace(
-                Sim1Settings().period_knowledge.online, alpha=0.3
-            ),
-        ).validate()
+        parse_scenario("sim1", "period_knowledge: {kind: oracle, predictor: mean}")
+    with pytest.raises(ScenarioError, match="period_knowledge needs a tag"):
+        parse_scenario("sim1", "period_knowledge: {estimator: {alpha: 0.3}}")
 
 
-@dataclasses.dataclass(frozen=True)
-class Late(Predicted):
+@dataclasses.dataclass
+class Late(period_knowledge.PeriodKnowledge):
     """A kind added by a user: it always plays 10 % slower than predicted."""
 
     name: ClassVar[str] = "late"
+    predictor: str = "last"
 
     def playback_periods(self, periods_s, desired_period_s):
-        return 1.1 * super().playback_periods(periods_s, desired_period_s)
+        return 1.1 * period_knowledge.predicted_periods(
+            self.predictor, periods_s, desired_period_s
+        )
 
 
-def test_a_kind_added_to_the_registry_is_a_scenarios_choice(monkeypatch):
-    monkeypatch.setitem(
-        PERIOD_KNOWLEDGE,
-        "late",
-        lambda block: Late(block.predictor),  # a period_knowledge block
-    )
-    # the registry line is all it takes: the scenario reads the live registry
+@pytest.fixture
+def late_kind():
+    period_knowledge.register_period_knowledge(Late)
+    yield
+    PERIOD_KNOWLEDGE.unregister("late")
+
+
+def test_a_kind_added_to_the_registry_is_a_scenarios_choice(late_kind):
+    # the registry line is all it takes: by name and by its tag
     scenario = with_fields(Sim1Settings(), period_knowledge="late", iterations=2)
     scenario.validate()
     np.testing.assert_allclose(
         scenario.knowledge().playback_periods([10.0, 9.0], 10.0), [11.0, 11.0]
     )
-    assert period_knowledge.PERIOD_KNOWLEDGE["late"] is not None
+    tagged = parse_scenario("sim1", "period_knowledge: !Late {predictor: mean}")
+    assert tagged.knowledge() == Late("mean")
+    assert "!Late" in dump_scenario(tagged)

@@ -49,7 +49,7 @@ def test_the_sensor_noise_is_sized_to_each_robot(simulation, level):
     base = load_scenario("sim2", "panda_circle" if simulation == "panda" else None)
     dimension = base.task_space.dimension
     scale = NOISE[level] * PEAK_FORCE[simulation]
-    assert sensor.enabled and sensor.rate_hz == 200.0
+    assert sensor is not None and sensor.rate_hz == 200.0
     np.testing.assert_allclose(sensor.noise_std_n, [scale] * dimension, rtol=1e-12)
     np.testing.assert_allclose(
         sensor.bias_n, [scale / 2] + [0.0] * (dimension - 1), rtol=1e-12

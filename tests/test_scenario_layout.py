@@ -10,14 +10,17 @@ import pickle
 import subprocess
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import pytest
 import yaml
 from pydrake.systems.analysis import RungeKutta2Integrator, SimulatorConfig
 
-from scilc_drake.experiments.disturbances import DISTURBANCES
+from scilc_drake.experiments.disturbances import DISTURBANCES, ForceSensorSpec
 from scilc_drake.experiments.experiment import make_simulator
+from scilc_drake.experiments.period_knowledge import Online, OnlinePhaseSpec, Predicted
+from scilc_drake.experiments.periods import Gaussian, Table1
 from scilc_drake.experiments.scenario_blocks import (
     DisturbancesSpec,
     simulator_fields,
@@ -50,7 +53,7 @@ SCENARIOS = Path(__file__).parents[1] / "scenarios"
     [
         ("sim1", "flat_paper_sim1.yaml", "paper_sim1.yaml", 17),
         ("sim2", "flat_paper_sim2.yaml", "paper_sim2.yaml", 26),
-        ("sim2", "flat_panda_realistic.yaml", "panda_realistic.yaml", 20),
+        ("sim2", "flat_panda_realistic.yaml", "panda_realistic.yaml", 19),
     ],
 )
 def test_a_flat_file_of_scilc_0_3_loads_as_its_nested_twin_with_one_warning(
@@ -99,14 +102,10 @@ def test_the_migration_moves_values_tags_and_whole_blocks_into_place():
     )
     scenario = parse_scenario("sim2", text)
     assert scenario.ilc.method == "phase"
-    assert scenario.periods.schedule == "gaussian"
-    assert scenario.periods.std_s == 0.25
-    assert scenario.period_knowledge.kind == "online"
-    assert scenario.period_knowledge.online.alpha == 0.3
-    assert scenario.period_knowledge.online.rate_max == 2.0  # the rest: defaults
+    assert scenario.periods.schedule == Gaussian(std_s=0.25)
+    assert scenario.period_knowledge == Online(estimator=OnlinePhaseSpec(alpha=0.3))
     assert scenario.simulator.accuracy == 1e-4
-    assert scenario.disturbances.force_sensor.enabled
-    assert scenario.disturbances.force_sensor.rate_hz == 500.0
+    assert scenario.disturbances.force_sensor == ForceSensorSpec(rate_hz=500.0)
     assert type(scenario.human.path).__name__ == "LissajousTrajectory"
     assert scenario.human.path.amplitudes_m == [0.1, 0.05]
     assert scenario.robot.model == "arm.urdf"
@@ -124,18 +123,21 @@ def test_the_nested_blocks_of_periods_and_period_knowledge_are_not_flat_names():
     scenario = parse_scenario(
         "sim1", "periods: {schedule: table1}\nperiod_knowledge: {kind: predicted}\n"
     )
-    assert scenario.periods.schedule == "table1"
-    assert scenario.period_knowledge.kind == "predicted"
+    assert scenario.periods.schedule == Table1()
+    assert scenario.period_knowledge == Predicted()
 
 
 @pytest.mark.parametrize(
     ("simulation", "name", "path"),
     [
         ("sim1", "method", "ilc.method"),
-        ("sim1", "period_std_s", "periods.std_s"),
+        ("sim1", "period_std_s", "periods.schedule.std_s"),  # 0.3 -> 0.4 -> now
         ("sim1", "periods", "periods.schedule"),
-        ("sim1", "periods.std_s", "periods.std_s"),  # dotted: itself
-        ("sim1", "online_phase.alpha", "period_knowledge.online.alpha"),
+        ("sim1", "periods.schedule.std_s", "periods.schedule.std_s"),  # itself
+        ("sim1", "periods.std_s", "periods.schedule.std_s"),  # 0.4's name
+        ("sim1", "online_phase.alpha", "period_knowledge.estimator.alpha"),
+        ("sim1", "model_law.gradient_step", "ilc.law.gradient_step"),
+        ("sim1", "period_knowledge.kind", "period_knowledge"),
         ("sim1", "initial_state", "plant.initial_state"),
         ("sim2", "force_sensor.noise_std_n", "disturbances.force_sensor.noise_std_n"),
         ("sim2", "human_path.center_m", "human.path.center_m"),
@@ -159,8 +161,13 @@ def test_with_fields_sets_flat_and_dotted_names_on_a_copy():
     changed = with_fields(base, {"controller.damping": [1.0, 2.0]}, method="phase")
     assert changed.ilc.method == "phase" and changed.controller.damping == [1.0, 2.0]
     assert base.ilc.method == "stretch" and base.controller.damping == [6.8, 7.5]
+    with pytest.raises(ScenarioError, match="disturbances.force_sensor is off"):
+        set_field(base, "force_sensor.rate_hz", 400.0)
+    set_field(base, "force_sensor.enabled", True)
     set_field(base, "force_sensor.rate_hz", 400.0)
-    assert base.disturbances.force_sensor.rate_hz == 400.0
+    assert base.disturbances.force_sensor == ForceSensorSpec(rate_hz=400.0)
+    set_field(base, "force_sensor.enabled", False)
+    assert base.disturbances.force_sensor is None
 
 
 def test_the_simulator_block_is_drakes_simulator_config_and_is_applied():
@@ -209,7 +216,7 @@ def test_a_scenario_copies_and_pickles_whole():
 
 def test_the_disturbances_block_has_one_field_per_registered_disturbance():
     fields = {f.name: f.type for f in dataclasses.fields(DisturbancesSpec)}
-    assert fields == DISTURBANCES
+    assert fields == {name: Optional[kind] for name, kind in DISTURBANCES.items()}  # noqa: UP045
     assert Sim2Settings().disturbance_blocks() == {}  # all off by default
     on = with_fields(Sim2Settings(), {"disturbances.force_sensor.enabled": True})
     assert list(on.disturbance_blocks()) == ["force_sensor"]
@@ -235,6 +242,8 @@ def test_show_scenario_prints_every_commented_field_with_its_comment(schema):
         keys = [f"{indent}{f.name}:" for f in dataclasses.fields(block)]
         at = _block_start(lines, path)
         for name, comment in field_comments(type(block)).items():
+            if getattr(block, name, None) is None:  # an Optional left out: not dumped
+                continue
             row = next(
                 k
                 for k in range(at, len(lines))
@@ -243,8 +252,8 @@ def test_show_scenario_prints_every_commented_field_with_its_comment(schema):
             above = lines[row - len(comment) : row]
             assert above == [indent + c for c in comment], (path, name)
             checked += 1
-        assert keys  # a block with fields
-    assert checked > (30 if schema is Sim1Settings else 50)
+        assert keys or not dataclasses.fields(block)  # a block with fields
+    assert checked > (25 if schema is Sim1Settings else 50)
     # Drake's SimulatorConfig has no Python source: its comments are ours
     start = lines.index("simulator:")
     row = next(

@@ -141,7 +141,8 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
         "--law", choices=list(laws),
         help="learning law (default: Simulation I d-type, eq. 23; Simulation II "
         "impedance-inverse, eq27 the paper's; norm-optimal, gradient and inverse "
-        "learn with the scenario's model, block model_law)",
+        "learn with the scenario's model; their settings: ilc.law's variant, "
+        "scilc show-scenario --variants)",
     )  # fmt: skip
     parser.add_argument(
         "--learning-rates", type=_learning_rates, metavar="B0,B1,...",
@@ -151,7 +152,7 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     parser.add_argument(
         "--model-gain-factor", type=_positive_float, metavar="F",
         help="a model-based law's model gain, x the scenario's (1.2: 20 %% too "
-        "high; model_law.model_gain_factor)",
+        "high; ilc.law.model_gain_factor)",
     )  # fmt: skip
     parser.add_argument(
         "--method", choices=list(METHODS),
@@ -163,9 +164,10 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     )  # fmt: skip
     if simulation in ("sim2", "show"):
         parser.add_argument(
-            "--periods", choices=list(PERIOD_SCHEDULES),
+            "--periods",
+            choices=[name for name in PERIOD_SCHEDULES.variants if name != "listed"],
             help="period schedule (default: table1; gaussian draws T_i ~ "
-            "N(periods.mean_s, periods.std_s), 10 s and 0.5 s)",
+            "N(mean_s, std_s) of periods.schedule !Gaussian, 10 s and 0.5 s)",
         )  # fmt: skip
     parser.add_argument(
         "--iterations", type=_positive_int,
@@ -390,6 +392,12 @@ def build_parser() -> argparse.ArgumentParser:
     show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
     _add_run_options(show, "show", "")
+    show.add_argument(
+        "--variants",
+        action="store_true",
+        help="print instead every variant the tagged fields take (ilc.law, "
+        "period_knowledge, the disturbances), each with its fields and defaults",
+    )
     analyze = command("analyze")
     analyze.add_argument("simulation", choices=["sim1", "sim2"])
     _add_run_options(analyze, "show", "")
@@ -605,7 +613,7 @@ def _check_schedule_options(args, scenario) -> None:
     listed = bool(scenario.periods.listed_s)
     if listed and getattr(args, "periods", None) is not None:
         raise UsageError(
-            f"the scenario lists its periods (periods.listed_s); --periods {args.periods} "
+            f"the scenario lists its periods (periods.schedule !Listed); --periods {args.periods} "
             "would be ignored"
         )
 
@@ -931,8 +939,12 @@ def _scenario_with_options(args, simulation: str):
 def _show_scenario(args) -> int:
     from scilc_drake.experiments.scenarios import (
         dump_scenario_with_comments,
+        variants_reference,
     )
 
+    if args.variants:
+        sys.stdout.write(variants_reference(args.simulation))
+        return 0
     scenario = _scenario_with_options(args, args.simulation)
     scenario.validate()
     sys.stdout.write(dump_scenario_with_comments(scenario))

@@ -41,12 +41,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
 import math
 import os
-import re
 import stat
 import sys
 import time
@@ -56,37 +56,45 @@ from pathlib import Path
 
 import numpy as np
 
-from scilc_drake.core.errors import InputError
-from scilc_drake.core.files import (
-    MEMORY_FRACTION,
-    file_kind,
-    physical_memory_bytes,
-    read_user_file,
+from scilc_drake.app.learn_settings import (  # noqa: F401 (re-exported)
+    CHANNEL_RULE,
+    FIR_COPIES,
+    FORMAT_VERSION,
+    IDENTIFICATION_TRIALS,
+    MAX_FIR_WORK,
+    MAX_GRID_POINTS,
+    MAX_PERIOD_S,
+    METHODS,
+    MIN_PERIOD_S,
+    SETTINGS_FILE,
+    SETTINGS_MAX_BYTES,
+    STATE_COPIES,
+    LearnError,
+    LearningSettings,
+    as_options,
+    check_channels,
+    check_memory,
+    load_settings_text,
+    memory_budget,
+    parse_settings,
+    settings_text,
 )
+from scilc_drake.core.errors import InputError
+from scilc_drake.core.files import file_kind, read_user_file
 from scilc_drake.core.ilc import (
-    ALIGNMENTS,
     DEFAULT_PACE_RIDGE,
     MODEL_MATRICES,
     PACE_BASES,
-    LawConfig,
-    LearningGrid,
+    IlcConfig,
     LearningState,
     PeriodVaryingILC,
-    check_filter_cutoff,
     check_pace_state,
+    law_variant,
     make_alignment,
-    make_law,
-    pace_basis,
 )
 from scilc_drake.core.ilc import LAWS as ILC_LAWS
 from scilc_drake.core.ilc.model_laws import (
-    DEFAULT_GRADIENT_STEP,
-    DEFAULT_INPUT_CHANGE_WEIGHT,
-    DEFAULT_INVERSE_CUTOFF_HZ,
     MAX_TAPS,
-    MODEL_LAW_RANGES,
-    FirChannel,
-    LearningModel,
     identify_impulse_response,
 )
 from scilc_drake.core.results import (
@@ -98,64 +106,45 @@ from scilc_drake.core.results import (
     check_output_file,
     error_metrics,
 )
+from scilc_drake.core.typed import field_comments
 
-FORMAT_VERSION = 1
-SETTINGS_FILE = "settings.yaml"
 STATES_FOLDER = "states"
 SUMMARY_FILE = "summary.json"
 LAWS = tuple(ILC_LAWS)  # the one registry (core.ilc.laws); any signal may be logged
-METHODS = tuple(  # 'phase' needs each trial's phase signal, which trial files lack
-    name
-    for name, alignment in ALIGNMENTS.items()
-    if not getattr(alignment, "needs_phase_signal", False)
-)
+
+
+def law_options() -> dict[str, tuple[list[str], float, str]]:
+    """init's options for the law variants' own settings, from the registry:
+    field name -> (the laws that have it, its default, its comment)."""
+    options: dict[str, tuple[list[str], float, str]] = {}
+    for name, entry in ILC_LAWS.items():
+        comments = field_comments(entry.variant)
+        defaults = entry.variant()
+        for item in dataclasses.fields(entry.variant):
+            laws, _, _ = options.setdefault(
+                item.name,
+                (
+                    [],
+                    getattr(defaults, item.name),
+                    " ".join(line.lstrip("# ") for line in comments.get(item.name, [])),
+                ),
+            )
+            laws.append(name)
+    return options
+
+
 PAUSE_ENV = "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S"  # tests: a window to kill -9 in
-CHANNEL_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")  # a CSV/npz-safe name
-CHANNEL_RULE = "a letter or _, then letters, digits, _ . or -, at most 64 characters"
 # Sizes, bounded before anything is allocated; the memory budget is the runs'
 # (core.files.MEMORY_FRACTION of the machine's physical memory).
 MAX_ROWS = 10_000_000  # of a trial file and of a played signal
-MAX_GRID_POINTS = 1_000_000
-MIN_PERIOD_S, MAX_PERIOD_S = 1e-6, 1e7  # Td: a microsecond to four months
 CSV_CELL_BYTES = 32  # a number as text and its comma (repr(float): <= 24 chars)
 CSV_READ_FACTOR = 6  # the file, its text, the table: bytes per byte of a CSV
 WORK_BYTES_PER_CELL = 64  # a trial's or a played signal's float and its copies
-STATE_COPIES = 6  # the two histories (m+1, N, dim), held ~3 times during an add
-# the trials a state keeps for `identify` (played grid signal, learning signal)
-IDENTIFICATION_TRIALS = 10
-# an impulse response's work per trial, N K^2 (the banded solve; ~1 s at 1e10)
-# and the copies of its (K, N) band the solve holds
-MAX_FIR_WORK = 1e10
-FIR_COPIES = 3
 IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
-# the model-based laws' own settings (init options), by law
-MODEL_LAW_SETTINGS = {
-    "norm-optimal": ("input_change_weight", DEFAULT_INPUT_CHANGE_WEIGHT),
-    "gradient": ("gradient_step", DEFAULT_GRADIENT_STEP),
-    "inverse": ("inverse_filter_cutoff_hz", DEFAULT_INVERSE_CUTOFF_HZ),
-}
-SETTINGS_MAX_BYTES = 1 << 20
 NPZ_MEMBER_OVERHEAD = 4096  # a member's zip entry and .npy header
 
 
-class LearnError(InputError):
-    """Bad input to `scilc learn`: one line, exit 2, the folder untouched."""
-
-
 # ---- sizes and files -------------------------------------------------------------
-def memory_budget() -> float:
-    return MEMORY_FRACTION * physical_memory_bytes()
-
-
-def _check_memory(needed: float, what: str) -> None:
-    available = memory_budget()
-    if needed > available:
-        raise LearnError(
-            f"{what} needs ~{needed / 1e9:.3g} GB; at most {available / 1e9:.3g} GB "
-            "(half this machine's memory) are allowed"
-        )
-
-
 def _reason(error: BaseException) -> str:
     text = getattr(error, "strerror", None) or str(error) or type(error).__name__
     return " ".join(str(text).split())[:200]
@@ -248,233 +237,9 @@ def _numbers(text: str, label: str) -> list[float]:
     return values
 
 
-def _is_number(value) -> bool:
-    return (
-        isinstance(value, int | float)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-    )
-
-
-def check_channels(channels) -> list[str]:
-    if not isinstance(channels, list) or not channels:
-        raise LearnError(f"--channels needs at least one name, got {channels!r}")
-    for name in channels:
-        if not isinstance(name, str) or not CHANNEL_NAME.fullmatch(name):
-            raise LearnError(
-                f"--channels: {name!r} is not a channel name ({CHANNEL_RULE})"
-            )
-    if "time_s" in channels or len(set(channels)) != len(channels):
-        raise LearnError(
-            f"--channels must be distinct names other than time_s, got {channels!r}"
-        )
-    return channels
-
-
-def check_settings(settings: dict) -> PeriodVaryingILC:
-    """Everything a later verb needs of the settings, checked (the same checks
-    for `init`'s options and for a settings.yaml read back), sizes before any
-    allocation; the learner they make."""
-    channels = check_channels(settings.get("channels"))
-    n = len(channels)
-    td, step = settings.get("desired_period_s"), settings.get("grid_step_s")
-    for option, value in (("--desired-period-s", td), ("--grid-step-s", step)):
-        if not _is_number(value) or value <= 0:
-            raise LearnError(f"{option} must be positive, got {value!r}")
-    if not MIN_PERIOD_S <= td <= MAX_PERIOD_S:
-        raise LearnError(
-            f"--desired-period-s must be between {MIN_PERIOD_S:g} and "
-            f"{MAX_PERIOD_S:g} s, got {td!r}"
-        )
-    if step >= td / 2:
-        raise LearnError("--grid-step-s must be well below --desired-period-s")
-    if td / step > MAX_GRID_POINTS:
-        raise LearnError("--grid-step-s gives more than a million grid points")
-    rates = settings.get("learning_rates")
-    if (
-        not isinstance(rates, list)
-        or not rates
-        or not all(_is_number(rate) and rate >= 0 for rate in rates)
-    ):
-        raise LearnError(f"--learning-rates must be numbers >= 0, got {rates!r}")
-    if settings.get("memory_m", len(rates) - 1) != len(rates) - 1:
-        raise LearnError("memory_m is not the number of learning rates - 1")
-    if settings.get("method") not in METHODS:
-        raise LearnError(f"--method must be one of {', '.join(METHODS)}")
-    if settings.get("law") not in LAWS:
-        raise LearnError(f"--law must be one of {', '.join(LAWS)}")
-    basis = settings.get("pace_basis", "none")
-    if not isinstance(basis, str) or basis not in PACE_BASES:
-        raise LearnError(f"--pace-basis must be one of {', '.join(PACE_BASES)}")
-    ridge = settings.get("pace_ridge", DEFAULT_PACE_RIDGE)
-    if not _is_number(ridge) or not (np.isfinite(ridge) and ridge >= 0):
-        raise LearnError(f"--pace-ridge must be a number >= 0, got {ridge!r}")
-    if basis == "none" and "pace_ridge" in settings:  # ignored: refused
-        raise LearnError("--pace-ridge is for --pace-basis rate or rate2; drop it")
-    grid = LearningGrid.from_step(float(td), float(step))  # no array yet
-    # a pace basis keeps K thetas per trial of the window besides the histories
-    terms = PACE_BASES[basis].size
-    _check_memory(
-        8.0
-        * grid.num_points
-        * n
-        * (len(rates) * STATE_COPIES * (1 + terms) + 4 * IDENTIFICATION_TRIALS),
-        f"the learning state ({grid.num_points:,} grid points x {n} channel(s) x "
-        f"{len(rates)} learning rates"
-        + (f" x {terms} pace terms" if terms > 1 else "")
-        + f", and {IDENTIFICATION_TRIALS} trials kept for identify)",
-    )
-    cutoff = settings.get("filter_cutoff_hz")
-    if cutoff is not None:
-        try:
-            if not isinstance(cutoff, int | float) or isinstance(cutoff, bool):
-                raise ValueError(f"filter cutoff must be a number, got {cutoff!r}")
-            check_filter_cutoff(cutoff, grid.step_s)
-        except ValueError as error:
-            raise LearnError(f"--filter-cutoff-hz: {error}") from None
-    _check_model_settings(settings, n, grid)
-    for name in ILC_LAWS[settings["law"]].needs:
-        if name == "model":  # the impulse response: _check_model_settings
-            continue
-        values = settings.get(name)
-        option = f"--{name.replace('_', '-')}"
-        if values is None:
-            raise LearnError(f"--law impedance-inverse needs {option}")
-        if (
-            not isinstance(values, list)
-            or len(values) != n
-            or not all(_is_number(v) and v > 0 for v in values)
-        ):
-            raise LearnError(f"{option} needs {n} positive values")
-    cb = settings.get("system_CB")
-    if cb is not None and (
-        not isinstance(cb, list) or len(cb) != n or not all(map(_is_number, cb))
-    ):
-        raise LearnError(
-            f"--cb needs 1 or {n} values" if n > 1 else "--cb needs 1 value"
-        )
-    if cb is not None and any(v == 0 for v in cb):
-        # C B = 0: u does not reach dy/dt, the D-type law (23) cannot learn
-        # (its bound (24) would be 1 whatever the rates)
-        raise LearnError(
-            "--cb entries must be nonzero (C B = 0: the input does not reach the "
-            "output's derivative, so the law cannot learn)"
-        )
-    try:
-        return make_ilc(settings)
-    except (ValueError, TypeError, np.linalg.LinAlgError) as error:
-        raise LearnError(_reason(error)) from None
-
-
-def _check_model_settings(settings: dict, n: int, grid: LearningGrid) -> None:
-    """A model-based law's impulse response (n channels of 1..MAX_TAPS finite
-    numbers) and its parameter (> 0); refused for another law."""
-    law = settings["law"]
-    response = settings.get("impulse_response")
-    own = [name for name, _ in MODEL_LAW_SETTINGS.values() if name in settings]
-    if law not in MODEL_LAW_SETTINGS:
-        if response is not None:
-            raise LearnError(
-                "--impulse-response is for the model-based laws (norm-optimal, "
-                "gradient, inverse); drop it"
-            )
-        if own:
-            raise LearnError(f"--{own[0].replace('_', '-')} is for a model-based law")
-        return
-    if response is None:
-        raise LearnError(
-            f"--law {law} needs --impulse-response FILE (the model; 'scilc learn "
-            "identify' fits one to a folder's trials)"
-        )
-    if (
-        not isinstance(response, list)
-        or len(response) != n
-        or not all(
-            isinstance(taps, list)
-            and 1 <= len(taps) <= MAX_TAPS
-            and all(_is_number(h) and math.isfinite(h) for h in taps)
-            for taps in response
-        )
-    ):
-        raise LearnError(
-            f"the impulse response needs {n} channel(s) of 1 to {MAX_TAPS} finite "
-            "numbers"
-        )
-    taps = max(len(t) for t in response)
-    _check_memory(
-        8.0 * taps * grid.num_points * FIR_COPIES,
-        f"the norm-optimal law's banded normal equations ({taps} taps x "
-        f"{grid.num_points:,} grid points)",
-    )
-    if grid.num_points * taps**2 > MAX_FIR_WORK:
-        raise LearnError(
-            f"an impulse response of {taps} taps on {grid.num_points:,} grid points "
-            f"costs N K^2 = {grid.num_points * taps**2:.3g} operations per trial "
-            f"(at most {MAX_FIR_WORK:.0e}): use fewer taps or a coarser grid"
-        )
-    name, _ = MODEL_LAW_SETTINGS[law]
-    wrong = [other for other in own if other != name]
-    if wrong:
-        raise LearnError(f"--{wrong[0].replace('_', '-')} is not for --law {law}")
-    value = settings.get(name)
-    if value is not None and not (_is_number(value) and math.isfinite(value)):
-        raise LearnError(f"--{name.replace('_', '-')} must be a number")
-    if value is not None and value <= 0:
-        raise LearnError(f"--{name.replace('_', '-')} must be > 0, got {value}")
-    low, high = MODEL_LAW_RANGES.get(name, (0.0, math.inf))
-    if value is not None and not low <= value <= high:
-        raise LearnError(
-            f"--{name.replace('_', '-')} must be in [{low:g}, {high:g}], got {value}"
-        )
-    if law == "inverse" and value is not None:
-        try:
-            check_filter_cutoff(value, grid.step_s)
-        except ValueError as error:
-            raise LearnError(f"--inverse-filter-cutoff-hz: {error}") from None
-
-
-def _learning_model(settings: dict) -> LearningModel | None:
-    response = settings.get("impulse_response")
-    if response is None:
-        return None
-    return LearningModel(
-        tuple(FirChannel(taps, settings["grid_step_s"]) for taps in response)
-    )
-
-
-def make_ilc(settings: dict) -> PeriodVaryingILC:
-    grid = LearningGrid.from_step(settings["desired_period_s"], settings["grid_step_s"])
-    model = {
-        name: np.diag(settings[name])
-        for name in MODEL_MATRICES
-        if settings.get(name) is not None
-    }
-    own = {
-        name: settings[name]
-        for name, _ in MODEL_LAW_SETTINGS.values()
-        if settings.get(name) is not None
-    }
-    config = LawConfig(
-        settings["learning_rates"],
-        settings.get("filter_cutoff_hz"),
-        **model,
-        model=_learning_model(settings),
-        **own,
-    )
-    law = make_law(settings["law"], config)
-    basis = settings.get("pace_basis", "none")  # absent: written before it existed
-    return PeriodVaryingILC(
-        grid,
-        make_alignment(settings["method"]),
-        law,
-        pace=None if basis == "none" else pace_basis(basis),
-        pace_ridge=float(settings.get("pace_ridge", DEFAULT_PACE_RIDGE)),
-    )
-
-
-def read_settings(folder: Path) -> dict:
-    from scilc_drake.core.yaml_safety import load_yaml
-
+def read_settings(folder: Path) -> LearningSettings:
+    """The folder's settings (format 1 or 2), every rule checked: one line
+    naming the file when it is missing, unreadable or damaged."""
     try:
         mode = os.stat(folder).st_mode
     except OSError:
@@ -490,20 +255,23 @@ def read_settings(folder: Path) -> dict:
         SETTINGS_MAX_BYTES,
         missing=f"{folder} is not a learning folder ({path} is missing)",
     )
+    from scilc_drake.core.yaml_safety import check_yaml
+
     try:
-        settings = load_yaml(data.decode(), label=str(path))
+        text = data.decode()
+        check_yaml(text, str(path))
+        plain = load_settings_text(text, str(path))
     except (UnicodeDecodeError, InputError) as error:
         raise LearnError(f"{path} is unreadable ({_reason(error)})") from None
-    if not isinstance(settings, dict):
-        raise LearnError(f"{path} is not a settings mapping")
-    version = settings.get("format_version")
+    version = plain.get("format_version")
     if not isinstance(version, int) or version > FORMAT_VERSION:
         raise LearnError(
             f"{folder} was written by format version {version}; this scilc reads "
             f"up to {FORMAT_VERSION} (a newer scilc wrote it)"
         )
     try:
-        check_settings(settings)
+        settings = parse_settings(plain, str(path))
+        settings.validate()
     except LearnError as error:
         raise LearnError(f"{path} is damaged ({error})") from None
     return settings
@@ -595,16 +363,16 @@ def read_state(
     if not indices:
         raise LearnError(f"{folder} has no learning state ({STATES_FOLDER}/ is empty)")
     path = _state_path(folder, indices[-1])
-    grid = LearningGrid.from_step(settings["desired_period_s"], settings["grid_step_s"])
+    grid = settings.grid
     history = (
-        len(settings["learning_rates"]),
+        len(settings.ilc.learning_rates),
         grid.num_points,
-        len(settings["channels"]),
+        len(settings.channels),
     )
     data = read_regular(path, "state", memory_budget())
     members = npz_members(data, path)
     expected = {"signal_history": history, "term_history": history, "iteration": ()}
-    terms = PACE_BASES[settings.get("pace_basis", "none")].size
+    terms = PACE_BASES[settings.ilc.pace_basis].size
     if terms > 1:  # (m+1, K, N, dim) thetas, (m+1, N, K) their paces
         expected["pace_history"] = (history[0], terms, *history[1:])
         expected["pace_design"] = (history[0], history[1], terms)
@@ -690,7 +458,7 @@ def _reads_as(path: Path, text: str) -> bool:
         return False
 
 
-def _repair_summary(folder: Path, settings: dict, summary: dict) -> None:
+def _repair_summary(folder: Path, settings: LearningSettings, summary: dict) -> None:
     """play/show: rewrite a summary.json a kill left behind, under the lock.
 
     Skipped while another command holds the lock (it syncs the summary
@@ -742,7 +510,7 @@ def read_series(
         size = 0  # read_regular says why
     if size <= limit:  # (over it: read_regular says so)
         factor = 2 if npz else CSV_READ_FACTOR  # the bytes, the arrays (the text)
-        _check_memory(factor * size, f"reading {path} ({size:,} bytes)")
+        check_memory(factor * size, f"reading {path} ({size:,} bytes)")
     data = read_regular(path, what, limit)
     header, columns = (_npz_columns if npz else _csv_columns)(path, data, channels)
     unknown = [name for name in header if name != "time_s" and name not in channels]
@@ -764,7 +532,7 @@ def read_series(
         )
     if times.size > max_rows:
         raise LearnError(f"{path}: {times.size:,} rows; at most {max_rows:,}")
-    _check_memory(
+    check_memory(
         times.size * (len(channels) + 1) * WORK_BYTES_PER_CELL,
         f"learning from {path} ({times.size:,} rows x {len(channels)} channel(s))",
     )
@@ -891,29 +659,21 @@ def _finite_state(state: LearningState) -> bool:
 
 
 # ---- the verbs -------------------------------------------------------------------
-def _initial_summary(settings: dict) -> dict:
+def _initial_summary(settings: LearningSettings) -> dict:
     return {
         "simulation": "learn",
-        "method": settings["method"],
-        "law": settings["law"],
-        "channels": settings["channels"],
-        "bound_24": _bound(settings),
+        "method": settings.ilc.method,
+        "law": settings.ilc.law_name,
+        "channels": settings.channels,
+        "bound_24": settings.bound(),
         # as the simulations' summaries: named only when there is one
         **(
-            {"pace_basis": settings["pace_basis"]}
-            if settings.get("pace_basis", "none") != "none"
+            {"pace_basis": settings.ilc.pace_basis}
+            if settings.ilc.pace_basis != "none"
             else {}
         ),
         "iterations": [],
     }
-
-
-def _bound(settings: dict) -> float | None:
-    cb = settings.get("system_CB")
-    if cb is None:
-        return None
-    bound = float(make_ilc(settings).law.bound(np.diag(cb)))
-    return bound if math.isfinite(bound) else None
 
 
 def _dry_run(ilc: PeriodVaryingILC, n: int) -> None:
@@ -950,8 +710,9 @@ def _playable(ilc: PeriodVaryingILC, state: LearningState, times) -> np.ndarray 
     return values if np.all(np.isfinite(values)) else None
 
 
-def _settings_from(args) -> dict:
-    """init's options as settings (their syntax; check_settings does the rest)."""
+def _settings_from(args) -> LearningSettings:
+    """init's options as settings (their syntax; LearningSettings.validate
+    does the rest, with the scenarios' rules for the ilc block)."""
     rates = _numbers(args.learning_rates, "--learning-rates")
     if any(rate < 0 for rate in rates):
         raise LearnError(f"--learning-rates must be >= 0, got {args.learning_rates}")
@@ -964,47 +725,48 @@ def _settings_from(args) -> dict:
         )
     text = "u" if args.channels is None else args.channels
     channels = check_channels([name.strip() for name in text.split(",")])
-    settings = {
-        "format_version": FORMAT_VERSION,
-        "desired_period_s": float(args.desired_period_s),
-        "grid_step_s": float(args.grid_step_s),
-        "learning_rates": rates,
-        "memory_m": len(rates) - 1,
-        "method": args.method,
-        "law": args.law,
-        "channels": channels,
-        "filter_cutoff_hz": args.filter_cutoff_hz,
-        "system_CB": None,
-        "pace_basis": args.pace_basis,
-    }
+    law = law_variant(args.law)
+    own = {f.name for f in dataclasses.fields(law)}
+    for name in law_options():
+        value = getattr(args, name)
+        if value is None:
+            continue
+        if name not in own:  # ignored options are errors
+            raise LearnError(
+                f"--{name.replace('_', '-')} is not for --law {args.law} (its "
+                f"variant !{type(law).__name__} has no {name})"
+            )
+        setattr(law, name, value)
+    if args.pace_ridge is not None and args.pace_basis == "none":
+        raise LearnError("--pace-ridge is for --pace-basis rate or rate2; drop it")
+    ilc = IlcConfig(
+        method=args.method,
+        law=law,
+        memory_m=len(rates) - 1,
+        learning_rates=rates,
+        grid_step_s=float(args.grid_step_s),
+        derivative_filter_cutoff_hz=(
+            0.0 if args.filter_cutoff_hz is None else args.filter_cutoff_hz
+        ),
+        pace_basis=args.pace_basis,
+    )
     if args.pace_ridge is not None:
-        if args.pace_basis == "none":  # ignored options are errors
-            raise LearnError("--pace-ridge is for --pace-basis rate or rate2; drop it")
-        settings["pace_ridge"] = args.pace_ridge
+        ilc.pace_ridge = args.pace_ridge
+    settings = LearningSettings(
+        channels=channels, desired_period_s=float(args.desired_period_s), ilc=ilc
+    )
     n = len(channels)
-    gains = ("human_stiffness", "impedance_stiffness", "impedance_damping")
-    given = [name for name in gains if getattr(args, name) is not None]
-    if args.law != "impedance-inverse" and given:  # ignored options are errors
-        option = f"--{given[0].replace('_', '-')}"
-        raise LearnError(f"{option} is for --law impedance-inverse; drop it")
-    if args.law == "impedance-inverse":
-        for name in gains:
-            option = f"--{name.replace('_', '-')}"
-            text = getattr(args, name)
-            if text is None:
-                raise LearnError(f"--law impedance-inverse needs {option}")
-            settings[name] = _numbers(text, option)
+    for name in MODEL_MATRICES:
+        text = getattr(args, name)
+        if text is not None:
+            setattr(settings, name, _numbers(text, f"--{name.replace('_', '-')}"))
     if args.cb is not None:
         cb = _numbers(args.cb, "--cb")
-        settings["system_CB"] = cb * n if len(cb) == 1 else cb
+        settings.system_CB = cb * n if len(cb) == 1 else cb
     if args.impulse_response is not None:
-        settings["impulse_response"] = _read_impulse_response(
+        settings.impulse_response = _read_impulse_response(
             args.impulse_response, channels, float(args.grid_step_s)
         )
-    for name, _ in MODEL_LAW_SETTINGS.values():
-        value = getattr(args, name)
-        if value is not None:
-            settings[name] = value
     return settings
 
 
@@ -1067,9 +829,12 @@ def _remove_written(folder: Path) -> None:
 def init(args) -> str:
     folder = args.folder
     _check_init_target(folder, args.force)  # early: before reading anything
-    settings = _settings_from(args)
-    ilc = check_settings(settings)
-    channels, n = settings["channels"], len(settings["channels"])
+    try:
+        settings = _settings_from(args)
+        ilc = settings.validate()
+    except LearnError as error:  # name the options the user gave
+        raise LearnError(as_options(str(error))) from None
+    channels, n = settings.channels, len(settings.channels)
     if args.first is not None:
         times, values, _ = read_series(args.first, channels, "--first file")
         with np.errstate(all="ignore"):
@@ -1082,9 +847,7 @@ def init(args) -> str:
         first = np.zeros((ilc.grid.num_points, n))
     _dry_run(ilc, n)
     summary = _initial_summary(settings)
-    import yaml
-
-    settings_text = yaml.safe_dump(settings, sort_keys=False)
+    text = settings_text(settings)
     writing = False
     lock = _lock(folder)  # makes the folder; on release, removes what it made
     try:  # if nothing else is left, as after a failed init
@@ -1092,7 +855,7 @@ def init(args) -> str:
         writing = True
         if args.force:
             _remove_written(folder)
-        _write(folder / SETTINGS_FILE, lambda s: s.write(settings_text.encode()))
+        _write(folder / SETTINGS_FILE, lambda s: s.write(text.encode()))
         write_state(folder, 0, ilc.initial_state(first), summary)
         _sync_summary(folder, summary)
     except BaseException:
@@ -1136,7 +899,7 @@ def play(args) -> str:
     settings = read_settings(args.folder)
     _, state, summary = read_state(args.folder, settings)
     period = _check_trial_period(args.period_s, "--period-s")
-    ilc = make_ilc(settings)
+    ilc = settings.make_ilc()
     if args.rate_hz is None:  # the grid step scaled to T: the grid's own points
         count = ilc.grid.num_intervals
     else:
@@ -1146,8 +909,8 @@ def play(args) -> str:
         if rows > MAX_ROWS:
             raise LearnError("--rate-hz gives more than ten million rows")
         count = max(1, int(np.ceil(rows - 1e-9)))
-    n = len(settings["channels"])
-    _check_memory(
+    n = len(settings.channels)
+    check_memory(
         (count + 1) * (n + 1) * WORK_BYTES_PER_CELL,
         f"the signal ({count + 1:,} rows x {n} channel(s))",
     )
@@ -1157,7 +920,7 @@ def play(args) -> str:
     values = _playable(ilc, state, times)
     if values is None:
         raise LearnError(f"the signal for T = {period} s is not finite")
-    write_series(out, times, values, settings["channels"])
+    write_series(out, times, values, settings.channels)
     return f"learn: {args.out} ({count + 1} rows, T = {period} s)"
 
 
@@ -1191,11 +954,11 @@ def _identification_after(ilc, state, kept: dict, times, values, period) -> dict
     }
 
 
-def _add(args, settings: dict) -> str:
+def _add(args, settings: LearningSettings) -> str:
     folder = args.folder
     identification: dict = {}
     index, state, summary = read_state(folder, settings, identification=identification)
-    times, values, data = read_series(args.trial, settings["channels"])
+    times, values, data = read_series(args.trial, settings.channels)
     digest = hashlib.sha256(data).hexdigest()
     del data
     records = summary["iterations"]
@@ -1205,7 +968,7 @@ def _add(args, settings: dict) -> str:
             "with --force"
         )
     period = _check_trial_period(float(times[-1]), f"{args.trial}: its length")
-    ilc = make_ilc(settings)
+    ilc = settings.make_ilc()
     try:
         with np.errstate(all="ignore"):  # overflow: refused below, by its result
             kept = _identification_after(
@@ -1292,7 +1055,7 @@ def identify(args) -> str:
         )
     if not (math.isfinite(args.ridge) and args.ridge >= 0):
         raise LearnError(f"--ridge must be >= 0, got {args.ridge}")
-    _check_memory(
+    check_memory(
         8.0 * grid_points * taps * 3,
         f"the identification ({grid_points:,} points x {taps} taps)",
     )
@@ -1303,7 +1066,7 @@ def identify(args) -> str:
             f"taps is {work:.3g} operations (at most {MAX_IDENTIFY_WORK:.0e}): use "
             "fewer taps"
         )
-    channels = settings["channels"]
+    channels = settings.channels
     columns, notes = [], []
     for k, name in enumerate(channels):
         try:
@@ -1319,7 +1082,7 @@ def identify(args) -> str:
             )
         columns.append(impulse)
         notes.append(f"{name} residual {residual:.3g}")
-    step = settings["grid_step_s"]
+    step = settings.ilc.grid_step_s
     write_series(out, np.arange(taps) * step, np.column_stack(columns), channels)
     return (
         f"learn: impulse response of {taps} taps from {inputs.shape[0]} trials -> "
@@ -1334,28 +1097,27 @@ def show(args) -> str:
     _, state, summary = read_state(args.folder, settings)
     _repair_summary(args.folder, settings, summary)
     records = summary["iterations"]
+    ilc = settings.ilc
     lines = [
-        f"{args.folder}: {len(records)} iteration(s); method {settings['method']}, "
-        f"law {settings['law']}, Td {settings['desired_period_s']} s, "
-        f"channels {', '.join(settings['channels'])}",
-        f"learning rates {settings['learning_rates']} (m = {settings['memory_m']})",
+        f"{args.folder}: {len(records)} iteration(s); method {ilc.method}, "
+        f"law {ilc.law_name}, Td {settings.desired_period_s} s, "
+        f"channels {', '.join(settings.channels)}",
+        f"learning rates {ilc.learning_rates} (m = {ilc.memory_m})",
     ]
-    basis = settings.get("pace_basis", "none")
-    if basis != "none":
-        ridge = settings.get("pace_ridge", DEFAULT_PACE_RIDGE)
-        lines.append(f"pace basis {basis} (ridge {ridge:g})")
+    if ilc.pace_basis != "none":
+        lines.append(f"pace basis {ilc.pace_basis} (ridge {ilc.pace_ridge:g})")
     for record in records[-3:]:
         lines.append(
             f"  iteration {record['iteration']}: T = {record['period']:.6g} s, "
             f"max_error {record['max_error']:.4g}, rms_error {record['rms_error']:.4g}"
         )
-    if settings.get("impulse_response") is not None:
-        name, default = MODEL_LAW_SETTINGS[settings["law"]]
-        taps = len(settings["impulse_response"][0])
-        lines.append(
-            f"model: an impulse response of {taps} taps per channel; "
-            f"{name.replace('_', ' ')} {settings.get(name, default):g}"
+    if settings.impulse_response is not None:
+        taps = len(settings.impulse_response[0])
+        own = "; ".join(
+            f"{f.name.replace('_', ' ')} {getattr(ilc.law, f.name):g}"
+            for f in dataclasses.fields(ilc.law)
         )
+        lines.append(f"model: an impulse response of {taps} taps per channel; {own}")
     bound = summary.get("bound_24")
     lines.append(
         f"bound (24): {bound:.4g}" if bound is not None
@@ -1462,23 +1224,14 @@ def build_parser() -> argparse.ArgumentParser:
         "steps after a unit input change held over one step ('scilc learn "
         "identify' writes one)",
     )
-    init_.add_argument(
-        "--input-change-weight",
-        type=float,
-        help=f"norm-optimal: w, relative to the model's largest gain squared "
-        f"(default {DEFAULT_INPUT_CHANGE_WEIGHT:g})",
-    )
-    init_.add_argument(
-        "--gradient-step",
-        type=float,
-        help=f"gradient: the step in units of 1 / sigma^2 (default "
-        f"{DEFAULT_GRADIENT_STEP:g})",
-    )
-    init_.add_argument(
-        "--inverse-filter-cutoff-hz",
-        type=float,
-        help=f"inverse: the Q-filter's cutoff (Hz; default {DEFAULT_INVERSE_CUTOFF_HZ:g})",
-    )
+    for name, (laws, default, comment) in law_options().items():
+        init_.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=float,
+            help=f"{', '.join(laws)}: {comment} (default {default:g})".replace(
+                "%", "%%"
+            ),
+        )
     init_.add_argument(
         "--pace-basis",
         choices=tuple(PACE_BASES),

@@ -11,3 +11,7 @@ catches ``ValueError`` keeps working.
 
 class InputError(ValueError):
     """A mistake in what the user gave: reported in one line, exit status 2."""
+
+
+class ConfigError(InputError):
+    """A configuration field that is wrong (its message names ``BLOCK.FIELD``)."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.core.ilc import MODEL_BASED_LAWS, ChannelModel
+from scilc_drake.core.ilc import ChannelModel
 from scilc_drake.core.ilc.analysis import (
     frequency_curve,
     law_frequency_response,
@@ -120,15 +120,15 @@ def _check_covered(settings) -> None:
         raise InputError(
             "scilc analyze does not cover a pace basis yet (ilc.pace_basis)"
         )
-    if settings.periods.variation != "speed":
+    if settings.periods.variation.name != "speed":
         raise InputError(
             f"scilc analyze covers periods.variation 'speed', not "
-            f"{settings.periods.variation!r} (yet)"
+            f"{settings.periods.variation.name!r} (yet)"
         )
-    if settings.period_knowledge.kind != "oracle":
+    if settings.knowledge().name != "oracle":
         raise InputError(
-            "scilc analyze assumes period_knowledge.kind 'oracle' (T_i known), "
-            f"not {settings.period_knowledge.kind!r}"
+            "scilc analyze assumes period_knowledge 'oracle' (T_i known), "
+            f"not {settings.knowledge().name!r}"
         )
     if settings.ilc.q_filter_cutoff_hz or settings.ilc.derivative_filter_cutoff_hz:
         raise InputError("scilc analyze does not cover the ilc filters yet")
@@ -301,10 +301,10 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
     figures = {
         "simulation": settings.SIMULATION,
         "method": settings.ilc.method,
-        "law": settings.ilc.law,
+        "law": settings.ilc.law_name,
         "bound_24": None,  # bound (24) is the D-type law's
         **channels[slowest],
-        "model_gain_factor": settings.model_law.model_gain_factor,
+        "model_gain_factor": settings.ilc.law.model_gain_factor,
     }
     if settings.SIMULATION == "sim2":
         figures["axis"] = settings.task.space[slowest]
@@ -322,13 +322,13 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
     """The figures `scilc analyze sim1` prints (see the module); ``curve``
     adds the frequency view's curve (``frequency_curve``, for --figure)."""
     settings.validate()
-    if settings.ilc.law in MODEL_BASED_LAWS:
+    if settings.ilc.model_based:
         _check_covered(settings)
         return analyze_model_law(settings, curve)
     ilc = settings.make_ilc()
-    if settings.ilc.law != "d-type":
+    if settings.ilc.law_name != "d-type":
         raise InputError(
-            f"scilc analyze covers the d-type law, not {settings.ilc.law!r}"
+            f"scilc analyze covers the d-type law, not {settings.ilc.law_name!r}"
         )
     _check_covered(settings)
     grid, rates = ilc.grid, np.asarray(ilc.law.learning_rates)
@@ -373,7 +373,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
     figures = {
         "simulation": "sim1",
         "method": settings.ilc.method,
-        "law": settings.ilc.law,
+        "law": settings.ilc.law_name,
         "bound_24": float(settings.bound()),  # as the run's summary gives it
         "expected_spectral_radius": radius,
         "worst_monotonic_norm": norms[worst_period],
@@ -403,7 +403,7 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     (``axis``), its window norm at the periods' min, median and max."""
     settings.validate()
     _check_covered(settings)
-    if settings.ilc.law in MODEL_BASED_LAWS:
+    if settings.ilc.model_based:
         return analyze_model_law(settings, curve)
     if settings.ilc.method == "zero-fill":
         raise InputError(
@@ -415,7 +415,7 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     periods = np.asarray(settings.trial_periods(), dtype=float)
     picks = np.unique(np.quantile(periods, PACE_QUANTILES, method="nearest"))
     identity = np.eye(samples)
-    inverse = settings.ilc.law == "impedance-inverse"  # L G = I (the model's)
+    inverse = settings.ilc.law_name == "impedance-inverse"  # L G = I (the model's)
 
     def axis_model(channel):  # the scenario's eq. (13) model of the axis
         return np.full(samples, channel.A[0, 0]), np.full(samples, channel.B[0, 0])
@@ -467,7 +467,7 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     figures = {
         "simulation": "sim2",
         "method": settings.ilc.method,
-        "law": settings.ilc.law,
+        "law": settings.ilc.law_name,
         "bound_24": float(settings.bound()),  # as the run's summary gives it
         **worst,
         "model": "the impedance model of eq. (13) per task axis (the scenario's gains)",

@@ -1,8 +1,11 @@
 """Disturbances of what the robot measures: registered scenario blocks.
 
 A disturbance is a block of a scenario (a dataclass: its fields are data,
-loaded from YAML) that knows its checks and the Drake system it adds.
-Simulation II puts every enabled block on the force path, in
+loaded from YAML) that knows its checks and the Drake system it adds. A
+scenario turns one on by giving its block (``disturbances: {force_sensor:
+{noise_std_n: [0.5, 0.5]}}``) and leaves it off by leaving it out (or
+``null``): no block's field can be given and ignored.
+Simulation II puts every block given on the force path, in
 :data:`DISTURBANCES` order: the controller, the learner and the phase
 estimate see the last one's output, and it is what a run logs and learns as
 F_h. The trial loop starts each one's system per trial (its draws from the
@@ -24,11 +27,10 @@ from scilc_drake.systems.force_sensor import ForceSensor
 
 
 class Disturbance:
-    """What a disturbance block provides (its dataclass adds ``enabled`` and its
-    own fields). Its system has ``start_trial(context, seed, iteration,
+    """What a disturbance block provides (its dataclass adds its own fields; a
+    scenario that gives the block has it on, one that leaves it out or gives
+    null has it off). Its system has ``start_trial(context, seed, iteration,
     period_s)`` and ``reset(context)``."""
-
-    enabled: bool
 
     def validate(self, block: str, dimension: int) -> None:
         """ScenarioError naming ``block.field`` for a bad field."""
@@ -58,8 +60,6 @@ class Disturbance:
 class ForceSensorSpec(Disturbance):
     """The force sensor between the human and what the controller and learner see."""
 
-    # off (the paper): the controller and the learner see the exact force
-    enabled: bool = False
     # white noise, standard deviation per axis (N), and a constant bias (N);
     # empty lists are zero
     noise_std_n: list[float] = field(default_factory=list)

@@ -337,7 +337,7 @@ def _check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
     knowledge = settings.knowledge()
     if knowledge.knows_phase:
         raise InputError(
-            "scilc hardware and robot-sim take period_knowledge.kind 'oracle', "
+            "scilc hardware and robot-sim take period_knowledge 'oracle', "
             "'predicted' or 'online', not 'oracle-phase' (no robot is told the "
             "human's phase map before a trial)"
         )
@@ -994,9 +994,9 @@ class HardwareController:
             lcm.Subscribe(spec.status_channel, self._on_status)
         header = {
             "simulation": "hardware",
-            "law": settings.ilc.law,
+            "law": settings.ilc.law_name,
             "method": settings.ilc.method,
-            "period_knowledge": settings.period_knowledge.kind,
+            "period_knowledge": settings.knowledge().name,
             "lcm_url": spec.url,
             "rate_hz": spec.rate_hz,
             "error_source": "estimated: X_h = X + Kh^-1 F_h (the scenario's human "

@@ -17,26 +17,14 @@ against m, the resources a run needs).
 
 import copyreg
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from scilc_drake.core.ilc import (
-    ALIGNMENTS,
-    DEFAULT_PACE_RIDGE,
-    PACE_BASES,
-    LearningGrid,
-    OnlinePhaseEstimator,
-    Variation,
-    check_filter_cutoff,
-)
-from scilc_drake.core.ilc.model_laws import (
-    DEFAULT_GRADIENT_STEP,
-    DEFAULT_INPUT_CHANGE_WEIGHT,
-    DEFAULT_INVERSE_CUTOFF_HZ,
-    MODEL_LAW_RANGES,
-)
+from scilc_drake.core.errors import ConfigError
+from scilc_drake.core.ilc.config import METHODS, IlcConfig  # noqa: F401 (re-exported)
 from scilc_drake.core.task_space import TASK_SPACES
 from scilc_drake.core.trajectories import TaskPath, first_reference, human_desired
 from scilc_drake.core.yaml_safety import shorten
@@ -50,10 +38,14 @@ from scilc_drake.experiments.checks import (
     check_time,
 )
 from scilc_drake.experiments.disturbances import DISTURBANCES
-from scilc_drake.experiments.period_knowledge import PERIOD_KNOWLEDGE, PERIOD_PREDICTORS
-
-METHODS = tuple(ALIGNMENTS)
-PERIOD_SCHEDULES = ("gaussian", "table1")  # scenarios.PERIOD_SCHEDULES draws them
+from scilc_drake.experiments.periods import (
+    PERIOD_SCHEDULES,
+    VARIATIONS,
+    Gaussian,
+    Listed,
+    Speed,
+    Warp,
+)
 
 
 def check_integer(name: str, value, low: int, high: int | None = None) -> None:
@@ -91,122 +83,29 @@ def check_positive_diagonal(name: str, diagonal, size: int = 2) -> None:
 
 # ---- shared blocks -----------------------------------------------------------------
 @dataclass
-class IlcSpec:
-    """The learning: how trials are aligned, the law, its memory and grid."""
+class IlcSpec(IlcConfig):
+    """The learning: the core's ILC configuration (alignment, law, memory,
+    grid, filters; :class:`~scilc_drake.core.ilc.config.IlcConfig`) and how
+    a simulation samples it."""
 
-    # alignment: 'stretch' (the paper), 'zero-fill' (Li, Xu & Huang) or
-    # 'phase' (each trial by the phase it followed, estimated after it by DTW)
-    method: str = "stretch"
-    # learning law, from the registry scilc_drake.core.ilc.laws.LAWS: Simulation
-    # I 'd-type' (eq. 23); Simulation II 'impedance-inverse' (recommended) or
-    # 'eq27' (the paper's, as printed)
-    law: str = "d-type"
-    # m: the law averages and learns from the last m + 1 trials
-    memory_m: int = 4
-    # beta_0 .. beta_m
-    learning_rates: list[float] = field(
-        default_factory=lambda: [0.2, 0.18, 0.16, 0.14, 0.12]
-    )
-    # the learning s-grid's step (s)
-    grid_step_s: float = 0.01
     # learner and loggers sampling period (s); 0 samples once per integrator step
     sample_period_s: float = 0.0
-    # noise: a zero-phase low-pass (Hz on the s-grid) of the learning signal
-    # before the D-type derivative, and the Q-filter on every updated signal;
-    # 0 is off (the paper)
-    derivative_filter_cutoff_hz: float = 0.0
-    q_filter_cutoff_hz: float = 0.0
-    # method 'phase': the harmonics K of the warp fitted to each trial's DTW path
-    phase_harmonics: int = 8
-    # the learned object: 'none' (one signal, the paper), 'rate' (theta_0 +
-    # (r - 1) theta_1, r = ds/dt the trial's phase rate: first-order plants)
-    # or 'rate2' (+ (r^2 - 1) theta_2 + (dr/dt) theta_3: second order), fitted
-    # over the last m + 1 trials (scilc_drake.core.ilc.pace)
-    pace_basis: str = "none"
-    # the fit's ridge on the non-constant terms (>= 0, in units of rate^2:
-    # slopes need a spread of the window's rates of about its square root;
-    # rate2's four terms from five trials wanted 0.1 in the second-order
-    # example)
-    pace_ridge: float = DEFAULT_PACE_RIDGE
 
-    def validate(self) -> None:
-        check_choice("ilc.method", self.method, METHODS)
-        check_choice("ilc.pace_basis", self.pace_basis, tuple(PACE_BASES))
-        if not (np.isfinite(self.pace_ridge) and self.pace_ridge >= 0):
-            raise ScenarioError(
-                f"ilc.pace_ridge must be finite and >= 0, got {self.pace_ridge}"
-            )
-        check_integer("ilc.phase_harmonics", self.phase_harmonics, 1, 50)
-        check_time("ilc.grid_step_s", self.grid_step_s, MIN_TIME_STEP_S)
-        check_time("ilc.sample_period_s", self.sample_period_s, MIN_TIME_STEP_S, True)
-        for name in ("derivative_filter_cutoff_hz", "q_filter_cutoff_hz"):
-            value = getattr(self, name)
-            if value == 0:  # off
-                continue
-            try:
-                check_filter_cutoff(value, self.grid_step_s)
-            except ValueError as error:
-                raise ScenarioError(f"ilc.{name}: {error}, or 0 (off)") from None
-        check_integer("ilc.memory_m", self.memory_m, 0)
-        rates = list(self.learning_rates)
-        if len(rates) != self.memory_m + 1:
-            raise ScenarioError(
-                f"ilc.learning_rates (beta) must have m + 1 = {self.memory_m + 1} "
-                f"entries, got {len(rates)}"
-            )
-        if any(not np.isfinite(b) or b < 0 for b in rates):
-            raise ScenarioError(
-                "ilc.learning_rates (beta) must be finite and >= 0, got "
-                f"{shorten(str(rates))}"
-            )
-
-    def filter_cutoffs(self) -> tuple[float | None, float | None]:
-        """(derivative filter, Q-filter) cutoffs for the core; None when off."""
-        return (
-            self.derivative_filter_cutoff_hz or None,
-            self.q_filter_cutoff_hz or None,
-        )
-
-
-@dataclass
-class ModelLawSpec:
-    """The model-based laws' parameters (ilc.law norm-optimal, gradient or
-    inverse; scilc_drake.core.ilc.model_laws). The model is the scenario's:
-    Simulation I's plant linearised by Drake along the task, Simulation II's
-    impedance model (eq. 13) from its gains."""
-
-    # norm-optimal: the weight w on the input change, relative to the nominal
-    # trial model's largest gain squared; the error left per iteration where
-    # the model's gain is largest is w / (1 + w) (smaller: faster, trusts the
-    # model more)
-    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT
-    # gradient: the step in units of 1 / sigma^2 (0 < step < 2 is monotone in
-    # the model)
-    gradient_step: float = DEFAULT_GRADIENT_STEP
-    # inverse: the Q-filter's cutoff (Hz on the s-grid) on the inverted model's
-    # input change
-    inverse_filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ
-    # the model's gain as a multiple of the scenario's own (the model-error
-    # studies: 1.2 is 20 % too high, 0.5 half); 1 is the scenario's model
-    model_gain_factor: float = 1.0
-
-    def validate(self, grid_step_s: float, law: str) -> None:
-        """Each field's range; the inverse's cutoff against the grid only when
-        the law is 'inverse' (the others ignore it)."""
-        for name, (low, high) in MODEL_LAW_RANGES.items():
-            value = getattr(self, name)
-            if not (np.isfinite(value) and low <= value <= high):
-                raise ScenarioError(
-                    f"model_law.{name} must be in [{low:g}, {high:g}], got {value}"
-                )
-        if law != "inverse":
-            return
+    def validate(
+        self,
+        block: str = "ilc",
+        desired_period_s: float | None = None,
+        signal: str | None = None,
+    ) -> None:
+        """The core's rules of the block (ScenarioError naming the field), and
+        the sampling period's."""
         try:
-            check_filter_cutoff(self.inverse_filter_cutoff_hz, grid_step_s)
-        except ValueError as error:
-            raise ScenarioError(
-                f"model_law.inverse_filter_cutoff_hz: {error}"
-            ) from None
+            super().validate(block, desired_period_s, signal)
+        except ConfigError as error:
+            raise ScenarioError(str(error)) from None
+        check_time(
+            f"{block}.sample_period_s", self.sample_period_s, MIN_TIME_STEP_S, True
+        )
 
 
 @dataclass
@@ -215,92 +114,84 @@ class PeriodsSpec:
 
     # Td (s), the desired task's period
     desired_period_s: float = 10.0
-    # T_1, T_2, ...: 'gaussian' (T_i ~ N(mean_s, std_s), drawn from the seed)
-    # or 'table1' (the paper's Table I); listed_s, when not empty, replaces it
-    schedule: str = "gaussian"
-    mean_s: float = 10.0
-    std_s: float = 0.5
-    # explicit periods (s), one per iteration at least
-    listed_s: list[float] = field(default_factory=list)
-    # how an iteration varies: 'speed' (another pace), 'truncation' (cut short
-    # or run long) or 'warp' (the pace changes within the trial)
-    variation: str = "speed"
-    # variation 'warp': the size sum |b_k| of each trial's time warp (0: the
-    # uniform pace of 'speed'; below 1) and its number of harmonics K
-    warp_size: float = 0.0
-    warp_harmonics: int = 3
+    # T_1, T_2, ...: !Gaussian {mean_s, std_s} (T_i ~ N(mean_s, std_s), drawn
+    # from the seed), !Table1 {} (the paper's Table I) or !Listed {periods_s}
+    # (one per iteration at least); or the name alone (gaussian, table1)
+    schedule: object = field(default_factory=Gaussian)
+    # how an iteration varies: !Speed {} (another pace), !Truncation {} (cut
+    # short or run long) or !Warp {size, harmonics} (the pace changes within
+    # the trial); or the name alone (speed, truncation, warp)
+    variation: object = field(default_factory=Speed)
+
+    def __setattr__(self, name: str, value) -> None:
+        """``schedule`` and ``variation`` may be set by name: the variant with
+        its defaults (the variant already there when it is that one)."""
+        registry = _PERIOD_VARIANTS.get(name)
+        if registry is not None and isinstance(value, str):
+            current = self.__dict__.get(name)
+            if getattr(current, "name", None) == value:
+                value = current
+            else:
+                try:
+                    value = registry.variant(value, f"periods.{name}")
+                except ConfigError as error:
+                    raise ScenarioError(str(error)) from None
+        super().__setattr__(name, value)
 
     def validate(self) -> None:
-        check_choice("periods.variation", self.variation, [v.value for v in Variation])
-        check_choice("periods.schedule", self.schedule, PERIOD_SCHEDULES)
-        for name in ("desired_period_s", "mean_s"):
-            check_time(f"periods.{name}", getattr(self, name), MIN_PERIOD_S)
-        check_time("periods.std_s", self.std_s, 0.0)
-        for period in self.listed_s:
-            check_time("every period in periods.listed_s", period, MIN_PERIOD_S)
-        if not np.isfinite(self.warp_size) or not 0.0 <= self.warp_size < 1.0:
+        check_time("periods.desired_period_s", self.desired_period_s, MIN_PERIOD_S)
+        for name, registry in _PERIOD_VARIANTS.items():
+            try:
+                variant = registry.variant(getattr(self, name), f"periods.{name}")
+            except ConfigError as error:
+                raise ScenarioError(str(error)) from None
+            variant.validate(f"periods.{name}")
+
+    @property
+    def warp_size(self) -> float:
+        """The trials' warp size (the !Warp variation's; 0 for a uniform pace;
+        set only under !Warp)."""
+        return float(self.variation.size)
+
+    @warp_size.setter
+    def warp_size(self, value: float) -> None:
+        self._warp().size = value
+
+    @property
+    def warp_harmonics(self) -> int:
+        """The harmonics K a trial's phase map has (the !Warp variation's; the
+        default K otherwise: a learner told a phase map is sized for it)."""
+        return int(self.variation.harmonics)
+
+    @warp_harmonics.setter
+    def warp_harmonics(self, value: int) -> None:
+        self._warp().harmonics = value
+
+    def _warp(self) -> Warp:
+        if not isinstance(self.variation, Warp):
+            name = getattr(self.variation, "name", "?")
             raise ScenarioError(
-                f"periods.warp_size must be in [0, 1), got {self.warp_size}"
+                f"periods.variation is {name!r} (!{type(self.variation).__name__}), "
+                "which has no warp: set periods.variation to warp first"
             )
-        check_integer("periods.warp_harmonics", self.warp_harmonics, 1, 20)
+        return self.variation
+
+    @property
+    def listed_s(self) -> list[float]:
+        """The listed periods (the !Listed schedule's), or none; setting them
+        makes the schedule !Listed."""
+        return list(getattr(self.schedule, "periods_s", []))
+
+    @listed_s.setter
+    def listed_s(self, periods_s: list[float]) -> None:
+        self.schedule = Listed(list(periods_s))
 
 
-@dataclass
-class OnlinePhaseSpec:
-    """The online phase estimate (period knowledge 'online'; core.ilc.phase)."""
-
-    # the estimate's update period (a sensor's rate) (s)
-    update_period_s: float = OnlinePhaseEstimator.update_period_s
-    # the alpha-beta tracker's position gain (beta = alpha^2 / (2 - alpha))
-    alpha: float = OnlinePhaseEstimator.alpha
-    # the nearest-point search's half-width around the predicted phase (s)
-    window_s: float = OnlinePhaseEstimator.window_s
-    # the measurement's noise, in units of the template's spread per axis
-    measurement_std: float = OnlinePhaseEstimator.measurement_std
-    # the prior's spread around the predicted phase (s)
-    prior_std_s: float = OnlinePhaseEstimator.prior_std_s
-    # the phase rate's bounds, as fractions of the nominal Td / T
-    rate_min: float = OnlinePhaseEstimator.rate_min
-    rate_max: float = OnlinePhaseEstimator.rate_max
-
-    def validate(self, grid_step_s: float, block: str) -> None:
-        """The core estimator's checks, naming this block (on a grid of two
-        steps: only the step matters to them, and a long task's grid could be
-        too large to allocate before the resource checks have run)."""
-        check_time(f"{block}.update_period_s", self.update_period_s, MIN_TIME_STEP_S)
-        for name in ("window_s", "prior_std_s"):
-            check_time(f"{block}.{name}", getattr(self, name), 0.0)
-        grid = LearningGrid(2.0 * grid_step_s, 2)
-        try:
-            OnlinePhaseEstimator(
-                grid, np.zeros(grid.num_points), **dataclasses.asdict(self)
-            )
-        except ValueError as error:  # the core's check is this field's verdict
-            raise ScenarioError(f"{block}: {shorten(error)}") from None
-
-
-@dataclass
-class PeriodKnowledgeSpec:
-    """What the robot knows of T_i while a trial runs (experiments.period_knowledge)."""
-
-    # 'oracle' (T_i, given before the trial: the paper), 'oracle-phase' (the
-    # trial's phase map s_i(t) is given before it: under the 'warp' variation
-    # it plays at the human's warp and learns with it), 'predicted' (it plays
-    # at a period predicted from the trials before; the trial ends when the
-    # human's motion ends, at T_i, and T_i is what it learns with) or 'online'
-    # (it estimates the task's phase while the trial runs and plays the
-    # reference at that phase, starting at the predicted rate)
-    kind: str = "oracle"
-    # the prediction: 'last' (T_{i-1}) or 'mean' (of the trials before); Td for
-    # the first
-    predictor: str = "last"
-    # kind 'online': the phase estimator
-    online: OnlinePhaseSpec = field(default_factory=OnlinePhaseSpec)
-
-    def validate(self, grid_step_s: float) -> None:
-        check_choice("period_knowledge.kind", self.kind, tuple(PERIOD_KNOWLEDGE))
-        check_choice("period_knowledge.predictor", self.predictor, PERIOD_PREDICTORS)
-        self.online.validate(grid_step_s, "period_knowledge.online")
+_PERIOD_VARIANTS = {"schedule": PERIOD_SCHEDULES, "variation": VARIATIONS}
+for _name, _registry in _PERIOD_VARIANTS.items():
+    _registry.type_field(
+        next(f for f in dataclasses.fields(PeriodsSpec) if f.name == _name)
+    )
 
 
 # ---- the simulator: Drake's own SimulatorConfig -------------------------------------
@@ -502,9 +393,13 @@ def disturbances_block(registry: dict | None = None) -> type:
     registry = DISTURBANCES if registry is None else registry
     block = dataclasses.make_dataclass(
         "DisturbancesSpec",
-        [(name, kind, field(default_factory=kind)) for name, kind in registry.items()],
+        [
+            (name, typing.Optional[kind], field(default=None))  # noqa: UP045 (Drake's YAML reads typing.Optional)
+            for name, kind in registry.items()
+        ],
         namespace={
-            "__doc__": "What disturbs what the robot measures (each off by default)."
+            "__doc__": "What disturbs what the robot measures: each one given is "
+            "on (null or left out: off, the paper)."
         },
     )
     block.__module__ = __name__

@@ -28,8 +28,9 @@ line reads the same tables.
 import copy
 import dataclasses
 import importlib.resources
+import inspect
 import logging
-from collections.abc import Callable
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -42,21 +43,16 @@ from pydrake.systems.analysis import SimulatorConfig
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import describe_path, physical_memory_bytes, read_user_file
 from scilc_drake.core.ilc import (
-    MODEL_BASED_LAWS,
     ChannelModel,
     Law,
-    LawConfig,
+    LawContext,
     LearningGrid,
     LearningModel,
     PeriodVaryingILC,
-    PhaseAlignment,
     TimeWarp,
-    gaussian_periods,
     laws_for,
-    make_alignment,
+    make_ilc,
     make_law,
-    pace_basis,
-    table1_periods,
     warp_coefficients,
 )
 from scilc_drake.core.task_space import TaskSpace
@@ -84,9 +80,17 @@ from scilc_drake.experiments.disturbances import (  # noqa: F401 (re-exported)
     ForceSensorSpec,
 )
 from scilc_drake.experiments.period_knowledge import (
-    PERIOD_KNOWLEDGE as PERIOD_KNOWLEDGE_KINDS,
+    PERIOD_KNOWLEDGE,
+    Oracle,
+    PeriodKnowledge,
+    knowledge_variant,
 )
-from scilc_drake.experiments.period_knowledge import PERIOD_PREDICTORS, Oracle
+from scilc_drake.experiments.periods import (
+    PERIOD_SCHEDULES,
+    VARIATIONS,
+    Gaussian,
+    Listed,
+)
 from scilc_drake.experiments.scenario_blocks import (  # noqa: F401 (re-exported)
     IMPLICIT_SCHEMES,
     METHODS,
@@ -95,9 +99,6 @@ from scilc_drake.experiments.scenario_blocks import (  # noqa: F401 (re-exported
     IlcSpec,
     ImpedanceControllerSpec,
     LcmSpec,
-    ModelLawSpec,
-    OnlinePhaseSpec,
-    PeriodKnowledgeSpec,
     PeriodsSpec,
     Sim1PlantSpec,
     Sim1TaskSpec,
@@ -106,15 +107,17 @@ from scilc_drake.experiments.scenario_blocks import (  # noqa: F401 (re-exported
     check_integer,
     check_positive_diagonal,
     simulator_config,
+    simulator_fields,
     validate_simulator,
 )
-from scilc_drake.experiments.scenario_blocks import PERIOD_SCHEDULES as SCHEDULE_NAMES
 from scilc_drake.experiments.scenario_layout import (
     FLAT_NAMES,
     dump_with_comments,
     field_comments,  # noqa: F401 (re-exported)
     field_path,
     migrate_flat_layout,
+    migrate_variants,
+    scalar_knowledge_to_block,
 )
 from scilc_drake.systems.linearisation import linearise_along
 from scilc_drake.systems.robot import RobotSpec
@@ -123,14 +126,6 @@ from scilc_drake.systems.scalar_plant import symbolic_scalar_plant
 LOG = logging.getLogger("scilc_drake")
 # a robot's joints, when its start guess does not say (the resource estimate)
 MAX_JOINTS_ESTIMATE = 10
-# Period schedules: name -> T_1 .. T_iterations.
-PERIOD_SCHEDULES: dict[str, Callable[["CommonScenario"], np.ndarray]] = {
-    "gaussian": lambda s: gaussian_periods(
-        s.iterations, s.periods.mean_s, s.periods.std_s, s.seed
-    ),
-    "table1": lambda s: table1_periods(s.iterations, s.periods.desired_period_s),
-}
-assert tuple(PERIOD_SCHEDULES) == SCHEDULE_NAMES
 
 
 @dataclass
@@ -146,16 +141,33 @@ class CommonScenario:
     seed: int = 0
     # a run stops when max_error turns non-finite or exceeds this
     divergence_max_error: float = 10.0
-    # the learning: alignment, law, memory, grid, filters
+    # the learning: alignment, law (and its own settings), memory, grid, filters
     ilc: IlcSpec = field(default_factory=IlcSpec)
-    # the model-based laws' weights, step, filter and model error
-    model_law: ModelLawSpec = field(default_factory=ModelLawSpec)
     # Td, the trials' periods and how a trial varies
     periods: PeriodsSpec = field(default_factory=PeriodsSpec)
-    # what the robot knows of T_i while a trial runs
-    period_knowledge: PeriodKnowledgeSpec = field(default_factory=PeriodKnowledgeSpec)
+    # what the robot knows of T_i while a trial runs: !Oracle {} (T_i, given
+    # before the trial: the paper), !OraclePhase {} (the trial's phase map
+    # s_i(t) is given before it: under the 'warp' variation it plays at the
+    # human's warp and learns with it), !Predicted {predictor} (it plays at a
+    # period predicted from the trials before; the trial ends when the human's
+    # motion ends, at T_i, and T_i is what it learns with) or !Online
+    # {predictor, estimator} (it estimates the task's phase while the trial
+    # runs and plays the reference at that phase, starting at the predicted
+    # rate); or the kind's name alone (oracle, oracle-phase, predicted, online)
+    period_knowledge: object = field(default_factory=Oracle)
     # the integrator: Drake's SimulatorConfig (error-controlled RK3)
     simulator: SimulatorConfig = field(default_factory=lambda: simulator_config(1e-3))
+
+    def __setattr__(self, name: str, value) -> None:
+        """``period_knowledge`` may be set by a kind's name: its variant with
+        its defaults (the variant already there when it is that kind)."""
+        if name == "period_knowledge" and isinstance(value, str):
+            current = self.__dict__.get("period_knowledge")
+            if getattr(current, "name", None) != value:
+                value = knowledge_variant(value)
+            else:
+                value = current
+        super().__setattr__(name, value)
 
     def __eq__(self, other) -> bool:
         """Field by field, as YAML (Drake's SimulatorConfig has no == of its own)."""
@@ -168,41 +180,23 @@ class CommonScenario:
         """Whether the learner needs a phase signal (method phase, or online)."""
         return self.ilc.method == "phase" or self.knowledge().online
 
-    def knowledge(self) -> Oracle:
-        """The period knowledge's strategy (experiments.period_knowledge)."""
-        kinds = tuple(PERIOD_KNOWLEDGE_KINDS)  # the live registry
-        check_choice("period_knowledge.kind", self.period_knowledge.kind, kinds)
-        check_choice(
-            "period_knowledge.predictor",
-            self.period_knowledge.predictor,
-            PERIOD_PREDICTORS,
-        )
-        return PERIOD_KNOWLEDGE_KINDS[self.period_knowledge.kind](self.period_knowledge)
+    def knowledge(self) -> PeriodKnowledge:
+        """The period knowledge's strategy: the block's variant itself
+        (experiments.period_knowledge); ScenarioError when it is none."""
+        return knowledge_variant(self.period_knowledge)
 
     def alignment(self):
         """The method's alignment (the phase method with ilc.phase_harmonics)."""
         check_choice("ilc.method", self.ilc.method, METHODS)
-        if self.ilc.method == "phase":
-            return PhaseAlignment(harmonics=self.ilc.phase_harmonics)
-        return make_alignment(self.ilc.method)
+        return self.ilc.alignment()
 
-    def law_config(self, model: LearningModel | None = None) -> LawConfig:
+    def law_context(self, model: LearningModel | None = None) -> LawContext:
         """What the law is built from (a simulation adds its model matrices;
-        a model-based law gets ``model``, or the scenario's learning model,
-        its gain times model_law.model_gain_factor)."""
-        model_law = self.model_law
-        if self.ilc.law not in MODEL_BASED_LAWS:
-            model = None
-        else:
-            model = (model or self.learning_model()).scaled(model_law.model_gain_factor)
-        return LawConfig(
-            self.ilc.learning_rates,
-            self.ilc.filter_cutoffs()[0],
-            model=model,
-            input_change_weight=model_law.input_change_weight,
-            gradient_step=model_law.gradient_step,
-            inverse_filter_cutoff_hz=model_law.inverse_filter_cutoff_hz,
-        )
+        a model-based law gets ``model``, or the scenario's learning model:
+        its variant applies its own gain error)."""
+        if self.ilc.model_based:
+            return self.ilc.law_context(model=model or self.learning_model())
+        return self.ilc.law_context()
 
     def learning_model(self) -> LearningModel:
         """The model the model-based laws learn with (the simulation's)."""
@@ -211,26 +205,24 @@ class CommonScenario:
     def make_law(self, model: LearningModel | None = None) -> Law:
         """The scenario's law, from the one registry (core.ilc.laws.LAWS);
         ``model``: a model-based law's model (default: the scenario's)."""
-        check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
+        check_choice("ilc.law", self.ilc.law_name, laws_for(self.LEARNING_SIGNAL))
         try:
-            return make_law(self.ilc.law, self.law_config(model), self.LEARNING_SIGNAL)
+            return make_law(self.ilc.law, self.law_context(model), self.LEARNING_SIGNAL)
         except ValueError as error:  # the core's verdict on this field
             raise ScenarioError(f"ilc.law: {shorten(error)}") from None
 
     def make_ilc(self, model: LearningModel | None = None) -> PeriodVaryingILC:
         """Grid + alignment + law + Q-filter: the ILC this scenario describes
         (``model``: a model-based law's model, default the scenario's)."""
-        pace = (
-            None if self.ilc.pace_basis == "none" else pace_basis(self.ilc.pace_basis)
-        )
-        return PeriodVaryingILC(
-            self.grid(),
-            self.alignment(),
-            self.make_law(model),
-            self.ilc.filter_cutoffs()[1],
-            pace,
-            self.ilc.pace_ridge,
-        )
+        try:
+            return make_ilc(
+                self.ilc,
+                self.periods.desired_period_s,
+                self.law_context(model),
+                self.LEARNING_SIGNAL,
+            )
+        except ValueError as error:  # the core's verdict on this field
+            raise ScenarioError(shorten(error)) from None
 
     def trial_warp(self, iteration: int, period_s: float) -> TimeWarp | None:
         """Iteration ``iteration``'s warp (variation 'warp'), from the seed; or None.
@@ -239,7 +231,7 @@ class CommonScenario:
         numbers are the same to the last bit.
         """
         periods = self.periods
-        if periods.variation != "warp" or periods.warp_size == 0.0:
+        if periods.variation.name != "warp" or periods.warp_size == 0.0:
             return None
         coefficients = warp_coefficients(
             periods.warp_size, periods.warp_harmonics, self.seed, iteration
@@ -256,21 +248,15 @@ class CommonScenario:
             )
         # every time first: the checks below divide by them
         self.periods.validate()
-        self.ilc.validate()
+        desired = self.periods.desired_period_s
+        self.ilc.validate("ilc", desired, self.LEARNING_SIGNAL)
         validate_simulator(self.simulator)
-        self.period_knowledge.validate(self.ilc.grid_step_s)
+        self.knowledge().validate("period_knowledge", self.ilc.grid_step_s)
         if self.knowledge().knows_phase and self.ilc.method == "phase":
             raise ScenarioError(
                 "ilc.method 'phase' estimates the phase map that "
-                "period_knowledge.kind 'oracle-phase' gives: use method stretch "
-                "with oracle-phase, or another period_knowledge.kind"
-            )
-        check_choice("ilc.law", self.ilc.law, laws_for(self.LEARNING_SIGNAL))
-        self.model_law.validate(self.ilc.grid_step_s, self.ilc.law)
-        desired = self.periods.desired_period_s
-        if self.ilc.grid_step_s >= desired / 2:
-            raise ScenarioError(
-                "ilc.grid_step_s must be well below periods.desired_period_s"
+                "period_knowledge !OraclePhase gives: use method stretch "
+                "with oracle-phase, or another period_knowledge"
             )
         if self.ilc.sample_period_s > desired / MIN_SAMPLES_PER_TRIAL:
             raise ScenarioError(
@@ -283,7 +269,7 @@ class CommonScenario:
         """Raises ScenarioError (an InputError) in one line for the first bad field."""
         self.validate_common()
         self.validate_own()
-        for name, block in self.disturbance_blocks(enabled_only=False).items():
+        for name, block in self.disturbance_blocks().items():
             block.validate(f"disturbances.{name}", self.signal_dimension())
         self.check_ignored_settings()
         self.check_resources()
@@ -295,86 +281,35 @@ class CommonScenario:
 
     # ---- options the other settings ignore are errors ---------------------------
     def gaussian_schedule(self) -> bool:
-        """Whether the periods are drawn from N(periods.mean_s, periods.std_s)."""
-        return not self.periods.listed_s and self.periods.schedule == "gaussian"
+        """Whether the periods are drawn from N(mean_s, std_s) (!Gaussian)."""
+        return isinstance(self.periods.schedule, Gaussian)
 
     def schedule_name(self) -> str:
-        if self.periods.listed_s:
-            return "listed periods (periods.listed_s)"
-        return f"{self.periods.schedule!r} periods"
+        if isinstance(self.periods.schedule, Listed):
+            return "listed periods (periods.schedule !Listed)"
+        return f"{getattr(self.periods.schedule, 'name', '?')!r} periods"
 
-    def ignored_settings(self) -> list[tuple[str, str]]:
-        """(field, the setting that ignores it) for every field given a value
-        other than its default that the scenario's other settings ignore."""
-        periods, knowledge = self.periods, self.period_knowledge
-        online_fields = dataclasses.fields(OnlinePhaseSpec)
-        rules = [
-            (("periods.warp_size", "periods.warp_harmonics"), periods.variation != "warp",
-             f"periods.variation is {periods.variation!r}, not 'warp'"),
-            (("ilc.phase_harmonics",), self.ilc.method != "phase",
-             f"ilc.method is {self.ilc.method!r}, not 'phase'"),
-            (("ilc.pace_ridge",), self.ilc.pace_basis == "none",
-             "ilc.pace_basis is 'none'"),
-            (tuple(f"model_law.{f.name}" for f in dataclasses.fields(ModelLawSpec)),
-             self.ilc.law not in MODEL_BASED_LAWS,
-             f"ilc.law is {self.ilc.law!r}, not a model-based law"),
-            (("model_law.input_change_weight",), self.ilc.law != "norm-optimal",
-             f"ilc.law is {self.ilc.law!r}, not 'norm-optimal'"),
-            (("model_law.gradient_step",), self.ilc.law != "gradient",
-             f"ilc.law is {self.ilc.law!r}, not 'gradient'"),
-            (("model_law.inverse_filter_cutoff_hz",), self.ilc.law != "inverse",
-             f"ilc.law is {self.ilc.law!r}, not 'inverse'"),
-            (("period_knowledge.predictor",), not self.knowledge().uses_predictor,
-             f"period_knowledge.kind is {knowledge.kind!r} (T_i is known)"),
-            (tuple(f"period_knowledge.online.{f.name}" for f in online_fields),
-             not self.knowledge().online,
-             f"period_knowledge.kind is {knowledge.kind!r}, not 'online'"),
-            (("periods.mean_s", "periods.std_s"), not self.gaussian_schedule(),
-             f"the {self.schedule_name()} are not drawn at random"),
-            (("periods.schedule",), bool(periods.listed_s),
-             "the scenario lists its periods (periods.listed_s)"),
-            (("seed",), not self.uses_seed(), "nothing is random (the "
-             f"{self.schedule_name()}, no warp, no sensor noise)"),
-        ]  # fmt: skip
-        rules += self.own_ignored_rules()
-        for name, block in self.disturbance_blocks(enabled_only=False).items():
-            rules.append((
-                tuple(f"disturbances.{name}.{f.name}" for f in dataclasses.fields(block)
-                      if f.name != "enabled"),
-                not block.enabled, f"disturbances.{name}.enabled is false",
-            ))  # fmt: skip
-        return [
-            (name, why)
-            for names, ignored, why in rules
-            if ignored
-            for name in names
-            if self._differs_from_default(name)
-        ]
+    def check_ignored_settings(self) -> None:
+        """Refuse the one setting no variant can hold apart: a seed when nothing
+        is random (the variants carry only their own fields, so no other
+        field can be given and ignored); and the simulation's own
+        (:meth:`check_own_ignored`). One line: which, why."""
+        if self.seed != type(self)().seed and not self.uses_seed():
+            raise ScenarioError(
+                f"seed would be ignored: nothing is random (the "
+                f"{self.schedule_name()}, no warp, no sensor noise); remove it or "
+                "change that setting"
+            )
+        self.check_own_ignored()
 
-    def own_ignored_rules(self) -> list[tuple[tuple[str, ...], bool, str]]:
-        """The simulation's own (fields, ignored?, why) rules (see ignored_settings)."""
-        return []
+    def check_own_ignored(self) -> None:
+        """The simulation's own settings that another one switches off."""
 
     def fixed_step_s(self, period_s: float) -> float | None:
         """The fixed step of a trial played at ``period_s``, when the scenario
         steps at the playback's knots (Simulation I's ``step_at_knots``);
         None: the simulator block's own steps."""
         return None
-
-    def _differs_from_default(self, dotted: str) -> bool:
-        default, value = type(self)(), self
-        for part in dotted.split("."):
-            default, value = getattr(default, part), getattr(value, part)
-        return value != default
-
-    def check_ignored_settings(self) -> None:
-        """Refuse a field the scenario would silently ignore (one line: which, why)."""
-        ignored = self.ignored_settings()
-        if ignored:
-            name, why = ignored[0]
-            raise ScenarioError(
-                f"{name} would be ignored: {why}; remove it or change that setting"
-            )
 
     def check_trial_periods(self) -> None:
         """Every trial's period (listed, drawn or the schedule's) in range."""
@@ -386,38 +321,22 @@ class CommonScenario:
         if short.size:
             raise ScenarioError(
                 f"a trial period of {short[0]:.4g} s ({self.schedule_name()}) is below "
-                f"{MIN_PERIOD_S:g} s; lower periods.std_s or raise the periods"
+                f"{MIN_PERIOD_S:g} s; lower periods.schedule.std_s or raise the periods"
             )
-
-    def listed_periods(self) -> np.ndarray | None:
-        """``periods.listed_s`` for the run's iterations, or None when it is empty."""
-        listed = self.periods.listed_s
-        if not listed:
-            return None
-        if len(listed) < self.iterations:
-            raise ScenarioError(
-                f"periods.listed_s lists {len(listed)} periods for "
-                f"{self.iterations} iterations"
-            )
-        return np.asarray(listed[: self.iterations], dtype=float)
 
     def trial_periods(self) -> np.ndarray:
-        """T_1 .. T_iterations: the listed periods, or the schedule's."""
-        listed = self.listed_periods()
-        if listed is not None:
-            return listed
-        check_choice("periods.schedule", self.periods.schedule, SCHEDULE_NAMES)
-        return PERIOD_SCHEDULES[self.periods.schedule](self)
+        """T_1 .. T_iterations: the schedule's (listed, drawn or Table I's)."""
+        schedule = self.periods.schedule
+        return schedule.periods(
+            self.iterations, self.seed, self.periods.desired_period_s
+        )
 
     # ---- what a run costs, estimated before it allocates anything --------------
     def longest_period_s(self) -> float:
         """An upper bound of the run's longest trial (s)."""
-        periods = self.periods
-        if periods.listed_s:
-            return float(max(periods.listed_s[: self.iterations]))
-        if periods.schedule == "gaussian":
-            return periods.mean_s + 6.0 * periods.std_s  # Gaussian, 6 sigma
-        return max(float(np.max(table1_periods(20, periods.desired_period_s))), 0.0)
+        return self.periods.schedule.longest_s(
+            self.iterations, self.periods.desired_period_s
+        )
 
     def fastest_rate(self) -> float:
         """The closed loop's fastest rate (1/s), which bounds an explicit step."""
@@ -472,8 +391,8 @@ class CommonScenario:
         # the online phase estimate's updates
         events = {"ilc.sample_period_s": sample_period}
         if self.knowledge().online:
-            events["period_knowledge.online.update_period_s"] = (
-                self.period_knowledge.online.update_period_s
+            events["period_knowledge.estimator.update_period_s"] = (
+                self.knowledge().estimator.update_period_s
             )
         counts = {name: longest / period for name, period in events.items() if period}
         if counts and steps + sum(counts.values()) > MAX_STEPS_PER_TRIAL:
@@ -484,20 +403,21 @@ class CommonScenario:
                 f"most {MAX_STEPS_PER_TRIAL:,} are allowed: raise {name}"
             )
 
-    def disturbance_blocks(self, enabled_only: bool = True) -> dict[str, Disturbance]:
-        """The scenario's disturbance blocks by name (experiments.disturbances)."""
+    def disturbance_blocks(self) -> dict[str, Disturbance]:
+        """The disturbances the scenario gives (each one on), by name, in the
+        registry's order (experiments.disturbances)."""
         blocks = getattr(self, "disturbances", None)
         if blocks is None:  # Simulation I: nothing is measured
             return {}
         return {
             f.name: getattr(blocks, f.name)
             for f in dataclasses.fields(blocks)
-            if getattr(blocks, f.name).enabled or not enabled_only
+            if getattr(blocks, f.name) is not None
         }
 
     def uses_seed(self) -> bool:
         """Whether the seed draws anything (Gaussian periods, warps, sensor noise)."""
-        if self.periods.variation == "warp" and self.periods.warp_size > 0:
+        if self.periods.warp_size > 0:
             return True
         if any(block.draws_from_seed() for block in self.disturbance_blocks().values()):
             return True
@@ -507,6 +427,12 @@ class CommonScenario:
         return LearningGrid.from_step(
             self.periods.desired_period_s, self.ilc.grid_step_s
         )
+
+
+# period_knowledge is typed by the registered kinds (a new kind follows)
+PERIOD_KNOWLEDGE.type_field(
+    next(f for f in dataclasses.fields(CommonScenario) if f.name == "period_knowledge")
+)
 
 
 # ---- Simulation I ----------------------------------------------------------------
@@ -554,26 +480,27 @@ class Sim1Settings(CommonScenario):
                 )
         self.plant.validate()
 
-    def own_ignored_rules(self) -> list[tuple[tuple[str, ...], bool, str]]:
-        return [
-            (
-                (
-                    "simulator.use_error_control",
-                    "simulator.accuracy",
-                    "simulator.max_step_size",
-                ),
-                self.step_at_knots,
-                "step_at_knots is true (fixed steps at the playback's knots)",
-            ),
-            (  # a known warp's knots are not evenly spaced in time
-                ("step_at_knots",),
-                self.knowledge().knows_phase
-                and self.periods.variation == "warp"
-                and self.periods.warp_size > 0,
-                "period_knowledge.kind is 'oracle-phase' under a warp (the "
-                "playback's knots are not evenly spaced in time)",
-            ),
-        ]
+    def check_own_ignored(self) -> None:
+        """step_at_knots steps at the playback's knots: the simulator block's
+        error control, accuracy and largest step are then not used; and a
+        known warp's knots are not evenly spaced in time."""
+        if not self.step_at_knots:
+            return
+        default = simulator_fields(type(self)().simulator)
+        given = simulator_fields(self.simulator)
+        for name in ("use_error_control", "accuracy", "max_step_size"):
+            if given[name] != default[name]:
+                raise ScenarioError(
+                    f"simulator.{name} would be ignored: step_at_knots is true "
+                    "(fixed steps at the playback's knots); remove it or change "
+                    "that setting"
+                )
+        if self.knowledge().knows_phase and self.periods.warp_size > 0:
+            raise ScenarioError(
+                "step_at_knots would be ignored: period_knowledge is 'oracle-phase' "
+                "under a warp (the playback's knots are not evenly spaced in "
+                "time); remove it or change that setting"
+            )
 
     def fixed_step_s(self, period_s: float) -> float | None:
         if not self.step_at_knots:
@@ -735,9 +662,9 @@ class Sim2Settings(CommonScenario):
     def Kv(self) -> np.ndarray:
         return np.diag(self.controller.damping)
 
-    def law_config(self, model: LearningModel | None = None) -> LawConfig:
+    def law_context(self, model: LearningModel | None = None) -> LawContext:
         return dataclasses.replace(
-            super().law_config(model),
+            super().law_context(model),
             human_stiffness=self.Kh,
             impedance_stiffness=self.Kp,
             impedance_damping=self.Kv,
@@ -783,8 +710,24 @@ def scenario_class(simulation: str):
 
 
 def set_field(scenario, name: str, value) -> None:
-    """Set field ``name`` (dotted, or a flat name of FLAT_NAMES) to a copy of ``value``."""
-    parts = field_path(scenario.SIMULATION, name).split(".")
+    """Set field ``name`` (dotted, a flat name of FLAT_NAMES, or a moved name of
+    scilc 0.4) to a copy of ``value``.
+
+    A variant's field takes a name (``ilc.law``: ``"norm-optimal"``, its
+    defaults, or the variant there kept when it is that law) or a variant; a
+    variant's own field is reached through it (``ilc.law.input_change_weight``)
+    and refused, naming the variant, when it has no such field. A
+    disturbance is turned on or off by ``disturbances.NAME.enabled`` (true:
+    its block with its defaults; false: null)."""
+    dotted = field_path(scenario.SIMULATION, name)
+    parts = dotted.split(".")
+    shown = name if dotted == name else f"{name} ({dotted})"
+    if len(parts) == 3 and parts[0] == "disturbances" and parts[2] == "enabled":
+        _switch_disturbance(scenario, name, parts[1], value)
+        return
+    if dotted == "periods.listed_s":  # scilc 0.4: listed periods replace the schedule
+        scenario.periods.listed_s = copy.deepcopy(value)
+        return
     target = scenario
     for depth, part in enumerate(parts):
         # a name that is no field is refused, not set as a new attribute (nor
@@ -794,13 +737,56 @@ def set_field(scenario, name: str, value) -> None:
         else:  # Drake's SimulatorConfig
             names = {f.name for f in getattr(target, "__fields__", ())}
         if part not in names:
+            above = ".".join(parts[:depth])
+            kind = getattr(type(target), "name", None)
+            if kind is not None and depth:  # a variant
+                raise ScenarioError(
+                    f"{shown}: {above} is {kind!r} (!{type(target).__name__}), "
+                    f"which has no field {part}"
+                    + (f" (its fields: {', '.join(sorted(names))})" if names else "")
+                )
             raise ScenarioError(
                 f"unknown scenario field {name!r} ({'.'.join(parts[: depth + 1])} "
                 "does not exist)"
             )
         if depth < len(parts) - 1:
-            target = getattr(target, part)
+            child = getattr(target, part)
+            if child is None:  # a disturbance that is off
+                block = ".".join(parts[: depth + 1])
+                raise ScenarioError(
+                    f"{shown}: {block} is off (null); turn it on first "
+                    f"({block}.enabled: true, or its block in the scenario)"
+                )
+            target = child
     setattr(target, parts[-1], copy.deepcopy(value))
+
+
+def switch_field_type(dotted: str):
+    """The type a name that set_field takes but that is no field holds: a
+    disturbance's switch (``disturbances.NAME.enabled``: bool) and the listed
+    periods of scilc 0.4 (``periods.listed_s``); None for any other name."""
+    parts = dotted.split(".")
+    if len(parts) == 3 and parts[0] == "disturbances" and parts[2] == "enabled":
+        return bool
+    if dotted == "periods.listed_s":
+        return list[float]
+    return None
+
+
+def _switch_disturbance(scenario, name: str, block: str, value) -> None:
+    blocks = getattr(scenario, "disturbances", None)
+    fields = {f.name: f for f in dataclasses.fields(blocks)} if blocks else {}
+    if block not in fields:
+        raise ScenarioError(f"unknown scenario field {name!r}")
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{name} must be true or false, got {shorten(repr(value))}")
+    if not value:
+        setattr(blocks, block, None)
+    elif getattr(blocks, block) is None:  # its block's class: Optional[X]'s X
+        (kind,) = [
+            t for t in typing.get_args(fields[block].type) if t is not type(None)
+        ]
+        setattr(blocks, block, kind())
 
 
 def with_fields(scenario, settings: dict | None = None, **fields):
@@ -901,9 +887,19 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
             f"{label} is not a mapping of scenario fields (an empty file, a "
             "list, a single value); leave out --scenario for the defaults"
         )
+    scalar_knowledge_to_block(root)
     moved = migrate_flat_layout(simulation, root, label)
+    variants_moved = migrate_variants(simulation, root, label, schema())
+    text = yaml.serialize(root)
+    if variants_moved and not moved:
+        old, new = variants_moved[0]
+        LOG.warning(
+            f"{label}: the layout of scilc 0.4 ({len(variants_moved)} block"
+            f"{'s' if len(variants_moved) > 1 else ''} moved into tagged variants, "
+            f"e.g. {old} -> {new}); scilc show-scenario {simulation} --scenario "
+            f"{label} prints it in the current layout"
+        )
     if moved:
-        text = yaml.serialize(root)
         flat, dotted = moved[0]
         LOG.warning(
             f"{label}: the flat layout of scilc 0.3 ({len(moved)} field"
@@ -927,6 +923,45 @@ def dump_scenario_with_comments(scenario) -> str:
     Loads back to the same scenario (YAML ignores comments).
     """
     return dump_with_comments(scenario, dump_scenario(scenario))
+
+
+def variants_reference(simulation: str) -> str:
+    """Every variant a ``simulation`` scenario's tagged fields may hold, as
+    commented YAML (one entry per variant: its tag, its fields with their
+    defaults and comments): ``ilc.law`` (the laws of its learning signal),
+    ``period_knowledge`` and, in Simulation II, each disturbance's block."""
+    from scilc_drake.core.ilc.laws import LAW_VARIANTS
+
+    schema = scenario_class(simulation)
+    laws = [LAW_VARIANTS.variants[n] for n in laws_for(schema.LEARNING_SIGNAL)]
+    sections = [
+        ("periods.schedule", "schedule", list(PERIOD_SCHEDULES.variants.values()), True),
+        ("periods.variation", "variation", list(VARIATIONS.variants.values()), True),
+        ("ilc.law", "law", laws, True),
+        ("period_knowledge", "period_knowledge", list(PERIOD_KNOWLEDGE.variants.values()), True),
+    ]  # fmt: skip
+    if simulation == "sim2":
+        for name, block in DISTURBANCES.items():
+            sections.append((f"disturbances.{name}", name, [block], False))
+    out: list[str] = []
+    for path, key, variants, tagged in sections:
+        out.append(f"# ---- {path}: " + ("one of these; its name alone gives its "
+                   "defaults" if tagged else "give the block to turn it on") + " ----")  # fmt: skip
+        for variant in variants:
+            summary = (inspect.getdoc(variant) or "").split("\n\n")[0]
+            name = getattr(variant, "name", key)
+            out += [f"# {name}: {line}" for line in summary.splitlines()[:1]]
+            out += [f"#   {line}" for line in summary.splitlines()[1:]]
+            tag = f" !{variant.__name__}" if tagged else ""
+            instance = variant()
+            if not dataclasses.fields(instance):
+                out.append(f"{key}:{tag} {{}}")
+                continue
+            body = dump_with_comments(instance, yaml_dump_typed(instance))
+            out.append(f"{key}:{tag}")
+            out += [f"  {line}" if line else line for line in body.splitlines()]
+        out.append("")
+    return "\n".join(out)
 
 
 def bound_warning(scenario) -> str | None:
@@ -956,5 +991,6 @@ __all__ = [
     "parse_scenario",
     "scenario_class",
     "set_field",
+    "switch_field_type",
     "with_fields",
 ]

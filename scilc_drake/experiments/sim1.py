@@ -2,7 +2,6 @@
 
 from pydrake.systems.primitives import SymbolicVectorSystem
 
-from scilc_drake.core.ilc import MODEL_BASED_LAWS
 from scilc_drake.core.trajectories import sim1_desired_output  # noqa: F401 (API)
 from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.tracking import (
@@ -102,6 +101,6 @@ def run_sim1(
         per_step=per_step,
         # a model-based law: Drake's linearisation along the task (the scenario's)
         learning_model=(
-            settings.learning_model() if settings.ilc.law in MODEL_BASED_LAWS else None
+            settings.learning_model() if settings.ilc.model_based else None
         ),
     )

@@ -400,12 +400,12 @@ class Sim2Experiment(PartsExperiment):
         return {
             **pace,
             "simulation": "sim2",
-            "law": settings.ilc.law,
+            "law": settings.ilc.law_name,
             "method": settings.ilc.method,
-            "variation": settings.periods.variation,
+            "variation": settings.periods.variation.name,
             "periods": "listed"
             if settings.periods.listed_s
-            else settings.periods.schedule,
+            else settings.periods.schedule.name,
             "seed": settings.seed if settings.uses_seed() else None,  # only if used
             "bound_24": settings.bound(),
             "C_B": settings.system_CB().tolist(),  # of system (14): Kh Kv^-1

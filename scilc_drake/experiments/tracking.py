@@ -52,7 +52,6 @@ from pydrake.systems.primitives import Adder, Gain, TrajectorySource
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
-    MODEL_BASED_LAWS,
     ChannelModel,
     LearningModel,
     Variation,
@@ -318,7 +317,7 @@ class TrackingExperiment(PartsExperiment):
         header = {
             "simulation": self.name,
             "method": scenario.ilc.method,
-            "variation": scenario.periods.variation,
+            "variation": scenario.periods.variation.name,
             "periods": "listed" if scenario.periods.listed_s else "gaussian",
             "seed": scenario.seed if scenario.uses_seed() else None,  # only if used
         }
@@ -418,7 +417,7 @@ def run_tracking(
     """
     scenario.validate()
     periods = scenario.trial_periods()
-    if scenario.ilc.law in MODEL_BASED_LAWS and learning_model is None:
+    if scenario.ilc.model_based and learning_model is None:
         learning_model = plant_learning_model(
             plant, input_port, output_port, initial_state, initial_input
         )

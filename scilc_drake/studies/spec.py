@@ -45,6 +45,7 @@ import itertools
 import json
 import math
 import re
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -365,18 +366,48 @@ def parse_values(spec: StudySpec, axis: str, texts: list[str]) -> list:
 def _field_types(schema) -> dict:
     if not dataclasses.is_dataclass(schema) and hasattr(schema, "__fields__"):
         return {f.name: f.type for f in schema.__fields__}  # a Drake struct
-    return typing.get_type_hints(schema)
+    if _variants(schema):  # a tagged field: the fields of all its variants
+        types: dict = {}
+        for variant in _variants(schema):
+            hints = _field_types(variant)
+            own = {f.name: hints[f.name] for f in dataclasses.fields(variant)}
+            types = {**own, **types}
+        return types
+    hints = typing.get_type_hints(schema)
+    for item in dataclasses.fields(schema):  # a variant field is typed at run time
+        if not isinstance(item.type, str) and item.type is not object:
+            hints[item.name] = item.type
+    return hints
+
+
+def _variants(kind) -> list:
+    """The dataclasses a Union (or Optional) field may hold."""
+    if typing.get_origin(kind) not in (typing.Union, types.UnionType):
+        return []
+    return [a for a in typing.get_args(kind) if dataclasses.is_dataclass(a)]
 
 
 def _has_fields(kind) -> bool:
-    return dataclasses.is_dataclass(kind) or hasattr(kind, "__fields__")
+    return (
+        dataclasses.is_dataclass(kind)
+        or hasattr(kind, "__fields__")
+        or bool(_variants(kind))
+    )
 
 
 def _field_type(simulation: str, name: str):
     """(the type of field ``name``, None) or (None, why not; '' at the top)."""
-    from scilc_drake.experiments.scenarios import SIMULATIONS, field_path
+    from scilc_drake.experiments.scenarios import (
+        SIMULATIONS,
+        field_path,
+        switch_field_type,
+    )
 
-    parts = field_path(simulation, name).split(".")
+    dotted = field_path(simulation, name)
+    switch = switch_field_type(dotted)
+    if switch is not None:
+        return switch, None
+    parts = dotted.split(".")
     current = SIMULATIONS[simulation]
     for depth, part in enumerate(parts):
         if depth and not _has_fields(current):
@@ -440,7 +471,7 @@ def normalize_value(name: str, kind, value):
             return float(value)
         except OverflowError:
             raise wrong("a float (it is too large)") from None
-    if kind is str:
+    if kind is str or _variants(kind):  # a variant field: by its name
         if not isinstance(value, str):
             raise wrong("a string")
         return value

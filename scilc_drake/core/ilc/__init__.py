@@ -1,17 +1,24 @@
 """Pure-NumPy core of period-varying ILC: no Drake import, runs on logged data."""
 
+from scilc_drake.core.ilc.config import IlcConfig, make_ilc  # noqa: E402
 from scilc_drake.core.ilc.laws import (
     LAWS,
     LEARNING_SIGNALS,
     MODEL_BASED_LAWS,
     MODEL_MATRICES,
+    DType,
     DTypeLaw,
+    Eq27,
+    ImpedanceInverse,
     ImpedanceInverseLaw,
     Law,
-    LawConfig,
+    LawContext,
     LawEntry,
+    law_variant,
     laws_for,
     make_law,
+    register_law,
+    unregister_law,
 )
 from scilc_drake.core.ilc.learning import (
     LearningState,
@@ -39,9 +46,12 @@ from scilc_drake.core.ilc.mapping import (
 )
 from scilc_drake.core.ilc.model_laws import (
     ChannelModel,
+    Gradient,
     GradientLaw,
+    Inverse,
     InverseLaw,
     LearningModel,
+    NormOptimal,
     NormOptimalLaw,
 )
 from scilc_drake.core.ilc.pace import (
@@ -91,7 +101,18 @@ __all__ = [
     "LEARNING_SIGNALS",
     "MODEL_MATRICES",
     "Law",
-    "LawConfig",
+    "LawContext",
+    "DType",
+    "Eq27",
+    "ImpedanceInverse",
+    "NormOptimal",
+    "Gradient",
+    "Inverse",
+    "law_variant",
+    "register_law",
+    "unregister_law",
+    "IlcConfig",
+    "make_ilc",
     "LawEntry",
     "laws_for",
     "make_law",

@@ -1,19 +1,23 @@
-"""The learning laws and their one registry ``LAWS`` (the protocol they meet,
-:class:`Law`, is the learner's: :mod:`scilc_drake.core.ilc.learning`).
+"""The learning laws, their scenario variants and their one registry ``LAWS``
+(the protocol the laws meet, :class:`Law`, is the learner's:
+:mod:`scilc_drake.core.ilc.learning`).
 
 A law turns trial k's aligned learning signal z_k into its learning term L_k of
 
     u_{i+1}(sigma) = Phi{u_i}(sigma) + sum_{j=0}^{m} beta_j L_{i-j}(sigma)   eq. (23)
 
-and says what bound (24) becomes for it. Every simulation, ``scilc learn`` and
-the command lines' choices read :data:`LAWS`; a new law is one class (here or
-in a file of its own) plus one ``LAWS`` entry.
+and says what bound (24) becomes for it. A scenario's (and ``scilc learn``'s)
+``ilc.law`` is one *variant*, a small dataclass carrying only that law's own
+settings, written as a tagged YAML value (``law: !NormOptimal
+{input_change_weight: 0.05}``; the short form ``law: norm-optimal`` is the
+variant with its defaults). A variant builds its law from a
+:class:`LawContext` (the learning rates and what the simulation knows: its
+model matrices, its learning model). A new law is its class and its variant
+(here or in a file of its own) plus one :func:`register_law` line.
 """
 
-from __future__ import annotations
-
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -25,40 +29,45 @@ from scilc_drake.core.ilc.learning import (
 )
 from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
 from scilc_drake.core.ilc.model_laws import (
-    DEFAULT_GRADIENT_STEP,
-    DEFAULT_INPUT_CHANGE_WEIGHT,
-    DEFAULT_INVERSE_CUTOFF_HZ,
-    GradientLaw,
-    InverseLaw,
+    Gradient,
+    Inverse,
     LearningModel,
-    NormOptimalLaw,
+    NormOptimal,
 )
+from scilc_drake.core.typed import VariantRegistry
 
 # What a law learns from: "error" (y_d - y, output tracking: Simulation I, any
 # Drake system) or "force" (the filtered interaction force F'_h: Simulation II).
 LEARNING_SIGNALS = ("error", "force")
-# The model matrices a law may need, as LawConfig names them.
+# The model matrices a law may need, as LawContext names them.
 MODEL_MATRICES = ("human_stiffness", "impedance_stiffness", "impedance_damping")
-# The model-based laws need LawConfig.model (a LearningModel).
+# The model-based laws need LawContext.model (a LearningModel).
 MODEL_BASED = ("model",)
 
 
 @dataclass(frozen=True)
-class LawConfig:
-    """Everything a law may be built from (plain data; a scenario or
-    ``scilc learn``'s settings fill it). Matrices are (dim x dim)."""
+class LawContext:
+    """What a law is built from besides its own settings (a scenario or
+    ``scilc learn``'s folder fills it). Matrices are (dim x dim)."""
 
     learning_rates: tuple[float, ...]
     derivative_filter_cutoff: float | None = None
     human_stiffness: np.ndarray | None = None  # Kh as the learner believes it
     impedance_stiffness: np.ndarray | None = None  # Kp of eq. (7)
     impedance_damping: np.ndarray | None = None  # Kv of eq. (7)
-    # the model-based laws (core.ilc.model_laws): the learning model and
-    # each law's parameter
+    # the model-based laws' learning model (core.ilc.model_laws), nominal: a
+    # variant's model_gain_factor scales it
     model: LearningModel | None = None
-    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT  # norm-optimal's w
-    gradient_step: float = DEFAULT_GRADIENT_STEP  # gradient's step
-    inverse_filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ  # inverse's Q
+
+
+class LawVariant(Protocol):
+    """A law's scenario variant: its own settings, its checks, its law."""
+
+    name: ClassVar[str]
+
+    def validate(self, block: str, grid_step_s: float) -> None: ...
+
+    def build(self, context: LawContext) -> Law: ...
 
 
 @dataclass(frozen=True)
@@ -80,13 +89,6 @@ class DTypeLaw:
     gain: np.ndarray | None = None
     derivative_filter_cutoff: float | None = None
     name: str = field(default="d-type")
-
-    @classmethod
-    def from_config(cls, config: LawConfig) -> DTypeLaw:
-        return cls(
-            config.learning_rates,
-            derivative_filter_cutoff=config.derivative_filter_cutoff,
-        )
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -149,16 +151,6 @@ class ImpedanceInverseLaw:
     derivative_filter_cutoff: float | None = None
     name: str = field(default="impedance-inverse")
 
-    @classmethod
-    def from_config(cls, config: LawConfig) -> ImpedanceInverseLaw:
-        return cls(
-            config.learning_rates,
-            config.human_stiffness,
-            config.impedance_stiffness,
-            config.impedance_damping,
-            derivative_filter_cutoff=config.derivative_filter_cutoff,
-        )
-
     def __post_init__(self) -> None:
         object.__setattr__(
             self, "learning_rates", _check_learning_rates(self.learning_rates)
@@ -193,43 +185,113 @@ class ImpedanceInverseLaw:
         return convergence_bound(self.learning_rates, gain @ np.atleast_2d(CB))
 
 
+# ---- the variants: what a scenario's ilc.law holds ---------------------------------
+@dataclass
+class DType:
+    """eq. (23): L = d e / d sigma, the output error's derivative (Simulation I)."""
+
+    name: ClassVar[str] = "d-type"
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Nothing of its own to check."""
+
+    def build(self, context: LawContext) -> Law:
+        return DTypeLaw(
+            context.learning_rates,
+            derivative_filter_cutoff=context.derivative_filter_cutoff,
+        )
+
+
+@dataclass
+class Eq27:  # a sibling of DType, not a subclass: each its own tag
+    """eq. (27) as printed: the D-type law on the filtered force F'_h."""
+
+    name: ClassVar[str] = "eq27"
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Nothing of its own to check."""
+
+    def build(self, context: LawContext) -> Law:
+        return DTypeLaw(
+            context.learning_rates,
+            derivative_filter_cutoff=context.derivative_filter_cutoff,
+        )
+
+
+@dataclass
+class ImpedanceInverse:
+    """eq. (13) solved for e': the human's target from the force (recommended)."""
+
+    name: ClassVar[str] = "impedance-inverse"
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Nothing of its own to check."""
+
+    def build(self, context: LawContext) -> Law:
+        return ImpedanceInverseLaw(
+            context.learning_rates,
+            context.human_stiffness,
+            context.impedance_stiffness,
+            context.impedance_damping,
+            derivative_filter_cutoff=context.derivative_filter_cutoff,
+        )
+
+
 @dataclass(frozen=True)
 class LawEntry:
-    """One registry line: how to build the law and where it applies."""
+    """One registry line: the law's variant and where it applies."""
 
-    build: Callable[[LawConfig], Law]
+    variant: type  # the scenario variant (a LawVariant dataclass)
     signals: tuple[str, ...]  # the learning signals it is for (LEARNING_SIGNALS)
-    needs: tuple[str, ...] = ()  # the LawConfig matrices it needs (MODEL_MATRICES)
+    needs: tuple[str, ...] = ()  # the LawContext fields it needs
     summary: str = ""
 
 
-# The laws, by the name scenarios, sweeps and command lines give. A new law: its
-# class and one line here.
-LAWS: dict[str, LawEntry] = {
-    "d-type": LawEntry(DTypeLaw.from_config, ("error",),
-                       summary="eq. (23): L = d e / d sigma"),
-    "impedance-inverse": LawEntry(ImpedanceInverseLaw.from_config, ("force",),
-                                  needs=MODEL_MATRICES,
-                                  summary="eq. (13) solved for e' (recommended)"),
-    "eq27": LawEntry(DTypeLaw.from_config, ("force",),
-                     summary="eq. (27) as printed: the D-type law on F'_h "
-                             "(the class of d-type)"),
-    "norm-optimal": LawEntry(
-        lambda c: NormOptimalLaw(c.learning_rates, c.model, c.input_change_weight),
-        LEARNING_SIGNALS, needs=MODEL_BASED,
-        summary="argmin ||z - M v||^2 + w sigma^2 ||v||^2 on the trial's model"),
-    "gradient": LawEntry(
-        lambda c: GradientLaw(c.learning_rates, c.model, c.gradient_step),
-        LEARNING_SIGNALS, needs=MODEL_BASED,
-        summary="(step / sigma^2) M^T z on the trial's model"),
-    "inverse": LawEntry(
-        lambda c: InverseLaw(c.learning_rates, c.model, c.inverse_filter_cutoff_hz),
-        LEARNING_SIGNALS, needs=MODEL_BASED,
-        summary="Q(M^-1 z): the trial's model inverted, then a low-pass"),
-}  # fmt: skip
+@dataclass
+class LawNotTagged:
+    """An ``ilc.law`` mapping without a tag: refused (give !DType {}, ...)."""
+
+
+# The laws, by the name scenarios, sweeps and command lines give; the name is
+# the variant's ``name``. A new law: its class, its variant, one register_law.
+LAWS: dict[str, LawEntry] = {}
+# the variants, for the typed field ilc.law (config.IlcConfig)
+LAW_VARIANTS = VariantRegistry("law", LawNotTagged)
+
+
+def register_law(entry: LawEntry) -> None:
+    """Add a law to the registry, under its variant's name; the scenarios'
+    ``ilc.law`` then loads it by its tag (``!ClassName {...}``) or its name."""
+    name = entry.variant.name
+    if name in LAWS and LAWS[name].variant is not entry.variant:
+        raise ValueError(f"law {name!r} is registered already")
+    LAW_VARIANTS.register(entry.variant)
+    LAWS[name] = entry
+
+
+for _entry in (
+    LawEntry(DType, ("error",), summary="eq. (23): L = d e / d sigma"),
+    LawEntry(ImpedanceInverse, ("force",), needs=MODEL_MATRICES,
+             summary="eq. (13) solved for e' (recommended)"),
+    LawEntry(Eq27, ("force",),
+             summary="eq. (27) as printed: the D-type law on F'_h (the class of d-type)"),
+    LawEntry(NormOptimal, LEARNING_SIGNALS, needs=MODEL_BASED,
+             summary="argmin ||z - M v||^2 + w sigma^2 ||v||^2 on the trial's model"),
+    LawEntry(Gradient, LEARNING_SIGNALS, needs=MODEL_BASED,
+             summary="(step / sigma^2) M^T z on the trial's model"),
+    LawEntry(Inverse, LEARNING_SIGNALS, needs=MODEL_BASED,
+             summary="Q(M^-1 z): the trial's model inverted, then a low-pass"),
+):  # fmt: skip
+    register_law(_entry)
 
 # the laws a model makes (scenarios give them the model they know)
 MODEL_BASED_LAWS = tuple(n for n, e in LAWS.items() if "model" in e.needs)
+
+
+def unregister_law(name: str) -> None:
+    """Remove law ``name`` from the registry (one a test or an experiment added)."""
+    LAWS.pop(name, None)
+    LAW_VARIANTS.unregister(name)
 
 
 def laws_for(signal: str) -> tuple[str, ...]:
@@ -239,14 +301,24 @@ def laws_for(signal: str) -> tuple[str, ...]:
     return tuple(name for name, entry in LAWS.items() if signal in entry.signals)
 
 
-def make_law(name: str, config: LawConfig, signal: str | None = None) -> Law:
-    """The law ``name`` built from ``config``; ValueError naming what is wrong
-    (an unknown name, a law for another signal, a missing model matrix)."""
+def law_variant(choice, block: str = "ilc.law"):
+    """The variant ``choice`` names: a law's name (its defaults), or a
+    variant itself (returned as it is); ConfigError naming ``block``."""
+    return LAW_VARIANTS.variant(choice, block)
+
+
+def make_law(choice, context: LawContext, signal: str | None = None) -> Law:
+    """The law ``choice`` (a name, or a variant with its settings) built from
+    ``context``; ValueError naming what is wrong (an unknown name, a law for
+    another signal, a missing model matrix)."""
     choices = laws_for(signal) if signal is not None else tuple(LAWS)
+    if isinstance(choice, str) and choice not in choices:
+        raise ValueError(f"law must be one of {', '.join(choices)}, got {choice!r}")
+    variant = law_variant(choice)
+    name = variant.name
     if name not in choices:
         raise ValueError(f"law must be one of {', '.join(choices)}, got {name!r}")
-    entry = LAWS[name]
-    missing = [m for m in entry.needs if getattr(config, m) is None]
+    missing = [m for m in LAWS[name].needs if getattr(context, m) is None]
     if missing:
         raise ValueError(f"law {name} needs {', '.join(missing)}")
-    return entry.build(config)
+    return variant.build(context)

@@ -431,7 +431,10 @@ class Variation(StrEnum):
     WARP = "warp"
 
     @classmethod
-    def parse(cls, name: str) -> Variation:
+    def parse(cls, name) -> Variation:
+        """The variation called ``name`` (or a scenario's variation variant,
+        by its ``name``)."""
+        name = getattr(name, "name", name)
         try:
             return cls(name)
         except ValueError:

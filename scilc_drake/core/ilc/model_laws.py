@@ -45,9 +45,11 @@ Cholesky solve. ``benchmarks/model_laws.py`` times them.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
+from scilc_drake.core.errors import ConfigError
 from scilc_drake.core.ilc.learning import (
     _check_learning_rates,
     check_filter_cutoff,
@@ -55,13 +57,14 @@ from scilc_drake.core.ilc.learning import (
     zero_phase_lowpass,
 )
 from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+from scilc_drake.core.typed import typed_fields
 
 # power iterations for sigma = ||M||_2 when ARPACK does not converge
 NORM_ITERATIONS = 30
 DEFAULT_INPUT_CHANGE_WEIGHT = 0.01
 DEFAULT_GRADIENT_STEP = 1.0
 DEFAULT_INVERSE_CUTOFF_HZ = 2.0
-# the laws' parameters' ranges (scenario block model_law, scilc learn init):
+# the laws' parameters' ranges (their variants' fields, scilc learn init):
 # beyond them the update over- or underflows or means nothing (a weight of
 # 1e-12 is an inverse; a step of 100 diverges)
 MODEL_LAW_RANGES = {
@@ -920,3 +923,96 @@ class InverseLaw(_ModelLaw):
         raw[:-1, 1:] = np.linalg.inv(model[1:, :-1])
         raw[-1] = raw[-2]
         return self._filtered(grid, raw)
+
+
+# ---- the variants: a scenario's ilc.law (registered in core.ilc.laws) --------------
+@typed_fields
+@dataclass
+class ModelBased:
+    """What the model-based laws' variants share: the model's gain error."""
+
+    # the model's gain as a multiple of the scenario's own (the model-error
+    # studies: 1.2 is 20 % too high, 0.5 half); 1 is the scenario's model
+    model_gain_factor: float = 1.0
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Each field in its range (MODEL_LAW_RANGES), named ``block.FIELD``."""
+        for name, (low, high) in MODEL_LAW_RANGES.items():
+            if not hasattr(self, name):
+                continue
+            value = getattr(self, name)
+            if (
+                not isinstance(value, (int, float))
+                or isinstance(value, bool)
+                or not (np.isfinite(value) and low <= value <= high)
+            ):
+                raise ConfigError(
+                    f"{block}.{name} must be in [{low:g}, {high:g}], got {value!r}"
+                )
+
+    def model_for(self, model) -> LearningModel:
+        """The nominal ``model`` with this variant's gain error."""
+        if not isinstance(model, LearningModel):
+            raise ValueError(f"law {self.name} needs a LearningModel")
+        return model.scaled(self.model_gain_factor)
+
+
+@typed_fields
+@dataclass
+class NormOptimal(ModelBased):
+    """Norm-optimal ILC on the trial's model (:class:`NormOptimalLaw`)."""
+
+    name: ClassVar[str] = "norm-optimal"
+    # the weight w on the input change, relative to the nominal trial model's
+    # largest gain squared; the error left per iteration where the model's
+    # gain is largest is w / (1 + w) (smaller: faster, trusts the model more)
+    input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT
+
+    def build(self, context) -> NormOptimalLaw:
+        return NormOptimalLaw(
+            context.learning_rates,
+            self.model_for(context.model),
+            self.input_change_weight,
+        )
+
+
+@typed_fields
+@dataclass
+class Gradient(ModelBased):
+    """Gradient ILC on the trial's model (:class:`GradientLaw`)."""
+
+    name: ClassVar[str] = "gradient"
+    # the step in units of 1 / sigma^2 (0 < step < 2 is monotone in the model)
+    gradient_step: float = DEFAULT_GRADIENT_STEP
+
+    def build(self, context) -> GradientLaw:
+        return GradientLaw(
+            context.learning_rates,
+            self.model_for(context.model),
+            self.gradient_step,
+        )
+
+
+@typed_fields
+@dataclass
+class Inverse(ModelBased):
+    """The trial's model inverted, then a low-pass (:class:`InverseLaw`)."""
+
+    name: ClassVar[str] = "inverse"
+    # the Q-filter's cutoff (Hz on the s-grid) on the inverted model's input
+    # change
+    inverse_filter_cutoff_hz: float = DEFAULT_INVERSE_CUTOFF_HZ
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        super().validate(block, grid_step_s)
+        try:
+            check_filter_cutoff(self.inverse_filter_cutoff_hz, grid_step_s)
+        except ValueError as error:
+            raise ConfigError(f"{block}.inverse_filter_cutoff_hz: {error}") from None
+
+    def build(self, context) -> InverseLaw:
+        return InverseLaw(
+            context.learning_rates,
+            self.model_for(context.model),
+            self.inverse_filter_cutoff_hz,
+        )
