@@ -9,13 +9,14 @@ import dataclasses
 import inspect
 import types
 import typing
+from typing import Any
 
 import yaml
 
 from scilc_drake.core.errors import ConfigError
 
 
-def field_comments(schema) -> dict[str, list[str]]:
+def field_comments(schema: type) -> dict[str, list[str]]:
     """The comment lines written above each field of a dataclass (and its bases).
 
     A class made at run time (the ``disturbances`` block) has no source: each
@@ -75,12 +76,12 @@ class VariantRegistry:
         self.what = what
         self.untagged = untagged
         self.variants: dict[str, type] = {}
-        self._fields: list[dataclasses.Field] = []
+        self._fields: list[dataclasses.Field[Any]] = []
 
     def register(self, variant: type) -> type:
         """Add ``variant`` (a dataclass with a ClassVar ``name``) under its
         name; usable as a class decorator. The typed fields follow."""
-        name = variant.name
+        name: str = variant.name  # type: ignore[attr-defined] # a ClassVar of the variant
         known = self.variants.get(name)
         if known is not None and known is not variant:
             raise ValueError(f"{self.what} {name!r} is registered already")
@@ -98,11 +99,11 @@ class VariantRegistry:
         for owner in self._fields:
             owner.type = self.union()
 
-    def union(self):
+    def union(self) -> Any:
         """The union of the variants, the placeholder first."""
         return typing.Union[(self.untagged, *self.variants.values())]  # noqa: UP007 (Drake's YAML reads typing.Union)
 
-    def type_field(self, owner: dataclasses.Field) -> None:
+    def type_field(self, owner: dataclasses.Field[Any]) -> None:
         """Type the dataclass field ``owner`` by the union, now and after
         every :meth:`register`."""
         owner.type = self.union()
@@ -112,7 +113,7 @@ class VariantRegistry:
     def tags(self) -> str:
         return ", ".join(f"!{variant.__name__}" for variant in self.variants.values())
 
-    def variant(self, choice, block: str):
+    def variant(self, choice: Any, block: str) -> Any:
         """The variant ``choice`` names: a name (its defaults) or a variant
         (returned as it is); ``InputError`` naming ``block`` otherwise."""
         if isinstance(choice, str):
@@ -147,7 +148,7 @@ class TaggedLoader(yaml.SafeLoader):
     refused."""
 
 
-def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node):
+def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Any:
     if not isinstance(node, yaml.MappingNode):
         raise yaml.constructor.ConstructorError(
             None, None, f"the tag !{suffix} must be on a mapping", node.start_mark
@@ -163,7 +164,7 @@ class TaggedDumper(yaml.SafeDumper):
     """PyYAML's safe dumper that writes a ``_tag`` entry as the mapping's tag."""
 
 
-def _represent_dict(dumper: yaml.SafeDumper, data: dict):
+def _represent_dict(dumper: yaml.SafeDumper, data: dict[str, Any]) -> yaml.Node:
     if TAG_KEY in data:
         rest = {k: v for k, v in data.items() if k != TAG_KEY}
         return dumper.represent_mapping(data[TAG_KEY], rest, flow_style=not rest)
@@ -173,7 +174,7 @@ def _represent_dict(dumper: yaml.SafeDumper, data: dict):
 TaggedDumper.add_representer(dict, _represent_dict)
 
 
-def to_plain(value, schema=None):
+def to_plain(value: Any, schema: Any = None) -> Any:
     """A dataclass (and what it holds) as plain data; a variant of a union
     field carries its tag (``_tag``), as Drake's dumper writes it."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -193,7 +194,7 @@ def to_plain(value, schema=None):
     return value
 
 
-def _field_type(item: dataclasses.Field, hints: dict):
+def _field_type(item: dataclasses.Field[Any], hints: dict[str, Any]) -> Any:
     """A field's type: the resolved one (a VariantRegistry's union), else
     its annotation."""
     if isinstance(item.type, str) or item.type is object:
@@ -201,7 +202,7 @@ def _field_type(item: dataclasses.Field, hints: dict):
     return item.type
 
 
-def from_plain(schema: type, data, block: str):
+def from_plain(schema: type, data: Any, block: str) -> Any:
     """``schema`` (a dataclass) from plain data (a mapping, a variant's tagged
     as ``_tag``), every field's type checked; ``ConfigError`` naming
     ``block.FIELD`` for an unknown key or a wrong type. A field left out keeps
@@ -228,12 +229,12 @@ def from_plain(schema: type, data, block: str):
     return instance
 
 
-def _shown(value) -> str:
+def _shown(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _typed(field_type, value, path: str):
+def _typed(field_type: Any, value: Any, path: str) -> Any:
     origin = typing.get_origin(field_type)
     arguments = typing.get_args(field_type)
     if origin in (typing.Union, types.UnionType):
@@ -252,7 +253,7 @@ def _typed(field_type, value, path: str):
             names = ", ".join(f"!{v.__name__}" for v in variants[1:])
             raise ConfigError(f"{path} needs one of the tags {names}, got {tag}")
         raise ConfigError(f"{path} must be a tagged mapping, got {_shown(value)}")
-    if dataclasses.is_dataclass(field_type):
+    if isinstance(field_type, type) and dataclasses.is_dataclass(field_type):
         return from_plain(field_type, value, path)
     if origin is list:
         if not isinstance(value, list):

@@ -15,6 +15,7 @@ here once: :meth:`IlcConfig.validate` raises :class:`ConfigError` naming
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ class IlcConfig:
     # example)
     pace_ridge: float = DEFAULT_PACE_RIDGE
 
-    def __setattr__(self, name: str, value) -> None:
+    def __setattr__(self, name: str, value: Any) -> None:
         """``law`` may be set by name: the law's variant with its defaults (the
         variant already there when it is that law, its settings kept)."""
         if name == "law" and isinstance(value, str):
@@ -160,7 +161,8 @@ class IlcConfig:
     @property
     def law_name(self) -> str:
         """The law's registry name (``d-type``, ``norm-optimal``, ...)."""
-        return laws.law_variant(self.law).name
+        name: str = laws.law_variant(self.law).name
+        return name
 
     @property
     def model_based(self) -> bool:
@@ -174,13 +176,13 @@ class IlcConfig:
             self.q_filter_cutoff_hz or None,
         )
 
-    def alignment(self):
+    def alignment(self) -> Any:
         """The method's alignment (the phase method with phase_harmonics)."""
         if self.method == "phase":
             return PhaseAlignment(harmonics=self.phase_harmonics)
         return make_alignment(self.method)
 
-    def law_context(self, **simulation) -> LawContext:
+    def law_context(self, **simulation: Any) -> LawContext:
         """What the law is built from: the learning rates and the derivative
         filter, and ``simulation``'s model matrices and learning model
         (LawContext's fields)."""
@@ -224,7 +226,7 @@ def make_ilc(
 
 
 # ---- checks ----------------------------------------------------------------------
-def _is_number(value) -> bool:
+def _is_number(value: Any) -> bool:
     return (
         isinstance(value, (int, float, np.floating, np.integer))
         and not isinstance(value, bool)
@@ -232,19 +234,19 @@ def _is_number(value) -> bool:
     )
 
 
-def _short(value, limit: int = 120) -> str:
+def _short(value: Any, limit: int = 120) -> str:
     text = str(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _check_choice(name: str, value, choices) -> None:
+def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(
             f"unknown {name} {_short(repr(value))}; choose one of {', '.join(choices)}"
         )
 
 
-def _check_integer(name: str, value, low: int, high: int) -> None:
+def _check_integer(name: str, value: Any, low: int, high: int) -> None:
     if (
         not isinstance(value, (int, np.integer))
         or isinstance(value, bool)
