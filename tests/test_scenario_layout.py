@@ -323,3 +323,52 @@ def test_an_implicit_scheme_is_not_held_to_the_explicit_steps_stability():
         Sim2Settings(), {**settings, "simulator.integration_scheme": "radau3"}
     )
     implicit.check_resources()
+
+
+@pytest.mark.parametrize("simulation", ["sim1", "sim2"])
+def test_the_variants_reference_lists_each_variant_and_each_entry_loads(simulation):
+    # scilc show-scenario --variants: every registered variant, and each entry
+    # is YAML that loads, in its place, as that variant with its defaults
+    from scilc_drake.core.ilc.laws import LAW_VARIANTS
+    from scilc_drake.experiments.period_knowledge import PERIOD_KNOWLEDGE
+    from scilc_drake.experiments.periods import PERIOD_SCHEDULES, VARIATIONS
+    from scilc_drake.experiments.scenarios import laws_for, variants_reference
+
+    text = variants_reference(simulation)
+    signal = "error" if simulation == "sim1" else "force"
+    places = {  # an entry's key -> (the block it goes under, its variants)
+        "schedule": ("periods", PERIOD_SCHEDULES.variants.values()),
+        "variation": ("periods", VARIATIONS.variants.values()),
+        "law": ("ilc", [LAW_VARIANTS.variants[n] for n in laws_for(signal)]),
+        "period_knowledge": (None, PERIOD_KNOWLEDGE.variants.values()),
+    }
+    entries: list[list[str]] = []
+    for line in text.splitlines():
+        if line and not line.startswith(("#", " ")):
+            entries.append([line])
+        elif line.startswith(" ") and entries:
+            entries[-1].append(line)
+    loaded = set()
+    for entry in entries:
+        key = entry[0].split(":")[0]
+        if key == "force_sensor":  # a disturbance: its block, on
+            scenario = parse_scenario(
+                "sim2", "disturbances:\n" + "".join(f"  {x}\n" for x in entry)
+            )
+            assert scenario.disturbances.force_sensor == ForceSensorSpec()
+            loaded.add(ForceSensorSpec)
+            continue
+        block, variants = places[key]
+        yaml_text = "\n".join(entry) + "\n"
+        if block:
+            yaml_text = f"{block}:\n" + "".join(f"  {x}\n" for x in entry)
+        scenario = parse_scenario(simulation, yaml_text)
+        value = (
+            getattr(getattr(scenario, block), key) if block else scenario.knowledge()
+        )
+        assert type(value) in list(variants) and value == type(value)(), entry
+        loaded.add(type(value))
+    expected = {v for _, variants in places.values() for v in variants}
+    if simulation == "sim2":
+        expected.add(ForceSensorSpec)
+    assert loaded == expected
