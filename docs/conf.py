@@ -74,7 +74,7 @@ nitpick_ignore_regex = [
     (r"py:class", r"scilc_drake\..*\._.*"),  # private helpers
     # the core's package-level names (re-exported; documented in their module)
     (r"py:.*", r"scilc_drake\.core\.ilc\.[A-Za-z_]+"),
-    (r"py:class", r"(pathlib\.Path|yaml\..*|Meshcat|LCM Type)"),
+    (r"py:class", r"(pathlib\.Path|yaml\..*|Meshcat|LCM Type|dataclasses\.Field)"),
     # module constants (registries, limits) carry no docstring of their own
     (r"py:data", r".*"),
     (r"py:meth", r"(validate|PeriodKnowledge\..*)"),

@@ -1,15 +1,17 @@
 """The ILC configuration: one block of plain data, shared by every scenario and
-by ``scilc learn``'s folders, and the one function that builds its ILC.
+by ``scilc learn``'s folders, and the one function that builds its ILC::
 
-    config = IlcConfig(law=NormOptimal(input_change_weight=0.05),
-                       memory_m=0, learning_rates=[1.0])
+    config = IlcConfig(
+        law=NormOptimal(input_change_weight=0.05), memory_m=0, learning_rates=[1.0]
+    )
     config.validate(desired_period_s=10.0, signal="error")
-    ilc = make_ilc(config, 10.0, LawContext(..., model=model))
+    ilc = make_ilc(config, 10.0, config.law_context(model=model))
 
 Drake-free (the core runs on logged data); Drake's typed YAML loads it as a
 scenario's ``ilc`` block, where ``law`` is a tagged variant
 (:mod:`scilc_drake.core.ilc.laws`). Every rule about these fields is written
-here once: :meth:`IlcConfig.validate` raises :class:`ConfigError` naming
+here once: :meth:`IlcConfig.validate` raises
+:class:`~scilc_drake.core.errors.ConfigError` naming
 ``BLOCK.FIELD``.
 """
 
