@@ -27,7 +27,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.studies import engine, sweep
 from scilc_drake.studies.cells import cell_problem, run_cell, tasks_of
 from scilc_drake.studies.folders import SweepFolder
-from scilc_drake.studies.spec import _axis_form, normalize_value
+from scilc_drake.studies.spec_fields import axis_form, normalize_value
 from scilc_drake.studies.tables import table_rows
 from tests.test_cli_scenarios import run_cli
 
@@ -475,7 +475,7 @@ def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
     [[0, 10], [3, 3], [5, 0], [0, 10, 3], [10, 0, -3], [0, 10, -1], [-7, 8, 4]],
 )
 def test_a_range_axis_is_counted_as_python_counts_it(arguments):
-    count, make = _axis_form("x", {"range": arguments})
+    count, make = axis_form("x", {"range": arguments})
     assert count == len(range(*arguments)) == len(make())
 
 

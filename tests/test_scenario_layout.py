@@ -39,7 +39,7 @@ from scilc_drake.experiments.scenarios import (
     with_fields,
 )
 from scilc_drake.experiments.sim1 import build_sim1_diagram
-from scilc_drake.studies.spec import resolve_field
+from scilc_drake.studies.spec_fields import resolve_field
 
 DATA = Path(__file__).parent / "data"
 SCENARIOS = Path(__file__).parents[1] / "scenarios"

@@ -17,7 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from scilc_drake.studies.folders import StudyRunsFolder
-from scilc_drake.studies.spec import StudySpec, shipped_spec
+from scilc_drake.studies.loading import shipped_spec
+from scilc_drake.studies.spec import StudySpec
 from scilc_drake.studies.study import run_study
 
 KIND = "robustness"  # the folder's identity (.scilc.json)

@@ -28,7 +28,8 @@ touching it once (``iterations_to_5pct``): a lucky dip is not convergence
 """
 
 from scilc_drake.experiments.scenarios import set_field
-from scilc_drake.studies.spec import SweepError, load_spec
+from scilc_drake.studies.loading import load_spec
+from scilc_drake.studies.spec import SweepError
 from scilc_drake.studies.study import run_sweep
 
 __all__ = ["SweepError", "load_spec", "run_sweep", "set_field"]
