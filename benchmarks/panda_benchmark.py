@@ -50,7 +50,7 @@ from scilc_drake.experiments.sim2 import (  # noqa: E402
     end_effector_positions,
     run_sim2,
 )
-from scilc_drake.systems.robot import _example_robot_data_folder  # noqa: E402
+from scilc_drake.systems.robot import example_robot_data_folder  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = REPO / "scenarios" / "panda_circle.yaml"
@@ -141,7 +141,7 @@ def main() -> None:
     check_json_path(parser, args.json)
 
     settings = load_scenario("sim2", SCENARIO)
-    urdf = _example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
+    urdf = example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
     experiment, drake_trial = drake_trial_factory(settings)
     q0 = experiment.start_positions
     arm = pinocchio_arm.PinocchioArm(urdf, settings)

@@ -20,13 +20,13 @@ from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.robot import (
     RobotSpec,
-    _example_robot_data_folder,
     add_robot,
+    example_robot_data_folder,
     prepared_model_text,
 )
 from tests.test_cli_scenarios import expect_bad_input, scenario_file
 
-ROBOTS_FOLDER = _example_robot_data_folder()
+ROBOTS_FOLDER = example_robot_data_folder()
 REQUIRE_ROBOTS = bool(os.environ.get("SCILC_REQUIRE_ROBOTS"))
 if ROBOTS_FOLDER is None and REQUIRE_ROBOTS:
     raise RuntimeError("SCILC_REQUIRE_ROBOTS is set but example-robot-data is missing")

@@ -20,14 +20,14 @@ import pytest
 from scilc_drake.systems import mesh_colours
 from scilc_drake.systems.robot import (
     RobotSpec,
-    _example_robot_data_folder,
     _package_folders,
     coloured_visual_meshes,
+    example_robot_data_folder,
     prepared_model_text,
 )
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOTS = _example_robot_data_folder()
+ROBOTS = example_robot_data_folder()
 if ROBOTS is None or mesh_colours.missing_converter() is not None:
     if os.environ.get("SCILC_REQUIRE_ROBOTS"):
         raise RuntimeError("SCILC_REQUIRE_ROBOTS is set but the robots extra is not")

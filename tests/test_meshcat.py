@@ -32,10 +32,23 @@ from scilc_drake.systems.visualization import (
     ACTUAL_COLOR,
     DESIRED_COLOR,
     LEGEND,
+    ArmDrawing,
     record_run,
 )
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def drawing_of(settings) -> ArmDrawing:
+    """What a Simulation II scenario draws (as scilc sim2 passes it)."""
+    return ArmDrawing(
+        robot=settings.robot,
+        task_space=settings.task_space,
+        desired_path=settings.human.path,
+        desired_period_s=settings.periods.desired_period_s,
+        force_arrow_m_per_n=settings.visualization.force_arrow_m_per_n,
+    )
+
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 CHROMIUM_ARGS = [
@@ -103,7 +116,7 @@ def test_recording_shows_the_arm_and_paths_and_logs_no_error(tmp_path, monkeypat
 
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     html_path = tmp_path / "run.html"
-    html = record_run(meshcat, settings, trajectories, html_path)
+    html = record_run(meshcat, drawing_of(settings), trajectories, html_path)
     assert html_path.read_text() == html
     assert "animation" in html.lower()
     for name, _, _ in LEGEND:  # labelled in the recording too
@@ -149,9 +162,9 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
 @needs_browser
 def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
-    from scilc_drake.systems.robot import _example_robot_data_folder
+    from scilc_drake.systems.robot import example_robot_data_folder
 
-    if _example_robot_data_folder() is None and not os.environ.get(
+    if example_robot_data_folder() is None and not os.environ.get(
         "SCILC_REQUIRE_ROBOTS"
     ):
         pytest.skip("the 'robots' extra is not installed")
@@ -165,7 +178,7 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     _, trajectories = run_sim2(settings)
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     html_path = tmp_path / "panda.html"
-    record_run(meshcat, settings, trajectories, html_path)
+    record_run(meshcat, drawing_of(settings), trajectories, html_path)
     for link in ("panda_link0", "panda_link4", "panda_hand", "panda_leftfinger"):
         assert meshcat.HasPath(f"visualizer/panda/{link}"), link
     # The same scene with the robot hidden: what differs is the robot, drawn
@@ -187,9 +200,9 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
 
 def _robots_or_skip():
     from scilc_drake.systems.mesh_colours import missing_converter
-    from scilc_drake.systems.robot import _example_robot_data_folder
+    from scilc_drake.systems.robot import example_robot_data_folder
 
-    installed = _example_robot_data_folder() is not None
+    installed = example_robot_data_folder() is not None
     if not (installed and missing_converter() is None) and not os.environ.get(
         "SCILC_REQUIRE_ROBOTS"
     ):
@@ -256,7 +269,9 @@ def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
     settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
     q = np.array(settings.robot.start_joint_guess)
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
-    ArmScene(meshcat, settings).show(q, settings.task.start_point_m, np.zeros(3))
+    ArmScene(meshcat, drawing_of(settings)).show(
+        q, settings.task.start_point_m, np.zeros(3)
+    )
     # the arm as before, under /drake/grey: its .dae meshes, unconverted
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)

@@ -102,10 +102,10 @@ def test_the_human_force_is_recovered_from_the_drivers_external_torque():
     from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
     from scilc_drake.systems.panda_lcm import human_force_from_external_torque
-    from scilc_drake.systems.robot import _example_robot_data_folder, add_robot
+    from scilc_drake.systems.robot import add_robot, example_robot_data_folder
     from tests.test_robots import READY, panda_spec
 
-    if _example_robot_data_folder() is None:
+    if example_robot_data_folder() is None:
         pytest.skip("the 'robots' extra is not installed")
     plant = MultibodyPlant(0.0)
     robot = add_robot(plant, panda_spec())

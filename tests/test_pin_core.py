@@ -331,7 +331,7 @@ def inverse_by_hand(warp_b, period_s, phases):
 
 
 def test_under_a_warp_phi_averages_the_signal_as_the_trial_played_it():
-    """Kills edit 6 (update's _nonuniform(timing) branch dropped).
+    """Kills edit 6 (update's nonuniform_warp(timing) branch dropped).
 
     The phase method maps a warped trial by the warp it estimated; the trial
     played u_1 at the uniform pace (s = Td t / Ti), so on the grid the signal
@@ -606,7 +606,7 @@ def test_a_trial_is_checked():
 
 
 def test_resampling_holds_the_end_values_outside_the_samples():
-    """_interp_columns clips to the samples: no spline extrapolation."""
+    """interp_columns clips to the samples: no spline extrapolation."""
     times = np.linspace(1.0, 3.0, 9)
     values = (times**3)[:, None]
     out = resample_trial([0.0, 0.5, 3.5, 9.0], times, values)[:, 0]

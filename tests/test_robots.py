@@ -31,13 +31,13 @@ from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.robot import (
     RobotSpec,
-    _example_robot_data_folder,
     add_robot,
+    example_robot_data_folder,
     prepared_model_text,
 )
 from tests.test_cli_scenarios import SCENARIOS, expect_bad_input, scenario_file
 
-if _example_robot_data_folder() is None:  # make test installs the 'robots' extra
+if example_robot_data_folder() is None:  # make test installs the 'robots' extra
     if os.environ.get("SCILC_REQUIRE_ROBOTS"):
         raise RuntimeError(
             "SCILC_REQUIRE_ROBOTS is set but example-robot-data is missing"
@@ -126,7 +126,7 @@ def test_panda_loads_without_editing_files_and_matches_franka_dh():
 
 
 def test_collision_geometry_is_dropped_and_visuals_kept():
-    path = _example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
+    path = example_robot_data_folder() / "robots/panda_description/urdf/panda.urdf"
     text, mimics = prepared_model_text(path, drop_collision_geometry=True)
     assert "<collision" not in text and text.count("<visual") == path.read_text().count(
         "<visual"

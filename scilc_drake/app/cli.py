@@ -17,10 +17,10 @@ from scilc_drake.app.cli_common import (
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
     EXIT_INTERNAL,
+    OneLineParser,
     UsageError,
-    _Parser,
-    _path,
     one_line,
+    path_argument,
     plain_text,
     report_internal_error,
 )
@@ -125,12 +125,12 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
     show = simulation == "show"
 
     parser.add_argument(
-        "--scenario", type=_path, metavar="FILE.yaml",
+        "--scenario", type=path_argument, metavar="FILE.yaml",
         help="the scenario to run (default: the paper's); options below override it",
     )  # fmt: skip
     if not show:
         parser.add_argument(
-            "--resume", type=_path, metavar="DIR",
+            "--resume", type=path_argument, metavar="DIR",
             help="continue the run in DIR (its scenario.yaml); with --iterations, "
             "extend it",
         )  # fmt: skip
@@ -196,12 +196,12 @@ def _add_run_options(parser, simulation: str, default_out: str) -> None:
             help="keep Meshcat open after the run, until Ctrl-C; implies --meshcat",
         )  # fmt: skip
         parser.add_argument(
-            "--record", type=_path, metavar="FILE.html",
+            "--record", type=path_argument, metavar="FILE.html",
             help="save the run as a self-contained Meshcat HTML recording (file) "
             "(an existing one is replaced only with --force)",
         )  # fmt: skip
     parser.add_argument(
-        "--out", type=_path,
+        "--out", type=path_argument,
         help=f"output folder (default: {default_out}; with --resume, DIR)",
     )  # fmt: skip
     parser.add_argument(
@@ -316,15 +316,15 @@ def _add_study_options(parser, example: str) -> None:
         "workers); started with 'dask scheduler' and 'dask worker'",
     )  # fmt: skip
     parser.add_argument(
-        "--scheduler-ca", type=_path, metavar="FILE",
+        "--scheduler-ca", type=path_argument, metavar="FILE",
         help="for a tls:// scheduler: the CA that signed its certificate",
     )  # fmt: skip
     parser.add_argument(
-        "--scheduler-cert", type=_path, metavar="FILE",
+        "--scheduler-cert", type=path_argument, metavar="FILE",
         help="for a tls:// scheduler: this client's certificate",
     )  # fmt: skip
     parser.add_argument(
-        "--scheduler-key", type=_path, metavar="FILE",
+        "--scheduler-key", type=path_argument, metavar="FILE",
         help="for a tls:// scheduler: the certificate's key (if not in its file)",
     )  # fmt: skip
 
@@ -339,10 +339,12 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="scilc", description=plain_text(__doc__.splitlines()[0]))
+    parser = OneLineParser(
+        prog="scilc", description=plain_text(__doc__.splitlines()[0])
+    )
     parser.add_argument("--version", action="version", version=f"scilc {_version()}")
     commands = parser.add_subparsers(
-        dest="command", required=True, parser_class=_Parser
+        dest="command", required=True, parser_class=OneLineParser
     )
 
     def command(name):
@@ -363,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce = command("reproduce")
     reproduce.add_argument(
         "--out",
-        type=_path,
+        type=path_argument,
         default=Path("results"),
         help="output folder (default: results)",
     )
@@ -397,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--json", action="store_true", help="print one JSON object instead of text"
     )
     analyze.add_argument(
-        "--figure", type=_path, metavar="FILE.png",
+        "--figure", type=path_argument, metavar="FILE.png",
         help="draw abs(Q (1 - L P)) over frequency with the unit line (.png; an "
         "existing file is replaced only with --force)",
     )  # fmt: skip
@@ -406,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     robust = command("robustness")
     robust.add_argument(
-        "--out", type=_path, default=Path("results/robustness"),
+        "--out", type=path_argument, default=Path("results/robustness"),
         help="output folder (default: results/robustness)",
     )  # fmt: skip
     robust.add_argument(
@@ -420,9 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study_options(robust, "simulation=sim2 or 'disturbance=none,warp 0.3'")
     robust.add_argument("--quiet", action="store_true", help="no progress output")
     sweep = command("sweep")
-    sweep.add_argument("spec", type=_path, metavar="SPEC.yaml", help="the sweep spec")
     sweep.add_argument(
-        "--out", type=_path, metavar="DIR",
+        "spec", type=path_argument, metavar="SPEC.yaml", help="the sweep spec"
+    )
+    sweep.add_argument(
+        "--out", type=path_argument, metavar="DIR",
         help="output folder (default: results/sweeps/SPEC's name)",
     )  # fmt: skip
     sweep.add_argument(
@@ -435,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name in ("robot-sim", "hardware"):
         robot = command(name)
         robot.add_argument(
-            "--scenario", type=_path,
+            "--scenario", type=path_argument,
             metavar="FILE.yaml|NAME",
             help="the scenario (its robot, human, periods and lcm block; "
             "default: panda_circle)",
@@ -458,17 +462,17 @@ def build_parser() -> argparse.ArgumentParser:
         robot.add_argument("--quiet", action="store_true", help="no progress output")
         if name == "robot-sim":
             robot.add_argument(
-                "--report", type=_path, metavar="FILE.json",
+                "--report", type=path_argument, metavar="FILE.json",
                 help="write what the robot saw (the true max_error and max_force, "
                 "the command verdicts per trial) to FILE.json",
             )  # fmt: skip
             continue
         robot.add_argument(
-            "--out", type=_path, metavar="DIR",
+            "--out", type=path_argument, metavar="DIR",
             help="the run folder (default: results/hardware)",
         )  # fmt: skip
         robot.add_argument(
-            "--resume", type=_path, metavar="DIR",
+            "--resume", type=path_argument, metavar="DIR",
             help="continue the run in DIR (its scenario.yaml); with --iterations, "
             "extend it",
         )  # fmt: skip
@@ -478,14 +482,14 @@ def build_parser() -> argparse.ArgumentParser:
             "(deterministic; no network)",
         )  # fmt: skip
     plot = command("plot")
-    plot.add_argument("folder", type=_path, metavar="DIR", help="a run folder")
+    plot.add_argument("folder", type=path_argument, metavar="DIR", help="a run folder")
     plot.add_argument(
-        "--out", type=_path, metavar="FILE.png",
+        "--out", type=path_argument, metavar="FILE.png",
         help="where to write the figure (default: DIR/run.png; an existing file "
         "only with --force, never in another scilc folder)",
     )  # fmt: skip
     plot.add_argument(
-        "--animation", type=_path, metavar="FILE.gif",
+        "--animation", type=path_argument, metavar="FILE.gif",
         help="draw the run converging instead, one frame per iteration, as an "
         "animated GIF (Simulation II: the path in the task plane with the "
         "desired path, the reference, the actual path and the force)",
@@ -844,13 +848,18 @@ def _run_sim2(args, scenario, checkpoint, out, progress):
         meshcat_speed=1.0 if args.meshcat_speed is None else args.meshcat_speed,
     )
     if args.record is not None:
-        from scilc_drake.systems.visualization import record_run
+        from scilc_drake.systems.visualization import ArmDrawing, ArmScene, record_run
 
-        record_run(record_meshcat, scenario, trajectories, args.record)
+        drawing = ArmDrawing(
+            robot=scenario.robot,
+            task_space=scenario.task_space,
+            desired_path=scenario.human.path,
+            desired_period_s=scenario.periods.desired_period_s,
+            force_arrow_m_per_n=scenario.visualization.force_arrow_m_per_n,
+        )
+        record_run(record_meshcat, drawing, trajectories, args.record)
         if meshcat is not None:  # the live scene again, after the recording
-            from scilc_drake.systems.visualization import ArmScene
-
-            ArmScene(meshcat, scenario).replay(
+            ArmScene(meshcat, drawing).replay(
                 trajectories, max(_iterations(trajectories)), speed=0
             )
     if args.meshcat_keep:

@@ -14,12 +14,15 @@ class UsageError(InputError):
     """A mistake in what the user asked for: reported in one line, exit 2."""
 
 
-class _Parser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (a UsageError), not
+    argparse's usage block: every scilc command's parser."""
+
     def error(self, message: str):  # one line, not argparse's usage block
         raise UsageError(message)
 
 
-def _path(text: str) -> Path:
+def path_argument(text: str) -> Path:
     """A path option; an empty one is an error (Path('') would be the current folder)."""
     if not text.strip():
         raise argparse.ArgumentTypeError(f"needs a name, got {text!r}")

@@ -1379,7 +1379,8 @@ def _add_out_options(verb, path_type) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from scilc_drake.app.cli_common import _Parser, _path
+    from scilc_drake.app.cli_common import OneLineParser as _Parser
+    from scilc_drake.app.cli_common import path_argument as _path
 
     parser = _Parser(
         prog="scilc learn",

@@ -1,5 +1,5 @@
 """`scilc analyze`: what the lifted analysis (core.ilc.analysis) predicts for a
-scenario's law, alignment and periods (issue 22; Simulation I for now).
+scenario's law, alignment and periods (Simulation I for now).
 
 The model is Drake's: the plant linearised along the task (pydrake's
 ``FirstOrderTaylorApproximation`` at x_d(s) = y_d(s) / C, each grid point),
@@ -148,12 +148,12 @@ def _model_law_response(law, channel, sigma: float, step: float, samples: int):
     model, scaled as the law has it) at pace 1: norm-optimal conj(M) / (|M|^2
     + w sigma^2), gradient (step / sigma^2) conj(M), inverse Q / M with Q the
     zero-phase Butterworth's |H|^2."""
-    from scilc_drake.core.ilc.analysis import _plant_response
+    from scilc_drake.core.ilc.analysis import plant_response
 
     response = zoh_impulse_response(channel.A, channel.B, channel.C, step, samples)
 
     def evaluate(w):
-        model = _plant_response(response, w)
+        model = plant_response(response, w)
         if law.name == "norm-optimal":
             return np.conj(model) / (
                 np.abs(model) ** 2 + law.input_change_weight * sigma**2

@@ -446,9 +446,18 @@ def run_sim2(
     periods = settings.trial_periods()
     experiment = Sim2Experiment.build(settings)
     if meshcat is not None:
-        from scilc_drake.systems.visualization import ArmScene
+        from scilc_drake.systems.visualization import ArmDrawing, ArmScene
 
-        scene = ArmScene(meshcat, settings)
+        scene = ArmScene(
+            meshcat,
+            ArmDrawing(
+                robot=settings.robot,
+                task_space=settings.task_space,
+                desired_path=settings.human.path,
+                desired_period_s=settings.periods.desired_period_s,
+                force_arrow_m_per_n=settings.visualization.force_arrow_m_per_n,
+            ),
+        )
         user_on_trial = on_trial
 
         def on_trial(trial, arrays):

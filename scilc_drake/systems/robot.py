@@ -71,7 +71,7 @@ MAX_COORDINATE = 1e6  # m (or deg): a base, an offset beyond this is a typo
 _PACKAGE_URL = re.compile(r"package://([^/\s\"'<>]+)/")
 
 
-def _example_robot_data_folder() -> Path | None:
+def example_robot_data_folder() -> Path | None:
     """The share folder of the installed ``example-robot-data`` wheel, or None."""
     try:
         distribution = importlib.metadata.distribution("example-robot-data")
@@ -82,7 +82,7 @@ def _example_robot_data_folder() -> Path | None:
 
 
 # Packages found without a ``packages`` entry: name -> a function giving the folder.
-KNOWN_PACKAGES = {"example-robot-data": _example_robot_data_folder}
+KNOWN_PACKAGES = {"example-robot-data": example_robot_data_folder}
 KNOWN_PACKAGE_HINTS = {"example-robot-data": "pip install example-robot-data"}
 
 

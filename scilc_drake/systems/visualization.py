@@ -45,7 +45,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from scilc_drake.core.results import iteration_key, iterations_in, write_text
 from scilc_drake.core.task_space import TaskSpace
-from scilc_drake.systems.robot import add_robot
+from scilc_drake.core.trajectories import TaskPath
+from scilc_drake.systems.robot import RobotSpec, add_robot
 
 DESIRED_COLOR = Rgba(0.85, 0.1, 0.1, 1.0)  # the paper draws X_d in red
 REFERENCE_COLOR = Rgba(0.2, 0.4, 0.95, 1.0)
@@ -89,17 +90,40 @@ class SceneView:
         return world.T
 
 
-def scene_view(settings) -> SceneView:
-    """The view of a Simulation II scenario: 2-D for the paper's arm in x-z."""
-    planar = settings.task.space == "xz" and not settings.robot.model
-    times = np.linspace(0.0, settings.periods.desired_period_s, 50)
-    target = settings.task_space.to_world(
-        settings.human.path.position(times).mean(axis=0)
+@dataclass(frozen=True)
+class ArmDrawing:
+    """What an :class:`ArmScene` draws: the arm, the task space and the
+    human's desired path (a Simulation II scenario's blocks, passed in by the
+    caller: this module reads no scenario).
+
+    Args:
+        robot: the arm (its URDF/SDF and how it is loaded).
+        task_space: task vector -> world point.
+        desired_path: the human's desired path X_d (``position(times)`` ->
+            (k, n) task points).
+        desired_period_s: Td, the desired path's period.
+        force_arrow_m_per_n: the force arrow's length per newton (the
+            scenario's ``visualization`` block).
+    """
+
+    robot: RobotSpec
+    task_space: TaskSpace
+    desired_path: TaskPath
+    desired_period_s: float
+    force_arrow_m_per_n: float = 10.0
+
+
+def scene_view(drawing: ArmDrawing) -> SceneView:
+    """The view of a drawing: 2-D for the paper's arm in x-z."""
+    planar = drawing.task_space.axes == "xz" and not drawing.robot.model
+    times = np.linspace(0.0, drawing.desired_period_s, 50)
+    target = drawing.task_space.to_world(
+        drawing.desired_path.position(times).mean(axis=0)
     )
     return SceneView(
-        settings.task_space,
+        drawing.task_space,
         planar,
-        settings.visualization.force_arrow_m_per_n,
+        drawing.force_arrow_m_per_n,
         tuple(target.tolist()),
     )
 
@@ -255,18 +279,20 @@ class ArmScene:
 
     Args:
         meshcat: where to draw (its scene is replaced).
-        settings: the run's Sim2Settings (robot, task space, desired path, Td).
+        drawing: the arm, the task space, the desired path and Td.
         frames_per_second: the frame rate of replays and recordings.
     """
 
-    def __init__(self, meshcat: Meshcat, settings, frames_per_second: float = 30.0):
+    def __init__(
+        self, meshcat: Meshcat, drawing: ArmDrawing, frames_per_second: float = 30.0
+    ):
         meshcat.Delete()
         self.meshcat = meshcat
-        self.view = scene_view(settings)
+        self.view = scene_view(drawing)
         self.frames_per_second = frames_per_second
         builder = DiagramBuilder()
         self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        add_robot(self.plant, settings.robot, coloured_meshes=True)
+        add_robot(self.plant, drawing.robot, coloured_meshes=True)
         self.plant.Finalize()
         self.visualizer = add_arm_visualization(
             builder, scene_graph, meshcat, self.view, 1.0 / frames_per_second
@@ -276,13 +302,13 @@ class ArmScene:
         self._plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
         self._visualizer_context = self.visualizer.GetMyContextFromRoot(self.context)
         draw_desired_path(
-            meshcat, settings.human.path, settings.periods.desired_period_s, self.view
+            meshcat, drawing.desired_path, drawing.desired_period_s, self.view
         )
         _add_force_arrow(meshcat)
-        times = np.linspace(0, settings.periods.desired_period_s, 200)
+        times = np.linspace(0, drawing.desired_period_s, 200)
         draw_legend(
             meshcat,
-            self.view.world_points(settings.human.path.position(times)),
+            self.view.world_points(drawing.desired_path.position(times)),
             self.view,
         )
 
@@ -329,7 +355,7 @@ class ArmScene:
 
 def record_run(
     meshcat: Meshcat,
-    settings,
+    drawing: ArmDrawing,
     trajectories: dict,
     html_path: Path | str | None = None,
     frames_per_second: float = 20.0,
@@ -338,12 +364,12 @@ def record_run(
 
     Args:
         meshcat: the Meshcat to record in (its scene is replaced).
-        settings: the run's Sim2Settings (robot, task space, desired path, Td).
+        drawing: the arm, the task space, the desired path and Td.
         trajectories: the run's trajectories (``time_007``, ``q_007``, ...).
         html_path: where to save the self-contained HTML (atomically), or None.
         frames_per_second: the recording's frame rate.
     """
-    scene = ArmScene(meshcat, settings, frames_per_second)
+    scene = ArmScene(meshcat, drawing, frames_per_second)
     iterations = iterations_in(trajectories)
     for i in iterations:
         prefix = f"paths/trial_{i:03d}"

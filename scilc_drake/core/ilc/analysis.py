@@ -1,5 +1,5 @@
 """Convergence analysis of a learning law for trials of varying length
-(issue 22, first step: the lifted operators; pure NumPy/SciPy, no Drake).
+(the lifted operators; pure NumPy/SciPy, no Drake).
 
 The lifted system of one trial of N samples (step dt), relative degree 1:
 y = H u with H the N x N lower-triangular Toeplitz matrix of the plant's
@@ -186,7 +186,7 @@ def frequency_curve(
     with ``learning_rates`` (beta_0 .. beta_m) the memory recursion's
     factor instead (:func:`memory_frequency_factor`)."""
     w = np.linspace(0.0, np.pi, points)
-    gain = law_response(w) * _plant_response(impulse_response, w)
+    gain = law_response(w) * plant_response(impulse_response, w)
     q = None if q_response is None else q_response(w)
     if learning_rates is not None:
         magnitude = memory_frequency_factor(gain, learning_rates, q)
@@ -196,7 +196,7 @@ def frequency_curve(
     return {"frequency_hz": w / (2.0 * np.pi * dt), "magnitude": magnitude}
 
 
-def _plant_response(impulse_response, w) -> np.ndarray:
+def plant_response(impulse_response, w) -> np.ndarray:
     """P(e^jw) = sum_k h_k e^-jw(k+1) (y_{k+1} = sum_j h_{k-j} u_j)."""
     h = np.asarray(impulse_response, dtype=float)
     return np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
@@ -209,7 +209,7 @@ def law_frequency_response(name: str, gain: float, impulse_response, dt: float):
     if name == "d-type":
         return lambda w: (gain / dt) * (1.0 - np.exp(-1j * w))
     if name == "gradient":
-        return lambda w: gain * np.conj(_plant_response(impulse_response, w))
+        return lambda w: gain * np.conj(plant_response(impulse_response, w))
     raise ValueError(f"law must be one of {', '.join(LIFTED_LAWS)}, got {name!r}")
 
 

@@ -19,11 +19,12 @@ import numpy as np
 
 from scilc_drake.core.ilc.learning import (
     Law,
-    _check_learning_rates,
     convergence_bound,
     grid_derivative,
 )
-from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+from scilc_drake.core.ilc.learning import check_learning_rates as _check_learning_rates
+from scilc_drake.core.ilc.mapping import LearningGrid
+from scilc_drake.core.ilc.mapping import as_2d as _as_2d
 from scilc_drake.core.ilc.model_laws import (
     DEFAULT_GRADIENT_STEP,
     DEFAULT_INPUT_CHANGE_WEIGHT,

@@ -33,8 +33,8 @@ from scilc_drake.core.ilc.mapping import (
     Alignment,
     LearningGrid,
     TrialTiming,
-    _as_2d,
-    _nonuniform,
+    as_2d,
+    nonuniform_warp,
     trial_length,
 )
 from scilc_drake.core.ilc.pace import (
@@ -55,7 +55,9 @@ def iteration_average(signal_history: np.ndarray) -> np.ndarray:
     return signal_history.mean(axis=0)
 
 
-def _check_learning_rates(learning_rates) -> tuple[float, ...]:
+def check_learning_rates(learning_rates) -> tuple[float, ...]:
+    """The learning rates beta_0..beta_m as a tuple of floats; ValueError
+    unless there is at least one and each is finite and >= 0."""
     rates = tuple(float(b) for b in np.atleast_1d(learning_rates))
     if len(rates) < 1:
         raise ValueError("beta needs at least one learning rate (m + 1 >= 1)")
@@ -74,7 +76,7 @@ def convergence_bound(learning_rates, CB) -> float:
     Returns:
         The bound; the paper's condition for convergence is that it is below 1.
     """
-    rates = _check_learning_rates(learning_rates)
+    rates = check_learning_rates(learning_rates)
     CB = np.atleast_2d(np.asarray(CB, dtype=float))
     if CB.shape[0] != CB.shape[1]:
         raise ValueError(f"C B must be square, got shape {CB.shape}")
@@ -108,7 +110,7 @@ def grid_derivative(
     signal first goes through a zero-phase 2nd-order Butterworth (a Q-filter), which
     tames the noise amplification of differentiating measured data.
     """
-    values, was_1d = _as_2d(values)
+    values, was_1d = as_2d(values)
     count = valid_prefix_length(valid)
     derivative = np.zeros_like(values)
     if count >= 3:
@@ -306,7 +308,7 @@ class PeriodVaryingILC:
             initial = np.broadcast_to(
                 np.atleast_1d(initial), (self.grid.num_points, initial.size)
             )
-        initial, _ = _as_2d(initial)
+        initial, _ = as_2d(initial)
         if initial.shape[0] != self.grid.num_points:
             raise ValueError(
                 f"initial signal has {initial.shape[0]} samples, "
@@ -314,7 +316,7 @@ class PeriodVaryingILC:
             )
         depth = self.law.memory + 1
         if phase_template is not None:
-            phase_template, _ = _as_2d(phase_template)
+            phase_template, _ = as_2d(phase_template)
             if phase_template.shape[0] != self.grid.num_points:
                 raise ValueError(
                     f"the phase template has {phase_template.shape[0]} samples, "
@@ -352,7 +354,7 @@ class PeriodVaryingILC:
         A ``period_s`` that is a phase map (a TimeWarp the robot knew: period
         knowledge ``oracle-phase``) is the timing, estimated by no one.
         """
-        if _nonuniform(period_s) is not None:
+        if nonuniform_warp(period_s) is not None:
             return state, period_s
         period_s = trial_length(period_s)
         if phase_signal is None:
@@ -363,7 +365,7 @@ class PeriodVaryingILC:
                 )
             return state, period_s
         if state.phase_template is None:  # this trial's, at its uniform pace
-            values, _ = _as_2d(phase_signal)
+            values, _ = as_2d(phase_signal)
             template = resample_trial(
                 self.grid.points * (period_s / self.grid.desired_period_s),
                 np.asarray(trial_time_s, dtype=float),
@@ -380,7 +382,7 @@ class PeriodVaryingILC:
     def learning_term(self, trial_time_s, trial_signal, period_s) -> np.ndarray:
         """Trial's learning term L on the grid, (N, dim); ``period_s`` is the
         trial's timing (T_i or the phase map it followed)."""
-        values, _ = _as_2d(trial_signal)
+        values, _ = as_2d(trial_signal)
         aligned, valid = self.alignment.to_grid(
             self.grid, trial_time_s, values, period_s
         )
@@ -530,8 +532,8 @@ class PeriodVaryingILC:
         """
         grid, alignment = self.grid, self.alignment
         if (
-            _nonuniform(period_s) is None
-            and _nonuniform(played_period_s) is None
+            nonuniform_warp(period_s) is None
+            and nonuniform_warp(played_period_s) is None
             and alignment.grid_rate(grid, period_s)
             == alignment.grid_rate(grid, played_period_s)
         ):

@@ -35,7 +35,7 @@ def trial_length(timing: TrialTiming) -> float:
     return timing.period_s if isinstance(timing, TimeWarp) else timing
 
 
-def _nonuniform(timing: TrialTiming) -> TimeWarp | None:
+def nonuniform_warp(timing: TrialTiming) -> TimeWarp | None:
     """The timing's warp when it is not the uniform pace; None otherwise."""
     if isinstance(timing, TimeWarp) and any(timing.coefficients):
         return timing
@@ -88,7 +88,10 @@ class LearningGrid:
         return points
 
 
-def _as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
+def as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(a signal as samples x dim floats, whether it was 1-D): every law and
+    alignment works on columns; the flag gives a 1-D signal back as it came.
+    ValueError for more than two dimensions."""
     values = np.asarray(values, dtype=float)
     if values.ndim == 1:
         return values[:, None], True
@@ -99,7 +102,7 @@ def _as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
     return values, False
 
 
-def _interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.ndarray:
+def interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Interpolate each column of ``values`` (samples x dim) at ``x_new``.
 
     A cubic spline through the samples (not-a-knot; linear for fewer than four
@@ -124,7 +127,9 @@ def _check_period(period_s: TrialTiming) -> None:
         raise ValueError(f"trial period must be positive, got {period_s}")
 
 
-def _check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+def check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+    """ValueError unless a trial is usable: a positive period, at least two
+    samples, one value row per sample time, times strictly increasing."""
     _check_period(period_s)
     if trial_time_s.ndim != 1 or trial_time_s.size < 2:
         raise ValueError("a trial needs at least two samples")
@@ -194,14 +199,14 @@ class StretchCompress:
 
     def to_grid(self, grid, trial_time_s, trial_values, period_s):
         trial_time_s = np.asarray(trial_time_s, dtype=float)
-        values, was_1d = _as_2d(trial_values)
-        _check_trial(trial_time_s, values, period_s)
-        warp = _nonuniform(period_s)
+        values, was_1d = as_2d(trial_values)
+        check_trial(trial_time_s, values, period_s)
+        warp = nonuniform_warp(period_s)
         if warp is not None:  # the phase the trial followed: t = s_i^-1(s)
             t_of_s = warp.time_of(grid.points)
         else:  # value at s is the trial's value at t = Ti s / Td (eq. 19 inverted)
             t_of_s = grid.points * (trial_length(period_s) / grid.desired_period_s)
-        on_grid = _interp_columns(t_of_s, trial_time_s, values)
+        on_grid = interp_columns(t_of_s, trial_time_s, values)
         valid = np.ones(grid.num_points, dtype=bool)
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
@@ -212,7 +217,7 @@ class StretchCompress:
         )
 
     def grid_coordinate(self, grid, time_s, period_s):
-        warp = _nonuniform(period_s)
+        warp = nonuniform_warp(period_s)
         if warp is not None:
             return warp.phase(time_s)
         scale = grid.desired_period_s / trial_length(period_s)
@@ -221,7 +226,7 @@ class StretchCompress:
         return np.asarray(time_s, dtype=float) * scale
 
     def grid_rate(self, grid, period_s):
-        warp = _nonuniform(period_s)
+        warp = nonuniform_warp(period_s)
         if warp is not None:  # ds/dt at each grid point's trial time
             return warp.rate(warp.time_of(grid.points))[:, None]
         return grid.desired_period_s / trial_length(period_s)  # ds/dt, eq. (19)
@@ -241,14 +246,14 @@ class ZeroFill:
 
     def to_grid(self, grid, trial_time_s, trial_values, period_s):
         trial_time_s = np.asarray(trial_time_s, dtype=float)
-        values, was_1d = _as_2d(trial_values)
-        _check_trial(trial_time_s, values, period_s)
+        values, was_1d = as_2d(trial_values)
+        check_trial(trial_time_s, values, period_s)
         end = min(trial_time_s[-1], grid.desired_period_s)
         # A tolerance of a millionth of a step keeps a grid point that sits on the
         # trial's end (up to rounding) inside the trial.
         valid = grid.points <= end + 1e-6 * grid.step_s
         on_grid = np.zeros((grid.num_points, values.shape[1]))
-        on_grid[valid] = _interp_columns(grid.points[valid], trial_time_s, values)
+        on_grid[valid] = interp_columns(grid.points[valid], trial_time_s, values)
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
     def from_grid(self, grid, grid_values, time_s, period_s):
@@ -276,7 +281,7 @@ def spline_coefficients(grid: LearningGrid, grid_values) -> np.ndarray:
     """
     from scipy.interpolate import CubicSpline
 
-    values, _ = _as_2d(grid_values)
+    values, _ = as_2d(grid_values)
     if values.shape[0] != grid.num_points:
         raise ValueError(
             f"grid signal has {values.shape[0]} samples, grid has {grid.num_points}"

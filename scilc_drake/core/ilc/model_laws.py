@@ -49,12 +49,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scilc_drake.core.ilc.learning import (
-    _check_learning_rates,
     check_filter_cutoff,
     valid_prefix_length,
     zero_phase_lowpass,
 )
-from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+from scilc_drake.core.ilc.learning import check_learning_rates as _check_learning_rates
+from scilc_drake.core.ilc.mapping import LearningGrid
+from scilc_drake.core.ilc.mapping import as_2d as _as_2d
 
 # power iterations for sigma = ||M||_2 when ARPACK does not converge
 NORM_ITERATIONS = 30

@@ -1,4 +1,4 @@
-"""A pace basis for the learned signal (issue 21, first step: the estimator).
+"""A pace basis for the learned signal (its estimator; the learner plays it).
 
 Why: the plant runs in real time, so the input a task needs depends on its
 pace. For dx/dt = f(x) + B u, y = C x following y_d(s(t)), the exact input is
@@ -77,7 +77,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scilc_drake.core.ilc.mapping import LearningGrid, _nonuniform, trial_length
+from scilc_drake.core.ilc.mapping import LearningGrid, nonuniform_warp, trial_length
 
 # lambda of the fit (rate^2): a spread of the window's rates of ~0.03 (sqrt)
 # determines a slope; below it the ridge holds the slopes (see the module)
@@ -270,7 +270,7 @@ def trial_rates(grid: LearningGrid, alignment, timing) -> tuple[np.ndarray, np.n
     of ``timing`` (T_i: r = Td / T_i everywhere, dr/dt = 0; a TimeWarp: the
     warp's rate at the time the grid point stands for, s_i^-1(s) on an s-grid
     or t itself on zero-fill's time grid, and its dr/dt there)."""
-    warp = _nonuniform(timing)
+    warp = nonuniform_warp(timing)
     points = grid.points
     if warp is None:
         rate = np.full(points.shape, grid.desired_period_s / trial_length(timing))

@@ -49,9 +49,9 @@ from scilc_drake.core.ilc.mapping import (
     ALIGNMENTS,
     LearningGrid,
     StretchCompress,
-    _as_2d,
-    _check_trial,
-    _interp_columns,
+    as_2d,
+    check_trial,
+    interp_columns,
     trial_length,
 )
 from scilc_drake.core.ilc.warps import TimeWarp
@@ -69,7 +69,7 @@ def _spread(template: np.ndarray) -> np.ndarray:
 
 def resample_trial(times_new, times, values) -> np.ndarray:
     """Each column of ``values`` (samples x dim) at ``times_new``, through the
-    cubic spline of ``_interp_columns``, with samples closer than 1e-9 of the
+    cubic spline of ``interp_columns``, with samples closer than 1e-9 of the
     trial's length merged first (the later kept).
 
     A phase signal built from a sampled-and-held force jumps at every sensor
@@ -82,9 +82,7 @@ def resample_trial(times_new, times, values) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     gap = 1e-9 * max(1.0, times[-1] - times[0])
     keep = np.append(np.diff(times) > gap, True)
-    return _interp_columns(
-        np.asarray(times_new, dtype=float), times[keep], values[keep]
-    )
+    return interp_columns(np.asarray(times_new, dtype=float), times[keep], values[keep])
 
 
 def estimate_warp(
@@ -112,10 +110,10 @@ def estimate_warp(
     """
     from dtaidistance import dtw, dtw_ndim  # lazy: only the phase alignment needs it
 
-    template, _ = _as_2d(template)
-    values, _ = _as_2d(phase_signal)
+    template, _ = as_2d(template)
+    values, _ = as_2d(phase_signal)
     trial_time_s = np.asarray(trial_time_s, dtype=float)
-    _check_trial(trial_time_s, values, period_s)
+    check_trial(trial_time_s, values, period_s)
     if template.shape != (grid.num_points, values.shape[1]):
         raise ValueError(
             f"the phase template has shape {template.shape}, expected "
@@ -247,7 +245,7 @@ class OnlinePhaseEstimator:
     rate_max: float = 2.0
 
     def __post_init__(self) -> None:
-        template, _ = _as_2d(self.template)
+        template, _ = as_2d(self.template)
         if template.shape[0] != self.grid.num_points:
             raise ValueError(
                 f"the phase template has {template.shape[0]} samples, the grid "
@@ -339,10 +337,10 @@ class OnlinePhaseEstimator:
         """The phase estimate at the updates t_k = k dt <= times_s[-1], from
         measurements sampled at ``times_s`` (interpolated): (n,) phases."""
         times_s = np.asarray(times_s, dtype=float)
-        values, _ = _as_2d(measurements)
+        values, _ = as_2d(measurements)
         updates = np.arange(1, int(times_s[-1] / self.update_period_s) + 1)
         at = updates * self.update_period_s
-        sampled = _interp_columns(at, times_s, values)
+        sampled = interp_columns(at, times_s, values)
         state = self.start(nominal_period_s)
         phases = np.empty(updates.size + 1)
         phases[0] = state[0]
