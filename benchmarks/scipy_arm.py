@@ -5,8 +5,8 @@ Same arm (m = 2 kg, l = 2 m, lc = 1 m, I = 1 kg m^2, gravity along the paper's
 -Y), same impedance controller (the computed-torque realisation of eq. 7 with
 Lambda(t)), same human spring (eq. 5) and the first reference X_r(1), written
 as a careful user would: closed forms in plain floats, Cramer's rule for the
-2 x 2 solves (the NumPy functions below are kept for the tests and the
-reference). Nothing here imports Drake.
+2 x 2 solves (forward_kinematics gives the benchmark the path of a
+solution). Nothing here imports Drake.
 """
 
 from __future__ import annotations
@@ -23,45 +23,6 @@ def forward_kinematics(q):
     q1, q12 = q[0], q[0] + q[1]
     return np.array(
         [LENGTH * (np.cos(q1) + np.cos(q12)), LENGTH * (np.sin(q1) + np.sin(q12))]
-    )
-
-
-def jacobian(q):
-    s1, c1 = np.sin(q[0]), np.cos(q[0])
-    s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
-    return LENGTH * np.array([[-s1 - s12, -s12], [c1 + c12, c12]])
-
-
-def jacobian_bias(q, v):
-    """Jdot v."""
-    c1, s1 = np.cos(q[0]), np.sin(q[0])
-    c12, s12 = np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
-    w1, w12 = v[0], v[0] + v[1]
-    return -LENGTH * np.array([c1 * w1**2 + c12 * w12**2, s1 * w1**2 + s12 * w12**2])
-
-
-def mass_matrix(q):
-    c2 = np.cos(q[1])
-    m11 = (
-        2 * INERTIA
-        + MASS * COM**2
-        + MASS * (LENGTH**2 + COM**2 + 2 * LENGTH * COM * c2)
-    )
-    m12 = INERTIA + MASS * (COM**2 + LENGTH * COM * c2)
-    return np.array([[m11, m12], [m12, INERTIA + MASS * COM**2]])
-
-
-def coriolis(q, v):
-    """C(q, v) v."""
-    h = -MASS * LENGTH * COM * np.sin(q[1])
-    return np.array([h * (2 * v[0] * v[1] + v[1] ** 2), -h * v[0] ** 2])
-
-
-def gravity_torque(q):
-    """tau_g = -dV/dq."""
-    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
-    return -GRAVITY * np.array(
-        [(MASS * COM + MASS * LENGTH) * c1 + MASS * COM * c12, MASS * COM * c12]
     )
 
 

@@ -25,7 +25,8 @@ example brings a model-based law of its own, registered in the core's LAWS
 trial, L = M r^2 e'' + D r e' + K e (the cubic spring and the M (dr/dt) e'
 term left out: the model's error, and a law sees r alone), an estimate of
 u* - u; eq. (23) then moves u by beta_j of it (bound
-(24) with C B = 1). Issue 22 brings model-based laws to the core.
+(24) with C B = 1). The core's model-based laws (norm-optimal, gradient,
+inverse: core/ilc/model_laws.py) are the other way to use a model.
 
     python examples/second_order_pace.py [--iterations 60] [--seeds 3] [--json FILE]
 

@@ -1,4 +1,4 @@
-# Robustness to model error (issue 22): norm-optimal ILC (m = 0, beta = 1)
+# Robustness to model error: norm-optimal ILC (m = 0, beta = 1)
 # with its model's gain off by -50 % .. +100 % (model_law.model_gain_factor
 # 0.5 .. 2; 1 is the scenario's own model), for three input-change weights w,
 # on Simulation II (the paper's arm, the impedance model of eq. 13) and the

@@ -1,6 +1,6 @@
-# The model-based laws against the project's recommended law (issue 22's
-# targets): Simulation II on the paper's arm and on the Panda, under Table
-# I's periods and under N(10 s, 0.5 s) periods (10 seeds); Simulation I
+# The model-based laws against the project's recommended law (the targets
+# they were built to meet): Simulation II on the paper's arm and on the
+# Panda, under Table I's periods and under N(10 s, 0.5 s) periods (10 seeds); Simulation I
 # under the paper's N(10 s, 0.5 s) periods (10 seeds) with Drake's
 # linearisation along the task. The model-based laws run with m = 0, beta =
 # 1 (norm-optimal ILC's own update); the recommended laws with the

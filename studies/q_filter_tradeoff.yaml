@@ -1,4 +1,4 @@
-# Issue 13's Q-filter trade-off: Simulation II (the paper's arm, Table I)
+# The Q-filter trade-off: Simulation II (the paper's arm, Table I)
 # through a noisy force sensor (200 Hz; white noise 4 % and 20 % of
 # iteration 1's peak force, 0.0239 N, per axis; no bias: a bias only adds
 # K_h^-1 b to the floor),

@@ -1,4 +1,4 @@
-"""The trial loop shared by both simulations (DESIGN.md, "The trial loop").
+"""The trial loop shared by both simulations (the one Simulator of repeated trials).
 
 One Simulator per experiment. Per iteration i (``simulate_trial``): start the
 learner's trial (T_i, an empty sample log), set time 0, reset the physical

@@ -57,8 +57,8 @@ HTTP_ROUTES = {
 # loop (the statistical profiler every 10 ms, the admin tick every 20 ms, the
 # system monitor every 0.5 s and its GIL contention probe every 1 ms) takes
 # the GIL from the cell. Together they cost the cells ~5-15 % (each alone
-# less); this set measured 1.00-1.04 against a clean process (the issue 20
-# measurement; benchmarks/sweep_benchmark.py --overhead measures it here).
+# less); this set measured 1.00-1.04 against a clean process (cells timed
+# with and without it; benchmarks/sweep_benchmark.py --overhead measures it).
 # The Nanny hands this configuration to the worker processes it starts; a
 # --scheduler's own workers keep theirs (start them with these settings in
 # DASK_DISTRIBUTED__... variables or a dask config file).

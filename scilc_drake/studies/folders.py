@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import re
 from pathlib import Path
 
 from scilc_drake.core.results import (
@@ -44,7 +43,6 @@ OWN_FILES = (SWEEP_FILE, INVOCATIONS_FILE, "report.md", *TABLE_FILES,
              "convergence.png", "iterations_to_5pct.png")  # fmt: skip
 MAX_CELL_BYTES = 64 * 2**20  # a cell file read back (a few kB per iteration)
 CELL_PATTERN = r"\.?[0-9a-f]{20}\.(json|npz)(\..*)?"  # KEY.json|npz (.tmp)
-CELL_FILE = re.compile(CELL_PATTERN)
 
 
 def study_files(spec: StudySpec) -> tuple[str, ...]:

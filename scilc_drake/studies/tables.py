@@ -95,10 +95,6 @@ def read_table(out: Path, name: str) -> list[dict]:
     return pq.read_table(Path(out) / f"{name}.parquet").to_pylist()
 
 
-def read_runs(out: Path) -> list[dict]:
-    return read_table(out, "runs")
-
-
 class StudyRuns:
     """A study's finished runs, by name, for its report and figures: each
     run's values, its summary (summary.json's content) and its trajectories

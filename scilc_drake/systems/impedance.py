@@ -140,7 +140,6 @@ class ImpedanceController(LeafSystem):
         # The paper's case: 2 joints, a 2-D task: J square, arithmetic in floats.
         self._fast = num_joints == 2 and dimension == 2
         damping_inverse = np.linalg.inv(self.damping)
-        self._damping_inverse = damping_inverse
         self._damping_inverse_stiffness = damping_inverse @ self.stiffness
         # Kv^-1 and Kv^-1 Kp as nested lists: the per-stage arithmetic is in floats
         self._damping_inverse_list = damping_inverse.tolist()

@@ -1,5 +1,5 @@
-"""The Panda's LCM contract, as drake-franka-driver keeps it (issue 23, the
-first pieces): a command sender stamped with the *wall clock*, and the rules
+"""The Panda's LCM contract, as drake-franka-driver keeps it (the pieces a
+controller needs first): a command sender stamped with the *wall clock*, and the rules
 by which the driver takes or drops a command.
 
 drake-franka-driver takes ``lcmt_panda_command`` on ``PANDA_COMMAND`` in
