@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 MUTATION_STAMP := $(VENV)/.installed-mutation
 
-.PHONY: demo test lint format clean docs docs-results docs-figures mutation
+.PHONY: demo test lint typecheck format clean docs docs-results docs-figures mutation
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -71,6 +71,10 @@ mutation: $(MUTATION_STAMP)
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff format --check . && $(BIN)/ruff check .
+
+# mypy as pyproject.toml's [tool.mypy] sets it: strict on scilc_drake/core/
+typecheck: $(TEST_STAMP)
+	$(BIN)/mypy
 
 format: $(TEST_STAMP)
 	$(BIN)/ruff format . && $(BIN)/ruff check --fix .

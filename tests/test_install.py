@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import sysconfig
+import zipfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -35,6 +36,8 @@ def test_the_wheel_runs_from_another_folder(tmp_path):
         capture_output=True,
     )
     (wheel,) = dist.glob("scilc_drake-*.whl")
+    with zipfile.ZipFile(wheel) as archive:  # typed: its annotations are read
+        assert "scilc_drake/py.typed" in archive.namelist()
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     python = venv / "bin" / "python"

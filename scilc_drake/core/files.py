@@ -13,6 +13,7 @@ Every refusal is an :class:`~scilc_drake.core.errors.InputError`.
 import os
 import stat
 from pathlib import Path
+from typing import Literal, overload
 
 from scilc_drake.core.errors import InputError
 
@@ -48,6 +49,16 @@ def describe_path(path: Path | str) -> str | None:
 
 def megabytes(size: int) -> str:
     return f"{size / 1e6:.3g} MB"
+
+
+@overload
+def read_user_file(
+    path: Path | str, what: str, max_bytes: int, *, binary: Literal[False] = False
+) -> str: ...
+@overload
+def read_user_file(
+    path: Path | str, what: str, max_bytes: int, *, binary: Literal[True]
+) -> bytes: ...
 
 
 def read_user_file(

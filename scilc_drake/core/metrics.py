@@ -18,10 +18,14 @@ runs table holds the metrics its spec names (``metrics:``; by default
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+# one iteration's record of a run (summary.json's 'iterations': max_error, ...)
+Record = Mapping[str, Any]
 
 CONVERGED_FRACTION = 0.05  # of iteration 1's max_error
 STAY_WINDOW = 10  # converged: at or below it through at least the last 10
@@ -78,36 +82,36 @@ def converged_from(
 
 
 # ---- on a run's records ------------------------------------------------------------
-def measure(records: Sequence[dict], name: str) -> list[float]:
+def measure(records: Sequence[Record], name: str) -> list[float]:
     """The values of measure ``name`` over the iterations that have it."""
     return [record[name] for record in records if record.get(name) is not None]
 
 
-def _errors(records):
+def _errors(records: Sequence[Record]) -> list[float]:
     return measure(records, "max_error")
 
 
-def _forces(records):
+def _forces(records: Sequence[Record]) -> list[float]:
     return measure(records, "max_force")
 
 
-def _first(values):
+def _first(values: Sequence[float]) -> float | None:
     return values[0] if values else None
 
 
-def _last(values):
+def _last(values: Sequence[float]) -> float | None:
     return float(values[-1]) if values else None
 
 
-def _largest_after_first(name: str) -> Callable[[Sequence[dict]], float | None]:
-    def largest(records):
+def _largest_after_first(name: str) -> Callable[[Sequence[Record]], float | None]:
+    def largest(records: Sequence[Record]) -> float | None:
         values = measure(records[1:], name)
         return float(max(values)) if values else None
 
     return largest
 
 
-def _converged_from(records):
+def _converged_from(records: Sequence[Record]) -> int | None:
     errors = _errors(records)
     return converged_from(stays_at_or_below_from(errors), len(errors))
 
@@ -119,7 +123,7 @@ class Metric:
     ``when_none``: how a report prints None ('never' for an iteration that
     was never reached)."""
 
-    compute: Callable[[Sequence[dict]], float | int | None]
+    compute: Callable[[Sequence[Record]], float | int | None]
     doc: str
     when_none: str = "n/a"
 
@@ -175,6 +179,8 @@ RUN_METRICS = (
 )
 
 
-def run_metrics(records: Sequence[dict], names: Sequence[str] = RUN_METRICS) -> dict:
+def run_metrics(
+    records: Sequence[Record], names: Sequence[str] = RUN_METRICS
+) -> dict[str, float | int | None]:
     """{name: value} of the metrics ``names`` of one run's records."""
     return {name: METRICS[name].compute(records) for name in names}

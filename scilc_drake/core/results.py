@@ -9,11 +9,16 @@ import os
 import re
 import stat
 import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import IO, Any, Self
 
 import numpy as np
 
 from scilc_drake.core.errors import InputError
+
+# a path as the functions here take it: a str or a Path
+StrPath = str | os.PathLike[str]
 
 
 def error_metrics(error: np.ndarray) -> dict[str, float]:
@@ -26,7 +31,7 @@ def error_metrics(error: np.ndarray) -> dict[str, float]:
     }
 
 
-def atomic_write(path: Path, write) -> None:
+def atomic_write(path: StrPath, write: Callable[[IO[bytes]], object]) -> None:
     """Write ``path`` through ``write(stream)`` beside it, then rename over it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -45,7 +50,7 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
-def write_json(path: Path, data: dict) -> None:
+def write_json(path: StrPath, data: Mapping[str, Any]) -> None:
     """Write beside, then rename: a reader never sees a half-written file."""
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"
     atomic_write(path, lambda stream: stream.write(text.encode()))
@@ -76,7 +81,8 @@ def write_npz(
     path: Path, arrays: dict[str, np.ndarray], compressed: bool = True
 ) -> None:
     save = np.savez_compressed if compressed else np.savez
-    atomic_write(path, lambda stream: save(stream, **arrays))
+    # numpy's stub reads **arrays as its allow_pickle keyword too
+    atomic_write(path, lambda stream: save(stream, **arrays))  # type: ignore[arg-type]
 
 
 def iteration_key(name: str, iteration: int) -> str:
@@ -84,7 +90,7 @@ def iteration_key(name: str, iteration: int) -> str:
     return f"{name}_{iteration:03d}"
 
 
-def iterations_in(trajectories: dict, name: str = "time") -> list[int]:
+def iterations_in(trajectories: Iterable[str], name: str = "time") -> list[int]:
     """The iterations a trajectories dict holds (from its ``time_007`` keys), sorted."""
     prefix = f"{name}_"
     return sorted(
@@ -120,7 +126,7 @@ LOCK_FILE = ".lock"
 FOLDER_ID_FILE = ".scilc.json"  # what kind of folder scilc made of it (its identity)
 # The subfolders each kind of folder writes into: never a symbolic link (a
 # write or a delete through one would land in a folder the lock does not hold)
-SUBFOLDERS = {
+SUBFOLDERS: dict[str, tuple[str, ...]] = {
     "run": (ITERATIONS_FOLDER,),
     "learn": ("states",),
     "sweep": ("cells",),
@@ -137,7 +143,7 @@ def _nearest_existing(path: Path) -> Path:
     return path
 
 
-def check_writable_folder(out) -> Path:
+def check_writable_folder(out: StrPath) -> Path:
     """``out`` can be a folder this process writes into, checked without
     creating anything (a refused command leaves no empty folder behind).
 
@@ -159,7 +165,7 @@ def check_writable_folder(out) -> Path:
     return out
 
 
-def folder_kind(folder) -> str | None:
+def folder_kind(folder: StrPath) -> str | None:
     """The kind a folder's ``.scilc.json`` names ('run', 'sweep', ...), or None."""
     path = Path(folder) / FOLDER_ID_FILE
     if path.is_symlink() or not path.is_file():
@@ -177,7 +183,11 @@ WHOLE_TREE_KINDS = ("run", "learn", "sweep")
 
 
 def check_output_file(
-    path, option: str, force: bool = False, allowed=None, suffix: str | None = None
+    path: StrPath,
+    option: str,
+    force: bool = False,
+    allowed: StrPath | None = None,
+    suffix: str | None = None,
 ) -> Path:
     """The file an option names (``--out FILE``, ``--record FILE``), checked
     before anything is computed; returns the path to write (a link: the file
@@ -204,10 +214,10 @@ def check_output_file(
         raise RunFolderError(
             f"{option} {path} links to {target}, which is not a {suffix} file"
         )
-    allowed = None if allowed is None else Path(allowed).resolve()
+    allowed_folder = None if allowed is None else Path(allowed).resolve()
     for depth, folder in enumerate(target.parents):
         kind = folder_kind(folder)
-        if kind is None or folder == allowed:
+        if kind is None or folder == allowed_folder:
             continue
         if depth == 0 or kind in WHOLE_TREE_KINDS:
             raise RunFolderError(
@@ -291,8 +301,12 @@ class RunFolderLock:
     """
 
     def __init__(
-        self, out, kind: str | None = None, subfolders=(), wait_s: float = 0.0
-    ):
+        self,
+        out: StrPath,
+        kind: str | None = None,
+        subfolders: Iterable[str] = (),
+        wait_s: float = 0.0,
+    ) -> None:
         import fcntl
         import time
 
@@ -312,7 +326,7 @@ class RunFolderLock:
         self._made = set() if os.path.lexists(path) else {LOCK_FILE}
         flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
         try:
-            self._fd = _open_lock_file(out, path, flags)
+            self._fd: int | None = _open_lock_file(out, path, flags)
         except RunFolderError:
             self._remove_created()
             raise
@@ -343,7 +357,7 @@ class RunFolderLock:
         os.ftruncate(self._fd, 0)
         os.pwrite(self._fd, str(os.getpid()).encode(), 0)
         try:
-            for name in (*SUBFOLDERS.get(kind, ()), *subfolders):
+            for name in (*SUBFOLDERS.get(kind or "", ()), *subfolders):
                 if (out / name).is_symlink():
                     raise RunFolderError(
                         f"{out / name} is a symbolic link; scilc does not write "
@@ -414,14 +428,18 @@ class RunFolderLock:
         os.close(self._fd)  # closing releases the flock
         self._fd = None
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()
 
 
-def remove_written(folder, names=(), patterns=()) -> None:
+def remove_written(
+    folder: StrPath,
+    names: Iterable[str] = (),
+    patterns: Iterable[tuple[str, str]] = (),
+) -> None:
     """Remove what scilc wrote in ``folder``: the entries named ``names`` and,
     for each ``(subfolder, pattern)`` of ``patterns``, the files of that
     subfolder whose whole name matches the regular expression ``pattern``.
@@ -476,15 +494,15 @@ class StudyFolder:
 
     def __init__(
         self,
-        out,
+        out: StrPath,
         kind: str,
-        files,
-        runs,
-        other_run_files=WRITTEN_FILES,
-        other_run_patterns=ITERATION_PATTERNS,
+        files: Sequence[str],
+        runs: Sequence[str],
+        other_run_files: Sequence[str] = WRITTEN_FILES,
+        other_run_patterns: Sequence[tuple[str, str]] = ITERATION_PATTERNS,
         force: bool = False,
         resume: bool = False,
-    ):
+    ) -> None:
         self.out = out = Path(out)
         self.lock = RunFolderLock(out, kind=kind, subfolders=runs)
         try:
@@ -534,8 +552,8 @@ class StudyFolder:
     def release(self) -> None:
         self.lock.release()
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.release()

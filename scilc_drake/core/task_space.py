@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 TASK_SPACES = {
     "xz": slice(0, 3, 2),
@@ -50,7 +51,7 @@ class TaskSpace:
     def world_indices(self) -> list[int]:
         return list(range(3))[self.rows]
 
-    def to_world(self, task_vector) -> np.ndarray:
+    def to_world(self, task_vector: ArrayLike) -> np.ndarray:
         """A task vector (n,) or (k, n) -> world vectors (3,) or (k, 3), zero off the task."""
         task_vector = np.asarray(task_vector, dtype=float)
         world = np.zeros((*task_vector.shape[:-1], 3))

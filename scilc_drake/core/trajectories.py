@@ -18,17 +18,18 @@ untagged mapping is an :class:`EllipseTrajectory` (the paper's circles).
 import math
 import pathlib
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import read_user_file
 
 
 def _plane_axes(
-    first_axis, second_axis, dimension: int
+    first_axis: Sequence[float], second_axis: Sequence[float], dimension: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """The two unit vectors spanning a path's plane; the task's first two axes when empty."""
     first = (
@@ -42,7 +43,13 @@ def _plane_axes(
     return first, second
 
 
-def _check_plane(label: str, center, first_axis, second_axis, dimension: int | None):
+def _check_plane(
+    label: str,
+    center: Sequence[float],
+    first_axis: Sequence[float],
+    second_axis: Sequence[float],
+    dimension: int | None,
+) -> None:
     n = len(center)
     if n not in (2, 3):
         raise InputError(f"{label}: center_m needs 2 or 3 entries, got {n}")
@@ -58,10 +65,10 @@ def _check_plane(label: str, center, first_axis, second_axis, dimension: int | N
         if len(axis) and not np.all(np.isfinite(axis)):
             raise InputError(f"{label}: {name} must be finite")
     first, second = _plane_axes(first_axis, second_axis, n)
-    for name, axis in (("first_axis", first), ("second_axis", second)):
-        if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+    for name, unit in (("first_axis", first), ("second_axis", second)):
+        if abs(np.linalg.norm(unit) - 1.0) > 1e-6:
             raise InputError(
-                f"{label}: {name} must be a unit vector, got {axis.tolist()}"
+                f"{label}: {name} must be a unit vector, got {unit.tolist()}"
             )
     if abs(float(first @ second)) > 1e-6:
         raise InputError(f"{label}: first_axis and second_axis must be orthogonal")
@@ -70,7 +77,13 @@ def _check_plane(label: str, center, first_axis, second_axis, dimension: int | N
 _UNIT_AXES = {2: ([1.0, 0.0], [0.0, 1.0]), 3: ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])}
 
 
-def _in_plane(path, first, second, first_rate, second_rate) -> tuple:
+def _in_plane(
+    path: "EllipseTrajectory | LissajousTrajectory",
+    first: float,
+    second: float,
+    first_rate: float,
+    second_rate: float,
+) -> tuple[float, ...]:
     """c + first u1 + second u2 and first_rate u1 + second_rate u2, as 2n floats.
 
     The per-step path of a simulation: plain floats, no NumPy call.
@@ -113,15 +126,18 @@ class EllipseTrajectory:
     def _planar_default(self) -> bool:
         return self.dimension == 2 and not self.first_axis and not self.second_axis
 
-    def _combine(self, along_first, along_second, with_center: bool) -> np.ndarray:
+    def _combine(
+        self, along_first: ArrayLike, along_second: ArrayLike, with_center: bool
+    ) -> np.ndarray:
         """c + along_first u1 + along_second u2 (or without c), stacked per time."""
         u1, u2 = _plane_axes(self.first_axis, self.second_axis, self.dimension)
         center = np.asarray(self.center_m, float) if with_center else 0.0
-        along_first = np.asarray(along_first, float)[..., None]
-        along_second = np.asarray(along_second, float)[..., None]
-        return center + along_first * u1 + along_second * u2
+        second = np.asarray(along_second, float)[..., None]
+        first = np.asarray(along_first, float)[..., None]
+        combined: np.ndarray = center + first * u1 + second * u2
+        return combined
 
-    def position(self, time_s) -> np.ndarray:
+    def position(self, time_s: np.ndarray | float) -> np.ndarray:
         """(n,) for a scalar time, (k, n) for k times."""
         a, b = self.semi_axes_m
         if self._planar_default():
@@ -146,7 +162,7 @@ class EllipseTrajectory:
         phase = self.angular_rate * np.asarray(time_s, dtype=float)
         return self._combine(a * np.cos(phase), b * np.sin(phase), True)
 
-    def velocity(self, time_s) -> np.ndarray:
+    def velocity(self, time_s: np.ndarray | float) -> np.ndarray:
         a, b = self.semi_axes_m
         w = self.angular_rate
         if self._planar_default():
@@ -158,7 +174,7 @@ class EllipseTrajectory:
         phase = w * np.asarray(time_s, dtype=float)
         return self._combine(-a * w * np.sin(phase), b * w * np.cos(phase), False)
 
-    def acceleration(self, time_s) -> np.ndarray:
+    def acceleration(self, time_s: ArrayLike) -> np.ndarray:
         a, b = self.semi_axes_m
         w = self.angular_rate
         phase = w * np.asarray(time_s, dtype=float)
@@ -170,7 +186,7 @@ class EllipseTrajectory:
             -a * w**2 * np.cos(phase), -b * w**2 * np.sin(phase), False
         )
 
-    def float_evaluator(self):
+    def float_evaluator(self) -> Callable[..., tuple[float, ...]]:
         """``position_and_velocity`` with the path's constants bound (per-step path).
 
         The same floats, a third of the time for a path in 3-D.
@@ -184,7 +200,9 @@ class EllipseTrajectory:
         w = float(self.angular_rate)
         cos, sin = math.cos, math.sin
 
-        def position_and_velocity(time_s: float, rate: float = 1.0) -> tuple:
+        def position_and_velocity(
+            time_s: float, rate: float = 1.0
+        ) -> tuple[float, ...]:
             phase = w * time_s
             A, B = a * cos(phase), b * sin(phase)
             dA, dB = -rate * a * w * sin(phase), rate * b * w * cos(phase)
@@ -199,7 +217,9 @@ class EllipseTrajectory:
 
         return position_and_velocity
 
-    def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
+    def position_and_velocity(
+        self, time_s: float, rate: float = 1.0
+    ) -> tuple[float, ...]:
         """(x, y[, z], dx/dt, dy/dt[, dz/dt]) at one time, as floats.
 
         The derivatives are multiplied by ``rate``, d(time_s)/dt, when the path is
@@ -258,40 +278,45 @@ class LissajousTrajectory:
     def dimension(self) -> int:
         return len(self.center_m)
 
-    def _combine(self, along_first, along_second, with_center: bool) -> np.ndarray:
+    def _combine(
+        self, along_first: ArrayLike, along_second: ArrayLike, with_center: bool
+    ) -> np.ndarray:
         u1, u2 = _plane_axes(self.first_axis, self.second_axis, self.dimension)
         center = np.asarray(self.center_m, float) if with_center else 0.0
-        return (
+        combined: np.ndarray = (
             center
             + np.asarray(along_first, float)[..., None] * u1
             + np.asarray(along_second, float)[..., None] * u2
         )
+        return combined
 
-    def _phases(self, time_s):
-        time_s = np.asarray(time_s, dtype=float)
+    def _phases(self, time_s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        times = np.asarray(time_s, dtype=float)
         (w1, w2), (p1, p2) = self.angular_rates, self.phases_rad
-        return w1 * time_s + p1, w2 * time_s + p2
+        return w1 * times + p1, w2 * times + p2
 
-    def position(self, time_s) -> np.ndarray:
+    def position(self, time_s: ArrayLike) -> np.ndarray:
         (A1, A2), (phase1, phase2) = self.amplitudes_m, self._phases(time_s)
         return self._combine(A1 * np.sin(phase1), A2 * np.sin(phase2), True)
 
-    def velocity(self, time_s) -> np.ndarray:
+    def velocity(self, time_s: ArrayLike) -> np.ndarray:
         (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
         phase1, phase2 = self._phases(time_s)
         return self._combine(A1 * w1 * np.cos(phase1), A2 * w2 * np.cos(phase2), False)
 
-    def acceleration(self, time_s) -> np.ndarray:
+    def acceleration(self, time_s: ArrayLike) -> np.ndarray:
         (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
         phase1, phase2 = self._phases(time_s)
         return self._combine(
             -A1 * w1**2 * np.sin(phase1), -A2 * w2**2 * np.sin(phase2), False
         )
 
-    def float_evaluator(self):
+    def float_evaluator(self) -> Callable[..., tuple[float, ...]]:
         return self.position_and_velocity
 
-    def position_and_velocity(self, time_s: float, rate: float = 1.0) -> tuple:
+    def position_and_velocity(
+        self, time_s: float, rate: float = 1.0
+    ) -> tuple[float, ...]:
         (A1, A2), (w1, w2) = self.amplitudes_m, self.angular_rates
         (p1, p2) = self.phases_rad
         phase1, phase2 = w1 * time_s + p1, w2 * time_s + p2
@@ -361,19 +386,23 @@ def desired_from_csv(path: "pathlib.Path | str") -> Callable[[np.ndarray], np.nd
         raise InputError(f"{path}: time_s must start at 0 and increase strictly")
     spline = CubicSpline(times, values[:, 1:], axis=0)
 
-    def desired(task_time_s):
+    def desired(task_time_s: ArrayLike) -> np.ndarray:
         clipped = np.clip(task_time_s, 0.0, times[-1])
-        out = spline(clipped)
+        out: np.ndarray = spline(clipped)
         return out[..., 0] if out.shape[-1] == 1 else out
 
-    desired.end_time_s = float(times[-1])
+    # the samples' last time, on the function (read by the scenario's checks)
+    desired.end_time_s = float(times[-1])  # type: ignore[attr-defined]
     return desired
 
 
 # Simulation II of the paper.
-def sim1_desired_output(task_time_s):
+def sim1_desired_output(task_time_s: np.ndarray | float) -> np.ndarray | float:
     """y_d(t) = sin(0.5 pi t) + sin(2 pi t / 7) (Simulation I)."""
-    return np.sin(0.5 * np.pi * task_time_s) + np.sin(2 * np.pi * task_time_s / 7)
+    output: np.ndarray | float = np.sin(0.5 * np.pi * task_time_s) + np.sin(
+        2 * np.pi * task_time_s / 7
+    )
+    return output
 
 
 def human_desired() -> EllipseTrajectory:

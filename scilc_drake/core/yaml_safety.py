@@ -22,6 +22,8 @@ No message holds a repr of the whole data: every piece of the input quoted is
 cut to :data:`QUOTE_CHARS` characters.
 """
 
+from typing import Any
+
 import yaml
 
 from scilc_drake.core.errors import InputError
@@ -33,13 +35,13 @@ QUOTE_CHARS = 200  # of the input, in a message
 MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
-def shorten(text: str, limit: int = QUOTE_CHARS) -> str:
+def shorten(text: object, limit: int = QUOTE_CHARS) -> str:
     """``text`` on one line, cut to ``limit`` characters (an ellipsis marks the cut)."""
     line = " ".join(str(text).split())
     return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
-def _line(node) -> int:
+def _line(node: yaml.Node) -> int:
     return node.start_mark.line + 1 if node.start_mark is not None else 0
 
 
@@ -53,7 +55,7 @@ class UniqueKeySafeLoader(yaml.SafeLoader):
     label = "YAML"
 
     def check_unique_keys(self, node: yaml.MappingNode) -> None:
-        seen: dict = {}
+        seen: dict[Any, yaml.Node] = {}
         for key_node, _ in node.value:
             if key_node.tag == MERGE_TAG:
                 continue
@@ -68,13 +70,15 @@ class UniqueKeySafeLoader(yaml.SafeLoader):
                     f"{_line(key_node)} (first given at line {_line(first)})"
                 )
 
-    def construct_mapping(self, node, deep=False):
+    def construct_mapping(
+        self, node: yaml.MappingNode, deep: bool = False
+    ) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
             self.check_unique_keys(node)
         return super().construct_mapping(node, deep=deep)
 
 
-def _check_graph(root, loader: UniqueKeySafeLoader, label: str, max_nodes: int,
+def _check_graph(root: yaml.Node, loader: UniqueKeySafeLoader, label: str, max_nodes: int,
                  max_depth: int) -> None:  # fmt: skip
     """Count ``root``'s nodes and levels with aliases expanded (memoised per
     shared node: linear in the composed graph, where an alias is one node),
@@ -119,7 +123,7 @@ def _check_graph(root, loader: UniqueKeySafeLoader, label: str, max_nodes: int,
         )
 
 
-def _children(node) -> list:
+def _children(node: yaml.Node) -> list[yaml.Node]:
     if isinstance(node, yaml.SequenceNode):
         return list(node.value)
     if isinstance(node, yaml.MappingNode):
@@ -127,7 +131,9 @@ def _children(node) -> list:
     return []
 
 
-def _compose(text, label: str, max_chars: int, max_nodes: int, max_depth: int):
+def _compose(
+    text: object, label: str, max_chars: int, max_nodes: int, max_depth: int
+) -> tuple[UniqueKeySafeLoader, yaml.Node | None]:
     """(the loader, the checked root node or None)."""
     if not isinstance(text, str):
         raise InputError(f"{label}: expected text, got {type(text).__name__}")
@@ -160,7 +166,7 @@ def load_yaml(
     max_chars: int = MAX_CHARS,
     max_nodes: int = MAX_NODES,
     max_depth: int = MAX_DEPTH,
-):
+) -> Any:
     """The Python objects of the YAML ``text`` (SafeLoader's), after the checks.
 
     Raises:

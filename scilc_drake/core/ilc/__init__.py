@@ -7,13 +7,13 @@ from scilc_drake.core.ilc.laws import (
     MODEL_MATRICES,
     DTypeLaw,
     ImpedanceInverseLaw,
-    Law,
     LawConfig,
     LawEntry,
     laws_for,
     make_law,
 )
 from scilc_drake.core.ilc.learning import (
+    Law,
     LearningState,
     PeriodVaryingILC,
     Playback,

@@ -29,15 +29,22 @@ beta H^T (:func:`lifted_law`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import expm, toeplitz
+
+# a frequency response: normalised frequencies w (rad/sample) -> complex values
+FrequencyResponse = Callable[[np.ndarray], np.ndarray]
 
 LIFTED_LAWS = ("p-type", "d-type", "gradient")
 
 
-def zoh_impulse_response(A, B, C, dt: float, samples: int) -> np.ndarray:
+def zoh_impulse_response(
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, dt: float, samples: int
+) -> np.ndarray:
     """h_k = C A_d^k B_d, k = 0 .. samples-1, of the ZOH discretisation of the
     SISO system dx/dt = A x + B u, y = C x at step ``dt`` (Van Loan's block
     exponential): y_{k+1} = sum_j h_{k-j} u_j."""
@@ -62,12 +69,13 @@ def zoh_impulse_response(A, B, C, dt: float, samples: int) -> np.ndarray:
     return response
 
 
-def lifted_matrix(impulse_response) -> np.ndarray:
+def lifted_matrix(impulse_response: ArrayLike) -> np.ndarray:
     """H, the N x N lower-triangular Toeplitz matrix of h_0 .. h_{N-1}."""
     h = np.asarray(impulse_response, dtype=float)
     if h.ndim != 1 or h.size < 1:
         raise ValueError("the impulse response must be a non-empty 1-D array")
-    return toeplitz(h, np.zeros(h.size))
+    lifted: np.ndarray = toeplitz(h, np.zeros(h.size))
+    return lifted
 
 
 def lifted_law(
@@ -81,7 +89,8 @@ def lifted_law(
     if name == "d-type":
         return (gain / dt) * (np.eye(n) - np.eye(n, k=-1))
     if name == "gradient":
-        return gain * lifted_plant.T
+        transposed: np.ndarray = gain * lifted_plant.T
+        return transposed
     raise ValueError(f"law must be one of {', '.join(LIFTED_LAWS)}, got {name!r}")
 
 
@@ -92,7 +101,9 @@ def length_selector(samples: int, length: int) -> np.ndarray:
     return (np.arange(samples) < length).astype(float)
 
 
-def reach_probabilities(samples: int, lengths, probabilities=None) -> np.ndarray:
+def reach_probabilities(
+    samples: int, lengths: Iterable[int], probabilities: ArrayLike | None = None
+) -> np.ndarray:
     """p_t = Prob(N_k > t) for t = 0 .. N-1 (sample t is in a trial of N_k
     samples when t < N_k), from the lengths that can occur and their
     probabilities (equal when None)."""
@@ -118,7 +129,9 @@ def _causal(matrix: np.ndarray) -> bool:
     return not np.triu(matrix, 1).any()
 
 
-def expected_spectral_radius(lifted_plant, law, reach) -> float:
+def expected_spectral_radius(
+    lifted_plant: np.ndarray, law: np.ndarray, reach: ArrayLike
+) -> float:
     """rho(I - H L diag(p)): below 1, the expected error converges."""
     operator = np.eye(lifted_plant.shape[0]) - lifted_plant @ law * np.asarray(reach)
     if _causal(operator):
@@ -127,7 +140,7 @@ def expected_spectral_radius(lifted_plant, law, reach) -> float:
 
 
 def worst_monotonic_norm(
-    lifted_plant, law, lengths: Iterable[int]
+    lifted_plant: np.ndarray, law: np.ndarray, lengths: Iterable[int]
 ) -> tuple[float, int]:
     """(max over the lengths of ||I - H L S_N||_2, the length where it peaks):
     at most 1, ||e||_2 never grows whatever lengths come."""
@@ -143,26 +156,33 @@ def worst_monotonic_norm(
     return worst, where
 
 
-def memory_frequency_factor(loop_gain, learning_rates, q=None) -> np.ndarray:
+def memory_frequency_factor(
+    loop_gain: ArrayLike, learning_rates: ArrayLike, q: ArrayLike | None = None
+) -> np.ndarray:
     """Per frequency, what the law with its memory leaves of that frequency
     each trial: the largest root modulus of z^(m+1) = Q sum_j (1/(m+1) -
     beta_j c) z^(m-j), c = L P there (eq. 22-23 on one frequency; m = 0:
     |Q (1 - beta_0 c)|)."""
     c = np.asarray(loop_gain, dtype=complex)
     rates = np.asarray(learning_rates, dtype=float)
-    q = np.ones_like(c) if q is None else np.asarray(q, dtype=complex)
+    q_values = np.ones_like(c) if q is None else np.asarray(q, dtype=complex)
     window = rates.size
     if window == 1:
-        return np.abs(q * (1.0 - rates[0] * c))
+        factor: np.ndarray = np.abs(q_values * (1.0 - rates[0] * c))
+        return factor
     factors = np.empty(c.size)
     for k in range(c.size):
-        coefficients = q[k] * (1.0 / window - rates * c[k])
+        coefficients = q_values[k] * (1.0 / window - rates * c[k])
         factors[k] = np.max(np.abs(np.roots([1.0, *-coefficients])))
     return factors
 
 
 def frequency_peak(
-    impulse_response, law_response, dt: float, q_response=None, points: int = 2048
+    impulse_response: ArrayLike,
+    law_response: FrequencyResponse,
+    dt: float,
+    q_response: FrequencyResponse | None = None,
+    points: int = 2048,
 ) -> tuple[float, float]:
     """(sup over w of |Q (1 - L P)|, its frequency in Hz) on [0, Nyquist]:
     P(e^jw) = sum_k h_k e^-jw(k+1) from the impulse response; ``law_response``
@@ -174,13 +194,13 @@ def frequency_peak(
 
 
 def frequency_curve(
-    impulse_response,
-    law_response,
+    impulse_response: ArrayLike,
+    law_response: FrequencyResponse,
     dt: float,
-    q_response=None,
+    q_response: FrequencyResponse | None = None,
     points: int = 2048,
-    learning_rates=None,
-) -> dict:
+    learning_rates: ArrayLike | None = None,
+) -> dict[str, np.ndarray]:
     """|Q (1 - L P)| at ``points`` frequencies on [0, Nyquist] (see
     :func:`frequency_peak`): {"frequency_hz": [...], "magnitude": [...]};
     with ``learning_rates`` (beta_0 .. beta_m) the memory recursion's
@@ -196,13 +216,16 @@ def frequency_curve(
     return {"frequency_hz": w / (2.0 * np.pi * dt), "magnitude": magnitude}
 
 
-def plant_response(impulse_response, w) -> np.ndarray:
+def plant_response(impulse_response: ArrayLike, w: np.ndarray) -> np.ndarray:
     """P(e^jw) = sum_k h_k e^-jw(k+1) (y_{k+1} = sum_j h_{k-j} u_j)."""
     h = np.asarray(impulse_response, dtype=float)
-    return np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
+    response: np.ndarray = np.exp(-1j * np.outer(w, np.arange(1, h.size + 1))) @ h
+    return response
 
 
-def law_frequency_response(name: str, gain: float, impulse_response, dt: float):
+def law_frequency_response(
+    name: str, gain: float, impulse_response: ArrayLike, dt: float
+) -> FrequencyResponse:
     """L(e^jw) of :func:`lifted_law`'s laws (the gradient's is beta P*)."""
     if name == "p-type":
         return lambda w: gain * np.ones_like(w, dtype=complex)
@@ -214,17 +237,17 @@ def law_frequency_response(name: str, gain: float, impulse_response, dt: float):
 
 
 def analyze_law(
-    A,
-    B,
-    C,
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
     *,
     grid_step_s: float,
     desired_period_s: float,
-    periods_s,
+    periods_s: Iterable[float],
     law: str,
     gain: float,
     alignment: str = "stretch",
-) -> dict:
+) -> dict[str, Any]:
     """The convergence figures of a lifted law on the learning grid for the
     trials' periods ``periods_s`` (samples of their distribution), for the
     SISO model (A, B, C):
@@ -262,7 +285,7 @@ def analyze_law(
         expected = sum(counts[p] * op for p, op in operators.items()) / periods.size
         radius = float(np.max(np.abs(np.linalg.eigvals(expected))))
         norms = {p: float(np.linalg.norm(op, ord=2)) for p, op in operators.items()}
-        worst_period = max(norms, key=norms.get)
+        worst_period = max(norms, key=norms.__getitem__)
         worst = norms[worst_period]
     else:
         lengths = np.minimum(np.round(periods / grid_step_s).astype(int) + 1, samples)
@@ -282,7 +305,12 @@ def analyze_law(
     }
 
 
-def memory_law_blocks(lifted_plant, law, learning_rates, reach=None) -> list:
+def memory_law_blocks(
+    lifted_plant: np.ndarray,
+    law: np.ndarray,
+    learning_rates: ArrayLike,
+    reach: ArrayLike | None = None,
+) -> list[np.ndarray]:
     """The paper's law with memory, eq. (22)-(23), on a lifted model: with
     e_k = y_d - H u_k the update u_{i+1} = (1/(m+1)) sum_j u_{i-j} + sum_j
     beta_j L e_{i-j} gives the error recursion
@@ -301,7 +329,7 @@ def memory_law_blocks(lifted_plant, law, learning_rates, reach=None) -> list:
     return [np.eye(n) / window - beta * product for beta in rates]
 
 
-def memory_law_radius(blocks) -> float:
+def memory_law_radius(blocks: Sequence[np.ndarray]) -> float:
     """The spectral radius of the recursion e_{i+1} = sum_j M_j e_{i-j} (its
     block companion matrix): below 1, the error converges (in expectation
     when the blocks were built with the lengths' reach)."""
@@ -322,13 +350,13 @@ def memory_law_radius(blocks) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(companion))))
 
 
-def memory_law_norm_bound(blocks) -> float:
+def memory_law_norm_bound(blocks: Sequence[np.ndarray]) -> float:
     """sum_j ||M_j||_2: bound (24) on the lifted model (below 1: the error's
     largest norm over the window shrinks every iteration)."""
     return float(sum(np.linalg.norm(block, ord=2) for block in blocks))
 
 
-def scalar_zoh_input_gain(a, b, dt: float) -> np.ndarray:
+def scalar_zoh_input_gain(a: ArrayLike, b: ArrayLike, dt: float) -> np.ndarray:
     """B_d = (e^(a dt) - 1) / a b of scalar steps dx/dt = a x + b u held over
     ``dt`` (elementwise; b dt (1 + a dt / 2) where a dt is below 1e-8).
     C B_d is the lifted model's diagonal: what a causal law's spectrum sees."""
@@ -338,10 +366,13 @@ def scalar_zoh_input_gain(a, b, dt: float) -> np.ndarray:
         np.expm1(a_dt) / np.where(a_dt == 0.0, 1.0, a_dt),
         1.0 + 0.5 * a_dt,
     )
-    return factor * np.asarray(b, dtype=float) * dt
+    gain: np.ndarray = factor * np.asarray(b, dtype=float) * dt
+    return gain
 
 
-def ltv_lifted_matrix(A_sequence, B_sequence, C_sequence, dt: float) -> np.ndarray:
+def ltv_lifted_matrix(
+    A_sequence: ArrayLike, B_sequence: ArrayLike, C_sequence: ArrayLike, dt: float
+) -> np.ndarray:
     """H of a linear time-varying SISO model held constant over each step
     (ZOH): x_{k+1} = A_d,k x_k + B_d,k u_k, y_{k+1} = C_{k+1} x_{k+1}, with
     A_d,k, B_d,k the step's exact discretisation of (A_k, B_k). Row i is

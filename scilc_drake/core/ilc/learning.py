@@ -25,12 +25,14 @@ same linear recursion from the first update on, the one bound (24) is about.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Protocol, runtime_checkable
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from scilc_drake.core.ilc.mapping import (
     Alignment,
+    EstimatesTiming,
     LearningGrid,
     TrialTiming,
     as_2d,
@@ -52,10 +54,11 @@ def iteration_average(signal_history: np.ndarray) -> np.ndarray:
     signal_history = np.asarray(signal_history, dtype=float)
     if signal_history.ndim < 1 or signal_history.shape[0] < 1:
         raise ValueError("the history must hold at least one signal")
-    return signal_history.mean(axis=0)
+    average: np.ndarray = signal_history.mean(axis=0)
+    return average
 
 
-def check_learning_rates(learning_rates) -> tuple[float, ...]:
+def check_learning_rates(learning_rates: ArrayLike) -> tuple[float, ...]:
     """The learning rates beta_0..beta_m as a tuple of floats; ValueError
     unless there is at least one and each is finite and >= 0."""
     rates = tuple(float(b) for b in np.atleast_1d(learning_rates))
@@ -66,7 +69,7 @@ def check_learning_rates(learning_rates) -> tuple[float, ...]:
     return rates
 
 
-def convergence_bound(learning_rates, CB) -> float:
+def convergence_bound(learning_rates: ArrayLike, CB: ArrayLike) -> float:
     """Bound (24): sum_j || I/(m+1) - beta_j C B ||, induced 2-norm.
 
     Args:
@@ -87,7 +90,7 @@ def convergence_bound(learning_rates, CB) -> float:
     )
 
 
-def valid_prefix_length(valid) -> int:
+def valid_prefix_length(valid: ArrayLike) -> int:
     """How many grid points a trial reached: its ``valid`` mask's length of
     leading True; ValueError unless the valid points form that prefix."""
     valid = np.asarray(valid, dtype=bool)
@@ -152,7 +155,8 @@ def zero_phase_lowpass(values: np.ndarray, step: float, cutoff: float) -> np.nda
     check_filter_cutoff(cutoff, step)
     b, a = scipy_signal.butter(2, cutoff, fs=1.0 / step)
     padlen = min(3 * max(len(a), len(b)), values.shape[0] - 1)
-    return scipy_signal.filtfilt(b, a, values, axis=0, padlen=padlen)
+    filtered: np.ndarray = scipy_signal.filtfilt(b, a, values, axis=0, padlen=padlen)
+    return filtered
 
 
 @dataclass(frozen=True)
@@ -194,7 +198,8 @@ class LearningState:
     @property
     def next_signal(self) -> np.ndarray:
         """The grid signal the next trial plays, (N, dim)."""
-        return self.signal_history[0]
+        signal: np.ndarray = self.signal_history[0]
+        return signal
 
     @property
     def pace_signals(self) -> np.ndarray | None:
@@ -217,12 +222,13 @@ class Law(Protocol):
         grid: LearningGrid,
         aligned_signal: np.ndarray,
         valid: np.ndarray,
-        grid_rate: float,
+        grid_rate: np.ndarray | float,
     ) -> np.ndarray:
         """L_k on the grid from z_k (zero where ``valid`` is False); ``grid_rate``
-        is dsigma/dt of the trial (Td / T_k for stretch, 1 for zero-fill)."""
+        is dsigma/dt of the trial (Td / T_k for stretch, 1 for zero-fill; at
+        each grid point, (N, 1), for a trial's phase map)."""
 
-    def bound(self, CB) -> float:
+    def bound(self, CB: ArrayLike) -> float:
         """Bound (24) for this law and a plant's C B (< 1: it converges)."""
 
 
@@ -283,6 +289,8 @@ class PeriodVaryingILC:
         """phi at each grid point for a trial of ``timing`` (T_i, or the phase
         map it followed), (N, K): the task's phase rate r = ds/dt there (Td /
         T_i, or the warp's rate at the grid point's time) and dr/dt."""
+        if self.pace is None:
+            raise ValueError("a trial's pace design needs a pace basis")
         rate, rate_rate = trial_rates(self.grid, self.alignment, timing)
         return self.pace.design(rate, rate_rate, 1.0)
 
@@ -294,7 +302,9 @@ class PeriodVaryingILC:
             return state.next_signal
         return play_pace(state.pace_signals, design)
 
-    def initial_state(self, initial_signal, phase_template=None) -> LearningState:
+    def initial_state(
+        self, initial_signal: ArrayLike, phase_template: ArrayLike | None = None
+    ) -> LearningState:
         """History before the first trial: m+1 copies of u_1, zero learning terms.
 
         Args:
@@ -323,7 +333,8 @@ class PeriodVaryingILC:
                     f"the grid {self.grid.num_points}"
                 )
         pace_history = pace_design = None
-        if self.uses_pace:  # theta_0 = u_1, no slope; the window at the nominal pace
+        if self.pace is not None and self.uses_pace:  # theta_0 = u_1, no slope;
+            # the window at the nominal pace
             pace_signals = np.zeros((self.pace.size, *initial.shape))
             pace_signals[0] = initial
             pace_history = np.repeat(pace_signals[None], depth, axis=0)
@@ -341,10 +352,14 @@ class PeriodVaryingILC:
     @property
     def needs_phase_signal(self) -> bool:
         """Whether the alignment maps a trial by the phase it followed."""
-        return getattr(self.alignment, "needs_phase_signal", False)
+        return bool(getattr(self.alignment, "needs_phase_signal", False))
 
     def trial_timing(
-        self, state: LearningState, trial_time_s, phase_signal, period_s: float
+        self,
+        state: LearningState,
+        trial_time_s: ArrayLike,
+        phase_signal: ArrayLike | None,
+        period_s: TrialTiming,
     ) -> tuple[LearningState, TrialTiming]:
         """The trial's timing for the alignment, and the state with its template.
 
@@ -374,12 +389,16 @@ class PeriodVaryingILC:
             return replace(state, phase_template=template), period_s
         if not self.needs_phase_signal:
             return state, period_s
-        warp = self.alignment.trial_timing(
+        # an alignment that needs the phase signal estimates the timing
+        estimator = cast(EstimatesTiming, self.alignment)
+        warp = estimator.trial_timing(
             self.grid, state.phase_template, trial_time_s, phase_signal, period_s
         )
         return replace(state, trial_warp=warp.coefficients), warp
 
-    def learning_term(self, trial_time_s, trial_signal, period_s) -> np.ndarray:
+    def learning_term(
+        self, trial_time_s: np.ndarray, trial_signal: ArrayLike, period_s: TrialTiming
+    ) -> np.ndarray:
         """Trial's learning term L on the grid, (N, dim); ``period_s`` is the
         trial's timing (T_i or the phase map it followed)."""
         values, _ = as_2d(trial_signal)
@@ -442,6 +461,8 @@ class PeriodVaryingILC:
         rates = np.asarray(self.law.learning_rates)
         pace_history = pace_design = None
         if self.uses_pace:  # the window's innovations fitted on the basis
+            if state.pace_design is None or state.pace_history is None:
+                raise ValueError("a pace basis needs the state's pace arrays")
             pace_design = np.concatenate(
                 [self.trial_pace_design(timing)[None], state.pace_design[:-1]]
             )
@@ -545,14 +566,18 @@ class PeriodVaryingILC:
         aligned[~valid] = np.asarray(grid_signal)[~valid]
         return aligned
 
-    def signal_at(self, state: LearningState, time_s, period_s: float) -> np.ndarray:
+    def signal_at(
+        self, state: LearningState, time_s: np.ndarray | float, period_s: TrialTiming
+    ) -> np.ndarray:
         """The next trial's signal at trial times ``time_s`` for a trial of length Ti
         (with a pace basis: the basis at that trial's rate)."""
         return self.alignment.from_grid(
             self.grid, self.grid_signal_for(state, period_s), time_s, period_s
         )
 
-    def grid_signal_for(self, state: LearningState, period_s) -> np.ndarray:
+    def grid_signal_for(
+        self, state: LearningState, period_s: TrialTiming
+    ) -> np.ndarray:
         """The grid signal the next trial plays when it is played at
         ``period_s`` (T_i, a prediction, or a phase map): the state's next
         signal; with a pace basis, sum_k phi_k theta_k at that trial's rate."""

@@ -21,6 +21,7 @@ from functools import cached_property
 from typing import ClassVar, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from scilc_drake.core.ilc.warps import TimeWarp
 
@@ -88,7 +89,7 @@ class LearningGrid:
         return points
 
 
-def as_2d(values: np.ndarray) -> tuple[np.ndarray, bool]:
+def as_2d(values: ArrayLike) -> tuple[np.ndarray, bool]:
     """(a signal as samples x dim floats, whether it was 1-D): every law and
     alignment works on columns; the flag gives a 1-D signal back as it came.
     ValueError for more than two dimensions."""
@@ -118,7 +119,10 @@ def interp_columns(x_new: np.ndarray, x: np.ndarray, values: np.ndarray) -> np.n
         )
     from scipy.interpolate import CubicSpline
 
-    return CubicSpline(x, values, axis=0, bc_type="not-a-knot")(x_new)
+    interpolated: np.ndarray = CubicSpline(x, values, axis=0, bc_type="not-a-knot")(
+        x_new
+    )
+    return interpolated
 
 
 def _check_period(period_s: TrialTiming) -> None:
@@ -127,7 +131,9 @@ def _check_period(period_s: TrialTiming) -> None:
         raise ValueError(f"trial period must be positive, got {period_s}")
 
 
-def check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -> None:
+def check_trial(
+    trial_time_s: np.ndarray, values: np.ndarray, period_s: TrialTiming
+) -> None:
     """ValueError unless a trial is usable: a positive period, at least two
     samples, one value row per sample time, times strictly increasing."""
     _check_period(period_s)
@@ -144,7 +150,9 @@ def check_trial(trial_time_s: np.ndarray, values: np.ndarray, period_s: float) -
 class Alignment(Protocol):
     """How a trial of length T_i is put on the learning grid and played back."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
+
     # the grid is the task's phase s (a signal can be played at an estimated
     # phase), not time t (zero-fill: it plays by time)
     grid_is_phase: ClassVar[bool]
@@ -167,7 +175,7 @@ class Alignment(Protocol):
         grid: LearningGrid,
         grid_values: np.ndarray,
         time_s: np.ndarray | float,
-        period_s: float,
+        period_s: TrialTiming,
     ) -> np.ndarray:
         """A grid signal -> its values at trial times ``time_s`` of a trial of length T_i.
 
@@ -175,13 +183,34 @@ class Alignment(Protocol):
         """
         ...
 
-    def grid_coordinate(self, grid: LearningGrid, time_s, period_s: float):
+    def grid_coordinate(
+        self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
+    ) -> np.ndarray | float:
         """The grid coordinate (s or t) that trial time ``time_s`` plays."""
         ...
 
-    def grid_rate(self, grid: LearningGrid, period_s: TrialTiming):
+    def grid_rate(
+        self, grid: LearningGrid, period_s: TrialTiming
+    ) -> np.ndarray | float:
         """d(grid coordinate)/dt during a trial of length T_i: a float, or for a
         non-uniform timing its value at each grid point, (N, 1)."""
+        ...
+
+
+class EstimatesTiming(Alignment, Protocol):
+    """An alignment that maps a trial by the phase it followed (its
+    ``needs_phase_signal`` is True): it estimates that phase map."""
+
+    def trial_timing(
+        self,
+        grid: LearningGrid,
+        template: np.ndarray | None,
+        trial_time_s: ArrayLike,
+        phase_signal: ArrayLike,
+        period_s: TrialTiming,
+    ) -> TimeWarp:
+        """The phase map the trial followed, from its phase signal and the
+        template (the phase signal as a function of the phase)."""
         ...
 
 
@@ -197,7 +226,13 @@ class StretchCompress:
     name: str = "stretch"
     grid_is_phase: ClassVar[bool] = True
 
-    def to_grid(self, grid, trial_time_s, trial_values, period_s):
+    def to_grid(
+        self,
+        grid: LearningGrid,
+        trial_time_s: np.ndarray,
+        trial_values: np.ndarray,
+        period_s: TrialTiming,
+    ) -> tuple[np.ndarray, np.ndarray]:
         trial_time_s = np.asarray(trial_time_s, dtype=float)
         values, was_1d = as_2d(trial_values)
         check_trial(trial_time_s, values, period_s)
@@ -210,25 +245,37 @@ class StretchCompress:
         valid = np.ones(grid.num_points, dtype=bool)
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
-    def from_grid(self, grid, grid_values, time_s, period_s):
+    def from_grid(
+        self,
+        grid: LearningGrid,
+        grid_values: np.ndarray,
+        time_s: np.ndarray | float,
+        period_s: TrialTiming,
+    ) -> np.ndarray:
         _check_period(period_s)
         return _from_grid_at(
             grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
         )
 
-    def grid_coordinate(self, grid, time_s, period_s):
+    def grid_coordinate(
+        self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
+    ) -> np.ndarray | float:
         warp = nonuniform_warp(period_s)
         if warp is not None:
             return warp.phase(time_s)
         scale = grid.desired_period_s / trial_length(period_s)
         if isinstance(time_s, float):
             return time_s * scale  # the per-step path: no array
-        return np.asarray(time_s, dtype=float) * scale
+        coordinates: np.ndarray = np.asarray(time_s, dtype=float) * scale
+        return coordinates
 
-    def grid_rate(self, grid, period_s):
+    def grid_rate(
+        self, grid: LearningGrid, period_s: TrialTiming
+    ) -> np.ndarray | float:
         warp = nonuniform_warp(period_s)
         if warp is not None:  # ds/dt at each grid point's trial time
-            return warp.rate(warp.time_of(grid.points))[:, None]
+            rates: np.ndarray = warp.rate(warp.time_of(grid.points))[:, None]
+            return rates
         return grid.desired_period_s / trial_length(period_s)  # ds/dt, eq. (19)
 
 
@@ -244,7 +291,13 @@ class ZeroFill:
     name: str = "zero-fill"
     grid_is_phase: ClassVar[bool] = False
 
-    def to_grid(self, grid, trial_time_s, trial_values, period_s):
+    def to_grid(
+        self,
+        grid: LearningGrid,
+        trial_time_s: np.ndarray,
+        trial_values: np.ndarray,
+        period_s: TrialTiming,
+    ) -> tuple[np.ndarray, np.ndarray]:
         trial_time_s = np.asarray(trial_time_s, dtype=float)
         values, was_1d = as_2d(trial_values)
         check_trial(trial_time_s, values, period_s)
@@ -256,22 +309,32 @@ class ZeroFill:
         on_grid[valid] = interp_columns(grid.points[valid], trial_time_s, values)
         return (on_grid[:, 0] if was_1d else on_grid), valid
 
-    def from_grid(self, grid, grid_values, time_s, period_s):
+    def from_grid(
+        self,
+        grid: LearningGrid,
+        grid_values: np.ndarray,
+        time_s: np.ndarray | float,
+        period_s: TrialTiming,
+    ) -> np.ndarray:
         _check_period(period_s)
         return _from_grid_at(
             grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
         )
 
-    def grid_coordinate(self, grid, time_s, period_s):
+    def grid_coordinate(
+        self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
+    ) -> np.ndarray | float:
         if isinstance(time_s, float):
             return time_s
         return np.asarray(time_s, dtype=float)
 
-    def grid_rate(self, grid, period_s):
+    def grid_rate(
+        self, grid: LearningGrid, period_s: TrialTiming
+    ) -> np.ndarray | float:
         return 1.0
 
 
-def spline_coefficients(grid: LearningGrid, grid_values) -> np.ndarray:
+def spline_coefficients(grid: LearningGrid, grid_values: ArrayLike) -> np.ndarray:
     """A C2 cubic spline (not-a-knot) through a grid signal: (4, N-1, dim) coefficients.
 
     On interval k, value = c[0] d^3 + c[1] d^2 + c[2] d + c[3], d = sigma - sigma_k.
@@ -286,7 +349,10 @@ def spline_coefficients(grid: LearningGrid, grid_values) -> np.ndarray:
         raise ValueError(
             f"grid signal has {values.shape[0]} samples, grid has {grid.num_points}"
         )
-    return CubicSpline(grid.points, values, axis=0, bc_type="not-a-knot").c
+    coefficients: np.ndarray = CubicSpline(
+        grid.points, values, axis=0, bc_type="not-a-knot"
+    ).c
+    return coefficients
 
 
 def _spline_values(
@@ -299,11 +365,12 @@ def _spline_values(
     index = np.minimum((coordinates / grid.step_s).astype(int), grid.num_intervals - 1)
     d = (coordinates - index * grid.step_s)[:, None]
     c3, c2, c1, c0 = coefficients[:, index]
-    return ((c3 * d + c2) * d + c1) * d + c0
+    values: np.ndarray = ((c3 * d + c2) * d + c1) * d + c0
+    return values
 
 
 def spline_values(
-    grid: LearningGrid, coefficients: np.ndarray, coordinates
+    grid: LearningGrid, coefficients: np.ndarray, coordinates: ArrayLike
 ) -> np.ndarray:
     """A spline (:func:`spline_coefficients`) at grid coordinates (n,), held
     outside [0, Td]: (n, dim); what :func:`play_at` gives for its grid signal,
@@ -311,16 +378,19 @@ def spline_values(
     return _spline_values(grid, coefficients, np.atleast_1d(coordinates))
 
 
-def spline_rows(coefficients: np.ndarray) -> list:
+def spline_rows(coefficients: np.ndarray) -> list[list[list[float]]]:
     """The spline's coefficients as nested lists [interval][dimension][c3, c2, c1, c0].
 
     For :func:`evaluate_spline_derivatives`' per-step path: indexing a list costs
     tens of nanoseconds, slicing the (4, N-1, dim) array about a microsecond.
     """
-    return np.asarray(coefficients).transpose(1, 2, 0).tolist()
+    rows: list[list[list[float]]] = np.asarray(coefficients).transpose(1, 2, 0).tolist()
+    return rows
 
 
-def spline_knots(grid: LearningGrid, coefficients: np.ndarray) -> tuple:
+def spline_knots(
+    grid: LearningGrid, coefficients: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The spline's values and slopes d/dsigma at the grid points: two (N, dim).
 
     A cubic on an interval is fixed by its end values and slopes, so a cubic
@@ -343,7 +413,7 @@ def evaluate_spline_derivatives(
     coefficients: np.ndarray,
     coordinate: float,
     rate: float = 1.0,
-    rows: list | None = None,
+    rows: list[list[list[float]]] | None = None,
     rate_rate: float = 0.0,
 ) -> np.ndarray:
     """(3, dim): the spline's value and first two time derivatives at one point.
@@ -389,7 +459,9 @@ def evaluate_spline_derivatives(
     )
 
 
-def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
+def _from_grid_at(
+    grid: LearningGrid, grid_values: ArrayLike, coordinate: ArrayLike
+) -> np.ndarray:
     grid_values = np.asarray(grid_values, dtype=float)
     coefficients = spline_coefficients(grid, grid_values)
     out = _spline_values(grid, coefficients, np.atleast_1d(coordinate))
@@ -398,7 +470,9 @@ def _from_grid_at(grid: LearningGrid, grid_values, coordinate) -> np.ndarray:
     return out[0] if np.ndim(coordinate) == 0 else out
 
 
-def play_at(grid: LearningGrid, grid_values, coordinates) -> np.ndarray:
+def play_at(
+    grid: LearningGrid, grid_values: ArrayLike, coordinates: ArrayLike
+) -> np.ndarray:
     """A grid signal (through its spline) at grid coordinates, held outside [0, Td]."""
     return _from_grid_at(grid, grid_values, coordinates)
 
@@ -450,7 +524,7 @@ class Variation(StrEnum):
         time_s: np.ndarray | float,
         period_s: float,
         desired_period_s: float,
-        warp=None,
+        warp: TimeWarp | None = None,
     ) -> np.ndarray | float:
         """The time of the desired task that trial time ``time_s`` corresponds to."""
         if self is Variation.WARP:
@@ -461,16 +535,23 @@ class Variation(StrEnum):
             scale = desired_period_s / period_s
             if isinstance(time_s, float):
                 return time_s * scale  # the per-step path: no array
-            return np.asarray(time_s) * scale
+            scaled: np.ndarray = np.asarray(time_s) * scale
+            return scaled
         return time_s
 
     def task_rate(
-        self, period_s: float, desired_period_s: float, time_s=None, warp=None
+        self,
+        period_s: float,
+        desired_period_s: float,
+        time_s: float | None = None,
+        warp: TimeWarp | None = None,
     ) -> float:
         """d(task time)/dt: multiplies the desired signal's derivatives."""
         if self is Variation.WARP:
             if warp is None:
                 return desired_period_s / period_s
+            if time_s is None:
+                raise ValueError("a warp's rate needs the trial time")
             return warp.rate(time_s)
         if self is Variation.SPEED:
             return desired_period_s / period_s

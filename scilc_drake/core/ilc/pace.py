@@ -76,8 +76,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from scilc_drake.core.ilc.mapping import LearningGrid, nonuniform_warp, trial_length
+from scilc_drake.core.ilc.mapping import (
+    Alignment,
+    LearningGrid,
+    TrialTiming,
+    nonuniform_warp,
+    trial_length,
+)
 
 # lambda of the fit (rate^2): a spread of the window's rates of ~0.03 (sqrt)
 # determines a slope; below it the ridge holds the slopes (see the module)
@@ -105,7 +112,9 @@ class PaceBasis:
         """K, the number of learned signals."""
         return len(self.terms)
 
-    def design(self, rate, rate_rate, nominal_rate: float) -> np.ndarray:
+    def design(
+        self, rate: ArrayLike, rate_rate: ArrayLike, nominal_rate: float
+    ) -> np.ndarray:
         """phi at each point: (..., K) from the rate r and dr/dt (same shape).
 
         Every non-constant term is zero at the nominal pace (r = r0, dr/dt = 0):
@@ -144,7 +153,7 @@ def pace_basis(name: str) -> PaceBasis:
 def fit_pace_signals(
     signal_history: np.ndarray,
     term_history: np.ndarray,
-    learning_rates,
+    learning_rates: ArrayLike,
     design: np.ndarray,
     ridge: float,
     theta_history: np.ndarray,
@@ -201,7 +210,7 @@ def fit_pace_signals(
         raise ValueError(f"the ridge must be finite and >= 0, got {ridge}")
     if not np.all(design[..., 0] == 1.0):
         raise ValueError("the basis' first term must be the constant 1")
-    theta = thetas.mean(axis=0)  # Phi on the thetas (eq. 22)
+    theta: np.ndarray = thetas.mean(axis=0)  # Phi on the thetas (eq. 22)
     others = design[..., 1:]  # (W, N, K-1)
     if size == 1 or not others.any():  # every trial at the nominal pace
         # eq. (22)-(23) exactly as the core's update computes it
@@ -237,7 +246,9 @@ def fit_pace_signals(
     return theta
 
 
-def check_pace_state(pace_history, pace_design) -> None:
+def check_pace_state(
+    pace_history: np.ndarray | None, pace_design: np.ndarray | None
+) -> None:
     """ValueError unless a state's pace arrays are what the fit needs: both
     present, finite, and the design's first term the constant 1 (a loaded
     checkpoint or learning state, checked before it is learned from)."""
@@ -261,11 +272,15 @@ def play_pace(theta: np.ndarray, design: np.ndarray) -> np.ndarray:
             f"{(theta.shape[1], theta.shape[0])}"
         )
     if theta.shape[0] == 1 or not design[:, 1:].any():
-        return theta[0].copy()  # the nominal pace: the single signal itself
-    return np.einsum("nk,knd->nd", design, theta)
+        nominal: np.ndarray = theta[0].copy()  # the single signal itself
+        return nominal
+    played: np.ndarray = np.einsum("nk,knd->nd", design, theta)
+    return played
 
 
-def trial_rates(grid: LearningGrid, alignment, timing) -> tuple[np.ndarray, np.ndarray]:
+def trial_rates(
+    grid: LearningGrid, alignment: Alignment, timing: TrialTiming
+) -> tuple[np.ndarray, np.ndarray]:
     """The task's phase rate r = ds/dt and dr/dt at each grid point for a trial
     of ``timing`` (T_i: r = Td / T_i everywhere, dr/dt = 0; a TimeWarp: the
     warp's rate at the time the grid point stands for, s_i^-1(s) on an s-grid

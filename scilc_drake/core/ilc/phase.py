@@ -41,14 +41,17 @@ Pure NumPy (``dtaidistance`` for the DTW), no Drake.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from scilc_drake.core.ilc.mapping import (
     ALIGNMENTS,
     LearningGrid,
     StretchCompress,
+    TrialTiming,
     as_2d,
     check_trial,
     interp_columns,
@@ -62,12 +65,14 @@ MAX_WARP_SIZE = 0.95  # a fitted warp's sum |b_k| is capped here (monotone: < 1)
 def _spread(template: np.ndarray) -> np.ndarray:
     """Each coordinate's spread in the template (1 where it is constant): the
     signals are divided by it, so every axis counts."""
-    scale = template.std(axis=0)
+    scale: np.ndarray = template.std(axis=0)
     scale[scale <= 1e-12 * max(1.0, float(np.abs(template).max()))] = 1.0
     return scale
 
 
-def resample_trial(times_new, times, values) -> np.ndarray:
+def resample_trial(
+    times_new: ArrayLike, times: ArrayLike, values: ArrayLike
+) -> np.ndarray:
     """Each column of ``values`` (samples x dim) at ``times_new``, through the
     cubic spline of ``interp_columns``, with samples closer than 1e-9 of the
     trial's length merged first (the later kept).
@@ -179,7 +184,12 @@ class PhaseAlignment(StretchCompress):
     needs_phase_signal = True
 
     def trial_timing(
-        self, grid, template, trial_time_s, phase_signal, period_s
+        self,
+        grid: LearningGrid,
+        template: np.ndarray,
+        trial_time_s: np.ndarray,
+        phase_signal: np.ndarray,
+        period_s: TrialTiming,
     ) -> TimeWarp:
         """The phase map the trial followed (see :func:`estimate_warp`)."""
         return estimate_warp(
@@ -243,6 +253,9 @@ class OnlinePhaseEstimator:
     prior_std_s: float = 0.1
     rate_min: float = 0.5
     rate_max: float = 2.0
+    if TYPE_CHECKING:  # set by __post_init__; not fields at run time
+        _scale: np.ndarray = field(init=False)
+        _scaled_template: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         template, _ = as_2d(self.template)
@@ -284,7 +297,7 @@ class OnlinePhaseEstimator:
         rate = self.grid.desired_period_s / nominal_period_s
         return (0.0, rate, rate)
 
-    def nearest_phase(self, measurement, around: float) -> float:
+    def nearest_phase(self, measurement: ArrayLike, around: float) -> float:
         """z: the phase of the template's point nearest ``measurement`` near ``around``."""
         grid = self.grid
         y = np.atleast_1d(np.asarray(measurement, dtype=float)) / self._scale
@@ -310,7 +323,9 @@ class OnlinePhaseEstimator:
                 offset = 0.5 * (d0 - d2) / curvature
         return (low + j + offset) * step
 
-    def step(self, state, measurement) -> tuple[float, float, float]:
+    def step(
+        self, state: tuple[float, float, float], measurement: ArrayLike
+    ) -> tuple[float, float, float]:
         """One update with the sensor's ``measurement``; state (sigma, omega, nominal)."""
         sigma, omega, nominal = state
         dt = self.update_period_s
@@ -324,7 +339,9 @@ class OnlinePhaseEstimator:
         )
         return (sigma, omega, nominal)
 
-    def played_rate(self, state, played_phase: float) -> float:
+    def played_rate(
+        self, state: tuple[float, float, float], played_phase: float
+    ) -> float:
         """The played phase's rate until the next update: from ``played_phase``
         (its value now, just after the update to ``state``) to the prediction
         sigma + omega dt (never backwards; to at most Td)."""
@@ -333,7 +350,9 @@ class OnlinePhaseEstimator:
         target = min(self.grid.desired_period_s, sigma + omega * dt)
         return max(0.0, (target - played_phase) / dt)
 
-    def track(self, times_s, measurements, nominal_period_s: float) -> np.ndarray:
+    def track(
+        self, times_s: ArrayLike, measurements: ArrayLike, nominal_period_s: float
+    ) -> np.ndarray:
         """The phase estimate at the updates t_k = k dt <= times_s[-1], from
         measurements sampled at ``times_s`` (interpolated): (n,) phases."""
         times_s = np.asarray(times_s, dtype=float)

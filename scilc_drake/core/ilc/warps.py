@@ -18,9 +18,12 @@ Past Ti (a trial that runs on) the phase continues at the average pace.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 WARP_STREAM = 0x5741  # separates the warps' random stream from the periods'
 
@@ -49,7 +52,13 @@ class TimeWarp:
     def size(self) -> float:
         return float(sum(abs(b) for b in self.coefficients))
 
-    def phase(self, time_s):
+    # a float gives a float (the per-step path), anything else an array
+    @overload
+    def phase(self, time_s: float) -> float: ...
+    @overload
+    def phase(self, time_s: ArrayLike) -> NDArray[np.float64]: ...
+
+    def phase(self, time_s: float | ArrayLike) -> float | NDArray[np.float64]:
         """s at trial time(s) ``time_s`` (float in, float out: the per-step path)."""
         Td, Ti = self.desired_period_s, self.period_s
         if isinstance(time_s, float):
@@ -67,9 +76,16 @@ class TimeWarp:
             b * np.sin(k * np.pi * x) / (k * np.pi)
             for k, b in enumerate(self.coefficients, start=1)
         )
-        return Td * (x + np.where(inside, perturbation, 0.0))
+        phases: NDArray[np.float64] = Td * (x + np.where(inside, perturbation, 0.0))
+        return phases
 
-    def rate(self, time_s):
+    # a float gives a float (the per-step path), anything else an array
+    @overload
+    def rate(self, time_s: float) -> float: ...
+    @overload
+    def rate(self, time_s: ArrayLike) -> NDArray[np.float64]: ...
+
+    def rate(self, time_s: float | ArrayLike) -> float | NDArray[np.float64]:
         """ds/dt at trial time(s) ``time_s``."""
         Td, Ti = self.desired_period_s, self.period_s
         if isinstance(time_s, float):
@@ -90,7 +106,13 @@ class TimeWarp:
         )
         return (Td / Ti) * np.where(inside, shape, 1.0)
 
-    def rate_rate(self, time_s):
+    # a float gives a float (the per-step path), anything else an array
+    @overload
+    def rate_rate(self, time_s: float) -> float: ...
+    @overload
+    def rate_rate(self, time_s: ArrayLike) -> NDArray[np.float64]: ...
+
+    def rate_rate(self, time_s: float | ArrayLike) -> float | NDArray[np.float64]:
         """d2s/dt2 at trial time(s) ``time_s`` (0 past the ends, where the pace
         is the average one): (Td / Ti^2) sum_k -b_k k pi sin(k pi t / Ti)."""
         Td, Ti = self.desired_period_s, self.period_s
@@ -110,7 +132,7 @@ class TimeWarp:
         )
         return (Td / (Ti * Ti)) * np.where(inside, shape, 0.0)
 
-    def time_of(self, phase):
+    def time_of(self, phase: ArrayLike) -> NDArray[np.float64]:
         """The trial time(s) at which the phase is ``phase`` (the inverse of
         :meth:`phase`; on [0, Td] the warp is strictly increasing).
 
@@ -123,7 +145,8 @@ class TimeWarp:
         Td, Ti = self.desired_period_s, self.period_s
         phase = np.asarray(phase, dtype=float)
         if not any(self.coefficients):
-            return phase * (Ti / Td)
+            uniform: NDArray[np.float64] = phase * (Ti / Td)
+            return uniform
         target = np.clip(phase / Td, 0.0, 1.0)
         table_x = np.linspace(0.0, 1.0, 4097)
         table_g = self.phase(table_x * Ti) / Td
@@ -132,10 +155,13 @@ class TimeWarp:
             x = np.clip(x - (self.phase(x * Ti) / Td - target) * Td
                         / (Ti * self.rate(x * Ti)), 0.0, 1.0)  # fmt: skip
         outside = (phase < 0.0) | (phase > Td)  # past the ends: the average pace
-        return np.where(outside, phase * (Ti / Td), x * Ti)
+        times: NDArray[np.float64] = np.where(outside, phase * (Ti / Td), x * Ti)
+        return times
 
 
-def warp_coefficients(size: float, harmonics: int, seed: int, iteration: int) -> tuple:
+def warp_coefficients(
+    size: float, harmonics: int, seed: int, iteration: int
+) -> tuple[float, ...]:
     """b_1 .. b_K of iteration ``iteration``'s warp: normal draws scaled to ``size``."""
     if not 0.0 <= size < 1.0:
         raise ValueError(f"warp size must be in [0, 1), got {size}")
@@ -148,7 +174,7 @@ def warp_coefficients(size: float, harmonics: int, seed: int, iteration: int) ->
 
 
 def warp_from_parameter(
-    desired_period_s: float, period_s: float, values
+    desired_period_s: float, period_s: float, values: ArrayLike
 ) -> TimeWarp | None:
     """The trial's warp from a system's coefficient parameter; None when all are
     zero (the uniform pace: the 'speed' variation's own arithmetic)."""
@@ -158,7 +184,7 @@ def warp_from_parameter(
     return TimeWarp(desired_period_s, period_s, tuple(values.tolist()))
 
 
-def padded(coefficients, size: int) -> np.ndarray:
+def padded(coefficients: Sequence[float], size: int) -> NDArray[np.float64]:
     """b_1 .. b_K in a parameter vector of ``size`` entries (zeros after)."""
     values = np.zeros(size)
     values[: len(coefficients)] = coefficients
