@@ -1,12 +1,12 @@
 """``scilc plot DIR --animation FILE.gif``: a run converging, one frame per
-iteration (scilc_drake.studies.plots.run_animation)."""
+iteration (scilc_drake.studies.animation.run_animation)."""
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.studies import plots
+from scilc_drake.studies import animation
 from tests.test_cli_scenarios import expect_bad_input, run_cli
 
 
@@ -82,9 +82,9 @@ def test_bad_animation_requests_are_one_line(sim2_run, tmp_path, capsys):
 
 
 def test_the_frame_count_is_bounded_before_drawing(sim2_run, tmp_path, monkeypatch):
-    monkeypatch.setattr(plots, "MAX_ANIMATION_FRAMES", 2)
+    monkeypatch.setattr(animation, "MAX_ANIMATION_FRAMES", 2)
     with pytest.raises(InputError, match="more than 2: give --every 2 "):
-        plots.run_animation(sim2_run, tmp_path / "a.gif")
+        animation.run_animation(sim2_run, tmp_path / "a.gif")
     assert not (tmp_path / "a.gif").exists()
 
 
@@ -96,7 +96,7 @@ def test_a_3d_path_is_drawn_in_its_own_plane_without_distortion():
     v = np.array([0.0, np.sin(tilt), np.cos(tilt)])
     circle = 0.15 * (np.outer(np.cos(angle), u) + np.outer(np.sin(angle), v))
     circle += [0.45, 0.1, 0.45]
-    to_plane, _ = plots._plane_coordinates({"X_h_001": circle}, [1])
+    to_plane, _ = animation._plane_coordinates({"X_h_001": circle}, [1])
     drawn = to_plane(circle)
     assert drawn.shape == (50, 2)
     # an isometry of the plane: every distance as in 3-D, the radius 0.15
@@ -108,18 +108,18 @@ def test_a_3d_path_is_drawn_in_its_own_plane_without_distortion():
     off = circle[:1] + 0.3 * np.cross(u, v)
     np.testing.assert_allclose(to_plane(off), drawn[:1], atol=1e-12)
     # a planar task is drawn as it is
-    flat, labels = plots._plane_coordinates({"X_h_001": circle[:, :2]}, [1])
+    flat, labels = animation._plane_coordinates({"X_h_001": circle[:, :2]}, [1])
     np.testing.assert_array_equal(flat(circle[:, :2]), circle[:, :2])
     assert labels == ("X (m)", "Y (m)")
 
 
 def test_the_suggested_every_is_one_that_fits(monkeypatch):
     iterations = list(range(1, 401))
-    monkeypatch.setattr(plots, "MAX_ANIMATION_FRAMES", 200)
+    monkeypatch.setattr(animation, "MAX_ANIMATION_FRAMES", 200)
     # every 2nd of 400 is 200 frames and the last (400) makes 201: 3 fits
-    assert len(plots._every(iterations, 2)) == 201
-    assert len(plots._every(iterations, 3)) == 134  # 1, 4, ..., 400
-    assert plots._every([1, 2, 3], 2) == [1, 3]
+    assert len(animation._every(iterations, 2)) == 201
+    assert len(animation._every(iterations, 3)) == 134  # 1, 4, ..., 400
+    assert animation._every([1, 2, 3], 2) == [1, 3]
 
 
 @pytest.mark.parametrize(

@@ -22,8 +22,8 @@ from scilc_drake.systems.robot import (
     RobotSpec,
     add_robot,
     example_robot_data_folder,
-    prepared_model_text,
 )
+from scilc_drake.systems.robot_model import prepared_model_text
 from tests.test_cli_scenarios import expect_bad_input, scenario_file
 
 ROBOTS_FOLDER = example_robot_data_folder()
@@ -491,7 +491,7 @@ def test_a_start_point_at_a_singular_configuration_is_refused(tmp_path, capsys):
 def test_a_model_that_is_not_a_regular_file_or_too_large_is_refused(
     tmp_path, monkeypatch
 ):
-    import scilc_drake.systems.robot as robot_module
+    import scilc_drake.systems.robot_model as robot_module
 
     fifo = tmp_path / "arm.urdf"
     os.mkfifo(fifo)  # reading it would wait for a writer for ever

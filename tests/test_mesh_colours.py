@@ -21,10 +21,9 @@ from scilc_drake.systems import mesh_colours
 from scilc_drake.systems.robot import (
     RobotSpec,
     _package_folders,
-    coloured_visual_meshes,
     example_robot_data_folder,
-    prepared_model_text,
 )
+from scilc_drake.systems.robot_model import coloured_visual_meshes, prepared_model_text
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOTS = example_robot_data_folder()
@@ -227,7 +226,7 @@ def test_switched_off_or_without_trimesh_the_model_is_as_before(monkeypatch, cap
         "find_spec",
         lambda name, *a: None if name == "trimesh" else find_spec(name, *a),
     )
-    monkeypatch.setattr("scilc_drake.systems.robot._WARNED", set())
+    monkeypatch.setattr("scilc_drake.systems.robot_model._WARNED", set())
     with caplog.at_level(logging.WARNING, "scilc_drake.systems.robot"):
         assert coloured_visual_meshes(text, path, folders) == text
         assert coloured_visual_meshes(text, path, folders) == text

@@ -33,8 +33,8 @@ from scilc_drake.systems.robot import (
     RobotSpec,
     add_robot,
     example_robot_data_folder,
-    prepared_model_text,
 )
+from scilc_drake.systems.robot_model import prepared_model_text
 from tests.test_cli_scenarios import SCENARIOS, expect_bad_input, scenario_file
 
 if example_robot_data_folder() is None:  # make test installs the 'robots' extra

@@ -778,7 +778,7 @@ def _plot(args) -> int:
     from scilc_drake.studies.plots import run_figure
 
     if args.animation is not None:
-        from scilc_drake.studies.plots import run_animation
+        from scilc_drake.studies.animation import run_animation
 
         if args.out is not None:
             raise UsageError("give --out (a figure) or --animation (a GIF), not both")

@@ -3,8 +3,8 @@
 :func:`load_spec` reads a spec (the format: :mod:`scilc_drake.studies.spec`),
 checks every part's fields and values against the scenario
 (:mod:`scilc_drake.studies.spec_fields`), its run names, and the files and
-report it asks for (the drawers of :mod:`scilc_drake.studies.plots` and
-:mod:`scilc_drake.studies.report`, the file names of
+report it asks for (the drawers of :mod:`scilc_drake.studies.study_figures`
+and :mod:`scilc_drake.studies.report`, the file names of
 :mod:`scilc_drake.studies.folders`): it stands above those modules, which
 import the spec's data only. :func:`shipped_spec` loads a spec shipped in the
 package.
@@ -266,9 +266,9 @@ def _check_outputs(spec: StudySpec, path: Path) -> None:
 
     if not spec.files and spec.report is None:
         return
-    from scilc_drake.studies import folders, plots, report
+    from scilc_drake.studies import folders, report, study_figures
 
-    drawers = {**plots.STUDY_FIGURES, **report.FILE_WRITERS}
+    drawers = {**study_figures.STUDY_FIGURES, **report.FILE_WRITERS}
     taken = {folders.SWEEP_FILE, folders.INVOCATIONS_FILE, *folders.TABLE_FILES,
              folders.CELLS_FOLDER, *spec.all_run_names()}  # fmt: skip
     for name, entry in spec.files.items():

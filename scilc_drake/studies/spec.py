@@ -30,7 +30,7 @@ each other. Beside the cells a spec may say:
   run's summary.json copied to it (``bound_24``);
 - ``report``: its report's template and tables; ``files``: the figures and
   other files drawn from its runs (the drawers of
-  :data:`scilc_drake.studies.plots.STUDY_FIGURES` and
+  :data:`scilc_drake.studies.study_figures.STUDY_FIGURES` and
   :data:`scilc_drake.studies.report.FILE_WRITERS`);
 - ``shared``: anything, not read (a place for YAML anchors the parts share).
 

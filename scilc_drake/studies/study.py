@@ -185,10 +185,10 @@ def study_info(invocations: list[dict], elapsed_s: float, where: str) -> dict:
 def write_outputs(out: Path, spec: StudySpec, runs: StudyRuns, info: dict) -> str:
     """The report (its numbers read back from runs.parquet) and the files the
     spec draws from its runs; returns the report."""
-    from scilc_drake.studies import plots, report
+    from scilc_drake.studies import report, study_figures
 
     rows = read_table(out, "runs")
-    drawers = {**plots.STUDY_FIGURES, **report.FILE_WRITERS}
+    drawers = {**study_figures.STUDY_FIGURES, **report.FILE_WRITERS}
     for name, entry in spec.files.items():
         arguments = {k: v for k, v in entry.items() if k != "draw"}
         drawers[entry["draw"]](runs, out / name, **arguments)
@@ -197,7 +197,9 @@ def write_outputs(out: Path, spec: StudySpec, runs: StudyRuns, info: dict) -> st
         write_text(out / spec.report.get("file", "report.md"), text)
         return text
     lines = report.sweep_report(spec, rows, info)
-    figures = plots.sweep_figures(out, spec, rows, read_table(out, "iterations"))
+    figures = study_figures.sweep_figures(
+        out, spec, rows, read_table(out, "iterations")
+    )
     if figures:
         lines += ["", *(f"![{p.stem}]({p.name})" for p in figures)]
     text = "\n".join(lines) + "\n"
