@@ -60,14 +60,14 @@ nitpicky = True
 nitpick_ignore_regex = [
     (
         r"py:.*",
-        r"(np|numpy|pydrake|drake|scipy|dask|pd|pyarrow|typing|collections)\..*",
+        r"(np|numpy|pydrake|drake|scipy|dask|pd|pyarrow|typing|collections|os)\..*",
     ),
     (
         r"py:.*",
         r"(Context|Diagram|DiagramBuilder|MultibodyPlant|Frame|LeafSystem"
         r"|BasicVector|AbstractValue|OutputPort|InputPort|Simulator|SimulatorConfig"
         r"|State|DiscreteValues|VectorLogSink|PiecewisePolynomial|LinearSystem"
-        r"|DrakeLcm|RigidTransform|Path|ndarray|Callable|Iterator|Iterable|Sequence"
+        r"|DrakeLcm|RigidTransform|Path|StrPath|ndarray|Callable|Iterator|Iterable|Sequence"
         r"|ClassVar|Protocol|Any|optional|callable|array_like|StrEnum)",
     ),
     (r"py:class", r"(float|int|str|bool|dict|list|tuple|object|None)"),

@@ -3,9 +3,9 @@
 :func:`load_spec` reads a spec (the format: :mod:`scilc_drake.studies.spec`),
 checks every part's fields and values against the scenario
 (:mod:`scilc_drake.studies.spec_fields`), its run names, and the files and
-report it asks for (the drawers of :mod:`scilc_drake.studies.study_figures`
-and :mod:`scilc_drake.studies.report`, the file names of
-:mod:`scilc_drake.studies.folders`): it stands above those modules, which
+report it asks for (the drawers of ``scilc_drake.studies.study_figures``
+and ``scilc_drake.studies.report``, the file names of
+``scilc_drake.studies.folders``): it stands above those modules, which
 import the spec's data only. :func:`shipped_spec` loads a spec shipped in the
 package.
 """
