@@ -20,14 +20,13 @@ import pytest
 from scilc_drake.systems import mesh_colours
 from scilc_drake.systems.robot import (
     RobotSpec,
-    _example_robot_data_folder,
     _package_folders,
-    coloured_visual_meshes,
-    prepared_model_text,
+    example_robot_data_folder,
 )
+from scilc_drake.systems.robot_model import coloured_visual_meshes, prepared_model_text
 
 REPO = Path(__file__).resolve().parent.parent
-ROBOTS = _example_robot_data_folder()
+ROBOTS = example_robot_data_folder()
 if ROBOTS is None or mesh_colours.missing_converter() is not None:
     if os.environ.get("SCILC_REQUIRE_ROBOTS"):
         raise RuntimeError("SCILC_REQUIRE_ROBOTS is set but the robots extra is not")
@@ -227,7 +226,7 @@ def test_switched_off_or_without_trimesh_the_model_is_as_before(monkeypatch, cap
         "find_spec",
         lambda name, *a: None if name == "trimesh" else find_spec(name, *a),
     )
-    monkeypatch.setattr("scilc_drake.systems.robot._WARNED", set())
+    monkeypatch.setattr("scilc_drake.systems.robot_model._WARNED", set())
     with caplog.at_level(logging.WARNING, "scilc_drake.systems.robot"):
         assert coloured_visual_meshes(text, path, folders) == text
         assert coloured_visual_meshes(text, path, folders) == text

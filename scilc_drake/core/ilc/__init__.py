@@ -11,7 +11,6 @@ from scilc_drake.core.ilc.laws import (
     Eq27,
     ImpedanceInverse,
     ImpedanceInverseLaw,
-    Law,
     LawContext,
     LawEntry,
     law_variant,
@@ -21,6 +20,7 @@ from scilc_drake.core.ilc.laws import (
     unregister_law,
 )
 from scilc_drake.core.ilc.learning import (
+    Law,
     LearningState,
     PeriodVaryingILC,
     Playback,

@@ -51,12 +51,13 @@ import numpy as np
 
 from scilc_drake.core.errors import ConfigError
 from scilc_drake.core.ilc.learning import (
-    _check_learning_rates,
     check_filter_cutoff,
     valid_prefix_length,
     zero_phase_lowpass,
 )
-from scilc_drake.core.ilc.mapping import LearningGrid, _as_2d
+from scilc_drake.core.ilc.learning import check_learning_rates as _check_learning_rates
+from scilc_drake.core.ilc.mapping import LearningGrid
+from scilc_drake.core.ilc.mapping import as_2d as _as_2d
 from scilc_drake.core.typed import typed_fields
 
 # power iterations for sigma = ||M||_2 when ARPACK does not converge
