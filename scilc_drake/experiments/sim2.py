@@ -3,7 +3,9 @@
 The paper's case is a 2-DOF arm in the x-z plane (the defaults); any serial
 arm a :class:`~scilc_drake.systems.robot.RobotSpec` names, in a 2-D or 3-D task space,
 runs through the same diagram: plant (from its URDF/SDF) + human spring +
-impedance controller + force filter + learner.
+the learning impedance controller (learner, impedance controller, force
+filter: :class:`~scilc_drake.systems.learning_controller.LearningImpedanceController`,
+the diagram ``scilc hardware`` runs against a robot).
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from scilc_drake.experiments.experiment import (
     TrialLog,
     TrialStoppedError,
     add_loggers,
-    connect_phase_signal,
     make_learner,
     make_simulator,
     run_learning,
@@ -36,7 +37,8 @@ from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.learner import IterativeLearner
-from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
+from scilc_drake.systems.learning_controller import LearningImpedanceController
+from scilc_drake.systems.phase_estimator import PhaseEstimator
 from scilc_drake.systems.robot import Robot, add_robot
 
 __all__ = [
@@ -46,6 +48,7 @@ __all__ = [
     "build_sim2_diagram",
     "check_reachable",
     "end_effector_positions",
+    "make_learning_controller",
     "run_sim2",
     "start_configuration",
 ]
@@ -53,18 +56,34 @@ __all__ = [
 
 @dataclass
 class Sim2Diagram:
+    """Simulation II's diagram and the parts the trial loop reaches into."""
+
     diagram: Diagram
     plant: MultibodyPlant
-    learner: IterativeLearner
+    learning_controller: LearningImpedanceController
     human: HumanPartner
-    controller: ImpedanceController
-    force_filter: LinearSystem
     kinematics: ArmKinematics
     loggers: dict
     robot: Robot
     # the disturbances' systems by scenario block (force_sensor: a ForceSensor)
     disturbances: dict = field(default_factory=dict)
-    phase_estimator: PhaseEstimator | None = None  # online period knowledge
+
+    @property
+    def learner(self) -> IterativeLearner:
+        return self.learning_controller.learner()
+
+    @property
+    def controller(self) -> ImpedanceController:
+        return self.learning_controller.impedance_controller()
+
+    @property
+    def force_filter(self) -> LinearSystem:
+        return self.learning_controller.force_filter()
+
+    @property
+    def phase_estimator(self) -> PhaseEstimator | None:
+        """The online phase estimate (period knowledge online), or None."""
+        return self.learning_controller.phase_estimator()
 
 
 def add_arm(settings: Sim2Settings, plant: MultibodyPlant):
@@ -102,13 +121,54 @@ def make_controller(
     )
 
 
-def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
-    """Arm (MultibodyPlant from its URDF/SDF) + human + impedance controller + learner.
+def make_learning_controller(
+    settings: Sim2Settings,
+    robot: Robot,
+    kinematics: ArmKinematics,
+    force_filter_period_s: float = 0.0,
+) -> LearningImpedanceController:
+    """The scenario's learning impedance controller: its ILC and first
+    reference X_r(1)(s), its impedance controller, the force filter of eq. (12)
+    (continuous for ``force_filter_period_s`` 0, else held over each period)
+    and, with a phase signal, the human's target estimate and the period
+    knowledge's phase estimator.
 
-    The learner's ``learning_signal`` is F'_h = F_h / (Kv s + Kp) (eq. 12), from a
-    LinearSystem filter of the measured force; its ``signal`` is X_r(t). The
-    controller's joint torques go to the plant's ``applied_generalized_force``
-    (no actuators needed), the human's force to ``applied_spatial_force``.
+    Args:
+        settings: the scenario.
+        robot: the arm in ``kinematics``' plant.
+        kinematics: the controller's model of the arm.
+        force_filter_period_s: 0 or the control loop's period (s).
+    """
+    ilc = settings.make_ilc()
+    initial_reference = settings.task.first_reference.position(
+        ilc.grid.points
+    )  # X_r(1)(s)
+    learner = make_learner(
+        settings,
+        ilc,
+        initial_reference,
+        phase_signal_size=settings.task_space.dimension,
+    )
+    return LearningImpedanceController(
+        learner,
+        make_controller(settings, robot, kinematics),
+        kinematics,
+        force_filter_period_s=force_filter_period_s,
+        knowledge=settings.knowledge(),
+        human_stiffness=settings.Kh,
+    )
+
+
+def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
+    """Arm (MultibodyPlant from its URDF/SDF) + human + learning impedance controller.
+
+    The :class:`LearningImpedanceController` holds the learner, the impedance
+    controller and the force filter (the learner's ``learning_signal`` is
+    F'_h = F_h / (Kv s + Kp), eq. 12; its signal X_r(t)); the controller's
+    joint torques go to the plant's ``applied_generalized_force`` (no
+    actuators needed), the human's force to ``applied_spatial_force``. The
+    force the controller sees is the human's, or what the scenario's
+    disturbances (a force sensor) make of it.
 
     Nothing for drawing is part of it (see :mod:`scilc_drake.systems.visualization`).
 
@@ -121,15 +181,8 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     n = settings.task_space.dimension
     Td = settings.periods.desired_period_s
     variation = Variation.parse(settings.periods.variation)
-
-    ilc = settings.make_ilc()
-    initial_reference = settings.task.first_reference.position(
-        ilc.grid.points
-    )  # X_r(1)(s)
-    # the phase signal (method phase, online): the human's target estimated
-    # from the motion and the measured force; its template: the first trial's
-    learner = builder.AddNamedSystem(
-        "learner", make_learner(settings, ilc, initial_reference, phase_signal_size=n)
+    controller = builder.AddNamedSystem(
+        "learning_controller", make_learning_controller(settings, robot, kinematics)
     )
     human = builder.AddNamedSystem(
         "human",
@@ -142,17 +195,6 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
             variation,
             kinematics,
             settings.periods.warp_harmonics,
-        ),
-    )
-    controller = builder.AddNamedSystem(
-        "controller", make_controller(settings, robot, kinematics)
-    )
-    # F'_h: Kv dF'/dt + Kp F' = F_h, i.e. dF'/dt = -Kv^-1 Kp F' + Kv^-1 F_h (eq. 12).
-    Kv_inverse = np.linalg.inv(settings.Kv)
-    force_filter = builder.AddNamedSystem(
-        "force_filter",
-        LinearSystem(
-            A=-Kv_inverse @ settings.Kp, B=Kv_inverse, C=np.eye(n), D=np.zeros((n, n))
         ),
     )
     # What the controller and the learner see of F_h: the human's exact force,
@@ -168,11 +210,7 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     builder.Connect(state, human.GetInputPort("estimated_state"))
     builder.Connect(state, controller.GetInputPort("estimated_state"))
     builder.Connect(
-        learner.GetOutputPort("trial_period"), human.GetInputPort("trial_period")
-    )
-    builder.Connect(
-        learner.GetOutputPort("signal_with_derivatives"),
-        controller.GetInputPort("reference"),
+        controller.GetOutputPort("trial_period"), human.GetInputPort("trial_period")
     )
     builder.Connect(force, controller.GetInputPort("interaction_force"))
     builder.Connect(force_rate, controller.GetInputPort("interaction_force_rate"))
@@ -184,39 +222,21 @@ def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
         controller.GetOutputPort("generalized_force"),
         plant.get_applied_generalized_force_input_port(),
     )
-    builder.Connect(force, force_filter.get_input_port())
-    builder.Connect(
-        force_filter.get_output_port(), learner.GetInputPort("learning_signal")
-    )
-
     logged = {"state": state}
     if disturbances:  # the measured force is what is learned: log it
         logged["measured_force"] = force
-    estimator = None
-    if settings.uses_phase_signal:
-        target = builder.AddNamedSystem(
-            "human_target_estimate", HumanTargetEstimate(kinematics, settings.Kh)
-        )
-        builder.Connect(state, target.GetInputPort("estimated_state"))
-        builder.Connect(force, target.GetInputPort("interaction_force"))
-        estimator = connect_phase_signal(
-            settings, builder, learner, target.GetOutputPort("human_target")
-        )
-        if estimator is not None:
-            logged[PHASE] = estimator.GetOutputPort("phase")
+    if controller.phase_estimator() is not None:
+        logged[PHASE] = controller.GetOutputPort("phase")
     loggers = add_loggers(settings, builder, logged)
     return Sim2Diagram(
         builder.Build(),
         plant,
-        learner,
-        human,
         controller,
-        force_filter,
+        human,
         kinematics,
         loggers,
         robot,
         disturbances,
-        estimator,
     )
 
 
@@ -315,10 +335,11 @@ class Sim2Experiment(PartsExperiment):
         parts = build_sim2_diagram(settings)
         simulator = make_simulator(settings, parts.diagram)
         start_positions = check_reachable(settings, parts.kinematics)
-        controller_context = parts.controller.GetMyMutableContextFromRoot(
-            simulator.get_mutable_context()
+        controller = parts.learning_controller
+        controller.set_nominal_posture(
+            controller.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
+            start_positions,
         )
-        parts.controller.set_nominal_posture(controller_context, start_positions)
         return cls(settings, parts, simulator, start_positions)
 
     def start_trial(self, context: Context, iteration: int, period_s: float) -> None:
@@ -342,8 +363,8 @@ class Sim2Experiment(PartsExperiment):
         plant_context = plant.GetMyMutableContextFromRoot(context)
         plant.SetPositions(plant_context, self.start_positions)
         plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
-        filter_context = self.parts.force_filter.GetMyMutableContextFromRoot(context)
-        filter_context.SetContinuousState(np.zeros(self.settings.task_space.dimension))
+        controller = self.parts.learning_controller
+        controller.reset_force_filter(controller.GetMyMutableContextFromRoot(context))
         for system in self.parts.disturbances.values():
             system.reset(system.GetMyMutableContextFromRoot(context))
 
