@@ -10,6 +10,13 @@ gap, the ticks a torque limit changed), what the robot counted (expired
 commands, its own real-time rate) and the agreement with sim2 (max_force and
 max_error, relative). Writes ``lcm_loop.json`` into --out.
 
+The wall-clock figures are checked here, not in the tests (a busy machine
+slows both processes): ``--check`` exits 1 when a trial missed real time as
+tests/test_lcm_robot.py once required, i.e. a real-time rate of 0.6 or less
+(controller or robot), fewer than 900 statuses per wall second at the
+robot's pace, or a mean command period more than 0.05 ms from one tick; each
+miss is one line.
+
 As root with ``unshare`` it runs both processes in a private network namespace
 with a multicast route on lo (nothing leaves the machine, nothing else on the
 bus); otherwise on the machine's own network (its multicast route needed).
@@ -63,6 +70,10 @@ def main() -> int:
         help="one process over memq:// (scilc hardware --with-robot-sim) instead",
     )  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("results/benchmarks/lcm_loop"))
+    parser.add_argument(
+        "--check", action="store_true",
+        help="exit 1 when a trial missed real time (see the module docstring)",
+    )  # fmt: skip
     args = parser.parse_args()
     from scilc_drake.experiments.scenarios import load_scenario
     from scilc_drake.experiments.sim2 import run_sim2
@@ -71,7 +82,7 @@ def main() -> int:
     scenario.iterations = args.iterations
     truth = run_sim2(scenario)[0]["iterations"]
     if args.memq:  # both sides in one process, tick by tick (no timing)
-        from scilc_drake.experiments.lcm_robot import run_lockstep
+        from scilc_drake.hardware.lockstep import run_lockstep
 
         hardware, robot = run_lockstep(scenario, args.iterations)
         summary, report = hardware.checkpoint.summary, robot.report()
@@ -128,7 +139,41 @@ def main() -> int:
     result["memq"] = args.memq
     (args.out / name).write_text(json.dumps(result, indent=2))
     print(f"-> {args.out / name}")
+    if args.check and not args.memq:
+        tick_ms = 1e3 / scenario.lcm.rate_hz
+        misses = [miss for row in rows for miss in realtime_misses(row, tick_ms)]
+        for miss in misses:
+            print(f"missed real time: {miss}")
+        return 1 if misses else 0
     return 0
+
+
+# what a trial of two processes in real time keeps (the figures
+# tests/test_lcm_robot.py asserted before no test asserted a wall-clock rate)
+MIN_REALTIME_RATE = 0.6
+MIN_STATUS_SHARE = 0.9  # statuses per wall second / (rate_hz x the robot's pace)
+COMMAND_PERIOD_TOLERANCE_MS = 0.05
+
+
+def realtime_misses(row: dict, tick_ms: float) -> list[str]:
+    """The wall-clock figures of one trial's row that missed real time."""
+    misses = []
+    trial = row["iteration"]
+    robot_pace = row["robot_realtime_rate"]
+    for side, rate in (("controller", row["controller_realtime_rate"]),
+                       ("robot", robot_pace)):  # fmt: skip
+        if not rate > MIN_REALTIME_RATE:
+            misses.append(f"trial {trial}: {side} real-time rate {rate:.3f}")
+    wanted_hz = MIN_STATUS_SHARE * (1e3 / tick_ms) * min(1.0, robot_pace)
+    if not row["status_rate_hz"] >= wanted_hz:
+        misses.append(
+            f"trial {trial}: {row['status_rate_hz']:.0f} statuses/s, fewer than "
+            f"{wanted_hz:.0f} at the robot's pace"
+        )
+    mean_ms = row["command_period_ms"][0]
+    if not abs(mean_ms - tick_ms) <= COMMAND_PERIOD_TOLERANCE_MS:
+        misses.append(f"trial {trial}: mean command period {mean_ms:.3f} ms")
+    return misses
 
 
 if __name__ == "__main__":

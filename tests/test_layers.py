@@ -1,6 +1,8 @@
-"""The package's imports point one way: core <- systems <- experiments <- studies <- app.
+"""The package's imports point one way: core <- systems <- experiments <- hardware <-
+studies <- app.
 
-Each layer is a folder of scilc_drake (core/, systems/, experiments/, studies/, app/).
+Each layer is a folder of scilc_drake (core/, systems/, experiments/, hardware/,
+studies/, app/).
 
 Every import counts, also the ones deferred into functions (a cycle hidden by a
 deferred import is still a cycle).
@@ -12,7 +14,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "scilc_drake"
 
 # The layers, in order: a module's layer is the subpackage it lives in.
-LAYERS = ["core", "systems", "experiments", "studies", "app"]
+LAYERS = ["core", "systems", "experiments", "hardware", "studies", "app"]
 ORDER = LAYERS
 
 

@@ -1,14 +1,15 @@
-"""scilc hardware against scilc robot-sim (issue 23): one process over
-memq:// (tick by tick, deterministic) and two processes over UDP multicast in
-a private network namespace; the driver's rules, the timestamp trap, the
-watchdog and resume, the systems of either side.
+"""scilc hardware against scilc robot-sim, the two programs together: one
+process over memq:// (tick by tick, deterministic) and two processes over UDP
+multicast in a private network namespace; the agreement with scilc sim2, the
+watchdog and resume, what a careless user or an attacker sends. Each program
+on its own: test_robot_sim.py, test_hardware_controller.py; their messages:
+test_trial_protocol.py.
 
 The short scenario is panda_circle at Td = 2 s (its paths' rates with it),
 trials of 2.0, 1.9 and 2.1 s: the arm, gains and learning of the Panda
 scenario in a few seconds of real time.
 """
 
-import dataclasses
 import json
 import math
 import os
@@ -21,39 +22,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from drake import lcmt_drake_signal, lcmt_panda_command
+from drake import lcmt_panda_command
 from pydrake.lcm import DrakeLcm
-from pydrake.manipulation import PandaCommandSender, PandaControlMode
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmPublisherSystem
-from pydrake.systems.primitives import ConstantVectorSource
 
 from scilc_drake.app.cli import main
-from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.experiment import load_checkpoint
-from scilc_drake.experiments.lcm_robot import (
-    HardwareController,
-    LcmRobotError,
-    LockstepClock,
-    RobotSim,
-    TrialChannel,
-    parse_trial_message,
-    run_lockstep,
-    trial_message,
-)
 from scilc_drake.experiments.scenarios import (
     ScenarioError,
     dump_scenario,
     load_scenario,
 )
 from scilc_drake.experiments.sim2 import run_sim2
-from scilc_drake.systems.arm import ArmKinematics
-from scilc_drake.systems.panda_lcm import (
-    ExternalForceEstimate,
-    TorqueCommand,
-    WallClockPandaCommandSender,
+from scilc_drake.hardware.controller import HardwareController
+from scilc_drake.hardware.lockstep import run_lockstep
+from scilc_drake.hardware.protocol import (
+    LcmRobotError,
+    LockstepClock,
+    TrialChannel,
 )
+from scilc_drake.hardware.robot_sim import RobotSim
 
 TD = 2.0
 PERIODS = [2.0, 1.9, 2.1]
@@ -119,51 +106,6 @@ def _tick_all(systems_steps, rounds, clock):
         clock.advance()
 
 
-def test_the_timestamp_trap_commands_stamped_with_simulation_time_expire():
-    """pydrake's PandaCommandSender stamps utime with the simulation time: the
-    simulated driver (on the wall clock's epoch) expires every command and
-    holds the damping fallback; the wall-clock sender's commands pass."""
-    scenario = short_scenario(1)
-    scenario.periods.listed_s = [1.0]
-    counts = {}
-    for name in ("pydrake", "wall-clock"):
-        lcm = DrakeLcm("memq://")
-        clock = LockstepClock(1e-3)
-        robot = RobotSim(scenario, lcm, clock)
-        builder = DiagramBuilder()
-        source = builder.AddSystem(ConstantVectorSource(np.zeros(7)))
-        if name == "pydrake":
-            sender = builder.AddSystem(PandaCommandSender(7, PandaControlMode.kTorque))
-            cpp = True
-        else:
-            sender = builder.AddSystem(WallClockPandaCommandSender(clock=clock.us))
-            cpp = False
-        publisher = builder.AddSystem(
-            LcmPublisherSystem.Make(
-                scenario.lcm.command_channel, lcmt_panda_command, lcm, 1e-3,
-                use_cpp_serializer=cpp,
-            )
-        )  # fmt: skip
-        builder.Connect(source.get_output_port(), sender.get_input_port(0))
-        builder.Connect(sender.get_output_port(), publisher.get_input_port())
-        controller = Simulator(builder.Build())
-        TrialChannel(lcm, scenario.lcm.trial_channel, clock).publish("ready", 1)
-        steps = robot.steps()
-        for k in range(1, 3000):
-            next(steps)
-            controller.AdvanceTo(k * 1e-3)
-            clock.advance()
-            if robot.reports:
-                break
-        assert len(robot.reports) == 1
-        counts[name] = robot.reports[0].commands
-    ticks = 1000
-    assert counts["pydrake"]["ok"] == 0
-    assert counts["pydrake"]["expired"] >= ticks - 2  # all but the first ticks'
-    assert counts["wall-clock"]["expired"] == 0
-    assert counts["wall-clock"]["ok"] >= ticks - 2
-
-
 def test_watchdog_stops_commanding_and_the_run_resumes(tmp_path, lockstep):
     """robot-sim dies in trial 2: the controller stops within lcm.watchdog_s
     (plus a tick) with one line, the folder holds trial 1, and a resumed run
@@ -201,97 +143,7 @@ def test_watchdog_stops_commanding_and_the_run_resumes(tmp_path, lockstep):
         assert records[1][key] == pytest.approx(unbroken[1][key], rel=1e-9)
 
 
-def test_a_learned_reference_out_of_reach_is_not_played():
-    scenario = short_scenario(1)
-    lcm = DrakeLcm("memq://")
-    hardware = HardwareController(scenario, lcm, LockstepClock(1e-3))
-    context = hardware.simulator.get_mutable_context()
-    learner_context = hardware.learner.GetMyMutableContextFromRoot(context)
-    state = hardware.learner.learning_state(learner_context)
-    far = state.signal_history.copy()
-    far[:] = [2.0, 0.0, 0.45]  # 2 m from the base: beyond the Panda's reach
-    hardware.learner.set_learning_state(
-        learner_context, dataclasses.replace(state, signal_history=far)
-    )
-    with pytest.raises(LcmRobotError, match="leaves the workspace .* not played"):
-        hardware.check_reference(context)
-    # nothing was said on the bus: no 'ready' for a reference not checked
-    heard = TrialChannel(lcm, scenario.lcm.trial_channel, LockstepClock(1e-3))
-    steps = hardware.steps()
-    with pytest.raises(LcmRobotError):
-        next(steps)
-    lcm.HandleSubscriptions(0)
-    assert not heard.received
-
-
-# ---- the systems of either side --------------------------------------------------
-def test_force_estimate_inverts_the_drivers_external_torque():
-    scenario = short_scenario(1)
-    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
-    kinematics = ArmKinematics(
-        hardware.plant, hardware.robot.end_effector, scenario.task_space,
-        hardware.robot.end_effector_offset_m,
-    )  # fmt: skip
-    estimate = ExternalForceEstimate(kinematics, cutoff_hz=30.0, period_s=1e-3)
-    context = estimate.CreateDefaultContext()
-    q = hardware.start_positions
-    force = np.array([3.0, -4.0, 12.0])
-    jacobian = kinematics.jacobian(kinematics.set_positions(q))
-    estimate.GetInputPort("position_measured").FixValue(context, q)
-    estimate.GetInputPort("torque_external").FixValue(context, -jacobian.T @ force)
-    simulator = Simulator(estimate, context)
-    simulator.AdvanceTo(1.5e-3)  # two updates (t = 0, 1 ms): 1 - (1 - a)^2 of it
-    alpha = 1 - math.exp(-2 * math.pi * 30.0 * 1e-3)
-    filtered = estimate.GetOutputPort("force").Eval(context)
-    np.testing.assert_allclose(filtered, (1 - (1 - alpha) ** 2) * force, rtol=1e-9)
-    rate = estimate.GetOutputPort("force_rate").Eval(context)
-    np.testing.assert_allclose(rate, 2 * math.pi * 30.0 * (force - filtered), rtol=1e-9)
-    simulator.AdvanceTo(0.5)  # 15 time constants: the force itself
-    np.testing.assert_allclose(
-        estimate.GetOutputPort("force").Eval(context), force, rtol=1e-6
-    )
-
-
-def test_torque_command_removes_gravity_and_limits_rate_and_size():
-    scenario = short_scenario(1)
-    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
-    plant = hardware.plant
-    limits = np.array(scenario.lcm.torque_limits_nm)
-    command = TorqueCommand(plant, limits, 1000.0, 1e-3)
-    context = command.CreateDefaultContext()
-    q = hardware.start_positions
-    scratch = plant.CreateDefaultContext()
-    plant.SetPositions(scratch, q)
-    gravity = plant.CalcGravityGeneralizedForces(scratch)  # tau_g
-    u = -gravity + 0.5  # compensation plus 0.5 N m on each joint
-    command.GetInputPort("generalized_force").FixValue(context, u)
-    command.GetInputPort("position_measured").FixValue(context, q)
-    simulator = Simulator(command, context)
-    simulator.AdvanceTo(0.0)  # one update at t = 0: at most 1 N m moved
-    np.testing.assert_allclose(command.get_output_port().Eval(context), 0.5)
-    assert command.saturations == 0
-    command.GetInputPort("generalized_force").FixValue(context, u + 100.0)
-    # the updates at 1 and 2 ms (one at 3 ms waits for the next AdvanceTo):
-    # 1 N m per tick towards 100.5, then the limits
-    simulator.AdvanceTo(3e-3)
-    torque = command.get_output_port().Eval(context)
-    np.testing.assert_allclose(torque, 2.5)
-    assert command.saturations == 2
-    simulator.AdvanceTo(0.2)
-    np.testing.assert_allclose(command.get_output_port().Eval(context), limits)
-
-
-def test_trial_messages_round_trip_and_junk_is_ignored():
-    event = parse_trial_message(trial_message("start", 7, 9.5, 123))
-    assert (event.event, event.iteration, event.period_s) == ("start", 7, 9.5)
-    assert parse_trial_message(b"\x00" * 5) is None
-    junk = lcmt_drake_signal()
-    junk.dim = 3
-    junk.val = [42.0, 1.0, 1.0]  # no such event
-    junk.coord = ["a", "b", "c"]
-    assert parse_trial_message(junk.encode()) is None
-
-
+# ---- the scenario's lcm block and the command line ------------------------------
 @pytest.mark.parametrize(
     "field, value, message",
     [
@@ -370,8 +222,12 @@ def _in_namespace(script: str, tmp_path: Path, timeout_s: float, route=True):
 
 @needs_namespace
 def test_two_processes_over_udp_multicast(tmp_path, lockstep):
-    """Rates, real time and agreement with the memq run; a status stream that
-    does not arrive fails the test (UDP losses are silent)."""
+    """Both trials run, every status arrives, one command per tick, the force
+    estimate is the robot's own, and, when both processes kept real time, the
+    numbers of the memq run; a status stream that does not arrive fails the
+    test (UDP losses are silent). Nothing here asserts a wall-clock rate (a
+    busy machine slows both processes, which changes no behaviour checked
+    here): benchmarks/lcm_loop.py measures the rates and the command period."""
     script = """
 $SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --report robot.json --quiet &
 ROBOT=$!
@@ -384,7 +240,10 @@ echo "robot $?"
     assert "hardware 0" in result.stdout and "robot 0" in result.stdout, result.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     report = json.loads((tmp_path / "robot.json").read_text())
+    rate_hz = short_scenario().lcm.rate_hz
     memq = lockstep[1]
+    assert [r["iteration"] for r in summary["iterations"]] == [1, 2]
+    assert [t["iteration"] for t in report["trials"]] == [1, 2]
     for record, robot_trial, together in zip(
         summary["iterations"], report["trials"], memq, strict=False
     ):
@@ -392,22 +251,19 @@ echo "robot $?"
         # takes every datagram; losses would be silent)
         sent = robot_trial["status_published"]
         assert record["statuses_received"] >= 0.95 * sent, (record, robot_trial)
-        # the rate: 1000/s of the robot's time; >= 900 per wall second when
-        # the robot keeps real time (it did not on a loaded VM: measured
-        # real-time rates 0.62-1.00 under other work, 0.97-1.00 alone)
-        robot_pace = robot_trial["realtime_rate"]
-        assert record["status_rate_hz"] >= 900 * min(1.0, robot_pace), record
-        assert robot_pace > 0.6 and record["realtime_rate"] > 0.6
-        assert record["command_period_ms_mean"] == pytest.approx(1.0, abs=0.05)
+        # one command per tick of the controller's own trial (its time, not
+        # the wall clock's: a slow machine sends them later, not fewer)
+        ticks = record["period"] * rate_hz
+        assert record["commands_sent"] == pytest.approx(ticks, abs=2), record
         # the controller's force estimate is the robot's true force, always
         assert record["max_force"] == pytest.approx(robot_trial["max_force"], rel=0.01)
+        robot_pace = robot_trial["realtime_rate"]
         if min(robot_pace, record["realtime_rate"]) > 0.97:  # both in real time
             # a lag of a few % delays the loop: 0.1-3.2 % from memq measured
             assert record["period"] == pytest.approx(together["period"], abs=0.05)
             assert robot_trial["max_force"] == pytest.approx(
                 together["max_force"], rel=0.05
             )
-    assert len(summary["iterations"]) == 2
     assert report["expired_share"] < 0.01
 
 
@@ -427,7 +283,10 @@ def test_no_multicast_route_is_one_line_not_silence(tmp_path):
 @needs_namespace
 def test_killed_robot_stops_the_controller_which_resumes(tmp_path):
     """kill -9 of robot-sim in trial 2: scilc hardware exits 1 with the
-    watchdog's line within a second, the folder resumes against a new robot."""
+    watchdog's line, in trial 2, and the folder resumes against a new robot
+    (how soon the watchdog stops is checked on the lockstep clock, in
+    test_watchdog_stops_commanding_and_the_run_resumes; no wall-clock time
+    is asserted here)."""
     script = """
 $SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet &
 ROBOT=$!
@@ -436,10 +295,8 @@ HARDWARE=$!
 until [ -f run/iterations/001.npz ]; do sleep 0.05; done
 sleep 0.8
 kill -9 $ROBOT
-KILLED=$(date +%s%N)
 wait $HARDWARE
 echo "hardware $?"
-echo "stopped_after_ms $(( ($(date +%s%N) - KILLED) / 1000000 ))"
 $SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet &
 $SCILC hardware --resume run --quiet; echo "resumed $?"
 """
@@ -448,47 +305,9 @@ $SCILC hardware --resume run --quiet; echo "resumed $?"
     err = (tmp_path / "hardware.err").read_text().strip().splitlines()
     assert "watchdog: no PANDA_STATUS" in err[-1] and "in trial 2" in err[-1]
     assert "resume with --resume DIR" in err[-1]
-    stopped_after_ms = int(result.stdout.split("stopped_after_ms")[1].split()[0])
-    assert stopped_after_ms < 1000  # the watchdog (0.1 s) and the process's exit
     assert "resumed 0" in result.stdout, result.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert [r["iteration"] for r in summary["iterations"]] == [1, 2]
-
-
-def test_simulated_driver_applies_ok_commands_and_falls_back_to_damping():
-    scenario = short_scenario(1)
-    lcm = DrakeLcm("memq://")
-    clock = LockstepClock(1e-3)
-    robot = RobotSim(scenario, lcm, clock)
-    plant, driver = robot.plant, robot.driver
-    q, v = robot.start_positions, np.linspace(-0.3, 0.3, 7)
-    scratch = plant.CreateDefaultContext()
-    plant.SetPositions(scratch, q)
-    gravity = plant.CalcGravityGeneralizedForces(scratch)
-    message = lcmt_panda_command()
-    message.control_mode_expected = lcmt_panda_command().control_mode_expected
-    cases = {
-        "ok": (clock.us() - 50_000, 4, np.arange(7.0)),  # 50 ms old: taken
-        "expired": (clock.us() - 100_001, 4, -5.0 * v),  # beyond 0.1 s: damping
-        "mode": (clock.us(), 1, -5.0 * v),  # position mode: refused
-    }
-    for reason, (utime, mode, held) in cases.items():
-        message.utime, message.control_mode_expected = utime, mode
-        message.num_joint_torque = 7
-        message.joint_torque = list(np.arange(7.0))
-        context = driver.CreateDefaultContext()
-        state = np.concatenate([q, v])
-        driver.GetInputPort("estimated_state").FixValue(context, state)
-        driver.GetInputPort("lcmt_panda_command").FixValue(context, message)
-        driver.reset_counts()
-        Simulator(driver, context).AdvanceTo(0.0)  # the driver's tick at t = 0
-        assert driver.counts[reason] == 1, (reason, driver.counts)
-        np.testing.assert_allclose(
-            driver.GetOutputPort("commanded_torque").Eval(context), held
-        )
-        np.testing.assert_allclose(  # gravity compensated by "the robot"
-            driver.GetOutputPort("generalized_force").Eval(context), held - gravity
-        )
 
 
 def lockstep_against_sim2(scenario):
@@ -665,38 +484,6 @@ def test_the_trial_channel_takes_only_this_trials_end_and_a_plausible_start():
     assert hardware.channel.ignored >= 2
 
 
-@pytest.mark.parametrize(
-    "payload, reason",
-    [("junk", "junk"), ("nan", "nonfinite"), ("huge", "limit")],
-)
-def test_robot_sim_refuses_bad_commands_by_the_drivers_rules(payload, reason):
-    """Junk bytes on PANDA_COMMAND (a decode error stopped robot-sim), NaN
-    torques (robot-sim died on a NaN force) and 1e4 N m (applied as it was)
-    are refused and counted; the fallback holds."""
-    scenario = short_scenario(1)
-    scenario.periods.listed_s = [1.0]
-    lcm = DrakeLcm("memq://")
-    clock = LockstepClock(1e-3)
-    robot = RobotSim(scenario, lcm, clock)
-    command = lcmt_panda_command()
-    command.control_mode_expected = 4
-    command.num_joint_torque = 7
-    value = {"nan": float("nan"), "huge": 1e4}.get(payload, 0.0)
-    command.joint_torque = [value] * 7
-    TrialChannel(lcm, scenario.lcm.trial_channel, clock).publish("ready", 1)
-    steps = robot.steps()
-    for _ in range(3000):
-        command.utime = clock.us()
-        data = b"not a command" if payload == "junk" else command.encode()
-        lcm.Publish(scenario.lcm.command_channel, data)
-        next(steps)
-        clock.advance()
-        if robot.reports:
-            break
-    counts = robot.reports[0].commands
-    assert counts[reason] >= 998 and counts["ok"] == 0
-
-
 def test_a_second_run_into_the_same_folder_needs_force(tmp_path, capsys):
     """scilc hardware replaced an existing run without --force (the force
     estimate's system was passed as RunWriter's force)."""
@@ -724,26 +511,6 @@ def test_a_lockstep_resume_keeps_the_runs_own_bus(tmp_path):
     yaml_text, checkpoint = load_checkpoint(out)
     assert URL in yaml_text and "memq" not in yaml_text
     assert len(checkpoint.summary["iterations"]) == 2
-
-
-def test_an_unstable_fallback_damping_and_too_many_samples_are_refused():
-    import gc
-
-    scenario = short_scenario(1)
-    scenario.lcm.rate_hz = 100.0
-    scenario.lcm.expire_s = 0.05
-    scenario.lcm.force_filter_cutoff_hz = 10.0
-    scenario.lcm.fallback_damping = 5.0
-    with pytest.raises(InputError, match="fallback_damping 5 .* unstable"):
-        RobotSim(scenario, DrakeLcm("memq://"), LockstepClock(0.01))
-    scenario = short_scenario(1)
-    scenario.periods.desired_period_s = 600.0
-    scenario.periods.listed_s = [600.0]
-    scenario.lcm.rate_hz = 10000.0
-    scenario.validate()
-    with pytest.raises(InputError, match="would log .* samples"):
-        HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-4))
-    assert gc.isenabled()  # no stop inside a trial left it off
 
 
 def test_memq_without_the_other_side_in_process_is_refused(capsys):

@@ -982,7 +982,7 @@ def _analyze(args) -> int:
 
 
 def _robot_process(args) -> int:
-    """scilc robot-sim / scilc hardware (scilc_drake.experiments.lcm_robot)."""
+    """scilc robot-sim / scilc hardware (scilc_drake.hardware)."""
     from scilc_drake.app.robot_process import run_robot_process
 
     return run_robot_process(args)

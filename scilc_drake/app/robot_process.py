@@ -1,5 +1,5 @@
 """``scilc robot-sim`` and ``scilc hardware``: the two processes of the robot
-over LCM (scilc_drake.experiments.lcm_robot), or both in one with
+over LCM (scilc_drake.hardware), or both in one with
 ``hardware --with-robot-sim``."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 from scilc_drake.app.cli_common import EXIT_DIVERGED, UsageError, draw_run
 from scilc_drake.core.results import check_output_file, write_json
-from scilc_drake.experiments.lcm_robot import LcmRobotError
+from scilc_drake.hardware.protocol import LcmRobotError
 
 
 def _scenario(args):
@@ -83,12 +83,8 @@ def _run_robot_sim(args, scenario) -> int:
             "memq:// is in-process: no other process can be the controller; use "
             "scilc hardware --with-robot-sim, or a udpm:// lcm.url"
         )
-    from scilc_drake.experiments.lcm_robot import (
-        RobotSim,
-        WallClock,
-        check_bus,
-        open_lcm,
-    )
+    from scilc_drake.hardware.protocol import WallClock, check_bus, open_lcm
+    from scilc_drake.hardware.robot_sim import RobotSim
 
     report = (
         None
@@ -136,13 +132,9 @@ def _run_hardware(args, scenario, checkpoint) -> int:
 
 
 def _run_hardware_into(args, scenario, checkpoint, out, iterations) -> int:
-    from scilc_drake.experiments.lcm_robot import (
-        HardwareController,
-        WallClock,
-        check_bus,
-        open_lcm,
-        run_lockstep,
-    )
+    from scilc_drake.hardware.controller import HardwareController
+    from scilc_drake.hardware.lockstep import run_lockstep
+    from scilc_drake.hardware.protocol import WallClock, check_bus, open_lcm
 
     if not args.with_robot_sim and scenario.lcm.url.startswith("memq://"):
         raise UsageError(
@@ -187,8 +179,6 @@ def _run_hardware_into(args, scenario, checkpoint, out, iterations) -> int:
 
 
 def run_robot_process(args) -> int:
-    from scilc_drake.experiments.lcm_robot import LcmRobotError
-
     scenario, checkpoint = _scenario(args)
     try:
         if args.command == "robot-sim":
