@@ -141,13 +141,20 @@ class HardwareTiming:
 
 
 class HardwareController:
-    """Simulation II's controller and learner against a Panda over LCM (see the
-    module docstring).
+    """Simulation II's learning impedance controller against a Panda over LCM.
+
+    Its diagram: the status (``status``, checked by a StatusMailbox) -> [q; v]
+    and F_h from tau_ext (``force_estimate``) -> ``learning_controller`` (a
+    :class:`~scilc_drake.systems.learning_controller.LearningImpedanceController`,
+    its force filter held over each tick) -> ``torque_command`` (gravity
+    removed, rate and torque limited) -> the wall-clock command sender and
+    publisher. :meth:`steps` runs the trials (see the module docstring).
 
     Args:
         settings: the scenario (its gains, learning and ``lcm`` block).
         lcm: the bus.
-        clock: :class:`WallClock` (a process) or :class:`LockstepClock`.
+        clock: :class:`~scilc_drake.hardware.protocol.WallClock` (a process) or
+            :class:`~scilc_drake.hardware.protocol.LockstepClock`.
         iterations: the last iteration to run (default: the scenario's).
         out: the run folder (None: nothing written).
         resume: a Checkpoint to continue.

@@ -57,7 +57,7 @@ class WallClock:
 
 
 class LockstepClock:
-    """The clocks of :func:`run_lockstep`: one driver tick per round, from the
+    """The clocks of :func:`~scilc_drake.hardware.lockstep.run_lockstep`: one driver tick per round, from the
     wall clock's epoch time at the start (a stamp from the simulation's time
     is as old here as on a real driver)."""
 

@@ -115,7 +115,8 @@ class RobotSim:
     Args:
         settings: the scenario (its arm, human, periods and ``lcm`` block).
         lcm: the bus.
-        clock: :class:`WallClock` (a process) or :class:`LockstepClock`.
+        clock: :class:`~scilc_drake.hardware.protocol.WallClock` (a process) or
+            :class:`~scilc_drake.hardware.protocol.LockstepClock`.
         iterations: trials to run at most (default: the scenario's).
     """
 
