@@ -14,7 +14,13 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.hardware.controller import HardwareController
 from scilc_drake.hardware.protocol import LcmRobotError, LockstepClock, TrialChannel
 from scilc_drake.systems.arm import ArmKinematics
-from scilc_drake.systems.panda_lcm import ExternalForceEstimate, TorqueCommand
+from scilc_drake.systems.learning_controller import LearningImpedanceController
+from scilc_drake.systems.panda_lcm import (
+    ExternalForceEstimate,
+    StatusMailbox,
+    TorqueCommand,
+    status_message,
+)
 from tests.test_lcm_robot import short_scenario
 
 
@@ -108,3 +114,52 @@ def test_too_many_samples_are_refused():
     with pytest.raises(InputError, match="would log .* samples"):
         HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-4))
     assert gc.isenabled()  # no stop inside a trial left it off
+
+
+def test_the_controller_is_sim2s_learning_controller_fed_by_the_status():
+    """Its LearningImpedanceController (the force filter held over a tick)
+    sees [q; v] from the status and F_h, dF_h/dt from tau_ext; its torque
+    goes to the torque command."""
+    scenario = short_scenario(1)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+    controller = hardware.learning_controller
+    assert isinstance(controller, LearningImpedanceController)
+    assert hardware.learner is controller.learner()
+    assert controller.force_filter().time_period() == pytest.approx(1e-3)
+    context = hardware.simulator.get_mutable_context()
+    q = hardware.start_positions
+    v = np.linspace(-0.2, 0.2, 7)
+    status = hardware.status
+    status_context = status.GetMyMutableContextFromRoot(context)
+    mailbox = StatusMailbox(7, lambda: 0.0)
+    kinematics = ArmKinematics(
+        hardware.plant, hardware.robot.end_effector, scenario.task_space,
+        hardware.robot.end_effector_offset_m,
+    )  # fmt: skip
+    jacobian = kinematics.jacobian(kinematics.set_positions(q))
+    force = np.array([3.0, -4.0, 12.0])
+    mailbox.handle(
+        status_message(1, q, v, np.zeros(7), np.zeros(7), -jacobian.T @ force).encode()
+    )
+    status.set_status(status_context, mailbox)
+    estimate = hardware.force_estimate
+    estimate_context = estimate.GetMyMutableContextFromRoot(context)
+    estimate_context.SetDiscreteState(np.concatenate([force, 0.5 * force]))
+    controller_context = controller.GetMyContextFromRoot(context)
+    np.testing.assert_array_equal(
+        controller.GetInputPort("estimated_state").Eval(controller_context),
+        np.concatenate([q, v]),
+    )
+    for name, port in (("interaction_force", "force"),
+                       ("interaction_force_rate", "force_rate")):  # fmt: skip
+        np.testing.assert_array_equal(
+            controller.GetInputPort(name).Eval(controller_context),
+            estimate.GetOutputPort(port).Eval(estimate_context),
+        )
+    command = hardware.command
+    np.testing.assert_array_equal(
+        command.GetInputPort("generalized_force").Eval(
+            command.GetMyContextFromRoot(context)
+        ),
+        controller.GetOutputPort("generalized_force").Eval(controller_context),
+    )

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import gc
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -438,7 +439,7 @@ class HardwareController:
         )
         return announced_s if playback is None else float(playback[-1])
 
-    def steps(self):
+    def steps(self) -> Iterator[None]:
         """The trials, one tick per yield (see the module docstring)."""
         context = self.simulator.get_mutable_context()
         learner_context = self.learner.GetMyMutableContextFromRoot(context)
@@ -583,6 +584,7 @@ class HardwareController:
         return record, arrays
 
     def finish(self) -> None:
+        """Stop the status reader and close the run folder (trajectories.npz)."""
         if self._status_reader is not None:
             self._status_reader.stop()
             self._status_reader = None

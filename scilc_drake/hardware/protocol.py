@@ -83,6 +83,8 @@ class LockstepClock:
 
 # ---- the trial channel ------------------------------------------------------------
 def trial_message(event: str, iteration: int, period_s: float, utime: int) -> bytes:
+    """An encoded ``lcmt_drake_signal`` of the trial channel: val = [event's
+    code (its index in TRIAL_EVENTS), iteration, period_s], stamped ``utime``."""
     message = lcmt_drake_signal()
     message.dim = 3
     message.val = [float(TRIAL_EVENTS.index(event)), float(iteration), float(period_s)]
@@ -93,6 +95,8 @@ def trial_message(event: str, iteration: int, period_s: float, utime: int) -> by
 
 @dataclass(frozen=True)
 class TrialEvent:
+    """One message of the trial channel, decoded."""
+
     event: str
     iteration: int
     period_s: float
@@ -166,12 +170,14 @@ def pause_collector() -> None:
 
 
 def resume_collector(collect: bool = True) -> None:
+    """Garbage collection on again after a trial (and, with ``collect``, now)."""
     gc.enable()
     if collect:
         gc.collect()
 
 
 def open_lcm(url: str) -> DrakeLcm:
+    """The bus at ``url``; a URL LCM refuses is one line (InputError)."""
     try:
         return DrakeLcm(url)
     except Exception as error:
@@ -199,6 +205,8 @@ def check_bus(url: str) -> None:
 
 
 def check_lcm_settings(settings: Sim2Settings, num_joints: int) -> None:
+    """What both programs refuse of a scenario before anything runs: torque
+    limits of another joint count, oracle-phase knowledge, disturbances."""
     if len(settings.lcm.torque_limits_nm) != num_joints:
         raise InputError(
             f"lcm.torque_limits_nm lists {len(settings.lcm.torque_limits_nm)} "

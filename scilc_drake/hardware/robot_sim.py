@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,6 +86,9 @@ def _check_fallback_damping(settings: Sim2Settings, plant, start_positions) -> N
 
 @dataclass
 class RobotTrialReport:
+    """What robot-sim measured of one trial (the truth the controller cannot
+    see) and the driver's verdicts on its commands."""
+
     iteration: int
     period: float
     max_error: float
@@ -298,7 +302,7 @@ class RobotSim:
             next_s += self.tick_s
             stop.wait(max(0.0, next_s - time.monotonic()))
 
-    def steps(self):
+    def steps(self) -> Iterator[None]:
         """The trials, one tick per yield (see the module docstring)."""
         if self.clock.lockstep:
             yield from self._trials()
@@ -416,6 +420,7 @@ class RobotSim:
         )
 
     def report(self) -> dict:
+        """The trials' reports and the command totals (robot-sim's --report)."""
         trials = [r.as_dict() for r in self.reports]
         totals = dict.fromkeys(self.driver.counts, 0)
         for trial in trials:
