@@ -149,7 +149,7 @@ class HardwareController:
     :class:`~scilc_drake.systems.learning_controller.LearningImpedanceController`,
     its force filter held over each tick) -> ``torque_command`` (gravity
     removed, rate and torque limited) -> the wall-clock command sender and
-    publisher. :meth:`steps` runs the trials (see the module docstring).
+    publisher. :meth:`steps` runs the trials (see :mod:`scilc_drake.hardware`).
 
     Args:
         settings: the scenario (its gains, learning and ``lcm`` block).
@@ -440,7 +440,7 @@ class HardwareController:
         return announced_s if playback is None else float(playback[-1])
 
     def steps(self) -> Iterator[None]:
-        """The trials, one tick per yield (see the module docstring)."""
+        """The trials, one tick per yield (see :mod:`scilc_drake.hardware`)."""
         context = self.simulator.get_mutable_context()
         learner_context = self.learner.GetMyMutableContextFromRoot(context)
         first = len(self.checkpoint.summary["iterations"]) + 1

@@ -303,7 +303,7 @@ class RobotSim:
             stop.wait(max(0.0, next_s - time.monotonic()))
 
     def steps(self) -> Iterator[None]:
-        """The trials, one tick per yield (see the module docstring)."""
+        """The trials, one tick per yield (see :mod:`scilc_drake.hardware`)."""
         if self.clock.lockstep:
             yield from self._trials()
             return
