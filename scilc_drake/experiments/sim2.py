@@ -70,14 +70,17 @@ class Sim2Diagram:
 
     @property
     def learner(self) -> IterativeLearner:
+        """The learner, inside ``learning_controller`` (its state in the Context)."""
         return self.learning_controller.learner()
 
     @property
     def controller(self) -> ImpedanceController:
+        """The impedance controller, inside ``learning_controller``."""
         return self.learning_controller.impedance_controller()
 
     @property
     def force_filter(self) -> LinearSystem:
+        """The force filter of eq. (12), inside ``learning_controller``."""
         return self.learning_controller.force_filter()
 
     @property
@@ -127,11 +130,12 @@ def make_learning_controller(
     kinematics: ArmKinematics,
     force_filter_period_s: float = 0.0,
 ) -> LearningImpedanceController:
-    """The scenario's learning impedance controller: its ILC and first
-    reference X_r(1)(s), its impedance controller, the force filter of eq. (12)
-    (continuous for ``force_filter_period_s`` 0, else held over each period)
-    and, with a phase signal, the human's target estimate and the period
-    knowledge's phase estimator.
+    """The scenario's LearningImpedanceController (for sim2 and scilc hardware).
+
+    Its ILC and first reference X_r(1)(s), its impedance controller, the force
+    filter of eq. (12) (continuous for ``force_filter_period_s`` 0, else held
+    over each period) and, with a phase signal, the human's target estimate
+    and the period knowledge's phase estimator.
 
     Args:
         settings: the scenario.
