@@ -82,7 +82,7 @@ BAD_YAML = [
     (
         "sim1",
         "periods: {listed_s: [10.0, -1.0]}\niterations: 2\n",
-        "every period in periods.listed_s must be in",
+        "every period in periods.schedule.periods_s must be in",
     ),
     ("sim1", "iterations: 0\n", "iterations must be an integer >= 1"),
     ("sim1", "seed: 1.5\n", "seed"),

@@ -71,7 +71,7 @@ def test_linspace_and_dotted_fields(tmp_path):
     scenario = cell_scenario(spec, spec.cells()[-1])
     assert (
         scenario.disturbances.force_sensor.rate_hz == 200.0
-        and scenario.periods.std_s == 2.0
+        and scenario.periods.schedule.std_s == 2.0
     )
 
 
