@@ -114,7 +114,7 @@ def test_analyze_sim1_says_what_the_lifted_analysis_predicts():
 
 
 def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, capsys):
-    from tests.test_cli_scenarios import run_cli
+    from tests.helpers import run_cli
 
     status, out, _ = run_cli(["analyze", "sim1", "--json"], capsys)
     assert status == 0

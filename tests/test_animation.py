@@ -7,7 +7,7 @@ from PIL import Image
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.studies import plots
-from tests.test_cli_scenarios import expect_bad_input, run_cli
+from tests.helpers import expect_bad_input, run_cli
 
 
 @pytest.fixture(scope="module")

@@ -8,37 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake.app.cli import main
 from scilc_drake.experiments.scenarios import (
     dump_scenario,
     load_scenario,
     parse_scenario,
 )
-
-REPO = Path(__file__).resolve().parent.parent
-SCENARIOS = REPO / "scenarios"
-
-
-def run_cli(args, capsys):
-    status = main([str(a) for a in args])
-    captured = capsys.readouterr()
-    return status, captured.out, captured.err
-
-
-def expect_bad_input(args, capsys, fragment):
-    status, _, err = run_cli(args, capsys)
-    assert status == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("scilc: error:"), err
-    assert "Traceback" not in err
-    assert fragment.lower() in lines[0].lower(), lines[0]
-
-
-def scenario_file(tmp_path, simulation, text):
-    path = tmp_path / f"{simulation}.yaml"
-    path.write_text(text)
-    return path
+from tests.helpers import SCENARIOS, expect_bad_input, run_cli, scenario_file
 
 
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])

@@ -5,7 +5,7 @@ import pytest
 from scilc_drake.studies import sweep
 from scilc_drake.studies.cells import BATCH_COST, batches_of, run_cells, tasks_of
 from scilc_drake.studies.engine import QUIET_WORKERS, dask_client
-from tests.test_sweep import spec_file
+from tests.helpers import spec_file
 
 
 def _spec(tmp_path, text):

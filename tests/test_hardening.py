@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
+from tests.helpers import expect_bad_input, run_cli, scenario_file
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"

@@ -24,7 +24,7 @@ from scilc_drake.core.results import (
     RunFolderLock,
     StudyFolder,
 )
-from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
+from tests.helpers import expect_bad_input, run_cli, scenario_file
 
 
 def sim1_run(out: Path, capsys, iterations: int = 2, *extra) -> None:
@@ -358,30 +358,29 @@ def test_a_robot_model_that_is_a_folder_says_so(tmp_path, capsys):
 
 
 def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
-    tmp_path, capsys, monkeypatch
+    tmp_path, capsys, monkeypatch, tls_scheduler
 ):
     """Against a TLS `dask scheduler` with no worker: without the files the
     sweep is refused for want of certificates, with them it gets as far as
     finding no worker (so the command line handed them to the engine)."""
     import scilc_drake.studies.engine as engine
-    from tests.test_hardening_sweep import tls_scheduler
 
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
     spec = tmp_path / "spec.yaml"
     spec.write_text("simulation: sim1\nset: {iterations: 2}\naxes: {seed: [0, 1]}\n")
     out = tmp_path / "o"
-    with tls_scheduler(tmp_path) as (address, ca, cert, key):
-        expect_bad_input(
-            ["sweep", spec, "--scheduler-ca", ca, "--out", out],
-            capsys,
-            "are for a --scheduler",
-        )
-        args = ["sweep", spec, "--scheduler", address, "--out", out, "--quiet"]
-        expect_bad_input(args, capsys, "needs certificates")
-        certificates = ["--scheduler-ca", ca, "--scheduler-cert", cert]
-        expect_bad_input(
-            [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
-        )
+    address, ca, cert, key = tls_scheduler
+    expect_bad_input(
+        ["sweep", spec, "--scheduler-ca", ca, "--out", out],
+        capsys,
+        "are for a --scheduler",
+    )
+    args = ["sweep", spec, "--scheduler", address, "--out", out, "--quiet"]
+    expect_bad_input(args, capsys, "needs certificates")
+    certificates = ["--scheduler-ca", ca, "--scheduler-cert", cert]
+    expect_bad_input(
+        [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
+    )
     assert not out.exists()  # nothing left behind
 
 

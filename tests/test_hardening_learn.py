@@ -21,7 +21,7 @@ import pytest
 import scilc_drake.app.learn as learn_module
 from scilc_drake.app.learn import main as learn
 from scilc_drake.core.ilc import LearningState
-from tests.test_learn import snapshot
+from tests.helpers import snapshot
 
 SCILC_LEARN = [sys.executable, "-m", "scilc_drake.app.cli", "learn"]
 GOOD = "time_s,left,right\n0,0.1,0.2\n2,0.3,0.1\n4,0.0,0.0\n"

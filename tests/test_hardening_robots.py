@@ -24,7 +24,7 @@ from scilc_drake.systems.robot import (
     add_robot,
     prepared_model_text,
 )
-from tests.test_cli_scenarios import expect_bad_input, scenario_file
+from tests.helpers import expect_bad_input, scenario_file
 
 ROBOTS_FOLDER = _example_robot_data_folder()
 REQUIRE_ROBOTS = bool(os.environ.get("SCILC_REQUIRE_ROBOTS"))

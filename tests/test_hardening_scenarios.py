@@ -18,7 +18,7 @@ from scilc_drake.core.files import read_user_file
 from scilc_drake.core.trajectories import MAX_CSV_BYTES, desired_from_csv
 from scilc_drake.core.yaml_safety import MAX_CHARS, MAX_NODES, check_yaml, load_yaml
 from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
-from tests.test_cli_scenarios import expect_bad_input, run_cli, scenario_file
+from tests.helpers import expect_bad_input, run_cli, scenario_file
 
 
 def alias_bomb(levels: int = 9, width: int = 9) -> str:

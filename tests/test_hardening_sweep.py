@@ -7,7 +7,6 @@ removes only what a sweep wrote, a folder holds one study, cell files read
 back are checked, and every size is bounded before anything is made.
 """
 
-import contextlib
 import http.server
 import json
 import math
@@ -19,7 +18,6 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
 import pytest
 
@@ -29,16 +27,10 @@ from scilc_drake.studies.cells import cell_problem, run_cell, tasks_of
 from scilc_drake.studies.folders import SweepFolder
 from scilc_drake.studies.spec import _axis_form, normalize_value
 from scilc_drake.studies.tables import table_rows
-from tests.test_cli_scenarios import run_cli
+from tests.helpers import run_cli, spec_file, tls_files
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 ONE_CELL = "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
-
-
-def spec_file(folder: Path, text: str, name: str = "spec.yaml") -> Path:
-    path = folder / name
-    path.write_text(text)
-    return path
 
 
 def one_line_exit_2(code, err, fragment):
@@ -168,18 +160,6 @@ def test_dask_configuration_gives_a_tls_scheduler_its_certificates(tmp_path):
     assert security.tls_ca_file == str(ca) and security.tls_client_key == str(key)
 
 
-def tls_files(folder: Path) -> tuple[Path, Path, Path]:
-    """A self-signed CA/certificate and its key, as files (Dask's own maker)."""
-    from distributed.security import Security
-
-    made = Security.temporary()
-    ca, cert, key = folder / "ca.pem", folder / "client.pem", folder / "client.key"
-    ca.write_text(made.tls_ca_file)
-    cert.write_text(made.tls_client_cert)
-    key.write_text(made.tls_client_key)
-    return ca, cert, key
-
-
 def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
     ca, cert, key = tls_files(tmp_path)
     security = engine.scheduler_security(ca, cert, key)
@@ -197,50 +177,27 @@ def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
         assert fragment in str(error.value)
 
 
-@contextlib.contextmanager
-def tls_scheduler(folder: Path):
-    """A `dask scheduler` with TLS on 127.0.0.1 and no worker:
-    (its address, the CA, certificate and key files that reach it)."""
-    ca, cert, key = tls_files(folder)
-    scheduler_file = folder / "scheduler.json"
-    scheduler = subprocess.Popen(
-        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
-         "127.0.0.1", "--port", "0", "--no-dashboard", "--protocol", "tls",
-         "--tls-ca-file", str(ca), "--tls-cert", str(cert), "--tls-key", str(key),
-         "--scheduler-file", str(scheduler_file)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tls://127.0.0.1:")
-        yield address, ca, cert, key
-    finally:
-        scheduler.terminate()
-        scheduler.wait(30)
-
-
-def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeypatch):
+def test_a_tls_scheduler_is_reached_with_its_certificates_only(
+    tmp_path, monkeypatch, tls_scheduler
+):
     """The engine reaches a TLS scheduler with the files, and refuses it in
     one line without them; a scheduler no worker joins is refused in a
     bounded time, not waited on."""
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
-    with tls_scheduler(tmp_path) as (address, ca, cert, key):
-        with pytest.raises(engine.EngineError, match="needs certificates"):
-            with engine.dask_client(scheduler=address):
-                pass
-        security = engine.scheduler_security(ca, cert, key)
-        started = time.monotonic()
-        with pytest.raises(engine.EngineError) as error:  # connected: no worker
-            with engine.dask_client(scheduler=address, security=security):
-                pass
-        assert str(error.value) == (
-            f"the Dask scheduler at {address} has no workers (none joined within "
-            f"1 s; start 'dask worker {address}')"
-        )
-        assert time.monotonic() - started < 15
+    address, ca, cert, key = tls_scheduler
+    with pytest.raises(engine.EngineError, match="needs certificates"):
+        with engine.dask_client(scheduler=address):
+            pass
+    security = engine.scheduler_security(ca, cert, key)
+    started = time.monotonic()
+    with pytest.raises(engine.EngineError) as error:  # connected: no worker
+        with engine.dask_client(scheduler=address, security=security):
+            pass
+    assert str(error.value) == (
+        f"the Dask scheduler at {address} has no workers (none joined within "
+        f"1 s; start 'dask worker {address}')"
+    )
+    assert time.monotonic() - started < 15
 
 
 def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):

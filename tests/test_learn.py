@@ -26,6 +26,7 @@ from scilc_drake.core.ilc import (
     PeriodVaryingILC,
     StretchCompress,
 )
+from tests.helpers import snapshot
 
 SCILC_LEARN = [sys.executable, "-m", "scilc_drake.app.cli", "learn"]
 RATES = [0.3, 0.25, 0.2]
@@ -63,14 +64,6 @@ def cli(*args, env=None):
     return subprocess.run(
         [*SCILC_LEARN, *map(str, args)], capture_output=True, text=True, env=env
     )
-
-
-def snapshot(folder: Path) -> dict:
-    return {
-        path.relative_to(folder): path.read_bytes()
-        for path in sorted(folder.rglob("*"))
-        if path.is_file() and not path.name.startswith(".")
-    }
 
 
 def init_folder(folder: Path, *extra) -> None:

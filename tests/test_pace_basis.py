@@ -560,7 +560,7 @@ def test_with_the_online_phase_the_basis_plays_at_the_estimate_and_learns(tmp_pa
 def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsys):
     # the checkpoint keeps theta and the window's design: a run resumed
     # after 3 iterations ends where an unbroken one does, to the byte
-    from tests.test_cli_scenarios import run_cli
+    from tests.helpers import run_cli
 
     scenario = tmp_path / "paced.yaml"
     scenario.write_text("ilc: {pace_basis: rate}\n")
@@ -586,7 +586,7 @@ def test_a_run_with_a_pace_basis_resumes_to_the_unbroken_numbers(tmp_path, capsy
 def test_a_damaged_pace_design_is_refused_on_resume_and_nothing_is_written(
     tmp_path, capsys
 ):
-    from tests.test_cli_scenarios import run_cli
+    from tests.helpers import run_cli
 
     scenario = tmp_path / "paced.yaml"
     scenario.write_text("ilc: {pace_basis: rate}\n")

@@ -103,7 +103,7 @@ def test_the_human_force_is_recovered_from_the_drivers_external_torque():
 
     from scilc_drake.systems.panda_lcm import human_force_from_external_torque
     from scilc_drake.systems.robot import _example_robot_data_folder, add_robot
-    from tests.test_robots import READY, panda_spec
+    from tests.helpers import READY, panda_spec
 
     if _example_robot_data_folder() is None:
         pytest.skip("the 'robots' extra is not installed")

@@ -15,17 +15,13 @@ from scilc_drake.core.ilc import (
     estimate_warp,
     warp_coefficients,
 )
+from tests.helpers import circle, online_bound
 
 GRID = LearningGrid(10.0, 1000)
 
 
 def sim1_yd(s):
     return np.sin(0.5 * np.pi * s) + np.sin(2 * np.pi * s / 7)
-
-
-def circle(s):
-    angle = 2 * np.pi * np.asarray(s) / 10.0
-    return np.column_stack([0.1 * np.cos(angle), 0.1 * np.sin(angle)])
 
 
 def irregular_times(period_s, count=700, seed=1):
@@ -120,14 +116,6 @@ def test_the_first_trial_gives_the_template_at_its_uniform_pace():
     )
     expected = sim1_yd(GRID.points * 8.0 / 10.0)
     assert np.max(np.abs(state.phase_template[:, 0] - expected)) < 1e-6
-
-
-def online_bound(size, harmonics, period_s, estimator, measurement_error):
-    """The class docstring's bound: alpha-beta lag + measurement + extrapolation."""
-    acceleration = 10.0 / period_s**2 * np.pi * size * harmonics
-    dt, alpha = estimator.update_period_s, estimator.alpha
-    lag = acceleration * dt**2 * (1 - alpha) / estimator.beta
-    return lag + measurement_error + acceleration * dt**2 / 2
 
 
 @pytest.mark.parametrize("size", [0.1, 0.3])

@@ -20,8 +20,7 @@ from scilc_drake.experiments.sim1 import run_sim1
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import PhaseEstimator
-from tests.test_cli_scenarios import run_cli, scenario_file
-from tests.test_phase import circle, online_bound
+from tests.helpers import circle, online_bound, run_cli, scenario_file
 
 GRID = LearningGrid(10.0, 1000)
 

@@ -21,7 +21,7 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 import pytest
 from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce, MultibodyPlant
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
 
 from scilc_drake.core.ilc import Variation
@@ -33,8 +33,8 @@ from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.force_sensor import ForceSensor
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
-from scilc_drake.systems.robot import BUNDLED_ARM, RobotSpec, add_robot
-from tests.test_sim2_systems import hand_jacobian, hand_position
+from scilc_drake.systems.robot import BUNDLED_ARM, RobotSpec
+from tests.helpers import hand_jacobian, hand_position, load
 
 # ---------------------------------------------------------------- the force sensor
 
@@ -208,44 +208,6 @@ def hand_bias(chain, q, v, **placement):
     _, ahead = hand_kinematics(chain, np.asarray(q) + h * np.asarray(v), **placement)
     _, behind = hand_kinematics(chain, np.asarray(q) - h * np.asarray(v), **placement)
     return (ahead - behind) @ v / (2 * h)
-
-
-THREE_LINK_URDF = """<?xml version="1.0"?>
-<robot name="three_link">
-  <link name="base"/>
-  <link name="upper"><inertial><origin xyz="0.5 0 0"/><mass value="1.5"/>
-    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.15" iyz="0" izz="0.15"/></inertial></link>
-  <link name="fore"><inertial><origin xyz="0.4 0 0"/><mass value="1.0"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.06" iyz="0" izz="0.06"/></inertial></link>
-  <link name="hand"><inertial><origin xyz="0.25 0 0"/><mass value="0.7"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
-  <link name="grip"/>
-  <joint name="shoulder" type="continuous">
-    <parent link="base"/><child link="upper"/><axis xyz="0 -1 0"/></joint>
-  <joint name="elbow" type="continuous">
-    <parent link="upper"/><child link="fore"/><origin xyz="1.0 0 0"/>
-    <axis xyz="0 -1 0"/><dynamics damping="0.3"/></joint>
-  <joint name="wrist" type="continuous">
-    <parent link="fore"/><child link="hand"/><origin xyz="0.8 0 0"/>
-    <axis xyz="0 -1 0"/></joint>
-  <joint name="tip" type="fixed">
-    <parent link="hand"/><child link="grip"/><origin xyz="0.5 0 0"/></joint>
-</robot>
-"""
-
-
-@pytest.fixture(scope="module")
-def three_link(tmp_path_factory):
-    path = tmp_path_factory.mktemp("arm") / "three_link.urdf"
-    path.write_text(THREE_LINK_URDF)
-    return path
-
-
-def load(spec: RobotSpec):
-    plant = MultibodyPlant(0.0)
-    robot = add_robot(plant, spec)
-    plant.Finalize()
-    return plant, robot
 
 
 def test_the_hand_kinematics_is_the_papers_arm():

@@ -46,8 +46,14 @@ from scilc_drake.systems.paced_signal import PacedSignal
 from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
 from scilc_drake.systems.robot import RobotSpec
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant
-from tests.test_pin_systems import THREE_LINK_URDF, load
-from tests.test_sim2_systems import Kh, hand_jacobian, hand_position, make_plant
+from tests.helpers import (
+    THREE_LINK_URDF,
+    Kh,
+    hand_jacobian,
+    hand_position,
+    load,
+    make_plant,
+)
 
 # ---------------------------------------------------------------- the force sensor
 

@@ -8,7 +8,7 @@ import pytest
 from matplotlib import image as mpimg
 
 from scilc_drake.app.cli import main
-from tests.test_cli_scenarios import run_cli
+from tests.helpers import run_cli
 
 ARTEFACTS = [
     "fig3_sim1.png",

@@ -30,12 +30,11 @@ from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.impedance import ImpedanceController
 from scilc_drake.systems.robot import (
-    RobotSpec,
     _example_robot_data_folder,
     add_robot,
     prepared_model_text,
 )
-from tests.test_cli_scenarios import SCENARIOS, expect_bad_input, scenario_file
+from tests.helpers import READY, SCENARIOS, expect_bad_input, panda_spec, scenario_file
 
 if _example_robot_data_folder() is None:  # make test installs the 'robots' extra
     if os.environ.get("SCILC_REQUIRE_ROBOTS"):
@@ -45,25 +44,6 @@ if _example_robot_data_folder() is None:  # make test installs the 'robots' extr
     pytest.skip("the 'robots' extra is not installed", allow_module_level=True)
 
 REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
-PANDA_URDF = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
-PANDA_JOINTS = [f"panda_joint{k}" for k in range(1, 8)]
-READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
-
-
-def panda_spec(**changes) -> RobotSpec:
-    spec = RobotSpec(
-        model=PANDA_URDF,
-        base_frame="panda_link0",
-        end_effector_frame="panda_hand_tcp",
-        task_joints=PANDA_JOINTS,
-        fixed_joint_positions={
-            "panda_finger_joint1": 0.02,
-            "panda_finger_joint2": 0.02,
-        },
-    )
-    for name, value in changes.items():
-        setattr(spec, name, value)
-    return spec
 
 
 def modified_dh(a, d, alpha, theta) -> np.ndarray:

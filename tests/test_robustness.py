@@ -10,7 +10,7 @@ import pytest
 from scilc_drake.experiments.scenarios import load_scenario
 from scilc_drake.studies.robustness import study_spec
 from scilc_drake.studies.spec import cell_scenario
-from tests.test_cli_scenarios import run_cli
+from tests.helpers import run_cli
 
 METHODS = ["stretch", "zero-fill", "phase"]
 NOISE = {"noise low": 0.04, "noise high": 0.2}  # of iteration 1's peak force

@@ -6,12 +6,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
-    AddMultibodyPlantSceneGraph,
     ExternallyAppliedSpatialForce,
     MultibodyPlant,
 )
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 from scipy.integrate import solve_ivp
 
@@ -25,31 +24,14 @@ from scilc_drake.experiments.sim2 import (
     run_sim2,
     start_configuration,
 )
-from scilc_drake.systems.arm import ArmKinematics, add_arm, plane_to_world
+from scilc_drake.systems.arm import ArmKinematics, plane_to_world
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
+from tests.helpers import Kh, hand_jacobian, hand_position, make_plant
 
-Kh = np.diag([0.12, 0.14])
 Kp = np.diag([20.0, 30.0])
 Kv = np.diag([6.8, 7.5])
 M_LINK, L_LINK, LC_LINK, I_LINK, G = 2.0, 2.0, 1.0, 1.0, 9.81
-
-
-def hand_position(q):
-    q1, q12 = q[0], q[0] + q[1]
-    return np.array(
-        [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.sin(q1) + 2 * np.sin(q12)]
-    )
-
-
-def hand_jacobian(q):
-    q1, q12 = q[0], q[0] + q[1]
-    return np.array(
-        [
-            [-2 * np.sin(q1) - 2 * np.sin(q12), -2 * np.sin(q12)],
-            [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.cos(q12)],
-        ]
-    )
 
 
 def hand_mass_matrix(q):
@@ -69,14 +51,6 @@ def hand_gravity_torque(q):
             M_LINK * LC_LINK * G * c12,
         ]
     )
-
-
-def make_plant():
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
-    end_effector = add_arm(plant)
-    plant.Finalize()
-    return builder, plant, end_effector
 
 
 def test_human_force_and_joint_torques_match_a_hand_computation():

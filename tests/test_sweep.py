@@ -17,15 +17,9 @@ from scilc_drake.studies.cells import run_cell, tasks_of
 from scilc_drake.studies.report import converged_from
 from scilc_drake.studies.spec import cell_scenario
 from scilc_drake.studies.tables import table_rows
-from tests.test_cli_scenarios import run_cli
+from tests.helpers import run_cli, spec_file
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
-
-
-def spec_file(tmp_path, text: str, name: str = "spec.yaml") -> Path:
-    path = tmp_path / name
-    path.write_text(text)
-    return path
 
 
 ONE_SEED = "simulation: sim1\naxes:\n  seed: [0]\n"

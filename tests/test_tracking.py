@@ -7,7 +7,7 @@ from pydrake.systems.primitives import LinearSystem
 from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.tracking import run_tracking
-from tests.test_cli_scenarios import expect_bad_input, scenario_file
+from tests.helpers import expect_bad_input, scenario_file
 
 A_RATE, GAIN = 0.2, 1.0  # dy/dt = -a y + b u, y = x
 

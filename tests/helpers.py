@@ -1,0 +1,185 @@
+"""Plain functions and constants that several test modules call.
+
+Fixtures (a running scheduler, a model file in a temporary folder) live in
+``tests/conftest.py``; what a test calls with its own arguments, in the middle
+of its body and often several times (the command line, a scenario file, a
+hand-computed Jacobian), lives here and is imported as ``tests.helpers``. No
+test module imports another test module.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+SCENARIOS = REPO / "scenarios"
+
+
+# ---- the command line ------------------------------------------------------------
+def run_cli(args, capsys):
+    """``scilc ARGS`` in this process: (exit status, stdout, stderr)."""
+    from scilc_drake.app.cli import main
+
+    status = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def expect_bad_input(args, capsys, fragment):
+    """``scilc ARGS`` exits 2 with one line on stderr, no traceback, ``fragment`` in it."""
+    status, _, err = run_cli(args, capsys)
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("scilc: error:"), err
+    assert "Traceback" not in err
+    assert fragment.lower() in lines[0].lower(), lines[0]
+
+
+def scenario_file(tmp_path, simulation, text):
+    """``text`` written as ``SIMULATION.yaml`` in ``tmp_path``."""
+    path = tmp_path / f"{simulation}.yaml"
+    path.write_text(text)
+    return path
+
+
+def spec_file(tmp_path, text: str, name: str = "spec.yaml") -> Path:
+    """A sweep spec ``text`` written as ``name`` in ``tmp_path``."""
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def snapshot(folder: Path) -> dict:
+    """Every file under ``folder`` (but hidden ones) and its bytes."""
+    return {
+        path.relative_to(folder): path.read_bytes()
+        for path in sorted(folder.rglob("*"))
+        if path.is_file() and not path.name.startswith(".")
+    }
+
+
+def tls_files(folder: Path) -> tuple[Path, Path, Path]:
+    """A self-signed CA/certificate and its key, as files (Dask's own maker)."""
+    from distributed.security import Security
+
+    made = Security.temporary()
+    ca, cert, key = folder / "ca.pem", folder / "client.pem", folder / "client.key"
+    ca.write_text(made.tls_ca_file)
+    cert.write_text(made.tls_client_cert)
+    key.write_text(made.tls_client_key)
+    return ca, cert, key
+
+
+# ---- the paper's two-link arm, by hand ---------------------------------------------
+Kh = np.diag([0.12, 0.14])  # the human's stiffness in Simulation II
+
+
+def hand_position(q):
+    q1, q12 = q[0], q[0] + q[1]
+    return np.array(
+        [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.sin(q1) + 2 * np.sin(q12)]
+    )
+
+
+def hand_jacobian(q):
+    q1, q12 = q[0], q[0] + q[1]
+    return np.array(
+        [
+            [-2 * np.sin(q1) - 2 * np.sin(q12), -2 * np.sin(q12)],
+            [2 * np.cos(q1) + 2 * np.cos(q12), 2 * np.cos(q12)],
+        ]
+    )
+
+
+def make_plant():
+    """A builder holding the bundled two-link arm's finalized plant:
+    (builder, plant, end-effector frame)."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from scilc_drake.systems.arm import add_arm
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    end_effector = add_arm(plant)
+    plant.Finalize()
+    return builder, plant, end_effector
+
+
+# ---- a three-link planar arm and any RobotSpec -------------------------------------
+THREE_LINK_URDF = """<?xml version="1.0"?>
+<robot name="three_link">
+  <link name="base"/>
+  <link name="upper"><inertial><origin xyz="0.5 0 0"/><mass value="1.5"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.15" iyz="0" izz="0.15"/></inertial></link>
+  <link name="fore"><inertial><origin xyz="0.4 0 0"/><mass value="1.0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.06" iyz="0" izz="0.06"/></inertial></link>
+  <link name="hand"><inertial><origin xyz="0.25 0 0"/><mass value="0.7"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.02"/></inertial></link>
+  <link name="grip"/>
+  <joint name="shoulder" type="continuous">
+    <parent link="base"/><child link="upper"/><axis xyz="0 -1 0"/></joint>
+  <joint name="elbow" type="continuous">
+    <parent link="upper"/><child link="fore"/><origin xyz="1.0 0 0"/>
+    <axis xyz="0 -1 0"/><dynamics damping="0.3"/></joint>
+  <joint name="wrist" type="continuous">
+    <parent link="fore"/><child link="hand"/><origin xyz="0.8 0 0"/>
+    <axis xyz="0 -1 0"/></joint>
+  <joint name="tip" type="fixed">
+    <parent link="hand"/><child link="grip"/><origin xyz="0.5 0 0"/></joint>
+</robot>
+"""
+
+
+def load(spec):
+    """A continuous plant holding the robot of ``spec`` (a RobotSpec): (plant, robot)."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from scilc_drake.systems.robot import add_robot
+
+    plant = MultibodyPlant(0.0)
+    robot = add_robot(plant, spec)
+    plant.Finalize()
+    return plant, robot
+
+
+# ---- the Franka Panda (example-robot-data) ---------------------------------------
+PANDA_URDF = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+PANDA_JOINTS = [f"panda_joint{k}" for k in range(1, 8)]
+READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+def panda_spec(**changes):
+    """The Panda's RobotSpec (fingers held 2 cm open), with ``changes`` set on it."""
+    from scilc_drake.systems.robot import RobotSpec
+
+    spec = RobotSpec(
+        model=PANDA_URDF,
+        base_frame="panda_link0",
+        end_effector_frame="panda_hand_tcp",
+        task_joints=PANDA_JOINTS,
+        fixed_joint_positions={
+            "panda_finger_joint1": 0.02,
+            "panda_finger_joint2": 0.02,
+        },
+    )
+    for name, value in changes.items():
+        setattr(spec, name, value)
+    return spec
+
+
+# ---- phase ---------------------------------------------------------------------------
+def circle(s):
+    """A 0.1 m circle, once per 10 s of phase ``s``."""
+    angle = 2 * np.pi * np.asarray(s) / 10.0
+    return np.column_stack([0.1 * np.cos(angle), 0.1 * np.sin(angle)])
+
+
+def online_bound(size, harmonics, period_s, estimator, measurement_error):
+    """OnlinePhaseEstimator's documented bound: alpha-beta lag + measurement +
+    extrapolation."""
+    acceleration = 10.0 / period_s**2 * np.pi * size * harmonics
+    dt, alpha = estimator.update_period_s, estimator.alpha
+    lag = acceleration * dt**2 * (1 - alpha) / estimator.beta
+    return lag + measurement_error + acceleration * dt**2 / 2
