@@ -22,6 +22,24 @@ SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
 
 
+@pytest.fixture
+def runs_started(monkeypatch):
+    """run_sim1 and run_sim2 replaced by a stand-in that records the call and
+    fails it: a refusal "at once" comes before any diagram is built, any grid
+    allocated or any trial simulated, so the list stays empty."""
+    from scilc_drake.experiments import sim1, sim2
+
+    started = []
+
+    def run(*args, **kwargs):
+        started.append(args)
+        raise AssertionError("the run started: refused too late")
+
+    monkeypatch.setattr(sim1, "run_sim1", run)
+    monkeypatch.setattr(sim2, "run_sim2", run)
+    return started
+
+
 # ---- (1) costs that cannot fit: refused at once, with the number ---------------
 @pytest.mark.parametrize(
     "simulation, text, fragment",
@@ -40,14 +58,13 @@ REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf
     ],
 )
 def test_a_scenario_that_cannot_run_is_refused_at_once(
-    tmp_path, capsys, simulation, text, fragment
+    tmp_path, capsys, simulation, text, fragment, runs_started
 ):
     path = scenario_file(tmp_path, simulation, text)
-    started = time.monotonic()
     expect_bad_input(
         [simulation, "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
     )
-    assert time.monotonic() - started < 5.0
+    assert runs_started == []  # refused from the numbers, before the run
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
@@ -198,18 +215,19 @@ def test_the_summary_says_listed_periods_and_no_seed(tmp_path, capsys):
 
 
 # ---- (5) outputs checked before simulating --------------------------------------
-def test_a_folder_given_as_the_recording_is_refused_before_the_run(tmp_path, capsys):
+def test_a_folder_given_as_the_recording_is_refused_before_the_run(
+    tmp_path, capsys, runs_started
+):
     folder = tmp_path / "run.html"
     folder.mkdir()
     out = tmp_path / "o"
-    started = time.monotonic()
     expect_bad_input(
         ["sim2", "--iterations", "2", "--record", folder, "--out", out],
         capsys,
         "is a folder",
     )
-    assert time.monotonic() - started < 5.0
-    assert not (out / "summary.json").exists()  # refused before any trial
+    assert runs_started == []  # refused before any trial
+    assert not (out / "summary.json").exists()
 
 
 # ---- what a newcomer missed ------------------------------------------------------

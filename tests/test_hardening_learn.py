@@ -470,17 +470,24 @@ def test_play_bounds_rows_times_channels(tmp_path, capsys, monkeypatch):
     assert not out.exists()
 
 
-def test_play_of_many_channels_is_refused_at_once(tmp_path, capsys):
+def test_play_of_many_channels_is_refused_at_once(tmp_path, capsys, monkeypatch):
     folder = tmp_path / "f"
     channels = ",".join(f"c{k}" for k in range(1000))
     assert learn(["init", str(folder), "--desired-period-s", "4", "--learning-rates",
                   "0.2", "--channels", channels]) == 0  # fmt: skip
-    started = time.monotonic()
+    made = []
+
+    def playable(*args):  # what would compute the 80 GB signal
+        made.append(args)
+        raise AssertionError("the signal was computed")
+
+    monkeypatch.setattr(learn_module, "_playable", playable)
     capsys.readouterr()  # 10 million rows x 1000 channels: 80 GB of floats
     assert learn(["play", str(folder), "--period-s", "4", "--rate-hz", "2.5e6",
                   "--out", str(tmp_path / "p.csv")]) == 2  # fmt: skip
     one_error(capsys, "the signal (10,000,001 rows x 1000 channel(s)) needs ~")
-    assert time.monotonic() - started < 5
+    assert made == []  # refused from its size, before it is computed
+    assert not (tmp_path / "p.csv").exists()
 
 
 def test_init_bounds_the_learning_state(tmp_path, capsys, monkeypatch):

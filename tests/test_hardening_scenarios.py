@@ -8,11 +8,11 @@ Drake's loader. Later sections: the fields a scenario is refused for.
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from scilc_drake.core import yaml_safety
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import read_user_file
 from scilc_drake.core.trajectories import MAX_CSV_BYTES, desired_from_csv
@@ -32,13 +32,24 @@ def alias_bomb(levels: int = 9, width: int = 9) -> str:
 
 # ---- (0) yaml_safety -------------------------------------------------------------
 @pytest.mark.parametrize("check", [load_yaml, check_yaml])
-def test_an_alias_bomb_is_refused_at_once_in_one_short_line(check):
+def test_an_alias_bomb_is_refused_at_once_in_one_short_line(check, monkeypatch):
     text = alias_bomb()  # 9**9 = 387 million nodes expanded, from 0.4 kB
     assert len(text) < 2048
-    started = time.monotonic()
+    # The count walks the composed graph, where an alias is one shared node
+    # (about 30 here), listing each node's children a bounded number of times;
+    # expanding the aliases would list them hundreds of millions of times.
+    listed = [0]  # a count (a yaml node's repr expands its aliases too)
+    children = yaml_safety._children
+
+    def counted_children(node):
+        listed[0] += 1
+        if listed[0] > 1000:
+            raise AssertionError("the check expands the aliases")
+        return children(node)
+
+    monkeypatch.setattr(yaml_safety, "_children", counted_children)
     with pytest.raises(InputError) as caught:
         check(text, "bomb.yaml")
-    assert time.monotonic() - started < 2.0
     message = str(caught.value)
     assert message.startswith("bomb.yaml: the document expands to more than ")
     assert f"{MAX_NODES:,} nodes" in message
@@ -83,11 +94,13 @@ def test_recursive_deep_and_multi_document_yaml_is_refused(text, fragment):
         load_yaml(text, "x.yaml")
 
 
-def test_long_text_is_refused_before_parsing_and_quotes_are_cut():
-    started = time.monotonic()
-    with pytest.raises(InputError) as caught:
+def test_long_text_is_refused_before_parsing_and_quotes_are_cut(monkeypatch):
+    def parser(*args, **kwargs):
+        raise AssertionError("the long text was handed to the parser")
+
+    with monkeypatch.context() as patch, pytest.raises(InputError) as caught:
+        patch.setattr(yaml_safety, "UniqueKeySafeLoader", parser)
         check_yaml("x" * 1_000_001, "long.yaml")
-    assert time.monotonic() - started < 0.5
     assert str(caught.value) == (
         "long.yaml: 1,000,001 characters; at most 1,000,000 are allowed"
     )
@@ -115,17 +128,35 @@ def test_plain_yaml_loads_as_safe_load_does():
 # ---- (1) scenario files: checked before Drake's loader, errors cut --------------
 def show(simulation, text, tmp_path, capsys, fragment):
     path = scenario_file(tmp_path, simulation, text)
-    started = time.monotonic()
     expect_bad_input(
         ["show-scenario", simulation, "--scenario", path], capsys, fragment
     )
-    assert time.monotonic() - started < 5.0
 
 
-def test_an_alias_bomb_in_a_scenario_is_one_line_at_once(tmp_path, capsys):
+@pytest.fixture
+def drakes_loader_calls(monkeypatch):
+    """Drake's yaml_load_typed (which expands a bomb into gigabytes and keeps
+    the last of two equal keys) replaced by a stand-in that records the call
+    and fails it: text refused by the checks before it leaves the list empty."""
+    from scilc_drake.experiments import scenarios
+
+    calls = []
+
+    def loader(**kwargs):
+        calls.append(kwargs)
+        raise AssertionError("Drake's loader was reached")
+
+    monkeypatch.setattr(scenarios, "yaml_load_typed", loader)
+    return calls
+
+
+def test_an_alias_bomb_in_a_scenario_is_one_line_at_once(
+    tmp_path, capsys, drakes_loader_calls
+):
     show(
         "sim1", alias_bomb(levels=7, width=8), tmp_path, capsys, "expands to more than"
     )
+    assert drakes_loader_calls == []
 
 
 @pytest.mark.parametrize(
@@ -142,9 +173,12 @@ def test_an_alias_bomb_in_a_scenario_is_one_line_at_once(tmp_path, capsys):
         ),
     ],
 )
-def test_a_duplicate_key_in_a_scenario_is_refused(text, fragment, tmp_path, capsys):
+def test_a_duplicate_key_in_a_scenario_is_refused(
+    text, fragment, tmp_path, capsys, drakes_loader_calls
+):
     # Drake's loader alone keeps the last value silently (seed 2, alpha 0.6).
     show("sim1", text, tmp_path, capsys, fragment)
+    assert drakes_loader_calls == []
 
 
 def test_drakes_error_text_is_cut(tmp_path, capsys):

@@ -183,13 +183,23 @@ def test_a_tls_scheduler_is_reached_with_its_certificates_only(
     """The engine reaches a TLS scheduler with the files, and refuses it in
     one line without them; a scheduler no worker joins is refused in a
     bounded time, not waited on."""
+    from distributed import Client
+
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
+    waits = []
+    wait_for_workers = Client.wait_for_workers
+
+    def bounded_wait(self, n_workers, timeout=None):
+        waits.append(timeout)
+        assert timeout is not None, "an unbounded wait for a worker"
+        return wait_for_workers(self, n_workers, timeout=timeout)
+
+    monkeypatch.setattr(Client, "wait_for_workers", bounded_wait)
     address, ca, cert, key = tls_scheduler
     with pytest.raises(engine.EngineError, match="needs certificates"):
         with engine.dask_client(scheduler=address):
             pass
     security = engine.scheduler_security(ca, cert, key)
-    started = time.monotonic()
     with pytest.raises(engine.EngineError) as error:  # connected: no worker
         with engine.dask_client(scheduler=address, security=security):
             pass
@@ -197,7 +207,7 @@ def test_a_tls_scheduler_is_reached_with_its_certificates_only(
         f"the Dask scheduler at {address} has no workers (none joined within "
         f"1 s; start 'dask worker {address}')"
     )
-    assert time.monotonic() - started < 15
+    assert waits == [1.0]  # one wait, for WORKERS_WAIT_S
 
 
 def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
@@ -210,19 +220,18 @@ def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
     thread.start()
     out = tmp_path / "out"
     try:
-        started = time.monotonic()
+        # Dask's Client alone waits for a handshake forever; the timeout here
+        # is a hang guard: the bound is the handshake's, which the line names
         result = subprocess.run(
             [*SCILC, "sweep", str(spec_file(tmp_path, ONE_CELL)), "--out", str(out),
              "--scheduler", f"tcp://127.0.0.1:{server.server_address[1]}", "--quiet"],
-            capture_output=True, text=True, timeout=60,
+            capture_output=True, text=True, timeout=120,
         )  # fmt: skip
-        elapsed = time.monotonic() - started
     finally:
         server.shutdown()
         server.server_close()
     one_line_exit_2(result.returncode, result.stderr, "Dask scheduler")
     assert "within 5 s" in result.stderr or "not a Dask scheduler" in result.stderr
-    assert elapsed < 30
     assert not (out / ".lock").exists() and not (out / "sweep.json").exists()
 
 
@@ -411,12 +420,26 @@ def test_a_tampered_cell_is_run_again(tmp_path, capsys):
 
 
 # ---- 10: sizes bounded before anything is made -----------------------------------
-def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
+def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeypatch):
+    from scilc_drake.studies import spec as spec_module
+
+    made = []  # the axes whose values were made (a list of 10**12 for memory_m)
+    axis_form = spec_module._axis_form
+
+    def counted_only(name, given):
+        count, make = axis_form(name, given)
+
+        def making():
+            made.append(name)
+            raise AssertionError(f"axis {name}'s values were made")
+
+        return count, making
+
+    monkeypatch.setattr(spec_module, "_axis_form", counted_only)
     text = (
         "simulation: sim1\naxes:\n  method: [stretch, zero-fill]\n"
         "  memory_m: {range: [1, 1000000000000]}\n"
     )
-    started = time.monotonic()
     code, _, err = run_cli(
         ["sweep", spec_file(tmp_path, text), "--out", tmp_path / "out"], capsys
     )
@@ -424,7 +447,7 @@ def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
         code, err, "give 1,999,999,999,998 cells (method 2 x memory_m "
         "999,999,999,999); at most 100,000 in one sweep",
     )  # fmt: skip
-    assert time.monotonic() - started < 10
+    assert made == []  # counted, not made
 
 
 @pytest.mark.parametrize(

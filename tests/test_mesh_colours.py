@@ -310,18 +310,32 @@ def test_the_dynamics_do_not_change():
         assert np.array_equal(a, b)
 
 
-def test_the_cache_is_locked_while_written_identified_and_waits_its_turn(own_cache):
-    import threading
+def test_the_cache_is_locked_while_written_identified_and_waits_its_turn(
+    own_cache, monkeypatch
+):
     import time
 
     from scilc_drake.core.results import RunFolderLock, folder_kind
 
     source = VISUAL / "link1.dae"
-    held = RunFolderLock(own_cache, kind=mesh_colours.CACHE_KIND)
-    threading.Timer(0.5, held.release).start()  # another process's turn
-    started = time.monotonic()
+    held = RunFolderLock(own_cache, kind=mesh_colours.CACHE_KIND)  # another's turn
+    events = []
+    sleep, convert = time.sleep, mesh_colours.convert
+
+    def sleep_then_release(seconds):  # the waiter's first pause ends the other turn
+        if "waited" not in events:
+            events.append("waited")
+            held.release()
+        sleep(seconds)
+
+    def recorded_convert(*args):
+        events.append("converted")
+        return convert(*args)
+
+    monkeypatch.setattr(time, "sleep", sleep_then_release)
+    monkeypatch.setattr(mesh_colours, "convert", recorded_convert)
     entry = mesh_colours.coloured_mesh(source)
-    assert time.monotonic() - started >= 0.45  # it waited for the lock
+    assert events == ["waited", "converted"]  # it found the lock taken, then wrote
     assert mesh_colours.valid_entry(entry, mesh_colours.cache_key(source.read_bytes()))
     assert folder_kind(own_cache) == mesh_colours.CACHE_KIND
     assert (own_cache / ".lock").is_file()

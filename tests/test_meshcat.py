@@ -133,10 +133,32 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     assert not meshcat.HasPath("force/tip")
+    from scilc_drake.systems.visualization import ArmScene
+
     settings = with_fields(Sim2Settings(), iterations=2, periods_s=[1.0, 0.8])
-    started = time.monotonic()
-    drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
-    assert time.monotonic() - started > 0.8  # each trial replayed at 2x real time
+    # The replay paces itself by the clock: on a clock that only sleeping
+    # moves, each trial's replay lasts its period / speed, on any machine.
+    clock = [0.0]
+    replays = []  # (clock time the replay took, its frames per second)
+    replay = ArmScene.replay
+
+    def timed_replay(scene, arrays, iteration, speed=1.0):
+        begun = clock[0]
+        replay(scene, arrays, iteration, speed)
+        replays.append((clock[0] - begun, scene.frames_per_second))
+
+    with monkeypatch.context() as patch:
+        patch.setattr(time, "perf_counter", lambda: clock[0])
+        patch.setattr(
+            time, "sleep", lambda seconds: clock.append(clock.pop() + seconds)
+        )
+        patch.setattr(ArmScene, "replay", timed_replay)
+        drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
+    assert len(replays) == 2
+    for (took, frames_per_second), period in zip(replays, [1.0, 0.8], strict=True):
+        # each trial replayed at 2x real time: its last frame one frame
+        # interval before its end at the latest
+        assert (period - 1 / frames_per_second) / 2 - 1e-9 <= took <= period / 2, took
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
     assert meshcat.HasPath("paths/latest/actual") and meshcat.HasPath("paths/desired")

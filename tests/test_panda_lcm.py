@@ -90,7 +90,10 @@ def test_the_drivers_rules_mode_size_and_expiry():
 
 
 def test_the_wall_clock_is_microseconds_since_the_epoch():
-    assert wall_clock_us() == pytest.approx(time.time() * 1e6, abs=5e4)
+    before = time.time_ns() // 1000
+    now = wall_clock_us()
+    after = time.time_ns() // 1000
+    assert isinstance(now, int) and before <= now <= after
 
 
 def test_the_human_force_is_recovered_from_the_drivers_external_torque():

@@ -215,18 +215,33 @@ def test_a_folder_holding_another_sweep_is_refused_and_kept(tmp_path, capsys):
     assert (run_folder / "summary.json").is_file()
 
 
-def test_an_unreachable_scheduler_is_one_line_within_seconds(tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_line_within_seconds(
+    tmp_path, capsys, monkeypatch
+):
     with socket.socket() as probe:  # a port nothing listens on
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
+    import distributed.comm
+
+    from scilc_drake.studies.engine import CONNECT_TIMEOUT_S
+
+    attempts = []  # the timeout of each connection attempt
+    connect = distributed.comm.connect
+
+    async def bounded_connect(address, timeout=None, **kwargs):
+        attempts.append(timeout)
+        assert timeout is not None, "an unbounded connection attempt"
+        return await connect(address, timeout=timeout, **kwargs)
+
+    monkeypatch.setattr(distributed.comm, "connect", bounded_connect)
     out = tmp_path / "out"
-    started = time.monotonic()
     code, _, err = run_cli(
         ["sweep", spec_file(tmp_path, SMALL), "--out", out, "--scheduler",
          f"tcp://127.0.0.1:{port}"], capsys,
     )  # fmt: skip
     assert code == 2 and "cannot reach the Dask scheduler" in err
-    assert time.monotonic() - started < 15
+    assert f"within {CONNECT_TIMEOUT_S:g} s" in err
+    assert attempts == [CONNECT_TIMEOUT_S]  # one attempt, bounded
     assert not (out / "sweep.json").exists()
 
 
