@@ -1,6 +1,6 @@
 """The lifted convergence analysis for trials of varying length (core, pure
-NumPy): closed forms of a first-order plant, and the issue's counterexample of
-a law monotone at full length and not once trials are cut."""
+NumPy): closed forms of a first-order plant, and a counterexample of a law
+monotone at full length and not once trials are cut."""
 
 import numpy as np
 import pytest
@@ -32,7 +32,7 @@ def test_the_zoh_impulse_response_is_the_first_order_closed_form():
 
 def test_the_p_type_expected_radius_is_one_minus_gamma_cb_p_per_sample():
     # I - gamma H diag(p) is lower triangular: its eigenvalues are its
-    # diagonal 1 - gamma h_0 p_t (the issue's closed form)
+    # diagonal 1 - gamma h_0 p_t (its closed form)
     lengths = range(180, 301)
     reach = reach_probabilities(N, lengths)
     assert reach[0] == 1.0 and reach[179] == 1.0 and reach[-1] == pytest.approx(1 / 121)
@@ -69,10 +69,10 @@ def test_the_d_type_laws_high_frequency_limit_is_its_closed_form():
 
 
 def test_a_gradient_law_monotone_at_full_length_is_not_once_trials_are_cut():
-    # the issue's counterexample: P = 2 / (s + 4), dt 0.01 s, N on 180-300,
+    # the counterexample: P = 2 / (s + 4), dt 0.01 s, N on 180-300,
     # L = 2 H^T: ||I - H L|| = 0.9998 at full length; cut to 180 samples,
-    # ||I - H L S_180|| = 1.0229 (this ZOH; the issue's 1.0243 came from a
-    # discretisation it did not state: sampled impulses give 1.0239)
+    # ||I - H L S_180|| = 1.0229 (this ZOH; a figure of 1.0243 came from a
+    # discretisation not stated: sampled impulses give 1.0239)
     law = lifted_law("gradient", 2.0, H, DT)
     full, _ = worst_monotonic_norm(H, law, [N])
     worst, where = worst_monotonic_norm(H, law, range(180, 301))

@@ -1,4 +1,4 @@
-"""Issue 11's defects, one test each (each failed before its fix), by class.
+"""Defects of the simulation commands, one test each (each failed before its fix), by class.
 
 Classes: (1) a cost that explodes (steps, memory) is refused before anything
 is allocated; (2) every file read back is validated and named; (3) a run

@@ -1,4 +1,4 @@
-"""Issue 18, the folders a command writes and what the command line reports.
+"""The folders a command writes and what the command line reports.
 
 Classes, closed for every command that writes (sim1, sim2, reproduce,
 robustness, sweep, learn): (1) the lock follows no link and is a regular file;
@@ -384,7 +384,7 @@ def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
     assert not out.exists()  # nothing left behind
 
 
-# ---- round 3's red-team pass: what slipped through --------------------------------
+# ---- what slipped through: links, subfolders, folders of another kind -------------
 def test_a_symlinked_subfolder_is_never_written_through(tmp_path, capsys):
     from scilc_drake.app.learn import main as learn_main
 

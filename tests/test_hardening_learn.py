@@ -1,4 +1,4 @@
-"""Hardening round 3, `scilc learn` (issue 18): the red team's reproducers.
+"""`scilc learn` against hostile input: each test reproduces a defect found by attacking it.
 
 Each test names the class it closes: concurrent writers, state indexing past
 999, play's --out, init's folder handling, channel names, init values a later

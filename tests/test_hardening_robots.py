@@ -1,4 +1,4 @@
-"""Issue 18, robots: every serial arm example-robot-data ships loads and learns;
+"""Robots: every serial arm example-robot-data ships loads and learns;
 URDFs Drake would refuse, assert on or diverge with are repaired or refused
 in one line (InputError, exit 2) before anything is simulated.
 """

@@ -1,4 +1,4 @@
-"""Hardening round 3, scenario files: YAML read with bounds, every field checked.
+"""Scenario files: YAML read with bounds, every field checked.
 
 (0) yaml_safety: duplicate keys, alias bombs, recursive aliases, deep nesting,
 long text, short messages. (1) scenario files go through those checks before

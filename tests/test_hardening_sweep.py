@@ -1,4 +1,4 @@
-"""Issue 18, round 3: the sweep and its Dask engine, hardened.
+"""The sweep and its Dask engine against hostile input.
 
 The local cluster admits only its own client (TLS with temporary credentials,
 127.0.0.1, no dashboard), strangers' bytes on its ports print nothing, a
@@ -477,8 +477,8 @@ def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):
 
 
 def test_cell_files_damaged_in_subtler_ways_are_rerun(tmp_path):
-    """Round 3's red-team: a bool iteration number, a non-finite wall_s, a
-    measure that is not a number, a JSON nested past the recursion limit."""
+    """A bool iteration number, a non-finite wall_s, a measure that is not a
+    number, a JSON nested past the recursion limit."""
 
     def cell_files(tasks, good):
         first, second = good["iterations"]

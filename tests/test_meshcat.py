@@ -478,7 +478,7 @@ sys.exit(main(sys.argv[1:]))
 
 
 def test_meshcat_keep_ctrl_c_as_soon_as_it_says_so_ends_it_cleanly(tmp_path):
-    # CI=true as on GitHub Actions and GitLab, where issue 18 saw exit 130: the
+    # CI=true as on GitHub Actions and GitLab, where a CI run saw exit 130: the
     # variable is read by nothing the child runs; the instant of the Ctrl-C was
     # the cause, pinned here whatever the runner's environment.
     keep = _Keep(tmp_path / "o", ["-c", _CTRL_C_AS_THE_LINE_SHOWS], env={"CI": "true"})

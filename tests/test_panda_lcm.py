@@ -1,4 +1,4 @@
-"""The Panda's LCM contract (issue 23's first pieces): the wall-clock command
+"""The Panda's LCM contract: the wall-clock command
 sender over memq:// LCM, and the driver's rules, which expire every command
 pydrake's own sender stamps with the simulation time (the timestamp trap)."""
 

@@ -1,4 +1,4 @@
-"""Tests that pin behaviour of the commands (issue 19.5): each test names
+"""Tests that pin behaviour of the commands: each test names
 the edit of the code it kills (each edit applied alone and seen failing).
 
 The sweep is tested through its public face only (``scilc sweep`` and the

@@ -1,7 +1,7 @@
 """Tests that pin the pure-NumPy core's behaviour (scilc_drake/core/ilc/).
 
 Each test names the edit it kills: an edit of the core that left the rest of
-the suite green (issue 19.5), or a mutant mutmut left alive (``make
+the suite green, or a mutant mutmut left alive (``make
 mutation``). Expected values are derived independently: closed forms, small
 cases by hand, or a NumPy computation written out here again.
 """

@@ -1,4 +1,4 @@
-"""Pins of the Drake systems layer (issue 19.5): edits the other tests let through.
+"""Pins of the Drake systems layer: edits the other tests let through.
 
 The force sensor's derivative (its sign, its input with the low-pass on, its
 start at the bias), the impedance controller's general path (N joints, a 2-D

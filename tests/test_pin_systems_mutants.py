@@ -1,4 +1,4 @@
-"""Kills the meaningful surviving mutants of scilc_drake/systems/ (issue 19.5).
+"""Kills the meaningful surviving mutants of scilc_drake/systems/.
 
 Each test evaluates a LeafSystem through its Context (fast), against values
 derived independently (closed forms, NumPy, Drake's MultibodyPlant).
