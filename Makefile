@@ -34,9 +34,15 @@ docs-figures: demo
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/scilc sim2 --scenario panda_circle --iterations 15 --out results/panda_circle --force --quiet
 	MPLBACKEND=Agg $(BIN)/scilc plot results/panda_circle --animation docs/figures/convergence_panda.gif --force
 
+# The suite on two workers (pytest-xdist): the tests of one group
+# (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another.
+# TEST_WORKERS=1 runs it in this process, as before.
+TEST_WORKERS ?= 2
+
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh
-	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q \
+		$(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadgroup)
 
 # The documentation site (docs/, Sphinx): warnings are errors, every
 # cross-reference must resolve (-W -n)

@@ -1,6 +1,13 @@
 """Fixtures several test modules use, and the suite's grouping for pytest-xdist.
 
 Plain functions the tests call live in ``tests/helpers.py``.
+
+``make test`` runs the suite on two workers (``-n 2 --dist loadgroup``). Every
+test writes only below its own ``tmp_path`` (each worker has its own base
+folder) and listens only on ports the system picks (``port=0``), so most run
+side by side. The tests of a group in :data:`XDIST_GROUPS` run one after
+another on one worker, because two of them at once would share something
+that cannot be split, or would measure each other's load.
 """
 
 import json
@@ -49,3 +56,22 @@ def three_link(tmp_path_factory):
     path = tmp_path_factory.mktemp("arm") / "three_link.urdf"
     path.write_text(THREE_LINK_URDF)
     return path
+
+
+# test module -> (group, why its tests must not run side by side)
+XDIST_GROUPS = {
+    # headless Chromium (two renderer processes, software GL) and Meshcat
+    # servers: two browsers at once starve each other's page loads, and a
+    # screenshot taken after a fixed wait then catches a half-drawn scene
+    "test_meshcat.py": "browser",
+    # robot-sim and hardware in real time (1 kHz status over LCM, rates and
+    # a watchdog checked against the wall clock): one such pair at a time
+    "test_lcm_robot.py": "real_time",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        group = XDIST_GROUPS.get(item.path.name)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))

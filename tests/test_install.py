@@ -9,6 +9,7 @@ folder, so this venv's editable scilc_drake does not leak in).
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -17,7 +18,20 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 
+# what a copy of the checkout to build from leaves out: this venv, the
+# outputs of runs, builds and caches
+NOT_COPIED = (".venv", ".git", "results", "build", "mutants", "_build", "*.egg-info",
+              "__pycache__", ".pytest_cache", ".ruff_cache", ".hypothesis")  # fmt: skip
+
+
 def test_the_wheel_runs_from_another_folder(tmp_path):
+    # built from a copy: pip builds in the source folder (setuptools writes
+    # build/ and scilc_drake.egg-info/ there), which other tests read while
+    # this one runs beside them
+    source = tmp_path / "source"
+    shutil.copytree(
+        REPO, source, symlinks=True, ignore=shutil.ignore_patterns(*NOT_COPIED)
+    )
     dist = tmp_path / "dist"
     subprocess.run(
         [
@@ -25,7 +39,7 @@ def test_the_wheel_runs_from_another_folder(tmp_path):
             "-m",
             "pip",
             "wheel",
-            str(REPO),
+            str(source),
             "--no-deps",
             "-q",
             "-w",
