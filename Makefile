@@ -35,14 +35,20 @@ docs-figures: demo
 	MPLBACKEND=Agg $(BIN)/scilc plot results/panda_circle --animation docs/figures/convergence_panda.gif --force
 
 # The suite on two workers (pytest-xdist): the tests of one group
-# (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another.
-# TEST_WORKERS=1 runs it in this process, as before.
+# (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another; then
+# the tests marked 'alone' (real time over LCM) by themselves, serially
+# (exit 5: none was collected). TEST_WORKERS=1 runs it all in one process.
 TEST_WORKERS ?= 2
+PYTEST := MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
 
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh
-	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q \
-		$(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadgroup)
+ifeq ($(TEST_WORKERS),1)
+	$(PYTEST)
+else
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadgroup -m "not alone"
+	$(PYTEST) -m alone || [ $$? -eq 5 ]
+endif
 
 # The documentation site (docs/, Sphinx): warnings are errors, every
 # cross-reference must resolve (-W -n)

@@ -2,7 +2,8 @@
 
 Plain functions the tests call live in ``tests/helpers.py``.
 
-``make test`` runs the suite on two workers (``-n 2 --dist loadgroup``). Every
+``make test`` runs the suite on two workers (``-n 2 --dist loadgroup``), then
+the tests marked ``alone`` by themselves. Every
 test writes only below its own ``tmp_path`` (each worker has its own base
 folder) and listens only on ports the system picks (``port=0``), so most run
 side by side. The tests of a group in :data:`XDIST_GROUPS` run one after
@@ -70,8 +71,22 @@ XDIST_GROUPS = {
 }
 
 
+def _alone(item) -> bool:
+    """Whether ``item`` runs robot-sim and hardware as two processes in a
+    private network namespace (the tests skipped without ``unshare -n``):
+    real time at 1 kHz with a 100 ms watchdog, which a second worker beside
+    them on two cores starves. ``make test`` runs these after the others,
+    by themselves (``-m alone``)."""
+    return any(
+        "unshare" in str(mark.kwargs.get("reason", ""))
+        for mark in item.iter_markers("skipif")
+    )
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         group = XDIST_GROUPS.get(item.path.name)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
+        if _alone(item):
+            item.add_marker(pytest.mark.alone)

@@ -55,13 +55,64 @@ needs_browser = pytest.mark.skipif(
 )
 
 
+# A recording (Meshcat.StaticHtml) hands each command to the viewer from its
+# own fetch() of a data: URL, and a glTF (the converted arm, the legend's
+# textured labels) is drawn only once its parse has finished: the scene fills
+# in over seconds, in no fixed order, later on a slower machine or browser.
+# This script (run before the page's own) counts the commands the viewer
+# handled and the objects it has put in the scene.
+_COUNT_WHAT_IS_DRAWN = """
+(() => {
+  const drawn = {handled: 0, objects_sent: 0, objects_set: 0};
+  window.__scilc_drawn = drawn;
+  let instance;
+  Object.defineProperty(window, "viewer", {
+    configurable: true,
+    get() { return instance; },
+    set(viewer) {
+      instance = viewer;
+      const handle = viewer.handle_command.bind(viewer);
+      viewer.handle_command = (command) => {
+        drawn.handled += 1;
+        if (command.type === "set_object") drawn.objects_sent += 1;
+        return handle(command);
+      };
+      const setObject = viewer.set_object.bind(viewer);
+      viewer.set_object = (path, object) => {
+        drawn.objects_set += 1;
+        return setObject(path, object);
+      };
+    },
+  });
+})();
+"""
+# True once the viewer has handled every command of the page and put every
+# object it was sent in the scene
+_ALL_DRAWN = """(commands) => {
+  const drawn = window.__scilc_drawn;
+  return drawn.handled === commands && drawn.objects_set === drawn.objects_sent;
+}"""
+# a render of the scene as it now is, shown: two animation frames later
+_NEXT_FRAME = """() => new Promise((done) => {
+  window.viewer.set_dirty();
+  requestAnimationFrame(() => requestAnimationFrame(done));
+})"""
+
+
+def _commands_in(html_path: Path) -> int:
+    """The commands a recording's page hands its viewer: each a fetch() of its
+    own (msgpack in base64)."""
+    return html_path.read_text().count('fetch("data:application/octet-binary;base64,')
+
+
 def screenshot(html_path: Path, png_path: Path) -> list[str]:
     """Load the page, let it render, screenshot it; returns the errors it logged."""
     return screenshots([(html_path, png_path)])
 
 
 def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str]:
-    """screenshot() of several pages in one browser; the errors they logged."""
+    """screenshot() of several pages in one browser, each ``wait_ms`` after
+    every object it holds is in the scene; the errors they logged."""
     from playwright.sync_api import sync_playwright
 
     errors = []
@@ -76,8 +127,12 @@ def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str
                 lambda m: errors.append(m.text) if m.type == "error" else None,
             )
             page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.add_init_script(_COUNT_WHAT_IS_DRAWN)
             page.goto(html_path.as_uri())
-            page.wait_for_timeout(wait_ms)
+            page.wait_for_function(
+                _ALL_DRAWN, arg=_commands_in(html_path), timeout=120_000
+            )
+            page.wait_for_timeout(wait_ms)  # the recording's animation runs in
             page.screenshot(path=str(png_path))
             page.close()
         browser.close()
@@ -218,60 +273,13 @@ def _robots_or_skip():
         pytest.skip("the 'robots' extra is not installed")
 
 
-# A recording (Meshcat.StaticHtml) hands each command to the viewer from its
-# own fetch() of a data: URL, and a glTF (the converted arm, the legend's
-# textured labels) is drawn only once its parse has finished: the scene fills
-# in over seconds, in no fixed order, later on a slower machine or browser.
-# This script (run before the page's own) counts the commands the viewer
-# handled and the objects it has put in the scene.
-_COUNT_WHAT_IS_DRAWN = """
-(() => {
-  const drawn = {handled: 0, objects_sent: 0, objects_set: 0};
-  window.__scilc_drawn = drawn;
-  let instance;
-  Object.defineProperty(window, "viewer", {
-    configurable: true,
-    get() { return instance; },
-    set(viewer) {
-      instance = viewer;
-      const handle = viewer.handle_command.bind(viewer);
-      viewer.handle_command = (command) => {
-        drawn.handled += 1;
-        if (command.type === "set_object") drawn.objects_sent += 1;
-        return handle(command);
-      };
-      const setObject = viewer.set_object.bind(viewer);
-      viewer.set_object = (path, object) => {
-        drawn.objects_set += 1;
-        return setObject(path, object);
-      };
-    },
-  });
-})();
-"""
-# True once the viewer has handled every command of the page and put every
-# object it was sent in the scene
-_ALL_DRAWN = """(commands) => {
-  const drawn = window.__scilc_drawn;
-  return drawn.handled === commands && drawn.objects_set === drawn.objects_sent;
-}"""
-# a render of the scene as it now is, shown: two animation frames later
-_NEXT_FRAME = """() => new Promise((done) => {
-  window.viewer.set_dirty();
-  requestAnimationFrame(() => requestAnimationFrame(done));
-})"""
-
-
 def _views_of_one_page(html_path: Path, steps: dict) -> tuple[dict, list[str]]:
     """Screenshots of one page (loaded once, and once every object it holds is
     in the scene): for each step, the JavaScript it runs in the page first
     (Meshcat's viewer.handle_command), then a picture of the next frame."""
     from playwright.sync_api import sync_playwright
 
-    # the page's commands: each a fetch() of its own (msgpack in base64)
-    commands = html_path.read_text().count(
-        'fetch("data:application/octet-binary;base64,'
-    )
+    commands = _commands_in(html_path)
     errors, pictures = [], {}
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(
