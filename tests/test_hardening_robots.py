@@ -1,4 +1,4 @@
-"""Issue 18, robots: every serial arm example-robot-data ships loads and learns;
+"""Robots: every serial arm example-robot-data ships loads and learns;
 URDFs Drake would refuse, assert on or diverge with are repaired or refused
 in one line (InputError, exit 2) before anything is simulated.
 """
@@ -24,7 +24,7 @@ from scilc_drake.systems.robot import (
     example_robot_data_folder,
 )
 from scilc_drake.systems.robot_model import prepared_model_text
-from tests.test_cli_scenarios import expect_bad_input, scenario_file
+from tests.helpers import expect_bad_input, scenario_file
 
 ROBOTS_FOLDER = example_robot_data_folder()
 REQUIRE_ROBOTS = bool(os.environ.get("SCILC_REQUIRE_ROBOTS"))

@@ -1,4 +1,4 @@
-"""Issue 18, round 3: the sweep and its Dask engine, hardened.
+"""The sweep and its Dask engine against hostile input.
 
 The local cluster admits only its own client (TLS with temporary credentials,
 127.0.0.1, no dashboard), strangers' bytes on its ports print nothing, a
@@ -7,7 +7,6 @@ removes only what a sweep wrote, a folder holds one study, cell files read
 back are checked, and every size is bounded before anything is made.
 """
 
-import contextlib
 import http.server
 import json
 import math
@@ -19,7 +18,6 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
 import pytest
 
@@ -29,16 +27,10 @@ from scilc_drake.studies.cells import cell_problem, run_cell, tasks_of
 from scilc_drake.studies.folders import SweepFolder
 from scilc_drake.studies.spec_fields import axis_form, normalize_value
 from scilc_drake.studies.tables import table_rows
-from tests.test_cli_scenarios import run_cli
+from tests.helpers import run_cli, spec_file, tls_files
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 ONE_CELL = "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
-
-
-def spec_file(folder: Path, text: str, name: str = "spec.yaml") -> Path:
-    path = folder / name
-    path.write_text(text)
-    return path
 
 
 def one_line_exit_2(code, err, fragment):
@@ -168,18 +160,6 @@ def test_dask_configuration_gives_a_tls_scheduler_its_certificates(tmp_path):
     assert security.tls_ca_file == str(ca) and security.tls_client_key == str(key)
 
 
-def tls_files(folder: Path) -> tuple[Path, Path, Path]:
-    """A self-signed CA/certificate and its key, as files (Dask's own maker)."""
-    from distributed.security import Security
-
-    made = Security.temporary()
-    ca, cert, key = folder / "ca.pem", folder / "client.pem", folder / "client.key"
-    ca.write_text(made.tls_ca_file)
-    cert.write_text(made.tls_client_cert)
-    key.write_text(made.tls_client_key)
-    return ca, cert, key
-
-
 def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
     ca, cert, key = tls_files(tmp_path)
     security = engine.scheduler_security(ca, cert, key)
@@ -197,50 +177,37 @@ def test_scheduler_security_reads_the_certificates_or_says_why_not(tmp_path):
         assert fragment in str(error.value)
 
 
-@contextlib.contextmanager
-def tls_scheduler(folder: Path):
-    """A `dask scheduler` with TLS on 127.0.0.1 and no worker:
-    (its address, the CA, certificate and key files that reach it)."""
-    ca, cert, key = tls_files(folder)
-    scheduler_file = folder / "scheduler.json"
-    scheduler = subprocess.Popen(
-        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
-         "127.0.0.1", "--port", "0", "--no-dashboard", "--protocol", "tls",
-         "--tls-ca-file", str(ca), "--tls-cert", str(cert), "--tls-key", str(key),
-         "--scheduler-file", str(scheduler_file)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tls://127.0.0.1:")
-        yield address, ca, cert, key
-    finally:
-        scheduler.terminate()
-        scheduler.wait(30)
-
-
-def test_a_tls_scheduler_is_reached_with_its_certificates_only(tmp_path, monkeypatch):
+def test_a_tls_scheduler_is_reached_with_its_certificates_only(
+    tmp_path, monkeypatch, tls_scheduler
+):
     """The engine reaches a TLS scheduler with the files, and refuses it in
     one line without them; a scheduler no worker joins is refused in a
     bounded time, not waited on."""
+    from distributed import Client
+
     monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
-    with tls_scheduler(tmp_path) as (address, ca, cert, key):
-        with pytest.raises(engine.EngineError, match="needs certificates"):
-            with engine.dask_client(scheduler=address):
-                pass
-        security = engine.scheduler_security(ca, cert, key)
-        started = time.monotonic()
-        with pytest.raises(engine.EngineError) as error:  # connected: no worker
-            with engine.dask_client(scheduler=address, security=security):
-                pass
-        assert str(error.value) == (
-            f"the Dask scheduler at {address} has no workers (none joined within "
-            f"1 s; start 'dask worker {address}')"
-        )
-        assert time.monotonic() - started < 15
+    waits = []
+    wait_for_workers = Client.wait_for_workers
+
+    def bounded_wait(self, n_workers, timeout=None):
+        waits.append(timeout)
+        assert timeout is not None, "an unbounded wait for a worker"
+        return wait_for_workers(self, n_workers, timeout=timeout)
+
+    monkeypatch.setattr(Client, "wait_for_workers", bounded_wait)
+    address, ca, cert, key = tls_scheduler
+    with pytest.raises(engine.EngineError, match="needs certificates"):
+        with engine.dask_client(scheduler=address):
+            pass
+    security = engine.scheduler_security(ca, cert, key)
+    with pytest.raises(engine.EngineError) as error:  # connected: no worker
+        with engine.dask_client(scheduler=address, security=security):
+            pass
+    assert str(error.value) == (
+        f"the Dask scheduler at {address} has no workers (none joined within "
+        f"1 s; start 'dask worker {address}')"
+    )
+    assert waits == [1.0]  # one wait, for WORKERS_WAIT_S
 
 
 def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
@@ -253,19 +220,18 @@ def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
     thread.start()
     out = tmp_path / "out"
     try:
-        started = time.monotonic()
+        # Dask's Client alone waits for a handshake forever; the timeout here
+        # is a hang guard: the bound is the handshake's, which the line names
         result = subprocess.run(
             [*SCILC, "sweep", str(spec_file(tmp_path, ONE_CELL)), "--out", str(out),
              "--scheduler", f"tcp://127.0.0.1:{server.server_address[1]}", "--quiet"],
-            capture_output=True, text=True, timeout=60,
+            capture_output=True, text=True, timeout=120,
         )  # fmt: skip
-        elapsed = time.monotonic() - started
     finally:
         server.shutdown()
         server.server_close()
     one_line_exit_2(result.returncode, result.stderr, "Dask scheduler")
     assert "within 5 s" in result.stderr or "not a Dask scheduler" in result.stderr
-    assert elapsed < 30
     assert not (out / ".lock").exists() and not (out / "sweep.json").exists()
 
 
@@ -454,12 +420,26 @@ def test_a_tampered_cell_is_run_again(tmp_path, capsys):
 
 
 # ---- 10: sizes bounded before anything is made -----------------------------------
-def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
+def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeypatch):
+    from scilc_drake.studies import spec as spec_module
+
+    made = []  # the axes whose values were made (a list of 10**12 for memory_m)
+    axis_form = spec_module._axis_form
+
+    def counted_only(name, given):
+        count, make = axis_form(name, given)
+
+        def making():
+            made.append(name)
+            raise AssertionError(f"axis {name}'s values were made")
+
+        return count, making
+
+    monkeypatch.setattr(spec_module, "_axis_form", counted_only)
     text = (
         "simulation: sim1\naxes:\n  method: [stretch, zero-fill]\n"
         "  memory_m: {range: [1, 1000000000000]}\n"
     )
-    started = time.monotonic()
     code, _, err = run_cli(
         ["sweep", spec_file(tmp_path, text), "--out", tmp_path / "out"], capsys
     )
@@ -467,7 +447,7 @@ def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys):
         code, err, "give 1,999,999,999,998 cells (method 2 x memory_m "
         "999,999,999,999); at most 100,000 in one sweep",
     )  # fmt: skip
-    assert time.monotonic() - started < 10
+    assert made == []  # counted, not made
 
 
 @pytest.mark.parametrize(
@@ -497,8 +477,8 @@ def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):
 
 
 def test_cell_files_damaged_in_subtler_ways_are_rerun(tmp_path):
-    """Round 3's red-team: a bool iteration number, a non-finite wall_s, a
-    measure that is not a number, a JSON nested past the recursion limit."""
+    """A bool iteration number, a non-finite wall_s, a measure that is not a
+    number, a JSON nested past the recursion limit."""
 
     def cell_files(tasks, good):
         first, second = good["iterations"]

@@ -21,7 +21,7 @@ from scilc_drake.systems.panda_lcm import (
     TorqueCommand,
     status_message,
 )
-from tests.test_lcm_robot import short_scenario
+from tests.helpers import short_scenario
 
 
 def test_a_learned_reference_out_of_reach_is_not_played():

@@ -11,7 +11,6 @@ scenario in a few seconds of real time.
 """
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -30,7 +29,6 @@ from scilc_drake.experiments.experiment import load_checkpoint
 from scilc_drake.experiments.scenarios import (
     ScenarioError,
     dump_scenario,
-    load_scenario,
 )
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.hardware.controller import HardwareController
@@ -41,20 +39,9 @@ from scilc_drake.hardware.protocol import (
     TrialChannel,
 )
 from scilc_drake.hardware.robot_sim import RobotSim
+from tests.helpers import LCM_PERIODS, LCM_TD, short_scenario
 
-TD = 2.0
-PERIODS = [2.0, 1.9, 2.1]
-
-
-def short_scenario(iterations: int = 3):
-    scenario = load_scenario("sim2", "panda_circle")
-    scenario.periods.desired_period_s = TD
-    scenario.periods.listed_s = list(PERIODS)
-    scenario.iterations = iterations
-    scenario.human.path.angular_rate = 2 * math.pi / TD
-    scenario.task.first_reference.angular_rate = 2 * math.pi / TD
-    scenario.validate()
-    return scenario
+TD, PERIODS = LCM_TD, LCM_PERIODS
 
 
 @pytest.fixture(scope="module")

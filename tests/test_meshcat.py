@@ -68,13 +68,64 @@ needs_browser = pytest.mark.skipif(
 )
 
 
+# A recording (Meshcat.StaticHtml) hands each command to the viewer from its
+# own fetch() of a data: URL, and a glTF (the converted arm, the legend's
+# textured labels) is drawn only once its parse has finished: the scene fills
+# in over seconds, in no fixed order, later on a slower machine or browser.
+# This script (run before the page's own) counts the commands the viewer
+# handled and the objects it has put in the scene.
+_COUNT_WHAT_IS_DRAWN = """
+(() => {
+  const drawn = {handled: 0, objects_sent: 0, objects_set: 0};
+  window.__scilc_drawn = drawn;
+  let instance;
+  Object.defineProperty(window, "viewer", {
+    configurable: true,
+    get() { return instance; },
+    set(viewer) {
+      instance = viewer;
+      const handle = viewer.handle_command.bind(viewer);
+      viewer.handle_command = (command) => {
+        drawn.handled += 1;
+        if (command.type === "set_object") drawn.objects_sent += 1;
+        return handle(command);
+      };
+      const setObject = viewer.set_object.bind(viewer);
+      viewer.set_object = (path, object) => {
+        drawn.objects_set += 1;
+        return setObject(path, object);
+      };
+    },
+  });
+})();
+"""
+# True once the viewer has handled every command of the page and put every
+# object it was sent in the scene
+_ALL_DRAWN = """(commands) => {
+  const drawn = window.__scilc_drawn;
+  return drawn.handled === commands && drawn.objects_set === drawn.objects_sent;
+}"""
+# a render of the scene as it now is, shown: two animation frames later
+_NEXT_FRAME = """() => new Promise((done) => {
+  window.viewer.set_dirty();
+  requestAnimationFrame(() => requestAnimationFrame(done));
+})"""
+
+
+def _commands_in(html_path: Path) -> int:
+    """The commands a recording's page hands its viewer: each a fetch() of its
+    own (msgpack in base64)."""
+    return html_path.read_text().count('fetch("data:application/octet-binary;base64,')
+
+
 def screenshot(html_path: Path, png_path: Path) -> list[str]:
     """Load the page, let it render, screenshot it; returns the errors it logged."""
     return screenshots([(html_path, png_path)])
 
 
 def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str]:
-    """screenshot() of several pages in one browser; the errors they logged."""
+    """screenshot() of several pages in one browser, each ``wait_ms`` after
+    every object it holds is in the scene; the errors they logged."""
     from playwright.sync_api import sync_playwright
 
     errors = []
@@ -89,8 +140,12 @@ def screenshots(pages: list[tuple[Path, Path]], wait_ms: int = 3000) -> list[str
                 lambda m: errors.append(m.text) if m.type == "error" else None,
             )
             page.on("pageerror", lambda exc: errors.append(str(exc)))
+            page.add_init_script(_COUNT_WHAT_IS_DRAWN)
             page.goto(html_path.as_uri())
-            page.wait_for_timeout(wait_ms)
+            page.wait_for_function(
+                _ALL_DRAWN, arg=_commands_in(html_path), timeout=120_000
+            )
+            page.wait_for_timeout(wait_ms)  # the recording's animation runs in
             page.screenshot(path=str(png_path))
             page.close()
         browser.close()
@@ -146,10 +201,32 @@ def test_live_drawing_has_the_arm_and_the_force_arrow(monkeypatch):
 
     meshcat = Meshcat(MeshcatParams(port=0, host="localhost"))
     assert not meshcat.HasPath("force/tip")
+    from scilc_drake.systems.visualization import ArmScene
+
     settings = with_fields(Sim2Settings(), iterations=2, periods_s=[1.0, 0.8])
-    started = time.monotonic()
-    drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
-    assert time.monotonic() - started > 0.8  # each trial replayed at 2x real time
+    # The replay paces itself by the clock: on a clock that only sleeping
+    # moves, each trial's replay lasts its period / speed, on any machine.
+    clock = [0.0]
+    replays = []  # (clock time the replay took, its frames per second)
+    replay = ArmScene.replay
+
+    def timed_replay(scene, arrays, iteration, speed=1.0):
+        begun = clock[0]
+        replay(scene, arrays, iteration, speed)
+        replays.append((clock[0] - begun, scene.frames_per_second))
+
+    with monkeypatch.context() as patch:
+        patch.setattr(time, "perf_counter", lambda: clock[0])
+        patch.setattr(
+            time, "sleep", lambda seconds: clock.append(clock.pop() + seconds)
+        )
+        patch.setattr(ArmScene, "replay", timed_replay)
+        drawn, _ = run_sim2(settings, meshcat=meshcat, meshcat_speed=2.0)
+    assert len(replays) == 2
+    for (took, frames_per_second), period in zip(replays, [1.0, 0.8], strict=True):
+        # each trial replayed at 2x real time: its last frame one frame
+        # interval before its end at the latest
+        assert (period - 1 / frames_per_second) / 2 - 1e-9 <= took <= period / 2, took
     assert meshcat.HasPath("force/tip") and meshcat.HasPath("force/offset/shaft")
     assert meshcat.HasPath("visualizer/two_link_arm")
     assert meshcat.HasPath("paths/latest/actual") and meshcat.HasPath("paths/desired")
@@ -210,10 +287,12 @@ def _robots_or_skip():
 
 
 def _views_of_one_page(html_path: Path, steps: dict) -> tuple[dict, list[str]]:
-    """Screenshots of one page (loaded once): for each step, the JavaScript it
-    runs in the page first (Meshcat's viewer.handle_command), then a picture."""
+    """Screenshots of one page (loaded once, and once every object it holds is
+    in the scene): for each step, the JavaScript it runs in the page first
+    (Meshcat's viewer.handle_command), then a picture of the next frame."""
     from playwright.sync_api import sync_playwright
 
+    commands = _commands_in(html_path)
     errors, pictures = [], {}
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(
@@ -224,12 +303,13 @@ def _views_of_one_page(html_path: Path, steps: dict) -> tuple[dict, list[str]]:
             "console", lambda m: errors.append(m.text) if m.type == "error" else None
         )
         page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.add_init_script(_COUNT_WHAT_IS_DRAWN)
         page.goto(html_path.as_uri())
-        page.wait_for_timeout(2500)
+        page.wait_for_function(_ALL_DRAWN, arg=commands, timeout=120_000)
         for name, script in steps.items():
             if script:
                 page.evaluate(script)
-                page.wait_for_timeout(400)
+            page.evaluate(_NEXT_FRAME)
             png = html_path.parent / f"{name}.png"
             page.screenshot(path=str(png))
             pictures[name] = mpimg.imread(png)[..., :3]
@@ -421,7 +501,7 @@ sys.exit(main(sys.argv[1:]))
 
 
 def test_meshcat_keep_ctrl_c_as_soon_as_it_says_so_ends_it_cleanly(tmp_path):
-    # CI=true as on GitHub Actions and GitLab, where issue 18 saw exit 130: the
+    # CI=true as on GitHub Actions and GitLab, where a CI run saw exit 130: the
     # variable is read by nothing the child runs; the instant of the Ctrl-C was
     # the cause, pinned here whatever the runner's environment.
     keep = _Keep(tmp_path / "o", ["-c", _CTRL_C_AS_THE_LINE_SHOWS], env={"CI": "true"})

@@ -1,4 +1,4 @@
-"""The Panda's LCM contract (issue 23's first pieces): the wall-clock command
+"""The Panda's LCM contract: the wall-clock command
 sender over memq:// LCM, and the driver's rules, which expire every command
 pydrake's own sender stamps with the simulation time (the timestamp trap)."""
 
@@ -90,7 +90,10 @@ def test_the_drivers_rules_mode_size_and_expiry():
 
 
 def test_the_wall_clock_is_microseconds_since_the_epoch():
-    assert wall_clock_us() == pytest.approx(time.time() * 1e6, abs=5e4)
+    before = time.time_ns() // 1000
+    now = wall_clock_us()
+    after = time.time_ns() // 1000
+    assert isinstance(now, int) and before <= now <= after
 
 
 def test_the_human_force_is_recovered_from_the_drivers_external_torque():
@@ -103,7 +106,7 @@ def test_the_human_force_is_recovered_from_the_drivers_external_torque():
 
     from scilc_drake.systems.panda_lcm import human_force_from_external_torque
     from scilc_drake.systems.robot import add_robot, example_robot_data_folder
-    from tests.test_robots import READY, panda_spec
+    from tests.helpers import READY, panda_spec
 
     if example_robot_data_folder() is None:
         pytest.skip("the 'robots' extra is not installed")

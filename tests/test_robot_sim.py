@@ -16,7 +16,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.hardware.protocol import LockstepClock, TrialChannel
 from scilc_drake.hardware.robot_sim import RobotSim
 from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender
-from tests.test_lcm_robot import short_scenario
+from tests.helpers import short_scenario
 
 
 def test_the_timestamp_trap_commands_stamped_with_simulation_time_expire():
