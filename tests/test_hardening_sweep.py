@@ -421,10 +421,10 @@ def test_a_tampered_cell_is_run_again(tmp_path, capsys):
 
 # ---- 10: sizes bounded before anything is made -----------------------------------
 def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeypatch):
-    from scilc_drake.studies import spec as spec_module
+    from scilc_drake.studies import loading
 
     made = []  # the axes whose values were made (a list of 10**12 for memory_m)
-    axis_form = spec_module._axis_form
+    axis_form = loading.axis_form
 
     def counted_only(name, given):
         count, make = axis_form(name, given)
@@ -435,7 +435,7 @@ def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeyp
 
         return count, making
 
-    monkeypatch.setattr(spec_module, "_axis_form", counted_only)
+    monkeypatch.setattr(loading, "axis_form", counted_only)
     text = (
         "simulation: sim1\naxes:\n  method: [stretch, zero-fill]\n"
         "  memory_m: {range: [1, 1000000000000]}\n"
