@@ -7,9 +7,13 @@ hand-computed Jacobian), lives here and is imported as ``tests.helpers``. No
 test module imports another test module.
 """
 
+import math
+import re
 from pathlib import Path
 
 import numpy as np
+
+from scilc_drake.core.ilc import LearningGrid
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIOS = REPO / "scenarios"
@@ -204,3 +208,22 @@ def short_scenario(iterations: int = 3):
     scenario.task.first_reference.angular_rate = 2 * math.pi / LCM_TD
     scenario.validate()
     return scenario
+
+
+# ---- the core: a 10 s grid of 1000 intervals, error messages, warps by hand ------
+GRID = LearningGrid(10.0, 1000)
+
+
+def exactly(message):
+    """pytest.raises' match for exactly ``message`` (the whole line)."""
+    return "^" + re.escape(message) + "$"
+
+
+B3 = (0.3, -0.1, 0.05)
+
+
+def g_by_hand_b3(x, b=B3):
+    """g(x) = x + sum_k b_k sin(k pi x) / (k pi), by default of the warp B3."""
+    return x + sum(
+        bk * math.sin(k * math.pi * x) / (k * math.pi) for k, bk in enumerate(b, 1)
+    )

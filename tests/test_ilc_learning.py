@@ -1,5 +1,7 @@
 """Iteration average (22), learning laws (23)/(27), bound (24): hand and closed-form values."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -10,12 +12,17 @@ from scilc_drake.core.ilc import (
     ImpedanceInverseLaw,
     LearningGrid,
     PeriodVaryingILC,
+    PhaseAlignment,
     Playback,
     StretchCompress,
+    TimeWarp,
     ZeroFill,
     convergence_bound,
+    grid_derivative,
     iteration_average,
 )
+from scilc_drake.core.ilc.learning import check_filter_cutoff, filter_cutoff_range
+from tests.helpers import circle, exactly
 
 GRID = LearningGrid(10.0, 1000)
 SIM1_BETA = (0.2, 0.18, 0.16, 0.14, 0.12)
@@ -240,3 +247,222 @@ def test_zero_fill_plays_the_same_whatever_the_period():
     ilc = PeriodVaryingILC(grid, ZeroFill(), DTypeLaw([0.5]))
     u = np.sin(grid.points)
     np.testing.assert_array_equal(ilc.as_played(u, 9.0, 10.0), u)
+
+
+def test_the_q_filter_filters_the_whole_update():
+    """Kills edit 4 (Q applied to Phi only, not to Phi + sum beta L).
+
+    u_1 = 1 + 0.5 sin(2 pi 4 s), and the trial's learning signal z with
+    dz/ds = sin(2 pi 4 s), so Phi + beta L = 1 + (0.5 + beta) sin(2 pi 4 s)
+    (central differences scale the sine by sin(w h) / (w h)). The zero-phase
+    2nd-order Butterworth at f_c = 1 Hz passes a sine of f with gain
+    1 / (1 + (f / f_c)^4) (its magnitude squared), 1/257 at 4 Hz, and a
+    constant with gain 1."""
+    beta, f, h = 0.8, 4.0, GRID.step_s
+    s = GRID.points
+    wave = np.sin(2 * np.pi * f * s)
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((beta,)), 1.0)
+    state = ilc.initial_state(1.0 + 0.5 * wave)
+    trial = -np.cos(2 * np.pi * f * s) / (2 * np.pi * f)
+    updated = ilc.update(state, s, trial, 10.0).next_signal[:, 0]
+    difference = np.sin(2 * np.pi * f * h) / (2 * np.pi * f * h)
+    amplitude = (0.5 + beta * difference) / (1 + f**4)
+    inner = slice(200, -200)  # away from the filter's end transients
+    np.testing.assert_allclose(
+        updated[inner], 1.0 + amplitude * wave[inner], atol=0.05 * amplitude
+    )
+
+
+def test_where_a_short_trial_has_no_data_phi_averages_the_signal_it_meant():
+    """Kills edit 5 (played[~valid] = next_signal[~valid] -> = 0).
+
+    Zero-fill, a 6 s trial that played 5 - t, learning signal 0 (L = 0), m = 0:
+    u_2 is what was played on [0, 6] and u_1 = 2 + s / 10 past 6 s."""
+    s = GRID.points
+    ilc = PeriodVaryingILC(GRID, ZeroFill(), DTypeLaw((0.5,)))
+    state = ilc.initial_state(2.0 + s / 10.0)
+    times = np.linspace(0.0, 6.0, 301)
+    updated = ilc.update(
+        state, times, 0.0 * times, 6.0, played=Playback(signal=5.0 - times)
+    ).next_signal[:, 0]
+    short = s <= 6.0
+    np.testing.assert_allclose(updated[short], 5.0 - s[short], atol=1e-12)
+    np.testing.assert_allclose(updated[~short], 2.0 + s[~short] / 10.0, atol=1e-12)
+
+
+def inverse_by_hand(warp_b, period_s, phases):
+    """t = s^-1(phase) of s(t) = Td g(t / Ti), g(x) = x + sum b_k sin(k pi x) / (k pi),
+    from a dense table of g (strictly increasing), written out again."""
+    x = np.linspace(0.0, 1.0, 200001)
+    g = x + sum(
+        b * np.sin(k * np.pi * x) / (k * np.pi) for k, b in enumerate(warp_b, start=1)
+    )
+    return np.interp(np.asarray(phases) / 10.0, g, x) * period_s
+
+
+def test_under_a_warp_phi_averages_the_signal_as_the_trial_played_it():
+    """Kills edit 6 (update's nonuniform_warp(timing) branch dropped).
+
+    The phase method maps a warped trial by the warp it estimated; the trial
+    played u_1 at the uniform pace (s = Td t / Ti), so on the grid the signal
+    it played is u_1(Td t(s) / Ti), t(s) the estimated warp's inverse. With
+    L = 0 and m = 0 that is u_2."""
+    truth = TimeWarp(10.0, 10.7, (0.3, -0.1, 0.05))
+    times = np.linspace(0.0, 10.7, 2001)
+
+    def u1(s):
+        return np.sin(2 * np.pi * s / 10.0) + 0.1 * s
+
+    ilc = PeriodVaryingILC(GRID, PhaseAlignment(harmonics=3), DTypeLaw((0.5,)))
+    state = ilc.initial_state(u1(GRID.points), circle(GRID.points))
+    updated = ilc.update(
+        state, times, 0.0 * times, 10.7, phase_signal=circle(truth.phase(times))
+    )
+    estimate = updated.trial_warp
+    assert len(estimate) == 3
+    assert np.allclose(estimate, truth.coefficients, atol=0.02)
+    t_of_s = inverse_by_hand(estimate, 10.7, GRID.points)
+    expected = u1(10.0 * t_of_s / 10.7)
+    np.testing.assert_allclose(updated.next_signal[:, 0], expected, atol=1e-5)
+    # and it is not u_1 itself (the signal as meant): they differ by ~0.2
+    assert np.abs(updated.next_signal[:, 0] - u1(GRID.points)).max() > 0.1
+
+
+def test_inverse_by_hand_inverts_g():
+    """The helper above against math.sin, at a few points."""
+    b = (0.3, -0.1, 0.05)
+    for t in (0.7, 3.3, 9.1):
+        x = t / 10.7
+        phase = 10.0 * (
+            x
+            + sum(
+                bk * math.sin(k * math.pi * x) / (k * math.pi)
+                for k, bk in enumerate(b, 1)
+            )
+        )
+        assert inverse_by_hand(b, 10.7, phase) == pytest.approx(t, abs=1e-6)
+
+
+def test_the_iteration_average_of_scalars_and_its_input_check():
+    assert iteration_average([1.0, 3.0]) == 2.0  # a history of m + 1 scalars
+    np.testing.assert_array_equal(iteration_average(np.ones((3, 0))), np.zeros(0))
+    message = exactly("the history must hold at least one signal")
+    for empty in (np.float64(2.0), np.zeros((0, 4))):
+        with pytest.raises(ValueError, match=message):
+            iteration_average(empty)
+
+
+def test_three_valid_points_are_differentiated_and_a_1d_signal_stays_1d():
+    """np.gradient's second-order differences are exact on a quadratic; with
+    fewer than three valid points there is no derivative (zeros)."""
+    s = GRID.points
+    valid = np.zeros(GRID.num_points, bool)
+    valid[:3] = True
+    derivative = grid_derivative(GRID, s**2, valid)
+    assert derivative.shape == (GRID.num_points,)
+    np.testing.assert_allclose(derivative[:3], 2 * s[:3], atol=1e-12)
+    np.testing.assert_array_equal(derivative[3:], 0.0)
+    valid[2] = False
+    np.testing.assert_array_equal(grid_derivative(GRID, s**2, valid), 0.0)
+    valid[5] = True
+    with pytest.raises(
+        ValueError,
+        match=exactly("the valid grid points must form a prefix of the grid"),
+    ):
+        grid_derivative(GRID, s, valid)
+
+
+def test_a_short_valid_prefix_is_filtered_with_the_padding_it_allows():
+    """Five valid points through the Q-filter: the padding shrinks to 4 (scipy's
+    default, 9, needs more than 9 samples)."""
+    s = GRID.points
+    valid = np.zeros(GRID.num_points, bool)
+    valid[:5] = True
+    derivative = grid_derivative(GRID, 3.0 * s, valid, filter_cutoff=5.0)
+    assert np.all(np.isfinite(derivative[:5])) and np.any(derivative[:5] != 0.0)
+    np.testing.assert_array_equal(derivative[5:], 0.0)
+
+
+def test_the_filter_cutoff_range_is_from_1e_6_of_nyquist_to_below_it():
+    lowest, nyquist = filter_cutoff_range(0.01)
+    assert nyquist == 50.0 and lowest == pytest.approx(5e-5, rel=1e-12)
+    check_filter_cutoff(lowest, 0.01)  # the lowest is taken
+    check_filter_cutoff(49.99, 0.01)
+    for bad in (50.0, math.inf, math.nan, 1e-5):
+        with pytest.raises(
+            ValueError,
+            match=exactly(
+                "filter cutoff must be in [5e-05, 50) Hz (from 1e-6 of the grid's "
+                "Nyquist frequency 1/(2 grid step) = 50 Hz to below it), "
+                f"got {bad}"
+            ),
+        ):
+            check_filter_cutoff(bad, 0.01)
+
+
+def test_the_initial_state_and_the_template_are_checked():
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5,)))
+    with pytest.raises(
+        ValueError, match=exactly("initial signal has 5 samples, the grid has 1001")
+    ):
+        ilc.initial_state(np.zeros((5, 3)))
+    with pytest.raises(
+        ValueError, match=exactly("the phase template has 5 samples, the grid 1001")
+    ):
+        ilc.initial_state(0.0, np.zeros((5, 3)))
+    state = ilc.initial_state([1.0, 2.0])  # a constant vector signal
+    assert state.iteration == 0 and state.next_signal.shape == (1001, 2)
+    np.testing.assert_array_equal(state.next_signal[7], [1.0, 2.0])
+
+
+def test_a_learning_signal_of_another_dimension_is_refused():
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5,)))
+    times = np.linspace(0.0, 10.0, 50)
+    with pytest.raises(
+        ValueError,
+        match=exactly("learning signal has dimension (3,), the history (1,)"),
+    ):
+        ilc.update(ilc.initial_state(0.0), times, np.zeros((50, 3)), 10.0)
+
+
+def test_three_updates_with_m_2_by_hand():
+    """m = 2, learning signal z_i = c_i s (L_i = c_i), u_1 = 1, equal periods:
+    u_2 = 1 + b0 c1; u_3 = (u_2 + 1 + 1) / 3 + b0 c2 + b1 c1;
+    u_4 = (u_3 + u_2 + 1) / 3 + b0 c3 + b1 c2 + b2 c1."""
+    b0, b1, b2 = 0.5, 0.3, 0.2
+    c = [1.0, 2.0, -1.0]
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((b0, b1, b2)))
+    state = ilc.initial_state(1.0)
+    s = GRID.points
+    for ci in c:
+        state = ilc.update(state, s, ci * s, 10.0)
+    u2 = 1 + b0 * c[0]
+    u3 = (u2 + 2) / 3 + b0 * c[1] + b1 * c[0]
+    u4 = (u3 + u2 + 1) / 3 + b0 * c[2] + b1 * c[1] + b2 * c[0]
+    assert state.signal_history.shape == (3, 1001, 1)
+    np.testing.assert_allclose(state.signal_history[:, 500, 0], [u4, u3, u2], atol=1e-9)
+    np.testing.assert_allclose(state.term_history[:, 500, 0], c[::-1], atol=1e-9)
+    assert state.iteration == 3
+
+
+def test_with_m_1_the_played_signal_replaces_only_the_newest():
+    """m = 1, L = 0: u_2 = (played + u_0) / 2 with u_0 = u_1 = 2."""
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((0.5, 0.5)))
+    state = ilc.initial_state(2.0)
+    times = np.linspace(0.0, 10.0, 101)
+    updated = ilc.update(
+        state, times, 0 * times, 10.0, played=Playback(signal=4.0 + 0 * times)
+    )
+    assert updated.signal_history.shape == (2, 1001, 1)
+    np.testing.assert_allclose(updated.next_signal, 3.0, atol=1e-12)
+    np.testing.assert_allclose(updated.signal_history[1], 4.0, atol=1e-12)
+
+
+def test_the_q_filter_pads_the_signals_ends():
+    """Regression pin (measured, not derived): a ramp through the Q-filter
+    (1 Hz) keeps its first 50 samples within 0.061 of it with filtfilt's odd
+    padding of 3 x (filter order + 1) = 9 samples (0.169 without padding)."""
+    s = GRID.points
+    ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((1.0,)), 1.0)
+    updated = ilc.update(ilc.initial_state(3.0 * s), s, 0 * s, 10.0).next_signal
+    assert np.abs(updated[:50, 0] - 3.0 * s[:50]).max() < 0.07

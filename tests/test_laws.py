@@ -31,6 +31,7 @@ from scilc_drake.experiments.scenarios import (
     load_scenario,
     parse_scenario,
 )
+from tests.helpers import GRID, exactly
 
 RATES = (0.3, 0.2)
 KH, KP, KV = np.diag([0.12, 0.14]), np.diag([10.0, 12.0]), np.diag([3.0, 4.0])
@@ -216,3 +217,59 @@ def test_the_refusals_name_the_choices_exactly():
         r"impedance_damping$",
     ):
         make_law("impedance-inverse", LawContext(RATES))
+
+
+def test_a_law_needs_a_learning_rate():
+    with pytest.raises(
+        ValueError, match=exactly("beta needs at least one learning rate (m + 1 >= 1)")
+    ):
+        DTypeLaw(())
+
+
+def test_the_d_type_gain_multiplies_the_derivative_and_the_bound():
+    gain = np.array([[2.0, 0.0], [1.0, 0.5]])
+    law = DTypeLaw((0.4,), gain=gain)
+    s = GRID.points
+    z = np.column_stack([s, 3 * s])  # dz/ds = (1, 3)
+    term = law.learning_term(GRID, z, np.ones(GRID.num_points, bool), 1.0)
+    np.testing.assert_allclose(term[100], [2.0, 2.5], atol=1e-9)
+    CB = np.diag([1.0, 2.0])
+    expected = np.linalg.norm(np.eye(2) - 0.4 * gain @ CB, ord=2)
+    assert law.bound(CB) == pytest.approx(expected, rel=1e-12)
+    assert DTypeLaw((0.4,)).bound(CB) == pytest.approx(
+        np.linalg.norm(np.eye(2) - 0.4 * CB, ord=2), rel=1e-12
+    )
+
+
+def test_the_impedance_inverse_term_by_hand_and_zero_where_no_data():
+    """Scalar: L = (Kv r dF/ds + (Kp + Kh) F) / Kh on the valid prefix, 0 after;
+    F = 2 s (dF/ds = 2), r = 1.25: L = (7 x 2.5 + 20.12 x 2 s) / 0.12."""
+    Kh, Kp, Kv = 0.12, 20.0, 7.0
+    law = ImpedanceInverseLaw([0.5, 0.3], [[Kh]], [[Kp]], [[Kv]])
+    assert law.learning_rates == (0.5, 0.3)
+    s = GRID.points
+    valid = s <= 6.0
+    term = law.learning_term(GRID, 2 * s, valid, 1.25)
+    assert term.shape == (GRID.num_points,)
+    expected = (Kv * 1.25 * 2.0 + (Kp + Kh) * 2 * s) / Kh
+    np.testing.assert_allclose(term[valid], expected[valid], rtol=1e-9)
+    np.testing.assert_array_equal(term[~valid], 0.0)
+
+
+def test_the_impedance_inverse_law_filters_its_derivative():
+    """With a cutoff the derivative goes through the Q-filter. F = 0.01 sin(2 pi
+    40 s), Kh = Kv = 1, Kp = 0: L = dF/dt + F. Unfiltered, central differences
+    give dF/dt the amplitude 0.01 sin(2 pi 40 h) / h = 0.59; filtered at 5 Hz it
+    keeps 1 / (1 + 8^4) of it, and L is F to 1e-3."""
+    s = GRID.points
+    force = 0.01 * np.sin(2 * np.pi * 40.0 * s)
+    raw = ImpedanceInverseLaw([1.0], [[1.0]], [[0.0]], [[1.0]])
+    filtered = ImpedanceInverseLaw(
+        [1.0], [[1.0]], [[0.0]], [[1.0]], derivative_filter_cutoff=5.0
+    )
+    valid = np.ones(GRID.num_points, bool)
+    inner = slice(100, -100)
+    noisy = raw.learning_term(GRID, force, valid, 1.0)[inner]
+    clean = filtered.learning_term(GRID, force, valid, 1.0)[inner]
+    assert np.abs(noisy).max() > 0.5
+    np.testing.assert_allclose(clean, force[inner], atol=1e-3)

@@ -5,10 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from scilc_drake.core.ilc import TimeWarp, warp_coefficients
+from scilc_drake.core.ilc import (
+    TimeWarp,
+    padded,
+    warp_coefficients,
+    warp_from_parameter,
+)
 from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.sim2 import run_sim2
+from tests.helpers import B3, exactly, g_by_hand_b3
 
 
 def g_by_hand(x, b):
@@ -126,3 +132,109 @@ def test_a_robot_that_predicts_plays_at_the_prediction_and_learns_with_t_i():
         k: v for k, v in summary["iterations"][0].items() if k != "played_period"
     }
     assert oracle["iterations"][1]["max_error"] != record["max_error"]
+
+
+def g_prime_by_hand(x, b=B3):
+    return 1 + sum(bk * math.cos(k * math.pi * x) for k, bk in enumerate(b, 1))
+
+
+@pytest.mark.parametrize(
+    ("desired", "period"), [(0.0, 10.0), (10.0, 0.0), (-1.0, 10.0), (10.0, -1.0)]
+)
+def test_a_warp_needs_both_periods_positive(desired, period):
+    with pytest.raises(ValueError, match=exactly("a warp needs positive periods")):
+        TimeWarp(desired, period, B3)
+
+
+def test_a_warp_of_short_periods_and_of_size_just_below_1_is_fine():
+    warp = TimeWarp(0.5, 0.25, (0.6, -0.3999))
+    assert warp.size == pytest.approx(0.9999)
+    message = exactly("a warp's size (sum |b_k|) must be below 1")
+    with pytest.raises(ValueError, match=message):
+        TimeWarp(10.0, 10.0, (0.5, -0.5))  # size exactly 1: g' = 0 at x = 0
+    with pytest.raises(ValueError, match=message):
+        TimeWarp(10.0, 10.0, (1.5,))
+
+
+@pytest.mark.parametrize("x", [0.0, 0.2, 0.5, 0.9, 1.0])
+def test_the_phase_and_its_rate_are_the_formula_on_the_float_and_array_paths(x):
+    """s = Td g(x), ds/dt = (Td / Ti) g'(x), x = t / Ti, at the ends too."""
+    warp = TimeWarp(10.0, 10.7, B3)
+    t = x * 10.7
+    assert warp.phase(t) == pytest.approx(10.0 * g_by_hand_b3(x), abs=1e-12)
+    assert warp.phase(np.array([t]))[0] == pytest.approx(
+        10.0 * g_by_hand_b3(x), abs=1e-12
+    )
+    rate = 10.0 / 10.7 * g_prime_by_hand(x)
+    assert isinstance(warp.rate(t), float)
+    assert warp.rate(t) == pytest.approx(rate, rel=1e-12)
+    assert warp.rate(np.array([t]))[0] == pytest.approx(rate, rel=1e-12)
+
+
+@pytest.mark.parametrize("x", [-0.5, -0.01, 1.01, 1.5, 2.5])
+def test_past_the_trial_the_phase_runs_at_the_average_pace(x):
+    warp = TimeWarp(10.0, 10.7, B3)
+    t = x * 10.7
+    assert warp.phase(t) == pytest.approx(10.0 * x, rel=1e-12)
+    assert warp.phase(np.array([t, 0.3 * 10.7]))[0] == pytest.approx(
+        10.0 * x, rel=1e-12
+    )
+    assert warp.rate(t) == pytest.approx(10.0 / 10.7, rel=1e-12)
+    assert warp.rate(np.array([t, 0.3]))[0] == pytest.approx(10.0 / 10.7, rel=1e-12)
+    assert warp.time_of(np.array([10.0 * x]))[0] == pytest.approx(t, rel=1e-12)
+
+
+def test_time_of_inverts_a_large_warp_to_rounding():
+    """size 0.95, 8 harmonics (g' down to 0.05): phase(time_of(s)) = s to 1e-12."""
+    b = tuple(0.95 * c for c in (0.3, -0.2, 0.1, -0.1, 0.1, -0.05, 0.1, -0.05))
+    warp = TimeWarp(10.0, 9.3, b)
+    phases = np.linspace(0.0, 10.0, 5001)
+    times = warp.time_of(phases)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(9.3, abs=1e-12)
+    np.testing.assert_allclose(warp.phase(times), phases, atol=1e-12)
+    x = times / 9.3
+    np.testing.assert_allclose(
+        [10.0 * g_by_hand_b3(v, b) for v in x], phases, atol=1e-11
+    )
+
+
+def test_a_uniform_warp_is_the_uniform_pace_exactly():
+    warp = TimeWarp(10.0, 8.0, ())
+    t = np.array([0.0, 2.0, 8.0, 9.0])
+    np.testing.assert_array_equal(warp.phase(t), t * 10.0 / 8.0)
+    np.testing.assert_array_equal(warp.rate(t), np.full(4, 1.25))
+    assert warp.rate(2.0) == 1.25
+    np.testing.assert_array_equal(warp.time_of(np.array([0.0, 5.0])), [0.0, 4.0])
+    assert TimeWarp(10.0, 8.0, (0.0, 0.0)).time_of(5.0) == 4.0
+
+
+def test_warp_coefficients_scale_normal_draws_to_the_size():
+    """b = z size / sum |z|, z the generator [0x5741, seed, iteration]'s normals."""
+    z = np.random.default_rng([0x5741, 4, 7]).normal(size=3)
+    expected = z * 0.5 / np.abs(z).sum()
+    assert warp_coefficients(0.5, 3, 4, 7) == pytest.approx(tuple(expected), rel=1e-15)
+    assert len(warp_coefficients(0.2, 1, 0, 1)) == 1
+    assert warp_coefficients(0.2, 1, 0, 1)[0] == pytest.approx(
+        0.2
+    ) or warp_coefficients(0.2, 1, 0, 1)[0] == pytest.approx(-0.2)
+
+
+@pytest.mark.parametrize(
+    ("size", "harmonics", "message"),
+    [
+        (1.0, 3, "warp size must be in [0, 1), got 1.0"),
+        (-0.1, 3, "warp size must be in [0, 1), got -0.1"),
+        (0.5, 0, "warp harmonics must be >= 1, got 0"),
+    ],
+)
+def test_warp_coefficients_check_their_input(size, harmonics, message):
+    with pytest.raises(ValueError, match=exactly(message)):
+        warp_coefficients(size, harmonics, 0, 1)
+
+
+def test_a_warp_from_a_parameter_vector_and_back():
+    assert warp_from_parameter(10.0, 9.0, np.zeros(4)) is None
+    warp = warp_from_parameter(10.0, 9.0, np.array([0.2, 0.0, -0.1, 0.0]))
+    assert warp == TimeWarp(10.0, 9.0, (0.2, 0.0, -0.1, 0.0))
+    np.testing.assert_array_equal(padded((0.2, -0.1), 4), [0.2, -0.1, 0.0, 0.0])
+    np.testing.assert_array_equal(padded((), 2), [0.0, 0.0])
