@@ -9,6 +9,7 @@ test module imports another test module.
 
 import math
 import re
+import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 import numpy as np
@@ -226,4 +227,179 @@ def g_by_hand_b3(x, b=B3):
     """g(x) = x + sum_k b_k sin(k pi x) / (k pi), by default of the warp B3."""
     return x + sum(
         bk * math.sin(k * math.pi * x) / (k * math.pi) for k, bk in enumerate(b, 1)
+    )
+
+
+# ---- a planar arm's kinematics by hand, the impedance law's eq. (7) ------------------
+def rotation(angle):
+    """A rotation about world -y by ``angle`` on (x, z): turns +x towards +z."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def planar_chain(urdf_path):
+    """[(joint name, origin (x, z) in its parent, moves?)] from the base outwards.
+
+    Checks the URDF is a planar chain of joints about -y (what the hand
+    kinematics below assumes): no rotated origins, no offsets along y.
+    """
+    root = ElementTree.parse(urdf_path).getroot()
+    by_parent = {
+        joint.find("parent").get("link"): joint for joint in root.findall("joint")
+    }
+    chain, link = [], "base"
+    while link in by_parent:
+        joint = by_parent[link]
+        origin = joint.find("origin")
+        xyz = [
+            float(v)
+            for v in (
+                origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
+            ).split()
+        ]
+        rpy = origin.get("rpy", "0 0 0") if origin is not None else "0 0 0"
+        assert all(float(v) == 0 for v in rpy.split()) and xyz[1] == 0
+        moves = joint.get("type") != "fixed"
+        if moves:
+            assert [float(v) for v in joint.find("axis").get("xyz").split()] == [
+                0,
+                -1,
+                0,
+            ]
+        chain.append((joint.get("name"), np.array([xyz[0], xyz[2]]), moves))
+        link = joint.find("child").get("link")
+    return chain
+
+
+def hand_kinematics(chain, q, point=(0.0, 0.0, 0.0), R=None, base=(0, 0, 0)):
+    """World position (3,) of ``point`` (fixed in the last link) and J (3 x N).
+
+    q: one angle per moving joint of the chain. The base is placed at
+    ``base`` with rotation ``R``. J's column k is omega_k x (P - pivot_k).
+    """
+    R = np.eye(3) if R is None else R
+    angles = iter(q)
+    theta, position, pivots = 0.0, np.zeros(2), []
+    for _, origin, moves in chain:
+        position = position + rotation(theta) @ origin
+        if moves:
+            pivots.append(position)
+            theta += next(angles)
+    x_offset, y_offset, z_offset = point
+    tip = position + rotation(theta) @ np.array([x_offset, z_offset])
+    planar = np.array([[-(tip - p)[1], (tip - p)[0]] for p in pivots]).T  # (2, N)
+    jacobian = np.zeros((3, len(pivots)))
+    jacobian[[0, 2]] = planar
+    local = np.array([tip[0], y_offset, tip[1]])
+    return R @ local + np.asarray(base, float), R @ jacobian
+
+
+def hand_bias(chain, q, v, **placement):
+    """Jdot v = d/dt (J(q) v) at fixed v, by central differences along v."""
+    h = 1e-5
+    _, ahead = hand_kinematics(chain, np.asarray(q) + h * np.asarray(v), **placement)
+    _, behind = hand_kinematics(chain, np.asarray(q) - h * np.asarray(v), **placement)
+    return (ahead - behind) @ v / (2 * h)
+
+
+OFFSET = [0.3, 0.2, -0.15]  # m, in the end-effector frame
+
+
+# positive definite (symmetric parts), neither diagonal nor symmetric: a gain
+# transposed or an axis swapped anywhere in the law shows
+KP = np.array([[40.0, 6.0], [2.0, 25.0]])
+
+
+KV = np.array([[9.0, -1.5], [-0.5, 7.0]])
+
+
+LAMBDA_0, LAMBDA_1, SETTLE_S, T = 80.0, 8.0, 0.1, 0.07
+
+
+POSTURE_KP, POSTURE_KD = 25.0, 10.0
+
+
+def plant_accelerations(
+    plant, robot, controller, state, inputs, world_force, time_s, posture=None
+):
+    """vdot of the plant under the controller's torques and the human's force at P."""
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+    context = controller.CreateDefaultContext()
+    context.SetTime(time_s)
+    controller.GetInputPort("estimated_state").FixValue(context, state)
+    for name, value in inputs.items():
+        controller.GetInputPort(name).FixValue(context, value)
+    if posture is not None:
+        controller.set_nominal_posture(context, posture)
+    torque = controller.GetOutputPort("generalized_force").Eval(context)
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(plant_context, state)
+    if plant.num_actuators():
+        plant.get_actuation_input_port().FixValue(
+            plant_context, np.zeros(plant.num_actuators())
+        )
+    plant.get_applied_generalized_force_input_port().FixValue(plant_context, torque)
+    applied = ExternallyAppliedSpatialForce()
+    applied.body_index = robot.end_effector.body().index()
+    applied.p_BoBq_B = robot.end_effector.GetFixedPoseInBodyFrame().multiply(
+        np.asarray(robot.end_effector_offset_m, float)
+    )
+    applied.F_Bq_W = SpatialForce(np.zeros(3), world_force)
+    plant.get_applied_spatial_force_input_port().FixValue(plant_context, [applied])
+    return plant.EvalTimeDerivatives(plant_context).CopyToVector()[
+        plant.num_positions() :
+    ]
+
+
+def constraint_rate(time_s):
+    return LAMBDA_1 + (LAMBDA_0 - LAMBDA_1) * math.exp(-time_s / SETTLE_S)
+
+
+def make_controller(plant, robot, task):
+    from scilc_drake.systems.arm import ArmKinematics
+    from scilc_drake.systems.impedance import ImpedanceController
+
+    kinematics = ArmKinematics(
+        plant, robot.end_effector, task, robot.end_effector_offset_m
+    )
+    return ImpedanceController(
+        plant,
+        robot.end_effector,
+        KP,
+        KV,
+        LAMBDA_0,
+        kinematics,
+        holding_rate=LAMBDA_1,
+        settle_time_s=SETTLE_S,
+        posture_stiffness=POSTURE_KP,
+        posture_damping=POSTURE_KD,
+    )
+
+
+def law_inputs(X, Xdot, on_model):
+    """A reference near X, a force and its rate; on_model: Kv e' + Kp e = F (z = 0)."""
+    X_r, Xdot_r, Xddot_r = X + [0.03, -0.02], Xdot + [0.1, 0.05], np.array([0.4, -0.7])
+    force, force_rate = np.array([1.2, -0.6]), np.array([-3.0, 2.5])
+    if on_model:
+        force = KV @ (Xdot - Xdot_r) + KP @ (X - X_r)
+    return {
+        "reference": np.concatenate([X_r, Xdot_r, Xddot_r]),
+        "interaction_force": force,
+        "interaction_force_rate": force_rate,
+    }
+
+
+def check_eq7(X, Xdot, Xddot, inputs, time_s):
+    """Kv e'' + Kp e' - dF/dt = -Lambda(t) z, z = Kv e' + Kp e - F (z = 0: eq. 7)."""
+    reference = inputs["reference"]
+    force, force_rate = inputs["interaction_force"], inputs["interaction_force_rate"]
+    e, de, dde = X - reference[:2], Xdot - reference[2:4], Xddot - reference[4:]
+    z = KV @ de + KP @ e - force
+    np.testing.assert_allclose(
+        KV @ dde + KP @ de - force_rate,
+        -constraint_rate(time_s) * z,
+        rtol=1e-8,
+        atol=1e-8,
     )

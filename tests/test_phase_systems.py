@@ -1,5 +1,7 @@
 """The phase method and the online phase estimate in the Drake diagrams."""
 
+from __future__ import annotations
+
 import json
 
 import numpy as np
@@ -18,9 +20,19 @@ from scilc_drake.core.ilc import (
 from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
 from scilc_drake.experiments.sim1 import run_sim1
 from scilc_drake.experiments.sim2 import run_sim2
+from scilc_drake.systems.arm import (
+    ArmKinematics,
+)
 from scilc_drake.systems.paced_signal import PacedSignal
-from scilc_drake.systems.phase_estimator import PhaseEstimator
-from tests.helpers import circle, online_bound, run_cli, scenario_file
+from scilc_drake.systems.phase_estimator import HumanTargetEstimate, PhaseEstimator
+from tests.helpers import (
+    circle,
+    hand_position,
+    make_plant,
+    online_bound,
+    run_cli,
+    scenario_file,
+)
 
 GRID = LearningGrid(10.0, 1000)
 
@@ -128,3 +140,98 @@ def test_a_phase_run_resumes_to_the_unbroken_numbers(tmp_path, capsys):
     a = json.loads((short / "summary.json").read_text())["iterations"]
     b = json.loads((whole / "summary.json").read_text())["iterations"]
     assert a == b
+
+
+PHASE_GRID = LearningGrid(10.0, 1000)
+
+
+def phase_now(estimator, context, time_s):
+    context.SetTime(time_s)
+    return estimator.GetOutputPort("phase").Eval(context).copy()
+
+
+def test_phase_estimator_updates_every_period_from_one_period_on():
+    estimator = PhaseEstimator(PHASE_GRID, 1, update_period_s=0.02)
+    timing = estimator.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (timing.period_sec(), timing.offset_sec()) == (0.02, 0.02)
+    assert estimator.update_period_s == 0.02
+    default = PhaseEstimator(PHASE_GRID, 1)
+    assert default.update_period_s == OnlinePhaseEstimator.update_period_s == 0.01
+    timing = default.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (timing.period_sec(), timing.offset_sec()) == (0.01, 0.01)
+    assert estimator.GetInputPort("measurement").size() == 1
+    assert PhaseEstimator(PHASE_GRID, 3).GetInputPort("measurement").size() == 3
+
+
+def test_phase_estimator_without_a_template_runs_at_the_nominal_rate_to_td():
+    estimator = PhaseEstimator(PHASE_GRID, 1, update_period_s=0.5)
+    context = estimator.CreateDefaultContext()
+    estimator.GetInputPort("measurement").FixValue(context, [0.0])
+    estimator.start_trial(context, nominal_period_s=8.0)
+    rate = 10.0 / 8.0
+    np.testing.assert_array_equal(
+        context.get_discrete_state(0).value(), [0.0, rate, rate, 0.0, 0.0, rate]
+    )
+    # linear between updates: sigma = rate t
+    np.testing.assert_allclose(phase_now(estimator, context, 0.3), [0.3 * rate, rate])
+    # an update at t = 4: sigma = 0 + rate dt (state), played = rate t
+    context.SetTime(4.0)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(update, [0.5 * rate, rate, rate, 4.0, 5.0, rate])
+    # past Td: held at Td, rate 0 (the played phase reaches Td at t = 8)
+    np.testing.assert_allclose(phase_now(estimator, context, 8.0), [10.0, 0.0])
+    np.testing.assert_allclose(phase_now(estimator, context, 9.0), [10.0, 0.0])
+    context.SetDiscreteState(0, [9.9, rate, rate, 8.0, 10.0, rate])
+    context.SetTime(8.5)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    # sigma capped at Td; the played phase is Td: its rate is 0
+    np.testing.assert_allclose(update, [10.0, rate, rate, 8.5, 10.0, 0.0])
+    context.SetDiscreteState(0, [2.0, rate, rate, 1.0, 9.0, 1.5])
+    context.SetTime(1.4)  # played = 9 + 1.5 * 0.4 = 9.6 < Td
+    np.testing.assert_allclose(phase_now(estimator, context, 1.4), [9.6, 1.5])
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(update, [2.0 + 0.5 * rate, rate, rate, 1.4, 9.6, rate])
+
+
+def test_phase_estimator_with_a_template_steps_the_core_estimator():
+    template = np.column_stack([np.sin(0.3 * PHASE_GRID.points), PHASE_GRID.points])
+    options = dict(update_period_s=0.01, alpha=0.4)
+    estimator = PhaseEstimator(PHASE_GRID, 2, **options)
+    context = estimator.CreateDefaultContext()
+    estimator.start_trial(context, 9.0, template)
+    core = OnlinePhaseEstimator(PHASE_GRID, template, **options)
+    measurement = np.array([np.sin(0.3 * 2.04), 2.04])
+    estimator.GetInputPort("measurement").FixValue(context, measurement)
+    state = (2.0, 1.1, 10.0 / 9.0)
+    context.SetDiscreteState(0, [*state, 1.99, 1.98, 1.2])
+    context.SetTime(2.0)
+    played = 1.98 + 1.2 * 0.01
+    expected_state = core.step(state, measurement)
+    expected_rate = core.played_rate(expected_state, played)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    np.testing.assert_allclose(
+        update, [*expected_state, 2.0, played, expected_rate], rtol=1e-12
+    )
+    assert expected_state != state  # the measurement moved it
+    # a new trial without a template forgets the estimator
+    estimator.start_trial(context, 9.0)
+    update = estimator.EvalUniquePeriodicDiscreteUpdate(context).value()
+    rate = 10.0 / 9.0
+    np.testing.assert_allclose(update, [0.01 * rate, rate, rate, 2.0, 2.0 * rate, rate])
+
+
+def test_human_target_estimate_is_the_position_plus_the_compliance_times_the_force():
+    _, plant, end_effector = make_plant()
+    kinematics = ArmKinematics(plant, end_effector)
+    stiffness = np.array([[0.3, 0.05], [0.05, 0.2]])
+    system = HumanTargetEstimate(kinematics, stiffness)
+    context = system.CreateDefaultContext()
+    q, v = np.array([0.3, 0.5]), np.array([0.1, -0.2])
+    force = np.array([0.7, -0.4])
+    system.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
+    system.GetInputPort("interaction_force").FixValue(context, force)
+    np.testing.assert_allclose(
+        system.GetOutputPort("human_target").Eval(context),
+        hand_position(q) + np.linalg.solve(stiffness, force),
+        atol=1e-12,
+    )

@@ -1,5 +1,9 @@
 """Simulation I's Drake systems, one at a time, against independent values."""
 
+from __future__ import annotations
+
+import math
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -7,6 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Integrator, Sine
 from scipy.integrate import solve_ivp
 
+from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import (
     DTypeLaw,
     LearningGrid,
@@ -112,7 +117,6 @@ def test_learner_plays_the_signal_at_the_trial_pace():
 def test_a_known_phase_map_is_played_and_learned_with(trajectory_playback):
     # u(s) = s^2 played at a known warp s(t): u = s^2, du/dt = 2 s r,
     # d2u/dt2 = 2 r^2 + 2 s dr/dt (the chain rule, r = ds/dt)
-    from scilc_drake.core.errors import InputError
     from scilc_drake.core.ilc import TimeWarp
 
     grid = LearningGrid(10.0, 100)
@@ -334,3 +338,45 @@ def test_a_pace_basis_at_the_online_phase_plays_within_the_rates_it_learned():
         assert learner.GetOutputPort("signal").Eval(context)[0] == pytest.approx(
             expected
         ), rate
+
+
+def test_scalar_plant_is_eq15_with_its_own_coefficients_and_x0():
+    a, b, B, C, x0 = 0.3, -1.1, 4.0, 2.5, 0.4
+    plant = ScalarNonlinearPlant(a, b, B, C, x0)
+    assert (plant.sin_coefficient, plant.cos_coefficient) == (a, b)
+    assert (plant.input_gain, plant.output_gain, plant.initial_state) == (B, C, x0)
+    context = plant.CreateDefaultContext()
+    assert context.get_continuous_state_vector().CopyToVector().tolist() == [x0]
+    plant.GetInputPort("input").FixValue(context, [0.7])
+    assert plant.EvalTimeDerivatives(context).CopyToVector()[0] == pytest.approx(
+        a * math.sin(x0) + b * math.cos(x0) + B * 0.7, rel=1e-15
+    )
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(C * x0)
+    assert plant.GetOutputPort("state").Eval(context)[0] == x0
+    x = np.array([0.0, 1.0, -2.0])
+    np.testing.assert_allclose(plant.drift(x), a * np.sin(x) + b * np.cos(x))
+
+
+def test_scalar_plant_defaults_are_the_papers():
+    plant = ScalarNonlinearPlant()
+    assert (plant.sin_coefficient, plant.cos_coefficient) == (0.5, 0.8)
+    assert (plant.input_gain, plant.output_gain, plant.initial_state) == (
+        12.0,
+        0.05,
+        0.0,
+    )
+    assert all(
+        isinstance(v, float)
+        for v in (
+            plant.sin_coefficient,
+            plant.cos_coefficient,
+            plant.input_gain,
+            plant.output_gain,
+            plant.initial_state,
+        )
+    )
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState([1.0])  # the output follows the state (its ticket)
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(0.05)
+    context.SetContinuousState([2.0])
+    assert plant.GetOutputPort("output").Eval(context)[0] == pytest.approx(0.1)

@@ -15,6 +15,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scipy.integrate import solve_ivp
 
 from scilc_drake.core.ilc import Variation
+from scilc_drake.core.task_space import TaskSpace
 from scilc_drake.core.trajectories import EllipseTrajectory
 from scilc_drake.experiments.experiment import make_simulator
 from scilc_drake.experiments.scenarios import with_fields
@@ -27,7 +28,23 @@ from scilc_drake.experiments.sim2 import (
 from scilc_drake.systems.arm import ArmKinematics, plane_to_world
 from scilc_drake.systems.human import HumanPartner
 from scilc_drake.systems.impedance import ImpedanceController
-from tests.helpers import Kh, hand_jacobian, hand_position, make_plant
+from scilc_drake.systems.robot import BUNDLED_ARM, RobotSpec
+from tests.helpers import (
+    OFFSET,
+    Kh,
+    T,
+    check_eq7,
+    hand_bias,
+    hand_jacobian,
+    hand_kinematics,
+    hand_position,
+    law_inputs,
+    load,
+    make_controller,
+    make_plant,
+    planar_chain,
+    plant_accelerations,
+)
 
 Kp = np.diag([20.0, 30.0])
 Kv = np.diag([6.8, 7.5])
@@ -375,3 +392,91 @@ def test_the_diagram_learns_what_the_core_learns_from_the_logged_force(law):
     )
     errors = [r["max_error"] for r in checkpoint.summary["iterations"]]
     assert errors[2] < errors[1] < errors[0]  # and the error falls
+
+
+def test_sim2_holds_and_pushes_the_arm_at_the_robot_specs_offset():
+    # robot.end_effector_offset_m through add_robot into the diagram: the
+    # kinematics the controller and the human share, and where the human's
+    # force acts on the arm (the world point of the applied force).
+    chain = planar_chain(BUNDLED_ARM)
+    parts = build_sim2_diagram(
+        with_fields(Sim2Settings(), {"robot.end_effector_offset_m": OFFSET})
+    )
+    np.testing.assert_array_equal(parts.robot.end_effector_offset_m, OFFSET)
+    q = np.array([0.9, -1.4])
+    position, jacobian = hand_kinematics(chain, q, OFFSET)
+    X, J, _ = parts.kinematics.motion(np.concatenate([q, [0.0, 0.0]]))
+    np.testing.assert_allclose(X, position[[0, 2]], atol=1e-12)
+    np.testing.assert_allclose(J, jacobian[[0, 2]], atol=1e-12)
+    human_context = parts.human.CreateDefaultContext()
+    parts.human.GetInputPort("estimated_state").FixValue(human_context, np.r_[q, 0, 0])
+    parts.human.GetInputPort("trial_period").FixValue(human_context, [10.0])
+    (applied,) = parts.human.GetOutputPort("applied_spatial_force").Eval(human_context)
+    plant = parts.plant
+    plant_context = plant.CreateDefaultContext()
+    plant.SetPositions(plant_context, q)
+    body = plant.get_body(applied.body_index)
+    acting_at = plant.CalcPointsPositions(
+        plant_context, body.body_frame(), applied.p_BoBq_B, plant.world_frame()
+    )[:, 0]
+    np.testing.assert_allclose(acting_at, position, atol=1e-12)
+
+
+# The paper's arm turned so that its plane is the task's: the rotation by hand,
+# the same one as roll-pitch-yaw (deg) for the robot spec.
+TURNED = {
+    "xz": ([0, 0, 0], np.eye(3)),
+    "yz": ([0, 0, 90], np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]])),
+    "xy": ([90, 0, 0], np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])),
+}
+
+
+AXES = {"xz": [0, 2], "yz": [1, 2], "xy": [0, 1]}  # by hand, not from TASK_SPACES
+
+
+@pytest.mark.parametrize("axes", list(TURNED))
+def test_each_task_space_reads_drives_and_pushes_its_own_world_axes(axes):
+    rpy_deg, R = TURNED[axes]
+    base = [0.3, -0.2, 0.5]
+    rows = AXES[axes]
+    chain = planar_chain(BUNDLED_ARM)
+    plant, robot = load(RobotSpec(base_position_m=base, base_rpy_deg=rpy_deg))
+    task = TaskSpace(axes)
+    assert task.world_indices == rows
+    q, v = np.array([0.5, -1.3]), np.array([-0.4, 0.9])
+    placement = {"R": R, "base": base}
+    position, jacobian = hand_kinematics(chain, q, **placement)
+    X, J = position[rows], jacobian[rows]
+    kinematics = ArmKinematics(plant, robot.end_effector, task)
+    motion = kinematics.motion(np.r_[q, v])
+    np.testing.assert_allclose(motion[0], X, atol=1e-12)
+    np.testing.assert_allclose(motion[1], J, atol=1e-12)
+
+    # the human: F_h = -K_h (X - X_h) (eq. 5), pushing along the task's axes
+    Kh = np.diag([30.0, 45.0])
+    path = EllipseTrajectory(list(X + [0.2, -0.1]), [0.2, 0.1], 0.2 * np.pi)
+    human = HumanPartner(
+        plant, robot.end_effector, Kh, path, 10.0, Variation.SPEED, kinematics
+    )
+    context = human.CreateDefaultContext()
+    context.SetTime(1.5)
+    human.GetInputPort("estimated_state").FixValue(context, np.r_[q, v])
+    human.GetInputPort("trial_period").FixValue(context, [10.0])
+    force = -Kh @ (X - path.position(1.5))
+    np.testing.assert_allclose(
+        human.GetOutputPort("interaction_force").Eval(context), force, atol=1e-12
+    )
+    world_force = np.zeros(3)
+    world_force[rows] = force
+    (applied,) = human.GetOutputPort("applied_spatial_force").Eval(context)
+    np.testing.assert_allclose(applied.F_Bq_W.translational(), world_force, atol=1e-12)
+
+    # the controller (the paper's fast path: 2 joints, a 2-D task) realises (7)
+    controller = make_controller(plant, robot, task)
+    inputs = law_inputs(X, J @ v, on_model=False)
+    world_force[rows] = inputs["interaction_force"]
+    vdot = plant_accelerations(
+        plant, robot, controller, np.r_[q, v], inputs, world_force, T
+    )
+    bias = hand_bias(chain, q, v, **placement)[rows]
+    check_eq7(X, J @ v, J @ vdot + bias, inputs, T)
