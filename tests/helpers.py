@@ -7,6 +7,7 @@ hand-computed Jacobian), lives here and is imported as ``tests.helpers``. No
 test module imports another test module.
 """
 
+import csv
 import math
 import re
 import xml.etree.ElementTree as ElementTree
@@ -403,3 +404,17 @@ def check_eq7(X, Xdot, Xddot, inputs, time_s):
         rtol=1e-8,
         atol=1e-8,
     )
+
+
+# ---- the commands' files: a short Simulation I scenario, CSV rows -----------------
+# A Simulation I scenario whose trials are short (a 2 s task on a 0.02 s grid:
+# a cell runs its iterations in well under a second).
+FAST_SIM1 = (
+    "periods: {desired_period_s: 2.0, mean_s: 2.0, std_s: 0.1}\n"
+    "ilc: {grid_step_s: 0.02}\n"
+)
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))

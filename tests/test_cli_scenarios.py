@@ -13,7 +13,7 @@ from scilc_drake.experiments.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from tests.helpers import SCENARIOS, expect_bad_input, run_cli, scenario_file
+from tests.helpers import FAST_SIM1, SCENARIOS, expect_bad_input, run_cli, scenario_file
 
 
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])
@@ -396,3 +396,53 @@ def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
         blocks += ["plant", "task", "periods.schedule"]  # !Gaussian's fields
     for name in blocks:
         assert checked.get(name), name  # checked, and it has comments
+
+
+# ---- uses_seed: a noisy force sensor draws from the seed ------------------------------
+def test_a_noisy_sensor_makes_table_one_runs_depend_on_the_seed(tmp_path, capsys):
+    """Kills: uses_seed ignoring the force sensor's noise (Table I's periods
+    are listed, so only the noise draws from the seed): the summary recorded
+    seed null and --seed was refused."""
+    scenario = tmp_path / "noisy.yaml"
+    scenario.write_text(
+        "periods: {schedule: table1}\n"
+        "disturbances:\n"
+        "  force_sensor: {enabled: true, noise_std_n: [0.05, 0.05], rate_hz: 20.0}\n"
+    )
+    summaries = {}
+    for seed in (3, 4):
+        out = tmp_path / f"seed{seed}"
+        status, _, err = run_cli(
+            ["sim2", "--scenario", scenario, "--seed", seed, "--iterations", 1,
+             "--out", out, "--quiet"], capsys,
+        )  # fmt: skip
+        assert status == 0, err
+        summaries[seed] = json.loads((out / "summary.json").read_text())
+    assert summaries[3]["seed"] == 3 and summaries[4]["seed"] == 4
+    assert summaries[3]["periods"] == "table1"
+    (first,), (second,) = summaries[3]["iterations"], summaries[4]["iterations"]
+    assert first["period"] == second["period"]  # Table I's, not drawn
+    assert first["max_force"] != second["max_force"]  # the noise is the seed's
+
+
+# ---- main: bad input is exit 2 and one line; a bug is exit 3 with its traceback ------
+def test_an_internal_value_error_deep_in_a_run_is_a_bug(tmp_path, capsys, monkeypatch):
+    """Kills: scilc's main catching ValueError (InputError is one) as bad input."""
+    from scilc_drake.core.ilc import PeriodVaryingILC
+
+    def broken(self, *args, **kwargs):
+        raise ValueError("an internal mistake deep in the learning update")
+
+    monkeypatch.setattr(PeriodVaryingILC, "update", broken)
+    scenario = tmp_path / "fast.yaml"
+    scenario.write_text(FAST_SIM1)
+    status, _, err = run_cli(
+        ["sim1", "--scenario", scenario, "--iterations", 2, "--out", tmp_path / "run",
+         "--quiet"], capsys,
+    )  # fmt: skip
+    assert status == 3, err
+    assert "Traceback" in err and "internal error" in err
+    assert "an internal mistake deep in the learning update" in err
+    # and bad input stays one line, exit 2
+    status, _, err = run_cli(["sim1", "--iterations", -3], capsys)
+    assert status == 2 and err.count("\n") == 1 and "Traceback" not in err, err

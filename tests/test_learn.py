@@ -6,6 +6,8 @@ real command line and files only, and its state must equal the NumPy core
 run in memory on the same trials.
 """
 
+import errno
+import io
 import json
 import os
 import signal
@@ -21,6 +23,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 import scilc_drake.app.learn as learn_module
+from scilc_drake.app.cli import main as scilc
 from scilc_drake.app.learn import main as learn
 from scilc_drake.core.ilc import (
     DTypeLaw,
@@ -447,3 +450,159 @@ def test_a_folder_of_format_1_opens_as_the_same_settings(tmp_path, capsys):
     settings.validate()
     with pytest.raises(learn_module.LearnError, match="gradient_step is not for"):
         parse_settings({**old, "gradient_step": 0.5}, "old")
+
+
+# ---- scilc learn: a state is written atomically --------------------------------------
+def learn_ok(*args) -> None:
+    status = learn([str(a) for a in args])
+    assert status == 0, args
+
+
+def learn_folder(tmp_path) -> tuple[Path, Path]:
+    """A learning folder (Td = 2 s) with one trial added; and a second trial."""
+    folder = tmp_path / "learning"
+    learn_ok("init", folder, "--desired-period-s", 2, "--learning-rates", "0.5,0.2")
+    first, second = tmp_path / "first.csv", tmp_path / "second.csv"
+    for path, scale in ((first, 1.0), (second, 0.5)):
+        times = np.linspace(0.0, 2.1, 43)
+        path.write_text(
+            "time_s,u\n"
+            + "".join(f"{float(t)!r},{float(scale * np.sin(3 * t))!r}\n" for t in times)
+        )
+    learn_ok("add", folder, first)
+    return folder, second
+
+
+def folder_files(folder: Path) -> dict:
+    """Every file of the folder but the hidden ones (the lock, temporaries)."""
+    return {
+        str(path.relative_to(folder)): path.read_bytes()
+        for path in sorted(folder.rglob("*"))
+        if path.is_file() and not path.name.startswith(".")
+    }
+
+
+def played(folder: Path, tmp_path: Path) -> str:
+    out = tmp_path / "played.csv"
+    learn_ok("play", folder, "--period-s", 2.0, "--out", out, "--force")
+    return out.read_text()
+
+
+def test_a_state_write_that_fails_halfway_leaves_the_previous_state(
+    tmp_path, monkeypatch, capsys
+):
+    """Kills: `learn add` writing states/NNN.npz in place (not beside, then
+    renamed): a write that fails halfway (a full disk) left half an npz as
+    the current state."""
+    folder, second = learn_folder(tmp_path)
+    before, signal_before = folder_files(folder), played(folder, tmp_path)
+    written = []
+    real_savez = np.savez
+
+    def half_then_disk_full(file, *args, **kwargs):
+        whole = io.BytesIO()
+        real_savez(whole, *args, **kwargs)
+        data = whole.getvalue()
+        file.write(data[: len(data) // 2])
+        file.flush()
+        written.append(len(data))
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(np, "savez", half_then_disk_full)
+        capsys.readouterr()
+        assert learn(["add", str(folder), str(second)]) == 2
+    assert written, "the state was not written through np.savez"
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and err.count("\n") == 1
+    assert folder_files(folder) == before  # the previous state, whole
+    assert learn(["show", str(folder)]) == 0
+    assert "1 iteration(s)" in capsys.readouterr().out
+    assert played(folder, tmp_path) == signal_before
+    learn_ok("add", folder, second)  # and the next add commits
+    assert "iteration 2 added" in capsys.readouterr().out
+
+
+KILLED_INSIDE_THE_WRITE = """
+import io, os, sys
+import numpy as np
+real_savez = np.savez
+def half_then_killed(file, *args, **kwargs):
+    whole = io.BytesIO()
+    real_savez(whole, *args, **kwargs)
+    data = whole.getvalue()
+    file.write(data[: len(data) // 2])
+    file.flush()
+    os.fsync(file.fileno())
+    os._exit(137)  # as kill -9: no cleanup of any kind
+np.savez = half_then_killed
+from scilc_drake.app.learn import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_kill_inside_the_state_write_leaves_the_previous_state(tmp_path, capsys):
+    """Kills: the state written in place, even one removed on an error: a
+    process killed in the middle of writing the new state's bytes."""
+    folder, second = learn_folder(tmp_path)
+    before, signal_before = folder_files(folder), played(folder, tmp_path)
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_INSIDE_THE_WRITE, "add", str(folder),
+         str(second)], capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert killed.returncode == 137, killed.stderr
+    assert folder_files(folder) == before
+    capsys.readouterr()
+    assert learn(["show", str(folder)]) == 0
+    assert "1 iteration(s)" in capsys.readouterr().out
+    assert played(folder, tmp_path) == signal_before
+    learn_ok("add", folder, second)
+    assert "iteration 2 added" in capsys.readouterr().out
+
+
+# ---- scilc learn show: repairs a summary.json a kill left stale ----------------------
+def test_show_repairs_a_stale_torn_or_missing_summary(tmp_path, capsys):
+    """Kills: `learn show` not repairing summary.json (a kill between the
+    state's commit and the summary's update left the summary of before)."""
+    folder = tmp_path / "learning"
+    learn_ok("init", folder, "--desired-period-s", 2, "--learning-rates", "0.5")
+    summary_path = folder / "summary.json"
+    stale = summary_path.read_text()  # as init wrote it: no iteration
+    trial = tmp_path / "trial.csv"
+    trial.write_text("time_s,u\n0.0,0.5\n1.0,-0.25\n2.0,0.0\n")
+    learn_ok("add", folder, trial)
+    current = json.loads(summary_path.read_text())
+    assert len(current["iterations"]) == 1
+    assert current["iterations"][0]["max_error"] == pytest.approx(0.5)  # by hand
+    for damage in (stale, stale[: len(stale) // 2], None):
+        if damage is None:
+            summary_path.unlink()
+        else:
+            summary_path.write_text(damage)
+        capsys.readouterr()
+        assert learn(["show", str(folder)]) == 0
+        assert "1 iteration(s)" in capsys.readouterr().out
+        assert json.loads(summary_path.read_text()) == current
+
+
+def test_an_internal_value_error_in_scilc_learn_is_a_bug(tmp_path, capsys, monkeypatch):
+    """Kills: scilc learn's main catching ValueError as bad input."""
+    import scilc_drake.app.learn as learn_module
+
+    folder = tmp_path / "learning"
+    learn_ok("init", folder, "--desired-period-s", 2, "--learning-rates", "0.5")
+    capsys.readouterr()
+    with monkeypatch.context() as patch:
+
+        def broken(*args, **kwargs):
+            raise ValueError("an internal mistake reading the state")
+
+        patch.setattr(learn_module, "read_state", broken)
+        assert scilc(["learn", "show", str(folder)]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err
+    assert "an internal mistake reading the state" in err
+    assert scilc(["learn", "show", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "is not a learning folder" in err

@@ -1,5 +1,7 @@
 """The study metrics and the one converged rule, on sequences worked out by hand."""
 
+import json
+
 import pytest
 
 from scilc_drake.core import metrics
@@ -12,6 +14,7 @@ from scilc_drake.core.metrics import (
     stays_at_or_below_from,
     tail_ratio,
 )
+from tests.helpers import read_csv, run_cli
 
 
 def records(errors, forces=None, **measures):
@@ -109,3 +112,91 @@ def test_the_runs_table_holds_the_sweeps_columns_by_default():
     assert set(RUN_METRICS) <= set(METRICS)
     assert metrics.CONVERGED_FRACTION == 0.05 and metrics.STAY_WINDOW == 10
     assert METRICS["iterations_to_5pct"].when_none == "never"
+
+
+# the same fields by their short names, for a study spec's set
+FAST_SIM1_SET = (
+    "desired_period_s: 2.0, period_mean_s: 2.0, period_std_s: 0.1, grid_step_s: 0.02"
+)
+
+
+def report_table(report: str) -> list[dict]:
+    """report.md's table of groups: one {header: cell} per row."""
+    lines = [line for line in report.splitlines() if line.startswith("|")]
+    header = [cell.strip() for cell in lines[0].strip("|").split("|")]
+    return [
+        dict(zip(header, (c.strip() for c in line.strip("|").split("|")), strict=True))
+        for line in lines[2:]
+    ]
+
+
+def column(row: dict, word: str) -> str:
+    """The cell of the one column whose header starts with ``word``."""
+    (name,) = [name for name in row if name.startswith(word)]
+    return row[name]
+
+
+# ---- the sweep: "converged" stays through at least the last 10 iterations ------------
+STAY_RULE = 10  # the documented window (report.md and the module's docstring)
+
+
+def documented_converged_from(errors: list[float]) -> int | None:
+    """The iteration a run stays at or below 5 % of iteration 1's max_error
+    from, to its last iteration, if that is at least the last 10 iterations
+    (the last half of a run shorter than 20); None otherwise."""
+    stays = None
+    for k in range(len(errors), 0, -1):
+        if errors[k - 1] > 0.05 * errors[0]:
+            break
+        stays = k
+    window = max(1, min(STAY_RULE, len(errors) // 2))
+    if stays is None or len(errors) - stays + 1 < window:
+        return None
+    return stays
+
+
+def test_converged_means_staying_below_5_percent_through_the_last_10(tmp_path, capsys):
+    """Kills: the window halved (converged after staying 5 iterations).
+
+    Two real cells of 20 iterations whose files are then given errors that
+    stay at or below 5 % of iteration 1 for exactly the last 10 (seed 0:
+    converged from iteration 11) and the last 9 (seed 1: a lucky dip); the
+    same command again runs nothing and reports from the files."""
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "simulation: sim1\nset: {iterations: 20, "
+        + FAST_SIM1_SET
+        + "}\naxes:\n  seed: [0, 1]\n"
+    )
+    out = tmp_path / "out"
+    status, _, err = run_cli(
+        ["sweep", spec, "--out", out, "--workers", "1", "--quiet"], capsys
+    )
+    assert status == 0, err
+    stays = {0: 10, 1: 9}  # seed: iterations at the end at or below 5 %
+    cells = sorted((out / "cells").glob("*.json"))
+    assert len(cells) == 2
+    for path in cells:
+        cell = json.loads(path.read_text())
+        below = stays[cell["values"]["seed"]]
+        for k, record in enumerate(cell["iterations"]):
+            record["max_error"] = 0.04 if k >= 20 - below else 1.0 - 0.01 * k
+        path.write_text(json.dumps(cell))
+    status, _, err = run_cli(["sweep", spec, "--out", out, "--workers", "1"], capsys)
+    assert status == 0, err
+    assert "2 already done" in err and "0 to run" in err
+
+    runs = {int(r["seed"]): r for r in read_csv(out / "runs.csv")}
+    assert int(runs[0]["stays_below_5pct_from"]) == 11
+    assert int(runs[1]["stays_below_5pct_from"]) == 12
+    errors: dict[int, list[float]] = {0: [], 1: []}
+    for row in read_csv(out / "iterations.csv"):
+        errors[int(row["seed"])].append(float(row["max_error"]))
+    assert documented_converged_from(errors[0]) == 11
+    assert documented_converged_from(errors[1]) is None
+
+    (row,) = report_table((out / "report.md").read_text())
+    assert column(row, "runs") == "2"
+    assert column(row, "converged") == "1 (50 %)"
+    assert column(row, "lucky dips") == "1"
+    assert float(column(row, "median iteration it stays")) == 11

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -17,7 +18,7 @@ from scilc_drake.studies.cells import run_cell, tasks_of
 from scilc_drake.studies.report import converged_from
 from scilc_drake.studies.spec import cell_scenario
 from scilc_drake.studies.tables import table_rows
-from tests.helpers import run_cli, spec_file
+from tests.helpers import FAST_SIM1, read_csv, run_cli, spec_file
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 
@@ -423,3 +424,73 @@ def test_a_spec_naming_other_metrics_still_gets_its_report(tmp_path, capsys):
     (run,) = read_rows(out, "runs")
     assert run["final_max_error"] > 0 and run["iterations"] == 2
     assert "| runs |" in (out / "report.md").read_text()
+
+
+# ---- the sweep: a cell is keyed by its base scenario ---------------------------------
+def sim1_errors(tmp_path, capsys, scenario: Path, seed: int, iterations: int) -> list:
+    """max_error per iteration of ``scilc sim1`` (not the sweep) on a scenario."""
+    out = tmp_path / f"sim1_{scenario.stem}_{seed}"
+    status, _, err = run_cli(
+        ["sim1", "--scenario", scenario, "--seed", seed, "--iterations", iterations,
+         "--out", out, "--quiet"], capsys,
+    )  # fmt: skip
+    assert status == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    return [record["max_error"] for record in summary["iterations"]]
+
+
+def test_an_edited_base_scenario_never_reuses_the_cells_of_the_old_one(
+    tmp_path, capsys
+):
+    """Kills: the cell's hash computed without the base scenario.
+
+    Cells are keyed by everything that makes their scenario, the base
+    scenario's content included: the cells of the base before an edit are
+    not the edited base's, not even when they sit in the same cells/ folder
+    (a merge of two sweeps' cells, or cells kept from before a --force)."""
+    old_base = FAST_SIM1 + "plant: {input_gain: 12.0}\n"
+    new_base = FAST_SIM1 + "plant: {input_gain: 6.0}\n"  # another plant: other errors
+    (tmp_path / "old.yaml").write_text(old_base)
+    (tmp_path / "new.yaml").write_text(new_base)
+    old_errors = sim1_errors(tmp_path, capsys, tmp_path / "old.yaml", 0, 2)
+    new_errors = sim1_errors(tmp_path, capsys, tmp_path / "new.yaml", 0, 2)
+    assert old_errors[-1] != pytest.approx(new_errors[-1], rel=1e-3)
+
+    base = tmp_path / "base.yaml"
+    base.write_text(old_base)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "simulation: sim1\nscenario: base.yaml\nset: {iterations: 2}\n"
+        "axes:\n  seed: [0]\n"
+    )
+    out = tmp_path / "out"
+    sweep = ["sweep", spec, "--out", out, "--workers", "1", "--quiet"]
+    status, _, err = run_cli(sweep, capsys)
+    assert status == 0, err
+    (run,) = read_csv(out / "runs.csv")
+    assert float(run["final_max_error"]) == pytest.approx(old_errors[-1], rel=1e-9)
+    old_cells = tmp_path / "old_cells"
+    shutil.copytree(out / "cells", old_cells)
+
+    base.write_text(new_base)  # the user edits the base scenario
+    status, _, err = run_cli(sweep, capsys)
+    assert status == 2 and "another study" in err, err
+    status, _, err = run_cli([*sweep, "--force"], capsys)
+    assert status == 0, err
+    (run,) = read_csv(out / "runs.csv")
+    assert float(run["final_max_error"]) == pytest.approx(new_errors[-1], rel=1e-9)
+    new_names = {p.name for p in (out / "cells").glob("*.json")}
+    old_names = {p.name for p in old_cells.glob("*.json")}
+    assert len(new_names) == len(old_names) == 1
+    assert new_names.isdisjoint(old_names)  # another base: another key
+
+    # the old base's cells put back beside the new ones are not taken for them
+    for path in old_cells.iterdir():
+        shutil.copy(path, out / "cells" / path.name)
+    status, _, err = run_cli(sweep[:-1], capsys)
+    assert status == 0, err
+    assert "1 already done" in err and "0 to run" in err
+    (run,) = read_csv(out / "runs.csv")
+    assert float(run["final_max_error"]) == pytest.approx(new_errors[-1], rel=1e-9)
+    errors = [float(row["max_error"]) for row in read_csv(out / "iterations.csv")]
+    assert errors == pytest.approx(new_errors, rel=1e-9)
