@@ -10,6 +10,7 @@ test module imports another test module.
 import csv
 import math
 import re
+import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
@@ -418,3 +419,14 @@ FAST_SIM1 = (
 def read_csv(path: Path) -> list[dict]:
     with open(path, newline="") as stream:
         return list(csv.DictReader(stream))
+
+
+# ---- scilc as a process, and a finished run to resume or plot --------------------
+SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
+
+
+def finished_run(tmp_path, capsys, iterations=2) -> Path:
+    out = tmp_path / "run"
+    args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet"]
+    assert run_cli(args, capsys)[0] == 0
+    return out

@@ -13,7 +13,15 @@ from scilc_drake.experiments.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from tests.helpers import FAST_SIM1, SCENARIOS, expect_bad_input, run_cli, scenario_file
+from tests.helpers import (
+    FAST_SIM1,
+    SCENARIOS,
+    SCILC,
+    expect_bad_input,
+    finished_run,
+    run_cli,
+    scenario_file,
+)
 
 
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])
@@ -446,3 +454,207 @@ def test_an_internal_value_error_deep_in_a_run_is_a_bug(tmp_path, capsys, monkey
     # and bad input stays one line, exit 2
     status, _, err = run_cli(["sim1", "--iterations", -3], capsys)
     assert status == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+
+
+@pytest.fixture
+def runs_started(monkeypatch):
+    """run_sim1 and run_sim2 replaced by a stand-in that records the call and
+    fails it: a refusal "at once" comes before any diagram is built, any grid
+    allocated or any trial simulated, so the list stays empty."""
+    from scilc_drake.experiments import sim1, sim2
+
+    started = []
+
+    def run(*args, **kwargs):
+        started.append(args)
+        raise AssertionError("the run started: refused too late")
+
+    monkeypatch.setattr(sim1, "run_sim1", run)
+    monkeypatch.setattr(sim2, "run_sim2", run)
+    return started
+
+
+# ---- costs that cannot fit: refused at once, with the number ---------------
+@pytest.mark.parametrize(
+    "simulation, text, fragment",
+    [
+        ("sim2", "periods: {desired_period_s: 1.0e9}\n", "integrator steps"),
+        ("sim2", "periods: {desired_period_s: 1.0e6}\n", "integrator steps"),
+        ("sim2", "controller: {constraint_rate: 1.0e9}\n", "fastest rate 1e+09"),
+        ("sim1", "ilc: {grid_step_s: 1.0e-7}\n", "a grid of 1e+08 points"),
+        ("sim1", "ilc: {sample_period_s: 1.0e-7}\n", "samples a trial"),
+        ("sim2", "ilc: {sample_period_s: 100.0}\n", "fewer than 20 samples"),
+        (
+            "sim2",
+            "robot: {start_joint_guess: [.nan, 0]}\n",
+            "robot.start_joint_guess must be finite",
+        ),
+    ],
+)
+def test_a_scenario_that_cannot_run_is_refused_at_once(
+    tmp_path, capsys, simulation, text, fragment, runs_started
+):
+    path = scenario_file(tmp_path, simulation, text)
+    expect_bad_input(
+        [simulation, "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
+    )
+    assert runs_started == []  # refused from the numbers, before the run
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_huge_iteration_count_is_refused_with_the_memory_it_needs(tmp_path, capsys):
+    expect_bad_input(
+        ["sim1", "--iterations", "1000000000000", "--out", tmp_path / "o"],
+        capsys,
+        "1,000,000,000,000 iterations",
+    )
+
+
+# ---- what the run used is what the summary says -----------------------------
+def test_options_the_schedule_ignores_are_errors(tmp_path, capsys):
+    listed = scenario_file(
+        tmp_path, "sim2", "periods: {listed_s: [9.0, 10.0, 11.0]}\niterations: 3\n"
+    )
+    expect_bad_input(
+        [
+            "sim2",
+            "--scenario",
+            listed,
+            "--periods",
+            "gaussian",
+            "--out",
+            tmp_path / "a",
+        ],
+        capsys,
+        "would be ignored",
+    )
+    expect_bad_input(
+        ["sim2", "--seed", "3", "--out", tmp_path / "b"], capsys, "--seed has no effect"
+    )
+
+
+def test_the_summary_says_listed_periods_and_no_seed(tmp_path, capsys):
+    listed = scenario_file(
+        tmp_path, "sim1", "periods: {listed_s: [9.0, 11.0]}\niterations: 2\n"
+    )
+    out = tmp_path / "o"
+    assert (
+        run_cli(["sim1", "--scenario", listed, "--out", out, "--quiet"], capsys)[0] == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["periods"] == "listed" and summary["seed"] is None
+    assert [r["period"] for r in summary["iterations"]] == [9.0, 11.0]
+
+
+# ---- outputs checked before simulating --------------------------------------
+def test_a_folder_given_as_the_recording_is_refused_before_the_run(
+    tmp_path, capsys, runs_started
+):
+    folder = tmp_path / "run.html"
+    folder.mkdir()
+    out = tmp_path / "o"
+    expect_bad_input(
+        ["sim2", "--iterations", "2", "--record", folder, "--out", out],
+        capsys,
+        "is a folder",
+    )
+    assert runs_started == []  # refused before any trial
+    assert not (out / "summary.json").exists()
+
+
+# ---- what a newcomer missed ------------------------------------------------------
+def test_every_run_folder_gets_a_figure_and_plot_draws_one(tmp_path, capsys):
+    from matplotlib import image
+
+    out = finished_run(tmp_path, capsys, iterations=3)
+    assert image.imread(out / "run.png").shape[1] > 800
+    target = tmp_path / "again.png"
+    assert run_cli(["plot", out, "--out", target], capsys)[0] == 0
+    assert image.imread(target).shape == image.imread(out / "run.png").shape
+    expect_bad_input(["plot", tmp_path / "nothing"], capsys, "holds no run")
+    (out / "summary.json").write_text("{not json")
+    expect_bad_input(["plot", out], capsys, "summary.json is unreadable")
+
+
+def test_paths_in_a_scenario_are_relative_to_its_file(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "setup"
+    (folder / "arms").mkdir(parents=True)
+    (folder / "arms" / "arm.urdf").write_text(REPO_URDF.read_text())
+    scenario = folder / "mine.yaml"
+    scenario.write_text(
+        "iterations: 1\nperiods: {listed_s: [1.0]}\nrobot: {model: arms/arm.urdf}\n"
+    )
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    assert (
+        run_cli(["sim2", "--scenario", scenario, "--out", "o", "--quiet"], capsys)[0]
+        == 0
+    )
+    saved = (tmp_path / "o" / "scenario.yaml").read_text()
+    assert str(folder / "arms" / "arm.urdf") in saved  # absolute in the run's copy
+
+
+def test_drake_warnings_follow_quiet(tmp_path):
+    urdf = tmp_path / "arm.urdf"  # a tag Drake warns about
+    urdf.write_text(
+        REPO_URDF.read_text().replace(
+            '<joint name="elbow" type="continuous">',
+            '<joint name="elbow" type="continuous"><calibration rising="0.0"/>',
+        )
+    )
+    scenario = scenario_file(
+        tmp_path,
+        "sim2",
+        f"iterations: 1\nperiods: {{listed_s: [0.5]}}\nrobot: {{model: {urdf}}}\n",
+    )
+    common = [*SCILC, "sim2", "--scenario", str(scenario), "--force"]
+    loud = subprocess.run(
+        [*common, "--out", str(tmp_path / "a")], capture_output=True, text=True
+    )
+    quiet = subprocess.run(
+        [*common, "--out", str(tmp_path / "b"), "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert loud.returncode == quiet.returncode == 0, loud.stderr + quiet.stderr
+    assert "calibration" in loud.stderr  # Drake's warning, shown without --quiet
+    assert quiet.stderr == ""
+
+
+def test_progress_is_plain_lines_in_a_log(tmp_path):
+    result = subprocess.run(
+        [*SCILC, "sim1", "--iterations", "3", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )  # stderr is a pipe, not a terminal
+    assert result.returncode == 0, result.stderr
+    assert "\r" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert [line.split()[1] for line in lines] == ["1/3", "2/3", "3/3"], lines
+
+
+def test_help_version_and_show_scenario_comments(capsys):
+    import re
+
+    from scilc_drake.app.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--version"])
+    assert re.match(r"scilc \d+\.\d+", capsys.readouterr().out)
+    parser = build_parser()
+    subcommands = parser._subparsers._group_actions[0].choices
+    for name, sub in subcommands.items():
+        assert sub.description, name
+    sim2_help = subcommands["sim2"].format_help()
+    for fragment in ("count", "integer", "x real time", "(file)"):
+        assert fragment in sim2_help, fragment
+    status, out, _ = run_cli(["show-scenario", "sim2", "--law", "eq27"], capsys)
+    assert status == 0 and "\n  law: !Eq27 {}\n" in out  # ilc.law
+    assert "  # the diagonal of K_h (N/m)" in out  # human's fields
+    assert "  # the diagonals of K_p (N/m) and K_v (N s/m)" in out  # controller's
+    assert "  # the frame welded to the world" in out  # robot's fields too
+    expect_bad_input(  # Simulation I's laws learn from the error, not a force
+        ["show-scenario", "sim1", "--law", "eq27"], capsys, "choose one of d-type"
+    )

@@ -177,3 +177,11 @@ def test_publishing_a_single_run_that_was_not_run_is_one_line(
     assert docs_results.main() == 2
     assert "summary.json is missing" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_readme_cites_the_paper_instead_of_a_path_a_clone_lacks():
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    assert "../shared" not in readme
+    assert (
+        "Iterative\nlearning control based on stretch and compression mapping" in readme
+    )

@@ -173,3 +173,29 @@ def test_resume_keeps_finished_runs_and_reruns_what_is_missing(tmp_path, capsys)
     args = [a if a != "2" else "3" for a in _small(out, "--resume")]
     assert run_cli(args, capsys)[0] == 0
     assert len(json.loads(kept.read_text())["iterations"]) == 3
+
+
+def test_reproduce_resume_keeps_finished_runs(tmp_path, capsys):
+    # A part of the study first (stretch only), then --resume runs the rest and
+    # leaves the finished runs' files as they were.
+    common = ["reproduce", "--out", tmp_path, "--iterations", "2", "--workers", "1",
+              "--only", "simulation=sim1", "--only", "variation=speed", "--quiet"]  # fmt: skip
+    assert run_cli([*common, "--only", "method=stretch"], capsys)[0] == 0
+    kept = tmp_path / "sim1_stretch_speed" / "summary.json"
+    before = kept.stat().st_mtime_ns
+    assert not (tmp_path / "sim1_zero-fill_speed").exists()
+    assert run_cli([*common, "--resume"], capsys)[0] == 0
+    assert kept.stat().st_mtime_ns == before  # not run again
+    assert (tmp_path / "sim1_zero-fill_speed" / "trajectories.npz").is_file()
+
+
+def test_an_interrupted_reproduce_says_how_to_go_on(tmp_path, capsys, monkeypatch):
+    import scilc_drake.studies.reproduce as reproduce_module
+    from scilc_drake.app.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce_module, "reproduce", interrupted)
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--quiet"]) == 130
+    assert "again with --resume" in capsys.readouterr().err
