@@ -1,6 +1,7 @@
 """Scenarios, bad input (exit 2, one line, no traceback), divergence, resume, determinism."""
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -658,3 +659,97 @@ def test_help_version_and_show_scenario_comments(capsys):
     expect_bad_input(  # Simulation I's laws learn from the error, not a force
         ["show-scenario", "sim1", "--law", "eq27"], capsys, "choose one of d-type"
     )
+
+
+# ---- what the command line reports ----------------------------------------------
+def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
+    import scilc_drake.app.cli as cli
+
+    def broken(args):
+        raise ValueError("an internal mistake")
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", broken)
+    status = cli.main(["show-scenario", "sim1"])
+    err = capsys.readouterr().err
+    assert status == 3, err
+    assert "Traceback" in err and "internal error" in err
+
+
+@pytest.mark.parametrize("speed", ["nan", "inf", "-inf"])
+def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
+    expect_bad_input(
+        ["sim2", "--meshcat", f"--meshcat-speed={speed}", "--out", tmp_path / "o"],
+        capsys,
+        "finite",
+    )
+
+
+def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
+    from scilc_drake.app.cli import build_parser
+
+    text = build_parser().format_help()
+    assert "learn" in text and "``" not in text and ":class:" not in text
+    expect_bad_input(["nonsense"], capsys, "'learn'")
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.app.cli", "learn", "--help"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and "init" in result.stdout
+
+
+def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim1", "plant: {initial_state: 1.0e+308}\n")
+    status, _, err = run_cli(
+        ["sim1", "--scenario", path, "--iterations", "2", "--out", tmp_path / "o"],
+        capsys,
+    )
+    assert status == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "the learned signal is not finite" in lines[0], err
+
+
+def test_paths_that_exist_are_not_said_to_be_missing(tmp_path, capsys):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for path in (fifo, afile):
+        expect_bad_input(["plot", path], capsys, "is not a folder")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("simulation: sim1\naxes: {seed: [0]}\n")
+    expect_bad_input(
+        ["sweep", spec, "--scheduler", "tls://127.0.0.1:1", "--scheduler-ca", fifo,
+         "--scheduler-cert", afile, "--out", tmp_path / "o"],
+        capsys,
+        "is a FIFO (named pipe), not a file",
+    )  # fmt: skip
+
+
+def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
+    # plant.input_gain 1e12: the step estimate does not see the plant's gain, error
+    # control cut the steps ever smaller, and iteration 2 ran for hours (in a
+    # child with a timeout, so a regression fails here instead of hanging)
+    path = scenario_file(tmp_path, "sim1", "plant: {input_gain: 1.0e+12}\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario", str(path),
+         "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "smaller than minimum allowed" in lines[0], lines
+
+
+def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
+    import scilc_drake.app.cli as cli
+
+    def drake_fails(args):  # what pydrake raises for a DRAKE_DEMAND
+        raise SystemExit(
+            "Failure at geometry/shape.cc:110 in Box(): condition 'x' failed."
+        )
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", drake_fails)
+    assert cli.main(["show-scenario", "sim1"]) == 3
+    err = capsys.readouterr().err
+    assert "Failure at geometry" in err and "internal error" in err

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import expect_bad_input
+
 # ---- the engine: what has not finished is cancelled ----------------------------------
 # Every task but the first waits at a gate (a file) the test opens once the
 # loop is over; a task left pending then must never run. One may already be
@@ -94,3 +96,30 @@ def test_an_interrupt_cancels_the_pending_ones(dask_client, tmp_path):
     finally:
         timer.cancel()
     assert len(ran_past_the_gate(tmp_path)) <= 2  # one at the gate per worker
+
+
+def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
+    tmp_path, capsys, monkeypatch, tls_scheduler
+):
+    """Against a TLS `dask scheduler` with no worker: without the files the
+    sweep is refused for want of certificates, with them it gets as far as
+    finding no worker (so the command line handed them to the engine)."""
+    import scilc_drake.studies.engine as engine
+
+    monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("simulation: sim1\nset: {iterations: 2}\naxes: {seed: [0, 1]}\n")
+    out = tmp_path / "o"
+    address, ca, cert, key = tls_scheduler
+    expect_bad_input(
+        ["sweep", spec, "--scheduler-ca", ca, "--out", out],
+        capsys,
+        "are for a --scheduler",
+    )
+    args = ["sweep", spec, "--scheduler", address, "--out", out, "--quiet"]
+    expect_bad_input(args, capsys, "needs certificates")
+    certificates = ["--scheduler-ca", ca, "--scheduler-cert", cert]
+    expect_bad_input(
+        [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
+    )
+    assert not out.exists()  # nothing left behind

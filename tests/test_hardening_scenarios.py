@@ -30,7 +30,7 @@ def alias_bomb(levels: int = 9, width: int = 9) -> str:
     return "\n".join(lines) + "\n"
 
 
-# ---- (0) yaml_safety -------------------------------------------------------------
+# ---- yaml_safety -------------------------------------------------------------
 @pytest.mark.parametrize("check", [load_yaml, check_yaml])
 def test_an_alias_bomb_is_refused_at_once_in_one_short_line(check, monkeypatch):
     text = alias_bomb()  # 9**9 = 387 million nodes expanded, from 0.4 kB
@@ -125,7 +125,7 @@ def test_plain_yaml_loads_as_safe_load_does():
         load_yaml("!!python/object:os.system {}\n", "unsafe.yaml")
 
 
-# ---- (1) scenario files: checked before Drake's loader, errors cut --------------
+# ---- scenario files: checked before Drake's loader, errors cut --------------
 def show(simulation, text, tmp_path, capsys, fragment):
     path = scenario_file(tmp_path, simulation, text)
     expect_bad_input(
@@ -190,7 +190,7 @@ def test_drakes_error_text_is_cut(tmp_path, capsys):
     assert err.endswith("...\n") and len(err) == len(f"scilc: error: {path}: ") + 201
 
 
-# ---- (2) seed --------------------------------------------------------------------
+# ---- seed --------------------------------------------------------------------
 @pytest.mark.parametrize("seed", [-1, 2**32, 10**30])
 def test_a_seed_out_of_range_is_refused_naming_the_field(seed, tmp_path, capsys):
     show(
@@ -208,7 +208,7 @@ def test_the_largest_seed_is_accepted(tmp_path, capsys):
     assert status == 0 and f"\nseed: {2**32 - 1}\n" in out
 
 
-# ---- (3) a field the other settings ignore is an error ---------------------------
+# ---- a field the other settings ignore is an error ---------------------------
 IGNORED = [
     ("sim1", "periods: {variation: speed, warp_size: 0.3}\n", "periods.warp_size would be ignored: periods.variation is 'speed'"),
     ("sim1", "periods: {variation: truncation, warp_harmonics: 5}\n", "periods.warp_harmonics would be ignored: periods.variation is 'truncation'"),
@@ -256,7 +256,7 @@ def test_the_same_fields_are_accepted_where_they_are_used(
     assert parse_scenario(simulation, out) == load_scenario(simulation, path)
 
 
-# ---- (4) every time in range, before any arithmetic -------------------------------
+# ---- every time in range, before any arithmetic -------------------------------
 TIMES = [
     ("sim1", "periods: {listed_s: [5.0e-324]}\niterations: 1\n", "every period in periods.schedule.periods_s must be in [0.001, 1e+12] s, got 5e-324"),
     ("sim1", "periods: {desired_period_s: 5.0e-324}\n", "periods.desired_period_s must be in [0.001"),
@@ -284,7 +284,7 @@ def test_a_time_out_of_range_is_refused_naming_the_field(
     show(simulation, text, tmp_path, capsys, fragment)
 
 
-# ---- (5) the online phase's updates count as steps --------------------------------
+# ---- the online phase's updates count as steps --------------------------------
 def test_a_tiny_online_update_period_is_refused_as_too_many_steps(tmp_path, capsys):
     show(
         "sim1",
@@ -296,7 +296,7 @@ def test_a_tiny_online_update_period_is_refused_as_too_many_steps(tmp_path, caps
     )
 
 
-# ---- (6), (8) files a scenario names: regular, bounded, said what they are -------
+# ---- files a scenario names: regular, bounded, said what they are -------
 def _desired_csv_scenario(tmp_path, target) -> Path:
     return scenario_file(tmp_path, "sim1", f"task:\n  desired_output_csv: {target}\n")
 
@@ -390,7 +390,7 @@ def test_read_user_file_reads_a_regular_file_and_refuses_the_rest(tmp_path):
         read_user_file(tmp_path / "latin.txt", "the file", 100)
 
 
-# ---- (7) every check of a scenario raises InputError -----------------------------
+# ---- every check of a scenario raises InputError -----------------------------
 @pytest.mark.parametrize(
     "simulation, text, fragment",
     [

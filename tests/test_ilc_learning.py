@@ -466,3 +466,14 @@ def test_the_q_filter_pads_the_signals_ends():
     ilc = PeriodVaryingILC(GRID, StretchCompress(), DTypeLaw((1.0,)), 1.0)
     updated = ilc.update(ilc.initial_state(3.0 * s), s, 0 * s, 10.0).next_signal
     assert np.abs(updated[:50, 0] - 3.0 * s[:50]).max() < 0.07
+
+
+# ---- a cutoff the filter design cannot take (found by a field-by-field sweep) --------
+def test_the_lowpass_refuses_a_cutoff_its_design_cannot_take():
+    from scilc_drake.core.ilc.learning import zero_phase_lowpass
+
+    values = np.sin(np.linspace(0.0, 10.0, 1001))[:, None]
+    with pytest.raises(ValueError, match="filter cutoff must be in"):
+        zero_phase_lowpass(values, 0.01, 1e-300)  # butter: a singular matrix
+    smooth = zero_phase_lowpass(values, 0.01, 50.0 * 1e-6)  # the lowest it takes
+    assert np.all(np.isfinite(smooth))

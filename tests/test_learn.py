@@ -31,7 +31,7 @@ from scilc_drake.core.ilc import (
     PeriodVaryingILC,
     StretchCompress,
 )
-from tests.helpers import snapshot
+from tests.helpers import expect_bad_input, snapshot
 
 SCILC_LEARN = [sys.executable, "-m", "scilc_drake.app.cli", "learn"]
 RATES = [0.3, 0.25, 0.2]
@@ -606,3 +606,67 @@ def test_an_internal_value_error_in_scilc_learn_is_a_bug(tmp_path, capsys, monke
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "is not a learning folder" in err
+
+
+def test_plot_of_a_learn_folder_says_what_it_is(tmp_path, capsys):
+    from scilc_drake.app.learn import main as learn_main
+
+    folder = tmp_path / "learn"
+    assert learn_main(["init", str(folder), "--desired-period-s", "1",
+                       "--learning-rates", "0.5"]) == 0  # fmt: skip
+    trial = tmp_path / "trial.csv"
+    times = np.linspace(0.0, 1.0, 11)
+    trial.write_text(
+        "time_s,u\n" + "".join(f"{t!r},{float(np.sin(t))!r}\n" for t in times.tolist())
+    )
+    assert learn_main(["add", str(folder), str(trial)]) == 0
+    capsys.readouterr()
+    expect_bad_input(["plot", folder], capsys, "is a 'scilc learn' folder")
+
+
+def test_a_tiny_cutoff_at_learn_init_is_bad_input(tmp_path, capsys):
+    from scilc_drake.app.learn import main as learn_main
+
+    status = learn_main(["init", str(tmp_path / "l"), "--desired-period-s", "4",
+                         "--learning-rates", "0.3", "--filter-cutoff-hz", "1e-300"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert status == 2 and "filter cutoff must be in" in err, err
+
+
+@pytest.mark.parametrize("period", ["5e-324", "1e-300", "1e300"])
+def test_learn_bounds_a_trial_period_it_plays_or_adds(tmp_path, capsys, period):
+    from scilc_drake.app.learn import main as learn_main
+
+    folder = tmp_path / "l"
+    assert learn_main(["init", str(folder), "--desired-period-s", "1",
+                       "--learning-rates", "0.5,0.3"]) == 0  # fmt: skip
+    capsys.readouterr()
+    args = ["play", str(folder), "--period-s", period, "--out", str(tmp_path / "p.csv")]
+    assert learn_main(args) == 2
+    assert "--period-s must be between" in capsys.readouterr().err
+    trial = tmp_path / "trial.csv"
+    trial.write_text(f"time_s,u\n0.0,0.0\n{float(period)!r},0.0\n")
+    assert learn_main(["add", str(folder), str(trial)]) == 2
+    assert "its length must be between" in capsys.readouterr().err
+
+
+def test_a_bug_in_scilc_learn_is_exit_3(monkeypatch, capsys):
+    import scilc_drake.app.learn as learn_module
+
+    def broken(args):
+        raise IndexError("an internal mistake")
+
+    monkeypatch.setattr(learn_module, "show", broken)
+    assert learn_module.main(["show", "anything"]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "internal error" in err
+
+
+def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
+    from scilc_drake.app.learn import main as learn_main
+
+    args = ["init", str(tmp_path / "l"), "--desired-period-s", "1",
+            "--learning-rates", "0.5", "--law", "eq27", "--human-stiffness", "1"]  # fmt: skip
+    assert learn_main(args) == 2
+    assert "--human-stiffness is for --law impedance-inverse" in capsys.readouterr().err
+    assert not (tmp_path / "l").exists()

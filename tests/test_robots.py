@@ -5,6 +5,7 @@ impedance controller against the closed-form solution of eq. (7), the whole
 learning loop on the Panda and the UR5, and bad robot input through the CLI.
 """
 
+import json
 import math
 import os
 from pathlib import Path
@@ -283,7 +284,6 @@ def test_a_missing_frame_lists_the_frames_that_exist(tmp_path, capsys):
 
 
 def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monkeypatch):
-    import json
 
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")  # --record
     from scilc_drake.experiments.experiment import load_checkpoint
@@ -385,4 +385,81 @@ def test_a_start_joint_guess_of_the_wrong_size_is_bad_input(tmp_path, capsys):
         ["sim2", "--scenario", path, "--out", tmp_path / "o"],
         capsys,
         "robot.start_joint_guess needs 2 entries",
+    )
+
+
+def test_a_robot_model_that_is_a_folder_says_so(tmp_path, capsys):
+    folder = tmp_path / "arm.urdf"
+    folder.mkdir()
+    path = scenario_file(
+        tmp_path, "sim2", f"robot: {{model: {folder}, base_frame: a, "
+        "end_effector_frame: b}\n"
+    )  # fmt: skip
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "is a folder"
+    )
+
+
+def test_a_joint_welded_outside_its_limits_is_refused(tmp_path):
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from scilc_drake.core.errors import InputError
+    from scilc_drake.systems.robot import RobotSpec, add_robot
+
+    text = (
+        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+    ).read_text()
+    text = text.replace(
+        '<joint name="elbow" type="continuous">',
+        '<joint name="elbow" type="revolute">\n'
+        '    <limit lower="-1.0" upper="1.0" effort="100" velocity="10"/>',
+    )
+    urdf = tmp_path / "limited.urdf"
+    urdf.write_text(text)
+    for positions, fragment in (
+        ({"elbow": 100.0}, "fixed_joint_positions['elbow'] 100 is outside its limits"),
+        ({"elbow": -1.5}, "is outside its limits [-1, 1]"),
+    ):
+        spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
+                         fixed_joint_positions=positions)  # fmt: skip
+        with pytest.raises(InputError, match=fragment.replace("[", r"\[")):
+            add_robot(MultibodyPlant(0.0), spec)
+    spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
+                     fixed_joint_positions={"elbow": 0.5})  # fmt: skip
+    add_robot(MultibodyPlant(0.0), spec)  # inside: welded
+
+
+@pytest.mark.parametrize(
+    "old, new, fragment",
+    [
+        ('iyy="1.0"', 'iyy="-1.0"', "principal moments -1, 0.01, 1"),
+        ('izz="1.0"', 'izz="5.0"', "at most the sum of the other two"),
+        ('<cylinder radius="0.05" length="2.0"/>', '<box size="0 0 0"/>',
+         "Drake refused it ('std::isfinite(width) && width > 0' failed"),
+    ],
+)  # fmt: skip
+def test_a_model_drake_would_repair_or_abort_on_is_one_line(
+    tmp_path, capsys, old, new, fragment
+):
+    text = (
+        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+    ).read_text()
+    assert old in text
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(text.replace(old, new))
+    path = scenario_file(tmp_path, "sim2", f"robot: {{model: {urdf}}}\n")
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
+        capsys,
+        fragment,
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
+    path = scenario_file(
+        tmp_path, "sim2", "robot: {base_position_m: [1.0e+308, 0, 0]}\n"
+    )
+    expect_bad_input(
+        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "within +-1e+06"
     )

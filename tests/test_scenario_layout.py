@@ -43,6 +43,7 @@ from scilc_drake.experiments.scenarios import (
 )
 from scilc_drake.experiments.sim1 import build_sim1_diagram
 from scilc_drake.studies.spec_fields import resolve_field
+from tests.helpers import expect_bad_input, scenario_file
 
 DATA = Path(__file__).parent / "data"
 SCENARIOS = Path(__file__).parents[1] / "scenarios"
@@ -372,3 +373,23 @@ def test_the_variants_reference_lists_each_variant_and_each_entry_loads(simulati
     if simulation == "sim2":
         expected.add(ForceSensorSpec)
     assert loaded == expected
+
+
+@pytest.mark.parametrize("name", ["q_filter_cutoff_hz", "derivative_filter_cutoff_hz"])
+def test_a_tiny_cutoff_in_a_scenario_is_bad_input(tmp_path, capsys, name):
+    path = scenario_file(tmp_path, "sim1", f"ilc: {{{name}: 1.0e-300}}\n")
+    expect_bad_input(
+        ["sim1", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
+        capsys,
+        f"ilc.{name}: filter cutoff must be in",
+    )
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "- a list\n", "3\n"])
+def test_a_scenario_that_is_not_a_mapping_says_so(tmp_path, capsys, text):
+    path = scenario_file(tmp_path, "sim1", text)
+    expect_bad_input(
+        ["sim1", "--scenario", path, "--out", tmp_path / "o"],
+        capsys,
+        "is not a mapping of scenario fields",
+    )
