@@ -430,3 +430,13 @@ def finished_run(tmp_path, capsys, iterations=2) -> Path:
     args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet"]
     assert run_cli(args, capsys)[0] == 0
     return out
+
+
+# ---- YAML: an alias bomb ------------------------------------------------------------
+def alias_bomb(levels: int = 9, width: int = 9) -> str:
+    """``a0: &a0 [x, ...]``, ``a1: &a1 [*a0, ...]``...: width**levels nodes."""
+    lines = ["a0: &a0 [" + ", ".join(["x"] * width) + "]"]
+    for level in range(1, levels):
+        previous = f"*a{level - 1}"
+        lines.append(f"a{level}: &a{level} [" + ", ".join([previous] * width) + "]")
+    return "\n".join(lines) + "\n"
