@@ -440,3 +440,13 @@ def alias_bomb(levels: int = 9, width: int = 9) -> str:
         previous = f"*a{level - 1}"
         lines.append(f"a{level}: &a{level} [" + ", ".join([previous] * width) + "]")
     return "\n".join(lines) + "\n"
+
+
+# ---- the sweep: a one-cell spec, a one-line refusal ---------------------------------
+ONE_CELL = "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
+
+
+def one_line_exit_2(code, err, fragment):
+    assert code == 2, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert fragment in err, err

@@ -1,6 +1,7 @@
 """`scilc sweep`: specs, tables, resume, and a real Dask cluster."""
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -12,13 +13,23 @@ from pathlib import Path
 
 import pytest
 
+from scilc_drake.core.errors import InputError
 from scilc_drake.core.metrics import run_metrics
-from scilc_drake.studies import sweep
-from scilc_drake.studies.cells import run_cell, tasks_of
+from scilc_drake.studies import engine, sweep
+from scilc_drake.studies.cells import cell_problem, run_cell, tasks_of
+from scilc_drake.studies.folders import SweepFolder
 from scilc_drake.studies.report import converged_from
 from scilc_drake.studies.spec import cell_scenario
+from scilc_drake.studies.spec_fields import axis_form, normalize_value
 from scilc_drake.studies.tables import table_rows
-from tests.helpers import FAST_SIM1, read_csv, run_cli, spec_file
+from tests.helpers import (
+    FAST_SIM1,
+    ONE_CELL,
+    one_line_exit_2,
+    read_csv,
+    run_cli,
+    spec_file,
+)
 
 SCILC = [sys.executable, "-m", "scilc_drake.app.cli"]
 
@@ -494,3 +505,256 @@ def test_an_edited_base_scenario_never_reuses_the_cells_of_the_old_one(
     assert float(run["final_max_error"]) == pytest.approx(new_errors[-1], rel=1e-9)
     errors = [float(row["max_error"]) for row in read_csv(out / "iterations.csv")]
     assert errors == pytest.approx(new_errors, rel=1e-9)
+
+
+def test_sweep_and_engine_errors_are_input_errors():
+    assert issubclass(sweep.SweepError, InputError)
+    assert issubclass(engine.EngineError, InputError)
+
+
+# ---- 6, 7: one study per folder; --force removes only a sweep's files -------------
+def test_force_never_clears_a_folder_that_is_not_a_sweeps(tmp_path, capsys):
+    out = tmp_path / "mine"
+    (out / ".ssh").mkdir(parents=True)
+    (out / ".ssh" / "keep").write_text("key")
+    (out / "notes.txt").write_text("notes")
+    code, _, err = run_cli(
+        ["sweep", spec_file(tmp_path, ONE_CELL), "--out", out, "--force"], capsys
+    )
+    one_line_exit_2(code, err, "holds other files (.ssh, notes.txt) and no sweep.json")
+    assert (out / ".ssh" / "keep").read_text() == "key"
+    assert (out / "notes.txt").read_text() == "notes"
+    assert sorted(p.name for p in out.iterdir() if p.name != ".lock") == [
+        ".ssh",
+        "notes.txt",
+    ]
+
+
+def test_one_study_per_folder_and_force_removes_only_the_sweeps_files(tmp_path, capsys):
+    base = tmp_path / "base.yaml"
+    base.write_text("iterations: 2\nilc: {method: stretch}\n")
+    first = spec_file(
+        tmp_path, "simulation: sim1\nscenario: base.yaml\naxes:\n  method: [stretch]\n"
+    )
+    key = sweep.load_spec(first).cell_key({"method": "stretch"})
+    out = tmp_path / "out"
+    code, _, err = run_cli(["sweep", first, "--out", out, "--workers", "1"], capsys)
+    assert code == 0, err
+    assert (out / "cells" / f"{key}.json").is_file()
+    # an edited base scenario is another study: other cell keys, refused here
+    base.write_text("iterations: 3\nilc: {method: stretch}\n")
+    edited = sweep.load_spec(first)
+    assert edited.cell_key({"method": "stretch"}) != key
+    assert (
+        edited.identity()["study"]
+        != json.loads((out / "sweep.json").read_text())["study"]
+    )
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    code, _, err = run_cli(["sweep", first, "--out", out], capsys)
+    one_line_exit_2(code, err, "holds a sim1 sweep over method of another study")
+    # so is another set with the same axis names
+    other_set = spec_file(
+        tmp_path, ONE_CELL.replace("iterations: 2", "iterations: 3"), "other.yaml"
+    )
+    code, _, err = run_cli(["sweep", other_set, "--out", out], capsys)
+    one_line_exit_2(code, err, "of another study")
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    # --force replaces the sweep's own files and nothing else
+    (out / "notes.txt").write_text("notes")
+    (out / ".ssh").mkdir()
+    (out / ".ssh" / "keep").write_text("key")
+    (out / "cells" / "mine.txt").write_text("mine")
+    code, _, err = run_cli(
+        ["sweep", other_set, "--out", out, "--workers", "1", "--force"], capsys
+    )
+    assert code == 0, err
+    assert (out / "notes.txt").read_text() == "notes"
+    assert (out / ".ssh" / "keep").read_text() == "key"
+    assert (out / "cells" / "mine.txt").read_text() == "mine"
+    assert not (out / "cells" / f"{key}.json").exists()
+    new_key = sweep.load_spec(other_set).cell_key({"method": "stretch"})
+    assert len(json.loads((out / "cells" / f"{new_key}.json").read_text())[
+        "iterations"]) == 3  # fmt: skip
+    assert "1 of 1 cells finished" in (out / "report.md").read_text()
+
+
+def test_a_changed_axis_value_resumes_in_the_same_folder(tmp_path):
+    """The identity leaves out the axis values: the same study with more (or
+    other) values is the same folder; the cells are keyed by their values."""
+    a = sweep.load_spec(spec_file(tmp_path, ONE_CELL))
+    b = sweep.load_spec(
+        spec_file(tmp_path, ONE_CELL.replace("[stretch]", "[stretch, zero-fill]"), "b")
+    )
+    assert a.identity() == b.identity()
+    assert a.cell_key({"method": "stretch"}) == b.cell_key({"method": "stretch"})
+
+
+# ---- 8: duplicate keys -------------------------------------------------------------
+def test_a_duplicate_key_in_a_spec_is_refused(tmp_path, capsys):
+    text = (
+        "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
+        "  method: [zero-fill]\n"
+    )
+    out = tmp_path / "out"
+    code, _, err = run_cli(["sweep", spec_file(tmp_path, text), "--out", out], capsys)
+    one_line_exit_2(code, err, "duplicate key 'method' at line 5")
+    assert not out.exists()
+
+
+# ---- 9: cell files read back are checked ---------------------------------------
+def read_back_cells(tmp_path, axes: str, cell_files):
+    """A sim1 sweep folder over ``axes`` whose cells/ holds ``cell_files(tasks,
+    good)`` ({key: file text}; good: a real finished cell of the first task),
+    read back: (the spec, its tasks, the cells found good, the damaged ones)."""
+    text = f"simulation: sim1\nset: {{iterations: 2}}\naxes:\n{axes}"
+    spec = sweep.load_spec(spec_file(tmp_path, text))
+    tasks = tasks_of(spec)
+    good = run_cell(tasks[0])
+    assert cell_problem(good, tasks[0]["key"], tasks[0]["values"], spec) is None
+    out = tmp_path / "out"
+    cells = out / "cells"
+    cells.mkdir(parents=True)
+    (out / "sweep.json").write_text(json.dumps(spec.identity()))
+    for key, text in cell_files(tasks, good).items():
+        (cells / f"{key}.json").write_text(text)
+    folder = SweepFolder(out, spec)
+    try:
+        found, bad = folder.done()
+    finally:
+        folder.release()
+    return spec, tasks, found, bad
+
+
+def damaged(good: dict, task: dict, **changes) -> dict:
+    """``good`` as ``task``'s cell, with ``changes`` (a None value: left out)."""
+    result = {**good, "key": task["key"], "values": task["values"], **changes}
+    return {k: v for k, v in result.items() if v is not None}
+
+
+def test_damaged_cell_files_are_rerun_never_counted(tmp_path):
+    def cell_files(tasks, good):
+        record = good["iterations"][0]
+        files = {
+            tasks[0]["key"]: good,
+            tasks[1]["key"]: damaged(good, tasks[1], iterations=[]),  # 'ok', none
+            tasks[2]["key"]: {"key": tasks[2]["key"]},  # parses, lacks fields
+            tasks[3]["key"]: damaged(
+                good, tasks[3], iterations=[{**record, "max_error": math.nan}, record]
+            ),
+            tasks[4]["key"]: damaged(good, tasks[4], values=tasks[0]["values"]),
+        }
+        texts = {key: json.dumps(result) for key, result in files.items()}
+        return {**texts, tasks[5]["key"]: "{not json"}
+
+    axes = "  method: [stretch, zero-fill]\n  divergence_max_error: [100.0, 200.0, 300.0]\n"
+    spec, tasks, found, bad = read_back_cells(tmp_path, axes, cell_files)
+    assert list(found) == [tasks[0]["key"]]
+    assert len(bad) == 5
+    reasons = " ".join(bad)
+    for reason in ("'ok' with 0 of 2 iterations", "no values", "max_error is not a "
+                   "finite", "its values are not its key's"):  # fmt: skip
+        assert reason in reasons, reasons
+    iterations, runs = table_rows(spec, found)
+    assert len(runs) == 1 and len(iterations) == 2
+
+
+def test_a_tampered_cell_is_run_again(tmp_path, capsys):
+    path = spec_file(tmp_path, ONE_CELL)
+    spec = sweep.load_spec(path)
+    (task,) = tasks_of(spec)
+    out = tmp_path / "out"
+    (out / "cells").mkdir(parents=True)
+    (out / "sweep.json").write_text(json.dumps(spec.identity()))
+    tampered = {"key": task["key"], "values": task["values"], "status": "ok",
+                "message": "", "iterations": [], "wall_s": 0.0}  # fmt: skip
+    (out / "cells" / f"{task['key']}.json").write_text(json.dumps(tampered))
+    code, _, err = run_cli(["sweep", path, "--out", out, "--workers", "1"], capsys)
+    assert code == 0, err
+    assert "0 already done" in err and "1 to run" in err
+    cell = json.loads((out / "cells" / f"{task['key']}.json").read_text())
+    assert [r["iteration"] for r in cell["iterations"]] == [1, 2]
+
+
+# ---- 10: sizes bounded before anything is made -----------------------------------
+def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeypatch):
+    from scilc_drake.studies import spec as spec_module
+
+    made = []  # the axes whose values were made (a list of 10**12 for memory_m)
+    axis_form = spec_module._axis_form
+
+    def counted_only(name, given):
+        count, make = axis_form(name, given)
+
+        def making():
+            made.append(name)
+            raise AssertionError(f"axis {name}'s values were made")
+
+        return count, making
+
+    monkeypatch.setattr(spec_module, "_axis_form", counted_only)
+    text = (
+        "simulation: sim1\naxes:\n  method: [stretch, zero-fill]\n"
+        "  memory_m: {range: [1, 1000000000000]}\n"
+    )
+    code, _, err = run_cli(
+        ["sweep", spec_file(tmp_path, text), "--out", tmp_path / "out"], capsys
+    )
+    one_line_exit_2(
+        code, err, "give 1,999,999,999,998 cells (method 2 x memory_m "
+        "999,999,999,999); at most 100,000 in one sweep",
+    )  # fmt: skip
+    assert made == []  # counted, not made
+
+
+@pytest.mark.parametrize(
+    "arguments",
+    [[0, 10], [3, 3], [5, 0], [0, 10, 3], [10, 0, -3], [0, 10, -1], [-7, 8, 4]],
+)
+def test_a_range_axis_is_counted_as_python_counts_it(arguments):
+    count, make = axis_form("x", {"range": arguments})
+    assert count == len(range(*arguments)) == len(make())
+
+
+def test_integers_are_bounded_to_64_bits():
+    assert normalize_value("memory_m", int, 2**63 - 1) == 2**63 - 1
+    for value in (2**63, -(2**63) - 1, 10**30):
+        with pytest.raises(sweep.SweepError, match="out of range"):
+            normalize_value("memory_m", int, value)
+    with pytest.raises(sweep.SweepError, match="out of range"):
+        normalize_value("x", list[int], [1, 2**64])
+
+
+def test_a_huge_spec_file_is_refused_before_it_is_read(tmp_path, capsys):
+    path = tmp_path / "huge.yaml"
+    with path.open("wb") as stream:
+        stream.truncate(5 * 10**6)  # sparse: no disk
+    code, _, err = run_cli(["sweep", path, "--out", tmp_path / "out"], capsys)
+    one_line_exit_2(code, err, "5,000,000 bytes; a sweep spec has at most")
+
+
+def test_cell_files_damaged_in_subtler_ways_are_rerun(tmp_path):
+    """A bool iteration number, a non-finite wall_s, a measure that is not a
+    number, a JSON nested past the recursion limit."""
+
+    def cell_files(tasks, good):
+        first, second = good["iterations"]
+        return {
+            tasks[0]["key"]: json.dumps(good),
+            tasks[1]["key"]: json.dumps(
+                damaged(
+                    good, tasks[1], iterations=[{**first, "iteration": True}, second]
+                )
+            ),
+            tasks[2]["key"]: json.dumps(damaged(good, tasks[2], wall_s=math.nan)),
+            tasks[3]["key"]: json.dumps(
+                damaged(
+                    good, tasks[3], iterations=[{**first, "phase_error_s": "x"}, second]
+                )
+            ),
+            tasks[4]["key"]: "[" * 100_000 + "]" * 100_000,
+        }
+
+    axes = "  divergence_max_error: [100.0, 200.0, 300.0, 400.0, 500.0]\n"
+    _, tasks, found, bad = read_back_cells(tmp_path, axes, cell_files)
+    assert list(found) == [tasks[0]["key"]]
+    assert len(bad) == 4, bad
