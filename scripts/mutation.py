@@ -43,10 +43,12 @@ PACKAGES = {
             "tests/test_sim2_systems.py",
             "tests/test_phase_systems.py",
             "tests/test_force_sensor.py",
-            "tests/test_pin_systems.py",
-            "tests/test_pin_systems_mutants.py",
+            "tests/test_learner.py",
+            "tests/test_arm.py",
+            "tests/test_impedance.py",
+            "tests/test_human.py",
+            "tests/test_paced_signal.py",
             "tests/test_robots.py",  # robot.py: every arm from a URDF
-            "tests/test_hardening_robots.py",
             "tests/test_period_knowledge.py",  # the phase estimator's wiring
             "tests/test_disturbances.py",
         ],
