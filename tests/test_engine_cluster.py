@@ -146,7 +146,7 @@ def host_port(address: str) -> tuple[str, int]:
     return host, int(port)
 
 
-# ---- 1, 2: the local cluster admits only its own client --------------------------
+# ---- the local cluster admits only its own client --------------------------
 STRANGER = """
 import sys
 from distributed import Client
@@ -225,7 +225,7 @@ def test_strangers_bytes_on_the_cluster_ports_print_nothing(capfd):
     assert "Traceback" not in err and "ERROR" not in err, err
 
 
-# ---- 4, 5: --scheduler -------------------------------------------------------------
+# ---- --scheduler -------------------------------------------------------------
 @pytest.mark.parametrize(
     "address, fragment",
     [
@@ -337,7 +337,7 @@ def test_a_web_server_as_scheduler_is_one_line_within_seconds(tmp_path):
     assert not (out / ".lock").exists() and not (out / "sweep.json").exists()
 
 
-# ---- 11, 12: workers, error classes ---------------------------------------------
+# ---- workers, error classes ---------------------------------------------
 def test_too_many_workers_is_one_line_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     count = engine.max_workers() + 1

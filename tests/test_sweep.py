@@ -512,7 +512,7 @@ def test_sweep_and_engine_errors_are_input_errors():
     assert issubclass(engine.EngineError, InputError)
 
 
-# ---- 6, 7: one study per folder; --force removes only a sweep's files -------------
+# ---- one study per folder; --force removes only a sweep's files -------------
 def test_force_never_clears_a_folder_that_is_not_a_sweeps(tmp_path, capsys):
     out = tmp_path / "mine"
     (out / ".ssh").mkdir(parents=True)
@@ -589,7 +589,7 @@ def test_a_changed_axis_value_resumes_in_the_same_folder(tmp_path):
     assert a.cell_key({"method": "stretch"}) == b.cell_key({"method": "stretch"})
 
 
-# ---- 8: duplicate keys -------------------------------------------------------------
+# ---- duplicate keys -------------------------------------------------------------
 def test_a_duplicate_key_in_a_spec_is_refused(tmp_path, capsys):
     text = (
         "simulation: sim1\nset: {iterations: 2}\naxes:\n  method: [stretch]\n"
@@ -601,7 +601,7 @@ def test_a_duplicate_key_in_a_spec_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
-# ---- 9: cell files read back are checked ---------------------------------------
+# ---- cell files read back are checked ---------------------------------------
 def read_back_cells(tmp_path, axes: str, cell_files):
     """A sim1 sweep folder over ``axes`` whose cells/ holds ``cell_files(tasks,
     good)`` ({key: file text}; good: a real finished cell of the first task),
@@ -675,7 +675,7 @@ def test_a_tampered_cell_is_run_again(tmp_path, capsys):
     assert [r["iteration"] for r in cell["iterations"]] == [1, 2]
 
 
-# ---- 10: sizes bounded before anything is made -----------------------------------
+# ---- sizes bounded before anything is made -----------------------------------
 def test_too_many_cells_are_refused_before_any_is_made(tmp_path, capsys, monkeypatch):
     from scilc_drake.studies import spec as spec_module
 
