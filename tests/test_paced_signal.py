@@ -92,3 +92,12 @@ def test_paced_signal_depends_on_time_and_the_trial_period_only():
     assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(4.0)
     port.FixValue(context, [5.0])
     assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize("variation, expected", [("speed", 5.0), ("truncation", 4.0)])
+def test_paced_signal_plays_the_task_at_the_trial_pace(variation, expected):
+    system = PacedSignal(lambda t: np.array([t]), 1, 10.0, Variation.parse(variation))
+    context = system.CreateDefaultContext()
+    system.GetInputPort("trial_period").FixValue(context, [8.0])
+    context.SetTime(4.0)
+    assert system.GetOutputPort("desired").Eval(context)[0] == pytest.approx(expected)
