@@ -1,6 +1,7 @@
 """Scenarios, bad input (exit 2, one line, no traceback), divergence, resume, determinism."""
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -13,7 +14,15 @@ from scilc_drake.experiments.scenarios import (
     load_scenario,
     parse_scenario,
 )
-from tests.helpers import SCENARIOS, expect_bad_input, run_cli, scenario_file
+from tests.helpers import (
+    FAST_SIM1,
+    SCENARIOS,
+    SCILC,
+    expect_bad_input,
+    finished_run,
+    run_cli,
+    scenario_file,
+)
 
 
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])
@@ -396,3 +405,351 @@ def test_show_scenario_comments_every_blocks_fields(simulation, capsys):
         blocks += ["plant", "task", "periods.schedule"]  # !Gaussian's fields
     for name in blocks:
         assert checked.get(name), name  # checked, and it has comments
+
+
+# ---- uses_seed: a noisy force sensor draws from the seed ------------------------------
+def test_a_noisy_sensor_makes_table_one_runs_depend_on_the_seed(tmp_path, capsys):
+    """Kills: uses_seed ignoring the force sensor's noise (Table I's periods
+    are listed, so only the noise draws from the seed): the summary recorded
+    seed null and --seed was refused."""
+    scenario = tmp_path / "noisy.yaml"
+    scenario.write_text(
+        "periods: {schedule: table1}\n"
+        "disturbances:\n"
+        "  force_sensor: {enabled: true, noise_std_n: [0.05, 0.05], rate_hz: 20.0}\n"
+    )
+    summaries = {}
+    for seed in (3, 4):
+        out = tmp_path / f"seed{seed}"
+        status, _, err = run_cli(
+            ["sim2", "--scenario", scenario, "--seed", seed, "--iterations", 1,
+             "--out", out, "--quiet"], capsys,
+        )  # fmt: skip
+        assert status == 0, err
+        summaries[seed] = json.loads((out / "summary.json").read_text())
+    assert summaries[3]["seed"] == 3 and summaries[4]["seed"] == 4
+    assert summaries[3]["periods"] == "table1"
+    (first,), (second,) = summaries[3]["iterations"], summaries[4]["iterations"]
+    assert first["period"] == second["period"]  # Table I's, not drawn
+    assert first["max_force"] != second["max_force"]  # the noise is the seed's
+
+
+# ---- main: bad input is exit 2 and one line; a bug is exit 3 with its traceback ------
+def test_an_internal_value_error_deep_in_a_run_is_a_bug(tmp_path, capsys, monkeypatch):
+    """Kills: scilc's main catching ValueError (InputError is one) as bad input."""
+    from scilc_drake.core.ilc import PeriodVaryingILC
+
+    def broken(self, *args, **kwargs):
+        raise ValueError("an internal mistake deep in the learning update")
+
+    monkeypatch.setattr(PeriodVaryingILC, "update", broken)
+    scenario = tmp_path / "fast.yaml"
+    scenario.write_text(FAST_SIM1)
+    status, _, err = run_cli(
+        ["sim1", "--scenario", scenario, "--iterations", 2, "--out", tmp_path / "run",
+         "--quiet"], capsys,
+    )  # fmt: skip
+    assert status == 3, err
+    assert "Traceback" in err and "internal error" in err
+    assert "an internal mistake deep in the learning update" in err
+    # and bad input stays one line, exit 2
+    status, _, err = run_cli(["sim1", "--iterations", -3], capsys)
+    assert status == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
+
+
+@pytest.fixture
+def runs_started(monkeypatch):
+    """run_sim1 and run_sim2 replaced by a stand-in that records the call and
+    fails it: a refusal "at once" comes before any diagram is built, any grid
+    allocated or any trial simulated, so the list stays empty."""
+    from scilc_drake.experiments import sim1, sim2
+
+    started = []
+
+    def run(*args, **kwargs):
+        started.append(args)
+        raise AssertionError("the run started: refused too late")
+
+    monkeypatch.setattr(sim1, "run_sim1", run)
+    monkeypatch.setattr(sim2, "run_sim2", run)
+    return started
+
+
+# ---- costs that cannot fit: refused at once, with the number ---------------
+@pytest.mark.parametrize(
+    "simulation, text, fragment",
+    [
+        ("sim2", "periods: {desired_period_s: 1.0e9}\n", "integrator steps"),
+        ("sim2", "periods: {desired_period_s: 1.0e6}\n", "integrator steps"),
+        ("sim2", "controller: {constraint_rate: 1.0e9}\n", "fastest rate 1e+09"),
+        ("sim1", "ilc: {grid_step_s: 1.0e-7}\n", "a grid of 1e+08 points"),
+        ("sim1", "ilc: {sample_period_s: 1.0e-7}\n", "samples a trial"),
+        ("sim2", "ilc: {sample_period_s: 100.0}\n", "fewer than 20 samples"),
+        (
+            "sim2",
+            "robot: {start_joint_guess: [.nan, 0]}\n",
+            "robot.start_joint_guess must be finite",
+        ),
+    ],
+)
+def test_a_scenario_that_cannot_run_is_refused_at_once(
+    tmp_path, capsys, simulation, text, fragment, runs_started
+):
+    path = scenario_file(tmp_path, simulation, text)
+    expect_bad_input(
+        [simulation, "--scenario", path, "--out", tmp_path / "o"], capsys, fragment
+    )
+    assert runs_started == []  # refused from the numbers, before the run
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_huge_iteration_count_is_refused_with_the_memory_it_needs(tmp_path, capsys):
+    expect_bad_input(
+        ["sim1", "--iterations", "1000000000000", "--out", tmp_path / "o"],
+        capsys,
+        "1,000,000,000,000 iterations",
+    )
+
+
+# ---- what the run used is what the summary says -----------------------------
+def test_options_the_schedule_ignores_are_errors(tmp_path, capsys):
+    listed = scenario_file(
+        tmp_path, "sim2", "periods: {listed_s: [9.0, 10.0, 11.0]}\niterations: 3\n"
+    )
+    expect_bad_input(
+        [
+            "sim2",
+            "--scenario",
+            listed,
+            "--periods",
+            "gaussian",
+            "--out",
+            tmp_path / "a",
+        ],
+        capsys,
+        "would be ignored",
+    )
+    expect_bad_input(
+        ["sim2", "--seed", "3", "--out", tmp_path / "b"], capsys, "--seed has no effect"
+    )
+
+
+def test_the_summary_says_listed_periods_and_no_seed(tmp_path, capsys):
+    listed = scenario_file(
+        tmp_path, "sim1", "periods: {listed_s: [9.0, 11.0]}\niterations: 2\n"
+    )
+    out = tmp_path / "o"
+    assert (
+        run_cli(["sim1", "--scenario", listed, "--out", out, "--quiet"], capsys)[0] == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["periods"] == "listed" and summary["seed"] is None
+    assert [r["period"] for r in summary["iterations"]] == [9.0, 11.0]
+
+
+# ---- outputs checked before simulating --------------------------------------
+def test_a_folder_given_as_the_recording_is_refused_before_the_run(
+    tmp_path, capsys, runs_started
+):
+    folder = tmp_path / "run.html"
+    folder.mkdir()
+    out = tmp_path / "o"
+    expect_bad_input(
+        ["sim2", "--iterations", "2", "--record", folder, "--out", out],
+        capsys,
+        "is a folder",
+    )
+    assert runs_started == []  # refused before any trial
+    assert not (out / "summary.json").exists()
+
+
+# ---- what a newcomer missed ------------------------------------------------------
+def test_every_run_folder_gets_a_figure_and_plot_draws_one(tmp_path, capsys):
+    from matplotlib import image
+
+    out = finished_run(tmp_path, capsys, iterations=3)
+    assert image.imread(out / "run.png").shape[1] > 800
+    target = tmp_path / "again.png"
+    assert run_cli(["plot", out, "--out", target], capsys)[0] == 0
+    assert image.imread(target).shape == image.imread(out / "run.png").shape
+    expect_bad_input(["plot", tmp_path / "nothing"], capsys, "holds no run")
+    (out / "summary.json").write_text("{not json")
+    expect_bad_input(["plot", out], capsys, "summary.json is unreadable")
+
+
+def test_paths_in_a_scenario_are_relative_to_its_file(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "setup"
+    (folder / "arms").mkdir(parents=True)
+    (folder / "arms" / "arm.urdf").write_text(REPO_URDF.read_text())
+    scenario = folder / "mine.yaml"
+    scenario.write_text(
+        "iterations: 1\nperiods: {listed_s: [1.0]}\nrobot: {model: arms/arm.urdf}\n"
+    )
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    assert (
+        run_cli(["sim2", "--scenario", scenario, "--out", "o", "--quiet"], capsys)[0]
+        == 0
+    )
+    saved = (tmp_path / "o" / "scenario.yaml").read_text()
+    assert str(folder / "arms" / "arm.urdf") in saved  # absolute in the run's copy
+
+
+def test_drake_warnings_follow_quiet(tmp_path):
+    urdf = tmp_path / "arm.urdf"  # a tag Drake warns about
+    urdf.write_text(
+        REPO_URDF.read_text().replace(
+            '<joint name="elbow" type="continuous">',
+            '<joint name="elbow" type="continuous"><calibration rising="0.0"/>',
+        )
+    )
+    scenario = scenario_file(
+        tmp_path,
+        "sim2",
+        f"iterations: 1\nperiods: {{listed_s: [0.5]}}\nrobot: {{model: {urdf}}}\n",
+    )
+    common = [*SCILC, "sim2", "--scenario", str(scenario), "--force"]
+    loud = subprocess.run(
+        [*common, "--out", str(tmp_path / "a")], capture_output=True, text=True
+    )
+    quiet = subprocess.run(
+        [*common, "--out", str(tmp_path / "b"), "--quiet"],
+        capture_output=True,
+        text=True,
+    )
+    assert loud.returncode == quiet.returncode == 0, loud.stderr + quiet.stderr
+    assert "calibration" in loud.stderr  # Drake's warning, shown without --quiet
+    assert quiet.stderr == ""
+
+
+def test_progress_is_plain_lines_in_a_log(tmp_path):
+    result = subprocess.run(
+        [*SCILC, "sim1", "--iterations", "3", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )  # stderr is a pipe, not a terminal
+    assert result.returncode == 0, result.stderr
+    assert "\r" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert [line.split()[1] for line in lines] == ["1/3", "2/3", "3/3"], lines
+
+
+def test_help_version_and_show_scenario_comments(capsys):
+    import re
+
+    from scilc_drake.app.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--version"])
+    assert re.match(r"scilc \d+\.\d+", capsys.readouterr().out)
+    parser = build_parser()
+    subcommands = parser._subparsers._group_actions[0].choices
+    for name, sub in subcommands.items():
+        assert sub.description, name
+    sim2_help = subcommands["sim2"].format_help()
+    for fragment in ("count", "integer", "x real time", "(file)"):
+        assert fragment in sim2_help, fragment
+    status, out, _ = run_cli(["show-scenario", "sim2", "--law", "eq27"], capsys)
+    assert status == 0 and "\n  law: !Eq27 {}\n" in out  # ilc.law
+    assert "  # the diagonal of K_h (N/m)" in out  # human's fields
+    assert "  # the diagonals of K_p (N/m) and K_v (N s/m)" in out  # controller's
+    assert "  # the frame welded to the world" in out  # robot's fields too
+    expect_bad_input(  # Simulation I's laws learn from the error, not a force
+        ["show-scenario", "sim1", "--law", "eq27"], capsys, "choose one of d-type"
+    )
+
+
+# ---- what the command line reports ----------------------------------------------
+def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
+    import scilc_drake.app.cli as cli
+
+    def broken(args):
+        raise ValueError("an internal mistake")
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", broken)
+    status = cli.main(["show-scenario", "sim1"])
+    err = capsys.readouterr().err
+    assert status == 3, err
+    assert "Traceback" in err and "internal error" in err
+
+
+@pytest.mark.parametrize("speed", ["nan", "inf", "-inf"])
+def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
+    expect_bad_input(
+        ["sim2", "--meshcat", f"--meshcat-speed={speed}", "--out", tmp_path / "o"],
+        capsys,
+        "finite",
+    )
+
+
+def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
+    from scilc_drake.app.cli import build_parser
+
+    text = build_parser().format_help()
+    assert "learn" in text and "``" not in text and ":class:" not in text
+    expect_bad_input(["nonsense"], capsys, "'learn'")
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.app.cli", "learn", "--help"],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and "init" in result.stdout
+
+
+def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim1", "plant: {initial_state: 1.0e+308}\n")
+    status, _, err = run_cli(
+        ["sim1", "--scenario", path, "--iterations", "2", "--out", tmp_path / "o"],
+        capsys,
+    )
+    assert status == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "the learned signal is not finite" in lines[0], err
+
+
+def test_paths_that_exist_are_not_said_to_be_missing(tmp_path, capsys):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for path in (fifo, afile):
+        expect_bad_input(["plot", path], capsys, "is not a folder")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("simulation: sim1\naxes: {seed: [0]}\n")
+    expect_bad_input(
+        ["sweep", spec, "--scheduler", "tls://127.0.0.1:1", "--scheduler-ca", fifo,
+         "--scheduler-cert", afile, "--out", tmp_path / "o"],
+        capsys,
+        "is a FIFO (named pipe), not a file",
+    )  # fmt: skip
+
+
+def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
+    # plant.input_gain 1e12: the step estimate does not see the plant's gain, error
+    # control cut the steps ever smaller, and iteration 2 ran for hours (in a
+    # child with a timeout, so a regression fails here instead of hanging)
+    path = scenario_file(tmp_path, "sim1", "plant: {input_gain: 1.0e+12}\n")
+    result = subprocess.run(
+        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario", str(path),
+         "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "smaller than minimum allowed" in lines[0], lines
+
+
+def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
+    import scilc_drake.app.cli as cli
+
+    def drake_fails(args):  # what pydrake raises for a DRAKE_DEMAND
+        raise SystemExit(
+            "Failure at geometry/shape.cc:110 in Box(): condition 'x' failed."
+        )
+
+    monkeypatch.setitem(cli.__dict__, "_show_scenario", drake_fails)
+    assert cli.main(["show-scenario", "sim1"]) == 3
+    err = capsys.readouterr().err
+    assert "Failure at geometry" in err and "internal error" in err

@@ -1,17 +1,14 @@
-"""The folders a command writes and what the command line reports.
-
-Classes, closed for every command that writes (sim1, sim2, reproduce,
-robustness, sweep, learn): (1) the lock follows no link and is a regular file;
-(2) a folder says what it is (``.scilc.json``) and a command refuses a folder
-of another kind; (3) ``--force`` removes only what scilc wrote; (4) a refused
-or failed command leaves no folder behind; (5) a resumed run leaves a whole
-run folder; (6) only bad input is exit 2, a bug is a bug (exit 3).
+"""The folders the commands write (sim1, sim2, reproduce, robustness, sweep):
+the lock (no link, no FIFO, the process holding it named), what --force may
+remove (only what scilc wrote, never a folder of another kind), --resume
+(checkpoints checked, extended, copied to a new folder, a damaged summary
+repaired), and output files never put inside another scilc folder.
 """
 
 import json
 import os
 import subprocess
-import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +21,114 @@ from scilc_drake.core.results import (
     RunFolderLock,
     StudyFolder,
 )
-from tests.helpers import expect_bad_input, run_cli, scenario_file
+from tests.helpers import SCILC, expect_bad_input, finished_run, run_cli, scenario_file
+
+
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        ("checkpoint.npz", "checkpoint.npz is unreadable"),
+        ("iterations/001.npz", "001.npz is unreadable"),
+    ],
+)
+def test_a_damaged_file_is_named_on_resume(tmp_path, capsys, damage, fragment):
+    out = finished_run(tmp_path, capsys)
+    path = out / damage
+    path.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])  # truncated
+    expect_bad_input(["sim1", "--resume", out], capsys, fragment)
+
+
+def test_resume_refuses_a_scenario_edited_after_the_checkpoint(tmp_path, capsys):
+    out = finished_run(tmp_path, capsys)
+    scenario = out / "scenario.yaml"
+    text = scenario.read_text()
+    assert "\n  method: stretch\n" in text  # ilc.method
+    scenario.write_text(
+        text.replace("\n  method: stretch\n", "\n  method: zero-fill\n")
+    )
+    expect_bad_input(["sim1", "--resume", out], capsys, "was changed after the run")
+
+
+# ---- a run folder belongs to one run ----------------------------------------
+def test_a_folder_holding_a_run_is_not_overwritten_without_force(tmp_path, capsys):
+    out = finished_run(tmp_path, capsys)
+    before = (out / "summary.json").read_bytes()
+    expect_bad_input(
+        ["sim1", "--iterations", "1", "--out", out], capsys, "holds another run"
+    )
+    assert (out / "summary.json").read_bytes() == before  # nothing lost
+    args = ["sim1", "--iterations", "1", "--out", out, "--force", "--quiet"]
+    assert run_cli(args, capsys)[0] == 0
+    assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 1
+    assert sorted(p.name for p in (out / "iterations").iterdir()) == ["001.npz"]
+
+
+def test_two_runs_cannot_write_one_folder_at_once(tmp_path):
+    out = tmp_path / "shared"
+    first = subprocess.Popen(
+        [*SCILC, "sim1", "--iterations", "2000", "--out", str(out), "--quiet"]
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "summary.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        second = subprocess.run(
+            [*SCILC, "sim1", "--iterations", "2", "--out", str(out), "--force"],
+            capture_output=True,
+            text=True,
+        )
+        assert first.poll() is None, "the first run ended before the second started"
+        assert second.returncode == 2, second.stderr
+        assert "being written by another scilc command" in second.stderr
+        assert str(first.pid) in second.stderr
+    finally:
+        first.kill()
+        first.wait()
+
+
+def test_an_empty_output_folder_name_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    expect_bad_input(["sim1", "--iterations", "1", "--out", ""], capsys, "needs a name")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_resume_with_more_iterations_extends_to_the_unbroken_numbers(tmp_path, capsys):
+    short = finished_run(tmp_path, capsys, iterations=2)
+    assert (
+        run_cli(["sim1", "--resume", short, "--iterations", "4", "--quiet"], capsys)[0]
+        == 0
+    )
+    whole = tmp_path / "whole"
+    assert (
+        run_cli(["sim1", "--iterations", "4", "--out", whole, "--quiet"], capsys)[0]
+        == 0
+    )
+    assert (short / "summary.json").read_bytes() == (
+        whole / "summary.json"
+    ).read_bytes()
+    with (
+        np.load(short / "trajectories.npz") as a,
+        np.load(whole / "trajectories.npz") as b,
+    ):
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key])
+    expect_bad_input(
+        ["sim1", "--resume", short, "--iterations", "3"], capsys, "would drop some"
+    )
+
+
+def test_the_checkpoint_does_not_grow_with_the_run(tmp_path, capsys):
+    # It held every iteration's arrays and was rewritten (compressed) after each
+    # one, so a run slowed with every iteration; now it holds the learner's state.
+    sizes = {}
+    for iterations in (2, 8):
+        out = tmp_path / f"run{iterations}"
+        args = ["sim1", "--iterations", str(iterations), "--out", out, "--quiet"]
+        assert run_cli(args, capsys)[0] == 0
+        sizes[iterations] = (out / "checkpoint.npz").stat().st_size
+        assert len(list((out / "iterations").glob("*.npz"))) == iterations
+    assert sizes[8] < 1.1 * sizes[2], sizes
 
 
 def sim1_run(out: Path, capsys, iterations: int = 2, *extra) -> None:
@@ -33,7 +137,7 @@ def sim1_run(out: Path, capsys, iterations: int = 2, *extra) -> None:
     assert status == 0, err
 
 
-# ---- (1) the lock ---------------------------------------------------------------
+# ---- the lock ---------------------------------------------------------------
 def test_a_lock_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path, capsys):
     victim = tmp_path / "victim"
     victim.write_text("precious\n")
@@ -61,7 +165,7 @@ def test_a_held_lock_names_its_process(tmp_path):
             RunFolderLock(tmp_path / "out", kind="run")
 
 
-# ---- (2) identity -----------------------------------------------------------------
+# ---- identity -----------------------------------------------------------------
 def test_a_folder_of_another_kind_is_refused_even_with_force(tmp_path, capsys):
     out = tmp_path / "study"
     with RunFolderLock(out, kind="sweep"):
@@ -81,7 +185,7 @@ def test_a_run_folder_says_it_is_one(tmp_path, capsys):
     assert identity == {"tool": "scilc", "kind": "run"}
 
 
-# ---- (3) --force removes only what scilc wrote -------------------------------------
+# ---- --force removes only what scilc wrote -------------------------------------
 def test_force_keeps_files_scilc_did_not_write(tmp_path, capsys):
     out = tmp_path / "run"
     sim1_run(out, capsys, 2)
@@ -166,7 +270,7 @@ def test_robustness_is_guarded_like_a_run(tmp_path, capsys):
     )
 
 
-# ---- (4) nothing left behind -------------------------------------------------------
+# ---- nothing left behind -------------------------------------------------------
 def test_a_refused_run_leaves_no_folder(tmp_path, capsys):
     # refused after the options were read, where the folder used to be made
     path = scenario_file(tmp_path, "sim2", "task: {start_point_m: [100.0, 100.0]}\n")
@@ -207,7 +311,7 @@ def test_a_recording_into_proc_is_refused_before_the_run(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-# ---- (5) resume ---------------------------------------------------------------------
+# ---- resume ---------------------------------------------------------------------
 def test_resume_into_a_new_folder_makes_a_whole_run(tmp_path, capsys):
     done = tmp_path / "done"
     sim1_run(done, capsys, 2)
@@ -256,132 +360,10 @@ def test_resume_repairs_a_damaged_summary_of_a_finished_run(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text()) == good
 
 
-# ---- (6) what the command line reports ----------------------------------------------
-def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
-    import scilc_drake.app.cli as cli
-
-    def broken(args):
-        raise ValueError("an internal mistake")
-
-    monkeypatch.setitem(cli.__dict__, "_show_scenario", broken)
-    status = cli.main(["show-scenario", "sim1"])
-    err = capsys.readouterr().err
-    assert status == 3, err
-    assert "Traceback" in err and "internal error" in err
-
-
-@pytest.mark.parametrize("speed", ["nan", "inf", "-inf"])
-def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
-    expect_bad_input(
-        ["sim2", "--meshcat", f"--meshcat-speed={speed}", "--out", tmp_path / "o"],
-        capsys,
-        "finite",
-    )
-
-
-def test_plot_of_a_learn_folder_says_what_it_is(tmp_path, capsys):
-    from scilc_drake.app.learn import main as learn_main
-
-    folder = tmp_path / "learn"
-    assert learn_main(["init", str(folder), "--desired-period-s", "1",
-                       "--learning-rates", "0.5"]) == 0  # fmt: skip
-    trial = tmp_path / "trial.csv"
-    times = np.linspace(0.0, 1.0, 11)
-    trial.write_text(
-        "time_s,u\n" + "".join(f"{t!r},{float(np.sin(t))!r}\n" for t in times.tolist())
-    )
-    assert learn_main(["add", str(folder), str(trial)]) == 0
-    capsys.readouterr()
-    expect_bad_input(["plot", folder], capsys, "is a 'scilc learn' folder")
-
-
-def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
-    from scilc_drake.app.cli import build_parser
-
-    text = build_parser().format_help()
-    assert "learn" in text and "``" not in text and ":class:" not in text
-    expect_bad_input(["nonsense"], capsys, "'learn'")
-    result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.app.cli", "learn", "--help"],
-        capture_output=True,
-        text=True,
-    )
-    assert result.returncode == 0 and "init" in result.stdout
-
-
 def test_resume_of_a_file_says_it_is_not_a_folder(tmp_path, capsys):
     path = tmp_path / "a_file"
     path.write_text("")
     expect_bad_input(["sim1", "--resume", path], capsys, "is not a folder")
-
-
-# ---- a cutoff the filter design cannot take (found by a field-by-field sweep) --------
-def test_the_lowpass_refuses_a_cutoff_its_design_cannot_take():
-    from scilc_drake.core.ilc.learning import zero_phase_lowpass
-
-    values = np.sin(np.linspace(0.0, 10.0, 1001))[:, None]
-    with pytest.raises(ValueError, match="filter cutoff must be in"):
-        zero_phase_lowpass(values, 0.01, 1e-300)  # butter: a singular matrix
-    smooth = zero_phase_lowpass(values, 0.01, 50.0 * 1e-6)  # the lowest it takes
-    assert np.all(np.isfinite(smooth))
-
-
-@pytest.mark.parametrize("name", ["q_filter_cutoff_hz", "derivative_filter_cutoff_hz"])
-def test_a_tiny_cutoff_in_a_scenario_is_bad_input(tmp_path, capsys, name):
-    path = scenario_file(tmp_path, "sim1", f"ilc: {{{name}: 1.0e-300}}\n")
-    expect_bad_input(
-        ["sim1", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
-        capsys,
-        f"ilc.{name}: filter cutoff must be in",
-    )
-
-
-def test_a_tiny_cutoff_at_learn_init_is_bad_input(tmp_path, capsys):
-    from scilc_drake.app.learn import main as learn_main
-
-    status = learn_main(["init", str(tmp_path / "l"), "--desired-period-s", "4",
-                         "--learning-rates", "0.3", "--filter-cutoff-hz", "1e-300"])  # fmt: skip
-    err = capsys.readouterr().err
-    assert status == 2 and "filter cutoff must be in" in err, err
-
-
-def test_a_robot_model_that_is_a_folder_says_so(tmp_path, capsys):
-    folder = tmp_path / "arm.urdf"
-    folder.mkdir()
-    path = scenario_file(
-        tmp_path, "sim2", f"robot: {{model: {folder}, base_frame: a, "
-        "end_effector_frame: b}\n"
-    )  # fmt: skip
-    expect_bad_input(
-        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "is a folder"
-    )
-
-
-def test_sweep_passes_the_scheduler_certificates_from_the_command_line(
-    tmp_path, capsys, monkeypatch, tls_scheduler
-):
-    """Against a TLS `dask scheduler` with no worker: without the files the
-    sweep is refused for want of certificates, with them it gets as far as
-    finding no worker (so the command line handed them to the engine)."""
-    import scilc_drake.studies.engine as engine
-
-    monkeypatch.setattr(engine, "WORKERS_WAIT_S", 1.0)
-    spec = tmp_path / "spec.yaml"
-    spec.write_text("simulation: sim1\nset: {iterations: 2}\naxes: {seed: [0, 1]}\n")
-    out = tmp_path / "o"
-    address, ca, cert, key = tls_scheduler
-    expect_bad_input(
-        ["sweep", spec, "--scheduler-ca", ca, "--out", out],
-        capsys,
-        "are for a --scheduler",
-    )
-    args = ["sweep", spec, "--scheduler", address, "--out", out, "--quiet"]
-    expect_bad_input(args, capsys, "needs certificates")
-    certificates = ["--scheduler-ca", ca, "--scheduler-cert", cert]
-    expect_bad_input(
-        [*args, *certificates, "--scheduler-key", key], capsys, "has no workers"
-    )
-    assert not out.exists()  # nothing left behind
 
 
 # ---- what slipped through: links, subfolders, folders of another kind -------------
@@ -458,45 +440,6 @@ def test_a_folder_with_files_not_scilcs_is_refused_and_left_as_it_was(tmp_path, 
     assert (out / "summary.json").read_text() == "mine\n"
 
 
-@pytest.mark.parametrize("period", ["5e-324", "1e-300", "1e300"])
-def test_learn_bounds_a_trial_period_it_plays_or_adds(tmp_path, capsys, period):
-    from scilc_drake.app.learn import main as learn_main
-
-    folder = tmp_path / "l"
-    assert learn_main(["init", str(folder), "--desired-period-s", "1",
-                       "--learning-rates", "0.5,0.3"]) == 0  # fmt: skip
-    capsys.readouterr()
-    args = ["play", str(folder), "--period-s", period, "--out", str(tmp_path / "p.csv")]
-    assert learn_main(args) == 2
-    assert "--period-s must be between" in capsys.readouterr().err
-    trial = tmp_path / "trial.csv"
-    trial.write_text(f"time_s,u\n0.0,0.0\n{float(period)!r},0.0\n")
-    assert learn_main(["add", str(folder), str(trial)]) == 2
-    assert "its length must be between" in capsys.readouterr().err
-
-
-def test_a_bug_in_scilc_learn_is_exit_3(monkeypatch, capsys):
-    import scilc_drake.app.learn as learn_module
-
-    def broken(args):
-        raise IndexError("an internal mistake")
-
-    monkeypatch.setattr(learn_module, "show", broken)
-    assert learn_module.main(["show", "anything"]) == 3
-    err = capsys.readouterr().err
-    assert "Traceback" in err and "internal error" in err
-
-
-def test_learn_init_refuses_gains_its_law_ignores(tmp_path, capsys):
-    from scilc_drake.app.learn import main as learn_main
-
-    args = ["init", str(tmp_path / "l"), "--desired-period-s", "1",
-            "--learning-rates", "0.5", "--law", "eq27", "--human-stiffness", "1"]  # fmt: skip
-    assert learn_main(args) == 2
-    assert "--human-stiffness is for --law impedance-inverse" in capsys.readouterr().err
-    assert not (tmp_path / "l").exists()
-
-
 def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked(
     tmp_path, capsys
 ):
@@ -542,114 +485,6 @@ def test_an_output_file_is_never_put_in_another_scilc_folder_or_replaced_unasked
     assert html.read_text() == "mine" and not (tmp_path / "s2").exists()
 
 
-def test_an_update_that_overflows_stops_the_run_as_diverged(tmp_path, capsys):
-    path = scenario_file(tmp_path, "sim1", "plant: {initial_state: 1.0e+308}\n")
-    status, _, err = run_cli(
-        ["sim1", "--scenario", path, "--iterations", "2", "--out", tmp_path / "o"],
-        capsys,
-    )
-    assert status == 1, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "the learned signal is not finite" in lines[0], err
-
-
-def test_a_joint_welded_outside_its_limits_is_refused(tmp_path):
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from scilc_drake.core.errors import InputError
-    from scilc_drake.systems.robot import RobotSpec, add_robot
-
-    text = (
-        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
-    ).read_text()
-    text = text.replace(
-        '<joint name="elbow" type="continuous">',
-        '<joint name="elbow" type="revolute">\n'
-        '    <limit lower="-1.0" upper="1.0" effort="100" velocity="10"/>',
-    )
-    urdf = tmp_path / "limited.urdf"
-    urdf.write_text(text)
-    for positions, fragment in (
-        ({"elbow": 100.0}, "fixed_joint_positions['elbow'] 100 is outside its limits"),
-        ({"elbow": -1.5}, "is outside its limits [-1, 1]"),
-    ):
-        spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
-                         fixed_joint_positions=positions)  # fmt: skip
-        with pytest.raises(InputError, match=fragment.replace("[", r"\[")):
-            add_robot(MultibodyPlant(0.0), spec)
-    spec = RobotSpec(model=str(urdf), task_joints=["shoulder"],
-                     fixed_joint_positions={"elbow": 0.5})  # fmt: skip
-    add_robot(MultibodyPlant(0.0), spec)  # inside: welded
-
-
-def test_paths_that_exist_are_not_said_to_be_missing(tmp_path, capsys):
-    fifo = tmp_path / "fifo"
-    os.mkfifo(fifo)
-    afile = tmp_path / "afile"
-    afile.write_text("")
-    for path in (fifo, afile):
-        expect_bad_input(["plot", path], capsys, "is not a folder")
-    spec = tmp_path / "spec.yaml"
-    spec.write_text("simulation: sim1\naxes: {seed: [0]}\n")
-    expect_bad_input(
-        ["sweep", spec, "--scheduler", "tls://127.0.0.1:1", "--scheduler-ca", fifo,
-         "--scheduler-cert", afile, "--out", tmp_path / "o"],
-        capsys,
-        "is a FIFO (named pipe), not a file",
-    )  # fmt: skip
-
-
-@pytest.mark.parametrize(
-    "old, new, fragment",
-    [
-        ('iyy="1.0"', 'iyy="-1.0"', "principal moments -1, 0.01, 1"),
-        ('izz="1.0"', 'izz="5.0"', "at most the sum of the other two"),
-        ('<cylinder radius="0.05" length="2.0"/>', '<box size="0 0 0"/>',
-         "Drake refused it ('std::isfinite(width) && width > 0' failed"),
-    ],
-)  # fmt: skip
-def test_a_model_drake_would_repair_or_abort_on_is_one_line(
-    tmp_path, capsys, old, new, fragment
-):
-    text = (
-        Path(__file__).resolve().parent.parent / "urdf" / "two_link_arm.urdf"
-    ).read_text()
-    assert old in text
-    urdf = tmp_path / "arm.urdf"
-    urdf.write_text(text.replace(old, new))
-    path = scenario_file(tmp_path, "sim2", f"robot: {{model: {urdf}}}\n")
-    expect_bad_input(
-        ["sim2", "--scenario", path, "--iterations", "1", "--out", tmp_path / "o"],
-        capsys,
-        fragment,
-    )
-    assert not (tmp_path / "o").exists()
-
-
-def test_a_base_position_past_any_workspace_is_refused(tmp_path, capsys):
-    path = scenario_file(
-        tmp_path, "sim2", "robot: {base_position_m: [1.0e+308, 0, 0]}\n"
-    )
-    expect_bad_input(
-        ["sim2", "--scenario", path, "--out", tmp_path / "o"], capsys, "within +-1e+06"
-    )
-
-
-def test_a_trial_error_control_would_never_finish_stops_as_diverged(tmp_path):
-    # plant.input_gain 1e12: the step estimate does not see the plant's gain, error
-    # control cut the steps ever smaller, and iteration 2 ran for hours (in a
-    # child with a timeout, so a regression fails here instead of hanging)
-    path = scenario_file(tmp_path, "sim1", "plant: {input_gain: 1.0e+12}\n")
-    result = subprocess.run(
-        [sys.executable, "-m", "scilc_drake.app.cli", "sim1", "--scenario", str(path),
-         "--iterations", "3", "--out", str(tmp_path / "o"), "--quiet"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert result.returncode == 1, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "smaller than minimum allowed" in lines[0], lines
-
-
 def test_a_run_folder_from_before_identities_is_still_a_run(tmp_path, capsys):
     out = tmp_path / "old"
     sim1_run(out, capsys, 1)
@@ -659,27 +494,3 @@ def test_a_run_folder_from_before_identities_is_still_a_run(tmp_path, capsys):
     )
     sim1_run(out, capsys, 2, "--force")  # replaced like any run
     assert len(json.loads((out / "summary.json").read_text())["iterations"]) == 2
-
-
-@pytest.mark.parametrize("text", ["", "# only a comment\n", "- a list\n", "3\n"])
-def test_a_scenario_that_is_not_a_mapping_says_so(tmp_path, capsys, text):
-    path = scenario_file(tmp_path, "sim1", text)
-    expect_bad_input(
-        ["sim1", "--scenario", path, "--out", tmp_path / "o"],
-        capsys,
-        "is not a mapping of scenario fields",
-    )
-
-
-def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
-    import scilc_drake.app.cli as cli
-
-    def drake_fails(args):  # what pydrake raises for a DRAKE_DEMAND
-        raise SystemExit(
-            "Failure at geometry/shape.cc:110 in Box(): condition 'x' failed."
-        )
-
-    monkeypatch.setitem(cli.__dict__, "_show_scenario", drake_fails)
-    assert cli.main(["show-scenario", "sim1"]) == 3
-    err = capsys.readouterr().err
-    assert "Failure at geometry" in err and "internal error" in err
