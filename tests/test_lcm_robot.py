@@ -208,6 +208,30 @@ def _in_namespace(script: str, tmp_path: Path, timeout_s: float, route=True):
 
 
 @needs_namespace
+def test_a_robot_started_after_the_controller_still_gets_its_ready(tmp_path):
+    """scilc hardware first, robot-sim 2 s later: the controller's first
+    'ready' went out before the robot listened (LCM keeps nothing for a late
+    reader), so the controller says it again while it waits for 'start';
+    both trials run and both processes exit 0."""
+    script = """
+$SCILC hardware --scenario $SCENARIO --lcm-url $URL --out run --quiet &
+HARDWARE=$!
+until [ -f run/scenario.yaml ]; do sleep 0.05; done
+sleep 2
+$SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet
+echo "robot $?"
+wait $HARDWARE
+echo "hardware $?"
+"""
+    result = _in_namespace(script, tmp_path, 240)
+    assert "robot 0" in result.stdout and "hardware 0" in result.stdout, (
+        result.stdout + result.stderr
+    )
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert [r["iteration"] for r in summary["iterations"]] == [1, 2]
+
+
+@needs_namespace
 def test_two_processes_over_udp_multicast(tmp_path, lockstep):
     """Both trials run, every status arrives, one command per tick, the force
     estimate is the robot's own, and, when both processes kept real time, the

@@ -76,6 +76,11 @@ STATUS_FINGERPRINT = lcmt_panda_status._get_packed_fingerprint()
 REFERENCE_CHECK_POINTS = 41
 # the controller's poll of the bus while it waits for its next tick (s)
 PACING_POLL_S = 1e-4
+# while it waits for a trial's 'start', the controller says 'ready' again this
+# often: a robot (or robot-sim) that subscribed after the first one was sent
+# would otherwise wait for it forever (LCM keeps no message for a late reader;
+# the robot ignores a 'ready' for a trial it has run)
+READY_REPEAT_S = 0.5
 # an announced period above this many times Td is not one of the task's
 MAX_PERIOD_FACTOR = 3.0
 # a trial that has not ended after this many times its announced period stops
@@ -448,6 +453,7 @@ class HardwareController:
         for iteration in range(first, self.last_iteration + 1):
             self.check_reference(context)
             self.channel.publish("ready", iteration)
+            said_ready = self.clock.monotonic()
             start = None
             while start is None:
                 drain(self.lcm)
@@ -469,6 +475,9 @@ class HardwareController:
                         f"{self.settings.lcm.wait_s:g} s (lcm.wait_s)"
                     )
                 now = self.clock.monotonic()
+                if now - said_ready >= READY_REPEAT_S:  # a robot that came late
+                    self.channel.publish("ready", iteration)
+                    said_ready = now
                 self.clock.sleep_until(now + self.tick_s)
                 yield
             yield from self._trial(iteration, start.period_s, context, learner_context)
