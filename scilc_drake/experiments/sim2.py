@@ -166,7 +166,8 @@ def make_learning_controller(
 def build_sim2_diagram(settings: Sim2Settings) -> Sim2Diagram:
     """Arm (MultibodyPlant from its URDF/SDF) + human + learning impedance controller.
 
-    The :class:`LearningImpedanceController` holds the learner, the impedance
+    The :class:`~scilc_drake.systems.learning_controller.LearningImpedanceController`
+    holds the learner, the impedance
     controller and the force filter (the learner's ``learning_signal`` is
     F'_h = F_h / (Kv s + Kp), eq. 12; its signal X_r(t)); the controller's
     joint torques go to the plant's ``applied_generalized_force`` (no
