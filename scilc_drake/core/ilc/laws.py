@@ -187,36 +187,32 @@ class ImpedanceInverseLaw:
 
 
 # ---- the variants: what a scenario's ilc.law holds ---------------------------------
+class _DTypeVariant:
+    """What d-type and eq27 share: no settings of their own, the D-type law
+    (not in the union itself: each subclass is its own tag)."""
+
+    def validate(self, block: str, grid_step_s: float) -> None:
+        """Nothing of its own to check."""
+
+    def build(self, context: LawContext) -> Law:
+        return DTypeLaw(
+            context.learning_rates,
+            derivative_filter_cutoff=context.derivative_filter_cutoff,
+        )
+
+
 @dataclass
-class DType:
+class DType(_DTypeVariant):
     """eq. (23): L = d e / d sigma, the output error's derivative (Simulation I)."""
 
     name: ClassVar[str] = "d-type"
 
-    def validate(self, block: str, grid_step_s: float) -> None:
-        """Nothing of its own to check."""
-
-    def build(self, context: LawContext) -> Law:
-        return DTypeLaw(
-            context.learning_rates,
-            derivative_filter_cutoff=context.derivative_filter_cutoff,
-        )
-
 
 @dataclass
-class Eq27:  # a sibling of DType, not a subclass: each its own tag
+class Eq27(_DTypeVariant):  # a sibling of DType, not a subclass: each its own tag
     """eq. (27) as printed: the D-type law on the filtered force F'_h."""
 
     name: ClassVar[str] = "eq27"
-
-    def validate(self, block: str, grid_step_s: float) -> None:
-        """Nothing of its own to check."""
-
-    def build(self, context: LawContext) -> Law:
-        return DTypeLaw(
-            context.learning_rates,
-            derivative_filter_cutoff=context.derivative_filter_cutoff,
-        )
 
 
 @dataclass
