@@ -198,9 +198,15 @@ def _in_namespace(script: str, tmp_path: Path, timeout_s: float, route=True):
     env = dict(os.environ, DRAKE_ALLOW_NETWORK="package_map:lcm", MPLBACKEND="Agg")
     env["SCILC"] = " ".join(SCILC)
     env["URL"] = URL
-    scenario = tmp_path / "short.yaml"
-    scenario.write_text(dump_scenario(short_scenario(2)))
-    env["SCENARIO"] = str(scenario)
+    scenario = short_scenario(2)
+    # two real-time processes on a machine whose cores another job keeps
+    # busy can each pause for more than the default 0.1 s: the watchdog
+    # would stop a healthy run (what it must do on a real robot); 2 s still
+    # tells a killed robot from a slow one
+    scenario.lcm.watchdog_s = 2.0
+    path = tmp_path / "short.yaml"
+    path.write_text(dump_scenario(scenario))
+    env["SCENARIO"] = str(path)
     return subprocess.run(
         ["unshare", "-n", "bash", "-c", setup + script],
         capture_output=True, text=True, timeout=timeout_s, env=env, cwd=tmp_path,
@@ -216,7 +222,7 @@ def test_a_robot_started_after_the_controller_still_gets_its_ready(tmp_path):
     script = """
 $SCILC hardware --scenario $SCENARIO --lcm-url $URL --out run --quiet &
 HARDWARE=$!
-until [ -f run/scenario.yaml ]; do sleep 0.05; done
+until [ -f run/scenario.yaml ] || ! kill -0 $HARDWARE 2>/dev/null; do sleep 0.05; done
 sleep 2
 $SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet
 echo "robot $?"
@@ -303,7 +309,7 @@ $SCILC robot-sim --scenario $SCENARIO --lcm-url $URL --quiet &
 ROBOT=$!
 $SCILC hardware --scenario $SCENARIO --lcm-url $URL --out run --quiet 2> hardware.err &
 HARDWARE=$!
-until [ -f run/iterations/001.npz ]; do sleep 0.05; done
+until [ -f run/iterations/001.npz ] || ! kill -0 $HARDWARE 2>/dev/null; do sleep 0.05; done
 sleep 0.8
 kill -9 $ROBOT
 wait $HARDWARE
