@@ -51,9 +51,43 @@ PACKAGES = {
             "tests/test_robots.py",  # robot.py: every arm from a URDF
             "tests/test_period_knowledge.py",  # the phase estimator's wiring
             "tests/test_disturbances.py",
+            "tests/test_panda_lcm.py",  # the Panda's LCM driver systems
         ],
     ),
+    # the analysis of a law (scilc analyze): its numbers and its report
+    "analysis": (
+        "scilc_drake/experiments/analysis.py",
+        ["tests/test_analysis.py", "tests/test_analysis_drake.py"],
+    ),
+    # scilc hardware and scilc robot-sim: the controller, the robot simulator,
+    # the trial protocol, in-process (a subprocess does not report to mutmut)
+    "hardware": (
+        "scilc_drake/hardware/*",
+        [
+            "tests/test_hardware_controller.py",
+            "tests/test_trial_protocol.py",
+            "tests/test_robot_sim.py",
+            "tests/test_learning_controller.py",
+        ],
+    ),
+    # scilc learn: its commands (identify, the trial loop) and its settings
+    "learn": (
+        "scilc_drake/app/learn*",
+        ["tests/test_learn.py", "tests/test_learn_model.py"],
+    ),
 }
+
+# tests left out of every mutation run: each takes over ~10 s alone, and a
+# mutant runs every test that calls the function it changed (a survivor runs
+# them all), so these would cost hours. The score is then a lower bound: the
+# suite kills at least what the run reports.
+SLOW_TESTS = [
+    "tests/test_pace_basis.py::test_with_the_online_phase_the_basis_plays_at_the_estimate_and_learns",
+    "tests/test_pace_basis.py::test_a_first_order_plant_learns_both_paces_with_rate_and_not_without",
+    "tests/test_pace_basis.py::test_a_second_order_plant_converges_with_rate2_and_not_with_none",
+    "tests/test_learn_model.py::test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end",
+    "tests/test_learn_model.py::test_identify_then_norm_optimal_learns_the_robot_in_one_trial",
+]
 
 # the package's links to the top-level folders (urdf/, scenarios/, studies/):
 # mutmut copies files, not links to folders, so the copy gets links to the
@@ -74,6 +108,10 @@ def overrides(package: str, only: str | None) -> dict:
         "only_mutate": [only or pattern],
         "pytest_add_cli_args_test_selection": [t for t in tests if (ROOT / t).exists()],
         "mutants_dir": f"mutants/{package}",
+        "pytest_add_cli_args": [
+            *PYPROJECT["pytest_add_cli_args"],
+            *(f"--deselect={test}" for test in SLOW_TESTS),
+        ],
     }
 
 
