@@ -8,12 +8,16 @@ import numpy as np
 import pytest
 
 from scilc_drake.core.ilc import LearningGrid, iteration_average
+from scilc_drake.core.ilc.mapping import make_alignment
 from scilc_drake.core.ilc.pace import (
     PACE_BASES,
+    check_pace_state,
     pace_basis,
     play_pace,
+    trial_rates,
 )
 from scilc_drake.core.ilc.pace import fit_pace_signals as _fit_pace_signals
+from tests.helpers import exactly
 
 GRID = LearningGrid.from_step(10.0, 0.01)
 S = GRID.points
@@ -263,6 +267,97 @@ def test_bad_inputs_are_refused():
         _fit_pace_signals(history, terms, rates, design, 0.0, np.zeros((2, 1, 5, 1)))
     with pytest.raises(ValueError, match="needs \\(N, K\\)"):
         play_pace(np.zeros((2, 5, 1)), np.zeros((5, 3)))
+
+
+def test_each_refusal_is_its_own_line_naming_what_is_wrong():
+    history, terms, rates = _histories([Y_D, Y_D])
+    design = _design(pace_basis("rate"), [0.9, 1.1])
+    shapes = "signal and term histories must be (m+1, N, dim), design (m+1, N, K)"
+    # each of the three shape checks alone (the others hold)
+    with pytest.raises(ValueError, match=exactly(shapes)):
+        fit_pace_signals(history, terms[:, :-1], rates, design, 0.0)
+    with pytest.raises(ValueError, match=exactly(shapes)):
+        fit_pace_signals(history[..., 0], terms[..., 0], rates, design, 0.0)
+    with pytest.raises(ValueError, match=exactly(shapes)):
+        _fit_pace_signals(
+            history, terms, rates, design[..., 0], 0.0, np.zeros((2, 2, S.size, 1))
+        )
+    bad = design.copy()
+    bad[..., 0] = 2.0
+    with pytest.raises(
+        ValueError, match=exactly("the basis' first term must be the constant 1")
+    ):
+        fit_pace_signals(history, terms, rates, bad, 0.0)
+    with pytest.raises(
+        ValueError, match=exactly("real_trials must be in [1, 2], got 3")
+    ):
+        _fit_pace_signals(
+            history, terms, rates, design, 0.0, np.zeros((2, 2, S.size, 1)), 3
+        )
+    # play_pace: theta (K=2, N=5, dim=1) wants a design (N, K) = (5, 2)
+    with pytest.raises(
+        ValueError, match=exactly("design has shape (5, 3), needs (N, K) = (5, 2)")
+    ):
+        play_pace(np.zeros((2, 5, 1)), np.zeros((5, 3)))
+    with pytest.raises(
+        ValueError,
+        match=exactly("unknown pace_basis 'speed'; choose one of none, rate, rate2"),
+    ):
+        pace_basis("speed")
+
+
+def test_a_state_without_its_pace_arrays_is_refused_by_name():
+    design = np.ones((2, 5, 2))
+    history = np.zeros((2, 2, 5, 1))
+    with pytest.raises(ValueError, match=exactly("pace_history is missing")):
+        check_pace_state(None, design)
+    with pytest.raises(ValueError, match=exactly("pace_design is missing")):
+        check_pace_state(history, None)
+    nan = history.copy()
+    nan[0, 0, 0, 0] = np.nan
+    with pytest.raises(
+        ValueError, match=exactly("pace_history holds a value that is not finite")
+    ):
+        check_pace_state(nan, design)
+    not_one = design.copy()
+    not_one[1, 3, 0] = 0.5
+    with pytest.raises(
+        ValueError, match=exactly("pace_design's first term is not the constant 1")
+    ):
+        check_pace_state(history, not_one)
+    check_pace_state(history, design)  # a sound state passes
+
+
+def test_the_design_of_a_window_is_one_row_of_terms_per_trial_and_point():
+    """rate2 by hand for two trials of three points: [1, r - 1, r^2 - 1, dr/dt]
+    (the terms last, whatever the rate's shape)."""
+    rate = np.array([[1.0, 1.1, 1.2], [0.9, 1.0, 1.0]])
+    rate_rate = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, -0.2]])
+    design = pace_basis("rate2").design(rate, rate_rate, 1.0)
+    assert design.shape == (2, 3, 4)
+    assert design[0, 1] == pytest.approx([1.0, 0.1, 0.21, 0.5])
+    assert design[1, 2] == pytest.approx([1.0, 0.0, 0.0, -0.2])
+
+
+def test_a_one_point_grid_plays_the_basis_at_its_pace():
+    """N = 1: u = theta_0 + (r - 1) theta_1 at r = 1.5, not theta_0 alone."""
+    theta = np.array([[[2.0]], [[4.0]]])  # (K=2, N=1, dim=1)
+    design = pace_basis("rate").design(np.array([1.5]), np.array([0.0]), 1.0)
+    assert play_pace(theta, design) == pytest.approx(np.array([[2.0 + 0.5 * 4.0]]))
+
+
+def test_on_zero_fills_time_grid_the_rate_is_the_warps_at_that_time():
+    """zero-fill learns on t: r(t) = (Td/Ti)(1 + b cos(pi t / Ti)) at the grid's
+    own times, not at the time the phase s would be reached (stretch's)."""
+    grid = LearningGrid(10.0, 100)
+    warp = TimeWarp(10.0, 10.0, (0.3,))
+    rate, rate_rate = trial_rates(grid, make_alignment("zero-fill"), warp)
+    t = grid.points
+    assert rate == pytest.approx(1.0 + 0.3 * np.cos(np.pi * t / 10.0))
+    assert rate_rate == pytest.approx(-0.3 * np.pi / 10.0 * np.sin(np.pi * t / 10.0))
+    stretched, _ = trial_rates(grid, make_alignment("stretch"), warp)
+    assert stretched == pytest.approx(warp.rate(warp.time_of(t)))
+    assert np.abs(stretched - rate).max() > 0.05  # the two grids differ
 
 
 # ---- the core's ILC with a pace basis -----------------------------------------

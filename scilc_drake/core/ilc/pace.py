@@ -185,11 +185,12 @@ def fit_pace_signals(
         (eq. 22-23, as :meth:`PeriodVaryingILC.update` computes it), and the
         other thetas their window mean.
     """
-    signals = np.asarray(signal_history, dtype=float)
-    terms = np.asarray(term_history, dtype=float)
-    design = np.asarray(design, dtype=float)
-    thetas = np.asarray(theta_history, dtype=float)
-    rates = np.asarray(learning_rates, dtype=float)
+    signals, terms, design, thetas, rates = (
+        np.asarray(values, dtype=float)
+        for values in (
+            signal_history, term_history, design, theta_history, learning_rates
+        )
+    )  # fmt: skip
     if signals.ndim != 3 or terms.shape != signals.shape or design.ndim != 3:
         raise ValueError(
             "signal and term histories must be (m+1, N, dim), design (m+1, N, K)"
