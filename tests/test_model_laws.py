@@ -125,7 +125,7 @@ def test_the_inverse_law_inverts_the_model_then_filters():
 
 
 def test_an_inverse_needs_relative_degree_one():
-    from scilc_drake.core.ilc.model_laws import FirChannel
+    from scilc_drake.core.ilc.impulse_response import FirChannel
 
     # an impulse response whose first tap is 0 (a delay of one grid step):
     # its lifted model is singular, the inverse is refused
@@ -232,7 +232,7 @@ def test_the_registry_builds_each_model_law_and_refuses_one_without_a_model():
 
 # ---- an impulse response identified from logged trials (scilc learn) --------
 def test_an_fir_channel_is_the_lifted_toeplitz_and_its_laws_the_dense_solutions():
-    from scilc_drake.core.ilc.model_laws import FirChannel
+    from scilc_drake.core.ilc.impulse_response import FirChannel
 
     truth = independent_lifted(FIRST_ORDER, 1.0, SIZE)[1:, 0]  # h_k = M[k+1, 0]
     channel = FirChannel(truth[:40], STEP)  # truncated: an FIR of 40 taps
@@ -275,7 +275,7 @@ def test_an_fir_channel_is_the_lifted_toeplitz_and_its_laws_the_dense_solutions(
 
 
 def test_the_impulse_response_is_identified_from_trials_with_different_inputs():
-    from scilc_drake.core.ilc.model_laws import identify_impulse_response
+    from scilc_drake.core.ilc.impulse_response import identify_impulse_response
 
     truth = independent_lifted(SECOND_ORDER, 1.0, SIZE)
     rng = np.random.default_rng(3)
@@ -390,7 +390,7 @@ def test_an_inverse_of_a_model_whose_first_markov_parameter_is_zero_is_refused()
 
 
 def test_an_fir_norm_optimal_update_holds_its_last_input():
-    from scilc_drake.core.ilc.model_laws import FirChannel
+    from scilc_drake.core.ilc.impulse_response import FirChannel
 
     taps = np.random.default_rng(2).normal(size=10)
     update = (
@@ -402,7 +402,10 @@ def test_an_fir_norm_optimal_update_holds_its_last_input():
 
 
 def test_the_identification_ridge_is_relative_and_unreached_points_are_left_out():
-    from scilc_drake.core.ilc.model_laws import FirChannel, identify_impulse_response
+    from scilc_drake.core.ilc.impulse_response import (
+        FirChannel,
+        identify_impulse_response,
+    )
 
     rng = np.random.default_rng(4)
     truth = np.exp(-np.arange(20) * 0.3)

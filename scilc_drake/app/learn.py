@@ -93,7 +93,7 @@ from scilc_drake.core.ilc import (
     make_alignment,
 )
 from scilc_drake.core.ilc import LAWS as ILC_LAWS
-from scilc_drake.core.ilc.model_laws import (
+from scilc_drake.core.ilc.impulse_response import (
     MAX_TAPS,
     identify_impulse_response,
 )
@@ -1028,7 +1028,7 @@ MAX_IDENTIFY_WORK = 2e11
 
 def identify(args) -> str:
     """Fit an impulse response per channel to the folder's last trials
-    (core.ilc.model_laws.identify_impulse_response) and write it as a file
+    (core.ilc.impulse_response.identify_impulse_response) and write it as a file
     init's --impulse-response reads."""
     settings = read_settings(args.folder)
     out = _play_target(args.out, args.folder, args.force, "impulse response")

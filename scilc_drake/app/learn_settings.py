@@ -35,7 +35,7 @@ from scilc_drake.core.ilc import (
     law_variant,
     make_ilc,
 )
-from scilc_drake.core.ilc.model_laws import MAX_TAPS, FirChannel
+from scilc_drake.core.ilc.impulse_response import MAX_TAPS, FirChannel
 from scilc_drake.core.typed import TaggedDumper, TaggedLoader, from_plain, to_plain
 
 FORMAT_VERSION = 2

@@ -45,7 +45,6 @@ from scilc_drake.core.ilc.mapping import (
     trial_length,
 )
 from scilc_drake.core.ilc.model_laws import (
-    ChannelModel,
     Gradient,
     GradientLaw,
     Inverse,
@@ -73,6 +72,7 @@ from scilc_drake.core.ilc.phase import (
     PhaseAlignment,
     estimate_warp,
 )
+from scilc_drake.core.ilc.state_space import ChannelModel
 from scilc_drake.core.ilc.warps import (
     TimeWarp,
     padded,

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from scilc_drake.core.ilc.learning import (
     Law,
@@ -87,7 +88,7 @@ class DTypeLaw:
     """
 
     learning_rates: tuple[float, ...]
-    gain: np.ndarray | None = None
+    gain: NDArray[np.float64] | None = None
     derivative_filter_cutoff: float | None = None
     name: str = field(default="d-type")
 
@@ -104,18 +105,19 @@ class DTypeLaw:
     def learning_term(
         self,
         grid: LearningGrid,
-        aligned_signal: np.ndarray,
-        valid: np.ndarray,
-        grid_rate: float,
-    ) -> np.ndarray:
+        aligned_signal: NDArray[np.float64],
+        valid: NDArray[np.bool_],
+        grid_rate: NDArray[np.float64] | float,
+    ) -> NDArray[np.float64]:
         derivative = grid_derivative(
             grid, aligned_signal, valid, self.derivative_filter_cutoff
         )
         if self.gain is None:
             return derivative
-        return derivative @ np.atleast_2d(self.gain).T
+        term: NDArray[np.float64] = derivative @ np.atleast_2d(self.gain).T
+        return term
 
-    def bound(self, CB) -> float:
+    def bound(self, CB: ArrayLike) -> float:
         """Bound (24) with Gamma C B in place of C B."""
         CB = np.atleast_2d(np.asarray(CB, dtype=float))
         gain = np.eye(CB.shape[0]) if self.gain is None else np.atleast_2d(self.gain)
@@ -146,9 +148,10 @@ class ImpedanceInverseLaw:
     """
 
     learning_rates: tuple[float, ...]
-    human_stiffness: np.ndarray
-    impedance_stiffness: np.ndarray
-    impedance_damping: np.ndarray
+    # array-likes, held as (dim x dim) float arrays (__post_init__)
+    human_stiffness: NDArray[np.float64]
+    impedance_stiffness: NDArray[np.float64]
+    impedance_damping: NDArray[np.float64]
     derivative_filter_cutoff: float | None = None
     name: str = field(default="impedance-inverse")
 
@@ -165,7 +168,13 @@ class ImpedanceInverseLaw:
     def memory(self) -> int:
         return len(self.learning_rates) - 1
 
-    def learning_term(self, grid, aligned_signal, valid, grid_rate):
+    def learning_term(
+        self,
+        grid: LearningGrid,
+        aligned_signal: NDArray[np.float64],
+        valid: NDArray[np.bool_],
+        grid_rate: NDArray[np.float64] | float,
+    ) -> NDArray[np.float64]:
         values, was_1d = _as_2d(aligned_signal)
         rate = grid_derivative(grid, values, valid, self.derivative_filter_cutoff)
         rate = rate * grid_rate  # dF'/dt = (dsigma/dt) dF'/dsigma
@@ -176,11 +185,11 @@ class ImpedanceInverseLaw:
         )
         # eq. (13) solved for e': e' = Kh^-1 (Kv dF'/dt + (Kp + Kh) F')
         combined = rate @ Kv.T + values @ (Kp + Kh).T
-        term = np.linalg.solve(Kh, combined.T).T
+        term: NDArray[np.float64] = np.linalg.solve(Kh, combined.T).T
         term[~np.asarray(valid, bool)] = 0.0
         return term[:, 0] if was_1d else term
 
-    def bound(self, CB) -> float:
+    def bound(self, CB: ArrayLike) -> float:
         """Bound (24) with Gamma C B, Gamma = Kh_model^-1 Kv."""
         gain = np.linalg.solve(self.human_stiffness, self.impedance_damping)
         return convergence_bound(self.learning_rates, gain @ np.atleast_2d(CB))
@@ -225,11 +234,18 @@ class ImpedanceInverse:
         """Nothing of its own to check."""
 
     def build(self, context: LawContext) -> Law:
-        return ImpedanceInverseLaw(
-            context.learning_rates,
+        Kh, Kp, Kv = (
             context.human_stiffness,
             context.impedance_stiffness,
             context.impedance_damping,
+        )
+        if Kh is None or Kp is None or Kv is None:
+            raise ValueError(f"law {self.name} needs {', '.join(MODEL_MATRICES)}")
+        return ImpedanceInverseLaw(
+            context.learning_rates,
+            Kh,
+            Kp,
+            Kv,
             derivative_filter_cutoff=context.derivative_filter_cutoff,
         )
 
@@ -238,7 +254,7 @@ class ImpedanceInverse:
 class LawEntry:
     """One registry line: the law's variant and where it applies."""
 
-    variant: type  # the scenario variant (a LawVariant dataclass)
+    variant: type[LawVariant]  # the scenario variant (a dataclass)
     signals: tuple[str, ...]  # the learning signals it is for (LEARNING_SIGNALS)
     needs: tuple[str, ...] = ()  # the LawContext fields it needs
     summary: str = ""
@@ -298,13 +314,14 @@ def laws_for(signal: str) -> tuple[str, ...]:
     return tuple(name for name, entry in LAWS.items() if signal in entry.signals)
 
 
-def law_variant(choice, block: str = "ilc.law"):
+def law_variant(choice: object, block: str = "ilc.law") -> LawVariant:
     """The variant ``choice`` names: a law's name (its defaults), or a
     variant itself (returned as it is); ConfigError naming ``block``."""
-    return LAW_VARIANTS.variant(choice, block)
+    variant: LawVariant = LAW_VARIANTS.variant(choice, block)
+    return variant
 
 
-def make_law(choice, context: LawContext, signal: str | None = None) -> Law:
+def make_law(choice: object, context: LawContext, signal: str | None = None) -> Law:
     """The law ``choice`` (a name, or a variant with its settings) built from
     ``context``; ValueError naming what is wrong (an unknown name, a law for
     another signal, a missing model matrix)."""

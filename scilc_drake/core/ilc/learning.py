@@ -211,7 +211,9 @@ class LearningState:
 class Law(Protocol):
     """What :class:`~scilc_drake.core.ilc.learning.PeriodVaryingILC` asks of a law."""
 
-    learning_rates: tuple[float, ...]  # beta_0 .. beta_m
+    @property
+    def learning_rates(self) -> tuple[float, ...]:
+        """The learning rates beta_0 .. beta_m (read-only, as a frozen law's field)."""
 
     @property
     def memory(self) -> int:
