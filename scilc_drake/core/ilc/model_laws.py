@@ -368,7 +368,9 @@ class ModelLawContext(Protocol):
 @typed_fields
 @dataclass
 class ModelBased:
-    """What the model-based laws' variants share: the model's gain error."""
+    """What the model-based laws' variants share: the model's gain error, the
+    range checks and :meth:`build`; each variant's :meth:`law_on` makes its
+    law with its own settings."""
 
     name: ClassVar[str]  # each variant's
     # the model's gain as a multiple of the scenario's own (the model-error
@@ -396,6 +398,16 @@ class ModelBased:
             raise ValueError(f"law {self.name} needs a LearningModel")
         return model.scaled(self.model_gain_factor)
 
+    def build(self, context: ModelLawContext) -> _ModelLaw:
+        """The law on the context's model, with this variant's gain error."""
+        return self.law_on(context.learning_rates, self.model_for(context.model))
+
+    def law_on(
+        self, learning_rates: tuple[float, ...], model: LearningModel
+    ) -> _ModelLaw:
+        """The variant's law (each variant's: its own settings) on ``model``."""
+        raise NotImplementedError(f"{type(self).__name__} makes no law")
+
 
 @typed_fields
 @dataclass
@@ -408,12 +420,10 @@ class NormOptimal(ModelBased):
     # gain is largest is w / (1 + w) (smaller: faster, trusts the model more)
     input_change_weight: float = DEFAULT_INPUT_CHANGE_WEIGHT
 
-    def build(self, context: ModelLawContext) -> NormOptimalLaw:
-        return NormOptimalLaw(
-            context.learning_rates,
-            self.model_for(context.model),
-            self.input_change_weight,
-        )
+    def law_on(
+        self, learning_rates: tuple[float, ...], model: LearningModel
+    ) -> NormOptimalLaw:
+        return NormOptimalLaw(learning_rates, model, self.input_change_weight)
 
 
 @typed_fields
@@ -425,12 +435,10 @@ class Gradient(ModelBased):
     # the step in units of 1 / sigma^2 (0 < step < 2 is monotone in the model)
     gradient_step: float = DEFAULT_GRADIENT_STEP
 
-    def build(self, context: ModelLawContext) -> GradientLaw:
-        return GradientLaw(
-            context.learning_rates,
-            self.model_for(context.model),
-            self.gradient_step,
-        )
+    def law_on(
+        self, learning_rates: tuple[float, ...], model: LearningModel
+    ) -> GradientLaw:
+        return GradientLaw(learning_rates, model, self.gradient_step)
 
 
 @typed_fields
@@ -450,9 +458,7 @@ class Inverse(ModelBased):
         except ValueError as error:
             raise ConfigError(f"{block}.inverse_filter_cutoff_hz: {error}") from None
 
-    def build(self, context: ModelLawContext) -> InverseLaw:
-        return InverseLaw(
-            context.learning_rates,
-            self.model_for(context.model),
-            self.inverse_filter_cutoff_hz,
-        )
+    def law_on(
+        self, learning_rates: tuple[float, ...], model: LearningModel
+    ) -> InverseLaw:
+        return InverseLaw(learning_rates, model, self.inverse_filter_cutoff_hz)
