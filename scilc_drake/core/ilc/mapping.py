@@ -15,6 +15,7 @@ Everything here is pure NumPy (no Drake import).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import cached_property
@@ -214,8 +215,42 @@ class EstimatesTiming(Alignment, Protocol):
         ...
 
 
+def _trial_columns(
+    trial_time_s: np.ndarray, trial_values: np.ndarray, period_s: TrialTiming
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """A trial's sample times as floats and its values as columns (whether
+    they were 1-D), checked (:func:`check_trial`)."""
+    times = np.asarray(trial_time_s, dtype=float)
+    values, was_1d = as_2d(trial_values)
+    check_trial(times, values, period_s)
+    return times, values, was_1d
+
+
+class _PlaysOnGrid(ABC):
+    """What the alignments share: a grid signal is played at the grid
+    coordinate each trial time maps to (its spline, held outside [0, Td])."""
+
+    @abstractmethod
+    def grid_coordinate(
+        self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
+    ) -> np.ndarray | float:
+        """The grid coordinate (s or t) that trial time ``time_s`` plays."""
+
+    def from_grid(
+        self,
+        grid: LearningGrid,
+        grid_values: np.ndarray,
+        time_s: np.ndarray | float,
+        period_s: TrialTiming,
+    ) -> np.ndarray:
+        _check_period(period_s)
+        return _from_grid_at(
+            grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
+        )
+
+
 @dataclass(frozen=True)
-class StretchCompress:
+class StretchCompress(_PlaysOnGrid):
     """The paper's mapping, eq. (19): s = (Td / Ti) t.
 
     Trial i's sample at time t lands at s = Td t / Ti, so the trial always covers
@@ -233,9 +268,9 @@ class StretchCompress:
         trial_values: np.ndarray,
         period_s: TrialTiming,
     ) -> tuple[np.ndarray, np.ndarray]:
-        trial_time_s = np.asarray(trial_time_s, dtype=float)
-        values, was_1d = as_2d(trial_values)
-        check_trial(trial_time_s, values, period_s)
+        trial_time_s, values, was_1d = _trial_columns(
+            trial_time_s, trial_values, period_s
+        )
         warp = nonuniform_warp(period_s)
         if warp is not None:  # the phase the trial followed: t = s_i^-1(s)
             t_of_s = warp.time_of(grid.points)
@@ -244,18 +279,6 @@ class StretchCompress:
         on_grid = interp_columns(t_of_s, trial_time_s, values)
         valid = np.ones(grid.num_points, dtype=bool)
         return (on_grid[:, 0] if was_1d else on_grid), valid
-
-    def from_grid(
-        self,
-        grid: LearningGrid,
-        grid_values: np.ndarray,
-        time_s: np.ndarray | float,
-        period_s: TrialTiming,
-    ) -> np.ndarray:
-        _check_period(period_s)
-        return _from_grid_at(
-            grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
-        )
 
     def grid_coordinate(
         self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
@@ -280,7 +303,7 @@ class StretchCompress:
 
 
 @dataclass(frozen=True)
-class ZeroFill:
+class ZeroFill(_PlaysOnGrid):
     """Li, Xu & Huang's alignment: the grid is time t on [0, Td].
 
     Grid points past the end of a short trial get zero and are marked invalid;
@@ -298,9 +321,9 @@ class ZeroFill:
         trial_values: np.ndarray,
         period_s: TrialTiming,
     ) -> tuple[np.ndarray, np.ndarray]:
-        trial_time_s = np.asarray(trial_time_s, dtype=float)
-        values, was_1d = as_2d(trial_values)
-        check_trial(trial_time_s, values, period_s)
+        trial_time_s, values, was_1d = _trial_columns(
+            trial_time_s, trial_values, period_s
+        )
         end = min(trial_time_s[-1], grid.desired_period_s)
         # A tolerance of a millionth of a step keeps a grid point that sits on the
         # trial's end (up to rounding) inside the trial.
@@ -308,18 +331,6 @@ class ZeroFill:
         on_grid = np.zeros((grid.num_points, values.shape[1]))
         on_grid[valid] = interp_columns(grid.points[valid], trial_time_s, values)
         return (on_grid[:, 0] if was_1d else on_grid), valid
-
-    def from_grid(
-        self,
-        grid: LearningGrid,
-        grid_values: np.ndarray,
-        time_s: np.ndarray | float,
-        period_s: TrialTiming,
-    ) -> np.ndarray:
-        _check_period(period_s)
-        return _from_grid_at(
-            grid, grid_values, self.grid_coordinate(grid, time_s, period_s)
-        )
 
     def grid_coordinate(
         self, grid: LearningGrid, time_s: np.ndarray | float, period_s: TrialTiming
