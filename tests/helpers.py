@@ -407,6 +407,27 @@ def check_eq7(X, Xdot, Xddot, inputs, time_s):
     )
 
 
+def check_controller_eq7(
+    chain, plant, robot, controller, q, v, rows, on_model=False, posture=None,
+    **placement,
+):  # fmt: skip
+    """The controller at (q, v) under law_inputs' inputs and force realises (7):
+    the plant's joint accelerations under its torques, mapped to the task's
+    ``rows`` by the hand-computed chain (``placement``: hand_kinematics' point,
+    R, base), pass check_eq7 at T. Returns (J, J-dot v, vdot) for more checks."""
+    position, jacobian = hand_kinematics(chain, q, **placement)
+    X, J = position[rows], jacobian[rows]
+    inputs = law_inputs(X, J @ v, on_model)
+    world_force = np.zeros(3)
+    world_force[rows] = inputs["interaction_force"]
+    vdot = plant_accelerations(
+        plant, robot, controller, np.r_[q, v], inputs, world_force, T, posture
+    )
+    bias = hand_bias(chain, q, v, **placement)[rows]
+    check_eq7(X, J @ v, J @ vdot + bias, inputs, T)
+    return J, bias, vdot
+
+
 # ---- the commands' files: a short Simulation I scenario, CSV rows -----------------
 # A Simulation I scenario whose trials are short (a 2 s task on a 0.02 s grid:
 # a cell runs its iterations in well under a second).

@@ -24,18 +24,13 @@ from tests.helpers import (
     POSTURE_KD,
     POSTURE_KP,
     THREE_LINK_URDF,
-    T,
-    check_eq7,
-    hand_bias,
+    check_controller_eq7,
     hand_jacobian,
-    hand_kinematics,
     hand_position,
-    law_inputs,
     load,
     make_controller,
     make_plant,
     planar_chain,
-    plant_accelerations,
 )
 
 
@@ -59,16 +54,10 @@ def test_general_path_realises_eq7_with_the_dynamically_consistent_inverse(
     controller = make_controller(plant, robot, TaskSpace("xz"))
     q, v = np.array([0.4, 0.9, -0.6]), np.array([0.3, -0.5, 0.8])
     q_0 = np.array([0.2, 1.1, -0.3])
-    position, jacobian = hand_kinematics(chain, q, offset)
-    X, J = position[[0, 2]], jacobian[[0, 2]]
-    bias = hand_bias(chain, q, v, point=offset)[[0, 2]]
-    inputs = law_inputs(X, J @ v, on_model)
-    force = inputs["interaction_force"]
-    vdot = plant_accelerations(
-        plant, robot, controller, np.r_[q, v], inputs, [force[0], 0.0, force[1]], T, q_0
+    J, bias, vdot = check_controller_eq7(
+        chain, plant, robot, controller, q, v, [0, 2], on_model, q_0, point=offset
     )
     Xddot = J @ vdot + bias
-    check_eq7(X, J @ v, Xddot, inputs, T)
     # the joint accelerations, by NumPy
     plant_context = plant.CreateDefaultContext()
     plant.SetPositions(plant_context, q)

@@ -32,18 +32,14 @@ from scilc_drake.systems.robot import BUNDLED_ARM, RobotSpec
 from tests.helpers import (
     OFFSET,
     Kh,
-    T,
-    check_eq7,
-    hand_bias,
+    check_controller_eq7,
     hand_jacobian,
     hand_kinematics,
     hand_position,
-    law_inputs,
     load,
     make_controller,
     make_plant,
     planar_chain,
-    plant_accelerations,
 )
 
 Kp = np.diag([20.0, 30.0])
@@ -473,10 +469,4 @@ def test_each_task_space_reads_drives_and_pushes_its_own_world_axes(axes):
 
     # the controller (the paper's fast path: 2 joints, a 2-D task) realises (7)
     controller = make_controller(plant, robot, task)
-    inputs = law_inputs(X, J @ v, on_model=False)
-    world_force[rows] = inputs["interaction_force"]
-    vdot = plant_accelerations(
-        plant, robot, controller, np.r_[q, v], inputs, world_force, T
-    )
-    bias = hand_bias(chain, q, v, **placement)[rows]
-    check_eq7(X, J @ v, J @ vdot + bias, inputs, T)
+    check_controller_eq7(chain, plant, robot, controller, q, v, rows, **placement)
