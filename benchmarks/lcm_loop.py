@@ -75,7 +75,7 @@ def main() -> int:
         help="exit 1 when a trial missed real time (see the module docstring)",
     )  # fmt: skip
     args = parser.parse_args()
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
     from scilc_drake.experiments.sim2 import run_sim2
 
     scenario = load_scenario("sim2", args.scenario)

@@ -44,7 +44,7 @@ from run_record import (  # noqa: E402
 from timing import SCIPY_LADDER, time_alternately, trial_figures  # noqa: E402
 
 from scilc_drake.experiments.experiment import simulate_trial, trial_configuration  # noqa: E402
-from scilc_drake.experiments.scenarios import load_scenario  # noqa: E402
+from scilc_drake.experiments.scenario_files import load_scenario  # noqa: E402
 from scilc_drake.experiments.sim2 import (  # noqa: E402
     Sim2Experiment,
     end_effector_positions,

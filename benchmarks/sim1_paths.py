@@ -44,7 +44,8 @@ from run_record import (  # noqa: E402
 )
 from timing import time_alternately  # noqa: E402
 
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields  # noqa: E402
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings  # noqa: E402
 from scilc_drake.experiments.sim1 import run_sim1  # noqa: E402
 
 FIELDS = ("max_error", "rms_error")

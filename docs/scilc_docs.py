@@ -16,7 +16,7 @@ class ScenarioFields(SphinxDirective):
     required_arguments = 1  # sim1 | sim2
 
     def run(self):
-        from scilc_drake.experiments.scenarios import (
+        from scilc_drake.experiments.scenario_files import (
             dump_scenario_with_comments,
             scenario_class,
         )
@@ -34,7 +34,7 @@ class ScenarioVariants(SphinxDirective):
     required_arguments = 1
 
     def run(self):
-        from scilc_drake.experiments.scenarios import variants_reference
+        from scilc_drake.experiments.scenario_files import variants_reference
 
         text = variants_reference(self.arguments[0])
         block = nodes.literal_block(text, text)

@@ -37,7 +37,8 @@ REMEDIES = {
 
 def one_run(job):
     name, iterations = job
-    from scilc_drake.experiments.scenarios import load_scenario, with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenario_files import load_scenario
     from scilc_drake.experiments.sim2 import run_sim2
     from scilc_drake.studies.robustness import disturbance
 

@@ -17,7 +17,8 @@ import numpy as np
 from pydrake.systems.primitives import LinearSystem
 
 from scilc_drake.core.results import first_iteration_below
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.tracking import run_tracking
 
 INERTIA_KG_M2, FRICTION_N_M_S = 1.0, 0.2

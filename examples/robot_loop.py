@@ -29,12 +29,8 @@ from pydrake.systems.primitives import Adder, Gain
 from scipy.interpolate import CubicSpline
 
 from scilc_drake.core.ilc import Variation
-from scilc_drake.experiments.experiment import (
-    add_loggers,
-    make_simulator,
-    read_log,
-    trial_configuration,
-)
+from scilc_drake.experiments.builders import add_loggers, make_simulator
+from scilc_drake.experiments.experiment import read_log, trial_configuration
 from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.systems.paced_signal import PacedSignal

@@ -53,7 +53,8 @@ from scilc_drake.core.ilc import (
     register_law,
 )
 from scilc_drake.core.results import first_iteration_below
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.tracking import run_tracking
 
 MASS_KG, DAMPING_N_S_M, STIFFNESS_N_M, CUBIC_N_M3 = 1.0, 0.5, 2.0, 1.0

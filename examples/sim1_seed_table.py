@@ -11,7 +11,7 @@ import argparse
 from itertools import product
 
 from scilc_drake.core.metrics import first_at_or_below, tail_ratio
-from scilc_drake.experiments.scenarios import with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1
 from scilc_drake.studies.engine import run_parallel
 

@@ -19,7 +19,8 @@ from itertools import product
 from scilc_drake.core.ilc import MODEL_BASED_LAWS
 from scilc_drake.core.metrics import first_at_or_below
 from scilc_drake.core.results import write_printed_table
-from scilc_drake.experiments.scenarios import SIM2_LAWS, load_scenario
+from scilc_drake.experiments.scenario_files import load_scenario
+from scilc_drake.experiments.scenarios import SIM2_LAWS
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.studies.engine import run_parallel
 

@@ -201,7 +201,7 @@ def short_scenario(iterations: int = 3):
     """The Panda's circle in 2 s trials of the listed periods (the LCM tests')."""
     import math
 
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
 
     scenario = load_scenario("sim2", "panda_circle")
     scenario.periods.desired_period_s = LCM_TD

@@ -9,11 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake.experiments.scenarios import (
-    dump_scenario,
-    load_scenario,
-    parse_scenario,
-)
+from scilc_drake.experiments.scenario_files import load_scenario, parse_scenario
+from scilc_drake.experiments.scenarios import dump_scenario
 from tests.helpers import (
     FAST_SIM1,
     SCENARIOS,

@@ -10,11 +10,11 @@ from pydrake.systems.primitives import Gain
 from scilc_drake.experiments import disturbances
 from scilc_drake.experiments.disturbances import DISTURBANCES, Disturbance
 from scilc_drake.experiments.scenario_blocks import disturbances_block
+from scilc_drake.experiments.scenario_fields import with_fields
 from scilc_drake.experiments.scenarios import (
     ForceSensorSpec,
     ScenarioError,
     Sim2Settings,
-    with_fields,
 )
 from scilc_drake.experiments.sim2 import build_sim2_diagram
 

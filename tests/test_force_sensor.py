@@ -11,7 +11,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.experiments.scenarios import ForceSensorSpec, Sim2Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import ForceSensorSpec, Sim2Settings
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems import force_sensor as force_sensor_module
 from scilc_drake.systems.force_sensor import ForceSensor

@@ -24,13 +24,8 @@ from scilc_drake.core.ilc import (
     unregister_law,
 )
 from scilc_drake.core.ilc.laws import Law
-from scilc_drake.experiments.scenarios import (
-    SIM2_LAWS,
-    ScenarioError,
-    dump_scenario,
-    load_scenario,
-    parse_scenario,
-)
+from scilc_drake.experiments.scenario_files import load_scenario, parse_scenario
+from scilc_drake.experiments.scenarios import SIM2_LAWS, ScenarioError, dump_scenario
 from tests.helpers import GRID, exactly
 
 RATES = (0.3, 0.2)

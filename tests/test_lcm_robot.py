@@ -25,7 +25,7 @@ from drake import lcmt_panda_command
 from pydrake.lcm import DrakeLcm
 
 from scilc_drake.app.cli import main
-from scilc_drake.experiments.experiment import load_checkpoint
+from scilc_drake.experiments.run_folder import load_checkpoint
 from scilc_drake.experiments.scenarios import (
     ScenarioError,
     dump_scenario,

@@ -14,7 +14,8 @@ from pydrake.systems.framework import Diagram
 from scipy.linalg import expm
 
 from scilc_drake.core.errors import InputError
-from scilc_drake.experiments.scenarios import Sim2Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim2Settings
 from scilc_drake.experiments.sim2 import (
     add_arm,
     build_sim2_diagram,

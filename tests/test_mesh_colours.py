@@ -289,7 +289,7 @@ def test_the_dynamics_do_not_change():
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
 
     spec = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml").robot
     results = []

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from scilc_drake.experiments.scenarios import with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
 from scilc_drake.experiments.sim2 import Sim2Settings, run_sim2
 from scilc_drake.systems.visualization import (
     ACTUAL_COLOR,
@@ -248,7 +248,7 @@ def test_panda_recording_draws_the_robot_meshes(tmp_path, monkeypatch):
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
 
     settings = load_scenario("sim2", REPO / "scenarios" / "panda_circle.yaml")
     settings.iterations, settings.periods.listed_s = 1, [1.0]
@@ -342,7 +342,7 @@ def test_panda_is_drawn_in_its_own_colours_where_the_grey_one_was(
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
     from scilc_drake.systems.robot import add_robot
     from scilc_drake.systems.visualization import ArmScene
 

@@ -11,7 +11,8 @@ import pytest
 
 from scilc_drake.app.cli import main
 from scilc_drake.experiments.analysis import analyze_sim2
-from scilc_drake.experiments.scenarios import load_scenario, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenario_files import load_scenario
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.linearisation import linearise_along
 from scilc_drake.systems.scalar_plant import symbolic_scalar_plant

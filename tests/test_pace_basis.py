@@ -396,7 +396,8 @@ def test_simulation_i_with_the_rate_basis_learns_every_pace():
     # the paper's Simulation I (N(10 s, 0.5 s) periods): one signal stops at
     # ~5 % of iteration 1 (the pace floor); the rate basis goes on (measured
     # for seeds 0-2: 0.0482-0.0518 against 0.0001-0.0002)
-    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenarios import Sim1Settings
     from scilc_drake.experiments.sim1 import run_sim1
 
     def tail(**changes):
@@ -435,11 +436,8 @@ def test_a_second_order_plant_converges_with_rate2_and_not_with_none():
 
 
 def test_what_a_pace_basis_cannot_combine_with_is_refused():
-    from scilc_drake.experiments.scenarios import (
-        ScenarioError,
-        Sim1Settings,
-        with_fields,
-    )
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenarios import ScenarioError, Sim1Settings
 
     with pytest.raises(ScenarioError, match="^ilc.pace_ridge would be ignored"):
         with_fields(Sim1Settings(), pace_ridge=0.1).validate()
@@ -470,7 +468,8 @@ def test_what_a_pace_basis_cannot_combine_with_is_refused():
 def _warped_sim1(tmp_path, iterations, **changes):
     """Simulation I under warp 0.3 with ``changes``: (max errors, the learner's
     last design (N, K) from the checkpoint, T_i, the scenario)."""
-    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenarios import Sim1Settings
     from scilc_drake.experiments.sim1 import run_sim1
 
     fields = {"variation": "warp", "warp_size": 0.3, "pace_basis": "rate"}
@@ -515,7 +514,8 @@ def test_the_rate_fed_to_the_basis_is_the_one_the_trial_had(
 
 
 def test_a_predicted_period_plays_at_the_prediction_and_learns_with_t_i(tmp_path):
-    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenarios import Sim1Settings
     from scilc_drake.experiments.sim1 import run_sim1
 
     out = tmp_path / "run"
@@ -619,7 +619,7 @@ def test_a_damaged_pace_design_is_refused_on_resume_and_nothing_is_written(
 
 
 def test_simulation_iis_summary_names_the_basis_only_when_there_is_one():
-    from scilc_drake.experiments.scenarios import with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
     from scilc_drake.experiments.sim2 import Sim2Experiment, Sim2Settings
 
     paced = Sim2Experiment.build(with_fields(Sim2Settings(), pace_basis="rate"))

@@ -15,13 +15,9 @@ from scilc_drake.experiments.period_knowledge import (
     Oracle,
     Predicted,
 )
-from scilc_drake.experiments.scenarios import (
-    ScenarioError,
-    Sim1Settings,
-    dump_scenario,
-    parse_scenario,
-    with_fields,
-)
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenario_files import parse_scenario
+from scilc_drake.experiments.scenarios import ScenarioError, Sim1Settings, dump_scenario
 from scilc_drake.experiments.sim1 import build_sim1_diagram
 
 

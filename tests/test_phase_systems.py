@@ -17,7 +17,8 @@ from scilc_drake.core.ilc import (
     Variation,
     warp_coefficients,
 )
-from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
 from scilc_drake.experiments.sim1 import run_sim1
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.arm import (

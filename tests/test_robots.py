@@ -31,7 +31,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scilc_drake.app.cli import main
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.task_space import TaskSpace
-from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
+from scilc_drake.experiments.scenario_files import load_scenario, parse_scenario
 from scilc_drake.experiments.sim2 import run_sim2
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.impedance import ImpedanceController
@@ -292,8 +292,8 @@ def test_a_missing_frame_lists_the_frames_that_exist(tmp_path, capsys):
 def test_panda_from_the_command_line_records_and_resumes(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "package_map:meshcat")  # --record
-    from scilc_drake.experiments.experiment import load_checkpoint
-    from scilc_drake.experiments.scenarios import parse_scenario
+    from scilc_drake.experiments.run_folder import load_checkpoint
+    from scilc_drake.experiments.scenario_files import parse_scenario
 
     scenario = SCENARIOS / "panda_circle.yaml"
     out = tmp_path / "run"

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from scilc_drake.experiments.scenarios import load_scenario
+from scilc_drake.experiments.scenario_files import load_scenario
 from scilc_drake.studies.robustness import study_spec
 from scilc_drake.studies.spec import cell_scenario
 from tests.helpers import run_cli

@@ -26,13 +26,20 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.core.files import read_user_file
 from scilc_drake.core.trajectories import MAX_CSV_BYTES, desired_from_csv
 from scilc_drake.core.yaml_safety import MAX_CHARS
+from scilc_drake.experiments.builders import make_simulator
 from scilc_drake.experiments.disturbances import DISTURBANCES, ForceSensorSpec
-from scilc_drake.experiments.experiment import make_simulator
 from scilc_drake.experiments.period_knowledge import Online, OnlinePhaseSpec, Predicted
 from scilc_drake.experiments.periods import Gaussian, Table1
 from scilc_drake.experiments.scenario_blocks import (
     DisturbancesSpec,
     simulator_fields,
+)
+from scilc_drake.experiments.scenario_checks import check_resources
+from scilc_drake.experiments.scenario_fields import set_field, with_fields
+from scilc_drake.experiments.scenario_files import (
+    dump_scenario_with_comments,
+    load_scenario,
+    parse_scenario,
 )
 from scilc_drake.experiments.scenario_layout import (
     FLAT_NAMES,
@@ -44,11 +51,6 @@ from scilc_drake.experiments.scenarios import (
     Sim1Settings,
     Sim2Settings,
     dump_scenario,
-    dump_scenario_with_comments,
-    load_scenario,
-    parse_scenario,
-    set_field,
-    with_fields,
 )
 from scilc_drake.experiments.sim1 import build_sim1_diagram
 from scilc_drake.studies.spec_fields import resolve_field
@@ -328,11 +330,11 @@ def test_an_implicit_scheme_is_not_held_to_the_explicit_steps_stability():
     }
     explicit = with_fields(Sim2Settings(), settings)
     with pytest.raises(ScenarioError, match="integrator steps"):
-        explicit.check_resources()
+        check_resources(explicit)
     implicit = with_fields(
         Sim2Settings(), {**settings, "simulator.integration_scheme": "radau3"}
     )
-    implicit.check_resources()
+    check_resources(implicit)
 
 
 @pytest.mark.parametrize("simulation", ["sim1", "sim2"])
@@ -342,7 +344,8 @@ def test_the_variants_reference_lists_each_variant_and_each_entry_loads(simulati
     from scilc_drake.core.ilc.laws import LAW_VARIANTS
     from scilc_drake.experiments.period_knowledge import PERIOD_KNOWLEDGE
     from scilc_drake.experiments.periods import PERIOD_SCHEDULES, VARIATIONS
-    from scilc_drake.experiments.scenarios import laws_for, variants_reference
+    from scilc_drake.experiments.scenario_files import variants_reference
+    from scilc_drake.experiments.scenarios import laws_for
 
     text = variants_reference(simulation)
     signal = "error" if simulation == "sim1" else "force"
@@ -417,7 +420,7 @@ def drakes_loader_calls(monkeypatch):
     """Drake's yaml_load_typed (which expands a bomb into gigabytes and keeps
     the last of two equal keys) replaced by a stand-in that records the call
     and fails it: text refused by the checks before it leaves the list empty."""
-    from scilc_drake.experiments import scenarios
+    from scilc_drake.experiments import scenario_files
 
     calls = []
 
@@ -425,7 +428,7 @@ def drakes_loader_calls(monkeypatch):
         calls.append(kwargs)
         raise AssertionError("Drake's loader was reached")
 
-    monkeypatch.setattr(scenarios, "yaml_load_typed", loader)
+    monkeypatch.setattr(scenario_files, "yaml_load_typed", loader)
     return calls
 
 

@@ -15,7 +15,7 @@ from scilc_drake.core.ilc import (
     PeriodVaryingILC,
     StretchCompress,
 )
-from scilc_drake.experiments.scenarios import with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
 from scilc_drake.experiments.sim1 import Sim1Settings, run_sim1, sim1_desired_output
 from scilc_drake.systems.learner import IterativeLearner
 from scilc_drake.systems.scalar_plant import ScalarNonlinearPlant

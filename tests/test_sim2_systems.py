@@ -17,8 +17,8 @@ from scipy.integrate import solve_ivp
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.task_space import TaskSpace
 from scilc_drake.core.trajectories import EllipseTrajectory
-from scilc_drake.experiments.experiment import make_simulator
-from scilc_drake.experiments.scenarios import with_fields
+from scilc_drake.experiments.builders import make_simulator
+from scilc_drake.experiments.scenario_fields import with_fields
 from scilc_drake.experiments.sim2 import (
     Sim2Settings,
     build_sim2_diagram,

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import LinearSystem
 
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.tracking import run_tracking
 from tests.helpers import expect_bad_input, scenario_file

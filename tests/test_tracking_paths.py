@@ -14,7 +14,8 @@ import pytest
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.experiment import run_trials
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.sim1 import build_sim1_diagram, run_sim1
 
 

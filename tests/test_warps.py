@@ -11,7 +11,8 @@ from scilc_drake.core.ilc import (
     warp_coefficients,
     warp_from_parameter,
 )
-from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings, Sim2Settings
 from scilc_drake.experiments.sim1 import run_sim1, sim1_desired_output
 from scilc_drake.experiments.sim2 import run_sim2
 from tests.helpers import B3, exactly, g_by_hand_b3

@@ -389,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     _add_study_options(reproduce, "simulation=sim1 or method=stretch")
     reproduce.add_argument("--quiet", action="store_true", help="no progress output")
-    from scilc_drake.experiments.scenarios import SIMULATIONS
+    from scilc_drake.experiments.scenario_files import SIMULATIONS
 
     show = command("show-scenario")
     show.add_argument("simulation", choices=list(SIMULATIONS))
@@ -572,10 +572,8 @@ class _Progress:
 
 def _scenario_for(args):
     """(scenario, checkpoint or None, output folder) from the options."""
-    from scilc_drake.experiments.experiment import load_checkpoint
-    from scilc_drake.experiments.scenarios import (
-        parse_scenario,
-    )
+    from scilc_drake.experiments.run_folder import load_checkpoint
+    from scilc_drake.experiments.scenario_files import parse_scenario
 
     checkpoint = None
     if args.resume is not None:
@@ -926,7 +924,8 @@ def _run_reproduce(args) -> int:
 def _scenario_with_options(args, simulation: str):
     """The scenario of ``--scenario`` (or the paper's) with the run options
     applied: what sim1/sim2, show-scenario and analyze start from."""
-    from scilc_drake.experiments.scenarios import load_scenario, set_field
+    from scilc_drake.experiments.scenario_fields import set_field
+    from scilc_drake.experiments.scenario_files import load_scenario
 
     scenario = load_scenario(simulation, args.scenario)
     _check_schedule_options(args, scenario)
@@ -946,7 +945,7 @@ def _scenario_with_options(args, simulation: str):
 
 
 def _show_scenario(args) -> int:
-    from scilc_drake.experiments.scenarios import (
+    from scilc_drake.experiments.scenario_files import (
         dump_scenario_with_comments,
         variants_reference,
     )

@@ -13,8 +13,8 @@ from scilc_drake.hardware.protocol import LcmRobotError
 
 
 def _scenario(args):
-    from scilc_drake.experiments.experiment import load_checkpoint
-    from scilc_drake.experiments.scenarios import load_scenario, parse_scenario
+    from scilc_drake.experiments.run_folder import load_checkpoint
+    from scilc_drake.experiments.scenario_files import load_scenario, parse_scenario
 
     checkpoint = None
     if getattr(args, "resume", None) is not None:

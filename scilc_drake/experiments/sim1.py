@@ -75,7 +75,7 @@ def run_sim1(
         progress: optional callable(iteration_record) called after each trial.
         out: a folder to write summary.json, trajectories.npz, scenario.yaml and
             checkpoint.npz into after every iteration; None writes nothing.
-        resume: a Checkpoint to continue from (see experiment.load_checkpoint).
+        resume: a Checkpoint to continue from (see run_folder.load_checkpoint).
         force: write into ``out`` even if it holds another run (deleting it).
         per_step: "drake": the plant as a SymbolicVectorSystem, the input as a
             TrajectorySource, the error after the trial (every system of the

@@ -21,15 +21,13 @@ from pydrake.systems.primitives import LinearSystem
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.builders import add_loggers, make_learner, make_simulator
 from scilc_drake.experiments.experiment import (
     PHASE,
     PLAYED,
     PartsExperiment,
     TrialLog,
     TrialStoppedError,
-    add_loggers,
-    make_learner,
-    make_simulator,
     run_learning,
 )
 from scilc_drake.experiments.scenarios import Sim2Settings

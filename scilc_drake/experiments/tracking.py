@@ -5,7 +5,8 @@ Drake system with a vector input port u and a vector output port y of the
 same size runs through the same diagram, trial loop, alignments, laws,
 checkpoints and files::
 
-    from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+    from scilc_drake.experiments.scenario_fields import with_fields
+    from scilc_drake.experiments.scenarios import Sim1Settings
     from scilc_drake.experiments.tracking import run_tracking
 
     summary, trajectories = run_tracking(
@@ -57,15 +58,17 @@ from scilc_drake.core.ilc import (
     Variation,
 )
 from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.builders import (
+    add_loggers,
+    connect_phase_signal,
+    make_learner,
+    make_simulator,
+)
 from scilc_drake.experiments.experiment import (
     PHASE,
     PLAYED,
     PartsExperiment,
     TrialLog,
-    add_loggers,
-    connect_phase_signal,
-    make_learner,
-    make_simulator,
     run_learning,
     true_phase,
 )

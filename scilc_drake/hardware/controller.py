@@ -34,15 +34,10 @@ from pydrake.systems.primitives import Multiplexer
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.builders import add_loggers
 from scilc_drake.experiments.checks import MIN_PERIOD_S
-from scilc_drake.experiments.experiment import (
-    PHASE,
-    PLAYED,
-    Checkpoint,
-    RunWriter,
-    add_loggers,
-    read_log,
-)
+from scilc_drake.experiments.experiment import PHASE, PLAYED, read_log
+from scilc_drake.experiments.run_folder import Checkpoint, RunWriter
 from scilc_drake.experiments.scenarios import Sim2Settings, dump_scenario
 from scilc_drake.experiments.sim2 import (
     add_arm,

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import copy
 
-from scilc_drake.experiments.experiment import Checkpoint
+from scilc_drake.experiments.run_folder import Checkpoint
 from scilc_drake.experiments.scenarios import Sim2Settings, dump_scenario
 from scilc_drake.hardware.controller import HardwareController
 from scilc_drake.hardware.protocol import LockstepClock, open_lcm

@@ -36,11 +36,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.results import error_metrics
-from scilc_drake.experiments.experiment import (
-    add_loggers,
-    apply_simulator_config,
-    read_log,
-)
+from scilc_drake.experiments.builders import add_loggers, apply_simulator_config
+from scilc_drake.experiments.experiment import read_log
 from scilc_drake.experiments.scenarios import Sim2Settings
 from scilc_drake.experiments.sim2 import (
     add_arm,

@@ -63,12 +63,8 @@ def _read_spec(path: Path):
 
 def _load_part(path: Path, data: dict, where: str, name=None, run=None) -> Part:
     """One part (a sweep spec's top level, or an entry of ``parts``)."""
-    from scilc_drake.experiments.scenarios import (
-        SIMULATIONS,
-        ScenarioError,
-        dump_scenario,
-        load_scenario,
-    )
+    from scilc_drake.experiments.scenario_files import SIMULATIONS, load_scenario
+    from scilc_drake.experiments.scenarios import ScenarioError, dump_scenario
 
     simulation = data.get("simulation")
     if simulation not in SIMULATIONS:
@@ -155,7 +151,8 @@ def _load_part(path: Path, data: dict, where: str, name=None, run=None) -> Part:
 def _check_part(part: Part, source: str) -> None:
     """Each value on the base (with set) must make a valid scenario: one line
     naming the axis and the value if not."""
-    from scilc_drake.experiments.scenarios import parse_scenario, set_field
+    from scilc_drake.experiments.scenario_fields import set_field
+    from scilc_drake.experiments.scenario_files import parse_scenario
 
     base = parse_scenario(part.simulation, part.base_yaml, source)  # parsed once
 

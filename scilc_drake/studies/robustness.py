@@ -33,7 +33,7 @@ def study_spec() -> StudySpec:
 def disturbance(simulation: str, label: str) -> dict:
     """The fields the study's disturbance ``label`` sets on the scenario of
     ``simulation`` (sim1, sim2 or panda), e.g. to set them on a scenario
-    of one's own with :func:`scilc_drake.experiments.scenarios.set_field`."""
+    of one's own with :func:`scilc_drake.experiments.scenario_fields.set_field`."""
     spec = study_spec()
     part = next(p for p in spec.parts if p.name == simulation)
     return dict(part.named["disturbance"][label])

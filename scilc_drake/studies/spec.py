@@ -119,7 +119,7 @@ class Part:
         if "iterations" in settings:
             return settings["iterations"]
         if self._base_iterations is None:
-            from scilc_drake.experiments.scenarios import parse_scenario
+            from scilc_drake.experiments.scenario_files import parse_scenario
 
             base = parse_scenario(self.simulation, self.base_yaml, source)
             self._base_iterations = base.iterations
@@ -365,7 +365,8 @@ def parse_values(spec: StudySpec, axis: str, texts: list[str]) -> list:
 
 def scenario_of(simulation: str, base_yaml: str, settings: dict, source="spec"):
     """The base scenario with ``settings`` (field: value) set; validated."""
-    from scilc_drake.experiments.scenarios import parse_scenario, set_field
+    from scilc_drake.experiments.scenario_fields import set_field
+    from scilc_drake.experiments.scenario_files import parse_scenario
 
     scenario = parse_scenario(simulation, base_yaml, source)
     for name, value in settings.items():

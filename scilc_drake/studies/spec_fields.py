@@ -48,11 +48,9 @@ def _has_fields(kind) -> bool:
 
 def _field_type(simulation: str, name: str):
     """(the type of field ``name``, None) or (None, why not; '' at the top)."""
-    from scilc_drake.experiments.scenarios import (
-        SIMULATIONS,
-        field_path,
-        switch_field_type,
-    )
+    from scilc_drake.experiments.scenario_fields import switch_field_type
+    from scilc_drake.experiments.scenario_files import SIMULATIONS
+    from scilc_drake.experiments.scenario_layout import field_path
 
     dotted = field_path(simulation, name)
     switch = switch_field_type(dotted)
@@ -75,7 +73,7 @@ def _field_type(simulation: str, name: str):
 def resolve_field(simulation: str, name: str):
     """The type of field ``name`` of ``simulation``'s scenario: a dotted path
     (``ilc.method``) or a flat name of scilc 0.3 (``method``; FLAT_NAMES)."""
-    from scilc_drake.experiments.scenarios import SIMULATIONS
+    from scilc_drake.experiments.scenario_files import SIMULATIONS
 
     kind, why = _field_type(simulation, name)
     if kind is not None:

@@ -27,7 +27,7 @@ touching it once (``iterations_to_5pct``): a lucky dip is not convergence
 (:mod:`scilc_drake.core.metrics`).
 """
 
-from scilc_drake.experiments.scenarios import set_field
+from scilc_drake.experiments.scenario_fields import set_field
 from scilc_drake.studies.loading import load_spec
 from scilc_drake.studies.spec import SweepError
 from scilc_drake.studies.study import run_sweep
