@@ -636,7 +636,7 @@ def test_progress_is_plain_lines_in_a_log(tmp_path):
 def test_help_version_and_show_scenario_comments(capsys):
     import re
 
-    from scilc_drake.app.cli import build_parser
+    from scilc_drake.app.cli_parser import build_parser
 
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--version"])
@@ -665,7 +665,7 @@ def test_an_internal_error_is_a_bug_not_bad_input(monkeypatch, capsys):
     def broken(args):
         raise ValueError("an internal mistake")
 
-    monkeypatch.setitem(cli.__dict__, "_show_scenario", broken)
+    monkeypatch.setitem(cli.__dict__, "show_scenario", broken)
     status = cli.main(["show-scenario", "sim1"])
     err = capsys.readouterr().err
     assert status == 3, err
@@ -682,7 +682,7 @@ def test_a_meshcat_speed_must_be_finite(tmp_path, capsys, speed):
 
 
 def test_help_and_choice_errors_list_learn_and_show_no_markup(capsys):
-    from scilc_drake.app.cli import build_parser
+    from scilc_drake.app.cli_parser import build_parser
 
     text = build_parser().format_help()
     assert "learn" in text and "``" not in text and ":class:" not in text
@@ -746,7 +746,7 @@ def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
             "Failure at geometry/shape.cc:110 in Box(): condition 'x' failed."
         )
 
-    monkeypatch.setitem(cli.__dict__, "_show_scenario", drake_fails)
+    monkeypatch.setitem(cli.__dict__, "show_scenario", drake_fails)
     assert cli.main(["show-scenario", "sim1"]) == 3
     err = capsys.readouterr().err
     assert "Failure at geometry" in err and "internal error" in err

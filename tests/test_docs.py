@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from scilc_drake.app import cli, learn
+from scilc_drake.app import cli_parser, learn
 from scilc_drake.app.cli_common import UsageError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +58,7 @@ def test_every_command_the_docs_show_parses(line):
         pytest.skip("not a command line")
     if any(SYNOPSIS.search(token) for token in argv):
         # a synopsis: every option it names is one of its command's
-        parser, words = cli.build_parser(), argv
+        parser, words = cli_parser.build_parser(), argv
         if argv[:1] == ["learn"]:
             parser, words = learn.build_parser(), argv[1:]
         name = words[0].split("|")[0]
@@ -70,7 +70,7 @@ def test_every_command_the_docs_show_parses(line):
         if argv[:1] == ["learn"]:
             learn.build_parser().parse_args(argv[1:])
         else:
-            cli.build_parser().parse_args(argv)
+            cli_parser.build_parser().parse_args(argv)
     except SystemExit as exit_:  # --help, --version
         assert exit_.code == 0
     except UsageError as error:

@@ -175,13 +175,14 @@ def test_a_law_and_its_parameter_added_in_one_place_are_everyones(
     with pytest.raises(ScenarioError, match="factor"):
         parse_scenario("sim1", "ilc: {law: !DType {factor: 0.25}}")
     from scilc_drake.app import learn as learn_module
+    from scilc_drake.app.learn_files import read_settings
 
     monkeypatch.setattr(learn_module, "LAWS", tuple(LAWS))
     folder = tmp_path / "learn"
     status = learn(["init", str(folder), "--desired-period-s", "1", "--learning-rates",
                     "0.5", "--law", "scaled", "--factor", "0.75"])  # fmt: skip
     assert status == 0
-    law = learn_module.read_settings(folder).make_ilc().law
+    law = read_settings(folder).make_ilc().law
     assert isinstance(law, ScaledLaw) and law.factor == 0.75
     capsys.readouterr()
     status = learn(["init", str(tmp_path / "other"), "--desired-period-s", "1",

@@ -24,7 +24,9 @@ import yaml
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
-import scilc_drake.app.learn as learn_module
+import scilc_drake.app.learn_commands as learn_commands
+import scilc_drake.app.learn_files as learn_files
+import scilc_drake.app.learn_series as learn_series
 import scilc_drake.app.learn_settings as learn_settings
 from scilc_drake.app.cli import main as scilc
 from scilc_drake.app.learn import main as learn
@@ -430,10 +432,10 @@ def test_a_folder_of_format_1_opens_as_the_same_settings(tmp_path, capsys):
     assert learn(["init", str(folder), "--desired-period-s", "4", "--learning-rates",
                   "0.3,0.2", "--filter-cutoff-hz", "10", "--pace-basis", "rate",
                   "--pace-ridge", "0.002", "--cb", "0.5"]) == 0  # fmt: skip
-    written = learn_module.read_settings(folder)
+    written = learn_files.read_settings(folder)
     assert written.ilc.derivative_filter_cutoff_hz == 10.0
     (folder / "settings.yaml").write_text(FORMAT_1_SETTINGS)
-    assert learn_module.read_settings(folder) == written
+    assert learn_files.read_settings(folder) == written
     capsys.readouterr()
     assert learn(["show", str(folder)]) == 0
     assert "pace basis rate (ridge 0.002)" in capsys.readouterr().out
@@ -452,7 +454,7 @@ def test_a_folder_of_format_1_opens_as_the_same_settings(tmp_path, capsys):
     settings = parse_settings(old, "old")
     assert settings.ilc.law == NormOptimal(input_change_weight=0.05)
     settings.validate()
-    with pytest.raises(learn_module.LearnError, match="gradient_step is not for"):
+    with pytest.raises(learn_settings.LearnError, match="gradient_step is not for"):
         parse_settings({**old, "gradient_step": 0.5}, "old")
 
 
@@ -591,8 +593,6 @@ def test_show_repairs_a_stale_torn_or_missing_summary(tmp_path, capsys):
 
 def test_an_internal_value_error_in_scilc_learn_is_a_bug(tmp_path, capsys, monkeypatch):
     """Kills: scilc learn's main catching ValueError as bad input."""
-    import scilc_drake.app.learn as learn_module
-
     folder = tmp_path / "learning"
     learn_ok("init", folder, "--desired-period-s", 2, "--learning-rates", "0.5")
     capsys.readouterr()
@@ -601,7 +601,7 @@ def test_an_internal_value_error_in_scilc_learn_is_a_bug(tmp_path, capsys, monke
         def broken(*args, **kwargs):
             raise ValueError("an internal mistake reading the state")
 
-        patch.setattr(learn_module, "read_state", broken)
+        patch.setattr(learn_commands, "read_state", broken)
         assert scilc(["learn", "show", str(folder)]) == 3
     err = capsys.readouterr().err
     assert "Traceback" in err and "internal error" in err
@@ -717,7 +717,7 @@ def test_a_second_writer_is_refused_while_an_add_commits(tmp_path):
     folder = tmp_path / "f"
     init_folder_no_cb(folder)
     assert learn(["add", str(folder), str(trial(tmp_path / "a.csv"))]) == 0
-    slow = {**os.environ, learn_module.PAUSE_ENV: "6"}
+    slow = {**os.environ, learn_files.PAUSE_ENV: "6"}
     first = subprocess.Popen(
         [*SCILC_LEARN, "add", str(folder), str(trial(tmp_path / "b.csv", 2.0))],
         env=slow,
@@ -751,7 +751,7 @@ def test_a_second_writer_is_refused_while_an_add_commits(tmp_path):
     records = summary(folder)["iterations"]
     assert [r["iteration"] for r in records] == [1, 2]  # a's, then b's: none lost
     assert records[1]["max_error"] == pytest.approx(2 * np.hypot(np.sin(2), 0.5))
-    assert learn_module.state_indices(folder) == [0, 1, 2]
+    assert learn_files.state_indices(folder) == [0, 1, 2]
 
 
 # ---- states past 999 ------------------------------------------------------------
@@ -763,7 +763,7 @@ def test_state_indexing_goes_past_999(tmp_path, capsys):
         start = json.loads(str(data["summary_json"]))
     records = [{"iteration": i, "period": 4.0, "max_error": 1.0, "rms_error": 1.0}
                for i in range(1, 1000)]  # fmt: skip
-    learn_module.write_state(folder, 999, state, {**start, "iterations": records})
+    learn_files.write_state(folder, 999, state, {**start, "iterations": records})
     assert learn(["add", str(folder), str(trial(tmp_path / "a.csv"))]) == 0
     assert learn(["add", str(folder), str(trial(tmp_path / "b.csv", 2.0))]) == 0
     assert (folder / "states" / "1000.npz").is_file()
@@ -780,9 +780,9 @@ def test_state_indexing_goes_past_999(tmp_path, capsys):
     assert not (folder / "states" / "1001.npz").exists()
     assert len(summary(folder)["iterations"]) == 1000
     # names the tool does not write are not states
-    assert learn_module._state_index("0001.npz") is None
-    assert learn_module._state_index("1000.npz") == 1000
-    assert learn_module._state_index("012.npz") == 12
+    assert learn_files._state_index("0001.npz") is None
+    assert learn_files._state_index("1000.npz") == 1000
+    assert learn_files._state_index("012.npz") == 12
 
 
 # ---- play --out ---------------------------------------------------------------
@@ -853,7 +853,7 @@ def test_init_force_removes_only_what_scilc_wrote(tmp_path):
     assert (folder / "states" / "calibration.npz").is_file()
     assert (folder / "states" / "0002.npz").is_file()
     assert not (folder / "states" / "001.npz").exists()
-    assert learn_module.state_indices(folder) == [0]
+    assert learn_files.state_indices(folder) == [0]
     assert summary(folder)["iterations"] == []
 
 
@@ -876,14 +876,14 @@ def test_init_onto_a_file_or_proc_is_one_line(tmp_path, capsys):
 
 
 def test_a_failed_init_leaves_no_folder_behind(tmp_path, capsys, monkeypatch):
-    real = learn_module.atomic_write
+    real = learn_files.atomic_write
 
     def disk_full(path, write):
         if Path(path).suffix == ".npz":
             raise OSError(28, "No space left on device")
         real(path, write)
 
-    monkeypatch.setattr(learn_module, "atomic_write", disk_full)
+    monkeypatch.setattr(learn_files, "atomic_write", disk_full)
     folder = tmp_path / "new" / "deeper" / "f"
     capsys.readouterr()
     assert learn(["init", str(folder), "--desired-period-s", "4",
@@ -902,7 +902,7 @@ def test_a_failed_init_leaves_no_folder_behind(tmp_path, capsys, monkeypatch):
                   "--learning-rates", "0.2", "--force"]) == 2  # fmt: skip
     assert [p.name for p in kept.iterdir()] == ["notes.txt"]
     # refused options leave nothing either
-    monkeypatch.setattr(learn_module, "atomic_write", real)
+    monkeypatch.setattr(learn_files, "atomic_write", real)
     assert learn(["init", str(folder), "--desired-period-s", "4",
                   "--learning-rates", "0.2", "--channels", "a b"]) == 2  # fmt: skip
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "kept"]
@@ -1104,7 +1104,7 @@ def test_a_trial_file_is_bounded_by_its_size_before_reading(
 ):
     folder = tmp_path / "f"
     init_folder_no_cb(folder)
-    monkeypatch.setattr(learn_module, "MAX_ROWS", 1000, raising=False)
+    monkeypatch.setattr(learn_series, "MAX_ROWS", 1000, raising=False)
     big = tmp_path / "big.csv"  # sparse: no disk used, nothing read
     with open(big, "wb") as stream:
         stream.truncate(1000 * 3 * 32 + 2**20 + 1)
@@ -1141,7 +1141,7 @@ def test_play_of_many_channels_is_refused_at_once(tmp_path, capsys, monkeypatch)
         made.append(args)
         raise AssertionError("the signal was computed")
 
-    monkeypatch.setattr(learn_module, "_playable", playable)
+    monkeypatch.setattr(learn_commands, "_playable", playable)
     capsys.readouterr()  # 10 million rows x 1000 channels: 80 GB of floats
     assert learn(["play", str(folder), "--period-s", "4", "--rate-hz", "2.5e6",
                   "--out", str(tmp_path / "p.csv")]) == 2  # fmt: skip

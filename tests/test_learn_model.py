@@ -232,7 +232,7 @@ def test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end(
 def test_identify_bounds_its_work_and_learn_refuses_underscored_numbers(
     tmp_path, capsys, monkeypatch
 ):
-    import scilc_drake.app.learn as learn_module
+    import scilc_drake.app.learn_identify as learn_identify
 
     folder = tmp_path / "f"
     assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
@@ -240,7 +240,7 @@ def test_identify_bounds_its_work_and_learn_refuses_underscored_numbers(
     for k, period in enumerate((2.0, 2.1)):
         run_trial(folder, tmp_path, period, k)
     capsys.readouterr()
-    monkeypatch.setattr(learn_module, "MAX_IDENTIFY_WORK", 1e5)
+    monkeypatch.setattr(learn_identify, "MAX_IDENTIFY_WORK", 1e5)
     out = tmp_path / "r.csv"
     assert learn(["identify", folder, "--taps", "60", "--out", out]) == 2
     assert "operations (at most 1e+05)" in capsys.readouterr().err
