@@ -15,12 +15,12 @@ from scilc_drake.hardware.controller import HardwareController
 from scilc_drake.hardware.protocol import LcmRobotError, LockstepClock, TrialChannel
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.learning_controller import LearningImpedanceController
-from scilc_drake.systems.panda_lcm import (
+from scilc_drake.systems.panda_lcm_controller import (
     ExternalForceEstimate,
     StatusMailbox,
     TorqueCommand,
-    status_message,
 )
+from scilc_drake.systems.panda_lcm_robot import status_message
 from tests.helpers import short_scenario
 
 

@@ -419,7 +419,7 @@ def _run_until(robot, hardware, clock, ticks, inject=None):
 
 
 def _status_bytes(positions, external):
-    from scilc_drake.systems.panda_lcm import status_message
+    from scilc_drake.systems.panda_lcm_robot import status_message
 
     n = len(positions)
     return status_message(1, positions, [0.0] * n, [0.0] * n, [0.0] * n, external)

@@ -6,7 +6,7 @@ controller are on a lab's Panda. One module each: :mod:`.robot_sim`,
 
 **robot-sim** (:class:`~scilc_drake.hardware.robot_sim.RobotSim`): the scenario's arm (a MultibodyPlant from its
 URDF), its simulated human pushing on the held point, and the driver's rules
-(:class:`~scilc_drake.systems.panda_lcm.SimulatedPandaDriver`): it publishes
+(:class:`~scilc_drake.systems.panda_lcm_robot.SimulatedPandaDriver`): it publishes
 ``lcmt_panda_status`` at ``lcm.rate_hz`` stamped with the wall clock, the
 external-torque estimate in the driver's sign with a noise model, and takes
 ``lcmt_panda_command`` in torque mode (mode and size checked, gravity added by

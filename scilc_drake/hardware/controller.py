@@ -56,13 +56,13 @@ from scilc_drake.hardware.protocol import (
     resume_collector,
 )
 from scilc_drake.systems.arm import ArmKinematics
-from scilc_drake.systems.panda_lcm import (
+from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender
+from scilc_drake.systems.panda_lcm_controller import (
     ExternalForceEstimate,
     NonFiniteCommandError,
     PandaStatusSource,
     StatusMailbox,
     TorqueCommand,
-    WallClockPandaCommandSender,
 )
 
 # the first 8 bytes of every encoded lcmt_panda_status

@@ -2,7 +2,7 @@
 
 The scenario's arm (a MultibodyPlant from its URDF), its simulated human
 pushing on the held point, and the driver's rules
-(:class:`~scilc_drake.systems.panda_lcm.SimulatedPandaDriver`): it publishes
+(:class:`~scilc_drake.systems.panda_lcm_robot.SimulatedPandaDriver`): it publishes
 ``lcmt_panda_status`` at ``lcm.rate_hz`` stamped with the wall clock, the
 external-torque estimate in the driver's sign with a noise model, and takes
 ``lcmt_panda_command`` in torque mode (mode and size checked, gravity added by
@@ -55,8 +55,8 @@ from scilc_drake.hardware.protocol import (
 )
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.human import HumanPartner
-from scilc_drake.systems.panda_lcm import (
-    SafePandaCommand,
+from scilc_drake.systems.panda_lcm import SafePandaCommand
+from scilc_drake.systems.panda_lcm_robot import (
     SimulatedPandaDriver,
     SimulatedPandaStatus,
     status_message,
