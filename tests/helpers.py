@@ -201,7 +201,7 @@ def short_scenario(iterations: int = 3):
     """The Panda's circle in 2 s trials of the listed periods (the LCM tests')."""
     import math
 
-    from scilc_drake.experiments.scenarios import load_scenario
+    from scilc_drake.experiments.scenario_files import load_scenario
 
     scenario = load_scenario("sim2", "panda_circle")
     scenario.periods.desired_period_s = LCM_TD
@@ -405,6 +405,27 @@ def check_eq7(X, Xdot, Xddot, inputs, time_s):
         rtol=1e-8,
         atol=1e-8,
     )
+
+
+def check_controller_eq7(
+    chain, plant, robot, controller, q, v, rows, on_model=False, posture=None,
+    **placement,
+):  # fmt: skip
+    """The controller at (q, v) under law_inputs' inputs and force realises (7):
+    the plant's joint accelerations under its torques, mapped to the task's
+    ``rows`` by the hand-computed chain (``placement``: hand_kinematics' point,
+    R, base), pass check_eq7 at T. Returns (J, J-dot v, vdot) for more checks."""
+    position, jacobian = hand_kinematics(chain, q, **placement)
+    X, J = position[rows], jacobian[rows]
+    inputs = law_inputs(X, J @ v, on_model)
+    world_force = np.zeros(3)
+    world_force[rows] = inputs["interaction_force"]
+    vdot = plant_accelerations(
+        plant, robot, controller, np.r_[q, v], inputs, world_force, T, posture
+    )
+    bias = hand_bias(chain, q, v, **placement)[rows]
+    check_eq7(X, J @ v, J @ vdot + bias, inputs, T)
+    return J, bias, vdot
 
 
 # ---- the commands' files: a short Simulation I scenario, CSV rows -----------------

@@ -25,7 +25,7 @@ from drake import lcmt_panda_command
 from pydrake.lcm import DrakeLcm
 
 from scilc_drake.app.cli import main
-from scilc_drake.experiments.experiment import load_checkpoint
+from scilc_drake.experiments.run_folder import load_checkpoint
 from scilc_drake.experiments.scenarios import (
     ScenarioError,
     dump_scenario,
@@ -425,7 +425,7 @@ def _run_until(robot, hardware, clock, ticks, inject=None):
 
 
 def _status_bytes(positions, external):
-    from scilc_drake.systems.panda_lcm import status_message
+    from scilc_drake.systems.panda_lcm_robot import status_message
 
     n = len(positions)
     return status_message(1, positions, [0.0] * n, [0.0] * n, [0.0] * n, external)

@@ -34,15 +34,10 @@ from pydrake.systems.primitives import Multiplexer
 
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.results import error_metrics, iteration_key
+from scilc_drake.experiments.builders import add_loggers
 from scilc_drake.experiments.checks import MIN_PERIOD_S
-from scilc_drake.experiments.experiment import (
-    PHASE,
-    PLAYED,
-    Checkpoint,
-    RunWriter,
-    add_loggers,
-    read_log,
-)
+from scilc_drake.experiments.experiment import PHASE, PLAYED, read_log
+from scilc_drake.experiments.run_folder import Checkpoint, RunWriter
 from scilc_drake.experiments.scenarios import Sim2Settings, dump_scenario
 from scilc_drake.experiments.sim2 import (
     add_arm,
@@ -61,13 +56,13 @@ from scilc_drake.hardware.protocol import (
     resume_collector,
 )
 from scilc_drake.systems.arm import ArmKinematics
-from scilc_drake.systems.panda_lcm import (
+from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender
+from scilc_drake.systems.panda_lcm_controller import (
     ExternalForceEstimate,
     NonFiniteCommandError,
     PandaStatusSource,
     StatusMailbox,
     TorqueCommand,
-    WallClockPandaCommandSender,
 )
 
 # the first 8 bytes of every encoded lcmt_panda_status

@@ -2,7 +2,7 @@
 
 The scenario's arm (a MultibodyPlant from its URDF), its simulated human
 pushing on the held point, and the driver's rules
-(:class:`~scilc_drake.systems.panda_lcm.SimulatedPandaDriver`): it publishes
+(:class:`~scilc_drake.systems.panda_lcm_robot.SimulatedPandaDriver`): it publishes
 ``lcmt_panda_status`` at ``lcm.rate_hz`` stamped with the wall clock, the
 external-torque estimate in the driver's sign with a noise model, and takes
 ``lcmt_panda_command`` in torque mode (mode and size checked, gravity added by
@@ -36,11 +36,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scilc_drake.core.errors import InputError
 from scilc_drake.core.ilc import Variation
 from scilc_drake.core.results import error_metrics
-from scilc_drake.experiments.experiment import (
-    add_loggers,
-    apply_simulator_config,
-    read_log,
-)
+from scilc_drake.experiments.builders import add_loggers, apply_simulator_config
+from scilc_drake.experiments.experiment import read_log
 from scilc_drake.experiments.scenarios import Sim2Settings
 from scilc_drake.experiments.sim2 import (
     add_arm,
@@ -58,8 +55,8 @@ from scilc_drake.hardware.protocol import (
 )
 from scilc_drake.systems.arm import ArmKinematics
 from scilc_drake.systems.human import HumanPartner
-from scilc_drake.systems.panda_lcm import (
-    SafePandaCommand,
+from scilc_drake.systems.panda_lcm import SafePandaCommand
+from scilc_drake.systems.panda_lcm_robot import (
     SimulatedPandaDriver,
     SimulatedPandaStatus,
     status_message,
