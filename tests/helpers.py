@@ -450,3 +450,41 @@ def one_line_exit_2(code, err, fragment):
     assert code == 2, err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert fragment in err, err
+
+
+# ---- a first-order plant's lifted model and the memory law's roots, by hand --------
+def first_order_markov(a, b, c, dt, samples):
+    """h_k = c g q^k, k = 0 .. samples-1, of dx/dt = a x + b u, y = c x with u
+    held over dt: q = e^(a dt), g = (b / a) (q - 1) (b dt when a is 0)."""
+    q = np.exp(a * dt)
+    g = b * dt if a == 0 else (b / a) * (q - 1.0)
+    return c * g * q ** np.arange(samples)
+
+
+def first_order_lifted(a, b, c, dt, samples):
+    """H[i, j] = h_(i-j) below and on the diagonal, 0 above (row i is y_(i+1))."""
+    h = first_order_markov(a, b, c, dt, samples)
+    lags = np.subtract.outer(np.arange(samples), np.arange(samples))
+    return np.where(lags >= 0, h[np.clip(lags, 0, None)], 0.0)
+
+
+def first_order_response(a, b, c, dt, samples, w):
+    """P(e^jw) = sum_k h_k e^(-jw(k+1)) of :func:`first_order_markov`, the
+    finite geometric sum: c g e^-jw (1 - (q e^-jw)^N) / (1 - q e^-jw)."""
+    q = np.exp(a * dt)
+    g = b * dt if a == 0 else (b / a) * (q - 1.0)
+    z = np.exp(-1j * np.asarray(w, dtype=float))
+    ratio = q * z
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total = np.where(
+            np.isclose(ratio, 1.0), samples, (1.0 - ratio**samples) / (1.0 - ratio)
+        )
+    return c * g * z * total
+
+
+def memory_root(loop_gain, rates):
+    """The largest |z| of z^(m+1) = sum_j (1/(m+1) - beta_j c) z^(m-j): what
+    the law with memory leaves per trial where L P is c (eq. 22-23)."""
+    rates = np.asarray(rates, dtype=float)
+    coefficients = 1.0 / rates.size - rates * loop_gain
+    return float(np.max(np.abs(np.roots([1.0, *-coefficients]))))

@@ -232,3 +232,159 @@ def test_the_frequency_view_sees_the_learning_rates_and_the_memory():
     assert memory_frequency_factor(np.ones(1), rates)[0] == pytest.approx(
         memory_law_radius(blocks), rel=1e-9
     )
+
+
+# ---- scilc analyze's own pieces (experiments.analysis), still pure NumPy ------------
+def test_the_analyzed_model_at_a_pace_is_the_first_order_closed_form():
+    from types import SimpleNamespace
+
+    from scilc_drake.experiments import analysis
+    from tests.helpers import first_order_lifted
+
+    n, dt, a, b, c = 40, 0.01, -4.0, 2.0, 1.5
+    steps_a, steps_b = np.full(n, a), np.full(n, b)
+    for rate in (1.0, 0.5, 2.0):
+        # a trial at pace r on the s-grid: dx/ds = (a x + b u) / r
+        expected = first_order_lifted(a / rate, b / rate, c, dt, n)
+        lifted = analysis._lifted(steps_a, steps_b, c, dt, rate)
+        np.testing.assert_allclose(lifted, expected, rtol=1e-12)
+        # its diagonal is C B_d(r) = c (b / a) (e^(a dt / r) - 1)
+        diagonal = analysis._markov_diagonal(steps_a, steps_b, c, dt, rate)
+        gain = c * (b / a) * np.expm1(a * dt / rate)
+        np.testing.assert_allclose(diagonal, np.full(n, gain), rtol=1e-12)
+    # Simulation I's lifted model: the linearisation's, on the scenario's grid,
+    # at pace 1 unless told
+    settings = SimpleNamespace(
+        linearisation=lambda: (steps_a, steps_b, c),
+        grid=lambda: SimpleNamespace(step_s=dt),
+    )
+    assert analysis.sim1_linearisation(settings)[2] == c
+    np.testing.assert_allclose(
+        analysis.sim1_lifted_model(settings), first_order_lifted(a, b, c, dt, n),
+        rtol=1e-12,
+    )  # fmt: skip
+    np.testing.assert_allclose(
+        analysis.sim1_lifted_model(settings, 2.0),
+        first_order_lifted(a / 2.0, b / 2.0, c, dt, n),
+        rtol=1e-12,
+    )
+    # time-varying: H[i, j] = c exp((dt / r) sum_{k=j+1..i} a_k) b_d,j, with
+    # b_d,j = (b_j / a_j) (e^(a_j dt / r) - 1)
+    varying_a = -4.0 + np.sin(np.arange(12.0))
+    varying_b = 2.0 + 0.1 * np.arange(12.0)
+    rate = 0.8
+    by_hand = np.zeros((12, 12))
+    for i in range(12):
+        for j in range(i + 1):
+            b_d = varying_b[j] / varying_a[j] * np.expm1(varying_a[j] * dt / rate)
+            by_hand[i, j] = c * np.exp(varying_a[j + 1 : i + 1].sum() * dt / rate) * b_d
+    np.testing.assert_allclose(
+        analysis._lifted(varying_a, varying_b, c, dt, rate), by_hand, rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        analysis._markov_diagonal(varying_a, varying_b, c, dt, rate),
+        np.diag(by_hand),
+        rtol=1e-12,
+    )
+
+
+def _upper_block_norm(alpha, x):
+    """||[[alpha, x], [0, alpha]]||_2 = (|x| + sqrt(x^2 + 4 alpha^2)) / 2."""
+    return (abs(x) + np.sqrt(x * x + 4.0 * alpha * alpha)) / 2.0
+
+
+def test_the_window_norm_sums_each_rates_largest_singular_value(monkeypatch):
+    from scipy.linalg import block_diag
+
+    from scilc_drake.experiments.analysis import _largest_singular_value, _window_norm
+
+    rates = [0.5, 0.3]
+    # P L block diagonal, blocks [[d, u], [0, d]]: I/2 - beta P L has blocks
+    # [[1/2 - beta d, -beta u], [0, 1/2 - beta d]]
+    blocks = [(0.6, 0.8), (1.5, -0.2), (-0.4, 0.3)]
+    product = block_diag(*[[[d, u], [0.0, d]] for d, u in blocks])
+    expected = sum(
+        max(_upper_block_norm(0.5 - beta * d, beta * u) for d, u in blocks)
+        for beta in rates
+    )
+    assert _window_norm(product, rates) == pytest.approx(expected, rel=1e-9)
+    # a diagonal P L (the impedance-inverse law's): the largest |entry|, exactly
+    values = [0.2, 1.9, -0.5, 1.0]
+    expected = sum(max(abs(0.5 - beta * p) for p in values) for beta in rates)
+    assert _window_norm(np.diag(values), rates) == pytest.approx(expected, rel=1e-15)
+    assert _largest_singular_value(np.diag([1.0, -3.0, 2.0])) == 3.0
+    # off the diagonal only: the norm is the largest off-diagonal entry's here
+    shift = np.diag([0.0, 2.5, -4.0], k=1)
+    assert _largest_singular_value(shift) == pytest.approx(4.0, rel=1e-9)
+    # when ARPACK does not converge, the dense SVD gives the same norm
+    import scipy.sparse.linalg
+
+    def no_convergence(*args, **kwargs):
+        raise scipy.sparse.linalg.ArpackNoConvergence("no convergence", [], [])
+
+    monkeypatch.setattr(scipy.sparse.linalg, "svds", no_convergence)
+    assert _largest_singular_value(shift) == pytest.approx(4.0, rel=1e-12)
+    assert _window_norm(product, rates) == pytest.approx(
+        sum(
+            max(_upper_block_norm(0.5 - beta * d, beta * u) for d, u in blocks)
+            for beta in rates
+        ),
+        rel=1e-12,
+    )
+
+
+def test_the_d_type_frequency_view_is_the_first_order_closed_form():
+    from scilc_drake.experiments.analysis import _d_type_curve
+    from tests.helpers import first_order_response, memory_root
+
+    a, b, c, dt, n = -4.0, 2.0, 1.5, 0.01, 300
+    w = np.linspace(0.0, np.pi, 2048)
+    # L(e^jw) = (1 - e^-jw) / dt, first differences
+    loop = (1.0 - np.exp(-1j * w)) / dt * first_order_response(a, b, c, dt, n, w)
+    for rates in ([0.5], [0.4, 0.3, 0.2]):
+        curve = _d_type_curve(a, b, c, dt, n, rates)
+        np.testing.assert_allclose(curve["frequency_hz"], w / (2 * np.pi * dt))
+        np.testing.assert_allclose(
+            curve["magnitude"], [memory_root(g, rates) for g in loop], rtol=1e-9
+        )
+    # m = 0 at Nyquist: L = 2 / dt, P(-1) = -h_0 (1 - q^N) / (1 + q) (N even)
+    q = np.exp(a * dt)
+    h0 = c * (b / a) * (q - 1.0)
+    nyquist = abs(1.0 + 0.5 * (2.0 / dt) * h0 * (1.0 - q**n) / (1.0 + q))
+    curve = _d_type_curve(a, b, c, dt, n, [0.5])
+    assert curve["magnitude"][-1] == pytest.approx(nyquist, rel=1e-9)
+    assert curve["frequency_hz"][-1] == pytest.approx(0.5 / dt)
+    # at 0 Hz the derivative learns nothing: every rate leaves the error
+    assert curve["magnitude"][0] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_the_reports_peak_task_frequency_and_curve():
+    import json
+    from types import SimpleNamespace
+
+    from scilc_drake.experiments.analysis import _at_task_frequency, _peak, _with_curve
+
+    curve = {
+        "frequency_hz": np.array([0.0, 0.5, 1.0, 1.5]),
+        "magnitude": np.array([0.4, 1.3, 0.7, 0.9]),
+    }
+    peak = _peak(curve)
+    assert peak == (1.3, 0.5) and all(type(v) is float for v in peak)
+    # 1 / Td = 0.625 Hz, a quarter of the way from 0.5 Hz (1.3) to 1 Hz (0.7)
+    task = _at_task_frequency(curve, SimpleNamespace(desired_period_s=1.6))
+    assert task == pytest.approx(1.3 + 0.25 * (0.7 - 1.3), rel=1e-12)
+    assert type(task) is float
+    figures = {"law": "d-type"}
+    assert _with_curve(dict(figures), curve, False) == figures
+    assert _with_curve(dict(figures), None, True) == figures
+    shown = _with_curve(dict(figures), curve, True)
+    assert shown == {
+        "law": "d-type",
+        "frequency_curve": {
+            "frequency_hz": [0.0, 0.5, 1.0, 1.5],
+            "magnitude": [0.4, 1.3, 0.7, 0.9],
+        },
+    }
+    # lists (for --figure; the rest prints as JSON)
+    assert type(shown["frequency_curve"]["magnitude"]) is list
+    assert json.loads(json.dumps(shown)) == shown
