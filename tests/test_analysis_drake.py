@@ -485,6 +485,9 @@ def test_a_model_laws_analysis_reports_the_slowest_axis_of_eq13():
         figures = analyze_sim2(settings, curve=True)
         assert len(figures.pop("frequency_curve")["magnitude"]) == 2048
         assert set(figures) == REPORT | {"model_gain_factor", "axis"}
+        # the curve only when asked (it was always there: the loop's own
+        # curve hid the caller's curve=False)
+        assert "frequency_curve" not in analyze_sim2(settings)
         assert figures["simulation"] == "sim2" and figures["method"] == method
         assert figures["model"] == SIM2_MODEL and figures["bound_24"] is None
         by_hand = [gradient_by_hand(settings, k, zero_fill=method == "zero-fill")

@@ -274,7 +274,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
                 lawful.A.mean(axis=0), lawful.B.mean(axis=0), lawful.C
             )
         response = zoh_impulse_response(frozen.A, frozen.B, frozen.C, step, size - 1)
-        curve = frequency_curve(
+        view = frequency_curve(  # (not `curve`: the caller's wish for it)
             response,
             _model_law_response(
                 law, lawful, law.nominal_norms(grid)[k], step, size - 1
@@ -282,7 +282,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             step,
             learning_rates=rates,
         )
-        peak, peak_hz = _peak(curve)
+        peak, peak_hz = _peak(view)
         worst_period = max(norms, key=norms.get)
         channels.append({
             "expected_spectral_radius": radius,
@@ -290,8 +290,8 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             "worst_length_s": worst_period,
             "frequency_peak": peak,
             "frequency_peak_hz": peak_hz,
-            "task_frequency_factor": _at_task_frequency(curve, grid),
-            "frequency_curve": curve,
+            "task_frequency_factor": _at_task_frequency(view, grid),
+            "frequency_curve": view,
         })  # fmt: skip
         done[same] = channels[-1]
     slowest = int(np.argmax([c["expected_spectral_radius"] for c in channels]))
