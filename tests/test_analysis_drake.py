@@ -672,3 +672,10 @@ def test_a_law_the_analysis_does_not_know_is_refused(halved_law):
         InputError, match=r"^scilc analyze covers the d-type law, not 'halved'$"
     ):
         analyze_sim1(integrator(law="halved"))
+    # (Simulation II analysed it as eq27, the D-type law on F', under its name)
+    with pytest.raises(
+        InputError,
+        match=r"^scilc analyze sim2 covers the impedance-inverse and eq27 laws, not "
+        r"'halved'$",
+    ):
+        analyze_sim2(paper_arm(law="halved"))

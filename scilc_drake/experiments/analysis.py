@@ -170,6 +170,8 @@ def _model_law_response(law, channel, sigma: float, step: float, samples: int):
 
 
 CURVE_POINTS = 2048  # frequencies of the frequency view (core default)
+# the laws analyze_sim2 models itself (a model-based law: analyze_model_law)
+SIM2_LAWS = ("impedance-inverse", "eq27")
 
 
 def _peak(curve: dict) -> tuple[float, float]:
@@ -405,6 +407,11 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     _check_covered(settings)
     if settings.ilc.model_based:
         return analyze_model_law(settings, curve)
+    if settings.ilc.law_name not in SIM2_LAWS:  # a law registered by a user
+        raise InputError(
+            f"scilc analyze sim2 covers the {' and '.join(SIM2_LAWS)} laws, not "
+            f"{settings.ilc.law_name!r}"
+        )
     if settings.ilc.method == "zero-fill":
         raise InputError(
             "scilc analyze sim2 covers stretch and phase, not zero-fill (yet)"
