@@ -170,6 +170,8 @@ def _model_law_response(law, channel, sigma: float, step: float, samples: int):
 
 
 CURVE_POINTS = 2048  # frequencies of the frequency view (core default)
+# the laws analyze_sim2 models itself (a model-based law: analyze_model_law)
+SIM2_LAWS = ("impedance-inverse", "eq27")
 
 
 def _peak(curve: dict) -> tuple[float, float]:
@@ -274,7 +276,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
                 lawful.A.mean(axis=0), lawful.B.mean(axis=0), lawful.C
             )
         response = zoh_impulse_response(frozen.A, frozen.B, frozen.C, step, size - 1)
-        curve = frequency_curve(
+        view = frequency_curve(  # (not `curve`: the caller's wish for it)
             response,
             _model_law_response(
                 law, lawful, law.nominal_norms(grid)[k], step, size - 1
@@ -282,7 +284,7 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             step,
             learning_rates=rates,
         )
-        peak, peak_hz = _peak(curve)
+        peak, peak_hz = _peak(view)
         worst_period = max(norms, key=norms.get)
         channels.append({
             "expected_spectral_radius": radius,
@@ -290,8 +292,8 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             "worst_length_s": worst_period,
             "frequency_peak": peak,
             "frequency_peak_hz": peak_hz,
-            "task_frequency_factor": _at_task_frequency(curve, grid),
-            "frequency_curve": curve,
+            "task_frequency_factor": _at_task_frequency(view, grid),
+            "frequency_curve": view,
         })  # fmt: skip
         done[same] = channels[-1]
     slowest = int(np.argmax([c["expected_spectral_radius"] for c in channels]))
@@ -405,6 +407,11 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     _check_covered(settings)
     if settings.ilc.model_based:
         return analyze_model_law(settings, curve)
+    if settings.ilc.law_name not in SIM2_LAWS:  # a law registered by a user
+        raise InputError(
+            f"scilc analyze sim2 covers the {' and '.join(SIM2_LAWS)} laws, not "
+            f"{settings.ilc.law_name!r}"
+        )
     if settings.ilc.method == "zero-fill":
         raise InputError(
             "scilc analyze sim2 covers stretch and phase, not zero-fill (yet)"
