@@ -5,7 +5,7 @@ Each state keeps the grid signals its last IDENTIFICATION_TRIALS trials
 played and their learning signals on the grid (:func:`identification_after`,
 at every ``add``); ``scilc learn identify`` fits an impulse response per
 channel to them (:func:`identify`, with
-:func:`~scilc_drake.core.ilc.model_laws.identify_impulse_response`) and
+:func:`~scilc_drake.core.ilc.impulse_response.identify_impulse_response`) and
 writes it as the file ``init --impulse-response`` reads
 (:func:`read_impulse_response`). Imports no Drake.
 """
@@ -69,7 +69,7 @@ def identification_after(ilc, state, kept: dict, times, values, period) -> dict:
 
 def identify(args) -> str:
     """Fit an impulse response per channel to the folder's last trials
-    (core.ilc.model_laws.identify_impulse_response) and write it as a file
+    (core.ilc.impulse_response.identify_impulse_response) and write it as a file
     init's --impulse-response reads."""
     settings = read_settings(args.folder)
     out = output_target(args.out, args.folder, args.force, "impulse response")
