@@ -20,7 +20,8 @@ from scilc_drake.experiments.analysis import (
     analyze_sim2,
     sim1_lifted_model,
 )
-from scilc_drake.experiments.scenarios import Sim1Settings, with_fields
+from scilc_drake.experiments.scenario_fields import with_fields
+from scilc_drake.experiments.scenarios import Sim1Settings
 from scilc_drake.experiments.sim1 import sim1_desired_output, sim1_symbolic_plant
 
 
@@ -168,7 +169,6 @@ def test_analyze_sim2_the_impedance_inverse_law_is_the_per_sample_polynomial():
     # eq27 (the D-type law on F'): C B = Kh / Kv per axis; on the paper's
     # arm it barely learns (radius ~0.995), on the Panda bound (24) fails
     # (1.325) while it converges in expectation, not monotonically
-    from scilc_drake.experiments.scenario_fields import with_fields
     from scilc_drake.experiments.scenario_files import load_scenario
 
     paper = analyze_sim2(with_fields(settings, law="eq27"))
