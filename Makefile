@@ -35,9 +35,8 @@ docs-figures: demo
 	MPLBACKEND=Agg $(BIN)/scilc plot results/panda_circle --animation docs/figures/convergence_panda.gif --force
 
 # The suite on two workers (pytest-xdist): the tests of one group
-# (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another; then
-# the tests marked 'alone' (real time over LCM) by themselves, serially
-# (exit 5: none was collected). TEST_WORKERS=1 runs it all in one process.
+# (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another.
+# TEST_WORKERS=1 runs it all in one process.
 TEST_WORKERS ?= 2
 PYTEST := MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
 
@@ -46,8 +45,7 @@ test: $(TEST_STAMP)
 ifeq ($(TEST_WORKERS),1)
 	$(PYTEST)
 else
-	$(PYTEST) -n $(TEST_WORKERS) --dist loadgroup -m "not alone"
-	$(PYTEST) -m alone || [ $$? -eq 5 ]
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadgroup
 endif
 
 # The documentation site (docs/, Sphinx): warnings are errors, every

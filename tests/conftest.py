@@ -2,8 +2,7 @@
 
 Plain functions the tests call live in ``tests/helpers.py``.
 
-``make test`` runs the suite on two workers (``-n 2 --dist loadgroup``), then
-the tests marked ``alone`` by themselves. Every
+``make test`` runs the suite on two workers (``-n 2 --dist loadgroup``). Every
 test writes only below its own ``tmp_path`` (each worker has its own base
 folder) and listens only on ports the system picks (``port=0``), so most run
 side by side. The tests of a group in :data:`XDIST_GROUPS` run one after
@@ -65,22 +64,12 @@ XDIST_GROUPS = {
     # servers: two browsers at once starve each other's page loads, and a
     # screenshot taken after a fixed wait then catches a half-drawn scene
     "test_meshcat.py": "browser",
-    # robot-sim and hardware in real time (1 kHz status over LCM, rates and
-    # a watchdog checked against the wall clock): one such pair at a time
+    # robot-sim and hardware in real time (1 kHz status over LCM, a watchdog
+    # on the wall clock): one such pair at a time, beside the other worker's
+    # tests (the two-process tests in a network namespace give the watchdog
+    # 2 s, so a busy core pauses them without stopping a healthy run)
     "test_lcm_robot.py": "real_time",
 }
-
-
-def _alone(item) -> bool:
-    """Whether ``item`` runs robot-sim and hardware as two processes in a
-    private network namespace (the tests skipped without ``unshare -n``):
-    real time at 1 kHz with a 100 ms watchdog, which a second worker beside
-    them on two cores starves. ``make test`` runs these after the others,
-    by themselves (``-m alone``)."""
-    return any(
-        "unshare" in str(mark.kwargs.get("reason", ""))
-        for mark in item.iter_markers("skipif")
-    )
 
 
 def pytest_collection_modifyitems(config, items):
@@ -88,5 +77,3 @@ def pytest_collection_modifyitems(config, items):
         group = XDIST_GROUPS.get(item.path.name)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
-        if _alone(item):
-            item.add_marker(pytest.mark.alone)
