@@ -87,6 +87,10 @@ SLOW_TESTS = [
     "tests/test_pace_basis.py::test_a_second_order_plant_converges_with_rate2_and_not_with_none",
     "tests/test_learn_model.py::test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end",
     "tests/test_learn_model.py::test_identify_then_norm_optimal_learns_the_robot_in_one_trial",
+    # the lifted analysis on 300 samples (test_analysis.py's short-grid tests
+    # pin the same functions in milliseconds)
+    "tests/test_analysis.py::test_a_gradient_law_monotone_at_full_length_is_not_once_trials_are_cut",
+    "tests/test_analysis.py::test_the_law_summary_for_both_alignments",
 ]
 
 # the package's links to the top-level folders (urdf/, scenarios/, studies/):

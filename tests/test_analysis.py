@@ -388,3 +388,429 @@ def test_the_reports_peak_task_frequency_and_curve():
     # lists (for --figure; the rest prints as JSON)
     assert type(shown["frequency_curve"]["magnitude"]) is list
     assert json.loads(json.dumps(shown)) == shown
+
+
+# ---- each function against a small case by hand (fast: the mutation pass's) --------
+def _largest_singular_2x2(matrix):
+    """||M||_2 of a 2 x 2 M: sigma^2 = (F + sqrt(F^2 - 4 det^2)) / 2, F the sum
+    of its squared entries (the eigenvalues of M^T M from its trace and det)."""
+    m = np.asarray(matrix, dtype=float)
+    frobenius = float(np.sum(m * m))
+    det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+    return np.sqrt((frobenius + np.sqrt(frobenius**2 - 4.0 * det**2)) / 2.0)
+
+
+def _quadratic_root(p, q):
+    """The largest |z| of z^2 = p z + q (the quadratic formula)."""
+    disc = np.sqrt(complex(p * p + 4.0 * q))
+    return max(abs((p + disc) / 2.0), abs((p - disc) / 2.0))
+
+
+def _two_mode_markov(dt, samples, c=(1.5, -0.5)):
+    """h_k of dx/dt = diag(-4, -1) x + (2, 1) u, y = c x: the sum of two
+    first-order modes' closed forms."""
+    from tests.helpers import first_order_markov
+
+    return first_order_markov(-4.0, 2.0, c[0], dt, samples) + first_order_markov(
+        -1.0, 1.0, c[1], dt, samples
+    )
+
+
+def test_a_two_state_zoh_response_is_the_sum_of_its_modes():
+    A2, B2, C2 = [[-4.0, 0.0], [0.0, -1.0]], [[2.0], [1.0]], [[1.5, -0.5]]
+    np.testing.assert_allclose(
+        zoh_impulse_response(A2, B2, C2, 0.05, 12), _two_mode_markov(0.05, 12),
+        rtol=1e-12,
+    )  # fmt: skip
+    # one sample: h_0 = C B_d alone; a whole number of samples as a float
+    (h0,) = zoh_impulse_response(A, B, C, DT, 1)
+    assert h0 == pytest.approx(GAIN, rel=1e-12)
+    assert zoh_impulse_response(A, B, C, DT, 3.0).shape == (3,)
+
+
+def test_each_refusal_of_the_zoh_response_names_its_inputs():
+    from tests.helpers import exactly
+
+    two = [[-4.0, 0.0], [0.0, -1.0]]
+    for bad, shapes in (
+        ((two, B, [[1.0, 0.0]]), "(2, 2), (1, 1), (1, 2)"),  # B (1, 1), not (2, 1)
+        ((two, [[2.0], [1.0]], C), "(2, 2), (2, 1), (1, 1)"),  # C (1, 1)
+        (([[1.0, 0.0]], B, C), "(1, 2), (1, 1), (1, 1)"),  # A not square
+    ):
+        with pytest.raises(ValueError, match=exactly(
+            f"a SISO system needs A (n, n), B (n, 1), C (1, n); got {shapes}"
+        )):  # fmt: skip
+            zoh_impulse_response(*bad, DT, 3)
+    for dt, samples in ((0.0, 3), (-DT, 3), (np.inf, 3), (np.nan, 3), (DT, 0),
+                        (DT, 2.5)):  # fmt: skip
+        with pytest.raises(ValueError, match=exactly(
+            f"dt must be positive and samples >= 1, got {dt}, {samples}"
+        )):  # fmt: skip
+            zoh_impulse_response(A, B, C, dt, samples)
+
+
+def test_the_lifted_plant_and_laws_are_their_matrices_by_hand():
+    from tests.helpers import exactly
+
+    h = [1.0, 0.5, 0.25]
+    lifted = lifted_matrix(h)
+    np.testing.assert_array_equal(
+        lifted, [[1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.25, 0.5, 1.0]]
+    )
+    np.testing.assert_array_equal(lifted_matrix([2.0]), [[2.0]])
+    for bad in ([], [[1.0, 2.0]]):
+        with pytest.raises(ValueError, match=exactly(
+            "the impulse response must be a non-empty 1-D array"
+        )):  # fmt: skip
+            lifted_matrix(bad)
+    np.testing.assert_array_equal(
+        lifted_law("p-type", 3.0, lifted, 0.5), 3.0 * np.eye(3)
+    )
+    # D-type: (gamma / dt) (e_t - e_(t-1)), e_(-1) = 0
+    np.testing.assert_array_equal(
+        lifted_law("d-type", 3.0, lifted, 0.5),
+        [[6.0, 0.0, 0.0], [-6.0, 6.0, 0.0], [0.0, -6.0, 6.0]],
+    )
+    np.testing.assert_array_equal(lifted_law("gradient", 2.0, lifted, 0.5),
+                                  2.0 * lifted.T)  # fmt: skip
+    with pytest.raises(ValueError, match=exactly(
+        "law must be one of p-type, d-type, gradient, got 'q-type'"
+    )):  # fmt: skip
+        lifted_law("q-type", 1.0, lifted, 0.5)
+
+
+def test_a_length_selector_keeps_the_trials_first_samples():
+    from scilc_drake.core.ilc.analysis import length_selector
+    from tests.helpers import exactly
+
+    np.testing.assert_array_equal(length_selector(4, 2), [1.0, 1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(length_selector(4, 0), [0.0] * 4)
+    np.testing.assert_array_equal(length_selector(4, 4), [1.0] * 4)
+    for bad in (-1, 5):
+        with pytest.raises(ValueError, match=exactly(
+            f"a trial length must be in [0, 4], got {bad}"
+        )):  # fmt: skip
+            length_selector(4, bad)
+
+
+def test_reach_probabilities_weigh_each_length_by_its_probability():
+    from tests.helpers import exactly
+
+    # lengths 1 and 3 of 4 samples: sample 0 is in both, 1 and 2 only in the
+    # longer, 3 in neither
+    np.testing.assert_allclose(reach_probabilities(4, [1, 3]), [1.0, 0.5, 0.5, 0.0])
+    np.testing.assert_allclose(
+        reach_probabilities(4, [1, 3], [1.0, 3.0]), [1.0, 0.75, 0.75, 0.0]
+    )
+    # probabilities are normalised; lengths from any iterable, 0 and N allowed
+    np.testing.assert_allclose(
+        reach_probabilities(4, iter([0, 4]), [2.0, 6.0]), [0.75] * 4
+    )
+    for lengths in ([], [-1, 2], [5]):
+        with pytest.raises(ValueError, match=exactly("lengths must lie in [0, 4]")):
+            reach_probabilities(4, lengths)
+    for probabilities in ([1.0], [1.0, -0.5], [[1.0, 1.0]]):
+        with pytest.raises(
+            ValueError, match=exactly("one probability >= 0 per length")
+        ):
+            reach_probabilities(4, [1, 3], probabilities)
+
+
+def test_a_non_causal_operators_radius_is_its_eigenvalues_not_its_diagonal():
+    # I - H L diag(p) with H = I, L = [[0.5, 0.3], [0.2, 0.5]], p = (1, 0.5):
+    # [[0.5, -0.15], [-0.2, 0.75]], trace 1.25 and det 0.345: its largest
+    # eigenvalue (1.25 + sqrt(1.25^2 - 4 0.345)) / 2 (its diagonal says 0.75)
+    law = np.array([[0.5, 0.3], [0.2, 0.5]])
+    radius = expected_spectral_radius(np.eye(2), law, [1.0, 0.5])
+    assert radius == pytest.approx((1.25 + np.sqrt(1.25**2 - 1.38)) / 2.0, rel=1e-12)
+    # lower triangular: its diagonal, 1 - gamma h_0 p_t, exactly
+    h = lifted_matrix([0.5, 0.25, 0.125])
+    radius = expected_spectral_radius(h, 3.0 * np.eye(3), [1.0, 0.5, 0.2])
+    assert radius == 0.7  # max |1 - 1.5 p_t| = |1 - 0.3|
+
+
+def test_the_worst_monotonic_norm_is_the_2_norm_at_each_length():
+    h = lifted_matrix([1.0, 0.5])
+    gamma = 0.6
+    law = lifted_law("p-type", gamma, h, 1.0)
+    # N = 2: [[1 - g, 0], [-g / 2, 1 - g]]; N = 1: [[1 - g, 0], [-g / 2, 1]]
+    full = _largest_singular_2x2([[1 - gamma, 0.0], [-gamma / 2, 1 - gamma]])
+    cut = _largest_singular_2x2([[1 - gamma, 0.0], [-gamma / 2, 1.0]])
+    assert cut > 1.0 > full
+    assert worst_monotonic_norm(h, law, [2]) == (pytest.approx(full, rel=1e-12), 2)
+    assert worst_monotonic_norm(h, law, [2, 1]) == (pytest.approx(cut, rel=1e-12), 1)
+    assert worst_monotonic_norm(h, law, np.array([1.0, 2.0]))[1] == 1
+    # a law that learns nothing: every length's norm is 1, the first is named
+    assert worst_monotonic_norm(h, 0.0 * law, [2, 1]) == (1.0, 2)
+
+
+def test_the_frequency_views_pieces_are_their_closed_forms():
+    from scilc_drake.core.ilc.analysis import frequency_curve, plant_response
+    from tests.helpers import exactly, first_order_response
+
+    n, dt = 30, 0.05
+    h = zoh_impulse_response(A, B, C, dt, n)
+    w = np.array([0.0, 0.3, 1.7, np.pi])
+    response = first_order_response(-4.0, 2.0, 1.0, dt, n, w)
+    np.testing.assert_allclose(plant_response(h, w), response, rtol=1e-12)
+    p_law = law_frequency_response("p-type", 2.5, h, dt)(w)
+    np.testing.assert_array_equal(p_law, np.full(4, 2.5 + 0j))
+    np.testing.assert_allclose(
+        law_frequency_response("d-type", 2.5, h, dt)(w),
+        (2.5 / dt) * (1.0 - np.cos(w) + 1j * np.sin(w)),
+        rtol=1e-12,
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(
+        law_frequency_response("gradient", 2.5, h, dt)(w),
+        2.5 * np.conj(response),
+        rtol=1e-12,
+    )
+    with pytest.raises(ValueError, match=exactly(
+        "law must be one of p-type, d-type, gradient, got 'pd'"
+    )):  # fmt: skip
+        law_frequency_response("pd", 1.0, h, dt)
+    # the curve: |Q (1 - L P)| on [0, Nyquist], its peak and where
+    q = lambda w: 0.5 + 0.25 * np.cos(w)  # noqa: E731
+    law = law_frequency_response("p-type", 2.5, h, dt)
+    curve = frequency_curve(h, law, dt, q, points=5)
+    grid = np.linspace(0.0, np.pi, 5)
+    np.testing.assert_allclose(curve["frequency_hz"], grid / (2.0 * np.pi * dt))
+    expected = np.abs(q(grid) * (1.0 - 2.5 * first_order_response(-4.0, 2.0, 1.0,
+                                                                  dt, n, grid)))  # fmt: skip
+    np.testing.assert_allclose(curve["magnitude"], expected, rtol=1e-12)
+    peak, where = frequency_peak(h, law, dt, q, points=5)
+    assert peak == pytest.approx(expected.max(), rel=1e-12)
+    assert where == pytest.approx(grid[np.argmax(expected)] / (2.0 * np.pi * dt))
+    assert type(peak) is float and type(where) is float
+    # by default 2048 frequencies from 0 to Nyquist
+    default = frequency_curve(h, law, dt)
+    assert default["magnitude"].size == 2048
+    assert default["frequency_hz"][-1] == pytest.approx(0.5 / dt)
+    assert frequency_peak(h, law, dt) == (
+        pytest.approx(float(default["magnitude"].max())),
+        pytest.approx(float(default["frequency_hz"][default["magnitude"].argmax()])),
+    )
+
+
+def test_the_memory_factor_is_the_quadratics_root_with_the_q_filter():
+    from scilc_drake.core.ilc.analysis import frequency_curve, memory_frequency_factor
+
+    # m = 1: z^2 = Q (1/2 - beta_0 c) z + Q (1/2 - beta_1 c)
+    gains = np.array([0.4 + 0.3j, 1.2, 2.0 - 1.0j])
+    rates = [0.6, 0.3]
+    q = np.array([0.9, 0.5, 0.7 + 0.1j])
+    expected = [
+        _quadratic_root(qk * (0.5 - 0.6 * c), qk * (0.5 - 0.3 * c))
+        for c, qk in zip(gains, q, strict=True)
+    ]
+    np.testing.assert_allclose(
+        memory_frequency_factor(gains, rates, q), expected, rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        memory_frequency_factor(gains, rates),
+        [_quadratic_root(0.5 - 0.6 * c, 0.5 - 0.3 * c) for c in gains],
+        rtol=1e-12,
+    )
+    # the curve with memory: the factor of L P at each frequency, Q applied
+    n, dt = 20, 0.05
+    h = zoh_impulse_response(A, B, C, dt, n)
+    law = law_frequency_response("p-type", 3.0, h, dt)
+    curve = frequency_curve(
+        h, law, dt, lambda w: 0.8 * np.ones_like(w), points=3, learning_rates=rates
+    )
+    grid = np.linspace(0.0, np.pi, 3)
+    loop = 3.0 * plant_values(h, grid)
+    np.testing.assert_allclose(
+        curve["magnitude"],
+        [_quadratic_root(0.8 * (0.5 - 0.6 * c), 0.8 * (0.5 - 0.3 * c)) for c in loop],
+        rtol=1e-12,
+    )
+
+
+def plant_values(h, w):
+    """P(e^jw) = sum_k h_k e^-jw(k+1), summed term by term."""
+    return np.array(
+        [sum(hk * np.exp(-1j * wk * (k + 1)) for k, hk in enumerate(h)) for wk in w]
+    )
+
+
+def test_the_memory_laws_radius_and_bound_on_blocks_by_hand():
+    from scilc_drake.core.ilc.analysis import (
+        memory_law_blocks,
+        memory_law_norm_bound,
+        memory_law_radius,
+    )
+
+    # blocks a_j I + b_j S, S = [[0, 1], [1, 0]] (eigenvalues +-1, not
+    # causal): per eigenvalue s, z^2 = (a_0 + b_0 s) z + (a_1 + b_1 s)
+    S = np.array([[0.0, 1.0], [1.0, 0.0]])
+    (a0, b0), (a1, b1) = (0.3, 0.5), (0.4, -0.45)
+    blocks = [a0 * np.eye(2) + b0 * S, a1 * np.eye(2) + b1 * S]
+    expected = max(_quadratic_root(a0 + b0 * s, a1 + b1 * s) for s in (1.0, -1.0))
+    assert memory_law_radius(blocks) == pytest.approx(expected, rel=1e-10)
+    # ||a I + b S||_2 = max |a +- b|
+    assert memory_law_norm_bound(blocks) == pytest.approx(0.8 + 0.85, rel=1e-12)
+    # causal (diagonal) blocks, rates in no order: per sample its own roots
+    h = lifted_matrix([0.5, 0.25, 0.125])
+    rates = [0.1, 0.5, 0.2]
+    reach = [1.0, 0.6, 0.3]
+    causal = memory_law_blocks(h, 2.0 * np.eye(3), rates, reach)
+    for block, beta in zip(causal, rates, strict=True):
+        # M_j = I / 3 - beta_j H L diag(p), H L = h_0 2 = 1 on the diagonal
+        np.testing.assert_allclose(np.diag(block), 1 / 3 - beta * np.array(reach))
+        # below it h_(i-j) 2 p_j: H L diag(p) scales the columns
+        np.testing.assert_allclose(block[2, 0], -beta * 2.0 * 0.125 * 1.0)
+        np.testing.assert_allclose(block[2, 1], -beta * 2.0 * 0.25 * 0.6)
+        assert block[0, 2] == 0.0
+    roots = [
+        np.max(np.abs(np.roots([1.0, *-(1 / 3 - np.array(rates) * p)]))) for p in reach
+    ]
+    assert memory_law_radius(causal) == pytest.approx(max(roots), rel=1e-10)
+    full = memory_law_blocks(h, 2.0 * np.eye(3), rates)
+    np.testing.assert_allclose([np.diag(b) for b in full],
+                               [np.full(3, 1 / 3 - beta) for beta in rates])  # fmt: skip
+
+
+def test_the_scalar_zoh_input_gain_and_its_series_near_zero():
+    from scilc_drake.core.ilc.analysis import scalar_zoh_input_gain
+
+    a = np.array([-4.0, 3.0, 0.0, 1e-7, -2e-7])
+    dt = 0.01
+    gain = scalar_zoh_input_gain(a, [2.0, 1.0, 5.0, 3.0, 1.0], dt)
+    # (e^(a dt) - 1) / a b, b dt at a = 0, b dt (1 + a dt / 2 + (a dt)^2 / 6)
+    expected = [
+        2.0 * np.expm1(-0.04) / -4.0,
+        1.0 * np.expm1(0.03) / 3.0,
+        5.0 * dt,
+        3.0 * dt * (1.0 + 1e-9 / 2.0),
+        1.0 * dt * (1.0 - 2e-9 / 2.0),
+    ]
+    np.testing.assert_allclose(gain, expected, rtol=1e-15)
+    assert scalar_zoh_input_gain(-4.0, 2.0, dt) == pytest.approx(GAIN, rel=1e-12)
+
+
+def test_a_time_varying_lifting_with_a_varying_output_by_hand():
+    from scilc_drake.core.ilc.analysis import ltv_lifted_matrix
+
+    steps, dt = 6, 0.1
+    a = -2.0 + np.sin(np.arange(steps))
+    b = 1.0 + 0.2 * np.arange(steps)
+    c = 1.0 + 0.5 * np.cos(np.arange(steps + 1))
+    b_d = b / a * np.expm1(a * dt)
+    # H[i, j] = C_(i+1) exp(dt sum_(k=j+1..i) a_k) B_d,j
+    by_hand = np.zeros((steps, steps))
+    for i in range(steps):
+        for j in range(i + 1):
+            by_hand[i, j] = c[i + 1] * np.exp(dt * a[j + 1 : i + 1].sum()) * b_d[j]
+    scalar = ltv_lifted_matrix(a[:, None, None], b[:, None, None],
+                               c[:, None, None], dt)  # fmt: skip
+    np.testing.assert_allclose(scalar, by_hand, rtol=1e-12)
+    # two independent modes (the general path): the sum of their liftings
+    a2 = -1.0 + 0.3 * np.cos(np.arange(steps))
+    b2 = np.full(steps, 0.7)
+    c2 = -0.4 + 0.1 * np.arange(steps + 1)
+    second = ltv_lifted_matrix(a2[:, None, None], b2[:, None, None],
+                               c2[:, None, None], dt)  # fmt: skip
+    A2 = np.zeros((steps, 2, 2))
+    A2[:, 0, 0], A2[:, 1, 1] = a, a2
+    B2 = np.stack([b, b2], axis=1)[:, :, None]
+    C2 = np.stack([c, c2], axis=1)[:, None, :]
+    np.testing.assert_allclose(
+        ltv_lifted_matrix(A2, B2, C2, dt), by_hand + second, rtol=1e-10
+    )
+
+
+def test_each_refusal_of_the_time_varying_lifting_names_its_shapes():
+    from scilc_drake.core.ilc.analysis import ltv_lifted_matrix
+    from tests.helpers import exactly
+
+    A3, B3, C3 = np.zeros((3, 2, 2)), np.zeros((3, 2, 1)), np.zeros((4, 1, 2))
+    for bad, shapes in (
+        ((np.zeros((3, 2, 1)), B3, C3), "(3, 2, 1), (3, 2, 1), (4, 1, 2)"),
+        ((A3, np.zeros((2, 2, 1)), C3), "(3, 2, 2), (2, 2, 1), (4, 1, 2)"),
+        ((A3, B3, np.zeros((3, 1, 2))), "(3, 2, 2), (3, 2, 1), (3, 1, 2)"),
+    ):
+        with pytest.raises(ValueError, match=exactly(
+            "A (N, n, n), B (N, n, 1) and C (N + 1, 1, n) are needed, got " + shapes
+        )):  # fmt: skip
+            ltv_lifted_matrix(*bad, 0.1)
+    for dt in (0.0, -0.1, np.nan, np.inf):
+        with pytest.raises(ValueError, match=exactly(f"dt must be positive, got {dt}")):
+            ltv_lifted_matrix(A3, B3, C3, dt)
+
+
+def test_a_laws_summary_on_a_short_grid_is_its_closed_forms():
+    from scilc_drake.core.ilc.analysis import analyze_law
+    from tests.helpers import exactly, first_order_lifted, first_order_response
+
+    # a grid of 0.5 s at 0.1 s: 6 points; P-type gamma with gamma h_0 = 0.8
+    step, size = 0.1, 6
+    nominal = first_order_lifted(-4.0, 2.0, 1.0, step, size)
+    h0 = nominal[0, 0]
+    gamma = 0.8 / h0
+    common = {"grid_step_s": step, "desired_period_s": 0.5, "law": "p-type",
+              "gain": gamma}  # fmt: skip
+    w = np.linspace(0.0, np.pi, 2048)
+    curve = np.abs(1.0 - gamma * first_order_response(-4.0, 2.0, 1.0, step, size, w))
+
+    def norm(operator):
+        return np.linalg.norm(operator, ord=2)
+
+    # zero-fill: trials of 0.3, 0.5, 0.5, 0.7 s fill 4, 6, 6 and 6 points (0.7 s
+    # is cut to the grid); reach 1 up to point 3, then 3/4
+    cut = analyze_law(A, B, C, periods_s=[0.3, 0.5, 0.5, 0.7],
+                      alignment="zero-fill", **common)  # fmt: skip
+    assert cut["expected_spectral_radius"] == pytest.approx(1 - 0.8 * 0.75, rel=1e-12)
+    short = np.diag((np.arange(size) < 4).astype(float))
+    worst = norm(np.eye(size) - gamma * nominal @ short)
+    assert worst > norm(np.eye(size) - gamma * nominal) > 1.0
+    assert cut["worst_monotonic_norm"] == pytest.approx(worst, rel=1e-12)
+    assert cut["worst_length_s"] == 0.3
+    assert cut["frequency_peak"] == pytest.approx(curve.max(), rel=1e-12)
+    assert cut["frequency_peak_hz"] == pytest.approx(
+        w[np.argmax(curve)] / (2 * np.pi * step), rel=1e-12
+    )
+    # gamma h_0 = 1.5: the whole grid is worst; its period is one of those
+    # filling it
+    strong = dict(common, gain=1.5 / h0)
+    full = analyze_law(A, B, C, periods_s=[0.3, 0.5, 0.5, 0.7],
+                       alignment="zero-fill", **strong)  # fmt: skip
+    assert full["worst_monotonic_norm"] == pytest.approx(
+        norm(np.eye(size) - (1.5 / h0) * nominal), rel=1e-12
+    )
+    assert full["worst_length_s"] in (0.5, 0.7)
+    assert full["expected_spectral_radius"] == pytest.approx(0.5, rel=1e-12)
+    # stretch: every trial fills the grid at its pace r = Td / T (0.4 s: r =
+    # 1.25, a slower plant on the s-grid); the expected operator weighs each
+    # period by its count and is lower triangular: 1 - gamma mean(h_0(r))
+    fast = first_order_lifted(-4.0 / 1.25, 2.0 / 1.25, 1.0, step, size)
+    paced = analyze_law(A, B, C, periods_s=iter([0.4, 0.5, 0.5]),
+                        alignment="stretch", **common)  # fmt: skip
+    mean_h0 = (fast[0, 0] + 2 * h0) / 3
+    assert paced["expected_spectral_radius"] == pytest.approx(
+        abs(1 - gamma * mean_h0), rel=1e-12
+    )
+    norms = {0.4: norm(np.eye(size) - gamma * fast),
+             0.5: norm(np.eye(size) - gamma * nominal)}  # fmt: skip
+    assert norms[0.5] > norms[0.4]
+    assert paced["worst_monotonic_norm"] == pytest.approx(norms[0.5], rel=1e-12)
+    assert paced["worst_length_s"] == 0.5
+    assert paced["frequency_peak"] == cut["frequency_peak"]
+    # a slower trial (0.625 s, r = 0.8) sees a faster plant: a larger norm
+    slow = first_order_lifted(-4.0 / 0.8, 2.0 / 0.8, 1.0, step, size)
+    slower = analyze_law(A, B, C, periods_s=[0.5, 0.625], alignment="stretch",
+                         **common)  # fmt: skip
+    assert slower["worst_length_s"] == 0.625
+    assert slower["worst_monotonic_norm"] == pytest.approx(
+        norm(np.eye(size) - gamma * slow), rel=1e-12
+    )
+    with pytest.raises(ValueError, match=exactly(
+        "alignment must be stretch or zero-fill, got 'phase'"
+    )):  # fmt: skip
+        analyze_law(A, B, C, periods_s=[0.5], alignment="phase", **common)
+    for periods in ([], [0.5, np.nan], [0.5, 0.0], [-0.5]):
+        with pytest.raises(
+            ValueError, match=exactly("periods must be positive numbers")
+        ):
+            analyze_law(A, B, C, periods_s=periods, **common)
