@@ -480,3 +480,214 @@ def test_the_memory_frequency_factor_applies_the_q_filter():
     )  # fmt: skip
     without = frequency_curve(response, law, STEP, points=64)
     np.testing.assert_allclose(with_q["magnitude"], 0.5 * without["magnitude"])
+
+
+# ---- each piece by its closed form, each refusal by its whole line -----------------
+def test_a_learning_models_refusals_and_its_scaled_channels():
+    from scilc_drake.core.ilc.impulse_response import FirChannel
+    from tests.helpers import exactly
+
+    fir = FirChannel([0.5, 0.25], STEP)
+    model = LearningModel([FIRST_ORDER, fir])
+    assert model.channels == (FIRST_ORDER, fir)  # a tuple, from any sequence
+    for channels in ((), (FIRST_ORDER, "gain")):
+        with pytest.raises(ValueError, match=exactly(
+            "a learning model needs one ChannelModel or FirChannel per channel"
+        )):  # fmt: skip
+            LearningModel(channels)
+    doubled = model.scaled(2.0)
+    np.testing.assert_array_equal(doubled.channels[0].B, 2.0 * FIRST_ORDER.B)
+    np.testing.assert_array_equal(doubled.channels[1].impulse_response, [1.0, 0.5])
+    for gain in (0.0, -1.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match=exactly(
+            f"a model gain factor must be positive, got {gain}"
+        )):  # fmt: skip
+            model.scaled(gain)
+
+
+def test_sigma_is_exactly_the_nominal_trials_norm_even_where_its_response_overflows():
+    from scilc_drake.core.ilc.impulse_response import FirChannel
+    from tests.helpers import exactly
+
+    law = GradientLaw((1.0,), LearningModel((FIRST_ORDER, SECOND_ORDER)), 1.0)
+    for found, channel in zip(
+        law.nominal_norms(GRID), (FIRST_ORDER, SECOND_ORDER), strict=True
+    ):
+        exact = np.linalg.norm(independent_lifted(channel, 1.0, SIZE), ord=2)
+        assert found == pytest.approx(exact, rel=1e-9)
+    # taps of 1e308 over 3 points: M ones overflows (2e308), its first column
+    # does not; M = 1e308 [[0, 0, 0], [1, 0, 0], [1, 1, 0]], the golden ratio
+    huge = GradientLaw((1.0,), LearningModel((FirChannel([1e308, 1e308], STEP),)))
+    (sigma,) = huge.nominal_norms(LearningGrid.from_step(0.02, STEP))
+    assert sigma == pytest.approx((1 + np.sqrt(5)) / 2 * 1e308, rel=1e-12)
+    # a model that moves nothing learns nothing: refused
+    still = ChannelModel(FIRST_ORDER.A, [0.0], [1.0])
+    with pytest.raises(ValueError, match=exactly(
+        "the model's gain is zero or not finite: the law would learn nothing"
+    )):  # fmt: skip
+        GradientLaw((1.0,), LearningModel((still,))).nominal_norms(GRID)
+
+
+def test_each_laws_refusals_are_their_whole_lines():
+    from tests.helpers import exactly
+
+    model = LearningModel((FIRST_ORDER,))
+    for weight in (0.0, -1.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match=exactly(
+            f"the input-change weight must be > 0, got {weight}"
+        )):  # fmt: skip
+            NormOptimalLaw((1.0,), model, weight)
+    for step in (0.0, -1.0, np.nan, np.inf):
+        with pytest.raises(ValueError, match=exactly(
+            f"the gradient step must be > 0, got {step}"
+        )):  # fmt: skip
+            GradientLaw((1.0,), model, step)
+    for cls, name in ((NormOptimalLaw, "norm-optimal"), (GradientLaw, "gradient"),
+                      (InverseLaw, "inverse")):  # fmt: skip
+        with pytest.raises(
+            ValueError, match=exactly(f"law {name} needs a LearningModel")
+        ):
+            cls((1.0,), (FIRST_ORDER,))
+        law = cls((0.5, 0.3, 0.2), model)
+        assert law.name == name and law.memory == 2
+        assert law.learning_rates == (0.5, 0.3, 0.2)
+        assert np.isnan(law.bound(np.eye(1)))
+        with pytest.raises(ValueError, match=exactly(
+            "the model has 1 channels, the learning signal 2"
+        )):  # fmt: skip
+            law.learning_term(GRID, np.zeros((SIZE, 2)), np.ones(SIZE, bool), 1.0)
+        with pytest.raises(ValueError, match=exactly(
+            "the model-based laws need a trial's uniform pace (one grid rate), "
+            f"got one per grid point ({SIZE},)"
+        )):  # fmt: skip
+            law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), np.ones(SIZE))
+    with pytest.raises(ValueError, match="learning rate"):
+        GradientLaw((), model)
+
+
+@pytest.mark.parametrize("name", ["norm-optimal", "gradient", "inverse"])
+def test_a_two_point_prefix_learns_and_its_matrix_is_zero_outside(name):
+    # a trial that reached 2 points: M = [[0, 0], [h_0, 0]] (h_0 = C B_d),
+    # sigma the nominal one; the last input holds the first
+    law = {
+        "norm-optimal": NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER,)), 0.3),
+        "gradient": GradientLaw((1.0,), LearningModel((FIRST_ORDER,)), 0.7),
+        "inverse": InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 5.0),
+    }[name]
+    h0 = independent_lifted(FIRST_ORDER, 1.25, 2)[1, 0]
+    sigma = law.nominal_norms(GRID)[0]
+    z1 = SIGNAL[1]
+    first = {
+        "norm-optimal": h0 * z1 / (h0 * h0 + 0.3 * sigma**2),
+        "gradient": 0.7 / sigma**2 * h0 * z1,
+        "inverse": z1 / h0,  # (two points: too short to filter)
+    }[name]
+    valid = np.arange(SIZE) < 2
+    term = law.learning_term(GRID, SIGNAL, valid, 1.25)
+    expected = np.zeros(SIZE)
+    expected[:2] = first if name != "gradient" else [first, 0.0]
+    np.testing.assert_allclose(term, expected, rtol=1e-9)
+    matrix = law.lifted_matrices(GRID, 1.25, count=2)[0]
+    assert matrix.shape == (SIZE, SIZE) and not matrix[2:].any()
+    assert not matrix[:, 2:].any()
+    np.testing.assert_allclose(matrix @ SIGNAL, term, rtol=1e-9)
+    # one point: nothing, in both forms
+    assert not law.lifted_matrices(GRID, 1.25, count=1)[0].any()
+    # all points by default
+    full = law.lifted_matrices(GRID, 1.0)[0]
+    np.testing.assert_allclose(
+        full @ SIGNAL,
+        law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 1.0),
+        rtol=1e-7,
+        atol=1e-9 * np.abs(full @ SIGNAL).max(),
+    )
+
+
+def test_the_variants_check_their_ranges_and_build_their_law_on_the_scaled_model():
+    from scilc_drake.core.errors import ConfigError
+    from scilc_drake.core.ilc.model_laws import (
+        MODEL_LAW_RANGES,
+        Gradient,
+        Inverse,
+        ModelBased,
+        NormOptimal,
+    )
+    from tests.helpers import exactly
+
+    for cls in (NormOptimal, Gradient, Inverse):
+        variant = cls()
+        variant.validate("ilc.law", STEP)  # the defaults are in range
+        fields = [name for name in MODEL_LAW_RANGES if hasattr(variant, name)]
+        assert "model_gain_factor" in fields and len(fields) == (
+            1 if cls is Inverse else 2
+        )
+        for name in fields:
+            low, high = MODEL_LAW_RANGES[name]
+            for value in (low, high):
+                setattr(variant, name, value)
+                variant.validate("ilc.law", STEP)
+            for value in (low / 2, high * 2, np.nan, True, "1", None):
+                setattr(variant, name, value)
+                with pytest.raises(ConfigError, match=exactly(
+                    f"ilc.law.{name} must be in [{low:g}, {high:g}], got {value!r}"
+                )):  # fmt: skip
+                    variant.validate("ilc.law", STEP)
+            setattr(variant, name, 1)  # an int is a number
+            variant.validate("ilc.law", STEP)
+    inverse = Inverse(inverse_filter_cutoff_hz=80.0)
+    with pytest.raises(ConfigError, match=exactly(
+        "ilc.law.inverse_filter_cutoff_hz: filter cutoff must be in [5e-05, 50) Hz "
+        "(from 1e-6 of the grid's Nyquist frequency 1/(2 grid step) = 50 Hz to "
+        "below it), got 80.0"
+    )):  # fmt: skip
+        inverse.validate("ilc.law", STEP)
+    # each variant's law, its settings and the model with its gain error
+    model = LearningModel((FIRST_ORDER,))
+    context = LawContext((0.6, 0.4), model=model)
+    built = NormOptimal(model_gain_factor=1.5, input_change_weight=0.2).build(context)
+    assert isinstance(built, NormOptimalLaw) and built.input_change_weight == 0.2
+    assert built.learning_rates == (0.6, 0.4)
+    np.testing.assert_array_equal(built.model.channels[0].B, 1.5 * FIRST_ORDER.B)
+    gradient = Gradient(model_gain_factor=0.5, gradient_step=0.3).build(context)
+    assert isinstance(gradient, GradientLaw) and gradient.step == 0.3
+    np.testing.assert_array_equal(gradient.model.channels[0].B, 0.5 * FIRST_ORDER.B)
+    inverted = Inverse(inverse_filter_cutoff_hz=7.0).build(context)
+    assert isinstance(inverted, InverseLaw) and inverted.filter_cutoff_hz == 7.0
+    np.testing.assert_array_equal(inverted.model.channels[0].B, FIRST_ORDER.B)
+    with pytest.raises(ValueError, match=exactly("law gradient needs a LearningModel")):
+        Gradient().model_for(None)
+    with pytest.raises(NotImplementedError, match=exactly("ModelBased makes no law")):
+        ModelBased().law_on((1.0,), model)
+
+
+def test_the_inverse_laws_matrix_inverts_the_trials_model_then_filters_each_column():
+    law = InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 5.0)
+    model = independent_lifted(FIRST_ORDER, 0.9, SIZE)
+    raw = np.zeros((SIZE, SIZE))
+    raw[:-1, 1:] = np.linalg.inv(model[1:, :-1])
+    raw[-1] = raw[-2]
+    np.testing.assert_allclose(
+        law.lifted_matrices(GRID, 0.9)[0],
+        zero_phase_lowpass(raw, STEP, 5.0),
+        rtol=1e-7,
+        atol=1e-9 * np.abs(raw).max(),
+    )
+    above = InverseLaw((1.0,), LearningModel((FIRST_ORDER,)), 80.0)
+    with pytest.raises(ValueError, match="cutoff"):
+        above.lifted_matrices(GRID, 1.0)
+    # norm-optimal's: (M^T M + w sigma^2 I)^-1 M^T, the last row the one before
+    weight = 0.05
+    optimal = NormOptimalLaw((1.0,), LearningModel((FIRST_ORDER,)), weight)
+    sigma = np.linalg.norm(independent_lifted(FIRST_ORDER, 1.0, SIZE), ord=2)
+    expected = np.linalg.solve(
+        model.T @ model + weight * sigma**2 * np.eye(SIZE), model.T
+    )
+    expected[-1] = expected[-2]
+    np.testing.assert_allclose(
+        optimal.lifted_matrices(GRID, 0.9)[0], expected, rtol=1e-7,
+        atol=1e-9 * np.abs(expected).max(),
+    )  # fmt: skip
+    gradient = GradientLaw((1.0,), LearningModel((FIRST_ORDER,)), 0.4)
+    np.testing.assert_allclose(
+        gradient.lifted_matrices(GRID, 0.9)[0], 0.4 / sigma**2 * model.T, rtol=1e-8
+    )
