@@ -614,15 +614,22 @@ def test_the_variants_check_their_ranges_and_build_their_law_on_the_scaled_model
     )
     from tests.helpers import exactly
 
-    for cls in (NormOptimal, Gradient, Inverse):
+    # the ranges scilc learn's options report (tests/test_learn_model.py)
+    ranges = {
+        "input_change_weight": (1e-12, 1e6),
+        "gradient_step": (1e-9, 100.0),
+        "model_gain_factor": (1e-6, 1e6),
+    }
+    assert MODEL_LAW_RANGES == ranges
+    for cls, fields in (
+        (NormOptimal, ["input_change_weight", "model_gain_factor"]),
+        (Gradient, ["gradient_step", "model_gain_factor"]),
+        (Inverse, ["model_gain_factor"]),
+    ):
         variant = cls()
         variant.validate("ilc.law", STEP)  # the defaults are in range
-        fields = [name for name in MODEL_LAW_RANGES if hasattr(variant, name)]
-        assert "model_gain_factor" in fields and len(fields) == (
-            1 if cls is Inverse else 2
-        )
         for name in fields:
-            low, high = MODEL_LAW_RANGES[name]
+            low, high = ranges[name]
             for value in (low, high):
                 setattr(variant, name, value)
                 variant.validate("ilc.law", STEP)
