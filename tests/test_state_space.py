@@ -66,7 +66,8 @@ def test_a_model_holds_its_matrices_in_their_shapes():
     two = ChannelModel([[0, 1], [-4, -1]], [0, 2], [1, 0])
     np.testing.assert_array_equal(two.B, [[0.0], [2.0]])
     np.testing.assert_array_equal(two.C, [[1.0, 0.0]])
-    assert two.order == 2 and two.A.dtype == float
+    assert two.order == 2
+    assert two.A.dtype == two.B.dtype == two.C.dtype == float  # from ints
     # time-varying: B (T, n) or (T, n, 1) held as (T, n, 1)
     steps = 4
     tv = ChannelModel(np.zeros((steps, 2, 2)), np.ones((steps, 2)), [1.0, 0.0])
@@ -230,6 +231,13 @@ def test_a_trial_of_no_steps_is_one_point_that_nothing_moves(order):
         rtol=1e-12,
     )
     assert one.norm() == pytest.approx(abs(first), rel=1e-12)
+    # a time-invariant (broadcast) model of one step scales as one
+    broadcast = DiscreteChannel(np.broadcast_to(a[0], a.shape),
+                                np.broadcast_to(b[0], b.shape), C)  # fmt: skip
+    assert broadcast.invariant
+    scaled = broadcast.scaled(3.0)
+    assert scaled.invariant
+    np.testing.assert_allclose(scaled.dense(), [[0.0, 0.0], [3.0 * first, 0.0]])
 
 
 def test_an_inverse_refuses_a_first_markov_parameter_this_small_relative():
@@ -237,10 +245,10 @@ def test_an_inverse_refuses_a_first_markov_parameter_this_small_relative():
     a = np.full((2, 1, 1), 0.5)
     C = np.array([[1.0]])
     # C b_t of 1e-9 relative to the largest: refused; 1e-8: inverted
-    tiny = DiscreteChannel(a, np.array([[[1.0]], [[1e-9]]]), C)
+    tiny = DiscreteChannel(a, np.array([[[2.0]], [[2e-9]]]), C)
     with pytest.raises(ValueError, match=message):
         tiny.invert([0.0, 1.0, 1.0])
-    small = DiscreteChannel(a, np.array([[[1.0]], [[1e-8]]]), C)
+    small = DiscreteChannel(a, np.array([[[2.0]], [[2e-8]]]), C)
     assert np.all(np.isfinite(small.invert([0.0, 1.0, 1.0])))
     zero = DiscreteChannel(a, np.zeros((2, 1, 1)), C)
     with pytest.raises(ValueError, match=message):
