@@ -583,13 +583,22 @@ def test_the_frequency_views_pieces_are_their_closed_forms():
     assert peak == pytest.approx(expected.max(), rel=1e-12)
     assert where == pytest.approx(grid[np.argmax(expected)] / (2.0 * np.pi * dt))
     assert type(peak) is float and type(where) is float
-    # by default 2048 frequencies from 0 to Nyquist
-    default = frequency_curve(h, law, dt)
+    # by default 2048 frequencies from 0 to Nyquist; a resonant plant (20
+    # rad/s) peaks between them, where another grid would find another peak
+    resonant = zoh_impulse_response(
+        [[0.0, 1.0], [-400.0, -2.0]], [[0.0], [400.0]], [[1.0, 0.0]], 0.01, 200
+    )
+    law = law_frequency_response("p-type", 0.05, resonant, 0.01)
+    default = frequency_curve(resonant, law, 0.01)
     assert default["magnitude"].size == 2048
-    assert default["frequency_hz"][-1] == pytest.approx(0.5 / dt)
-    assert frequency_peak(h, law, dt) == (
-        pytest.approx(float(default["magnitude"].max())),
-        pytest.approx(float(default["frequency_hz"][default["magnitude"].argmax()])),
+    np.testing.assert_allclose(
+        default["frequency_hz"], np.linspace(0.0, 50.0, 2048), rtol=1e-12
+    )
+    top = int(default["magnitude"].argmax())
+    assert 0 < top < 2047
+    assert frequency_peak(resonant, law, 0.01) == (
+        float(default["magnitude"][top]),
+        float(default["frequency_hz"][top]),
     )
 
 
