@@ -31,7 +31,8 @@ def toeplitz_by_hand(taps, steps):
 def test_a_channel_holds_its_taps_and_refuses_each_bad_one_by_its_whole_line():
     held = FirChannel([[0.5, 0.25, 0.125]], STEP)
     np.testing.assert_array_equal(held.impulse_response, [0.5, 0.25, 0.125])
-    assert held.impulse_response.dtype == float and not held.time_varying
+    assert not held.time_varying
+    assert FirChannel([[2, 1]], STEP).impulse_response.dtype == float  # from ints
     assert FirChannel(np.ones(MAX_TAPS), STEP).impulse_response.size == MAX_TAPS
     for taps in ([], np.ones(MAX_TAPS + 1)):
         with pytest.raises(ValueError, match=exactly(
@@ -132,10 +133,11 @@ def test_a_trial_of_no_steps_is_one_point_that_nothing_moves():
 
 def test_an_inverse_refuses_a_first_tap_this_small_relative_to_the_largest():
     message = exactly("the inverse law needs a model of relative degree 1 (h_0 != 0)")
-    for first in (1e-9, -1e-9, 0.0):
+    # (at a largest tap of 2: 1e-9 times it, not divided by it)
+    for first in (2e-9, -2e-9, 0.0):
         with pytest.raises(ValueError, match=message):
-            DiscreteFir(np.array([first, 1.0]), 4).invert(np.ones(5))
-    inverse = DiscreteFir(np.array([1e-8, 1.0]), 2).invert([0.0, 1e-8, 0.0])
+            DiscreteFir(np.array([first, 2.0]), 4).invert(np.ones(5))
+    inverse = DiscreteFir(np.array([2e-8, 2.0]), 2).invert([0.0, 2e-8, 0.0])
     np.testing.assert_allclose(inverse, [1.0, -1e8, -1e8], rtol=1e-12)
 
 
@@ -160,6 +162,34 @@ def test_a_one_tap_fit_and_its_residual_by_hand():
     # more taps than lags: the extra ones see no data and stay 0 (the ridge)
     wide, _ = identify_impulse_response(inputs, signals, 4, ridge=1e-12)
     np.testing.assert_allclose(wide, [2.0, -3.0, 0.0, 0.0], rtol=1e-9, atol=1e-9)
+
+
+def test_the_fit_over_several_trial_pairs_by_hand():
+    # three trials of 3 points, one tap: pairs (0, 1) and (1, 2) give the
+    # regressor rows -du_(t-1) = (-1, 0) and (0, -1), and dz = 0.1 (-2, 3)
+    # and 0.1 (4, -2): h = 0.2, residuals 0.1 (0, 3) and 0.1 (4, 0); relative
+    # sqrt(25 / 33) (summed over both pairs; the energy is below 1)
+    inputs = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 7.0], [1.0, 1.0, 0.0]])
+    signals = 0.1 * np.array([[5.0, 1.0, 1.0], [4.0, -1.0, 4.0], [0.0, 3.0, 2.0]])
+    taps, residual = identify_impulse_response(inputs, signals, 1, ridge=0.0)
+    np.testing.assert_allclose(taps, [0.2], rtol=1e-12)
+    assert residual == pytest.approx(np.sqrt(25.0 / 33.0), rel=1e-12)
+    # the last pair unreached past its first point: the first pair's fit
+    cut = signals.copy()
+    cut[2, 1:] = np.nan
+    taps, residual = identify_impulse_response(inputs, cut, 1, ridge=0.0)
+    np.testing.assert_allclose(taps, [0.2], rtol=1e-12)
+    assert residual == pytest.approx(3.0 / np.sqrt(13.0), rel=1e-12)
+    # one row in all: two trials of two points
+    taps, residual = identify_impulse_response(
+        np.array([[0.0, 0.0], [2.0, 0.0]]), np.array([[1.0, 1.0], [1.0, -1.0]]), 1
+    )
+    np.testing.assert_allclose(taps, [1.0 / (1.0 + 1e-9)], rtol=1e-15)
+    assert residual == pytest.approx(1e-9, rel=1e-6)
+    # two taps: X = -I, trace 2, so the ridge is relative to 2 / 2 = 1
+    two = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 7.0]])
+    taps, _ = identify_impulse_response(two, signals[:2] * 10, 2, ridge=0.5)
+    np.testing.assert_allclose(taps, [2.0 / 1.5, -3.0 / 1.5], rtol=1e-12)
 
 
 def test_each_refusal_of_the_fit_is_its_whole_line():
