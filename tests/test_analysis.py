@@ -506,6 +506,10 @@ def test_reach_probabilities_weigh_each_length_by_its_probability():
     np.testing.assert_allclose(
         reach_probabilities(4, iter([0, 4]), [2.0, 6.0]), [0.75] * 4
     )
+    # a length of probability 0 is allowed (and counts for nothing)
+    np.testing.assert_allclose(
+        reach_probabilities(4, [1, 3], [0.0, 2.0]), [1.0, 1.0, 1.0, 0.0]
+    )
     for lengths in ([], [-1, 2], [5]):
         with pytest.raises(ValueError, match=exactly("lengths must lie in [0, 4]")):
             reach_probabilities(4, lengths)
@@ -554,6 +558,7 @@ def test_the_frequency_views_pieces_are_their_closed_forms():
     response = first_order_response(-4.0, 2.0, 1.0, dt, n, w)
     np.testing.assert_allclose(plant_response(h, w), response, rtol=1e-12)
     p_law = law_frequency_response("p-type", 2.5, h, dt)(w)
+    assert p_law.shape == (4,) and p_law.dtype == complex  # a value per frequency
     np.testing.assert_array_equal(p_law, np.full(4, 2.5 + 0j))
     np.testing.assert_allclose(
         law_frequency_response("d-type", 2.5, h, dt)(w),
@@ -660,6 +665,16 @@ def test_the_memory_laws_radius_and_bound_on_blocks_by_hand():
     assert memory_law_radius(blocks) == pytest.approx(expected, rel=1e-10)
     # ||a I + b S||_2 = max |a +- b|
     assert memory_law_norm_bound(blocks) == pytest.approx(0.8 + 0.85, rel=1e-12)
+    # no memory (one block): its spectral radius, max |a_0 +- b_0|
+    assert memory_law_radius(blocks[:1]) == pytest.approx(0.8, rel=1e-12)
+    # three blocks: z^3 = (a_0 + b_0 s) z^2 + (a_1 + b_1 s) z + (a_2 + b_2 s)
+    a2, b2 = 0.1, 0.2
+    three = [*blocks, a2 * np.eye(2) + b2 * S]
+    cubic = max(
+        np.max(np.abs(np.roots([1.0, -(a0 + b0 * s), -(a1 + b1 * s), -(a2 + b2 * s)])))
+        for s in (1.0, -1.0)
+    )
+    assert memory_law_radius(three) == pytest.approx(cubic, rel=1e-10)
     # causal (diagonal) blocks, rates in no order: per sample its own roots
     h = lifted_matrix([0.5, 0.25, 0.125])
     rates = [0.1, 0.5, 0.2]
@@ -813,6 +828,33 @@ def test_a_laws_summary_on_a_short_grid_is_its_closed_forms():
     assert slower["worst_length_s"] == 0.625
     assert slower["worst_monotonic_norm"] == pytest.approx(
         norm(np.eye(size) - gamma * slow), rel=1e-12
+    )
+    # a weak gain (gamma h_0 = 0.2): the fastest trial (0.4 s) is the worst,
+    # not the last or the longest
+    weak = dict(common, gain=0.2 / h0)
+    fastest = analyze_law(A, B, C, periods_s=[0.5, 0.4, 0.625], alignment="stretch",
+                          **weak)  # fmt: skip
+    assert fastest["worst_length_s"] == 0.4
+    assert fastest["worst_monotonic_norm"] == pytest.approx(
+        norm(np.eye(size) - (0.2 / h0) * fast), rel=1e-12
+    )
+    # D-type, (gamma / dt) (e_t - e_(t-1)): H L's diagonal is (gamma / dt) h_0;
+    # its frequency view |1 - (gamma / dt) (1 - e^-jw) P|
+    d_gain = 0.8 * step / h0
+    d_type = analyze_law(A, B, C, periods_s=[0.3, 0.5, 0.5, 0.7],
+                         alignment="zero-fill", **dict(common, law="d-type",
+                                                       gain=d_gain))  # fmt: skip
+    assert d_type["expected_spectral_radius"] == pytest.approx(0.4, rel=1e-12)
+    p_w = first_order_response(-4.0, 2.0, 1.0, step, size, w)
+    d_curve = np.abs(1.0 - (d_gain / step) * (1.0 - np.exp(-1j * w)) * p_w)
+    assert d_type["frequency_peak"] == pytest.approx(d_curve.max(), rel=1e-12)
+    # gradient, beta H^T: the frequency view |1 - beta |P|^2|
+    gradient = analyze_law(A, B, C, periods_s=[0.5], alignment="zero-fill",
+                           **dict(common, law="gradient", gain=3.0))  # fmt: skip
+    g_curve = np.abs(1.0 - 3.0 * np.abs(p_w) ** 2)
+    assert gradient["frequency_peak"] == pytest.approx(g_curve.max(), rel=1e-12)
+    assert gradient["worst_monotonic_norm"] == pytest.approx(
+        norm(np.eye(size) - 3.0 * nominal @ nominal.T), rel=1e-12
     )
     with pytest.raises(ValueError, match=exactly(
         "alignment must be stretch or zero-fill, got 'phase'"
