@@ -520,6 +520,21 @@ def test_sigma_is_exactly_the_nominal_trials_norm_even_where_its_response_overfl
     huge = GradientLaw((1.0,), LearningModel((FirChannel([1e308, 1e308], STEP),)))
     (sigma,) = huge.nominal_norms(LearningGrid.from_step(0.02, STEP))
     assert sigma == pytest.approx((1 + np.sqrt(5)) / 2 * 1e308, rel=1e-12)
+    # three taps of 6e307 over 4 points (Lanczos, not the dense norm): M is
+    # 6e307 times the lower-triangular ones of 3 x 3, whose norm is
+    # 1 / (2 sin(pi / 14))
+    wide = GradientLaw((1.0,), LearningModel((FirChannel([6e307] * 3, STEP),)))
+    (sigma,) = wide.nominal_norms(LearningGrid.from_step(0.03, STEP))
+    assert sigma == pytest.approx(6e307 / (2 * np.sin(np.pi / 14)), rel=1e-9)
+    # a time-varying model whose first input moves nothing (B_0 = 0): its
+    # first column is zero, its response to ones is not
+    b = np.full((SIZE - 1, 1, 1), 2.0)
+    b[0] = 0.0
+    late = ChannelModel(np.full((SIZE - 1, 1, 1), -3.0), b, [1.0])
+    (sigma,) = GradientLaw((1.0,), LearningModel((late,))).nominal_norms(GRID)
+    dense = late.discretise(STEP, 1.0, SIZE - 1).dense()
+    assert not dense[:, 0].any()
+    assert sigma == pytest.approx(np.linalg.norm(dense, ord=2), rel=1e-9)
     # a model that moves nothing learns nothing: refused
     still = ChannelModel(FIRST_ORDER.A, [0.0], [1.0])
     with pytest.raises(ValueError, match=exactly(
@@ -548,9 +563,10 @@ def test_each_laws_refusals_are_their_whole_lines():
             ValueError, match=exactly(f"law {name} needs a LearningModel")
         ):
             cls((1.0,), (FIRST_ORDER,))
-        law = cls((0.5, 0.3, 0.2), model)
+        law = cls([0.5, 0.3, 0.2], model)  # held as a tuple of floats
         assert law.name == name and law.memory == 2
         assert law.learning_rates == (0.5, 0.3, 0.2)
+        assert cls([1, 0], model).learning_rates == (1.0, 0.0)
         assert np.isnan(law.bound(np.eye(1)))
         with pytest.raises(ValueError, match=exactly(
             "the model has 1 channels, the learning signal 2"
