@@ -717,7 +717,10 @@ def test_a_second_writer_is_refused_while_an_add_commits(tmp_path):
     folder = tmp_path / "f"
     init_folder_no_cb(folder)
     assert learn(["add", str(folder), str(trial(tmp_path / "a.csv"))]) == 0
-    slow = {**os.environ, learn_files.PAUSE_ENV: "6"}
+    # the first add holds the lock, before its commit, until the test lets it
+    # go: no time window a busy machine could miss
+    release = tmp_path / "release"
+    slow = {**os.environ, learn_files.HOLD_ENV: str(release)}
     first = subprocess.Popen(
         [*SCILC_LEARN, "add", str(folder), str(trial(tmp_path / "b.csv", 2.0))],
         env=slow,
@@ -741,7 +744,8 @@ def test_a_second_writer_is_refused_while_an_add_commits(tmp_path):
     ]  # fmt: skip
     outcomes = [(p.wait(timeout=60), p.stderr.read()) for p in racing]
     shown = learn_cli("show", folder)  # a reader is not refused
-    assert first.poll() is None, "the machine was too slow for the 6 s window"
+    assert first.poll() is None, "the first add did not wait for its release"
+    release.touch()
     for status, err in outcomes:
         lines = err.strip().splitlines()
         assert status == 2 and len(lines) == 1, err

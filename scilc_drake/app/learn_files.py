@@ -43,6 +43,10 @@ from scilc_drake.core.results import RunFolderError, RunFolderLock, atomic_write
 STATES_FOLDER = "states"
 SUMMARY_FILE = "summary.json"
 PAUSE_ENV = "SCILC_LEARN_PAUSE_BEFORE_COMMIT_S"  # tests: a window to kill -9 in
+# tests: hold the lock before the commit until this file exists (however busy
+# the machine, the other commands then meet the lock; 120 s is a hang guard)
+HOLD_ENV = "SCILC_LEARN_HOLD_BEFORE_COMMIT_UNTIL"
+HOLD_GUARD_S = 120.0
 IDENTIFICATION_MEMBERS = ("identification_inputs", "identification_signals")
 NPZ_MEMBER_OVERHEAD = 4096  # a member's zip entry and .npy header
 
@@ -235,6 +239,11 @@ def write_state(
     pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
     if pause > 0:
         time.sleep(pause)
+    release = os.environ.get(HOLD_ENV)
+    if release:
+        deadline = time.monotonic() + HOLD_GUARD_S
+        while not Path(release).exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
     write_file(state_path(folder, index), save)
 
 
