@@ -213,6 +213,34 @@ def short_scenario(iterations: int = 3):
     return scenario
 
 
+TINY_TD = 0.4  # a tiny LCM task: 0.4 s trials at 100 Hz, 40 ticks each
+TINY_PERIODS = [0.4, 0.38, 0.42]
+
+
+def tiny_lcm_scenario(iterations: int = 2):
+    """short_scenario's task in 0.4 s trials at a 100 Hz driver rate (10 ms
+    ticks, a 50 ms watchdog and expiry, a 10 Hz force filter, a fallback
+    damping stable at that tick, 20 ms of rest, 5 s of waiting): the trial
+    loop of both programs in tens of rounds, for tests of the loop itself
+    (not of how well it tracks: the arm cannot keep up at that pace)."""
+    import math
+
+    scenario = short_scenario(iterations)
+    scenario.periods.desired_period_s = TINY_TD
+    scenario.periods.listed_s = list(TINY_PERIODS)
+    scenario.human.path.angular_rate = 2 * math.pi / TINY_TD
+    scenario.task.first_reference.angular_rate = 2 * math.pi / TINY_TD
+    lcm = scenario.lcm
+    lcm.rate_hz = 100.0
+    lcm.expire_s = lcm.watchdog_s = 0.05
+    lcm.force_filter_cutoff_hz = 10.0
+    lcm.fallback_damping = 0.5
+    lcm.rest_s = 0.02
+    lcm.wait_s = 5.0
+    scenario.validate()
+    return scenario
+
+
 # ---- the core: a 10 s grid of 1000 intervals, error messages, warps by hand ------
 GRID = LearningGrid(10.0, 1000)
 
