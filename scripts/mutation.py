@@ -51,7 +51,11 @@ PACKAGES = {
             "tests/test_robots.py",  # robot.py: every arm from a URDF
             "tests/test_period_knowledge.py",  # the phase estimator's wiring
             "tests/test_disturbances.py",
-            "tests/test_panda_lcm.py",  # the Panda's LCM driver systems
+            "tests/test_panda_lcm.py",  # the Panda's LCM contract (panda_lcm.py)
+            # the controller's and the simulated robot's sides of it
+            # (panda_lcm_controller.py, panda_lcm_robot.py), built in-process
+            "tests/test_hardware_controller.py",
+            "tests/test_robot_sim.py",
         ],
     ),
     # the analysis of a law (scilc analyze): its numbers and its report
@@ -68,6 +72,7 @@ PACKAGES = {
             "tests/test_trial_protocol.py",
             "tests/test_robot_sim.py",
             "tests/test_learning_controller.py",
+            "tests/test_lockstep.py",  # both in one process, on a tiny task
         ],
     ),
     # scilc learn: its commands (identify, the trial loop) and its settings

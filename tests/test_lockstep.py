@@ -1,0 +1,79 @@
+"""scilc hardware against scilc robot-sim in one process (hardware.lockstep),
+on the tiny LCM task (tests.helpers.tiny_lcm_scenario: 0.4 s trials at
+100 Hz): the rounds, the clock they share, the progress and the run folder.
+How well the pair learns, against scilc sim2: test_lcm_robot.py."""
+
+import pytest
+
+from scilc_drake.experiments.run_folder import load_checkpoint
+from scilc_drake.hardware.lockstep import run_lockstep
+from scilc_drake.hardware.protocol import LockstepClock
+from tests.helpers import TINY_PERIODS, tiny_lcm_scenario
+
+URL = "udpm://239.255.76.99:7691?ttl=0"
+
+
+@pytest.fixture(scope="module")
+def two_trials(tmp_path_factory):
+    """Two trials into a run folder, the scenario on a udpm:// bus of its own:
+    (the scenario, the folder, hardware, robot, the progress calls)."""
+    scenario = tiny_lcm_scenario(2)
+    scenario.lcm.url = URL
+    out = tmp_path_factory.mktemp("lockstep") / "run"
+    shown = []
+    hardware, robot = run_lockstep(scenario, out=out, progress=shown.append)
+    return scenario, out, hardware, robot, shown
+
+
+def test_both_sides_run_every_trial_on_one_clock(two_trials):
+    _, _, hardware, robot, _ = two_trials
+    records = hardware.checkpoint.summary["iterations"]
+    assert [r["iteration"] for r in records] == [1, 2]
+    assert [r["period"] for r in records] == pytest.approx(TINY_PERIODS[:2], abs=1e-9)
+    assert [r.iteration for r in robot.reports] == [1, 2]
+    clock = hardware.clock
+    assert isinstance(clock, LockstepClock) and robot.clock is clock
+    # one tick of the driver's rate per round
+    assert clock._tick_us == 10_000
+    assert clock.ticks > sum(round(p / 0.01) for p in TINY_PERIODS[:2])
+    # the pair spoke over memq://, both on the same bus
+    assert hardware.lcm is robot.lcm
+    assert hardware.lcm.get_lcm_url() == "memq://"
+    assert hardware.settings.lcm.url == "memq://"
+    # every tick of a trial, the robot took the controller's command
+    for report in robot.reports:
+        assert report.commands["ok"] >= report.status_published - 2
+
+
+def test_the_callers_scenario_and_the_runs_bus_are_kept(two_trials):
+    scenario, out, _, _, _ = two_trials
+    assert scenario.lcm.url == URL  # the caller's settings: not changed
+    assert scenario.iterations == 2
+    yaml_text, checkpoint = load_checkpoint(out)
+    assert URL in yaml_text and "memq" not in yaml_text
+    assert len(checkpoint.summary["iterations"]) == 2
+
+
+def test_progress_gets_each_record_once_in_order(two_trials):
+    _, out, hardware, _, shown = two_trials
+    assert shown == hardware.checkpoint.summary["iterations"]
+    assert (out / "trajectories.npz").is_file()  # the folder was finished
+
+
+def test_iterations_caps_both_sides_and_a_resume_shows_only_its_own(tmp_path):
+    scenario = tiny_lcm_scenario(3)
+    out = tmp_path / "run"
+    shown = []
+    hardware, robot = run_lockstep(scenario, 1, out=out, progress=shown.append)
+    assert [r["iteration"] for r in shown] == [1]
+    assert len(robot.periods) == 1 and [r.iteration for r in robot.reports] == [1]
+    assert hardware.last_iteration == 1
+    assert scenario.iterations == 3  # the caller's settings: not changed
+    _, checkpoint = load_checkpoint(out)
+    shown.clear()
+    resumed, robot = run_lockstep(
+        scenario, 2, out=out, resume=checkpoint, progress=shown.append
+    )
+    assert [r["iteration"] for r in shown] == [2]
+    assert [r.iteration for r in robot.reports] == [2]
+    assert [r["iteration"] for r in resumed.checkpoint.summary["iterations"]] == [1, 2]
