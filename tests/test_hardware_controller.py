@@ -163,3 +163,220 @@ def test_the_controller_is_sim2s_learning_controller_fed_by_the_status():
         ),
         controller.GetOutputPort("generalized_force").Eval(controller_context),
     )
+
+
+# ---- the controller's side of the LCM contract, system by system ------------------
+@pytest.fixture(scope="module")
+def controller_parts():
+    """(the scenario, the controller's plant, its start posture, its kinematics)."""
+    scenario = short_scenario(1)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+    kinematics = ArmKinematics(
+        hardware.plant, hardware.robot.end_effector, scenario.task_space,
+        hardware.robot.end_effector_offset_m,
+    )  # fmt: skip
+    return scenario, hardware.plant, hardware.start_positions, kinematics
+
+
+def test_the_force_estimate_updates_every_period_from_zero(controller_parts):
+    _, _, q, kinematics = controller_parts
+    estimate = ExternalForceEstimate(kinematics, cutoff_hz=5.0, period_s=0.01)
+    assert estimate.GetInputPort("position_measured").size() == 7
+    assert estimate.GetInputPort("torque_external").size() == 7
+    assert estimate.GetOutputPort("force").size() == 3
+    context = estimate.CreateDefaultContext()
+    force = np.array([-2.0, 1.0, 6.0])
+    jacobian = kinematics.jacobian(kinematics.set_positions(q))
+    estimate.GetInputPort("position_measured").FixValue(context, q)
+    estimate.GetInputPort("torque_external").FixValue(context, -jacobian.T @ force)
+    np.testing.assert_array_equal(estimate.GetOutputPort("force").Eval(context), 0)
+    simulator = Simulator(estimate, context)
+    simulator.AdvanceTo(0.025)  # updates at 0, 10 and 20 ms
+    alpha = 1 - math.exp(-2 * math.pi * 5.0 * 0.01)
+    filtered = (1 - (1 - alpha) ** 3) * force
+    np.testing.assert_allclose(
+        estimate.GetOutputPort("force").Eval(context), filtered, rtol=1e-9
+    )
+    # the state: [F_raw, F_f]
+    np.testing.assert_allclose(
+        context.get_discrete_state_vector().CopyToVector(),
+        np.concatenate([force, filtered]),
+        rtol=1e-9,
+    )
+    np.testing.assert_allclose(
+        estimate.GetOutputPort("force_rate").Eval(context),
+        2 * math.pi * 5.0 * (force - filtered),
+        rtol=1e-9,
+    )
+    default = ExternalForceEstimate(kinematics, cutoff_hz=5.0)  # 1 ms by default
+    context = default.CreateDefaultContext()
+    default.GetInputPort("position_measured").FixValue(context, q)
+    default.GetInputPort("torque_external").FixValue(context, -jacobian.T @ force)
+    Simulator(default, context).AdvanceTo(1.5e-3)
+    alpha = 1 - math.exp(-2 * math.pi * 5.0 * 1e-3)
+    np.testing.assert_allclose(
+        default.GetOutputPort("force").Eval(context),
+        (1 - (1 - alpha) ** 2) * force,
+        rtol=1e-9,
+    )
+
+
+def test_the_torque_command_limits_both_ways_and_resets(controller_parts):
+    scenario, plant, q, _ = controller_parts
+    limits = np.array(scenario.lcm.torque_limits_nm)
+    command = TorqueCommand(plant, limits, 2000.0)  # 1 ms by default: 2 N m a tick
+    assert command.get_output_port().size() == 7
+    context = command.CreateDefaultContext()
+    scratch = plant.CreateDefaultContext()
+    plant.SetPositions(scratch, q)
+    gravity = plant.CalcGravityGeneralizedForces(scratch)
+    command.GetInputPort("generalized_force").FixValue(context, -gravity - 100.0)
+    command.GetInputPort("position_measured").FixValue(context, q)
+    simulator = Simulator(command, context)
+    simulator.AdvanceTo(1.5e-3)  # the updates at 0 and 1 ms
+    np.testing.assert_allclose(command.get_output_port().Eval(context), -4.0)
+    assert command.saturations == 2
+    simulator.AdvanceTo(0.2)
+    np.testing.assert_allclose(command.get_output_port().Eval(context), -limits)
+    command.reset(context)
+    np.testing.assert_array_equal(command.get_output_port().Eval(context), 0.0)
+    assert command.saturations == 0
+    # a torque within both limits is sent as it is, and not counted
+    command.GetInputPort("generalized_force").FixValue(context, -gravity + 1.5)
+    simulator.AdvanceTo(0.2 + 1e-3)
+    np.testing.assert_allclose(command.get_output_port().Eval(context), 1.5)
+    assert command.saturations == 0
+
+
+def test_the_torque_command_refuses_bad_limits_and_a_non_finite_torque(
+    controller_parts,
+):
+    from scilc_drake.systems.panda_lcm_controller import NonFiniteCommandError
+
+    _, plant, q, _ = controller_parts
+    with pytest.raises(ValueError, match="^the torque limits need 7 values, got 6$"):
+        TorqueCommand(plant, [10.0] * 6, 100.0)
+    command = TorqueCommand(plant, [10.0] * 7, 100.0)
+    context = command.CreateDefaultContext()
+    force = np.zeros(7)
+    force[3] = np.nan
+    command.GetInputPort("generalized_force").FixValue(context, force)
+    command.GetInputPort("position_measured").FixValue(context, q)
+    with pytest.raises(
+        NonFiniteCommandError,
+        match="^the controller computed a non-finite joint torque$",
+    ):
+        Simulator(command, context).AdvanceTo(0.0)
+
+
+def _status(n=7, mode=None, **arrays):
+    q = arrays.get("q", np.linspace(0.1, 0.7, n))
+    v = arrays.get("v", np.linspace(-0.3, 0.3, n))
+    tau = arrays.get("tau", np.arange(n) - 2.0)
+    message = status_message(5, q, v, np.zeros(n), np.zeros(n), tau)
+    if mode is not None:
+        message.robot_mode = mode
+    return message
+
+
+def test_the_mailbox_keeps_the_latest_checked_status():
+    times = iter([1.25, 2.5])
+    mailbox = StatusMailbox(7, lambda: next(times))
+    assert mailbox.latest is None and mailbox.last_s is None
+    assert (mailbox.count, mailbox.fresh, mailbox.fault) == (0, False, None)
+    assert mailbox.refused == {"junk": 0, "size": 0, "nonfinite": 0}
+    first = _status()
+    mailbox.handle(first.encode())
+    q, v, tau = mailbox.latest
+    np.testing.assert_array_equal(q, first.joint_position)
+    np.testing.assert_array_equal(v, first.joint_velocity)
+    np.testing.assert_array_equal(tau, first.joint_torque_external)
+    assert (mailbox.count, mailbox.fresh, mailbox.last_s) == (1, True, 1.25)
+    mailbox.fresh = False
+    mailbox.handle(b"\x07 torn bytes")
+    assert mailbox.refused["junk"] == 1 and mailbox.fault is None
+    assert (mailbox.count, mailbox.fresh, mailbox.last_s) == (1, False, 1.25)
+    second = _status(q=np.full(7, 0.5))
+    mailbox.handle(second.encode())
+    np.testing.assert_array_equal(mailbox.latest[0], 0.5)
+    assert (mailbox.count, mailbox.fresh, mailbox.last_s) == (2, True, 2.5)
+
+
+@pytest.mark.parametrize(
+    "status, refused, fault",
+    [
+        (_status(6), "size", "the robot reports 6 joints, the scenario's arm has 7"),
+        (
+            _status(q=[0.1, 0.2, np.nan, 0.0, 0.0, 0.0, 0.0]),
+            "nonfinite",
+            "the robot's status holds a non-finite value",
+        ),
+        (
+            _status(v=[0.0] * 6 + [np.inf]),
+            "nonfinite",
+            "the robot's status holds a non-finite value",
+        ),
+        (
+            _status(tau=[-np.inf] + [0.0] * 6),
+            "nonfinite",
+            "the robot's status holds a non-finite value",
+        ),
+    ],
+)
+def test_a_status_the_controller_cannot_use_is_refused_and_faults(
+    status, refused, fault
+):
+    mailbox = StatusMailbox(7, lambda: 1.0)
+    mailbox.handle(status.encode())
+    assert mailbox.refused[refused] == 1
+    assert mailbox.fault == fault
+    assert mailbox.latest is None and mailbox.count == 0 and not mailbox.fresh
+    mailbox.handle(_status(6).encode())  # the first fault is the one kept
+    mailbox.handle(_status(mode=status.kReflex).encode())
+    assert mailbox.fault == fault
+
+
+@pytest.mark.parametrize(
+    "mode, what",
+    [
+        ("kReflex", "a reflex"),
+        ("kUserStopped", "the user stop"),
+        ("kAutomaticErrorRecovery", "automatic error recovery"),
+    ],
+)
+def test_a_driver_that_stopped_following_faults_the_mailbox(mode, what):
+    from drake import lcmt_panda_status
+
+    code = getattr(lcmt_panda_status, mode)
+    mailbox = StatusMailbox(7, lambda: 3.0)
+    mailbox.handle(_status(mode=code).encode())
+    assert mailbox.fault == f"the driver reports {what} (robot_mode {code})"
+    assert mailbox.count == 1  # the status itself is good: kept
+    for other in ("kIdle", "kMove", "kGuiding", "kOther"):
+        clean = StatusMailbox(7, lambda: 3.0)
+        clean.handle(_status(mode=getattr(lcmt_panda_status, other)).encode())
+        assert clean.fault is None, other
+
+
+def test_the_status_source_outputs_the_mailboxs_latest():
+    from scilc_drake.systems.panda_lcm_controller import PandaStatusSource
+
+    source = PandaStatusSource(3)
+    context = source.CreateDefaultContext()
+    mailbox = StatusMailbox(3, lambda: 0.0)
+    source.set_status(context, mailbox)  # nothing yet: nothing set
+    for name in ("position_measured", "velocity_measured", "torque_external"):
+        assert source.GetOutputPort(name).size() == 3
+        np.testing.assert_array_equal(source.GetOutputPort(name).Eval(context), 0)
+    mailbox.handle(
+        _status(3, q=[1.0, 2.0, 3.0], v=[4.0, 5.0, 6.0], tau=[7.0, 8.0, 9.0]).encode()
+    )
+    assert mailbox.fresh
+    source.set_status(context, mailbox)
+    assert not mailbox.fresh  # taken
+    for name, values in (
+        ("position_measured", [1.0, 2.0, 3.0]),
+        ("velocity_measured", [4.0, 5.0, 6.0]),
+        ("torque_external", [7.0, 8.0, 9.0]),
+    ):
+        np.testing.assert_array_equal(source.GetOutputPort(name).Eval(context), values)

@@ -141,3 +141,131 @@ def test_the_human_force_is_recovered_from_the_drivers_external_torque():
     np.testing.assert_allclose(
         human_force_from_external_torque(columns, tau_drake), -force, rtol=1e-9
     )
+
+
+# ---- the contract's pieces, one by one --------------------------------------------
+def test_the_sender_fills_a_torque_mode_command_of_its_joints():
+    sender = WallClockPandaCommandSender(num_joints=3, clock=lambda: 1234.9)
+    assert sender.get_input_port().size() == 3
+    context = sender.CreateDefaultContext()
+    sender.get_input_port().FixValue(context, [1.5, -2.0, 0.25])
+    message = sender.get_output_port().Eval(context)
+    assert message.utime == 1234  # the clock's microseconds, whole
+    assert message.control_mode_expected == CONTROL_MODE_TORQUE
+    assert message.num_joint_position == 0 and list(message.joint_position) == []
+    assert message.num_joint_velocity == 0 and list(message.joint_velocity) == []
+    assert message.num_joint_torque == 3
+    assert list(message.joint_torque) == [1.5, -2.0, 0.25]
+    assert all(type(value) is float for value in message.joint_torque)
+    lcmt_panda_command.decode(message.encode())  # a message LCM can send
+    default = WallClockPandaCommandSender()
+    assert default.get_input_port().size() == 7  # the Panda's
+    context = default.CreateDefaultContext()
+    default.get_input_port().FixValue(context, TORQUE)
+    before = wall_clock_us()
+    stamp = default.get_output_port().Eval(context).utime
+    assert before <= stamp <= wall_clock_us()  # the wall clock by default
+
+
+def _command(utime=1_000_000, torque=TORQUE, mode=CONTROL_MODE_TORQUE):
+    message = lcmt_panda_command()
+    message.utime = utime
+    message.control_mode_expected = mode
+    message.num_joint_torque = len(torque)
+    message.joint_torque = [float(v) for v in torque]
+    return message
+
+
+def test_a_verdict_is_fatal_when_the_driver_refuses_the_stream():
+    from scilc_drake.systems.panda_lcm import CommandVerdict
+
+    for reason in ("junk", "mode", "size", "nonfinite", "limit"):
+        assert CommandVerdict(None, reason, 0.0).fatal, reason
+    for reason in ("ok", "expired"):
+        assert not CommandVerdict(None, reason, 0.0).fatal, reason
+
+
+def test_safe_decode_marks_bytes_that_are_not_a_command():
+    from scilc_drake.systems.panda_lcm import SafePandaCommand
+
+    message = SafePandaCommand.decode(_command(utime=42).encode())
+    assert message.utime == 42 and list(message.joint_torque) == list(TORQUE)
+    junk = SafePandaCommand.decode(b"\x00\x01 not a command")
+    assert isinstance(junk, lcmt_panda_command) and junk.utime == -1
+    verdict = check_command(junk, 1_000_000)
+    assert (verdict.reason, verdict.torque) == ("junk", None) and verdict.fatal
+
+
+def test_the_drivers_rules_on_size_finiteness_and_limits():
+    now = 1_000_000
+    ok = check_command(_command(), now + 2500)
+    assert ok.reason == "ok" and ok.age_s == pytest.approx(2.5e-3, abs=1e-12)
+    assert ok.torque.dtype == float
+    np.testing.assert_array_equal(ok.torque, TORQUE)
+    assert check_command(_command(), now - 3000).age_s == pytest.approx(-3e-3)
+    short = _command()
+    short.joint_torque = list(TORQUE[:6])  # says 7, holds 6
+    assert check_command(short, now).reason == "size"
+    three = _command(torque=[0.0, 1.0, 2.0])
+    assert check_command(three, now).reason == "size"  # the Panda's 7 by default
+    assert check_command(three, now, num_joints=3).reason == "ok"
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        torque = TORQUE.copy()
+        torque[4] = bad
+        verdict = check_command(_command(torque=torque), now)
+        assert (verdict.reason, verdict.torque) == ("nonfinite", None)
+    limits = np.full(7, 3.0)  # TORQUE reaches -3 and 3: at the limit, taken
+    assert check_command(_command(), now, torque_limits_nm=limits).reason == "ok"
+    beyond = TORQUE.copy()
+    beyond[0] = -3.001
+    verdict = check_command(_command(torque=beyond), now, torque_limits_nm=limits)
+    assert (verdict.reason, verdict.torque) == ("limit", None) and verdict.fatal
+    assert check_command(_command(torque=beyond * 1e3), now).reason == "ok"  # none
+    # the refusals come before the expiry: an old command of the wrong mode
+    verdict = check_command(_command(mode=2), now + 10_000_000)
+    assert verdict.reason == "mode" and verdict.torque is None
+    assert verdict.age_s == pytest.approx(10.0)
+
+
+def test_the_human_force_from_tau_ext_is_least_squares_and_refuses_sizes():
+    from scilc_drake.systems.panda_lcm import human_force_from_external_torque
+
+    generator = np.random.default_rng(5)
+    jacobian = generator.normal(size=(3, 7))
+    tau = generator.normal(size=7)
+    expected = -np.linalg.lstsq(jacobian.T, tau, rcond=None)[0]
+    np.testing.assert_allclose(
+        human_force_from_external_torque(jacobian, tau), expected, rtol=1e-10
+    )
+    # tau_ext as a column, the Jacobian as nested lists
+    np.testing.assert_allclose(
+        human_force_from_external_torque(jacobian.tolist(), tau.reshape(7, 1)),
+        expected,
+        rtol=1e-10,
+    )
+    # one task direction, a row: F = -(J tau) / (J J^T)
+    row = np.array([1.0, 2.0, 2.0])
+    assert human_force_from_external_torque(row, [3.0, 0.0, 0.0]) == pytest.approx(
+        [-3.0 / 9.0]
+    )
+    with pytest.raises(
+        ValueError, match="^the Jacobian has 7 joint columns, tau_ext 6 values$"
+    ):
+        human_force_from_external_torque(jacobian, tau[:6])
+
+
+def test_at_a_singular_posture_the_lost_direction_of_the_force_is_zero():
+    from scilc_drake.systems.panda_lcm import human_force_from_external_torque
+
+    # the hand cannot move along z (the third row is 0): a force along z
+    # makes no joint torque, so none is read back; x and y are exact
+    jacobian = np.array([[1.0, 0.0, 0.5], [0.0, 2.0, 0.0], [0.0, 0.0, 0.0]])
+    force = np.array([4.0, -1.0, 7.0])
+    tau_ext = -jacobian.T @ force
+    np.testing.assert_allclose(
+        human_force_from_external_torque(jacobian, tau_ext), [4.0, -1.0, 0.0]
+    )
+    # nearly singular (condition of J J^T 1e10): the same, to the noise
+    jacobian[2, 2] = 1e-5
+    estimate = human_force_from_external_torque(jacobian, -jacobian.T @ force)
+    np.testing.assert_allclose(estimate, force, rtol=1e-6)

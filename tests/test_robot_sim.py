@@ -15,7 +15,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from scilc_drake.core.errors import InputError
 from scilc_drake.hardware.protocol import LockstepClock, TrialChannel
 from scilc_drake.hardware.robot_sim import RobotSim
-from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender
+from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender, wall_clock_us
 from tests.helpers import short_scenario
 
 
@@ -143,3 +143,194 @@ def test_an_unstable_fallback_damping_is_refused():
     with pytest.raises(InputError, match="fallback_damping 5 .* unstable"):
         RobotSim(scenario, DrakeLcm("memq://"), LockstepClock(0.01))
     assert gc.isenabled()  # no stop inside a trial left it off
+
+
+# ---- the robot's side of the LCM contract, system by system ----------------------
+@pytest.fixture(scope="module")
+def robot_parts():
+    """(the robot-sim, the gravity torque tau_g at its start posture)."""
+    robot = RobotSim(short_scenario(1), DrakeLcm("memq://"), LockstepClock(1e-3))
+    scratch = robot.plant.CreateDefaultContext()
+    robot.plant.SetPositions(scratch, robot.start_positions)
+    return robot, robot.plant.CalcGravityGeneralizedForces(scratch)
+
+
+def _driver_tick(driver, message, state, at_s=0.0):
+    """The driver's held outputs after its ticks up to ``at_s``."""
+    context = driver.CreateDefaultContext()
+    driver.GetInputPort("estimated_state").FixValue(context, state)
+    driver.GetInputPort("lcmt_panda_command").FixValue(context, message)
+    Simulator(driver, context).AdvanceTo(at_s)
+    return (
+        driver.GetOutputPort("commanded_torque").Eval(context),
+        driver.GetOutputPort("generalized_force").Eval(context),
+    )
+
+
+def test_the_driver_holds_damping_until_a_command_and_refuses_beyond_limits(
+    robot_parts,
+):
+    from scilc_drake.systems.panda_lcm_robot import (
+        COMMAND_VERDICTS,
+        SimulatedPandaDriver,
+    )
+
+    robot, gravity = robot_parts
+    q, v = robot.start_positions, np.linspace(-0.3, 0.3, 7)
+    state = np.concatenate([q, v])
+    now = [5_000_000]
+    driver = SimulatedPandaDriver(
+        robot.plant, 2.0, period_s=0.01, expire_s=0.02,
+        clock=lambda: now[0], torque_limits_nm=np.full(7, 4.0),
+    )  # fmt: skip
+    assert driver.GetInputPort("estimated_state").size() == 14
+    assert driver.counts == dict.fromkeys(COMMAND_VERDICTS, 0)
+    assert set(COMMAND_VERDICTS) == {
+        "ok", "expired", "none", "junk", "mode", "size", "nonfinite", "limit"
+    }  # fmt: skip
+    nothing = lcmt_panda_command()  # utime 0: nothing received yet
+    held, applied = _driver_tick(driver, nothing, state, at_s=0.025)  # 0, 10, 20 ms
+    np.testing.assert_allclose(held, -2.0 * v)
+    np.testing.assert_allclose(applied, -2.0 * v - gravity)
+    assert driver.counts["none"] == 3
+    command = lcmt_panda_command()
+    command.control_mode_expected = 4
+    command.num_joint_torque = 7
+    command.utime = now[0] - 20_000  # 20 ms old: within this driver's expiry
+    command.joint_torque = [4.0, -4.0, 1.0, 0.0, 0.0, 0.0, 0.5]  # at the limits
+    driver.reset_counts()
+    held, _ = _driver_tick(driver, command, state)
+    np.testing.assert_allclose(held, command.joint_torque)
+    assert driver.counts["ok"] == 1 and sum(driver.counts.values()) == 1
+    command.utime = now[0] - 20_001
+    driver.reset_counts()
+    held, _ = _driver_tick(driver, command, state)
+    np.testing.assert_allclose(held, -2.0 * v)
+    assert driver.counts["expired"] == 1
+    command.utime = now[0]
+    command.joint_torque = [4.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    driver.reset_counts()
+    held, _ = _driver_tick(driver, command, state)
+    np.testing.assert_allclose(held, -2.0 * v)
+    assert driver.counts["limit"] == 1
+
+
+def test_the_driver_takes_the_panda_rules_by_default(robot_parts):
+    from scilc_drake.systems.panda_lcm_robot import SimulatedPandaDriver
+
+    robot, gravity = robot_parts
+    q = robot.start_positions
+    driver = SimulatedPandaDriver(robot.plant, 1.0)  # 1 kHz, 0.1 s, the wall clock
+    command = lcmt_panda_command()
+    command.control_mode_expected = 4
+    command.num_joint_torque = 7
+    command.joint_torque = [1e4] * 7  # no limits by default
+    # stamped ahead of the wall clock (its age is negative: never expired)
+    command.utime = wall_clock_us() + 3_600_000_000
+    context = driver.CreateDefaultContext()
+    driver.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, q]))
+    driver.GetInputPort("lcmt_panda_command").FixValue(context, command)
+    Simulator(driver, context).AdvanceTo(1.5e-3)  # ticks at 0 and 1 ms
+    assert driver.counts["ok"] == 2
+    np.testing.assert_allclose(
+        driver.GetOutputPort("generalized_force").Eval(context), 1e4 - gravity
+    )
+    command.utime = wall_clock_us() - 200_000  # 0.2 s old: beyond 0.1 s
+    driver.GetInputPort("lcmt_panda_command").FixValue(context, command)
+    driver.reset_counts()
+    Simulator(driver, context).AdvanceTo(2.5e-3)
+    assert driver.counts["expired"] >= 1 and driver.counts["ok"] == 0
+
+
+def test_a_status_message_is_filled_as_the_driver_fills_it():
+    from drake import lcmt_panda_status
+
+    from scilc_drake.systems.panda_lcm import CONTROL_MODE_TORQUE
+    from scilc_drake.systems.panda_lcm_robot import status_message
+
+    message = status_message(
+        77, [1, 2], [3, 4], [5, 6], [7, 8], [9, 10], success_rate=0.5
+    )
+    assert (message.utime, message.robot_utime, message.num_joints) == (77, 77, 2)
+    assert list(message.joint_position) == [1.0, 2.0]
+    assert list(message.joint_position_desired) == [1.0, 2.0]
+    assert list(message.joint_velocity) == [3.0, 4.0]
+    assert list(message.joint_velocity_desired) == [0.0, 0.0]
+    assert list(message.joint_acceleration_desired) == [0.0, 0.0]
+    assert list(message.joint_torque_desired) == [5.0, 6.0]  # commanded
+    assert list(message.joint_torque) == [7.0, 8.0]  # measured
+    assert list(message.joint_torque_external) == [9.0, 10.0]
+    assert message.control_mode == CONTROL_MODE_TORQUE
+    assert message.robot_mode == lcmt_panda_status.kMove
+    assert message.control_command_success_rate == 0.5
+    assert type(message.joint_position[0]) is float
+    decoded = lcmt_panda_status.decode(message.encode())  # LCM can send it
+    assert list(decoded.joint_torque_external) == [9.0, 10.0]
+    assert status_message(1, [0], [0], [0], [0], [0]).control_command_success_rate == 1
+
+
+def test_the_simulated_status_reports_tau_ext_in_the_drivers_sign(robot_parts):
+    from scilc_drake.systems.panda_lcm_robot import SimulatedPandaStatus
+
+    robot, gravity = robot_parts
+    kinematics = robot.kinematics
+    q, v = robot.start_positions, np.linspace(0.1, 0.7, 7)
+    status = SimulatedPandaStatus(kinematics, clock=lambda: 31415)
+    context = status.CreateDefaultContext()
+    force = np.array([5.0, -2.0, 9.0])
+    commanded = np.linspace(-1.0, 1.0, 7)
+    status.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
+    status.GetInputPort("commanded_torque").FixValue(context, commanded)
+    status.GetInputPort("interaction_force").FixValue(context, force)
+    message = status.get_output_port().Eval(context)
+    jacobian = kinematics.jacobian(kinematics.set_positions(q))
+    assert message.utime == 31415
+    np.testing.assert_allclose(message.joint_position, q)
+    np.testing.assert_allclose(message.joint_velocity, v)
+    np.testing.assert_allclose(message.joint_torque_external, -jacobian.T @ force)
+    np.testing.assert_allclose(message.joint_torque_desired, commanded)
+    np.testing.assert_allclose(message.joint_torque, commanded - gravity)
+    # no noise: no update event at all
+    Simulator(status, context).AdvanceTo(0.01)
+    np.testing.assert_allclose(
+        status.get_output_port().Eval(context).joint_torque_external,
+        -jacobian.T @ force,
+    )
+
+
+def test_the_status_noise_is_drawn_every_period_from_the_trials_seed(robot_parts):
+    from scilc_drake.systems.panda_lcm_robot import SimulatedPandaStatus
+
+    robot, _ = robot_parts
+    kinematics = robot.kinematics
+    q = robot.start_positions
+    status = SimulatedPandaStatus(kinematics, noise_std_nm=0.3, period_s=0.01)
+    context = status.CreateDefaultContext()
+    status.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, q]))
+    status.GetInputPort("commanded_torque").FixValue(context, np.zeros(7))
+    status.GetInputPort("interaction_force").FixValue(context, np.zeros(3))
+    context.SetDiscreteState(np.ones(7))
+    status.start_trial(context, 11, 4)  # the noise of trial 4: none held yet
+    np.testing.assert_array_equal(context.get_discrete_state_vector().value(), 0)
+    Simulator(status, context).AdvanceTo(0.015)  # draws at 0 and 10 ms
+    draws = np.random.default_rng([11, 4, 23]).normal(0.0, 0.3, (2, 7))
+    np.testing.assert_allclose(
+        status.get_output_port().Eval(context).joint_torque_external,
+        draws[1],
+        atol=1e-12,
+    )
+    # before any trial, the generator is seed 0's
+    fresh = SimulatedPandaStatus(kinematics, noise_std_nm=0.3, period_s=0.01)
+    fresh_context = fresh.CreateDefaultContext()
+    for name, value in (
+        ("estimated_state", np.concatenate([q, q])),
+        ("commanded_torque", np.zeros(7)),
+        ("interaction_force", np.zeros(3)),
+    ):
+        fresh.GetInputPort(name).FixValue(fresh_context, value)
+    Simulator(fresh, fresh_context).AdvanceTo(0.0)
+    np.testing.assert_allclose(
+        fresh.get_output_port().Eval(fresh_context).joint_torque_external,
+        np.random.default_rng(0).normal(0.0, 0.3, 7),
+        atol=1e-12,
+    )
