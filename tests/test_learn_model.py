@@ -3,12 +3,15 @@ identified from the folder's own logged trials (`identify`), then used by
 norm-optimal ILC on a robot whose plant the tool never sees (here a
 first-order system integrated by SciPy, its trials of varying length)."""
 
+import re
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.interpolate import interp1d
 
 from scilc_drake.app.learn import main
+from tests.helpers import exactly
 
 
 def learn(args) -> int:
@@ -249,3 +252,193 @@ def test_identify_bounds_its_work_and_learn_refuses_underscored_numbers(
     assert learn(["init", tmp_path / "g", "--desired-period-s", "1",
                   "--learning-rates", "1_0"]) == 2  # fmt: skip
     assert "needs comma-separated numbers" in capsys.readouterr().err
+
+
+# ---- identify on a plant it can fit exactly -------------------------------------------
+FIR = np.array([0.5, 0.25, 0.125])  # the learning signal at j + 1 + k per unit at j
+
+
+def fir_trial(folder, tmp_path, index, taps=FIR, channels=1):
+    """Play the folder's signal for a trial of Td on the grid's FIR plant
+    y_j = sum_k taps_k u_{j-1-k} (channel c's taps times c + 1), and add
+    e = sin(pi t) - y as a trial."""
+    played = tmp_path / f"u_{index}.csv"
+    assert learn(["play", folder, "--period-s", str(TD), "--out", played]) == 0
+    table = np.loadtxt(played, delimiter=",", skiprows=1, ndmin=2)
+    times, inputs = table[:, 0], table[:, 1:]
+    columns = []
+    for c in range(channels):
+        y = np.convolve(inputs[:, c], (c + 1) * np.asarray(taps))[: times.size]
+        y = np.concatenate([[0.0], y[:-1]])  # one step of delay
+        columns.append(np.sin(np.pi * times) - y)
+    rows = "\n".join(
+        ",".join(f"{float(v)!r}" for v in (t, *values))
+        for t, values in zip(times, np.column_stack(columns), strict=True)
+    )
+    names = ",".join(f"u{c}" for c in range(channels)) if channels > 1 else "u"
+    trial = tmp_path / f"trial_{index}.csv"
+    trial.write_text(f"time_s,{names}\n{rows}\n")
+    assert learn(["add", folder, trial]) == 0
+
+
+def test_identify_recovers_an_fir_plants_taps_per_channel(tmp_path, capsys):
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5,0.25",
+                  "--channels", "u0,u1"]) == 0  # fmt: skip
+    for k in range(3):
+        fir_trial(folder, tmp_path, k, channels=2)
+    capsys.readouterr()
+    out = tmp_path / "h.csv"
+    assert learn(["identify", folder, "--taps", "3", "--out", out]) == 0
+    line = capsys.readouterr().out.strip()
+    assert re.fullmatch(
+        rf"learn: impulse response of 3 taps from 3 trials -> {re.escape(str(out))} "
+        r"\(u0 residual [-+.e\d]+; u1 residual [-+.e\d]+: the part of the trials' "
+        r"changes it does not explain\); use it with scilc learn init --law "
+        r"norm-optimal --impulse-response FILE",
+        line,
+    ), line
+    residuals = [float(r) for r in re.findall(r"residual ([-+.e\d]+)", line)]
+    assert all(0 <= r < 1e-6 for r in residuals)
+    assert out.read_text().splitlines()[0] == "time_s,u0,u1"
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 0], [0.0, STEP, 2 * STEP], rtol=1e-12)
+    np.testing.assert_allclose(table[:, 1], FIR, rtol=1e-6)
+    np.testing.assert_allclose(table[:, 2], 2 * FIR, rtol=1e-6)
+    # --force replaces the file; without it, it is kept
+    assert learn(["identify", folder, "--taps", "2", "--out", out]) == 2
+    assert learn(["identify", folder, "--taps", "2", "--out", out, "--force"]) == 0
+    assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (2, 3)
+
+
+def _error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_identifys_refusals_are_whole_lines(tmp_path, capsys):
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    out = tmp_path / "r.csv"
+    capsys.readouterr()
+    assert learn(["identify", folder, "--out", out]) == 2
+    assert _error_line(capsys) == (
+        f"scilc learn: error: {folder} keeps no trials to identify from yet (add "
+        "trials first; states written before this version keep none)"
+    )
+    fir_trial(folder, tmp_path, 0)
+    capsys.readouterr()
+    assert learn(["identify", folder, "--out", out]) == 2
+    assert _error_line(capsys) == (
+        f"scilc learn: error: {folder} keeps 1 trial; identify needs two or more "
+        "with different inputs"
+    )
+    fir_trial(folder, tmp_path, 1)
+    capsys.readouterr()
+    for taps in ("0", "101", "-3"):
+        assert learn(["identify", folder, "--taps", taps, "--out", out]) == 2
+        assert _error_line(capsys) == (
+            "scilc learn: error: --taps must be 1 to 100 (the grid's 101 points), "
+            f"got {taps}"
+        )
+    for ridge in ("-1e-9", "nan", "inf"):
+        assert learn(["identify", folder, f"--ridge={ridge}", "--out", out]) == 2
+        assert _error_line(capsys) == (
+            f"scilc learn: error: --ridge must be >= 0, got {float(ridge)}"
+        )
+    # the largest taps and no ridge are allowed
+    assert learn(["identify", folder, "--taps", "100", "--ridge", "0", "--out",
+                  out]) == 0  # fmt: skip
+    assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (100, 2)
+
+
+def test_identifys_work_bound_counts_trial_pairs_points_and_taps(
+    tmp_path, capsys, monkeypatch
+):
+    import scilc_drake.app.learn_identify as learn_identify
+
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    for k in range(3):
+        fir_trial(folder, tmp_path, k)
+    capsys.readouterr()
+    out = tmp_path / "r.csv"
+    # 2 differences x 101 points x 3^2 taps = 1818 operations: at the bound, run
+    monkeypatch.setattr(learn_identify, "MAX_IDENTIFY_WORK", 1818)
+    assert learn(["identify", folder, "--taps", "3", "--out", out]) == 0
+    capsys.readouterr()
+    monkeypatch.setattr(learn_identify, "MAX_IDENTIFY_WORK", 1817)
+    assert learn(["identify", folder, "--taps", "3", "--out", out, "--force"]) == 2
+    assert _error_line(capsys) == (
+        "scilc learn: error: identify: 3 trials x 101 points x 3^2 taps is "
+        "1.82e+03 operations (at most 2e+03): use fewer taps"
+    )
+    # the memory it needs: 8 bytes x points x taps x 3
+    needed = []
+    monkeypatch.setattr(
+        learn_identify, "check_memory", lambda size, what: needed.append((size, what))
+    )
+    assert learn(["identify", folder, "--taps", "2", "--out", out, "--force"]) == 0
+    assert needed == [(8.0 * 101 * 2 * 3, "the identification (101 points x 2 taps)")]
+
+
+def test_identify_refuses_a_fit_that_fails_or_is_not_finite(
+    tmp_path, capsys, monkeypatch
+):
+    import scilc_drake.app.learn_identify as learn_identify
+
+    folder = tmp_path / "f"
+    assert learn(["init", folder, "--desired-period-s", str(TD), "--grid-step-s",
+                  str(STEP), "--learning-rates", "0.5"]) == 0  # fmt: skip
+    for k in range(2):
+        fir_trial(folder, tmp_path, k)
+    capsys.readouterr()
+    out = tmp_path / "r.csv"
+
+    def singular(*args):
+        raise np.linalg.LinAlgError("Singular   matrix")
+
+    monkeypatch.setattr(learn_identify, "identify_impulse_response", singular)
+    assert learn(["identify", folder, "--out", out]) == 2
+    assert _error_line(capsys) == (
+        "scilc learn: error: identify, channel u: Singular matrix"
+    )
+    for impulse, residual in (([np.inf], 0.0), ([1.0], np.nan)):
+        monkeypatch.setattr(
+            learn_identify,
+            "identify_impulse_response",
+            lambda *args, i=impulse, r=residual: (np.array(i), r),
+        )
+        assert learn(["identify", folder, "--taps", "1", "--out", out]) == 2
+        assert _error_line(capsys) == (
+            "scilc learn: error: identify, channel u: the fit is not finite (the "
+            "trials' values are too large)"
+        )
+    assert not out.exists()
+
+
+def test_an_impulse_response_file_reads_as_its_columns_at_the_grid_step(tmp_path):
+    from scilc_drake.app.learn_identify import read_impulse_response
+    from scilc_drake.app.learn_settings import LearnError
+
+    path = tmp_path / "h.csv"
+    path.write_text("time_s,a,b\n0,1,4\n0.5,2,5\n1.0,3,6\n")
+    assert read_impulse_response(path, ["a", "b"], 0.5) == [[1, 2, 3], [4, 5, 6]]
+    path.write_text("time_s,a\n0,1\n0.5,2\n1.5,3\n")
+    with pytest.raises(
+        LearnError,
+        match=exactly(
+            f"{path}: time_s must be 0, 0.5, 1, ... (the grid step --grid-step-s; "
+            "one row per tap)"
+        ),
+    ):
+        read_impulse_response(path, ["a"], 0.5)
+    path.write_text("time_s,a\n0,1\n0.5000001,2\n")  # 2e-7 of a step off
+    with pytest.raises(LearnError, match="time_s must be 0, 0.5, 1, ..."):
+        read_impulse_response(path, ["a"], 0.5)
+    path.write_text("time_s,a\n0,1\n0.5000000001,2\n")  # 2e-10 off: a step
+    assert read_impulse_response(path, ["a"], 0.5) == [[1.0, 2.0]]
