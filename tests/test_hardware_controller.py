@@ -21,7 +21,7 @@ from scilc_drake.systems.panda_lcm_controller import (
     TorqueCommand,
 )
 from scilc_drake.systems.panda_lcm_robot import status_message
-from tests.helpers import short_scenario
+from tests.helpers import exactly, short_scenario
 
 
 def test_a_learned_reference_out_of_reach_is_not_played():
@@ -380,3 +380,198 @@ def test_the_status_source_outputs_the_mailboxs_latest():
         ("torque_external", [7.0, 8.0, 9.0]),
     ):
         np.testing.assert_array_equal(source.GetOutputPort(name).Eval(context), values)
+
+
+# ---- the controller's own pieces: timing, periods, the status path ----------------
+def test_a_trials_timing_figures_from_its_command_stamps():
+    from scilc_drake.hardware.controller import HardwareTiming
+
+    timing = HardwareTiming(
+        status_received=300, wall_s=0.5, command_stamps=[1000, 2000, 4000, 5000]
+    )
+    figures = timing.record(0.4, 7, lockstep=False)
+    intervals = np.array([1.0, 2.0, 1.0])  # ms
+    assert figures == {
+        "status_rate_hz": 600.0,
+        "realtime_rate": 0.8,
+        "statuses_received": 300,
+        "commands_sent": 4,
+        "torque_limited_ticks": 7,
+        "command_period_ms_mean": pytest.approx(intervals.mean()),
+        "command_period_ms_std": pytest.approx(intervals.std()),
+        "command_period_ms_max": 2.0,
+    }
+    # in lockstep nothing was measured on the wall clock
+    lockstep = timing.record(0.4, 0, lockstep=True)
+    assert lockstep["realtime_rate"] is None
+    assert all(
+        lockstep[f"command_period_ms_{n}"] is None for n in ("mean", "std", "max")
+    )
+    assert lockstep["status_rate_hz"] == 600.0
+    # no wall time: the rate over the period; one stamp: no interval
+    empty = HardwareTiming(status_received=40, command_stamps=[7]).record(0.4, 0, False)
+    assert empty["status_rate_hz"] == pytest.approx(100.0)
+    assert empty["realtime_rate"] is None and empty["command_period_ms_max"] is None
+    assert HardwareTiming().command_stamps == []
+
+
+@pytest.fixture(scope="module")
+def tiny_controller():
+    from tests.helpers import tiny_lcm_scenario
+
+    scenario = tiny_lcm_scenario(2)
+    return HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(0.01))
+
+
+def test_an_announced_period_is_plausible_in_a_task_of_td(tiny_controller):
+    plausible = tiny_controller._plausible_period  # Td = 0.4 s
+    assert plausible(1e-3) and plausible(1.2) and plausible(0.4)
+    assert not plausible(0.999e-3) and not plausible(1.2000001)
+    assert not plausible(float("nan")) and not plausible(float("inf"))
+    assert not plausible(-0.4)
+
+
+def test_the_playback_period_is_the_knowledges(tiny_controller):
+    scenario = tiny_controller.settings
+    assert scenario.knowledge().name == "oracle"
+    assert tiny_controller._playback_period(0.38) == 0.38  # T_i itself
+    predicted = short_scenario(1)
+    predicted.period_knowledge = "predicted"
+    predicted.validate()
+    hardware = HardwareController(predicted, DrakeLcm("memq://"), LockstepClock(1e-3))
+    assert predicted.period_knowledge.predictor == "last"
+    assert hardware._playback_period(1.9) == 2.0  # no trial yet: Td
+    hardware.checkpoint.trajectories["periods"] = np.array([2.1])
+    assert hardware._playback_period(1.9) == 2.1  # the last trial's
+
+
+def test_the_status_path_keeps_the_latest_of_the_right_type(tiny_controller):
+    from drake import lcmt_drake_signal
+
+    hardware = tiny_controller
+    before = dict(hardware.mailbox.refused)
+    received = hardware.status_count
+    hardware._on_status(lcmt_drake_signal().encode())  # another LCM type
+    assert hardware.mailbox.refused["junk"] == before["junk"] + 1
+    assert hardware.status_count == received
+    q = hardware.start_positions
+    first = status_message(1, q, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7))
+    second = status_message(2, q, np.ones(7), np.zeros(7), np.zeros(7), np.zeros(7))
+    hardware._on_status(first.encode())
+    hardware._on_status(second.encode())
+    assert hardware.status_count == received + 2
+    context = hardware.simulator.get_mutable_context()
+    hardware._take_status(context)  # the latest, into the diagram
+    status_context = hardware.status.GetMyContextFromRoot(context)
+    np.testing.assert_array_equal(
+        hardware.status.GetOutputPort("velocity_measured").Eval(status_context), 1.0
+    )
+    assert not hardware.mailbox.fresh
+    count = hardware.mailbox.count
+    hardware._take_status(context)  # nothing new: nothing handled
+    assert hardware.mailbox.count == count
+    assert hardware.last_status_s == hardware.mailbox.last_s
+
+
+def test_a_status_fault_stops_the_controller_in_one_line(tiny_controller):
+    hardware = HardwareController(
+        tiny_controller.settings, DrakeLcm("memq://"), LockstepClock(0.01)
+    )
+    six = status_message(1, [0.0] * 6, [0.0] * 6, [0.0] * 6, [0.0] * 6, [0.0] * 6)
+    hardware._on_status(six.encode())
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "the robot reports 6 joints, the scenario's arm has 7; stopped "
+            "commanding (the driver's fallback holds the arm)"
+        ),
+    ):
+        hardware._take_status(hardware.simulator.get_mutable_context())
+
+
+def test_the_watchdog_waits_for_a_first_status_then_for_each_next(tiny_controller):
+    scenario = tiny_controller.settings  # wait_s 5, watchdog_s 0.05
+    clock = LockstepClock(0.01)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), clock)
+    hardware._waiting_since = clock.monotonic()
+    for _ in range(500):  # 5 s without a status: still waiting
+        clock.advance()
+    hardware._watchdog("while waiting")
+    clock.advance()
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "no PANDA_STATUS in 5 s (lcm.wait_s): is the robot (its driver, or "
+            "scilc robot-sim) on the same lcm.url?"
+        ),
+    ):
+        hardware._watchdog("while waiting")
+    q = hardware.start_positions
+    hardware._on_status(status_message(1, q, q, q, q, q).encode())
+    hardware._take_status(hardware.simulator.get_mutable_context())
+    for _ in range(5):  # 50 ms since the status: at the limit
+        clock.advance()
+    hardware._watchdog("in trial 1")
+    clock.advance()
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "watchdog: no PANDA_STATUS for 60 ms (lcm.watchdog_s 50 ms) in trial 1; "
+            "stopped commanding (the driver's fallback holds the arm)"
+        ),
+    ):
+        hardware._watchdog("in trial 1")
+
+
+def test_a_reference_beyond_the_joint_limits_is_not_played(monkeypatch):
+    import scilc_drake.hardware.controller as controller_module
+
+    scenario = short_scenario(1)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
+    context = hardware.simulator.get_mutable_context()
+    hardware.check_reference(context)  # the first reference: inside
+    seen = []
+
+    def violation(plant, positions):
+        seen.append(positions.shape)
+        return "joint 'panda_joint4' left its limits [-3.07, -0.07] at sample 0 (q = 0)"
+
+    monkeypatch.setattr(controller_module, "joint_limit_violation", violation)
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "the learned reference needs joint 'panda_joint4' left its limits "
+            "[-3.07, -0.07] at s = 0 s; not played"
+        ),
+    ):
+        hardware.check_reference(context)
+    assert seen == [(1, 7)]  # one posture at a time
+
+
+def test_the_sample_bound_is_of_three_trials_of_three_td():
+    import gc
+
+    scenario = short_scenario(1)
+    scenario.periods.desired_period_s = 100.0
+    scenario.periods.listed_s = [100.0]
+    scenario.ilc.sample_period_s = 4.5e-4  # 900 s / 4.5e-4 s: 2e6 samples, allowed
+    from scilc_drake.hardware.controller import _check_samples
+
+    _check_samples(scenario)
+    scenario.ilc.sample_period_s = 4.4e-4
+    with pytest.raises(
+        InputError,
+        match=exactly(
+            "a trial of up to 900 s (3 x 3 Td) sampled every 0.00044 s would log "
+            "2.05e+06 samples, more than 2e+06: raise ilc.sample_period_s or lower "
+            "lcm.rate_hz"
+        ),
+    ):
+        _check_samples(scenario)
+    scenario.ilc.sample_period_s = None  # then the driver's tick
+    scenario.lcm.rate_hz = 2000.0
+    _check_samples(scenario)  # 900 s x 2 kHz = 1.8e6
+    scenario.lcm.rate_hz = 2300.0
+    with pytest.raises(InputError, match="every 0.000434783 s would log 2.07e\\+06"):
+        _check_samples(scenario)
+    assert gc.isenabled()
