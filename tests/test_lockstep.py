@@ -77,3 +77,46 @@ def test_iterations_caps_both_sides_and_a_resume_shows_only_its_own(tmp_path):
     assert [r["iteration"] for r in shown] == [2]
     assert [r.iteration for r in robot.reports] == [2]
     assert [r["iteration"] for r in resumed.checkpoint.summary["iterations"]] == [1, 2]
+
+
+def test_the_controller_records_each_trial_as_it_ran(two_trials):
+    import numpy as np
+
+    scenario, _, hardware, _, _ = two_trials
+    summary, arrays = hardware.checkpoint.summary, hardware.checkpoint.trajectories
+    assert {k: summary[k] for k in ("simulation", "law", "method")} == {
+        "simulation": "hardware",
+        "law": scenario.ilc.law_name,
+        "method": scenario.ilc.method,
+    }
+    assert summary["period_knowledge"] == "oracle"
+    assert summary["lcm_url"] == "memq://" and summary["rate_hz"] == 100.0
+    assert summary["task_space"] == "xyz"
+    assert summary["joints"] == [f"panda_joint{k}" for k in range(1, 8)]
+    assert summary["error_source"].startswith("estimated: X_h = X + Kh^-1 F_h")
+    np.testing.assert_allclose(arrays["periods"], TINY_PERIODS[:2], atol=1e-9)
+    assert hardware.checkpoint.learning_state.iteration == 2
+    Kh = np.asarray(scenario.Kh)
+    for record, period in zip(summary["iterations"], TINY_PERIODS, strict=False):
+        i = record["iteration"]
+        ticks = round(period / 0.01)
+        # one command and one status per tick, at t = 0, 10 ms, ..., T
+        assert record["commands_sent"] == ticks + 1
+        assert record["statuses_received"] == ticks + 1
+        assert record["status_rate_hz"] == pytest.approx((ticks + 1) / period)
+        assert 0 <= record["torque_limited_ticks"] <= ticks + 1
+        assert record["played_period"] == record["period"]  # the oracle's
+        assert record["realtime_rate"] is None  # lockstep: nothing measured
+        assert record["command_period_ms_max"] is None
+        times = arrays[f"time_{i:03d}"]
+        np.testing.assert_allclose(times, np.arange(ticks + 1) * 0.01, atol=1e-9)
+        X, X_h, F_h = (arrays[f"{name}_{i:03d}"] for name in ("X", "X_h", "F_h"))
+        assert X.shape == F_h.shape == arrays[f"X_r_{i:03d}"].shape == (ticks + 1, 3)
+        assert arrays[f"q_{i:03d}"].shape == (ticks + 1, 7)
+        np.testing.assert_allclose(Kh @ (X_h - X).T, F_h.T, atol=1e-9)
+        assert record["max_force"] == pytest.approx(np.linalg.norm(F_h, axis=1).max())
+        assert record["max_error"] == pytest.approx(
+            np.linalg.norm(X - X_h, axis=1).max()
+        )
+        # the hand at A at t = 0 (the status of robot-sim's first tick there)
+        np.testing.assert_allclose(X[0], scenario.task.start_point_m, atol=1e-3)
