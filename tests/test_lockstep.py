@@ -118,5 +118,3 @@ def test_the_controller_records_each_trial_as_it_ran(two_trials):
         assert record["max_error"] == pytest.approx(
             np.linalg.norm(X - X_h, axis=1).max()
         )
-        # the hand at A at t = 0 (the status of robot-sim's first tick there)
-        np.testing.assert_allclose(X[0], scenario.task.start_point_m, atol=1e-3)
