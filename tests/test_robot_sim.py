@@ -16,7 +16,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.hardware.protocol import LockstepClock, TrialChannel
 from scilc_drake.hardware.robot_sim import RobotSim
 from scilc_drake.systems.panda_lcm import WallClockPandaCommandSender, wall_clock_us
-from tests.helpers import short_scenario
+from tests.helpers import exactly, short_scenario
 
 
 def test_the_timestamp_trap_commands_stamped_with_simulation_time_expire():
@@ -334,3 +334,150 @@ def test_the_status_noise_is_drawn_every_period_from_the_trials_seed(robot_parts
         np.random.default_rng(0).normal(0.0, 0.3, 7),
         atol=1e-12,
     )
+
+
+# ---- robot-sim's own pieces: its reports, its idle status, its waits ---------------
+def test_a_trial_report_and_the_totals_count_the_verdicts():
+    from scilc_drake.hardware.robot_sim import RobotTrialReport
+    from tests.helpers import tiny_lcm_scenario
+
+    counts = {"ok": 6, "expired": 2, "none": 0, "junk": 0, "mode": 0, "size": 0,
+              "nonfinite": 0, "limit": 0}  # fmt: skip
+    report = RobotTrialReport(3, 0.4, 0.1, 0.05, 12.0, counts, 40)
+    assert report.as_dict() == {
+        "iteration": 3, "period": 0.4, "max_error": 0.1, "rms_error": 0.05,
+        "max_force": 12.0, "commands": counts, "expired_share": 0.25,
+        "status_published": 40, "realtime_rate": None,
+    }  # fmt: skip
+    assert report.as_dict()["commands"] is not counts  # a copy
+    silent = RobotTrialReport(1, 0.4, 0.0, 0.0, 0.0, dict.fromkeys(counts, 0), 0)
+    assert silent.as_dict()["expired_share"] == 0.0
+    scenario = tiny_lcm_scenario(2)
+    robot = RobotSim(scenario, DrakeLcm("memq://"), LockstepClock(0.01))
+    assert robot.report() == {
+        "url": scenario.lcm.url, "rate_hz": 100.0, "expire_s": 0.05, "trials": [],
+        "commands": dict.fromkeys(counts, 0), "expired_share": 0.0,
+        "commands_between_trials": 0, "ended_by_controller": False,
+    }  # fmt: skip
+    robot.reports = [report, RobotTrialReport(4, 0.4, 0, 0, 0, dict(counts), 40)]
+    robot.idle_commands = 5
+    totals = robot.report()
+    assert totals["commands"]["ok"] == 12 and totals["commands"]["expired"] == 4
+    assert totals["expired_share"] == 0.25
+    assert totals["commands_between_trials"] == 5
+    assert [t["iteration"] for t in totals["trials"]] == [3, 4]
+
+
+def test_between_trials_the_status_is_the_arm_at_rest_at_a():
+    from drake import lcmt_panda_status
+
+    from tests.helpers import tiny_lcm_scenario
+
+    clock = LockstepClock(0.01)
+    robot = RobotSim(tiny_lcm_scenario(1), DrakeLcm("memq://"), clock)
+    clock.advance()
+    message = robot._idle_status()
+    assert message.utime == message.robot_utime == clock.us()
+    np.testing.assert_array_equal(message.joint_position, robot.start_positions)
+    np.testing.assert_array_equal(message.joint_velocity, 0.0)
+    np.testing.assert_array_equal(message.joint_torque_external, 0.0)
+    scratch = robot.plant.CreateDefaultContext()
+    robot.plant.SetPositions(scratch, robot.start_positions)
+    gravity = robot.plant.CalcGravityGeneralizedForces(scratch)
+    np.testing.assert_allclose(message.joint_torque, -gravity)  # holding it
+    assert message.robot_mode == lcmt_panda_status.kMove
+    clock.advance()
+    later = robot._idle_status()  # a copy of the template, stamped anew
+    assert later.utime == clock.us() and message.utime == clock.us() - 10_000
+
+
+def test_robot_sim_waits_for_the_controllers_ready_then_stops_in_one_line():
+    from scilc_drake.hardware.protocol import LcmRobotError
+    from tests.helpers import tiny_lcm_scenario
+
+    scenario = tiny_lcm_scenario(1)
+    scenario.lcm.wait_s = 0.5
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(0.01)
+    robot = RobotSim(scenario, lcm, clock)
+    statuses = []
+    lcm.Subscribe(scenario.lcm.status_channel, statuses.append)
+    steps = robot.steps()
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "robot-sim waited 0.5 s for the controller's 'ready' (trial > 0) "
+            "(lcm.wait_s): is scilc hardware running on the same lcm.url?"
+        ),
+    ):
+        for _ in range(1000):
+            next(steps)
+            clock.advance()
+    assert clock.ticks == 51  # 0.5 s of ticks, then the one past it
+    lcm.HandleSubscriptions(0)
+    assert len(statuses) == 51  # its idle status every tick, in lockstep
+
+
+@pytest.mark.parametrize(
+    "said, runs",
+    [
+        ([("ready", 2)], None),  # no period for a trial 2 of one
+        ([("ready", 0)], None),  # not a trial
+        ([("done", 0)], None),  # a done of no trial
+        ([("start", 1)], None),  # not the controller's to say
+        ([("ready", 1)], 1),
+        ([("done", 1)], "done"),
+    ],
+)
+def test_robot_sim_takes_only_a_ready_it_can_run_or_a_done(said, runs):
+    from scilc_drake.hardware.protocol import LcmRobotError
+    from tests.helpers import tiny_lcm_scenario
+
+    scenario = tiny_lcm_scenario(1)
+    scenario.lcm.wait_s = 0.2
+    lcm = DrakeLcm("memq://")
+    clock = LockstepClock(0.01)
+    robot = RobotSim(scenario, lcm, clock)
+    channel = TrialChannel(lcm, scenario.lcm.trial_channel, clock)
+    for event, iteration in said:
+        channel.publish(event, iteration)
+    try:
+        for rounds, _ in enumerate(robot.steps()):
+            clock.advance()
+            assert rounds < 200
+    except LcmRobotError as error:
+        assert runs is None, error
+        assert "waited 0.2 s" in str(error)
+        return
+    assert runs is not None
+    if runs == "done":
+        assert robot.done_by_controller and not robot.reports
+    else:
+        assert [r.iteration for r in robot.reports] == [1]
+        assert not robot.done_by_controller
+
+
+def test_the_fallback_damping_bound_is_d_h_lambda_max_of_m_inverse(robot_parts):
+    from scilc_drake.hardware.robot_sim import _check_fallback_damping
+
+    robot, _ = robot_parts
+    context = robot.plant.CreateDefaultContext()
+    robot.plant.SetPositions(context, robot.start_positions)
+    largest = 1.0 / np.linalg.eigvalsh(robot.plant.CalcMassMatrix(context)).min()
+    scenario = short_scenario(1)
+    scenario.lcm.rate_hz = 100.0
+    critical = 100.0 / largest  # d h lambda_max = 1
+    scenario.lcm.fallback_damping = 0.999 * critical
+    _check_fallback_damping(scenario, robot.plant, robot.start_positions)
+    scenario.lcm.fallback_damping = 1.001 * critical
+    factor = 1.001
+    with pytest.raises(
+        InputError,
+        match=exactly(
+            f"lcm.fallback_damping {1.001 * critical:g} N m s/rad held over a tick "
+            f"of lcm.rate_hz 100 Hz is unstable on this arm (d h lambda_max(M^-1) "
+            f"= {factor:.3g}, needs < 1): lower it below {critical:.3g} or raise "
+            "the rate"
+        ),
+    ):
+        _check_fallback_damping(scenario, robot.plant, robot.start_positions)
