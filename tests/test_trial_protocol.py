@@ -97,9 +97,10 @@ def test_the_trial_channel_keeps_what_arrives_and_takes_in_order():
     channel.publish("start", 1, 2.5)
     lcm.Publish("TRIAL", b"junk")
     channel.publish("end", 1, 2.5)
+    lcm.Publish("TRIAL", b"junk")
     channel.publish("done", 1)
     drain(lcm)
-    assert channel.ignored == 1
+    assert channel.ignored == 2
     stamps = [lcmt_drake_signal.decode(d).timestamp for d in heard if d != b"junk"]
     assert stamps == [clock.us()] * 4  # each stamped with the channel's clock
     assert list(channel.received) == [
@@ -405,6 +406,9 @@ def test_the_udp_reader_hands_over_its_channels_payloads(monkeypatch):
     assert sock.options[(socket.SOL_SOCKET, socket.SO_REUSEADDR)]
     assert sock.options[(socket.SOL_SOCKET, socket.SO_REUSEPORT)]
     assert sock.timeout is not None and sock.timeout > 0  # stop() is heard
+    # room for a second of a 1 kHz stream of statuses (~0.6 kB each) behind
+    assert sock.options[(socket.SOL_SOCKET, socket.SO_RCVBUF)] >= 1 << 20
+    assert reader._thread.daemon  # a process's exit does not wait for it
     reader.stop()
     assert sock.closed
 
