@@ -147,6 +147,9 @@ def test_the_human_force_is_recovered_from_the_drivers_external_torque():
 def test_the_sender_fills_a_torque_mode_command_of_its_joints():
     sender = WallClockPandaCommandSender(num_joints=3, clock=lambda: 1234.9)
     assert sender.get_input_port().size() == 3
+    # its ports by the names a diagram connects them by
+    assert sender.get_input_port() == sender.GetInputPort("torque")
+    assert sender.get_output_port() == sender.GetOutputPort("lcmt_panda_command")
     context = sender.CreateDefaultContext()
     sender.get_input_port().FixValue(context, [1.5, -2.0, 0.25])
     message = sender.get_output_port().Eval(context)
@@ -212,14 +215,31 @@ def test_the_drivers_rules_on_size_finiteness_and_limits():
     for bad in (float("nan"), float("inf"), -float("inf")):
         torque = TORQUE.copy()
         torque[4] = bad
-        verdict = check_command(_command(torque=torque), now)
+        verdict = check_command(_command(torque=torque), now + 1000)
         assert (verdict.reason, verdict.torque) == ("nonfinite", None)
+        assert verdict.age_s == pytest.approx(1e-3)  # every verdict has its age
+    assert check_command(short, now + 2000).age_s == pytest.approx(2e-3)
+    junk = lcmt_panda_command()
+    junk.utime = -1
+    assert check_command(junk, 3_000_000).age_s == pytest.approx(3.000001)
+    # torques held in memory as integers are taken as floats
+    whole = _command()
+    whole.joint_torque = [int(v) for v in TORQUE]
+    taken = check_command(whole, now)
+    assert taken.reason == "ok" and taken.torque.dtype == float
+    # the expiry in whole microseconds: 10 s is 10,000,000 us, not one more
+    assert check_command(_command(), now + 10_000_000, expire_s=10.0).reason == "ok"
+    late = check_command(_command(), now + 10_000_001, expire_s=10.0)
+    assert late.reason == "expired" and not late.fatal
     limits = np.full(7, 3.0)  # TORQUE reaches -3 and 3: at the limit, taken
     assert check_command(_command(), now, torque_limits_nm=limits).reason == "ok"
     beyond = TORQUE.copy()
     beyond[0] = -3.001
-    verdict = check_command(_command(torque=beyond), now, torque_limits_nm=limits)
+    verdict = check_command(
+        _command(torque=beyond), now + 4000, torque_limits_nm=limits
+    )
     assert (verdict.reason, verdict.torque) == ("limit", None) and verdict.fatal
+    assert verdict.age_s == pytest.approx(4e-3)
     assert check_command(_command(torque=beyond * 1e3), now).reason == "ok"  # none
     # the refusals come before the expiry: an old command of the wrong mode
     verdict = check_command(_command(mode=2), now + 10_000_000)
