@@ -3,8 +3,10 @@ on the tiny LCM task (tests.helpers.tiny_lcm_scenario: 0.4 s trials at
 100 Hz): the rounds, the clock they share, the progress and the run folder.
 How well the pair learns, against scilc sim2: test_lcm_robot.py."""
 
+import numpy as np
 import pytest
 
+from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.run_folder import load_checkpoint
 from scilc_drake.hardware.lockstep import run_lockstep
 from scilc_drake.hardware.protocol import LockstepClock
@@ -13,20 +15,22 @@ from tests.helpers import TINY_PERIODS, tiny_lcm_scenario
 URL = "udpm://239.255.76.99:7691?ttl=0"
 
 
-@pytest.fixture(scope="module")
-def two_trials(tmp_path_factory):
-    """Two trials into a run folder, the scenario on a udpm:// bus of its own:
-    (the scenario, the folder, hardware, robot, the progress calls)."""
+def test_two_trials_in_one_process(tmp_path):
+    """Two trials into a run folder, the scenario on a udpm:// bus of its own
+    (one test: a mutant runs only the tests that call run_lockstep, not those
+    sharing a fixture that did)."""
     scenario = tiny_lcm_scenario(2)
     scenario.lcm.url = URL
-    out = tmp_path_factory.mktemp("lockstep") / "run"
+    out = tmp_path / "run"
     shown = []
     hardware, robot = run_lockstep(scenario, out=out, progress=shown.append)
-    return scenario, out, hardware, robot, shown
+    both_sides_run_every_trial_on_one_clock(hardware, robot)
+    the_callers_scenario_and_the_runs_bus_are_kept(scenario, out)
+    progress_gets_each_record_once_in_order(out, hardware, shown)
+    the_controller_records_each_trial_as_it_ran(scenario, hardware)
 
 
-def test_both_sides_run_every_trial_on_one_clock(two_trials):
-    _, _, hardware, robot, _ = two_trials
+def both_sides_run_every_trial_on_one_clock(hardware, robot):
     records = hardware.checkpoint.summary["iterations"]
     assert [r["iteration"] for r in records] == [1, 2]
     assert [r["period"] for r in records] == pytest.approx(TINY_PERIODS[:2], abs=1e-9)
@@ -45,8 +49,7 @@ def test_both_sides_run_every_trial_on_one_clock(two_trials):
         assert report.commands["ok"] >= report.status_published - 2
 
 
-def test_the_callers_scenario_and_the_runs_bus_are_kept(two_trials):
-    scenario, out, _, _, _ = two_trials
+def the_callers_scenario_and_the_runs_bus_are_kept(scenario, out):
     assert scenario.lcm.url == URL  # the caller's settings: not changed
     assert scenario.iterations == 2
     yaml_text, checkpoint = load_checkpoint(out)
@@ -54,8 +57,7 @@ def test_the_callers_scenario_and_the_runs_bus_are_kept(two_trials):
     assert len(checkpoint.summary["iterations"]) == 2
 
 
-def test_progress_gets_each_record_once_in_order(two_trials):
-    _, out, hardware, _, shown = two_trials
+def progress_gets_each_record_once_in_order(out, hardware, shown):
     assert shown == hardware.checkpoint.summary["iterations"]
     assert (out / "trajectories.npz").is_file()  # the folder was finished
 
@@ -69,6 +71,8 @@ def test_iterations_caps_both_sides_and_a_resume_shows_only_its_own(tmp_path):
     assert len(robot.periods) == 1 and [r.iteration for r in robot.reports] == [1]
     assert hardware.last_iteration == 1
     assert scenario.iterations == 3  # the caller's settings: not changed
+    with pytest.raises(InputError, match="holds another run"):
+        run_lockstep(scenario, 1, out=out)  # not replaced without force
     _, checkpoint = load_checkpoint(out)
     shown.clear()
     resumed, robot = run_lockstep(
@@ -79,10 +83,7 @@ def test_iterations_caps_both_sides_and_a_resume_shows_only_its_own(tmp_path):
     assert [r["iteration"] for r in resumed.checkpoint.summary["iterations"]] == [1, 2]
 
 
-def test_the_controller_records_each_trial_as_it_ran(two_trials):
-    import numpy as np
-
-    scenario, _, hardware, _, _ = two_trials
+def the_controller_records_each_trial_as_it_ran(scenario, hardware):
     summary, arrays = hardware.checkpoint.summary, hardware.checkpoint.trajectories
     assert {k: summary[k] for k in ("simulation", "law", "method")} == {
         "simulation": "hardware",
