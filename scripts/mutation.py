@@ -97,13 +97,14 @@ SLOW_TESTS = [
 # the package's links to the top-level folders (urdf/, scenarios/, studies/):
 # mutmut copies files, not links to folders, so the copy gets links to the
 # originals; and the top-level folders themselves, which tests read by path
-# (tests/test_robots.py runs scenarios/panda_circle.yaml)
+# (tests/test_robots.py runs scenarios/panda_circle.yaml, tests/test_learn.py
+# examples/robot_loop.py: without it the learn package's stats failed)
 LINKS = {
     "urdf": "urdf",
     "shipped_scenarios": "scenarios",
     "studies/shipped": "studies",
 }
-TOP_LEVEL = ("urdf", "scenarios", "studies")
+TOP_LEVEL = ("urdf", "scenarios", "studies", "examples")
 
 
 def overrides(package: str, only: str | None) -> dict:

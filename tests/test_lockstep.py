@@ -15,11 +15,11 @@ from tests.helpers import TINY_PERIODS, tiny_lcm_scenario
 URL = "udpm://239.255.76.99:7691?ttl=0"
 
 
-def test_two_trials_in_one_process(tmp_path):
-    """Two trials into a run folder, the scenario on a udpm:// bus of its own
+def test_three_trials_in_one_process(tmp_path):
+    """Three trials into a run folder, the scenario on a udpm:// bus of its own
     (one test: a mutant runs only the tests that call run_lockstep, not those
     sharing a fixture that did)."""
-    scenario = tiny_lcm_scenario(2)
+    scenario = tiny_lcm_scenario(3)
     scenario.lcm.url = URL
     out = tmp_path / "run"
     shown = []
@@ -32,14 +32,14 @@ def test_two_trials_in_one_process(tmp_path):
 
 def both_sides_run_every_trial_on_one_clock(hardware, robot):
     records = hardware.checkpoint.summary["iterations"]
-    assert [r["iteration"] for r in records] == [1, 2]
-    assert [r["period"] for r in records] == pytest.approx(TINY_PERIODS[:2], abs=1e-9)
-    assert [r.iteration for r in robot.reports] == [1, 2]
+    assert [r["iteration"] for r in records] == [1, 2, 3]
+    assert [r["period"] for r in records] == pytest.approx(TINY_PERIODS, abs=1e-9)
+    assert [r.iteration for r in robot.reports] == [1, 2, 3]
     clock = hardware.clock
     assert isinstance(clock, LockstepClock) and robot.clock is clock
     # one tick of the driver's rate per round
     assert clock._tick_us == 10_000
-    assert clock.ticks > sum(round(p / 0.01) for p in TINY_PERIODS[:2])
+    assert clock.ticks > sum(round(p / 0.01) for p in TINY_PERIODS)
     # the pair spoke over memq://, both on the same bus
     assert hardware.lcm is robot.lcm
     assert hardware.lcm.get_lcm_url() == "memq://"
@@ -51,10 +51,10 @@ def both_sides_run_every_trial_on_one_clock(hardware, robot):
 
 def the_callers_scenario_and_the_runs_bus_are_kept(scenario, out):
     assert scenario.lcm.url == URL  # the caller's settings: not changed
-    assert scenario.iterations == 2
+    assert scenario.iterations == 3
     yaml_text, checkpoint = load_checkpoint(out)
     assert URL in yaml_text and "memq" not in yaml_text
-    assert len(checkpoint.summary["iterations"]) == 2
+    assert len(checkpoint.summary["iterations"]) == 3
 
 
 def progress_gets_each_record_once_in_order(out, hardware, shown):
@@ -95,10 +95,10 @@ def the_controller_records_each_trial_as_it_ran(scenario, hardware):
     assert summary["task_space"] == "xyz"
     assert summary["joints"] == [f"panda_joint{k}" for k in range(1, 8)]
     assert summary["error_source"].startswith("estimated: X_h = X + Kh^-1 F_h")
-    np.testing.assert_allclose(arrays["periods"], TINY_PERIODS[:2], atol=1e-9)
-    assert hardware.checkpoint.learning_state.iteration == 2
+    np.testing.assert_allclose(arrays["periods"], TINY_PERIODS, atol=1e-9)
+    assert hardware.checkpoint.learning_state.iteration == 3
     Kh = np.asarray(scenario.Kh)
-    for record, period in zip(summary["iterations"], TINY_PERIODS, strict=False):
+    for record, period in zip(summary["iterations"], TINY_PERIODS, strict=True):
         i = record["iteration"]
         ticks = round(period / 0.01)
         # one command and one status per tick, at t = 0, 10 ms, ..., T
