@@ -92,6 +92,10 @@ SLOW_TESTS = [
     "tests/test_pace_basis.py::test_a_second_order_plant_converges_with_rate2_and_not_with_none",
     "tests/test_learn_model.py::test_the_last_ten_trials_are_kept_and_a_short_one_is_nan_past_its_end",
     "tests/test_learn_model.py::test_identify_then_norm_optimal_learns_the_robot_in_one_trial",
+    # subprocesses against a 6 s window: on a machine busy with a mutation
+    # run it fails, and then the run stops in its stats (and it reports no
+    # coverage from the subprocess)
+    "tests/test_learn.py::test_a_second_writer_is_refused_while_an_add_commits",
 ]
 
 # the package's links to the top-level folders (urdf/, scenarios/, studies/):

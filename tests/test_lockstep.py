@@ -73,6 +73,9 @@ def test_iterations_caps_both_sides_and_a_resume_shows_only_its_own(tmp_path):
     assert scenario.iterations == 3  # the caller's settings: not changed
     with pytest.raises(InputError, match="holds another run"):
         run_lockstep(scenario, 1, out=out)  # not replaced without force
+    shown.clear()
+    run_lockstep(scenario, 1, out=out, force=True, progress=shown.append)
+    assert [r["iteration"] for r in shown] == [1]  # replaced with force
     _, checkpoint = load_checkpoint(out)
     shown.clear()
     resumed, robot = run_lockstep(
