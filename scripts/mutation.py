@@ -51,7 +51,11 @@ PACKAGES = {
             "tests/test_robots.py",  # robot.py: every arm from a URDF
             "tests/test_period_knowledge.py",  # the phase estimator's wiring
             "tests/test_disturbances.py",
-            "tests/test_panda_lcm.py",  # the Panda's LCM driver systems
+            "tests/test_panda_lcm.py",  # the Panda's LCM contract (panda_lcm.py)
+            # the controller's and the simulated robot's sides of it
+            # (panda_lcm_controller.py, panda_lcm_robot.py), built in-process
+            "tests/test_hardware_controller.py",
+            "tests/test_robot_sim.py",
         ],
     ),
     # the analysis of a law (scilc analyze): its numbers and its report
@@ -68,6 +72,7 @@ PACKAGES = {
             "tests/test_trial_protocol.py",
             "tests/test_robot_sim.py",
             "tests/test_learning_controller.py",
+            "tests/test_lockstep.py",  # both in one process, on a tiny task
         ],
     ),
     # scilc learn: its commands (identify, the trial loop) and its settings
@@ -91,18 +96,22 @@ SLOW_TESTS = [
     # pin the same functions in milliseconds)
     "tests/test_analysis.py::test_a_gradient_law_monotone_at_full_length_is_not_once_trials_are_cut",
     "tests/test_analysis.py::test_the_law_summary_for_both_alignments",
+    # four scilc learn processes racing for a folder's lock (~15 s; a
+    # subprocess reports no coverage to mutmut)
+    "tests/test_learn.py::test_a_second_writer_is_refused_while_an_add_commits",
 ]
 
 # the package's links to the top-level folders (urdf/, scenarios/, studies/):
 # mutmut copies files, not links to folders, so the copy gets links to the
 # originals; and the top-level folders themselves, which tests read by path
-# (tests/test_robots.py runs scenarios/panda_circle.yaml)
+# (tests/test_robots.py runs scenarios/panda_circle.yaml, tests/test_learn.py
+# examples/robot_loop.py: without it the learn package's stats failed)
 LINKS = {
     "urdf": "urdf",
     "shipped_scenarios": "scenarios",
     "studies/shipped": "studies",
 }
-TOP_LEVEL = ("urdf", "scenarios", "studies")
+TOP_LEVEL = ("urdf", "scenarios", "studies", "examples")
 
 
 def overrides(package: str, only: str | None) -> dict:
