@@ -142,6 +142,29 @@ def link_top_level_folders(mutants_dir: Path) -> None:
             link.symlink_to(ROOT / name)
 
 
+ONLY_FILE = "scilc-only.txt"  # the --only glob of the package's last run
+
+
+def forget_another_glob(mutants_dir: Path, pattern: str) -> None:
+    """Before a run whose --only differs from the last run's in this package:
+    mutmut keeps the files it copied without mutating them (they are newer
+    than their sources, so it would not mutate them now) and its coverage of
+    the last run (which saw none of them), and then finds no test for any
+    mutant. Removes those plain copies of the files ``pattern`` now mutates
+    (a mutated copy has a .meta file and keeps its results) and the coverage."""
+    record = mutants_dir / ONLY_FILE
+    last = record.read_text() if record.is_file() else None
+    if last is not None and last != pattern:
+        for source in ROOT.glob("scilc_drake/**/*.py"):
+            relative = source.relative_to(ROOT)
+            copy = mutants_dir / relative
+            if fnmatch.fnmatch(str(relative), pattern) and copy.is_file():
+                if not copy.with_name(copy.name + ".meta").exists():
+                    copy.unlink()
+        (mutants_dir / "mutmut-stats.json").unlink(missing_ok=True)
+    record.write_text(pattern)
+
+
 def configure_mutmut(values: dict) -> None:
     """mutmut's configuration with ``values`` in place of pyproject.toml's."""
     import mutmut.configuration as configuration
@@ -224,6 +247,8 @@ def main(argv=None) -> int:
     if command == ["score"]:  # the last run's score, without running
         score(mutants_dir, pattern)
         return 0
+    if command[0] == "run":
+        forget_another_glob(mutants_dir, pattern)
     try:
         cli(command, standalone_mode=False)
     except SystemExit as stop:
