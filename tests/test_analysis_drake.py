@@ -680,3 +680,24 @@ def test_a_law_the_analysis_does_not_know_is_refused(halved_law):
         r"'halved'$",
     ):
         analyze_sim2(paper_arm(law="halved"))
+
+
+def test_tied_window_norms_name_the_shortest_length_whatever_the_rounding():
+    # trials at or above Td fill the grid alike: their norms agree to ARPACK's
+    # tolerance, and the one rounding makes largest must not be named
+    from scilc_drake.experiments.analysis import _worst
+
+    tied = {10.0: 1.0, 11.0: 1.0 + 1e-12, 12.5: 1.0 - 1e-12}
+    assert _worst(tied) == (1.0 + 1e-12, 10.0)
+    assert _worst({8.0: 0.5, 10.0: 1.0, 11.0: 1.0 - 1e-3}) == (1.0, 10.0)
+
+
+def test_the_largest_singular_value_is_the_same_on_every_call():
+    # ARPACK starts from a fixed vector: the same matrix, the same bits (and
+    # the dense SVD's value to its tolerance)
+    from scilc_drake.experiments.analysis import _largest_singular_value
+
+    matrix = np.tril(np.random.default_rng(3).standard_normal((60, 60)))
+    values = {_largest_singular_value(matrix) for _ in range(5)}
+    assert len(values) == 1
+    assert values.pop() == pytest.approx(np.linalg.norm(matrix, ord=2), rel=1e-8)

@@ -94,11 +94,28 @@ def _largest_singular_value(matrix: np.ndarray) -> float:
     diagonal = np.diagonal(matrix)
     if not np.any(matrix - np.diag(diagonal)):
         return float(np.max(np.abs(diagonal)))
+    # ARPACK's start from a fixed vector: without v0 it draws one at random,
+    # and the same settings gave norms that differed at its tolerance
+    start = np.random.default_rng(0).standard_normal(min(matrix.shape))
     try:  # a few hundred products; clustered top values may not converge
-        value = svds(matrix, k=1, tol=1e-8, maxiter=20, return_singular_vectors=False)
+        value = svds(
+            matrix, k=1, tol=1e-8, maxiter=20, v0=start, return_singular_vectors=False
+        )
         return float(value[0])
     except ArpackError:  # (ArpackNoConvergence too) the dense SVD
         return float(np.linalg.norm(matrix, ord=2))
+
+
+# norms within this relative distance of the largest are one (ARPACK's
+# tolerance is 1e-8): the worst length named is the shortest of them
+NORM_TIE = 1e-6
+
+
+def _worst(norms: dict[float, float]) -> tuple[float, float]:
+    """(the largest window norm, the shortest length within NORM_TIE of it):
+    trials at or above Td fill the grid alike, and rounding must not pick one."""
+    largest = max(norms.values())
+    return largest, min(p for p, n in norms.items() if n >= largest * (1 - NORM_TIE))
 
 
 # the analysis holds a few N x N matrices of the grid (8 N^2 bytes each):
@@ -285,10 +302,10 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
             learning_rates=rates,
         )
         peak, peak_hz = _peak(view)
-        worst_period = max(norms, key=norms.get)
+        worst_norm, worst_period = _worst(norms)
         channels.append({
             "expected_spectral_radius": radius,
-            "worst_monotonic_norm": norms[worst_period],
+            "worst_monotonic_norm": worst_norm,
             "worst_length_s": worst_period,
             "frequency_peak": peak,
             "frequency_peak_hz": peak_hz,
@@ -368,7 +385,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
             return _window_norm(model @ law, rates)
 
     norms = {float(p): window_norm(float(p)) for p in np.unique(picks)}
-    worst_period = max(norms, key=norms.get)
+    worst_norm, worst_period = _worst(norms)
     # the frequency view: the LTI model at the task's mean linearisation
     curve_values = _d_type_curve(a.mean(), b.mean(), c, step, samples, rates)
     peak, peak_hz = _peak(curve_values)
@@ -378,7 +395,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
         "law": settings.ilc.law_name,
         "bound_24": float(settings.bound()),  # as the run's summary gives it
         "expected_spectral_radius": radius,
-        "worst_monotonic_norm": norms[worst_period],
+        "worst_monotonic_norm": worst_norm,
         "worst_length_s": worst_period,
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
@@ -461,10 +478,10 @@ def analyze_sim2(settings, curve: bool = False) -> dict:
     norms = {
         period: _window_norm(product, rates) for period, product in products.items()
     }
-    worst_period = max(norms, key=norms.get)
+    worst_norm, worst_period = _worst(norms)
     worst = {
         "expected_spectral_radius": radii[axis],
-        "worst_monotonic_norm": norms[worst_period],
+        "worst_monotonic_norm": worst_norm,
         "worst_length_s": worst_period,
         "frequency_peak": peak,
         "frequency_peak_hz": peak_hz,
