@@ -537,3 +537,29 @@ def memory_root(loop_gain, rates):
     rates = np.asarray(rates, dtype=float)
     coefficients = 1.0 / rates.size - rates * loop_gain
     return float(np.max(np.abs(np.roots([1.0, *-coefficients]))))
+
+
+def check_lifted_operations(model, lifted, z, weight, atol, inverse_atol):
+    """A lifted trial model's operations against its matrix M (``lifted``,
+    built by hand): M z, M^T z, the norm-optimal step argmin ||z - M v||^2 +
+    w ||v||^2 and the inverse M v = z at points 1..T (the last input moves
+    nothing: it holds), and ||M||_2."""
+    import numpy as np
+    import pytest
+
+    size = lifted.shape[0]
+    np.testing.assert_allclose(model.apply(z), lifted @ z, rtol=1e-10, atol=atol)
+    np.testing.assert_allclose(model.adjoint(z), lifted.T @ z, rtol=1e-10, atol=atol)
+    direct = np.linalg.solve(lifted.T @ lifted + weight * np.eye(size), lifted.T @ z)
+    found = model.norm_optimal(z, weight)
+    np.testing.assert_allclose(found[:-1], direct[:-1], rtol=1e-9, atol=1e-12)
+    assert found[-1] == found[-2]
+    inverse = model.invert(z)
+    np.testing.assert_allclose(
+        inverse[:-1],
+        np.linalg.solve(lifted[1:, :-1], z[1:]),
+        rtol=1e-8,
+        atol=inverse_atol,
+    )
+    assert inverse[-1] == inverse[-2]
+    assert model.norm() == pytest.approx(np.linalg.norm(lifted, ord=2), rel=1e-9)

@@ -47,16 +47,10 @@ def test_a_learned_reference_out_of_reach_is_not_played():
     assert not heard.received
 
 
-def test_force_estimate_inverts_the_drivers_external_torque():
-    scenario = short_scenario(1)
-    hardware = HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(1e-3))
-    kinematics = ArmKinematics(
-        hardware.plant, hardware.robot.end_effector, scenario.task_space,
-        hardware.robot.end_effector_offset_m,
-    )  # fmt: skip
+def test_force_estimate_inverts_the_drivers_external_torque(controller_parts):
+    _, _, q, kinematics = controller_parts
     estimate = ExternalForceEstimate(kinematics, cutoff_hz=30.0, period_s=1e-3)
     context = estimate.CreateDefaultContext()
-    q = hardware.start_positions
     force = np.array([3.0, -4.0, 12.0])
     jacobian = kinematics.jacobian(kinematics.set_positions(q))
     estimate.GetInputPort("position_measured").FixValue(context, q)

@@ -13,7 +13,7 @@ from scilc_drake.core.ilc.impulse_response import (
     FirChannel,
     identify_impulse_response,
 )
-from tests.helpers import exactly
+from tests.helpers import check_lifted_operations, exactly
 
 STEP = 0.01
 
@@ -100,20 +100,8 @@ def test_each_operation_is_the_lifted_toeplitz(taps, steps):
     lifted = toeplitz_by_hand(taps, steps)
     z = np.random.default_rng(steps + taps.size).normal(size=steps + 1)
     np.testing.assert_allclose(model.dense(), lifted, atol=0.0)
-    np.testing.assert_allclose(model.apply(z), lifted @ z, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(model.adjoint(z), lifted.T @ z, rtol=1e-10, atol=1e-12)
     weight = 0.02 * np.linalg.norm(lifted, ord=2) ** 2
-    size = steps + 1
-    direct = np.linalg.solve(lifted.T @ lifted + weight * np.eye(size), lifted.T @ z)
-    found = model.norm_optimal(z, weight)
-    np.testing.assert_allclose(found[:-1], direct[:-1], rtol=1e-9, atol=1e-12)
-    assert found[-1] == found[-2]
-    inverse = model.invert(z)
-    np.testing.assert_allclose(
-        inverse[:-1], np.linalg.solve(lifted[1:, :-1], z[1:]), rtol=1e-8, atol=1e-9
-    )
-    assert inverse[-1] == inverse[-2]
-    assert model.norm() == pytest.approx(np.linalg.norm(lifted, ord=2), rel=1e-9)
+    check_lifted_operations(model, lifted, z, weight, atol=1e-12, inverse_atol=1e-9)
     np.testing.assert_array_equal(model.scaled(-3.0).taps, -3.0 * taps)
     assert model.scaled(-3.0).steps == steps
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from scilc_drake.core.ilc.state_space import ChannelModel, DiscreteChannel, lifted_norm
-from tests.helpers import exactly
+from tests.helpers import check_lifted_operations, exactly
 
 STEP = 0.05
 RNG = np.random.default_rng(11)
@@ -165,21 +165,8 @@ def test_each_operation_is_the_lifted_models(case):
     assert size == 10
     z = RNG.normal(size=size)
     np.testing.assert_allclose(model.dense(), lifted, rtol=1e-10, atol=1e-14)
-    np.testing.assert_allclose(model.apply(z), lifted @ z, rtol=1e-10, atol=1e-13)
-    np.testing.assert_allclose(model.adjoint(z), lifted.T @ z, rtol=1e-10, atol=1e-13)
-    # argmin ||z - M v||^2 + w ||v||^2; the last input moves nothing, it holds
     weight = 0.05 * np.linalg.norm(lifted, ord=2) ** 2
-    direct = np.linalg.solve(lifted.T @ lifted + weight * np.eye(size), lifted.T @ z)
-    found = model.norm_optimal(z, weight)
-    np.testing.assert_allclose(found[:-1], direct[:-1], rtol=1e-9, atol=1e-12)
-    assert found[-1] == found[-2]
-    # M v = z at points 1..T
-    inverse = model.invert(z)
-    np.testing.assert_allclose(
-        inverse[:-1], np.linalg.solve(lifted[1:, :-1], z[1:]), rtol=1e-8, atol=1e-10
-    )
-    assert inverse[-1] == inverse[-2]
-    assert model.norm() == pytest.approx(np.linalg.norm(lifted, ord=2), rel=1e-9)
+    check_lifted_operations(model, lifted, z, weight, atol=1e-13, inverse_atol=1e-10)
     # scaled: M times the factor
     np.testing.assert_allclose(
         model.scaled(-0.5).dense(), -0.5 * lifted, rtol=1e-10, atol=1e-14
