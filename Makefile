@@ -38,7 +38,9 @@ docs-figures: demo
 # (tests/conftest.py, XDIST_GROUPS) run on one worker, one after another.
 # TEST_WORKERS=1 runs it all in one process.
 TEST_WORKERS ?= 2
-PYTEST := MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m pytest -q
+# one BLAS thread a worker (tests/conftest.py says why)
+PYTEST := MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map OPENBLAS_NUM_THREADS=1 \
+	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 test: $(TEST_STAMP)
 	bash scripts/ensure-chromium.sh
@@ -65,7 +67,7 @@ docs: $(DOCS_STAMP)
 	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python -m sphinx -W -n --keep-going -q -b html docs docs/_build/html
 
 # Mutation testing (mutmut 3) of one package, not part of `make test`:
-# make mutation [PACKAGE=core|systems] [ONLY=glob] [MUTMUT="run --max-children 1"]
+# make mutation [PACKAGE=core|systems|lcm|analysis|hardware|learn] [ONLY=glob] [MUTMUT="run --max-children 1"]
 # (MUTMUT="results" lists the surviving mutants, MUTMUT="show NAME" one of them,
 # MUTMUT=score the last run's score)
 PACKAGE ?= core
@@ -76,7 +78,8 @@ $(MUTATION_STAMP): pyproject.toml $(TEST_STAMP)
 	touch $@
 
 mutation: $(MUTATION_STAMP)
-	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map $(BIN)/python scripts/mutation.py \
+	MPLBACKEND=Agg DRAKE_ALLOW_NETWORK=package_map OPENBLAS_NUM_THREADS=1 \
+		OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/python scripts/mutation.py \
 		--package $(PACKAGE) $(if $(ONLY),--only '$(ONLY)') $(MUTMUT)
 
 lint: $(TEST_STAMP)

@@ -1,6 +1,6 @@
 """Mutation testing of one package with mutmut 3, and its score.
 
-    python scripts/mutation.py [--package core|systems] [--only GLOB] [COMMAND ...]
+    python scripts/mutation.py [--package core|systems|lcm|analysis|hardware|learn] [--only GLOB] [COMMAND ...]
 
 ``make mutation`` runs it (``make mutation PACKAGE=systems``). COMMAND is
 mutmut's (default ``run``; also ``results``, ``show NAME``, ``browse``...)
@@ -56,6 +56,18 @@ PACKAGES = {
             # (panda_lcm_controller.py, panda_lcm_robot.py), built in-process
             "tests/test_hardware_controller.py",
             "tests/test_robot_sim.py",
+        ],
+    ),
+    # the Panda's LCM systems (the contract, the controller's and the robot's
+    # sides) against their own tests only: `systems`' sixteen files collect
+    # coverage for ~15 minutes before the first mutant
+    "lcm": (
+        "scilc_drake/systems/panda_lcm*",
+        [
+            "tests/test_panda_lcm.py",
+            "tests/test_hardware_controller.py",
+            "tests/test_robot_sim.py",
+            "tests/test_lockstep.py",
         ],
     ),
     # the analysis of a law (scilc analyze): its numbers and its report

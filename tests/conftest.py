@@ -8,16 +8,28 @@ folder) and listens only on ports the system picks (``port=0``), so most run
 side by side. The tests of a group in :data:`XDIST_GROUPS` run one after
 another on one worker, because two of them at once would share something
 that cannot be split, or would measure each other's load.
+
+NumPy's BLAS runs one thread per process here (``make test`` sets it; this
+file sets it too, for the processes tests start): with a thread per core in
+each of two workers, a busy core makes OpenBLAS's threads spin against each
+other, and the lifted analyses (SVDs and solves on 2,000 x 2,000 matrices)
+took ~5x longer beside a second job (139 s against 25 s for the same two).
+Dask's workers set the same by themselves.
 """
 
 import json
+import os
 import subprocess
 import sys
 import time
 
 import pytest
 
-from tests.helpers import THREE_LINK_URDF, tls_files
+for _threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_threads, "1")
+
+# NumPy reads the limits when it is first imported (here, through the helpers)
+from tests.helpers import THREE_LINK_URDF, tls_files  # noqa: E402
 
 
 @pytest.fixture
@@ -69,6 +81,9 @@ XDIST_GROUPS = {
     # tests (the two-process tests in a network namespace give the watchdog
     # 2 s, so a busy core pauses them without stopping a healthy run)
     "test_lcm_robot.py": "real_time",
+    # one `scilc reproduce` (a module fixture, ~14 s) that every test reads:
+    # split over two workers, each would run it
+    "test_reproduce.py": "reproduce",
 }
 
 

@@ -45,9 +45,10 @@ def sensed(seed, iteration, duration=100.0, rate=100.0, lowpass=0.0):
 
 
 def test_readings_have_the_bias_and_noise_they_are_given():
-    readings, _ = sensed(seed=0, iteration=1)
+    # 40 s at 100 Hz: 4,001 readings (the bounds below held for seeds 0-9)
+    readings, _ = sensed(seed=0, iteration=1, duration=40.0)
     n = readings.shape[0]
-    assert n >= 9900
+    assert n >= 3990
     assert np.all(np.abs(readings.mean(axis=0) - (FORCE + BIAS)) < 4 * STD / np.sqrt(n))
     np.testing.assert_allclose(readings.std(axis=0), STD, rtol=0.05)
     # white: successive samples uncorrelated
@@ -68,8 +69,10 @@ def test_the_same_seed_and_iteration_give_the_same_samples():
 def test_the_low_pass_cuts_the_noise_by_its_closed_form():
     # white noise held at rate r through a first-order low-pass at f_c: variance
     # falls by ~ pi f_c / r (f_c << r): the noise power in the filter's band
-    raw, _ = sensed(0, 1, rate=200.0)
-    smooth, rates = sensed(0, 1, rate=200.0, lowpass=2.0)
+    # 30 s: ~375 of the filter's correlation times (the ratio over seeds 0-9
+    # was within 13 % of the closed form)
+    raw, _ = sensed(0, 1, duration=30.0, rate=200.0)
+    smooth, rates = sensed(0, 1, duration=30.0, rate=200.0, lowpass=2.0)
     ratio = smooth[500:].std(axis=0) / raw.std(axis=0)
     np.testing.assert_allclose(ratio, np.sqrt(np.pi * 2.0 / 200.0), rtol=0.15)
     assert np.abs(rates[500:].mean(axis=0)).max() < 0.05  # a constant force: no rate
@@ -90,12 +93,13 @@ def test_an_exact_sensor_is_close_to_no_sensor_and_noise_moves_the_numbers():
     for a, b in zip(plain["iterations"], sensed_run["iterations"], strict=True):
         assert b["max_error"] == pytest.approx(a["max_error"], rel=0.02)
     noisy = ForceSensorSpec(noise_std_n=[0.01, 0.01], rate_hz=200.0)
+    # one trial: the noise reaches the controller within it
     noisy_run, noisy_data = run_sim2(
-        with_fields(Sim2Settings(), iterations=2, force_sensor=noisy)
+        with_fields(Sim2Settings(), iterations=1, force_sensor=noisy)
     )
     assert (
-        noisy_run["iterations"][1]["max_error"]
-        != sensed_run["iterations"][1]["max_error"]
+        noisy_run["iterations"][0]["max_error"]
+        != sensed_run["iterations"][0]["max_error"]
     )
     # the logged force is the measured one: noisy around the exact
     assert np.std(np.diff(noisy_data["F_h_001"][:, 0])) > 3 * np.std(

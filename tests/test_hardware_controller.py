@@ -289,6 +289,8 @@ def test_the_mailbox_keeps_the_latest_checked_status():
     mailbox.fresh = False
     mailbox.handle(b"\x07 torn bytes")
     assert mailbox.refused["junk"] == 1 and mailbox.fault is None
+    mailbox.handle(b"")  # counted, not just flagged
+    assert mailbox.refused["junk"] == 2
     assert (mailbox.count, mailbox.fresh, mailbox.last_s) == (1, False, 1.25)
     second = _status(q=np.full(7, 0.5))
     mailbox.handle(second.encode())
@@ -325,6 +327,8 @@ def test_a_status_the_controller_cannot_use_is_refused_and_faults(
     assert mailbox.refused[refused] == 1
     assert mailbox.fault == fault
     assert mailbox.latest is None and mailbox.count == 0 and not mailbox.fresh
+    mailbox.handle(status.encode())  # counted, not just flagged
+    assert mailbox.refused[refused] == 2
     mailbox.handle(_status(6).encode())  # the first fault is the one kept
     mailbox.handle(_status(mode=status.kReflex).encode())
     assert mailbox.fault == fault

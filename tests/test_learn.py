@@ -95,12 +95,23 @@ def test_the_loop_through_files_equals_the_core_in_memory(tmp_path):
     )
     state = ilc.initial_state(np.zeros(2))
     for k, period in enumerate(periods):
+        # the first two trials through `scilc learn` processes, as a lab's
+        # script runs them; the rest through the same main in this process
+        # (a process start is ~1.3 s)
         played = tmp_path / f"signal_{k}.csv"
-        result = cli("play", folder, "--period-s", repr(float(period)), "--out", played)
-        assert result.returncode == 0, result.stderr
-        times, error = robot_trial(played, float(period), tmp_path / f"trial_{k}.csv")
-        result = cli("add", folder, tmp_path / f"trial_{k}.csv")
-        assert result.returncode == 0, result.stderr
+        play = ["play", folder, "--period-s", repr(float(period)), "--out", played]
+        trial = tmp_path / f"trial_{k}.csv"
+        if k < 2:
+            result = cli(*play)
+            assert result.returncode == 0, result.stderr
+        else:
+            assert learn(list(map(str, play))) == 0
+        times, error = robot_trial(played, float(period), trial)
+        if k < 2:
+            result = cli("add", folder, trial)
+            assert result.returncode == 0, result.stderr
+        else:
+            assert learn(["add", str(folder), str(trial)]) == 0
         state = ilc.update(state, times, error, float(times[-1]))  # the core, in memory
     with np.load(sorted((folder / "states").glob("*.npz"))[-1]) as data:
         np.testing.assert_array_equal(data["signal_history"], state.signal_history)

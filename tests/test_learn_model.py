@@ -442,3 +442,22 @@ def test_an_impulse_response_file_reads_as_its_columns_at_the_grid_step(tmp_path
         read_impulse_response(path, ["a"], 0.5)
     path.write_text("time_s,a\n0,1\n0.5000000001,2\n")  # 2e-10 off: a step
     assert read_impulse_response(path, ["a"], 0.5) == [[1.0, 2.0]]
+    path.write_text("time_s,a\n0,1.5\n")  # one tap: h_0 alone (a trial needs 2)
+    assert read_impulse_response(path, ["a"], 0.5) == [[1.5]]
+    path.write_text("time_s,a\n")
+    with pytest.raises(
+        LearnError,
+        match=exactly(f"{path}: a --impulse-response file needs at least 1 row(s)"),
+    ):
+        read_impulse_response(path, ["a"], 0.5)
+    from scilc_drake.core.ilc.impulse_response import MAX_TAPS
+
+    rows = "".join(f"{k * 0.5!r},0\n" for k in range(MAX_TAPS + 1))
+    path.write_text("time_s,a\n" + rows)  # more taps than a law takes
+    with pytest.raises(
+        LearnError,
+        match=exactly(f"{path}: {MAX_TAPS + 1:,} rows; at most {MAX_TAPS:,}"),
+    ):
+        read_impulse_response(path, ["a"], 0.5)
+    path.write_text("time_s,a\n" + rows.rsplit("\n", 2)[0] + "\n")
+    assert len(read_impulse_response(path, ["a"], 0.5)[0]) == MAX_TAPS

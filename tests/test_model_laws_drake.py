@@ -62,20 +62,23 @@ def test_a_model_gain_half_the_truth_leaves_the_closed_form_factor():
     assert figures["bound_24"] is None
 
 
-def test_a_twenty_percent_model_error_still_converges_within_six_trials():
+def test_a_twenty_percent_model_error_still_converges_within_four_trials():
+    # measured: 0.8 leaves 0.013 of trial 1's force at trial 4 (0.24 a step)
+    first_steps = {}
     for factor in (0.8, 1.2):
-        ratios = force_ratios({"model_law.model_gain_factor": factor}, 6)
-        assert ratios[5] < 0.05, (factor, ratios)
+        ratios = force_ratios({"model_law.model_gain_factor": factor}, 4)
+        assert ratios[3] < 0.05, (factor, ratios)
         # the first step is the closed form's |1 - 1/(f (1 + w))| (0.24 / 0.17)
         assert ratios[1] == pytest.approx(abs(1 - 1 / (factor * 1.01)), rel=0.05), (
             factor
         )
+        first_steps[factor] = ratios[1]
     # scilc analyze's |1 - L P| at the task's frequency is the measured step
     scenario = with_fields(
         load_scenario("sim2"), {**NORM_OPTIMAL, "model_law.model_gain_factor": 0.8}
     )
     assert analyze_sim2(scenario)["task_frequency_factor"] == pytest.approx(
-        force_ratios({"model_law.model_gain_factor": 0.8}, 2)[1], rel=0.02
+        first_steps[0.8], rel=0.02
     )
 
 

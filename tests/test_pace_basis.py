@@ -645,10 +645,11 @@ def test_under_a_warp_the_basis_played_at_the_known_phase_learns_it(tmp_path):
 def test_with_the_online_phase_the_basis_plays_at_the_estimate_and_learns(tmp_path):
     # the phase method's fitted map to learn with, the online estimate (and its
     # rate) to play at: warp 0.3 tail <= 5 % (measured, the median of the last
-    # 5 at 30 iterations: 0.029; one signal 0.33)
+    # 5 at 30 iterations: 0.029); one signal stays above 0.2 through 30
+    # (the median of iterations 11-15 0.28, of 26-30 0.41), so 15 show it
     paced, *_ = _warped_sim1(tmp_path, 30, period_knowledge="online", method="phase")
     plain, *_ = _warped_sim1(
-        tmp_path, 30, period_knowledge="online", method="phase", pace_basis="none"
+        tmp_path, 15, period_knowledge="online", method="phase", pace_basis="none"
     )
     assert np.median(paced[-5:]) < 0.05 * paced[0]
     assert np.median(plain[-5:]) > 0.15 * plain[0]

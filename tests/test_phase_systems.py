@@ -113,7 +113,8 @@ def test_phase_with_the_online_estimate_copes_with_a_warp_stretch_does_not():
     far from the human's path; the phase method with the online phase converges
     (the impedance model makes e' independent of the pace, so one X_r(s) serves
     every warp once it is played at the human's phase)."""
-    common = dict(iterations=14, variation="warp", warp_size=0.3)
+    # measured at 11 iterations: the tails are 0.44 and 0.032 (0.006 at 14)
+    common = dict(iterations=11, variation="warp", warp_size=0.3)
     stretch, _ = run_sim2(with_fields(Sim2Settings(), **common))
     coping, _ = run_sim2(
         with_fields(Sim2Settings(), **common, method="phase", period_knowledge="online")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
 
 from scilc_drake.core.ilc import (
     DTypeLaw,
@@ -41,12 +42,19 @@ def test_plant_default_state_is_x0():
 def _independent_sim1(settings, periods):
     """Simulation I's trial loop with SciPy's integrator and the core's law only."""
     ilc = settings.make_ilc()
+    grid = ilc.grid
     state = ilc.initial_state(0.0)
     errors = []
     for period_s in periods:
+        # the next signal played through its not-a-knot cubic spline at
+        # s = (Td / Ti) t, eq. (19), held at the grid's ends; one spline a trial
+        spline = CubicSpline(grid.points, state.next_signal[:, 0], bc_type="not-a-knot")
 
-        def input_at(t, state=state, period_s=period_s):
-            return ilc.signal_at(state, t, period_s)[0]
+        def input_at(t, spline=spline, period_s=period_s):
+            s = min(
+                max(grid.desired_period_s * t / period_s, 0.0), grid.desired_period_s
+            )
+            return float(spline(s))
 
         def dynamics(t, x, input_at=input_at):
             return 0.5 * np.sin(x) + 0.8 * np.cos(x) + 12 * input_at(t)
