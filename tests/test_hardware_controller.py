@@ -84,7 +84,7 @@ def test_torque_command_removes_gravity_and_limits_rate_and_size():
     command.GetInputPort("position_measured").FixValue(context, q)
     simulator = Simulator(command, context)
     simulator.AdvanceTo(0.0)  # one update at t = 0: at most 1 N m moved
-    np.testing.assert_allclose(command.get_output_port().Eval(context), 0.5)
+    np.testing.assert_allclose(command.GetOutputPort("torque").Eval(context), 0.5)
     assert command.saturations == 0
     command.GetInputPort("generalized_force").FixValue(context, u + 100.0)
     # the updates at 1 and 2 ms (one at 3 ms waits for the next AdvanceTo):
@@ -371,7 +371,7 @@ def test_the_status_source_outputs_the_mailboxs_latest():
     )
     assert mailbox.fresh
     source.set_status(context, mailbox)
-    assert not mailbox.fresh  # taken
+    assert mailbox.fresh is False  # taken (a flag: False, not just falsy)
     for name, values in (
         ("position_measured", [1.0, 2.0, 3.0]),
         ("velocity_measured", [4.0, 5.0, 6.0]),

@@ -95,10 +95,15 @@ def test_the_wheel_runs_from_another_folder(tmp_path):
     assert "panda_joint7" in scilc(
         "show-scenario", "sim2", "--scenario", "panda_circle"
     )
-    scilc("sim1", "--iterations", "2", "--out", "one", "--quiet")
-    scilc("sim2", "--iterations", "1", "--out", "two", "--quiet")
+    # reproduce runs both simulations (each a process start less than
+    # running sim1 and sim2 on their own as well)
     scilc("reproduce", "--sim1-iterations", "1", "--sim2-iterations", "1", "--out", "r",
           "--quiet")  # fmt: skip
-    summary = json.loads((elsewhere / "two" / "summary.json").read_text())
+    summary = json.loads(
+        (
+            elsewhere / "r" / "sim2_impedance-inverse_stretch" / "summary.json"
+        ).read_text()
+    )
     assert summary["iterations"][0]["max_force"] > 0
+    assert (elsewhere / "r" / "sim1_stretch_speed" / "summary.json").is_file()
     assert (elsewhere / "r" / "report.md").is_file()

@@ -143,8 +143,8 @@ def test_the_command_line_runs_a_model_law_and_writes_null_for_bound_24(
         (["analyze", "sim2", "--model-gain-factor", "0"], "must be > 0"),
         (["analyze", "sim2", "--figure", "view.svg"], "is a .png file"),
         (["sim1", "--law", "eq27"], "invalid choice"),
-        (["analyze", "sim1", "--law", "gradient", "--learning-rates", "1",
-          "--model-gain-factor", "2"],
+        (["analyze", "sim1", "--scenario", "COARSE", "--law", "gradient",
+          "--learning-rates", "1", "--model-gain-factor", "2"],
          None),  # allowed: a model error is a model-based law's
         (["analyze", "sim2", "--law", "norm-optimal", "--learning-rates", "0.5,0.5"],
          "companion matrix"),
@@ -155,7 +155,13 @@ def test_the_command_line_runs_a_model_law_and_writes_null_for_bound_24(
          "ilc.law is 'd-type' (!DType), which has no field model_gain_factor"),
     ],
 )  # fmt: skip
-def test_bad_model_law_options_are_one_line_and_exit_two(args, fragment, capsys):
+def test_bad_model_law_options_are_one_line_and_exit_two(
+    args, fragment, capsys, tmp_path
+):
+    # COARSE: Simulation I on a 0.05 s grid (its analysis in ~1 s, not ~15)
+    coarse = tmp_path / "coarse.yaml"
+    coarse.write_text("ilc: {grid_step_s: 0.05}\n")
+    args = [str(coarse) if a == "COARSE" else a for a in args]
     status, _, err = run_cli(args, capsys)
     if fragment is None:
         assert status == 0, err

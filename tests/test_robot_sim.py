@@ -282,7 +282,7 @@ def test_the_simulated_status_reports_tau_ext_in_the_drivers_sign(robot_parts):
     status.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
     status.GetInputPort("commanded_torque").FixValue(context, commanded)
     status.GetInputPort("interaction_force").FixValue(context, force)
-    message = status.get_output_port().Eval(context)
+    message = status.GetOutputPort("lcmt_panda_status").Eval(context)
     jacobian = kinematics.jacobian(kinematics.set_positions(q))
     assert message.utime == 31415
     np.testing.assert_allclose(message.joint_position, q)
@@ -290,7 +290,10 @@ def test_the_simulated_status_reports_tau_ext_in_the_drivers_sign(robot_parts):
     np.testing.assert_allclose(message.joint_torque_external, -jacobian.T @ force)
     np.testing.assert_allclose(message.joint_torque_desired, commanded)
     np.testing.assert_allclose(message.joint_torque, commanded - gravity)
-    # no noise: no update event at all
+    # no noise: no update event at all; with noise, one draw a status (1 ms)
+    assert status.GetUniquePeriodicDiscreteUpdateAttribute() is None
+    noisy = SimulatedPandaStatus(kinematics, noise_std_nm=0.1)
+    assert noisy.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 1e-3
     Simulator(status, context).AdvanceTo(0.01)
     np.testing.assert_allclose(
         status.get_output_port().Eval(context).joint_torque_external,
