@@ -464,12 +464,65 @@ def test_a_duplicate_key_in_a_scenario_is_refused(
 
 
 def test_drakes_error_text_is_cut(tmp_path, capsys):
-    keys = "".join(f"unknown_key_{i}: 1\n" for i in range(2000))
-    path = scenario_file(tmp_path, "sim1", keys)
+    # Drake's SimulatorConfig is checked by Drake alone: its message, cut
+    keys = "".join(f"  unknown_key_{i}: 1\n" for i in range(2000))
+    path = scenario_file(tmp_path, "sim1", "simulator:\n" + keys)
     status, _, err = run_cli(["show-scenario", "sim1", "--scenario", path], capsys)
     assert status == 2
     assert err.startswith(f"scilc: error: {path}: The fields ['unknown_key_0', ")
     assert err.endswith("...\n") and len(err) == len(f"scilc: error: {path}: ") + 201
+
+
+def test_an_unknown_field_is_named_with_the_fields_of_its_block(tmp_path, capsys):
+    keys = "".join(f"unknown_key_{i}: 1\n" for i in range(2000))
+    path = scenario_file(tmp_path, "sim1", keys)
+    status, _, err = run_cli(["show-scenario", "sim1", "--scenario", path], capsys)
+    assert (status, err) == (
+        2,
+        f"scilc: error: {path}: scenario has no field 'unknown_key_0' (its fields: "
+        "iterations, seed, divergence_max_error, ilc, periods, period_knowledge, "
+        "simulator, step_at_knots, plant, task)\n",
+    )
+    huge = "k" * 1000  # (YAML's longest simple key is 1,024 characters)
+    path = scenario_file(tmp_path, "sim1", f"ilc:\n  {huge}: 1\n")
+    status, _, err = run_cli(["show-scenario", "sim1", "--scenario", path], capsys)
+    assert status == 2 and err.startswith(
+        f"scilc: error: {path}: ilc has no field 'kkk"
+    )
+    assert err.endswith("...\n") and len(err) == len(f"scilc: error: {path}: ") + 401
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("human: []\n", "human must be a mapping of fields, got []"),
+        ("controller: {stiffness: 5}\n", "controller.stiffness must be a list, got 5"),
+        ("ilc: {memory_m: 1e9}\n", "ilc.memory_m must be an integer, got '1e9'"),
+        ("ilc: {memory_m: 2.5}\n", "ilc.memory_m must be an integer, got 2.5"),
+        (
+            "ilc: {law: !NormOptimal {input_change_weight: x}}\n",
+            "ilc.law.input_change_weight must be a number, got 'x'",
+        ),
+        (
+            "periods: {schedule: !Listed {periods_s: [9.5, a]}}\n",
+            "periods.schedule.periods_s[1] must be a number, got 'a'",
+        ),
+        # an untagged path is the union's first kind (an ellipse), as in Drake
+        (
+            "human: {path: {semi_axes_m: x}}\n",
+            "human.path.semi_axes_m must be a list, got 'x'",
+        ),
+        ("1: 2\n", "line 1: a key must be a field name, got '1'"),
+        ("ilc:\n  memory_m: 2\n  [a]: b\n", "line 3: a key must be a field name"),
+        ("task: {7: x}\n", "line 1: a key must be a field name, got '7'"),
+    ],
+)
+def test_a_wrong_type_or_key_names_its_field(text, message, tmp_path, capsys):
+    path = scenario_file(tmp_path, "sim2", text)
+    status, _, err = run_cli(["show-scenario", "sim2", "--scenario", path], capsys)
+    assert status == 2, err
+    assert err.startswith(f"scilc: error: {path}: {message}"), err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
 
 
 # ---- seed --------------------------------------------------------------------

@@ -250,6 +250,15 @@ def _typed(field_type: Any, value: Any, path: str) -> Any:
             for variant in variants:
                 if tag == f"!{variant.__name__}":
                     return from_plain(variant, value, path)
+            first = variants[0]
+            if (
+                tag is None
+                and dataclasses.is_dataclass(first)
+                and dataclasses.fields(first)
+            ):
+                # Drake's rule: an untagged mapping is the union's first type
+                # (a registry's first is a placeholder without fields: refused)
+                return from_plain(first, value, path)
             names = ", ".join(f"!{v.__name__}" for v in variants[1:])
             raise ConfigError(f"{path} needs one of the tags {names}, got {tag}")
         raise ConfigError(f"{path} must be a tagged mapping, got {_shown(value)}")

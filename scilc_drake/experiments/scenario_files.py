@@ -22,9 +22,10 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from scilc_drake.core.errors import InputError
+from scilc_drake.core.errors import ConfigError, InputError
 from scilc_drake.core.files import describe_path, read_user_file
 from scilc_drake.core.ilc import laws_for
+from scilc_drake.core.typed import TaggedLoader, from_plain
 from scilc_drake.core.yaml_safety import MAX_CHARS, check_yaml, shorten
 from scilc_drake.experiments.checks import ScenarioError
 from scilc_drake.experiments.disturbances import DISTURBANCES
@@ -138,6 +139,7 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
             f"{label} is not a mapping of scenario fields (an empty file, a "
             "list, a single value); leave out --scenario for the defaults"
         )
+    _check_keys(root, label)
     scalar_knowledge_to_block(root)
     moved = migrate_flat_layout(simulation, root, label)
     variants_moved = migrate_variants(simulation, root, label, schema())
@@ -161,7 +163,52 @@ def parse_scenario(simulation: str, text: str, label: str = "scenario"):
     try:
         return yaml_load_typed(schema=schema, data=text, defaults=schema())
     except Exception as error:  # PyYAML, Drake's schema checks, type conversions
-        raise ScenarioError(f"{label}: {shorten(error)}") from None
+        field_error = _field_error(schema, text)
+        raise ScenarioError(
+            f"{label}: "
+            + (
+                shorten(field_error, FIELD_ERROR_CHARS)
+                if field_error
+                else shorten(error)
+            )
+        ) from None
+
+
+# a field's message names its block, field, expectation and the value given
+# (the fields a block has, for an unknown one): longer than a quote of Drake's
+FIELD_ERROR_CHARS = 400
+
+
+def _check_keys(node: yaml.Node, label: str) -> None:
+    """Every mapping key in the tree is a field name (text): ScenarioError
+    naming the first that is not (``1: 2``, ``[a]: b``) and its line."""
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            if not (isinstance(key, yaml.ScalarNode) and key.tag.endswith(":str")):
+                shown = key.value if isinstance(key, yaml.ScalarNode) else key.id
+                raise ScenarioError(
+                    f"{label}: line {key.start_mark.line + 1}: a key must be a "
+                    f"field name, got {shorten(repr(shown))}"
+                )
+            _check_keys(value, label)
+    elif isinstance(node, yaml.SequenceNode):
+        for item in node.value:
+            _check_keys(item, label)
+
+
+def _field_error(schema: type, text: str) -> str | None:
+    """Why Drake's loader refused ``text``, as "BLOCK.FIELD must be ..., got
+    ..." (:func:`~scilc_drake.core.typed.from_plain` on the same data, the
+    schema's types checked field by field); None when that finds nothing
+    (Drake's own message is then the clearer one)."""
+    try:
+        data = yaml.load(text, Loader=TaggedLoader)  # noqa: S506 (a safe loader)
+        from_plain(schema, data, "scenario")
+    except ConfigError as error:
+        return str(error).removeprefix("scenario.")
+    except Exception:  # noqa: BLE001 - only a better message was sought
+        return None
+    return None
 
 
 def dump_scenario_with_comments(scenario) -> str:
