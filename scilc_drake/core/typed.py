@@ -253,6 +253,7 @@ def _typed(field_type: Any, value: Any, path: str) -> Any:
             first = variants[0]
             if (
                 tag is None
+                and isinstance(first, type)
                 and dataclasses.is_dataclass(first)
                 and dataclasses.fields(first)
             ):
