@@ -750,3 +750,26 @@ def test_a_failed_drake_assertion_is_reported_as_a_bug(monkeypatch, capsys):
     assert cli.main(["show-scenario", "sim1"]) == 3
     err = capsys.readouterr().err
     assert "Failure at geometry" in err and "internal error" in err
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["sim2", "--scenario", "LONG.yaml"],
+        ["analyze", "sim1", "--scenario", "LONG.yaml"],
+        ["sim1", "--resume", "LONG"],
+        ["plot", "LONG"],
+    ],
+)
+def test_an_input_path_longer_than_the_system_allows_is_one_line(
+    command, tmp_path, capsys
+):
+    long = str(tmp_path / ("a" * 5000))
+    args = [a.replace("LONG", long) for a in command]
+    status, out, err = run_cli(args, capsys)
+    assert status == 2 and out == ""
+    assert err == (
+        f"scilc: error: {long[:60]}...{args[-1][-17:]}: the path or one of its "
+        f"names is longer than this system allows ({len(args[-1]):,} characters; "
+        "File name too long)\n"
+    )

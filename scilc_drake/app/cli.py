@@ -9,6 +9,7 @@ anything imports Drake. The parser is :mod:`scilc_drake.app.cli_parser`, the
 handlers :mod:`scilc_drake.app.cli_runs` and :mod:`scilc_drake.app.cli_studies`.
 """
 
+import errno
 import logging
 import os
 import sys
@@ -102,8 +103,25 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERNAL
+    except OSError as error:
+        # a path the user gave that the system cannot even look up (every
+        # reader and writer meets it first at a stat or an open)
+        if error.errno != errno.ENAMETOOLONG:
+            return report_internal_error("scilc")
+        print(f"scilc: error: {path_too_long(error)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except Exception:  # not the user's input: a bug in scilc, reported as one
         return report_internal_error("scilc")
+
+
+def path_too_long(error: OSError) -> str:
+    """One line for ENAMETOOLONG: the path (cut) and what the system said."""
+    name = str(error.filename) if error.filename is not None else "a path"
+    shown = name if len(name) <= 80 else f"{name[:60]}...{name[-17:]}"
+    return (
+        f"{shown}: the path or one of its names is longer than this system "
+        f"allows ({len(name):,} characters; {error.strerror})"
+    )
 
 
 if __name__ == "__main__":
