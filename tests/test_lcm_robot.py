@@ -138,6 +138,10 @@ def test_watchdog_stops_commanding_and_the_run_resumes(tmp_path, lockstep):
         ("url", "udpm://239.255.76.67:99999", "a port in 1-65535"),
         ("url", "udpm://localhost:7667", "not an IPv4 multicast group"),
         ("url", "udpm://239.255.76.67:7667?foo=1", "LCM takes ttl"),
+        # digits of other scripts: int() reads them, LCM's parser does not
+        ("url", "udpm://239.255.76.67:\u0667\u0666\u0666\u0667?ttl=0", "ASCII"),
+        ("url", "udpm://239.255.76.67:7667?ttl=\u00b2", "ASCII"),
+        ("url", "udpm://239.255.76.67:7667?ttl=\uff10", "ASCII"),
         ("watchdog_s", 0.0015, "at least two ticks"),
         ("status_channel", "PANDA_COMMAND", "three channels must differ"),
         ("rate_hz", 0.0, "lcm.rate_hz must be in"),

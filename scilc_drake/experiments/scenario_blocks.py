@@ -441,6 +441,8 @@ def check_lcm_url(url: str) -> None:
         raise bad("not a URL of at most 256 characters")
     if url == "memq://":
         return
+    if not url.isascii():  # str.isdigit() and int() take other scripts' digits
+        raise bad("must be ASCII (digits 0-9)")
     if not url.startswith("udpm://"):
         raise bad(f"the scheme must be one of {', '.join(LCM_URL_SCHEMES)}")
     address, _, query = url.removeprefix("udpm://").partition("?")
