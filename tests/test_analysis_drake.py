@@ -151,6 +151,29 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
         assert len(err.strip().splitlines()) == 1
 
 
+def test_an_analysis_that_overflows_is_one_line_and_nothing_on_stdout(
+    tmp_path, capfd
+):
+    # beta = 1e200: the lifted operators overflow (LAPACK printed "On entry to
+    # DLASCL parameter number 4 had an illegal value" on stdout, to the byte
+    # level a JSON reader sees: capfd, not capsys); 1e20 is finite, exit 0
+    from scilc_drake.app.cli import main
+
+    scenario = tmp_path / "coarse.yaml"
+    scenario.write_text("ilc: {grid_step_s: 0.05}\n")
+    common = ["analyze", "sim1", "--scenario", str(scenario), "--json"]
+    assert main([*common, "--learning-rates", "1e200"]) == 2
+    out, err = capfd.readouterr()
+    assert out == ""
+    assert err == (
+        "scilc: error: the analysis overflowed (the lifted operators not finite): "
+        "ilc.learning_rates [1e+200] are too large for this plant\n"
+    )
+    assert main([*common, "--learning-rates", "1e20"]) == 0
+    out, err = capfd.readouterr()
+    assert json.loads(out)["bound_24"] == pytest.approx(0.6e20) and err == ""
+
+
 def test_analyze_sim2_the_impedance_inverse_law_is_the_per_sample_polynomial():
     # L G = I under the impedance model: z^(m+1) = sum_j (1/(m+1) - beta_j)
     # z^(m-j) per sample, and the window norm is bound (24) itself
