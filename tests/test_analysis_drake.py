@@ -151,9 +151,7 @@ def test_scilc_analyze_prints_json_and_refuses_what_it_cannot_analyze(tmp_path, 
         assert len(err.strip().splitlines()) == 1
 
 
-def test_an_analysis_that_overflows_is_one_line_and_nothing_on_stdout(
-    tmp_path, capfd
-):
+def test_an_analysis_that_overflows_is_one_line_and_nothing_on_stdout(tmp_path, capfd):
     # beta = 1e200: the lifted operators overflow (LAPACK printed "On entry to
     # DLASCL parameter number 4 had an illegal value" on stdout, to the byte
     # level a JSON reader sees: capfd, not capsys); 1e20 is finite, exit 0
