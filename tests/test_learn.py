@@ -143,6 +143,7 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
         pace_ridge=0.002,
     )
     state = ilc.initial_state(np.zeros(2))
+    grid_played = []
     for k, period in enumerate(periods):
         played = tmp_path / f"signal_{k}.csv"
         assert learn(["play", str(folder), "--period-s", repr(float(period)),
@@ -153,12 +154,24 @@ def test_a_pace_basis_through_files_equals_the_core_in_memory(tmp_path, capsys):
         )
         times, error = robot_trial(played, float(period), tmp_path / f"trial_{k}.csv")
         assert learn(["add", str(folder), str(tmp_path / f"trial_{k}.csv")]) == 0
+        # what the trial played on the grid: the basis at its rate (kept for
+        # `learn identify`), not the state's next signal
+        grid_played.append(
+            ilc.pace_signal(state, ilc.trial_pace_design(float(times[-1])))
+        )
         state = ilc.update(state, times, error, float(times[-1]))
     assert np.abs(state.pace_signals[1]).max() > 1e-3  # a slope was learned
     with np.load(sorted((folder / "states").glob("*.npz"))[-1]) as data:
+        np.testing.assert_allclose(
+            data["identification_inputs"], grid_played, rtol=1e-12, atol=1e-15
+        )
+        assert not np.allclose(grid_played[-1], state.pace_signals[0])
         np.testing.assert_array_equal(data["pace_history"], state.pace_history)
         np.testing.assert_array_equal(data["pace_design"], state.pace_design)
         np.testing.assert_array_equal(data["signal_history"], state.signal_history)
+    # so a folder with a pace basis can be identified (it kept no trials)
+    response = tmp_path / "h.csv"
+    assert learn(["identify", str(folder), "--taps", "5", "--out", str(response)]) == 0
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["pace_basis"] == "rate"
     assert learn(["show", str(folder)]) == 0

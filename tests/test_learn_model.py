@@ -353,6 +353,13 @@ def test_identifys_refusals_are_whole_lines(tmp_path, capsys):
     assert learn(["identify", folder, "--taps", "100", "--ridge", "0", "--out",
                   out]) == 0  # fmt: skip
     assert np.loadtxt(out, delimiter=",", skiprows=1).shape == (100, 2)
+    # --ridge reaches the fit: a heavy one shrinks the taps
+    heavy = tmp_path / "heavy.csv"
+    assert learn(["identify", folder, "--taps", "100", "--ridge", "1e3", "--out",
+                  heavy]) == 0  # fmt: skip
+    free = np.loadtxt(out, delimiter=",", skiprows=1)[:, 1]
+    shrunk = np.loadtxt(heavy, delimiter=",", skiprows=1)[:, 1]
+    assert np.linalg.norm(shrunk) < 0.5 * np.linalg.norm(free)
 
 
 def test_identifys_work_bound_counts_trial_pairs_points_and_taps(
@@ -442,6 +449,11 @@ def test_an_impulse_response_file_reads_as_its_columns_at_the_grid_step(tmp_path
         read_impulse_response(path, ["a"], 0.5)
     path.write_text("time_s,a\n0,1\n0.5000000001,2\n")  # 2e-10 off: a step
     assert read_impulse_response(path, ["a"], 0.5) == [[1.0, 2.0]]
+    # the tolerance is 1e-9 of a step plus 1e-9 of the lag (1e-9 s at 0.5),
+    # not NumPy's default 1e-8
+    path.write_text("time_s,a\n0,1\n0.5000000018,2\n")
+    with pytest.raises(LearnError, match="time_s must be 0, 0.5, 1, ..."):
+        read_impulse_response(path, ["a"], 0.5)
     path.write_text("time_s,a\n0,1.5\n")  # one tap: h_0 alone (a trial needs 2)
     assert read_impulse_response(path, ["a"], 0.5) == [[1.5]]
     path.write_text("time_s,a\n")

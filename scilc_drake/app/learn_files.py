@@ -221,19 +221,17 @@ def write_state(
     identification = identification or {}
 
     def save(stream):
-        pace = dict(identification)
+        extra = dict(identification)  # the trials `learn identify` fits
         if state.pace_history is not None:  # a pace basis: the window's thetas
-            pace = {
-                "pace_history": state.pace_history,
-                "pace_design": state.pace_design,
-            }
+            extra["pace_history"] = state.pace_history
+            extra["pace_design"] = state.pace_design
         np.savez(
             stream,
             signal_history=state.signal_history,
             term_history=state.term_history,
             iteration=np.array(state.iteration),
             summary_json=np.array(text),
-            **pace,
+            **extra,
         )
 
     pause = float(os.environ.get(PAUSE_ENV, "0") or 0)
