@@ -147,6 +147,8 @@ def test_watchdog_stops_commanding_and_the_run_resumes(tmp_path, lockstep):
         ("rate_hz", 0.0, "lcm.rate_hz must be in"),
         ("watchdog_s", float("nan"), "lcm.watchdog_s must be in"),
         ("torque_limits_nm", [-1.0], "lcm.torque_limits_nm must be positive"),
+        ("torque_limits_nm", [87.0] * 6 + [1e308], "at most 1000 N m per joint"),
+        ("wait_s", 0.2, r"lcm.wait_s \(0.2 s\) must be longer than lcm.rest_s"),
         ("force_filter_cutoff_hz", 600.0, "must be in|below half"),
     ],
 )

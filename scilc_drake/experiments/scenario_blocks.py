@@ -463,6 +463,11 @@ def check_lcm_url(url: str) -> None:
             raise bad("ttl is at most 255")
 
 
+# no arm commanded over this block holds more at a joint (a Panda's largest
+# is 87 N m, a UR10's 330): a larger limit is a typo, not a robot
+MAX_JOINT_TORQUE_NM = 1000.0
+
+
 @dataclass
 class LcmSpec:
     """The robot over LCM (scilc robot-sim, scilc hardware): the bus, the
@@ -534,6 +539,17 @@ class LcmSpec:
             or not np.all(np.isfinite(limits) & (limits > 0))
         ):
             raise ScenarioError("lcm.torque_limits_nm must be positive, one per joint")
+        if np.any(limits > MAX_JOINT_TORQUE_NM):
+            raise ScenarioError(
+                f"lcm.torque_limits_nm must be at most {MAX_JOINT_TORQUE_NM:g} N m "
+                f"per joint (the Panda's are 87 and 12), got {float(limits.max()):g}"
+            )
+        if self.wait_s <= self.rest_s:
+            raise ScenarioError(
+                f"lcm.wait_s ({self.wait_s:g} s) must be longer than lcm.rest_s "
+                f"({self.rest_s:g} s): the controller would stop waiting for a "
+                "trial's start while the robot still rests before it"
+            )
         tick_s = 1.0 / self.rate_hz
         for name in ("expire_s", "watchdog_s"):
             if getattr(self, name) < 2 * tick_s:
