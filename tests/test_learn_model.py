@@ -349,6 +349,14 @@ def test_identifys_refusals_are_whole_lines(tmp_path, capsys):
         assert _error_line(capsys) == (
             f"scilc learn: error: --ridge must be >= 0, got {float(ridge)}"
         )
+    # identify writes CSV: another suffix is refused before anything is written
+    for name in ("r.npz", "r.json", "r"):
+        assert learn(["identify", folder, "--out", tmp_path / name]) == 2
+        assert _error_line(capsys) == (
+            f"scilc learn: error: --out {tmp_path / name}: the impulse response is "
+            "written as a CSV table; name it r.csv"
+        )
+        assert not (tmp_path / name).exists()
     # the largest taps and no ridge are allowed
     assert learn(["identify", folder, "--taps", "100", "--ridge", "0", "--out",
                   out]) == 0  # fmt: skip

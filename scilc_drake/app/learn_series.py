@@ -223,4 +223,10 @@ def output_target(out: Path, folder: Path, force: bool, what: str = "signal") ->
             f"--out {out} is inside the learning folder {folder}; write the "
             f"{what} elsewhere"
         )
-    return check_output_file(out, "--out", force)
+    checked = check_output_file(out, "--out", force)
+    if out.suffix.lower() != ".csv":  # (x.npz held CSV text)
+        raise LearnError(
+            f"--out {out}: the {what} is written as a CSV table; name it "
+            f"{out.with_suffix('.csv').name}"
+        )
+    return checked
