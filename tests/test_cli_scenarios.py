@@ -286,6 +286,14 @@ def test_resume_refuses_overrides(tmp_path, capsys):
         run_cli(["sim1", "--iterations", "1", "--out", out, "--quiet"], capsys)[0] == 0
     )
     expect_bad_input(["sim1", "--resume", out, "--seed", "3"], capsys, "drop --seed")
+    # the other simulation's resume names what the folder holds (it listed the
+    # unknown fields of the other schema)
+    status, _, err = run_cli(["sim2", "--resume", out, "--quiet"], capsys)
+    assert (status, err) == (
+        2,
+        f"scilc: error: {out} holds a sim1 run; resume it with scilc sim1 --resume "
+        f"{out}\n",
+    )
 
 
 def test_a_real_process_exits_2_with_one_line(tmp_path):

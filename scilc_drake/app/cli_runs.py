@@ -46,11 +46,17 @@ def _scenario_for(args):
         if args.force:
             raise UsageError("--resume continues the run in DIR; drop --force")
         scenario_yaml, checkpoint = load_checkpoint(args.resume)
-        scenario = parse_scenario(args.command, scenario_yaml, str(args.resume))
-        if checkpoint.summary.get("simulation") != args.command:
+        held = checkpoint.summary.get("simulation")
+        if held != args.command:  # before its scenario is read as this one's
             raise UsageError(
-                f"{args.resume} holds a {checkpoint.summary.get('simulation')} run"
+                f"{args.resume} holds a {held} run"
+                + (
+                    f"; resume it with scilc {held} --resume {args.resume}"
+                    if held in ("sim1", "sim2")
+                    else ""
+                )
             )
+        scenario = parse_scenario(args.command, scenario_yaml, str(args.resume))
         done = len(checkpoint.summary["iterations"])
         if args.iterations is not None:  # extend the run
             if args.iterations < done:
