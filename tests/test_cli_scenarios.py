@@ -781,3 +781,23 @@ def test_an_input_path_longer_than_the_system_allows_is_one_line(
         f"names is longer than this system allows ({len(args[-1]):,} characters; "
         "File name too long)\n"
     )
+
+
+def test_a_users_figure_in_the_output_folder_is_kept(tmp_path, capsys):
+    # run.png is a file a run writes; one the tool did not write stays, with
+    # --force too (it was overwritten: only summary.json and the like counted)
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "run.png").write_bytes(b"my figure")
+    for force in ([], ["--force"]):
+        status, _, err = run_cli(
+            ["sim1", "--iterations", "1", "--out", out, "--quiet", *force], capsys
+        )
+        assert (status, err) == (
+            2,
+            f"scilc: error: {out} holds files that are not a scilc run's (run.png); "
+            "scilc does not replace them (not even with --force): choose another "
+            "--out\n",
+        )
+        assert sorted(p.name for p in out.iterdir()) == ["run.png"]
+        assert (out / "run.png").read_bytes() == b"my figure"

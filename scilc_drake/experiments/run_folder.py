@@ -25,7 +25,6 @@ from scilc_drake.core.results import (
     CHECKPOINT,
     ITERATION_PATTERNS,
     ITERATIONS_FOLDER,
-    RUN_FILES,
     SCENARIO_FILE,
     SUMMARY_FILE,
     TRAJECTORIES_FILE,
@@ -60,9 +59,10 @@ def scenario_hash(scenario_yaml: str) -> str:
 
 
 def holds_a_run(out) -> bool:
-    """Whether folder ``out`` holds a run's files (or a started run's iterations)."""
+    """Whether folder ``out`` holds a file a run writes (its figure too: a
+    user's run.png was overwritten) or a started run's iterations."""
     out = Path(out)
-    return any((out / name).exists() for name in RUN_FILES) or any(
+    return any(os.path.lexists(out / name) for name in WRITTEN_FILES) or any(
         (out / ITERATIONS_FOLDER).glob("*.npz")
     )
 
@@ -115,7 +115,7 @@ class RunWriter:
                     for name in (SUMMARY_FILE, SCENARIO_FILE)
                 )
                 if not (self.lock.identified_before or legacy):
-                    found = [n for n in RUN_FILES if os.path.lexists(self.out / n)]
+                    found = [n for n in WRITTEN_FILES if os.path.lexists(self.out / n)]
                     raise RunFolderError(
                         f"{self.out} holds files that are not a scilc run's "
                         f"({', '.join(found) or ITERATIONS_FOLDER}); scilc does not "
