@@ -573,3 +573,72 @@ def test_the_sample_bound_is_of_three_trials_of_three_td():
     with pytest.raises(InputError, match="every 0.000434783 s would log 2.07e\\+06"):
         _check_samples(scenario)
     assert gc.isenabled()
+
+
+def test_the_controllers_diagram_names_its_parts(tiny_controller):
+    # the names a diagram's graph (and a reader of it) shows
+    names = {system.get_name() for system in tiny_controller.diagram.GetSystems()}
+    assert {
+        "status", "state", "force_estimate", "learning_controller",
+        "torque_command", "command_sender", "command_publisher",
+    } <= names  # fmt: skip
+
+
+def _waiting_controller(scenario):
+    """A controller of ``scenario`` on a lockstep clock of 10 ms, its trial
+    messages recorded, and one status that keeps its watchdog fed."""
+    clock = LockstepClock(0.01)
+    hardware = HardwareController(scenario, DrakeLcm("memq://"), clock)
+    said = []
+    publish = hardware.channel.publish
+    hardware.channel.publish = lambda event, iteration, period_s=0.0: (
+        said.append((event, iteration, round(clock.monotonic(), 6))),
+        publish(event, iteration, period_s),
+    )
+    q = hardware.start_positions
+    status = status_message(1, q, 0 * q, 0 * q, 0 * q, 0 * q).encode()
+    return hardware, clock, said, status
+
+
+def test_a_controller_without_a_start_says_ready_again_and_gives_up(
+    tiny_controller,
+):
+    """'ready' again every 0.5 s (a robot that came late hears one), then after
+    lcm.wait_s (5 s here) without a 'start' of the trial: one line."""
+    hardware, clock, said, status = _waiting_controller(tiny_controller.settings)
+    steps = hardware.steps()
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly("no 'start' of trial 1 on SCILC_TRIAL in 5 s (lcm.wait_s)"),
+    ):
+        while True:
+            hardware._on_status(status)
+            next(steps)
+            clock.advance()
+    assert 5.0 < clock.monotonic() <= 5.0 + 0.011  # gave up at the first tick past
+    readies = [(event, i) for event, i, _ in said]
+    assert readies == [("ready", 1)] * 11  # at 0, 0.5, ..., 5 s
+    assert [t for *_, t in said] == pytest.approx([0.5 * k for k in range(11)])
+
+
+def test_a_start_of_another_trial_or_an_implausible_period_is_ignored(
+    tiny_controller,
+):
+    """A start of trial 2 is passed over; one of trial 1 at a period no
+    trial of this task has is counted as ignored; trial 1's own start
+    begins it."""
+    hardware, clock, said, status = _waiting_controller(tiny_controller.settings)
+    robot_side = TrialChannel(hardware.lcm, hardware.settings.lcm.trial_channel, clock)
+    steps = hardware.steps()
+    sends = {3: ("start", 2, 0.4), 6: ("start", 1, 40.0), 9: ("start", 1, 0.4)}
+    started = None
+    for k in range(40):
+        if k in sends:
+            robot_side.publish(*sends[k])
+        hardware._on_status(status)
+        next(steps)
+        if hardware.interrupted_trial == 1 and started is None:
+            started = k
+        clock.advance()
+    assert hardware.channel.ignored == 1
+    assert started == 9  # the first round after its start arrived

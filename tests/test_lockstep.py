@@ -10,7 +10,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.run_folder import load_checkpoint
 from scilc_drake.hardware.lockstep import run_lockstep
 from scilc_drake.hardware.protocol import LockstepClock
-from tests.helpers import TINY_PERIODS, tiny_lcm_scenario
+from tests.helpers import TINY_PERIODS, TINY_TD, tiny_lcm_scenario
 
 URL = "udpm://239.255.76.99:7691?ttl=0"
 
@@ -122,3 +122,29 @@ def the_controller_records_each_trial_as_it_ran(scenario, hardware):
         assert record["max_error"] == pytest.approx(
             np.linalg.norm(X - X_h, axis=1).max()
         )
+
+
+def test_the_online_phase_in_lockstep_keeps_each_trials_estimate(tmp_path):
+    """period_knowledge online under a warp, on the tiny task: the phase
+    estimator starts each trial at phase 0 and the rate the learner plays
+    (predicted from the last period: Td / T_(i-1), 1 for both here), and
+    the estimate as it ran, [sigma, dsigma/dt], is kept with each trial."""
+    scenario = tiny_lcm_scenario(2)
+    scenario.periods.variation = "warp"
+    scenario.periods.warp_size = 0.2
+    scenario.period_knowledge = "online"
+    scenario.period_knowledge.predictor = "last"
+    scenario.validate()
+    hardware, _ = run_lockstep(scenario, out=tmp_path / "run")
+    arrays = hardware.checkpoint.trajectories
+    assert hardware.checkpoint.summary["period_knowledge"] == "online"
+    assert sorted(k for k in arrays if k.startswith("phase_estimate")) == [
+        "phase_estimate_001",
+        "phase_estimate_002",
+    ]
+    for iteration in (1, 2):
+        estimate = arrays[f"phase_estimate_{iteration:03d}"]
+        assert estimate.ndim == 2 and estimate.shape[1] == 2
+        assert estimate.shape[0] >= round(TINY_PERIODS[iteration - 1] / 0.01)
+        np.testing.assert_allclose(estimate[0], [0.0, 1.0])
+        assert 0.9 * TINY_TD < estimate[-1, 0] <= TINY_TD + 1e-12
