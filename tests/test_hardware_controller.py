@@ -411,6 +411,13 @@ def test_a_trials_timing_figures_from_its_command_stamps():
     assert empty["status_rate_hz"] == pytest.approx(100.0)
     assert empty["realtime_rate"] is None and empty["command_period_ms_max"] is None
     assert HardwareTiming().command_stamps == []
+    # each condition on its own: one stamp; one interval; no wall time
+    one = HardwareTiming(status_received=40, wall_s=0.5, command_stamps=[7])
+    assert one.record(0.4, 0, False)["realtime_rate"] is None
+    two = HardwareTiming(status_received=40, wall_s=0.5, command_stamps=[7, 1007])
+    assert two.record(0.4, 0, False)["command_period_ms_max"] == 1.0
+    unclocked = HardwareTiming(status_received=40, command_stamps=[7, 1007, 2007])
+    assert unclocked.record(0.4, 0, False)["command_period_ms_mean"] is None
 
 
 @pytest.fixture(scope="module")
@@ -642,3 +649,33 @@ def test_a_start_of_another_trial_or_an_implausible_period_is_ignored(
         clock.advance()
     assert hardware.channel.ignored == 1
     assert started == 9  # the first round after its start arrived
+
+
+def test_a_trial_without_its_end_stops_after_three_periods(tiny_controller):
+    """An 'end' of another trial is passed over and counted; no 'end' of
+    this one within 3 x its announced period (0.4 s): stopped, one line,
+    the trial kept as the interrupted one."""
+    hardware, clock, _, status = _waiting_controller(tiny_controller.settings)
+    robot_side = TrialChannel(hardware.lcm, hardware.settings.lcm.trial_channel, clock)
+    steps = hardware.steps()
+    rounds = 0
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            "trial 1 did not end within 1.2 s (no 'end' on SCILC_TRIAL); "
+            "stopped commanding"
+        ),
+    ):
+        while True:
+            if rounds == 2:
+                robot_side.publish("start", 1, 0.4)
+            if rounds == 20:
+                robot_side.publish("end", 2)
+            hardware._on_status(status)
+            next(steps)
+            clock.advance()
+            rounds += 1
+    context = hardware.simulator.get_context()
+    assert 1.2 < context.get_time() <= 1.2 + 0.011  # the first tick past 3 T
+    assert hardware.channel.ignored == 1
+    assert hardware.interrupted_trial == 1

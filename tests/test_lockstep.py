@@ -100,6 +100,7 @@ def the_controller_records_each_trial_as_it_ran(scenario, hardware):
     assert summary["error_source"].startswith("estimated: X_h = X + Kh^-1 F_h")
     np.testing.assert_allclose(arrays["periods"], TINY_PERIODS, atol=1e-9)
     assert hardware.checkpoint.learning_state.iteration == 3
+    assert hardware.interrupted_trial is None  # every trial ended
     Kh = np.asarray(scenario.Kh)
     for record, period in zip(summary["iterations"], TINY_PERIODS, strict=True):
         i = record["iteration"]
