@@ -268,6 +268,13 @@ def test_resume_after_a_kill_gives_identical_numbers(tmp_path, capsys):
     assert 3 <= killed_at < 10, f"the run was not interrupted mid-way ({killed_at})"
     # Every file the killed run left is readable.
     json.loads((broken / "summary.json").read_text())
+    # what a kill inside a write leaves (atomic_write's temporaries) goes on
+    # resume; files of the same look that it did not write stay
+    leftovers = [broken / ".trajectories.npz.k1ll3d_0", broken / "iterations" /
+                 f".{killed_at + 1:03d}.npz.abcdefgh"]  # fmt: skip
+    kept = [broken / ".summary.json.notmine", broken / "iterations" / "notes.txt"]
+    for path in leftovers + kept:
+        path.write_bytes(b"x")
     result = subprocess.run(
         [*scilc, "sim1", "--resume", str(broken), "--quiet"],
         capture_output=True,
@@ -278,6 +285,34 @@ def test_resume_after_a_kill_gives_identical_numbers(tmp_path, capsys):
     assert (broken / "summary.json").read_bytes() == (
         whole / "summary.json"
     ).read_bytes()
+    assert not any(path.exists() for path in leftovers)
+    assert all(path.read_bytes() == b"x" for path in kept)
+
+
+def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
+    out = tmp_path / "run"
+    process = subprocess.Popen(
+        [*SCILC, "sim1", "--iterations", "40", "--quiet", "--out", str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while _completed(out) < 2 and process.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    process.terminate()  # SIGTERM: a service manager's, a cluster's stop
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 143, err
+    assert err == "scilc: terminated; resume with --resume DIR\n"
+    finished = _completed(out)
+    assert 2 <= finished < 40
+    assert not [p for p in out.rglob(".*") if p.name not in (".lock", ".scilc.json")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["iterations"]) == finished
+    resumed = subprocess.run(
+        [*SCILC, "sim1", "--resume", str(out), "--iterations", str(finished + 1),
+         "--quiet"], capture_output=True, text=True,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
 
 
 def test_resume_refuses_overrides(tmp_path, capsys):

@@ -782,6 +782,31 @@ def test_a_second_writer_is_refused_while_an_add_commits(tmp_path):
     assert learn_files.state_indices(folder) == [0, 1, 2]
 
 
+def test_sigterm_during_an_add_leaves_the_state_before_it(tmp_path):
+    folder = tmp_path / "f"
+    init_folder_no_cb(folder)
+    release = tmp_path / "release"  # never made: the add waits at its commit
+    held = {**os.environ, learn_files.HOLD_ENV: str(release)}
+    add = subprocess.Popen(
+        [*SCILC_LEARN, "add", str(folder), str(trial(tmp_path / "a.csv"))],
+        env=held, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 30
+    lock = folder / ".lock"
+    while not (lock.is_file() and lock.read_text() == str(add.pid)):
+        assert time.monotonic() < deadline and add.poll() is None, "no lock taken"
+        time.sleep(0.05)
+    add.terminate()
+    out, err = add.communicate(timeout=60)
+    assert add.returncode == 143 and out == ""
+    assert err == (
+        "scilc learn: terminated; the folder holds the state before the command "
+        "or after it, never half of one\n"
+    )
+    assert learn_files.state_indices(folder) == [0]
+    assert learn(["add", str(folder), str(trial(tmp_path / "a.csv"))]) == 0
+
+
 # ---- states past 999 ------------------------------------------------------------
 def test_state_indexing_goes_past_999(tmp_path, capsys):
     folder = tmp_path / "f"

@@ -12,13 +12,17 @@ handlers :mod:`scilc_drake.app.cli_runs` and :mod:`scilc_drake.app.cli_studies`.
 import errno
 import logging
 import os
+import signal
 import sys
+import threading
 
 from scilc_drake.app.cli_common import (
     EXIT_BAD_INPUT,
     EXIT_DIVERGED,
     EXIT_INTERNAL,
+    Terminated,
     one_line,
+    raise_terminated,
     report_internal_error,
 )
 from scilc_drake.app.cli_parser import build_parser
@@ -41,6 +45,16 @@ def _robot_process(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)  # (signals reach the main thread only)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str]) -> int:
     if argv[:1] == ["learn"]:  # before anything that imports Drake
         from scilc_drake.app.learn import main as learn_main
 
@@ -76,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return EXIT_DIVERGED
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         command = getattr(locals().get("args"), "command", None)
         hint = {
             "reproduce": "run it again with --resume to keep the runs already finished",
@@ -88,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
             "robot-sim": "its --report holds the trials before",
             "sweep": "run the same command again to run the cells not finished",
         }.get(command, "nothing was left half-written")
+        if isinstance(stop, Terminated):
+            print(f"scilc: terminated; {hint}", file=sys.stderr)
+            return 128 + signal.SIGTERM
         print(f"scilc: interrupted; {hint}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `scilc show-scenario sim1 | head`: the reader left

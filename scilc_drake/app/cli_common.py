@@ -18,6 +18,16 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3  # an exception that is not bad input: a bug, with its traceback
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, as a Ctrl-C is: every file being
+    written is removed or finished, a run keeps its finished iterations."""
+
+
+def raise_terminated(signum, frame):
+    """The SIGTERM handler of the command line (:class:`Terminated`)."""
+    raise Terminated()
+
+
 class UsageError(InputError):
     """A mistake in what the user asked for: reported in one line, exit 2."""
 

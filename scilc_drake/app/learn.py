@@ -278,6 +278,16 @@ def main(argv: list[str]) -> int:
     except BrokenPipeError:  # `scilc learn show DIR | head`: the reader left
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (cli_common.Terminated)
+        from scilc_drake.app.cli_common import Terminated
+
+        how = "terminated" if isinstance(stop, Terminated) else "interrupted"
+        print(
+            f"scilc learn: {how}; the folder holds the state before the command "
+            "or after it, never half of one",
+            file=sys.stderr,
+        )
+        return 143 if isinstance(stop, Terminated) else 130
     except Exception:  # not the user's input: a bug in scilc, reported as one
         from scilc_drake.app.cli_common import report_internal_error
 

@@ -435,6 +435,36 @@ class RunFolderLock:
         self.release()
 
 
+# atomic_write's temporaries: ".NAME." and mkstemp's eight characters
+TEMPORARY_SUFFIX = r"\.[a-z0-9_]{8}"
+
+
+def remove_temporaries(
+    folder: StrPath,
+    names: Iterable[str] = (),
+    patterns: Iterable[tuple[str, str]] = (),
+) -> None:
+    """Remove the temporaries a killed writer left in ``folder`` (SIGKILL, a
+    power cut: :func:`atomic_write` removes its own otherwise): ``.NAME.xxxxxxxx``
+    beside each file named in ``names`` and, in each ``(subfolder, pattern)``,
+    beside the files ``pattern`` matches. What the caller writes; call it with
+    the folder's lock held (no writer of its own is running)."""
+    folder = Path(folder)
+    names = list(names)
+    if names:
+        beside = rf"\.(?:{'|'.join(map(re.escape, names))}){TEMPORARY_SUFFIX}"
+        for entry in os.scandir(folder):
+            if re.fullmatch(beside, entry.name) and not entry.is_dir(
+                follow_symlinks=False
+            ):
+                os.unlink(entry.path)
+    remove_written(
+        folder,
+        (),
+        [(sub, rf"\.{pattern}{TEMPORARY_SUFFIX}") for sub, pattern in patterns],
+    )
+
+
 def remove_written(
     folder: StrPath,
     names: Iterable[str] = (),

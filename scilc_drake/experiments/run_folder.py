@@ -31,6 +31,7 @@ from scilc_drake.core.results import (
     WRITTEN_FILES,
     RunFolderError,
     RunFolderLock,
+    remove_temporaries,
     remove_written,
     write_json,
     write_npz,
@@ -109,6 +110,8 @@ class RunWriter:
         )
         self.lock = RunFolderLock(self.out, kind="run")
         try:
+            if self.lock.identified_before:  # a killed writer's temporaries
+                remove_temporaries(self.out, WRITTEN_FILES, ITERATION_PATTERNS)
             if not in_place and holds_a_run(self.out):
                 legacy = all(  # a run of a scilc from before identities
                     (self.out / name).is_file()
