@@ -36,7 +36,17 @@ def test_a_learned_reference_out_of_reach_is_not_played():
     hardware.learner.set_learning_state(
         learner_context, dataclasses.replace(state, signal_history=far)
     )
-    with pytest.raises(LcmRobotError, match="leaves the workspace .* not played"):
+    try:  # the solver's own reason, quoted on one line
+        hardware.kinematics.solve_positions([2.0, 0.0, 0.45], hardware.start_positions)
+    except InputError as error:
+        reason = " ".join(str(error).split())
+    with pytest.raises(
+        LcmRobotError,
+        match=exactly(
+            f"the learned reference leaves the workspace at s = 0 s ({reason}); "
+            "not played"
+        ),
+    ):
         hardware.check_reference(context)
     # nothing was said on the bus: no 'ready' for a reference not checked
     heard = TrialChannel(lcm, scenario.lcm.trial_channel, LockstepClock(1e-3))
@@ -582,13 +592,34 @@ def test_the_sample_bound_is_of_three_trials_of_three_td():
     assert gc.isenabled()
 
 
-def test_the_controllers_diagram_names_its_parts(tiny_controller):
+def test_a_new_controller_names_its_parts_and_has_seen_nothing(tiny_controller):
+    # its own controller: a mutant runs the tests that built one, and the
+    # module's fixture was built by another test
+    hardware = HardwareController(
+        tiny_controller.settings, DrakeLcm("memq://"), LockstepClock(0.01)
+    )
     # the names a diagram's graph (and a reader of it) shows
-    names = {system.get_name() for system in tiny_controller.diagram.GetSystems()}
+    names = {system.get_name() for system in hardware.diagram.GetSystems()}
     assert {
         "status", "state", "force_estimate", "learning_controller",
         "torque_command", "command_sender", "command_publisher",
     } <= names  # fmt: skip
+    assert hardware.status_count == 0 and hardware.interrupted_trial is None
+    hardware._take_status(hardware.simulator.get_mutable_context())  # none yet
+    assert hardware.mailbox.refused == {"junk": 0, "size": 0, "nonfinite": 0}
+    assert hardware.mailbox.latest is None
+
+
+def test_a_controller_into_a_folder_holding_a_run_needs_force(tmp_path, capsys):
+    from tests.helpers import finished_run, tiny_lcm_scenario
+
+    out = finished_run(tmp_path, capsys, iterations=1)
+    scenario = tiny_lcm_scenario(1)
+    with pytest.raises(InputError, match="holds another run"):
+        HardwareController(scenario, DrakeLcm("memq://"), LockstepClock(0.01), out=out)
+    HardwareController(
+        scenario, DrakeLcm("memq://"), LockstepClock(0.01), out=out, force=True
+    )
 
 
 def _waiting_controller(scenario):

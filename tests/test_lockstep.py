@@ -97,7 +97,10 @@ def the_controller_records_each_trial_as_it_ran(scenario, hardware):
     assert summary["lcm_url"] == "memq://" and summary["rate_hz"] == 100.0
     assert summary["task_space"] == "xyz"
     assert summary["joints"] == [f"panda_joint{k}" for k in range(1, 8)]
-    assert summary["error_source"].startswith("estimated: X_h = X + Kh^-1 F_h")
+    assert summary["error_source"] == (
+        "estimated: X_h = X + Kh^-1 F_h (the scenario's human stiffness; the "
+        "robot does not see the human's path)"
+    )
     np.testing.assert_allclose(arrays["periods"], TINY_PERIODS, atol=1e-9)
     assert hardware.checkpoint.learning_state.iteration == 3
     assert hardware.interrupted_trial is None  # every trial ended
@@ -139,6 +142,11 @@ def test_the_online_phase_in_lockstep_keeps_each_trials_estimate(tmp_path):
     hardware, _ = run_lockstep(scenario, out=tmp_path / "run")
     arrays = hardware.checkpoint.trajectories
     assert hardware.checkpoint.summary["period_knowledge"] == "online"
+    # trial 2 is played at trial 1's length (the predictor 'last'), and its
+    # length is what the robot ran (0.38 s)
+    records = hardware.checkpoint.summary["iterations"]
+    assert [r["played_period"] for r in records] == pytest.approx([0.4, 0.4])
+    assert [r["period"] for r in records] == pytest.approx(TINY_PERIODS[:2])
     assert sorted(k for k in arrays if k.startswith("phase_estimate")) == [
         "phase_estimate_001",
         "phase_estimate_002",
