@@ -213,6 +213,17 @@ def short_scenario(iterations: int = 3):
     return scenario
 
 
+def with_online_warp(scenario):
+    """``scenario`` under a 0.2 warp with the phase estimated online, each
+    trial played at the last one's length (the LCM tests' online case)."""
+    scenario.periods.variation = "warp"
+    scenario.periods.warp_size = 0.2
+    scenario.period_knowledge = "online"
+    scenario.period_knowledge.predictor = "last"
+    scenario.validate()
+    return scenario
+
+
 TINY_TD = 0.4  # a tiny LCM task: 0.4 s trials at 100 Hz, 40 ticks each
 TINY_PERIODS = [0.4, 0.38, 0.42]
 

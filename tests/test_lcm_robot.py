@@ -39,7 +39,7 @@ from scilc_drake.hardware.protocol import (
     TrialChannel,
 )
 from scilc_drake.hardware.robot_sim import RobotSim
-from tests.helpers import LCM_PERIODS, LCM_TD, short_scenario
+from tests.helpers import LCM_PERIODS, LCM_TD, short_scenario, with_online_warp
 
 TD, PERIODS = LCM_TD, LCM_PERIODS
 
@@ -392,12 +392,7 @@ def test_the_online_phase_over_lcm_learns_as_in_sim2():
     as one, two samples 7e-18 s apart (an estimator event at
     0.30000000000000004 s after a tick ended at 0.3) made the third
     reference 4e8 m, which the workspace check refused."""
-    scenario = short_scenario(3)
-    scenario.periods.variation = "warp"
-    scenario.periods.warp_size = 0.2
-    scenario.period_knowledge = "online"
-    scenario.period_knowledge.predictor = "last"
-    scenario.validate()
+    scenario = with_online_warp(short_scenario(3))
     hardware, records, truth = lockstep_against_sim2(scenario)
     for record, expected in zip(records, truth, strict=True):
         assert record["max_force"] == pytest.approx(expected["max_force"], rel=0.03)

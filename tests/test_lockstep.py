@@ -10,7 +10,7 @@ from scilc_drake.core.errors import InputError
 from scilc_drake.experiments.run_folder import load_checkpoint
 from scilc_drake.hardware.lockstep import run_lockstep
 from scilc_drake.hardware.protocol import LockstepClock
-from tests.helpers import TINY_PERIODS, TINY_TD, tiny_lcm_scenario
+from tests.helpers import TINY_PERIODS, TINY_TD, tiny_lcm_scenario, with_online_warp
 
 URL = "udpm://239.255.76.99:7691?ttl=0"
 
@@ -133,12 +133,7 @@ def test_the_online_phase_in_lockstep_keeps_each_trials_estimate(tmp_path):
     estimator starts each trial at phase 0 and the rate the learner plays
     (predicted from the last period: Td / T_(i-1), 1 for both here), and
     the estimate as it ran, [sigma, dsigma/dt], is kept with each trial."""
-    scenario = tiny_lcm_scenario(2)
-    scenario.periods.variation = "warp"
-    scenario.periods.warp_size = 0.2
-    scenario.period_knowledge = "online"
-    scenario.period_knowledge.predictor = "last"
-    scenario.validate()
+    scenario = with_online_warp(tiny_lcm_scenario(2))
     hardware, _ = run_lockstep(scenario, out=tmp_path / "run")
     arrays = hardware.checkpoint.trajectories
     assert hardware.checkpoint.summary["period_knowledge"] == "online"
