@@ -170,6 +170,12 @@ def test_an_analysis_that_overflows_is_one_line_and_nothing_on_stdout(tmp_path, 
     assert main([*common, "--learning-rates", "1e20"]) == 0
     out, err = capfd.readouterr()
     assert json.loads(out)["bound_24"] == pytest.approx(0.6e20) and err == ""
+    # the refusal is the analysis' own, from Python as from the command line
+    coarse = with_fields(
+        Sim1Settings(), grid_step_s=0.05, memory_m=0, learning_rates=[1e200]
+    )
+    with pytest.raises(InputError, match=r"^the analysis overflowed \(the lifted"):
+        analyze_sim1(coarse)
 
 
 def test_analyze_sim2_the_impedance_inverse_law_is_the_per_sample_polynomial():

@@ -5,10 +5,7 @@ parser class that makes them. `scilc`'s handlers: the output checks made
 before a run, the run folder's figure and the progress bar."""
 
 import argparse
-import contextlib
-import os
 import sys
-import warnings
 from pathlib import Path
 
 from scilc_drake.core.errors import InputError
@@ -158,25 +155,3 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-
-
-@contextlib.contextmanager
-def quiet_numerics():
-    """NumPy's warnings off and C libraries' writes to stdout (LAPACK's
-    "On entry to DLASCL parameter number 4 had an illegal value", printed by
-    its xerbla on overflowed input) sent to /dev/null: what the command prints
-    on stdout (JSON) stays parseable. The caller checks the results itself."""
-    import numpy as np
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 1)
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore")
-            yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(null)

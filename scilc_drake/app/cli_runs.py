@@ -10,7 +10,6 @@ status; what it imports of Drake, it imports when it runs.
 """
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -19,12 +18,10 @@ from scilc_drake.app.cli_common import (
     Progress,
     UsageError,
     draw_run,
-    quiet_numerics,
     writable_file,
     writable_folder,
 )
 from scilc_drake.app.cli_parser import OVERRIDES
-from scilc_drake.core.errors import InputError
 
 
 def _scenario_for(args):
@@ -290,8 +287,6 @@ def show_scenario(args) -> int:
 
 
 def analyze_scenario(args) -> int:
-    import numpy as np
-
     from scilc_drake.experiments.analysis import analyze_sim1, analyze_sim2
 
     scenario = _scenario_with_options(args, args.simulation)
@@ -299,26 +294,8 @@ def analyze_scenario(args) -> int:
     if args.figure is not None:  # checked before the analysis runs
         figure = writable_file(args.figure, "--figure", args.force, suffix=".png")
     analyze = analyze_sim1 if args.simulation == "sim1" else analyze_sim2
-    with quiet_numerics():
-        try:
-            with np.errstate(over="raise"):  # figures of overflowed sums: none
-                figures = analyze(scenario, curve=figure is not None)
-        except FloatingPointError:
-            figures = {"the lifted operators": math.inf}
+    figures = analyze(scenario, curve=figure is not None)  # (refuses an overflow)
     curve = figures.pop("frequency_curve", None)
-    overflowed = [
-        name
-        for name, value in figures.items()
-        if isinstance(value, float) and not math.isfinite(value)
-    ]
-    if curve is not None and not all(np.all(np.isfinite(v)) for v in curve.values()):
-        overflowed.append("the frequency view")
-    if overflowed:
-        raise InputError(
-            f"the analysis overflowed ({', '.join(overflowed)}"
-            " not finite): ilc.learning_rates "
-            f"{scenario.ilc.learning_rates} are too large for this plant"
-        )
     if figure is not None:
         from scilc_drake.studies.plots import frequency_figure
 

@@ -12,6 +12,9 @@ eq. (22)'s memory: e_{i+1} = sum_j (I/(m+1) - beta_j H L S_i-j) e_{i-j}.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 from scilc_drake.core.errors import InputError
@@ -337,6 +340,41 @@ def analyze_model_law(settings, curve: bool = False) -> dict:
     return _with_curve(figures, slowest_curve, curve)
 
 
+def _finite_figures(analyze):
+    """``analyze`` with NumPy's overflow raised inside it and every figure
+    checked finite: an analysis that overflows (learning rates of 1e200) is
+    an InputError naming what overflowed, never numbers made of infinities."""
+
+    @functools.wraps(analyze)
+    def checked(settings, curve: bool = False) -> dict:
+        try:
+            with np.errstate(over="raise"):
+                figures = analyze(settings, curve=curve)
+        except FloatingPointError:
+            overflowed = ["the lifted operators"]
+        else:
+            overflowed = [
+                name
+                for name, value in figures.items()
+                if isinstance(value, float) and not math.isfinite(value)
+            ]
+            view = figures.get("frequency_curve")
+            if view is not None and not all(
+                np.all(np.isfinite(values)) for values in view.values()
+            ):
+                overflowed.append("the frequency view")
+        if overflowed:
+            raise InputError(
+                f"the analysis overflowed ({', '.join(overflowed)} not finite): "
+                f"ilc.learning_rates {settings.ilc.learning_rates} are too large "
+                "for this plant"
+            )
+        return figures
+
+    return checked
+
+
+@_finite_figures
 def analyze_sim1(settings, curve: bool = False) -> dict:
     """The figures `scilc analyze sim1` prints (see the module); ``curve``
     adds the frequency view's curve (``frequency_curve``, for --figure)."""
@@ -405,6 +443,7 @@ def analyze_sim1(settings, curve: bool = False) -> dict:
     return _with_curve(figures, curve_values, curve)
 
 
+@_finite_figures
 def analyze_sim2(settings, curve: bool = False) -> dict:
     """The figures `scilc analyze sim2` prints: per task axis, the impedance
     model of eq. (13), Kv dF'/dt + (Kp + Kh) F' = Kh e' (e' = X_h - X_r, the
