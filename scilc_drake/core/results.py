@@ -449,20 +449,10 @@ def remove_temporaries(
     beside each file named in ``names`` and, in each ``(subfolder, pattern)``,
     beside the files ``pattern`` matches. What the caller writes; call it with
     the folder's lock held (no writer of its own is running)."""
-    folder = Path(folder)
-    names = list(names)
-    if names:
-        beside = rf"\.(?:{'|'.join(map(re.escape, names))}){TEMPORARY_SUFFIX}"
-        for entry in os.scandir(folder):
-            if re.fullmatch(beside, entry.name) and not entry.is_dir(
-                follow_symlinks=False
-            ):
-                os.unlink(entry.path)
-    remove_written(
-        folder,
-        (),
-        [(sub, rf"\.{pattern}{TEMPORARY_SUFFIX}") for sub, pattern in patterns],
-    )
+    beside = "|".join(map(re.escape, names))
+    rules = [("", rf"\.(?:{beside}){TEMPORARY_SUFFIX}")] if beside else []
+    rules += [(sub, rf"\.{pattern}{TEMPORARY_SUFFIX}") for sub, pattern in patterns]
+    remove_written(folder, (), rules)
 
 
 def remove_written(
@@ -474,13 +464,14 @@ def remove_written(
     for each ``(subfolder, pattern)`` of ``patterns``, the files of that
     subfolder whose whole name matches the regular expression ``pattern``.
     Files or symbolic links only, never through a linked subfolder, nothing
-    else; a subfolder left empty is removed."""
+    else; a subfolder left empty is removed (subfolder "" is ``folder``
+    itself: kept)."""
     folder = Path(folder)
     for name in names:
         path = folder / name
         if path.is_symlink() or path.is_file():
             path.unlink()
-    for subfolder, pattern in patterns:
+    for subfolder, pattern in patterns:  # subfolder "": the folder itself
         inside = folder / subfolder
         if inside.is_symlink() or not inside.is_dir():
             continue  # never into a folder a link points to
@@ -489,8 +480,9 @@ def remove_written(
                 follow_symlinks=False
             ):
                 os.unlink(entry.path)
-        with contextlib.suppress(OSError):  # the user's files there: it stays
-            inside.rmdir()
+        if subfolder:
+            with contextlib.suppress(OSError):  # the user's files there: it stays
+                inside.rmdir()
 
 
 class StudyFolder:
