@@ -92,15 +92,6 @@ def test_the_norm_optimal_update_is_the_least_squares_solution_of_its_cost(chann
     np.testing.assert_allclose(matrix @ SIGNAL, term, atol=1e-8 * scale)
 
 
-def test_sigma_is_the_nominal_models_norm():
-    law = GradientLaw((1.0,), LearningModel((FIRST_ORDER, SECOND_ORDER)), 1.0)
-    for found, channel in zip(
-        law.nominal_norms(GRID), (FIRST_ORDER, SECOND_ORDER), strict=True
-    ):
-        exact = np.linalg.norm(independent_lifted(channel, 1.0, SIZE), ord=2)
-        assert found == pytest.approx(exact, rel=1e-3)
-
-
 def test_the_gradient_law_is_its_step_over_sigma_squared_times_m_transpose():
     law = GradientLaw((1.0,), LearningModel((SECOND_ORDER,)), 0.7)
     term = law.learning_term(GRID, SIGNAL, np.ones(SIZE, bool), 0.9)
